@@ -1,0 +1,165 @@
+"""Material constants, model parameters and solver settings, validated once at the boundary.
+
+Everything here is checked in plain Python *before* any tracing, so a bad value raises a
+:class:`ParameterError` that names the parameter and its allowed range instead of turning into a
+NaN or a hang inside a compiled loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "ParameterError",
+    "Material",
+    "Params",
+    "Settings",
+    "PARAM_RANGES",
+    "validate_params",
+]
+
+
+class ParameterError(ValueError):
+    """A parameter outside its allowed range; the message names the parameter and the range."""
+
+
+# Table 1 of the paper: the ranges of the sensitivity analysis (used by the studies).
+PARAM_RANGES = {
+    "delta": (1.01, 1.15),
+    "alpha": (0.3, 1.0),
+    "beta": (0.0, 1.0),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Material:
+    """Table A.1: Young's modulus ``E`` (kPa), Poisson ratio ``nu``, cell radius ``r0`` (μm),
+    critical stretch ``s_max``; ``n = 3`` is the dimension of the constitutive law."""
+
+    E: float = 1.0
+    nu: float = 0.45
+    r0: float = 5.0
+    s_max: float = 1.15
+    n: int = 3
+
+    @property
+    def kappa(self) -> float:
+        """Bulk modulus ``E / (3 (1 - 2ν))`` entering (A.12)."""
+        return self.E / (3.0 * (1.0 - 2.0 * self.nu))
+
+    @property
+    def mu(self) -> float:
+        """Shear modulus ``E / (2 (1 + ν))`` entering (A.12)."""
+        return self.E / (2.0 * (1.0 + self.nu))
+
+    @property
+    def volume0(self) -> float:
+        """Reference cell volume ``ΔV0 = 4/3 π r0³`` of (A.3)."""
+        return 4.0 / 3.0 * math.pi * self.r0**3
+
+    def validate(self) -> "Material":
+        _finite("E", self.E)
+        _finite("nu", self.nu)
+        _finite("r0", self.r0)
+        _finite("s_max", self.s_max)
+        if self.E <= 0:
+            raise ParameterError(f"E must be > 0 (kPa), got {self.E}")
+        if not (-1.0 < self.nu < 0.5):
+            raise ParameterError(f"nu must lie in (-1, 0.5), got {self.nu}")
+        if self.r0 <= 0:
+            raise ParameterError(f"r0 must be > 0 (μm), got {self.r0}")
+        if self.s_max <= 0:
+            raise ParameterError(f"s_max must be > 0, got {self.s_max}")
+        if self.n != 3:
+            raise ParameterError(f"n must be 3 (cells are 3-D objects in (A.3)), got {self.n}")
+        return self
+
+
+class Params(NamedTuple):
+    """The model's epistemic parameters (paper Table 1): horizon factor ``delta`` (Eq. 1),
+    shrinkage ``alpha`` (Eq. 7) and initial size spread ``beta`` (Eq. 8).
+
+    Fields may be Python floats or JAX arrays (traced, batched, differentiated)."""
+
+    delta: float = 1.08
+    alpha: float = 0.5
+    beta: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Everything that fixes the compiled computation (hashable: a static jit argument).
+
+    - ``g_inc``: shrink increment of Eq. (6) per load step (< 0). Part of the model, see README.
+    - ``tol``: relaxation converges when ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``.
+    - ``max_iterations``: cap on the iterations of one relaxation; hitting it is reported.
+    - ``growth_steps``: equal increments in which the initial growth of Eq. (8) is applied.
+    - ``capacity``: neighbour slots per cell (``None``: derived from the scene).
+    - ``rings``: hexagonal rings of the default lattice (used when no positions are given).
+    - ``dtype``: ``"float64"`` or ``"float32"``.
+    """
+
+    g_inc: float = -0.02
+    tol: float = 1e-6
+    max_iterations: int = 20_000
+    growth_steps: int = 5
+    capacity: int | None = None
+    rings: int = 5
+    dtype: str = "float64"
+    material: Material = Material()
+
+    def validate(self) -> "Settings":
+        _finite("g_inc", self.g_inc)
+        _finite("tol", self.tol)
+        if not (-1.0 < self.g_inc < 0.0):
+            raise ParameterError(f"g_inc must lie in (-1, 0) (a shrink), got {self.g_inc}")
+        if self.tol <= 0:
+            raise ParameterError(f"tol must be > 0, got {self.tol}")
+        _integer("max_iterations", self.max_iterations, 1)
+        _integer("growth_steps", self.growth_steps, 1)
+        _integer("rings", self.rings, 1)
+        if self.capacity is not None:
+            _integer("capacity", self.capacity, 1)
+        if self.dtype not in ("float64", "float32"):
+            raise ParameterError(f"dtype must be 'float64' or 'float32', got {self.dtype!r}")
+        self.material.validate()
+        return self
+
+
+def _finite(name: str, value) -> None:
+    try:
+        ok = bool(np.all(np.isfinite(np.asarray(value, dtype=float))))
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a finite number, got {value!r}") from None
+    if not ok:
+        raise ParameterError(f"{name} must be a finite number, got {value!r}")
+
+
+def _integer(name: str, value, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def validate_params(params: Params) -> Params:
+    """Check ``delta > 1``, ``0 < alpha <= 1``, ``beta >= 0`` (all finite, any shape).
+
+    Values must be concrete (call this outside jit); the studies' Table 1 box lies inside."""
+    p = Params(*params)
+    for name in Params._fields:
+        _finite(name, getattr(p, name))
+    delta, alpha, beta = (np.asarray(v, dtype=float) for v in p)
+    if np.any(delta <= 1.0):
+        raise ParameterError(f"delta must be > 1 (Eq. 1; Table 1 uses 1.01–1.15), got {_show(delta)}")
+    if np.any(alpha <= 0.0) or np.any(alpha > 1.0):
+        raise ParameterError(f"alpha must lie in (0, 1] (Eq. 7; Table 1 uses 0.3–1.0), got {_show(alpha)}")
+    if np.any(beta < 0.0):
+        raise ParameterError(f"beta must be >= 0 (Eq. 8; Table 1 uses 0–1), got {_show(beta)}")
+    return p
+
+
+def _show(a: np.ndarray):
+    return a.item() if a.size == 1 else f"values in [{a.min()}, {a.max()}]"

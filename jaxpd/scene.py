@@ -1,0 +1,113 @@
+"""Initial population and aleatoric noise ω(r) (paper Sections 2.1 and 3.2).
+
+The noise of one seed is drawn *before* the simulation (Algorithm 1) and is an explicit pytree
+that a user can also build by hand, so that every parameter sample sees the same noise.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .params import ParameterError
+
+__all__ = ["Noise", "hex_lattice", "n_cells_for_rings", "draw_noise", "load_scene", "save_scene"]
+
+
+class Noise(NamedTuple):
+    """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8) and ``dying``
+    (N,) bool, the cells that undergo cell death."""
+
+    omega: np.ndarray
+    dying: np.ndarray
+
+
+def n_cells_for_rings(rings: int) -> int:
+    """Cells in a hexagon of ``rings`` rings around one cell: ``1 + 3 rings (rings + 1)``."""
+    return 1 + 3 * rings * (rings + 1)
+
+
+def hex_lattice(rings: int = 5, r0: float = 5.0) -> np.ndarray:
+    """Hexagonal lattice of spacing ``2 r0`` (cells touching), ``rings`` rings around the origin.
+
+    Returns float64 positions (N, 2) in μm, ordered by ring."""
+    if isinstance(rings, bool) or not isinstance(rings, (int, np.integer)) or rings < 1:
+        raise ParameterError(f"rings must be an integer >= 1, got {rings!r}")
+    a = 2.0 * r0
+    pts = []
+    for q in range(-rings, rings + 1):
+        for r in range(max(-rings, -q - rings), min(rings, -q + rings) + 1):
+            pts.append((a * (q + r / 2.0), a * (r * np.sqrt(3.0) / 2.0)))
+    pts = np.asarray(pts, dtype=np.float64)
+    order = np.lexsort((np.arctan2(pts[:, 1], pts[:, 0]), np.round(np.hypot(*pts.T), 6)))
+    return pts[order]
+
+
+def draw_noise(seed: int, n_cells: int, d: float) -> Noise:
+    """ω(r) for seed ``seed``: per-cell U(0, 1) draws for Eq. (8) and a random dying subset of
+    ``round(d N)`` cells. The same seed always gives the same noise (NumPy's PCG64)."""
+    _check_fraction(d)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    omega = rng.uniform(0.0, 1.0, size=n_cells)
+    dying = np.zeros(n_cells, dtype=bool)
+    dying[rng.permutation(n_cells)[: int(round(d * n_cells))]] = True
+    return Noise(omega=omega, dying=dying)
+
+
+def _check_fraction(d) -> None:
+    try:
+        d = float(d)
+    except (TypeError, ValueError):
+        raise ParameterError(f"d must be a number in [0, 1], got {d!r}") from None
+    if not np.isfinite(d) or not (0.0 <= d <= 1.0):
+        raise ParameterError(f"d (fraction of dying cells) must lie in [0, 1], got {d}")
+
+
+def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
+    """Validate a user scene: positions (N, 2) finite, omega (N,) in [0, 1], dying (N,) bool."""
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
+        raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1, got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ParameterError("positions must be finite numbers")
+    n = pos.shape[0]
+    omega = np.asarray(noise.omega, dtype=np.float64)
+    dying = np.asarray(noise.dying)
+    if omega.shape != (n,):
+        raise ParameterError(f"omega must have shape ({n},) to match positions, got {omega.shape}")
+    if not np.all(np.isfinite(omega)) or np.any(omega < 0) or np.any(omega > 1):
+        raise ParameterError("omega (the Eq. 8 draws) must lie in [0, 1]")
+    if dying.shape != (n,):
+        raise ParameterError(f"dying must have shape ({n},) to match positions, got {dying.shape}")
+    if dying.dtype != bool:
+        if not np.all(np.isin(dying, (0, 1))):
+            raise ParameterError("dying must be a boolean array (or 0/1)")
+        dying = dying.astype(bool)
+    return pos, Noise(omega=omega, dying=dying)
+
+
+def load_scene(path) -> tuple[np.ndarray, Noise]:
+    """Read a scene file (``.npz`` with ``positions`` (N×2, μm), ``omega`` (N), ``dying`` (N))."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            missing = [k for k in ("positions", "omega", "dying") if k not in f.files]
+            if missing:
+                raise ParameterError(
+                    f"scene file {path} lacks array(s) {', '.join(missing)}; it needs positions (N×2), "
+                    "omega (N) and dying (N)"
+                )
+            positions, omega, dying = f["positions"], f["omega"], f["dying"]
+    except ParameterError:
+        raise
+    except Exception as exc:  # unreadable, not an npz, pickled objects, ...
+        raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
+    return check_scene(positions, Noise(omega=omega, dying=dying))
+
+
+def save_scene(path, positions, noise: Noise) -> None:
+    """Write a scene file that :func:`load_scene` (and ``jaxpd simulate --scene``) reads."""
+    pos, noise = check_scene(positions, noise)
+    np.savez(path, positions=pos, omega=noise.omega, dying=noise.dying)

@@ -1,0 +1,55 @@
+"""One status enum for every simulation; each member carries a message a person can read."""
+
+from __future__ import annotations
+
+import enum
+
+__all__ = ["Status"]
+
+
+class Status(enum.IntEnum):
+    """Outcome of one simulation (``Result.status`` holds the integer code).
+
+    Only ``CONVERGED`` comes with a defined ``g``; every other member explains a NaN ``g`` or
+    a result that must not be used."""
+
+    CONVERGED = 0
+    MAX_ITERATIONS = 1
+    NEIGHBOUR_OVERFLOW = 2
+    NONFINITE = 3
+    TOO_FEW_SURVIVORS = 4
+    SINGULAR_REFERENCE = 5
+    NONPOSITIVE_JACOBIAN = 6
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+    @property
+    def ok(self) -> bool:
+        return self is Status.CONVERGED
+
+    @classmethod
+    def of(cls, code) -> "Status":
+        """The member for an integer code (a Python int or a 0-d array)."""
+        return cls(int(code))
+
+
+_MESSAGES = {
+    Status.CONVERGED: "every relaxation reached the tolerance; g is defined",
+    Status.MAX_ITERATIONS: (
+        "a relaxation reached Settings.max_iterations before the tolerance; raise max_iterations "
+        "or tol (a tolerance below the dtype's resolution cannot be reached)"
+    ),
+    Status.NEIGHBOUR_OVERFLOW: (
+        "a cell had more horizon partners than the neighbour capacity; raise Settings.capacity"
+    ),
+    Status.NONFINITE: "positions or forces became non-finite during a relaxation",
+    Status.TOO_FEW_SURVIVORS: "fewer than 3 cells survived, so F (Eq. 11) and g are undefined",
+    Status.SINGULAR_REFERENCE: (
+        "the survivors' reference positions are collinear: Λ0 Λ0ᵀ (Eq. 11) is singular, g undefined"
+    ),
+    Status.NONPOSITIVE_JACOBIAN: (
+        "the survivors were scrambled so that J = det F <= 0 (Eq. 12): g = sqrt(J) - 1 is undefined"
+    ),
+}
