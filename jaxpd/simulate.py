@@ -264,9 +264,31 @@ def run_lanes(params: Params, noise: Noise, settings: Settings = Settings(), pos
     lane utilisation is ``Result.lane_iterations.sum() / (B * loop_iterations)``."""
     positions, capacity = prepare_scene(noise, settings, positions)
     params = Params(*params)
-    if _is_concrete(params):
+    concrete = _is_concrete((params, noise))
+    if concrete:
         validate_params(params)
-    return _run_lanes_jit(params, noise.omega, noise.dying, positions, settings, capacity)
+    result, loops = _run_lanes_jit(params, noise.omega, noise.dying, positions, settings, capacity)
+    if settings.capacity is None and concrete:
+        result, loops = _retry_overflow(result, loops, params, noise, positions, settings, capacity)
+    return result, loops
+
+
+def _retry_overflow(result, loops, params, noise, positions, settings, capacity):
+    """With the default capacity, rerun the lanes that overflowed with more slots (outside jit),
+    so a crowded scene costs a recompile instead of a failed simulation."""
+    n = positions.shape[0]
+    while capacity < n - 1:
+        over = np.flatnonzero(np.asarray(result.status) == Status.NEIGHBOUR_OVERFLOW)
+        if over.size == 0:
+            break
+        capacity = min(n - 1, int(np.max(np.asarray(result.max_neighbours)[over])) + 8, 2 * capacity)
+        sub = Params(*(jnp.asarray(v)[over] for v in params))
+        again, more = _run_lanes_jit(
+            sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over], positions, settings, capacity
+        )
+        result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
+        loops = loops + more
+    return result, loops
 
 
 def simulate(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> Result:

@@ -1,0 +1,61 @@
+"""Pictures of a population: cells drawn as circles of their radii."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import PatchCollection  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+__all__ = ["draw_cells", "plot_population"]
+
+COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
+
+
+def draw_cells(ax, positions, radii, colours, *, alpha=0.85, dashed=None):
+    """Draw circles of ``radii`` at ``positions`` on ``ax``; ``dashed`` (bool per cell) draws an
+    unfilled dashed outline instead (for removed cells)."""
+    positions = np.asarray(positions)
+    dashed = np.zeros(len(positions), bool) if dashed is None else np.asarray(dashed)
+    filled = [Circle(p, r) for p, r, d in zip(positions, radii, dashed) if not d]
+    fc = [c for c, d in zip(colours, dashed) if not d]
+    ax.add_collection(PatchCollection(filled, facecolors=fc, edgecolors="k", linewidths=0.4, alpha=alpha))
+    ghosts = [Circle(p, r) for p, r, d in zip(positions, radii, dashed) if d]
+    if ghosts:
+        ax.add_collection(
+            PatchCollection(ghosts, facecolors="none", edgecolors=COLOURS["removed"], linestyles="--", linewidths=0.6)
+        )
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x (μm)")
+    ax.set_ylabel("y (μm)")
+
+
+def plot_population(result, dying, path, *, r0=5.0, title=None):
+    """Two panels: the reference population after initial growth (dying cells marked) and the
+    final one (survivors filled, removed cells as dashed outlines of their last radius)."""
+    dying = np.asarray(dying, bool)
+    alive = np.asarray(result.alive, bool)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5), constrained_layout=True)
+    initial_colours = [COLOURS["dying"] if d else COLOURS["survivor"] for d in dying]
+    draw_cells(axes[0], result.reference_positions, r0 * np.asarray(result.initial_size), initial_colours)
+    axes[0].set_title(f"initial: {len(dying)} cells, {int(dying.sum())} will die")
+    final_colours = [COLOURS["survivor"] if a else COLOURS["removed"] for a in alive]
+    draw_cells(axes[1], result.positions, r0 * np.asarray(result.size), final_colours, dashed=~alive)
+    g = float(result.g)
+    axes[1].set_title(f"final: {int(alive.sum())} survivors, g = {g:.4f}" if np.isfinite(g) else "final: g undefined")
+    lo = np.minimum(np.min(result.reference_positions, 0), np.min(result.positions, 0)) - 2 * r0
+    hi = np.maximum(np.max(result.reference_positions, 0), np.max(result.positions, 0)) + 2 * r0
+    for ax in axes:
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in COLOURS.items()]
+    axes[1].legend(handles=handles, loc="upper right", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
