@@ -67,7 +67,7 @@ def _check_fraction(d) -> None:
 
 
 def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
-    """Validate a user scene: positions (N, 2) finite, omega (N,) in [0, 1], dying (N,) bool."""
+    """Validate a scene: positions (N, 2) finite, omega (..., N) in [0, 1], dying (..., N) bool."""
     pos = np.asarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
         raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1, got {pos.shape}")
@@ -76,12 +76,12 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
     n = pos.shape[0]
     omega = np.asarray(noise.omega, dtype=np.float64)
     dying = np.asarray(noise.dying)
-    if omega.shape != (n,):
+    if omega.ndim < 1 or omega.shape[-1] != n:
         raise ParameterError(f"omega must have shape ({n},) to match positions, got {omega.shape}")
     if not np.all(np.isfinite(omega)) or np.any(omega < 0) or np.any(omega > 1):
         raise ParameterError("omega (the Eq. 8 draws) must lie in [0, 1]")
-    if dying.shape != (n,):
-        raise ParameterError(f"dying must have shape ({n},) to match positions, got {dying.shape}")
+    if dying.shape != omega.shape:
+        raise ParameterError(f"dying must have shape {omega.shape} to match omega, got {dying.shape}")
     if dying.dtype != bool:
         if not np.all(np.isin(dying, (0, 1))):
             raise ParameterError("dying must be a boolean array (or 0/1)")

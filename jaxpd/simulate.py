@@ -235,21 +235,21 @@ _run_lanes_jit = jax.jit(_run_lanes, static_argnames=("settings", "capacity"))
 
 
 def prepare_scene(noise: Noise, settings: Settings, positions=None):
-    """Validate the scene at the boundary and return ``(positions, noise, capacity)``."""
+    """Validate the scene at the boundary; return ``(positions, capacity)``.
+
+    ``noise`` fields have shape (B, N); concrete ones are checked lane by lane."""
     settings.validate()
     if positions is None:
         positions = hex_lattice(settings.rings, settings.material.r0)
-        n = n_cells_for_rings(settings.rings)
-        omega = np.asarray(noise.omega)
-        if omega.shape[-1] != n:
-            raise ParameterError(
-                f"noise is for {omega.shape[-1]} cells but the lattice of rings={settings.rings} has {n}"
-            )
     positions = np.asarray(positions, dtype=np.float64)
-    if not isinstance(noise.omega, jax.core.Tracer):
-        flat = Noise(np.asarray(noise.omega).reshape(-1, positions.shape[0])[0],
-                     np.asarray(noise.dying).reshape(-1, positions.shape[0])[0])
-        positions, _ = check_scene(positions, flat)
+    n = positions.shape[0] if positions.ndim == 2 else -1
+    for name in Noise._fields:
+        shape = np.shape(getattr(noise, name))
+        if len(shape) != 2 or shape[1] != n:
+            where = f"the lattice of rings={settings.rings}" if n > 0 else "the positions"
+            raise ParameterError(f"noise {name} is for {shape[-1] if shape else 0} cells but {where} has {n}")
+    if _is_concrete(noise):
+        positions, _ = check_scene(positions, noise)
     capacity = settings.capacity or default_capacity(positions.shape[0])
     return positions, capacity
 

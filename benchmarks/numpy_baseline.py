@@ -1,0 +1,344 @@
+"""A plain serial NumPy implementation of jaxpd's model: the baseline a user would otherwise write.
+
+Same model and algorithm as :func:`jaxpd.simulate` (DESIGN.md §1–2), one simulation at a time,
+vectorised over cells with dense N×N float64 arrays and a Python loop over relaxation
+iterations and load steps:
+
+- force law: the state-based linear peridynamic solid with growth, dual-horizon form
+  (Eq. 4, A.3–A.14);
+- horizon (Eqs. 1–3) measured once per load step in the relaxed configuration with the sizes
+  *before* the increment, frozen while relaxing, measured once more before the final relaxation;
+- adaptive dynamic relaxation (Kilic & Madenci 2010, ``Δt = 1``) with the Gershgorin bound of
+  ``jaxpd.forces.stiffness_bound`` as fictitious density, adaptive damping below ``C_MAX``, and
+  the residual criterion ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``;
+- load steps GROW (Eq. 8 in ``growth_steps`` equal parts) → DEATH (shrink
+  ``1 + g ← max((1 + g)(1 + g_inc), α)``, relax, remove ``1 + g ≤ α``) → FINAL;
+- population growth from the deformation gradient of Eq. (11) over the survivors (Eq. 12).
+
+No JAX is imported: ``jaxpd.params`` and ``jaxpd.scene`` are pure NumPy, and are loaded without
+running ``jaxpd/__init__.py`` (which imports JAX) unless jaxpd is already imported.
+
+Run ``python benchmarks/numpy_baseline.py`` for three seeds at (δ, α, β) = (1.08, 0.5, 0.5).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+import sys
+import time
+import types
+from typing import NamedTuple
+
+import numpy as np
+
+
+def _pure_jaxpd_modules():
+    """``(jaxpd.params, jaxpd.scene)``, without importing JAX if jaxpd is not imported yet."""
+    if "jaxpd" in sys.modules:
+        return importlib.import_module("jaxpd.params"), importlib.import_module("jaxpd.scene")
+    spec = importlib.util.find_spec("jaxpd")  # locates the package without executing it
+    package = types.ModuleType("_jaxpd_pure")
+    package.__path__ = list(spec.submodule_search_locations)
+    sys.modules.setdefault("_jaxpd_pure", package)
+    return importlib.import_module("_jaxpd_pure.params"), importlib.import_module("_jaxpd_pure.scene")
+
+
+_params, _scene = _pure_jaxpd_modules()
+Material, Params, Settings = _params.Material, _params.Params, _params.Settings
+Noise, draw_noise, hex_lattice = _scene.Noise, _scene.draw_noise, _scene.hex_lattice
+
+__all__ = ["simulate_numpy", "Params", "Settings", "Noise", "draw_noise", "C_MAX"]
+
+C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.relax.C_MAX)
+N_DIM = 3  # cells are 3-D objects in the constitutive law (A.3)
+
+
+# --------------------------------------------------------------------------- model, Eqs. 1–8
+
+
+def initial_growth(omega, beta):
+    """Eq. (8): ``g0 = (ω β + 1)^(1/3) − 1`` with ``ω ~ U(0, 1)``."""
+    return np.cbrt(omega * beta + 1.0) - 1.0
+
+
+def cell_volume(size, volume0):
+    """(A.3): ``ΔV_j = (1 + g_j)^3 ΔV0`` with ``size = 1 + g``."""
+    return size**3 * volume0
+
+
+def measure_horizon(y, size, alive, delta, r0):
+    """Eqs. (1)–(2): ``H[j, k] = (k ∈ H_j) = ‖y_k − y_j‖ < δ*_j`` with ``δ*_j = 2 (1 + g_j) δ r0``,
+    among alive cells. The dual horizon (Eq. 3) is the transpose, ``k ∈ H'_j ⇔ H[k, j]``."""
+    diff = y[None, :, :] - y[:, None, :]
+    dist2 = np.sum(diff * diff, axis=-1)
+    reach = 2.0 * size * delta * r0
+    pair_ok = alive[:, None] & alive[None, :] & ~np.eye(len(y), dtype=bool)
+    return pair_ok & (dist2 < (reach * reach)[:, None])
+
+
+# --------------------------------------------------------------------------- forces, Eq. 4, A.3–A.14
+
+
+class Frozen(NamedTuple):
+    """What stays fixed during one relaxation (N×N unless noted): horizon flags ``H`` (Eq. 2)
+    and their transpose ``H_dual`` (Eq. 3), ``valid`` (two distinct alive cells), force-free
+    lengths ``xi`` (A.4), partner volumes ``dv_k`` (A.3, zero unless valid); ``alive`` (N,)."""
+
+    H: np.ndarray
+    H_dual: np.ndarray
+    valid: np.ndarray
+    xi: np.ndarray
+    dv_k: np.ndarray
+    alive: np.ndarray
+
+
+def freeze(size, alive, H, material):
+    """Frozen quantities of a relaxation; (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``."""
+    valid = alive[:, None] & alive[None, :] & ~np.eye(len(size), dtype=bool)
+    xi = (size[:, None] + size[None, :]) * material.r0
+    dv_k = np.where(valid, cell_volume(size, material.volume0)[None, :], 0.0)
+    return Frozen(H=H, H_dual=H.T.copy(), valid=valid, xi=xi, dv_k=dv_k, alive=alive)
+
+
+def bond_geometry(y, frozen):
+    """Unit vectors from ``j`` to ``k`` (zero where coincident or not valid), distances ``r`` and
+    (A.9) elongations ``e_jk = ‖y_k − y_j‖ − ‖ξ_jk‖``."""
+    vec = y[None, :, :] - y[:, None, :]
+    r2 = np.sum(vec * vec, axis=-1)
+    nonzero = frozen.valid & (r2 > 0)
+    r = np.where(nonzero, np.sqrt(r2), 0.0)
+    unit = vec / np.where(nonzero, r, 1.0)[..., None]
+    unit[~nonzero] = 0.0
+    return unit, r, r - frozen.xi
+
+
+def influence(member, frozen, e, s_max):
+    """(A.5)–(A.7): ``ω = 1`` where the stretch ``s = e / ‖ξ‖ < s_max`` and ``member`` holds."""
+    return (member & frozen.valid & (e / frozen.xi < s_max)).astype(np.float64)
+
+
+def _safe_inverse(m):
+    return np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
+
+
+def force_state(w, frozen, e, material):
+    """(A.8) ``m_j = Σ_k ω ‖ξ‖² ΔV_k``, (A.10) ``θ_j = 3/m_j Σ_k ω ‖ξ‖ e ΔV_k`` and (A.11)–(A.12)
+    ``t_kj = 3κ θ_j/m_j ω ‖ξ‖ + 15 μ/m_j ω e^d``, ``e^d = e − θ_j ‖ξ‖/3``, row ``j`` the owner.
+
+    Returns ``(t, m, inv_m)``; a cell without bonds has ``m = 0`` and feels no force."""
+    n, xi, dv_k = N_DIM, frozen.xi, frozen.dv_k
+    m = np.sum(w * xi * xi * dv_k, axis=-1)
+    inv_m = _safe_inverse(m)
+    theta = n * inv_m * np.sum(w * xi * e * dv_k, axis=-1)
+    e_dev = e - theta[:, None] * xi / n
+    t = w * inv_m[:, None] * (n * material.kappa * theta[:, None] * xi + n * (n + 2) * material.mu * e_dev)
+    return t, m, inv_m
+
+
+class Forces(NamedTuple):
+    """Net force density ``L`` (N, 2) of Eq. (4) and what the stiffness bound needs."""
+
+    L: np.ndarray
+    t_own: np.ndarray
+    w_own: np.ndarray
+    r: np.ndarray
+    inv_m: np.ndarray
+
+
+def force_density(y, frozen, material):
+    """Eq. (4) with (A.13)–(A.14): ``L_j = Σ_k (t_kj + t_jk) ΔV_k (y_k − y_j)/‖y_k − y_j‖``, with
+    ``t_kj`` owned by ``j`` (``k ∈ H_j``) and ``t_jk = t_own[k, j]`` owned by ``k`` (``j ∈ H_k``,
+    i.e. ``k ∈ H'_j``). Tension attracts, compression repels."""
+    unit, r, e = bond_geometry(y, frozen)
+    w_own = influence(frozen.H, frozen, e, material.s_max)
+    t_own, _, inv_m = force_state(w_own, frozen, e, material)
+    t_sum = (t_own + t_own.T) * frozen.dv_k
+    L = np.einsum("jk,jkd->jd", t_sum, unit)
+    return Forces(L=L, t_own=t_own, w_own=w_own, r=r, inv_m=inv_m)
+
+
+def stiffness_bound(forces, frozen, material):
+    """Gershgorin bound ``λ_jj = ¼ Σ_k |K_jk|`` on the stiffness ``K = −∂L/∂y`` (as in
+    ``jaxpd.forces.stiffness_bound``): ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c``
+    per owner, row sums ``≤ 2√2`` from the unit vectors, plus the geometric part ``|t|/r``."""
+    n, kappa, mu = N_DIM, material.kappa, material.mu
+    w_own, inv_m, xi, dv_k = forces.w_own, forces.inv_m, frozen.xi, frozen.dv_k
+    s_own = np.sum(w_own * xi * dv_k, axis=-1)
+    a = n * (n + 2) * mu * inv_m
+    b = abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m
+    own = w_own * (a[:, None] + b[:, None] * xi * s_own[:, None])
+    dual = own.T  # the same term seen from the partner that owns the bond
+    r_safe = np.where(forces.r > 0, forces.r, 1.0)
+    geometric = (np.abs(forces.t_own) + np.abs(forces.t_own.T)) / r_safe * (forces.r > 0)
+    row = np.sum(dv_k * (own + dual + geometric), axis=-1)
+    return 0.25 * 2.0 * math.sqrt(2.0) * row
+
+
+def residual(L, size, alive, material):
+    """Convergence measure: ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0)`` over alive cells."""
+    force = cell_volume(size, material.volume0)[:, None] * L
+    norm = np.sqrt(np.sum(force * force, axis=-1))
+    return np.max(np.where(alive, norm, 0.0)) * material.r0 / (material.kappa * material.volume0)
+
+
+# --------------------------------------------------------------------------- adaptive dynamic relaxation
+
+
+def damping(u, L, L_prev, v, lam, alive):
+    """Kilic & Madenci: ``c = 2 sqrt(uᵀ K¹ u / uᵀ u)``, ``K¹_ii = −(L_iⁿ − L_iⁿ⁻¹)/(λ_ii v_iⁿ⁻½)``;
+    0 when the quotient is ≤ 0, at most ``C_MAX``."""
+    denom = lam[:, None] * v
+    ok = alive[:, None] & (denom != 0)
+    k1 = np.where(ok, -(L - L_prev) / np.where(ok, denom, 1.0), 0.0)
+    num, den = np.sum(u * k1 * u), np.sum(u * u)
+    q = num / den if den > 0 else 0.0
+    return min(2.0 * math.sqrt(q) if q > 0 else 0.0, C_MAX)
+
+
+def relax(y, size, alive, H, settings):
+    """Adaptive dynamic relaxation to equilibrium with ``Δt = 1`` and the horizon ``H`` frozen:
+    ``v½ = L⁰/(2λ)``, then ``vⁿ⁺½ = ((2 − c) vⁿ⁻½ + 2 Lⁿ/λ)/(2 + c)``, ``yⁿ⁺¹ = yⁿ + vⁿ⁺½``;
+    removed cells do not move. Stops when the residual is below ``tol`` (checked before every
+    step), when ``max_iterations`` steps were taken, or when it is not finite.
+
+    Returns ``(y, steps, residual, status)``."""
+    material = settings.material
+    frozen = freeze(size, alive, H, material)
+    forces = force_density(y, frozen, material)
+    lam = stiffness_bound(forces, frozen, material)
+    lam = np.where(lam > 0, lam, 1.0)
+    y_start, v, L_prev = y, np.zeros_like(y), np.zeros_like(y)
+    steps = 0
+    while True:
+        L = forces.L
+        res = residual(L, size, alive, material)
+        if not np.isfinite(res):
+            return y, steps, res, "nonfinite"
+        if res < settings.tol:
+            return y, steps, res, "converged"
+        if steps >= settings.max_iterations:
+            return y, steps, res, "max_iterations"
+        a = L / lam[:, None]
+        if steps == 0:
+            v = 0.5 * a
+        else:
+            c = damping(y - y_start, L, L_prev, v, lam, alive)
+            v = ((2.0 - c) * v + 2.0 * a) / (2.0 + c)
+        v = np.where(alive[:, None], v, 0.0)
+        y, L_prev, steps = y + v, L, steps + 1
+        forces = force_density(y, frozen, material)
+
+
+# --------------------------------------------------------------------------- deformation, Eqs. 11–12
+
+
+def population_growth(X0, X1, alive):
+    """Eq. (11) ``F = Λ Λ0ᵀ (Λ0 Λ0ᵀ)⁻¹`` over all survivor pairs, from centred sums
+    (``Σ_{a≠b} (x_a − x_b)(X_a − X_b)ᵀ = 2p Σ_a (x_a − x̄)(X_a − X̄)ᵀ``), ``J = det F`` and
+    Eq. (12) ``g = sqrt(J) − 1``. Returns ``(F, J, g, status)``; ``g`` is NaN unless converged."""
+    w = alive.astype(np.float64)
+    p = max(np.sum(w), 1.0)
+    c0 = X0 - np.sum(w[:, None] * X0, axis=0) / p
+    c1 = X1 - np.sum(w[:, None] * X1, axis=0) / p
+    A = np.einsum("a,ai,aj->ij", w, c0, c0)
+    B = np.einsum("a,ai,aj->ij", w, c1, c0)
+    det_a = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    A_inv = np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / (det_a if det_a != 0 else 1.0)
+    F = B @ A_inv
+    J = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+    if alive.sum() < 3:
+        return np.full((2, 2), np.nan), np.nan, np.nan, "too_few_survivors"
+    if det_a <= 1e3 * np.finfo(np.float64).eps * (A[0, 0] + A[1, 1]) ** 2:
+        return F, J, np.nan, "singular_reference"
+    if not J > 0:
+        return F, J, np.nan, "nonpositive_jacobian"
+    return F, J, math.sqrt(J) - 1.0, "converged"
+
+
+# --------------------------------------------------------------------------- the load steps
+
+
+def simulate_numpy(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> dict:
+    """One simulation of the model, as :func:`jaxpd.simulate`, in serial NumPy (float64).
+
+    Phases: GROW — ``growth_steps`` equal increments of Eq. (8) from ``g = 0``, each relaxed (a
+    relaxation at ``g = 0`` comes first); the relaxed state is the reference ``Y0``. DEATH — per
+    load step: (i) measure the horizon, (ii) ``1 + g ← max((1 + g)(1 + g_inc), α)`` for every alive
+    dying cell (Eq. 6), (iii) relax, (iv) remove every dying cell with ``1 + g ≤ α`` (Eq. 7).
+    FINAL — after the last removal, measure the horizon once more and relax. Any relaxation that
+    does not converge ends the simulation with its status and ``g = NaN``."""
+    settings.validate()
+    material = settings.material
+    delta, alpha, beta = (float(v) for v in Params(*params))
+    if positions is None:
+        positions = hex_lattice(settings.rings, material.r0)
+    y = np.array(positions, dtype=np.float64)
+    omega = np.asarray(noise.omega, dtype=np.float64)
+    dying = np.asarray(noise.dying, dtype=bool)
+    if omega.shape != (len(y),) or dying.shape != (len(y),):
+        raise ValueError(f"noise is for {omega.shape} cells, the scene has {len(y)}")
+
+    g0 = initial_growth(omega, beta)
+    size = np.ones(len(y))
+    alive = np.ones(len(y), dtype=bool)
+    count = dict(load_steps=0, relaxations=0, dr_iterations=0)
+    y_ref = y
+
+    def step(y, size, H):
+        count["relaxations"] += 1
+        y, steps, res, status = relax(y, size, alive, H, settings)
+        count["dr_iterations"] += steps
+        return y, res, status
+
+    def measure(y):
+        return measure_horizon(y, size, alive, delta, material.r0)
+
+    y, res, status = step(y, size, measure(y))  # GROW: the initial packing at g = 0
+    k = 0
+    while status == "converged" and k < settings.growth_steps:  # GROW: Eq. (8) in equal parts
+        H = measure(y)
+        k += 1
+        size = 1.0 + g0 * (k / settings.growth_steps)
+        y, res, status = step(y, size, H)
+    if status == "converged":
+        y_ref = y
+    while status == "converged" and np.any(alive & dying):  # DEATH
+        H = measure(y)
+        shrinking = alive & dying
+        size = np.where(shrinking, np.maximum(size * (1.0 + settings.g_inc), alpha), size)
+        count["load_steps"] += 1
+        y, res, status = step(y, size, H)
+        alive = alive & ~(dying & (size <= alpha))
+    if status == "converged":  # FINAL
+        y, res, status = step(y, size, measure(y))
+
+    F, J, g, deform_status = population_growth(y_ref, y, alive)
+    if status == "converged":
+        status = deform_status
+    return dict(
+        g=g if status == "converged" else np.nan, F=F, J=J, positions=y, reference_positions=y_ref,
+        alive=alive, size=size, initial_size=1.0 + g0, residual=res, status=status, **count,
+    )
+
+
+def _main():
+    settings = Settings()
+    n = len(hex_lattice(settings.rings, settings.material.r0))
+    params = Params(1.08, 0.5, 0.5)
+    print(f"NumPy baseline, {n} cells, (delta, alpha, beta) = {tuple(params)}, d = 0.5, float64")
+    for seed in range(3):
+        t0 = time.perf_counter()
+        out = simulate_numpy(params, draw_noise(seed, n, 0.5), settings)
+        dt = time.perf_counter() - t0
+        print(
+            f"seed {seed}: g = {out['g']:.10f}  status {out['status']}  load steps {out['load_steps']}  "
+            f"iterations {out['dr_iterations']}  {dt:.2f} s  "
+            f"({1e6 * dt / max(out['dr_iterations'], 1):.0f} us per iteration)"
+        )
+    print("jax imported:", "jax" in sys.modules)
+
+
+if __name__ == "__main__":
+    _main()

@@ -1,0 +1,47 @@
+"""The command line as a newcomer uses it."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from jaxpd import draw_noise, save_scene
+from jaxpd.cli import main
+from jaxpd.scene import hex_lattice
+
+
+def test_simulate_writes_result_and_picture(tmp_path, capsys):
+    assert main(["simulate", "--rings", "2", "--seed", "3", "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "result.json").read_text())
+    for key in ("g", "status", "params", "n_cells", "load_steps", "dr_iterations", "residual"):
+        assert key in record
+    assert record["status"] == "converged" and record["n_cells"] == 19
+    assert set(record["params"]) >= {"delta", "alpha", "beta", "d"}
+    assert (tmp_path / "population.png").stat().st_size > 10_000
+    assert f"{record['g']:.6f}" in capsys.readouterr().out
+
+
+def test_scene_file_reproduces_the_seeded_run(tmp_path):
+    main(["simulate", "--rings", "2", "--seed", "3", "--out", str(tmp_path / "a")])
+    save_scene(tmp_path / "scene.npz", hex_lattice(2), draw_noise(3, 19, 0.5))
+    main(["simulate", "--scene", str(tmp_path / "scene.npz"), "--out", str(tmp_path / "b")])
+    a, b = (json.loads((tmp_path / x / "result.json").read_text()) for x in "ab")
+    assert a["g"] == b["g"] and a["dr_iterations"] == b["dr_iterations"]
+
+
+def test_undefined_g_is_null_with_a_status(tmp_path):
+    assert main(["simulate", "--rings", "2", "--d", "1", "--out", str(tmp_path)]) == 3
+    record = json.loads((tmp_path / "result.json").read_text())
+    assert record["g"] is None and record["status"] == "too_few_survivors"
+
+
+def test_bad_input_exits_nonzero_without_traceback(tmp_path):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, positions=np.zeros((2, 2)))
+    for args, word in ((["--delta", "1.0"], "delta"), (["--d", "2"], "d (fraction"),
+                       (["--scene", str(bad)], "omega"), (["--tol", "0"], "tol")):
+        proc = subprocess.run([sys.executable, "-m", "jaxpd.cli", "simulate", "--rings", "1", *args,
+                               "--out", str(tmp_path)], capture_output=True, text=True)
+        assert proc.returncode == 2, proc.stderr
+        assert word in proc.stderr and "Traceback" not in proc.stderr

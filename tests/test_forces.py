@@ -1,0 +1,129 @@
+"""The force law (Eq. 4, A.3–A.14) against an independent NumPy evaluation, the independent
+vectors in shared/vectors, and its invariants."""
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxpd.forces import cell_volume, force_density, stiffness_bound
+from jaxpd.neighbours import measure_horizon
+from jaxpd.params import Material
+
+MAT = Material()
+VECTORS = Path(__file__).resolve().parents[2] / "shared" / "vectors" / "force_law.npz"
+
+
+def numpy_force_density(y, g, delta, mat=MAT):
+    """Independent, loop-by-loop reading of Eq. (4) with (A.3)–(A.14) (dual horizon)."""
+    n = len(y)
+    dv = (1 + g) ** 3 * 4 / 3 * np.pi * mat.r0**3
+    reach = 2 * (1 + g) * delta * mat.r0
+    H = [[k for k in range(n) if k != j and np.linalg.norm(y[k] - y[j]) < reach[j]] for j in range(n)]
+    xi = lambda j, k: (1 + g[j]) * mat.r0 + (1 + g[k]) * mat.r0  # noqa: E731
+    e = lambda j, k: np.linalg.norm(y[k] - y[j]) - xi(j, k)  # noqa: E731
+    om = lambda j, k: 1.0 if e(j, k) / xi(j, k) < mat.s_max else 0.0  # noqa: E731
+    m = np.array([sum(om(j, k) * xi(j, k) ** 2 * dv[k] for k in H[j]) for j in range(n)])
+    theta = np.array([3 / m[j] * sum(om(j, k) * xi(j, k) * e(j, k) * dv[k] for k in H[j]) if m[j] > 0 else 0.0
+                      for j in range(n)])
+
+    def t(owner, other):  # (A.12): magnitude from the owner's state, for other ∈ H_owner
+        ed = e(owner, other) - theta[owner] * xi(owner, other) / 3
+        return (3 * mat.kappa * theta[owner] / m[owner] * om(owner, other) * xi(owner, other)
+                + 15 * mat.mu / m[owner] * om(owner, other) * ed)
+
+    L = np.zeros((n, 2))
+    for j in range(n):
+        for k in range(n):
+            if k == j:
+                continue
+            u = (y[k] - y[j]) / np.linalg.norm(y[k] - y[j])
+            if j in H[k]:  # k ∈ H'_j: action f_jk ΔV_k
+                L[j] += t(k, j) * u * dv[k]
+            if k in H[j]:  # reaction −f_kj ΔV_k
+                L[j] += t(j, k) * u * dv[k]
+    return L, theta, m
+
+
+def random_scene(seed, rings=2, jitter=1.5, gspread=0.3):
+    from jaxpd.scene import hex_lattice
+
+    r = np.random.default_rng(seed)
+    y = hex_lattice(rings) + r.normal(scale=jitter, size=(1 + 3 * rings * (rings + 1), 2))
+    g = r.uniform(-gspread, gspread, size=len(y))
+    return y, g
+
+
+def jax_forces(y, g, delta, capacity=None):
+    n = len(y)
+    size = jnp.asarray(1 + g)
+    alive = jnp.ones(n, bool)
+    nb = measure_horizon(jnp.asarray(y), size, alive, delta, MAT.r0, capacity or n - 1)
+    return force_density(jnp.asarray(y), size, alive, nb, MAT), nb
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_matches_independent_vectors(case):
+    d = np.load(VECTORS)
+    y, g, delta = d[f"case{case}/positions"], d[f"case{case}/g"], float(d[f"case{case}/delta"])
+    info, _ = jax_forces(y, g, delta)
+    scale = np.max(np.abs(d[f"case{case}/force_density"]))
+    np.testing.assert_allclose(info.L, d[f"case{case}/force_density"], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(info.theta, d[f"case{case}/dilation"], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(info.m, d[f"case{case}/weighted_volume"], rtol=1e-12)
+    np.testing.assert_array_equal(info.n_bonds, d[f"case{case}/n_bonds"])
+
+
+@pytest.mark.parametrize("seed,delta", [(0, 1.01), (1, 1.08), (2, 1.15)])
+def test_matches_numpy_reading(seed, delta):
+    y, g = random_scene(seed)
+    info, _ = jax_forces(y, g, delta)
+    L, theta, m = numpy_force_density(y, g, delta)
+    np.testing.assert_allclose(info.L, L, rtol=1e-10, atol=1e-12 * np.abs(L).max())
+    np.testing.assert_allclose(info.theta, theta, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(info.m, m, rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_momentum_balance_with_unequal_volumes(seed):
+    y, g = random_scene(10 + seed, gspread=0.4)
+    info, _ = jax_forces(y, g, 1.15)
+    dv = np.asarray(cell_volume(1 + g, MAT.volume0))
+    weighted = (dv[:, None] * np.asarray(info.L)).sum(0)
+    scale = np.abs(dv[:, None] * np.asarray(info.L)).max()
+    assert np.all(np.abs(weighted) < 1e-12 * scale * len(y))
+    # the plain sum is not balanced when volumes differ: the test above is not trivial
+    assert np.abs(np.asarray(info.L).sum(0)).max() > 1e-6 * np.abs(info.L).max()
+
+
+def test_coincident_cells_and_isolated_cells_are_safe():
+    y = np.array([[0.0, 0.0], [0.0, 0.0], [9.0, 0.0], [100.0, 100.0]])
+    g = np.array([0.0, 0.1, -0.1, 0.0])
+
+    def total(yflat):
+        info, _ = jax_forces(yflat.reshape(-1, 2), g, 1.08)
+        return jnp.sum(info.L**2)
+
+    info, _ = jax_forces(jnp.asarray(y), g, 1.08)
+    assert np.all(np.isfinite(info.L)) and np.all(np.isfinite(info.theta))
+    np.testing.assert_array_equal(info.L[3], 0.0)  # no bonds: no force, no NaN
+    grad = jax.grad(total)(jnp.asarray(y).ravel())
+    assert np.all(np.isfinite(grad))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fictitious_density_bounds_the_stiffness(seed):
+    """λ_jj ≥ ¼ Σ_k |K_jk| (Kilic & Madenci) with K the exact Jacobian of −L."""
+    y, g = random_scene(20 + seed, jitter=1.0)
+    n = len(y)
+    size = jnp.asarray(1 + g)
+    alive = jnp.ones(n, bool)
+    nb = measure_horizon(jnp.asarray(y), size, alive, 1.15, MAT.r0, n - 1)
+    lam = stiffness_bound(force_density(jnp.asarray(y), size, alive, nb, MAT), nb, MAT)
+    K = jax.jacfwd(lambda q: force_density(q.reshape(-1, 2), size, alive, nb, MAT).L.ravel())(jnp.asarray(y).ravel())
+    rows = 0.25 * np.abs(np.asarray(K)).sum(1).reshape(n, 2).max(1)
+    assert np.all(np.asarray(lam) >= rows * (1 - 1e-12))
+    # and it is a bound, not a wild overestimate (which would slow the relaxation)
+    assert np.median(np.asarray(lam) / rows) < 6

@@ -1,0 +1,78 @@
+"""Bad input is refused at the boundary with a message naming the parameter and its range."""
+
+import numpy as np
+import pytest
+
+from jaxpd import ParameterError, Params, Settings, draw_noise, hex_lattice, load_scene, simulate
+from jaxpd.scene import Noise
+
+
+@pytest.mark.parametrize(
+    "params,name",
+    [
+        (Params(1.0, 0.5, 0.5), "delta"),
+        (Params(0.9, 0.5, 0.5), "delta"),
+        (Params(1.08, 0.0, 0.5), "alpha"),
+        (Params(1.08, 1.2, 0.5), "alpha"),
+        (Params(1.08, 0.5, -0.1), "beta"),
+        (Params(float("nan"), 0.5, 0.5), "delta"),
+        (Params(1.08, float("inf"), 0.5), "alpha"),
+    ],
+)
+def test_bad_params(params, name):
+    with pytest.raises(ParameterError, match=name):
+        simulate(params, draw_noise(0, 7, 0.5), Settings(rings=1))
+
+
+@pytest.mark.parametrize(
+    "kwargs,name",
+    [
+        (dict(g_inc=0.0), "g_inc"),
+        (dict(g_inc=0.01), "g_inc"),
+        (dict(tol=0.0), "tol"),
+        (dict(tol=-1e-6), "tol"),
+        (dict(tol=float("nan")), "tol"),
+        (dict(rings=0), "rings"),
+        (dict(max_iterations=0), "max_iterations"),
+        (dict(dtype="float16"), "dtype"),
+        (dict(capacity=0), "capacity"),
+    ],
+)
+def test_bad_settings(kwargs, name):
+    with pytest.raises(ParameterError, match=name):
+        simulate(Params(), draw_noise(0, 7, 0.5), Settings(**{"rings": 1, **kwargs}))
+
+
+@pytest.mark.parametrize("d", [-0.1, 1.5, float("nan")])
+def test_bad_death_fraction(d):
+    with pytest.raises(ParameterError, match=r"d \(fraction"):
+        draw_noise(0, 7, d)
+
+
+def test_rings_and_noise_must_match():
+    with pytest.raises(ParameterError, match="rings"):
+        hex_lattice(0)
+    with pytest.raises(ParameterError, match="noise omega is for 19 cells"):
+        simulate(Params(), draw_noise(0, 19, 0.5), Settings(rings=1))
+
+
+def test_malformed_scene_files(tmp_path):
+    bad = tmp_path / "missing.npz"
+    np.savez(bad, positions=np.zeros((3, 2)), omega=np.zeros(3))
+    with pytest.raises(ParameterError, match="dying"):
+        load_scene(bad)
+    shape = tmp_path / "shape.npz"
+    np.savez(shape, positions=np.zeros((3, 3)), omega=np.zeros(3), dying=np.zeros(3, bool))
+    with pytest.raises(ParameterError, match="positions"):
+        load_scene(shape)
+    rng = tmp_path / "omega.npz"
+    np.savez(rng, positions=np.zeros((3, 2)), omega=np.full(3, 2.0), dying=np.zeros(3, bool))
+    with pytest.raises(ParameterError, match="omega"):
+        load_scene(rng)
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a zip")
+    with pytest.raises(ParameterError, match="not a readable"):
+        load_scene(junk)
+    nonfinite = Noise(np.zeros(2), np.zeros(2, bool))
+    with pytest.raises(ParameterError, match="finite"):
+        simulate(Params(), nonfinite, Settings(rings=1), positions=np.array([[0.0, 0.0], [np.nan, 1.0]]))
