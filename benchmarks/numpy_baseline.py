@@ -1,8 +1,9 @@
 """A plain serial NumPy implementation of jaxpd's model: the baseline a user would otherwise write.
 
-Same model and algorithm as :func:`jaxpd.simulate` (DESIGN.md §1–2), one simulation at a time,
-vectorised over cells with dense N×N float64 arrays and a Python loop over relaxation
-iterations and load steps:
+Same model and algorithm as :func:`jaxpd.simulate` (DESIGN.md §1–2), one simulation at a time in
+one process, float64, vectorised over cells (dense N×N horizon measurement once per load step,
+a flat list of the frozen bonds for the force law) with a Python loop over relaxation iterations
+and load steps:
 
 - force law: the state-based linear peridynamic solid with growth, dual-horizon form
   (Eq. 4, A.3–A.14);
@@ -17,6 +18,13 @@ iterations and load steps:
 
 No JAX is imported: ``jaxpd.params`` and ``jaxpd.scene`` are pure NumPy, and are loaded without
 running ``jaxpd/__init__.py`` (which imports JAX) unless jaxpd is already imported.
+
+Agreement with jaxpd is limited by the solver, not the model: the adaptive damping of ADR is
+dominated by the few components whose velocity passes through zero (``K¹_ii ∝ 1/v_i``), so a
+rounding difference of one ulp grows to ~1e-4 μm within a relaxation, and each code stops at
+``tol`` at a slightly different point. Per seed, g then agrees to ~1e-8–1e-5 at ``tol = 1e-6``
+(jaxpd differs from itself by as much under a rigid translation or a relabelling of the cells)
+and much closer at smaller ``tol``; load steps, removals and statuses agree.
 
 Run ``python benchmarks/numpy_baseline.py`` for three seeds at (δ, α, β) = (1.08, 0.5, 0.5).
 """
@@ -49,7 +57,7 @@ _params, _scene = _pure_jaxpd_modules()
 Material, Params, Settings = _params.Material, _params.Params, _params.Settings
 Noise, draw_noise, hex_lattice = _scene.Noise, _scene.draw_noise, _scene.hex_lattice
 
-__all__ = ["simulate_numpy", "Params", "Settings", "Noise", "draw_noise", "C_MAX"]
+__all__ = ["simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "C_MAX"]
 
 C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.relax.C_MAX)
 N_DIM = 3  # cells are 3-D objects in the constitutive law (A.3)
@@ -81,60 +89,68 @@ def measure_horizon(y, size, alive, delta, r0):
 # --------------------------------------------------------------------------- forces, Eq. 4, A.3–A.14
 
 
-class Frozen(NamedTuple):
-    """What stays fixed during one relaxation (N×N unless noted): horizon flags ``H`` (Eq. 2)
-    and their transpose ``H_dual`` (Eq. 3), ``valid`` (two distinct alive cells), force-free
-    lengths ``xi`` (A.4), partner volumes ``dv_k`` (A.3, zero unless valid); ``alive`` (N,)."""
+class Bonds(NamedTuple):
+    """The bonds of one relaxation, frozen while it runs: every ordered pair ``(j, k)`` of alive
+    cells with ``k ∈ H_j ∪ H'_j`` (Eqs. 2–3), sorted by ``j`` then ``k``. Per pair: ``j``, ``k``,
+    ``rev`` (the index of the pair ``(k, j)``), ``own`` (``k ∈ H_j``: ``j`` owns the bond),
+    force-free length ``xi`` (A.4) and partner volume ``dv_k`` (A.3); ``n_cells``."""
 
-    H: np.ndarray
-    H_dual: np.ndarray
-    valid: np.ndarray
+    j: np.ndarray
+    k: np.ndarray
+    rev: np.ndarray
+    own: np.ndarray
     xi: np.ndarray
     dv_k: np.ndarray
-    alive: np.ndarray
+    n_cells: int
 
 
-def freeze(size, alive, H, material):
-    """Frozen quantities of a relaxation; (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``."""
-    valid = alive[:, None] & alive[None, :] & ~np.eye(len(size), dtype=bool)
-    xi = (size[:, None] + size[None, :]) * material.r0
-    dv_k = np.where(valid, cell_volume(size, material.volume0)[None, :], 0.0)
-    return Frozen(H=H, H_dual=H.T.copy(), valid=valid, xi=xi, dv_k=dv_k, alive=alive)
+def make_bonds(size, H, material):
+    """Bond list of a relaxation from the horizon flags ``H``; (A.4):
+    ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``."""
+    n = len(size)
+    j, k = np.nonzero(H | H.T)
+    where = np.full((n, n), -1)
+    where[j, k] = np.arange(len(j))
+    xi = (size[j] + size[k]) * material.r0
+    return Bonds(j=j, k=k, rev=where[k, j], own=H[j, k], xi=xi,
+                 dv_k=cell_volume(size, material.volume0)[k], n_cells=n)
 
 
-def bond_geometry(y, frozen):
-    """Unit vectors from ``j`` to ``k`` (zero where coincident or not valid), distances ``r`` and
+def _row_sum(bonds, values):
+    """``Σ_k values_jk`` per cell ``j`` over its bonds."""
+    return np.bincount(bonds.j, weights=values, minlength=bonds.n_cells)
+
+
+def bond_geometry(y, bonds):
+    """Unit vectors from ``j`` to ``k`` (zero where the cells coincide), distances ``r`` and
     (A.9) elongations ``e_jk = ‖y_k − y_j‖ − ‖ξ_jk‖``."""
-    vec = y[None, :, :] - y[:, None, :]
-    r2 = np.sum(vec * vec, axis=-1)
-    nonzero = frozen.valid & (r2 > 0)
-    r = np.where(nonzero, np.sqrt(r2), 0.0)
-    unit = vec / np.where(nonzero, r, 1.0)[..., None]
-    unit[~nonzero] = 0.0
-    return unit, r, r - frozen.xi
+    vec = y[bonds.k] - y[bonds.j]
+    r = np.sqrt(np.sum(vec * vec, axis=-1))
+    unit = vec / np.where(r > 0, r, 1.0)[:, None]
+    return unit, r, r - bonds.xi
 
 
-def influence(member, frozen, e, s_max):
-    """(A.5)–(A.7): ``ω = 1`` where the stretch ``s = e / ‖ξ‖ < s_max`` and ``member`` holds."""
-    return (member & frozen.valid & (e / frozen.xi < s_max)).astype(np.float64)
+def influence(bonds, e, s_max):
+    """(A.5)–(A.7): ``ω_jk = 1`` for ``k ∈ H_j`` with stretch ``s = e / ‖ξ‖ < s_max``, else 0."""
+    return (bonds.own & (e / bonds.xi < s_max)).astype(np.float64)
 
 
 def _safe_inverse(m):
     return np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
 
 
-def force_state(w, frozen, e, material):
+def force_state(w, bonds, e, material):
     """(A.8) ``m_j = Σ_k ω ‖ξ‖² ΔV_k``, (A.10) ``θ_j = 3/m_j Σ_k ω ‖ξ‖ e ΔV_k`` and (A.11)–(A.12)
-    ``t_kj = 3κ θ_j/m_j ω ‖ξ‖ + 15 μ/m_j ω e^d``, ``e^d = e − θ_j ‖ξ‖/3``, row ``j`` the owner.
+    ``t_kj = 3κ θ_j/m_j ω ‖ξ‖ + 15 μ/m_j ω e^d``, ``e^d = e − θ_j ‖ξ‖/3``, owned by ``j``.
 
-    Returns ``(t, m, inv_m)``; a cell without bonds has ``m = 0`` and feels no force."""
-    n, xi, dv_k = N_DIM, frozen.xi, frozen.dv_k
-    m = np.sum(w * xi * xi * dv_k, axis=-1)
-    inv_m = _safe_inverse(m)
-    theta = n * inv_m * np.sum(w * xi * e * dv_k, axis=-1)
-    e_dev = e - theta[:, None] * xi / n
-    t = w * inv_m[:, None] * (n * material.kappa * theta[:, None] * xi + n * (n + 2) * material.mu * e_dev)
-    return t, m, inv_m
+    Returns ``(t, inv_m)``; a cell without bonds has ``m = 0`` and feels no force."""
+    n, xi, dv_k = N_DIM, bonds.xi, bonds.dv_k
+    inv_m = _safe_inverse(_row_sum(bonds, w * xi * xi * dv_k))
+    theta = n * inv_m * _row_sum(bonds, w * xi * e * dv_k)
+    theta_j, inv_m_j = theta[bonds.j], inv_m[bonds.j]
+    e_dev = e - theta_j * xi / n
+    t = w * inv_m_j * (n * material.kappa * theta_j * xi + n * (n + 2) * material.mu * e_dev)
+    return t, inv_m
 
 
 class Forces(NamedTuple):
@@ -147,33 +163,32 @@ class Forces(NamedTuple):
     inv_m: np.ndarray
 
 
-def force_density(y, frozen, material):
-    """Eq. (4) with (A.13)–(A.14): ``L_j = Σ_k (t_kj + t_jk) ΔV_k (y_k − y_j)/‖y_k − y_j‖``, with
-    ``t_kj`` owned by ``j`` (``k ∈ H_j``) and ``t_jk = t_own[k, j]`` owned by ``k`` (``j ∈ H_k``,
-    i.e. ``k ∈ H'_j``). Tension attracts, compression repels."""
-    unit, r, e = bond_geometry(y, frozen)
-    w_own = influence(frozen.H, frozen, e, material.s_max)
-    t_own, _, inv_m = force_state(w_own, frozen, e, material)
-    t_sum = (t_own + t_own.T) * frozen.dv_k
-    L = np.einsum("jk,jkd->jd", t_sum, unit)
+def force_density(y, bonds, material):
+    """Eq. (4) with (A.13)–(A.14): ``L_j = Σ_k (t_kj + t_jk) ΔV_k (y_k − y_j)/‖y_k − y_j‖`` with
+    ``t_kj`` owned by ``j`` (``k ∈ H_j``) and ``t_jk`` owned by ``k`` (``j ∈ H_k``, i.e.
+    ``k ∈ H'_j``), found at the reversed pair. Tension attracts, compression repels."""
+    unit, r, e = bond_geometry(y, bonds)
+    w_own = influence(bonds, e, material.s_max)
+    t_own, inv_m = force_state(w_own, bonds, e, material)
+    pull = (t_own + t_own[bonds.rev]) * bonds.dv_k
+    L = np.stack([_row_sum(bonds, pull * unit[:, 0]), _row_sum(bonds, pull * unit[:, 1])], axis=-1)
     return Forces(L=L, t_own=t_own, w_own=w_own, r=r, inv_m=inv_m)
 
 
-def stiffness_bound(forces, frozen, material):
+def stiffness_bound(forces, bonds, material):
     """Gershgorin bound ``λ_jj = ¼ Σ_k |K_jk|`` on the stiffness ``K = −∂L/∂y`` (as in
     ``jaxpd.forces.stiffness_bound``): ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c``
     per owner, row sums ``≤ 2√2`` from the unit vectors, plus the geometric part ``|t|/r``."""
     n, kappa, mu = N_DIM, material.kappa, material.mu
-    w_own, inv_m, xi, dv_k = forces.w_own, forces.inv_m, frozen.xi, frozen.dv_k
-    s_own = np.sum(w_own * xi * dv_k, axis=-1)
+    w_own, inv_m, xi, dv_k, r = forces.w_own, forces.inv_m, bonds.xi, bonds.dv_k, forces.r
+    s_own = _row_sum(bonds, w_own * xi * dv_k)
     a = n * (n + 2) * mu * inv_m
     b = abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m
-    own = w_own * (a[:, None] + b[:, None] * xi * s_own[:, None])
-    dual = own.T  # the same term seen from the partner that owns the bond
-    r_safe = np.where(forces.r > 0, forces.r, 1.0)
-    geometric = (np.abs(forces.t_own) + np.abs(forces.t_own.T)) / r_safe * (forces.r > 0)
-    row = np.sum(dv_k * (own + dual + geometric), axis=-1)
-    return 0.25 * 2.0 * math.sqrt(2.0) * row
+    own = w_own * (a[bonds.j] + b[bonds.j] * xi * s_own[bonds.j])
+    dual = own[bonds.rev]  # the same term seen from the partner that owns the bond
+    t = np.abs(forces.t_own)
+    geometric = (t + t[bonds.rev]) / np.where(r > 0, r, 1.0) * (r > 0)
+    return 0.25 * 2.0 * math.sqrt(2.0) * _row_sum(bonds, dv_k * (own + dual + geometric))
 
 
 def residual(L, size, alive, material):
@@ -205,9 +220,9 @@ def relax(y, size, alive, H, settings):
 
     Returns ``(y, steps, residual, status)``."""
     material = settings.material
-    frozen = freeze(size, alive, H, material)
-    forces = force_density(y, frozen, material)
-    lam = stiffness_bound(forces, frozen, material)
+    bonds = make_bonds(size, H, material)
+    forces = force_density(y, bonds, material)
+    lam = stiffness_bound(forces, bonds, material)
     lam = np.where(lam > 0, lam, 1.0)
     y_start, v, L_prev = y, np.zeros_like(y), np.zeros_like(y)
     steps = 0
@@ -228,7 +243,7 @@ def relax(y, size, alive, H, settings):
             v = ((2.0 - c) * v + 2.0 * a) / (2.0 + c)
         v = np.where(alive[:, None], v, 0.0)
         y, L_prev, steps = y + v, L, steps + 1
-        forces = force_density(y, frozen, material)
+        forces = force_density(y, bonds, material)
 
 
 # --------------------------------------------------------------------------- deformation, Eqs. 11–12
@@ -260,66 +275,74 @@ def population_growth(X0, X1, alive):
 # --------------------------------------------------------------------------- the load steps
 
 
+class _Run:
+    """The state of one simulation: positions ``y``, sizes ``size = 1 + g``, ``alive``, and the
+    counters and status that :func:`simulate_numpy` reports."""
+
+    def __init__(self, y, delta, settings):
+        self.y, self.delta, self.settings = y, delta, settings
+        self.size = np.ones(len(y))
+        self.alive = np.ones(len(y), dtype=bool)
+        self.status, self.residual = "converged", np.inf
+        self.load_steps = self.relaxations = self.dr_iterations = 0
+
+    @property
+    def ok(self):
+        return self.status == "converged"
+
+    def load_step(self, new_size):
+        """(i) Measure the horizon (Eqs. 1–3) in the current, relaxed configuration with the
+        sizes *before* the increment, (ii) apply the increment ``new_size``, (iii) relax with the
+        horizon frozen. Returns whether the relaxation converged."""
+        H = measure_horizon(self.y, self.size, self.alive, self.delta, self.settings.material.r0)
+        self.size = new_size
+        self.relaxations += 1
+        self.y, steps, self.residual, self.status = relax(self.y, self.size, self.alive, H, self.settings)
+        self.dr_iterations += steps
+        return self.ok
+
+
 def simulate_numpy(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> dict:
     """One simulation of the model, as :func:`jaxpd.simulate`, in serial NumPy (float64).
 
-    Phases: GROW — ``growth_steps`` equal increments of Eq. (8) from ``g = 0``, each relaxed (a
-    relaxation at ``g = 0`` comes first); the relaxed state is the reference ``Y0``. DEATH — per
-    load step: (i) measure the horizon, (ii) ``1 + g ← max((1 + g)(1 + g_inc), α)`` for every alive
-    dying cell (Eq. 6), (iii) relax, (iv) remove every dying cell with ``1 + g ≤ α`` (Eq. 7).
-    FINAL — after the last removal, measure the horizon once more and relax. Any relaxation that
-    does not converge ends the simulation with its status and ``g = NaN``."""
+    GROW: a relaxation at ``g = 0``, then Eq. (8) ``g0`` in ``growth_steps`` equal increments,
+    each a load step; the relaxed state is the reference ``Y0`` of Eq. (11). DEATH: per load step
+    every alive dying cell shrinks, ``1 + g ← max((1 + g)(1 + g_inc), α)`` (Eq. 6), the population
+    relaxes, and every dying cell with ``1 + g ≤ α`` is removed (Eq. 7). FINAL: after the last
+    removal the horizon is measured once more and the survivors relax. A relaxation that does not
+    converge ends the simulation with its status; ``g`` is NaN unless ``status == 'converged'``."""
     settings.validate()
     material = settings.material
     delta, alpha, beta = (float(v) for v in Params(*params))
     if positions is None:
         positions = hex_lattice(settings.rings, material.r0)
-    y = np.array(positions, dtype=np.float64)
+    y0 = np.array(positions, dtype=np.float64)
     omega = np.asarray(noise.omega, dtype=np.float64)
     dying = np.asarray(noise.dying, dtype=bool)
-    if omega.shape != (len(y),) or dying.shape != (len(y),):
-        raise ValueError(f"noise is for {omega.shape} cells, the scene has {len(y)}")
+    if y0.ndim != 2 or y0.shape[1] != 2 or omega.shape != (len(y0),) or dying.shape != (len(y0),):
+        raise ValueError(f"positions {y0.shape} and noise {omega.shape}, {dying.shape} do not match")
 
     g0 = initial_growth(omega, beta)
-    size = np.ones(len(y))
-    alive = np.ones(len(y), dtype=bool)
-    count = dict(load_steps=0, relaxations=0, dr_iterations=0)
-    y_ref = y
+    run = _Run(y0, delta, settings)
+    run.load_step(run.size)  # GROW: the initial packing at g = 0
+    for k in range(1, settings.growth_steps + 1):  # GROW: Eq. (8) in equal parts
+        if not (run.ok and run.load_step(1.0 + g0 * (k / settings.growth_steps))):
+            break
+    y_ref = run.y if run.ok else y0
+    while run.ok and np.any(run.alive & dying):  # DEATH
+        shrinking = run.alive & dying
+        run.load_steps += 1
+        run.load_step(np.where(shrinking, np.maximum(run.size * (1.0 + settings.g_inc), alpha), run.size))
+        run.alive = run.alive & ~(dying & (run.size <= alpha))
+    if run.ok:  # FINAL
+        run.load_step(run.size)
 
-    def step(y, size, H):
-        count["relaxations"] += 1
-        y, steps, res, status = relax(y, size, alive, H, settings)
-        count["dr_iterations"] += steps
-        return y, res, status
-
-    def measure(y):
-        return measure_horizon(y, size, alive, delta, material.r0)
-
-    y, res, status = step(y, size, measure(y))  # GROW: the initial packing at g = 0
-    k = 0
-    while status == "converged" and k < settings.growth_steps:  # GROW: Eq. (8) in equal parts
-        H = measure(y)
-        k += 1
-        size = 1.0 + g0 * (k / settings.growth_steps)
-        y, res, status = step(y, size, H)
-    if status == "converged":
-        y_ref = y
-    while status == "converged" and np.any(alive & dying):  # DEATH
-        H = measure(y)
-        shrinking = alive & dying
-        size = np.where(shrinking, np.maximum(size * (1.0 + settings.g_inc), alpha), size)
-        count["load_steps"] += 1
-        y, res, status = step(y, size, H)
-        alive = alive & ~(dying & (size <= alpha))
-    if status == "converged":  # FINAL
-        y, res, status = step(y, size, measure(y))
-
-    F, J, g, deform_status = population_growth(y_ref, y, alive)
-    if status == "converged":
-        status = deform_status
+    F, J, g, deform_status = population_growth(y_ref, run.y, run.alive)
+    status = deform_status if run.ok else run.status
     return dict(
-        g=g if status == "converged" else np.nan, F=F, J=J, positions=y, reference_positions=y_ref,
-        alive=alive, size=size, initial_size=1.0 + g0, residual=res, status=status, **count,
+        g=g if status == "converged" else np.nan, F=F, J=J, positions=run.y, reference_positions=y_ref,
+        alive=run.alive, size=run.size, initial_size=1.0 + g0, load_steps=run.load_steps,
+        relaxations=run.relaxations, dr_iterations=run.dr_iterations, residual=run.residual, status=status,
     )
 
 

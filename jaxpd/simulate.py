@@ -33,7 +33,7 @@ from .relax import ADRState, adr_init, adr_step
 from .scene import Noise, check_scene, hex_lattice, n_cells_for_rings
 from .status import Status
 
-__all__ = ["Result", "simulate", "run_lanes", "prepare_scene", "GROW", "DEATH", "FINAL", "DONE"]
+__all__ = ["Result", "simulate", "run_jobs", "prepare_scene", "GROW", "DEATH", "FINAL", "DONE"]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
 
@@ -75,6 +75,11 @@ class _Const(NamedTuple):
 
 
 class _Lane(NamedTuple):
+    """A worker lane: the state of the simulation it is running (job ``job``; ``job == J``
+    when the lane has nothing left to do)."""
+
+    const: _Const
+    job: jax.Array
     y: jax.Array
     size: jax.Array
     alive: jax.Array
@@ -102,7 +107,7 @@ def _begin_relaxation(y, size, alive, nbrs, settings: Settings) -> ADRState:
     return adr_init(y, stiffness_bound(info, nbrs, settings.material))
 
 
-def _lane_init(y0, const: _Const, settings: Settings, capacity: int) -> _Lane:
+def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _Lane:
     n = y0.shape[0]
     dtype = y0.dtype
     size = jnp.ones(n, dtype)
@@ -110,17 +115,19 @@ def _lane_init(y0, const: _Const, settings: Settings, capacity: int) -> _Lane:
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
     return _Lane(
+        const=const, job=jnp.asarray(job, jnp.int32),
         y=y0, size=size, alive=alive, nbrs=nbrs,
         adr=_begin_relaxation(y0, size, alive, nbrs, settings), y_ref=y0,
-        phase=i0 + GROW, grow_k=i0, load_steps=i0, relaxations=i0 + 1, iterations=i0,
-        lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
+        phase=jnp.where(nbrs.overflow, DONE, GROW).astype(jnp.int32), grow_k=i0, load_steps=i0,
+        relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
         status=jnp.where(nbrs.overflow, Status.NEIGHBOUR_OVERFLOW, Status.CONVERGED).astype(jnp.int32),
         max_count=nbrs.max_count.astype(jnp.int32),
     )
 
 
-def _lane_transition(s: _Lane, const: _Const, settings: Settings, capacity: int) -> _Lane:
+def _lane_transition(s: _Lane, settings: Settings, capacity: int) -> _Lane:
     """What a lane does when its relaxation has converged: the next load step (or the end)."""
+    const = s.const
     g_inc = jnp.asarray(settings.g_inc, s.size.dtype)
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
@@ -149,6 +156,7 @@ def _lane_transition(s: _Lane, const: _Const, settings: Settings, capacity: int)
         grow_k=s.grow_k + more_growth,
         load_steps=s.load_steps + start_death,
         relaxations=s.relaxations + ~done,
+        lane_iterations=s.lane_iterations + 1,
         status=status.astype(jnp.int32),
         max_count=jnp.maximum(s.max_count, jnp.where(done, 0, nbrs.max_count)).astype(jnp.int32),
     )
@@ -164,9 +172,23 @@ def _select(mask, new, old):
     return jax.tree_util.tree_map(pick, new, old)
 
 
-def _step_lanes(s: _Lane, const: _Const, settings: Settings, capacity: int) -> _Lane:
+def _on_lanes(mask, fn, state, picks: int):
+    """Apply ``fn`` (batched over a leading lane axis) to at most ``picks`` lanes where ``mask``
+    holds, gathered into a small batch and scattered back: rare per-lane events (a new load step,
+    a new job) cost ``picks`` lanes, not all of them. Lanes left over wait for the next
+    iteration. ``fn(sub_state, lane_index)`` must return the new sub-state."""
+    width = mask.shape[0]
+    if picks >= width:
+        return _select(mask, fn(state, jnp.arange(width)), state)
+    idx = jnp.nonzero(mask, size=picks, fill_value=width)[0]
+    sub = jax.tree_util.tree_map(lambda a: a.at[idx].get(mode="clip"), state)
+    new = fn(sub, idx)
+    return jax.tree_util.tree_map(lambda a, b: a.at[idx].set(b, mode="drop"), state, new)
+
+
+def _step_lanes(s: _Lane, settings: Settings, capacity: int, picks: int) -> _Lane:
     """One loop iteration for all lanes: force density, convergence test, an ADR step for the
-    lanes still relaxing, and the next load step for the lanes that converged."""
+    lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
     mat = settings.material
     L = jax.vmap(lambda y, size, alive, nb: force_density(y, size, alive, nb, mat).L)(
         s.y, s.size, s.alive, s.nbrs
@@ -184,54 +206,113 @@ def _step_lanes(s: _Lane, const: _Const, settings: Settings, capacity: int) -> _
         y=_select(stepping, y_new, s.y),
         adr=_select(stepping, adr_new, s.adr),
         iterations=s.iterations + stepping,
-        lane_iterations=s.lane_iterations + active,
+        lane_iterations=s.lane_iterations + stepping,
         residual=jnp.where(active, res, s.residual),
         phase=jnp.where(capped | broken, DONE, s.phase).astype(jnp.int32),
         status=jnp.where((capped | broken) & (s.status == Status.CONVERGED), stop_status, s.status).astype(
             jnp.int32
         ),
     )
-
-    def transition(s):
-        moved = jax.vmap(lambda lane, c: _lane_transition(lane, c, settings, capacity))(s, const)
-        return _select(converged, moved, s)
-
-    return jax.lax.cond(jnp.any(converged), transition, lambda s: s, s)
+    move = jax.vmap(lambda lane: _lane_transition(lane, settings, capacity))
+    return jax.lax.cond(
+        jnp.any(converged), lambda s: _on_lanes(converged, lambda sub, _: move(sub), s, picks), lambda s: s, s
+    )
 
 
-def _run_lanes(params: Params, omega, dying, positions, settings: Settings, capacity: int):
+class _Out(NamedTuple):
+    """Per-job results, written when a lane finishes its job."""
+
+    y: jax.Array
+    y_ref: jax.Array
+    alive: jax.Array
+    size: jax.Array
+    load_steps: jax.Array
+    relaxations: jax.Array
+    iterations: jax.Array
+    lane_iterations: jax.Array
+    residual: jax.Array
+    status: jax.Array
+    max_count: jax.Array
+
+
+def _harvest(s: _Lane, out: _Out) -> _Out:
+    """Write the finished lanes of ``s`` (all of it: a small gathered batch) into ``out``."""
+    job = jnp.where(s.phase == DONE, s.job, out.y.shape[0])
+    fields = _Out(*(getattr(s, name) for name in _Out._fields))
+    return jax.tree_util.tree_map(lambda o, v: o.at[job].set(v, mode="drop"), out, fields)
+
+
+def _run_queue(params: Params, omega, dying, positions, settings: Settings, capacity: int, width: int, picks: int):
+    """Run ``J`` jobs (params fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
+    while loop. A lane that finishes its job writes it out and takes the next job in the same
+    iteration; jobs are taken in order. Returns ``(Result (J, ...), loop iterations)``."""
     dtype = jnp.dtype(settings.dtype)
     y0 = jnp.asarray(positions, dtype)
+    n_jobs = omega.shape[0]
     delta, alpha, beta = (jnp.asarray(v, dtype) for v in params)
-    const = _Const(
+    jobs = _Const(
         g0=initial_growth(jnp.asarray(omega, dtype), beta[:, None]),
         dying=jnp.asarray(dying, bool), delta=delta, alpha=alpha,
     )
-    lanes = jax.vmap(lambda c: _lane_init(y0, c, settings, capacity))(const)
+    start = lambda consts, job: jax.vmap(lambda c, j: _lane_init(y0, c, j, settings, capacity))(consts, job)  # noqa: E731
+    lanes = start(jax.tree_util.tree_map(lambda a: a[:width], jobs), jnp.arange(width))
+    n = y0.shape[0]
+    zeros = lambda *shape, dt=jnp.int32: jnp.zeros((n_jobs, *shape), dt)  # noqa: E731
+    out = _Out(y=zeros(n, 2, dt=dtype), y_ref=zeros(n, 2, dt=dtype), alive=zeros(n, dt=bool),
+               size=zeros(n, dt=dtype), load_steps=zeros(), relaxations=zeros(), iterations=zeros(),
+               lane_iterations=zeros(), residual=zeros(dt=dtype), status=zeros(), max_count=zeros())
+
+    def refill(carry):
+        s, out, next_job = carry
+        finished = (s.phase == DONE) & (s.job < n_jobs)
+        rank = (jnp.cumsum(finished) - 1).astype(jnp.int32)
+        count = jnp.minimum(jnp.sum(finished), picks)
+
+        def renew(sub, lane_idx):
+            r = rank.at[lane_idx].get(mode="clip")
+            new_job = next_job + r
+            has_job = new_job < n_jobs
+            take = jnp.minimum(new_job, n_jobs - 1)
+            fresh = start(jax.tree_util.tree_map(lambda a: a[take], jobs), take)
+            fresh = fresh._replace(job=jnp.where(has_job, new_job, n_jobs).astype(jnp.int32),
+                                   phase=jnp.where(has_job, fresh.phase, DONE).astype(jnp.int32))
+            return _select(has_job, fresh, sub._replace(job=jnp.full_like(sub.job, n_jobs)))
+
+        # harvest first (the gathered sub-batch of finished lanes), then renew those lanes
+        idx = jnp.nonzero(finished, size=min(picks, width), fill_value=width)[0]
+        sub = jax.tree_util.tree_map(lambda a: a.at[idx].get(mode="clip"), s)
+        sub = sub._replace(phase=jnp.where(idx < width, sub.phase, GROW))  # padding slots write nothing
+        out = _harvest(sub, out)
+        s = _on_lanes(finished, renew, s, picks)
+        return s, out, (next_job + count).astype(jnp.int32)
 
     def cond(carry):
-        s, _ = carry
-        return jnp.any(s.phase != DONE)
+        s, _, _, _ = carry
+        return jnp.any(s.job < n_jobs)
 
     def body(carry):
-        s, n = carry
-        return _step_lanes(s, const, settings, capacity), n + 1
+        s, out, next_job, loops = carry
+        s = _step_lanes(s, settings, capacity, picks)
+        finished = (s.phase == DONE) & (s.job < n_jobs)
+        s, out, next_job = jax.lax.cond(jnp.any(finished), refill, lambda c: c, (s, out, next_job))
+        return s, out, next_job, loops + 1
 
-    s, loops = jax.lax.while_loop(cond, body, (lanes, jnp.zeros((), jnp.int32)))
-    deform = jax.vmap(population_growth)(s.y_ref, s.y, s.alive)
-    status = jnp.where(s.status == Status.CONVERGED, deform.status, s.status)
+    carry = (lanes, out, jnp.asarray(width, jnp.int32), jnp.zeros((), jnp.int32))
+    _, out, _, loops = jax.lax.while_loop(cond, body, carry)
+    deform = jax.vmap(population_growth)(out.y_ref, out.y, out.alive)
+    status = jnp.where(out.status == Status.CONVERGED, deform.status, out.status)
     nan = jnp.asarray(jnp.nan, dtype)
     result = Result(
         g=jnp.where(status == Status.CONVERGED, deform.g, nan), F=deform.F, J=deform.J,
-        positions=s.y, reference_positions=s.y_ref, alive=s.alive, size=s.size,
-        initial_size=1.0 + const.g0, load_steps=s.load_steps, relaxations=s.relaxations,
-        dr_iterations=s.iterations, residual=s.residual, status=status.astype(jnp.int32),
-        max_neighbours=s.max_count, lane_iterations=s.lane_iterations,
+        positions=out.y, reference_positions=out.y_ref, alive=out.alive, size=out.size,
+        initial_size=1.0 + jobs.g0, load_steps=out.load_steps, relaxations=out.relaxations,
+        dr_iterations=out.iterations, residual=out.residual, status=status.astype(jnp.int32),
+        max_neighbours=out.max_count, lane_iterations=out.lane_iterations,
     )
     return result, loops
 
 
-_run_lanes_jit = jax.jit(_run_lanes, static_argnames=("settings", "capacity"))
+_run_queue_jit = jax.jit(_run_queue, static_argnames=("settings", "capacity", "width", "picks"))
 
 
 def prepare_scene(noise: Noise, settings: Settings, positions=None):
@@ -258,34 +339,60 @@ def _is_concrete(tree) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
-def run_lanes(params: Params, noise: Noise, settings: Settings = Settings(), positions=None):
-    """Run a flat batch of simulations in one while loop: ``params`` fields of shape (B,),
-    ``noise`` fields of shape (B, N). Returns ``(Result with leading axis B, loop_iterations)``;
-    lane utilisation is ``Result.lane_iterations.sum() / (B * loop_iterations)``."""
+def default_lanes(n_jobs: int) -> int:
+    """Worker lanes of one loop: all jobs when few, else 128 (enough to vectorise on a CPU; a
+    GPU wants more, see ``lanes``)."""
+    return int(min(n_jobs, 128))
+
+
+def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,
+             lanes: int | None = None):
+    """Run a flat list of ``J`` simulations in one jitted while loop on ``lanes`` worker lanes.
+
+    ``params`` fields have shape (J,), ``noise`` fields (J, N). Each lane advances its own load
+    steps and, when its simulation ends, takes the next one, so no lane idles until the queue
+    runs dry; jobs are started longest first (by their load steps, ``log α / log(1 + g_inc)``)
+    to keep that tail short. Returns ``(Result with leading axis J, loop_iterations)``;
+    lane utilisation is ``Result.lane_iterations.sum() / (lanes * loop_iterations)``."""
     positions, capacity = prepare_scene(noise, settings, positions)
-    params = Params(*params)
+    params = Params(*(jnp.asarray(v) for v in params))
+    n_jobs = int(np.shape(noise.omega)[0])
     concrete = _is_concrete((params, noise))
     if concrete:
         validate_params(params)
-    result, loops = _run_lanes_jit(params, noise.omega, noise.dying, positions, settings, capacity)
+    width = int(lanes) if lanes else default_lanes(n_jobs)
+    if width < 1:
+        raise ParameterError(f"lanes must be an integer >= 1, got {lanes!r}")
+    width = min(width, n_jobs)
+    picks = max(1, width // 8)
+    order = None
+    if concrete and n_jobs > width:
+        cost = np.log(np.asarray(params.alpha, float)) / np.log1p(settings.g_inc)
+        order = np.argsort(-np.broadcast_to(cost, (n_jobs,)), kind="stable")
+        params = Params(*(jnp.asarray(v)[order] for v in params))
+        noise = Noise(jnp.asarray(noise.omega)[order], jnp.asarray(noise.dying)[order])
+    result, loops = _run_queue_jit(params, noise.omega, noise.dying, positions, settings, capacity, width, picks)
     if settings.capacity is None and concrete:
-        result, loops = _retry_overflow(result, loops, params, noise, positions, settings, capacity)
+        result, loops = _retry_overflow(result, loops, params, noise, positions, settings, capacity, width)
+    if order is not None:
+        inverse = np.argsort(order)
+        result = jax.tree_util.tree_map(lambda a: a[inverse], result)
     return result, loops
 
 
-def _retry_overflow(result, loops, params, noise, positions, settings, capacity):
-    """With the default capacity, rerun the lanes that overflowed with more slots (outside jit),
+def _retry_overflow(result, loops, params, noise, positions, settings, capacity, width):
+    """With the default capacity, rerun the jobs that overflowed with more slots (outside jit),
     so a crowded scene costs a recompile instead of a failed simulation."""
     n = positions.shape[0]
     while capacity < n - 1:
         over = np.flatnonzero(np.asarray(result.status) == Status.NEIGHBOUR_OVERFLOW)
         if over.size == 0:
             break
-        capacity = min(n - 1, int(np.max(np.asarray(result.max_neighbours)[over])) + 8, 2 * capacity)
+        capacity = min(n - 1, max(int(np.max(np.asarray(result.max_neighbours)[over])) + 8, 2 * capacity))
         sub = Params(*(jnp.asarray(v)[over] for v in params))
-        again, more = _run_lanes_jit(
-            sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over], positions, settings, capacity
-        )
+        w = min(width, over.size)
+        again, more = _run_queue_jit(sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over],
+                                     positions, settings, capacity, w, max(1, w // 8))
         result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
         loops = loops + more
     return result, loops
@@ -301,5 +408,5 @@ def simulate(params: Params, noise: Noise, settings: Settings = Settings(), posi
     concrete inputs are validated here, before anything is compiled."""
     params = Params(*(jnp.asarray(v)[None] for v in Params(*params)))
     noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None])
-    result, _ = run_lanes(params, noise, settings, positions)
+    result, _ = run_jobs(params, noise, settings, positions)
     return jax.tree_util.tree_map(lambda a: a[0], result)

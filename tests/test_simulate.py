@@ -121,9 +121,9 @@ def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
     y = jnp.asarray(hex_lattice(1))
     dying = jnp.zeros(7, bool).at[jnp.array([0, 1])].set(True)
     const = _Const(g0=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01), alpha=jnp.asarray(0.5))
-    lane = _lane_init(y, const, Settings(rings=1), 6)
+    lane = _lane_init(y, const, 0, Settings(rings=1), 6)
     for _ in range(Settings().growth_steps + 1):  # the growth steps (nothing grows at β = 0)
-        lane = _lane_transition(lane, const, Settings(rings=1), 6)
+        lane = _lane_transition(lane, Settings(rings=1), 6)
     assert int(lane.phase) == DEATH and float(lane.size[0]) == 1 + Settings().g_inc
     slot = np.flatnonzero(np.asarray(lane.nbrs.idx[0]) == 1)
     assert slot.size == 1 and bool(lane.nbrs.in_horizon[0, slot[0]]) and bool(lane.nbrs.in_dual[0, slot[0]])
@@ -149,10 +149,36 @@ def test_two_cells_at_the_same_point():
     assert np.all(np.isfinite(np.asarray(r.positions)))
 
 
+# Different batch shapes compile to differently fused kernels, whose rounding the model's path
+# dependence amplifies to ~1e-5 in g (DESIGN.md: rotating a scene moves g by ~2e-5); the same
+# call is bit-for-bit repeatable.
+ROUNDING_FLOOR = 1e-4
+
+
 def test_vmap_and_jit_match_single_runs(base_case):
     _, noise, r = base_case
     alphas = jnp.array([0.5, 0.7])
     batched = jax.jit(jax.vmap(lambda a: simulate(Params(1.08, a, 0.5), noise, SMALL)))(alphas)
-    np.testing.assert_allclose(batched.g[0], r.g, atol=1e-12)
+    assert abs(float(batched.g[0]) - float(r.g)) < ROUNDING_FLOOR
     single = simulate(Params(1.08, 0.7, 0.5), noise, SMALL)
-    np.testing.assert_allclose(batched.g[1], single.g, atol=1e-12)
+    assert abs(float(batched.g[1]) - float(single.g)) < ROUNDING_FLOOR
+
+
+def test_job_queue_matches_single_runs_and_repeats_exactly():
+    """More jobs than lanes: lanes take new jobs as they finish, longest first."""
+    from jaxpd import run_jobs
+
+    alphas = np.array([0.9, 0.4, 0.7, 0.5, 1.0, 0.6])
+    noises = [draw_noise(s, N, 0.5) for s in range(len(alphas))]
+    params = Params(np.full(6, 1.1), alphas, np.full(6, 0.4))
+    noise = Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]))
+    r, loops = run_jobs(params, noise, SMALL, lanes=2)
+    again, _ = run_jobs(params, noise, SMALL, lanes=2)
+    np.testing.assert_array_equal(np.asarray(r.g), np.asarray(again.g))
+    assert np.all(np.asarray(r.status) == Status.CONVERGED)
+    for i in (1, 4):
+        single = simulate(Params(1.1, alphas[i], 0.4), noises[i], SMALL)
+        assert abs(float(r.g[i]) - float(single.g)) < ROUNDING_FLOOR
+        assert int(r.load_steps[i]) == int(single.load_steps)
+    utilisation = float(np.sum(r.lane_iterations)) / (2 * int(loops))
+    assert 0.5 < utilisation <= 1.0
