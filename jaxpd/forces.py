@@ -20,8 +20,8 @@ from .params import Material
 
 __all__ = [
     "cell_volume",
-    "BondGeometry",
-    "bond_geometry",
+    "Bonds",
+    "bonds",
     "influence",
     "weighted_volume",
     "dilation",
@@ -38,46 +38,44 @@ def cell_volume(size, volume0):
     return size**3 * volume0
 
 
-class BondGeometry(NamedTuple):
-    """Per slot (N, K): unit vector ``unit`` from ``j`` to ``k`` (zero if coincident), current
-    distance ``r``, force-free length ``xi`` (A.4), elongation ``e`` (A.9), partner volume
-    ``dv_k``, and ``valid`` (a real, alive partner)."""
+class Bonds(NamedTuple):
+    """The bonds of one relaxation, frozen with the horizon (DESIGN.md §1): per slot (N, K) the
+    partner ``idx`` (clipped; ``valid`` marks real partners), the force-free length ``xi``
+    (A.4), and the partner volume ``ΔV_k`` (A.3) where ``k ∈ H_j`` (``own``) and where
+    ``k ∈ H'_j`` (``dual``), zero elsewhere. Sizes do not change within a relaxation."""
 
-    unit: jnp.ndarray
-    r: jnp.ndarray
-    xi: jnp.ndarray
-    e: jnp.ndarray
-    dv_k: jnp.ndarray
+    idx: jnp.ndarray
     valid: jnp.ndarray
+    xi: jnp.ndarray
+    own: jnp.ndarray
+    dual: jnp.ndarray
 
 
-def bond_geometry(y, size, alive, nbrs: Neighbours, material: Material) -> BondGeometry:
-    """(A.4) ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0`` and (A.9) ``e_jk = ‖y_k − y_j‖ − ‖ξ_jk‖``.
+def bonds(size, alive, nbrs: Neighbours, material: Material) -> Bonds:
+    """Freeze the bonds of a relaxation from a measured horizon and the cells' sizes.
 
-    Safe at zero distance: the direction is zero there, and no NaN reaches values or gradients."""
-    idx = nbrs.idx
-    valid = (idx < y.shape[0]) & gather(alive, idx, False) & alive[:, None]
-    vec = gather(y, idx) - y[:, None, :]
-    r2 = jnp.sum(vec * vec, axis=-1)
-    nonzero = valid & (r2 > 0)
-    r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
-    unit = jnp.where(nonzero[..., None], vec / jnp.where(nonzero, r, 1.0)[..., None], 0.0)
-    size_k = gather(size, idx, 1.0)
-    xi = (size[:, None] + size_k) * material.r0
+    (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``; (A.3): ``ΔV_k = (1 + g_k)^3 ΔV0``."""
+    n = size.shape[0]
+    valid = (nbrs.idx < n) & gather(alive, nbrs.idx, False) & alive[:, None]
+    size_k = gather(size, nbrs.idx, 1.0)
     dv_k = jnp.where(valid, cell_volume(size_k, material.volume0), 0.0)
-    return BondGeometry(unit=unit, r=r, xi=xi, e=r - xi, dv_k=dv_k, valid=valid)
+    return Bonds(
+        idx=jnp.minimum(nbrs.idx, n - 1),
+        valid=valid,
+        xi=(size[:, None] + size_k) * material.r0,
+        own=jnp.where(nbrs.in_horizon, dv_k, 0.0),
+        dual=jnp.where(nbrs.in_dual, dv_k, 0.0),
+    )
 
 
-def influence(geom: BondGeometry, member, s_max):
-    """(A.5)–(A.7): stretch ``s = e / ‖ξ‖``; the influence ``ω = γ = 1`` if ``s < s_max``, else 0,
-    restricted to the slots where ``member`` holds (a horizon or dual-horizon flag)."""
-    s = geom.e / geom.xi
-    return jnp.where(member & geom.valid & (s < s_max), 1.0, 0.0)
+def influence(e, xi, s_max):
+    """(A.5)–(A.7): stretch ``s = e / ‖ξ‖``; influence ``ω = γ = 1`` if ``s < s_max``, else 0."""
+    return e < s_max * xi
 
 
-def weighted_volume(w, xi, dv_k):
-    """(A.8): ``m_j = Σ_{k∈H_j} ω_jk ‖ξ_jk‖² ΔV_k``."""
-    return jnp.sum(w * xi * xi * dv_k, axis=-1)
+def weighted_volume(w, xi):
+    """(A.8): ``m_j = Σ_{k∈H_j} ω_jk ‖ξ_jk‖² ΔV_k`` with ``w = ω ΔV_k``."""
+    return jnp.sum(w * xi * xi, axis=-1)
 
 
 def _safe_inverse(m):
@@ -85,24 +83,26 @@ def _safe_inverse(m):
     return jnp.where(ok, 1.0 / jnp.where(ok, m, 1.0), 0.0)
 
 
-def dilation(w, xi, e, dv_k, m, n=3):
-    """(A.10): ``θ_j = n / m_j Σ_{k∈H_j} ω_jk ‖ξ_jk‖ e_jk ΔV_k``; zero for a cell with no bonds."""
-    return n * _safe_inverse(m) * jnp.sum(w * xi * e * dv_k, axis=-1)
+def dilation(w, xi, e, m, n=3):
+    """(A.10): ``θ_j = n / m_j Σ_{k∈H_j} ω_jk ‖ξ_jk‖ e_jk ΔV_k`` (``w = ω ΔV_k``); zero for a
+    cell with no bonds."""
+    return n * _safe_inverse(m) * jnp.sum(w * xi * e, axis=-1)
 
 
-def force_state(theta, m, w, xi, e, kappa, mu, n=3):
-    """(A.11)–(A.12): ``t = n κ θ / m ω ‖ξ‖ + n (n + 2) μ / m ω e^d`` with the deviatoric
-    elongation ``e^d = e − θ ‖ξ‖ / n``. ``theta`` and ``m`` are the owner's (broadcast over
-    slots); zero where the owner has no bonds."""
+def force_state(theta, m, kappa, mu, n=3):
+    """(A.11)–(A.12) as two coefficients of the owner: ``t = ω (A ‖ξ‖ + C e)``.
+
+    ``t = n κ θ / m ω ‖ξ‖ + n (n + 2) μ / m ω e^d`` with ``e^d = e − θ ‖ξ‖ / n`` gives
+    ``A = (n κ − (n + 2) μ) θ / m`` and ``C = n (n + 2) μ / m``; both zero without bonds."""
     inv_m = _safe_inverse(m)
-    e_dev = e - theta * xi / n
-    return w * inv_m * (n * kappa * theta * xi + n * (n + 2) * mu * e_dev)
+    return (n * kappa - (n + 2) * mu) * theta * inv_m, n * (n + 2) * mu * inv_m
 
 
 class ForceInfo(NamedTuple):
-    """Net force density ``L`` (N, 2) of Eq. (4) and, per cell, dilation ``theta`` (A.10),
-    weighted volume ``m`` (A.8), bonds ``n_bonds`` (|H_j| with ω = 1); per slot the owned force
-    state ``t_own`` (A.12) and the partner-owned one ``t_dual`` (A.13)."""
+    """Net force density ``L`` (N, 2) of Eq. (4); per cell the dilation ``theta`` (A.10),
+    weighted volume ``m`` (A.8) and bonds ``n_bonds`` (``|H_j|`` with ``ω = 1``); per slot the
+    owned force state ``t_own`` (A.12), the partner-owned one ``t_dual`` (A.13) and the current
+    distance ``r``."""
 
     L: jnp.ndarray
     theta: jnp.ndarray
@@ -110,55 +110,70 @@ class ForceInfo(NamedTuple):
     n_bonds: jnp.ndarray
     t_own: jnp.ndarray
     t_dual: jnp.ndarray
-    geom: BondGeometry
+    r: jnp.ndarray
 
 
-def force_density(y, size, alive, nbrs: Neighbours, material: Material) -> ForceInfo:
-    """Eq. (4): ``L_j = Σ_{k∈H'_j} f_jk ΔV_k − Σ_{k∈H_j} f_kj ΔV_k`` with (A.12)–(A.14).
+def force_density(y, b: Bonds, material: Material) -> ForceInfo:
+    """Eq. (4): ``L_j = Σ_{k∈H'_j} f_jk ΔV_k − Σ_{k∈H_j} f_kj ΔV_k`` with (A.9)–(A.14).
 
-    Removed cells (``alive`` false) neither feel nor exert force."""
+    A bond ``k ∈ H_j`` pulls ``j`` towards ``k`` with ``t_kj ΔV_k`` (owner ``j``'s state), a bond
+    ``j ∈ H_k`` with ``t_jk ΔV_k`` (owner ``k``'s state, gathered). Tension attracts. Safe at
+    zero distance (no direction, no NaN in values or gradients) and for cells with no bonds.
+    Coordinates are handled one component at a time, which XLA vectorises far better."""
     n = material.n
-    geom = bond_geometry(y, size, alive, nbrs, material)
-    w_own = influence(geom, nbrs.in_horizon, material.s_max)
-    w_dual = influence(geom, nbrs.in_dual, material.s_max)
-    m = weighted_volume(w_own, geom.xi, geom.dv_k)
-    theta = dilation(w_own, geom.xi, geom.e, geom.dv_k, m, n)
-    kappa, mu = material.kappa, material.mu
-    t_own = force_state(theta[:, None], m[:, None], w_own, geom.xi, geom.e, kappa, mu, n)
-    theta_k = gather(theta, nbrs.idx)
-    m_k = gather(m, nbrs.idx)
-    t_dual = force_state(theta_k, m_k, w_dual, geom.xi, geom.e, kappa, mu, n)
-    L = jnp.sum(((t_own + t_dual) * geom.dv_k)[..., None] * geom.unit, axis=1)
+    x1, x2 = y[:, 0], y[:, 1]
+    d1 = x1[b.idx] - x1[:, None]
+    d2 = x2[b.idx] - x2[:, None]
+    r2 = d1 * d1 + d2 * d2
+    nonzero = b.valid & (r2 > 0)
+    r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
+    inv_r = jnp.where(nonzero, 1.0 / jnp.where(nonzero, r, 1.0), 0.0)
+    e = r - b.xi  # (A.9)
+    intact = influence(e, b.xi, material.s_max)
+    w_own = jnp.where(intact, b.own, 0.0)
+    w_dual = jnp.where(intact, b.dual, 0.0)
+    m = weighted_volume(w_own, b.xi)
+    theta = dilation(w_own, b.xi, e, m, n)
+    a, c = force_state(theta, m, material.kappa, material.mu, n)
+    t_own = jnp.where(w_own > 0, a[:, None] * b.xi + c[:, None] * e, 0.0)
+    t_dual = jnp.where(w_dual > 0, a[b.idx] * b.xi + c[b.idx] * e, 0.0)
+    coef = (w_own * t_own + w_dual * t_dual) * inv_r
+    L = jnp.stack([jnp.sum(coef * d1, axis=-1), jnp.sum(coef * d2, axis=-1)], axis=-1)
     return ForceInfo(
-        L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own, axis=-1).astype(jnp.int32),
-        t_own=t_own, t_dual=t_dual, geom=geom,
+        L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own > 0, axis=-1).astype(jnp.int32),
+        t_own=t_own, t_dual=t_dual, r=r,
     )
 
 
-def stiffness_bound(info: ForceInfo, nbrs: Neighbours, material: Material):
-    """Gershgorin bound on the stiffness ``K = −∂L/∂y`` of the force density, per cell.
+def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
+    """Gershgorin bound ``max_i Σ_(k,l) |K_(j,i),(k,l)|`` on the stiffness ``K = −∂L/∂y`` of the
+    force density, per cell; adaptive dynamic relaxation uses ``λ_jj = ¼`` of it.
 
-    For a bond owned by ``o`` the state (A.12) depends on every elongation of ``o``'s horizon:
-    ``∂t_b/∂e_c = n(n+2)μ/m δ_bc + n(nκ − (n+2)μ)/m² ξ_b ξ_c ΔV_c``; each elongation depends on
-    two positions through a unit vector (row sums ≤ 2√2), and the turning of the bond adds the
-    geometric stiffness ``|t| / r``. Summed over all bonds at ``j`` (owned and dual) this bounds
-    ``Σ_k |K_jk|`` row by row; adaptive dynamic relaxation uses ``λ_jj ≥ ¼ Σ_k |K_jk|``."""
+    A bond ``b`` at ``j`` with owner ``o`` adds ``w_b t_b û_b`` to ``L_j`` (``w_b`` the partner
+    volume). Its state (A.12) depends on every elongation of ``o``'s horizon,
+    ``∂t_b/∂e_c = C_o δ_bc + B_o ξ_b ξ_c ΔV_c`` with ``C = n(n+2)μ/m`` and
+    ``B = (nκ − (n+2)μ) n/m²``, and ``Σ_(k,l) |∂e_c/∂y_(k,l)| = 2 |û_c|₁``; the turning of the
+    bond adds ``|t_b| · 2 (1 − û_i² + |û_1 û_2|) / r``. Evaluated at the start of a relaxation."""
     n, kappa, mu = material.n, material.kappa, material.mu
-    geom = info.geom
-    w_own = influence(geom, nbrs.in_horizon, material.s_max)
-    w_dual = influence(geom, nbrs.in_dual, material.s_max)
+    r_safe = jnp.where(info.r > 0, info.r, 1.0)
+    u1 = jnp.where(info.r > 0, (y[b.idx, 0] - y[:, None, 0]) / r_safe, 0.0)
+    u2 = jnp.where(info.r > 0, (y[b.idx, 1] - y[:, None, 1]) / r_safe, 0.0)
+    l1 = jnp.abs(u1) + jnp.abs(u2)
+    e = info.r - b.xi
+    intact = influence(e, b.xi, material.s_max) & b.valid
+    w_own = jnp.where(intact, b.own, 0.0)
+    w_dual = jnp.where(intact, b.dual, 0.0)
     inv_m = _safe_inverse(info.m)
-    # Σ_c ξ_c ΔV_c over the owner's bonds
-    s_own = jnp.sum(w_own * geom.xi * geom.dv_k, axis=-1)
-    a = n * (n + 2) * mu * inv_m
-    b = jnp.abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m
-    own = w_own * (a[:, None] + b[:, None] * geom.xi * s_own[:, None])
-    a_k, b_k, s_k = (gather(v, nbrs.idx) for v in (a, b, s_own))
-    dual = w_dual * (a_k + b_k * geom.xi * s_k)
-    r_safe = jnp.where(geom.r > 0, geom.r, 1.0)
-    geometric = (jnp.abs(info.t_own) + jnp.abs(info.t_dual)) / r_safe * (geom.r > 0)
-    row = jnp.sum(geom.dv_k * (own + dual + geometric), axis=-1)
-    return 0.25 * 2.0 * jnp.sqrt(2.0) * row
+    c = n * (n + 2) * mu * inv_m
+    s_own = jnp.sum(w_own * b.xi * l1, axis=-1)  # Σ_c ξ_c ΔV_c |û_c|₁ over the owner's bonds
+    coupled = jnp.abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * s_own
+    elastic = 2.0 * (w_own * (c[:, None] * l1 + coupled[:, None] * b.xi)
+                     + w_dual * (c[b.idx] * l1 + coupled[b.idx] * b.xi))
+    turning = 2.0 * (w_own * jnp.abs(info.t_own) + w_dual * jnp.abs(info.t_dual)) / r_safe
+    cross = jnp.abs(u1 * u2)
+    row1 = jnp.sum(jnp.abs(u1) * elastic + turning * (1.0 - u1 * u1 + cross), axis=-1)
+    row2 = jnp.sum(jnp.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross), axis=-1)
+    return jnp.maximum(row1, row2)
 
 
 def residual(L, size, alive, material: Material):

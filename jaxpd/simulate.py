@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .deformation import population_growth
-from .forces import force_density, residual, stiffness_bound
+from .forces import Bonds, bonds, force_density, residual, stiffness_bound
 from .neighbours import Neighbours, default_capacity, measure_horizon
 from .params import ParameterError, Params, Settings, validate_params
 from .relax import ADRState, adr_init, adr_step
@@ -83,7 +83,7 @@ class _Lane(NamedTuple):
     y: jax.Array
     size: jax.Array
     alive: jax.Array
-    nbrs: Neighbours
+    bonds: Bonds
     adr: ADRState
     y_ref: jax.Array
     phase: jax.Array
@@ -102,9 +102,11 @@ def initial_growth(omega, beta):
     return jnp.cbrt(omega * beta + 1.0) - 1.0
 
 
-def _begin_relaxation(y, size, alive, nbrs, settings: Settings) -> ADRState:
-    info = force_density(y, size, alive, nbrs, settings.material)
-    return adr_init(y, stiffness_bound(info, nbrs, settings.material))
+def _begin_relaxation(y, size, alive, nbrs: Neighbours, settings: Settings) -> tuple[Bonds, ADRState]:
+    """Freeze the bonds of the next relaxation and set its fictitious density."""
+    b = bonds(size, alive, nbrs, settings.material)
+    info = force_density(y, b, settings.material)
+    return b, adr_init(y, 0.25 * stiffness_bound(y, info, b, settings.material))
 
 
 def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _Lane:
@@ -114,10 +116,10 @@ def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _La
     alive = jnp.ones(n, bool)
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
+    b, adr = _begin_relaxation(y0, size, alive, nbrs, settings)
     return _Lane(
         const=const, job=jnp.asarray(job, jnp.int32),
-        y=y0, size=size, alive=alive, nbrs=nbrs,
-        adr=_begin_relaxation(y0, size, alive, nbrs, settings), y_ref=y0,
+        y=y0, size=size, alive=alive, bonds=b, adr=adr, y_ref=y0,
         phase=jnp.where(nbrs.overflow, DONE, GROW).astype(jnp.int32), grow_k=i0, load_steps=i0,
         relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
         status=jnp.where(nbrs.overflow, Status.NEIGHBOUR_OVERFLOW, Status.CONVERGED).astype(jnp.int32),
@@ -147,11 +149,11 @@ def _lane_transition(s: _Lane, settings: Settings, capacity: int) -> _Lane:
     grown = 1.0 + const.g0 * (k / settings.growth_steps)
     shrunk = jnp.where(alive & const.dying, jnp.maximum(s.size * (1.0 + g_inc), const.alpha), s.size)
     size = jnp.where(more_growth, grown, jnp.where(start_death, shrunk, s.size))
-    adr = _begin_relaxation(s.y, size, alive, nbrs, settings)
+    b, adr = _begin_relaxation(s.y, size, alive, nbrs, settings)
     overflow = nbrs.overflow & ~done
     status = jnp.where(overflow & (s.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, s.status)
     return s._replace(
-        size=size, alive=alive, nbrs=nbrs, adr=adr, y_ref=y_ref,
+        size=size, alive=alive, bonds=b, adr=adr, y_ref=y_ref,
         phase=jnp.where(overflow, DONE, phase).astype(jnp.int32),
         grow_k=s.grow_k + more_growth,
         load_steps=s.load_steps + start_death,
@@ -190,9 +192,7 @@ def _step_lanes(s: _Lane, settings: Settings, capacity: int, picks: int) -> _Lan
     """One loop iteration for all lanes: force density, convergence test, an ADR step for the
     lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
     mat = settings.material
-    L = jax.vmap(lambda y, size, alive, nb: force_density(y, size, alive, nb, mat).L)(
-        s.y, s.size, s.alive, s.nbrs
-    )
+    L = jax.vmap(lambda y, b: force_density(y, b, mat).L)(s.y, s.bonds)
     res = jax.vmap(lambda L, size, alive: residual(L, size, alive, mat))(L, s.size, s.alive)
     active = s.phase != DONE
     finite = jnp.isfinite(res)

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd.forces import cell_volume, force_density, stiffness_bound
+from jaxpd.forces import bonds, cell_volume, force_density, stiffness_bound
 from jaxpd.neighbours import measure_horizon
 from jaxpd.params import Material
 
@@ -61,7 +61,8 @@ def jax_forces(y, g, delta, capacity=None):
     size = jnp.asarray(1 + g)
     alive = jnp.ones(n, bool)
     nb = measure_horizon(jnp.asarray(y), size, alive, delta, MAT.r0, capacity or n - 1)
-    return force_density(jnp.asarray(y), size, alive, nb, MAT), nb
+    b = bonds(size, alive, nb, MAT)
+    return force_density(jnp.asarray(y), b, MAT), b
 
 
 @pytest.mark.parametrize("case", range(4))
@@ -121,9 +122,10 @@ def test_fictitious_density_bounds_the_stiffness(seed):
     size = jnp.asarray(1 + g)
     alive = jnp.ones(n, bool)
     nb = measure_horizon(jnp.asarray(y), size, alive, 1.15, MAT.r0, n - 1)
-    lam = stiffness_bound(force_density(jnp.asarray(y), size, alive, nb, MAT), nb, MAT)
-    K = jax.jacfwd(lambda q: force_density(q.reshape(-1, 2), size, alive, nb, MAT).L.ravel())(jnp.asarray(y).ravel())
+    b = bonds(size, alive, nb, MAT)
+    lam = 0.25 * stiffness_bound(jnp.asarray(y), force_density(jnp.asarray(y), b, MAT), b, MAT)
+    K = jax.jacfwd(lambda q: force_density(q.reshape(-1, 2), b, MAT).L.ravel())(jnp.asarray(y).ravel())
     rows = 0.25 * np.abs(np.asarray(K)).sum(1).reshape(n, 2).max(1)
     assert np.all(np.asarray(lam) >= rows * (1 - 1e-12))
     # and it is a bound, not a wild overestimate (which would slow the relaxation)
-    assert np.median(np.asarray(lam) / rows) < 6
+    assert np.median(np.asarray(lam) / rows) < 3
