@@ -129,3 +129,13 @@ def test_fictitious_density_bounds_the_stiffness(seed):
     assert np.all(np.asarray(lam) >= rows * (1 - 1e-12))
     # and it is a bound, not a wild overestimate (which would slow the relaxation)
     assert np.median(np.asarray(lam) / rows) < 3
+
+
+@pytest.mark.parametrize("angle", [0.3, 2.1])
+def test_force_law_is_frame_invariant(angle):
+    """L(R y + c) = R L(y): rotating and translating a scene rotates its forces."""
+    y, g = random_scene(30, jitter=1.0)
+    R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    info, _ = jax_forces(y, g, 1.1)
+    moved, _ = jax_forces(y @ R.T + np.array([40.0, -3.0]), g, 1.1)
+    np.testing.assert_allclose(moved.L, np.asarray(info.L) @ R.T, atol=1e-12 * np.abs(info.L).max())

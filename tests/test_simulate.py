@@ -57,13 +57,20 @@ def test_removal_at_exactly_alpha(base_case):
     assert int(r.load_steps) == int(np.ceil(np.log(alpha / g0_max) / np.log(1 + SMALL.g_inc) - 1e-12))
 
 
-@pytest.mark.parametrize("transform", ["translate", "rotate", "relabel"])
-def test_frame_and_label_invariance(base_case, transform):
+@pytest.mark.parametrize("transform,tolerance", [
+    ("translate", 1e-4),   # rounding floor of the path-dependent solver (~2e-5)
+    ("relabel", 1e-4),
+    ("rotate90", 1e-4),    # exact distances, so no bond flips: only summation order changes
+    ("rotate", 2e-3),      # rounding flips rare bonds at the horizon edge (DESIGN.md: ~1e-3)
+])
+def test_frame_and_label_invariance(base_case, transform, tolerance):
     params, noise, r = base_case
     y = hex_lattice(2)
     omega, dying = np.asarray(noise.omega), np.asarray(noise.dying)
     if transform == "translate":
         y = y + np.array([13.0, -7.5])
+    elif transform == "rotate90":
+        y = np.stack([-y[:, 1], y[:, 0]], axis=1)
     elif transform == "rotate":
         c, s = np.cos(0.7), np.sin(0.7)
         y = y @ np.array([[c, -s], [s, c]]).T
@@ -72,7 +79,7 @@ def test_frame_and_label_invariance(base_case, transform):
         y, omega, dying = y[perm], omega[perm], dying[perm]
     r2 = simulate(params, Noise(omega, dying), SMALL, positions=y)
     assert check_status_consistent(r2) is Status.CONVERGED
-    assert abs(float(r2.g) - float(r.g)) < 1e-4  # the rounding floor of the solver is ~2e-5
+    assert abs(float(r2.g) - float(r.g)) < tolerance
 
 
 def test_float32_agrees_with_float64(base_case):
@@ -125,8 +132,8 @@ def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
     for _ in range(Settings().growth_steps + 1):  # the growth steps (nothing grows at β = 0)
         lane = _lane_transition(lane, Settings(rings=1), 6)
     assert int(lane.phase) == DEATH and float(lane.size[0]) == 1 + Settings().g_inc
-    slot = np.flatnonzero(np.asarray(lane.nbrs.idx[0]) == 1)
-    assert slot.size == 1 and bool(lane.nbrs.in_horizon[0, slot[0]]) and bool(lane.nbrs.in_dual[0, slot[0]])
+    slot = np.flatnonzero(np.asarray(lane.bonds.idx[0]) == 1)
+    assert slot.size == 1 and float(lane.bonds.own[0, slot[0]]) > 0 and float(lane.bonds.dual[0, slot[0]]) > 0
 
 
 def test_iteration_cap_is_reported():
