@@ -8,10 +8,11 @@ jax.config.update("jax_enable_x64", True)
 
 from .params import Material, ParameterError, Params, Settings  # noqa: E402
 from .scene import Noise, draw_noise, hex_lattice, load_scene, save_scene  # noqa: E402
-from .simulate import Result, run_jobs, simulate  # noqa: E402
+from .simulate import BatchResult, Result, run_jobs, simulate
+from .batch import noises_for_seeds, simulate_batch  # noqa: E402
 from .status import Status  # noqa: E402
 
 __all__ = [
     "Material", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice",
-    "load_scene", "save_scene", "Result", "run_jobs", "simulate", "Status",
+    "load_scene", "save_scene", "BatchResult", "Result", "run_jobs", "simulate", "simulate_batch", "noises_for_seeds", "Status",
 ]

@@ -19,6 +19,7 @@ increment, then frozen while relaxing (DESIGN.md §1).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -33,7 +34,7 @@ from .relax import ADRState, adr_init, adr_step
 from .scene import Noise, check_scene, hex_lattice, n_cells_for_rings
 from .status import Status
 
-__all__ = ["Result", "simulate", "run_jobs", "prepare_scene", "GROW", "DEATH", "FINAL", "DONE"]
+__all__ = ["Result", "BatchResult", "simulate", "run_jobs", "prepare_scene", "GROW", "DEATH", "FINAL", "DONE"]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
 
@@ -65,6 +66,17 @@ class Result(NamedTuple):
     status: jax.Array
     max_neighbours: jax.Array
     lane_iterations: jax.Array
+
+
+class BatchResult(NamedTuple):
+    """What a batch returns: ``result`` (leading job axes), ``loop_iterations`` of each while
+    loop that ran (one per device, plus any rerun for overflow), ``lanes`` worker lanes per
+    device, and ``lane_utilisation`` = useful lane-iterations / executed lane-iterations."""
+
+    result: Result
+    loop_iterations: np.ndarray
+    lanes: int
+    lane_utilisation: float
 
 
 class _Const(NamedTuple):
@@ -315,6 +327,22 @@ def _run_queue(params: Params, omega, dying, positions, settings: Settings, capa
 _run_queue_jit = jax.jit(_run_queue, static_argnames=("settings", "capacity", "width", "picks"))
 
 
+@functools.lru_cache(maxsize=None)
+def _sharded_queue(settings: Settings, capacity: int, width: int, picks: int, devices: tuple):
+    """``_run_queue`` on every device at once, each over its own share of the jobs (no
+    communication: each device runs its own while loop until its queue is empty)."""
+    mesh = jax.sharding.Mesh(np.asarray(devices), ("jobs",))
+    spec = jax.sharding.PartitionSpec("jobs")
+
+    def local(params, omega, dying, positions):
+        result, loops = _run_queue(params, omega, dying, positions, settings, capacity, width, picks)
+        return result, loops[None]
+
+    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, jax.sharding.PartitionSpec()),
+                        out_specs=(spec, spec), check_vma=False)
+    return jax.jit(run)
+
+
 def prepare_scene(noise: Noise, settings: Settings, positions=None):
     """Validate the scene at the boundary; return ``(positions, capacity)``.
 
@@ -346,41 +374,66 @@ def default_lanes(n_jobs: int) -> int:
 
 
 def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,
-             lanes: int | None = None):
-    """Run a flat list of ``J`` simulations in one jitted while loop on ``lanes`` worker lanes.
+             lanes: int | None = None, devices=None):
+    """Run a flat list of ``J`` simulations in one jitted while loop on ``lanes`` worker lanes
+    (per device).
 
     ``params`` fields have shape (J,), ``noise`` fields (J, N). Each lane advances its own load
     steps and, when its simulation ends, takes the next one, so no lane idles until the queue
     runs dry; jobs are started longest first (by their load steps, ``log α / log(1 + g_inc)``)
-    to keep that tail short. Returns ``(Result with leading axis J, loop_iterations)``;
-    lane utilisation is ``Result.lane_iterations.sum() / (lanes * loop_iterations)``."""
+    to keep that tail short. ``devices`` (default: all local devices) splits the jobs evenly
+    over several devices with ``jax.sharding``, each running its own queue.
+
+    Returns a :class:`BatchResult` (``result`` with leading axis J). Under an outer
+    transformation (jit, vmap) the statistics are traced arrays."""
     positions, capacity = prepare_scene(noise, settings, positions)
-    params = Params(*(jnp.asarray(v) for v in params))
+    params = Params(*(jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1]) for v in params))
     n_jobs = int(np.shape(noise.omega)[0])
     concrete = _is_concrete((params, noise))
     if concrete:
         validate_params(params)
-    width = int(lanes) if lanes else default_lanes(n_jobs)
-    if width < 1:
+    if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1):
         raise ParameterError(f"lanes must be an integer >= 1, got {lanes!r}")
-    width = min(width, n_jobs)
+    devices = tuple(jax.local_devices() if devices is None else devices) if concrete else (None,)
+    n_dev = max(1, min(len(devices), n_jobs))
+    per_device = -(-n_jobs // n_dev)
+    width = min(int(lanes) if lanes else default_lanes(per_device), per_device)
     picks = max(1, width // 8)
-    order = None
+    order = np.arange(n_jobs)
     if concrete and n_jobs > width:
         cost = np.log(np.asarray(params.alpha, float)) / np.log1p(settings.g_inc)
-        order = np.argsort(-np.broadcast_to(cost, (n_jobs,)), kind="stable")
-        params = Params(*(jnp.asarray(v)[order] for v in params))
-        noise = Noise(jnp.asarray(noise.omega)[order], jnp.asarray(noise.dying)[order])
-    result, loops = _run_queue_jit(params, noise.omega, noise.dying, positions, settings, capacity, width, picks)
+        order = np.argsort(-cost, kind="stable")
+    if n_dev > 1:
+        # deal the sorted jobs round-robin so every device gets long and short ones; pad with
+        # copies of the cheapest job (their results are dropped)
+        padded = np.concatenate([order, np.full(n_dev * per_device - n_jobs, order[-1])])
+        order = padded.reshape(per_device, n_dev).T.reshape(-1)
+    take = lambda a: jnp.asarray(a)[order]  # noqa: E731
+    params_o = Params(*(take(v) for v in params))
+    noise_o = Noise(take(noise.omega), take(noise.dying))
+    if n_dev > 1:
+        run = _sharded_queue(settings, capacity, width, picks, devices[:n_dev])
+        result, loops = run(params_o, noise_o.omega, noise_o.dying, jnp.asarray(positions))
+    else:
+        result, loops = _run_queue_jit(params_o, noise_o.omega, noise_o.dying, positions, settings, capacity,
+                                       width, picks)
+        loops = loops[None]
+    executed = width * jnp.sum(loops)
     if settings.capacity is None and concrete:
-        result, loops = _retry_overflow(result, loops, params, noise, positions, settings, capacity, width)
-    if order is not None:
-        inverse = np.argsort(order)
-        result = jax.tree_util.tree_map(lambda a: a[inverse], result)
-    return result, loops
+        result, loops, executed = _retry_overflow(result, loops, executed, params_o, noise_o, positions,
+                                                  settings, capacity, width)
+    if n_dev > 1 or n_jobs > width:
+        first = np.zeros(n_jobs, dtype=np.int64)
+        first[order[::-1]] = np.arange(len(order))[::-1]  # first slot of each job (padding repeats)
+        result = jax.tree_util.tree_map(lambda a: a[first], result)
+    useful = jnp.sum(result.lane_iterations)
+    utilisation = useful / jnp.maximum(executed, 1)
+    if concrete:
+        loops, utilisation = np.asarray(loops), float(utilisation)
+    return BatchResult(result=result, loop_iterations=loops, lanes=width, lane_utilisation=utilisation)
 
 
-def _retry_overflow(result, loops, params, noise, positions, settings, capacity, width):
+def _retry_overflow(result, loops, executed, params, noise, positions, settings, capacity, width):
     """With the default capacity, rerun the jobs that overflowed with more slots (outside jit),
     so a crowded scene costs a recompile instead of a failed simulation."""
     n = positions.shape[0]
@@ -394,8 +447,9 @@ def _retry_overflow(result, loops, params, noise, positions, settings, capacity,
         again, more = _run_queue_jit(sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over],
                                      positions, settings, capacity, w, max(1, w // 8))
         result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
-        loops = loops + more
-    return result, loops
+        loops = jnp.concatenate([loops, more[None]])
+        executed = executed + w * more
+    return result, loops, executed
 
 
 def simulate(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> Result:
@@ -408,5 +462,5 @@ def simulate(params: Params, noise: Noise, settings: Settings = Settings(), posi
     concrete inputs are validated here, before anything is compiled."""
     params = Params(*(jnp.asarray(v)[None] for v in Params(*params)))
     noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None])
-    result, _ = run_jobs(params, noise, settings, positions)
-    return jax.tree_util.tree_map(lambda a: a[0], result)
+    batch = run_jobs(params, noise, settings, positions)
+    return jax.tree_util.tree_map(lambda a: a[0], batch.result)

@@ -179,13 +179,12 @@ def test_job_queue_matches_single_runs_and_repeats_exactly():
     noises = [draw_noise(s, N, 0.5) for s in range(len(alphas))]
     params = Params(np.full(6, 1.1), alphas, np.full(6, 0.4))
     noise = Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]))
-    r, loops = run_jobs(params, noise, SMALL, lanes=2)
-    again, _ = run_jobs(params, noise, SMALL, lanes=2)
+    batch = run_jobs(params, noise, SMALL, lanes=2)
+    r, again = batch.result, run_jobs(params, noise, SMALL, lanes=2).result
     np.testing.assert_array_equal(np.asarray(r.g), np.asarray(again.g))
     assert np.all(np.asarray(r.status) == Status.CONVERGED)
     for i in (1, 4):
         single = simulate(Params(1.1, alphas[i], 0.4), noises[i], SMALL)
         assert abs(float(r.g[i]) - float(single.g)) < ROUNDING_FLOOR
         assert int(r.load_steps[i]) == int(single.load_steps)
-    utilisation = float(np.sum(r.lane_iterations)) / (2 * int(loops))
-    assert 0.5 < utilisation <= 1.0
+    assert batch.lanes == 2 and 0.5 < batch.lane_utilisation <= 1.0

@@ -1,0 +1,51 @@
+"""A whole study design in one jitted call: every parameter sample × every seed (Algorithm 1).
+
+``simulate_batch(samples [C, P], noises [R, N])`` runs the ``R × C`` simulations as one job
+queue (:func:`jaxpd.simulate.run_jobs`) and returns results with leading axes ``[R, C]``:
+the same noise ω(r) for every sample of seed ``r``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .params import ParameterError, Params, Settings
+from .scene import Noise, draw_noise
+from .simulate import BatchResult, run_jobs
+
+__all__ = ["BatchResult", "noises_for_seeds", "params_from_samples", "simulate_batch"]
+
+
+def noises_for_seeds(seeds, n_cells: int, d: float) -> Noise:
+    """Stack the noise of each seed: fields of shape (R, N)."""
+    noises = [draw_noise(int(s), n_cells, d) for s in seeds]
+    return Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]))
+
+
+def params_from_samples(samples) -> Params:
+    """Columns ``delta, alpha, beta`` (a fourth, the dummy γ of the Sobol study, is ignored)."""
+    samples = np.asarray(samples, dtype=float)
+    if samples.ndim != 2 or samples.shape[1] not in (3, 4):
+        raise ParameterError(
+            f"samples must have shape (C, 3) or (C, 4) with columns delta, alpha, beta[, dummy]; got {samples.shape}"
+        )
+    return Params(samples[:, 0], samples[:, 1], samples[:, 2])
+
+
+def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
+                   lanes: int | None = None, devices=None) -> BatchResult:
+    """Run every sample (rows of ``samples``) with every seed's noise (``noises`` fields of
+    shape (R, N)) in one jitted while loop; results have leading axes ``[R, C]``."""
+    params = params_from_samples(samples)
+    n_samples = params.delta.shape[0]
+    omega, dying = np.asarray(noises.omega), np.asarray(noises.dying)
+    if omega.ndim != 2:
+        raise ParameterError(f"noises must have fields of shape (R, N); got omega of shape {omega.shape}")
+    n_seeds = omega.shape[0]
+    flat_params = Params(*(np.tile(v, n_seeds) for v in params))
+    flat_noise = Noise(np.repeat(omega, n_samples, axis=0), np.repeat(dying, n_samples, axis=0))
+    batch = run_jobs(flat_params, flat_noise, settings, positions, lanes=lanes, devices=devices)
+    shaped = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (n_seeds, n_samples) + a.shape[1:]), batch.result)
+    return batch._replace(result=shaped)
