@@ -3,6 +3,8 @@ tissue shrinkage (Lejeune et al.)."""
 
 import jax
 
+__version__ = "0.1.0"
+
 # Physics defaults to float64 (Settings.dtype); float32 remains available per simulation.
 jax.config.update("jax_enable_x64", True)
 

@@ -1,0 +1,206 @@
+"""Long studies in chunks on disk: resumable, refusing foreign or corrupt checkpoints, and
+spread over processes (multi-controller JAX) with no new machinery.
+
+The ``R × C`` simulations of a design (seed-major: job ``r C + c`` is sample ``c`` with the noise
+of seed ``r``) are cut into chunks of ``chunk_size`` jobs. Each finished chunk is written
+atomically to ``out/chunks/chunk_XXXXX.npz`` with the study's fingerprint and a checksum of its
+arrays. Rerunning the same study skips finished chunks (so it resumes, and gives results
+bit-identical to an uninterrupted run: each chunk is the same computation either way).
+Process ``i`` of ``n`` (``jax.process_index()`` / ``jax.process_count()`` after
+``jax.distributed.initialize``) computes chunks ``k ≡ i (mod n)`` into the same folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from . import __version__
+from .batch import noises_for_seeds, params_from_samples
+from .io import write_json, write_npz
+from .params import ParameterError, Params, Settings
+from .scene import Noise, n_cells_for_rings
+from .simulate import prepare_scene, run_jobs
+
+__all__ = ["StudyError", "StudyResult", "run_study", "FIELDS"]
+
+# Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
+FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
+          "max_neighbours", "lane_iterations")
+MISSING = -1  # status of a job whose chunk has not been computed (yet, or by this process)
+
+
+class StudyError(RuntimeError):
+    """A checkpoint that does not belong to this study, or that is damaged."""
+
+
+class StudyResult(NamedTuple):
+    """Fields of :data:`FIELDS` with leading axes ``[R, C]`` (``status == -1`` and NaN ``g``
+    for jobs not computed); ``complete`` when every chunk is on disk; ``seconds`` of computing
+    in this call; ``executed``/``useful`` lane-iterations of the chunks computed in this call."""
+
+    data: dict
+    complete: bool
+    n_chunks: int
+    computed_chunks: int
+    seconds: float
+    lane_utilisation: float
+
+
+def _fingerprint(samples, seeds, d, settings: Settings, positions) -> str:
+    h = hashlib.sha256()
+    for part in (np.ascontiguousarray(samples, np.float64), np.asarray(seeds, np.int64),
+                 np.asarray(positions, np.float64)):
+        h.update(part.tobytes())
+        h.update(str(part.shape).encode())
+    h.update(repr((float(d), settings, __version__)).encode())
+    return h.hexdigest()
+
+
+def _checksum(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(key.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+    return h.hexdigest()
+
+
+def _read_chunk(path: Path, fingerprint: str, k: int, size: int) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {key: f[key] for key in f.files}
+    except Exception as exc:
+        raise StudyError(
+            f"checkpoint {path} is damaged (not a readable .npz: {type(exc).__name__}); delete it to recompute"
+        ) from None
+    meta = arrays.pop("_meta", None)
+    try:
+        meta = json.loads(str(meta))
+    except Exception:
+        raise StudyError(f"checkpoint {path} is damaged (no readable metadata); delete it to recompute") from None
+    if meta.get("fingerprint") != fingerprint:
+        raise StudyError(
+            f"checkpoint {path} belongs to a study with different arguments; use a new output folder "
+            "or delete the old one (checkpoints are never mixed)"
+        )
+    if meta.get("chunk") != k or any(np.shape(arrays.get(key, ()))[:1] != (size,) for key in FIELDS):
+        raise StudyError(f"checkpoint {path} does not hold chunk {k} of this study; delete it to recompute")
+    if meta.get("checksum") != _checksum(arrays):
+        raise StudyError(f"checkpoint {path} is damaged (checksum mismatch); delete it to recompute that chunk")
+    return arrays
+
+
+class _Progress:
+    """A one-line progress bar on stderr: chunks, simulations, rate, ETA."""
+
+    def __init__(self, total_chunks, total_sims, enabled):
+        self.total_chunks, self.total_sims, self.enabled = total_chunks, total_sims, enabled
+        self.t0 = time.perf_counter()
+        self.done_sims = 0
+
+    def update(self, chunks_done, sims_done, computed_sims):
+        if not self.enabled:
+            return
+        self.done_sims += computed_sims
+        elapsed = time.perf_counter() - self.t0
+        rate = self.done_sims / elapsed if elapsed > 0 else 0.0
+        left = self.total_sims - sims_done
+        eta = left / rate if rate > 0 else float("nan")
+        width = 24
+        filled = int(width * sims_done / max(self.total_sims, 1))
+        bar = "#" * filled + "-" * (width - filled)
+        eta_text = f"{eta:6.0f}s" if np.isfinite(eta) else "     ?"
+        print(f"\r[{bar}] chunk {chunks_done}/{self.total_chunks}  {sims_done}/{self.total_sims} sims  "
+              f"{rate:7.2f} sims/s  ETA {eta_text}", end="" if sims_done < self.total_sims else "\n",
+              file=sys.stderr, flush=True)
+
+
+def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
+              chunk_size: int = 1024, lanes: int | None = None, devices=None, progress: bool = True,
+              process_index: int | None = None, process_count: int | None = None) -> StudyResult:
+    """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
+    (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
+    disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``."""
+    samples = np.asarray(samples, dtype=float)
+    params_from_samples(samples)  # validates the shape
+    seeds = np.asarray(seeds, dtype=np.int64)
+    if seeds.ndim != 1 or seeds.size < 1:
+        raise ParameterError(f"seeds must be a non-empty list of integers, got shape {seeds.shape}")
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+        raise ParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    n_cells = n_cells_for_rings(settings.rings) if positions is None else len(positions)
+    noises = noises_for_seeds(seeds, n_cells, d)
+    positions, _ = prepare_scene(Noise(noises.omega[:1], noises.dying[:1]), settings, positions)
+    flat = Params(*(np.tile(v, len(seeds)) for v in params_from_samples(samples)))
+    n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
+    omega = np.repeat(noises.omega, n_samples, axis=0)
+    dying = np.repeat(noises.dying, n_samples, axis=0)
+    if process_index is None or process_count is None:
+        import jax
+
+        process_index, process_count = jax.process_index(), jax.process_count()
+    fingerprint = _fingerprint(samples, seeds, d, settings, positions)
+    n_chunks = -(-n_jobs // chunk_size)
+    out = None if out is None else Path(out)
+    if out is not None:
+        manifest = out / "study.json"
+        record = {"fingerprint": fingerprint, "n_jobs": n_jobs, "chunk_size": chunk_size, "n_chunks": n_chunks,
+                  "n_samples": n_samples, "n_seeds": len(seeds), "d": d, "jaxpd": __version__}
+        if manifest.exists():
+            try:
+                old = json.loads(manifest.read_text())
+            except Exception:
+                raise StudyError(f"{manifest} is damaged; delete the folder or use a new one") from None
+            if old.get("fingerprint") != fingerprint or old.get("chunk_size") != chunk_size:
+                raise StudyError(
+                    f"{out} holds a study with different arguments (samples, seeds, d, settings or chunk "
+                    "size); use a new output folder or delete the old one (checkpoints are never mixed)"
+                )
+        elif process_index == 0:
+            write_json(manifest, record)
+    data = {key: None for key in FIELDS}
+    bar = _Progress(n_chunks, n_jobs, progress)
+    computed, seconds, executed, useful, done_sims, done_chunks = 0, 0.0, 0.0, 0.0, 0, 0
+    pieces = {}
+    for k in range(n_chunks):
+        lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
+        path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
+        if path is not None and path.exists():
+            pieces[k] = _read_chunk(path, fingerprint, k, hi - lo)
+        elif k % process_count == process_index:
+            t0 = time.perf_counter()
+            batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(omega[lo:hi], dying[lo:hi]), settings,
+                             positions, lanes=lanes, devices=devices)
+            arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
+            seconds += time.perf_counter() - t0
+            chunk_useful = float(np.sum(arrays["lane_iterations"]))
+            useful += chunk_useful
+            executed += chunk_useful / max(batch.lane_utilisation, 1e-12)
+            if path is not None:
+                meta = {"fingerprint": fingerprint, "chunk": k, "checksum": _checksum(arrays)}
+                write_npz(path, _meta=np.asarray(json.dumps(meta)), **arrays)
+            pieces[k] = arrays
+            computed += 1
+            bar.update(done_chunks + 1, done_sims + hi - lo, hi - lo)
+        else:
+            continue
+        done_chunks += 1
+        done_sims += hi - lo
+    complete = len(pieces) == n_chunks
+    for key in FIELDS:
+        template = next(iter(pieces.values()))[key] if pieces else np.zeros((1,))
+        full = np.full((n_jobs,) + template.shape[1:], MISSING if key == "status" else 0, template.dtype)
+        if key in ("g", "J", "F", "residual"):
+            full = full.astype(float)
+            full[...] = np.nan
+        for k, arrays in pieces.items():
+            full[k * chunk_size: k * chunk_size + len(arrays[key])] = arrays[key]
+        data[key] = full.reshape((len(seeds), n_samples) + template.shape[1:])
+    return StudyResult(data=data, complete=complete, n_chunks=n_chunks, computed_chunks=computed,
+                       seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"))

@@ -1,0 +1,108 @@
+"""Batched studies: one call for R seeds × C samples, chunks that resume, devices and processes."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from jaxpd import Noise, Params, Settings, Status, noises_for_seeds, simulate, simulate_batch
+from jaxpd.params import ParameterError
+from jaxpd.study import StudyError, run_study
+
+TINY = Settings(rings=1)  # 7 cells
+SAMPLES = np.array([[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5],
+                    [1.08, 0.5, 0.5, 0.7], [1.12, 0.7, 0.3, 0.2]])
+SEEDS = [0, 1, 2]
+
+
+@pytest.fixture(scope="module")
+def batch():
+    return simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY, lanes=4)
+
+
+def test_batch_has_seed_and_sample_axes_and_matches_single_runs(batch):
+    assert batch.result.g.shape == (3, 5)
+    noises = noises_for_seeds(SEEDS, 7, 0.5)
+    for r, c in [(0, 0), (2, 1), (1, 4)]:
+        single = simulate(Params(*SAMPLES[c, :3]), Noise(noises.omega[r], noises.dying[r]), TINY)
+        assert int(single.status) == int(batch.result.status[r, c])
+        if Status.of(single.status).ok:
+            assert abs(float(single.g) - float(batch.result.g[r, c])) < 1e-4
+
+
+def test_every_sample_of_a_seed_sees_the_same_noise(batch):
+    """Algorithm 1: samples 0 and 3 differ only in the dummy, so they give identical g."""
+    g = np.asarray(batch.result.g)
+    np.testing.assert_array_equal(g[:, 0], g[:, 3])
+    assert len(set(np.round(g[:, 1], 12))) == 3  # and the seeds do differ
+
+
+def test_lane_utilisation_is_reported(batch):
+    assert batch.lanes == 4
+    assert 0.7 < batch.lane_utilisation <= 1.0
+
+
+def test_bad_samples_are_refused():
+    with pytest.raises(ParameterError, match="samples"):
+        simulate_batch(np.zeros((3, 2)), noises_for_seeds([0], 7, 0.5), TINY)
+    with pytest.raises(ParameterError, match="alpha"):
+        simulate_batch(np.array([[1.08, 1.5, 0.0]]), noises_for_seeds([0], 7, 0.5), TINY)
+
+
+def test_study_resumes_bit_identically_and_refuses_foreign_checkpoints(tmp_path, batch):
+    out = tmp_path / "study"
+    first = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+    assert first.complete and first.computed_chunks == 4
+    (out / "chunks" / "chunk_00002.npz").unlink()  # as if interrupted before that chunk
+    again = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+    assert again.computed_chunks == 1
+    for key in first.data:
+        np.testing.assert_array_equal(first.data[key], again.data[key])
+    np.testing.assert_allclose(first.data["g"], np.asarray(batch.result.g), atol=1e-4)
+    with pytest.raises(StudyError, match="different arguments"):
+        run_study(SAMPLES, [0, 1, 5], 0.5, TINY, out, chunk_size=4, progress=False)
+    (out / "chunks" / "chunk_00001.npz").write_bytes(b"not an npz")
+    with pytest.raises(StudyError, match="damaged"):
+        run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False)
+
+
+def test_tampered_chunk_is_refused(tmp_path):
+    out = tmp_path / "study"
+    run_study(SAMPLES[:2], [0], 0.5, TINY, out, chunk_size=2, progress=False)
+    path = out / "chunks" / "chunk_00000.npz"
+    with np.load(path) as f:
+        arrays = {k: f[k] for k in f.files}
+    arrays["g"] = arrays["g"] + 1.0
+    np.savez(path, **arrays)
+    with pytest.raises(StudyError, match="checksum"):
+        run_study(SAMPLES[:2], [0], 0.5, TINY, out, chunk_size=2, progress=False)
+
+
+def test_processes_share_the_chunks(tmp_path):
+    out = tmp_path / "study"
+    part = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=1, process_count=2)
+    assert not part.complete and part.computed_chunks == 2
+    assert np.all(part.data["status"][0, :4] == -1)  # chunk 0 belongs to process 0
+    rest = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=2)
+    assert rest.complete and rest.computed_chunks == 2
+
+
+def test_two_devices_give_the_same_numbers(batch):
+    script = textwrap.dedent(f"""
+        import numpy as np, jax
+        from jaxpd import Settings, noises_for_seeds, simulate_batch
+        assert len(jax.devices()) == 2
+        b = simulate_batch(np.array({SAMPLES.tolist()}), noises_for_seeds({SEEDS}, 7, 0.5), Settings(rings=1), lanes=4)
+        assert len(b.loop_iterations) == 2
+        np.save("g.npy", np.asarray(b.result.g))
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    cwd = os.getcwd()
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    g2 = np.load(os.path.join(cwd, "g.npy"))
+    os.remove(os.path.join(cwd, "g.npy"))
+    np.testing.assert_allclose(g2, np.asarray(batch.result.g), atol=1e-4, equal_nan=True)
