@@ -1,0 +1,214 @@
+"""Sobol sensitivity analysis of the stochastic model (Section 3, Algorithm 1, Appendix B).
+
+The simulations are run elsewhere; this module only samples the parameters and analyses the
+outputs ``g`` of shape ``(R, C)``: ``R`` seeds (each seed's noise ω(r) is the same for every
+sample, as Algorithm 1 asks) by ``C = N (D + 2)`` Saltelli samples, NaN where a simulation did
+not converge.
+
+* Method 2 (Hart et al. 2017, the paper's choice): Sobol indices per seed, then their mean.
+* Method 1 (Marino et al. 2008): the mean of ``g`` over seeds per sample, then one analysis.
+
+``D = 4``: ``δ, α, β`` of Table 1 and a dummy ``γ`` on ``[0, 1]`` that enters nothing, whose
+indices are the significance threshold of Marino et al. Pure NumPy/SALib/matplotlib: no JAX here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+from SALib.analyze import sobol as sobol_analyze
+from SALib.sample import sobol as sobol_sample
+from scipy import stats
+
+from .params import PARAM_RANGES, ParameterError
+
+__all__ = [
+    "NAMES", "PAPER", "problem", "sample", "analyze_method1", "analyze_method2", "convergence",
+    "plot_convergence", "table", "salib_model",
+]
+
+NAMES = ("delta", "alpha", "beta", "dummy")
+D = len(NAMES)
+SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "dummy": "γ"}
+
+# Table B.1 (R = 70, C = 1500), in the layout of the analysis outputs.
+PAPER = {
+    "method1": {
+        "S1": {"delta": 0.03, "alpha": 0.90, "beta": 0.02, "dummy": 0.0},
+        "ST": {"delta": 0.08, "alpha": 0.94, "beta": 0.02, "dummy": 0.0},
+    },
+    "method2": {
+        "S1": {"delta": 0.03, "alpha": 0.67, "beta": 0.02, "dummy": 0.0},
+        "ST": {"delta": 0.31, "alpha": 0.90, "beta": 0.24, "dummy": 0.0},
+    },
+}
+
+
+def problem() -> dict:
+    """A fresh SALib problem dict: Table 1's ranges and the dummy ``γ ∈ [0, 1]``."""
+    bounds = [list(PARAM_RANGES[n]) for n in NAMES[:3]] + [[0.0, 1.0]]
+    return {"num_vars": D, "names": list(NAMES), "bounds": bounds}
+
+
+def sample(N: int, seed: int = 0) -> np.ndarray:
+    """Saltelli samples ``(C, 4)``, ``C = N (D + 2) = 6 N``, from SALib's scrambled Sobol sampler
+    with ``calc_second_order=False``; columns in the order of :data:`NAMES`.
+
+    SALib lays the design out in blocks of ``D + 2`` rows per base point ``i`` (``A_i``, the
+    ``D`` rows ``AB_i^j``, ``B_i``), and the base points are the first ``N`` points of one
+    scrambled Sobol sequence. Hence for a power of two ``N' < N`` the first ``N' (D + 2)`` rows
+    equal ``sample(N', seed)``: a prefix of the columns of ``g`` is itself a valid design, which
+    :func:`convergence` uses.
+    """
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N & (N - 1):
+        raise ParameterError(f"N must be a positive power of two (Sobol balance), got N={N!r}")
+    return sobol_sample.sample(problem(), int(N), calc_second_order=False, seed=seed)
+
+
+def _as_g(g) -> np.ndarray:
+    g = np.asarray(g, dtype=float)
+    if g.ndim == 1:
+        g = g[None, :]
+    if g.ndim != 2 or g.shape[1] == 0 or g.shape[1] % (D + 2):
+        raise ValueError(f"g must have shape (R, N (D + 2)) with D = {D}, got {g.shape}")
+    return g
+
+
+def _salib(y, num_resamples, conf_level, seed):
+    # SALib ignores a falsy seed (0) and would draw from NumPy's global state: shift by one.
+    return sobol_analyze.analyze(
+        problem(), y, calc_second_order=False, num_resamples=num_resamples,
+        conf_level=conf_level, seed=seed + 1,
+    )
+
+
+def _named(values) -> dict:
+    return {n: float(v) for n, v in zip(NAMES, values)}
+
+
+def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
+    """Method 2: one SALib analysis per seed row of ``g``, then the mean over seeds.
+
+    A seed row with any non-finite value is left out whole (its Sobol design is incomplete) and
+    counted in ``n_failed``; ``n_seeds_used`` rows remain. ``S1``/``ST`` are the means,
+    ``S1_std``/``ST_std`` the spread (ddof 1) over seeds and ``S1_conf``/``ST_conf`` the
+    half-width of the ``conf_level`` confidence interval of the mean, Student-t:
+    ``t_{R-1} · std / √R`` (NaN with a single seed). ``S1_seeds``/``ST_seeds`` hold the per-seed
+    values (the distribution of Algorithm 1). SALib's bootstrap is not used here.
+    """
+    g = _as_g(g)
+    ok = np.isfinite(g).all(axis=1)
+    if not ok.any():
+        raise ValueError(f"no seed row of g converged at every sample (all {len(g)} rows hold NaN)")
+    per = [_salib(row, 2, conf_level, seed) for row in g[ok]]
+    R = len(per)
+    out = {"n_seeds_used": R, "n_failed": int((~ok).sum())}
+    q = stats.t.ppf(0.5 + conf_level / 2, R - 1) if R > 1 else np.nan
+    for key in ("S1", "ST"):
+        vals = np.array([p[key] for p in per])  # (R, D)
+        std = vals.std(axis=0, ddof=1) if R > 1 else np.zeros(D)
+        out[key] = _named(vals.mean(axis=0))
+        out[key + "_std"] = _named(std)
+        out[key + "_conf"] = _named(q * std / np.sqrt(R))
+        out[key + "_seeds"] = {n: vals[:, j] for j, n in enumerate(NAMES)}
+    return out
+
+
+def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 100) -> dict:
+    """Method 1: average ``g`` over seeds per sample, then one SALib analysis whose
+    ``S1_conf``/``ST_conf`` are SALib's bootstrap half-widths (normal quantile).
+
+    Each sample is averaged over the seeds that converged there; ``n_failed`` counts the samples
+    where some seed did not (their mean mixes fewer seeds). A sample without any converged seed
+    raises ``ValueError``.
+    """
+    g = _as_g(g)
+    finite = np.isfinite(g)
+    counts = finite.sum(axis=0)
+    if (counts == 0).any():
+        bad = np.flatnonzero(counts == 0)
+        raise ValueError(
+            f"{len(bad)} samples have no converged seed (first: column {bad[0]}); "
+            "Method 1 needs at least one per sample"
+        )
+    mean = np.where(finite, g, 0.0).sum(axis=0) / counts
+    res = _salib(mean, num_resamples, conf_level, seed)
+    out = {"n_seeds_used": int(finite.any(axis=1).sum()), "n_failed": int((counts < len(g)).sum())}
+    for key in ("S1", "S1_conf", "ST", "ST_conf"):
+        out[key] = _named(res[key])
+    return out
+
+
+def convergence(g, Ns, Rs, conf_level: float = 0.95) -> dict:
+    """Method 2's indices against the design size (first ``N' (D + 2)`` columns, all seeds) and
+    against the number of seeds (first ``R'`` rows, all columns), for Fig. 4.
+
+    Returns ``{"N", "C", "R": arrays, "by_N", "by_R": {"S1", "ST", "S1_conf", "ST_conf":
+    {name: array}}, "R_all", "C_all": the full sizes held fixed in each sweep}``. Powers of two ``N'`` make each prefix exactly ``sample(N')``.
+    """
+    g = _as_g(g)
+    N_max = g.shape[1] // (D + 2)
+    Ns, Rs = [int(n) for n in Ns], [int(r) for r in Rs]
+    if any(not 2 <= n <= N_max for n in Ns):
+        raise ValueError(f"each N' must lie in [2, {N_max}] for g with {g.shape[1]} columns, got {Ns}")
+    if any(not 1 <= r <= len(g) for r in Rs):
+        raise ValueError(f"each R' must lie in [1, {len(g)}], got {Rs}")
+
+    def collect(results):
+        keys = ("S1", "ST", "S1_conf", "ST_conf")
+        return {k: {n: np.array([res[k][n] for res in results]) for n in NAMES} for k in keys}
+
+    by_N = [analyze_method2(g[:, : n * (D + 2)], conf_level) for n in Ns]
+    by_R = [analyze_method2(g[:r], conf_level) for r in Rs]
+    return {
+        "N": np.array(Ns), "C": np.array(Ns) * (D + 2), "R": np.array(Rs),
+        "by_N": collect(by_N), "by_R": collect(by_R), "R_all": len(g), "C_all": g.shape[1],
+    }
+
+
+def plot_convergence(conv: dict, path) -> None:
+    """Two panels like Fig. 4: indices against ``C`` (upper) and against ``R`` (lower); ``S``
+    solid, ``T`` dashed, one colour per parameter."""
+    colours = {"delta": "tab:blue", "alpha": "tab:red", "beta": "tab:green", "dummy": "tab:grey"}
+    fig = Figure(figsize=(7, 7), constrained_layout=True)
+    axes = fig.subplots(2, 1)
+    for ax, x, key, label in ((axes[0], conv["C"], "by_N", "C"), (axes[1], conv["R"], "by_R", "R")):
+        for n in NAMES:
+            s = SYMBOLS[n]
+            ax.plot(x, conv[key]["S1"][n], "-o", ms=3, color=colours[n], label=f"$S_{s}$")
+            ax.plot(x, conv[key]["ST"][n], "--s", ms=3, color=colours[n], label=f"$T_{s}$")
+        ax.set_xlabel(label)
+        ax.set_ylabel("Sobol index")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"convergence in C (R = {conv['R_all']})")
+    axes[1].set_title(f"convergence in R (C = {conv['C_all']})")
+    axes[0].legend(ncol=4, fontsize=8)
+    fig.savefig(path, dpi=110)
+
+
+def table(method1: dict, method2: dict) -> str:
+    """Table B.1's layout, ours (± confidence half-width) beside the paper's numbers."""
+    head = f"{'':6}{'ours M1':>16}{'ours M2':>16}{'paper M1':>10}{'paper M2':>10}"
+    lines = [head, "-" * len(head)]
+    for n in NAMES:
+        for letter, key in (("T", "ST"), ("S", "S1")):
+            ours = [f"{m[key][n]:.2f} ± {m[key + '_conf'][n]:.2f}" for m in (method1, method2)]
+            paper = [f"{PAPER[m][key][n]:.2f}" for m in ("method1", "method2")]
+            lines.append(f"{letter}_{SYMBOLS[n]:<4}{ours[0]:>16}{ours[1]:>16}{paper[0]:>10}{paper[1]:>10}")
+    return "\n".join(lines)
+
+
+def salib_model(run):
+    """Wrap ``run(samples (C, 4)) -> g (R, C)`` as ``f(X) -> (C, R)`` for
+    ``SALib.ProblemSpec.evaluate``: one output column per seed, so ``sp.analyze_sobol(
+    calc_second_order=False)`` gives Method 2's per-seed indices (outputs ``Y1 … YR``)."""
+
+    def f(X, *args, **kwargs):
+        X = np.asarray(X, dtype=float)
+        g = np.asarray(run(X, *args, **kwargs), dtype=float)
+        if g.ndim != 2 or g.shape[1] != len(X):
+            raise ValueError(f"run must return g of shape (R, {len(X)}), got {g.shape}")
+        return g.T
+
+    return f

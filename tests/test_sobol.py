@@ -1,0 +1,211 @@
+"""The Sobol analysis (jaxpd.sobol) on synthetic stochastic models with known indices.
+
+Each model is g_r(X) = f(X, ω_r): seed r's noise ω_r is drawn once and is the same at every
+sample, as in Algorithm 1, and the dummy γ enters nothing.
+"""
+
+import numpy as np
+import pytest
+from SALib import ProblemSpec
+
+from jaxpd import ParameterError
+from jaxpd import sobol
+from jaxpd.sobol import NAMES
+
+LO = np.array([1.01, 0.3, 0.0, 0.0])
+HI = np.array([1.15, 1.0, 1.0, 1.0])
+N = 1024  # C = 6144; every analysis below takes well under a second
+
+
+def unit(X):
+    return (np.asarray(X) - LO) / (HI - LO)
+
+
+def ishigami_seeds(R, seed=0):
+    """Per-seed Ishigami coefficients a_r, b_r and an affine change g -> s_r g + c_r (which leaves
+    the indices alone): a noisy Ishigami of (δ, α, β) mapped to [-π, π]^3."""
+    rng = np.random.default_rng(seed)
+    a = 7.0 * (1 + 0.1 * rng.standard_normal(R))
+    b = 0.1 * (1 + 0.1 * rng.standard_normal(R))
+    return a, b, rng.uniform(0.5, 2.0, R), rng.normal(0.0, 3.0, R)
+
+
+def ishigami_run(X, R=16, seed=0):
+    a, b, s, c = (v[:, None] for v in ishigami_seeds(R, seed))
+    x = -np.pi + 2 * np.pi * unit(X)[:, :3]
+    f = np.sin(x[:, 0]) + a * np.sin(x[:, 1]) ** 2 + b * x[:, 2] ** 4 * np.sin(x[:, 0])
+    return s * f + c
+
+
+def ishigami_indices(a, b):
+    """Analytic first-order and total indices (δ, α, β, γ) of Ishigami(a, b)."""
+    V1 = 0.5 * (1 + b * np.pi**4 / 5) ** 2
+    V2 = a**2 / 8
+    V13 = 8 * b**2 * np.pi**8 / 225
+    V, zero = V1 + V2 + V13, 0 * V1
+    return np.array([V1, V2, zero, zero]) / V, np.array([V1 + V13, V2, V13, zero]) / V
+
+
+def interacting_run(X, w):
+    """g_r = α + 4 w_r (δ - ½)(β - ½) on the unit cube: the seed noise w_r switches a pure δ-β
+    interaction on with a random sign, which averaging over seeds (Method 1) cancels."""
+    u = unit(X)
+    return u[:, 1][None] + 4 * w[:, None] * (u[:, 0] - 0.5)[None] * (u[:, 2] - 0.5)[None]
+
+
+@pytest.fixture(scope="module")
+def design():
+    return sobol.sample(N)
+
+
+@pytest.fixture(scope="module")
+def ishigami(design):
+    g = ishigami_run(design)
+    return g, sobol.analyze_method2(g)
+
+
+def test_method2_recovers_analytic_indices(ishigami):
+    g, res = ishigami
+    S, T = ishigami_indices(*ishigami_seeds(len(g))[:2])
+    for j, n in enumerate(NAMES):
+        assert res["S1"][n] == pytest.approx(S[j].mean(), abs=0.03), n
+        assert res["ST"][n] == pytest.approx(T[j].mean(), abs=0.03), n
+        # the spread over seeds follows that of the analytic per-seed indices
+        assert res["ST_std"][n] == pytest.approx(T[j].std(ddof=1), abs=0.02), n
+    assert res["n_seeds_used"] == len(g) and res["n_failed"] == 0
+    assert len(res["S1_seeds"]["alpha"]) == len(g)
+
+
+def test_dummy_within_confidence_of_zero_and_T_at_least_S(ishigami, design):
+    _, m2 = ishigami
+    m1 = sobol.analyze_method1(ishigami_run(design))
+    for res in (m1, m2):
+        assert abs(res["S1"]["dummy"]) <= res["S1_conf"]["dummy"] + 1e-12
+        assert abs(res["ST"]["dummy"]) <= res["ST_conf"]["dummy"] + 1e-12
+        for n in NAMES:
+            assert res["ST"][n] >= res["S1"][n] - res["S1_conf"][n] - res["ST_conf"][n], n
+    # a parameter that matters is well above the dummy threshold
+    assert m2["ST"]["beta"] - m2["ST_conf"]["beta"] > m2["ST"]["dummy"] + m2["ST_conf"]["dummy"]
+
+
+def test_method2_confidence_is_student_t_half_width(ishigami):
+    _, res = ishigami
+    R = res["n_seeds_used"]
+    seeds = res["S1_seeds"]["alpha"]
+    assert res["S1"]["alpha"] == pytest.approx(seeds.mean())
+    from scipy import stats
+
+    half = stats.t.ppf(0.975, R - 1) * seeds.std(ddof=1) / np.sqrt(R)
+    assert res["S1_conf"]["alpha"] == pytest.approx(half)
+
+
+def test_nan_rows_are_excluded_and_counted(design, ishigami):
+    g, _ = ishigami
+    bad = g.copy()
+    bad[2, 5] = np.nan
+    bad[7, :] = np.nan
+    res = sobol.analyze_method2(bad)
+    assert res["n_failed"] == 2 and res["n_seeds_used"] == len(g) - 2
+    ref = sobol.analyze_method2(np.delete(g, [2, 7], axis=0))
+    for n in NAMES:
+        assert np.isfinite(res["S1"][n]) and np.isfinite(res["ST"][n])
+        assert res["S1"][n] == pytest.approx(ref["S1"][n], abs=1e-12)
+        assert res["ST_conf"][n] == pytest.approx(ref["ST_conf"][n], abs=1e-12)
+    with pytest.raises(ValueError, match="no seed row"):
+        sobol.analyze_method2(np.full_like(g, np.nan))
+
+
+def test_method1_averages_over_converged_seeds(ishigami):
+    g, _ = ishigami
+    bad = g.copy()
+    bad[0, [3, 10]] = np.nan
+    bad[4, 10] = np.nan
+    res = sobol.analyze_method1(bad)
+    assert res["n_failed"] == 2
+    ref = sobol.analyze_method1(np.nanmean(bad, axis=0)[None])
+    assert all(res["ST"][n] == pytest.approx(ref["ST"][n], abs=1e-12) for n in NAMES)
+    bad[:, 7] = np.nan
+    with pytest.raises(ValueError, match="no converged seed"):
+        sobol.analyze_method1(bad)
+
+
+def test_method1_loses_noise_interaction_that_method2_keeps(design):
+    w = np.random.default_rng(3).standard_normal(32)
+    g = interacting_run(design, w)
+    m1, m2 = sobol.analyze_method1(g), sobol.analyze_method2(g)
+    # analytic: Var(α) = 1/12, Var(interaction) = 16 w² / 144 = w² / 9 (pure interaction)
+    share = lambda v: v / 9 / (1 / 12 + v / 9)
+    expect_T2, expect_T1 = share(w**2).mean(), share(w.mean() ** 2)
+    for n in ("delta", "beta"):
+        assert m2["ST"][n] == pytest.approx(expect_T2, abs=0.03)
+        assert m1["ST"][n] == pytest.approx(expect_T1, abs=0.03)
+        assert m2["ST"][n] > m1["ST"][n] + 0.2  # Table B.1: Method 1 loses T_δ, T_β
+        assert abs(m2["S1"][n]) < 0.03 and abs(m1["S1"][n]) < 0.03
+    assert m1["S1"]["alpha"] > m2["S1"]["alpha"] + 0.2  # and overstates S_α
+    assert m2["S1"]["alpha"] == pytest.approx((1 - share(w**2)).mean(), abs=0.03)
+
+
+@pytest.mark.parametrize("bad", [0, 3, 100, 250, -4, 2.0, True])
+def test_sample_rejects_non_power_of_two(bad):
+    with pytest.raises(ParameterError, match="N="):
+        sobol.sample(bad)
+
+
+def test_sample_shape_bounds_and_prefix_design(design):
+    assert design.shape == (6 * N, 4)
+    assert np.all(design >= LO) and np.all(design <= HI)
+    for n in (16, 128):
+        assert np.array_equal(design[: 6 * n], sobol.sample(n))
+    assert not np.array_equal(sobol.sample(16, seed=1), sobol.sample(16))
+    # the prefix's analysis is the analysis of the smaller design
+    g = ishigami_run(design, R=4)
+    small = sobol.analyze_method2(g[:, : 6 * 128])
+    direct = sobol.analyze_method2(ishigami_run(sobol.sample(128), R=4))
+    assert small["ST"] == pytest.approx(direct["ST"], abs=1e-12)
+
+
+def test_problemspec_interop(design):
+    sp = ProblemSpec(sobol.problem())
+    sp.sample_sobol(256, calc_second_order=False, seed=0)
+    assert np.array_equal(sp.samples, sobol.sample(256))
+    sp.evaluate(sobol.salib_model(lambda X: ishigami_run(X, R=3)))
+    assert sp.results.shape == (6 * 256, 3)
+    sp.analyze_sobol(calc_second_order=False, seed=1)
+    res = sobol.analyze_method2(ishigami_run(sp.samples, R=3))
+    for r, out in enumerate(sp["outputs"]):
+        for j, n in enumerate(NAMES):
+            assert sp.analysis[out]["S1"][j] == pytest.approx(res["S1_seeds"][n][r], abs=1e-12)
+            assert sp.analysis[out]["ST"][j] == pytest.approx(res["ST_seeds"][n][r], abs=1e-12)
+
+
+def test_convergence_and_plot(design, tmp_path):
+    g = ishigami_run(design, R=8)
+    conv = sobol.convergence(g, Ns=[64, 256, N], Rs=[2, 4, 8])
+    assert list(conv["C"]) == [384, 1536, 6 * N] and list(conv["R"]) == [2, 4, 8]
+    assert (conv["R_all"], conv["C_all"]) == (8, 6 * N)
+    full = sobol.analyze_method2(g)
+    assert conv["by_N"]["ST"]["delta"][-1] == pytest.approx(full["ST"]["delta"])
+    assert conv["by_N"]["ST"]["delta"][0] == pytest.approx(sobol.analyze_method2(g[:, :384])["ST"]["delta"])
+    assert conv["by_R"]["S1"]["alpha"][-1] == pytest.approx(full["S1"]["alpha"])
+    assert conv["by_R"]["S1"]["alpha"][0] == pytest.approx(sobol.analyze_method2(g[:2])["S1"]["alpha"])
+    with pytest.raises(ValueError):
+        sobol.convergence(g, Ns=[2 * N], Rs=[1])
+    path = tmp_path / "fig4.png"
+    sobol.plot_convergence(conv, path)
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_table_has_paper_numbers(ishigami, design):
+    _, m2 = ishigami
+    m1 = sobol.analyze_method1(ishigami_run(design))
+    text = sobol.table(m1, m2)
+    rows = {line.split()[0]: line for line in text.splitlines()[2:]}
+    assert list(rows) == ["T_δ", "S_δ", "T_α", "S_α", "T_β", "S_β", "T_γ", "S_γ"]
+    paper = {"T_δ": ("0.08", "0.31"), "S_δ": ("0.03", "0.03"), "T_α": ("0.94", "0.90"),
+             "S_α": ("0.90", "0.67"), "T_β": ("0.02", "0.24"), "S_β": ("0.02", "0.02"),
+             "T_γ": ("0.00", "0.00"), "S_γ": ("0.00", "0.00")}
+    for key, (p1, p2) in paper.items():
+        assert rows[key].split()[-2:] == [p1, p2], key
+    assert f"{m2['ST']['delta']:.2f} ± {m2['ST_conf']['delta']:.2f}" in rows["T_δ"]
+    assert f"{m1['S1']['alpha']:.2f} ± {m1['S1_conf']['alpha']:.2f}" in rows["S_α"]
