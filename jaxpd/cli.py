@@ -40,6 +40,16 @@ def _parser():
     p.add_argument("--scene", type=Path, default=None, help=".npz with positions, omega, dying (replaces lattice and seed)")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     _settings_args(p)
+
+    p = sub.add_parser("sobol", help="the paper's stochastic Sobol study (Method 2 and Method 1)")
+    p.add_argument("--N", type=int, default=64, help="Saltelli base samples, a power of two (C = 6 N)")
+    p.add_argument("--R", type=int, default=8, help="seeds (repeated stochastic runs)")
+    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
+    p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
+    p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 128)")
+    p.add_argument("--out", type=Path, default=Path("out/sobol"), help="output folder (resumes if rerun)")
+    _settings_args(p)
     return parser
 
 
@@ -101,7 +111,65 @@ def cmd_simulate(args) -> int:
     return 0 if status.ok else 3
 
 
-COMMANDS = {"simulate": cmd_simulate}
+def cmd_sobol(args) -> int:
+    import numpy as np
+
+    from . import sobol
+    from .io import write_json, write_npz
+    from .scene import n_cells_for_rings
+    from .study import run_study
+
+    settings = _settings(args)
+    if isinstance(args.R, bool) or args.R < 1:
+        from .params import ParameterError
+
+        raise ParameterError(f"R (seeds) must be an integer >= 1, got {args.R}")
+    samples = sobol.sample(args.N, seed=args.sample_seed)
+    seeds = np.arange(args.R)
+    print(f"Sobol study: N = {args.N} (C = {len(samples)} samples) × R = {args.R} seeds = "
+          f"{len(samples) * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
+    study = run_study(samples, seeds, args.d, settings, args.out / "study", chunk_size=args.chunk_size,
+                      lanes=args.lanes)
+    g = np.asarray(study.data["g"])
+    status = np.asarray(study.data["status"])
+    n_failed = int(np.sum(status != 0))
+    m2 = sobol.analyze_method2(g)
+    m1 = sobol.analyze_method1(g)
+    keep = ("S1", "S1_conf", "ST", "ST_conf")
+    record = {
+        "method1": {k: m1[k] for k in keep},
+        "method2": {k: m2[k] for k in keep} | {"S1_std": m2["S1_std"], "ST_std": m2["ST_std"],
+                                               "n_seeds_used": m2["n_seeds_used"]},
+        "n_failed": n_failed,
+        "failed_by_status": {s.name.lower(): int(np.sum(status == s)) for s in _statuses() if s != 0},
+        "N": args.N, "C": int(len(samples)), "R": args.R, "d": args.d,
+        "n_cells": n_cells_for_rings(settings.rings),
+        "paper": sobol.PAPER,
+        "simulation_seconds": study.seconds,
+        "lane_utilisation": study.lane_utilisation,
+    }
+    write_json(args.out / "indices.json", record)
+    write_npz(args.out / "g.npz", g=g, status=status, samples=samples, seeds=seeds,
+              names=np.asarray(sobol.NAMES))
+    Ns = [n for n in (2 ** k for k in range(2, 20)) if n <= args.N]
+    Rs = sorted(set(np.linspace(2, args.R, min(args.R - 1, 8)).astype(int))) if args.R > 1 else [1]
+    try:
+        sobol.plot_convergence(sobol.convergence(g, Ns, Rs), args.out / "convergence.png")
+    except ValueError as exc:  # too few converged seeds for a panel
+        print(f"convergence plot skipped: {exc}")
+    print(sobol.table(m1, m2))
+    print(f"{n_failed} of {g.size} simulations did not converge (left out, not averaged in)")
+    print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
+    return 0
+
+
+def _statuses():
+    from .status import Status
+
+    return list(Status)
+
+
+COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol}
 
 
 def main(argv=None) -> int:

@@ -45,3 +45,19 @@ def test_bad_input_exits_nonzero_without_traceback(tmp_path):
                                "--out", str(tmp_path)], capture_output=True, text=True)
         assert proc.returncode == 2, proc.stderr
         assert word in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_sobol_writes_indices_g_and_convergence(tmp_path):
+    out = tmp_path / "sobol"
+    assert main(["sobol", "--N", "4", "--R", "2", "--rings", "1", "--out", str(out)]) == 0
+    record = json.loads((out / "indices.json").read_text())
+    for method in ("method1", "method2"):
+        for key in ("S1", "S1_conf", "ST", "ST_conf"):
+            assert set(record[method][key]) == {"delta", "alpha", "beta", "dummy"}
+    assert isinstance(record["n_failed"], int)
+    with np.load(out / "g.npz") as f:
+        assert f["g"].shape == (2, 24) and f["samples"].shape == (24, 4)
+    assert (out / "convergence.png").exists()
+    # rerunning resumes from the checkpoints: nothing is recomputed, same numbers
+    assert main(["sobol", "--N", "4", "--R", "2", "--rings", "1", "--out", str(out)]) == 0
+    assert json.loads((out / "indices.json").read_text())["method2"] == record["method2"]
