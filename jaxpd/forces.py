@@ -51,10 +51,12 @@ class Bonds(NamedTuple):
     dual: jnp.ndarray
 
 
-def bonds(size, alive, nbrs: Neighbours, material: Material) -> Bonds:
+def bonds(size, alive, nbrs: Neighbours, material: Material, own_weight=1.0, dual_weight=1.0) -> Bonds:
     """Freeze the bonds of a relaxation from a measured horizon and the cells' sizes.
 
-    (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``; (A.3): ``ΔV_k = (1 + g_k)^3 ΔV0``."""
+    (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``; (A.3): ``ΔV_k = (1 + g_k)^3 ΔV0``.
+    ``own_weight``/``dual_weight`` (per slot) scale the bonds for the differentiable
+    relaxation of the model (:mod:`jaxpd.relaxation`); 1 in the paper's model."""
     n = size.shape[0]
     valid = (nbrs.idx < n) & gather(alive, nbrs.idx, False) & alive[:, None]
     size_k = gather(size, nbrs.idx, 1.0)
@@ -63,8 +65,8 @@ def bonds(size, alive, nbrs: Neighbours, material: Material) -> Bonds:
         idx=jnp.minimum(nbrs.idx, n - 1),
         valid=valid,
         xi=(size[:, None] + size_k) * material.r0,
-        own=jnp.where(nbrs.in_horizon, dv_k, 0.0),
-        dual=jnp.where(nbrs.in_dual, dv_k, 0.0),
+        own=jnp.where(nbrs.in_horizon, dv_k * own_weight, 0.0),
+        dual=jnp.where(nbrs.in_dual, dv_k * dual_weight, 0.0),
     )
 
 

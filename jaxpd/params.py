@@ -101,6 +101,14 @@ class Settings:
     - ``capacity``: neighbour slots per cell (``None``: derived from the scene).
     - ``rings``: hexagonal rings of the default lattice (used when no positions are given).
     - ``dtype``: ``"float64"`` or ``"float32"``.
+    - ``removal_window``: 0 (the paper's model) or the width ``w`` of the differentiable
+      relaxation: dying cells shrink to ``α − w/2`` and fade out of their bonds smoothly while
+      ``1 + g`` crosses ``[α − w/2, α + w/2]`` (see :mod:`jaxpd.relaxation`).
+    - ``horizon_edge``: 0 (the paper's model) or the relative width ``ε`` of a smooth horizon
+      edge, a bond weight falling from 1 at ``(1 − ε) δ*`` to 0 at ``δ*``, frozen per load step.
+    - ``frames``: record the relaxed population (positions, sizes, alive) at up to ``frames``
+      moments (``Result.frames``): after the initial growth, after every ``frame_every``-th
+      death load step, and, always in the last slot, at the end. 0 records nothing.
     """
 
     g_inc: float = -0.02
@@ -110,6 +118,10 @@ class Settings:
     capacity: int | None = None
     rings: int = 5
     dtype: str = "float64"
+    removal_window: float = 0.0
+    horizon_edge: float = 0.0
+    frames: int = 0
+    frame_every: int = 1
     material: Material = Material()
 
     def validate(self) -> "Settings":
@@ -122,8 +134,17 @@ class Settings:
         _integer("max_iterations", self.max_iterations, 1)
         _integer("growth_steps", self.growth_steps, 1)
         _integer("rings", self.rings, 1)
+        _integer("frame_every", self.frame_every, 1)
+        if self.frames != 0:
+            _integer("frames", self.frames, 2)
         if self.capacity is not None:
             _integer("capacity", self.capacity, 1)
+        _finite("removal_window", self.removal_window)
+        _finite("horizon_edge", self.horizon_edge)
+        if not (0.0 <= self.removal_window < 2.0):
+            raise ParameterError(f"removal_window must lie in [0, 2) (and below 2 alpha), got {self.removal_window}")
+        if not (0.0 <= self.horizon_edge < 1.0):
+            raise ParameterError(f"horizon_edge must lie in [0, 1), got {self.horizon_edge}")
         if self.dtype not in ("float64", "float32"):
             raise ParameterError(f"dtype must be 'float64' or 'float32', got {self.dtype!r}")
         self.material.validate()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 __all__ = ["ADRState", "adr_init", "adr_step", "damping", "C_MAX"]
@@ -33,6 +34,9 @@ class ADRState(NamedTuple):
 
 
 def adr_init(y, lam) -> ADRState:
+    """Start a relaxation at ``y``; the fictitious density ``λ`` is algorithmic and held
+    constant under differentiation."""
+    lam = jax.lax.stop_gradient(lam)
     zeros = jnp.zeros_like(y)
     safe_lam = jnp.where(lam > 0, lam, 1.0)
     return ADRState(v=zeros, L_prev=zeros, y_start=y, lam=safe_lam, it=jnp.zeros((), jnp.int32))

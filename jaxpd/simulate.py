@@ -31,10 +31,11 @@ from .forces import Bonds, bonds, force_density, residual, stiffness_bound
 from .neighbours import Neighbours, default_capacity, measure_horizon
 from .params import ParameterError, Params, Settings, validate_params
 from .relax import ADRState, adr_init, adr_step
+from .relaxation import bond_weights, fade, removal_floor
 from .scene import Noise, check_scene, hex_lattice, n_cells_for_rings
 from .status import Status
 
-__all__ = ["Result", "BatchResult", "simulate", "run_jobs", "prepare_scene", "GROW", "DEATH", "FINAL", "DONE"]
+__all__ = ["Result", "Frames", "BatchResult", "simulate", "run_jobs", "prepare_scene", "GROW", "DEATH", "FINAL", "DONE"]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
 
@@ -66,6 +67,23 @@ class Result(NamedTuple):
     status: jax.Array
     max_neighbours: jax.Array
     lane_iterations: jax.Array
+    frames: Frames
+
+
+class Frames(NamedTuple):
+    """Recorded relaxed states (``Settings.frames``): ``y`` (F, N, 2), ``size`` (F, N),
+    ``alive`` (F, N) and the death ``load_step`` of each frame (−1 for an unused slot; the
+    reference state after growth is step 0, the last slot is the end of the run)."""
+
+    y: jax.Array
+    size: jax.Array
+    alive: jax.Array
+    load_step: jax.Array
+
+
+def _no_frames(n, count, dtype) -> Frames:
+    return Frames(y=jnp.zeros((count, n, 2), dtype), size=jnp.zeros((count, n), dtype),
+                  alive=jnp.zeros((count, n), bool), load_step=jnp.full((count,), -1, jnp.int32))
 
 
 class BatchResult(NamedTuple):
@@ -107,6 +125,8 @@ class _Lane(NamedTuple):
     residual: jax.Array
     status: jax.Array
     max_count: jax.Array
+    frames: Frames
+    n_frames: jax.Array
 
 
 def initial_growth(omega, beta):
@@ -114,9 +134,14 @@ def initial_growth(omega, beta):
     return jnp.cbrt(omega * beta + 1.0) - 1.0
 
 
-def _begin_relaxation(y, size, alive, nbrs: Neighbours, settings: Settings) -> tuple[Bonds, ADRState]:
-    """Freeze the bonds of the next relaxation and set its fictitious density."""
-    b = bonds(size, alive, nbrs, settings.material)
+def _begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: _Const,
+                      settings: Settings) -> tuple[Bonds, ADRState]:
+    """Freeze the bonds of the next relaxation (with the weights of the differentiable
+    relaxation, all 1 in the paper's model) and set its fictitious density."""
+    phi = fade(size, const.dying, const.alpha, settings.removal_window)
+    w_own, w_dual = bond_weights(y, size_measured, nbrs, phi, const.delta, settings.material.r0,
+                                 settings.horizon_edge)
+    b = bonds(size, alive, nbrs, settings.material, w_own, w_dual)
     info = force_density(y, b, settings.material)
     return b, adr_init(y, 0.25 * stiffness_bound(y, info, b, settings.material))
 
@@ -128,7 +153,7 @@ def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _La
     alive = jnp.ones(n, bool)
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
-    b, adr = _begin_relaxation(y0, size, alive, nbrs, settings)
+    b, adr = _begin_relaxation(y0, size, size, alive, nbrs, const, settings)
     return _Lane(
         const=const, job=jnp.asarray(job, jnp.int32),
         y=y0, size=size, alive=alive, bonds=b, adr=adr, y_ref=y0,
@@ -136,17 +161,40 @@ def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _La
         relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
         status=jnp.where(nbrs.overflow, Status.NEIGHBOUR_OVERFLOW, Status.CONVERGED).astype(jnp.int32),
         max_count=nbrs.max_count.astype(jnp.int32),
+        frames=_no_frames(n, settings.frames, dtype), n_frames=i0,
     )
+
+
+def _record(s: _Lane, settings: Settings) -> _Lane:
+    """Store the just-relaxed state in the next frame slot (the end always in the last)."""
+    if not settings.frames:
+        return s
+    last = settings.frames - 1
+    growth_done = (s.phase == GROW) & (s.grow_k == settings.growth_steps)
+    death = (s.phase == DEATH) & (s.load_steps % settings.frame_every == 0)
+    final = s.phase == FINAL
+    take = final | ((growth_done | death) & (s.n_frames < last))
+    slot = jnp.where(final, last, jnp.minimum(s.n_frames, last))
+    f = s.frames
+    frames = Frames(
+        y=jnp.where(take, f.y.at[slot].set(s.y), f.y),
+        size=jnp.where(take, f.size.at[slot].set(s.size), f.size),
+        alive=jnp.where(take, f.alive.at[slot].set(s.alive), f.alive),
+        load_step=jnp.where(take, f.load_step.at[slot].set(s.load_steps), f.load_step),
+    )
+    return s._replace(frames=frames, n_frames=s.n_frames + (take & ~final))
 
 
 def _lane_transition(s: _Lane, settings: Settings, capacity: int) -> _Lane:
     """What a lane does when its relaxation has converged: the next load step (or the end)."""
+    s = _record(s, settings)
     const = s.const
     g_inc = jnp.asarray(settings.g_inc, s.size.dtype)
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
     y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
-    removed = (s.phase == DEATH) & const.dying & s.alive & (s.size <= const.alpha)
+    floor = removal_floor(const.alpha, settings.removal_window)
+    removed = (s.phase == DEATH) & const.dying & s.alive & (s.size <= floor)
     alive = s.alive & ~removed
     dying_left = jnp.any(alive & const.dying)
     leaving = ~more_growth & (s.phase != FINAL)
@@ -159,9 +207,9 @@ def _lane_transition(s: _Lane, settings: Settings, capacity: int) -> _Lane:
     # (ii) the increment: growth (Eq. 8 in equal parts) or shrink (Eq. 6), never below α
     k = (s.grow_k + 1).astype(s.size.dtype)
     grown = 1.0 + const.g0 * (k / settings.growth_steps)
-    shrunk = jnp.where(alive & const.dying, jnp.maximum(s.size * (1.0 + g_inc), const.alpha), s.size)
+    shrunk = jnp.where(alive & const.dying, jnp.maximum(s.size * (1.0 + g_inc), floor), s.size)
     size = jnp.where(more_growth, grown, jnp.where(start_death, shrunk, s.size))
-    b, adr = _begin_relaxation(s.y, size, alive, nbrs, settings)
+    b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
     overflow = nbrs.overflow & ~done
     status = jnp.where(overflow & (s.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, s.status)
     return s._replace(
@@ -245,6 +293,7 @@ class _Out(NamedTuple):
     residual: jax.Array
     status: jax.Array
     max_count: jax.Array
+    frames: Frames
 
 
 def _harvest(s: _Lane, out: _Out) -> _Out:
@@ -272,7 +321,9 @@ def _run_queue(params: Params, omega, dying, positions, settings: Settings, capa
     zeros = lambda *shape, dt=jnp.int32: jnp.zeros((n_jobs, *shape), dt)  # noqa: E731
     out = _Out(y=zeros(n, 2, dt=dtype), y_ref=zeros(n, 2, dt=dtype), alive=zeros(n, dt=bool),
                size=zeros(n, dt=dtype), load_steps=zeros(), relaxations=zeros(), iterations=zeros(),
-               lane_iterations=zeros(), residual=zeros(dt=dtype), status=zeros(), max_count=zeros())
+               lane_iterations=zeros(), residual=zeros(dt=dtype), status=zeros(), max_count=zeros(),
+               frames=jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype),
+                                             _no_frames(n, settings.frames, dtype)))
 
     def refill(carry):
         s, out, next_job = carry
@@ -319,7 +370,7 @@ def _run_queue(params: Params, omega, dying, positions, settings: Settings, capa
         positions=out.y, reference_positions=out.y_ref, alive=out.alive, size=out.size,
         initial_size=1.0 + jobs.g0, load_steps=out.load_steps, relaxations=out.relaxations,
         dr_iterations=out.iterations, residual=out.residual, status=status.astype(jnp.int32),
-        max_neighbours=out.max_count, lane_iterations=out.lane_iterations,
+        max_neighbours=out.max_count, lane_iterations=out.lane_iterations, frames=out.frames,
     )
     return result, loops
 
@@ -392,6 +443,10 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
     concrete = _is_concrete((params, noise))
     if concrete:
         validate_params(params)
+        if settings.removal_window and np.any(np.asarray(params.alpha) - settings.removal_window / 2 <= 0):
+            raise ParameterError(
+                f"removal_window={settings.removal_window} must be below 2 alpha (dying cells shrink to alpha - w/2 > 0)"
+            )
     if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1):
         raise ParameterError(f"lanes must be an integer >= 1, got {lanes!r}")
     devices = tuple(jax.local_devices() if devices is None else devices) if concrete else (None,)

@@ -188,3 +188,15 @@ def test_job_queue_matches_single_runs_and_repeats_exactly():
         assert abs(float(r.g[i]) - float(single.g)) < ROUNDING_FLOOR
         assert int(r.load_steps[i]) == int(single.load_steps)
     assert batch.lanes == 2 and 0.5 < batch.lane_utilisation <= 1.0
+
+
+def test_frames_record_the_run_without_changing_it(base_case):
+    params, noise, r = base_case
+    s = Settings(rings=2, frames=5, frame_every=10)
+    rec = simulate(params, noise, s)
+    assert float(rec.g) == float(r.g)  # recording does not change the computation
+    steps = np.asarray(rec.frames.load_step)
+    assert steps[0] == 0 and steps[-1] == int(rec.load_steps) and np.all(np.diff(steps) > 0)
+    np.testing.assert_array_equal(rec.frames.y[0], rec.reference_positions)
+    np.testing.assert_array_equal(rec.frames.y[-1], rec.positions)
+    np.testing.assert_array_equal(rec.frames.alive[-1], rec.alive)
