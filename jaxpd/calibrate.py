@@ -1,0 +1,183 @@
+"""Fit the cell-scale shrinkage ``α`` to observed population shrinkage ``g`` (one value or a
+curve ``g(d)``) by gradient descent with optax.
+
+``method="surrogate"``: simulate the paper's model on an α grid with ``R`` seeds, fit the smooth
+surrogate of the seed mean (:mod:`jaxpd.surrogate`) and differentiate it. α stays inside its
+bounds through ``α = lo + (hi − lo) sigmoid(θ)``; L-BFGS (optax) runs until ``|Δα| < tol`` or
+``steps``. The uncertainty is the spread of the estimates from disjoint groups of seeds (each
+with its own surrogate, no new simulations), divided by ``√groups``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .params import PARAM_RANGES, ParameterError, Settings
+from .surrogate import SeedMeans, Surrogate, fit_surrogate, seed_means
+
+__all__ = ["Calibration", "calibrate", "fit_alpha"]
+
+
+class Calibration(NamedTuple):
+    """``alpha`` the estimate, ``alpha_std`` its standard error over seed groups, ``steps``
+    optimiser steps, ``loss`` the final mean squared misfit, ``method``, ``history`` (α and loss
+    per step), ``converged`` (the stopping rule fired before ``steps``), ``reachable`` the range
+    of ``g`` the model reaches over the α bounds (per ``d``), ``surrogate`` (method
+    "surrogate"), ``group_alphas`` the per-group estimates."""
+
+    alpha: float
+    alpha_std: float
+    steps: int
+    loss: float
+    method: str
+    history: dict
+    converged: bool
+    reachable: list
+    surrogate: Surrogate | None
+    group_alphas: list
+
+
+def _observations(observed, d):
+    observed = np.atleast_1d(np.asarray(observed, float))
+    d = np.atleast_1d(np.asarray(d, float))
+    if d.size == 1 and observed.size > 1:
+        d = np.full(observed.size, d[0])
+    if observed.shape != d.shape:
+        raise ParameterError(f"observed g ({observed.size} values) and d ({d.size} values) must pair up")
+    if not np.all(np.isfinite(observed)):
+        raise ParameterError("observed g must be finite numbers")
+    if np.any(observed <= -1.0) or np.any(observed > 1.0):
+        raise ParameterError(f"observed g must lie in (-1, 1] (g = sqrt(J) - 1), got {observed}")
+    if np.any(d < 0) or np.any(d > 1):
+        raise ParameterError(f"d must lie in [0, 1], got {d}")
+    return observed, d
+
+
+@functools.partial(jax.jit, static_argnames=("model", "bounds"))
+def _lbfgs_step(theta, state, coef, observed, d, model, bounds):
+    solver = optax.lbfgs()
+    loss = functools.partial(_loss, coef=coef, observed=observed, d=d, model=model, bounds=bounds)
+    value, grad = optax.value_and_grad_from_state(loss)(theta, state=state)
+    updates, state = solver.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+    theta = optax.apply_updates(theta, updates)
+    return theta, state, loss(theta)
+
+
+def _to_alpha(theta, bounds):
+    lo, hi = bounds
+    return lo + (hi - lo) * jax.nn.sigmoid(theta)
+
+
+def _loss(theta, coef, observed, d, model, bounds):
+    return jnp.mean((model(coef, _to_alpha(theta, bounds), d) - observed) ** 2)
+
+
+def fit_alpha(model, coef, observed, d, bounds, *, steps: int = 50, tol: float = 1e-5, start: float | None = None):
+    """Minimise ``mean((model(coef, α, d_i) − observed_i)²)`` over ``α ∈ bounds`` with optax
+    L-BFGS on ``θ``, ``α = lo + (hi − lo) sigmoid(θ)``, one jitted step per iteration.
+
+    ``model`` is a hashable (static) JAX function of the array pytree ``coef``, a scalar α and
+    the array ``d``. Stops when α moves less than ``tol``. Returns
+    ``(alpha, steps, loss, history, converged)``."""
+    bounds = (float(bounds[0]), float(bounds[1]))
+    lo, hi = bounds
+    obs, dd = jnp.asarray(observed), jnp.asarray(d)
+    theta = jnp.asarray(0.0 if start is None else float(np.log((start - lo) / (hi - start))))
+    state = optax.lbfgs().init(theta)
+    history = {"alpha": [float(_to_alpha(theta, bounds))],
+               "loss": [float(_loss(theta, coef, obs, dd, model, bounds))]}
+    converged, step = False, 0
+    for step in range(1, steps + 1):
+        theta, state, value = _lbfgs_step(theta, state, coef, obs, dd, model, bounds)
+        history["alpha"].append(float(_to_alpha(theta, bounds)))
+        history["loss"].append(float(value))
+        if abs(history["alpha"][-1] - history["alpha"][-2]) < tol or history["loss"][-1] < 1e-14:
+            converged = True
+            break
+    return history["alpha"][-1], step, history["loss"][-1], history, converged
+
+
+def _reachable(model, coef, d, bounds):
+    grid = jnp.linspace(bounds[0], bounds[1], 201)
+    out = []
+    for dd in np.unique(d):
+        values = np.asarray(model(coef, grid, jnp.full_like(grid, dd)))
+        out.append({"d": float(dd), "g_min": float(values.min()), "g_max": float(values.max())})
+    return out
+
+
+def _check_reachable(observed, d, reach, margin):
+    for obs, dd in zip(observed, d):
+        r = next(x for x in reach if x["d"] == dd)
+        if not (r["g_min"] - margin <= obs <= r["g_max"] + margin):
+            raise ParameterError(
+                f"observed g = {obs:.4f} at d = {dd:.3f} is outside the range the model reaches for "
+                f"alpha in the bounds: [{r['g_min']:.4f}, {r['g_max']:.4f}]"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class _SurrogateModel:
+    """The surrogate's static structure; its coefficients travel as a traced argument."""
+
+    alpha_range: tuple
+    d_range: tuple
+    degree_alpha: int
+    degree_d: int
+
+    @classmethod
+    def of(cls, sur: Surrogate):
+        return cls(tuple(sur.alpha_range), tuple(sur.d_range), sur.degree_alpha, sur.degree_d)
+
+    def __call__(self, coef, alpha, d):
+        sur = Surrogate(coef, self.alpha_range, self.d_range, self.degree_alpha, self.degree_d, 0.0, 0.0)
+        return sur(jnp.broadcast_to(alpha, jnp.shape(d)), d)
+
+
+def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method: str = "surrogate",
+              seeds=64, settings: Settings = Settings(), alpha_bounds=PARAM_RANGES["alpha"], grid: int = 15,
+              steps: int = 50, tol: float = 1e-5, groups: int = 4, lanes: int | None = None,
+              means: SeedMeans | None = None) -> Calibration:
+    """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` (see the module docstring).
+
+    ``seeds``: a count (seeds ``0 … R−1``) or the list of seeds to simulate with; ``means``:
+    precomputed :func:`jaxpd.surrogate.seed_means` on the α grid (skips the simulations)."""
+    observed, d = _observations(observed, d)
+    if method != "surrogate":
+        raise ParameterError(f"method must be 'surrogate', got {method!r}")
+    lo, hi = map(float, alpha_bounds)
+    if not (0 < lo < hi <= 1):
+        raise ParameterError(f"alpha_bounds must satisfy 0 < lo < hi <= 1, got {alpha_bounds}")
+    settings.validate()
+    seeds = np.arange(int(seeds)) if np.ndim(seeds) == 0 else np.asarray(seeds, int)
+    if means is None:
+        means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes)
+    sur = fit_surrogate(means)
+    model = _SurrogateModel.of(sur)
+    reach = _reachable(model, sur.coef, d, (lo, hi))
+    _check_reachable(observed, d, reach, margin=max(2 * sur.holdout_rmse, 1e-3))
+    alpha, n_steps, loss, history, converged = fit_alpha(model, sur.coef, observed, d, (lo, hi), steps=steps,
+                                                         tol=tol)
+    group_alphas = []
+    if groups > 1 and len(seeds) >= 2 * groups:
+        for part in np.array_split(np.arange(len(seeds)), groups):
+            sub = means.per_seed[part]
+            ok = np.isfinite(sub)
+            cnt = np.maximum(ok.sum(0), 1)
+            mean = np.where(ok, sub, 0).sum(0) / cnt
+            se = np.sqrt(np.where(ok, (sub - mean) ** 2, 0).sum(0) / np.maximum(cnt - 1, 1) / cnt)
+            part_sur = fit_surrogate(means._replace(g=mean, se=se, per_seed=sub))
+            a, *_ = fit_alpha(_SurrogateModel.of(part_sur), part_sur.coef, observed, d, (lo, hi), steps=steps,
+                              tol=tol, start=alpha)
+            group_alphas.append(a)
+    alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
+    return Calibration(alpha=alpha, alpha_std=alpha_std, steps=n_steps, loss=loss, method=method,
+                       history=history, converged=converged, reachable=reach, surrogate=sur,
+                       group_alphas=group_alphas)

@@ -1,0 +1,124 @@
+"""A smooth, differentiable surrogate of the seed-mean ``g(α, d)`` of the paper's model.
+
+Per seed the paper's model is piecewise constant in ``α`` (DESIGN.md), but its mean over seeds
+rises smoothly. The surrogate is a tensor-product Chebyshev polynomial in ``α`` (and ``d`` when
+several death fractions are simulated), fitted in JAX by weighted least squares to seed means
+of batched simulations, with its error on held-out points. Calibration differentiates it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from .batch import noises_for_seeds
+from .params import ParameterError, Params, Settings
+from .scene import n_cells_for_rings
+from .simulate import run_jobs
+
+__all__ = ["Surrogate", "SeedMeans", "seed_means", "fit_surrogate"]
+
+
+class SeedMeans(NamedTuple):
+    """Seed means ``g`` (A, D) of the paper's model on the grid ``alpha`` (A,) × ``d`` (D,),
+    their standard errors ``se``, and the per-seed values ``per_seed`` (R, A, D) (NaN where a
+    simulation did not converge; those are left out of the means and counted in ``n_failed``)."""
+
+    alpha: np.ndarray
+    d: np.ndarray
+    g: np.ndarray
+    se: np.ndarray
+    per_seed: np.ndarray
+    n_failed: int
+
+
+def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None) -> SeedMeans:
+    """Simulate every ``(α, d)`` of the grid with every seed (one job queue) and average."""
+    alpha = np.atleast_1d(np.asarray(alpha, float))
+    d = np.atleast_1d(np.asarray(d, float))
+    seeds = np.asarray(seeds, int)
+    n = n_cells_for_rings(settings.rings)
+    noises = [noises_for_seeds(seeds, n, dd) for dd in d]  # each (R, N)
+    R, A, D = len(seeds), len(alpha), len(d)
+    omega = np.concatenate([np.repeat(z.omega, A, axis=0) for z in noises])  # (D R A, N)
+    dying = np.concatenate([np.repeat(z.dying, A, axis=0) for z in noises])
+    a = np.tile(alpha, D * R)
+    params = Params(np.full_like(a, delta), a, np.full_like(a, beta))
+    from .scene import Noise
+
+    batch = run_jobs(params, Noise(omega, dying), settings, lanes=lanes)
+    g = np.asarray(batch.result.g).reshape(D, R, A).transpose(1, 2, 0)  # (R, A, D)
+    ok = np.isfinite(g)
+    count = ok.sum(axis=0)
+    if np.any(count == 0):
+        raise ParameterError("some grid point has no converged simulation; change the grid or the settings")
+    mean = np.where(ok, g, 0).sum(axis=0) / count
+    var = np.where(ok, (g - mean) ** 2, 0).sum(axis=0) / np.maximum(count - 1, 1)
+    return SeedMeans(alpha=alpha, d=d, g=mean, se=np.sqrt(var / count), per_seed=g, n_failed=int((~ok).sum()))
+
+
+def _chebyshev(x, lo, hi, degree):
+    """Chebyshev polynomials ``T_0 … T_degree`` of ``x`` mapped from ``[lo, hi]`` to ``[-1, 1]``."""
+    t = 2.0 * (x - lo) / (hi - lo) - 1.0
+    out = [jnp.ones_like(t), t]
+    for _ in range(2, degree + 1):
+        out.append(2.0 * t * out[-1] - out[-2])
+    return jnp.stack(out[: degree + 1], axis=-1)
+
+
+class Surrogate(NamedTuple):
+    """``g ≈ Σ c_ij T_i(α) T_j(d)``; ``holdout_rmse`` / ``holdout_max`` its error on grid
+    points left out of a second fit; call it as ``surrogate(alpha, d)`` (JAX, differentiable)."""
+
+    coef: jnp.ndarray
+    alpha_range: tuple
+    d_range: tuple
+    degree_alpha: int
+    degree_d: int
+    holdout_rmse: float
+    holdout_max: float
+
+    def __call__(self, alpha, d=None):
+        alpha = jnp.asarray(alpha)
+        d = jnp.full_like(alpha, self.d_range[0]) if d is None else jnp.asarray(d)
+        ba = _chebyshev(alpha, *self.alpha_range, self.degree_alpha)
+        if self.degree_d == 0:
+            return ba @ self.coef[:, 0]
+        bd = _chebyshev(d, *self.d_range, self.degree_d)
+        return jnp.einsum("...i,ij,...j->...", ba, self.coef, bd)
+
+
+def _lstsq(alpha, d, g, se, alpha_range, d_range, da, dd):
+    ba = _chebyshev(jnp.asarray(alpha), *alpha_range, da)
+    bd = _chebyshev(jnp.asarray(d), *d_range, dd) if dd else jnp.ones((len(d), 1))
+    design = jnp.einsum("ai,dj->adij", ba, bd).reshape(len(alpha) * len(d), -1)
+    w = 1.0 / jnp.maximum(jnp.asarray(se).reshape(-1), 1e-6)
+    coef, *_ = jnp.linalg.lstsq(design * w[:, None], jnp.asarray(g).reshape(-1) * w)
+    return coef.reshape(da + 1, max(dd, 0) + 1)
+
+
+def fit_surrogate(means: SeedMeans, degree_alpha: int = 4, degree_d: int | None = None) -> Surrogate:
+    """Weighted least squares (weights ``1 / se``) in JAX; the error is measured by refitting
+    without every other α column and predicting the columns left out."""
+    A, D = means.g.shape
+    degree_d = (0 if D == 1 else min(3, D - 1)) if degree_d is None else degree_d
+    if A < degree_alpha + 2:
+        raise ParameterError(f"need at least degree_alpha + 2 = {degree_alpha + 2} α values, got {A}")
+    a_rng = (float(means.alpha.min()), float(means.alpha.max()))
+    d_rng = (float(means.d.min()), float(means.d.max()) if D > 1 else float(means.d.min()) + 1.0)
+    coef = _lstsq(means.alpha, means.d, means.g, means.se, a_rng, d_rng, degree_alpha, degree_d)
+    train = np.arange(A) % 2 == 0
+    train[-1] = True
+    held = ~train
+    sub = _lstsq(means.alpha[train], means.d, means.g[train], means.se[train], a_rng, d_rng,
+                 min(degree_alpha, int(train.sum()) - 2), degree_d)
+    probe = Surrogate(sub, a_rng, d_rng, sub.shape[0] - 1, degree_d, np.nan, np.nan)
+    if held.any():
+        aa, ddd = np.meshgrid(means.alpha[held], means.d, indexing="ij")
+        err = np.asarray(probe(aa, ddd)) - means.g[held]
+        rmse, worst = float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err)))
+    else:
+        rmse = worst = float("nan")
+    return Surrogate(coef, a_rng, d_rng, degree_alpha, degree_d, rmse, worst)

@@ -1,0 +1,55 @@
+"""Surrogate of the seed mean and calibration of α (small scenes; the full check is in
+benchmarks/calibration.py)."""
+
+import numpy as np
+import pytest
+
+from jaxpd import ParameterError, Settings
+from jaxpd.calibrate import calibrate
+from jaxpd.surrogate import fit_surrogate, seed_means
+
+S = Settings(rings=2)
+SEEDS = np.arange(12)
+
+
+@pytest.fixture(scope="module")
+def means():
+    return seed_means(np.linspace(0.3, 1.0, 8), [0.3, 0.6], SEEDS, settings=S, lanes=64)
+
+
+def test_seed_means_fall_with_alpha_and_the_surrogate_fits(means):
+    assert means.g.shape == (8, 2) and means.per_seed.shape == (12, 8, 2)
+    assert np.all(np.diff(means.g[:, 1]) > -2 * means.se[1:, 1])  # g rises with α (within noise)
+    assert means.g[-1, 1] - means.g[0, 1] > 0.1
+    sur = fit_surrogate(means)
+    assert sur.holdout_rmse < 0.03
+    fitted = np.asarray(sur(means.alpha, np.full(8, 0.6)))
+    assert np.max(np.abs(fitted - means.g[:, 1])) < 3 * np.max(means.se[:, 1]) + 0.01
+
+
+@pytest.mark.parametrize("alpha_true", [0.45, 0.8])
+def test_calibration_recovers_alpha_from_the_surrogate_curve(means, alpha_true):
+    """Observations made by the fitted surrogate itself: the optimiser must find α exactly."""
+    sur = fit_surrogate(means)
+    d = np.array([0.3, 0.6])
+    observed = np.asarray(sur(np.full(2, alpha_true), d))
+    fit = calibrate(observed, d, means=means, settings=S, seeds=SEEDS)
+    assert abs(fit.alpha - alpha_true) < 2e-3 and fit.converged and fit.steps <= 50
+    assert 0.3 <= min(fit.history["alpha"]) and max(fit.history["alpha"]) <= 1.0
+    assert np.isfinite(fit.alpha_std) and len(fit.group_alphas) == 4
+
+
+def test_calibration_from_held_out_seeds_of_the_paper_model(means):
+    """A single g at d = 0.6 from 12 other seeds at α = 0.6; tiny scene, so a loose tolerance."""
+    observed = seed_means([0.6], [0.6], np.arange(500, 512), settings=S, lanes=12).g[0, 0]
+    fit = calibrate(observed, 0.6, means=means, settings=S, seeds=SEEDS)
+    assert abs(fit.alpha - 0.6) < 0.12
+
+
+def test_unreachable_observation_names_the_range(means):
+    with pytest.raises(ParameterError, match="outside the range the model reaches"):
+        calibrate(0.3, 0.6, means=means, settings=S, seeds=SEEDS)
+    with pytest.raises(ParameterError, match="pair up"):
+        calibrate([0.1, 0.2, 0.3], [0.3, 0.6], means=means, settings=S, seeds=SEEDS)
+    with pytest.raises(ParameterError, match="method"):
+        calibrate(-0.1, 0.6, method="grid", means=means, settings=S, seeds=SEEDS)
