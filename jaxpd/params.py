@@ -109,6 +109,9 @@ class Settings:
     - ``frames``: record the relaxed population (positions, sizes, alive) at up to ``frames``
       moments (``Result.frames``): after the initial growth, after every ``frame_every``-th
       death load step, and, always in the last slot, at the end. 0 records nothing.
+    - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
+      differentiation of every equilibrium, carried forward through the load steps
+      (:mod:`jaxpd.gradients` explains what it means for the paper's model).
     """
 
     g_inc: float = -0.02
@@ -122,6 +125,7 @@ class Settings:
     horizon_edge: float = 0.0
     frames: int = 0
     frame_every: int = 1
+    derivatives: bool = False
     material: Material = Material()
 
     def validate(self) -> "Settings":
@@ -135,6 +139,8 @@ class Settings:
         _integer("growth_steps", self.growth_steps, 1)
         _integer("rings", self.rings, 1)
         _integer("frame_every", self.frame_every, 1)
+        if not isinstance(self.derivatives, bool):
+            raise ParameterError(f"derivatives must be True or False, got {self.derivatives!r}")
         if self.frames != 0:
             _integer("frames", self.frames, 2)
         if self.capacity is not None:

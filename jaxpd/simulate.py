@@ -50,7 +50,11 @@ class Result(NamedTuple):
     final); ``dr_iterations`` relaxation iterations in all; ``residual`` the last residual
     reached; ``status`` a :class:`~jaxpd.status.Status` code; ``max_neighbours`` the most
     horizon partners any cell had (compare with the capacity); ``lane_iterations`` loop
-    iterations in which this simulation did work (for utilisation)."""
+    iterations in which this simulation did work (for utilisation); ``frames`` the recorded
+    states (``Settings.frames``); ``dg`` ``(∂g/∂δ, ∂g/∂α, ∂g/∂β)`` and ``floppy_modes`` the zero
+    modes of the final equilibrium beyond rigid motions (``Settings.derivatives``; else NaN and
+    −1): where it is > 0 the equilibrium is not isolated and ``dg`` is the minimum-norm
+    implicit derivative, not the derivative of the solver's path."""
 
     g: jax.Array
     F: jax.Array
@@ -68,6 +72,8 @@ class Result(NamedTuple):
     max_neighbours: jax.Array
     lane_iterations: jax.Array
     frames: Frames
+    dg: jax.Array
+    floppy_modes: jax.Array
 
 
 class Frames(NamedTuple):
@@ -99,9 +105,25 @@ class BatchResult(NamedTuple):
 
 class _Const(NamedTuple):
     g0: jax.Array  # (N,) initial growth of Eq. (8)
+    dg0_dbeta: jax.Array  # (N,) its derivative with respect to β
     dying: jax.Array  # (N,) bool
     delta: jax.Array
     alpha: jax.Array
+
+
+class _Tangent(NamedTuple):
+    """Forward derivatives along the ``P`` directions δ, α, β (``P = 0`` unless
+    ``Settings.derivatives``): of the sizes of the running relaxation, of the sizes and positions
+    at its horizon measurement, of the reference and of the last equilibrium."""
+
+    size: jax.Array  # (P, N)
+    size_meas: jax.Array  # (P, N)
+    y_meas: jax.Array  # (P, N, 2)
+    y_ref: jax.Array  # (P, N, 2)
+    y: jax.Array  # (P, N, 2)
+
+
+N_DIRECTIONS = 3  # δ, α, β
 
 
 class _Lane(NamedTuple):
@@ -127,6 +149,9 @@ class _Lane(NamedTuple):
     max_count: jax.Array
     frames: Frames
     n_frames: jax.Array
+    size_meas: jax.Array
+    tangent: _Tangent
+    floppy_modes: jax.Array
 
 
 def initial_growth(omega, beta):
@@ -161,8 +186,59 @@ def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _La
         relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
         status=jnp.where(nbrs.overflow, Status.NEIGHBOUR_OVERFLOW, Status.CONVERGED).astype(jnp.int32),
         max_count=nbrs.max_count.astype(jnp.int32),
-        frames=_no_frames(n, settings.frames, dtype), n_frames=i0,
+        frames=_no_frames(n, settings.frames, dtype), n_frames=i0, size_meas=size,
+        tangent=_zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype),
+        floppy_modes=jnp.asarray(-1, jnp.int32),
     )
+
+
+def _zero_tangent(n, p, dtype) -> _Tangent:
+    return _Tangent(size=jnp.zeros((p, n), dtype), size_meas=jnp.zeros((p, n), dtype),
+                    y_meas=jnp.zeros((p, n, 2), dtype), y_ref=jnp.zeros((p, n, 2), dtype),
+                    y=jnp.zeros((p, n, 2), dtype))
+
+
+def _equilibrium_tangent(s: _Lane, settings: Settings):
+    """``ẏ* = −J⁻¹ L̇`` at the converged equilibrium ``y*`` of the running relaxation: ``J = ∂L/∂y``
+    with the bonds frozen, ``L̇`` the change of the force density when the relaxation's inputs
+    (sizes, the configuration and sizes its horizon was measured in, α, δ) move along each
+    direction. Least squares, so rigid-body modes (which leave ``det F`` unchanged) get the
+    minimum-norm answer."""
+    mat, const, n = settings.material, s.const, s.y.shape[0]
+    flags = Neighbours(idx=jnp.where(s.bonds.valid, s.bonds.idx, n), in_horizon=s.bonds.own > 0,
+                       in_dual=s.bonds.dual > 0, overflow=jnp.asarray(False), max_count=jnp.asarray(0))
+
+    def forces(y, size, size_meas, y_meas, alpha, delta):
+        c = const._replace(alpha=alpha, delta=delta)
+        phi = fade(size, c.dying, c.alpha, settings.removal_window)
+        w_own, w_dual = bond_weights(y_meas, size_meas, flags, phi, c.delta, mat.r0, settings.horizon_edge)
+        return force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), mat).L
+
+    args = (s.y, s.size, s.size_meas, s.adr.y_start, const.alpha, const.delta)
+    t = s.tangent
+    eye = jnp.eye(N_DIRECTIONS, dtype=s.y.dtype)
+
+    def rhs(p):
+        tangents = (jnp.zeros_like(s.y), t.size[p], t.size_meas[p], t.y_meas[p], eye[p, 1], eye[p, 0])
+        return jax.jvp(forces, args, tangents)[1].reshape(-1)
+
+    b = jnp.stack([rhs(p) for p in range(N_DIRECTIONS)], axis=1)  # (2N, P)
+    jac = jax.jacfwd(lambda y: forces(y, *args[1:]).reshape(-1))(s.y).reshape(2 * n, 2 * n)
+    u, sv, vt = jnp.linalg.svd(jac)
+    nonzero = sv > 1e-9 * sv[0]
+    ydot = vt.T @ (jnp.where(nonzero, 1.0 / jnp.where(nonzero, sv, 1.0), 0.0)[:, None] * (u.T @ -b))
+    # zero modes beyond the 2 per removed cell and the 3 rigid-body modes of the population
+    floppy = jnp.maximum(jnp.sum(~nonzero) - 2 * jnp.sum(~s.alive) - 3, 0).astype(jnp.int32)
+    return ydot.T.reshape(N_DIRECTIONS, n, 2), floppy
+
+
+def _size_update(size, alpha, beta_dir, const: _Const, settings: Settings, more_growth, start_death, alive, k):
+    """The increment of a load step as a function of (size, α, β) for its derivative."""
+    g_inc = jnp.asarray(settings.g_inc, size.dtype)
+    floor = removal_floor(alpha, settings.removal_window)
+    grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
+    shrunk = jnp.where(alive & const.dying, jnp.maximum(size * (1.0 + g_inc), floor), size)
+    return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
 
 
 def _record(s: _Lane, settings: Settings) -> _Lane:
@@ -188,6 +264,10 @@ def _record(s: _Lane, settings: Settings) -> _Lane:
 def _lane_transition(s: _Lane, settings: Settings, capacity: int) -> _Lane:
     """What a lane does when its relaxation has converged: the next load step (or the end)."""
     s = _record(s, settings)
+    if settings.derivatives:
+        ydot, floppy = _equilibrium_tangent(s, settings)
+    else:
+        ydot, floppy = s.tangent.y, s.floppy_modes
     const = s.const
     g_inc = jnp.asarray(settings.g_inc, s.size.dtype)
     growing = s.phase == GROW
@@ -210,10 +290,19 @@ def _lane_transition(s: _Lane, settings: Settings, capacity: int) -> _Lane:
     shrunk = jnp.where(alive & const.dying, jnp.maximum(s.size * (1.0 + g_inc), floor), s.size)
     size = jnp.where(more_growth, grown, jnp.where(start_death, shrunk, s.size))
     b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
+    tangent = s.tangent
+    if settings.derivatives:
+        eye = jnp.eye(N_DIRECTIONS, dtype=size.dtype)
+        update = lambda sz, a, bd: _size_update(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
+        sdot = jnp.stack([jax.jvp(update, (s.size, const.alpha, jnp.zeros((), size.dtype)),
+                                  (s.tangent.size[p], eye[p, 1], eye[p, 2]))[1] for p in range(N_DIRECTIONS)])
+        tangent = _Tangent(size=sdot, size_meas=s.tangent.size, y_meas=ydot, y=ydot,
+                           y_ref=jnp.where(growing & ~more_growth, ydot, s.tangent.y_ref))
     overflow = nbrs.overflow & ~done
     status = jnp.where(overflow & (s.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, s.status)
     return s._replace(
-        size=size, alive=alive, bonds=b, adr=adr, y_ref=y_ref,
+        size=size, alive=alive, bonds=b, adr=adr, y_ref=y_ref, size_meas=s.size, tangent=tangent,
+        floppy_modes=floppy,
         phase=jnp.where(overflow, DONE, phase).astype(jnp.int32),
         grow_k=s.grow_k + more_growth,
         load_steps=s.load_steps + start_death,
@@ -294,6 +383,8 @@ class _Out(NamedTuple):
     status: jax.Array
     max_count: jax.Array
     frames: Frames
+    tangent: _Tangent
+    floppy_modes: jax.Array
 
 
 def _harvest(s: _Lane, out: _Out) -> _Out:
@@ -311,8 +402,10 @@ def _run_queue(params: Params, omega, dying, positions, settings: Settings, capa
     y0 = jnp.asarray(positions, dtype)
     n_jobs = omega.shape[0]
     delta, alpha, beta = (jnp.asarray(v, dtype) for v in params)
+    omega_d = jnp.asarray(omega, dtype)
+    g0, dg0 = jax.jvp(lambda b: initial_growth(omega_d, b[:, None]), (beta,), (jnp.ones_like(beta),))
     jobs = _Const(
-        g0=initial_growth(jnp.asarray(omega, dtype), beta[:, None]),
+        g0=g0, dg0_dbeta=dg0,
         dying=jnp.asarray(dying, bool), delta=delta, alpha=alpha,
     )
     start = lambda consts, job: jax.vmap(lambda c, j: _lane_init(y0, c, j, settings, capacity))(consts, job)  # noqa: E731
@@ -323,7 +416,10 @@ def _run_queue(params: Params, omega, dying, positions, settings: Settings, capa
                size=zeros(n, dt=dtype), load_steps=zeros(), relaxations=zeros(), iterations=zeros(),
                lane_iterations=zeros(), residual=zeros(dt=dtype), status=zeros(), max_count=zeros(),
                frames=jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype),
-                                             _no_frames(n, settings.frames, dtype)))
+                                             _no_frames(n, settings.frames, dtype)),
+               tangent=jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype),
+                                              _zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype)),
+               floppy_modes=zeros())
 
     def refill(carry):
         s, out, next_job = carry
@@ -371,8 +467,24 @@ def _run_queue(params: Params, omega, dying, positions, settings: Settings, capa
         initial_size=1.0 + jobs.g0, load_steps=out.load_steps, relaxations=out.relaxations,
         dr_iterations=out.iterations, residual=out.residual, status=status.astype(jnp.int32),
         max_neighbours=out.max_count, lane_iterations=out.lane_iterations, frames=out.frames,
+        dg=_growth_derivative(out, status, settings, dtype), floppy_modes=out.floppy_modes,
     )
     return result, loops
+
+
+def _growth_derivative(out, status, settings: Settings, dtype):
+    """``(∂g/∂δ, ∂g/∂α, ∂g/∂β)`` per job from the carried equilibrium derivatives (NaN when
+    not requested or ``g`` is undefined)."""
+    n_jobs = out.y.shape[0]
+    if not settings.derivatives:
+        return jnp.full((n_jobs, N_DIRECTIONS), jnp.nan, dtype)
+
+    def one(y_ref, y, alive, t_ref, t_y):
+        g = lambda a, b: population_growth(a, b, alive).g  # noqa: E731
+        return jnp.stack([jax.jvp(g, (y_ref, y), (t_ref[p], t_y[p]))[1] for p in range(N_DIRECTIONS)])
+
+    dg = jax.vmap(one)(out.y_ref, out.y, out.alive, out.tangent.y_ref, out.tangent.y)
+    return jnp.where((status == Status.CONVERGED)[:, None], dg, jnp.nan)
 
 
 _run_queue_jit = jax.jit(_run_queue, static_argnames=("settings", "capacity", "width", "picks"))

@@ -127,7 +127,8 @@ def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
 
     y = jnp.asarray(hex_lattice(1))
     dying = jnp.zeros(7, bool).at[jnp.array([0, 1])].set(True)
-    const = _Const(g0=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01), alpha=jnp.asarray(0.5))
+    const = _Const(g0=jnp.zeros(7), dg0_dbeta=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01),
+                   alpha=jnp.asarray(0.5))
     lane = _lane_init(y, const, 0, Settings(rings=1), 6)
     for _ in range(Settings().growth_steps + 1):  # the growth steps (nothing grows at β = 0)
         lane = _lane_transition(lane, Settings(rings=1), 6)
