@@ -175,20 +175,27 @@ def force_density(y, bonds, material):
     return Forces(L=L, t_own=t_own, w_own=w_own, r=r, inv_m=inv_m)
 
 
-def stiffness_bound(forces, bonds, material):
-    """Gershgorin bound ``λ_jj = ¼ Σ_k |K_jk|`` on the stiffness ``K = −∂L/∂y`` (as in
-    ``jaxpd.forces.stiffness_bound``): ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c``
-    per owner, row sums ``≤ 2√2`` from the unit vectors, plus the geometric part ``|t|/r``."""
+def stiffness_bound(y, forces, bonds, material):
+    """Gershgorin bound ``max_i Σ_(k,l) |K_(j,i),(k,l)|`` on ``K = −∂L/∂y`` per cell, as in
+    ``jaxpd.forces.stiffness_bound``: ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c`` per
+    owner, ``Σ |∂e_c/∂y| = 2 |û_c|₁``, plus the turning of the bond ``2 |t| (1 − û_i² + |û_1 û_2|)/r``."""
     n, kappa, mu = N_DIM, material.kappa, material.mu
     w_own, inv_m, xi, dv_k, r = forces.w_own, forces.inv_m, bonds.xi, bonds.dv_k, forces.r
-    s_own = _row_sum(bonds, w_own * xi * dv_k)
-    a = n * (n + 2) * mu * inv_m
-    b = abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m
-    own = w_own * (a[bonds.j] + b[bonds.j] * xi * s_own[bonds.j])
-    dual = own[bonds.rev]  # the same term seen from the partner that owns the bond
+    unit = (y[bonds.k] - y[bonds.j]) / np.where(r > 0, r, 1.0)[:, None]
+    u1, u2 = unit[:, 0], unit[:, 1]
+    l1 = np.abs(u1) + np.abs(u2)
+    own_w = w_own * dv_k
+    dual_w = w_own[bonds.rev] * dv_k  # the bond the partner owns, seen from j
+    c = n * (n + 2) * mu * inv_m
+    coupled = abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * _row_sum(bonds, own_w * xi * l1)
+    elastic = 2.0 * (own_w * (c[bonds.j] * l1 + coupled[bonds.j] * xi)
+                     + dual_w * (c[bonds.k] * l1 + coupled[bonds.k] * xi))
     t = np.abs(forces.t_own)
-    geometric = (t + t[bonds.rev]) / np.where(r > 0, r, 1.0) * (r > 0)
-    return 0.25 * 2.0 * math.sqrt(2.0) * _row_sum(bonds, dv_k * (own + dual + geometric))
+    turning = 2.0 * (own_w * t + dual_w * t[bonds.rev]) / np.where(r > 0, r, 1.0) * (r > 0)
+    cross = np.abs(u1 * u2)
+    row1 = _row_sum(bonds, np.abs(u1) * elastic + turning * (1.0 - u1 * u1 + cross))
+    row2 = _row_sum(bonds, np.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross))
+    return np.maximum(row1, row2)
 
 
 def residual(L, size, alive, material):
@@ -222,7 +229,7 @@ def relax(y, size, alive, H, settings):
     material = settings.material
     bonds = make_bonds(size, H, material)
     forces = force_density(y, bonds, material)
-    lam = stiffness_bound(forces, bonds, material)
+    lam = 0.25 * settings.density_margin * stiffness_bound(y, forces, bonds, material)
     lam = np.where(lam > 0, lam, 1.0)
     y_start, v, L_prev = y, np.zeros_like(y), np.zeros_like(y)
     steps = 0

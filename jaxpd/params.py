@@ -109,6 +109,9 @@ class Settings:
     - ``frames``: record the relaxed population (positions, sizes, alive) at up to ``frames``
       moments (``Result.frames``): after the initial growth, after every ``frame_every``-th
       death load step, and, always in the last slot, at the end. 0 records nothing.
+    - ``density_margin``: the fictitious density is ``margin × ¼ ×`` the Gershgorin bound on
+      the stiffness at the start of each relaxation; tension builds up during a relaxation, and
+      with margin 1 seven of ten seeds at (δ, α, β) = (1.15, 0.3, 1) stalled at the iteration cap.
     - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
       differentiation of every equilibrium, carried forward through the load steps
       (:mod:`jaxpd.gradients` explains what it means for the paper's model).
@@ -126,6 +129,7 @@ class Settings:
     frames: int = 0
     frame_every: int = 1
     derivatives: bool = False
+    density_margin: float = 1.5
     material: Material = Material()
 
     def validate(self) -> "Settings":
@@ -139,6 +143,9 @@ class Settings:
         _integer("growth_steps", self.growth_steps, 1)
         _integer("rings", self.rings, 1)
         _integer("frame_every", self.frame_every, 1)
+        _finite("density_margin", self.density_margin)
+        if self.density_margin < 1.0:
+            raise ParameterError(f"density_margin must be >= 1 (ADR stability), got {self.density_margin}")
         if not isinstance(self.derivatives, bool):
             raise ParameterError(f"derivatives must be True or False, got {self.derivatives!r}")
         if self.frames != 0:

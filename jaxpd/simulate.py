@@ -168,7 +168,7 @@ def _begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: _C
                                  settings.horizon_edge)
     b = bonds(size, alive, nbrs, settings.material, w_own, w_dual)
     info = force_density(y, b, settings.material)
-    return b, adr_init(y, 0.25 * stiffness_bound(y, info, b, settings.material))
+    return b, adr_init(y, 0.25 * settings.density_margin * stiffness_bound(y, info, b, settings.material))
 
 
 def _lane_init(y0, const: _Const, job, settings: Settings, capacity: int) -> _Lane:
@@ -531,9 +531,10 @@ def _is_concrete(tree) -> bool:
 
 
 def default_lanes(n_jobs: int) -> int:
-    """Worker lanes of one loop: all jobs when few, else 128 (enough to vectorise on a CPU; a
-    GPU wants more, see ``lanes``)."""
-    return int(min(n_jobs, 128))
+    """Worker lanes of one loop: 16 on a CPU (measured best on 2 cores: more lanes cost more per
+    lane-iteration, see benchmarks/batch_throughput.py), 1024 on an accelerator."""
+    wide = jax.default_backend() != "cpu"
+    return int(min(n_jobs, 1024 if wide else 16))
 
 
 def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,

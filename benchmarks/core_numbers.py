@@ -1,0 +1,61 @@
+"""The core simulator's headline numbers on the default scene: compile and run time of one
+simulation, load steps and relaxation iterations, and g (mean ± std over 10 seeds) at two
+points of Table 1. Prints a table and writes benchmarks/results/core_numbers.json."""
+
+import argparse
+import platform
+import time
+
+import jax
+import numpy as np
+
+from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate, simulate_batch
+from jaxpd.io import write_json
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--rings", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    settings = Settings(rings=args.rings)
+    n = 1 + 3 * args.rings * (args.rings + 1)
+    noise = draw_noise(0, n, 0.5)
+    p = Params(1.08, 0.5, 0.5)
+    t0 = time.perf_counter()
+    r = simulate(p, noise, settings)
+    float(r.g)
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        float(simulate(p, noise, settings).g)
+        runs.append(time.perf_counter() - t0)
+    run_s = float(np.median(runs))
+    record = {
+        "machine": platform.platform(), "cpus": __import__("os").cpu_count(), "jax": jax.__version__,
+        "dtype": settings.dtype, "n_cells": n, "compile_s": first - run_s, "run_s": run_s,
+        "reference_point": {"params": [1.08, 0.5, 0.5], "seed": 0, "g": float(r.g),
+                            "load_steps": int(r.load_steps), "relaxations": int(r.relaxations),
+                            "dr_iterations": int(r.dr_iterations), "status": Status.of(r.status).name.lower()},
+        "seed_means": {},
+    }
+    noises = noises_for_seeds(range(args.seeds), n, 0.5)
+    for point in ((1.08, 0.5, 0.5), (1.15, 0.3, 1.0)):
+        b = simulate_batch(np.array([point]), noises, settings)
+        g = np.asarray(b.result.g)[:, 0]
+        ok = np.isfinite(g)
+        record["seed_means"][str(point)] = {"mean": float(g[ok].mean()), "std": float(g[ok].std(ddof=1)),
+                                            "n": int(ok.sum()), "n_failed": int((~ok).sum()), "g": g.tolist()}
+    print(f"{n} cells; compile {record['compile_s']:.1f} s; one simulation {run_s:.2f} s (median of {args.repeats})")
+    rp = record["reference_point"]
+    print(f"(1.08, 0.5, 0.5) seed 0: g = {rp['g']:.5f}, {rp['load_steps']} load steps, "
+          f"{rp['relaxations']} relaxations, {rp['dr_iterations']} relaxation iterations")
+    for k, v in record["seed_means"].items():
+        print(f"{k}: g = {v['mean']:.4f} ± {v['std']:.4f} over {v['n']} seeds ({v['n_failed']} failed)")
+    write_json("benchmarks/results/core_numbers.json", record)
+
+
+if __name__ == "__main__":
+    main()
