@@ -1,0 +1,470 @@
+"""Parameter sweeps of Section 4.2 (Figs. 5 and 6), batched through :func:`jaxpd.study.run_study`.
+
+* :func:`sweep_alpha` (Fig. 5): ``g`` against ``α`` for several ``δ`` at a fixed ``β`` and for
+  several ``β`` at a fixed ``δ``, ``d = 0.5``; every distinct ``(δ, α, β)`` runs once, all in
+  one study (one ``run_study`` call, cached on disk).
+* :func:`sweep_death` (Fig. 6 upper): ``g`` against the dying fraction ``d`` for several ``α``
+  at ``δ = 1.08``, ``β = 0.5``. ``d`` changes the noise (the dying subset), so every ``d`` is
+  its own ``run_study`` call. The dying subsets of one seed are nested across ``d`` (the noise
+  draws one permutation per seed and takes its first ``round(d N)`` cells), so the sweep uses
+  common random numbers along ``d``. The fraction that actually dies is ``round(d N) / N``
+  (``d_effective``); the curves and ``A1``/``A2`` are drawn against it.
+* :func:`fit_surrogate` (Fig. 6 lower): a smoothing radial-basis-function fit (SciPy's
+  ``RBFInterpolator``, thin-plate spline) of the seed means ``g(d, α)``, in place of the paper's
+  MARS model (py-earth does not install). Its smoothing is chosen by leave-one-out error on
+  the training points, and its error is measured on held-out sweep points it never saw.
+
+Seeds use :func:`jaxpd.batch.noises_for_seeds` (inside ``run_study``): seed ``r`` gives the same
+ω(r) to every sample. A simulation that did not converge (any status but ``CONVERGED``) is
+counted per point (``n_failed``, and by status) and left out of the means and standard
+deviations, never averaged in.
+
+Each study lives in its own folder under ``cache`` named by a hash of its arguments, so a
+rerun with the same arguments reads every chunk from disk (``computed_chunks == 0``) and a
+run with different arguments never collides with an old one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from . import __version__
+from .params import ParameterError, Params, Settings, validate_params
+from .scene import _check_fraction, n_cells_for_rings
+from .status import Status
+from .study import MISSING, run_study
+
+__all__ = [
+    "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
+    "Curve", "AlphaSweep", "DeathSweep", "Surrogate",
+    "a1", "a2", "seed_stats", "sweep_alpha", "sweep_death", "fit_surrogate", "below_a2",
+    "plot_fig5", "plot_fig6", "record_alpha", "record_death",
+]
+
+FIG5_ALPHAS = tuple(np.round(np.linspace(0.3, 1.0, 8), 4))
+FIG5_DELTAS = (1.01, 1.08, 1.15)
+FIG5_BETAS = (0.0, 0.5, 1.0)
+FIG6_DS = tuple(np.round(np.linspace(0.1, 0.9, 9), 4))
+FIG6_ALPHAS = (0.3, 0.5, 0.7, 1.0)
+
+
+def a1(d):
+    """Curve A1 of Eq. (16): dying cells exert no influence, ``g = 0``."""
+    return np.zeros_like(np.asarray(d, dtype=float))
+
+
+def a2(d):
+    """Curve A2 of Eq. (16): population area proportional to the survivors, ``g = sqrt(1 − d) − 1``."""
+    return np.sqrt(1.0 - np.asarray(d, dtype=float)) - 1.0
+
+
+class Curve(NamedTuple):
+    """One curve of a sweep: ``x`` the swept values, ``mean``/``std`` (ddof 1) of ``g`` over the
+    seeds that converged at each point (NaN where none / fewer than two did), ``n_ok`` and
+    ``n_failed`` seeds per point, and the per-seed ``g`` and ``status`` of shape (R, len(x))."""
+
+    x: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    n_ok: np.ndarray
+    n_failed: np.ndarray
+    g: np.ndarray
+    status: np.ndarray
+
+
+class AlphaSweep(NamedTuple):
+    """Fig. 5: ``delta_curves[δ]`` (β = ``beta_fixed``) and ``beta_curves[β]`` (δ = ``delta_fixed``),
+    each a :class:`Curve` over ``alphas``."""
+
+    alphas: np.ndarray
+    d: float
+    delta_fixed: float
+    beta_fixed: float
+    delta_curves: dict
+    beta_curves: dict
+    seeds: np.ndarray
+    n_cells: int
+    failed_by_status: dict
+    n_chunks: int
+    computed_chunks: int
+    seconds: float
+
+
+class DeathSweep(NamedTuple):
+    """Fig. 6 upper: ``curves[α]`` a :class:`Curve` over ``d_effective`` (``ds`` as asked),
+    at ``delta``, ``beta``."""
+
+    ds: np.ndarray
+    d_effective: np.ndarray
+    alphas: np.ndarray
+    delta: float
+    beta: float
+    curves: dict
+    seeds: np.ndarray
+    n_cells: int
+    failed_by_status: dict
+    n_chunks: int
+    computed_chunks: int
+    seconds: float
+
+
+class Surrogate(NamedTuple):
+    """A smooth fit ``g(d, α)``: ``predict(d, α)`` (arrays, broadcast), the RBF ``kernel`` and
+    ``smoothing`` chosen, and ``fit_error``: the error on held-out sweep points (``holdout_rmse``,
+    ``holdout_max_abs``, the points' own standard error ``holdout_standard_error`` for scale,
+    ``n_train``/``n_test``) and the leave-one-out RMSE of the final fit on all points."""
+
+    predict: object
+    kernel: str
+    smoothing: float
+    fit_error: dict
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def seed_stats(g, status):
+    """Mean and standard deviation (ddof 1) over the seed axis (axis 0) of the simulations that
+    converged; returns ``(mean, std, n_ok, n_failed)``. Non-converged simulations are counted
+    in ``n_failed`` and left out."""
+    g = np.asarray(g, dtype=float)
+    status = np.asarray(status)
+    ok = (status == Status.CONVERGED) & np.isfinite(g)
+    n_ok = ok.sum(axis=0)
+    n_failed = (~ok).sum(axis=0)
+    total = np.where(ok, g, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(n_ok > 0, total / np.maximum(n_ok, 1), np.nan)
+        sq = np.where(ok, (g - mean) ** 2, 0.0).sum(axis=0)
+        std = np.where(n_ok > 1, np.sqrt(sq / np.maximum(n_ok - 1, 1)), np.nan)
+    return mean, std, n_ok.astype(int), n_failed.astype(int)
+
+
+def _curve(x, g, status) -> Curve:
+    mean, std, n_ok, n_failed = seed_stats(g, status)
+    return Curve(np.asarray(x, float), mean, std, n_ok, n_failed, np.asarray(g, float), np.asarray(status))
+
+
+def _failed_by_status(status) -> dict:
+    status = np.asarray(status)
+    out = {s.name.lower(): int(np.sum(status == s)) for s in Status if s != Status.CONVERGED}
+    out["missing"] = int(np.sum(status == MISSING))
+    return {k: v for k, v in out.items() if v}
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _values(name, values) -> np.ndarray:
+    try:
+        a = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a list of numbers, got {values!r}") from None
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be a non-empty list of finite numbers, got {values!r}")
+    return a
+
+
+def _seeds(seeds) -> np.ndarray:
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ParameterError(f"seeds must be >= 1 (a count) or a list of seeds, got {seeds}")
+        return np.arange(int(seeds))
+    s = np.asarray(seeds)
+    if s.ndim != 1 or s.size == 0 or not np.issubdtype(s.dtype, np.integer) or np.any(s < 0):
+        raise ParameterError(f"seeds must be a count >= 1 or a non-empty list of integers >= 0, got {seeds!r}")
+    if len(np.unique(s)) != len(s):
+        raise ParameterError(f"seeds must be distinct, got {seeds!r}")
+    return s.astype(np.int64)
+
+
+def _study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
+    if cache is None:
+        return None
+    h = hashlib.sha256(repr((tag, np.round(samples, 12).tolist(), np.asarray(seeds).tolist(), float(d),
+                             settings, int(chunk_size), __version__)).encode()).hexdigest()[:12]
+    return Path(cache) / f"{tag}-{h}"
+
+
+def _study(samples, seeds, d, settings, cache, tag, chunk_size, lanes, progress):
+    out = _study_dir(cache, tag, samples, seeds, d, settings, chunk_size)
+    return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress)
+
+
+def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=8, settings: Settings = Settings(),
+                cache=None, *, d: float = 0.5, delta_fixed: float = 1.08, beta_fixed: float = 0.5,
+                chunk_size: int = 1024, lanes: int | None = None, progress: bool = False) -> AlphaSweep:
+    """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``) and each of
+    ``betas`` (at ``δ = delta_fixed``), with the noise of ``seeds`` (a count: seeds ``0 … R−1``, or
+    a list) and dying fraction ``d``. ``cache`` (a folder, or ``None`` for nothing on disk) keeps
+    the study's chunks; rerunning with the same arguments recomputes nothing."""
+    alphas, deltas, betas = _values("alphas", alphas), _values("deltas", deltas), _values("betas", betas)
+    seeds = _seeds(seeds)
+    _check_fraction(d)
+    settings.validate()
+    rows = [(dl, a, beta_fixed) for dl in deltas for a in alphas] + [(delta_fixed, a, b) for b in betas for a in alphas]
+    rows = np.asarray(rows, dtype=float)
+    validate_params(Params(rows[:, 0], rows[:, 1], rows[:, 2]))
+    samples, inverse = np.unique(rows, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    t0 = time.perf_counter()
+    study = _study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress)
+    g, status = study.data["g"][:, inverse], study.data["status"][:, inverse]
+    n_a = len(alphas)
+    delta_curves = {float(dl): _curve(alphas, g[:, i * n_a:(i + 1) * n_a], status[:, i * n_a:(i + 1) * n_a])
+                    for i, dl in enumerate(deltas)}
+    off = len(deltas) * n_a
+    beta_curves = {float(b): _curve(alphas, g[:, off + i * n_a: off + (i + 1) * n_a],
+                                    status[:, off + i * n_a: off + (i + 1) * n_a]) for i, b in enumerate(betas)}
+    return AlphaSweep(alphas=alphas, d=float(d), delta_fixed=float(delta_fixed), beta_fixed=float(beta_fixed),
+                      delta_curves=delta_curves, beta_curves=beta_curves, seeds=seeds, n_cells=_n_cells(settings),
+                      failed_by_status=_failed_by_status(study.data["status"]), n_chunks=study.n_chunks,
+                      computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0)
+
+
+def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Settings(), cache=None, *,
+                delta: float = 1.08, beta: float = 0.5, chunk_size: int = 1024, lanes: int | None = None,
+                progress: bool = False) -> DeathSweep:
+    """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
+    at ``delta``, ``beta``; one ``run_study`` per ``d`` (the noise depends on ``d``)."""
+    ds, alphas = _values("ds", ds), _values("alphas", alphas)
+    for d in ds:
+        _check_fraction(d)
+    seeds = _seeds(seeds)
+    settings.validate()
+    samples = np.asarray([(delta, a, beta) for a in alphas], dtype=float)
+    validate_params(Params(samples[:, 0], samples[:, 1], samples[:, 2]))
+    n = _n_cells(settings)
+    t0 = time.perf_counter()
+    g, status, n_chunks, computed = [], [], 0, 0
+    for d in ds:
+        study = _study(samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes,
+                       progress)
+        g.append(study.data["g"])
+        status.append(study.data["status"])
+        n_chunks += study.n_chunks
+        computed += study.computed_chunks
+    g, status = np.stack(g, axis=-1), np.stack(status, axis=-1)  # (R, n_alpha, n_d)
+    d_eff = np.round(ds * n) / n
+    curves = {float(a): _curve(d_eff, g[:, i], status[:, i]) for i, a in enumerate(alphas)}
+    return DeathSweep(ds=ds, d_effective=d_eff, alphas=alphas, delta=float(delta), beta=float(beta), curves=curves,
+                      seeds=seeds, n_cells=n, failed_by_status=_failed_by_status(status), n_chunks=n_chunks,
+                      computed_chunks=computed, seconds=time.perf_counter() - t0)
+
+
+def _n_cells(settings: Settings) -> int:
+    return n_cells_for_rings(settings.rings)
+
+
+# --------------------------------------------------------------------------- surrogate
+
+SMOOTHINGS = (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+
+
+def _rbf(points, values, kernel, smoothing):
+    from scipy.interpolate import RBFInterpolator
+
+    return RBFInterpolator(points, values, kernel=kernel, smoothing=smoothing, degree=1)
+
+
+def _loo_rmse(points, values, kernel, smoothing) -> float:
+    errs = []
+    for i in range(len(points)):
+        keep = np.arange(len(points)) != i
+        try:
+            pred = _rbf(points[keep], values[keep], kernel, smoothing)(points[i:i + 1])[0]
+        except (np.linalg.LinAlgError, ValueError):
+            return np.inf
+        errs.append(pred - values[i])
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def fit_surrogate(sweep: DeathSweep, *, kernel: str = "thin_plate_spline", holdout: float = 0.2, seed: int = 0,
+                  smoothings=SMOOTHINGS) -> Surrogate:
+    """Fit ``g(d, α)`` to the seed means of ``sweep`` (points with at least one converged seed),
+    inputs scaled to the unit square. A random ``holdout`` fraction of the points (at least one;
+    ``seed`` fixes which) is held out; the smoothing is the one of ``smoothings`` with the least
+    leave-one-out error on the rest, and the error reported on the held-out points is of a fit
+    that never saw them. The returned ``predict`` is refitted on every point with that smoothing.
+    Needs at least 5 points with a mean (4 to fit, 1 to test)."""
+    d, a, m, se = [], [], [], []
+    for alpha, c in sweep.curves.items():
+        for x, mean, std, n in zip(c.x, c.mean, c.std, c.n_ok):
+            if np.isfinite(mean):
+                d.append(x)
+                a.append(alpha)
+                m.append(mean)
+                se.append(std / np.sqrt(n) if n > 1 else np.nan)
+    d, a, m, se = (np.asarray(v, float) for v in (d, a, m, se))
+    if len(m) < 5:
+        raise ValueError(f"the surrogate needs at least 5 sweep points with a mean, got {len(m)}")
+    lo = np.array([d.min(), a.min()])
+    span = np.maximum(np.array([d.max(), a.max()]) - lo, 1e-12)
+    pts = (np.stack([d, a], axis=1) - lo) / span
+    rng = np.random.default_rng(seed)
+    n_test = max(1, int(round(holdout * len(m))))
+    test = np.zeros(len(m), bool)
+    test[rng.permutation(len(m))[:n_test]] = True
+    train = ~test
+
+    def choose(p, v):
+        errs = [_loo_rmse(p, v, kernel, s) for s in smoothings]
+        k = int(np.argmin(errs))
+        return float(smoothings[k]), float(errs[k])
+
+    s_train, _ = choose(pts[train], m[train])
+    pred = _rbf(pts[train], m[train], kernel, s_train)(pts[test])
+    err = pred - m[test]
+    smoothing, loo = choose(pts, m)
+    model = _rbf(pts, m, kernel, smoothing)
+
+    def predict(dd, aa):
+        dd, aa = np.broadcast_arrays(np.asarray(dd, float), np.asarray(aa, float))
+        q = (np.stack([dd.reshape(-1), aa.reshape(-1)], axis=1) - lo) / span
+        return model(q).reshape(dd.shape)
+
+    fit_error = {
+        "holdout_rmse": float(np.sqrt(np.mean(err ** 2))),
+        "holdout_max_abs": float(np.max(np.abs(err))),
+        "holdout_standard_error": float(np.nanmean(se[test])) if np.any(np.isfinite(se[test])) else None,
+        "holdout_points": [{"d": float(x), "alpha": float(y), "mean": float(v), "predicted": float(p)}
+                           for x, y, v, p in zip(d[test], a[test], m[test], pred)],
+        "holdout_smoothing": s_train,
+        "n_train": int(train.sum()),
+        "n_test": int(test.sum()),
+        "loo_rmse_all_points": loo,
+        "what": "RBF fit of seed means g(d, alpha), inputs scaled to [0, 1]^2; held-out points were never fitted",
+    }
+    return Surrogate(predict=predict, kernel=kernel, smoothing=smoothing, fit_error=fit_error)
+
+
+def below_a2(sweep: DeathSweep) -> list:
+    """The points whose seed mean lies below A2 (``g < sqrt(1 − d) − 1``): each with ``alpha``,
+    ``d`` (effective), ``mean``, ``a2``, ``margin = a2 − mean`` and ``z`` = margin / standard error
+    (the crossing is clear of seed noise when ``z > 2``)."""
+    out = []
+    for alpha, c in sweep.curves.items():
+        for x, mean, std, n in zip(c.x, c.mean, c.std, c.n_ok):
+            ref = float(a2(x))
+            if np.isfinite(mean) and mean < ref:
+                se = std / np.sqrt(n) if n > 1 and np.isfinite(std) else np.nan
+                out.append({"alpha": alpha, "d": float(x), "mean": float(mean), "a2": ref,
+                            "margin": ref - float(mean), "z": float((ref - mean) / se) if se > 0 else None})
+    return out
+
+
+# --------------------------------------------------------------------------- records
+
+
+def _curve_record(c: Curve, **labels) -> dict:
+    return {**labels, "x": c.x, "mean": c.mean, "std": c.std, "n_ok": c.n_ok, "n_failed": c.n_failed,
+            "g_per_seed": c.g, "status_per_seed": c.status}
+
+
+def record_alpha(s: AlphaSweep) -> dict:
+    """JSON-able numbers of a Fig. 5 sweep."""
+    return {
+        "alphas": s.alphas, "d": s.d, "seeds": s.seeds, "n_cells": s.n_cells,
+        "delta_curves": [_curve_record(c, delta=dl, beta=s.beta_fixed) for dl, c in s.delta_curves.items()],
+        "beta_curves": [_curve_record(c, delta=s.delta_fixed, beta=b) for b, c in s.beta_curves.items()],
+        "n_failed": int(sum(int(c.n_failed.sum()) for c in (*s.delta_curves.values(), *s.beta_curves.values()))),
+        "failed_by_status_distinct_samples": s.failed_by_status,
+        "n_chunks": s.n_chunks, "computed_chunks": s.computed_chunks, "seconds": s.seconds,
+    }
+
+
+def record_death(s: DeathSweep, surrogate: Surrogate | None = None) -> dict:
+    """JSON-able numbers of a Fig. 6 sweep (and its surrogate's fit error)."""
+    rec = {
+        "ds": s.ds, "d_effective": s.d_effective, "alphas": s.alphas, "delta": s.delta, "beta": s.beta,
+        "seeds": s.seeds, "n_cells": s.n_cells,
+        "curves": [_curve_record(c, alpha=a) for a, c in s.curves.items()],
+        "A1": a1(s.d_effective), "A2": a2(s.d_effective),
+        "below_A2": below_a2(s),
+        "n_failed": int(sum(int(c.n_failed.sum()) for c in s.curves.values())),
+        "failed_by_status": s.failed_by_status,
+        "n_chunks": s.n_chunks, "computed_chunks": s.computed_chunks, "seconds": s.seconds,
+    }
+    if surrogate is not None:
+        rec["surrogate"] = {"kind": "scipy.interpolate.RBFInterpolator", "kernel": surrogate.kernel,
+                            "smoothing": surrogate.smoothing, "degree": 1, **surrogate.fit_error}
+    return rec
+
+
+# --------------------------------------------------------------------------- pictures
+
+
+def _errorbars(ax, curves: dict, label, fmt):
+    for i, (v, c) in enumerate(curves.items()):
+        failed = int(c.n_failed.sum())
+        text = label.format(v) + (f" ({failed} failed)" if failed else "")
+        ax.errorbar(c.x, c.mean, yerr=np.nan_to_num(c.std), fmt=fmt, ms=4, capsize=3, lw=1.2, label=text)
+
+
+def plot_fig5(s: AlphaSweep, path):
+    """Fig. 5: upper, ``g`` against ``α`` for each ``δ``; lower, for each ``β``; mean ± std."""
+    fig = Figure(figsize=(6.4, 7.2), constrained_layout=True)
+    axes = fig.subplots(2, 1, sharex=True)
+    _errorbars(axes[0], s.delta_curves, "δ = {:g}", "-o")
+    _errorbars(axes[1], s.beta_curves, "β = {:g}", "-s")
+    axes[0].set_title(f"β = {s.beta_fixed:g}, d = {s.d:g}: δ varied")
+    axes[1].set_title(f"δ = {s.delta_fixed:g}, d = {s.d:g}: β varied")
+    for ax in axes:
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel("population growth g")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[1].set_xlabel("cell shrinkage α")
+    fig.suptitle(f"{s.n_cells} cells, mean ± std over {len(s.seeds)} seeds", fontsize=10)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def plot_fig6(s: DeathSweep, surrogate: Surrogate | None, path):
+    """Fig. 6: upper, ``g`` against the dying fraction for each ``α`` with A1 (dashed) and A2
+    (solid); lower, the surrogate ``g(d, α)`` as a contour with the sweep points."""
+    fig = Figure(figsize=(6.4, 8.0), constrained_layout=True)
+    axes = fig.subplots(2, 1)
+    ax = axes[0]
+    _errorbars(ax, s.curves, "α = {:g}", "-o")
+    dd = np.linspace(0.0, max(0.95, float(s.d_effective.max())), 100)
+    ax.plot(dd, a1(dd), "k--", lw=1, label="A1: g = 0")
+    ax.plot(dd, a2(dd), "k-", lw=1, label="A2: g = √(1−d) − 1")
+    ax.set_xlabel("fraction of dying cells d = round(dN)/N")
+    ax.set_ylabel("population growth g")
+    ax.set_title(f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    if surrogate is not None:
+        gd = np.linspace(s.d_effective.min(), s.d_effective.max(), 80)
+        ga = np.linspace(s.alphas.min(), s.alphas.max(), 80)
+        D, A = np.meshgrid(gd, ga)
+        G = surrogate.predict(D, A)
+        cs = ax.contourf(D, A, G, levels=14, cmap="viridis")
+        ax.contour(D, A, G, levels=cs.levels, colors="k", linewidths=0.3)
+        fig.colorbar(cs, ax=ax, label="g (surrogate)")
+        e = surrogate.fit_error
+        ax.set_title(f"RBF surrogate (thin-plate, smoothing {surrogate.smoothing:g}); held-out RMSE "
+                     f"{e['holdout_rmse']:.3f} on {e['n_test']} points", fontsize=9)
+    else:
+        ax.set_title("surrogate skipped (too few points)", fontsize=9)
+    for i, (a, c) in enumerate(s.curves.items()):
+        ax.plot(c.x, np.full_like(c.x, a), "o", ms=4, mfc="w", mec="k", mew=0.5, clip_on=False,
+                label="sweep points" if i == 0 else None)
+    if surrogate is not None:
+        held = surrogate.fit_error["holdout_points"]
+        ax.plot([h["d"] for h in held], [h["alpha"] for h in held], "x", color="r", ms=7, mew=1.5, clip_on=False,
+                label="held out (error test)")
+    ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
+    ax.set_xlabel("fraction of dying cells d")
+    ax.set_ylabel("cell shrinkage α")
+    fig.savefig(path, dpi=100)
+    return path
