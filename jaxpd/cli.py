@@ -13,7 +13,7 @@ __all__ = ["main"]
 def _settings_args(p):
     p.add_argument("--rings", type=int, default=5, help="hexagonal rings of the lattice (default 5: 91 cells)")
     p.add_argument("--g-inc", type=float, default=-0.02, help="shrink increment of Eq. (6) (default -0.02)")
-    p.add_argument("--tol", type=float, default=1e-6, help="relaxation tolerance (default 1e-6)")
+    p.add_argument("--tol", type=float, default=1e-7, help="relaxation tolerance (default 1e-7, from benchmarks/speed_vs_error.py)")
     p.add_argument("--max-iterations", type=int, default=20_000, help="iteration cap per relaxation")
     p.add_argument("--capacity", type=int, default=None, help="neighbour slots per cell (default: automatic)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
@@ -47,8 +47,24 @@ def _parser():
     p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
     p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
-    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 128)")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
     p.add_argument("--out", type=Path, default=Path("out/sobol"), help="output folder (resumes if rerun)")
+    _settings_args(p)
+    _sweep_parser(sub)
+    _animate_parser(sub)
+
+    p = sub.add_parser("calibrate", help="fit alpha to observed population shrinkage g (one value or a g(d) curve)")
+    p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
+    p.add_argument("--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations")
+    p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
+    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ (held fixed)")
+    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β (held fixed)")
+    p.add_argument("--seeds", type=int, default=64, help="seeds R averaged in the model (default 64)")
+    p.add_argument("--method", choices=("surrogate",), default="surrogate")
+    p.add_argument("--grid", type=int, default=15, help="α values simulated for the surrogate")
+    p.add_argument("--steps", type=int, default=50, help="most optimiser steps")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device")
+    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder")
     _settings_args(p)
     return parser
 
@@ -169,7 +185,193 @@ def _statuses():
     return list(Status)
 
 
-COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol}
+def _values_arg(text: str, name: str):
+    """A list of numbers: ``"0.3,0.5,1"`` or ``"lo:hi:n"`` (``n`` evenly spaced, ends included)."""
+    import numpy as np
+
+    from .params import ParameterError
+
+    try:
+        if ":" in text:
+            lo, hi, n = text.split(":")
+            if int(n) < 1:
+                raise ValueError
+            return [float(v) for v in np.round(np.linspace(float(lo), float(hi), int(n)), 6)]
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(f"{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
+
+
+def _rings_default(p, rings):
+    from .scene import n_cells_for_rings
+
+    p.set_defaults(rings=rings)
+    for action in p._actions:
+        if action.dest == "rings":
+            action.help = f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)"
+
+
+def _sweep_parser(sub):
+    p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against d)")
+    p.add_argument("--figure", choices=("5", "6", "all"), default="all", help="which sweep to run (default all)")
+    p.add_argument("--seeds", type=int, default=4, help="seeds per point (default 4; the paper used 200)")
+    p.add_argument("--seed-start", type=int, default=0, help="first seed (seeds are seed-start … seed-start+seeds-1)")
+    p.add_argument("--alphas", default="0.3:1.0:8", help="Fig. 5 alphas: list or lo:hi:n (default 0.3:1.0:8)")
+    p.add_argument("--deltas", default="1.01,1.08,1.15", help="Fig. 5 upper: deltas (default 1.01,1.08,1.15)")
+    p.add_argument("--betas", default="0,0.5,1", help="Fig. 5 lower: betas (default 0,0.5,1)")
+    p.add_argument("--delta-fixed", type=float, default=1.08, help="Fig. 5 lower: delta (default 1.08)")
+    p.add_argument("--beta-fixed", type=float, default=0.5, help="Fig. 5 upper: beta (default 0.5)")
+    p.add_argument("--ds", default="0.1:0.9:9", help="Fig. 6: dying fractions d (default 0.1:0.9:9)")
+    p.add_argument("--fig6-alphas", default="0.3,0.5,0.7,1.0", help="Fig. 6: alphas (default 0.3,0.5,0.7,1.0)")
+    p.add_argument("--fig6-delta", type=float, default=1.08, help="Fig. 6: delta (default 1.08)")
+    p.add_argument("--fig6-beta", type=float, default=0.5, help="Fig. 6: beta (default 0.5)")
+    p.add_argument("--holdout", type=float, default=0.2, help="fraction of Fig. 6 points held out to test the surrogate")
+    p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
+    p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder: sweep.json, PNGs (default out/sweep)")
+    p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
+    p.add_argument("--figures", type=Path, default=None, help="folder for the PNGs (default OUT)")
+    _settings_args(p)
+    _rings_default(p, 3)
+    p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
+
+
+def _animate_parser(sub):
+    p = sub.add_parser("animate", help="a GIF of one death process and a before/after picture")
+    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ > 1 (Eq. 1)")
+    p.add_argument("--alpha", type=float, default=0.5, help="shrinkage α in (0, 1] (Eq. 7)")
+    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β >= 0 (Eq. 8)")
+    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r)")
+    p.add_argument("--frames", type=int, default=24, help="frames of the GIF (default 24; fewer if fewer were recorded)")
+    p.add_argument("--frame-every", type=int, default=1, help="record every k-th death load step (default 1)")
+    p.add_argument("--fps", type=float, default=6.0, help="GIF frames per second (default 6)")
+    p.add_argument("--still", type=int, default=None, help="GIF frame saved as animation_frame.png (default the middle)")
+    p.add_argument("--out", type=Path, default=Path("out/animate"), help="output folder (default out/animate)")
+    p.add_argument("--figures", type=Path, default=None, help="folder for the GIF and PNGs (default OUT)")
+    _settings_args(p)
+    _rings_default(p, 3)
+    p.description = "One simulation recording its relaxed states (Result.frames); nothing is re-run."
+
+
+def cmd_sweep(args) -> int:
+    from . import sweeps
+    from .io import write_json
+    from .params import ParameterError
+
+    settings = _settings(args)
+    if isinstance(args.seeds, bool) or args.seeds < 1 or args.seed_start < 0:
+        raise ParameterError(f"seeds must be >= 1 and seed-start >= 0, got {args.seeds} and {args.seed_start}")
+    if not 0.0 < args.holdout < 1.0:
+        raise ParameterError(f"holdout must lie in (0, 1), got {args.holdout}")
+    seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+    out = args.out
+    cache = args.cache or out / "cache"
+    figures = args.figures or out
+    figures.mkdir(parents=True, exist_ok=True)
+    common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
+    record = {"size": {"rings": settings.rings, "seeds": seeds},
+              "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
+                           "dtype": settings.dtype, "capacity": settings.capacity},
+              "cache": str(cache)}
+    written = []
+    if args.figure in ("5", "all"):
+        s5 = sweeps.sweep_alpha(_values_arg(args.alphas, "alphas"), _values_arg(args.deltas, "deltas"),
+                                _values_arg(args.betas, "betas"), seeds, settings, cache,
+                                delta_fixed=args.delta_fixed, beta_fixed=args.beta_fixed, **common)
+        record["fig5"] = sweeps.record_alpha(s5)
+        written.append(sweeps.plot_fig5(s5, figures / "sweep_fig5.png"))
+        print(f"Fig. 5: {len(s5.alphas)} alphas × ({len(s5.delta_curves)} deltas + {len(s5.beta_curves)} betas) × "
+              f"{len(seeds)} seeds on {s5.n_cells} cells; {s5.computed_chunks} of {s5.n_chunks} chunks computed, "
+              f"{record['fig5']['n_failed']} simulations did not converge (left out of the means)")
+    if args.figure in ("6", "all"):
+        s6 = sweeps.sweep_death(_values_arg(args.ds, "ds"), _values_arg(args.fig6_alphas, "fig6-alphas"), seeds,
+                                settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common)
+        try:
+            sur = sweeps.fit_surrogate(s6, holdout=args.holdout)
+        except ValueError as exc:
+            print(f"surrogate skipped: {exc}")
+            sur = None
+        record["fig6"] = sweeps.record_death(s6, sur)
+        written.append(sweeps.plot_fig6(s6, sur, figures / "sweep_fig6.png"))
+        below = record["fig6"]["below_A2"]
+        print(f"Fig. 6: {len(s6.ds)} d × {len(s6.alphas)} alphas × {len(seeds)} seeds on {s6.n_cells} cells; "
+              f"{s6.computed_chunks} of {s6.n_chunks} chunks computed, {record['fig6']['n_failed']} did not converge")
+        if sur is not None:
+            e = sur.fit_error
+            print(f"surrogate: held-out RMSE {e['holdout_rmse']:.4f} (max {e['holdout_max_abs']:.4f}) on "
+                  f"{e['n_test']} points; smoothing {sur.smoothing:g}")
+        print(f"{len(below)} points with the seed mean below A2" + (": " + ", ".join(
+            f"α={b['alpha']:g} d={b['d']:.3f} (by {b['margin']:.3f})" for b in below) if below else ""))
+    write_json(out / "sweep.json", record)
+    print("wrote " + ", ".join(str(p) for p in [out / "sweep.json", *written]))
+    return 0
+
+
+def cmd_animate(args) -> int:
+    from .animate import animate
+    from .io import write_json
+    from .params import Params
+    from .scene import draw_noise, n_cells_for_rings
+    from .status import Status
+
+    settings = _settings(args)
+    noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), args.d)
+    figures = args.figures or args.out
+    a = animate(Params(args.delta, args.alpha, args.beta), noise, settings, figures, n_frames=args.frames,
+                fps=args.fps, frame_every=args.frame_every, still=args.still)
+    status = Status.of(a.result.status)
+    g = float(a.result.g)
+    write_json(args.out / "animation.json", {
+        "g": g, "status": status.name.lower(), "params": {"delta": args.delta, "alpha": args.alpha,
+                                                          "beta": args.beta, "d": args.d},
+        "seed": args.seed, "rings": settings.rings, "n_cells": len(noise.omega), "n_frames": a.n_frames,
+        "frame_load_steps": a.load_steps, "load_steps": int(a.result.load_steps),
+        "files": [str(a.gif), str(a.snapshot), str(a.frame)]})
+    print(f"g = {g:.6f}   status: {status.name.lower()};  {a.n_frames} frames over {int(a.result.load_steps)} load steps")
+    print(f"wrote {a.gif}, {a.snapshot}, {a.frame}, {args.out / 'animation.json'}")
+    return 0 if status.ok else 3
+
+
+def cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from .calibrate import calibrate
+    from .io import write_json
+    from .params import ParameterError
+    from .plots import plot_calibration
+
+    settings = _settings(args)
+    if args.csv is not None:
+        try:
+            table = np.genfromtxt(args.csv, delimiter=",", names=True)
+            d, observed = np.atleast_1d(table["d"]), np.atleast_1d(table["g"])
+        except Exception as exc:
+            raise ParameterError(f"--csv {args.csv} must be a CSV file with a header line 'd,g' ({exc})") from None
+    elif args.observed_g is None:
+        raise ParameterError("give --observed-g (with --d) or --csv")
+    else:
+        observed, d = np.asarray(args.observed_g), np.asarray(args.d)
+    if isinstance(args.seeds, bool) or args.seeds < 2:
+        raise ParameterError(f"seeds must be an integer >= 2, got {args.seeds}")
+    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
+          f"of {settings.rings} rings ({args.method})")
+    fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method=args.method, seeds=args.seeds,
+                    settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes)
+    record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
+              "method": fit.method, "converged": fit.converged, "delta": args.delta, "beta": args.beta,
+              "observed": {"d": np.asarray(d), "g": np.asarray(observed)}, "seeds": args.seeds,
+              "reachable": fit.reachable, "group_alphas": fit.group_alphas, "history": fit.history,
+              "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None}
+    write_json(args.out / "fit.json", record)
+    plot_calibration(fit, observed, d, args.out / "fit.png")
+    print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e})")
+    print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
+    return 0
+
+
+COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol, "sweep": cmd_sweep, "animate": cmd_animate,
+            "calibrate": cmd_calibrate}
 
 
 def main(argv=None) -> int:

@@ -59,3 +59,31 @@ def plot_population(result, dying, path, *, r0=5.0, title=None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_calibration(fit, observed, d, path):
+    """Left: loss and α per optimiser step. Right: observed g against the fitted model (the
+    surrogate of the seed mean) over α, one curve per death fraction."""
+    observed, d = np.atleast_1d(observed), np.atleast_1d(d)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    steps = np.arange(len(fit.history["loss"]))
+    ax1.semilogy(steps, np.maximum(fit.history["loss"], 1e-20), "k-o", ms=3, label="loss")
+    ax1.set_xlabel("optimiser step")
+    ax1.set_ylabel("mean squared misfit")
+    twin = ax1.twinx()
+    twin.plot(steps, fit.history["alpha"], "C1-s", ms=3)
+    twin.set_ylabel("α", color="C1")
+    ax1.set_title(f"α = {fit.alpha:.3f} ± {fit.alpha_std:.3f} ({fit.method})")
+    if fit.surrogate is not None:
+        grid = np.linspace(*fit.surrogate.alpha_range, 200)
+        for i, dd in enumerate(np.unique(d)):
+            ax2.plot(grid, np.asarray(fit.surrogate(grid, np.full_like(grid, dd))), f"C{i}-", label=f"model, d = {dd:.2f}")
+            sel = d == dd
+            ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
+    ax2.axvline(fit.alpha, color="k", ls=":", lw=1)
+    ax2.set_xlabel("α")
+    ax2.set_ylabel("population growth g")
+    ax2.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -61,3 +61,16 @@ def test_sobol_writes_indices_g_and_convergence(tmp_path):
     # rerunning resumes from the checkpoints: nothing is recomputed, same numbers
     assert main(["sobol", "--N", "4", "--R", "2", "--rings", "1", "--out", str(out)]) == 0
     assert json.loads((out / "indices.json").read_text())["method2"] == record["method2"]
+
+
+def test_calibrate_writes_fit_and_refuses_unreachable_observations(tmp_path, capsys):
+    out = tmp_path / "fit"
+    args = ["calibrate", "--d", "0.6", "--seeds", "4", "--grid", "6", "--rings", "2", "--out", str(out)]
+    assert main([*args[:1], "--observed-g", "-0.15", *args[1:]]) == 0
+    record = json.loads((out / "fit.json").read_text())
+    for key in ("alpha", "alpha_std", "steps", "loss", "method"):
+        assert key in record
+    assert 0.3 <= record["alpha"] <= 1.0 and record["steps"] <= 50
+    assert (out / "fit.png").stat().st_size > 10_000
+    assert main([*args[:1], "--observed-g", "0.4", *args[1:]]) == 2
+    assert "outside the range the model reaches" in capsys.readouterr().err
