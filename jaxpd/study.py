@@ -53,8 +53,20 @@ class StudyResult(NamedTuple):
     lane_utilisation: float
 
 
-def _fingerprint(samples, seeds, d, settings: Settings, positions) -> str:
+# The modules whose code decides a simulation's numbers: a change to any of them makes old
+# checkpoints foreign, even when no setting changed.
+_PHYSICS = ("params", "scene", "neighbours", "forces", "relax", "relaxation", "simulate", "deformation")
+
+
+def _code_hash() -> str:
     h = hashlib.sha256()
+    for name in _PHYSICS:
+        h.update((Path(__file__).parent / f"{name}.py").read_bytes())
+    return h.hexdigest()
+
+
+def _fingerprint(samples, seeds, d, settings: Settings, positions) -> str:
+    h = hashlib.sha256(_code_hash().encode())
     for part in (np.ascontiguousarray(samples, np.float64), np.asarray(seeds, np.int64),
                  np.asarray(positions, np.float64)):
         h.update(part.tobytes())
