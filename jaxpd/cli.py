@@ -14,7 +14,7 @@ def _settings_args(p):
     p.add_argument("--rings", type=int, default=5, help="hexagonal rings of the lattice (default 5: 91 cells)")
     p.add_argument("--g-inc", type=float, default=-0.02, help="shrink increment of Eq. (6) (default -0.02)")
     p.add_argument("--tol", type=float, default=1e-7, help="relaxation tolerance (default 1e-7, from benchmarks/speed_vs_error.py)")
-    p.add_argument("--max-iterations", type=int, default=20_000, help="iteration cap per relaxation")
+    p.add_argument("--max-iterations", type=int, default=100_000, help="iteration cap per relaxation (default 100000)")
     p.add_argument("--capacity", type=int, default=None, help="neighbour slots per cell (default: automatic)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
 

@@ -119,7 +119,7 @@ class Settings:
 
     g_inc: float = -0.02
     tol: float = 1e-7
-    max_iterations: int = 20_000
+    max_iterations: int = 100_000
     growth_steps: int = 5
     capacity: int | None = None
     rings: int = 5
