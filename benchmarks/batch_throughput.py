@@ -67,6 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import jax  # noqa: E402
 
 import jaxpd  # noqa: E402
+from common import machine  # benchmarks/common.py (the script folder is on sys.path)
 from jaxpd import Noise, Params, Settings, Status  # noqa: E402
 from jaxpd import sobol  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
@@ -115,27 +116,6 @@ def _git_state() -> dict:
 
     dirty = [line[3:] for line in run("git", "status", "--porcelain").splitlines() if len(line) > 3]
     return {"commit": run("git", "rev-parse", "HEAD").strip(), "uncommitted_paths": dirty}
-
-
-def _machine() -> dict:
-    uname = platform.uname()
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        usable = os.cpu_count()
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "processor": platform.processor(), "cpu_model": model, "uname": uname._asdict(),
-        "cpu_count": os.cpu_count(), "cpus_usable": usable, "python": platform.python_version(),
-        "jax_devices": [str(d) for d in jax.devices()],
-    }
 
 
 def _loadavg():
@@ -460,7 +440,7 @@ def main(argv=None):
         "best_lanes_sims_per_s": best["sims_per_s"] if best else None,
         "speedup_vs_numpy_at_best_lanes": best["sims_per_s"] / sps["numpy"] if best else None,
         "speedup_vs_loop_at_best_lanes": best["sims_per_s"] / sps["loop"] if best else None,
-        "machine": _machine(),
+        "machine": machine(),
         "load_average_start_end": [load_start, load_end],
         "other_processes_may_run": True,
         "jax_version": jax.__version__,

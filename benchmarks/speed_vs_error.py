@@ -59,6 +59,7 @@ sys.path.insert(0, str(ROOT))
 import jax  # noqa: E402
 
 import jaxpd  # noqa: E402
+from common import machine  # benchmarks/common.py (the script folder is on sys.path)
 from jaxpd import Settings, Status  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
 from jaxpd.scene import n_cells_for_rings  # noqa: E402
@@ -88,26 +89,6 @@ def _cache_size() -> int | None:
         return int(_simulate_module._run_queue_jit._cache_size())
     except Exception:  # pragma: no cover - private API
         return None
-
-
-def _machine() -> dict:
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        usable = os.cpu_count()
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu_model": model, "cpu_count": os.cpu_count(), "cpus_usable": usable,
-        "uname": platform.uname()._asdict(), "python": platform.python_version(),
-        "jax_devices": [str(d) for d in jax.devices()],
-    }
 
 
 def _versions() -> dict:
@@ -536,7 +517,7 @@ def main(argv=None):
     args = parse(argv)
     t_start = time.perf_counter()
     meta = {
-        "quick": args.quick, "machine": _machine(), **_versions(), "code": _code_state(),
+        "quick": args.quick, "machine": machine(), **_versions(), "code": _code_state(),
         "load_average_start": _loadavg(), "other_processes_may_run": True,
         "command": " ".join([Path(sys.argv[0]).name] + sys.argv[1:]),
     }
