@@ -1,6 +1,7 @@
 """Batched studies: one call for R seeds × C samples, chunks that resume, devices and processes."""
 
 import os
+import socket
 import subprocess
 import sys
 import textwrap
@@ -90,7 +91,7 @@ def test_processes_share_the_chunks(tmp_path):
     assert rest.complete and rest.computed_chunks == 2
 
 
-def test_two_devices_give_the_same_numbers(batch):
+def test_two_devices_give_the_same_numbers(batch, tmp_path):
     script = textwrap.dedent(f"""
         import numpy as np, jax
         from jaxpd import Settings, noises_for_seeds, simulate_batch
@@ -100,9 +101,42 @@ def test_two_devices_give_the_same_numbers(batch):
         np.save("g.npy", np.asarray(b.result.g))
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    cwd = os.getcwd()
-    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, cwd=cwd)
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    g2 = np.load(os.path.join(cwd, "g.npy"))
-    os.remove(os.path.join(cwd, "g.npy"))
+    g2 = np.load(tmp_path / "g.npy")
     np.testing.assert_allclose(g2, np.asarray(batch.result.g), atol=1e-4, equal_nan=True)
+
+
+def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
+    """Multi-controller JAX on one machine: two processes joined by ``jax.distributed.initialize``
+    run the same ``run_study`` into one folder; each computes its own chunks (by
+    ``jax.process_index()``), and together they give the numbers of one process."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    out = tmp_path / "study"
+    script = textwrap.dedent(f"""
+        import sys
+        import jax
+        jax.distributed.initialize(coordinator_address="127.0.0.1:{port}", num_processes=2,
+                                   process_id=int(sys.argv[1]), initialization_timeout=120)
+        assert jax.process_count() == 2 and jax.process_index() == int(sys.argv[1])
+        import numpy as np
+        from jaxpd import Settings
+        from jaxpd.study import run_study
+        r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}", chunk_size=4,
+                      progress=False, lanes=4)
+        print("computed", r.computed_chunks, "of", r.n_chunks)
+        jax.distributed.shutdown()
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(i)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, cwd=tmp_path) for i in range(2)]
+    outputs = [p.communicate(timeout=600) for p in procs]
+    for p, (stdout, stderr) in zip(procs, outputs):
+        assert p.returncode == 0, stderr[-3000:]
+    # 15 jobs in chunks of 4: process 0 takes chunks 0 and 2, process 1 chunks 1 and 3
+    assert [o[0].split()[1] for o in outputs] == ["2", "2"]
+    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=1)
+    assert whole.complete and whole.computed_chunks == 0
+    np.testing.assert_allclose(whole.data["g"], np.asarray(batch.result.g), atol=1e-4, equal_nan=True)
