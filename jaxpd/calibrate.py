@@ -6,6 +6,17 @@ surrogate of the seed mean (:mod:`jaxpd.surrogate`) and differentiate it. α sta
 bounds through ``α = lo + (hi − lo) sigmoid(θ)``; L-BFGS (optax) runs until ``|Δα| < tol`` or
 ``steps``. The uncertainty is the spread of the estimates from disjoint groups of seeds (each
 with its own surrogate, no new simulations), divided by ``√groups``.
+
+``method="relaxed"``: at every step simulate the differentiable relaxation of the model
+(``Settings.removal_window``, ``horizon_edge``) with ``R`` seeds at the current α, with the AD
+derivative ``∂g/∂α`` of every simulation (``Settings(derivatives=True)``), and take an optax
+L-BFGS step (no line search: each evaluation is a batch of simulations; steps in θ clipped to
+±1) on the loss with the seed means of ``g`` and ``∂g/∂α``. The seeds stay the same at every
+step (common random numbers), so the loss is a deterministic function of α. When the seed-mean
+derivative vanishes the fit stops and says so in ``message``: the relaxation does not carry α
+into the final equilibrium (README, "Derivatives and calibration"), so this is what happens at
+the windows measured so far. The uncertainty linearises each seed group's misfit with its own
+derivative.
 """
 
 from __future__ import annotations
@@ -42,6 +53,7 @@ class Calibration(NamedTuple):
     reachable: list
     surrogate: Surrogate | None
     group_alphas: list
+    message: str = ""
 
 
 def _observations(observed, d):
@@ -150,13 +162,15 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     ``seeds``: a count (seeds ``0 … R−1``) or the list of seeds to simulate with; ``means``:
     precomputed :func:`jaxpd.surrogate.seed_means` on the α grid (skips the simulations)."""
     observed, d = _observations(observed, d)
-    if method != "surrogate":
-        raise ParameterError(f"method must be 'surrogate', got {method!r}")
+    if method not in ("surrogate", "relaxed"):
+        raise ParameterError(f"method must be 'surrogate' or 'relaxed', got {method!r}")
     lo, hi = map(float, alpha_bounds)
     if not (0 < lo < hi <= 1):
         raise ParameterError(f"alpha_bounds must satisfy 0 < lo < hi <= 1, got {alpha_bounds}")
     settings.validate()
     seeds = np.arange(int(seeds)) if np.ndim(seeds) == 0 else np.asarray(seeds, int)
+    if method == "relaxed":
+        return _calibrate_relaxed(observed, d, delta, beta, seeds, settings, (lo, hi), steps, tol, groups, lanes)
     if means is None:
         means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes)
     sur = fit_surrogate(means)
@@ -180,4 +194,72 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
     return Calibration(alpha=alpha, alpha_std=alpha_std, steps=n_steps, loss=loss, method=method,
                        history=history, converged=converged, reachable=reach, surrogate=sur,
-                       group_alphas=group_alphas)
+                       group_alphas=group_alphas,
+                       message="alpha moved less than tol" if converged else f"stopped after {n_steps} steps")
+
+
+FLAT_SLOPE = 1e-4
+"""Method "relaxed" stops when every seed-mean ``|∂g/∂α|`` is below this (the seed mean of the
+paper's model rises by ~0.3–0.4 per unit α): gradient steps could not move α."""
+
+
+def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, bounds, steps, tol, groups, lanes):
+    """``method="relaxed"`` (module docstring)."""
+    lo, hi = bounds
+    if not (settings.removal_window > 0 or settings.horizon_edge > 0):
+        raise ParameterError("method 'relaxed' needs Settings(removal_window > 0 and/or horizon_edge > 0); "
+                             "the paper's model (both 0) has dg/dalpha = 0 exactly")
+    if settings.removal_window >= 2 * lo:
+        raise ParameterError(f"removal_window={settings.removal_window} must be below 2 x the lower alpha bound {lo}")
+    settings = dataclasses.replace(settings, derivatives=True)
+    ds = np.unique(d)
+    col = np.searchsorted(ds, d)
+
+    def evaluate(alpha):
+        m = seed_means([alpha], ds, seeds, delta, beta, settings, lanes=lanes)
+        return m.g[0][col], m.dg_dalpha[0][col], m.per_seed[:, 0, :][:, col], m
+
+    # the reachable range: the model at the two bounds
+    reach, ends = [], [evaluate(lo), evaluate(hi)]
+    for j, dd in enumerate(ds):
+        vals = [float(e[3].g[0, j]) for e in ends]
+        reach.append({"d": float(dd), "g_min": min(vals), "g_max": max(vals)})
+    _check_reachable(observed, d, reach, margin=1e-3)
+
+    solver = optax.chain(optax.scale_by_lbfgs(), optax.scale(-1.0), optax.clip(1.0))
+    theta = jnp.asarray(0.0)
+    state = solver.init(theta)
+    history = {"alpha": [], "loss": [], "dloss_dalpha": []}
+    converged, message, step = False, f"stopped after {steps} steps", 0
+    for step in range(steps + 1):
+        alpha = float(_to_alpha(theta, bounds))
+        gbar, slope, per_seed, _ = evaluate(alpha)
+        residual = gbar - observed
+        loss = float(np.mean(residual ** 2))
+        dloss = float(np.mean(2 * residual * slope))
+        history["alpha"].append(alpha)
+        history["loss"].append(loss)
+        history["dloss_dalpha"].append(dloss)
+        if loss < 1e-14 or (step >= 2 and abs(history["alpha"][-1] - history["alpha"][-2]) < tol):
+            converged, message = True, "alpha moved less than tol"
+            break
+        if not np.isfinite(dloss) or np.max(np.abs(slope)) < FLAT_SLOPE:
+            message = (f"the seed-mean AD derivative dg/dalpha is {np.array2string(slope, precision=2)} at "
+                       f"alpha = {alpha:.4f}: "
+                       "the relaxed model does not carry alpha into the final equilibrium, so gradient descent "
+                       "cannot move; use method='surrogate'")
+            break
+        if step == steps:
+            break
+        grad = jnp.asarray(dloss * (hi - lo) * float(jax.nn.sigmoid(theta) * (1 - jax.nn.sigmoid(theta))))
+        updates, state = solver.update(grad, state, theta)
+        theta = optax.apply_updates(theta, updates)
+    group_alphas = []
+    if groups > 1 and len(seeds) >= 2 * groups and np.max(np.abs(slope)) >= FLAT_SLOPE:
+        for part in np.array_split(np.arange(len(seeds)), groups):
+            sub = np.nanmean(per_seed[part], axis=0)
+            group_alphas.append(alpha - float(np.mean((sub - observed) * slope) / np.mean(slope * slope)))
+    alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
+    return Calibration(alpha=history["alpha"][-1], alpha_std=alpha_std, steps=step, loss=history["loss"][-1],
+                       method="relaxed", history=history, converged=converged, reachable=reach, surrogate=None,
+                       group_alphas=group_alphas, message=message)

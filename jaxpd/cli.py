@@ -1,4 +1,4 @@
-"""Command line: ``jaxpd simulate ...`` (more verbs join as the studies land)."""
+"""Command line: ``jaxpd simulate | sobol | sweep | animate | calibrate``."""
 
 from __future__ import annotations
 
@@ -60,7 +60,10 @@ def _parser():
     p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ (held fixed)")
     p.add_argument("--beta", type=float, default=0.5, help="initial size spread β (held fixed)")
     p.add_argument("--seeds", type=int, default=64, help="seeds R averaged in the model (default 64)")
-    p.add_argument("--method", choices=("surrogate",), default="surrogate")
+    p.add_argument("--method", choices=("surrogate", "relaxed"), default="surrogate",
+                   help="surrogate (default) or relaxed (AD through the differentiable relaxation)")
+    p.add_argument("--removal-window", type=float, default=0.2, help="method relaxed: removal fade window w")
+    p.add_argument("--horizon-edge", type=float, default=0.1, help="method relaxed: smooth horizon edge ε")
     p.add_argument("--grid", type=int, default=15, help="α values simulated for the surrogate")
     p.add_argument("--steps", type=int, default=50, help="most optimiser steps")
     p.add_argument("--lanes", type=int, default=None, help="worker lanes per device")
@@ -342,6 +345,11 @@ def cmd_calibrate(args) -> int:
     from .plots import plot_calibration
 
     settings = _settings(args)
+    if args.method == "relaxed":
+        import dataclasses
+
+        settings = dataclasses.replace(settings, removal_window=args.removal_window,
+                                       horizon_edge=args.horizon_edge).validate()
     if args.csv is not None:
         try:
             table = np.genfromtxt(args.csv, delimiter=",", names=True)
@@ -354,18 +362,19 @@ def cmd_calibrate(args) -> int:
         observed, d = np.asarray(args.observed_g), np.asarray(args.d)
     if isinstance(args.seeds, bool) or args.seeds < 2:
         raise ParameterError(f"seeds must be an integer >= 2, got {args.seeds}")
-    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
+    work = f"{args.grid} α values" if args.method == "surrogate" else "each optimiser step"
+    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {work} "
           f"of {settings.rings} rings ({args.method})")
     fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method=args.method, seeds=args.seeds,
                     settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes)
     record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
-              "method": fit.method, "converged": fit.converged, "delta": args.delta, "beta": args.beta,
+              "method": fit.method, "converged": fit.converged, "message": fit.message, "delta": args.delta, "beta": args.beta,
               "observed": {"d": np.asarray(d), "g": np.asarray(observed)}, "seeds": args.seeds,
               "reachable": fit.reachable, "group_alphas": fit.group_alphas, "history": fit.history,
               "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None}
     write_json(args.out / "fit.json", record)
     plot_calibration(fit, observed, d, args.out / "fit.png")
-    print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e})")
+    print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
     print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
     return 0
 

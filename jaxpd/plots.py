@@ -63,7 +63,8 @@ def plot_population(result, dying, path, *, r0=5.0, title=None):
 
 def plot_calibration(fit, observed, d, path):
     """Left: loss and α per optimiser step. Right: observed g against the fitted model (the
-    surrogate of the seed mean) over α, one curve per death fraction."""
+    surrogate of the seed mean) over α, one curve per death fraction (method "relaxed" has no
+    curve: the observations are drawn at the estimate)."""
     observed, d = np.atleast_1d(observed), np.atleast_1d(d)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     steps = np.arange(len(fit.history["loss"]))
@@ -78,6 +79,10 @@ def plot_calibration(fit, observed, d, path):
         grid = np.linspace(*fit.surrogate.alpha_range, 200)
         for i, dd in enumerate(np.unique(d)):
             ax2.plot(grid, np.asarray(fit.surrogate(grid, np.full_like(grid, dd))), f"C{i}-", label=f"model, d = {dd:.2f}")
+            sel = d == dd
+            ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
+    else:  # method "relaxed": the path of α, with the observations at the estimate
+        for i, dd in enumerate(np.unique(d)):
             sel = d == dd
             ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
     ax2.axvline(fit.alpha, color="k", ls=":", lw=1)

@@ -24,7 +24,9 @@ __all__ = ["Surrogate", "SeedMeans", "seed_means", "fit_surrogate"]
 class SeedMeans(NamedTuple):
     """Seed means ``g`` (A, D) of the paper's model on the grid ``alpha`` (A,) × ``d`` (D,),
     their standard errors ``se``, and the per-seed values ``per_seed`` (R, A, D) (NaN where a
-    simulation did not converge; those are left out of the means and counted in ``n_failed``)."""
+    simulation did not converge; those are left out of the means and counted in ``n_failed``).
+    With ``Settings(derivatives=True)``, ``dg_dalpha`` (A, D) is the seed mean of the AD
+    derivative ``∂g/∂α`` (over the seeds where it is finite), else ``None``."""
 
     alpha: np.ndarray
     d: np.ndarray
@@ -32,6 +34,7 @@ class SeedMeans(NamedTuple):
     se: np.ndarray
     per_seed: np.ndarray
     n_failed: int
+    dg_dalpha: np.ndarray | None = None
 
 
 def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None) -> SeedMeans:
@@ -56,7 +59,13 @@ def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Setti
         raise ParameterError("some grid point has no converged simulation; change the grid or the settings")
     mean = np.where(ok, g, 0).sum(axis=0) / count
     var = np.where(ok, (g - mean) ** 2, 0).sum(axis=0) / np.maximum(count - 1, 1)
-    return SeedMeans(alpha=alpha, d=d, g=mean, se=np.sqrt(var / count), per_seed=g, n_failed=int((~ok).sum()))
+    slope = None
+    if settings.derivatives:
+        dg = np.asarray(batch.result.dg)[:, 1].reshape(D, R, A).transpose(1, 2, 0)
+        fine = ok & np.isfinite(dg)
+        slope = np.where(fine, dg, 0).sum(axis=0) / np.maximum(fine.sum(axis=0), 1)
+    return SeedMeans(alpha=alpha, d=d, g=mean, se=np.sqrt(var / count), per_seed=g, n_failed=int((~ok).sum()),
+                     dg_dalpha=slope)
 
 
 def _chebyshev(x, lo, hi, degree):

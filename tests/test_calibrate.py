@@ -53,3 +53,31 @@ def test_unreachable_observation_names_the_range(means):
         calibrate([0.1, 0.2, 0.3], [0.3, 0.6], means=means, settings=S, seeds=SEEDS)
     with pytest.raises(ParameterError, match="method"):
         calibrate(-0.1, 0.6, method="grid", means=means, settings=S, seeds=SEEDS)
+
+
+RELAXED = Settings(rings=2, removal_window=0.2, horizon_edge=0.1)
+
+
+def test_relaxed_calibration_reports_that_its_gradient_vanishes(tmp_path):
+    """Method "relaxed": AD through the relaxation, averaged over the seeds. Its seed-mean
+    ∂g/∂α is ~0 (the relaxation does not carry α into the final equilibrium), while the seed
+    mean itself rises with α; the fit must say so instead of claiming convergence."""
+    fit = calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=RELAXED, steps=5)
+    assert fit.method == "relaxed" and fit.surrogate is None and not fit.converged
+    assert "does not carry alpha" in fit.message and fit.steps == 0
+    (reach,) = fit.reachable
+    assert reach["g_max"] - reach["g_min"] > 0.1  # the seed mean does move with α ...
+    assert abs(fit.history["dloss_dalpha"][0]) < 1e-6  # ... its AD derivative does not
+    from jaxpd.cli import main
+
+    out = tmp_path / "fit"
+    assert main(["calibrate", "--observed-g", "-0.2", "--d", "0.5", "--seeds", "8", "--rings", "2",
+                 "--method", "relaxed", "--steps", "5", "--out", str(out)]) == 0
+    assert (out / "fit.png").stat().st_size > 10_000 and "does not carry alpha" in (out / "fit.json").read_text()
+
+
+def test_relaxed_calibration_needs_a_relaxation():
+    with pytest.raises(ParameterError, match="removal_window"):
+        calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=S)
+    with pytest.raises(ParameterError, match="below 2 x"):
+        calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=Settings(rings=2, removal_window=0.7))
