@@ -158,7 +158,8 @@ def cmd_sobol(args) -> int:
     record = {
         "method1": {k: m1[k] for k in keep},
         "method2": {k: m2[k] for k in keep} | {"S1_std": m2["S1_std"], "ST_std": m2["ST_std"],
-                                               "n_seeds_used": m2["n_seeds_used"]},
+                                               "n_seeds_used": m2["n_seeds_used"],
+                                               "n_blocks_dropped": m2["n_blocks_dropped"]},
         "n_failed": n_failed,
         "failed_by_status": {s.name.lower(): int(np.sum(status == s)) for s in _statuses() if s != 0},
         "N": args.N, "C": int(len(samples)), "R": args.R, "d": args.d,

@@ -89,20 +89,25 @@ def _named(values) -> dict:
 def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
     """Method 2: one SALib analysis per seed row of ``g``, then the mean over seeds.
 
-    A seed row with any non-finite value is left out whole (its Sobol design is incomplete) and
-    counted in ``n_failed``; ``n_seeds_used`` rows remain. ``S1``/``ST`` are the means,
-    ``S1_std``/``ST_std`` the spread (ddof 1) over seeds and ``S1_conf``/``ST_conf`` the
-    half-width of the ``conf_level`` confidence interval of the mean, Student-t:
-    ``t_{R-1} · std / √R`` (NaN with a single seed). ``S1_seeds``/``ST_seeds`` hold the per-seed
-    values (the distribution of Algorithm 1). SALib's bootstrap is not used here.
+    The design is made of blocks of ``D + 2`` columns, one per base sample (SALib's order: ``A``,
+    ``AB_1 … AB_D``, ``B``). Where a simulation did not converge, its block is left out of that
+    seed's analysis (the remaining blocks are still a valid design; ``n_blocks_dropped`` counts
+    them); a seed row with fewer than 2 complete blocks is left out whole and counted in
+    ``n_failed``; ``n_seeds_used`` rows remain. ``S1``/``ST`` are the means, ``S1_std``/``ST_std``
+    the spread (ddof 1) over seeds and ``S1_conf``/``ST_conf`` the half-width of the
+    ``conf_level`` confidence interval of the mean, Student-t: ``t_{R-1} · std / √R`` (NaN with a
+    single seed). ``S1_seeds``/``ST_seeds`` hold the per-seed values (the distribution of
+    Algorithm 1). SALib's bootstrap is not used here.
     """
     g = _as_g(g)
-    ok = np.isfinite(g).all(axis=1)
+    blocks = g.reshape(len(g), -1, D + 2)  # (R, N, D + 2)
+    complete = np.isfinite(blocks).all(axis=2)  # (R, N)
+    ok = complete.sum(axis=1) >= 2
     if not ok.any():
-        raise ValueError(f"no seed row of g converged at every sample (all {len(g)} rows hold NaN)")
-    per = [_salib(row, 2, conf_level, seed) for row in g[ok]]
+        raise ValueError(f"no seed row of g has 2 complete Saltelli blocks (all {len(g)} rows hold NaN)")
+    per = [_salib(blocks[r][complete[r]].reshape(-1), 2, conf_level, seed) for r in np.flatnonzero(ok)]
     R = len(per)
-    out = {"n_seeds_used": R, "n_failed": int((~ok).sum())}
+    out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
     q = stats.t.ppf(0.5 + conf_level / 2, R - 1) if R > 1 else np.nan
     for key in ("S1", "ST"):
         vals = np.array([p[key] for p in per])  # (R, D)

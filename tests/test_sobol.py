@@ -10,7 +10,7 @@ from SALib import ProblemSpec
 
 from jaxpd import ParameterError
 from jaxpd import sobol
-from jaxpd.sobol import NAMES
+from jaxpd.sobol import D, NAMES
 
 LO = np.array([1.01, 0.3, 0.0, 0.0])
 HI = np.array([1.15, 1.0, 1.0, 1.0])
@@ -99,18 +99,21 @@ def test_method2_confidence_is_student_t_half_width(ishigami):
     assert res["S1_conf"]["alpha"] == pytest.approx(half)
 
 
-def test_nan_rows_are_excluded_and_counted(design, ishigami):
+def test_failed_blocks_and_rows_are_excluded_and_counted(design, ishigami):
+    """A failed simulation drops its Saltelli block (D + 2 columns) from its seed's analysis;
+    a seed with fewer than 2 complete blocks is dropped whole."""
     g, _ = ishigami
     bad = g.copy()
-    bad[2, 5] = np.nan
+    bad[2, 5] = np.nan  # block 0 of seed 2
     bad[7, :] = np.nan
     res = sobol.analyze_method2(bad)
-    assert res["n_failed"] == 2 and res["n_seeds_used"] == len(g) - 2
-    ref = sobol.analyze_method2(np.delete(g, [2, 7], axis=0))
+    assert res["n_failed"] == 1 and res["n_seeds_used"] == len(g) - 1 and res["n_blocks_dropped"] == 1
+    rest = sobol.analyze_method2(np.delete(g, [2, 7], axis=0))
+    alone = sobol.analyze_method2(g[2, D + 2:])
     for n in NAMES:
         assert np.isfinite(res["S1"][n]) and np.isfinite(res["ST"][n])
-        assert res["S1"][n] == pytest.approx(ref["S1"][n], abs=1e-12)
-        assert res["ST_conf"][n] == pytest.approx(ref["ST_conf"][n], abs=1e-12)
+        pooled = np.append(rest["ST_seeds"][n][:2], [alone["ST"][n], *rest["ST_seeds"][n][2:]])
+        np.testing.assert_allclose(res["ST_seeds"][n], pooled, atol=1e-12)
     with pytest.raises(ValueError, match="no seed row"):
         sobol.analyze_method2(np.full_like(g, np.nan))
 
