@@ -1,7 +1,7 @@
 """Simulations per second of the batched study call against a Python loop and the NumPy baseline.
 
 On one scene (``--rings``, default 5: 91 cells), one :class:`jaxpd.Settings` (the defaults:
-float64, ``tol = 1e-6``, ``g_inc = -0.02``) and one Saltelli design (``jaxpd.sobol.sample(N)``:
+float64, ``tol = 1e-7``, ``g_inc = -0.02``) and one Saltelli design (``jaxpd.sobol.sample(N)``:
 Table 1's box, α ∈ [0.3, 1]; the dummy column is ignored) times ``R`` seeds (noise of seeds
 ``0 … R-1``, death fraction ``--d``), this measures
 
