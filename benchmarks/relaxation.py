@@ -1,0 +1,122 @@
+"""How much the differentiable relaxation smooths g in α, and what its AD derivative is worth.
+
+For each setting ``(removal_window w, horizon_edge ε)`` (``(0, 0)`` is the paper's model), at
+δ = 1.08, β = 0.5, d = 0.5:
+
+- **roughness** per seed over an α scan (``--scan-seeds`` seeds, α from ``--scan-lo`` in steps
+  of 0.001 over 0.05): total variation over net change (1 for a monotone curve) and the largest
+  jump between neighbouring α, against 10% of the net change (the criterion);
+- **derivative**: the seed mean of the AD derivative ``∂g/∂α`` (``Settings(derivatives=True)``)
+  against the slope of the seed mean (least squares over ``--slope-alphas``, with its standard
+  error from the per-seed slopes), over ``--slope-seeds`` seeds;
+- **shift**: the seed-mean g against the paper's model with the same seeds (paired difference
+  and its standard error), at the middle of ``--slope-alphas``.
+
+Writes ``benchmarks/results/relaxation.json`` and prints a table. Defaults: rings 2 (19 cells),
+4 scan seeds, 32 slope seeds, 4 settings; ~10 minutes on one core here. ``--quick``: 2 settings,
+fewer points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+from benchmarks.common import machine  # noqa: E402
+from jaxpd import Settings  # noqa: E402
+from jaxpd.io import write_json  # noqa: E402
+from jaxpd.surrogate import seed_means  # noqa: E402
+
+DELTA, BETA, D = 1.08, 0.5, 0.5
+
+
+def roughness(curve) -> tuple[float, float, float]:
+    """``(TV / |net|, largest neighbour jump, |net|)`` of one seed's g over the scan."""
+    curve = np.asarray(curve)
+    net = abs(curve[-1] - curve[0])
+    steps = np.abs(np.diff(curve))
+    return float(steps.sum() / max(net, 1e-12)), float(steps.max()), float(net)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rings", type=int, default=2)
+    ap.add_argument("--settings", default="0:0,0.1:0,0.1:0.1,0.2:0.1", help="w:ε pairs")
+    ap.add_argument("--scan-lo", type=float, default=0.575)
+    ap.add_argument("--scan-points", type=int, default=51, help="α values, 0.001 apart")
+    ap.add_argument("--scan-seeds", type=int, default=4)
+    ap.add_argument("--slope-alphas", default="0.55,0.6,0.65")
+    ap.add_argument("--slope-seeds", type=int, default=32)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "relaxation.json")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.settings, args.scan_points, args.scan_seeds, args.slope_seeds = "0:0,0.2:0.1", 11, 2, 8
+    pairs = [tuple(float(v) for v in p.split(":")) for p in args.settings.split(",")]
+    scan = args.scan_lo + 0.001 * np.arange(args.scan_points)
+    slope_alphas = np.array([float(a) for a in args.slope_alphas.split(",")])
+    scan_seeds, slope_seeds = np.arange(args.scan_seeds), np.arange(100, 100 + args.slope_seeds)
+    rows, paper_mid = [], None
+    for w, eps in pairs:
+        t = time.perf_counter()
+        base = Settings(rings=args.rings, removal_window=w, horizon_edge=eps)
+        sc = seed_means(scan, [D], scan_seeds, DELTA, BETA, base)
+        rough = [roughness(sc.per_seed[r, :, 0]) for r in range(len(scan_seeds))]
+        dv = seed_means(slope_alphas, [D], slope_seeds, DELTA, BETA,
+                        Settings(rings=args.rings, removal_window=w, horizon_edge=eps, derivatives=True))
+        per_seed = dv.per_seed[:, :, 0]
+        ok = np.all(np.isfinite(per_seed), axis=1)
+        slopes = np.array([np.polyfit(slope_alphas, per_seed[r], 1)[0] for r in np.flatnonzero(ok)])
+        mid = len(slope_alphas) // 2
+        if w == 0 and eps == 0:
+            paper_mid = per_seed[:, mid]
+        shift = per_seed[:, mid] - paper_mid if paper_mid is not None else np.full(len(slope_seeds), np.nan)
+        fine = np.isfinite(shift)
+        row = {
+            "removal_window": w, "horizon_edge": eps,
+            "tv_over_net": [r[0] for r in rough], "max_jump": [r[1] for r in rough], "net_change": [r[2] for r in rough],
+            "jump_criterion_met": bool(all(r[1] <= 0.1 * r[2] for r in rough)),
+            "ad_mean_dg_dalpha": dv.dg_dalpha[:, 0].tolist(),
+            "slope_of_mean": float(slopes.mean()), "slope_se": float(slopes.std(ddof=1) / np.sqrt(len(slopes))),
+            "mean_g": dv.g[:, 0].tolist(),
+            "shift_vs_paper": float(shift[fine].mean()) if fine.any() else None,
+            "shift_se": float(shift[fine].std(ddof=1) / np.sqrt(fine.sum())) if fine.sum() > 1 else None,
+            "n_failed": int(sc.n_failed + dv.n_failed), "seconds": time.perf_counter() - t,
+        }
+        ad = row["ad_mean_dg_dalpha"][mid]
+        row["derivative_criterion_met"] = bool(abs(ad - row["slope_of_mean"]) <= max(0.2 * abs(row["slope_of_mean"]),
+                                                                                      2 * row["slope_se"]))
+        rows.append(row)
+        print(f"w = {w:g}, ε = {eps:g}: TV/net median {np.median(row['tv_over_net']):.1f}, max jump "
+              f"{max(row['max_jump']):.4f} (net {np.median(row['net_change']):.4f}); AD mean dg/dα {ad:.3g} vs slope "
+              f"{row['slope_of_mean']:.3f} ± {row['slope_se']:.3f}; shift {row['shift_vs_paper']} "
+              f"({row['seconds']:.0f} s)", flush=True)
+    record = {"machine": machine(), "jax": jax.__version__, "dtype": "float64", "rings": args.rings,
+              "delta": DELTA, "beta": BETA, "d": D, "scan_alpha": scan.tolist(), "scan_seeds": scan_seeds.tolist(),
+              "slope_alphas": slope_alphas.tolist(), "slope_seeds": slope_seeds.tolist(), "rows": rows}
+    write_json(args.out, record)
+    print("\n| w | ε | TV/net (median) | largest jump / net change | AD seed-mean ∂g/∂α | slope of the mean | "
+          "shift vs paper |\n| --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        ratio = max(j / max(n, 1e-12) for j, n in zip(r["max_jump"], r["net_change"]))
+        shift = "–" if r["shift_vs_paper"] is None else f"{r['shift_vs_paper']:+.4f} ± {r['shift_se']:.4f}"
+        print(f"| {r['removal_window']:g} | {r['horizon_edge']:g} | {np.median(r['tv_over_net']):.1f} | {ratio:.2f} | "
+              f"{r['ad_mean_dg_dalpha'][len(slope_alphas) // 2]:.3g} | {r['slope_of_mean']:.3f} ± {r['slope_se']:.3f} | "
+              f"{shift} |")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
