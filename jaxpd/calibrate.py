@@ -204,7 +204,8 @@ paper's model rises by ~0.3–0.4 per unit α): gradient steps could not move α
 
 
 def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, bounds, steps, tol, groups, lanes):
-    """``method="relaxed"`` (module docstring)."""
+    """``method="relaxed"`` (module docstring). The reachable range (the model at both bounds)
+    is simulated only when the derivative at the start is usable; else ``reachable`` is empty."""
     lo, hi = bounds
     if not (settings.removal_window > 0 or settings.horizon_edge > 0):
         raise ParameterError("method 'relaxed' needs Settings(removal_window > 0 and/or horizon_edge > 0); "
@@ -219,29 +220,35 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
         m = seed_means([alpha], ds, seeds, delta, beta, settings, lanes=lanes)
         return m.g[0][col], m.dg_dalpha[0][col], m.per_seed[:, 0, :][:, col], m
 
-    # the reachable range: the model at the two bounds
-    reach, ends = [], [evaluate(lo), evaluate(hi)]
-    for j, dd in enumerate(ds):
-        vals = [float(e[3].g[0, j]) for e in ends]
-        reach.append({"d": float(dd), "g_min": min(vals), "g_max": max(vals)})
-    _check_reachable(observed, d, reach, margin=1e-3)
-
     solver = optax.chain(optax.scale_by_lbfgs(), optax.scale(-1.0), optax.clip(1.0))
     theta = jnp.asarray(0.0)
     state = solver.init(theta)
     history = {"alpha": [], "loss": [], "dloss_dalpha": []}
-    converged, message, step = False, f"stopped after {steps} steps", 0
+    converged, message, step, reach = False, f"stopped after {steps} steps", 0, []
     for step in range(steps + 1):
         alpha = float(_to_alpha(theta, bounds))
         gbar, slope, per_seed, _ = evaluate(alpha)
+        if step == 0 and np.isfinite(slope).all() and np.max(np.abs(slope)) >= FLAT_SLOPE:
+            # a usable derivative: check that the observations are reachable (the model at the bounds)
+            ends = [evaluate(lo)[3], evaluate(hi)[3]]
+            reach = [{"d": float(dd), "g_min": min(float(e.g[0, j]) for e in ends),
+                      "g_max": max(float(e.g[0, j]) for e in ends)} for j, dd in enumerate(ds)]
+            _check_reachable(observed, d, reach, margin=1e-3)
         residual = gbar - observed
         loss = float(np.mean(residual ** 2))
         dloss = float(np.mean(2 * residual * slope))
         history["alpha"].append(alpha)
         history["loss"].append(loss)
         history["dloss_dalpha"].append(dloss)
+        # the Gauss-Newton correction the derivative asks for: ~0 at a solution, not when stuck
+        correction = -float(np.mean(residual * slope) / max(float(np.mean(slope * slope)), 1e-300))
         if loss < 1e-14 or (step >= 2 and abs(history["alpha"][-1] - history["alpha"][-2]) < tol):
-            converged, message = True, "alpha moved less than tol"
+            if loss < 1e-14 or abs(correction) < 1e-3:
+                converged, message = True, "alpha moved less than tol"
+            else:
+                message = (f"alpha stopped moving at {alpha:.4f} while the derivative asks for a correction of "
+                           f"{correction:+.3g}: the seed-mean AD derivative dg/dalpha "
+                           f"{np.array2string(slope, precision=2)} is too small to move alpha; use method='surrogate'")
             break
         if not np.isfinite(dloss) or np.max(np.abs(slope)) < FLAT_SLOPE:
             message = (f"the seed-mean AD derivative dg/dalpha is {np.array2string(slope, precision=2)} at "

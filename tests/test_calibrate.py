@@ -60,14 +60,12 @@ RELAXED = Settings(rings=2, removal_window=0.2, horizon_edge=0.1)
 
 def test_relaxed_calibration_reports_that_its_gradient_vanishes(tmp_path):
     """Method "relaxed": AD through the relaxation, averaged over the seeds. Its seed-mean
-    ∂g/∂α is ~0 (the relaxation does not carry α into the final equilibrium), while the seed
-    mean itself rises with α; the fit must say so instead of claiming convergence."""
+    ∂g/∂α is ~0 (the relaxation does not carry α into the final equilibrium), although the seed
+    mean rises with α (test above); the fit must say so instead of claiming convergence."""
     fit = calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=RELAXED, steps=5)
     assert fit.method == "relaxed" and fit.surrogate is None and not fit.converged
     assert "does not carry alpha" in fit.message and fit.steps == 0
-    (reach,) = fit.reachable
-    assert reach["g_max"] - reach["g_min"] > 0.1  # the seed mean does move with α ...
-    assert abs(fit.history["dloss_dalpha"][0]) < 1e-6  # ... its AD derivative does not
+    assert abs(fit.history["dloss_dalpha"][0]) < 1e-6 and fit.reachable == []
     from jaxpd.cli import main
 
     out = tmp_path / "fit"
