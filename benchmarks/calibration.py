@@ -60,12 +60,6 @@ def cached_means(path: Path, alpha, d, seeds, settings, lanes) -> tuple[SeedMean
     return m, seconds
 
 
-def restrict(m: SeedMeans, keep) -> SeedMeans:
-    """The means at the death fractions ``keep`` only."""
-    cols = [int(np.argmin(np.abs(m.d - k))) for k in keep]
-    return m._replace(d=m.d[cols], g=m.g[:, cols], se=m.se[:, cols], per_seed=m.per_seed[:, :, cols])
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rings", type=int, default=3)
@@ -109,7 +103,7 @@ def main(argv=None) -> int:
                 try:
                     if method == "surrogate":
                         fit = calibrate(observed, d, delta=DELTA, beta=BETA, seeds=fit_seeds, settings=settings,
-                                        means=restrict(fit_means, d), steps=50)
+                                        means=fit_means.select(d=d), steps=50)
                     else:
                         fit = calibrate(observed, d, delta=DELTA, beta=BETA, method="relaxed", seeds=fit_seeds,
                                         settings=relaxed, steps=50, lanes=args.lanes)

@@ -31,7 +31,7 @@ import numpy as np
 import optax
 
 from .params import PARAM_RANGES, ParameterError, Settings
-from .surrogate import SeedMeans, Surrogate, fit_surrogate, seed_means
+from .surrogate import SeedMeans, Surrogate, finite_mean, fit_surrogate, seed_means
 
 __all__ = ["Calibration", "calibrate", "fit_alpha"]
 
@@ -182,12 +182,7 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     group_alphas = []
     if groups > 1 and len(seeds) >= 2 * groups:
         for part in np.array_split(np.arange(len(seeds)), groups):
-            sub = means.per_seed[part]
-            ok = np.isfinite(sub)
-            cnt = np.maximum(ok.sum(0), 1)
-            mean = np.where(ok, sub, 0).sum(0) / cnt
-            se = np.sqrt(np.where(ok, (sub - mean) ** 2, 0).sum(0) / np.maximum(cnt - 1, 1) / cnt)
-            part_sur = fit_surrogate(means._replace(g=mean, se=se, per_seed=sub))
+            part_sur = fit_surrogate(means.select(seeds=part))
             a, *_ = fit_alpha(_SurrogateModel.of(part_sur), part_sur.coef, observed, d, (lo, hi), steps=steps,
                               tol=tol, start=alpha)
             group_alphas.append(a)
@@ -201,6 +196,11 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
 FLAT_SLOPE = 1e-4
 """Method "relaxed" stops when every seed-mean ``|∂g/∂α|`` is below this (the seed mean of the
 paper's model rises by ~0.3–0.4 per unit α): gradient steps could not move α."""
+
+
+def _gauss_newton(residual, slope) -> float:
+    """The change of α that the linearised misfit ``residual + slope Δα`` asks for (least squares)."""
+    return -float(np.mean(residual * slope) / max(float(np.mean(slope * slope)), 1e-300))
 
 
 def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, bounds, steps, tol, groups, lanes):
@@ -240,8 +240,7 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
         history["alpha"].append(alpha)
         history["loss"].append(loss)
         history["dloss_dalpha"].append(dloss)
-        # the Gauss-Newton correction the derivative asks for: ~0 at a solution, not when stuck
-        correction = -float(np.mean(residual * slope) / max(float(np.mean(slope * slope)), 1e-300))
+        correction = _gauss_newton(residual, slope)  # ~0 at a solution, not when stuck
         if loss < 1e-14 or (step >= 2 and abs(history["alpha"][-1] - history["alpha"][-2]) < tol):
             if loss < 1e-14 or abs(correction) < 1e-3:
                 converged, message = True, "alpha moved less than tol"
@@ -264,8 +263,7 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
     group_alphas = []
     if groups > 1 and len(seeds) >= 2 * groups and np.max(np.abs(slope)) >= FLAT_SLOPE:
         for part in np.array_split(np.arange(len(seeds)), groups):
-            sub = np.nanmean(per_seed[part], axis=0)
-            group_alphas.append(alpha - float(np.mean((sub - observed) * slope) / np.mean(slope * slope)))
+            group_alphas.append(alpha + _gauss_newton(finite_mean(per_seed[part])[0] - observed, slope))
     alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
     return Calibration(alpha=history["alpha"][-1], alpha_std=alpha_std, steps=step, loss=history["loss"][-1],
                        method="relaxed", history=history, converged=converged, reachable=reach, surrogate=None,

@@ -18,7 +18,7 @@ from .params import ParameterError, Params, Settings
 from .scene import n_cells_for_rings
 from .simulate import run_jobs
 
-__all__ = ["Surrogate", "SeedMeans", "seed_means", "fit_surrogate"]
+__all__ = ["Surrogate", "SeedMeans", "seed_means", "finite_mean", "fit_surrogate"]
 
 
 class SeedMeans(NamedTuple):
@@ -35,6 +35,33 @@ class SeedMeans(NamedTuple):
     per_seed: np.ndarray
     n_failed: int
     dg_dalpha: np.ndarray | None = None
+
+    def select(self, seeds=None, d=None) -> "SeedMeans":
+        """The means over a subset of the seeds (row indices into ``per_seed``) and/or at the death
+        fractions ``d`` only (the nearest of ``self.d``). ``dg_dalpha`` is kept (sliced in ``d``)
+        only when every seed is kept."""
+        per_seed, dg = self.per_seed, self.dg_dalpha
+        d_values = self.d
+        if d is not None:
+            cols = [int(np.argmin(np.abs(self.d - x))) for x in np.atleast_1d(d)]
+            per_seed, d_values = per_seed[:, :, cols], self.d[cols]
+            dg = None if dg is None else dg[:, cols]
+        if seeds is not None:
+            per_seed, dg = per_seed[np.asarray(seeds)], None
+        mean, se, _ = finite_mean(per_seed)
+        return self._replace(d=d_values, g=mean, se=se, per_seed=per_seed, dg_dalpha=dg,
+                             n_failed=int((~np.isfinite(per_seed)).sum()))
+
+
+def finite_mean(values):
+    """Mean over the leading (seed) axis of the finite entries, its standard error and the count
+    (mean 0 and standard error 0 where nothing is finite)."""
+    ok = np.isfinite(values)
+    count = ok.sum(axis=0)
+    n = np.maximum(count, 1)
+    mean = np.where(ok, values, 0).sum(axis=0) / n
+    var = np.where(ok, (values - mean) ** 2, 0).sum(axis=0) / np.maximum(count - 1, 1)
+    return mean, np.sqrt(var / n), count
 
 
 def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None) -> SeedMeans:
@@ -53,18 +80,14 @@ def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Setti
 
     batch = run_jobs(params, Noise(omega, dying), settings, lanes=lanes)
     g = np.asarray(batch.result.g).reshape(D, R, A).transpose(1, 2, 0)  # (R, A, D)
-    ok = np.isfinite(g)
-    count = ok.sum(axis=0)
+    mean, se, count = finite_mean(g)
     if np.any(count == 0):
         raise ParameterError("some grid point has no converged simulation; change the grid or the settings")
-    mean = np.where(ok, g, 0).sum(axis=0) / count
-    var = np.where(ok, (g - mean) ** 2, 0).sum(axis=0) / np.maximum(count - 1, 1)
     slope = None
     if settings.derivatives:
         dg = np.asarray(batch.result.dg)[:, 1].reshape(D, R, A).transpose(1, 2, 0)
-        fine = ok & np.isfinite(dg)
-        slope = np.where(fine, dg, 0).sum(axis=0) / np.maximum(fine.sum(axis=0), 1)
-    return SeedMeans(alpha=alpha, d=d, g=mean, se=np.sqrt(var / count), per_seed=g, n_failed=int((~ok).sum()),
+        slope = finite_mean(np.where(np.isfinite(g), dg, np.nan))[0]
+    return SeedMeans(alpha=alpha, d=d, g=mean, se=se, per_seed=g, n_failed=int((~np.isfinite(g)).sum()),
                      dg_dalpha=slope)
 
 
