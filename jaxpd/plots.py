@@ -75,16 +75,12 @@ def plot_calibration(fit, observed, d, path):
     twin.plot(steps, fit.history["alpha"], "C1-s", ms=3)
     twin.set_ylabel("α", color="C1")
     ax1.set_title(f"α = {fit.alpha:.3f} ± {fit.alpha_std:.3f} ({fit.method})")
-    if fit.surrogate is not None:
-        grid = np.linspace(*fit.surrogate.alpha_range, 200)
-        for i, dd in enumerate(np.unique(d)):
+    for i, dd in enumerate(np.unique(d)):
+        if fit.surrogate is not None:
+            grid = np.linspace(*fit.surrogate.alpha_range, 200)
             ax2.plot(grid, np.asarray(fit.surrogate(grid, np.full_like(grid, dd))), f"C{i}-", label=f"model, d = {dd:.2f}")
-            sel = d == dd
-            ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
-    else:  # method "relaxed": the path of α, with the observations at the estimate
-        for i, dd in enumerate(np.unique(d)):
-            sel = d == dd
-            ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
+        sel = d == dd
+        ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
     ax2.axvline(fit.alpha, color="k", ls=":", lw=1)
     ax2.set_xlabel("α")
     ax2.set_ylabel("population growth g")
