@@ -19,6 +19,15 @@ def _settings_args(p):
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
 
 
+def _point_args(p):
+    """One simulation's parameters and seed (``simulate``, ``animate``)."""
+    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ > 1 (Eq. 1)")
+    p.add_argument("--alpha", type=float, default=0.5, help="shrinkage α in (0, 1] (Eq. 7)")
+    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β >= 0 (Eq. 8)")
+    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r)")
+
+
 def _settings(args):
     from .params import Settings
 
@@ -32,11 +41,7 @@ def _parser():
     parser = argparse.ArgumentParser(prog="jaxpd", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="one simulation: prints g and writes result.json, population.png")
-    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ > 1 (Eq. 1)")
-    p.add_argument("--alpha", type=float, default=0.5, help="shrinkage α in (0, 1] (Eq. 7)")
-    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β >= 0 (Eq. 8)")
-    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1]")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r)")
+    _point_args(p)
     p.add_argument("--scene", type=Path, default=None, help=".npz with positions, omega, dying (replaces lattice and seed)")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     _settings_args(p)
@@ -242,11 +247,7 @@ def _sweep_parser(sub):
 
 def _animate_parser(sub):
     p = sub.add_parser("animate", help="a GIF of one death process and a before/after picture")
-    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ > 1 (Eq. 1)")
-    p.add_argument("--alpha", type=float, default=0.5, help="shrinkage α in (0, 1] (Eq. 7)")
-    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β >= 0 (Eq. 8)")
-    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1]")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r)")
+    _point_args(p)
     p.add_argument("--frames", type=int, default=24, help="frames of the GIF (default 24; fewer if fewer were recorded)")
     p.add_argument("--frame-every", type=int, default=1, help="record every k-th death load step (default 1)")
     p.add_argument("--fps", type=float, default=6.0, help="GIF frames per second (default 6)")
