@@ -10,7 +10,7 @@ jax.config.update("jax_enable_x64", True)
 
 from .params import Material, ParameterError, Params, Settings  # noqa: E402
 from .scene import Noise, draw_noise, hex_lattice, load_scene, save_scene  # noqa: E402
-from .simulate import BatchResult, Result, run_jobs, simulate
+from .simulate import BatchResult, Result, run_jobs, simulate  # noqa: E402
 from .batch import noises_for_seeds, simulate_batch  # noqa: E402
 from .status import Status  # noqa: E402
 

@@ -1,7 +1,7 @@
 """A whole study design in one jitted call: every parameter sample × every seed (Algorithm 1).
 
-``simulate_batch(samples [C, P], noises [R, N])`` runs the ``R × C`` simulations as one job
-queue (:func:`jaxpd.simulate.run_jobs`) and returns results with leading axes ``[R, C]``:
+``simulate_batch(samples [C, P], noises [R, N])`` runs the ``R × C`` simulations as one list
+of jobs (:func:`jaxpd.simulate.run_jobs`, in the layout that suits the backend) and returns results with leading axes ``[R, C]``:
 the same noise ω(r) for every sample of seed ``r``.
 """
 
@@ -35,9 +35,12 @@ def params_from_samples(samples) -> Params:
 
 
 def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
-                   lanes: int | None = None, devices=None) -> BatchResult:
+                   lanes: int | None = None, devices=None, layout: str | None = None,
+                   workers: int | None = None) -> BatchResult:
     """Run every sample (rows of ``samples``) with every seed's noise (``noises`` fields of
-    shape (R, N)) in one jitted while loop; results have leading axes ``[R, C]``."""
+    shape (R, N)) in one call; results have leading axes ``[R, C]``. ``layout``, ``workers``,
+    ``lanes`` and ``devices`` as for :func:`jaxpd.simulate.run_jobs` (on a CPU by default
+    every core runs the lean loop, job after job)."""
     params = params_from_samples(samples)
     n_samples = params.delta.shape[0]
     omega, dying = np.asarray(noises.omega), np.asarray(noises.dying)
@@ -46,6 +49,7 @@ def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), posi
     n_seeds = omega.shape[0]
     flat_params = Params(*(np.tile(v, n_seeds) for v in params))
     flat_noise = Noise(np.repeat(omega, n_samples, axis=0), np.repeat(dying, n_samples, axis=0))
-    batch = run_jobs(flat_params, flat_noise, settings, positions, lanes=lanes, devices=devices)
+    batch = run_jobs(flat_params, flat_noise, settings, positions, lanes=lanes, devices=devices, layout=layout,
+                     workers=workers)
     shaped = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (n_seeds, n_samples) + a.shape[1:]), batch.result)
     return batch._replace(result=shaped)

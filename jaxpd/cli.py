@@ -52,7 +52,7 @@ def _parser():
     p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
     p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
-    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
+    _layout_args(p)
     p.add_argument("--out", type=Path, default=Path("out/sobol"), help="output folder (resumes if rerun)")
     _settings_args(p)
     _sweep_parser(sub)
@@ -75,6 +75,14 @@ def _parser():
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder")
     _settings_args(p)
     return parser
+
+
+def _layout_args(p):
+    p.add_argument("--layout", choices=("cores", "queue"), default=None,
+                   help="cores: one lean loop per job on every CPU core (default on a CPU); queue: one wide "
+                        "while loop of --lanes lanes per device (default on an accelerator)")
+    p.add_argument("--workers", type=int, default=None, help="layout cores: host threads (default: one per core)")
+    p.add_argument("--lanes", type=int, default=None, help="layout queue: worker lanes per device (picks that layout)")
 
 
 def cmd_simulate(args) -> int:
@@ -153,7 +161,7 @@ def cmd_sobol(args) -> int:
     print(f"Sobol study: N = {args.N} (C = {len(samples)} samples) × R = {args.R} seeds = "
           f"{len(samples) * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
     study = run_study(samples, seeds, args.d, settings, args.out / "study", chunk_size=args.chunk_size,
-                      lanes=args.lanes)
+                      lanes=args.lanes, layout=args.layout, workers=args.workers)
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     n_failed = int(np.sum(status != 0))
@@ -172,6 +180,7 @@ def cmd_sobol(args) -> int:
         "paper": sobol.PAPER,
         "simulation_seconds": study.seconds,
         "lane_utilisation": study.lane_utilisation,
+        "layout": study.layout,
     }
     write_json(args.out / "indices.json", record)
     write_npz(args.out / "g.npz", g=g, status=status, samples=samples, seeds=seeds,

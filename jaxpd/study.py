@@ -26,7 +26,7 @@ from .batch import noises_for_seeds, params_from_samples
 from .io import write_json, write_npz
 from .params import ParameterError, Params, Settings
 from .scene import Noise, n_cells_for_rings
-from .simulate import prepare_scene, run_jobs
+from .simulate import default_layout, prepare_scene, run_jobs
 
 __all__ = ["StudyError", "StudyResult", "run_study", "FIELDS"]
 
@@ -43,7 +43,10 @@ class StudyError(RuntimeError):
 class StudyResult(NamedTuple):
     """Fields of :data:`FIELDS` with leading axes ``[R, C]`` (``status == -1`` and NaN ``g``
     for jobs not computed); ``complete`` when every chunk is on disk; ``seconds`` of computing
-    in this call; ``executed``/``useful`` lane-iterations of the chunks computed in this call."""
+    in this call; ``lane_utilisation`` useful over executed lane-iterations of the chunks
+    computed in this call; ``layout`` how the chunks run (``"cores"``, or ``"queue"`` with its
+    lanes and devices: part of the fingerprint, since the queue's numbers depend on its width
+    by rounding, while the cores layout gives the same numbers for any number of workers)."""
 
     data: dict
     complete: bool
@@ -51,11 +54,13 @@ class StudyResult(NamedTuple):
     computed_chunks: int
     seconds: float
     lane_utilisation: float
+    layout: str = "cores"
 
 
 # The modules whose code decides a simulation's numbers: a change to any of them makes old
 # checkpoints foreign, even when no setting changed.
-_PHYSICS = ("params", "scene", "neighbours", "forces", "relax", "relaxation", "simulate", "deformation")
+_PHYSICS = ("params", "scene", "neighbours", "forces", "relax", "relaxation", "state", "tangent", "lane", "queue",
+            "simulate", "deformation")
 
 
 def _code_hash() -> str:
@@ -65,13 +70,13 @@ def _code_hash() -> str:
     return h.hexdigest()
 
 
-def _fingerprint(samples, seeds, d, settings: Settings, positions) -> str:
+def _fingerprint(samples, seeds, d, settings: Settings, positions, layout: str = "cores") -> str:
     h = hashlib.sha256(_code_hash().encode())
     for part in (np.ascontiguousarray(samples, np.float64), np.asarray(seeds, np.int64),
                  np.asarray(positions, np.float64)):
         h.update(part.tobytes())
         h.update(str(part.shape).encode())
-    h.update(repr((float(d), settings, __version__)).encode())
+    h.update(repr((float(d), settings, __version__, layout)).encode())
     return h.hexdigest()
 
 
@@ -134,11 +139,13 @@ class _Progress:
 
 
 def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
-              chunk_size: int = 1024, lanes: int | None = None, devices=None, progress: bool = True,
+              chunk_size: int = 1024, lanes: int | None = None, devices=None, layout: str | None = None,
+              workers: int | None = None, progress: bool = True,
               process_index: int | None = None, process_count: int | None = None) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
     (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
-    disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``."""
+    disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
+    ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.simulate.run_jobs`."""
     samples = np.asarray(samples, dtype=float)
     params_from_samples(samples)  # validates the shape
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -157,13 +164,22 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         import jax
 
         process_index, process_count = jax.process_index(), jax.process_count()
-    fingerprint = _fingerprint(samples, seeds, d, settings, positions)
+    layout = layout or ("queue" if lanes is not None else default_layout())
+    if layout == "queue":
+        import jax
+
+        n_dev = len(jax.local_devices() if devices is None else devices)
+        layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
+    else:
+        layout_key = layout
+    fingerprint = _fingerprint(samples, seeds, d, settings, positions, layout_key)
     n_chunks = -(-n_jobs // chunk_size)
     out = None if out is None else Path(out)
     if out is not None:
         manifest = out / "study.json"
         record = {"fingerprint": fingerprint, "n_jobs": n_jobs, "chunk_size": chunk_size, "n_chunks": n_chunks,
-                  "n_samples": n_samples, "n_seeds": len(seeds), "d": d, "jaxpd": __version__}
+                  "n_samples": n_samples, "n_seeds": len(seeds), "d": d, "jaxpd": __version__,
+                  "layout": layout_key}
         if manifest.exists():
             try:
                 old = json.loads(manifest.read_text())
@@ -171,8 +187,9 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
                 raise StudyError(f"{manifest} is damaged; delete the folder or use a new one") from None
             if old.get("fingerprint") != fingerprint or old.get("chunk_size") != chunk_size:
                 raise StudyError(
-                    f"{out} holds a study with different arguments (samples, seeds, d, settings or chunk "
-                    "size); use a new output folder or delete the old one (checkpoints are never mixed)"
+                    f"{out} holds a study with different arguments (samples, seeds, d, settings, layout "
+                    f"{old.get('layout', 'unknown')!s} against {layout_key} now, or chunk size); use a new output "
+                    "folder or delete the old one (checkpoints are never mixed)"
                 )
         elif process_index == 0:
             write_json(manifest, record)
@@ -188,7 +205,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         elif k % process_count == process_index:
             t0 = time.perf_counter()
             batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(omega[lo:hi], dying[lo:hi]), settings,
-                             positions, lanes=lanes, devices=devices)
+                             positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
             arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
             seconds += time.perf_counter() - t0
             chunk_useful = float(np.sum(arrays["lane_iterations"]))
@@ -215,4 +232,5 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             full[k * chunk_size: k * chunk_size + len(arrays[key])] = arrays[key]
         data[key] = full.reshape((len(seeds), n_samples) + template.shape[1:])
     return StudyResult(data=data, complete=complete, n_chunks=n_chunks, computed_chunks=computed,
-                       seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"))
+                       seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"),
+                       layout=layout_key)

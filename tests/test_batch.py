@@ -21,7 +21,7 @@ SEEDS = [0, 1, 2]
 
 @pytest.fixture(scope="module")
 def batch():
-    return simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY, lanes=4)
+    return simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY)  # the default layout: cores on a CPU
 
 
 def test_batch_has_seed_and_sample_axes_and_matches_single_runs(batch):
@@ -41,9 +41,39 @@ def test_every_sample_of_a_seed_sees_the_same_noise(batch):
     assert len(set(np.round(g[:, 1], 12))) == 3  # and the seeds do differ
 
 
-def test_lane_utilisation_is_reported(batch):
-    assert batch.lanes == 4
-    assert 0.7 < batch.lane_utilisation <= 1.0
+@pytest.fixture(scope="module")
+def queued():
+    return simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY, lanes=4)
+
+
+def test_layout_and_utilisation_are_reported(batch, queued):
+    assert batch.layout == "cores" and batch.lanes == 1 and batch.lane_utilisation == 1.0
+    assert 1 <= batch.workers <= os.cpu_count() and 0.0 < batch.core_utilisation <= 1.05
+    assert queued.layout == "queue" and queued.lanes == 4
+    assert 0.7 < queued.lane_utilisation <= 1.0
+
+
+def test_layouts_agree_and_the_cores_layout_does_not_depend_on_its_workers(batch, queued):
+    """The cores layout runs every job as the same computation whichever thread takes it: bit
+    for bit the same numbers for 1 and 2 workers; the queue fuses the same physics differently,
+    which moves g only by rounding (the model's path dependence amplifies it to ~1e-5)."""
+    one = simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY, layout="cores", workers=1)
+    two = simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY, layout="cores", workers=2)
+    assert one.workers == 1 and two.workers == 2
+    for field in ("g", "status", "dr_iterations", "positions"):
+        np.testing.assert_array_equal(np.asarray(getattr(one.result, field)), np.asarray(getattr(two.result, field)))
+    np.testing.assert_array_equal(np.asarray(batch.result.status), np.asarray(queued.result.status))
+    np.testing.assert_allclose(np.asarray(batch.result.g), np.asarray(queued.result.g), atol=1e-4, equal_nan=True)
+
+
+def test_layout_arguments_are_checked():
+    noises = noises_for_seeds([0], 7, 0.5)
+    with pytest.raises(ParameterError, match="layout"):
+        simulate_batch(SAMPLES[:1], noises, TINY, layout="gpu")
+    with pytest.raises(ParameterError, match="lanes"):
+        simulate_batch(SAMPLES[:1], noises, TINY, layout="cores", lanes=4)
+    with pytest.raises(ParameterError, match="workers"):
+        simulate_batch(SAMPLES[:1], noises, TINY, workers=0)
 
 
 def test_bad_samples_are_refused():
@@ -64,10 +94,13 @@ def test_study_resumes_bit_identically_and_refuses_foreign_checkpoints(tmp_path,
         np.testing.assert_array_equal(first.data[key], again.data[key])
     np.testing.assert_allclose(first.data["g"], np.asarray(batch.result.g), atol=1e-4)
     with pytest.raises(StudyError, match="different arguments"):
-        run_study(SAMPLES, [0, 1, 5], 0.5, TINY, out, chunk_size=4, progress=False)
+        run_study(SAMPLES, [0, 1, 5], 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+    # resuming in another layout would mix numbers that differ by rounding: refused, and said
+    with pytest.raises(StudyError, match=r"layout queue\(lanes=4, devices=1\) against cores"):
+        run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False)
     (out / "chunks" / "chunk_00001.npz").write_bytes(b"not an npz")
     with pytest.raises(StudyError, match="damaged"):
-        run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False)
+        run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
 
 
 def test_tampered_chunk_is_refused(tmp_path):
@@ -137,6 +170,7 @@ def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
         assert p.returncode == 0, stderr[-3000:]
     # 15 jobs in chunks of 4: process 0 takes chunks 0 and 2, process 1 chunks 1 and 3
     assert [o[0].split()[1] for o in outputs] == ["2", "2"]
-    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=1)
+    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=1,
+                      lanes=4)
     assert whole.complete and whole.computed_chunks == 0
     np.testing.assert_allclose(whole.data["g"], np.asarray(batch.result.g), atol=1e-4, equal_nan=True)

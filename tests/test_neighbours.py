@@ -199,7 +199,7 @@ def test_simulation_with_the_cell_list_equals_the_dense_one(monkeypatch):
 
     from jaxpd import Params, Settings, Status, draw_noise, simulate
 
-    sim = importlib.import_module("jaxpd.simulate")
+    sim = importlib.import_module("jaxpd.lane")
     noise = draw_noise(0, n_cells_for_rings(8), 0.5)
     params = Params(1.08, 0.5, 0.5)
     cells = simulate(params, noise, Settings(rings=8))

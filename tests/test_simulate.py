@@ -123,15 +123,17 @@ def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
     assert check_status_consistent(r) is Status.CONVERGED
     assert float(r.g) < 0.0
     # the rule itself: the first death load step keeps the bond between two touching dying cells
-    from jaxpd.simulate import DEATH, _Const, _lane_init, _lane_transition
+    from jaxpd.lane import lane_init, lane_transition
+    from jaxpd.state import DEATH, JobConst
 
     y = jnp.asarray(hex_lattice(1))
     dying = jnp.zeros(7, bool).at[jnp.array([0, 1])].set(True)
-    const = _Const(g0=jnp.zeros(7), dg0_dbeta=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01),
+    const = JobConst(g0=jnp.zeros(7), dg0_dbeta=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01),
                    alpha=jnp.asarray(0.5))
-    lane = _lane_init(y, const, 0, Settings(rings=1), 6)
+    lane = lane_init(y, const, 0, Settings(rings=1), 6)
     for _ in range(Settings().growth_steps + 1):  # the growth steps (nothing grows at β = 0)
-        lane = _lane_transition(lane, Settings(rings=1), 6)
+        lane, overflow = lane_transition(lane, Settings(rings=1), 6)
+        assert not bool(overflow)
     assert int(lane.phase) == DEATH and float(lane.size[0]) == 1 + Settings().g_inc
     slot = np.flatnonzero(np.asarray(lane.bonds.idx[0]) == 1)
     assert slot.size == 1 and float(lane.bonds.own[0, slot[0]]) > 0 and float(lane.bonds.dual[0, slot[0]]) > 0
