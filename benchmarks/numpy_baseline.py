@@ -1,66 +1,168 @@
-"""A plain serial NumPy implementation of jaxpd's model: the baseline a user would otherwise write.
+"""A careful plain serial NumPy implementation of jaxpd's model: the baseline a user would write.
 
 Same model and algorithm as :func:`jaxpd.simulate` (DESIGN.md §1–2), one simulation at a time in
-one process, float64, vectorised over cells (dense N×N horizon measurement once per load step,
-a flat list of the frozen bonds for the force law) with a Python loop over relaxation iterations
-and load steps:
+one process, float64, with a Python loop over relaxation iterations and load steps:
 
 - force law: the state-based linear peridynamic solid with growth, dual-horizon form
   (Eq. 4, A.3–A.14);
-- horizon (Eqs. 1–3) measured once per load step in the relaxed configuration with the sizes
-  *before* the increment, frozen while relaxing, measured once more before the final relaxation;
+- horizon (Eqs. 1–3) measured once per load step (dense N×N distances) in the relaxed
+  configuration with the sizes *before* the increment, frozen while relaxing, measured once more
+  before the final relaxation;
 - adaptive dynamic relaxation (Kilic & Madenci 2010, ``Δt = 1``) with the Gershgorin bound of
-  ``jaxpd.forces.stiffness_bound`` as fictitious density, adaptive damping below ``C_MAX``, and
-  the residual criterion ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``;
+  ``jaxpd.forces.stiffness_bound`` (computed once per relaxation) as fictitious density, adaptive
+  damping below ``C_MAX``, and the residual criterion ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``
+  checked before every step;
 - load steps GROW (Eq. 8 in ``growth_steps`` equal parts) → DEATH (shrink
   ``1 + g ← max((1 + g)(1 + g_inc), α)``, relax, remove ``1 + g ≤ α``) → FINAL;
 - population growth from the deformation gradient of Eq. (11) over the survivors (Eq. 12).
 
-No JAX is imported: ``jaxpd.params`` and ``jaxpd.scene`` are pure NumPy, and are loaded without
-running ``jaxpd/__init__.py`` (which imports JAX) unless jaxpd is already imported.
+Data layout: no padding. The frozen bonds of a relaxation are a flat list of directed pairs
+``(j, k)`` (sorted by ``j``; ``rev`` indexes the pair ``(k, j)``), and the loop works on flat
+position, velocity and force arrays (``y.ravel()``), so that every per-iteration operation is a
+1-D gather, an elementwise ufunc or an ``np.bincount`` over the pairs. Everything that is
+constant while the bonds are frozen (force-free lengths, partner volumes, the weighted volumes
+``m`` of A.8, products of constants) is computed once per relaxation; as long as no bond reaches
+the critical stretch, an iteration computes only the bond vectors, lengths, elongations,
+dilatations, force states, the pair forces and their sums per cell, the residual and the ADR
+update. A bond at or above the critical stretch (or two coincident cells) sends that iteration
+through the general force routine. The arithmetic is that of the general routine, term by term.
+
+No JAX and no jaxpd is imported: the material constants, the settings, the lattice and the noise
+draws are defined here; :func:`hex_lattice` and :func:`draw_noise` give bit-identical positions
+and noise to ``jaxpd.scene``. :func:`simulate_numpy` also accepts jaxpd's ``Params``, ``Noise``
+and ``Settings`` (it reads their fields by name).
 
 Agreement with jaxpd is limited by the solver, not the model: the adaptive damping of ADR is
 dominated by the few components whose velocity passes through zero (``K¹_ii ∝ 1/v_i``), so a
 rounding difference of one ulp grows to ~1e-4 μm within a relaxation, and each code stops at
-``tol`` at a slightly different point. Per seed, g then agrees to ~1e-8–1e-5 at ``tol = 1e-6``
-(jaxpd differs from itself by as much under a rigid translation or a relabelling of the cells)
-and much closer at smaller ``tol``; load steps, removals and statuses agree.
+``tol`` at a slightly different point. Per seed, g then agrees to ~1e-8–1e-5 at the default
+``tol = 1e-7`` (jaxpd differs from itself by as much under a rigid translation or a relabelling
+of the cells), iteration counts to a few per cent; load steps, removals and statuses agree.
 
 Run ``python benchmarks/numpy_baseline.py`` for three seeds at (δ, α, β) = (1.08, 0.5, 0.5).
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+import dataclasses
 import math
 import sys
 import time
-import types
 from typing import NamedTuple
 
 import numpy as np
 
-
-def _pure_jaxpd_modules():
-    """``(jaxpd.params, jaxpd.scene)``, without importing JAX if jaxpd is not imported yet."""
-    if "jaxpd" in sys.modules:
-        return importlib.import_module("jaxpd.params"), importlib.import_module("jaxpd.scene")
-    spec = importlib.util.find_spec("jaxpd")  # locates the package without executing it
-    package = types.ModuleType("_jaxpd_pure")
-    package.__path__ = list(spec.submodule_search_locations)
-    sys.modules.setdefault("_jaxpd_pure", package)
-    return importlib.import_module("_jaxpd_pure.params"), importlib.import_module("_jaxpd_pure.scene")
-
-
-_params, _scene = _pure_jaxpd_modules()
-Material, Params, Settings = _params.Material, _params.Params, _params.Settings
-Noise, draw_noise, hex_lattice = _scene.Noise, _scene.draw_noise, _scene.hex_lattice
-
-__all__ = ["simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "C_MAX"]
+__all__ = [
+    "simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "C_MAX",
+]
 
 C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.relax.C_MAX)
-N_DIM = 3  # cells are 3-D objects in the constitutive law (A.3)
+
+
+# --------------------------------------------------------------------------- constants, parameters, scene
+
+
+@dataclasses.dataclass(frozen=True)
+class Material:
+    """Table A.1: Young's modulus ``E`` (kPa), Poisson ratio ``nu``, cell radius ``r0`` (μm),
+    critical stretch ``s_max``; ``n = 3`` is the dimension of the constitutive law."""
+
+    E: float = 1.0
+    nu: float = 0.45
+    r0: float = 5.0
+    s_max: float = 1.15
+    n: int = 3
+
+    @property
+    def kappa(self) -> float:
+        """Bulk modulus ``E / (3 (1 - 2ν))``."""
+        return self.E / (3.0 * (1.0 - 2.0 * self.nu))
+
+    @property
+    def mu(self) -> float:
+        """Shear modulus ``E / (2 (1 + ν))``."""
+        return self.E / (2.0 * (1.0 + self.nu))
+
+    @property
+    def volume0(self) -> float:
+        """Reference cell volume ``ΔV0 = 4/3 π r0³`` of (A.3)."""
+        return 4.0 / 3.0 * math.pi * self.r0**3
+
+
+class Params(NamedTuple):
+    """Horizon factor ``delta`` (Eq. 1), shrinkage ``alpha`` (Eq. 7), initial size spread ``beta`` (Eq. 8)."""
+
+    delta: float = 1.08
+    alpha: float = 0.5
+    beta: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Shrink increment ``g_inc`` (Eq. 6), residual tolerance ``tol``, iteration cap of one
+    relaxation, ``growth_steps`` increments of Eq. (8), ``rings`` of the default lattice, and the
+    ``density_margin`` on the Gershgorin bound of the fictitious density."""
+
+    g_inc: float = -0.02
+    tol: float = 1e-7
+    max_iterations: int = 100_000
+    growth_steps: int = 5
+    rings: int = 5
+    density_margin: float = 1.5
+    material: Material = Material()
+
+
+class Noise(NamedTuple):
+    """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8), ``dying`` (N,) bool."""
+
+    omega: np.ndarray
+    dying: np.ndarray
+
+
+def hex_lattice(rings: int = 5, r0: float = 5.0) -> np.ndarray:
+    """Hexagonal lattice of spacing ``2 r0`` (cells touching), ``rings`` rings around the origin,
+    ordered by ring (as ``jaxpd.scene.hex_lattice``). Returns float64 positions (N, 2) in μm."""
+    if isinstance(rings, bool) or not isinstance(rings, (int, np.integer)) or rings < 1:
+        raise ValueError(f"rings must be an integer >= 1, got {rings!r}")
+    a = 2.0 * r0
+    pts = []
+    for q in range(-rings, rings + 1):
+        for r in range(max(-rings, -q - rings), min(rings, -q + rings) + 1):
+            pts.append((a * (q + r / 2.0), a * (r * np.sqrt(3.0) / 2.0)))
+    pts = np.asarray(pts, dtype=np.float64)
+    order = np.lexsort((np.arctan2(pts[:, 1], pts[:, 0]), np.round(np.hypot(*pts.T), 6)))
+    return pts[order]
+
+
+def draw_noise(seed: int, n_cells: int, d: float) -> Noise:
+    """ω(r) for seed ``seed`` (as ``jaxpd.scene.draw_noise``, NumPy's PCG64): per-cell U(0, 1)
+    draws for Eq. (8) and a random dying subset of ``round(d N)`` cells."""
+    d = float(d)
+    if not (0.0 <= d <= 1.0):
+        raise ValueError(f"d (fraction of dying cells) must lie in [0, 1], got {d}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    omega = rng.uniform(0.0, 1.0, size=n_cells)
+    dying = np.zeros(n_cells, dtype=bool)
+    dying[rng.permutation(n_cells)[: int(round(d * n_cells))]] = True
+    return Noise(omega=omega, dying=dying)
+
+
+def _check_settings(settings) -> None:
+    m = settings.material
+    if not (-1.0 < settings.g_inc < 0.0):
+        raise ValueError(f"g_inc must lie in (-1, 0), got {settings.g_inc}")
+    if not settings.tol > 0:
+        raise ValueError(f"tol must be > 0, got {settings.tol}")
+    for name in ("max_iterations", "growth_steps", "rings"):
+        value = getattr(settings, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if not settings.density_margin >= 1.0:
+        raise ValueError(f"density_margin must be >= 1, got {settings.density_margin}")
+    if m.n != 3 or not (m.r0 > 0 and m.s_max > 0 and m.kappa > 0 and m.mu > 0):
+        raise ValueError(f"invalid material {m}")
 
 
 # --------------------------------------------------------------------------- model, Eqs. 1–8
@@ -86,14 +188,14 @@ def measure_horizon(y, size, alive, delta, r0):
     return pair_ok & (dist2 < (reach * reach)[:, None])
 
 
-# --------------------------------------------------------------------------- forces, Eq. 4, A.3–A.14
+# --------------------------------------------------------------------------- bonds and forces, Eq. 4, A.3–A.14
 
 
 class Bonds(NamedTuple):
-    """The bonds of one relaxation, frozen while it runs: every ordered pair ``(j, k)`` of alive
-    cells with ``k ∈ H_j ∪ H'_j`` (Eqs. 2–3), sorted by ``j`` then ``k``. Per pair: ``j``, ``k``,
-    ``rev`` (the index of the pair ``(k, j)``), ``own`` (``k ∈ H_j``: ``j`` owns the bond),
-    force-free length ``xi`` (A.4) and partner volume ``dv_k`` (A.3); ``n_cells``."""
+    """The bonds of one relaxation, frozen while it runs: every ordered pair ``(j, k)`` of cells
+    with ``k ∈ H_j ∪ H'_j`` (Eqs. 2–3), sorted by ``j`` then ``k``. Per pair: ``j``, ``k``,
+    ``rev`` (the index of the pair ``(k, j)``), ``own`` (``k ∈ H_j``: ``j`` owns the bond, float
+    0/1), force-free length ``xi`` (A.4) and partner volume ``dv_k`` (A.3); ``n_cells``."""
 
     j: np.ndarray
     k: np.ndarray
@@ -112,13 +214,17 @@ def make_bonds(size, H, material):
     where = np.full((n, n), -1)
     where[j, k] = np.arange(len(j))
     xi = (size[j] + size[k]) * material.r0
-    return Bonds(j=j, k=k, rev=where[k, j], own=H[j, k], xi=xi,
+    return Bonds(j=j, k=k, rev=where[k, j], own=H[j, k].astype(np.float64), xi=xi,
                  dv_k=cell_volume(size, material.volume0)[k], n_cells=n)
 
 
 def _row_sum(bonds, values):
     """``Σ_k values_jk`` per cell ``j`` over its bonds."""
     return np.bincount(bonds.j, weights=values, minlength=bonds.n_cells)
+
+
+def _safe_inverse(m):
+    return np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
 
 
 def bond_geometry(y, bonds):
@@ -131,12 +237,8 @@ def bond_geometry(y, bonds):
 
 
 def influence(bonds, e, s_max):
-    """(A.5)–(A.7): ``ω_jk = 1`` for ``k ∈ H_j`` with stretch ``s = e / ‖ξ‖ < s_max``, else 0."""
-    return (bonds.own & (e / bonds.xi < s_max)).astype(np.float64)
-
-
-def _safe_inverse(m):
-    return np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
+    """(A.5)–(A.7): ``ω_jk = 1`` for ``k ∈ H_j`` with stretch ``s = e / ‖ξ‖ < s_max``, else 0 (float)."""
+    return bonds.own * (e / bonds.xi < s_max)
 
 
 def force_state(w, bonds, e, material):
@@ -144,7 +246,7 @@ def force_state(w, bonds, e, material):
     ``t_kj = 3κ θ_j/m_j ω ‖ξ‖ + 15 μ/m_j ω e^d``, ``e^d = e − θ_j ‖ξ‖/3``, owned by ``j``.
 
     Returns ``(t, inv_m)``; a cell without bonds has ``m = 0`` and feels no force."""
-    n, xi, dv_k = N_DIM, bonds.xi, bonds.dv_k
+    n, xi, dv_k = material.n, bonds.xi, bonds.dv_k
     inv_m = _safe_inverse(_row_sum(bonds, w * xi * xi * dv_k))
     theta = n * inv_m * _row_sum(bonds, w * xi * e * dv_k)
     theta_j, inv_m_j = theta[bonds.j], inv_m[bonds.j]
@@ -179,7 +281,7 @@ def stiffness_bound(y, forces, bonds, material):
     """Gershgorin bound ``max_i Σ_(k,l) |K_(j,i),(k,l)|`` on ``K = −∂L/∂y`` per cell, as in
     ``jaxpd.forces.stiffness_bound``: ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c`` per
     owner, ``Σ |∂e_c/∂y| = 2 |û_c|₁``, plus the turning of the bond ``2 |t| (1 − û_i² + |û_1 û_2|)/r``."""
-    n, kappa, mu = N_DIM, material.kappa, material.mu
+    n, kappa, mu = material.n, material.kappa, material.mu
     w_own, inv_m, xi, dv_k, r = forces.w_own, forces.inv_m, bonds.xi, bonds.dv_k, forces.r
     unit = (y[bonds.k] - y[bonds.j]) / np.where(r > 0, r, 1.0)[:, None]
     u1, u2 = unit[:, 0], unit[:, 1]
@@ -198,59 +300,108 @@ def stiffness_bound(y, forces, bonds, material):
     return np.maximum(row1, row2)
 
 
-def residual(L, size, alive, material):
-    """Convergence measure: ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0)`` over alive cells."""
-    force = cell_volume(size, material.volume0)[:, None] * L
-    norm = np.sqrt(np.sum(force * force, axis=-1))
-    return np.max(np.where(alive, norm, 0.0)) * material.r0 / (material.kappa * material.volume0)
-
-
 # --------------------------------------------------------------------------- adaptive dynamic relaxation
-
-
-def damping(u, L, L_prev, v, lam, alive):
-    """Kilic & Madenci: ``c = 2 sqrt(uᵀ K¹ u / uᵀ u)``, ``K¹_ii = −(L_iⁿ − L_iⁿ⁻¹)/(λ_ii v_iⁿ⁻½)``;
-    0 when the quotient is ≤ 0, at most ``C_MAX``."""
-    denom = lam[:, None] * v
-    ok = alive[:, None] & (denom != 0)
-    k1 = np.where(ok, -(L - L_prev) / np.where(ok, denom, 1.0), 0.0)
-    num, den = np.sum(u * k1 * u), np.sum(u * u)
-    q = num / den if den > 0 else 0.0
-    return min(2.0 * math.sqrt(q) if q > 0 else 0.0, C_MAX)
 
 
 def relax(y, size, alive, H, settings):
     """Adaptive dynamic relaxation to equilibrium with ``Δt = 1`` and the horizon ``H`` frozen:
-    ``v½ = L⁰/(2λ)``, then ``vⁿ⁺½ = ((2 − c) vⁿ⁻½ + 2 Lⁿ/λ)/(2 + c)``, ``yⁿ⁺¹ = yⁿ + vⁿ⁺½``;
-    removed cells do not move. Stops when the residual is below ``tol`` (checked before every
-    step), when ``max_iterations`` steps were taken, or when it is not finite.
+    ``v½ = L⁰/(2λ)``, then ``vⁿ⁺½ = ((2 − c) vⁿ⁻½ + 2 Lⁿ/λ)/(2 + c)``, ``yⁿ⁺¹ = yⁿ + vⁿ⁺½``, with
+    the damping of Kilic & Madenci ``c = 2 sqrt(uᵀ K¹ u / uᵀ u)``, ``u = y − y_start``,
+    ``K¹_ii = −(L_iⁿ − L_iⁿ⁻¹)/(λ_ii v_iⁿ⁻½)`` (0 where ``λ_ii v_i = 0``; ``c = 0`` when the quotient
+    is ≤ 0, at most ``C_MAX``); removed cells do not move. Stops when the residual is below
+    ``tol`` (checked before every step), when ``max_iterations`` steps were taken, or when it is
+    not finite.
 
-    Returns ``(y, steps, residual, status)``."""
+    The loop works on flat interleaved arrays (``x = y.ravel()``, (2N,)) and the flat pair list.
+    While every bond is below the critical stretch the influences, ``m`` and the products of
+    constants are those of the start; an iteration with a broken bond, or with coincident cells,
+    takes the general route (:func:`force_density`). Returns ``(y, steps, residual, status)``."""
     material = settings.material
+    n_dim, kappa, mu, s_max = material.n, material.kappa, material.mu, material.s_max
+    tol, max_iterations = settings.tol, settings.max_iterations
     bonds = make_bonds(size, H, material)
+    j, rev, xi, dv_k, n = bonds.j, bonds.rev, bonds.xi, bonds.dv_k, bonds.n_cells
+    p = len(j)
     forces = force_density(y, bonds, material)
     lam = 0.25 * settings.density_margin * stiffness_bound(y, forces, bonds, material)
     lam = np.where(lam > 0, lam, 1.0)
-    y_start, v, L_prev = y, np.zeros_like(y), np.zeros_like(y)
+
+    # Constant while the bonds are frozen and none breaks (ω = own).
+    jf = np.concatenate((2 * j, 2 * j + 1))  # pair components (all x, then all y) → flat cell slots
+    kf = np.concatenate((2 * bonds.k, 2 * bonds.k + 1))
+    own_xi = bonds.own * xi  # ω ‖ξ‖
+    inv_m = _safe_inverse(_row_sum(bonds, bonds.own * (xi * xi * dv_k)))  # (A.8) at ω = own
+    n_inv_m = n_dim * inv_m
+    own_inv_m_j = bonds.own * inv_m[j]
+    c_vol, c_dev = n_dim * kappa, n_dim * (n_dim + 2) * mu
+    lam2 = np.repeat(lam, 2)
+    dv2 = np.repeat(cell_volume(size, material.volume0), 2)
+    dead2 = np.repeat((~alive).astype(np.float64), 2)  # removed cells (v = 0): K¹ = 0 / (λ v + 1) = 0
+    res_scale = material.kappa * material.volume0
+    r0 = material.r0
+    rr, pp = np.empty(2 * p), np.empty(2 * p)
+    two_n = 2 * n
+    bincount, sqrt, add_reduce, max_reduce = np.bincount, math.sqrt, np.add.reduce, np.maximum.reduce
+
+    x = y.ravel().copy()
+    x_start = x
+    L, fast = forces.L.ravel(), False
+    L_prev = v = None
     steps = 0
     while True:
-        L = forces.L
-        res = residual(L, size, alive, material)
-        if not np.isfinite(res):
-            return y, steps, res, "nonfinite"
-        if res < settings.tol:
-            return y, steps, res, "converged"
-        if steps >= settings.max_iterations:
-            return y, steps, res, "max_iterations"
-        a = L / lam[:, None]
+        # Residual max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0); removed cells have L = 0.
+        f = dv2 * L
+        f = f * f
+        res = sqrt(max_reduce(f[0::2] + f[1::2])) * r0 / res_scale
+        if not math.isfinite(res):
+            if fast:  # coincident cells (r = 0): take the general route
+                L, fast = force_density(x.reshape(n, 2), bonds, material).L.ravel(), False
+                continue
+            return x.reshape(n, 2), steps, res, "nonfinite"
+        if res < tol:
+            return x.reshape(n, 2), steps, res, "converged"
+        if steps >= max_iterations:
+            return x.reshape(n, 2), steps, res, "max_iterations"
+
+        # One ADR step; removed cells keep v = 0 (their L is 0).
+        a = L / lam2
         if steps == 0:
             v = 0.5 * a
         else:
-            c = damping(y - y_start, L, L_prev, v, lam, alive)
+            u = x - x_start
+            denom = lam2 * v + dead2
+            if denom.all():
+                k1 = (L_prev - L) / denom
+            else:
+                nz = denom != 0
+                k1 = np.where(nz, (L_prev - L) / np.where(nz, denom, 1.0), 0.0)
+            num, den = add_reduce(u * k1 * u), add_reduce(u * u)
+            q = num / den if den > 0 else 0.0
+            c = min(2.0 * sqrt(q) if q > 0 else 0.0, C_MAX)
             v = ((2.0 - c) * v + 2.0 * a) / (2.0 + c)
-        v = np.where(alive[:, None], v, 0.0)
-        y, L_prev, steps = y + v, L, steps + 1
-        forces = force_density(y, bonds, material)
+        x = x + v
+        L_prev = L
+        steps += 1
+
+        # Force density at the new positions: Eq. (4) with (A.9)–(A.14).
+        d = x[kf] - x[jf]  # y_k − y_j, all x components then all y components
+        dx, dy = d[:p], d[p:]
+        r = np.sqrt(dx * dx + dy * dy)
+        e = r - xi
+        fast = max_reduce(e / xi) < s_max
+        if fast:  # no bond at or above the critical stretch: ω = own
+            theta = n_inv_m * bincount(j, own_xi * e * dv_k, n)  # (A.10)
+            theta_j = theta[j]
+            e_dev = e - theta_j * xi / n_dim
+            t = own_inv_m_j * (c_vol * theta_j * xi + c_dev * e_dev)  # (A.11)–(A.12)
+            pull = (t + t[rev]) * dv_k
+            rr[:p] = r
+            rr[p:] = r
+            pp[:p] = pull
+            pp[p:] = pull
+            L = bincount(jf, d / rr * pp, two_n)
+        else:
+            L = force_density(x.reshape(n, 2), bonds, material).L.ravel()
 
 
 # --------------------------------------------------------------------------- deformation, Eqs. 11–12
@@ -312,15 +463,20 @@ class _Run:
 def simulate_numpy(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> dict:
     """One simulation of the model, as :func:`jaxpd.simulate`, in serial NumPy (float64).
 
+    ``params``, ``noise`` and ``settings`` may be this module's or jaxpd's (fields read by name).
+
     GROW: a relaxation at ``g = 0``, then Eq. (8) ``g0`` in ``growth_steps`` equal increments,
     each a load step; the relaxed state is the reference ``Y0`` of Eq. (11). DEATH: per load step
     every alive dying cell shrinks, ``1 + g ← max((1 + g)(1 + g_inc), α)`` (Eq. 6), the population
     relaxes, and every dying cell with ``1 + g ≤ α`` is removed (Eq. 7). FINAL: after the last
     removal the horizon is measured once more and the survivors relax. A relaxation that does not
     converge ends the simulation with its status; ``g`` is NaN unless ``status == 'converged'``."""
-    settings.validate()
+    _check_settings(settings)
     material = settings.material
-    delta, alpha, beta = (float(v) for v in Params(*params))
+    if hasattr(params, "delta"):
+        delta, alpha, beta = float(params.delta), float(params.alpha), float(params.beta)
+    else:
+        delta, alpha, beta = (float(v) for v in params)
     if positions is None:
         positions = hex_lattice(settings.rings, material.r0)
     y0 = np.array(positions, dtype=np.float64)
