@@ -9,7 +9,7 @@ import pytest
 from jaxpd.deformation import deformation_gradient, deformation_gradient_pairs, population_growth
 from jaxpd.status import Status
 
-VECTORS = Path(__file__).resolve().parents[2] / "shared" / "vectors" / "force_law.npz"
+VECTORS = Path(__file__).resolve().parent / "data" / "vectors" / "force_law.npz"
 
 
 def test_matches_independent_vectors():

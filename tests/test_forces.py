@@ -1,5 +1,5 @@
 """The force law (Eq. 4, A.3–A.14) against an independent NumPy evaluation, the independent
-vectors in shared/vectors, and its invariants."""
+vectors in tests/data/vectors, and its invariants."""
 
 from pathlib import Path
 
@@ -13,7 +13,7 @@ from jaxpd.neighbours import measure_horizon
 from jaxpd.params import Material
 
 MAT = Material()
-VECTORS = Path(__file__).resolve().parents[2] / "shared" / "vectors" / "force_law.npz"
+VECTORS = Path(__file__).resolve().parent / "data" / "vectors" / "force_law.npz"
 
 
 def numpy_force_density(y, g, delta, mat=MAT):
