@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .io import atomic_path, save_figure
 from .params import ParameterError, Params, Settings, validate_params
 from .plots import COLOURS, draw_cells, plt
 from .scene import Noise
@@ -132,7 +133,7 @@ def write_gif(result: Result, dying, path, *, n_frames: int = 24, fps: float = 6
     fig, ax = plt.subplots(figsize=(5, 5.2), constrained_layout=True)
     writer = PillowWriter(fps=fps)
     try:
-        with writer.saving(fig, str(path), dpi):
+        with atomic_path(path) as tmp, writer.saving(fig, tmp, dpi):
             for k, text in zip(chosen, _titles(frames, chosen)):
                 ax.cla()
                 draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits,
@@ -160,8 +161,10 @@ def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str |
     _legend(axes[1])
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=90)
+    finally:
+        plt.close(fig)
     return Path(path)
 
 
@@ -174,8 +177,10 @@ def write_frame(result: Result, dying, k: int, path, *, r0: float = 5.0, title: 
     text = f"load step {step}: {int(alive.sum())} alive, {int(np.sum(alive & np.asarray(dying, bool)))} dying"
     draw_frame(ax, frames, k, dying, r0=r0, limits=_limits(frames, r0), title=f"{title}\n{text}" if title else text)
     _legend(ax)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=90)
+    finally:
+        plt.close(fig)
     return Path(path)
 
 

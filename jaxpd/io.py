@@ -1,8 +1,10 @@
 """Files written atomically (write to a temporary file, then rename), so a crash never leaves
-a half-written result behind."""
+a half-written result behind. Files get the permissions an ordinary ``open`` would give them
+(``0666`` less the umask), not the private ``0600`` of a temporary file."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -10,23 +12,72 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_json", "write_npz", "to_jsonable"]
+__all__ = ["write_json", "write_npz", "to_jsonable", "atomic_path", "save_figure", "check_output_dir"]
 
 
-def _atomic(path, write):
-    path = Path(path)
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _temporary(path: Path) -> str:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + path.suffix)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())
+    return tmp
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary file name next to ``path`` for a writer that wants a name (matplotlib,
+    Pillow); on success it replaces ``path`` in one rename, on any error it is removed."""
+    path = Path(path)
+    tmp = _temporary(path)
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
+        yield tmp
+        with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _atomic(path, write):
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            write(f)
+    return path
+
+
+def save_figure(fig, path, **kwargs):
+    """``fig.savefig`` into ``path`` atomically (the format from ``path``'s suffix)."""
+    path = Path(path)
+    fmt = kwargs.pop("format", path.suffix.lstrip(".") or "png")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=fmt, **kwargs)
+    return path
+
+
+def check_output_dir(path, name: str = "out") -> Path:
+    """Create the output folder ``path`` and make sure a file can be written there, before any
+    work starts. Raises :class:`jaxpd.params.ParameterError` naming ``name`` when it cannot."""
+    from .params import ParameterError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f"--{name} {path} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-test.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ParameterError(f"--{name} {path} cannot be written to ({exc.strerror or exc})") from None
     return path
 
 

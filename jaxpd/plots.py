@@ -10,6 +10,8 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PatchCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
+from .io import save_figure  # noqa: E402
+
 __all__ = ["draw_cells", "plot_population"]
 
 COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
@@ -56,8 +58,10 @@ def plot_population(result, dying, path, *, r0=5.0, title=None):
     axes[1].legend(handles=handles, loc="upper right", fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -85,6 +89,8 @@ def plot_calibration(fit, observed, d, path):
     ax2.set_xlabel("α")
     ax2.set_ylabel("population growth g")
     ax2.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     return path

@@ -35,6 +35,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import __version__
+from .io import save_figure
 from .params import ParameterError, Params, Settings, validate_params
 from .scene import _check_fraction, n_cells_for_rings
 from .status import Status
@@ -422,7 +423,7 @@ def plot_fig5(s: AlphaSweep, path):
         ax.legend(fontsize=8)
     axes[1].set_xlabel("cell shrinkage α")
     fig.suptitle(f"{s.n_cells} cells, mean ± std over {len(s.seeds)} seeds", fontsize=10)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     return path
 
 
@@ -466,5 +467,5 @@ def plot_fig6(s: DeathSweep, surrogate: Surrogate | None, path):
     ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
     ax.set_xlabel("fraction of dying cells d")
     ax.set_ylabel("cell shrinkage α")
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     return path

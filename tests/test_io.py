@@ -1,0 +1,58 @@
+"""Output files: atomic (never half-written), with ordinary permissions, folders checked first."""
+
+import os
+import stat
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from jaxpd import ParameterError
+from jaxpd.io import atomic_path, check_output_dir, save_figure, write_json, write_npz
+
+
+def _mode(path):
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+def test_files_get_the_umask_permissions_not_0600(tmp_path):
+    old = os.umask(0o022)
+    try:
+        paths = [write_json(tmp_path / "a.json", {"x": 1}), write_npz(tmp_path / "a.npz", x=np.zeros(2))]
+        fig = Figure()
+        fig.subplots().plot([0, 1])
+        paths.append(save_figure(fig, tmp_path / "a.png"))
+    finally:
+        os.umask(old)
+    for p in paths:
+        assert _mode(p) == 0o644, (p, oct(_mode(p)))
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    target = tmp_path / "fig.png"
+    target.write_bytes(b"old")
+
+    class Broken(Figure):
+        def savefig(self, fname, **kwargs):
+            with open(fname, "wb") as f:
+                f.write(b"half")
+            raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        save_figure(Broken(), target)
+    assert target.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png"]
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(tmp_path / "anim.gif") as tmp:
+            assert tmp.endswith(".gif")  # writers pick the format from the suffix
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png"]
+
+
+def test_output_folder_is_checked_before_any_work(tmp_path):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ParameterError, match="--out .* is a file"):
+        check_output_dir(tmp_path / "file")
+    with pytest.raises(ParameterError, match="--figures .* cannot be written"):
+        check_output_dir(tmp_path / "file" / "below", "figures")
+    assert check_output_dir(tmp_path / "new" / "deep").is_dir()
