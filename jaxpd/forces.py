@@ -29,6 +29,7 @@ __all__ = [
     "ForceInfo",
     "force_density",
     "stiffness_bound",
+    "pairwise_stiffness_bound",
     "residual",
 ]
 
@@ -121,11 +122,13 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     A bond ``k ∈ H_j`` pulls ``j`` towards ``k`` with ``t_kj ΔV_k`` (owner ``j``'s state), a bond
     ``j ∈ H_k`` with ``t_jk ΔV_k`` (owner ``k``'s state, gathered). Tension attracts. Safe at
     zero distance (no direction, no NaN in values or gradients) and for cells with no bonds.
-    Coordinates are handled one component at a time, which XLA vectorises far better."""
+    Coordinates are handled one component at a time, which XLA vectorises far better; the
+    partners' positions and their two force-state coefficients are gathered once each (two
+    gathers per slot, the cost that dominates on a CPU)."""
     n = material.n
-    x1, x2 = y[:, 0], y[:, 1]
-    d1 = x1[b.idx] - x1[:, None]
-    d2 = x2[b.idx] - x2[:, None]
+    y_k = y[b.idx]  # (N, K, 2)
+    d1 = y_k[..., 0] - y[:, None, 0]
+    d2 = y_k[..., 1] - y[:, None, 1]
     r2 = d1 * d1 + d2 * d2
     nonzero = b.valid & (r2 > 0)
     r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
@@ -138,7 +141,8 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     theta = dilation(w_own, b.xi, e, m, n)
     a, c = force_state(theta, m, material.kappa, material.mu, n)
     t_own = jnp.where(w_own > 0, a[:, None] * b.xi + c[:, None] * e, 0.0)
-    t_dual = jnp.where(w_dual > 0, a[b.idx] * b.xi + c[b.idx] * e, 0.0)
+    ac_k = jnp.stack([a, c], axis=-1)[b.idx]  # the partner's (A, C): its state for the bond it owns
+    t_dual = jnp.where(w_dual > 0, ac_k[..., 0] * b.xi + ac_k[..., 1] * e, 0.0)
     coef = (w_own * t_own + w_dual * t_dual) * inv_r
     L = jnp.stack([jnp.sum(coef * d1, axis=-1), jnp.sum(coef * d2, axis=-1)], axis=-1)
     return ForceInfo(
@@ -176,6 +180,29 @@ def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     row1 = jnp.sum(jnp.abs(u1) * elastic + turning * (1.0 - u1 * u1 + cross), axis=-1)
     row2 = jnp.sum(jnp.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross), axis=-1)
     return jnp.maximum(row1, row2)
+
+
+def pairwise_stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
+    """A per-bond bound on the stiffness of the force density, per cell (``λ_jj = ¼`` of it):
+    with ``A_j = n(n+2)μ/m_j``, ``B_j = n|nκ − (n+2)μ|/m_j²`` and ``S_j = Σ_l ω ξ_jl ΔV_l``, every
+    intact bond of owner ``j`` and partner ``k`` adds ``k_jk = 2ω(A_j + B_j ‖ξ_jk‖ S_j) + 2|t_kj|/r``
+    times the other end's volume to both ends. It bounds the same matrix as
+    :func:`stiffness_bound` without its per-component geometry (so it may be smaller or larger
+    cell by cell); ``Settings.density_rule = "pairwise"`` selects it."""
+    n, kappa, mu = material.n, material.kappa, material.mu
+    r_safe = jnp.where(info.r > 0, info.r, 1.0)
+    e = info.r - b.xi
+    intact = influence(e, b.xi, material.s_max) & b.valid
+    w_own = jnp.where(intact, b.own, 0.0)
+    w_dual = jnp.where(intact, b.dual, 0.0)
+    inv_m = _safe_inverse(info.m)
+    a = n * (n + 2) * mu * inv_m
+    bb = n * jnp.abs(n * kappa - (n + 2) * mu) * inv_m * inv_m
+    s_sum = jnp.sum(w_own * b.xi, axis=-1)
+    coef = jnp.stack([a, bb, s_sum], axis=-1)[b.idx]  # the partner's (A, B, S)
+    own = 2.0 * (a[:, None] + bb[:, None] * b.xi * s_sum[:, None]) + 2.0 * jnp.abs(info.t_own) / r_safe
+    dual = 2.0 * (coef[..., 0] + coef[..., 1] * b.xi * coef[..., 2]) + 2.0 * jnp.abs(info.t_dual) / r_safe
+    return jnp.sum(w_own * own + w_dual * dual, axis=-1)
 
 
 def residual(L, size, alive, material: Material):

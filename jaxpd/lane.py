@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from .deformation import population_growth
-from .forces import Bonds, bonds, force_density, residual, stiffness_bound
+from .forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from .neighbours import Neighbours, measure_horizon
 from .params import Params, Settings
 from .relax import ADRState, adr_init, adr_step
@@ -50,13 +50,14 @@ def begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: Job
                      settings: Settings) -> tuple[Bonds, ADRState]:
     """Freeze the bonds of the next relaxation (with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
-    ``λ = margin × ¼ ×`` the Gershgorin bound of the stiffness."""
+    ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
     phi = fade(size, const.dying, const.alpha, settings.removal_window)
     w_own, w_dual = bond_weights(y, size_measured, nbrs, phi, const.delta, settings.material.r0,
                                  settings.horizon_edge)
     b = bonds(size, alive, nbrs, settings.material, w_own, w_dual)
     info = force_density(y, b, settings.material)
-    return b, adr_init(y, 0.25 * settings.density_margin * stiffness_bound(y, info, b, settings.material))
+    bound = pairwise_stiffness_bound if settings.density_rule == "pairwise" else stiffness_bound
+    return b, adr_init(y, 0.25 * settings.density_margin * bound(y, info, b, settings.material))
 
 
 def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> Lane:

@@ -112,6 +112,11 @@ class Settings:
     - ``density_margin``: the fictitious density is ``margin × ¼ ×`` the Gershgorin bound on
       the stiffness at the start of each relaxation; tension builds up during a relaxation, and
       with margin 1 seven of ten seeds at (δ, α, β) = (1.15, 0.3, 1) stalled at the iteration cap.
+    - ``density_rule``: the stiffness bound behind the fictitious density: ``"gershgorin"``
+      (the model's: per-component row sums of the stiffness, :func:`jaxpd.forces.stiffness_bound`)
+      or ``"pairwise"`` (a per-bond bound added to both ends,
+      :func:`jaxpd.forces.pairwise_stiffness_bound`). It changes the relaxation path, so the
+      equilibrium a multistable seed lands in (benchmarks/density_rule.py measures both).
     - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
       differentiation of every equilibrium, carried forward through the load steps
       (:mod:`jaxpd.gradients` explains what it means for the paper's model).
@@ -130,6 +135,7 @@ class Settings:
     frame_every: int = 1
     derivatives: bool = False
     density_margin: float = 1.5
+    density_rule: str = "gershgorin"
     material: Material = Material()
 
     def validate(self) -> "Settings":
@@ -146,6 +152,8 @@ class Settings:
         _finite("density_margin", self.density_margin)
         if self.density_margin < 1.0:
             raise ParameterError(f"density_margin must be >= 1 (ADR stability), got {self.density_margin}")
+        if self.density_rule not in ("gershgorin", "pairwise"):
+            raise ParameterError(f"density_rule must be 'gershgorin' or 'pairwise', got {self.density_rule!r}")
         if not isinstance(self.derivatives, bool):
             raise ParameterError(f"derivatives must be True or False, got {self.derivatives!r}")
         if self.frames != 0:
