@@ -205,3 +205,58 @@ def validate_params(params: Params) -> Params:
 
 def _show(a: np.ndarray):
     return a.item() if a.size == 1 else f"values in [{a.min()}, {a.max()}]"
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new computation (``MemAvailable``, else physical memory)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+BYTES_PER_SLOT = 96
+"""Estimated bytes per neighbour slot of one running simulation (partner lists, flags, bond
+state, forces and the relaxation's work arrays, with room for the compiler's temporaries)."""
+
+
+def most_partners(positions, r0: float = 5.0) -> int:
+    """An upper bound on the partners of any cell of ``positions``: the cells in the 3×3 block of
+    square bins of side ``4 r0`` around it (``4 r0`` covers a horizon up to ``δ (1 + g) = 2``).
+    Linear in the number of cells, so it is cheap where an exact count would not be."""
+    pos = np.asarray(positions, dtype=float)
+    if len(pos) < 2:
+        return 0
+    bins = np.floor((pos - pos.min(axis=0)) / (4.0 * r0)).astype(np.int64) + 1
+    width = int(bins[:, 1].max()) + 2
+    keys, counts = np.unique(bins[:, 0] * width + bins[:, 1], return_counts=True)
+    block = np.zeros(len(keys), np.int64)
+    for a in (-1, 0, 1):
+        for b in (-1, 0, 1):
+            where = np.clip(np.searchsorted(keys, keys + a * width + b), 0, len(keys) - 1)
+            block += np.where(keys[where] == keys + a * width + b, counts[where], 0)
+    best = int(block.max())
+    return int(best - 1)
+
+
+def check_memory(n_cells: int, capacity: int, parallel: int = 1, *, what: str = "the scene") -> int:
+    """Refuse a computation that cannot fit in memory: ``parallel`` simulations of ``n_cells``
+    cells with ``capacity`` neighbour slots each need about ``BYTES_PER_SLOT`` bytes per slot.
+    Returns the estimate in bytes; raises :class:`ParameterError` with it."""
+    need = int(BYTES_PER_SLOT) * int(n_cells) * (int(capacity) + 8) * max(int(parallel), 1)
+    have = available_memory()
+    if need > 0.8 * have:
+        raise ParameterError(
+            f"{what} needs about {need / 2**30:.3g} GiB ({n_cells} cells × {capacity} neighbour slots × "
+            f"{max(int(parallel), 1)} simulations at a time) but {have / 2**30:.3g} GiB are available; "
+            "use fewer cells (--rings), a sparser scene or fewer parallel simulations")
+    return need

@@ -68,14 +68,16 @@ def _check_fraction(d) -> None:
 
 def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
     """Validate a scene: positions (N, 2) finite, omega (..., N) in [0, 1], dying (..., N) bool."""
-    pos = np.asarray(positions, dtype=np.float64)
+    pos = _real("positions", positions)
     if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
         raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1, got {pos.shape}")
     if not np.all(np.isfinite(pos)):
         raise ParameterError("positions must be finite numbers")
     n = pos.shape[0]
-    omega = np.asarray(noise.omega, dtype=np.float64)
+    omega = _real("omega", noise.omega)
     dying = np.asarray(noise.dying)
+    if dying.dtype.kind not in "biuf":
+        raise ParameterError(f"dying must be a boolean array (or 0/1), got values of type {dying.dtype}")
     if omega.ndim < 1 or omega.shape[-1] != n:
         raise ParameterError(f"omega must have shape ({n},) to match positions, got {omega.shape}")
     if not np.all(np.isfinite(omega)) or np.any(omega < 0) or np.any(omega > 1):
@@ -89,22 +91,47 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
     return pos, Noise(omega=omega, dying=dying)
 
 
+def _real(name, values) -> np.ndarray:
+    """``values`` as float64, refusing what is not real numbers (strings, complex, objects)."""
+    a = np.asarray(values)
+    if a.dtype.kind not in "iuf":
+        raise ParameterError(f"{name} must hold real numbers, got values of type {a.dtype}")
+    return a.astype(np.float64)
+
+
 def load_scene(path) -> tuple[np.ndarray, Noise]:
     """Read a scene file (``.npz`` with ``positions`` (N×2, μm), ``omega`` (N), ``dying`` (N))."""
     try:
-        with np.load(path, allow_pickle=False) as f:
-            missing = [k for k in ("positions", "omega", "dying") if k not in f.files]
-            if missing:
-                raise ParameterError(
-                    f"scene file {path} lacks array(s) {', '.join(missing)}; it needs positions (N×2), "
-                    "omega (N) and dying (N)"
-                )
-            positions, omega, dying = f["positions"], f["omega"], f["dying"]
-    except ParameterError:
-        raise
-    except Exception as exc:  # unreadable, not an npz, pickled objects, ...
+        f = np.load(path, allow_pickle=False)
+        if not isinstance(f, np.lib.npyio.NpzFile):
+            raise ValueError("a single array, not an .npz archive of named arrays")
+    except Exception as exc:  # missing, unreadable, not an npz, ...
         raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
-    return check_scene(positions, Noise(omega=omega, dying=dying))
+    with f:
+        missing = [k for k in ("positions", "omega", "dying") if k not in f.files]
+        if missing:
+            raise ParameterError(
+                f"scene file {path} lacks array(s) {', '.join(missing)}; it needs positions (N×2), "
+                "omega (N) and dying (N)"
+            )
+        try:
+            positions, omega, dying = f["positions"], f["omega"], f["dying"]
+        except ValueError as exc:
+            if "allow_pickle" in str(exc):
+                raise ParameterError(f"scene file {path} holds pickled Python objects, which are never loaded; "
+                                     "save plain number arrays (jaxpd.save_scene)") from None
+            raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
+        except Exception as exc:
+            raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
+    try:
+        n = len(positions) if np.ndim(positions) == 2 else None
+        for name, a in (("omega", omega), ("dying", dying)):
+            if np.ndim(a) != 1 or (n is not None and len(a) != n):
+                raise ParameterError(f"{name} must have shape ({n if n is not None else 'N'},), one value per cell "
+                                     f"of positions, got shape {np.shape(a)}")
+        return check_scene(positions, Noise(omega=omega, dying=dying))
+    except ParameterError as exc:
+        raise ParameterError(f"scene file {path}: {exc}") from None
 
 
 def save_scene(path, positions, noise: Noise) -> None:
