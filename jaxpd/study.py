@@ -28,7 +28,8 @@ from .params import ParameterError, Params, Settings
 from .scene import Noise, n_cells_for_rings
 from .simulate import default_layout, prepare_scene, run_jobs
 
-__all__ = ["StudyError", "StudyResult", "run_study", "FIELDS"]
+__all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size",
+           "FIELDS"]
 
 # Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
 FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
@@ -38,6 +39,16 @@ MISSING = -1  # status of a job whose chunk has not been computed (yet, or by th
 
 class StudyError(RuntimeError):
     """A checkpoint that does not belong to this study, or that is damaged."""
+
+
+class DamagedCheckpoint(StudyError):
+    """A checkpoint of this study that cannot be trusted (unreadable, wrong chunk, bad checksum):
+    ``run_study(..., repair=True)`` recomputes it."""
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_study`: every chunk finished before it is on disk (the chunk being
+    computed is dropped); ``str()`` says how many and how to resume."""
 
 
 class StudyResult(NamedTuple):
@@ -88,28 +99,41 @@ def _checksum(arrays: dict) -> str:
     return h.hexdigest()
 
 
+_REPAIR = "rerun with --repair (run_study(..., repair=True)) to recompute it, or delete it"
+
+
+def stored_chunk_size(out) -> int | None:
+    """The chunk size of the study in folder ``out`` (its ``study.json``), or ``None`` when there
+    is none (or it cannot be read): a resume must use the chunk size the study began with."""
+    try:
+        value = json.loads((Path(out) / "study.json").read_text()).get("chunk_size")
+    except Exception:
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 1 else None
+
+
 def _read_chunk(path: Path, fingerprint: str, k: int, size: int) -> dict:
     try:
         with np.load(path, allow_pickle=False) as f:
             arrays = {key: f[key] for key in f.files}
     except Exception as exc:
-        raise StudyError(
-            f"checkpoint {path} is damaged (not a readable .npz: {type(exc).__name__}); delete it to recompute"
+        raise DamagedCheckpoint(
+            f"checkpoint {path} is damaged (not a readable .npz: {type(exc).__name__}); {_REPAIR}"
         ) from None
     meta = arrays.pop("_meta", None)
     try:
         meta = json.loads(str(meta))
     except Exception:
-        raise StudyError(f"checkpoint {path} is damaged (no readable metadata); delete it to recompute") from None
+        raise DamagedCheckpoint(f"checkpoint {path} is damaged (no readable metadata); {_REPAIR}") from None
     if meta.get("fingerprint") != fingerprint:
         raise StudyError(
             f"checkpoint {path} belongs to a study with different arguments; use a new output folder "
             "or delete the old one (checkpoints are never mixed)"
         )
     if meta.get("chunk") != k or any(np.shape(arrays.get(key, ()))[:1] != (size,) for key in FIELDS):
-        raise StudyError(f"checkpoint {path} does not hold chunk {k} of this study; delete it to recompute")
+        raise DamagedCheckpoint(f"checkpoint {path} does not hold chunk {k} of this study; {_REPAIR}")
     if meta.get("checksum") != _checksum(arrays):
-        raise StudyError(f"checkpoint {path} is damaged (checksum mismatch); delete it to recompute that chunk")
+        raise DamagedCheckpoint(f"checkpoint {path} is damaged (checksum mismatch); {_REPAIR}")
     return arrays
 
 
@@ -140,12 +164,16 @@ class _Progress:
 
 def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
               chunk_size: int = 1024, lanes: int | None = None, devices=None, layout: str | None = None,
-              workers: int | None = None, progress: bool = True,
+              workers: int | None = None, progress: bool = True, repair: bool = False,
               process_index: int | None = None, process_count: int | None = None) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
     (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
-    ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.simulate.run_jobs`."""
+    ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.simulate.run_jobs`.
+
+    A damaged checkpoint (or ``study.json``) raises :class:`DamagedCheckpoint` unless ``repair``,
+    which recomputes (rewrites) it; a checkpoint of another study is always refused. Ctrl-C
+    raises :class:`StudyInterrupted` at once, keeping every chunk already written."""
     samples = np.asarray(samples, dtype=float)
     params_from_samples(samples)  # validates the shape
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -180,11 +208,20 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         record = {"fingerprint": fingerprint, "n_jobs": n_jobs, "chunk_size": chunk_size, "n_chunks": n_chunks,
                   "n_samples": n_samples, "n_seeds": len(seeds), "d": d, "jaxpd": __version__,
                   "layout": layout_key}
+        old = None
         if manifest.exists():
             try:
                 old = json.loads(manifest.read_text())
+                if not isinstance(old, dict):
+                    raise ValueError
             except Exception:
-                raise StudyError(f"{manifest} is damaged; delete the folder or use a new one") from None
+                if not repair:
+                    raise DamagedCheckpoint(
+                        f"{manifest} is damaged (not readable JSON); delete that file only, or rerun with --repair "
+                        "(repair=True) to rewrite it: the chunks carry their own fingerprints and are checked one "
+                        "by one") from None
+                old = None
+        if old is not None:
             if old.get("fingerprint") != fingerprint or old.get("chunk_size") != chunk_size:
                 raise StudyError(
                     f"{out} holds a study with different arguments (samples, seeds, d, settings, layout "
@@ -200,12 +237,28 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     for k in range(n_chunks):
         lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
         path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
+        stored = None
         if path is not None and path.exists():
-            pieces[k] = _read_chunk(path, fingerprint, k, hi - lo)
+            try:
+                stored = _read_chunk(path, fingerprint, k, hi - lo)
+            except DamagedCheckpoint:
+                if not repair:
+                    raise
+        if stored is not None:
+            pieces[k] = stored
         elif k % process_count == process_index:
             t0 = time.perf_counter()
-            batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(omega[lo:hi], dying[lo:hi]), settings,
-                             positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
+            try:
+                batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(omega[lo:hi], dying[lo:hi]), settings,
+                                 positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
+            except KeyboardInterrupt:
+                if progress:
+                    print(file=sys.stderr)
+                where = "" if out is None else f" in {out}"
+                raise StudyInterrupted(
+                    f"interrupted: {done_chunks} of {n_chunks} chunks ({done_sims} of {n_jobs} simulations) are "
+                    f"done{where}; run the same command again to resume (finished chunks are not recomputed)"
+                ) from None
             arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
             seconds += time.perf_counter() - t0
             chunk_useful = float(np.sum(arrays["lane_iterations"]))
