@@ -33,7 +33,21 @@ import optax
 from .params import PARAM_RANGES, ParameterError, Settings
 from .surrogate import SeedMeans, Surrogate, finite_mean, fit_surrogate, seed_means
 
-__all__ = ["Calibration", "calibrate", "fit_alpha"]
+__all__ = ["Calibration", "CalibrationError", "calibrate", "fit_alpha", "POOR_SURROGATE"]
+
+
+class CalibrationError(RuntimeError):
+    """The simulations ran but cannot calibrate ``α``: the surrogate of their seed mean is too
+    poor (its held-out error is a large part of the range of ``g`` it should resolve)."""
+
+
+POOR_SURROGATE = 0.25
+"""The surrogate is refused when its held-out RMSE exceeds this fraction of the range of the
+simulated seed means over the α grid."""
+
+NOISY_MEANS = 0.5
+"""... or when, at some death fraction, the standard error of the simulated seed means exceeds
+this fraction of their range over the α grid (the curve it would fit is mostly seed noise)."""
 
 
 class Calibration(NamedTuple):
@@ -116,12 +130,16 @@ def fit_alpha(model, coef, observed, d, bounds, *, steps: int = 50, tol: float =
     return history["alpha"][-1], step, history["loss"][-1], history, converged
 
 
-def _reachable(model, coef, d, bounds):
-    grid = jnp.linspace(bounds[0], bounds[1], 201)
+def _simulated_range(means: SeedMeans, d):
+    """Per observed ``d``: the least and greatest simulated seed mean over the α grid (the nearest
+    simulated death fraction), and the largest standard error of those means."""
     out = []
     for dd in np.unique(d):
-        values = np.asarray(model(coef, grid, jnp.full_like(grid, dd)))
-        out.append({"d": float(dd), "g_min": float(values.min()), "g_max": float(values.max())})
+        j = int(np.argmin(np.abs(means.d - dd)))
+        lo, hi = int(np.argmin(means.g[:, j])), int(np.argmax(means.g[:, j]))
+        out.append({"d": float(dd), "g_min": float(means.g[lo, j]), "g_max": float(means.g[hi, j]),
+                    "se_ends": float(max(means.se[lo, j], means.se[hi, j])), "se_max": float(np.max(means.se[:, j])),
+                    "from": "simulated seed means on the alpha grid"})
     return out
 
 
@@ -175,8 +193,21 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
         means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes)
     sur = fit_surrogate(means)
     model = _SurrogateModel.of(sur)
-    reach = _reachable(model, sur.coef, d, (lo, hi))
-    _check_reachable(observed, d, reach, margin=max(2 * sur.holdout_rmse, 1e-3))
+    reach = _simulated_range(means, d)
+    span = max(r["g_max"] - r["g_min"] for r in reach)
+    if not np.isfinite(sur.holdout_rmse) or sur.holdout_rmse > POOR_SURROGATE * span:
+        raise CalibrationError(
+            f"the surrogate of the seed mean is too poor to calibrate with: its held-out RMSE "
+            f"{sur.holdout_rmse:.3g} exceeds {POOR_SURROGATE:g} × the range {span:.3g} of the simulated seed means "
+            "over alpha; simulate more seeds, a larger scene or a finer alpha grid")
+    for r in reach:
+        if r["se_max"] > NOISY_MEANS * (r["g_max"] - r["g_min"]):
+            raise CalibrationError(
+                f"the surrogate of the seed mean is too poor to calibrate with: at d = {r['d']:.3f} the standard "
+                f"error of the simulated seed means reaches {r['se_max']:.3g}, more than {NOISY_MEANS:g} × their "
+                f"range {r['g_max'] - r['g_min']:.3g} over alpha (g(alpha) is mostly seed noise); simulate more "
+                "seeds or a larger scene")
+    _check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
     alpha, n_steps, loss, history, converged = fit_alpha(model, sur.coef, observed, d, (lo, hi), steps=steps,
                                                          tol=tol)
     group_alphas = []

@@ -1,6 +1,8 @@
 """Surrogate of the seed mean and calibration of α (small scenes; the full check is in
 benchmarks/calibration.py)."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -44,6 +46,28 @@ def test_calibration_from_held_out_seeds_of_the_paper_model(means):
     observed = seed_means([0.6], [0.6], np.arange(500, 512), settings=S, lanes=12).g[0, 0]
     fit = calibrate(observed, 0.6, means=means, settings=S, seeds=SEEDS)
     assert abs(fit.alpha - 0.6) < 0.12
+    # the optimiser moved from its start (0.65, itself within 0.12) to where the surrogate meets
+    # the observation: a fit that never moved has a misfit far above this
+    assert fit.converged and fit.steps >= 1 and fit.history["alpha"][0] != fit.alpha
+    assert abs(float(fit.surrogate(fit.alpha, 0.6)) - observed) < 1e-4 and fit.loss < 1e-8
+
+
+def test_reachable_range_is_the_simulated_one(means):
+    fit = calibrate(means.g[3, 1], 0.6, means=means, settings=S, seeds=SEEDS)
+    (reach,) = fit.reachable
+    assert reach["g_min"] == means.g[:, 1].min() and reach["g_max"] == means.g[:, 1].max()
+
+
+def test_a_surrogate_too_poor_to_calibrate_with_is_refused(means):
+    """Seed means that zigzag in alpha (as with very few seeds on a tiny scene): no smooth
+    surrogate predicts the held-out points, so there is nothing to calibrate with."""
+    from jaxpd.calibrate import CalibrationError
+
+    g = means.g.copy()
+    g[1::2] += 0.3
+    zigzag = means._replace(g=g, per_seed=means.per_seed + (np.arange(8) % 2 == 1)[None, :, None] * 0.3)
+    with pytest.raises(CalibrationError, match="too poor to calibrate with"):
+        calibrate(-0.1, 0.6, means=zigzag, settings=S, seeds=SEEDS)
 
 
 def test_unreachable_observation_names_the_range(means):
@@ -69,9 +93,11 @@ def test_relaxed_calibration_reports_that_its_gradient_vanishes(tmp_path):
     from jaxpd.cli import main
 
     out = tmp_path / "fit"
+    # the command line writes what it found and exits 3: alpha is undefined when the fit did not converge
     assert main(["calibrate", "--observed-g", "-0.2", "--d", "0.5", "--seeds", "8", "--rings", "2",
-                 "--method", "relaxed", "--steps", "5", "--out", str(out)]) == 0
+                 "--method", "relaxed", "--steps", "5", "--out", str(out)]) == 3
     assert (out / "fit.png").stat().st_size > 10_000 and "does not carry alpha" in (out / "fit.json").read_text()
+    assert json.loads((out / "fit.json").read_text())["converged"] is False
 
 
 def test_relaxed_calibration_needs_a_relaxation():
