@@ -195,18 +195,23 @@ def animate(params: Params, noise: Noise, settings: Settings = Settings(), out="
         raise ParameterError(f"fps must be a number > 0, got {fps!r}")
     if still is not None and (isinstance(still, bool) or not isinstance(still, (int, np.integer))):
         raise ParameterError(f"still must be an integer index of a GIF frame, got {still!r}")
+    if still is not None and not -n_frames <= still < n_frames:
+        raise ParameterError(f"still must index one of the at most {n_frames} GIF frames (-{n_frames} … "
+                             f"{n_frames - 1}), got {still}")
     params = Params(*(float(v) for v in params))
     result = record(params, noise, settings, positions, frame_every=frame_every)
     r0 = settings.material.r0
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     title = f"δ={params.delta:g}, α={params.alpha:g}, β={params.beta:g}"
+    n_chosen = len(pick_frames(frame_indices(result.frames), n_frames))
+    k = n_chosen // 2 if still is None else int(still)
+    if not -n_chosen <= k < n_chosen:  # checked before anything is written
+        raise ParameterError(f"still must index one of the {n_chosen} GIF frames (-{n_chosen} … {n_chosen - 1}), "
+                             f"got {still}")
     gif, chosen = write_gif(result, noise.dying, out / f"{prefix}.gif", n_frames=n_frames, fps=fps, r0=r0,
                             title=title)
     snapshot = write_snapshot(result, noise.dying, out / f"{prefix}_before_after.png", r0=r0, title=title)
-    k = len(chosen) // 2 if still is None else int(still)
-    if not -len(chosen) <= k < len(chosen):
-        raise ParameterError(f"still must index one of the {len(chosen)} GIF frames, got {still}")
     frame = write_frame(result, noise.dying, chosen[k], out / f"{prefix}_frame.png", r0=r0, title=title)
     steps = [int(np.asarray(result.frames.load_step)[c]) for c in chosen]
     return Animation(gif=gif, snapshot=snapshot, frame=frame, n_frames=len(chosen), load_steps=steps, result=result)

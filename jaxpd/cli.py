@@ -9,6 +9,10 @@ from pathlib import Path
 
 __all__ = ["main"]
 
+SOBOL_CHUNK = 128
+"""Default simulations per checkpoint of ``jaxpd sobol``: about a minute of 91-cell simulations
+on two cores, so Ctrl-C or a crash loses at most that (the partial chunk is dropped)."""
+
 
 def _settings_args(p):
     p.add_argument("--rings", type=int, default=5, help="hexagonal rings of the lattice (default 5: 91 cells)")
@@ -37,6 +41,54 @@ def _settings(args):
     ).validate()
 
 
+def _integer(args, name: str, minimum: int):
+    """``--name`` (attribute ``name`` with ``-`` as ``_``) must be an integer >= ``minimum``."""
+    from .params import ParameterError
+
+    value = getattr(args, name.replace("-", "_"))
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ParameterError(f"--{name} must be an integer >= {minimum}, got {value}")
+    return value
+
+
+def _finite(args, name: str):
+    import math
+
+    from .params import ParameterError
+
+    value = getattr(args, name.replace("-", "_"))
+    if not math.isfinite(value):
+        raise ParameterError(f"--{name} must be a finite number, got {value}")
+    return value
+
+
+def _check_memory(n_cells: int, settings, positions=None, *, workers=None, lanes=None, what=None):
+    """Refuse, before anything is built, a scene too large for this machine's memory."""
+    import os
+
+    from .neighbours import default_capacity
+    from .params import check_memory, most_partners
+
+    capacity = settings.capacity or default_capacity(n_cells)
+    if positions is not None:  # crowded scenes get more slots automatically
+        capacity = max(capacity, min(most_partners(positions, settings.material.r0), n_cells - 1))
+    parallel = lanes or workers or os.cpu_count() or 1
+    check_memory(n_cells, capacity, min(parallel, 64),
+                 what=what or ("the scene" if positions is not None else f"--rings {settings.rings}"))
+
+
+def _layout_check(args):
+    for name in ("workers", "lanes"):
+        if getattr(args, name, None) is not None:
+            _integer(args, name, 1)
+
+
+def _out(path, name="out"):
+    from .io import check_output_dir
+
+    return check_output_dir(path, name)
+
+
 def _parser():
     parser = argparse.ArgumentParser(prog="jaxpd", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -51,7 +103,9 @@ def _parser():
     p.add_argument("--R", type=int, default=8, help="seeds (repeated stochastic runs)")
     p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
-    p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help=f"simulations per checkpoint chunk (default {SOBOL_CHUNK}; a resumed study keeps its own)")
+    p.add_argument("--repair", action="store_true", help="recompute damaged checkpoints instead of refusing them")
     _layout_args(p)
     p.add_argument("--out", type=Path, default=Path("out/sobol"), help="output folder (resumes if rerun)")
     _settings_args(p)
@@ -100,9 +154,13 @@ def cmd_simulate(args) -> int:
         positions, noise = load_scene(args.scene)
         d = float(np.mean(noise.dying))
     else:
+        _check_memory(n_cells_for_rings(settings.rings), settings)
         positions, d = None, args.d
         noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), d)
     n_cells = len(noise.omega)
+    if positions is not None:
+        _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")
+    _out(args.out)
     t0 = time.perf_counter()
     result = simulate(params, noise, settings, positions)
     g = float(result.g)
@@ -151,28 +209,54 @@ def cmd_sobol(args) -> int:
     from .scene import n_cells_for_rings
     from .study import run_study
 
-    settings = _settings(args)
-    if isinstance(args.R, bool) or args.R < 1:
-        from .params import ParameterError
+    from .params import ParameterError
+    from .scene import _check_fraction
+    from .study import stored_chunk_size
 
-        raise ParameterError(f"R (seeds) must be an integer >= 1, got {args.R}")
+    settings = _settings(args)
+    _integer(args, "R", 1)
+    _integer(args, "sample-seed", 0)
+    _check_fraction(args.d)
+    _layout_check(args)
     samples = sobol.sample(args.N, seed=args.sample_seed)
     seeds = np.arange(args.R)
+    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    stored = stored_chunk_size(args.out / "study")
+    if args.chunk_size is None:
+        args.chunk_size = stored or SOBOL_CHUNK
+    _integer(args, "chunk-size", 1)
+    if stored is not None and stored != args.chunk_size:
+        raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
+                             f"{stored}; leave --chunk-size out to resume it, or use a new --out")
+    _out(args.out)
     print(f"Sobol study: N = {args.N} (C = {len(samples)} samples) × R = {args.R} seeds = "
           f"{len(samples) * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
     study = run_study(samples, seeds, args.d, settings, args.out / "study", chunk_size=args.chunk_size,
-                      lanes=args.lanes, layout=args.layout, workers=args.workers)
+                      lanes=args.lanes, layout=args.layout, workers=args.workers, repair=args.repair)
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     n_failed = int(np.sum(status != 0))
-    m2 = sobol.analyze_method2(g)
-    m1 = sobol.analyze_method1(g)
+    write_npz(args.out / "g.npz", g=g, status=status, samples=samples, seeds=seeds,
+              names=np.asarray(sobol.NAMES))
+    undefined = []
     keep = ("S1", "S1_conf", "ST", "ST_conf")
+    try:
+        m2 = sobol.analyze_method2(g)
+        method2 = {k: m2[k] for k in keep} | {"S1_std": m2["S1_std"], "ST_std": m2["ST_std"],
+                                              "n_seeds_used": m2["n_seeds_used"],
+                                              "n_blocks_dropped": m2["n_blocks_dropped"]}
+    except ValueError as exc:
+        m2, method2 = None, {"undefined": str(exc)}
+        undefined.append(f"Method 2: {exc}")
+    try:
+        m1 = sobol.analyze_method1(g)
+        method1 = {k: m1[k] for k in keep}
+    except ValueError as exc:
+        m1, method1 = None, {"undefined": str(exc)}
+        undefined.append(f"Method 1: {exc}")
     record = {
-        "method1": {k: m1[k] for k in keep},
-        "method2": {k: m2[k] for k in keep} | {"S1_std": m2["S1_std"], "ST_std": m2["ST_std"],
-                                               "n_seeds_used": m2["n_seeds_used"],
-                                               "n_blocks_dropped": m2["n_blocks_dropped"]},
+        "method1": method1,
+        "method2": method2,
         "n_failed": n_failed,
         "failed_by_status": {s.name.lower(): int(np.sum(status == s)) for s in _statuses() if s != 0},
         "N": args.N, "C": int(len(samples)), "R": args.R, "d": args.d,
@@ -183,16 +267,24 @@ def cmd_sobol(args) -> int:
         "layout": study.layout,
     }
     write_json(args.out / "indices.json", record)
-    write_npz(args.out / "g.npz", g=g, status=status, samples=samples, seeds=seeds,
-              names=np.asarray(sobol.NAMES))
+    by_status = ", ".join(f"{k} {v}" for k, v in record["failed_by_status"].items() if v)
+    failed_text = f"{n_failed} of {g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
+    if undefined:
+        print(f"{failed_text}; wrote {args.out / 'indices.json'} and {args.out / 'g.npz'} (g and status of every "
+              "simulation)")
+        print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(undefined)}", file=sys.stderr)
+        return 3
     Ns = [n for n in (2 ** k for k in range(2, 20)) if n <= args.N]
     Rs = sorted(set(np.linspace(2, args.R, min(args.R - 1, 8)).astype(int))) if args.R > 1 else [1]
+    from .io import atomic_path
+
     try:
-        sobol.plot_convergence(sobol.convergence(g, Ns, Rs), args.out / "convergence.png")
+        with atomic_path(args.out / "convergence.png") as tmp:
+            sobol.plot_convergence(sobol.convergence(g, Ns, Rs), tmp)
     except ValueError as exc:  # too few converged seeds for a panel
         print(f"convergence plot skipped: {exc}")
     print(sobol.table(m1, m2))
-    print(f"{n_failed} of {g.size} simulations did not converge (left out, not averaged in)")
+    print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
     return 0
 
@@ -217,7 +309,7 @@ def _values_arg(text: str, name: str):
             return [float(v) for v in np.round(np.linspace(float(lo), float(hi), int(n)), 6)]
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ParameterError(f"{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
+        raise ParameterError(f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
 
 
 def _rings_default(p, rings):
@@ -273,16 +365,49 @@ def cmd_sweep(args) -> int:
     from .io import write_json
     from .params import ParameterError
 
+    import numpy as np
+
+    from .params import Params, validate_params
+    from .scene import _check_fraction, n_cells_for_rings
+
     settings = _settings(args)
-    if isinstance(args.seeds, bool) or args.seeds < 1 or args.seed_start < 0:
-        raise ParameterError(f"seeds must be >= 1 and seed-start >= 0, got {args.seeds} and {args.seed_start}")
+    _integer(args, "seeds", 1)
+    _integer(args, "seed-start", 0)
+    _integer(args, "chunk-size", 1)
+    _layout_check(args)
     if not 0.0 < args.holdout < 1.0:
-        raise ParameterError(f"holdout must lie in (0, 1), got {args.holdout}")
+        raise ParameterError(f"--holdout must lie in (0, 1), got {args.holdout}")
+    # every list and every point is checked before the first simulation
+    alphas, deltas, betas = (_values_arg(getattr(args, n), n) for n in ("alphas", "deltas", "betas"))
+    ds, fig6_alphas = _values_arg(args.ds, "ds"), _values_arg(args.fig6_alphas, "fig6-alphas")
+    for name, values in (("alphas", alphas), ("deltas", deltas), ("betas", betas), ("ds", ds),
+                         ("fig6-alphas", fig6_alphas)):
+        if not values or not all(np.isfinite(values)):
+            raise ParameterError(f"--{name} must list finite numbers, got {getattr(args, name.replace('-', '_'))!r}")
+    for name in ("delta-fixed", "beta-fixed", "fig6-delta", "fig6-beta"):
+        _finite(args, name)
+    def check(names, what):
+        try:
+            what()
+        except ParameterError as exc:
+            raise ParameterError(f"{names}: {exc}") from None
+
+    if args.figure in ("5", "all"):
+        rows = np.asarray([(dl, a, args.beta_fixed) for dl in deltas for a in alphas]
+                          + [(args.delta_fixed, a, b) for b in betas for a in alphas])
+        check("--alphas, --deltas, --betas, --delta-fixed, --beta-fixed",
+              lambda: validate_params(Params(rows[:, 0], rows[:, 1], rows[:, 2])))
+    if args.figure in ("6", "all"):
+        check("--ds", lambda: [_check_fraction(d) for d in ds])
+        check("--fig6-alphas, --fig6-delta, --fig6-beta",
+              lambda: validate_params(Params(np.full(len(fig6_alphas), args.fig6_delta), np.asarray(fig6_alphas),
+                                             np.full(len(fig6_alphas), args.fig6_beta))))
+    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
-    out = args.out
-    cache = args.cache or out / "cache"
-    figures = args.figures or out
-    figures.mkdir(parents=True, exist_ok=True)
+    figures = _out(args.figures, "figures") if args.figures else None
+    cache = _out(args.cache, "cache") if args.cache else None
+    out = _out(args.out)
+    cache, figures = cache or out / "cache", figures or out
     common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
     record = {"size": {"rings": settings.rings, "seeds": seeds},
               "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
@@ -290,8 +415,7 @@ def cmd_sweep(args) -> int:
               "cache": str(cache)}
     written = []
     if args.figure in ("5", "all"):
-        s5 = sweeps.sweep_alpha(_values_arg(args.alphas, "alphas"), _values_arg(args.deltas, "deltas"),
-                                _values_arg(args.betas, "betas"), seeds, settings, cache,
+        s5 = sweeps.sweep_alpha(alphas, deltas, betas, seeds, settings, cache,
                                 delta_fixed=args.delta_fixed, beta_fixed=args.beta_fixed, **common)
         record["fig5"] = sweeps.record_alpha(s5)
         written.append(sweeps.plot_fig5(s5, figures / "sweep_fig5.png"))
@@ -299,8 +423,7 @@ def cmd_sweep(args) -> int:
               f"{len(seeds)} seeds on {s5.n_cells} cells; {s5.computed_chunks} of {s5.n_chunks} chunks computed, "
               f"{record['fig5']['n_failed']} simulations did not converge (left out of the means)")
     if args.figure in ("6", "all"):
-        s6 = sweeps.sweep_death(_values_arg(args.ds, "ds"), _values_arg(args.fig6_alphas, "fig6-alphas"), seeds,
-                                settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common)
+        s6 = sweeps.sweep_death(ds, fig6_alphas, seeds, settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common)
         try:
             sur = sweeps.fit_surrogate(s6, holdout=args.holdout)
         except ValueError as exc:
@@ -323,15 +446,29 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_animate(args) -> int:
+    import numpy as np
+
     from .animate import animate
     from .io import write_json
     from .params import Params
     from .scene import draw_noise, n_cells_for_rings
     from .status import Status
 
+    from .params import ParameterError, validate_params
+
     settings = _settings(args)
+    validate_params(Params(args.delta, args.alpha, args.beta))
+    _integer(args, "frames", 2)
+    _integer(args, "frame-every", 1)
+    if not (_finite(args, "fps") > 0):
+        raise ParameterError(f"--fps must be > 0, got {args.fps}")
+    if args.still is not None and not -args.frames <= args.still < args.frames:
+        raise ParameterError(f"--still must index one of the at most {args.frames} GIF frames "
+                             f"(-{args.frames} … {args.frames - 1}), got {args.still}")
+    _check_memory(n_cells_for_rings(settings.rings), settings, workers=1)
     noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), args.d)
-    figures = args.figures or args.out
+    figures = _out(args.figures, "figures") if args.figures else args.out
+    _out(args.out)
     a = animate(Params(args.delta, args.alpha, args.beta), noise, settings, figures, n_frames=args.frames,
                 fps=args.fps, frame_every=args.frame_every, still=args.still)
     status = Status.of(a.result.status)
@@ -342,7 +479,8 @@ def cmd_animate(args) -> int:
         "seed": args.seed, "rings": settings.rings, "n_cells": len(noise.omega), "n_frames": a.n_frames,
         "frame_load_steps": a.load_steps, "load_steps": int(a.result.load_steps),
         "files": [str(a.gif), str(a.snapshot), str(a.frame)]})
-    print(f"g = {g:.6f}   status: {status.name.lower()};  {a.n_frames} frames over {int(a.result.load_steps)} load steps")
+    g_text = f"{g:.6f}" if np.isfinite(g) else "undefined (NaN)"
+    print(f"g = {g_text}   status: {status.name.lower()};  {a.n_frames} frames over {int(a.result.load_steps)} load steps")
     print(f"wrote {a.gif}, {a.snapshot}, {a.frame}, {args.out / 'animation.json'}")
     return 0 if status.ok else 3
 
@@ -355,6 +493,10 @@ def cmd_calibrate(args) -> int:
     from .params import ParameterError
     from .plots import plot_calibration
 
+    from .calibrate import _observations
+    from .params import Params, validate_params
+    from .scene import n_cells_for_rings
+
     settings = _settings(args)
     if args.method == "relaxed":
         import dataclasses
@@ -362,17 +504,20 @@ def cmd_calibrate(args) -> int:
         settings = dataclasses.replace(settings, removal_window=args.removal_window,
                                        horizon_edge=args.horizon_edge).validate()
     if args.csv is not None:
-        try:
-            table = np.genfromtxt(args.csv, delimiter=",", names=True)
-            d, observed = np.atleast_1d(table["d"]), np.atleast_1d(table["g"])
-        except Exception as exc:
-            raise ParameterError(f"--csv {args.csv} must be a CSV file with a header line 'd,g' ({exc})") from None
+        observed, d = _read_csv(args.csv)
     elif args.observed_g is None:
         raise ParameterError("give --observed-g (with --d) or --csv")
     else:
         observed, d = np.asarray(args.observed_g), np.asarray(args.d)
-    if isinstance(args.seeds, bool) or args.seeds < 2:
-        raise ParameterError(f"seeds must be an integer >= 2, got {args.seeds}")
+    observed, d = _observations(observed, d)
+    _integer(args, "seeds", 2)
+    _integer(args, "steps", 1)
+    if args.method == "surrogate":
+        _integer(args, "grid", 6)  # the surrogate's degree 4 in alpha needs 6 values (one held out to test)
+    _layout_check(args)
+    validate_params(Params(args.delta, 0.5, args.beta))
+    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    _out(args.out)
     work = f"{args.grid} α values" if args.method == "surrogate" else "each optimiser step"
     print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {work} "
           f"of {settings.rings} rings ({args.method})")
@@ -387,7 +532,35 @@ def cmd_calibrate(args) -> int:
     plot_calibration(fit, observed, d, args.out / "fit.png")
     print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
     print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
+    if not fit.converged:
+        print(f"jaxpd calibrate: error: the fit did not converge, alpha is undefined: {fit.message}", file=sys.stderr)
+        return 3
     return 0
+
+
+def _read_csv(path):
+    """Observations from a CSV file with a header line ``d,g`` and at least one row of numbers."""
+    import warnings
+
+    import numpy as np
+
+    from .params import ParameterError
+
+    if not path.is_file():
+        raise ParameterError(f"--csv {path} is not a readable file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty file or a ragged row is an error, not a warning
+            table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+        d, observed = np.atleast_1d(table["d"]), np.atleast_1d(table["g"])
+    except Exception as exc:
+        raise ParameterError(f"--csv {path} must be a CSV file with a header line 'd,g' and rows of numbers "
+                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    if d.size == 0:
+        raise ParameterError(f"--csv {path} holds no observations (a header line 'd,g', then one row per d)")
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(observed))):
+        raise ParameterError(f"--csv {path}: every d and g must be a number (found an empty or non-numeric cell)")
+    return observed, d
 
 
 COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol, "sweep": cmd_sweep, "animate": cmd_animate,
@@ -395,13 +568,39 @@ COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol, "sweep": cmd_sweep, "a
 
 
 def main(argv=None) -> int:
-    from .params import ParameterError
-
+    """Run one command. Exit codes: 0 done; 2 refused (bad input, a checkpoint that is damaged
+    or belongs to another study, an output that cannot be written), with one line naming what is
+    wrong; 3 the computation ran but its result is undefined (everything computed is written);
+    130 interrupted by Ctrl-C (what finished is kept, the message says how to resume)."""
     args = _parser().parse_args(argv)
     try:
+        return _run(args)
+    except KeyboardInterrupt as exc:
+        text = str(exc) or "interrupted; nothing half-written was kept"
+        print(f"\njaxpd {args.command}: {text}", file=sys.stderr)
+        return 130
+
+
+def _run(args) -> int:
+    from .calibrate import CalibrationError
+    from .params import ParameterError
+    from .study import StudyError
+
+    try:
         return COMMANDS[args.command](args)
-    except ParameterError as exc:
+    except (ParameterError, StudyError) as exc:
         print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except CalibrationError as exc:
+        print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
+        return 3
+    except OSError as exc:  # disk full, permissions, a path that became a file, ...
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"jaxpd {args.command}: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"jaxpd {args.command}: error: out of memory; use a smaller scene (--rings) or fewer parallel "
+              "simulations", file=sys.stderr)
         return 2
 
 

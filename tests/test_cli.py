@@ -58,8 +58,15 @@ def test_sobol_writes_indices_g_and_convergence(tmp_path):
     with np.load(out / "g.npz") as f:
         assert f["g"].shape == (2, 24) and f["samples"].shape == (24, 4)
     assert (out / "convergence.png").exists()
-    # rerunning resumes from the checkpoints: nothing is recomputed, same numbers
+    with np.load(out / "g.npz") as f:  # NaN exactly where the status says the simulation failed
+        np.testing.assert_array_equal(np.isnan(f["g"]), f["status"] != 0)
+        assert record["n_failed"] == int(np.sum(f["status"] != 0))
+    # rerunning resumes from the checkpoints: no chunk is recomputed (none rewritten), same numbers
+    chunks = sorted((out / "study" / "chunks").glob("chunk_*.npz"))
+    assert len(chunks) == 1
+    stamps = [(c.stat().st_ino, c.stat().st_mtime_ns) for c in chunks]
     assert main(["sobol", "--N", "4", "--R", "2", "--rings", "1", "--out", str(out)]) == 0
+    assert [(c.stat().st_ino, c.stat().st_mtime_ns) for c in chunks] == stamps
     assert json.loads((out / "indices.json").read_text())["method2"] == record["method2"]
 
 
@@ -72,5 +79,18 @@ def test_calibrate_writes_fit_and_refuses_unreachable_observations(tmp_path, cap
         assert key in record
     assert 0.3 <= record["alpha"] <= 1.0 and record["steps"] <= 50
     assert (out / "fit.png").stat().st_size > 10_000
+    assert record["converged"] is True
     assert main([*args[:1], "--observed-g", "0.4", *args[1:]]) == 2
     assert "outside the range the model reaches" in capsys.readouterr().err
+
+
+def test_calibrate_with_a_poor_surrogate_says_so_and_exits_3(tmp_path, capsys):
+    """7 cells and 4 seeds: the seed means are too rough for the surrogate (held-out RMSE of the
+    order of the whole range), so no observation is calibrated, reachable-looking or not."""
+    out = tmp_path / "fit"
+    for g in ("-0.9", "-0.2"):
+        assert main(["calibrate", "--rings", "1", "--seeds", "4", "--grid", "6", f"--observed-g={g}",
+                     "--out", str(out)]) == 3
+        err = capsys.readouterr().err
+        assert "too poor to calibrate with" in err and "Traceback" not in err
+    assert not (out / "fit.json").exists()
