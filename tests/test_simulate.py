@@ -100,8 +100,8 @@ def test_neighbour_overflow_is_reported():
 def test_default_capacity_grows_instead_of_failing():
     """Crowded scene (α = 0.3, d = 0.95): the automatic capacity reruns overflowing lanes."""
     r = simulate(Params(1.15, 0.3, 1.0), draw_noise(0, N, 0.95), SMALL)
-    assert Status.of(r.status) is not Status.NEIGHBOUR_OVERFLOW
-    check_status_consistent(r)
+    # 18 of 19 cells die: the run must end with the one survivor, not with overflow or the cap
+    assert check_status_consistent(r) is Status.TOO_FEW_SURVIVORS and int(r.alive.sum()) == 1
 
 
 @pytest.mark.parametrize(
@@ -109,11 +109,15 @@ def test_default_capacity_grows_instead_of_failing():
     [((1.15, 0.3, 1.0), 0.5), ((1.08, 0.5, 0.5), 0.9), ((1.15, 0.3, 1.0), 0.9), ((1.08, 0.5, 0.5), 1.0)],
 )
 def test_hard_cases_never_nan_without_status(params, d):
+    """Each hard case ends the way its survivors decide: every dying cell is removed, so it
+    converges when at least 3 survive and reports too few survivors otherwise (never the
+    iteration cap or overflow)."""
+    survivors = N - int(round(d * N))
+    expected = Status.CONVERGED if survivors >= 3 else Status.TOO_FEW_SURVIVORS
     for seed in range(2):
         r = simulate(Params(*params), draw_noise(seed, N, d), SMALL)
-        status = check_status_consistent(r)
-        if d == 1.0:
-            assert status is Status.TOO_FEW_SURVIVORS and int(r.alive.sum()) == 0
+        assert check_status_consistent(r) is expected, (seed, Status.of(r.status))
+        assert int(r.alive.sum()) == survivors
 
 
 def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
@@ -155,8 +159,10 @@ def test_two_cells_at_the_same_point():
     y = hex_lattice(2)
     y[1] = y[0]
     r = simulate(Params(1.08, 0.5, 0.5), draw_noise(0, N, 0.5), SMALL, positions=y)
-    check_status_consistent(r)
+    # the coincident pair is pushed apart and the run converges (residual below tol, checked)
+    assert check_status_consistent(r) is Status.CONVERGED
     assert np.all(np.isfinite(np.asarray(r.positions)))
+    assert np.linalg.norm(np.asarray(r.positions)[1] - np.asarray(r.positions)[0]) > 1.0
 
 
 # Different batch shapes compile to differently fused kernels, whose rounding the model's path

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxpd import Params, Settings, draw_noise, sweeps
+from jaxpd import ParameterError, Params, Settings, draw_noise, sweeps
 from jaxpd.animate import animate
 from jaxpd.cli import main
 from jaxpd.io import to_jsonable
@@ -69,6 +69,12 @@ def test_fig6_effective_fraction_surrogate_and_record(fig6):
     e = sur.fit_error
     assert e["n_test"] >= 1 and e["n_train"] + e["n_test"] == 6
     assert np.isfinite(e["holdout_rmse"]) and e["holdout_rmse"] < 0.2
+    # better than the constant that knows the training means: the surrogate resolves g(d, alpha)
+    held = {(h["d"], h["alpha"]) for h in e["holdout_points"]}
+    points = [(x, a, m) for a, c in fig6.curves.items() for x, m in zip(c.x, c.mean)]
+    constant = np.mean([m for x, a, m in points if (float(x), float(a)) not in held])
+    constant_rmse = np.sqrt(np.mean([(h["mean"] - constant) ** 2 for h in e["holdout_points"]]))
+    assert e["holdout_rmse"] < 0.75 * constant_rmse, (e["holdout_rmse"], constant_rmse)
     rec = json.loads(json.dumps(to_jsonable(sweeps.record_death(fig6, sur))))
     assert rec["surrogate"]["holdout_rmse"] == pytest.approx(e["holdout_rmse"])
     assert np.shape(rec["curves"][0]["g_per_seed"]) == (SEEDS, 3)
@@ -87,7 +93,8 @@ def test_non_converged_are_counted_not_averaged():
 def test_rerun_computes_nothing(fig5, fig6, cache):
     again5 = sweeps.sweep_alpha(ALPHAS, (1.08,), (0.0, 0.5), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
     again6 = sweeps.sweep_death((0.3, 0.5, 0.7), (0.5, 1.0), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
-    assert fig5.computed_chunks > 0 or fig6.computed_chunks >= 0
+    # the fixtures ran first on an empty cache: they computed every chunk, the reruns none
+    assert fig5.computed_chunks == fig5.n_chunks > 0 and fig6.computed_chunks == fig6.n_chunks > 0
     assert again5.computed_chunks == 0 and again6.computed_chunks == 0
     np.testing.assert_array_equal(again5.delta_curves[1.08].g, fig5.delta_curves[1.08].g)
     np.testing.assert_array_equal(again6.curves[0.5].g, fig6.curves[0.5].g)
@@ -104,7 +111,9 @@ def test_sweep_cli_writes_json_and_pictures(tmp_path, fig5, fig6, cache, capsys)
     assert rec["fig5"]["delta_curves"][0]["mean"] == pytest.approx(list(fig5.delta_curves[1.08].mean))
     for name in ("sweep_fig5.png", "sweep_fig6.png"):
         assert (tmp_path / name).stat().st_size > 10_000
-    assert main(["sweep", "--figure", "6", "--rings", "2", "--ds", "0.5,1.5", "--out", str(tmp_path)]) == 2
+    refused = tmp_path / "refused"
+    assert main(["sweep", "--rings", "2", "--ds", "0.5,1.5", "--out", str(refused)]) == 2
+    assert not refused.exists()  # refused before Fig. 5 ran: nothing computed, nothing written
 
 
 def test_animation_writes_gif_with_requested_frames(tmp_path):
@@ -129,3 +138,10 @@ def test_animation_writes_gif_with_requested_frames(tmp_path):
         assert im.n_frames == 7
     assert (out / "animation_before_after.png").exists() and (out / "animation_frame.png").exists()
     assert main(["animate", "--rings", "2", "--frames", "1", "--out", str(out)]) == 2
+    # a still beyond the frames actually recorded is refused after the simulation, before any file
+    again = tmp_path / "again"
+    recorded = len(np.flatnonzero(np.asarray(a.result.frames.load_step) >= 0))
+    assert recorded < 200
+    with pytest.raises(ParameterError, match=f"still must index one of the {recorded} GIF frames"):
+        animate(Params(1.08, 0.5, 0.5), noise, SETTINGS, again, n_frames=200, still=recorded)
+    assert not any(again.glob("*.gif")) and not any(again.glob("*.png"))
