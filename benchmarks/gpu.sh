@@ -17,9 +17,10 @@ fi
 export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
 python3 -c "import jax; print('devices:', jax.devices())"
 start=$(date +%s)
-# throughput: a larger Saltelli batch, wide lanes (an accelerator wants thousands of lanes)
-timeout 150 python3 benchmarks/batch_throughput.py --N 64 --R 4 --loop 4 --numpy 1 --repeats 2 \
-  --sweep-lanes 256,512,1024 --out "$out/batch_throughput.json" || echo "batch_throughput: failed or timed out"
+# throughput: the automatic layout on an accelerator is the wide queue (1,024 lanes); the loop
+# of single runs and the NumPy baseline on a few pairs give the ratios in the same run
+timeout 200 python3 benchmarks/batch_throughput.py --N 128 --R 4 --loop 4 --numpy 1 --repeats 2 \
+  --out "$out/batch_throughput.json" || echo "batch_throughput: failed or timed out"
 timeout 90 python3 benchmarks/speed_vs_error.py --quick --out "$out" || echo "speed_vs_error: failed or timed out"
 timeout 90 python3 benchmarks/scaling.py --quick --out "$out/scaling.json" || echo "scaling: failed or timed out"
 echo "gpu.sh: $(( $(date +%s) - start )) s; results in $out"
