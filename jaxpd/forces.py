@@ -151,6 +151,14 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     )
 
 
+def _intact_bonds(info: ForceInfo, b: Bonds, material: Material):
+    """What both stiffness bounds need: the distance (1 where it is 0), the owned and dual
+    partner volumes of the intact bonds (A.5–A.7) and ``1/m`` (0 without bonds)."""
+    intact = influence(info.r - b.xi, b.xi, material.s_max) & b.valid
+    return (jnp.where(info.r > 0, info.r, 1.0), jnp.where(intact, b.own, 0.0), jnp.where(intact, b.dual, 0.0),
+            _safe_inverse(info.m))
+
+
 def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     """Gershgorin bound ``max_i Σ_(k,l) |K_(j,i),(k,l)|`` on the stiffness ``K = −∂L/∂y`` of the
     force density, per cell; adaptive dynamic relaxation uses ``λ_jj = ¼`` of it.
@@ -161,15 +169,10 @@ def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     ``B = (nκ − (n+2)μ) n/m²``, and ``Σ_(k,l) |∂e_c/∂y_(k,l)| = 2 |û_c|₁``; the turning of the
     bond adds ``|t_b| · 2 (1 − û_i² + |û_1 û_2|) / r``. Evaluated at the start of a relaxation."""
     n, kappa, mu = material.n, material.kappa, material.mu
-    r_safe = jnp.where(info.r > 0, info.r, 1.0)
+    r_safe, w_own, w_dual, inv_m = _intact_bonds(info, b, material)
     u1 = jnp.where(info.r > 0, (y[b.idx, 0] - y[:, None, 0]) / r_safe, 0.0)
     u2 = jnp.where(info.r > 0, (y[b.idx, 1] - y[:, None, 1]) / r_safe, 0.0)
     l1 = jnp.abs(u1) + jnp.abs(u2)
-    e = info.r - b.xi
-    intact = influence(e, b.xi, material.s_max) & b.valid
-    w_own = jnp.where(intact, b.own, 0.0)
-    w_dual = jnp.where(intact, b.dual, 0.0)
-    inv_m = _safe_inverse(info.m)
     c = n * (n + 2) * mu * inv_m
     s_own = jnp.sum(w_own * b.xi * l1, axis=-1)  # Σ_c ξ_c ΔV_c |û_c|₁ over the owner's bonds
     coupled = jnp.abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * s_own
@@ -190,12 +193,7 @@ def pairwise_stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     :func:`stiffness_bound` without its per-component geometry (so it may be smaller or larger
     cell by cell); ``Settings.density_rule = "pairwise"`` selects it."""
     n, kappa, mu = material.n, material.kappa, material.mu
-    r_safe = jnp.where(info.r > 0, info.r, 1.0)
-    e = info.r - b.xi
-    intact = influence(e, b.xi, material.s_max) & b.valid
-    w_own = jnp.where(intact, b.own, 0.0)
-    w_dual = jnp.where(intact, b.dual, 0.0)
-    inv_m = _safe_inverse(info.m)
+    r_safe, w_own, w_dual, inv_m = _intact_bonds(info, b, material)
     a = n * (n + 2) * mu * inv_m
     bb = n * jnp.abs(n * kappa - (n + 2) * mu) * inv_m * inv_m
     s_sum = jnp.sum(w_own * b.xi, axis=-1)
