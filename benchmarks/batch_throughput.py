@@ -51,7 +51,7 @@ from jaxpd import Noise, Params, Settings, Status, sobol  # noqa: E402
 from jaxpd.forces import bonds, force_density, residual, stiffness_bound  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
 from jaxpd.neighbours import measure_horizon  # noqa: E402
-from jaxpd.relax import adr_init, adr_step  # noqa: E402
+from jaxpd.adr import adr_init, adr_step  # noqa: E402
 from jaxpd.scene import hex_lattice, n_cells_for_rings  # noqa: E402
 from jaxpd.simulate import grown_capacity  # noqa: E402
 from numpy_baseline import simulate_numpy  # noqa: E402

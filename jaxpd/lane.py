@@ -21,7 +21,7 @@ from .deformation import population_growth
 from .forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from .neighbours import Neighbours, measure_horizon
 from .params import Params, Settings
-from .relax import ADRState, adr_init, adr_step
+from .adr import ADRState, adr_init, adr_step
 from .relaxation import bond_weights, fade, removal_floor
 from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames,
                     zero_tangent)

@@ -20,7 +20,7 @@ import numpy as np
 from .forces import force_density, residual
 from .lane import job_consts, lane_init, lane_transition, results
 from .params import Params, Settings
-from .relax import adr_step
+from .adr import adr_step
 from .state import DONE, GROW, N_DIRECTIONS, Finished, Lane, no_frames, zero_tangent
 from .status import Status
 

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .forces import Bonds
-from .relax import ADRState
+from .adr import ADRState
 
 __all__ = ["GROW", "DEATH", "FINAL", "DONE", "N_DIRECTIONS", "Result", "Frames", "BatchResult", "JobConst",
            "Tangent", "Lane", "Finished", "no_frames", "zero_tangent"]

@@ -70,7 +70,7 @@ class StudyResult(NamedTuple):
 
 # The modules whose code decides a simulation's numbers: a change to any of them makes old
 # checkpoints foreign, even when no setting changed.
-_PHYSICS = ("params", "scene", "neighbours", "forces", "relax", "relaxation", "state", "tangent", "lane", "queue",
+_PHYSICS = ("params", "scene", "neighbours", "forces", "adr", "relaxation", "state", "tangent", "lane", "queue",
             "simulate", "deformation")
 
 
