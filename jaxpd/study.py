@@ -29,7 +29,7 @@ from .scene import Noise, n_cells_for_rings
 from .simulate import default_layout, prepare_scene, run_jobs
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size",
-           "FIELDS"]
+           "FIELDS", "code_hash", "physics_modules", "NOT_PHYSICS"]
 
 # Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
 FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
@@ -68,21 +68,35 @@ class StudyResult(NamedTuple):
     layout: str = "cores"
 
 
-# The modules whose code decides a simulation's numbers: a change to any of them makes old
-# checkpoints foreign, even when no setting changed.
-_PHYSICS = ("params", "scene", "neighbours", "forces", "adr", "relaxation", "state", "tangent", "lane", "queue",
-            "simulate", "deformation")
+# The modules that do not decide a simulation's numbers: the faces (command line, pictures,
+# animation, file writing) and the studies built on top of the simulator. Every other module of
+# the package (subpackages included) is physics: a change to any of them makes old checkpoints
+# foreign, even when no setting changed. Listed by exclusion, so a new physics module is
+# fingerprinted without anyone remembering to add it.
+NOT_PHYSICS = frozenset({"cli", "plots", "animate", "io", "study", "sobol", "sweeps", "surrogate", "calibrate"})
 
 
-def _code_hash() -> str:
+def physics_modules() -> list[Path]:
+    """The package's source files that decide a simulation's numbers (sorted): every ``*.py`` under
+    ``jaxpd/`` except the top-level modules of :data:`NOT_PHYSICS`."""
+    root = Path(__file__).resolve().parent
+    return sorted(p for p in root.rglob("*.py")
+                  if not (p.parent == root and p.stem in NOT_PHYSICS))
+
+
+def code_hash() -> str:
+    """SHA-256 of the physics modules (:func:`physics_modules`), names and contents: part of every
+    study's fingerprint and of every sweep's cache key."""
+    root = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for name in _PHYSICS:
-        h.update((Path(__file__).parent / f"{name}.py").read_bytes())
+    for path in physics_modules():
+        h.update(path.relative_to(root).as_posix().encode() + b"\0")
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
 def _fingerprint(samples, seeds, d, settings: Settings, positions, layout: str = "cores") -> str:
-    h = hashlib.sha256(_code_hash().encode())
+    h = hashlib.sha256(code_hash().encode())
     for part in (np.ascontiguousarray(samples, np.float64), np.asarray(seeds, np.int64),
                  np.asarray(positions, np.float64)):
         h.update(part.tobytes())

@@ -19,9 +19,11 @@ Seeds use :func:`jaxpd.batch.noises_for_seeds` (inside ``run_study``): seed ``r`
 counted per point (``n_failed``, and by status) and left out of the means and standard
 deviations, never averaged in.
 
-Each study lives in its own folder under ``cache`` named by a hash of its arguments, so a
-rerun with the same arguments reads every chunk from disk (``computed_chunks == 0``) and a
-run with different arguments never collides with an old one.
+Each study lives in its own folder under ``cache`` named by a hash of its arguments and of the
+physics code (:func:`jaxpd.study.code_hash`), so a rerun with the same arguments reads every
+chunk from disk (``computed_chunks == 0``), and a run with different arguments, or after an edit
+of the physics, computes afresh in a new folder instead of colliding with (or being refused by)
+an old one.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from .io import save_figure
 from .params import ParameterError, Params, Settings, validate_params
 from .scene import _check_fraction, n_cells_for_rings
 from .status import Status
-from .study import MISSING, run_study
+from .study import MISSING, code_hash, run_study
 
 __all__ = [
     "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
@@ -189,7 +191,7 @@ def _study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
     if cache is None:
         return None
     h = hashlib.sha256(repr((tag, np.round(samples, 12).tolist(), np.asarray(seeds).tolist(), float(d),
-                             settings, int(chunk_size), __version__)).encode()).hexdigest()[:12]
+                             settings, int(chunk_size), __version__, code_hash())).encode()).hexdigest()[:12]
     return Path(cache) / f"{tag}-{h}"
 
 

@@ -100,6 +100,19 @@ def test_rerun_computes_nothing(fig5, fig6, cache):
     np.testing.assert_array_equal(again6.curves[0.5].g, fig6.curves[0.5].g)
 
 
+def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
+    from jaxpd import study
+
+    names = {p.name for p in study.physics_modules()}
+    assert {"adr.py", "forces.py", "lane.py", "queue.py", "simulate.py", "__init__.py"} <= names
+    assert not names & {f"{m}.py" for m in study.NOT_PHYSICS}
+    samples = np.array([[1.08, 0.5, 0.5]])
+    before = sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
+    assert sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) == before
+    monkeypatch.setattr(sweeps, "code_hash", lambda: "an edited physics module")
+    assert sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) != before  # recomputes, not refused
+
+
 def test_sweep_cli_writes_json_and_pictures(tmp_path, fig5, fig6, cache, capsys):
     args = ["sweep", "--rings", "2", "--seeds", str(SEEDS), "--alphas", "0.3,0.65,1", "--deltas", "1.08",
             "--betas", "0,0.5", "--ds", "0.3,0.5,0.7", "--fig6-alphas", "0.5,1", "--chunk-size", str(CHUNK),
