@@ -10,7 +10,7 @@ against a reference at the same ``g_inc`` (float64, ``--ref-tol``, default 1e-8)
 reference's own convergence is shown by tightening it further (``--check-tol``, default 1e-9,
 same points and seeds): ``reference.max_abs_change`` is ``max |g_ref(1e-8) − g_ref(1e-9)|``.
 
-Per seed, ``g`` is path dependent and the diluted network multistable (DESIGN.md §2: a
+Per seed, ``g`` is path dependent and the diluted network multistable (docs/model.md, "Tolerance": a
 discrete bond event moves one seed by ~1e-3 while its neighbours in tol agree to 1e-5), so
 the per-seed error is reported by its median and its worst, next to the error of the seed
 mean at each point (``seed_mean_max_error``: the worst point). A run that did not converge

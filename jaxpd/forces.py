@@ -40,7 +40,7 @@ def cell_volume(size, volume0):
 
 
 class Bonds(NamedTuple):
-    """The bonds of one relaxation, frozen with the horizon (DESIGN.md §1): per slot (N, K) the
+    """The bonds of one relaxation, frozen with the horizon (docs/model.md, "Horizon timing"): per slot (N, K) the
     partner ``idx`` (clipped; ``valid`` marks real partners), the force-free length ``xi``
     (A.4), and the partner volume ``ΔV_k`` (A.3) where ``k ∈ H_j`` (``own``) and where
     ``k ∈ H'_j`` (``dual``), zero elsewhere. Sizes do not change within a relaxation."""

@@ -2,7 +2,7 @@
 
 A list holds, for every cell ``j``, up to ``capacity`` cells ``k`` that are in its horizon
 ``H_j`` or its dual horizon ``H'_j``; empty slots hold the sentinel index ``N``. The two
-memberships are stored as flags, measured once (DESIGN.md §1: per load step, before the shrink)
+memberships are stored as flags, measured once (docs/model.md, "Horizon timing": per load step, before the shrink)
 and frozen while the equilibrium is relaxed. A cell with more partners than slots sets the
 ``overflow`` flag, which the simulation reports; nothing is ever silently dropped.
 

@@ -1,7 +1,7 @@
 """A differentiable relaxation of the paper's model (opt-in through ``Settings``).
 
-Per seed the paper's model gives a ``g`` that is piecewise constant in ``α`` (DESIGN.md): a
-dying cell is removed at one load step, and where that step falls jumps with ``α``. Two
+Per seed the paper's model gives a ``g`` that is piecewise constant in ``α`` (docs/model.md,
+"Path dependence and multistability"): a dying cell is removed at one load step, and where that step falls jumps with ``α``. Two
 weights, both frozen with the bonds of each relaxation (so forces stay those of a fixed
 elastic network within a relaxation), make every discrete event continuous:
 

@@ -1,7 +1,7 @@
 """A smooth, differentiable surrogate of the seed-mean ``g(α, d)`` of the paper's model.
 
-Per seed the paper's model is piecewise constant in ``α`` (DESIGN.md), but its mean over seeds
-rises smoothly. The surrogate is a tensor-product Chebyshev polynomial in ``α`` (and ``d`` when
+Per seed the paper's model is piecewise constant in ``α`` (docs/model.md, "Path dependence and
+multistability"), but its mean over seeds rises smoothly. The surrogate is a tensor-product Chebyshev polynomial in ``α`` (and ``d`` when
 several death fractions are simulated), fitted in JAX by weighted least squares to seed means
 of batched simulations, with its error on held-out points. Calibration differentiates it.
 """

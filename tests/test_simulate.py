@@ -61,7 +61,7 @@ def test_removal_at_exactly_alpha(base_case):
     ("translate", 1e-4),   # rounding floor of the path-dependent solver (~2e-5)
     ("relabel", 1e-4),
     ("rotate90", 1e-4),    # exact distances, so no bond flips: only summation order changes
-    ("rotate", 2e-3),      # rounding flips rare bonds at the horizon edge (DESIGN.md: ~1e-3)
+    ("rotate", 2e-3),      # rounding flips rare bonds at the horizon edge (docs/model.md: ~1e-3)
 ])
 def test_frame_and_label_invariance(base_case, transform, tolerance):
     params, noise, r = base_case
@@ -166,7 +166,7 @@ def test_two_cells_at_the_same_point():
 
 
 # Different batch shapes compile to differently fused kernels, whose rounding the model's path
-# dependence amplifies to ~1e-5 in g (DESIGN.md: rotating a scene moves g by ~2e-5); the same
+# dependence amplifies to ~1e-5 in g (docs/model.md: rotating a scene moves g by ~2e-5); the same
 # call is bit-for-bit repeatable.
 ROUNDING_FLOOR = 1e-4
 
