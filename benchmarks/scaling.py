@@ -44,7 +44,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jaxpd  # noqa: E402
-from jaxpd import Noise, Params, Settings, draw_noise, run_jobs  # noqa: E402
+from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs  # noqa: E402
+from jaxpd.batch import flatten_design  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
 from jaxpd.neighbours import (  # noqa: E402
     CELL_LIST_MIN_CELLS,
@@ -123,10 +124,7 @@ def _mib(b):
 
 
 def _jobs(n, seeds, delta, alpha, beta, d):
-    noises = [draw_noise(s, n, d) for s in seeds]
-    k = len(seeds)
-    params = Params(np.full(k, delta), np.full(k, alpha), np.full(k, beta))
-    return params, Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]))
+    return flatten_design([[delta, alpha, beta]], noises_for_seeds(seeds, n, d))
 
 
 def _run(params, noise, settings, lanes):

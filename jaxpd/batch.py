@@ -15,7 +15,7 @@ from .params import ParameterError, Params, Settings
 from .scene import Noise, draw_noise
 from .simulate import BatchResult, run_jobs
 
-__all__ = ["BatchResult", "noises_for_seeds", "params_from_samples", "simulate_batch"]
+__all__ = ["BatchResult", "flatten_design", "noises_for_seeds", "params_from_samples", "simulate_batch"]
 
 
 def noises_for_seeds(seeds, n_cells: int, d: float) -> Noise:
@@ -34,13 +34,10 @@ def params_from_samples(samples) -> Params:
     return Params(samples[:, 0], samples[:, 1], samples[:, 2])
 
 
-def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
-                   lanes: int | None = None, devices=None, layout: str | None = None,
-                   workers: int | None = None) -> BatchResult:
-    """Run every sample (rows of ``samples``) with every seed's noise (``noises`` fields of
-    shape (R, N)) in one call; results have leading axes ``[R, C]``. ``layout``, ``workers``,
-    ``lanes`` and ``devices`` as for :func:`jaxpd.simulate.run_jobs` (on a CPU by default
-    every core runs the lean loop, job after job)."""
+def flatten_design(samples, noises: Noise) -> tuple[Params, Noise]:
+    """The ``R × C`` jobs of a design as one flat list, seed-major: job ``r C + c`` is sample ``c``
+    (row of ``samples``, as for :func:`params_from_samples`) with the noise of seed ``r``
+    (``noises`` fields of shape (R, N)), so every sample of a seed sees the same ω(r)."""
     params = params_from_samples(samples)
     n_samples = params.delta.shape[0]
     omega, dying = np.asarray(noises.omega), np.asarray(noises.dying)
@@ -49,6 +46,18 @@ def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), posi
     n_seeds = omega.shape[0]
     flat_params = Params(*(np.tile(v, n_seeds) for v in params))
     flat_noise = Noise(np.repeat(omega, n_samples, axis=0), np.repeat(dying, n_samples, axis=0))
+    return flat_params, flat_noise
+
+
+def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
+                   lanes: int | None = None, devices=None, layout: str | None = None,
+                   workers: int | None = None) -> BatchResult:
+    """Run every sample (rows of ``samples``) with every seed's noise (``noises`` fields of
+    shape (R, N)) in one call; results have leading axes ``[R, C]``. ``layout``, ``workers``,
+    ``lanes`` and ``devices`` as for :func:`jaxpd.simulate.run_jobs` (on a CPU by default
+    every core runs the lean loop, job after job)."""
+    flat_params, flat_noise = flatten_design(samples, noises)
+    n_seeds, n_samples = np.shape(noises.omega)[0], np.shape(samples)[0]
     batch = run_jobs(flat_params, flat_noise, settings, positions, lanes=lanes, devices=devices, layout=layout,
                      workers=workers)
     shaped = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (n_seeds, n_samples) + a.shape[1:]), batch.result)

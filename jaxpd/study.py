@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import __version__
-from .batch import noises_for_seeds, params_from_samples
+from .batch import flatten_design, noises_for_seeds, params_from_samples
 from .io import write_json, write_npz
 from .params import ParameterError, Params, Settings
 from .scene import Noise, n_cells_for_rings
@@ -198,10 +198,8 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     n_cells = n_cells_for_rings(settings.rings) if positions is None else len(positions)
     noises = noises_for_seeds(seeds, n_cells, d)
     positions, _ = prepare_scene(Noise(noises.omega[:1], noises.dying[:1]), settings, positions)
-    flat = Params(*(np.tile(v, len(seeds)) for v in params_from_samples(samples)))
+    flat, flat_noise = flatten_design(samples, noises)
     n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
-    omega = np.repeat(noises.omega, n_samples, axis=0)
-    dying = np.repeat(noises.dying, n_samples, axis=0)
     if process_index is None or process_count is None:
         import jax
 
@@ -263,7 +261,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         elif k % process_count == process_index:
             t0 = time.perf_counter()
             try:
-                batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(omega[lo:hi], dying[lo:hi]), settings,
+                batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(*(v[lo:hi] for v in flat_noise)), settings,
                                  positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
             except KeyboardInterrupt:
                 if progress:

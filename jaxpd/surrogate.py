@@ -13,9 +13,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from .batch import noises_for_seeds
+from .batch import flatten_design, noises_for_seeds
 from .params import ParameterError, Params, Settings
-from .scene import n_cells_for_rings
+from .scene import Noise, n_cells_for_rings
 from .simulate import run_jobs
 
 __all__ = ["Surrogate", "SeedMeans", "seed_means", "finite_mean", "fit_surrogate"]
@@ -72,13 +72,12 @@ def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Setti
     n = n_cells_for_rings(settings.rings)
     noises = [noises_for_seeds(seeds, n, dd) for dd in d]  # each (R, N)
     R, A, D = len(seeds), len(alpha), len(d)
-    omega = np.concatenate([np.repeat(z.omega, A, axis=0) for z in noises])  # (D R A, N)
-    dying = np.concatenate([np.repeat(z.dying, A, axis=0) for z in noises])
-    a = np.tile(alpha, D * R)
-    params = Params(np.full_like(a, delta), a, np.full_like(a, beta))
-    from .scene import Noise
+    samples = np.stack([np.full_like(alpha, delta), alpha, np.full_like(alpha, beta)], axis=1)
+    jobs = [flatten_design(samples, z) for z in noises]  # per d: (R A) jobs, seed-major
+    params = Params(*(np.concatenate(v) for v in zip(*(p for p, _ in jobs))))  # (D R A)
+    noise = Noise(*(np.concatenate(v) for v in zip(*(z for _, z in jobs))))
 
-    batch = run_jobs(params, Noise(omega, dying), settings, lanes=lanes)
+    batch = run_jobs(params, noise, settings, lanes=lanes)
     g = np.asarray(batch.result.g).reshape(D, R, A).transpose(1, 2, 0)  # (R, A, D)
     mean, se, count = finite_mean(g)
     if np.any(count == 0):

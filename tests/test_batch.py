@@ -46,6 +46,22 @@ def queued():
     return simulate_batch(SAMPLES, noises_for_seeds(SEEDS, 7, 0.5), TINY, lanes=4)
 
 
+def test_flatten_design_is_seed_major():
+    from jaxpd.batch import flatten_design
+
+    noises = noises_for_seeds(SEEDS, 7, 0.5)
+    params, noise = flatten_design(SAMPLES, noises)
+    C = len(SAMPLES)
+    for r in range(len(SEEDS)):
+        for c in range(C):
+            job = r * C + c
+            assert tuple(float(v[job]) for v in params) == tuple(SAMPLES[c, :3])
+            np.testing.assert_array_equal(noise.omega[job], noises.omega[r])
+            np.testing.assert_array_equal(noise.dying[job], noises.dying[r])
+    with pytest.raises(ParameterError, match="noises"):
+        flatten_design(SAMPLES, Noise(noises.omega[0], noises.dying[0]))
+
+
 def test_layout_and_utilisation_are_reported(batch, queued):
     assert batch.layout == "cores" and batch.lanes == 1 and batch.lane_utilisation == 1.0
     assert 1 <= batch.workers <= os.cpu_count() and 0.0 < batch.core_utilisation <= 1.05
