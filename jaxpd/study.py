@@ -12,6 +12,7 @@ Process ``i`` of ``n`` (``jax.process_index()`` / ``jax.process_count()`` after
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import sys
@@ -84,9 +85,11 @@ def physics_modules() -> list[Path]:
                   if not (p.parent == root and p.stem in NOT_PHYSICS))
 
 
+@functools.lru_cache(maxsize=None)
 def code_hash() -> str:
     """SHA-256 of the physics modules (:func:`physics_modules`), names and contents: part of every
-    study's fingerprint and of every sweep's cache key."""
+    study's fingerprint and of every sweep's cache key. Read once per process, so it describes
+    the code this process runs even if the files are edited meanwhile."""
     root = Path(__file__).resolve().parent
     h = hashlib.sha256()
     for path in physics_modules():
