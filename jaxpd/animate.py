@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .io import atomic_path, save_figure
-from .params import ParameterError, Params, Settings, validate_params
+from .params import ParameterError, Params, Settings, shrink_steps, validate_params
 from .plots import COLOURS, draw_cells, plt
 from .scene import Noise
 from .simulate import Result, simulate
@@ -46,7 +46,7 @@ def max_load_steps(alpha: float, noise: Noise, beta: float, g_inc: float) -> int
     if not dying.any():
         return 0
     biggest = float(np.cbrt(1.0 + beta * np.max(np.asarray(noise.omega)[dying])))
-    return max(1, math.ceil(math.log(alpha / biggest) / math.log1p(g_inc)) + 1)
+    return max(1, math.ceil(float(shrink_steps(alpha, g_inc, biggest))) + 1)
 
 
 def record(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,

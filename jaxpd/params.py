@@ -20,6 +20,7 @@ __all__ = [
     "Settings",
     "PARAM_RANGES",
     "validate_params",
+    "shrink_steps",
 ]
 
 
@@ -201,6 +202,13 @@ def validate_params(params: Params) -> Params:
     if np.any(beta < 0.0):
         raise ParameterError(f"beta must be >= 0 (Eq. 8; Table 1 uses 0–1), got {_show(beta)}")
     return p
+
+
+def shrink_steps(alpha, g_inc: float, size=1.0):
+    """How many load steps a dying cell of size ``size`` (``1 + g``) takes to shrink to ``α`` at
+    ``1 + g_inc`` per step (Eq. 6), as a real number: ``log(α / size) / log(1 + g_inc)``. The
+    host driver orders jobs longest first by it; the animation bounds its frames with it."""
+    return np.log(np.asarray(alpha, float) / size) / np.log1p(g_inc)
 
 
 def _show(a: np.ndarray):

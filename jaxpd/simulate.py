@@ -36,7 +36,7 @@ import numpy as np
 
 from .lane import advance, job_consts, lane_init, results
 from .neighbours import default_capacity, horizon
-from .params import ParameterError, Params, Settings, validate_params
+from .params import ParameterError, Params, Settings, shrink_steps, validate_params
 from .queue import run_queue_jit, sharded_queue
 from .scene import Noise, check_scene, hex_lattice
 from .state import DONE, DEATH, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
@@ -251,7 +251,7 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
                              "(use workers to set its threads)")
     order = np.arange(n_jobs)
     if concrete and n_jobs > 1:
-        cost = np.log(np.asarray(params.alpha, float)) / np.log1p(settings.g_inc)
+        cost = shrink_steps(params.alpha, settings.g_inc)
         order = np.argsort(-cost, kind="stable")
     if concrete and layout == "cores":
         params_np = Params(*(np.asarray(v, np.float64) for v in params))

@@ -76,3 +76,11 @@ def test_malformed_scene_files(tmp_path):
     nonfinite = Noise(np.zeros(2), np.zeros(2, bool))
     with pytest.raises(ParameterError, match="finite"):
         simulate(Params(), nonfinite, Settings(rings=1), positions=np.array([[0.0, 0.0], [np.nan, 1.0]]))
+
+
+def test_shrink_steps():
+    from jaxpd.params import shrink_steps
+
+    # (1 − 0.02)^n = α: n load steps from size 1, fewer from a smaller start
+    np.testing.assert_allclose(shrink_steps(0.98 ** 7, -0.02), 7.0)
+    np.testing.assert_allclose(shrink_steps([0.98 ** 3, 1.0], -0.02, 0.98), [2.0, -1.0])
