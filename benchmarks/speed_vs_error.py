@@ -61,6 +61,7 @@ import jax  # noqa: E402
 import jaxpd  # noqa: E402
 from common import machine  # benchmarks/common.py (the script folder is on sys.path)
 from jaxpd import Settings, Status  # noqa: E402
+from jaxpd.status import status_counts  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
 from jaxpd.scene import n_cells_for_rings  # noqa: E402
 
@@ -128,11 +129,6 @@ def _loadavg():
         return None
 
 
-def _status_counts(codes) -> dict:
-    codes = np.asarray(codes).ravel()
-    return {Status.of(c).name.lower(): int(np.sum(codes == c)) for c in np.unique(codes)}
-
-
 def _cheap(samples):
     """The same shape with the cheapest parameters of the box (α = 1, β = 0: the packed lattice
     is at equilibrium, every relaxation converges at once), to compile a batch shape."""
@@ -176,7 +172,7 @@ def run_setting(samples, noises, settings: Settings, lanes, label: str) -> dict:
         "lane_utilisation": float(b.lane_utilisation),
         "n_sims": int(g.size),
         "n_failed": int(np.sum(status != Status.CONVERGED)),
-        "status_counts": _status_counts(status),
+        "status_counts": status_counts(status, include_converged=True),
     }
     print(f"  {label:<34} {seconds:8.2f} s  (compile {t_warm:6.1f} s, cpu {cpu:7.1f} s, "
           f"{out['relaxation_iterations']:>9} it, util {out['lane_utilisation']:.2f}, "

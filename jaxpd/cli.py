@@ -207,6 +207,7 @@ def cmd_sobol(args) -> int:
     from . import sobol
     from .io import write_json, write_npz
     from .scene import n_cells_for_rings
+    from .status import status_counts
     from .study import run_study
 
     from .params import ParameterError
@@ -258,7 +259,7 @@ def cmd_sobol(args) -> int:
         "method1": method1,
         "method2": method2,
         "n_failed": n_failed,
-        "failed_by_status": {s.name.lower(): int(np.sum(status == s)) for s in _statuses() if s != 0},
+        "failed_by_status": status_counts(status),
         "N": args.N, "C": int(len(samples)), "R": args.R, "d": args.d,
         "n_cells": n_cells_for_rings(settings.rings),
         "paper": sobol.PAPER,
@@ -287,12 +288,6 @@ def cmd_sobol(args) -> int:
     print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
     return 0
-
-
-def _statuses():
-    from .status import Status
-
-    return list(Status)
 
 
 def _values_arg(text: str, name: str):

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["Status"]
+import numpy as np
+
+__all__ = ["Status", "MISSING", "status_counts"]
+
+MISSING = -1  # the status a study stores for a job whose chunk has not been computed (yet, or by this process)
 
 
 class Status(enum.IntEnum):
@@ -33,6 +37,17 @@ class Status(enum.IntEnum):
     def of(cls, code) -> "Status":
         """The member for an integer code (a Python int or a 0-d array)."""
         return cls(int(code))
+
+
+def status_counts(codes, *, include_converged: bool = False) -> dict:
+    """How many of ``codes`` (status codes, any shape) have each status, by the member's name in
+    lower case, in the enum's order and only those that occur; ``"missing"`` last counts
+    :data:`MISSING`. ``CONVERGED`` is left out unless ``include_converged``: by default this
+    counts the failures."""
+    codes = np.asarray(codes)
+    out = {s.name.lower(): int(np.sum(codes == s)) for s in Status if include_converged or s != Status.CONVERGED}
+    out["missing"] = int(np.sum(codes == MISSING))
+    return {k: v for k, v in out.items() if v}
 
 
 _MESSAGES = {

@@ -28,6 +28,7 @@ from .io import write_json, write_npz
 from .params import ParameterError, Params, Settings
 from .scene import Noise, n_cells_for_rings
 from .simulate import default_layout, prepare_scene, run_jobs
+from .status import MISSING
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size",
            "FIELDS", "code_hash", "physics_modules", "NOT_PHYSICS"]
@@ -35,7 +36,6 @@ __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult",
 # Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
 FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
           "max_neighbours", "lane_iterations")
-MISSING = -1  # status of a job whose chunk has not been computed (yet, or by this process)
 
 
 class StudyError(RuntimeError):

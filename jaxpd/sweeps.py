@@ -40,8 +40,8 @@ from . import __version__
 from .io import save_figure
 from .params import ParameterError, Params, Settings, validate_params
 from .scene import _check_fraction, n_cells_for_rings
-from .status import Status
-from .study import MISSING, code_hash, run_study
+from .status import Status, status_counts
+from .study import code_hash, run_study
 
 __all__ = [
     "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
@@ -154,13 +154,6 @@ def _curve(x, g, status) -> Curve:
     return Curve(np.asarray(x, float), mean, std, n_ok, n_failed, np.asarray(g, float), np.asarray(status))
 
 
-def _failed_by_status(status) -> dict:
-    status = np.asarray(status)
-    out = {s.name.lower(): int(np.sum(status == s)) for s in Status if s != Status.CONVERGED}
-    out["missing"] = int(np.sum(status == MISSING))
-    return {k: v for k, v in out.items() if v}
-
-
 # --------------------------------------------------------------------------- running
 
 
@@ -227,7 +220,7 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
                                     status[:, off + i * n_a: off + (i + 1) * n_a]) for i, b in enumerate(betas)}
     return AlphaSweep(alphas=alphas, d=float(d), delta_fixed=float(delta_fixed), beta_fixed=float(beta_fixed),
                       delta_curves=delta_curves, beta_curves=beta_curves, seeds=seeds, n_cells=_n_cells(settings),
-                      failed_by_status=_failed_by_status(study.data["status"]), n_chunks=study.n_chunks,
+                      failed_by_status=status_counts(study.data["status"]), n_chunks=study.n_chunks,
                       computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0)
 
 
@@ -257,7 +250,7 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     d_eff = np.round(ds * n) / n
     curves = {float(a): _curve(d_eff, g[:, i], status[:, i]) for i, a in enumerate(alphas)}
     return DeathSweep(ds=ds, d_effective=d_eff, alphas=alphas, delta=float(delta), beta=float(beta), curves=curves,
-                      seeds=seeds, n_cells=n, failed_by_status=_failed_by_status(status), n_chunks=n_chunks,
+                      seeds=seeds, n_cells=n, failed_by_status=status_counts(status), n_chunks=n_chunks,
                       computed_chunks=computed, seconds=time.perf_counter() - t0)
 
 
