@@ -1,11 +1,19 @@
 """jaxpd: a JAX-vectorised, differentiable peridynamic agent-based model of cell death and
-tissue shrinkage (Lejeune et al.)."""
+tissue shrinkage (Lejeune et al.).
+
+Importing jaxpd turns on JAX's 64-bit mode for the whole process (``jax_enable_x64``): the
+model's default precision is float64, which its tolerance needs (float32 cannot reach
+``tol = 1e-7``; see the README's accuracy table). Arrays your own JAX code creates without a
+dtype are then float64 too; ``Settings(dtype="float32")`` still runs a simulation in float32.
+Nothing else is changed globally: matplotlib's backend is left alone (pictures are drawn on
+``matplotlib.figure.Figure`` objects, which need no backend)."""
 
 import jax
 
 __version__ = "0.1.0"
 
-# Physics defaults to float64 (Settings.dtype); float32 remains available per simulation.
+# Physics defaults to float64 (Settings.dtype), process-wide (see the docstring); float32 remains
+# available per simulation.
 jax.config.update("jax_enable_x64", True)
 
 from .params import Material, ParameterError, Params, Settings  # noqa: E402

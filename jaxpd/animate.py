@@ -16,10 +16,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from .io import atomic_path, save_figure
 from .params import ParameterError, Params, Settings, shrink_steps, validate_params
-from .plots import COLOURS, draw_cells, plt
+from .plots import COLOURS, draw_cells, legend_handles
 from .scene import Noise
 from .simulate import Result, simulate
 
@@ -103,8 +104,7 @@ def draw_frame(ax, frames, k: int, dying, *, r0: float = 5.0, limits=None, title
 
 
 def _legend(ax):
-    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in COLOURS.items()]
-    ax.legend(handles=handles, loc="upper right", fontsize=7)
+    ax.legend(handles=legend_handles(), loc="upper right", fontsize=7)
 
 
 def _titles(frames, chosen):
@@ -130,18 +130,16 @@ def write_gif(result: Result, dying, path, *, n_frames: int = 24, fps: float = 6
     limits = _limits(frames, r0)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(5, 5.2), constrained_layout=True)
+    fig = Figure(figsize=(5, 5.2), constrained_layout=True)
+    ax = fig.subplots()
     writer = PillowWriter(fps=fps)
-    try:
-        with atomic_path(path) as tmp, writer.saving(fig, tmp, dpi):
-            for k, text in zip(chosen, _titles(frames, chosen)):
-                ax.cla()
-                draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits,
-                           title=f"{title}\n{text}" if title else text)
-                _legend(ax)
-                writer.grab_frame()
-    finally:
-        plt.close(fig)
+    with atomic_path(path) as tmp, writer.saving(fig, tmp, dpi):
+        for k, text in zip(chosen, _titles(frames, chosen)):
+            ax.cla()
+            draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits,
+                       title=f"{title}\n{text}" if title else text)
+            _legend(ax)
+            writer.grab_frame()
     return path, [int(k) for k in chosen]
 
 
@@ -150,7 +148,8 @@ def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str |
     frames = result.frames
     idx = frame_indices(frames)
     limits = _limits(frames, r0)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 5), constrained_layout=True)
+    fig = Figure(figsize=(10, 5), constrained_layout=True)
+    axes = fig.subplots(1, 2)
     g = float(result.g)
     n_dying = int(np.sum(np.asarray(dying, bool)))
     draw_frame(axes[0], frames, int(idx[0]), dying, r0=r0, limits=limits,
@@ -161,26 +160,21 @@ def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str |
     _legend(axes[1])
     if title:
         fig.suptitle(title)
-    try:
-        save_figure(fig, path, dpi=90)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, dpi=90)
     return Path(path)
 
 
 def write_frame(result: Result, dying, k: int, path, *, r0: float = 5.0, title: str | None = None):
     """One recorded state (slot ``k`` of ``result.frames``) as a PNG."""
     frames = result.frames
-    fig, ax = plt.subplots(figsize=(5, 5.2), constrained_layout=True)
+    fig = Figure(figsize=(5, 5.2), constrained_layout=True)
+    ax = fig.subplots()
     step = int(np.asarray(frames.load_step)[k])
     alive = np.asarray(frames.alive)[k]
     text = f"load step {step}: {int(alive.sum())} alive, {int(np.sum(alive & np.asarray(dying, bool)))} dying"
     draw_frame(ax, frames, k, dying, r0=r0, limits=_limits(frames, r0), title=f"{title}\n{text}" if title else text)
     _legend(ax)
-    try:
-        save_figure(fig, path, dpi=90)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, dpi=90)
     return Path(path)
 
 

@@ -1,20 +1,26 @@
-"""Pictures of a population: cells drawn as circles of their radii."""
+"""Pictures of a population: cells drawn as circles of their radii.
+
+Every picture is a :class:`matplotlib.figure.Figure` written straight to a file: no pyplot, no
+window, and matplotlib's backend is left as the user set it (nothing here needs a display)."""
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import PatchCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import PatchCollection  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
+from .io import save_figure
 
-from .io import save_figure  # noqa: E402
-
-__all__ = ["draw_cells", "plot_population"]
+__all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration"]
 
 COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
+
+
+def legend_handles() -> list:
+    """Legend entries for the three kinds of cell (:data:`COLOURS`)."""
+    return [Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in COLOURS.items()]
 
 
 def draw_cells(ax, positions, radii, colours, *, alpha=0.85, dashed=None):
@@ -41,7 +47,8 @@ def plot_population(result, dying, path, *, r0=5.0, title=None):
     final one (survivors filled, removed cells as dashed outlines of their last radius)."""
     dying = np.asarray(dying, bool)
     alive = np.asarray(result.alive, bool)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 5), constrained_layout=True)
+    fig = Figure(figsize=(10, 5), constrained_layout=True)
+    axes = fig.subplots(1, 2)
     initial_colours = [COLOURS["dying"] if d else COLOURS["survivor"] for d in dying]
     draw_cells(axes[0], result.reference_positions, r0 * np.asarray(result.initial_size), initial_colours)
     axes[0].set_title(f"initial: {len(dying)} cells, {int(dying.sum())} will die")
@@ -54,14 +61,11 @@ def plot_population(result, dying, path, *, r0=5.0, title=None):
     for ax in axes:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
-    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in COLOURS.items()]
+    handles = legend_handles()
     axes[1].legend(handles=handles, loc="upper right", fontsize=8)
     if title:
         fig.suptitle(title)
-    try:
-        save_figure(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -70,7 +74,8 @@ def plot_calibration(fit, observed, d, path):
     surrogate of the seed mean) over α, one curve per death fraction (method "relaxed" has no
     curve: the observations are drawn at the estimate)."""
     observed, d = np.atleast_1d(observed), np.atleast_1d(d)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig = Figure(figsize=(10, 4), constrained_layout=True)
+    ax1, ax2 = fig.subplots(1, 2)
     steps = np.arange(len(fit.history["loss"]))
     ax1.semilogy(steps, np.maximum(fit.history["loss"], 1e-20), "k-o", ms=3, label="loss")
     ax1.set_xlabel("optimiser step")
@@ -89,8 +94,5 @@ def plot_calibration(fit, observed, d, path):
     ax2.set_xlabel("α")
     ax2.set_ylabel("population growth g")
     ax2.legend(fontsize=8)
-    try:
-        save_figure(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path

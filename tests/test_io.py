@@ -56,3 +56,17 @@ def test_output_folder_is_checked_before_any_work(tmp_path):
     with pytest.raises(ParameterError, match="--figures .* cannot be written"):
         check_output_dir(tmp_path / "file" / "below", "figures")
     assert check_output_dir(tmp_path / "new" / "deep").is_dir()
+
+
+def test_importing_jaxpd_leaves_the_matplotlib_backend_alone(tmp_path):
+    """Every module that draws (and the CLI) imports without choosing a backend; x64 is the one
+    process-wide setting, and it is documented."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; matplotlib.use('svg'); "
+            "import jaxpd, jaxpd.plots, jaxpd.animate, jaxpd.sweeps, jaxpd.sobol, jaxpd.cli, jax; "
+            "print(matplotlib.get_backend(), jax.config.jax_enable_x64)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=tmp_path,
+                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert out.stdout.split() == ["svg", "True"]
