@@ -18,7 +18,7 @@ from .params import ParameterError, Params, Settings
 from .scene import Noise, n_cells_for_rings
 from .simulate import run_jobs
 
-__all__ = ["Surrogate", "SeedMeans", "seed_means", "finite_mean", "fit_surrogate"]
+__all__ = ["Surrogate", "SeedMeans", "seed_means", "finite_mean", "masked_moments", "fit_surrogate"]
 
 
 class SeedMeans(NamedTuple):
@@ -53,15 +53,23 @@ class SeedMeans(NamedTuple):
                              n_failed=int((~np.isfinite(per_seed)).sum()))
 
 
+def masked_moments(values, ok):
+    """Mean and variance (ddof 1) over the leading (seed) axis of the entries where ``ok``, and
+    their count: the one computation behind every seed mean (:func:`finite_mean`,
+    :func:`jaxpd.sweeps.seed_stats`). Mean 0 where nothing counts, variance 0 where fewer than
+    two entries do; callers mark those as they need."""
+    values = np.asarray(values, dtype=float)
+    count = ok.sum(axis=0)
+    mean = np.where(ok, values, 0).sum(axis=0) / np.maximum(count, 1)
+    var = np.where(ok, (values - mean) ** 2, 0).sum(axis=0) / np.maximum(count - 1, 1)
+    return mean, var, count
+
+
 def finite_mean(values):
     """Mean over the leading (seed) axis of the finite entries, its standard error and the count
     (mean 0 and standard error 0 where nothing is finite)."""
-    ok = np.isfinite(values)
-    count = ok.sum(axis=0)
-    n = np.maximum(count, 1)
-    mean = np.where(ok, values, 0).sum(axis=0) / n
-    var = np.where(ok, (values - mean) ** 2, 0).sum(axis=0) / np.maximum(count - 1, 1)
-    return mean, np.sqrt(var / n), count
+    mean, var, count = masked_moments(values, np.isfinite(values))
+    return mean, np.sqrt(var / np.maximum(count, 1)), count
 
 
 def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None) -> SeedMeans:

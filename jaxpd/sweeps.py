@@ -42,6 +42,7 @@ from .params import ParameterError, Params, Settings, validate_params
 from .scene import _check_fraction, n_cells_for_rings
 from .status import Status, status_counts
 from .study import code_hash, run_study
+from .surrogate import masked_moments
 
 __all__ = [
     "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
@@ -137,15 +138,11 @@ def seed_stats(g, status):
     converged; returns ``(mean, std, n_ok, n_failed)``. Non-converged simulations are counted
     in ``n_failed`` and left out."""
     g = np.asarray(g, dtype=float)
-    status = np.asarray(status)
-    ok = (status == Status.CONVERGED) & np.isfinite(g)
-    n_ok = ok.sum(axis=0)
+    ok = (np.asarray(status) == Status.CONVERGED) & np.isfinite(g)
+    mean, var, n_ok = masked_moments(g, ok)
     n_failed = (~ok).sum(axis=0)
-    total = np.where(ok, g, 0.0).sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(n_ok > 0, total / np.maximum(n_ok, 1), np.nan)
-        sq = np.where(ok, (g - mean) ** 2, 0.0).sum(axis=0)
-        std = np.where(n_ok > 1, np.sqrt(sq / np.maximum(n_ok - 1, 1)), np.nan)
+    mean = np.where(n_ok > 0, mean, np.nan)
+    std = np.where(n_ok > 1, np.sqrt(var), np.nan)
     return mean, std, n_ok.astype(int), n_failed.astype(int)
 
 
