@@ -1,6 +1,6 @@
 """A careful plain serial NumPy implementation of jaxpd's model: the baseline a user would write.
 
-Same model and algorithm as :func:`jaxpd.simulate` (DESIGN.md §1–2), one simulation at a time in
+Same model and algorithm as :func:`jaxpd.simulate` (docs/model.md), one simulation at a time in
 one process, float64, with a Python loop over relaxation iterations and load steps:
 
 - force law: the state-based linear peridynamic solid with growth, dual-horizon form
@@ -56,7 +56,7 @@ __all__ = [
     "simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "C_MAX",
 ]
 
-C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.relax.C_MAX)
+C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.adr.C_MAX)
 
 
 # --------------------------------------------------------------------------- constants, parameters, scene

@@ -120,7 +120,7 @@ class Settings:
       equilibrium a multistable seed lands in (benchmarks/density_rule.py measures both).
     - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
       differentiation of every equilibrium, carried forward through the load steps
-      (:mod:`jaxpd.gradients` explains what it means for the paper's model).
+      (:mod:`jaxpd.tangent` computes it; the README explains what it means for the paper's model).
     """
 
     g_inc: float = -0.02
