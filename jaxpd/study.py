@@ -15,6 +15,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
+import socket
 import sys
 import time
 from pathlib import Path
@@ -154,35 +156,86 @@ def _read_chunk(path: Path, fingerprint: str, k: int, size: int) -> dict:
     return arrays
 
 
-class _Progress:
-    """A one-line progress bar on stderr: chunks, simulations, rate, ETA."""
+def _progress_bar(total_sims: int, total_chunks: int, enabled: bool):
+    """A progress bar on stderr (tqdm): simulations done, rate and time left; the postfix counts
+    chunks."""
+    from tqdm.auto import tqdm
 
-    def __init__(self, total_chunks, total_sims, enabled):
-        self.total_chunks, self.total_sims, self.enabled = total_chunks, total_sims, enabled
-        self.t0 = time.perf_counter()
-        self.done_sims = 0
+    return tqdm(total=total_sims, unit="sim", disable=not enabled, file=sys.stderr, dynamic_ncols=True,
+                postfix={"chunks": f"0/{total_chunks}"}, desc="study", smoothing=0.1)
 
-    def update(self, chunks_done, sims_done, computed_sims):
-        if not self.enabled:
-            return
-        self.done_sims += computed_sims
-        elapsed = time.perf_counter() - self.t0
-        rate = self.done_sims / elapsed if elapsed > 0 else 0.0
-        left = self.total_sims - sims_done
-        eta = left / rate if rate > 0 else float("nan")
-        width = 24
-        filled = int(width * sims_done / max(self.total_sims, 1))
-        bar = "#" * filled + "-" * (width - filled)
-        eta_text = f"{eta:6.0f}s" if np.isfinite(eta) else "     ?"
-        print(f"\r[{bar}] chunk {chunks_done}/{self.total_chunks}  {sims_done}/{self.total_sims} sims  "
-              f"{rate:7.2f} sims/s  ETA {eta_text}", end="" if sims_done < self.total_sims else "\n",
-              file=sys.stderr, flush=True)
+
+def _not_to_compute(bar, sims: int) -> None:
+    """Take ``sims`` that this process does not compute (on disk already, or another process's)
+    off the bar's total, so its rate and time left are this process's own."""
+    bar.total = max(bar.total - sims, bar.n)
+    bar.refresh()
+
+
+class _Claim:
+    """An atomic claim on one chunk by one process, so that processes sharing a study folder
+    (without ``jax.distributed``) help each other instead of repeating work: the claim file
+    ``chunk_XXXXX.claim`` is created with ``O_CREAT | O_EXCL`` (one winner) and holds the
+    claimant's host, pid and time. A claim expires when its process is gone (same host) or when
+    it is older than ``timeout`` seconds (any host), so a crash never blocks a chunk for good;
+    it is removed when the chunk is written or the process stops."""
+
+    def __init__(self, path: Path, timeout: float):
+        self.path, self.timeout, self.held = path, float(timeout), False
+
+    def _stale(self) -> bool:
+        try:
+            info = json.loads(self.path.read_text())
+            age = time.time() - float(info["time"])
+            if info.get("host") == socket.gethostname():
+                try:
+                    os.kill(int(info["pid"]), 0)
+                except ProcessLookupError:
+                    return True
+                except PermissionError:
+                    pass
+            return age > self.timeout
+        except FileNotFoundError:
+            return True
+        except Exception:  # unreadable (a crash while writing it): judge by the file's age
+            try:
+                return time.time() - self.path.stat().st_mtime > min(self.timeout, 60.0)
+            except FileNotFoundError:
+                return True
+
+    def take(self) -> bool:
+        """Claim the chunk; ``False`` if another live process holds it."""
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                if not self._stale():
+                    return False
+                try:
+                    self.path.unlink()
+                except FileNotFoundError:
+                    pass
+                continue
+            with os.fdopen(fd, "w") as f:
+                json.dump({"host": socket.gethostname(), "pid": os.getpid(), "time": time.time()}, f)
+            self.held = True
+            return True
+        return False
+
+    def release(self) -> None:
+        if self.held:
+            self.held = False
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
 
 
 def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
               chunk_size: int = 1024, lanes: int | None = None, devices=None, layout: str | None = None,
               workers: int | None = None, progress: bool = True, repair: bool = False,
-              process_index: int | None = None, process_count: int | None = None) -> StudyResult:
+              process_index: int | None = None, process_count: int | None = None,
+              claim_timeout: float = 3600.0) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
     (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
@@ -190,7 +243,13 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
 
     A damaged checkpoint (or ``study.json``) raises :class:`DamagedCheckpoint` unless ``repair``,
     which recomputes (rewrites) it; a checkpoint of another study is always refused. Ctrl-C
-    raises :class:`StudyInterrupted` at once, keeping every chunk already written."""
+    raises :class:`StudyInterrupted` at once, keeping every chunk already written.
+
+    Several processes may run the same study into one folder: each claims a chunk before it
+    computes it (:class:`_Claim`), skips chunks another live process holds, and at the end waits
+    for those to appear (taking over any whose claim expired: its process is gone, or the claim is
+    older than ``claim_timeout`` seconds), so together they compute every chunk once and each
+    returns the whole study."""
     samples = np.asarray(samples, dtype=float)
     params_from_samples(samples)  # validates the shape
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -246,49 +305,99 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         elif process_index == 0:
             write_json(manifest, record)
     data = {key: None for key in FIELDS}
-    bar = _Progress(n_chunks, n_jobs, progress)
+    bar = _progress_bar(n_jobs, n_chunks, progress)
     computed, seconds, executed, useful, done_sims, done_chunks = 0, 0.0, 0.0, 0.0, 0, 0
     pieces = {}
-    for k in range(n_chunks):
+    if out is not None:
+        (out / "chunks").mkdir(parents=True, exist_ok=True)
+
+    def load(k, path, size):
+        """The chunk on disk, or None (absent; damaged and ``repair``)."""
+        if path is None or not path.exists():
+            return None
+        try:
+            return _read_chunk(path, fingerprint, k, size)
+        except DamagedCheckpoint:
+            if not repair:
+                raise
+            return None
+
+    def compute(k, lo, hi, path):
+        nonlocal computed, seconds, executed, useful
+        t0 = time.perf_counter()
+        try:
+            batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(*(v[lo:hi] for v in flat_noise)), settings,
+                             positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
+        except KeyboardInterrupt:
+            bar.close()
+            where = "" if out is None else f" in {out}"
+            raise StudyInterrupted(
+                f"interrupted: {done_chunks} of {n_chunks} chunks ({done_sims} of {n_jobs} simulations) are "
+                f"done{where}; run the same command again to resume (finished chunks are not recomputed)"
+            ) from None
+        arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
+        seconds += time.perf_counter() - t0
+        chunk_useful = float(np.sum(arrays["lane_iterations"]))
+        useful += chunk_useful
+        executed += chunk_useful / max(batch.lane_utilisation, 1e-12)
+        if path is not None:
+            meta = {"fingerprint": fingerprint, "chunk": k, "checksum": _checksum(arrays)}
+            write_npz(path, _meta=np.asarray(json.dumps(meta)), **arrays)
+        computed += 1
+        return arrays
+
+    def attempt(k) -> bool:
+        """Load or (if this process may) compute chunk k; False if another process holds it."""
+        nonlocal done_chunks, done_sims
         lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
         path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
-        stored = None
-        if path is not None and path.exists():
+        arrays = load(k, path, hi - lo)
+        fresh = arrays is None
+        if fresh:
+            claim = None if path is None else _Claim(path.with_suffix(".claim"), claim_timeout)
+            if claim is not None and not claim.take():
+                return False
             try:
-                stored = _read_chunk(path, fingerprint, k, hi - lo)
-            except DamagedCheckpoint:
-                if not repair:
-                    raise
-        if stored is not None:
-            pieces[k] = stored
-        elif k % process_count == process_index:
-            t0 = time.perf_counter()
-            try:
-                batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(*(v[lo:hi] for v in flat_noise)), settings,
-                                 positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
-            except KeyboardInterrupt:
-                if progress:
-                    print(file=sys.stderr)
-                where = "" if out is None else f" in {out}"
-                raise StudyInterrupted(
-                    f"interrupted: {done_chunks} of {n_chunks} chunks ({done_sims} of {n_jobs} simulations) are "
-                    f"done{where}; run the same command again to resume (finished chunks are not recomputed)"
-                ) from None
-            arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
-            seconds += time.perf_counter() - t0
-            chunk_useful = float(np.sum(arrays["lane_iterations"]))
-            useful += chunk_useful
-            executed += chunk_useful / max(batch.lane_utilisation, 1e-12)
-            if path is not None:
-                meta = {"fingerprint": fingerprint, "chunk": k, "checksum": _checksum(arrays)}
-                write_npz(path, _meta=np.asarray(json.dumps(meta)), **arrays)
-            pieces[k] = arrays
-            computed += 1
-            bar.update(done_chunks + 1, done_sims + hi - lo, hi - lo)
-        else:
-            continue
+                arrays = load(k, path, hi - lo)  # written meanwhile by the process that held it
+                if arrays is None:
+                    arrays = compute(k, lo, hi, path)
+                else:
+                    fresh = False
+            finally:
+                if claim is not None:
+                    claim.release()
+        pieces[k] = arrays
         done_chunks += 1
         done_sims += hi - lo
+        if fresh:
+            bar.update(hi - lo)
+        else:
+            _not_to_compute(bar, hi - lo)
+        bar.set_postfix(chunks=f"{done_chunks}/{n_chunks}", refresh=False)
+        return True
+
+    mine = [k for k in range(n_chunks) if k % process_count == process_index]
+    for k in range(n_chunks):
+        if k not in mine:
+            lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
+            path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
+            stored = load(k, path, hi - lo)
+            _not_to_compute(bar, hi - lo)
+            if stored is not None:
+                pieces[k] = stored
+                done_chunks += 1
+                done_sims += hi - lo
+    waiting = [k for k in mine if not attempt(k)]
+    while waiting:  # chunks other processes hold: wait for them, or take them over when their claim expires
+        try:
+            time.sleep(0.2)
+        except KeyboardInterrupt:
+            bar.close()
+            raise StudyInterrupted(
+                f"interrupted while waiting for {len(waiting)} chunks other processes compute in {out}; "
+                "run the same command again to resume") from None
+        waiting = [k for k in waiting if not attempt(k)]
+    bar.close()
     complete = len(pieces) == n_chunks
     for key in FIELDS:
         template = next(iter(pieces.values()))[key] if pieces else np.zeros((1,))
