@@ -9,25 +9,31 @@ from pathlib import Path
 
 __all__ = ["main"]
 
-SOBOL_CHUNK = 128
-"""Default simulations per checkpoint of ``jaxpd sobol``: about a minute of 91-cell simulations
-on two cores, so Ctrl-C or a crash loses at most that (the partial chunk is dropped)."""
+def _settings_args(p, rings: int | None = None):
+    """The options of :class:`jaxpd.Settings`, with its defaults (``rings`` overrides the lattice's)."""
+    from .params import Settings
+    from .scene import n_cells_for_rings
 
-
-def _settings_args(p):
-    p.add_argument("--rings", type=int, default=5, help="hexagonal rings of the lattice (default 5: 91 cells)")
-    p.add_argument("--g-inc", type=float, default=-0.02, help="shrink increment of Eq. (6) (default -0.02)")
-    p.add_argument("--tol", type=float, default=1e-7, help="relaxation tolerance (default 1e-7, from benchmarks/speed_vs_error.py)")
-    p.add_argument("--max-iterations", type=int, default=100_000, help="iteration cap per relaxation (default 100000)")
-    p.add_argument("--capacity", type=int, default=None, help="neighbour slots per cell (default: automatic)")
-    p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+    s = Settings()
+    rings = s.rings if rings is None else rings
+    p.add_argument("--rings", type=int, default=rings,
+                   help=f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
+    p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
+    p.add_argument("--tol", type=float, default=s.tol,
+                   help=f"relaxation tolerance (default {s.tol:g}, from benchmarks/speed_vs_error.py)")
+    p.add_argument("--max-iterations", type=int, default=s.max_iterations,
+                   help=f"iteration cap per relaxation (default {s.max_iterations})")
+    p.add_argument("--capacity", type=int, default=s.capacity, help="neighbour slots per cell (default: automatic)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default=s.dtype)
 
 
 def _point_args(p):
-    """One simulation's parameters and seed (``simulate``, ``animate``)."""
-    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ > 1 (Eq. 1)")
-    p.add_argument("--alpha", type=float, default=0.5, help="shrinkage α in (0, 1] (Eq. 7)")
-    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β >= 0 (Eq. 8)")
+    """One simulation's parameters (defaults those of :class:`jaxpd.Params`) and seed (``simulate``, ``animate``)."""
+    from .params import Params
+
+    p.add_argument("--delta", type=float, default=Params().delta, help="horizon factor δ > 1 (Eq. 1)")
+    p.add_argument("--alpha", type=float, default=Params().alpha, help="shrinkage α in (0, 1] (Eq. 7)")
+    p.add_argument("--beta", type=float, default=Params().beta, help="initial size spread β >= 0 (Eq. 8)")
     p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1]")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r)")
 
@@ -90,6 +96,9 @@ def _out(path, name="out"):
 
 
 def _parser():
+    from .params import Params
+    from .sobol import CHUNK
+
     parser = argparse.ArgumentParser(prog="jaxpd", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="one simulation: prints g and writes result.json, population.png")
@@ -104,7 +113,7 @@ def _parser():
     p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
     p.add_argument("--chunk-size", type=int, default=None,
-                   help=f"simulations per checkpoint chunk (default {SOBOL_CHUNK}; a resumed study keeps its own)")
+                   help=f"simulations per checkpoint chunk (default {CHUNK}; a resumed study keeps its own)")
     p.add_argument("--repair", action="store_true", help="recompute damaged checkpoints instead of refusing them")
     _layout_args(p)
     p.add_argument("--out", type=Path, default=Path("out/sobol"), help="output folder (resumes if rerun)")
@@ -116,8 +125,8 @@ def _parser():
     p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
     p.add_argument("--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations")
     p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
-    p.add_argument("--delta", type=float, default=1.08, help="horizon factor δ (held fixed)")
-    p.add_argument("--beta", type=float, default=0.5, help="initial size spread β (held fixed)")
+    p.add_argument("--delta", type=float, default=Params().delta, help="horizon factor δ (held fixed)")
+    p.add_argument("--beta", type=float, default=Params().beta, help="initial size spread β (held fixed)")
     p.add_argument("--seeds", type=int, default=64, help="seeds R averaged in the model (default 64)")
     p.add_argument("--method", choices=("surrogate", "relaxed"), default="surrogate",
                    help="surrogate (default) or relaxed (AD through the differentiable relaxation)")
@@ -202,16 +211,9 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_sobol(args) -> int:
-    import numpy as np
-
     from . import sobol
-    from .io import write_json, write_npz
-    from .scene import n_cells_for_rings
-    from .status import status_counts
-    from .study import run_study
-
     from .params import ParameterError
-    from .scene import _check_fraction
+    from .scene import _check_fraction, n_cells_for_rings
     from .study import stored_chunk_size
 
     settings = _settings(args)
@@ -219,72 +221,32 @@ def cmd_sobol(args) -> int:
     _integer(args, "sample-seed", 0)
     _check_fraction(args.d)
     _layout_check(args)
-    samples = sobol.sample(args.N, seed=args.sample_seed)
-    seeds = np.arange(args.R)
+    n_samples = len(sobol.sample(args.N, seed=args.sample_seed))
     _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
     stored = stored_chunk_size(args.out / "study")
     if args.chunk_size is None:
-        args.chunk_size = stored or SOBOL_CHUNK
+        args.chunk_size = stored or sobol.CHUNK
     _integer(args, "chunk-size", 1)
     if stored is not None and stored != args.chunk_size:
         raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
                              f"{stored}; leave --chunk-size out to resume it, or use a new --out")
     _out(args.out)
-    print(f"Sobol study: N = {args.N} (C = {len(samples)} samples) × R = {args.R} seeds = "
-          f"{len(samples) * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
-    study = run_study(samples, seeds, args.d, settings, args.out / "study", chunk_size=args.chunk_size,
-                      lanes=args.lanes, layout=args.layout, workers=args.workers, repair=args.repair)
-    g = np.asarray(study.data["g"])
-    status = np.asarray(study.data["status"])
-    n_failed = int(np.sum(status != 0))
-    write_npz(args.out / "g.npz", g=g, status=status, samples=samples, seeds=seeds,
-              names=np.asarray(sobol.NAMES))
-    undefined = []
-    keep = ("S1", "S1_conf", "ST", "ST_conf")
-    try:
-        m2 = sobol.analyze_method2(g)
-        method2 = {k: m2[k] for k in keep} | {"S1_std": m2["S1_std"], "ST_std": m2["ST_std"],
-                                              "n_seeds_used": m2["n_seeds_used"],
-                                              "n_blocks_dropped": m2["n_blocks_dropped"]}
-    except ValueError as exc:
-        m2, method2 = None, {"undefined": str(exc)}
-        undefined.append(f"Method 2: {exc}")
-    try:
-        m1 = sobol.analyze_method1(g)
-        method1 = {k: m1[k] for k in keep}
-    except ValueError as exc:
-        m1, method1 = None, {"undefined": str(exc)}
-        undefined.append(f"Method 1: {exc}")
-    record = {
-        "method1": method1,
-        "method2": method2,
-        "n_failed": n_failed,
-        "failed_by_status": status_counts(status),
-        "N": args.N, "C": int(len(samples)), "R": args.R, "d": args.d,
-        "n_cells": n_cells_for_rings(settings.rings),
-        "paper": sobol.PAPER,
-        "simulation_seconds": study.seconds,
-        "lane_utilisation": study.lane_utilisation,
-        "layout": study.layout,
-    }
-    write_json(args.out / "indices.json", record)
-    by_status = ", ".join(f"{k} {v}" for k, v in record["failed_by_status"].items() if v)
-    failed_text = f"{n_failed} of {g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
-    if undefined:
+    print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
+          f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
+    study = sobol.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
+                      chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                      repair=args.repair)
+    n_failed = study.record["n_failed"]
+    by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
+    failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
+    if not study.ok:
         print(f"{failed_text}; wrote {args.out / 'indices.json'} and {args.out / 'g.npz'} (g and status of every "
               "simulation)")
-        print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(undefined)}", file=sys.stderr)
+        print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(study.undefined)}", file=sys.stderr)
         return 3
-    Ns = [n for n in (2 ** k for k in range(2, 20)) if n <= args.N]
-    Rs = sorted(set(np.linspace(2, args.R, min(args.R - 1, 8)).astype(int))) if args.R > 1 else [1]
-    from .io import atomic_path
-
-    try:
-        with atomic_path(args.out / "convergence.png") as tmp:
-            sobol.plot_convergence(sobol.convergence(g, Ns, Rs), tmp)
-    except ValueError as exc:  # too few converged seeds for a panel
-        print(f"convergence plot skipped: {exc}")
-    print(sobol.table(m1, m2))
+    if study.convergence_skipped is not None:
+        print(f"convergence plot skipped: {study.convergence_skipped}")
+    print(sobol.table(study.method1, study.method2))
     print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
     return 0
@@ -307,15 +269,6 @@ def _values_arg(text: str, name: str):
         raise ParameterError(f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
 
 
-def _rings_default(p, rings):
-    from .scene import n_cells_for_rings
-
-    p.set_defaults(rings=rings)
-    for action in p._actions:
-        if action.dest == "rings":
-            action.help = f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)"
-
-
 def _sweep_parser(sub):
     p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against d)")
     p.add_argument("--figure", choices=("5", "6", "all"), default="all", help="which sweep to run (default all)")
@@ -336,8 +289,7 @@ def _sweep_parser(sub):
     p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder: sweep.json, PNGs (default out/sweep)")
     p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
     p.add_argument("--figures", type=Path, default=None, help="folder for the PNGs (default OUT)")
-    _settings_args(p)
-    _rings_default(p, 3)
+    _settings_args(p, rings=3)
     p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
 
 
@@ -350,8 +302,7 @@ def _animate_parser(sub):
     p.add_argument("--still", type=int, default=None, help="GIF frame saved as animation_frame.png (default the middle)")
     p.add_argument("--out", type=Path, default=Path("out/animate"), help="output folder (default out/animate)")
     p.add_argument("--figures", type=Path, default=None, help="folder for the GIF and PNGs (default OUT)")
-    _settings_args(p)
-    _rings_default(p, 3)
+    _settings_args(p, rings=3)
     p.description = "One simulation recording its relaxed states (Result.frames); nothing is re-run."
 
 

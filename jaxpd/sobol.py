@@ -9,22 +9,23 @@ not converge.
 * Method 1 (Marino et al. 2008): the mean of ``g`` over seeds per sample, then one analysis.
 
 ``D = 4``: ``δ, α, β`` of Table 1 and a dummy ``γ`` on ``[0, 1]`` that enters nothing, whose
-indices are the significance threshold of Marino et al. Pure NumPy/SALib/matplotlib: no JAX here.
+indices are the significance threshold of Marino et al. Sampling and analysis are pure
+NumPy/SALib/matplotlib; :func:`run` is the whole study (simulations through
+:func:`jaxpd.study.run_study`, both analyses, the files), as ``jaxpd sobol`` runs it.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from matplotlib.figure import Figure
-from SALib.analyze import sobol as sobol_analyze
-from SALib.sample import sobol as sobol_sample
-from scipy import stats
+from pathlib import Path
+from typing import NamedTuple
 
-from .params import PARAM_RANGES, ParameterError
+import numpy as np
+
+from .params import PARAM_RANGES, ParameterError, Settings
 
 __all__ = [
     "NAMES", "PAPER", "problem", "sample", "analyze_method1", "analyze_method2", "convergence",
-    "plot_convergence", "table", "salib_model",
+    "plot_convergence", "table", "salib_model", "CHUNK", "SobolStudy", "run",
 ]
 
 NAMES = ("delta", "alpha", "beta", "dummy")
@@ -62,6 +63,8 @@ def sample(N: int, seed: int = 0) -> np.ndarray:
     """
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N & (N - 1):
         raise ParameterError(f"N must be a positive power of two (Sobol balance), got N={N!r}")
+    from SALib.sample import sobol as sobol_sample  # SALib, scipy and matplotlib load when first used
+
     return sobol_sample.sample(problem(), int(N), calc_second_order=False, seed=seed)
 
 
@@ -76,6 +79,8 @@ def _as_g(g) -> np.ndarray:
 
 def _salib(y, num_resamples, conf_level, seed):
     # SALib ignores a falsy seed (0) and would draw from NumPy's global state: shift by one.
+    from SALib.analyze import sobol as sobol_analyze
+
     return sobol_analyze.analyze(
         problem(), y, calc_second_order=False, num_resamples=num_resamples,
         conf_level=conf_level, seed=seed + 1,
@@ -108,6 +113,8 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
     per = [_salib(blocks[r][complete[r]].reshape(-1), 2, conf_level, seed) for r in np.flatnonzero(ok)]
     R = len(per)
     out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
+    from scipy import stats
+
     q = stats.t.ppf(0.5 + conf_level / 2, R - 1) if R > 1 else np.nan
     for key in ("S1", "ST"):
         vals = np.array([p[key] for p in per])  # (R, D)
@@ -175,6 +182,8 @@ def plot_convergence(conv: dict, path) -> None:
     """Two panels like Fig. 4: indices against ``C`` (upper) and against ``R`` (lower); ``S``
     solid, ``T`` dashed, one colour per parameter."""
     colours = {"delta": "tab:blue", "alpha": "tab:red", "beta": "tab:green", "dummy": "tab:grey"}
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(7, 7), constrained_layout=True)
     axes = fig.subplots(2, 1)
     for ax, x, key, label in ((axes[0], conv["C"], "by_N", "C"), (axes[1], conv["R"], "by_R", "R")):
@@ -217,3 +226,104 @@ def salib_model(run):
         return g.T
 
     return f
+
+
+CHUNK = 128
+"""Default simulations per checkpoint of :func:`run` (and ``jaxpd sobol``): about a minute of
+91-cell simulations on two cores, so Ctrl-C or a crash loses at most that (the partial chunk is
+dropped)."""
+
+_KEEP = ("S1", "S1_conf", "ST", "ST_conf")
+
+
+class SobolStudy(NamedTuple):
+    """What :func:`run` computed and wrote. ``record`` is the content of ``indices.json``;
+    ``g``, ``status`` ``(R, C)``, ``samples`` ``(C, 4)`` and ``seeds`` ``(R,)`` that of ``g.npz``;
+    ``method1``/``method2`` the full analyses (``None`` where undefined, the reason in
+    ``undefined``); ``convergence_skipped`` why ``convergence.png`` was not drawn (``None`` when
+    it was); ``files`` the files written, in order."""
+
+    record: dict
+    g: np.ndarray
+    status: np.ndarray
+    samples: np.ndarray
+    seeds: np.ndarray
+    method1: dict | None
+    method2: dict | None
+    undefined: tuple[str, ...]
+    convergence_skipped: str | None
+    files: tuple[Path, ...]
+
+    @property
+    def ok(self) -> bool:
+        """Both methods' indices are defined."""
+        return not self.undefined
+
+
+def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol", *, sample_seed: int = 0,
+        chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
+        lanes: int | None = None, repair: bool = False, progress: bool = True) -> SobolStudy:
+    """The stochastic Sobol study of the paper: :func:`sample` ``(N, sample_seed)`` (``C = 6 N``
+    samples) × seeds ``0 … R − 1`` at death fraction ``d``, simulated by
+    :func:`jaxpd.study.run_study` with checkpoints in ``out/study`` (rerunning resumes;
+    ``chunk_size`` ``None`` keeps a begun study's own, else :data:`CHUNK`; ``layout``,
+    ``workers``, ``lanes``, ``repair``, ``progress`` as there), then Method 2 and Method 1.
+
+    Writes ``out/g.npz`` (g and status of every simulation, samples, seeds, names) and
+    ``out/indices.json`` (both methods, failures by status, sizes, the paper's numbers, timing,
+    layout) always, and ``out/convergence.png`` (Fig. 4, Method 2 against ``C`` and ``R``) when
+    both methods are defined and the seeds allow it. Indices that cannot be computed (too many
+    failed simulations) are not an exception: ``SobolStudy.undefined`` says why."""
+    from .io import atomic_path, write_json, write_npz
+    from .scene import n_cells_for_rings
+    from .status import status_counts
+    from .study import run_study, stored_chunk_size
+
+    out = Path(out)
+    samples = sample(N, seed=sample_seed)
+    seeds = np.arange(R)
+    if chunk_size is None:
+        chunk_size = stored_chunk_size(out / "study") or CHUNK
+    study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
+                      layout=layout, workers=workers, repair=repair, progress=progress)
+    g = np.asarray(study.data["g"])
+    status = np.asarray(study.data["status"])
+    write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(NAMES))
+    undefined = []
+    try:
+        m2 = analyze_method2(g)
+        method2 = {k: m2[k] for k in _KEEP} | {k: m2[k] for k in ("S1_std", "ST_std", "n_seeds_used",
+                                                                   "n_blocks_dropped")}
+    except ValueError as exc:
+        m2, method2 = None, {"undefined": str(exc)}
+        undefined.append(f"Method 2: {exc}")
+    try:
+        m1 = analyze_method1(g)
+        method1 = {k: m1[k] for k in _KEEP}
+    except ValueError as exc:
+        m1, method1 = None, {"undefined": str(exc)}
+        undefined.append(f"Method 1: {exc}")
+    record = {
+        "method1": method1,
+        "method2": method2,
+        "n_failed": int(np.sum(status != 0)),
+        "failed_by_status": status_counts(status),
+        "N": N, "C": int(len(samples)), "R": R, "d": d,
+        "n_cells": n_cells_for_rings(settings.rings),
+        "paper": PAPER,
+        "simulation_seconds": study.seconds,
+        "lane_utilisation": study.lane_utilisation,
+        "layout": study.layout,
+    }
+    write_json(out / "indices.json", record)
+    files, skipped = [out / "g.npz", out / "indices.json"], None
+    if not undefined:
+        Ns = [n for n in (2 ** k for k in range(2, 20)) if n <= N]
+        Rs = sorted(set(np.linspace(2, R, min(R - 1, 8)).astype(int))) if R > 1 else [1]
+        try:
+            with atomic_path(out / "convergence.png") as tmp:
+                plot_convergence(convergence(g, Ns, Rs), tmp)
+            files.append(out / "convergence.png")
+        except ValueError as exc:  # too few converged seeds for a panel
+            skipped = str(exc)
+    return SobolStudy(record, g, status, samples, seeds, m1, m2, tuple(undefined), skipped, tuple(files))

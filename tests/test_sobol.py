@@ -212,3 +212,20 @@ def test_table_has_paper_numbers(ishigami, design):
         assert rows[key].split()[-2:] == [p1, p2], key
     assert f"{m2['ST']['delta']:.2f} ± {m2['ST_conf']['delta']:.2f}" in rows["T_δ"]
     assert f"{m1['S1']['alpha']:.2f} ± {m1['S1_conf']['alpha']:.2f}" in rows["S_α"]
+
+
+def test_run_is_the_study_the_command_line_prints(tmp_path):
+    """sobol.run: the simulations, both methods and the files, returned as written."""
+    import json
+
+    from jaxpd import Settings
+
+    study = sobol.run(4, 2, 0.5, Settings(rings=1), tmp_path, progress=False)
+    assert study.ok and study.g.shape == study.status.shape == (2, 24) and study.samples.shape == (24, 4)
+    assert study.files == (tmp_path / "g.npz", tmp_path / "indices.json", tmp_path / "convergence.png")
+    assert all(f.exists() for f in study.files)
+    record = json.loads((tmp_path / "indices.json").read_text())
+    assert record["method2"]["ST"] == study.record["method2"]["ST"] == {n: study.method2["ST"][n] for n in NAMES}
+    assert record["n_failed"] == int(np.sum(study.status != 0)) and record["C"] == 24
+    with np.load(tmp_path / "g.npz") as f:
+        np.testing.assert_array_equal(f["g"], study.g)
