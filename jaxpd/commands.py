@@ -1,0 +1,395 @@
+"""The commands of ``jaxpd`` (:mod:`jaxpd.cli` parses the arguments): each checks every argument
+before any work, raising :class:`jaxpd.ParameterError` with one line naming it, then calls the
+API, writes its files and prints. Returns the exit code (0 done, 3 the result is undefined)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+__all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate"]
+
+
+def _settings(args):
+    from .params import Settings
+
+    return Settings(
+        g_inc=args.g_inc, tol=args.tol, max_iterations=args.max_iterations,
+        capacity=args.capacity, rings=args.rings, dtype=args.dtype,
+    ).validate()
+
+
+def _integer(args, name: str, minimum: int):
+    """``--name`` (attribute ``name`` with ``-`` as ``_``) must be an integer >= ``minimum``."""
+    from .params import ParameterError
+
+    value = getattr(args, name.replace("-", "_"))
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ParameterError(f"--{name} must be an integer >= {minimum}, got {value}")
+    return value
+
+
+def _finite(args, name: str):
+    import math
+
+    from .params import ParameterError
+
+    value = getattr(args, name.replace("-", "_"))
+    if not math.isfinite(value):
+        raise ParameterError(f"--{name} must be a finite number, got {value}")
+    return value
+
+
+def _check_memory(n_cells: int, settings, positions=None, *, workers=None, lanes=None, what=None):
+    """Refuse, before anything is built, a scene too large for this machine's memory."""
+    import os
+
+    from .neighbours import default_capacity
+    from .params import check_memory, most_partners
+
+    capacity = settings.capacity or default_capacity(n_cells)
+    if positions is not None:  # crowded scenes get more slots automatically
+        capacity = max(capacity, min(most_partners(positions, settings.material.r0), n_cells - 1))
+    parallel = lanes or workers or os.cpu_count() or 1
+    check_memory(n_cells, capacity, min(parallel, 64),
+                 what=what or ("the scene" if positions is not None else f"--rings {settings.rings}"))
+
+
+def _layout_check(args):
+    for name in ("workers", "lanes"):
+        if getattr(args, name, None) is not None:
+            _integer(args, name, 1)
+
+
+def _out(path, name="out"):
+    from .io import check_output_dir
+
+    return check_output_dir(path, name)
+
+
+def _values_arg(text: str, name: str):
+    """A list of numbers: ``"0.3,0.5,1"`` or ``"lo:hi:n"`` (``n`` evenly spaced, ends included)."""
+    import numpy as np
+
+    from .params import ParameterError
+
+    try:
+        if ":" in text:
+            lo, hi, n = text.split(":")
+            if int(n) < 1:
+                raise ValueError
+            return [float(v) for v in np.round(np.linspace(float(lo), float(hi), int(n)), 6)]
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
+
+
+def _read_csv(path):
+    """Observations from a CSV file with a header line ``d,g`` and at least one row of numbers."""
+    import warnings
+
+    import numpy as np
+
+    from .params import ParameterError
+
+    if not path.is_file():
+        raise ParameterError(f"--csv {path} is not a readable file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty file or a ragged row is an error, not a warning
+            table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+        d, observed = np.atleast_1d(table["d"]), np.atleast_1d(table["g"])
+    except Exception as exc:
+        raise ParameterError(f"--csv {path} must be a CSV file with a header line 'd,g' and rows of numbers "
+                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    if d.size == 0:
+        raise ParameterError(f"--csv {path} holds no observations (a header line 'd,g', then one row per d)")
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(observed))):
+        raise ParameterError(f"--csv {path}: every d and g must be a number (found an empty or non-numeric cell)")
+    return observed, d
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    from .io import write_json
+    from .params import Params, validate_params
+    from .scene import draw_noise, load_scene, n_cells_for_rings
+    from .simulate import simulate
+    from .status import Status
+
+    settings = _settings(args)
+    params = validate_params(Params(args.delta, args.alpha, args.beta))
+    if args.scene is not None:
+        positions, noise = load_scene(args.scene)
+        d = float(np.mean(noise.dying))
+    else:
+        _check_memory(n_cells_for_rings(settings.rings), settings)
+        positions, d = None, args.d
+        noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), d)
+    n_cells = len(noise.omega)
+    if positions is not None:
+        _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")
+    _out(args.out)
+    t0 = time.perf_counter()
+    result = simulate(params, noise, settings, positions)
+    g = float(result.g)
+    seconds = time.perf_counter() - t0
+    status = Status.of(result.status)
+    out = args.out
+    record = {
+        "g": g,
+        "status": status.name.lower(),
+        "message": status.message,
+        "params": {"delta": args.delta, "alpha": args.alpha, "beta": args.beta, "d": d},
+        "seed": None if args.scene else args.seed,
+        "scene": str(args.scene) if args.scene else f"hexagonal lattice, rings={settings.rings}",
+        "n_cells": n_cells,
+        "n_dying": int(np.sum(noise.dying)),
+        "n_survivors": int(np.sum(result.alive)),
+        "load_steps": int(result.load_steps),
+        "relaxations": int(result.relaxations),
+        "dr_iterations": int(result.dr_iterations),
+        "residual": float(result.residual),
+        "F": np.asarray(result.F),
+        "J": float(result.J),
+        "max_neighbours": int(result.max_neighbours),
+        "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
+                     "dtype": settings.dtype, "capacity": settings.capacity},
+        "seconds": seconds,
+    }
+    write_json(out / "result.json", record)
+    from .plots import plot_population
+
+    plot_population(result, noise.dying, out / "population.png",
+                    title=f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}")
+    g_text = f"{g:.6f}" if np.isfinite(g) else "undefined (NaN)"
+    print(f"g = {g_text}   status: {status.name.lower()} ({status.message})")
+    print(f"{n_cells} cells, {record['n_survivors']} survivors, {record['load_steps']} load steps, "
+          f"{record['dr_iterations']} relaxation iterations, {seconds:.2f} s")
+    print(f"wrote {out / 'result.json'} and {out / 'population.png'}")
+    return 0 if status.ok else 3
+
+
+def cmd_sobol(args) -> int:
+    from . import sobol
+    from .params import ParameterError
+    from .scene import _check_fraction, n_cells_for_rings
+    from .study import stored_chunk_size
+
+    settings = _settings(args)
+    _integer(args, "R", 1)
+    _integer(args, "sample-seed", 0)
+    _check_fraction(args.d)
+    _layout_check(args)
+    n_samples = len(sobol.sample(args.N, seed=args.sample_seed))
+    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    stored = stored_chunk_size(args.out / "study")
+    if args.chunk_size is None:
+        args.chunk_size = stored or sobol.CHUNK
+    _integer(args, "chunk-size", 1)
+    if stored is not None and stored != args.chunk_size:
+        raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
+                             f"{stored}; leave --chunk-size out to resume it, or use a new --out")
+    _out(args.out)
+    print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
+          f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
+    study = sobol.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
+                      chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                      repair=args.repair)
+    n_failed = study.record["n_failed"]
+    by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
+    failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
+    if not study.ok:
+        print(f"{failed_text}; wrote {args.out / 'indices.json'} and {args.out / 'g.npz'} (g and status of every "
+              "simulation)")
+        print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(study.undefined)}", file=sys.stderr)
+        return 3
+    if study.convergence_skipped is not None:
+        print(f"convergence plot skipped: {study.convergence_skipped}")
+    print(sobol.table(study.method1, study.method2))
+    print(f"{failed_text} (left out, not averaged in)")
+    print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from . import sweeps
+    from .io import write_json
+    from .params import ParameterError
+
+    import numpy as np
+
+    from .params import Params, validate_params
+    from .scene import _check_fraction, n_cells_for_rings
+
+    settings = _settings(args)
+    _integer(args, "seeds", 1)
+    _integer(args, "seed-start", 0)
+    _integer(args, "chunk-size", 1)
+    _layout_check(args)
+    if not 0.0 < args.holdout < 1.0:
+        raise ParameterError(f"--holdout must lie in (0, 1), got {args.holdout}")
+    # every list and every point is checked before the first simulation
+    alphas, deltas, betas = (_values_arg(getattr(args, n), n) for n in ("alphas", "deltas", "betas"))
+    ds, fig6_alphas = _values_arg(args.ds, "ds"), _values_arg(args.fig6_alphas, "fig6-alphas")
+    for name, values in (("alphas", alphas), ("deltas", deltas), ("betas", betas), ("ds", ds),
+                         ("fig6-alphas", fig6_alphas)):
+        if not values or not all(np.isfinite(values)):
+            raise ParameterError(f"--{name} must list finite numbers, got {getattr(args, name.replace('-', '_'))!r}")
+    for name in ("delta-fixed", "beta-fixed", "fig6-delta", "fig6-beta"):
+        _finite(args, name)
+    def check(names, what):
+        try:
+            what()
+        except ParameterError as exc:
+            raise ParameterError(f"{names}: {exc}") from None
+
+    if args.figure in ("5", "all"):
+        rows = np.asarray([(dl, a, args.beta_fixed) for dl in deltas for a in alphas]
+                          + [(args.delta_fixed, a, b) for b in betas for a in alphas])
+        check("--alphas, --deltas, --betas, --delta-fixed, --beta-fixed",
+              lambda: validate_params(Params(rows[:, 0], rows[:, 1], rows[:, 2])))
+    if args.figure in ("6", "all"):
+        check("--ds", lambda: [_check_fraction(d) for d in ds])
+        check("--fig6-alphas, --fig6-delta, --fig6-beta",
+              lambda: validate_params(Params(np.full(len(fig6_alphas), args.fig6_delta), np.asarray(fig6_alphas),
+                                             np.full(len(fig6_alphas), args.fig6_beta))))
+    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+    figures = _out(args.figures, "figures") if args.figures else None
+    cache = _out(args.cache, "cache") if args.cache else None
+    out = _out(args.out)
+    cache, figures = cache or out / "cache", figures or out
+    common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
+    record = {"size": {"rings": settings.rings, "seeds": seeds},
+              "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
+                           "dtype": settings.dtype, "capacity": settings.capacity},
+              "cache": str(cache)}
+    written = []
+    if args.figure in ("5", "all"):
+        s5 = sweeps.sweep_alpha(alphas, deltas, betas, seeds, settings, cache,
+                                delta_fixed=args.delta_fixed, beta_fixed=args.beta_fixed, **common)
+        record["fig5"] = sweeps.record_alpha(s5)
+        written.append(sweeps.plot_fig5(s5, figures / "sweep_fig5.png"))
+        print(f"Fig. 5: {len(s5.alphas)} alphas × ({len(s5.delta_curves)} deltas + {len(s5.beta_curves)} betas) × "
+              f"{len(seeds)} seeds on {s5.n_cells} cells; {s5.computed_chunks} of {s5.n_chunks} chunks computed, "
+              f"{record['fig5']['n_failed']} simulations did not converge (left out of the means)")
+    if args.figure in ("6", "all"):
+        s6 = sweeps.sweep_death(ds, fig6_alphas, seeds, settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common)
+        try:
+            sur = sweeps.fit_surrogate(s6, holdout=args.holdout)
+        except ValueError as exc:
+            print(f"surrogate skipped: {exc}")
+            sur = None
+        record["fig6"] = sweeps.record_death(s6, sur)
+        written.append(sweeps.plot_fig6(s6, sur, figures / "sweep_fig6.png"))
+        below = record["fig6"]["below_A2"]
+        print(f"Fig. 6: {len(s6.ds)} d × {len(s6.alphas)} alphas × {len(seeds)} seeds on {s6.n_cells} cells; "
+              f"{s6.computed_chunks} of {s6.n_chunks} chunks computed, {record['fig6']['n_failed']} did not converge")
+        if sur is not None:
+            e = sur.fit_error
+            print(f"surrogate: held-out RMSE {e['holdout_rmse']:.4f} (max {e['holdout_max_abs']:.4f}) on "
+                  f"{e['n_test']} points; smoothing {sur.smoothing:g}")
+        print(f"{len(below)} points with the seed mean below A2" + (": " + ", ".join(
+            f"α={b['alpha']:g} d={b['d']:.3f} (by {b['margin']:.3f})" for b in below) if below else ""))
+    write_json(out / "sweep.json", record)
+    print("wrote " + ", ".join(str(p) for p in [out / "sweep.json", *written]))
+    return 0
+
+
+def cmd_animate(args) -> int:
+    import numpy as np
+
+    from .animate import animate
+    from .io import write_json
+    from .params import Params
+    from .scene import draw_noise, n_cells_for_rings
+    from .status import Status
+
+    from .params import ParameterError, validate_params
+
+    settings = _settings(args)
+    validate_params(Params(args.delta, args.alpha, args.beta))
+    _integer(args, "frames", 2)
+    _integer(args, "frame-every", 1)
+    if not (_finite(args, "fps") > 0):
+        raise ParameterError(f"--fps must be > 0, got {args.fps}")
+    if args.still is not None and not -args.frames <= args.still < args.frames:
+        raise ParameterError(f"--still must index one of the at most {args.frames} GIF frames "
+                             f"(-{args.frames} … {args.frames - 1}), got {args.still}")
+    _check_memory(n_cells_for_rings(settings.rings), settings, workers=1)
+    noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), args.d)
+    figures = _out(args.figures, "figures") if args.figures else args.out
+    _out(args.out)
+    a = animate(Params(args.delta, args.alpha, args.beta), noise, settings, figures, n_frames=args.frames,
+                fps=args.fps, frame_every=args.frame_every, still=args.still)
+    status = Status.of(a.result.status)
+    g = float(a.result.g)
+    write_json(args.out / "animation.json", {
+        "g": g, "status": status.name.lower(), "params": {"delta": args.delta, "alpha": args.alpha,
+                                                          "beta": args.beta, "d": args.d},
+        "seed": args.seed, "rings": settings.rings, "n_cells": len(noise.omega), "n_frames": a.n_frames,
+        "frame_load_steps": a.load_steps, "load_steps": int(a.result.load_steps),
+        "files": [str(a.gif), str(a.snapshot), str(a.frame)]})
+    g_text = f"{g:.6f}" if np.isfinite(g) else "undefined (NaN)"
+    print(f"g = {g_text}   status: {status.name.lower()};  {a.n_frames} frames over {int(a.result.load_steps)} load steps")
+    print(f"wrote {a.gif}, {a.snapshot}, {a.frame}, {args.out / 'animation.json'}")
+    return 0 if status.ok else 3
+
+
+def cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from .calibrate import calibrate
+    from .io import write_json
+    from .params import ParameterError
+    from .plots import plot_calibration
+
+    from .calibrate import _observations
+    from .params import Params, validate_params
+    from .scene import n_cells_for_rings
+
+    settings = _settings(args)
+    if args.method == "relaxed":
+        import dataclasses
+
+        settings = dataclasses.replace(settings, removal_window=args.removal_window,
+                                       horizon_edge=args.horizon_edge).validate()
+    if args.csv is not None:
+        observed, d = _read_csv(args.csv)
+    elif args.observed_g is None:
+        raise ParameterError("give --observed-g (with --d) or --csv")
+    else:
+        observed, d = np.asarray(args.observed_g), np.asarray(args.d)
+    observed, d = _observations(observed, d)
+    _integer(args, "seeds", 2)
+    _integer(args, "steps", 1)
+    if args.method == "surrogate":
+        _integer(args, "grid", 6)  # the surrogate's degree 4 in alpha needs 6 values (one held out to test)
+    _layout_check(args)
+    validate_params(Params(args.delta, 0.5, args.beta))
+    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    _out(args.out)
+    work = f"{args.grid} α values" if args.method == "surrogate" else "each optimiser step"
+    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {work} "
+          f"of {settings.rings} rings ({args.method})")
+    fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method=args.method, seeds=args.seeds,
+                    settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes)
+    record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
+              "method": fit.method, "converged": fit.converged, "message": fit.message, "delta": args.delta, "beta": args.beta,
+              "observed": {"d": np.asarray(d), "g": np.asarray(observed)}, "seeds": args.seeds,
+              "reachable": fit.reachable, "group_alphas": fit.group_alphas, "history": fit.history,
+              "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None}
+    write_json(args.out / "fit.json", record)
+    plot_calibration(fit, observed, d, args.out / "fit.png")
+    print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
+    print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
+    if not fit.converged:
+        print(f"jaxpd calibrate: error: the fit did not converge, alpha is undefined: {fit.message}", file=sys.stderr)
+        return 3
+    return 0
+
+
+COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol, "sweep": cmd_sweep, "animate": cmd_animate,
+            "calibrate": cmd_calibrate}
