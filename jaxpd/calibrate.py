@@ -7,8 +7,8 @@ bounds through ``α = lo + (hi − lo) sigmoid(θ)``; L-BFGS (optax) runs until 
 ``steps``. The uncertainty is the spread of the estimates from disjoint groups of seeds (each
 with its own surrogate, no new simulations), divided by ``√groups``.
 
-``method="relaxed"``: at every step simulate the differentiable relaxation of the model
-(``Settings.removal_window``, ``horizon_edge``) with ``R`` seeds at the current α, with the AD
+``method="relaxed"`` (experimental, API only: :mod:`jaxpd.experimental`): at every step simulate
+the differentiable relaxation of the model (``Settings.removal_window``, ``horizon_edge``) with ``R`` seeds at the current α, with the AD
 derivative ``∂g/∂α`` of every simulation (``Settings(derivatives=True)``), and take an optax
 L-BFGS step (no line search: each evaluation is a batch of simulations; steps in θ clipped to
 ±1) on the loss with the seed means of ``g`` and ``∂g/∂α``. The seeds stay the same at every
@@ -176,6 +176,12 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
               steps: int = 50, tol: float = 1e-5, groups: int = 4, lanes: int | None = None,
               means: SeedMeans | None = None) -> Calibration:
     """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` (see the module docstring).
+
+    ``method="surrogate"`` (the default, and what ``jaxpd calibrate`` runs) differentiates a
+    surrogate of the seed mean. ``method="relaxed"`` is experimental (:mod:`jaxpd.experimental`):
+    it needs ``Settings(removal_window > 0 and/or horizon_edge > 0)``, and because the seed-mean
+    AD derivative of the relaxed model vanishes it stops and says so in ``message`` rather than
+    move α (README, "Derivatives and calibration").
 
     ``seeds``: a count (seeds ``0 … R−1``) or the list of seeds to simulate with; ``means``:
     precomputed :func:`jaxpd.surrogate.seed_means` on the α grid (skips the simulations)."""

@@ -73,17 +73,14 @@ def _parser():
     _sweep_parser(sub)
     _animate_parser(sub)
 
-    p = sub.add_parser("calibrate", help="fit alpha to observed population shrinkage g (one value or a g(d) curve)")
+    p = sub.add_parser("calibrate", help="fit alpha to observed population shrinkage g (one value or a g(d) curve) "
+                                         "through a surrogate of the seed-mean g")
     p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
     p.add_argument("--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations")
     p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
     p.add_argument("--delta", type=float, default=Params().delta, help="horizon factor δ (held fixed)")
     p.add_argument("--beta", type=float, default=Params().beta, help="initial size spread β (held fixed)")
     p.add_argument("--seeds", type=int, default=64, help="seeds R averaged in the model (default 64)")
-    p.add_argument("--method", choices=("surrogate", "relaxed"), default="surrogate",
-                   help="surrogate (default) or relaxed (AD through the differentiable relaxation)")
-    p.add_argument("--removal-window", type=float, default=0.2, help="method relaxed: removal fade window w")
-    p.add_argument("--horizon-edge", type=float, default=0.1, help="method relaxed: smooth horizon edge ε")
     p.add_argument("--grid", type=int, default=15, help="α values simulated for the surrogate")
     p.add_argument("--steps", type=int, default=50, help="most optimiser steps")
     p.add_argument("--lanes", type=int, default=None, help="worker lanes per device")

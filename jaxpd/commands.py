@@ -351,11 +351,6 @@ def cmd_calibrate(args) -> int:
     from .scene import n_cells_for_rings
 
     settings = _settings(args)
-    if args.method == "relaxed":
-        import dataclasses
-
-        settings = dataclasses.replace(settings, removal_window=args.removal_window,
-                                       horizon_edge=args.horizon_edge).validate()
     if args.csv is not None:
         observed, d = _read_csv(args.csv)
     elif args.observed_g is None:
@@ -365,16 +360,14 @@ def cmd_calibrate(args) -> int:
     observed, d = _observations(observed, d)
     _integer(args, "seeds", 2)
     _integer(args, "steps", 1)
-    if args.method == "surrogate":
-        _integer(args, "grid", 6)  # the surrogate's degree 4 in alpha needs 6 values (one held out to test)
+    _integer(args, "grid", 6)  # the surrogate's degree 4 in alpha needs 6 values (one held out to test)
     _layout_check(args)
     validate_params(Params(args.delta, 0.5, args.beta))
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
     _out(args.out)
-    work = f"{args.grid} α values" if args.method == "surrogate" else "each optimiser step"
-    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {work} "
-          f"of {settings.rings} rings ({args.method})")
-    fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method=args.method, seeds=args.seeds,
+    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
+          f"of {settings.rings} rings (surrogate)")
+    fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method="surrogate", seeds=args.seeds,
                     settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes)
     record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
               "method": fit.method, "converged": fit.converged, "message": fit.message, "delta": args.delta, "beta": args.beta,

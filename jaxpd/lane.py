@@ -22,7 +22,7 @@ from .forces import Bonds, bonds, force_density, pairwise_stiffness_bound, resid
 from .neighbours import Neighbours, measure_horizon
 from .params import Params, Settings
 from .adr import ADRState, adr_init, adr_step
-from .relaxation import bond_weights, fade, removal_floor
+from .experimental.relaxation import bond_weights, fade, removal_floor
 from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames,
                     zero_tangent)
 from .status import Status

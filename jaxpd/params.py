@@ -104,7 +104,7 @@ class Settings:
     - ``dtype``: ``"float64"`` or ``"float32"``.
     - ``removal_window``: 0 (the paper's model) or the width ``w`` of the differentiable
       relaxation: dying cells shrink to ``α − w/2`` and fade out of their bonds smoothly while
-      ``1 + g`` crosses ``[α − w/2, α + w/2]`` (see :mod:`jaxpd.relaxation`).
+      ``1 + g`` crosses ``[α − w/2, α + w/2]`` (experimental: :mod:`jaxpd.experimental.relaxation`).
     - ``horizon_edge``: 0 (the paper's model) or the relative width ``ε`` of a smooth horizon
       edge, a bond weight falling from 1 at ``(1 − ε) δ*`` to 0 at ``δ*``, frozen per load step.
     - ``frames``: record the relaxed population (positions, sizes, alive) at up to ``frames``

@@ -15,7 +15,7 @@ from .deformation import population_growth
 from .forces import bonds, force_density
 from .neighbours import Neighbours
 from .params import Settings
-from .relaxation import bond_weights, fade
+from .experimental.relaxation import bond_weights, fade
 from .state import N_DIRECTIONS, Lane
 from .status import Status
 

@@ -82,7 +82,7 @@ def test_unreachable_observation_names_the_range(means):
 RELAXED = Settings(rings=2, removal_window=0.2, horizon_edge=0.1)
 
 
-def test_relaxed_calibration_reports_that_its_gradient_vanishes(tmp_path):
+def test_relaxed_calibration_reports_that_its_gradient_vanishes():
     """Method "relaxed": AD through the relaxation, averaged over the seeds. Its seed-mean
     ∂g/∂α is ~0 (the relaxation does not carry α into the final equilibrium), although the seed
     mean rises with α (test above); the fit must say so instead of claiming convergence."""
@@ -90,14 +90,24 @@ def test_relaxed_calibration_reports_that_its_gradient_vanishes(tmp_path):
     assert fit.method == "relaxed" and fit.surrogate is None and not fit.converged
     assert "does not carry alpha" in fit.message and fit.steps == 0
     assert abs(fit.history["dloss_dalpha"][0]) < 1e-6 and fit.reachable == []
+
+
+def test_command_line_calibrates_through_the_surrogate_only(tmp_path, capsys):
+    """The relaxed route is experimental (jaxpd.experimental): the API has it, the command line
+    does not. A fit that did not converge is written and exits 3: alpha is undefined."""
     from jaxpd.cli import main
 
+    for option in (["--method", "relaxed"], ["--removal-window", "0.2"], ["--horizon-edge", "0.1"]):
+        with pytest.raises(SystemExit) as exc:
+            main(["calibrate", "--observed-g", "-0.2", *option])
+        assert exc.value.code == 2 and "unrecognized arguments" in capsys.readouterr().err
     out = tmp_path / "fit"
-    # the command line writes what it found and exits 3: alpha is undefined when the fit did not converge
-    assert main(["calibrate", "--observed-g", "-0.2", "--d", "0.5", "--seeds", "8", "--rings", "2",
-                 "--method", "relaxed", "--steps", "5", "--out", str(out)]) == 3
-    assert (out / "fit.png").stat().st_size > 10_000 and "does not carry alpha" in (out / "fit.json").read_text()
-    assert json.loads((out / "fit.json").read_text())["converged"] is False
+    assert main(["calibrate", "--observed-g", "-0.15", "--d", "0.6", "--seeds", "4", "--grid", "6", "--rings", "2",
+                 "--steps", "1", "--out", str(out)]) == 3
+    assert "the fit did not converge" in capsys.readouterr().err
+    assert (out / "fit.png").stat().st_size > 10_000
+    record = json.loads((out / "fit.json").read_text())
+    assert record["converged"] is False and record["method"] == "surrogate" and record["steps"] == 1
 
 
 def test_relaxed_calibration_needs_a_relaxation():

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .neighbours import Neighbours, horizon
+from ..neighbours import Neighbours, horizon
 
 __all__ = ["smoothstep", "removal_floor", "fade", "bond_weights"]
 
