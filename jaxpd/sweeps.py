@@ -23,7 +23,7 @@ Each study lives in its own folder under ``cache`` named by a hash of its argume
 physics code (:func:`jaxpd.study.code_hash`), so a rerun with the same arguments reads every
 chunk from disk (``computed_chunks == 0``), and a run with different arguments, or after an edit
 of the physics, computes afresh in a new folder instead of colliding with (or being refused by)
-an old one.
+an old one. :func:`plot_fig5` and :func:`plot_fig6` (drawn in :mod:`jaxpd.plots`) are the figures.
 """
 
 from __future__ import annotations
@@ -34,11 +34,10 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from . import __version__
-from .io import save_figure
 from .params import ParameterError, Params, Settings, validate_params
+from .plots import plot_fig5, plot_fig6  # the pictures of the sweeps are drawn in jaxpd.plots
 from .scene import _check_fraction, n_cells_for_rings
 from .status import Status, status_counts
 from .study import code_hash, run_study
@@ -388,76 +387,3 @@ def record_death(s: DeathSweep, surrogate: Surrogate | None = None) -> dict:
         rec["surrogate"] = {"kind": "scipy.interpolate.RBFInterpolator", "kernel": surrogate.kernel,
                             "smoothing": surrogate.smoothing, "degree": 1, **surrogate.fit_error}
     return rec
-
-
-# --------------------------------------------------------------------------- pictures
-
-
-def _errorbars(ax, curves: dict, label, fmt):
-    for i, (v, c) in enumerate(curves.items()):
-        failed = int(c.n_failed.sum())
-        text = label.format(v) + (f" ({failed} failed)" if failed else "")
-        ax.errorbar(c.x, c.mean, yerr=np.nan_to_num(c.std), fmt=fmt, ms=4, capsize=3, lw=1.2, label=text)
-
-
-def plot_fig5(s: AlphaSweep, path):
-    """Fig. 5: upper, ``g`` against ``α`` for each ``δ``; lower, for each ``β``; mean ± std."""
-    fig = Figure(figsize=(6.4, 7.2), constrained_layout=True)
-    axes = fig.subplots(2, 1, sharex=True)
-    _errorbars(axes[0], s.delta_curves, "δ = {:g}", "-o")
-    _errorbars(axes[1], s.beta_curves, "β = {:g}", "-s")
-    axes[0].set_title(f"β = {s.beta_fixed:g}, d = {s.d:g}: δ varied")
-    axes[1].set_title(f"δ = {s.delta_fixed:g}, d = {s.d:g}: β varied")
-    for ax in axes:
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylabel("population growth g")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[1].set_xlabel("cell shrinkage α")
-    fig.suptitle(f"{s.n_cells} cells, mean ± std over {len(s.seeds)} seeds", fontsize=10)
-    save_figure(fig, path, dpi=100)
-    return path
-
-
-def plot_fig6(s: DeathSweep, surrogate: Surrogate | None, path):
-    """Fig. 6: upper, ``g`` against the dying fraction for each ``α`` with A1 (dashed) and A2
-    (solid); lower, the surrogate ``g(d, α)`` as a contour with the sweep points."""
-    fig = Figure(figsize=(6.4, 8.0), constrained_layout=True)
-    axes = fig.subplots(2, 1)
-    ax = axes[0]
-    _errorbars(ax, s.curves, "α = {:g}", "-o")
-    dd = np.linspace(0.0, max(0.95, float(s.d_effective.max())), 100)
-    ax.plot(dd, a1(dd), "k--", lw=1, label="A1: g = 0")
-    ax.plot(dd, a2(dd), "k-", lw=1, label="A2: g = √(1−d) − 1")
-    ax.set_xlabel("fraction of dying cells d = round(dN)/N")
-    ax.set_ylabel("population growth g")
-    ax.set_title(f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds",
-                 fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax = axes[1]
-    if surrogate is not None:
-        gd = np.linspace(s.d_effective.min(), s.d_effective.max(), 80)
-        ga = np.linspace(s.alphas.min(), s.alphas.max(), 80)
-        D, A = np.meshgrid(gd, ga)
-        G = surrogate.predict(D, A)
-        cs = ax.contourf(D, A, G, levels=14, cmap="viridis")
-        ax.contour(D, A, G, levels=cs.levels, colors="k", linewidths=0.3)
-        fig.colorbar(cs, ax=ax, label="g (surrogate)")
-        e = surrogate.fit_error
-        ax.set_title(f"RBF surrogate (thin-plate, smoothing {surrogate.smoothing:g}); held-out RMSE "
-                     f"{e['holdout_rmse']:.3f} on {e['n_test']} points", fontsize=9)
-    else:
-        ax.set_title("surrogate skipped (too few points)", fontsize=9)
-    for i, (a, c) in enumerate(s.curves.items()):
-        ax.plot(c.x, np.full_like(c.x, a), "o", ms=4, mfc="w", mec="k", mew=0.5, clip_on=False,
-                label="sweep points" if i == 0 else None)
-    if surrogate is not None:
-        held = surrogate.fit_error["holdout_points"]
-        ax.plot([h["d"] for h in held], [h["alpha"] for h in held], "x", color="r", ms=7, mew=1.5, clip_on=False,
-                label="held out (error test)")
-    ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
-    ax.set_xlabel("fraction of dying cells d")
-    ax.set_ylabel("cell shrinkage α")
-    save_figure(fig, path, dpi=100)
-    return path
