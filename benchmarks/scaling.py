@@ -19,7 +19,7 @@ Writes ``benchmarks/results/scaling.json`` and prints tables:
    the cell list (the same ``g`` is expected: both give the same neighbour lists).
 
 Settings are the defaults of :class:`jaxpd.Settings` except ``max_iterations`` (200,000 per
-relaxation: from ~470 cells some relaxations need more than the default 20,000 at the default
+relaxation: from ~470 cells some relaxations need more than the default 100,000 at the default
 ``tol``, and a run stopped at the cap measures nothing; ``--tol`` and ``--max-iterations``
 change them). Compilation is excluded: every compiled shape is warmed up by a short job first
 (α = 1, β = 0: one load step). Run ``python benchmarks/scaling.py`` (about 10 minutes on 2

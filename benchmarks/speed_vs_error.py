@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import importlib.metadata
 import os
 import platform
@@ -65,8 +64,6 @@ from jaxpd.status import status_counts  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
 from jaxpd.scene import n_cells_for_rings  # noqa: E402
 
-_simulate_module = importlib.import_module("jaxpd.simulate")
-
 RESULTS = Path(__file__).resolve().parent / "results"
 
 # Table 1's box: the centre, the hard corner (strong shrinkage, long horizon, wide sizes), and
@@ -83,13 +80,6 @@ DEFAULT_G_INC = -0.02
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _cache_size() -> int | None:
-    try:
-        return int(_simulate_module._run_queue_jit._cache_size())
-    except Exception:  # pragma: no cover - private API
-        return None
 
 
 def _versions() -> dict:
@@ -148,11 +138,8 @@ def _call(samples, noises, settings, lanes):
 
 def run_setting(samples, noises, settings: Settings, lanes, label: str) -> dict:
     """Compile (warm-up on the same shape), then one timed batched call."""
-    before = _cache_size()
     t_warm, _, _, _ = _call(_cheap(samples), noises, settings, lanes)
-    c0 = _cache_size()
     seconds, cpu, b, g = _call(samples, noises, settings, lanes)
-    c1 = _cache_size()
     r = b.result
     status = np.asarray(r.status)
     out = {
@@ -161,8 +148,6 @@ def run_setting(samples, noises, settings: Settings, lanes, label: str) -> dict:
         "seconds": seconds,
         "cpu_seconds": cpu,
         "compile_s": t_warm,
-        "compiled_in_warmup": (c0 - before) if None not in (before, c0) else None,
-        "compiles_during_timed": (c1 - c0) if None not in (c0, c1) else None,
         "relaxation_iterations": int(np.sum(np.asarray(r.dr_iterations))),
         "relaxation_iterations_per_point": np.sum(np.asarray(r.dr_iterations), axis=0),
         "lane_iterations_per_point": np.sum(np.asarray(r.lane_iterations), axis=0),
@@ -265,7 +250,6 @@ def part1(args) -> dict:
             "n_failed": run["n_failed"],
             "n_sims": run["n_sims"], "status_counts": run["status_counts"],
             "cpu_seconds": run["cpu_seconds"], "compile_s": run["compile_s"],
-            "compiles_during_timed": run["compiles_during_timed"],
             "relaxation_iterations": run["relaxation_iterations"],
             "lanes": run["lanes"], "lane_utilisation": run["lane_utilisation"],
             "loop_iterations": run["loop_iterations"],
