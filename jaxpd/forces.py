@@ -57,7 +57,7 @@ def bonds(size, alive, nbrs: Neighbours, material: Material, own_weight=1.0, dua
 
     (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``; (A.3): ``ΔV_k = (1 + g_k)^3 ΔV0``.
     ``own_weight``/``dual_weight`` (per slot) scale the bonds for the differentiable
-    relaxation of the model (:mod:`jaxpd.relaxation`); 1 in the paper's model."""
+    relaxation of the model (:mod:`jaxpd.experimental.relaxation`); 1 in the paper's model."""
     n = size.shape[0]
     valid = (nbrs.idx < n) & gather(alive, nbrs.idx, False) & alive[:, None]
     size_k = gather(size, nbrs.idx, 1.0)

@@ -7,12 +7,14 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import socket
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_json", "write_npz", "to_jsonable", "atomic_path", "save_figure", "check_output_dir"]
+__all__ = ["write_json", "write_npz", "to_jsonable", "atomic_path", "save_figure", "check_output_dir", "ChunkClaim"]
 
 
 def _umask() -> int:
@@ -108,3 +110,62 @@ def write_json(path, obj):
 
 def write_npz(path, **arrays):
     return _atomic(path, lambda f: np.savez(f, **arrays))
+
+
+class ChunkClaim:
+    """An atomic claim on one piece of work (a study's chunk) by one process, so that processes
+    sharing a folder (without ``jax.distributed``) help each other instead of repeating work: the
+    claim file (``chunk_XXXXX.claim``) is created with ``O_CREAT | O_EXCL`` (one winner) and holds the
+    claimant's host, pid and time. A claim expires when its process is gone (same host) or when
+    it is older than ``timeout`` seconds (any host), so a crash never blocks a chunk for good;
+    it is removed when the chunk is written or the process stops."""
+
+    def __init__(self, path: Path, timeout: float):
+        self.path, self.timeout, self.held = path, float(timeout), False
+
+    def _stale(self) -> bool:
+        try:
+            info = json.loads(self.path.read_text())
+            age = time.time() - float(info["time"])
+            if info.get("host") == socket.gethostname():
+                try:
+                    os.kill(int(info["pid"]), 0)
+                except ProcessLookupError:
+                    return True
+                except PermissionError:
+                    pass
+            return age > self.timeout
+        except FileNotFoundError:
+            return True
+        except Exception:  # unreadable (a crash while writing it): judge by the file's age
+            try:
+                return time.time() - self.path.stat().st_mtime > min(self.timeout, 60.0)
+            except FileNotFoundError:
+                return True
+
+    def take(self) -> bool:
+        """Claim the chunk; ``False`` if another live process holds it."""
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                if not self._stale():
+                    return False
+                try:
+                    self.path.unlink()
+                except FileNotFoundError:
+                    pass
+                continue
+            with os.fdopen(fd, "w") as f:
+                json.dump({"host": socket.gethostname(), "pid": os.getpid(), "time": time.time()}, f)
+            self.held = True
+            return True
+        return False
+
+    def release(self) -> None:
+        if self.held:
+            self.held = False
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass

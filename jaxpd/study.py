@@ -15,8 +15,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
-import socket
 import sys
 import time
 from pathlib import Path
@@ -26,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from .batch import flatten_design, noises_for_seeds, params_from_samples
-from .io import write_json, write_npz
+from .io import ChunkClaim, write_json, write_npz
 from .params import ParameterError, Params, Settings
 from .scene import Noise, n_cells_for_rings
 from .simulate import default_layout, prepare_scene, run_jobs
@@ -76,7 +74,7 @@ class StudyResult(NamedTuple):
 # the package (subpackages included) is physics: a change to any of them makes old checkpoints
 # foreign, even when no setting changed. Listed by exclusion, so a new physics module is
 # fingerprinted without anyone remembering to add it.
-NOT_PHYSICS = frozenset({"cli", "plots", "animate", "io", "study", "sobol", "sweeps", "surrogate", "calibrate"})
+NOT_PHYSICS = frozenset({"cli", "commands", "plots", "animate", "io", "study", "sobol", "sweeps", "surrogate", "calibrate"})
 
 
 def physics_modules() -> list[Path]:
@@ -156,79 +154,35 @@ def _read_chunk(path: Path, fingerprint: str, k: int, size: int) -> dict:
     return arrays
 
 
-def _progress_bar(total_sims: int, total_chunks: int, enabled: bool):
-    """A progress bar on stderr (tqdm): simulations done, rate and time left; the postfix counts
-    chunks."""
-    from tqdm.auto import tqdm
+class _Progress:
+    """The study's progress bar on stderr (tqdm): this process's simulations, rate and time
+    left, chunks in the postfix. Drawn from the first chunk this process computes, so a study
+    refused at its start (or found complete on disk) prints nothing."""
 
-    return tqdm(total=total_sims, unit="sim", disable=not enabled, file=sys.stderr, dynamic_ncols=True,
-                postfix={"chunks": f"0/{total_chunks}"}, desc="study", smoothing=0.1)
+    def __init__(self, total_sims: int, total_chunks: int, enabled: bool):
+        self.total, self.total_chunks, self.enabled, self.bar = total_sims, total_chunks, enabled, None
 
+    def skip(self, sims: int) -> None:
+        """Sims this process does not compute (on disk already, or another process's)."""
+        self.total -= sims
+        if self.bar is not None:
+            self.bar.total = max(self.total, self.bar.n)
+            self.bar.refresh()
 
-def _not_to_compute(bar, sims: int) -> None:
-    """Take ``sims`` that this process does not compute (on disk already, or another process's)
-    off the bar's total, so its rate and time left are this process's own."""
-    bar.total = max(bar.total - sims, bar.n)
-    bar.refresh()
+    def computed(self, sims: int, chunks_done: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm.auto import tqdm
 
+            self.bar = tqdm(total=max(self.total, sims), unit="sim", file=sys.stderr, dynamic_ncols=True,
+                            desc="study", smoothing=0.1)
+        self.bar.update(sims)
+        self.bar.set_postfix(chunks=f"{chunks_done}/{self.total_chunks}")
 
-class _Claim:
-    """An atomic claim on one chunk by one process, so that processes sharing a study folder
-    (without ``jax.distributed``) help each other instead of repeating work: the claim file
-    ``chunk_XXXXX.claim`` is created with ``O_CREAT | O_EXCL`` (one winner) and holds the
-    claimant's host, pid and time. A claim expires when its process is gone (same host) or when
-    it is older than ``timeout`` seconds (any host), so a crash never blocks a chunk for good;
-    it is removed when the chunk is written or the process stops."""
-
-    def __init__(self, path: Path, timeout: float):
-        self.path, self.timeout, self.held = path, float(timeout), False
-
-    def _stale(self) -> bool:
-        try:
-            info = json.loads(self.path.read_text())
-            age = time.time() - float(info["time"])
-            if info.get("host") == socket.gethostname():
-                try:
-                    os.kill(int(info["pid"]), 0)
-                except ProcessLookupError:
-                    return True
-                except PermissionError:
-                    pass
-            return age > self.timeout
-        except FileNotFoundError:
-            return True
-        except Exception:  # unreadable (a crash while writing it): judge by the file's age
-            try:
-                return time.time() - self.path.stat().st_mtime > min(self.timeout, 60.0)
-            except FileNotFoundError:
-                return True
-
-    def take(self) -> bool:
-        """Claim the chunk; ``False`` if another live process holds it."""
-        for _ in range(2):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                if not self._stale():
-                    return False
-                try:
-                    self.path.unlink()
-                except FileNotFoundError:
-                    pass
-                continue
-            with os.fdopen(fd, "w") as f:
-                json.dump({"host": socket.gethostname(), "pid": os.getpid(), "time": time.time()}, f)
-            self.held = True
-            return True
-        return False
-
-    def release(self) -> None:
-        if self.held:
-            self.held = False
-            try:
-                self.path.unlink()
-            except FileNotFoundError:
-                pass
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
@@ -246,7 +200,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     raises :class:`StudyInterrupted` at once, keeping every chunk already written.
 
     Several processes may run the same study into one folder: each claims a chunk before it
-    computes it (:class:`_Claim`), skips chunks another live process holds, and at the end waits
+    computes it (:class:`jaxpd.io.ChunkClaim`), skips chunks another live process holds, and at the end waits
     for those to appear (taking over any whose claim expired: its process is gone, or the claim is
     older than ``claim_timeout`` seconds), so together they compute every chunk once and each
     returns the whole study."""
@@ -305,7 +259,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         elif process_index == 0:
             write_json(manifest, record)
     data = {key: None for key in FIELDS}
-    bar = _progress_bar(n_jobs, n_chunks, progress)
+    bar = _Progress(n_jobs, n_chunks, progress)
     computed, seconds, executed, useful, done_sims, done_chunks = 0, 0.0, 0.0, 0.0, 0, 0
     pieces = {}
     if out is not None:
@@ -354,7 +308,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         arrays = load(k, path, hi - lo)
         fresh = arrays is None
         if fresh:
-            claim = None if path is None else _Claim(path.with_suffix(".claim"), claim_timeout)
+            claim = None if path is None else ChunkClaim(path.with_suffix(".claim"), claim_timeout)
             if claim is not None and not claim.take():
                 return False
             try:
@@ -370,10 +324,9 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         done_chunks += 1
         done_sims += hi - lo
         if fresh:
-            bar.update(hi - lo)
+            bar.computed(hi - lo, done_chunks)
         else:
-            _not_to_compute(bar, hi - lo)
-        bar.set_postfix(chunks=f"{done_chunks}/{n_chunks}", refresh=False)
+            bar.skip(hi - lo)
         return True
 
     mine = [k for k in range(n_chunks) if k % process_count == process_index]
@@ -382,7 +335,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
             path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
             stored = load(k, path, hi - lo)
-            _not_to_compute(bar, hi - lo)
+            bar.skip(hi - lo)
             if stored is not None:
                 pieces[k] = stored
                 done_chunks += 1
