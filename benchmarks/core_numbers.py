@@ -3,6 +3,7 @@ simulation, load steps and relaxation iterations, and g (mean ± std over 10 see
 points of Table 1. Prints a table and writes benchmarks/results/core_numbers.json."""
 
 import argparse
+from pathlib import Path
 import platform
 import time
 
@@ -18,6 +19,8 @@ def main():
     ap.add_argument("--rings", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "core_numbers.json"),
+                    help="JSON output")
     args = ap.parse_args()
     settings = Settings(rings=args.rings)
     n = 1 + 3 * args.rings * (args.rings + 1)
@@ -54,7 +57,7 @@ def main():
           f"{rp['relaxations']} relaxations, {rp['dr_iterations']} relaxation iterations")
     for k, v in record["seed_means"].items():
         print(f"{k}: g = {v['mean']:.4f} ± {v['std']:.4f} over {v['n']} seeds ({v['n_failed']} failed)")
-    write_json("benchmarks/results/core_numbers.json", record)
+    write_json(args.out, record)
 
 
 if __name__ == "__main__":
