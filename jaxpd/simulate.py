@@ -64,12 +64,19 @@ def start_capacity(positions, params: Params, settings: Settings) -> int:
     delta = float(np.max(np.asarray(params.delta, float)))
     size = float(np.cbrt(1.0 + np.max(np.asarray(params.beta, float))))
     reach = float(horizon(size, delta, settings.material.r0))
-    y = np.asarray(positions, float)
-    most = 0
-    for lo in range(0, n, 2048):  # dense in blocks: O(N²) time, O(N) memory
-        d = y[lo:lo + 2048, None, :] - y[None, :, :]
-        most = max(most, int(np.max(np.sum(np.sum(d * d, axis=-1) < reach * reach, axis=1))) - 1)
-    return int(max(1, min(n - 1, _round_up4(most + CAPACITY_MARGIN))))
+    return int(max(1, min(n - 1, _round_up4(_most_within(np.asarray(positions, float), reach) + CAPACITY_MARGIN))))
+
+
+def _most_within(y, reach: float) -> int:
+    """The most other points any point of ``y`` has closer than ``reach``: dense for small
+    scenes, a k-d tree (scipy, which SALib brings) from 2,048 points on, O(N log N)."""
+    if len(y) <= 2048:
+        d = y[:, None, :] - y[None, :, :]
+        return int(np.max(np.sum(np.sum(d * d, axis=-1) < reach * reach, axis=1))) - 1
+    from scipy.spatial import cKDTree
+
+    counts = cKDTree(y).query_ball_point(y, np.nextafter(reach, 0.0), return_length=True)
+    return int(np.max(counts)) - 1
 
 
 def grown_capacity(capacity: int, partners: int, n_cells: int) -> int:
