@@ -29,7 +29,7 @@ from .status import Status
 from .tangent import equilibrium_tangent, growth_derivative
 
 __all__ = ["initial_growth", "job_consts", "begin_relaxation", "lane_init", "size_increment", "record_frame",
-           "lane_transition", "relax", "advance", "results"]
+           "lane_transition", "take_transition", "relax", "advance", "results"]
 
 
 def initial_growth(omega, beta):
@@ -199,25 +199,26 @@ def relax(s: Lane, settings: Settings) -> Lane:
     )
 
 
-def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
-    """The lean loop: relax, take the transition, relax, … until the lane is ``DONE``.
-
-    A transition whose horizon overflows ``capacity``: with ``resumable`` the lane stops before
-    it (still ``pending``, phase unchanged, status ``NEIGHBOUR_OVERFLOW``, ``max_count`` the
-    partners measured), so the host can continue it with more slots; otherwise the lane ends
-    with ``NEIGHBOUR_OVERFLOW``."""
-
-    def transition(s):
-        new, overflow = lane_transition(s, settings, capacity)
-        if resumable:
-            stopped = s._replace(status=jnp.asarray(Status.NEIGHBOUR_OVERFLOW, jnp.int32), max_count=new.max_count)
-        else:
-            stopped = new._replace(phase=jnp.asarray(DONE, jnp.int32),
-                                   status=jnp.asarray(Status.NEIGHBOUR_OVERFLOW, jnp.int32))
+def take_transition(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
+    """:func:`lane_transition`, with what a horizon that overflows ``capacity`` does: with
+    ``resumable`` the lane stops before the transition (still ``pending``, phase unchanged,
+    status ``NEIGHBOUR_OVERFLOW``, ``max_count`` the partners measured), so the host can
+    continue it with more slots; otherwise the lane ends with ``NEIGHBOUR_OVERFLOW``."""
+    new, overflow = lane_transition(s, settings, capacity)
+    if resumable:
+        stopped = s._replace(status=jnp.asarray(Status.NEIGHBOUR_OVERFLOW, jnp.int32), max_count=new.max_count)
         return jax.tree_util.tree_map(lambda a, b: jnp.where(overflow, a, b), stopped, new)
+    status = jnp.where(overflow & (new.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, new.status)
+    return new._replace(phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32), status=status.astype(jnp.int32))
+
+
+def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
+    """The lean loop: relax, take the transition (:func:`take_transition`), relax, … until the
+    lane is ``DONE`` or stopped for more slots."""
 
     def body(s):
-        return jax.lax.cond(s.pending, transition, lambda s: relax(s, settings), s)
+        return jax.lax.cond(s.pending, lambda s: take_transition(s, settings, capacity, resumable),
+                            lambda s: relax(s, settings), s)
 
     return jax.lax.while_loop(lambda s: (s.phase != DONE) & (s.status == Status.CONVERGED), body, s)
 

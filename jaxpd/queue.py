@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .forces import force_density, residual
-from .lane import job_consts, lane_init, lane_transition, results
+from .lane import job_consts, lane_init, results, take_transition
 from .params import Params, Settings
 from .adr import adr_step
 from .state import DONE, GROW, N_DIRECTIONS, Finished, Lane, no_frames, zero_tangent
@@ -51,13 +51,6 @@ def _on_lanes(mask, fn, state, picks: int):
     return jax.tree_util.tree_map(lambda a, b: a.at[idx].set(b, mode="drop"), state, new)
 
 
-def _transition_or_stop(s: Lane, settings: Settings, capacity: int) -> Lane:
-    """The load-step transition; a lane whose new horizon overflows ends (the host reruns it)."""
-    new, overflow = lane_transition(s, settings, capacity)
-    status = jnp.where(overflow & (new.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, new.status)
-    return new._replace(phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32), status=status.astype(jnp.int32))
-
-
 def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
     """One loop iteration for all lanes: force density, convergence test, an ADR step for the
     lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
@@ -83,7 +76,7 @@ def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
             jnp.int32
         ),
     )
-    move = jax.vmap(lambda lane: _transition_or_stop(lane, settings, capacity))
+    move = jax.vmap(lambda lane: take_transition(lane, settings, capacity, resumable=False))  # the host reruns overflows
     return jax.lax.cond(
         jnp.any(converged), lambda s: _on_lanes(converged, lambda sub, _: move(sub), s, picks), lambda s: s, s
     )
