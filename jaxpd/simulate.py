@@ -180,23 +180,17 @@ def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capa
     """Every job on the lean loop, ``workers`` host threads taking them in ``order``."""
     y0 = np.asarray(positions)
     jobs = [(np.float64(params.delta[j]), np.float64(params.alpha[j]), np.float64(params.beta[j]),
-             np.asarray(noise.omega[j], np.float64), np.asarray(noise.dying[j], bool)) for j in range(len(order))]
+             np.asarray(noise.omega[j], np.float64), np.asarray(noise.dying[j], bool)) for j in range(len(params.delta))]
     out: list = [None] * len(jobs)
-    busy = np.zeros(workers)
-    iterations = np.zeros(workers, dtype=np.int64)
+    busy: dict = {}  # per thread: [seconds, relaxation iterations]
     caps: set = set()
-    slots = threading.local()
-    counter = iter(range(workers))
-    lock = threading.Lock()
 
     def work(j):
-        if not hasattr(slots, "i"):
-            with lock:
-                slots.i = next(counter)
         t0 = time.perf_counter()
         out[j], used = _run_job(y0, jobs[j], settings, capacity, resumable)
-        busy[slots.i] += time.perf_counter() - t0
-        iterations[slots.i] += int(out[j].lane_iterations)
+        mine = busy.setdefault(threading.get_ident(), [0.0, 0])
+        mine[0] += time.perf_counter() - t0
+        mine[1] += int(out[j].lane_iterations)
         caps.update(used)
 
     t_start = time.perf_counter()
@@ -214,9 +208,10 @@ def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capa
     wall = time.perf_counter() - t_start
     result = jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack([np.asarray(x) for x in a])), *out)
     used_workers = min(workers, len(jobs))
-    return BatchResult(result=result, loop_iterations=iterations[:used_workers], lanes=1, lane_utilisation=1.0,
+    seconds, iterations = (np.array([b[i] for b in busy.values()]) for i in (0, 1))
+    return BatchResult(result=result, loop_iterations=iterations, lanes=1, lane_utilisation=1.0,
                        layout="cores", workers=used_workers,
-                       core_utilisation=float(np.sum(busy) / max(used_workers * wall, 1e-12)),
+                       core_utilisation=float(np.sum(seconds) / max(used_workers * wall, 1e-12)),
                        capacities=tuple(sorted(caps)))
 
 
