@@ -18,10 +18,12 @@ from .simulate import BatchResult, run_jobs
 __all__ = ["BatchResult", "flatten_design", "noises_for_seeds", "params_from_samples", "simulate_batch"]
 
 
-def noises_for_seeds(seeds, n_cells: int, d: float) -> Noise:
-    """Stack the noise of each seed: fields of shape (R, N)."""
-    noises = [draw_noise(int(s), n_cells, d) for s in seeds]
-    return Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]))
+def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
+    """Stack the noise of each seed (:func:`jaxpd.scene.draw_noise`): fields of shape (R, N),
+    and for ``packing="disordered"`` every seed's packing, ``positions`` (R, N, 2)."""
+    noises = [draw_noise(int(s), n_cells, d, packing, r0) for s in seeds]
+    positions = None if noises[0].positions is None else np.stack([z.positions for z in noises])
+    return Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]), positions)
 
 
 def params_from_samples(samples) -> Params:
@@ -37,15 +39,16 @@ def params_from_samples(samples) -> Params:
 def flatten_design(samples, noises: Noise) -> tuple[Params, Noise]:
     """The ``R × C`` jobs of a design as one flat list, seed-major: job ``r C + c`` is sample ``c``
     (row of ``samples``, as for :func:`params_from_samples`) with the noise of seed ``r``
-    (``noises`` fields of shape (R, N)), so every sample of a seed sees the same ω(r)."""
+    (``noises`` fields of shape (R, N), and (R, N, 2) for per-seed packings), so every sample of
+    a seed sees the same ω(r)."""
     params = params_from_samples(samples)
     n_samples = params.delta.shape[0]
-    omega, dying = np.asarray(noises.omega), np.asarray(noises.dying)
+    omega = np.asarray(noises.omega)
     if omega.ndim != 2:
         raise ParameterError(f"noises must have fields of shape (R, N); got omega of shape {omega.shape}")
     n_seeds = omega.shape[0]
     flat_params = Params(*(np.tile(v, n_seeds) for v in params))
-    flat_noise = Noise(np.repeat(omega, n_samples, axis=0), np.repeat(dying, n_samples, axis=0))
+    flat_noise = Noise(*(None if v is None else np.repeat(np.asarray(v), n_samples, axis=0) for v in noises))
     return flat_params, flat_noise
 
 

@@ -19,6 +19,9 @@ def _settings_args(p, rings: int | None = None):
     rings = s.rings if rings is None else rings
     p.add_argument("--rings", type=int, default=rings,
                    help=f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
+    p.add_argument("--packing", choices=("hex", "disordered"), default=s.packing,
+                   help=f"initial population: hex lattice, or every seed its own disordered packing of as many "
+                        f"cells (default {s.packing})")
     p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
     p.add_argument("--tol", type=float, default=s.tol,
                    help=f"relaxation tolerance (default {s.tol:g}, from benchmarks/speed_vs_error.py)")

@@ -15,7 +15,7 @@ def _settings(args):
 
     return Settings(
         g_inc=args.g_inc, tol=args.tol, max_iterations=args.max_iterations,
-        capacity=args.capacity, rings=args.rings, dtype=args.dtype,
+        capacity=args.capacity, rings=args.rings, packing=args.packing, dtype=args.dtype,
     ).validate()
 
 
@@ -113,7 +113,7 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from .io import write_json
-    from .params import Params, validate_params
+    from .params import ParameterError, Params, validate_params
     from .scene import draw_noise, load_scene, n_cells_for_rings
     from .simulate import simulate
     from .status import Status
@@ -121,12 +121,14 @@ def cmd_simulate(args) -> int:
     settings = _settings(args)
     params = validate_params(Params(args.delta, args.alpha, args.beta))
     if args.scene is not None:
+        if settings.packing != "hex":
+            raise ParameterError("--scene gives the positions itself; leave out --packing with it")
         positions, noise = load_scene(args.scene)
         d = float(np.mean(noise.dying))
     else:
         _check_memory(n_cells_for_rings(settings.rings), settings)
         positions, d = None, args.d
-        noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), d)
+        noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), d, settings.packing, settings.material.r0)
     n_cells = len(noise.omega)
     if positions is not None:
         _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")
@@ -319,7 +321,7 @@ def cmd_animate(args) -> int:
         raise ParameterError(f"--still must index one of the at most {args.frames} GIF frames "
                              f"(-{args.frames} … {args.frames - 1}), got {args.still}")
     _check_memory(n_cells_for_rings(settings.rings), settings, workers=1)
-    noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), args.d)
+    noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), args.d, settings.packing, settings.material.r0)
     figures = _out(args.figures, "figures") if args.figures else args.out
     _out(args.out)
     a = animate(Params(args.delta, args.alpha, args.beta), noise, settings, figures, n_frames=args.frames,

@@ -100,7 +100,11 @@ class Settings:
     - ``max_iterations``: cap on the iterations of one relaxation; hitting it is reported.
     - ``growth_steps``: equal increments in which the initial growth of Eq. (8) is applied.
     - ``capacity``: neighbour slots per cell (``None``: derived from the scene).
-    - ``rings``: hexagonal rings of the default lattice (used when no positions are given).
+    - ``rings``: hexagonal rings of the default lattice (used when no positions are given);
+      the disordered packing has as many cells, ``1 + 3 rings (rings + 1)``.
+    - ``packing``: the initial population, ``"hex"`` (the hexagonal lattice, the same for every
+      seed) or ``"disordered"`` (every seed its own disordered packing in a disc at the
+      lattice's density, drawn with its noise: :mod:`jaxpd.packing`).
     - ``dtype``: ``"float64"`` or ``"float32"``.
     - ``removal_window``: 0 (the paper's model) or the width ``w`` of the differentiable
       relaxation: dying cells shrink to ``α − w/2`` and fade out of their bonds smoothly while
@@ -129,6 +133,7 @@ class Settings:
     growth_steps: int = 5
     capacity: int | None = None
     rings: int = 5
+    packing: str = "hex"
     dtype: str = "float64"
     removal_window: float = 0.0
     horizon_edge: float = 0.0
@@ -149,6 +154,8 @@ class Settings:
         _integer("max_iterations", self.max_iterations, 1)
         _integer("growth_steps", self.growth_steps, 1)
         _integer("rings", self.rings, 1)
+        if self.packing not in ("hex", "disordered"):
+            raise ParameterError(f"packing must be 'hex' or 'disordered', got {self.packing!r}")
         _integer("frame_every", self.frame_every, 1)
         _finite("density_margin", self.density_margin)
         if self.density_margin < 1.0:

@@ -90,15 +90,18 @@ def _harvest(s: Lane, out: Finished) -> Finished:
 
 def run_queue(params: Params, omega, dying, positions, settings: Settings, capacity: int, width: int, picks: int):
     """Run ``J`` jobs (params fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
-    while loop. A lane that finishes its job writes it out and takes the next job in the same
-    iteration; jobs are taken in order. Returns ``(Result (J, ...), loop iterations)``."""
+    while loop, from the packing ``positions`` (N, 2), or each job from its own (J, N, 2). A
+    lane that finishes its job writes it out and takes the next job in the same iteration; jobs
+    are taken in order. Returns ``(Result (J, ...), loop iterations)``."""
     dtype = jnp.dtype(settings.dtype)
     y0 = jnp.asarray(positions, dtype)
     n_jobs = omega.shape[0]
     jobs = job_consts(params, omega, dying, dtype)
-    start = lambda consts, job: jax.vmap(lambda c, j: lane_init(y0, c, j, settings, capacity))(consts, job)  # noqa: E731
+    packing = (lambda j: y0) if y0.ndim == 2 else (lambda j: y0[j])  # noqa: E731
+    start = lambda consts, job: jax.vmap(  # noqa: E731
+        lambda c, j: lane_init(packing(j), c, j, settings, capacity))(consts, job)
     lanes = start(jax.tree_util.tree_map(lambda a: a[:width], jobs), jnp.arange(width))
-    n = y0.shape[0]
+    n = y0.shape[-2]
     batched = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype), tree)  # noqa: E731
     zeros = lambda *shape, dt=jnp.int32: jnp.zeros((n_jobs, *shape), dt)  # noqa: E731
     out = Finished(y=zeros(n, 2, dt=dtype), y_ref=zeros(n, 2, dt=dtype), alive=zeros(n, dt=bool),
@@ -152,9 +155,11 @@ run_queue_jit = jax.jit(run_queue, static_argnames=("settings", "capacity", "wid
 
 
 @functools.lru_cache(maxsize=None)
-def sharded_queue(settings: Settings, capacity: int, width: int, picks: int, devices: tuple):
+def sharded_queue(settings: Settings, capacity: int, width: int, picks: int, devices: tuple,
+                  per_job_positions: bool = False):
     """``run_queue`` on every device at once, each over its own share of the jobs (no
-    communication: each device runs its own while loop until its queue is empty)."""
+    communication: each device runs its own while loop until its queue is empty). The packing
+    is replicated, or with ``per_job_positions`` shared out with the jobs."""
     mesh = jax.sharding.Mesh(np.asarray(devices), ("jobs",))
     spec = jax.sharding.PartitionSpec("jobs")
 
@@ -162,6 +167,7 @@ def sharded_queue(settings: Settings, capacity: int, width: int, picks: int, dev
         result, loops = run_queue(params, omega, dying, positions, settings, capacity, width, picks)
         return result, loops[None]
 
-    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, jax.sharding.PartitionSpec()),
+    packing = spec if per_job_positions else jax.sharding.PartitionSpec()
+    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, packing),
                         out_specs=(spec, spec), check_vma=False)
     return jax.jit(run)

@@ -10,17 +10,26 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .packing import PACKINGS, disordered_packing
 from .params import ParameterError
 
 __all__ = ["Noise", "hex_lattice", "n_cells_for_rings", "draw_noise", "load_scene", "save_scene"]
 
 
 class Noise(NamedTuple):
-    """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8) and ``dying``
-    (N,) bool, the cells that undergo cell death."""
+    """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8), ``dying``
+    (N,) bool, the cells that undergo cell death, and ``positions`` (N, 2) in μm, the seed's own
+    initial packing (:mod:`jaxpd.packing`), or ``None`` for the scene's shared one (the
+    hexagonal lattice, or the positions given to the simulation). Batched noises carry a
+    leading axis on every field."""
 
     omega: np.ndarray
     dying: np.ndarray
+    positions: np.ndarray | None = None
+
+    def select(self, index) -> "Noise":
+        """The noise of the jobs (or seeds) ``index`` of a batched noise: every field indexed."""
+        return Noise(*(None if v is None else v[index] for v in self))
 
 
 def n_cells_for_rings(rings: int) -> int:
@@ -44,17 +53,22 @@ def hex_lattice(rings: int = 5, r0: float = 5.0) -> np.ndarray:
     return pts[order]
 
 
-def draw_noise(seed: int, n_cells: int, d: float) -> Noise:
+def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
     """ω(r) for seed ``seed``: per-cell U(0, 1) draws for Eq. (8) and a random dying subset of
-    ``round(d N)`` cells. The same seed always gives the same noise (NumPy's PCG64)."""
+    ``round(d N)`` cells (nested across ``d``), and for ``packing="disordered"`` the seed's own
+    packing of ``n_cells`` cells of radius ``r0`` (:func:`jaxpd.packing.disordered_packing`).
+    The same seed always gives the same noise (NumPy's PCG64)."""
     _check_fraction(d)
+    if packing not in PACKINGS:
+        raise ParameterError(f"packing must be one of {', '.join(PACKINGS)}, got {packing!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     omega = rng.uniform(0.0, 1.0, size=n_cells)
     dying = np.zeros(n_cells, dtype=bool)
     dying[rng.permutation(n_cells)[: int(round(d * n_cells))]] = True
-    return Noise(omega=omega, dying=dying)
+    positions = disordered_packing(int(seed), int(n_cells), r0) if packing == "disordered" else None
+    return Noise(omega=omega, dying=dying, positions=positions)
 
 
 def _check_fraction(d) -> None:
@@ -67,19 +81,25 @@ def _check_fraction(d) -> None:
 
 
 def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
-    """Validate a scene: positions (N, 2) finite, omega (..., N) in [0, 1], dying (..., N) bool."""
+    """Validate a scene: positions (N, 2) finite (or (J, N, 2), one packing per job of a batched
+    noise), omega (..., N) in [0, 1], dying (..., N) bool. Returns ``(positions, noise)``; the
+    noise's own ``positions`` field is not checked here (:func:`jaxpd.simulate.prepare_scene`
+    moves it into ``positions`` first)."""
     pos = _real("positions", positions)
-    if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
-        raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1, got {pos.shape}")
+    if pos.ndim not in (2, 3) or pos.shape[-1] != 2 or pos.shape[-2] < 1:
+        raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1 (or (J, N, 2), one packing "
+                             f"per job), got {pos.shape}")
     if not np.all(np.isfinite(pos)):
         raise ParameterError("positions must be finite numbers")
-    n = pos.shape[0]
+    n = pos.shape[-2]
     omega = _real("omega", noise.omega)
     dying = np.asarray(noise.dying)
     if dying.dtype.kind not in "biuf":
         raise ParameterError(f"dying must be a boolean array (or 0/1), got values of type {dying.dtype}")
     if omega.ndim < 1 or omega.shape[-1] != n:
         raise ParameterError(f"omega must have shape ({n},) to match positions, got {omega.shape}")
+    if pos.ndim == 3 and omega.shape[:-1] != pos.shape[:1]:
+        raise ParameterError(f"positions of shape {pos.shape} need one packing per job of omega {omega.shape}")
     if not np.all(np.isfinite(omega)) or np.any(omega < 0) or np.any(omega > 1):
         raise ParameterError("omega (the Eq. 8 draws) must lie in [0, 1]")
     if dying.shape != omega.shape:

@@ -55,16 +55,19 @@ def _round_up4(k: int) -> int:
 
 def start_capacity(positions, params: Params, settings: Settings) -> int:
     """Slots a job starts with: the most horizon partners (Eqs. 1–3) of any cell of the packing
-    with every cell at the largest initial size ``(1 + max β)^(1/3)`` and the largest δ of the
-    jobs, plus :data:`CAPACITY_MARGIN`, rounded up to a multiple of 4 (at most ``N − 1``).
-    A fixed ``Settings.capacity`` wins."""
-    n = len(positions)
+    (of any packing, for per-job positions (J, N, 2)) with every cell at the largest initial
+    size ``(1 + max β)^(1/3)`` and the largest δ of the jobs, plus :data:`CAPACITY_MARGIN`,
+    rounded up to a multiple of 4 (at most ``N − 1``). A fixed ``Settings.capacity`` wins."""
+    y = np.asarray(positions, float)
+    n = y.shape[-2]
     if settings.capacity is not None:
         return int(settings.capacity)
     delta = float(np.max(np.asarray(params.delta, float)))
     size = float(np.cbrt(1.0 + np.max(np.asarray(params.beta, float))))
     reach = float(horizon(size, delta, settings.material.r0))
-    return int(max(1, min(n - 1, _round_up4(_most_within(np.asarray(positions, float), reach) + CAPACITY_MARGIN))))
+    packings = np.unique(y.reshape(-1, n * 2), axis=0).reshape(-1, n, 2) if y.ndim == 3 else y[None]
+    most = max(_most_within(p, reach) for p in packings)
+    return int(max(1, min(n - 1, _round_up4(most + CAPACITY_MARGIN))))
 
 
 def _most_within(y, reach: float) -> int:
@@ -86,24 +89,35 @@ def grown_capacity(capacity: int, partners: int, n_cells: int) -> int:
 
 
 def prepare_scene(noise: Noise, settings: Settings, positions=None):
-    """Validate the scene at the boundary; return ``(positions, capacity)`` where ``capacity``
+    """Validate the scene at the boundary; return ``(positions, capacity)`` where ``positions``
+    is (N, 2), or (B, N, 2) when the noise carries every job's own packing, and ``capacity``
     is ``Settings.capacity`` or, when that is ``None``, the fixed capacity of traced calls
     (:func:`jaxpd.neighbours.default_capacity`).
 
-    ``noise`` fields have shape (B, N); concrete ones are checked lane by lane."""
+    ``noise`` fields have shape (B, N) (positions (B, N, 2)); concrete ones are checked lane by
+    lane."""
     settings.validate()
-    if positions is None:
+    if noise.positions is not None:
+        if positions is not None:
+            raise ParameterError("positions are given twice, as positions and as the noise's own packing "
+                                 "(Noise.positions); give one of them")
+        positions = noise.positions
+    elif positions is None:
+        if settings.packing != "hex":
+            raise ParameterError(f"packing={settings.packing!r} gives every seed its own positions, drawn with its "
+                                 "noise: use draw_noise(..., packing=...) or noises_for_seeds(..., packing=...)")
         positions = hex_lattice(settings.rings, settings.material.r0)
-    positions = np.asarray(positions, dtype=np.float64)
-    n = positions.shape[0] if positions.ndim == 2 else -1
-    for name in Noise._fields:
+    concrete = _is_concrete((noise, positions))
+    positions = np.asarray(positions, dtype=np.float64) if concrete else jnp.asarray(positions)
+    n = positions.shape[-2] if positions.ndim in (2, 3) else -1
+    for name in ("omega", "dying"):
         shape = np.shape(getattr(noise, name))
         if len(shape) != 2 or shape[1] != n:
             where = f"the lattice of rings={settings.rings}" if n > 0 else "the positions"
             raise ParameterError(f"noise {name} is for {shape[-1] if shape else 0} cells but {where} has {n}")
-    if _is_concrete(noise):
+    if concrete:
         positions, _ = check_scene(positions, noise)
-    capacity = settings.capacity or default_capacity(positions.shape[0])
+    capacity = settings.capacity or default_capacity(n)
     return positions, capacity
 
 
@@ -163,9 +177,10 @@ def _resume(lane: Lane, settings: Settings, capacity: int):
     return lane, _one_result(lane, settings)
 
 
-def _run_job(y0, job: tuple, settings: Settings, capacity: int, resumable: bool):
-    """One job in the calling thread: ``(Result, capacities used)``."""
-    lane, result = _start(y0, *job, settings=settings, capacity=capacity, resumable=resumable)
+def _run_job(job: tuple, settings: Settings, capacity: int, resumable: bool):
+    """One job ``(y0, δ, α, β, ω, dying)`` in the calling thread: ``(Result, capacities used)``."""
+    y0 = job[0]
+    lane, result = _start(*job, settings=settings, capacity=capacity, resumable=resumable)
     used = [capacity]
     n = y0.shape[0]
     while resumable and int(lane.status) == Status.NEIGHBOUR_OVERFLOW and int(lane.phase) != DONE:
@@ -179,7 +194,7 @@ def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capa
                order, workers: int):
     """Every job on the lean loop, ``workers`` host threads taking them in ``order``."""
     y0 = np.asarray(positions)
-    jobs = [(np.float64(params.delta[j]), np.float64(params.alpha[j]), np.float64(params.beta[j]),
+    jobs = [(y0 if y0.ndim == 2 else y0[j], np.float64(params.delta[j]), np.float64(params.alpha[j]), np.float64(params.beta[j]),
              np.asarray(noise.omega[j], np.float64), np.asarray(noise.dying[j], bool)) for j in range(len(params.delta))]
     out: list = [None] * len(jobs)
     busy: dict = {}  # per thread: [seconds, relaxation iterations]
@@ -187,7 +202,7 @@ def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capa
 
     def work(j):
         t0 = time.perf_counter()
-        out[j], used = _run_job(y0, jobs[j], settings, capacity, resumable)
+        out[j], used = _run_job(jobs[j], settings, capacity, resumable)
         mine = busy.setdefault(threading.get_ident(), [0.0, 0])
         mine[0] += time.perf_counter() - t0
         mine[1] += int(out[j].lane_iterations)
@@ -257,7 +272,7 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
         order = np.argsort(-cost, kind="stable")
     if concrete and layout == "cores":
         params_np = Params(*(np.asarray(v, np.float64) for v in params))
-        noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))
+        noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))  # positions: above
         start = start_capacity(positions, params_np, settings)
         return _run_cores(params_np, noise_np, positions, settings, start, settings.capacity is None, order,
                           int(workers or default_workers()))
@@ -283,8 +298,10 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
     take = lambda a: jnp.asarray(a)[order]  # noqa: E731
     params_o = Params(*(take(v) for v in params))
     noise_o = Noise(take(noise.omega), take(noise.dying))
+    if positions.ndim == 3:
+        positions = take(positions)
     if n_dev > 1:
-        run = sharded_queue(settings, capacity, width, picks, devices[:n_dev])
+        run = sharded_queue(settings, capacity, width, picks, devices[:n_dev], positions.ndim == 3)
         result, loops = run(params_o, noise_o.omega, noise_o.dying, jnp.asarray(positions))
     else:
         result, loops = run_queue_jit(params_o, noise_o.omega, noise_o.dying, positions, settings, capacity,
@@ -310,7 +327,7 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
 def _retry_overflow(result, loops, executed, params, noise, positions, settings, capacity, width):
     """Rerun the jobs of the queue that overflowed with more slots (outside jit), so a crowded
     scene costs a recompile instead of a failed simulation."""
-    n = positions.shape[0]
+    n = positions.shape[-2]
     caps = [capacity]
     while capacity < n - 1:
         over = np.flatnonzero(np.asarray(result.status) == Status.NEIGHBOUR_OVERFLOW)
@@ -321,7 +338,7 @@ def _retry_overflow(result, loops, executed, params, noise, positions, settings,
         sub = Params(*(jnp.asarray(v)[over] for v in params))
         w = min(width, over.size)
         again, more = run_queue_jit(sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over],
-                                    positions, settings, capacity, w, max(1, w // 8))
+                                    positions if positions.ndim == 2 else jnp.asarray(positions)[over], settings, capacity, w, max(1, w // 8))
         result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
         loops = jnp.concatenate([loops, more[None]])
         executed = executed + w * more
@@ -338,12 +355,13 @@ def simulate(params: Params, noise: Noise, settings: Settings = Settings(), posi
     concrete inputs are validated here, before anything is compiled, and run on the lean loop
     in the calling thread."""
     params = Params(*params)
-    batch_noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None])
+    own = None if noise.positions is None else jnp.asarray(noise.positions)[None]
+    batch_noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None], own)
     if _is_concrete((params, noise)):
         batch = run_jobs(Params(*(jnp.asarray(v)[None] for v in params)), batch_noise, settings, positions,
                          layout="cores", workers=1)
         return jax.tree_util.tree_map(lambda a: a[0], batch.result)
     positions, capacity = prepare_scene(batch_noise, settings, positions)
-    lane = _lean_lane(positions, *(jnp.asarray(v) for v in params), jnp.asarray(noise.omega),
-                      jnp.asarray(noise.dying), settings, capacity, False)
+    lane = _lean_lane(positions if own is None else positions[0], *(jnp.asarray(v) for v in params),
+                      jnp.asarray(noise.omega), jnp.asarray(noise.dying), settings, capacity, False)
     return _one_result(lane, settings)

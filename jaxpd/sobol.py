@@ -310,6 +310,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
         "failed_by_status": status_counts(status),
         "N": N, "C": int(len(samples)), "R": R, "d": d,
         "n_cells": n_cells_for_rings(settings.rings),
+        "packing": settings.packing,
         "paper": PAPER,
         "simulation_seconds": study.seconds,
         "lane_utilisation": study.lane_utilisation,

@@ -26,7 +26,7 @@ from . import __version__
 from .batch import flatten_design, noises_for_seeds, params_from_samples
 from .io import ChunkClaim, write_json, write_npz
 from .params import ParameterError, Params, Settings
-from .scene import Noise, n_cells_for_rings
+from .scene import n_cells_for_rings
 from .simulate import default_layout, prepare_scene, run_jobs
 from .status import MISSING
 
@@ -212,8 +212,10 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
         raise ParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     n_cells = n_cells_for_rings(settings.rings) if positions is None else len(positions)
-    noises = noises_for_seeds(seeds, n_cells, d)
-    positions, _ = prepare_scene(Noise(noises.omega[:1], noises.dying[:1]), settings, positions)
+    noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
+    positions, _ = prepare_scene(noises, settings, positions)
+    if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
+        positions = None
     flat, flat_noise = flatten_design(samples, noises)
     n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
     if process_index is None or process_count is None:
@@ -228,7 +230,8 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
     else:
         layout_key = layout
-    fingerprint = _fingerprint(samples, seeds, d, settings, positions, layout_key)
+    fingerprint = _fingerprint(samples, seeds, d, settings, noises.positions if positions is None else positions,
+                               layout_key)
     n_chunks = -(-n_jobs // chunk_size)
     out = None if out is None else Path(out)
     if out is not None:
@@ -280,7 +283,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         nonlocal computed, seconds, executed, useful
         t0 = time.perf_counter()
         try:
-            batch = run_jobs(Params(*(v[lo:hi] for v in flat)), Noise(*(v[lo:hi] for v in flat_noise)), settings,
+            batch = run_jobs(Params(*(v[lo:hi] for v in flat)), flat_noise.select(slice(lo, hi)), settings,
                              positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
         except KeyboardInterrupt:
             bar.close()
