@@ -89,6 +89,15 @@ def _parser():
     return parser
 
 
+def _folder_args(p, out: str, holds: str, figures: str):
+    """``--out`` (default ``out``, getting ``holds``), ``--figures`` (getting ``figures``) and the
+    settings with a 3-ring lattice (``sweep``, ``animate``)."""
+    holds = f": {holds}" if holds else ""
+    p.add_argument("--out", type=Path, default=Path(out), help=f"output folder{holds} (default {out})")
+    p.add_argument("--figures", type=Path, default=None, help=f"folder for {figures} (default OUT)")
+    _settings_args(p, rings=3)
+
+
 def _sweep_parser(sub):
     p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against d)")
     p.add_argument("--figure", choices=("5", "6", "all"), default="all", help="which sweep to run (default all)")
@@ -106,10 +115,8 @@ def _sweep_parser(sub):
     p.add_argument("--holdout", type=float, default=0.2, help="fraction of Fig. 6 points held out to test the surrogate")
     p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
     p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
-    p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder: sweep.json, PNGs (default out/sweep)")
     p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
-    p.add_argument("--figures", type=Path, default=None, help="folder for the PNGs (default OUT)")
-    _settings_args(p, rings=3)
+    _folder_args(p, "out/sweep", "sweep.json, PNGs", "the PNGs")
     p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
 
 
@@ -120,9 +127,7 @@ def _animate_parser(sub):
     p.add_argument("--frame-every", type=int, default=1, help="record every k-th death load step (default 1)")
     p.add_argument("--fps", type=float, default=6.0, help="GIF frames per second (default 6)")
     p.add_argument("--still", type=int, default=None, help="GIF frame saved as animation_frame.png (default the middle)")
-    p.add_argument("--out", type=Path, default=Path("out/animate"), help="output folder (default out/animate)")
-    p.add_argument("--figures", type=Path, default=None, help="folder for the GIF and PNGs (default OUT)")
-    _settings_args(p, rings=3)
+    _folder_args(p, "out/animate", "", "the GIF and PNGs")
     p.description = "One simulation recording its relaxed states (Result.frames); nothing is re-run."
 
 

@@ -53,10 +53,11 @@ class StudyInterrupted(KeyboardInterrupt):
 
 
 class StudyResult(NamedTuple):
-    """Fields of :data:`FIELDS` with leading axes ``[R, C]`` (``status == -1`` and NaN ``g``
-    for jobs not computed); ``complete`` when every chunk is on disk; ``seconds`` of computing
-    in this call; ``lane_utilisation`` useful over executed lane-iterations of the chunks
-    computed in this call; ``layout`` how the chunks run (``"cores"``, or ``"queue"`` with its
+    """``data``: a dict of the arrays of :data:`FIELDS`, each with leading axes ``[R, C]``
+    (``status == -1`` and NaN ``g`` for jobs not computed); ``complete`` when every chunk is on
+    disk; ``n_chunks`` the study's chunks, ``computed_chunks`` those computed (not loaded) in
+    this call; ``seconds`` of computing in this call; ``lane_utilisation`` useful over executed
+    lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``, or ``"queue"`` with its
     lanes and devices: part of the fingerprint, since the queue's numbers depend on its width
     by rounding, while the cores layout gives the same numbers for any number of workers)."""
 
