@@ -26,7 +26,7 @@ from .forces import Bonds
 from .adr import ADRState
 
 __all__ = ["GROW", "DEATH", "FINAL", "DONE", "N_DIRECTIONS", "Result", "Frames", "BatchResult", "JobConst",
-           "Tangent", "Lane", "Finished", "no_frames", "zero_tangent"]
+           "Tangent", "Lane", "FINISHED_FIELDS", "Finished", "no_frames", "zero_tangent"]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
 N_DIRECTIONS = 3  # δ, α, β: the directions of Result.dg
@@ -156,25 +156,17 @@ class Lane(NamedTuple):
     pending: jax.Array
 
 
-class Finished(NamedTuple):
-    """What a finished job keeps of its lane (leading job axis in a batch): the fields of
-    :class:`Lane` of the same names, from which :func:`jaxpd.lane.results` makes the
-    :class:`Result`."""
+FINISHED_FIELDS = ("y", "y_ref", "alive", "size", "load_steps", "relaxations", "iterations", "lane_iterations",
+                   "residual", "status", "max_count", "frames", "tangent", "floppy_modes")
+"""The fields of :class:`Lane` that a finished job keeps (declared once, in :class:`Lane`)."""
 
-    y: jax.Array
-    y_ref: jax.Array
-    alive: jax.Array
-    size: jax.Array
-    load_steps: jax.Array
-    relaxations: jax.Array
-    iterations: jax.Array
-    lane_iterations: jax.Array
-    residual: jax.Array
-    status: jax.Array
-    max_count: jax.Array
-    frames: Frames
-    tangent: Tangent
-    floppy_modes: jax.Array
+
+class Finished(NamedTuple("FinishedFields", [(name, Lane.__annotations__[name]) for name in FINISHED_FIELDS])):
+    """What a finished job keeps of its lane (leading job axis in a batch): the fields
+    :data:`FINISHED_FIELDS` of :class:`Lane`, with their types there, from which
+    :func:`jaxpd.lane.results` makes the :class:`Result`."""
+
+    __slots__ = ()
 
     @classmethod
     def of(cls, lane) -> "Finished":
