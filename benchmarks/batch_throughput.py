@@ -29,43 +29,28 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.metadata
 import json
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-sys.path.insert(0, str(HERE))
+from common import RESULTS, add_out, load_average, timings, write_record
+import jax
+import jax.numpy as jnp
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+import jaxpd
+from jaxpd import Noise, Params, Settings, Status, sobol
+from jaxpd.forces import bonds, force_density, residual, stiffness_bound
+from jaxpd.neighbours import measure_horizon
+from jaxpd.adr import adr_init, adr_step
+from jaxpd.scene import hex_lattice, n_cells_for_rings
+from jaxpd.simulate import grown_capacity
+from numpy_baseline import simulate_numpy
+import tables
 
-import jaxpd  # noqa: E402
-from common import machine  # noqa: E402
-from jaxpd import Noise, Params, Settings, Status, sobol  # noqa: E402
-from jaxpd.forces import bonds, force_density, residual, stiffness_bound  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
-from jaxpd.neighbours import measure_horizon  # noqa: E402
-from jaxpd.adr import adr_init, adr_step  # noqa: E402
-from jaxpd.scene import hex_lattice, n_cells_for_rings  # noqa: E402
-from jaxpd.simulate import grown_capacity  # noqa: E402
-from numpy_baseline import simulate_numpy  # noqa: E402
-
-RESULTS = HERE / "results" / "batch_throughput.json"
-BEFORE = HERE / "results" / "g_before_fast_path.json"
+BEFORE = RESULTS / "g_before_fast_path.json"
 PAPER_SIMS = 70 * 1500  # R = 70 seeds × C = 1500 Saltelli samples (paper, Table B.1)
-
-
-def _load():
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:  # pragma: no cover
-        return None
 
 
 def _busy_cores(seconds=1.0):
@@ -156,12 +141,7 @@ def bare_kernel(rings, capacity, widths, iterations, repeats):
         run = jax.jit(jax.vmap(one)) if w > 1 else jax.jit(one)
         arg = jnp.broadcast_to(y0, (w,) + y0.shape) if w > 1 else y0
         run(arg).block_until_ready()
-        ts = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            run(arg).block_until_ready()
-            ts.append(time.perf_counter() - t0)
-        out[w] = 1e6 * float(np.median(ts)) / (iterations * w)
+        out[w] = 1e6 * float(np.median(timings(run, repeats, arg))) / (iterations * w)
     return out
 
 
@@ -221,7 +201,7 @@ def parse_args(argv=None):
     p.add_argument("--numpy", type=int, default=8, help="pairs (a subset of the loop's) for the NumPy baseline")
     p.add_argument("--repeats", type=int, default=3, help="timed repeats of every path")
     p.add_argument("--queue-jobs", type=int, default=0, help="also time the queue layout on this many jobs (0: no)")
-    p.add_argument("--out", type=Path, default=RESULTS, help="JSON output")
+    add_out(p, "batch_throughput.json")
     return p.parse_args(argv)
 
 
@@ -233,7 +213,7 @@ def main(argv=None):
     samples = sobol.sample(args.N)
     seeds = list(range(args.R))
     noises = jaxpd.noises_for_seeds(seeds, n_cells, 0.5)
-    quiet = {"load_average_before": _load(), "cores_busy_before": _busy_cores()}
+    quiet = {"load_average_before": load_average(), "cores_busy_before": _busy_cores()}
     print(f"batch throughput: {n_cells} cells, {settings.dtype}, tol {settings.tol}; {len(samples)} samples x "
           f"{args.R} seeds = {len(samples) * args.R} sims; jax {jax.__version__}; quiet check {quiet}", flush=True)
 
@@ -309,40 +289,28 @@ def main(argv=None):
         "bare_kernel_us_per_lane_iteration": bare, "bare_kernel_floor_for_loop_us": floor_us,
         "bare_kernel_at_start_capacity_us": floor_low_us,
         "agreement": agree,
-        "quiet": quiet | {"load_average_after": _load()},
-        "machine": machine(), "jax_version": jax.__version__, "jaxlib_version": importlib.metadata.version("jaxlib"),
-        "numpy_version": np.__version__, "dtype": settings.dtype, "settings": dataclasses.asdict(settings),
+        "quiet": quiet | {"load_average_after": load_average()},
+        "dtype": settings.dtype, "settings": dataclasses.asdict(settings), "seeds": seeds,
         "scene": {"rings": args.rings, "n_cells": n_cells, "d": 0.5},
         "design": {"N": args.N, "C": len(samples), "R": args.R}, "batch_size": len(samples) * args.R,
         "repeats": args.repeats, "loop_pairs": loop_pairs, "numpy_pairs": numpy_pairs,
         "wall_s_total": time.perf_counter() - t_start,
     }
-    write_json(args.out, out)
-    print_table(out)
-    print(f"wrote {args.out}")
+    write_record(args.out, out, argv)
+    print_table(json.loads(args.out.read_text()))
     return out
 
 
 def print_table(o):
-    b, lp, npy = o["batch"], o["loop"], o["numpy"]
-    base = npy["sims_per_s"]
+    """The README's table of the record (as written), then what the README says of it in prose."""
+    b = o["batch"]
     print()
     print(f"{o['scene']['n_cells']} cells, {o['dtype']}, tol {o['settings']['tol']}, batch {o['batch_size']} sims; "
           f"{o['machine']['cpu_model']}, {o['machine']['cpus_usable']} cores; jax {o['jax_version']}; "
           f"medians of {o['repeats']}; quiet check {o['quiet']}")
-    print(f"| path | sims | sims/s | μs/iteration | vs. NumPy |")
-    print("| --- | --- | --- | --- | --- |")
-    print(f"| NumPy baseline (serial) | {npy['n_sims']} | {base:.2f} | {npy['us_per_iteration']:.1f} | 1 |")
-    print(f"| loop of jitted `simulate` (one core) | {lp['n_sims']} | {lp['sims_per_s']:.2f} | "
-          f"{lp['us_per_iteration']:.1f} | {lp['sims_per_s'] / base:.1f}× |")
-    print(f"| `simulate_batch`, layout {b['layout']}, {b['workers']} workers | {b['n_sims']} | {b['sims_per_s']:.2f} | "
-          f"{b['us_per_iteration']:.1f} | {b['sims_per_s'] / base:.1f}× |")
-    if o["queue"]:
-        q = o["queue"]
-        print(f"| `simulate_batch`, layout queue, {q['lanes']} lanes | {q['n_sims']} | {q['sims_per_s']:.2f} | "
-              f"{q['us_per_iteration']:.1f} | {q['sims_per_s'] / base:.1f}× |")
-    print(f"| bare kernel floor (one lane, the loop's slots) | - | - | {o['bare_kernel_floor_for_loop_us']:.1f} "
-          f"({o['bare_kernel_at_start_capacity_us']:.1f} at the start capacity) | - |")
+    print(tables.render("batch_throughput", o))
+    print(f"bare kernel floor (one lane, the loop's slots): {o['bare_kernel_floor_for_loop_us']:.1f} μs/iteration "
+          f"({o['bare_kernel_at_start_capacity_us']:.1f} at the start capacity)")
     lo = o["lean_overhead"]
     print(f"lean loop at {lo['capacity']} fixed slots ({len(lo['pairs'])} pairs): "
           f"{np.median(lo['loop_us_per_iteration']):.2f} μs/iteration against the bare kernel's "

@@ -1,4 +1,4 @@
-"""Recovery check of the calibration (issue: gradients and calibration).
+"""Recovery check of the calibration: α fitted to observations made with the model itself.
 
 Observations are made with the **paper's** model (``removal_window = horizon_edge = 0``) at
 ``α_true ∈ {0.4, 0.6, 0.8}`` from 64 held-out seeds (``1000 …``): a single ``g`` at ``d = 0.5``
@@ -9,55 +9,48 @@ optimiser steps, with ``method="surrogate"`` (a Chebyshev surrogate of the seed 
 differentiable relaxation, averaged over the seeds at every step; each evaluation is 64 × D
 simulations with derivatives, ~5 minutes for the curve here). Passed when ``|α̂ − α_true| ≤ 0.03`` within ≤ 50 steps.
 
-The simulations of the surrogate route are saved to ``out/benchmarks/`` after they finish and
-reused by a rerun with the same arguments. Writes ``benchmarks/results/calibration.json``
-and prints a table. ``--rings 3`` (37 cells, the default: ~4,600 simulations, ~11 minutes on
-one core here) is a reduced scene; ``--rings 5`` is the paper's default scene (~5× the cost);
-``--quick`` is a smoke run (rings 2, 16 seeds, one α).
+The simulations of the surrogate route are :func:`jaxpd.study.run_study` studies (one per
+death fraction) cached under ``--cache`` (default ``out/benchmarks/calibration``), in folders
+named by the arguments and the physics code: a rerun resumes them and recomputes nothing.
+Writes ``benchmarks/results/calibration.json`` (or ``--out``) and prints the README's table.
+``--rings 3`` (37 cells, the default: ~4,600 simulations, ~11 minutes on one core here) is a
+reduced scene; ``--rings 5`` is the paper's default scene (~5× the cost); ``--quick`` is a
+smoke run (rings 2, 16 seeds, one α).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
-
-from benchmarks.common import machine  # noqa: E402
-from jaxpd import Settings  # noqa: E402
-from jaxpd.calibrate import calibrate  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
-from jaxpd.surrogate import SeedMeans, seed_means  # noqa: E402
+from common import ROOT, add_out, write_record
+from jaxpd import Settings
+from jaxpd.calibrate import calibrate
+from jaxpd.study import code_hash, run_study
+from jaxpd.surrogate import SeedMeans, finite_mean
+import tables
 
 DELTA, BETA = 1.08, 0.5
 CURVE_D = (0.3, 0.5, 0.7)
 SINGLE_D = 0.5
 
 
-def cached_means(path: Path, alpha, d, seeds, settings, lanes) -> tuple[SeedMeans, float]:
-    """``seed_means`` of the paper's model, saved to (and reused from) ``path``."""
-    if path.exists():
-        z = np.load(path)
-        if np.array_equal(z["alpha"], alpha) and np.array_equal(z["d"], d) and np.array_equal(z["seeds"], seeds):
-            return SeedMeans(z["alpha"], z["d"], z["g"], z["se"], z["per_seed"], int(z["n_failed"])), 0.0
-    t = time.perf_counter()
-    m = seed_means(alpha, d, seeds, DELTA, BETA, settings, lanes=lanes)
-    seconds = time.perf_counter() - t
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, alpha=m.alpha, d=m.d, g=m.g, se=m.se, per_seed=m.per_seed, n_failed=m.n_failed, seeds=seeds)
-    tmp.replace(path)
-    return m, seconds
+def study_means(folder: Path, alpha, d, seeds, settings, lanes) -> tuple[SeedMeans, float]:
+    """The seed means of the paper's model on ``alpha`` × ``d`` (as :func:`jaxpd.surrogate.seed_means`
+    gives them), each death fraction one :func:`jaxpd.study.run_study` under ``folder``; and the
+    seconds spent simulating in this call (0 when every chunk was on disk)."""
+    samples = np.stack([np.full_like(alpha, DELTA), alpha, np.full_like(alpha, BETA)], axis=1)
+    runs = [run_study(samples, seeds, float(x), settings, folder / f"d{x:g}", lanes=lanes) for x in d]
+    g = np.stack([r.data["g"] for r in runs], axis=-1)  # (R, A, D)
+    mean, se, count = finite_mean(g)
+    if np.any(count == 0):
+        raise SystemExit(f"{folder}: some (alpha, d) has no converged simulation; change the grid or the settings")
+    return (SeedMeans(alpha=alpha, d=np.asarray(d, float), g=mean, se=se, per_seed=g,
+                      n_failed=int((~np.isfinite(g)).sum())), sum(r.seconds for r in runs))
 
 
 def main(argv=None) -> int:
@@ -73,7 +66,9 @@ def main(argv=None) -> int:
                          "evaluation, whose derivative does not depend on the observation")
     ap.add_argument("--lanes", type=int, default=None)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "calibration.json")
+    ap.add_argument("--cache", type=Path, default=ROOT / "out" / "benchmarks" / "calibration",
+                    help="folder of the cached studies (default out/benchmarks/calibration)")
+    add_out(ap, "calibration.json")
     args = ap.parse_args(argv)
     if args.quick:
         args.rings, args.seeds, args.grid, args.alphas = 2, 16, 8, "0.6"
@@ -82,13 +77,10 @@ def main(argv=None) -> int:
     fit_seeds = np.arange(args.seeds)
     obs_seeds = np.arange(1000, 1000 + args.seeds)
     ds = np.array(CURVE_D)
-    cache = ROOT / "out" / "benchmarks"
-    tag = f"r{args.rings}_s{args.seeds}"
+    cache = args.cache / f"{code_hash()[:12]}_r{args.rings}_s{args.seeds}_lanes{args.lanes or 'auto'}"
     grid = np.linspace(0.3, 1.0, args.grid)
-    fit_means, t_fit = cached_means(cache / f"calibration_fit_{tag}_g{args.grid}.npz", grid, ds, fit_seeds, settings,
-                                    args.lanes)
-    obs_means, t_obs = cached_means(cache / f"calibration_obs_{tag}_{args.alphas}.npz", alphas_true, ds, obs_seeds,
-                                    settings, args.lanes)
+    fit_means, t_fit = study_means(cache / f"fit_g{args.grid}", grid, ds, fit_seeds, settings, args.lanes)
+    obs_means, t_obs = study_means(cache / f"observed_{args.alphas}", alphas_true, ds, obs_seeds, settings, args.lanes)
     print(f"{args.rings} rings; fit: {grid.size} α × {ds.size} d × {args.seeds} seeds ({t_fit:.0f} s), "
           f"observations: {alphas_true.size} α × {ds.size} d × {args.seeds} held-out seeds ({t_obs:.0f} s); "
           f"failed {fit_means.n_failed} + {obs_means.n_failed}")
@@ -108,7 +100,7 @@ def main(argv=None) -> int:
                         fit = calibrate(observed, d, delta=DELTA, beta=BETA, method="relaxed", seeds=fit_seeds,
                                         settings=relaxed, steps=50, lanes=args.lanes)
                     row = {"alpha_hat": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps,
-                           "converged": fit.converged, "message": fit.message}
+                           "converged": fit.converged, "message": fit.message, "alpha_start": fit.history["alpha"][0]}
                 except Exception as exc:  # an unreachable observation is a result too
                     row = {"alpha_hat": float("nan"), "alpha_std": float("nan"), "steps": 0, "converged": False,
                            "message": f"{type(exc).__name__}: {exc}"}
@@ -121,20 +113,17 @@ def main(argv=None) -> int:
                       f"{row['alpha_std']:.4f}, error {row['error']:.4f}, {row['steps']} steps, "
                       f"{'passed' if row['passed'] else 'FAILED'}  {row['message']}", flush=True)
     record = {
-        "machine": machine(), "jax": jax.__version__, "dtype": settings.dtype, "rings": args.rings,
+        "benchmark": "calibration", "dtype": settings.dtype, "rings": args.rings,
         "delta": DELTA, "beta": BETA, "seeds_fit": args.seeds, "seeds_observed": args.seeds,
         "grid": grid.tolist(), "curve_d": ds.tolist(), "single_d": SINGLE_D,
+        "settings": dataclasses.asdict(settings),
         "relaxed_settings": {"removal_window": args.relaxed_window, "horizon_edge": args.relaxed_edge},
         "simulation_seconds": {"fit": t_fit, "observations": t_obs},
         "observed_seed_means": obs_means.g.tolist(), "observed_se": obs_means.se.tolist(),
         "rows": rows, "all_passed": all(r["passed"] for r in rows),
     }
-    write_json(args.out, record)
-    print("\n| α_true | observation | method | α̂ ± std | error | steps | passed |\n| --- | --- | --- | --- | --- | --- | --- |")
-    for r in rows:
-        print(f"| {r['alpha_true']:.2f} | {r['observation']} | {r['method']} | {r['alpha_hat']:.3f} ± "
-              f"{r['alpha_std']:.3f} | {r['error']:.3f} | {r['steps']} | {'yes' if r['passed'] else 'no'} |")
-    print(f"wrote {args.out}")
+    write_record(args.out, record, argv)
+    print(tables.render_file("calibration", path=args.out))
     return 0
 
 

@@ -1,14 +1,35 @@
-"""What every benchmark records about the machine it ran on."""
+"""What the benchmark scripts share: the provenance every result carries (machine, versions, the
+command), the ``--out`` option, timings, JSON writing, markdown tables and the missing numbers
+of JSON (``null``) read back as NaN.
 
+A script runs as ``python benchmarks/NAME.py``, which puts this folder first on ``sys.path``
+(``from common import …``); importing this module puts the checkout's root before any installed
+jaxpd, so a script measures the code beside it. jax and jaxpd are imported only where used, so
+:mod:`tables` (README tables from the JSON) starts without them.
+"""
+
+from __future__ import annotations
+
+import math
 import os
 import platform
+import sys
+import time
 from pathlib import Path
 
-import jax
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+__all__ = ["ROOT", "RESULTS", "machine", "versions", "load_average", "command", "provenance", "add_out",
+           "write_record", "timings", "number", "fmt", "markdown_table"]
 
 
 def machine() -> dict:
     """CPU model and counts (all and usable), uname, Python version and the JAX devices."""
+    import jax
+
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
@@ -26,3 +47,91 @@ def machine() -> dict:
         "cpu_count": os.cpu_count(), "cpus_usable": usable, "python": platform.python_version(),
         "jax_devices": [str(d) for d in jax.devices()],
     }
+
+
+def versions() -> dict:
+    """Versions of jax, jaxlib, numpy and jaxpd."""
+    import importlib.metadata
+
+    import jax
+    import numpy as np
+
+    import jaxpd
+
+    try:
+        jaxlib = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover
+        jaxlib = None
+    return {"jax_version": jax.__version__, "jaxlib_version": jaxlib, "numpy_version": np.__version__,
+            "jaxpd_version": getattr(jaxpd, "__version__", None)}
+
+
+def load_average() -> list | None:
+    """The 1, 5 and 15 minute load averages (rounded), or ``None`` where there are none."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:  # pragma: no cover
+        return None
+
+
+def command(argv=None) -> str:
+    """The command line that ran this script (``argv``: its arguments, default ``sys.argv[1:]``)."""
+    script = Path(sys.argv[0]).resolve()
+    try:
+        script = script.relative_to(ROOT)
+    except ValueError:
+        pass
+    args = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    return " ".join(["python", script.as_posix(), *args])
+
+
+def provenance(argv=None) -> dict:
+    """What every result records besides its numbers: ``machine``, the versions, ``command``."""
+    return {"machine": machine(), **versions(), "command": command(argv)}
+
+
+def add_out(parser, default: str, help: str = "JSON output") -> None:
+    """The ``--out`` option every benchmark takes: default ``benchmarks/results/<default>``."""
+    parser.add_argument("--out", type=Path, default=RESULTS / default, help=f"{help} (default results/{default})")
+
+
+def write_record(path, record: dict, argv=None) -> Path:
+    """``record`` with its :func:`provenance` (the record's own keys win) written atomically as JSON
+    (NaN becomes ``null``, arrays lists: :func:`jaxpd.io.write_json`)."""
+    from jaxpd.io import write_json
+
+    path = write_json(path, provenance(argv) | record)
+    print(f"wrote {path}", flush=True)
+    return path
+
+
+def timings(fn, repeats: int, *args) -> list[float]:
+    """Wall seconds of ``repeats`` calls of ``fn(*args)``, each waited for (``jax.block_until_ready``);
+    the caller compiles (warms up) first."""
+    import jax
+
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def number(x) -> float:
+    """A number read from a result's JSON: ``None`` (what NaN is written as) back to NaN."""
+    return math.nan if x is None else float(x)
+
+
+def fmt(x, spec: str = ".2f", missing: str = "–") -> str:
+    """``x`` formatted with ``spec``; ``missing`` for ``None`` and NaN."""
+    x = number(x)
+    return missing if not math.isfinite(x) else format(x, spec)
+
+
+def markdown_table(header, rows) -> str:
+    """A markdown table: ``header`` (cells) then ``rows`` (lists of cells, ``""`` an empty one)."""
+    def line(cells):
+        return "|" + "|".join(f" {c} " if str(c) else " " for c in cells) + "|"
+
+    return "\n".join([line(header), line(["---"] * len(header))] + [line(r) for r in rows])

@@ -13,30 +13,21 @@ relaxation, which is why the model's rule carries a margin of 1.5). This measure
   seeds: how many converge.
 
 Also the two bounds themselves on the initial relaxation problem of every seed (median ratio).
-Writes ``benchmarks/results/density_rule.json``.
+Writes ``benchmarks/results/density_rule.json`` (or ``--out``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-sys.path.insert(0, str(HERE))
-
-import jax  # noqa: E402
-
-import jaxpd  # noqa: E402
-from common import machine  # noqa: E402
-from jaxpd import Settings, Status, sobol  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
-from jaxpd.scene import n_cells_for_rings  # noqa: E402
+from common import add_out, write_record
+import jaxpd
+from jaxpd import Settings, Status, sobol
+from jaxpd.scene import n_cells_for_rings
 
 RULES = (("gershgorin", 1.5), ("gershgorin", 1.0), ("pairwise", 1.0), ("pairwise", 1.5))
 
@@ -61,7 +52,7 @@ def main(argv=None):
     p.add_argument("--R", type=int, default=4)
     p.add_argument("--rings", type=int, default=5)
     p.add_argument("--hard-seeds", type=int, default=10)
-    p.add_argument("--out", type=Path, default=HERE / "results" / "density_rule.json")
+    add_out(p, "density_rule.json")
     args = p.parse_args(argv)
     n = n_cells_for_rings(args.rings)
     samples = sobol.sample(args.N)
@@ -100,9 +91,10 @@ def main(argv=None):
         print(f"| {r['rule']} × {r['margin']} | {r['dr_iterations']} ({r['iterations_vs_model']:.2f}) | {r['failed']} | "
               f"{100 * r['share_within_1e-4']:.0f}% | {100 * r['share_beyond_1e-2']:.0f}% | "
               f"{r['mean_dg']:+.4f} ± {r['mean_dg_se']:.4f} | {r['hard_converged']}/{r['hard_seeds']} |")
-    write_json(args.out, {"benchmark": "density_rule", "rows": rows, "machine": machine(), "jax_version": jax.__version__,
-                          "settings": dataclasses.asdict(Settings(rings=args.rings)), "design": vars(args) | {"out": str(args.out)}})
-    print(f"wrote {args.out}")
+    write_record(args.out, {"benchmark": "density_rule", "rows": rows, "seeds": list(range(args.R)),
+                            "hard_seeds": list(range(args.hard_seeds)),
+                            "settings": dataclasses.asdict(Settings(rings=args.rings)),
+                            "design": vars(args) | {"out": str(args.out)}}, argv)
 
 
 if __name__ == "__main__":

@@ -12,31 +12,23 @@ For each setting ``(removal_window w, horizon_edge ε)`` (``(0, 0)`` is the pape
 - **shift**: the seed-mean g against the paper's model with the same seeds (paired difference
   and its standard error), at the middle of ``--slope-alphas``.
 
-Writes ``benchmarks/results/relaxation.json`` and prints a table. Defaults: rings 2 (19 cells),
-4 scan seeds, 32 slope seeds, 4 settings; ~10 minutes on one core here. ``--quick``: 2 settings,
-fewer points.
+Writes ``benchmarks/results/relaxation.json`` (or ``--out``) and prints the README's table.
+Defaults: rings 2 (19 cells), 4 scan seeds, 32 slope seeds, 4 settings; ~10 minutes on one core
+here. ``--quick``: 2 settings, fewer points.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
-
-from benchmarks.common import machine  # noqa: E402
-from jaxpd import Settings  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
-from jaxpd.surrogate import seed_means  # noqa: E402
+from common import add_out, write_record
+from jaxpd import Settings
+from jaxpd.surrogate import seed_means
+import tables
 
 DELTA, BETA, D = 1.08, 0.5, 0.5
 
@@ -59,7 +51,7 @@ def main(argv=None) -> int:
     ap.add_argument("--slope-alphas", default="0.55,0.6,0.65")
     ap.add_argument("--slope-seeds", type=int, default=32)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "relaxation.json")
+    add_out(ap, "relaxation.json")
     args = ap.parse_args(argv)
     if args.quick:
         args.settings, args.scan_points, args.scan_seeds, args.slope_seeds = "0:0,0.2:0.1", 11, 2, 8
@@ -102,19 +94,11 @@ def main(argv=None) -> int:
               f"{max(row['max_jump']):.4f} (net {np.median(row['net_change']):.4f}); AD mean dg/dα {ad:.3g} vs slope "
               f"{row['slope_of_mean']:.3f} ± {row['slope_se']:.3f}; shift {row['shift_vs_paper']} "
               f"({row['seconds']:.0f} s)", flush=True)
-    record = {"machine": machine(), "jax": jax.__version__, "dtype": "float64", "rings": args.rings,
+    record = {"benchmark": "relaxation", "settings": dataclasses.asdict(Settings(rings=args.rings)), "rings": args.rings,
               "delta": DELTA, "beta": BETA, "d": D, "scan_alpha": scan.tolist(), "scan_seeds": scan_seeds.tolist(),
               "slope_alphas": slope_alphas.tolist(), "slope_seeds": slope_seeds.tolist(), "rows": rows}
-    write_json(args.out, record)
-    print("\n| w | ε | TV/net (median) | largest jump / net change | AD seed-mean ∂g/∂α | slope of the mean | "
-          "shift vs paper |\n| --- | --- | --- | --- | --- | --- | --- |")
-    for r in rows:
-        ratio = max(j / max(n, 1e-12) for j, n in zip(r["max_jump"], r["net_change"]))
-        shift = "–" if r["shift_vs_paper"] is None else f"{r['shift_vs_paper']:+.4f} ± {r['shift_se']:.4f}"
-        print(f"| {r['removal_window']:g} | {r['horizon_edge']:g} | {np.median(r['tv_over_net']):.1f} | {ratio:.2f} | "
-              f"{r['ad_mean_dg_dalpha'][len(slope_alphas) // 2]:.3g} | {r['slope_of_mean']:.3f} ± {r['slope_se']:.3f} | "
-              f"{shift} |")
-    print(f"wrote {args.out}")
+    write_record(args.out, record, argv)
+    print(tables.render_file("relaxation", path=args.out))
     return 0
 
 

@@ -30,47 +30,33 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
-import os
-import platform
-import sys
 import time
-from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from common import add_out, load_average, timings, write_record
+import jax
+import jax.numpy as jnp
 
-import jaxpd  # noqa: E402
-from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs  # noqa: E402
-from jaxpd.batch import flatten_design  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
-from jaxpd.neighbours import (  # noqa: E402
+import jaxpd.lane
+from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs
+from jaxpd.batch import flatten_design
+from jaxpd.neighbours import (
     CELL_LIST_MIN_CELLS,
     default_capacity,
     measure_horizon,
     uses_cell_list,
 )
-from jaxpd.scene import hex_lattice, n_cells_for_rings  # noqa: E402
-from jaxpd.status import Status  # noqa: E402
-
-_simulate = importlib.import_module("jaxpd.simulate")  # the module (jaxpd.simulate is the function)
-
-RESULTS = Path(__file__).resolve().parent / "results" / "scaling.json"
+from jaxpd.params import Params
+from jaxpd.scene import hex_lattice, n_cells_for_rings
+from jaxpd.status import Status
 
 
 def _timeit(fn, *args, repeat=5):
     """Best wall time of ``fn(*args)`` over ``repeat`` calls (compiled and warmed up first;
     the minimum is the least disturbed by other work on the machine)."""
     jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t)
-    return float(np.min(times))
+    return float(np.min(timings(fn, repeat, *args)))
 
 
 def _temp_bytes(fn, *args):
@@ -146,14 +132,11 @@ def _transition_seconds(settings, n, delta, alpha, beta, d, seed, repeat):
     try:
         y0 = jnp.asarray(hex_lattice(settings.rings), settings.dtype)
         z = draw_noise(seed, n, d)
-        g0 = _simulate.initial_growth(jnp.asarray(z.omega, settings.dtype), beta)
-        known = {"g0": g0, "dying": jnp.asarray(z.dying), "delta": jnp.asarray(delta, settings.dtype),
-                 "alpha": jnp.asarray(alpha, settings.dtype)}
-        # fields this benchmark does not know (e.g. derivatives) are per-cell zeros
-        const = _simulate._Const(**{f: known.get(f, jnp.zeros_like(g0)) for f in _simulate._Const._fields})
+        const = jaxpd.lane.job_consts(Params(np.array([delta]), np.array([alpha]), np.array([beta])),
+                                      np.asarray(z.omega)[None], np.asarray(z.dying)[None], settings.dtype)
         capacity = settings.capacity or default_capacity(n)
-        lane = jax.tree_util.tree_map(lambda a: a[None], _simulate._lane_init(y0, const, 0, settings, capacity))
-        step = jax.jit(jax.vmap(lambda s: _simulate._lane_transition(s, settings, capacity)))
+        lane = jax.vmap(lambda c: jaxpd.lane.lane_init(y0, c, 0, settings, capacity))(const)
+        step = jax.jit(jax.vmap(lambda s: jaxpd.lane.lane_transition(s, settings, capacity)))
         return _timeit(step, lane, repeat=repeat)
     except Exception as exc:  # internals changed: report the rest without this split
         print(f"  (transition timing unavailable: {type(exc).__name__}: {exc})", flush=True)
@@ -254,10 +237,11 @@ def bench_lanes(rings, lanes_list, delta, alpha, beta, d, base: Settings):
 
 
 def bench_dense_vs_cells(rings_list, seed, delta, alpha, beta, d, base: Settings):
-    """Whole simulations with the horizon measured densely (``method="dense"`` patched into the
-    simulation, compiled under distinct static settings) against the default cell list."""
+    """Whole simulations with the horizon measured densely (``method="dense"`` patched into
+    :mod:`jaxpd.lane`, where every horizon is measured, and compiled under distinct static
+    settings) against the default cell list."""
     rows = []
-    original = _simulate.measure_horizon
+    original = jaxpd.lane.measure_horizon
     for rings in rings_list:
         n = n_cells_for_rings(rings)
         row = {"rings": rings, "n": n, "seed": seed}
@@ -265,13 +249,13 @@ def bench_dense_vs_cells(rings_list, seed, delta, alpha, beta, d, base: Settings
         dense_settings = dataclasses.replace(cells_settings, max_iterations=base.max_iterations + 1)  # own compile
         for method, settings in (("cells", cells_settings), ("dense", dense_settings)):
             if method == "dense":
-                _simulate.measure_horizon = lambda *a, **k: original(*a, **k, method="dense")
+                jaxpd.lane.measure_horizon = lambda *a, **k: original(*a, **k, method="dense")
             try:
                 _warm_up(n, settings, 1, delta, d)
                 params, noise = _jobs(n, [seed], delta, alpha, beta, d)
                 batch, wall = _run(params, noise, settings, 1)
             finally:
-                _simulate.measure_horizon = original
+                jaxpd.lane.measure_horizon = original
             row[f"{method}_wall_s"] = wall
             row[f"{method}_g"] = float(batch.result.g[0])
             row[f"{method}_dr_iterations"] = int(batch.result.dr_iterations[0])
@@ -286,7 +270,7 @@ def bench_dense_vs_cells(rings_list, seed, delta, alpha, beta, d, base: Settings
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a one-minute smoke run")
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    add_out(ap, "scaling.json")
     ap.add_argument("--rings", type=int, nargs="+", help="scenes of the N scan (default 3 ... 15)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds per scene (default 2; 1 with --quick)")
     ap.add_argument("--delta", type=float, default=1.08)
@@ -311,7 +295,7 @@ def main(argv=None):
     model = dict(delta=args.delta, alpha=args.alpha, beta=args.beta, d=args.d)
     base = Settings(tol=args.tol, max_iterations=args.max_iterations)
     t0 = time.perf_counter()
-    load0 = os.getloadavg()
+    load0 = load_average()
 
     print(f"neighbour search, one measurement (auto: cell list from N >= {CELL_LIST_MIN_CELLS})", flush=True)
     neighbours = bench_neighbours(nb_rings, nb_lanes, args.delta, repeat=3 if quick else 7)
@@ -349,14 +333,11 @@ def main(argv=None):
         "simulation_dense_vs_cells": dense_vs_cells,
         "parameters": model | {"seeds": seeds, "rings": rings,
                                "settings": {k: v for k, v in dataclasses.asdict(base).items() if k not in ("rings", "material")}},
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-                    "jax": jax.__version__, "jaxpd": getattr(jaxpd, "__version__", None),
-                    "device": str(jax.devices()[0]), "load_average_start": load0,
-                    "load_average_end": os.getloadavg()},
+        "load_average_start": load0, "load_average_end": load_average(),
         "quick": quick,
         "total_s": time.perf_counter() - t0,
     }
-    write_json(args.out, out)
+    write_record(args.out, out, argv)
 
     print("\nper N (mean over seeds)")
     print(f"{'N':>6} {'s/sim':>8} {'steps':>6} {'iterations':>10} {'us/it':>8} {'net us/it':>9} {'trans ms':>9} {'share':>6}")
@@ -371,7 +352,7 @@ def main(argv=None):
         a, b = fit[key]["all"]["exponent"], fit[key]["n_ge_500"]["exponent"]
         fmt = lambda v: "      -" if v is None else f"{v:7.3f}"  # noqa: E731
         print(f"  {key:<26} {fmt(a)}    {fmt(b)}")
-    print(f"\nwrote {args.out} in {out['total_s']:.0f} s (load average {load0[0]:.1f} -> {os.getloadavg()[0]:.1f})")
+    print(f"\n{out['total_s']:.0f} s (load average {load0} -> {load_average()})")
     return out
 
 

@@ -43,28 +43,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.metadata
-import os
-import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from common import ROOT, RESULTS, load_average, write_record
+import jax
 
-import jax  # noqa: E402
-
-import jaxpd  # noqa: E402
-from common import machine  # benchmarks/common.py (the script folder is on sys.path)
-from jaxpd import Settings, Status  # noqa: E402
-from jaxpd.status import status_counts  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
-from jaxpd.scene import n_cells_for_rings  # noqa: E402
-
-RESULTS = Path(__file__).resolve().parent / "results"
+import jaxpd
+from jaxpd import Settings, Status
+from jaxpd.io import save_figure
+from jaxpd.status import status_counts
+from jaxpd.scene import n_cells_for_rings
+import tables
 
 # Table 1's box: the centre, the hard corner (strong shrinkage, long horizon, wide sizes), and
 # points towards the other faces and corners.
@@ -80,15 +72,6 @@ DEFAULT_G_INC = -0.02
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _versions() -> dict:
-    out = {"jax_version": jax.__version__, "jaxpd_version": getattr(jaxpd, "__version__", None)}
-    try:
-        out["jaxlib_version"] = importlib.metadata.version("jaxlib")
-    except importlib.metadata.PackageNotFoundError:  # pragma: no cover
-        out["jaxlib_version"] = None
-    return out
 
 
 def _code_state() -> dict:
@@ -110,13 +93,6 @@ def _code_state() -> dict:
     dirty = [line[3:] for line in run("git", "status", "--porcelain").splitlines() if line.strip()]
     return {"commit": run("git", "rev-parse", "HEAD").strip(), "uncommitted_paths": dirty,
             "jaxpd_sources_sha256": h.hexdigest()}
-
-
-def _loadavg():
-    try:
-        return list(os.getloadavg())
-    except OSError:  # pragma: no cover
-        return None
 
 
 def _cheap(samples):
@@ -303,7 +279,7 @@ def part1(args) -> dict:
     print("  points: " + "  ".join(f"P{c}=({p[0]:g},{p[1]:g},{p[2]:g})" for c, p in enumerate(points)))
     for rec in records:
         print(f"  {rec['dtype']:<8} {rec['tol']:>7.0e} " + " ".join(f"{_fmt(x):>9}" for x in rec["seed_mean_error_per_point"]))
-    print(f"  ref mean g      " + " ".join(f"{x:>9.4f}" for x in seed_means_ref))
+    print("  ref mean g      " + " ".join(f"{x:>9.4f}" for x in seed_means_ref))
     print(flush=True)
 
     return {
@@ -367,11 +343,8 @@ def pareto_plot(p1: dict, path: Path):
     fig.suptitle(f"speed vs error: {len(p1['points'])} points × {len(p1['seeds'])} seeds, rings={p1['rings']}, "
                  f"g_inc={p1['g_inc']}; open markers: runs with failures (left out of errors)", fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name("." + path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------- part 2
@@ -474,7 +447,8 @@ def parse(argv=None):
     p.add_argument("--sens-points", type=_points, default=None,
                    help="part 2 points (default (1.08,0.5,0.5);(1.15,0.3,1.0); quick the first)")
     p.add_argument("--sens-tol", type=float, default=1e-6)
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=RESULTS,
+                   help="folder of speed_vs_error.json and .png and g_inc_sensitivity.json (default results/)")
     a = p.parse_args(argv)
     q = a.quick
     a.rings = a.rings or (2 if q else 3)
@@ -496,25 +470,23 @@ def parse(argv=None):
 def main(argv=None):
     args = parse(argv)
     t_start = time.perf_counter()
-    meta = {
-        "quick": args.quick, "machine": machine(), **_versions(), "code": _code_state(),
-        "load_average_start": _loadavg(), "other_processes_may_run": True,
-        "command": " ".join([Path(sys.argv[0]).name] + sys.argv[1:]),
-    }
+    meta = {"quick": args.quick, "code": _code_state(), "load_average_start": load_average(),
+            "other_processes_may_run": True}
+
+    def write(name, started, part):
+        path = args.out / f"{name}.json"
+        write_record(path, {"benchmark": name, **meta, "load_average_end": load_average(),
+                            "elapsed_s": time.perf_counter() - started,
+                            "jaxpd_sources_sha256_end": _code_state()["jaxpd_sources_sha256"], **part}, argv)
+        print(tables.render_file(name, path=path), flush=True)
+
     if args.part in ("1", "both"):
         p1 = part1(args)
         pareto_plot(p1, args.out / "speed_vs_error.png")
-        meta_1 = {**meta, "load_average_end": _loadavg(), "elapsed_s": time.perf_counter() - t_start,
-                  "jaxpd_sources_sha256_end": _code_state()["jaxpd_sources_sha256"]}
-        write_json(args.out / "speed_vs_error.json", {"benchmark": "speed_vs_error", **meta_1, **p1})
-        print(f"wrote {args.out / 'speed_vs_error.json'} and {args.out / 'speed_vs_error.png'}", flush=True)
+        write("speed_vs_error", t_start, p1)
     if args.part in ("2", "both"):
         t2 = time.perf_counter()
-        p2 = part2(args)
-        meta_2 = {**meta, "load_average_end": _loadavg(), "elapsed_s": time.perf_counter() - t2,
-                  "jaxpd_sources_sha256_end": _code_state()["jaxpd_sources_sha256"]}
-        write_json(args.out / "g_inc_sensitivity.json", {"benchmark": "g_inc_sensitivity", **meta_2, **p2})
-        print(f"wrote {args.out / 'g_inc_sensitivity.json'}", flush=True)
+        write("g_inc_sensitivity", t2, part2(args))
     print(f"total {time.perf_counter() - t_start:.0f} s")
 
 
