@@ -1,0 +1,225 @@
+"""The README's tables of benchmark results, rendered from ``benchmarks/results/*.json``.
+
+Each table stands in the README between two markers::
+
+    <!-- table:NAME -->
+    (the table, rendered here from the JSON of NAME; never edited by hand)
+    <!-- /table -->
+
+    python benchmarks/tables.py            # rewrite every block of README.md from the JSON
+    python benchmarks/tables.py --check    # exit 1 (and show the difference) where README.md differs
+    python benchmarks/tables.py --print NAME
+
+A benchmark script prints its README table with :func:`render` after writing its JSON, so the
+table in the README and the one on the terminal are one rendering. Numbers missing from a JSON
+(``null``, what NaN is written as) render as ``–``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import re
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import RESULTS, ROOT, fmt, markdown_table, number  # noqa: E402
+
+README = ROOT / "README.md"
+BLOCK = re.compile(r"(<!-- table:(?P<name>[a-z0-9_]+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.S)
+
+__all__ = ["TABLES", "render", "render_file", "rewrite", "differences", "main"]
+
+
+def _minus(text: str) -> str:
+    """A typographic minus for the README (``-0.02`` → ``−0.02``)."""
+    return text.replace("-", "−")
+
+
+def _sci(x, digits: int = 1) -> str:
+    """``2.9e-3`` (no padded exponent), ``–`` when missing."""
+    x = number(x)
+    if x != x:
+        return "–"
+    mantissa, exponent = f"{x:.{digits}e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def speed_vs_error(d: dict) -> str:
+    """Error of g against the reference per setting (dtype, tol). Errors of a setting where more
+    than half of the simulations failed are not shown (they would describe the few that
+    converged); the default setting (:class:`jaxpd.Settings`) is in bold."""
+    from jaxpd.params import Settings
+
+    default = Settings()
+    rows = []
+    for r in d["records"]:
+        bold = r["dtype"] == default.dtype and r["tol"] == default.tol
+        b = (lambda s: f"**{s}**") if bold else (lambda s: s)  # noqa: E731
+        shown = r["n_failed"] <= r["n_sims"] / 2
+        err = (lambda k: _sci(r[k]) if shown else "–")  # noqa: E731
+        rows.append([b(r["dtype"]), b(_sci(r["tol"], 0)), f"{r['relaxation_iterations']:,}", err("median_abs_error"),
+                     err("max_abs_error"), b(err("seed_mean_max_error")), f"{r['n_failed']}/{r['n_sims']}"])
+    return markdown_table(["dtype", "tol", "relaxation iterations", "per-seed median", "per-seed worst",
+                           "worst seed-mean error", "failed"], rows)
+
+
+def g_inc_sensitivity(d: dict) -> str:
+    """Seed-mean g per point and ``g_inc``, its paired shift against the default ``g_inc`` (±
+    standard error of the paired difference) and relaxation iterations per simulation."""
+    rows = []
+    for p in d["points"]:
+        mine = [r for r in d["records"] if r["point"] == p]
+        for i, r in enumerate(sorted(mine, key=lambda r: -r["g_inc"])):
+            shift = ("0" if r["g_inc"] == d["default_g_inc"] else
+                     _minus(f"{r['paired_diff_vs_default']:+.4f} ± {r['paired_diff_se']:.4f}"))
+            rows.append(["(" + ", ".join(str(float(v)) for v in p) + ")" if i == 0 else "", _minus(f"{r['g_inc']:g}"),
+                         _minus(fmt(r["mean_g"], ".4f")), shift, f"{r['relaxation_iterations_mean']:,.0f}"])
+    return markdown_table(["point (δ, α, β)", "g_inc", "mean g", "shift", "relaxation iterations / sim"], rows)
+
+
+def batch_throughput(d: dict) -> str:
+    """Simulations per second and μs per relaxation iteration of each path, against NumPy."""
+    npy, lp, b, q = d["numpy"], d["loop"], d["batch"], d["queue"]
+    base = npy["sims_per_s"]
+
+    def row(label, r, us, strong=False):
+        s = (lambda v: f"**{v}**") if strong else (lambda v: v)  # noqa: E731
+        return [label, r["n_sims"], s(f"{r['sims_per_s']:.2f}"), us, s(f"{r['sims_per_s'] / base:.1f}×")]
+
+    if b["layout"] == "cores":
+        width = f"{b['workers']} workers"
+        us = f"{b['us_per_iteration']:.1f} ({b['us_per_iteration'] * b['workers']:.1f} per core)"
+    else:
+        width, us = f"{b['lanes']} lanes", f"{b['us_per_iteration']:.1f}"
+    rows = [
+        ["serial NumPy (`benchmarks/numpy_baseline.py`: flat directed-pair list, `np.bincount`, no padding, "
+         "same algorithm and tol)", npy["n_sims"], f"{base:.2f}", f"{npy['us_per_iteration']:.1f}", "1"],
+        row("loop of jitted `simulate` (one core)", lp, f"{lp['us_per_iteration']:.1f}"),
+        row(f"`simulate_batch`, automatic layout: `{b['layout']}`, {width}", b, us, strong=True),
+    ]
+    if q:
+        former = " (the former default on a CPU)" if b["layout"] == "cores" else ""
+        rows.append(row(f"`simulate_batch`, layout `queue`, {q['lanes']} lanes{former}", q,
+                        f"{q['us_per_iteration']:.1f}"))
+    bare = d["bare_kernel_us_per_lane_iteration"]
+    slots = sorted(bare, key=int)
+    rows.append(["bare kernel (`force_density` + `residual` + `adr_step` in one while loop), "
+                 + " / ".join(slots) + " slots", "–", "–", " / ".join(f"{bare[k]['1']:.1f}" for k in slots), "–"])
+    return markdown_table(["path", "sims", "sims/s", "μs per relaxation iteration", "vs. NumPy"], rows)
+
+
+def relaxation(d: dict) -> str:
+    """Per setting (w, ε) of the differentiable relaxation: roughness over the α scan, the AD
+    seed-mean derivative at the middle α against the slope of the seed mean, and the shift."""
+    import statistics
+
+    mid = len(d["slope_alphas"]) // 2
+    rows = []
+    for r in d["rows"]:
+        paper = r["removal_window"] == 0 and r["horizon_edge"] == 0
+        jump = max(j / max(n, 1e-12) for j, n in zip(r["max_jump"], r["net_change"]))
+        ad = r["ad_mean_dg_dalpha"][mid]
+        shift = ("0" if paper else "–" if r["shift_vs_paper"] is None else
+                 _minus(f"{r['shift_vs_paper']:.3f} ± {r['shift_se']:.3f}"))
+        rows.append(["0 (paper)" if paper else f"{r['removal_window']:g}", f"{r['horizon_edge']:g}",
+                     f"{statistics.median(r['tv_over_net']):.1f}", f"{jump:.2g}",
+                     "0" if ad == 0 else _sci(ad, 0), f"{r['slope_of_mean']:.2f} ± {r['slope_se']:.2f}", shift])
+    return markdown_table(["w", "ε", "TV / net change (median seed)", "largest jump / net change (worst seed)",
+                           "AD seed-mean ∂g/∂α", "slope of the seed mean", "shift of the seed mean"], rows)
+
+
+def calibration(d: dict) -> str:
+    """The recovery check: surrogate fits first, then the relaxed ones (which report where they
+    started: ``alpha_start``, or for older records the middle of the α range, where a fit starts)."""
+    rs = d["relaxed_settings"]
+    rows = []
+    for r in sorted(d["rows"], key=lambda r: r["method"] != "surrogate"):
+        if r["method"] == "surrogate":
+            method, alpha = "surrogate", f"{number(r['alpha_hat']):.3f} ± {fmt(r['alpha_std'], '.3f')}"
+        else:
+            start = r.get("alpha_start", (d["grid"][0] + d["grid"][-1]) / 2)
+            method = f"relaxed (w = {rs['removal_window']:g}, ε = {rs['horizon_edge']:g})"
+            alpha = f"{number(r['alpha_hat']):.3f} (start {start:g})"
+        rows.append([f"{r['alpha_true']:g}", r["observation"], method, alpha, fmt(r["error"], ".3f"), r["steps"],
+                     "yes" if r["passed"] else "no"])
+    return markdown_table(["α_true", "observation", "method", "α̂ ± std", "error", "steps", "within ±0.03"], rows)
+
+
+TABLES = {
+    "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
+    "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
+    "batch_throughput": ("batch_throughput.json", batch_throughput),
+    "relaxation": ("relaxation.json", relaxation),
+    "calibration": ("calibration.json", calibration),
+}
+"""README table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
+
+
+def render(name: str, record: dict) -> str:
+    """The markdown table ``name`` of one result (a JSON record as written)."""
+    return _table(name)[1](record)
+
+
+def _table(name: str):
+    if name not in TABLES:
+        raise ValueError(f"no table {name!r}; the tables are {', '.join(TABLES)}")
+    return TABLES[name]
+
+
+def render_file(name: str, results: Path = RESULTS, path: Path | None = None) -> str:
+    """The table ``name`` of the JSON at ``path`` (default: its file under ``results``)."""
+    path = Path(path) if path is not None else Path(results) / _table(name)[0]
+    return render(name, json.loads(path.read_text()))
+
+
+def rewrite(text: str, results: Path = RESULTS) -> str:
+    """``text`` (the README) with every table block rendered afresh from the JSON."""
+    return BLOCK.sub(lambda m: f"{m.group(1)}\n{render_file(m.group('name'), results)}\n\n{m.group(4)}", text)
+
+
+def differences(text: str, results: Path = RESULTS) -> list[str]:
+    """The names of the blocks of ``text`` that differ from their rendering."""
+    return [m.group("name") for m in BLOCK.finditer(text)
+            if m.group("body") != f"\n{render_file(m.group('name'), results)}\n\n"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--check", action="store_true", help="change nothing; exit 1 where the README differs")
+    ap.add_argument("--print", dest="show", metavar="NAME", choices=sorted(TABLES), help="print one table")
+    ap.add_argument("--readme", type=Path, default=README)
+    ap.add_argument("--results", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    if args.show:
+        print(render_file(args.show, args.results))
+        return 0
+    text = args.readme.read_text()
+    try:
+        new = rewrite(text, args.results)
+        changed = differences(text, args.results)
+    except (ValueError, OSError) as exc:  # a block naming no table, a result not there
+        print(f"tables.py: error: {exc}", file=sys.stderr)
+        return 2
+    if args.check:
+        if changed:
+            sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
+                                                       str(args.readme), "rendered from the JSON"))
+            print(f"{args.readme}: tables differ from benchmarks/results: {', '.join(changed)}; "
+                  "run python benchmarks/tables.py", file=sys.stderr)
+            return 1
+        print(f"{args.readme}: {len(BLOCK.findall(text))} tables agree with the JSON")
+        return 0
+    if changed:
+        from jaxpd.io import atomic_path
+
+        with atomic_path(args.readme) as tmp:
+            Path(tmp).write_text(new)
+    print(f"{args.readme}: rewrote {', '.join(changed) or 'nothing'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
