@@ -1,6 +1,6 @@
 """How the cost of a simulation scales with the number of cells and with the batch size.
 
-Writes ``benchmarks/results/scaling.json`` and prints tables:
+Writes ``benchmarks/results/scaling.json`` (or ``--out``) and prints tables:
 
 1. ``neighbours``: one horizon measurement (:func:`jaxpd.neighbours.measure_horizon`) with the
    dense method and with the cell list, for one lane and for a batch of lanes (as the load

@@ -1,0 +1,113 @@
+"""Regenerate every benchmark result of ``benchmarks/results`` with one command, then the
+README's tables from them (:mod:`tables`).
+
+    python benchmarks/run_all.py --list                 # each script, its command and duration; runs nothing
+    python benchmarks/run_all.py                        # everything (~1 h 50 min on 2 idle cores), then the tables
+    python benchmarks/run_all.py --only core_numbers --only relaxation
+
+Each script runs in its own process, one after the other (they time themselves: run nothing
+else meanwhile), from the repository root; a failing script is reported and the others still
+run (exit 1 at the end). Ctrl-C stops at once (exit 130); scripts with caches (calibration,
+fidelity) resume where they stopped. Importing this module runs nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+class Benchmark(NamedTuple):
+    """One script: its arguments (``--out`` included), what it writes under ``benchmarks/results``
+    and how long it took on the 2-core development machine (minutes, idle)."""
+
+    script: str
+    args: tuple
+    writes: tuple
+    minutes: float
+
+    def command(self) -> list[str]:
+        return [sys.executable, f"benchmarks/{self.script}", *self.args]
+
+
+R = "benchmarks/results"
+BENCHMARKS = {
+    "core_numbers": Benchmark("core_numbers.py", ("--out", f"{R}/core_numbers.json"), ("core_numbers.json",), 1),
+    "batch_throughput": Benchmark("batch_throughput.py", ("--queue-jobs", "48", "--out", f"{R}/batch_throughput.json"),
+                                  ("batch_throughput.json",), 6),
+    "speed_vs_error": Benchmark("speed_vs_error.py", ("--out", R),
+                                ("speed_vs_error.json", "speed_vs_error.png", "g_inc_sensitivity.json"), 7),
+    "density_rule": Benchmark("density_rule.py", ("--out", f"{R}/density_rule.json"), ("density_rule.json",), 5),
+    "scaling": Benchmark("scaling.py", ("--out", f"{R}/scaling.json"), ("scaling.json",), 16),
+    "relaxation": Benchmark("relaxation.py", ("--out", f"{R}/relaxation.json"), ("relaxation.json",), 10),
+    "calibration": Benchmark("calibration.py", ("--out", f"{R}/calibration.json"), ("calibration.json",), 45),
+    "fidelity": Benchmark("fidelity.py", ("--out", f"{R}/fidelity.json"), ("fidelity.json", "fidelity_a2.png"), 17),
+}
+"""Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
+is not one (batch_throughput times it; run alone it prints a demonstration);
+``results/g_before_fast_path.json`` holds g of an older version of the code and is kept as it is."""
+
+HELPERS = {"common.py", "tables.py", "run_all.py", "numpy_baseline.py"}
+
+
+def unregistered() -> list[str]:
+    """Scripts in ``benchmarks/`` that are neither helpers nor in :data:`BENCHMARKS`."""
+    known = {b.script for b in BENCHMARKS.values()} | HELPERS
+    return sorted(p.name for p in HERE.glob("*.py") if p.name not in known)
+
+
+def listing(names) -> str:
+    lines = []
+    for name in names:
+        b = BENCHMARKS[name]
+        lines.append(f"{name:<17} ~{b.minutes:g} min  python benchmarks/{b.script} {' '.join(b.args)}\n"
+                     f"{'':<17} writes {', '.join(b.writes)}")
+    lines.append(f"{'tables':<17} seconds  python benchmarks/tables.py  (the README's tables from the JSON)")
+    lines.append(f"in all ~{sum(BENCHMARKS[n].minutes for n in names):g} min")
+    missing = unregistered()
+    if missing:
+        lines.append("not run by run_all (add them to BENCHMARKS): " + ", ".join(missing))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", action="append", choices=list(BENCHMARKS), metavar="NAME",
+                    help=f"run only this benchmark (repeatable): {', '.join(BENCHMARKS)}")
+    ap.add_argument("--list", action="store_true", help="list the benchmarks, their commands and durations; run nothing")
+    ap.add_argument("--no-tables", action="store_true", help="leave the README's tables as they are")
+    args = ap.parse_args(argv)
+    names = [n for n in BENCHMARKS if not args.only or n in args.only]
+    if args.list:
+        print(listing(names))
+        return 0
+    failed = []
+    try:
+        for name in names:
+            b = BENCHMARKS[name]
+            print(f"== {name}: {' '.join(b.command()[1:])} (~{b.minutes:g} min)", flush=True)
+            t0 = time.perf_counter()
+            rc = subprocess.run(b.command(), cwd=ROOT).returncode
+            print(f"== {name}: exit {rc} after {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
+            if rc:
+                failed.append(name)
+        if not args.no_tables:
+            subprocess.run([sys.executable, "benchmarks/tables.py"], cwd=ROOT, check=False)
+    except KeyboardInterrupt:
+        print("run_all: interrupted", file=sys.stderr)
+        return 130
+    if failed:
+        print(f"run_all: failed: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
