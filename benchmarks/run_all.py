@@ -54,12 +54,12 @@ BENCHMARKS = {
 is not one (batch_throughput times it; run alone it prints a demonstration);
 ``results/g_before_fast_path.json`` holds g of an older version of the code and is kept as it is."""
 
-HELPERS = {"common.py", "tables.py", "run_all.py", "numpy_baseline.py"}
+NOT_BENCHMARKS = {"common.py", "tables.py", "run_all.py", "numpy_baseline.py"}
 
 
 def unregistered() -> list[str]:
-    """Scripts in ``benchmarks/`` that are neither helpers nor in :data:`BENCHMARKS`."""
-    known = {b.script for b in BENCHMARKS.values()} | HELPERS
+    """Scripts in ``benchmarks/`` that are in neither :data:`BENCHMARKS` nor :data:`NOT_BENCHMARKS`."""
+    known = {b.script for b in BENCHMARKS.values()} | NOT_BENCHMARKS
     return sorted(p.name for p in HERE.glob("*.py") if p.name not in known)
 
 
