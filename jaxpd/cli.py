@@ -60,8 +60,16 @@ def _parser():
     _settings_args(p)
 
     p = sub.add_parser("sobol", help="the paper's stochastic Sobol study (Method 2 and Method 1)")
-    p.add_argument("--N", type=int, default=64, help="Saltelli base samples, a power of two (C = 6 N)")
-    p.add_argument("--R", type=int, default=8, help="seeds (repeated stochastic runs)")
+    p.add_argument("--N", type=int, default=None, help="Saltelli base samples, a power of two (C = 6 N; default 64, "
+                                                       "adaptive: the start, default 16)")
+    p.add_argument("--R", type=int, default=None, help="seeds (repeated stochastic runs; default 8, adaptive: the start, "
+                                                       "default 2)")
+    p.add_argument("--target-ci", default=None, help="adaptive: grow N and R until every targeted index has a 95%% "
+                                                     "interval half-width <= this (needs --budget)")
+    p.add_argument("--budget", default=None, help="adaptive: the most simulations the design may hold")
+    p.add_argument("--targets", nargs="+", default=None, metavar="METHOD.KEY",
+                   help="adaptive: the indices the target covers (default all: method1.S1 method1.ST method2.S1 "
+                        "method2.ST)")
     p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
     p.add_argument("--chunk-size", type=int, default=None,

@@ -177,6 +177,9 @@ def cmd_sobol(args) -> int:
     from .scene import _check_fraction, n_cells_for_rings
     from .study import stored_chunk_size
 
+    if args.target_ci is not None or args.budget is not None or args.targets is not None:
+        return _cmd_adaptive_sobol(args)
+    args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
     settings = _settings(args)
     _integer(args, "R", 1)
     _integer(args, "sample-seed", 0)
@@ -210,6 +213,48 @@ def cmd_sobol(args) -> int:
     print(sobol.table(study.method1, study.method2))
     print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
+    return 0
+
+
+def _cmd_adaptive_sobol(args) -> int:
+    """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.adaptive_sobol.run`."""
+    from . import adaptive_sobol as ad
+    from .params import ParameterError
+    from .scene import _check_fraction, n_cells_for_rings
+    from .sobol import table
+
+    for name in ("target-ci", "budget"):
+        if getattr(args, name.replace("-", "_")) is None:
+            raise ParameterError(f"--{name} is missing: the adaptive study needs both --target-ci and --budget")
+    N0, R0 = 16 if args.N is None else args.N, 2 if args.R is None else args.R
+    targets = ad.TARGETS if args.targets is None else tuple(args.targets)
+    settings = _settings(args)
+    H, budget, targets = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True)
+    _integer(args, "sample-seed", 0)
+    _check_fraction(args.d)
+    _layout_check(args)
+    if args.chunk_size is not None:
+        _integer(args, "chunk-size", 1)
+    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    _out(args.out)
+    print(f"adaptive Sobol study: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations of "
+          f"{settings.rings} rings, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
+    study = ad.run(H, budget, args.d, settings, args.out, N0=N0, R0=R0, targets=targets, sample_seed=args.sample_seed,
+                   chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                   repair=args.repair)
+    rec, last = study.record, study.record["steps"][-1]
+    if last["undefined"]:
+        print(f"jaxpd sobol: error: the Sobol indices are undefined: {last['undefined']}", file=sys.stderr)
+        return 3
+    m1, m2 = ({**last["indices"][m], **{k + "_conf": v for k, v in last["half_widths"][m].items()}}
+              for m in ("method1", "method2"))
+    print(table(m1, m2))
+    reached = "target reached" if study.reached else "budget reached (the next doubling would exceed --budget)"
+    pred = rec["predicted"]
+    print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, {rec['compute_seconds']:.0f} s "
+          f"of simulation; the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} "
+          f"simulations)")
+    print(f"wrote {study.files[0]} and {study.files[1]}")
     return 0
 
 

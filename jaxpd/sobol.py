@@ -91,7 +91,7 @@ def _named(values) -> dict:
     return {n: float(v) for n, v in zip(NAMES, values)}
 
 
-def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
+def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 2) -> dict:
     """Method 2: one SALib analysis per seed row of ``g``, then the mean over seeds.
 
     The design is made of blocks of ``D + 2`` columns, one per base sample (SALib's order: ``A``,
@@ -102,7 +102,9 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
     the spread (ddof 1) over seeds and ``S1_conf``/``ST_conf`` the half-width of the
     ``conf_level`` confidence interval of the mean, Student-t: ``t_{R-1} · std / √R`` (NaN with a
     single seed). ``S1_seeds``/``ST_seeds`` hold the per-seed values (the distribution of
-    Algorithm 1). SALib's bootstrap is not used here.
+    Algorithm 1). SALib's bootstrap does not enter these intervals; ``S1_boot_seeds``/
+    ``ST_boot_seeds`` hold its per-seed half-widths (the sampling error of one seed's indices,
+    meaningful with ``num_resamples`` of about 100 or more).
     """
     g = _as_g(g)
     blocks = g.reshape(len(g), -1, D + 2)  # (R, N, D + 2)
@@ -110,7 +112,7 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
     ok = complete.sum(axis=1) >= 2
     if not ok.any():
         raise ValueError(f"no seed row of g has 2 complete Saltelli blocks (all {len(g)} rows hold NaN)")
-    per = [_salib(blocks[r][complete[r]].reshape(-1), 2, conf_level, seed) for r in np.flatnonzero(ok)]
+    per = [_salib(blocks[r][complete[r]].reshape(-1), num_resamples, conf_level, seed) for r in np.flatnonzero(ok)]
     R = len(per)
     out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
     from scipy import stats
@@ -123,6 +125,8 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0) -> dict:
         out[key + "_std"] = _named(std)
         out[key + "_conf"] = _named(q * std / np.sqrt(R))
         out[key + "_seeds"] = {n: vals[:, j] for j, n in enumerate(NAMES)}
+        boot = np.array([p[key + "_conf"] for p in per])
+        out[key + "_boot_seeds"] = {n: boot[:, j] for j, n in enumerate(NAMES)}
     return out
 
 
