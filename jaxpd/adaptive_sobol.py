@@ -49,8 +49,9 @@ import numpy as np
 from .params import ParameterError, Settings
 from .sobol import CHUNK, NAMES, analyze_method1, analyze_method2, sample
 
-__all__ = ["TARGETS", "PAPER_SIMULATIONS", "BOOTSTRAP", "AdaptiveStudy", "check_settings", "check_target", "check_budget",
-           "design_cost", "blocks", "analyse", "predict", "worst_index", "worst_ratio", "choose", "plan", "plot_trajectory", "run"]
+__all__ = ["TARGETS", "PAPER_SIMULATIONS", "BOOTSTRAP", "AdaptiveStudy", "check_settings", "check_target",
+           "check_budget", "design_cost", "blocks", "analyse", "predict", "worst_index", "worst_ratio", "choose",
+           "plan", "plot_trajectory", "run"]
 
 TARGETS = ("method1.S1", "method1.ST", "method2.S1", "method2.ST")
 """The index families a target may cover: method × ``S1`` (first order) or ``ST`` (total)."""
@@ -139,6 +140,11 @@ class _Block(NamedTuple):
     seconds: float  # compute seconds of the block over all calls (block.json)
 
 
+def _chunks_on_disk(folder: Path) -> set[int]:
+    """Indices of the chunks of the study in ``folder`` that are on disk (``chunk_XXXXX.npz``)."""
+    return {int(p.stem[6:]) for p in (folder / "chunks").glob("chunk_*.npz")}
+
+
 def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict) -> _Block:
     """One block of base points ``base = (n0, n1)`` × seeds ``[r0, r1)`` through ``run_study``."""
     import json
@@ -149,12 +155,10 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict)
     chunk = opts["chunk_size"] or stored_chunk_size(folder) or CHUNK
     rows = samples[D2 * base[0]: D2 * base[1]]
     n_jobs = len(rows) * (seeds[1] - seeds[0])
-    on_disk = lambda: {p.name for p in (folder / "chunks").glob("chunk_*.npz")} if (folder / "chunks").is_dir() else set()  # noqa: E731
-    before = on_disk()
+    before = _chunks_on_disk(folder)
     res = run_study(rows, np.arange(*seeds), d, settings, folder, chunk_size=chunk, layout=opts["layout"],
                     workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"])
-    new = on_disk() - before
-    computed = sum(min(chunk, n_jobs - int(name[6:11]) * chunk) for name in new)
+    computed = sum(min(chunk, n_jobs - k * chunk) for k in _chunks_on_disk(folder) - before)
     ledger = folder / "block.json"
     try:
         seconds = float(json.loads(ledger.read_text())["compute_seconds"])
@@ -181,7 +185,7 @@ def analyse(g, conf_level: float = 0.95) -> dict:
     m1 = analyze_method1(g, conf_level, num_resamples=BOOTSTRAP)
     m2 = analyze_method2(g, conf_level, num_resamples=BOOTSTRAP)
     N, R = g.shape[1] // D2, m2["n_seeds_used"]
-    z, t = _quantiles(R, conf_level)
+    z = _quantiles(R, conf_level)[0]
     terms = {key: {k: {} for k in ("u", "m", "s2", "a", "b")} for key in KEYS}
     for key in KEYS:
         for n in NAMES:
@@ -360,7 +364,8 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
         except ValueError as exc:
             res, ratio, worst, undefined = None, math.inf, None, str(exc)
         step |= {"indices": res and res["indices"], "half_widths": res and res["half_widths"],
-                 "terms": res and res["terms"], "worst_ratio": ratio, "worst_index": worst, "undefined": undefined, "next": None}
+                 "terms": res and res["terms"], "worst_ratio": ratio, "worst_index": worst, "undefined": undefined,
+                 "next": None}
         if ratio <= 1:
             record["reason"] = "target"
         elif 2 * g.size > budget:
@@ -376,7 +381,8 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
         plot_trajectory(record, out / "adaptive.png")
         if log is not None:
             log(f"N = {N:5d}, R = {R:3d}: {g.size:7d} simulations ({computed} new), worst half-width / target "
-                f"{ratio:.2f} ({worst})" + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})"))
+                f"{ratio:.2f} ({worst})"
+                + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})"))
         if record["reason"]:
             return AdaptiveStudy(record, g, status, (out / "adaptive.json", out / "adaptive.png"))
         N, R = (2 * N, R) if step["next"] == "N" else (N, 2 * R)

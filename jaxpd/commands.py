@@ -251,8 +251,8 @@ def _cmd_adaptive_sobol(args) -> int:
     print(table(m1, m2))
     reached = "target reached" if study.reached else "budget reached (the next doubling would exceed --budget)"
     pred = rec["predicted"]
-    print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, {rec['compute_seconds']:.0f} s "
-          f"of simulation; the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} "
+    print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, "
+          f"{rec['compute_seconds']:.0f} s of simulation; the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} "
           f"simulations)")
     print(f"wrote {study.files[0]} and {study.files[1]}")
     return 0
