@@ -13,27 +13,29 @@ continuation with a larger budget, walks the same path over the blocks on disk a
 nothing it already has.
 
 **Where the next doubling goes (N or R).** Both double the simulations, so the rule picks the
-one predicted to shrink the worst ``half-width / H`` more. The prediction comes from three
-variance terms measured at the current design for every index ``j`` (``z`` the normal and
-``t_{R-1}`` the Student quantile of the interval):
+one predicted to shrink the worst ``half-width / H`` more. The prediction comes from variance
+terms measured at the current design for every index ``j`` (``z`` the normal and ``t_{R-1}``
+the Student quantile of the interval):
 
-* ``u_j = N · mean_r (b_rj / z)²``: one seed's sampling variance × ``N``, from SALib's bootstrap
-  half-widths ``b_rj`` of each seed's own analysis (``sobol.analyze_method2``'s ``*_boot_seeds``);
+* ``u_j = N · mean_r (c_rj / z)²``: one seed's sampling variance × ``N``, from SALib's bootstrap
+  half-widths ``c_rj`` of each seed's own analysis (``sobol.analyze_method2``'s ``*_boot_seeds``);
 * ``m_j = N · (h1_j / z)²``: Method 1's sampling variance × ``N`` (``h1_j`` its bootstrap
-  half-width);
-* ``s²_j = max(var_r(S_rj) − u_j / N, 0)``: the spread of the per-seed indices that is the seed's
-  own (the interaction with ω), not sampling noise.
+  half-width), the sampling variance of the seed mean ``ḡ_R``.
 
-Method 1 analyses the seed-mean ``ḡ_R(x)``, whose roughness shrinks with ``R`` towards that of
-``E[g | x]``: its sampling variance is ``(a + b / R) / N`` with ``a + b = u`` (one seed) and
-``a + b / R = m`` (the measured ``R``), so ``b = (u − m) R / (R − 1)``, ``a = m − b / R``
-(clamped at 0), and **h1(N, R) = z √((a + b/R) / N)**: doubling ``N`` always halves the
-variance, doubling ``R`` only its ``b`` part. Method 2 averages ``R`` per-seed indices each
-carrying the seed's spread and its own sampling noise: **h2(N, R) = t_{R−1} √((s² + u/N) / R)**:
-doubling ``R`` halves all of it (and lowers ``t``), doubling ``N`` only the ``u/N`` part. So the
-rule sends effort to ``N`` while Method 1 (or Method 2's sampling part) limits, and to ``R`` once
-the seed's spread does: the measured ratio of the terms decides, not a fixed split.
-:func:`plan` walks the same rule on the measured terms to predict the cost of a tighter target.
+Every seed runs the same design, so one seed's sampling error splits into a part ``a/N``
+common to all seeds (the design's own error) and a part ``b/N`` that differs between seeds:
+``u = a + b`` and, averaged over ``R`` seeds, ``m = a + b/R``; hence ``b = (u − m) R / (R − 1)``
+and ``a = m − b/R`` (both clamped at 0). **Method 1** analyses ``ḡ_R``:
+**h1(N, R) = z √((a + b/R) / N)**: doubling ``N`` halves the variance, doubling ``R`` only its
+``b`` part. **Method 2** averages ``R`` per-seed indices ``S_r``, whose spread is the seed's own
+``s²`` (the interaction with ω) plus the seed-specific sampling part: ``var_r(S_r) = s² + b/N``,
+so ``s² = max(var_r − b/N, 0)`` and **h2(N, R) = t_{R−1} √((s² + b/N) / R)**: doubling ``R``
+halves all of it (and lowers ``t``), doubling ``N`` only the ``b/N`` part. (The common part
+``a/N`` is in neither: Method 2's t-interval over seeds cannot see an error every seed shares;
+Method 1's bootstrap carries it.) So the rule sends effort to ``N`` while Method 1 (or Method 2's
+sampling part) limits, and to ``R`` once the seeds' own spread does: the measured terms decide,
+not a fixed split. :func:`plan` walks the same rule on the measured terms to predict the cost
+of a tighter target.
 """
 
 from __future__ import annotations
@@ -191,8 +193,8 @@ def analyse(g, conf_level: float = 0.95) -> dict:
         for n in NAMES:
             u = N * float(np.mean((np.asarray(m2[key + "_boot_seeds"][n]) / z) ** 2))
             m = N * (m1[key + "_conf"][n] / z) ** 2
-            s2 = max(m2[key + "_std"][n] ** 2 - u / N, 0.0)
             b = max(u - m, 0.0) * R / (R - 1) if R > 1 else 0.0
+            s2 = max(m2[key + "_std"][n] ** 2 - b / N, 0.0)
             for k, v in (("u", u), ("m", m), ("s2", s2), ("a", max(m - b / R, 0.0)), ("b", b)):
                 terms[key][k][n] = float(v)
     return {
@@ -210,7 +212,7 @@ def predict(terms: dict, N: int, R: int, conf_level: float = 0.95) -> dict:
     for key in KEYS:
         T = terms[key]
         out["method1"][key] = {n: z * math.sqrt((T["a"][n] + T["b"][n] / R) / N) for n in NAMES}
-        out["method2"][key] = {n: t * math.sqrt((T["s2"][n] + T["u"][n] / N) / R) for n in NAMES}
+        out["method2"][key] = {n: t * math.sqrt((T["s2"][n] + T["b"][n] / N) / R) for n in NAMES}
     return out
 
 
