@@ -9,7 +9,9 @@ Two parts:
    scaling law), and the design the adaptive rule is predicted to need for ``--predict-ci``
    (0.05) on every Method 1 index and the first-order Method 2 indices, and on every index.
 2. **Adaptive study** (simulates, resumable: cache ``--cache``): :func:`jaxpd.adaptive_sobol.run`
-   with ``--target-ci`` and ``--budget`` (set them to what the machine's time allows, from part 1).
+   with ``--target-ci`` and ``--budget`` (set them to what the machine's time allows, from part 1);
+   the designs the rule predicts for ``--predict-ci`` from its last step; and its ``g`` against
+   the full study of part 1 where they overlap (the blocks must give the same numbers).
 
 Writes ``--out`` (default ``benchmarks/results/adaptive_sobol.json``) and the trajectory plot
 next to it (``.png``); prints markdown tables.
@@ -150,6 +152,22 @@ def main(argv=None):
                   f"| {s['worst_ratio']:.2f} | {s['worst_index']} | {s['next'] or rec['reason']} |")
         print(f"\nstopped on {rec['reason']}: {rec['simulations']} simulations, {rec['compute_seconds']:.0f} s of "
               f"simulation ({rec['simulations'] / ad.PAPER_SIMULATIONS:.3f} × the paper's {ad.PAPER_SIMULATIONS})")
+        terms = rec["steps"][-1]["terms"]
+        record["adaptive"]["plans"] = {name: ad.plan(terms, rec["N"], rec["R"], args.predict_ci, targets)
+                                       for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))}
+        for name, path in record["adaptive"]["plans"].items():
+            end = path[-1]
+            print(f"from the last step's terms, predicted for ±{args.predict_ci} ({name}): N = {end['N']}, "
+                  f"R = {end['R']}, {end['simulations']} simulations; path {[(s['N'], s['R']) for s in path]}")
+        if "scaling" in record:  # the blocks against the one full study of the same samples and seeds
+            ref = read_study(args.scaling_from)
+            R, C = min(len(ref), len(study.g)), min(ref.shape[1], study.g.shape[1])
+            a, b = study.g[:R, :C], ref[:R, :C]
+            record["adaptive"]["against_full_study"] = {
+                "R": R, "C": C, "identical": bool(np.array_equal(a, b, equal_nan=True)),
+                "max_abs_difference": float(np.nanmax(np.abs(a - b)))}
+            print(f"the blocks' g at R = {R}, C = {C} against {args.scaling_from}: "
+                  f"{'bit-identical' if record['adaptive']['against_full_study']['identical'] else 'different'}")
         shutil.copyfile(args.cache / "adaptive.png", args.out.with_suffix(".png"))
         write_json(args.out, record)
 

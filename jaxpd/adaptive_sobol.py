@@ -279,9 +279,12 @@ def plot_trajectory(record: dict, path) -> None:
                 hw = np.array([s["half_widths"][method][key][n] if s["half_widths"] else np.nan for s in steps], float)
                 keep = np.isfinite(hw) & (hw > 0)
                 if keep.any():
-                    label = f"{key[0]}$_{SYMBOLS[n]}$ M{method[-1]}"
+                    label = f"{'S' if key == 'S1' else 'T'}$_{SYMBOLS[n]}$ M{method[-1]}"
                     ax.plot(sims[keep], hw[keep], style, marker=marker, ms=4, color=COLOURS[n], label=label)
     ax.axhline(record["target_ci"], color="k", ls=":", label=f"target {record['target_ci']:g}")
+    if len(sims) > 1 and steps[0]["half_widths"]:  # the slope of 1/√(simulations) through the first step's worst
+        first = max(v for m in steps[0]["half_widths"].values() for k in m.values() for v in k.values())
+        ax.plot(sims, first * np.sqrt(sims[0] / sims), color="0.6", lw=0.8, label="∝ 1/√sims")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("simulations (6 N R)")
