@@ -84,19 +84,19 @@ def test_continuation_reuses_every_simulation_and_stops_on_budget(tmp_path, monk
     first = ad.run(1e-3, 48, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
     assert first.record["reason"] == "budget" and first.record["simulations"] == 48 == sum(counted)
     assert len(first.record["steps"]) == 1 and first.record["steps"][0]["next"] is None
-    longer = ad.run(1e-3, 200, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
+    longer = ad.run(1e-3, 100, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
     steps = longer.record["steps"]
-    assert longer.record["reason"] == "budget" and [s["simulations"] for s in steps] == [48, 96, 192]
-    assert steps[0]["new_simulations"] == 0 and sum(s["new_simulations"] for s in steps) == 192 - 48
-    assert sum(counted) == 192  # every simulation once
-    again = ad.run(1e-3, 200, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
-    assert sum(counted) == 192 and again.record["steps"][-1]["new_simulations"] == 0
+    assert longer.record["reason"] == "budget" and [s["simulations"] for s in steps] == [48, 96]
+    assert steps[0]["new_simulations"] == 0 and steps[1]["new_simulations"] == 48
+    assert sum(counted) == 96  # every simulation once
+    again = ad.run(1e-3, 100, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
+    assert sum(counted) == 96 and again.record["steps"][-1]["new_simulations"] == 0
     np.testing.assert_array_equal(again.g, longer.g)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
-    assert saved["reason"] == "budget" and len(saved["steps"]) == 3 and (tmp_path / "adaptive.png").stat().st_size
+    assert saved["reason"] == "budget" and len(saved["steps"]) == 2 and (tmp_path / "adaptive.png").stat().st_size
     # the last design's g equals one plain study of the same samples and seeds
-    full = study_module.run_study(sample(longer.record["N"]), np.arange(longer.record["R"]), 0.5, TINY,
-                                  progress=False)
+    N, R = longer.record["N"], longer.record["R"]
+    full = study_module.run_study(sample(N), np.arange(R), 0.5, TINY, chunk_size=24, progress=False)
     np.testing.assert_array_equal(np.asarray(full.data["g"]), longer.g)
 
 
@@ -159,3 +159,24 @@ def test_cli_runs_and_accepts_an_integral_float_budget(tmp_path, capsys):
     assert "budget reached" in out and "96 simulations" in out
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     assert saved["budget"] == 100 and [s["N"] * s["R"] for s in saved["steps"]] == [8, 16]
+
+
+def test_ctrl_c_keeps_every_finished_step_and_chunk(tmp_path, monkeypatch):
+    real, calls = study_module.run_jobs, []
+
+    def interrupted_on_the_fourth_chunk(params, *args, **kwargs):
+        calls.append(len(np.asarray(params.delta)))
+        if len(calls) == 4:  # step 1 is chunks 1-2, the new block of step 2 chunks 3-4
+            raise KeyboardInterrupt
+        return real(params, *args, **kwargs)
+
+    monkeypatch.setattr(study_module, "run_jobs", interrupted_on_the_fourth_chunk)
+    kwargs = dict(settings=TINY, out=tmp_path, N0=4, R0=2, chunk_size=24, progress=False, log=None)
+    with pytest.raises(study_module.StudyInterrupted, match="run the same command again to resume"):
+        ad.run(1e-3, 200, **kwargs)
+    saved = json.loads((tmp_path / "adaptive.json").read_text())
+    assert [s["simulations"] for s in saved["steps"]] == [48] and saved["reason"] is None  # step 1 kept
+    counted = _counting(monkeypatch)
+    resumed = ad.run(1e-3, 200, **kwargs)
+    assert sum(counted) == 192 - 48 - 24  # neither step 1 nor the chunk of step 2 finished before Ctrl-C
+    assert resumed.record["reason"] == "budget" and resumed.record["simulations"] == 192
