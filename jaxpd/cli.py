@@ -68,7 +68,13 @@ def _parser():
                    help=f"simulations per checkpoint chunk (default {CHUNK}; a resumed study keeps its own)")
     p.add_argument("--repair", action="store_true", help="recompute damaged checkpoints instead of refusing them")
     _layout_args(p)
-    p.add_argument("--out", type=Path, default=Path("out/sobol"), help="output folder (resumes if rerun)")
+    p.add_argument("--emulator", action="store_true",
+                   help="emulated indices: simulate only sobol.sample(--train-N) x R, fit Gaussian-process "
+                        "emulators (per seed and of the seed mean), analyse them on sobol.sample(--N-eval), with DGSM")
+    p.add_argument("--train-N", type=int, default=16, help="--emulator: simulated base samples, a power of two")
+    p.add_argument("--N-eval", type=int, default=4096, help="--emulator: emulated base samples, a power of two")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (resumes if rerun; default out/sobol, with --emulator out/sobol_emulated)")
     _settings_args(p)
     _sweep_parser(sub)
     _animate_parser(sub)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate"]
 
@@ -182,6 +183,14 @@ def cmd_sobol(args) -> int:
     _integer(args, "sample-seed", 0)
     _check_fraction(args.d)
     _layout_check(args)
+    if args.out is None:
+        args.out = Path("out/sobol_emulated" if args.emulator else "out/sobol")
+    if args.emulator:
+        for name in ("train-N", "N-eval"):
+            value = getattr(args, name.replace("-", "_"))
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2 or value & (value - 1):
+                raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
+        args.N = args.train_N
     n_samples = len(sobol.sample(args.N, seed=args.sample_seed))
     _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
     stored = stored_chunk_size(args.out / "study")
@@ -192,6 +201,8 @@ def cmd_sobol(args) -> int:
         raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
                              f"{stored}; leave --chunk-size out to resume it, or use a new --out")
     _out(args.out)
+    if args.emulator:
+        return _sobol_emulated(args, settings, n_samples)
     print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
           f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
     study = sobol.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
@@ -210,6 +221,30 @@ def cmd_sobol(args) -> int:
     print(sobol.table(study.method1, study.method2))
     print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
+    return 0
+
+
+def _sobol_emulated(args, settings, n_samples) -> int:
+    from . import emulated_sobol as es, sobol
+    from .params import ParameterError
+
+    print(f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
+          f"simulations of {settings.rings} rings, emulated on N = {args.N_eval}; checkpoints in {args.out}")
+    try:
+        rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
+                     chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                     repair=args.repair)
+    except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
+        print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
+        return 3
+    print(sobol.table(rec["method1"], rec["method2"]))
+    v = rec["validation"]
+    print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4f} (95% coverage {v['per_seed_coverage95']:.2f}), "
+          f"seed mean {v['seed_mean']['rmse']:.4f} (coverage {v['seed_mean']['coverage95']:.2f})")
+    print("DGSM bound on T (seed-mean emulator): " + ", ".join(
+        f"{sobol.SYMBOLS[n]} {b:.3f}" for n, b in rec["dgsm"]["method1"]["bound_ST"].items()))
+    print(f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
+          f"{args.out / 'g.npz'}")
     return 0
 
 

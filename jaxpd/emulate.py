@@ -13,7 +13,8 @@ log marginal likelihood (Rasmussen & Williams 2006, Eq. 2.30)
 
     log p(y | X) = −½ yᵀ K_y⁻¹ y − ½ log |K_y| − n/2 log 2π,   K_y = K + σ_n² I,
 
-by Adam (optax) on their logarithms from a few starts. The predictive mean and variance are
+by L-BFGS-B on their logarithms (within fixed boxes) from a few starts, on the jitted value and
+gradient of the likelihood. The predictive mean and variance are
 Eqs. 2.25–2.26, ``m(x) = k(x, X) K_y⁻¹ y`` and ``v(x) = k(x, x) − k(x, X) K_y⁻¹ k(X, x)``.
 Everything is a pure function of a :class:`GP` pytree, jit-able and differentiable in ``x``
 (DGSM); :func:`gp_sample_paths` draws whole posterior functions (random Fourier features with
@@ -32,7 +33,7 @@ import numpy as np
 
 from .params import ParameterError
 
-__all__ = ["GP", "KERNELS", "fit_gp", "gp_mean", "gp_predict", "gp_sample_paths", "log_marginal_likelihood"]
+__all__ = ["GP", "KERNELS", "fit_gp", "gp_mean", "gp_predict", "gp_loo", "gp_sample_paths", "log_marginal_likelihood"]
 
 KERNELS = ("rbf", "matern52")
 _JITTER = 1e-8  # added to the diagonal (standardised units) so that K_y stays positive definite
@@ -120,7 +121,7 @@ def _check_X(X, name, D=None) -> np.ndarray:
     return X
 
 
-def _check_fit_args(X, y, bounds, noise, kernel, steps, restarts, learning_rate):
+def _check_fit_args(X, y, bounds, noise, kernel, steps, restarts):
     X = _check_X(X, "X")
     y = np.asarray(y, dtype=float)
     if y.shape != (len(X),):
@@ -141,21 +142,19 @@ def _check_fit_args(X, y, bounds, noise, kernel, steps, restarts, learning_rate)
     for name, v, low in (("steps", steps, 1), ("restarts", restarts, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
             raise ParameterError(f"{name} must be an integer >= {low}, got {v!r}")
-    if not (np.isfinite(learning_rate) and 0 < learning_rate <= 1):
-        raise ParameterError(f"learning_rate must lie in (0, 1], got {learning_rate!r}")
     return X, y, bounds
 
 
-def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "matern52", steps: int = 300,
-           restarts: int = 3, learning_rate: float = 0.05) -> GP:
+def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "matern52", steps: int = 200,
+           restarts: int = 3) -> GP:
     """Fit a GP to training inputs ``X (n, D)`` and outputs ``y (n,)``.
 
     ``bounds (D, 2)``: the input box ``[a_i, b_i]`` mapped to the unit box (default: the data's
     range). ``noise``: ``None`` fits the nugget ``σ_n²`` (standardised units, in [1e-8, 1]); a
-    number fixes it (``0`` interpolates). ``restarts`` starts of Adam (``steps`` steps,
-    ``learning_rate``) from length scales spread in [0.2, 1] of the box; the start with the
+    number fixes it (``0`` interpolates). ``restarts`` starts of L-BFGS-B (at most ``steps``
+    iterations each) from length scales spread in [0.2, 1] of the box; the start with the
     highest marginal likelihood is kept. Bad arguments raise :class:`ParameterError` naming them."""
-    X, y, bounds = _check_fit_args(X, y, bounds, noise, kernel, steps, restarts, learning_rate)
+    X, y, bounds = _check_fit_args(X, y, bounds, noise, kernel, steps, restarts)
     lo, width = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
     U = jnp.asarray((X - lo) / width)
     y_mean = float(y.mean())
@@ -164,14 +163,12 @@ def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "mate
     matern = jnp.asarray(1.0 if kernel == "matern52" else 0.0)
     fixed = -1.0 if noise is None else float(noise)
     n, D = X.shape
-    starts = np.log(np.linspace(0.2, 1.0, restarts)) if restarts > 1 else np.log([0.5])
-    thetas = (jnp.asarray(np.repeat(starts[:, None], D, axis=1)), jnp.zeros(restarts),
-              jnp.full(restarts, np.log(1e-2)))
+    ls0 = np.log(np.linspace(0.2, 1.0, restarts)) if restarts > 1 else np.log([0.5])
+    starts = [np.r_[np.full(D, l), 0.0, np.log(1e-2)] for l in ls0]
     pad = (-n) % _PAD
     Up = jnp.pad(U, ((0, pad), (0, 0)), constant_values=0.5)
     mask = jnp.asarray(np.r_[np.ones(n), np.zeros(pad)])
-    best = _optimise(thetas, Up, jnp.pad(ys, (0, pad)), mask, matern, jnp.asarray(fixed), int(steps),
-                     float(learning_rate))
+    best = _optimise(starts, Up, jnp.pad(ys, (0, pad)), mask, matern, jnp.asarray(fixed), int(steps))
     log_ls, log_sf2, log_sn2 = _clip(best)
     if noise is not None:
         log_sn2 = jnp.log(jnp.maximum(jnp.asarray(fixed), 1e-300))
@@ -182,30 +179,31 @@ def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "mate
               jnp.asarray(y_mean), jnp.asarray(y_scale), matern)
 
 
-@functools.partial(jax.jit, static_argnums=(6, 7))
-def _optimise(thetas, U, ys, mask, matern, fixed, steps, learning_rate):
-    import optax
+@jax.jit
+def _nll_and_grad(flat, U, ys, mask, matern, fixed):
+    def nll(flat):
+        theta = (flat[:-2], flat[-2], flat[-1])
+        return -log_marginal_likelihood(theta, U, ys, matern, fixed, mask)
 
-    opt = optax.adam(learning_rate)
+    value, grad = jax.value_and_grad(nll)(flat)
+    ok = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))
+    return jnp.where(ok, value, 1e10), jnp.where(ok, grad, 0.0)
 
-    def loss(theta):
-        nll = -log_marginal_likelihood(theta, U, ys, matern, fixed, mask)
-        return jnp.where(jnp.isfinite(nll), nll, 1e10)
 
-    def one(theta):
-        def step(carry, _):
-            theta, state = carry
-            g = jax.grad(loss)(theta)
-            g = jax.tree_util.tree_map(lambda a: jnp.where(jnp.isfinite(a), a, 0.0), g)
-            upd, state = opt.update(g, state)
-            return (optax.apply_updates(theta, upd), state), None
+def _optimise(starts, U, ys, mask, matern, fixed, steps):
+    """Minimise the negative log marginal likelihood from each start by L-BFGS-B (scipy) on the
+    jitted value and gradient, within the clip box of the log-parameters; the best start wins."""
+    from scipy.optimize import minimize
 
-        (theta, _), _ = jax.lax.scan(step, (theta, opt.init(theta)), None, length=steps)
-        return theta, loss(theta)
-
-    finals, losses = jax.vmap(one)(thetas)
-    k = jnp.argmin(losses)
-    return jax.tree_util.tree_map(lambda a: a[k], finals)
+    D = U.shape[1]
+    box = [_LOG_LS] * D + [(-6.0, 6.0), _LOG_SN2]
+    best = None
+    for x0 in starts:
+        res = minimize(lambda f: tuple(np.asarray(a, dtype=float) for a in _nll_and_grad(f, U, ys, mask, matern, fixed)),
+                       x0, jac=True, method="L-BFGS-B", bounds=box, options={"maxiter": steps})
+        if best is None or res.fun < best.fun:
+            best = res
+    return jnp.asarray(best.x[:-2]), jnp.asarray(best.x[-2]), jnp.asarray(best.x[-1])
 
 
 def _scaled(gp: GP, X):
@@ -224,13 +222,22 @@ def gp_mean(gp: GP, X) -> jnp.ndarray:
 
 def gp_predict(gp: GP, X, observed: bool = False):
     """Predictive mean and variance (Eqs. 2.25–2.26) at ``X (m, D)``: the variance of the latent
-    function, or with ``observed`` that of a new observation (``+ σ_n²``), in the output's units."""
+    function, or with ``observed`` that of a new observation (``+ σ_n²`` and the jitter, as in ``K_y``), in the output's units."""
     U = _scaled(gp, X)
     Ks = _kernel(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
     v = jax.scipy.linalg.solve_triangular(gp.L, Ks.T, lower=True)
     var = jnp.exp(gp.log_sf2) - jnp.sum(v ** 2, axis=0)
-    var = jnp.maximum(var, 0.0) + jnp.where(observed, jnp.exp(gp.log_sn2), 0.0)
+    var = jnp.maximum(var, 0.0) + jnp.where(observed, jnp.exp(gp.log_sn2) + _JITTER, 0.0)
     return gp.y_mean + gp.y_scale * (Ks @ gp.w), gp.y_scale ** 2 * var
+
+
+def gp_loo(gp: GP):
+    """Leave-one-out predictions at the training points for the fitted hyperparameters
+    (Rasmussen & Williams Eq. 5.12): ``μ_i = y_i − [K_y⁻¹ y]_i / [K_y⁻¹]_ii`` and the variance of
+    the held-out observation ``σ_i² = 1 / [K_y⁻¹]_ii``, in the output's units; no refit."""
+    Kinv = jax.scipy.linalg.cho_solve((gp.L, True), jnp.eye(len(gp.U)))
+    d = jnp.diag(Kinv)
+    return gp.y_mean + gp.y_scale * (gp.y_std - gp.w / d), gp.y_scale ** 2 / d
 
 
 def gp_sample_paths(gp: GP, X, key, n_draws: int = 64, n_features: int = 2048) -> jnp.ndarray:

@@ -84,9 +84,9 @@ def test_posterior_paths_match_the_predictive_moments():
     assert 0.003 < gp.noise_variance < 0.03  # the 0.01 put in
     Xt = design(200, 8)
     mean, var = (np.asarray(a) for a in gp_predict(gp, Xt))
-    paths = np.asarray(gp_sample_paths(gp, Xt, jax.random.key(0), n_draws=200, n_features=1024))
-    assert paths.shape == (200, 200)
-    assert np.max(np.abs(paths.mean(0) - mean) / np.sqrt(var)) < 0.4  # 200 draws: 0.07 per point
+    paths = np.asarray(gp_sample_paths(gp, Xt, jax.random.key(0), n_draws=120, n_features=512))
+    assert paths.shape == (120, 200)
+    assert np.max(np.abs(paths.mean(0) - mean) / np.sqrt(var)) < 0.4  # 120 draws: 0.09 per point
     assert 0.8 < np.mean(paths.var(0) / var) < 1.2
     # the observed-noise interval covers noisy held-out data most of the time (σ_n² from 40 points is low by up to half)
     yt = f(Xt) + 0.1 * np.random.default_rng(9).normal(size=len(Xt))
@@ -105,7 +105,6 @@ def test_posterior_paths_match_the_predictive_moments():
     ({"kernel": "cubic"}, "kernel"),
     ({"steps": 0}, "steps"),
     ({"restarts": 1.5}, "restarts"),
-    ({"learning_rate": 0.0}, "learning_rate"),
 ])
 def test_refusals_name_the_argument(kwargs, name):
     args = {"X": design(4, 0), "y": np.arange(4.0), "bounds": BOUNDS} | kwargs
@@ -119,3 +118,22 @@ def test_prediction_refuses_the_wrong_width(fitted):
         gp_mean(gps["rbf"], np.ones((2, 2)))
     with pytest.raises(ParameterError, match="n_draws"):
         gp_sample_paths(gps["rbf"], np.ones((2, 3)), jax.random.key(0), n_draws=0)
+
+
+def test_leave_one_out_equals_refitting_without_the_point(fitted):
+    """Eq. 5.12 against the explicit computation with the same hyperparameters."""
+    from jaxpd.emulate import GP, _kernel, gp_loo
+
+    X, gps = fitted
+    gp = gps["rbf"]
+    mean, var = (np.asarray(a) for a in gp_loo(gp))
+    i = 7
+    keep = np.arange(len(X)) != i
+    U = gp.U[keep]
+    K = _kernel(U, U, gp.log_ls, gp.log_sf2, gp.matern) + (jnp.exp(gp.log_sn2) + 1e-8) * jnp.eye(len(U))
+    L = jnp.linalg.cholesky(K)
+    w = jax.scipy.linalg.cho_solve((L, True), gp.y_std[keep])
+    sub = GP(U, L, w, gp.y_std[keep], *gp[4:])
+    m_i, v_i = gp_predict(sub, X[i:i + 1], observed=True)
+    np.testing.assert_allclose(mean[i], float(m_i[0]), rtol=1e-6)
+    np.testing.assert_allclose(var[i], float(v_i[0]), rtol=1e-4)

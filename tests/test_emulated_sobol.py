@@ -1,0 +1,94 @@
+"""Emulated Sobol indices and DGSM on a function with known indices; refusals; the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+import jaxpd  # noqa: F401
+from jaxpd import emulated_sobol as es, sobol
+from jaxpd.cli import main
+from jaxpd.params import ParameterError
+
+COEF = np.array([0.3, 1.0, 0.5, 0.0])  # on the unit-scaled δ, α, β, γ: an additive linear model
+
+
+def linear_g(X, R=2, noise=0.0, seed=0):
+    b = np.asarray(sobol.problem()["bounds"])
+    U = (X - b[:, 0]) / (b[:, 1] - b[:, 0])
+    rng = np.random.default_rng(seed)
+    return np.stack([U @ COEF + noise * rng.normal(size=len(X)) for _ in range(R)])
+
+
+@pytest.fixture(scope="module")
+def linear():
+    X = sobol.sample(8)
+    g = linear_g(X, noise=1e-3)
+    return X, g, es.emulated_indices(g, X, N_eval=256, n_draws=4, n_features=256)
+
+
+def test_emulated_indices_of_a_linear_model(linear):
+    """S_i = T_i = c_i² / Σ c² for independent uniform inputs."""
+    _, _, rec = linear
+    exact = COEF ** 2 / np.sum(COEF ** 2)
+    for m in ("method1", "method2"):
+        for key in ("S1", "ST"):
+            got = np.array([rec[m][key][n] for n in sobol.NAMES])
+            np.testing.assert_allclose(got, exact, atol=0.05)
+            conf = np.array([rec[m][key + "_conf"][n] for n in sobol.NAMES])
+            assert np.all(conf >= np.array([rec[m][key + "_conf_emulator"][n] for n in sobol.NAMES]))
+    assert rec["validation"]["seed_mean"]["rmse"] < 0.01
+
+
+def test_dgsm_bound_of_a_linear_model(linear):
+    """For g = Σ c_i u_i, ν_i = (c_i / (b_i − a_i))², V = Σ c²/12, so the bound is 12/π² · S_Ti."""
+    _, _, rec = linear
+    exact = COEF ** 2 / np.sum(COEF ** 2)
+    bound = np.array([rec["dgsm"]["method1"]["bound_ST"][n] for n in sobol.NAMES])
+    np.testing.assert_allclose(bound, 12 / np.pi ** 2 * exact, rtol=0.1, atol=0.01)  # ν from a GP fit to 48 runs
+    assert np.all(bound + 1e-6 >= np.array([rec["method1"]["ST"][n] for n in sobol.NAMES]) - 0.02)
+
+
+def test_seed_mean_skips_failed_seeds():
+    g = np.array([[1.0, np.nan, 3.0], [3.0, 2.0, np.nan]])
+    np.testing.assert_allclose(es.seed_mean(g), [2.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"train_samples": np.ones((48, 3))}, "train_samples"),
+    ({"train_g": np.ones((2, 47))}, "train_g"),
+    ({"seeds": [0, 1, 2]}, "seeds"),
+    ({"N_eval": 100}, "N_eval"),
+    ({"n_draws": 0}, "n_draws"),
+    ({"train_g": np.full((2, 48), np.nan)}, "fewer than 8 converged"),
+])
+def test_refusals_name_the_argument(kwargs, name):
+    X = sobol.sample(8)
+    args = {"train_g": linear_g(X), "train_samples": X, "seeds": None, "N_eval": 64} | kwargs
+    with pytest.raises(ParameterError, match=name):
+        es.emulated_indices(args.pop("train_g"), args.pop("train_samples"), args.pop("seeds"), args.pop("N_eval"),
+                            **args)
+
+
+@pytest.mark.parametrize("flag, value", [("--train-N", "3"), ("--train-N", "1"), ("--N-eval", "100")])
+def test_cli_refuses_before_any_simulation(tmp_path, capsys, flag, value):
+    out = tmp_path / "emu"
+    assert main(["sobol", "--emulator", flag, value, "--R", "2", "--rings", "1", "--out", str(out)]) == 2
+    assert flag in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_emulated_study_writes_and_resumes(tmp_path, capsys):
+    out = tmp_path / "emu"
+    argv = ["sobol", "--emulator", "--train-N", "2", "--N-eval", "64", "--R", "2", "--rings", "1", "--out", str(out)]
+    assert main(argv) == 0
+    rec = json.loads((out / "emulated.json").read_text())
+    assert rec["settings"]["train_C"] == 12 and rec["settings"]["C_eval"] == 384
+    for m in ("method1", "method2"):
+        assert set(rec[m]["ST"]) == set(sobol.NAMES)
+        assert abs(rec[m]["ST"]["dummy"]) < 0.05  # the dummy enters nothing
+    assert "DGSM" in capsys.readouterr().out
+    chunks = sorted((out / "study" / "chunks").glob("*.npz"))
+    mtimes = [c.stat().st_mtime_ns for c in chunks]
+    assert main(argv) == 0  # resumes: no chunk recomputed
+    assert [c.stat().st_mtime_ns for c in chunks] == mtimes
