@@ -123,6 +123,26 @@ def jump_split(g, jump: float) -> dict:
     return {n: {k: float(np.mean(v)) for k, v in d.items()} for n, d in out.items()}
 
 
+def method1_by_seeds(g) -> dict:
+    """Simulated Method 1 totals against the number ``R'`` of seeds averaged (mean over every
+    subset of ``R'`` seeds; ``R' = 1`` is Method 2) and the least-squares fit ``T(R') = a + b / R'``:
+    ``a`` estimates the total index of the infinite-seed mean, ``b`` the share of one seed's
+    variance that its jumps add (the seed-mean's jumps shrink like ``1 / R'``)."""
+    from itertools import combinations
+
+    R = len(g)
+    Rs = list(range(1, R + 1))
+    T = {n: [] for n in sobol.NAMES}
+    for r in Rs:
+        subs = [list(c) for c in combinations(range(R), r)]
+        res = [sobol.analyze_method2(g[c]) if r == 1 else sobol.analyze_method1(g[c], num_resamples=2) for c in subs]
+        for n in sobol.NAMES:
+            T[n].append(float(np.mean([x["ST"][n] for x in res])))
+    A = np.stack([np.ones(R), 1.0 / np.array(Rs)], axis=1)
+    fit = {n: dict(zip(("a", "b"), np.linalg.lstsq(A, np.array(T[n]), rcond=None)[0].tolist())) for n in sobol.NAMES}
+    return {"R": Rs, "ST": T, "fit": fit}
+
+
 def _fmt(v, c=None):
     return f"{v:.3f}" if c is None else f"{v:.3f} ± {c:.3f}"
 
@@ -135,7 +155,7 @@ def main(argv=None) -> int:
     ap.add_argument("--train-N", type=int, default=16, help="training design sobol.sample(train_N), a prefix")
     ap.add_argument("--N-eval", type=int, default=4096)
     ap.add_argument("--draws", type=int, default=16, help="GP posterior draws for the emulator's interval")
-    ap.add_argument("--jump", type=float, default=0.02, help="|Δg| counted as a jump between equilibria")
+    ap.add_argument("--jump", type=float, default=0.05, help="|Δg| counted as a jump between equilibria")
     args = ap.parse_args(argv)
     t0 = time.time()
     data = np.load(args.study / "g.npz")
@@ -184,11 +204,21 @@ def main(argv=None) -> int:
             simc = [simulated[m][key + "_conf"][n] for m in ("method1", "method2")]
             emu = [rec[m][key][n] for m in ("method1", "method2")]
             emuc = [rec[m][key + "_conf"][n] for m in ("method1", "method2")]
-            inside[f"{key}_{n}"] = [bool(abs(e - s) <= c + 1e-12) for e, s, c in zip(emu, sim, simc)]
+            inside[f"{key}_{n}"] = [bool(abs(e - s) <= max(c, 0.005)) for e, s, c in zip(emu, sim, simc)]
             print(f"| {letter}_{sobol.SYMBOLS[n]} | {_fmt(sim[0], simc[0])} | {_fmt(emu[0], emuc[0])} | "
                   f"{_fmt(sim[1], simc[1])} | {_fmt(emu[1], emuc[1])} |")
     n_in = {m: sum(v[i] for v in inside.values()) for i, m in enumerate(("method1", "method2"))}
-    print(f"\nemulated inside the simulated 95% interval: Method 1 {n_in['method1']}/8, Method 2 {n_in['method2']}/8\n")
+    print(f"\nemulated inside the simulated 95% interval (or within 0.005 where it has zero width: the dummy): "
+          f"Method 1 {n_in['method1']}/8, Method 2 {n_in['method2']}/8\n")
+    by_R = method1_by_seeds(g)
+    print("## Simulated Method 1 against the seeds averaged R' (R' = 1: Method 2), fit a + b/R'\n")
+    print("| parameter | " + " | ".join(f"T (R' = {r})" for r in by_R["R"]) + " | a (R' → ∞) | b | T emulated M1 |")
+    print("| --- " * (len(by_R["R"]) + 4) + "|")
+    for n in sobol.NAMES:
+        f = by_R["fit"][n]
+        print(f"| {sobol.SYMBOLS[n]} | " + " | ".join(f"{t:.3f}" for t in by_R["ST"][n]) +
+              f" | {f['a']:.3f} | {f['b']:.3f} | {rec['method1']['ST'][n]:.3f} |")
+    print()
 
     # 3. Method 2 and the jumps
     split = jump_split(g, args.jump)
@@ -219,20 +249,20 @@ def main(argv=None) -> int:
         "train_N": args.train_N, "jump": args.jump,
         "simulated": {m: {k: simulated[m][k] for k in keep} for m in simulated},
         "emulated": rec, "inside_simulated_interval": inside, "n_inside": n_in,
-        "emulator_choice": choice, "method2_jumps": split, "nugget_share_per_seed": nugget,
+        "emulator_choice": choice, "method2_jumps": split, "method1_by_seeds": by_R, "nugget_share_per_seed": nugget,
         "seconds": time.time() - t0,
     }
     write_json(args.out, result)
-    _plot(args.out.with_suffix(".png"), simulated, rec, em, X_te, g_te)
+    _plot(args.out.with_suffix(".png"), simulated, rec, em, X_te, g_te, by_R)
     print(f"\nwrote {args.out} and {args.out.with_suffix('.png')} ({time.time() - t0:.0f} s)")
     return 0
 
 
-def _plot(path, simulated, rec, em, X_te, g_te):
+def _plot(path, simulated, rec, em, X_te, g_te, by_R):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(12, 4), constrained_layout=True)
-    ax = fig.subplots(1, 3)
+    fig = Figure(figsize=(16, 4), constrained_layout=True)
+    ax = fig.subplots(1, 4)
     x = np.arange(sobol.D)
     for k, (m, title) in enumerate((("method1", "Method 1 (seed mean)"), ("method2", "Method 2 (per seed)"))):
         for off, src, lab in ((-0.15, simulated[m], "simulated"), (0.15, rec[m], "emulated")):
@@ -255,6 +285,17 @@ def _plot(path, simulated, rec, em, X_te, g_te):
     ax[2].set_xlabel("simulated g")
     ax[2].set_ylabel("GP (Matérn 5/2) prediction")
     ax[2].legend(fontsize=7)
+    Rs = np.array(by_R["R"], float)
+    r = np.linspace(1, 64, 200)
+    for n, colour in (("delta", "tab:blue"), ("beta", "tab:green"), ("alpha", "tab:red")):
+        f = by_R["fit"][n]
+        ax[3].plot(1 / Rs, by_R["ST"][n], "o", color=colour, label=f"T_{sobol.SYMBOLS[n]} simulated M1 (R')")
+        ax[3].plot(1 / r, f["a"] + f["b"] / r, "-", color=colour, lw=0.8)
+        ax[3].plot([0], [rec["method1"]["ST"][n]], "*", ms=10, color=colour)
+    ax[3].set_xlabel("1 / R' (seeds averaged; star: emulated M1)")
+    ax[3].set_ylabel("total index")
+    ax[3].set_yscale("symlog", linthresh=0.05)
+    ax[3].legend(fontsize=7)
     fig.savefig(path, dpi=110)
 
 

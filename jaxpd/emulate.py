@@ -7,8 +7,8 @@ box, ``u = (x − a) / (b − a)``, with an ARD kernel
     k(u, u') = σ_f² ρ(r),   r² = Σ_i (u_i − u'_i)² / ℓ_i²,
 
 ``ρ(r) = exp(−r²/2)`` (``"rbf"``) or ``(1 + √5 r + 5 r²/3) exp(−√5 r)`` (``"matern52"``), and
-Gaussian observation noise ``σ_n²`` (the nugget; it absorbs what a smooth function cannot follow,
-such as the jumps of one seed's ``g`` in α). The hyperparameters ``ℓ, σ_f², σ_n²`` maximise the
+Gaussian observation noise ``σ_n²`` (the nugget: what the smooth part cannot follow, such as the
+jumps of one seed's ``g``, goes there or into short length scales, as the likelihood decides). The hyperparameters ``ℓ, σ_f², σ_n²`` maximise the
 log marginal likelihood (Rasmussen & Williams 2006, Eq. 2.30)
 
     log p(y | X) = −½ yᵀ K_y⁻¹ y − ½ log |K_y| − n/2 log 2π,   K_y = K + σ_n² I,
@@ -222,7 +222,8 @@ def gp_mean(gp: GP, X) -> jnp.ndarray:
 
 def gp_predict(gp: GP, X, observed: bool = False):
     """Predictive mean and variance (Eqs. 2.25–2.26) at ``X (m, D)``: the variance of the latent
-    function, or with ``observed`` that of a new observation (``+ σ_n²`` and the jitter, as in ``K_y``), in the output's units."""
+    function, or with ``observed`` that of a new observation (``+ σ_n²`` and the jitter, as in
+    ``K_y``), in the output's units."""
     U = _scaled(gp, X)
     Ks = _kernel(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
     v = jax.scipy.linalg.solve_triangular(gp.L, Ks.T, lower=True)
