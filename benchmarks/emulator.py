@@ -1,6 +1,6 @@
 """Emulated Sobol indices and DGSM against a simulated study, and the choice of emulator.
 
-The simulated study (``jaxpd sobol --N 128 --R 4 --out DIR``: 768 Saltelli samples × seeds 0–3 =
+The simulated study (``jaxpd sobol --N 128 --R 4 --out out/sobol_n128_r4``: 768 Saltelli samples × seeds 0–3 =
 3,072 simulations of 91 cells, sample seed 0) is read from ``--study DIR`` (read only). Because
 ``sobol.sample(16)`` is the first 96 rows of ``sobol.sample(128)``, its first 96 columns are the
 training design of ``--train-N 16`` (384 simulations, 1/8 of the study) without a new
@@ -17,7 +17,7 @@ simulation; the other 672 samples × 4 seeds are held out.
    difference is a jump (``> --jump``) and the rest; the per-seed GP's nugget share of ``Var g_r``.
 4. **DGSM** bounds ``(b_i − a_i)² ν_i / (π² V)`` beside the total indices.
 
-    PYTHONPATH=. python benchmarks/emulator.py --study DIR [--out benchmarks/results/emulator.json]
+    PYTHONPATH=. python benchmarks/emulator.py [--study out/sobol_n128_r4] [--out benchmarks/results/emulator.json]
 
 prints markdown tables, writes the JSON and ``emulator.png`` beside it.
 """
@@ -25,6 +25,7 @@ prints markdown tables, writes the JSON and ``emulator.png`` beside it.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -149,7 +150,7 @@ def _fmt(v, c=None):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--study", type=Path, default=Path("/work/runs/sobol_hex91_N128_R4"),
+    ap.add_argument("--study", type=Path, default=Path("out/sobol_n128_r4"),
                     help="folder of a finished `jaxpd sobol` study (g.npz, indices.json), read only")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "emulator.json")
     ap.add_argument("--train-N", type=int, default=16, help="training design sobol.sample(train_N), a prefix")
@@ -159,6 +160,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     t0 = time.time()
     data = np.load(args.study / "g.npz")
+    study_record = json.loads((args.study / "indices.json").read_text())
     g, samples = np.asarray(data["g"], float), np.asarray(data["samples"], float)
     N = len(samples) // (sobol.D + 2)
     if not np.array_equal(samples, sobol.sample(N)):
@@ -245,7 +247,8 @@ def main(argv=None) -> int:
     result = {
         "command": " ".join(["benchmarks/emulator.py"] + (argv if argv is not None else sys.argv[1:])),
         "machine": machine(), "jax": jax.__version__, "jaxpd": jaxpd.__version__,
-        "study": str(args.study), "study_simulations": int(g.size), "train_simulations": int(g_tr.size),
+        "study": str(args.study), "study_simulations": int(g.size),
+        "study_settings": {k: study_record.get(k) for k in ("N", "C", "R", "d", "n_cells", "n_failed")}, "train_simulations": int(g_tr.size),
         "train_N": args.train_N, "jump": args.jump,
         "simulated": {m: {k: simulated[m][k] for k in keep} for m in simulated},
         "emulated": rec, "inside_simulated_interval": inside, "n_inside": n_in,
