@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate"]
 
@@ -179,7 +180,12 @@ def cmd_sobol(args) -> int:
     from .scene import _check_fraction, n_cells_for_rings
     from .study import stored_chunk_size
 
-    if args.target_ci is not None or args.budget is not None or args.targets is not None:
+    adaptive = args.target_ci is not None or args.budget is not None or args.targets is not None
+    if adaptive and args.emulator:
+        raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
+    if args.out is None:
+        args.out = Path("out/sobol_adaptive" if adaptive else "out/sobol_emulated" if args.emulator else "out/sobol")
+    if adaptive:
         return _cmd_adaptive_sobol(args)
     args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
     settings = _settings(args)
@@ -187,6 +193,12 @@ def cmd_sobol(args) -> int:
     _integer(args, "sample-seed", 0)
     _check_fraction(args.d)
     _layout_check(args)
+    if args.emulator:
+        for name in ("train-N", "N-eval"):
+            value = getattr(args, name.replace("-", "_"))
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2 or value & (value - 1):
+                raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
+        args.N = args.train_N
     n_samples = len(sobol.sample(args.N, seed=args.sample_seed))
     _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
     stored = stored_chunk_size(args.out / "study")
@@ -197,6 +209,8 @@ def cmd_sobol(args) -> int:
         raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
                              f"{stored}; leave --chunk-size out to resume it, or use a new --out")
     _out(args.out)
+    if args.emulator:
+        return _sobol_emulated(args, settings, n_samples)
     print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
           f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
     study = sobol.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
@@ -257,6 +271,30 @@ def _cmd_adaptive_sobol(args) -> int:
           f"{rec['compute_seconds']:.0f} s of simulation; the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} "
           f"simulations)")
     print(f"wrote {study.files[0]} and {study.files[1]}")
+    return 0
+
+
+def _sobol_emulated(args, settings, n_samples) -> int:
+    from . import emulated_sobol as es, sobol
+    from .params import ParameterError
+
+    print(f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
+          f"simulations of {settings.rings} rings, emulated on N = {args.N_eval}; checkpoints in {args.out}")
+    try:
+        rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
+                     chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                     repair=args.repair)
+    except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
+        print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
+        return 3
+    print(sobol.table(rec["method1"], rec["method2"]))
+    v = rec["validation"]
+    print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4f} (95% coverage {v['per_seed_coverage95']:.2f}), "
+          f"seed mean {v['seed_mean']['rmse']:.4f} (coverage {v['seed_mean']['coverage95']:.2f})")
+    print("DGSM bound on T (seed-mean emulator): " + ", ".join(
+        f"{sobol.SYMBOLS[n]} {b:.3f}" for n, b in rec["dgsm"]["method1"]["bound_ST"].items()))
+    print(f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
+          f"{args.out / 'g.npz'}")
     return 0
 
 
