@@ -31,7 +31,7 @@ import numpy as np
 import optax
 
 from .params import PARAM_RANGES, ParameterError, Settings
-from .surrogate import SeedMeans, Surrogate, finite_mean, fit_surrogate, seed_means
+from .surrogate import SeedMeans, Surrogate, chebyshev_eval, finite_mean, fit_surrogate, seed_means
 
 __all__ = ["Calibration", "CalibrationError", "calibrate", "fit_alpha", "POOR_SURROGATE"]
 
@@ -153,22 +153,18 @@ def _check_reachable(observed, d, reach, margin):
             )
 
 
-@dataclasses.dataclass(frozen=True)
-class _SurrogateModel:
-    """The surrogate's static structure; its coefficients travel as a traced argument."""
+def surrogate_model(coef, alpha, d):
+    """The Chebyshev surrogate as a static function of its traced pytree ``coef = (c, lo, hi)``
+    (:func:`surrogate_coef`), a scalar α and the death fractions ``d``."""
+    c, lo, hi = coef
+    alpha = jnp.broadcast_to(alpha, jnp.shape(d))
+    return chebyshev_eval(c, lo, hi, jnp.stack([alpha, jnp.asarray(d, alpha.dtype)], axis=-1))
 
-    alpha_range: tuple
-    d_range: tuple
-    degree_alpha: int
-    degree_d: int
 
-    @classmethod
-    def of(cls, sur: Surrogate):
-        return cls(tuple(sur.alpha_range), tuple(sur.d_range), sur.degree_alpha, sur.degree_d)
-
-    def __call__(self, coef, alpha, d):
-        sur = Surrogate(coef, self.alpha_range, self.d_range, self.degree_alpha, self.degree_d, 0.0, 0.0)
-        return sur(jnp.broadcast_to(alpha, jnp.shape(d)), d)
+def surrogate_coef(sur: Surrogate):
+    """The traced arguments of :func:`surrogate_model` for a Chebyshev :class:`Surrogate`."""
+    return (sur.coef, jnp.asarray([sur.alpha_range[0], sur.d_range[0]]),
+            jnp.asarray([sur.alpha_range[1], sur.d_range[1]]))
 
 
 def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method: str = "surrogate",
@@ -198,7 +194,6 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     if means is None:
         means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes)
     sur = fit_surrogate(means)
-    model = _SurrogateModel.of(sur)
     reach = _simulated_range(means, d)
     span = max(r["g_max"] - r["g_min"] for r in reach)
     if not np.isfinite(sur.holdout_rmse) or sur.holdout_rmse > POOR_SURROGATE * span:
@@ -214,13 +209,13 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
                 f"range {r['g_max'] - r['g_min']:.3g} over alpha (g(alpha) is mostly seed noise); simulate more "
                 "seeds or a larger scene")
     _check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
-    alpha, n_steps, loss, history, converged = fit_alpha(model, sur.coef, observed, d, (lo, hi), steps=steps,
-                                                         tol=tol)
+    alpha, n_steps, loss, history, converged = fit_alpha(surrogate_model, surrogate_coef(sur), observed, d, (lo, hi),
+                                                         steps=steps, tol=tol)
     group_alphas = []
     if groups > 1 and len(seeds) >= 2 * groups:
         for part in np.array_split(np.arange(len(seeds)), groups):
             part_sur = fit_surrogate(means.select(seeds=part))
-            a, *_ = fit_alpha(_SurrogateModel.of(part_sur), part_sur.coef, observed, d, (lo, hi), steps=steps,
+            a, *_ = fit_alpha(surrogate_model, surrogate_coef(part_sur), observed, d, (lo, hi), steps=steps,
                               tol=tol, start=alpha)
             group_alphas.append(a)
     alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")

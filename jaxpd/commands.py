@@ -215,6 +215,7 @@ def cmd_sobol(args) -> int:
 
 def cmd_sweep(args) -> int:
     from . import sweeps
+    from .surrogate import fit_surrogate
     from .io import write_json
     from .params import ParameterError
 
@@ -278,7 +279,7 @@ def cmd_sweep(args) -> int:
     if args.figure in ("6", "all"):
         s6 = sweeps.sweep_death(ds, fig6_alphas, seeds, settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common)
         try:
-            sur = sweeps.fit_surrogate(s6, holdout=args.holdout)
+            sur = fit_surrogate(s6, kind="rbf", holdout=args.holdout)
         except ValueError as exc:
             print(f"surrogate skipped: {exc}")
             sur = None

@@ -17,7 +17,8 @@ from matplotlib.patches import Circle
 from .io import save_figure
 
 if TYPE_CHECKING:
-    from .sweeps import AlphaSweep, DeathSweep, Surrogate
+    from .surrogate import Surrogate
+    from .sweeps import AlphaSweep, DeathSweep
 
 __all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_fig5", "plot_fig6"]
 
@@ -156,7 +157,7 @@ def plot_fig6(s: DeathSweep, surrogate: Surrogate | None, path):
         gd = np.linspace(s.d_effective.min(), s.d_effective.max(), 80)
         ga = np.linspace(s.alphas.min(), s.alphas.max(), 80)
         D, A = np.meshgrid(gd, ga)
-        G = surrogate.predict(D, A)
+        G = surrogate(A, D)
         cs = ax.contourf(D, A, G, levels=14, cmap="viridis")
         ax.contour(D, A, G, levels=cs.levels, colors="k", linewidths=0.3)
         fig.colorbar(cs, ax=ax, label="g (surrogate)")

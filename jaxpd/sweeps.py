@@ -9,15 +9,14 @@
   draws one permutation per seed and takes its first ``round(d N)`` cells), so the sweep uses
   common random numbers along ``d``. The fraction that actually dies is ``round(d N) / N``
   (``d_effective``); the curves and ``A1``/``A2`` are drawn against it.
-* :func:`fit_surrogate` (Fig. 6 lower): a smoothing radial-basis-function fit (SciPy's
-  ``RBFInterpolator``, thin-plate spline) of the seed means ``g(d, α)``, in place of the paper's
-  MARS model (py-earth does not install). Its smoothing is chosen by leave-one-out error on
-  the training points, and its error is measured on held-out sweep points it never saw.
+* Fig. 6 lower: ``jaxpd.surrogate.fit_surrogate(sweep)`` (``kind="rbf"``, the default for a
+  sweep), a smoothing radial-basis-function fit of the seed means ``g(d, α)`` in place of the
+  paper's MARS model, with its error on held-out sweep points it never saw.
 
 Seeds use :func:`jaxpd.batch.noises_for_seeds` (inside ``run_study``): seed ``r`` gives the same
 ω(r) to every sample. A simulation that did not converge (any status but ``CONVERGED``) is
 counted per point (``n_failed``, and by status) and left out of the means and standard
-deviations, never averaged in.
+deviations (:func:`jaxpd.surrogate.seed_stats`), never averaged in.
 
 Each study lives in its own folder under ``cache`` named by a hash of its arguments and of the
 physics code (:func:`jaxpd.study.code_hash`), so a rerun with the same arguments reads every
@@ -28,6 +27,7 @@ an old one. :func:`plot_fig5` and :func:`plot_fig6` (drawn in :mod:`jaxpd.plots`
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
 from pathlib import Path
@@ -39,14 +39,14 @@ from . import __version__
 from .params import ParameterError, Params, Settings, validate_params
 from .plots import plot_fig5, plot_fig6  # the pictures of the sweeps are drawn in jaxpd.plots
 from .scene import _check_fraction, n_cells_for_rings
-from .status import Status, status_counts
+from .status import status_counts
 from .study import code_hash, run_study
-from .surrogate import masked_moments
+from .surrogate import Surrogate, seed_stats
 
 __all__ = [
     "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
-    "Curve", "AlphaSweep", "DeathSweep", "Surrogate",
-    "a1", "a2", "seed_stats", "sweep_alpha", "sweep_death", "fit_surrogate", "below_a2",
+    "Curve", "AlphaSweep", "DeathSweep",
+    "a1", "a2", "sweep_alpha", "sweep_death", "below_a2",
     "plot_fig5", "plot_fig6", "record_alpha", "record_death",
 ]
 
@@ -81,7 +81,22 @@ class Curve(NamedTuple):
     status: np.ndarray
 
 
-class AlphaSweep(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class _SweepRun:
+    """What every sweep records about its run: the seeds, the scene size, the non-converged
+    simulations by status, and the study's chunks (``computed_chunks`` of ``n_chunks`` computed
+    in this call, the rest read from the cache) and seconds."""
+
+    seeds: np.ndarray
+    n_cells: int
+    failed_by_status: dict
+    n_chunks: int
+    computed_chunks: int
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class AlphaSweep(_SweepRun):
     """Fig. 5: ``delta_curves[δ]`` (β = ``beta_fixed``) and ``beta_curves[β]`` (δ = ``delta_fixed``),
     each a :class:`Curve` over ``alphas``."""
 
@@ -91,15 +106,10 @@ class AlphaSweep(NamedTuple):
     beta_fixed: float
     delta_curves: dict
     beta_curves: dict
-    seeds: np.ndarray
-    n_cells: int
-    failed_by_status: dict
-    n_chunks: int
-    computed_chunks: int
-    seconds: float
 
 
-class DeathSweep(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class DeathSweep(_SweepRun):
     """Fig. 6 upper: ``curves[α]`` a :class:`Curve` over ``d_effective`` (``ds`` as asked),
     at ``delta``, ``beta``."""
 
@@ -109,40 +119,9 @@ class DeathSweep(NamedTuple):
     delta: float
     beta: float
     curves: dict
-    seeds: np.ndarray
-    n_cells: int
-    failed_by_status: dict
-    n_chunks: int
-    computed_chunks: int
-    seconds: float
-
-
-class Surrogate(NamedTuple):
-    """A smooth fit ``g(d, α)``: ``predict(d, α)`` (arrays, broadcast), the RBF ``kernel`` and
-    ``smoothing`` chosen, and ``fit_error``: the error on held-out sweep points (``holdout_rmse``,
-    ``holdout_max_abs``, the points' own standard error ``holdout_standard_error`` for scale,
-    ``n_train``/``n_test``) and the leave-one-out RMSE of the final fit on all points."""
-
-    predict: object
-    kernel: str
-    smoothing: float
-    fit_error: dict
 
 
 # --------------------------------------------------------------------------- statistics
-
-
-def seed_stats(g, status):
-    """Mean and standard deviation (ddof 1) over the seed axis (axis 0) of the simulations that
-    converged; returns ``(mean, std, n_ok, n_failed)``. Non-converged simulations are counted
-    in ``n_failed`` and left out."""
-    g = np.asarray(g, dtype=float)
-    ok = (np.asarray(status) == Status.CONVERGED) & np.isfinite(g)
-    mean, var, n_ok = masked_moments(g, ok)
-    n_failed = (~ok).sum(axis=0)
-    mean = np.where(n_ok > 0, mean, np.nan)
-    std = np.where(n_ok > 1, np.sqrt(var), np.nan)
-    return mean, std, n_ok.astype(int), n_failed.astype(int)
 
 
 def _curve(x, g, status) -> Curve:
@@ -254,88 +233,6 @@ def _n_cells(settings: Settings) -> int:
     return n_cells_for_rings(settings.rings)
 
 
-# --------------------------------------------------------------------------- surrogate
-
-SMOOTHINGS = (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
-
-
-def _rbf(points, values, kernel, smoothing):
-    from scipy.interpolate import RBFInterpolator
-
-    return RBFInterpolator(points, values, kernel=kernel, smoothing=smoothing, degree=1)
-
-
-def _loo_rmse(points, values, kernel, smoothing) -> float:
-    errs = []
-    for i in range(len(points)):
-        keep = np.arange(len(points)) != i
-        try:
-            pred = _rbf(points[keep], values[keep], kernel, smoothing)(points[i:i + 1])[0]
-        except (np.linalg.LinAlgError, ValueError):
-            return np.inf
-        errs.append(pred - values[i])
-    return float(np.sqrt(np.mean(np.square(errs))))
-
-
-def fit_surrogate(sweep: DeathSweep, *, kernel: str = "thin_plate_spline", holdout: float = 0.2, seed: int = 0,
-                  smoothings=SMOOTHINGS) -> Surrogate:
-    """Fit ``g(d, α)`` to the seed means of ``sweep`` (points with at least one converged seed),
-    inputs scaled to the unit square. A random ``holdout`` fraction of the points (at least one;
-    ``seed`` fixes which) is held out; the smoothing is the one of ``smoothings`` with the least
-    leave-one-out error on the rest, and the error reported on the held-out points is of a fit
-    that never saw them. The returned ``predict`` is refitted on every point with that smoothing.
-    Needs at least 5 points with a mean (4 to fit, 1 to test)."""
-    d, a, m, se = [], [], [], []
-    for alpha, c in sweep.curves.items():
-        for x, mean, std, n in zip(c.x, c.mean, c.std, c.n_ok):
-            if np.isfinite(mean):
-                d.append(x)
-                a.append(alpha)
-                m.append(mean)
-                se.append(std / np.sqrt(n) if n > 1 else np.nan)
-    d, a, m, se = (np.asarray(v, float) for v in (d, a, m, se))
-    if len(m) < 5:
-        raise ValueError(f"the surrogate needs at least 5 sweep points with a mean, got {len(m)}")
-    lo = np.array([d.min(), a.min()])
-    span = np.maximum(np.array([d.max(), a.max()]) - lo, 1e-12)
-    pts = (np.stack([d, a], axis=1) - lo) / span
-    rng = np.random.default_rng(seed)
-    n_test = max(1, int(round(holdout * len(m))))
-    test = np.zeros(len(m), bool)
-    test[rng.permutation(len(m))[:n_test]] = True
-    train = ~test
-
-    def choose(p, v):
-        errs = [_loo_rmse(p, v, kernel, s) for s in smoothings]
-        k = int(np.argmin(errs))
-        return float(smoothings[k]), float(errs[k])
-
-    s_train, _ = choose(pts[train], m[train])
-    pred = _rbf(pts[train], m[train], kernel, s_train)(pts[test])
-    err = pred - m[test]
-    smoothing, loo = choose(pts, m)
-    model = _rbf(pts, m, kernel, smoothing)
-
-    def predict(dd, aa):
-        dd, aa = np.broadcast_arrays(np.asarray(dd, float), np.asarray(aa, float))
-        q = (np.stack([dd.reshape(-1), aa.reshape(-1)], axis=1) - lo) / span
-        return model(q).reshape(dd.shape)
-
-    fit_error = {
-        "holdout_rmse": float(np.sqrt(np.mean(err ** 2))),
-        "holdout_max_abs": float(np.max(np.abs(err))),
-        "holdout_standard_error": float(np.nanmean(se[test])) if np.any(np.isfinite(se[test])) else None,
-        "holdout_points": [{"d": float(x), "alpha": float(y), "mean": float(v), "predicted": float(p)}
-                           for x, y, v, p in zip(d[test], a[test], m[test], pred)],
-        "holdout_smoothing": s_train,
-        "n_train": int(train.sum()),
-        "n_test": int(test.sum()),
-        "loo_rmse_all_points": loo,
-        "what": "RBF fit of seed means g(d, alpha), inputs scaled to [0, 1]^2; held-out points were never fitted",
-    }
-    return Surrogate(predict=predict, kernel=kernel, smoothing=smoothing, fit_error=fit_error)
-
-
 def below_a2(sweep: DeathSweep) -> list:
     """The points whose seed mean lies below A2 (``g < sqrt(1 − d) − 1``): each with ``alpha``,
     ``d`` (effective), ``mean``, ``a2``, ``margin = a2 − mean`` and ``z`` = margin / standard error
@@ -384,6 +281,5 @@ def record_death(s: DeathSweep, surrogate: Surrogate | None = None) -> dict:
         "n_chunks": s.n_chunks, "computed_chunks": s.computed_chunks, "seconds": s.seconds,
     }
     if surrogate is not None:
-        rec["surrogate"] = {"kind": "scipy.interpolate.RBFInterpolator", "kernel": surrogate.kernel,
-                            "smoothing": surrogate.smoothing, "degree": 1, **surrogate.fit_error}
+        rec["surrogate"] = dict(surrogate.fit_error)
     return rec

@@ -13,6 +13,7 @@ from jaxpd import ParameterError, Params, Settings, draw_noise, sweeps
 from jaxpd.animate import animate
 from jaxpd.cli import main
 from jaxpd.io import to_jsonable
+from jaxpd.surrogate import fit_surrogate, seed_stats
 
 SETTINGS = Settings(rings=2)  # 19 cells
 SEEDS = 6
@@ -65,7 +66,7 @@ def test_alpha_one_stays_near_a1(fig6):
 
 def test_fig6_effective_fraction_surrogate_and_record(fig6):
     np.testing.assert_allclose(fig6.d_effective, np.round(np.array([0.3, 0.5, 0.7]) * 19) / 19)
-    sur = sweeps.fit_surrogate(fig6, holdout=0.2)
+    sur = fit_surrogate(fig6, holdout=0.2)
     e = sur.fit_error
     assert e["n_test"] >= 1 and e["n_train"] + e["n_test"] == 6
     assert np.isfinite(e["holdout_rmse"]) and e["holdout_rmse"] < 0.2
@@ -83,7 +84,7 @@ def test_fig6_effective_fraction_surrogate_and_record(fig6):
 def test_non_converged_are_counted_not_averaged():
     g = np.array([[1.0, 2.0], [3.0, np.nan], [100.0, 4.0]])
     status = np.array([[0, 0], [0, 1], [1, 0]])  # 1: MAX_ITERATIONS
-    mean, std, n_ok, n_failed = sweeps.seed_stats(g, status)
+    mean, std, n_ok, n_failed = seed_stats(g, status)
     np.testing.assert_allclose(mean, [2.0, 3.0])
     np.testing.assert_array_equal(n_ok, [2, 2])
     np.testing.assert_array_equal(n_failed, [1, 1])
