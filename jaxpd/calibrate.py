@@ -31,7 +31,7 @@ import numpy as np
 import optax
 
 from .params import PARAM_RANGES, ParameterError, Settings
-from .surrogate import SeedMeans, Surrogate, chebyshev_eval, finite_mean, fit_surrogate, seed_means
+from .surrogate import SeedMeans, Surrogate, chebyshev_eval, finite_mean, fit_surrogate, seed_means, simulate_design
 
 __all__ = ["Calibration", "CalibrationError", "calibrate", "fit_alpha", "POOR_SURROGATE"]
 
@@ -55,7 +55,8 @@ class Calibration(NamedTuple):
     optimiser steps, ``loss`` the final mean squared misfit, ``method``, ``history`` (α and loss
     per step), ``converged`` (the stopping rule fired before ``steps``), ``reachable`` the range
     of ``g`` the model reaches over the α bounds (per ``d``), ``surrogate`` (method
-    "surrogate"), ``group_alphas`` the per-group estimates."""
+    "surrogate"), ``group_alphas`` the per-group estimates, ``posterior`` a
+    :class:`jaxpd.posterior.Posterior` when asked for."""
 
     alpha: float
     alpha_std: float
@@ -68,6 +69,7 @@ class Calibration(NamedTuple):
     surrogate: Surrogate | None
     group_alphas: list
     message: str = ""
+    posterior: object = None
 
 
 def _observations(observed, d):
@@ -170,7 +172,8 @@ def surrogate_coef(sur: Surrogate):
 def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method: str = "surrogate",
               seeds=64, settings: Settings = Settings(), alpha_bounds=PARAM_RANGES["alpha"], grid: int = 15,
               steps: int = 50, tol: float = 1e-5, groups: int = 4, lanes: int | None = None,
-              means: SeedMeans | None = None) -> Calibration:
+              means: SeedMeans | None = None, posterior: bool = False, observed_se=None, observed_n: int = 1,
+              joint: bool = False, design: int = 64) -> Calibration:
     """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` (see the module docstring).
 
     ``method="surrogate"`` (the default, and what ``jaxpd calibrate`` runs) differentiates a
@@ -180,8 +183,18 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     move α (README, "Derivatives and calibration").
 
     ``seeds``: a count (seeds ``0 … R−1``) or the list of seeds to simulate with; ``means``:
-    precomputed :func:`jaxpd.surrogate.seed_means` on the α grid (skips the simulations)."""
+    precomputed :func:`jaxpd.surrogate.seed_means` on the α grid (skips the simulations).
+
+    ``posterior=True`` adds the posterior of α (:func:`jaxpd.posterior.alpha_posterior`; the
+    observation is ``observed_n`` tissues averaged with standard error ``observed_se``), or with
+    ``joint=True`` that of ``(δ, α, β)`` from ``design`` simulated points of Table 1's box
+    (:func:`jaxpd.posterior.joint_posterior`). The posterior's reachability test (with its
+    likelihood's margin) then replaces the point estimate's."""
     observed, d = _observations(observed, d)
+    if posterior:
+        from .posterior import check_posterior_args
+
+        check_posterior_args(observed, d, observed_se, observed_n, joint, design, method)
     if method not in ("surrogate", "relaxed"):
         raise ParameterError(f"method must be 'surrogate' or 'relaxed', got {method!r}")
     lo, hi = map(float, alpha_bounds)
@@ -208,7 +221,12 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
                 f"error of the simulated seed means reaches {r['se_max']:.3g}, more than {NOISY_MEANS:g} × their "
                 f"range {r['g_max'] - r['g_min']:.3g} over alpha (g(alpha) is mostly seed noise); simulate more "
                 "seeds or a larger scene")
-    _check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
+    post = None
+    if posterior:
+        post = _posterior(means, observed, d, (lo, hi), observed_se=observed_se, observed_n=observed_n,
+                             joint=joint, design=design, seeds=seeds, settings=settings, lanes=lanes)
+    else:
+        _check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
     alpha, n_steps, loss, history, converged = fit_alpha(surrogate_model, surrogate_coef(sur), observed, d, (lo, hi),
                                                          steps=steps, tol=tol)
     group_alphas = []
@@ -221,8 +239,25 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
     return Calibration(alpha=alpha, alpha_std=alpha_std, steps=n_steps, loss=loss, method=method,
                        history=history, converged=converged, reachable=reach, surrogate=sur,
-                       group_alphas=group_alphas,
+                       group_alphas=group_alphas, posterior=post,
                        message="alpha moved less than tol" if converged else f"stopped after {n_steps} steps")
+
+
+def _posterior(means: SeedMeans, observed, d, bounds, *, observed_se=None, observed_n=1, joint=False, design=64,
+               seeds=None, settings=None, lanes=None):
+    """The posterior that :func:`jaxpd.calibrate.calibrate` asks for: of ``α`` from the grid
+    simulations ``means``, or (``joint``) of ``(δ, α, β)`` from ``design`` new simulated points
+    at the observed ``d`` with ``seeds``."""
+    from .posterior import alpha_model, alpha_posterior, joint_design, joint_model, joint_posterior
+
+    if not joint:
+        return alpha_posterior(alpha_model(means), observed, d, observed_se=observed_se, observed_n=observed_n,
+                               bounds=bounds)
+    samples = joint_design(design)
+    ds = np.unique(d)
+    per_seed = simulate_design(samples, ds, seeds, settings, lanes=lanes)
+    return joint_posterior(joint_model(samples, ds, per_seed), observed, d, observed_se=observed_se,
+                           observed_n=observed_n)
 
 
 FLAT_SLOPE = 1e-4

@@ -84,6 +84,12 @@ def _parser():
     p.add_argument("--grid", type=int, default=15, help="α values simulated for the surrogate")
     p.add_argument("--steps", type=int, default=50, help="most optimiser steps")
     p.add_argument("--lanes", type=int, default=None, help="worker lanes per device")
+    p.add_argument("--posterior", action="store_true", help="also the posterior of α (posterior.json, posterior.png)")
+    p.add_argument("--observed-se", type=float, nargs="+", default=None,
+                   help="measurement standard error of the observed g (one, or one per --d; default none)")
+    p.add_argument("--observed-n", type=int, default=1, help="tissues the observed g averages (default 1)")
+    p.add_argument("--joint", action="store_true", help="with --posterior: the joint posterior of (δ, α, β)")
+    p.add_argument("--design", type=int, default=64, help="with --joint: simulated (δ, α, β) points (default 64)")
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder")
     _settings_args(p)
     return parser

@@ -364,12 +364,22 @@ def cmd_calibrate(args) -> int:
     _integer(args, "grid", 6)  # the surrogate's degree 4 in alpha needs 6 values (one held out to test)
     _layout_check(args)
     validate_params(Params(args.delta, 0.5, args.beta))
+    if args.joint and not args.posterior:
+        raise ParameterError("--joint needs --posterior")
+    if args.posterior:
+        from .posterior import check_posterior_args
+
+        try:
+            check_posterior_args(observed, d, args.observed_se, args.observed_n, args.joint, args.design)
+        except ParameterError as exc:
+            raise ParameterError(f"--{exc}" if str(exc).startswith(("observed-", "design")) else str(exc)) from None
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
     _out(args.out)
     print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
           f"of {settings.rings} rings (surrogate)")
     fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method="surrogate", seeds=args.seeds,
-                    settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes)
+                    settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes, posterior=args.posterior,
+                    observed_se=args.observed_se, observed_n=args.observed_n, joint=args.joint, design=args.design)
     record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
               "method": fit.method, "converged": fit.converged, "message": fit.message, "delta": args.delta, "beta": args.beta,
               "observed": {"d": np.asarray(d), "g": np.asarray(observed)}, "seeds": args.seeds,
@@ -377,6 +387,15 @@ def cmd_calibrate(args) -> int:
               "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None}
     write_json(args.out / "fit.json", record)
     plot_calibration(fit, observed, d, args.out / "fit.png")
+    if fit.posterior is not None:
+        from .plots import plot_posterior
+
+        write_json(args.out / "posterior.json", {**fit.posterior.record(), "alpha_point_estimate": fit.alpha})
+        plot_posterior(fit.posterior, args.out / "posterior.png", implied={"alpha": fit.alpha})
+        p = fit.posterior
+        print("posterior: " + "; ".join(f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
+                                        f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}" for n in p.names))
+        print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
     print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
     print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
     if not fit.converged:

@@ -20,7 +20,8 @@ if TYPE_CHECKING:
     from .surrogate import Surrogate
     from .sweeps import AlphaSweep, DeathSweep
 
-__all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_fig5", "plot_fig6"]
+__all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_posterior", "plot_fig5",
+           "plot_fig6"]
 
 COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
 
@@ -113,6 +114,58 @@ def _sweep_errorbars(ax, curves: dict, label, fmt):
         failed = int(c.n_failed.sum())
         text = label.format(v) + (f" ({failed} failed)" if failed else "")
         ax.errorbar(c.x, c.mean, yerr=np.nan_to_num(c.std), fmt=fmt, ms=4, capsize=3, lw=1.2, label=text)
+
+
+def plot_posterior(post, path, *, implied=None):
+    """The posterior (:class:`jaxpd.posterior.Posterior`): of α alone, its density with the 90%
+    interval shaded; jointly, a pairs plot of the draws (histograms on the diagonal). ``implied``:
+    values to mark per name (e.g. the α where the surrogate meets the observation)."""
+    implied = implied or {}
+    label = {"delta": "δ", "alpha": "α", "beta": "β"}
+    if post.grid is not None:
+        fig = Figure(figsize=(6, 4), constrained_layout=True)
+        ax = fig.subplots()
+        lo, hi = post.ci90["alpha"]
+        inside = (post.grid >= lo) & (post.grid <= hi)
+        ax.plot(post.grid, post.density, "k-", lw=1.2)
+        ax.fill_between(post.grid[inside], post.density[inside], color="#4C9BE8", alpha=0.4,
+                        label=f"90%: [{lo:.3f}, {hi:.3f}]")
+        ax.axvline(post.median["alpha"], color="#4C9BE8", lw=1, label=f"median {post.median['alpha']:.3f}")
+        if "alpha" in implied:
+            ax.axvline(implied["alpha"], color="#E8704C", ls="--", lw=1.2,
+                       label=f"implied by the observation {implied['alpha']:.3f}")
+        ax.set_xlabel("cell shrinkage α")
+        ax.set_ylabel("posterior density")
+        ax.set_title("g = " + ", ".join(f"{y:.3f} (d = {x:.2f})" for y, x in zip(post.observed, post.d)), fontsize=9)
+        ax.legend(fontsize=8)
+    else:
+        k = len(post.names)
+        fig = Figure(figsize=(2.6 * k, 2.6 * k), constrained_layout=True)
+        axes = fig.subplots(k, k, squeeze=False)
+        box = post.likelihood["prior"]
+        for i, ni in enumerate(post.names):
+            for j, nj in enumerate(post.names):
+                ax = axes[i, j]
+                if j > i:
+                    ax.set_axis_off()
+                    continue
+                if i == j:
+                    ax.hist(post.samples[:, i], bins=40, range=box[ni], density=True, color="#4C9BE8")
+                    ax.set_title(f"{label[ni]}: {post.median[ni]:.3f} [{post.ci90[ni][0]:.3f}, {post.ci90[ni][1]:.3f}]",
+                                 fontsize=8)
+                else:
+                    ax.plot(post.samples[::10, j], post.samples[::10, i], ".", ms=1, color="#4C9BE8", alpha=0.3)
+                    ax.set_xlim(box[nj])
+                    ax.set_ylim(box[ni])
+                for name, axis in ((nj, ax.axvline),) + (((ni, ax.axhline),) if i != j else ()):
+                    if name in implied:
+                        axis(implied[name], color="#E8704C", ls="--", lw=1)
+                if i == k - 1:
+                    ax.set_xlabel(label[nj])
+                if j == 0 and i > 0:
+                    ax.set_ylabel(label[ni])
+    save_figure(fig, path, dpi=100)
+    return path
 
 
 def plot_fig5(s: AlphaSweep, path):

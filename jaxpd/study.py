@@ -74,7 +74,8 @@ class StudyResult(NamedTuple):
 # the package (subpackages included) is physics: a change to any of them makes old checkpoints
 # foreign, even when no setting changed. Listed by exclusion, so a new physics module is
 # fingerprinted without anyone remembering to add it.
-NOT_PHYSICS = frozenset({"cli", "commands", "plots", "animate", "io", "study", "sobol", "sweeps", "surrogate", "calibrate"})
+NOT_PHYSICS = frozenset({"cli", "commands", "plots", "animate", "io", "study", "sobol", "sweeps", "surrogate", "calibrate",
+                         "posterior", "sampler", "emulate"})
 
 
 def physics_modules() -> list[Path]:

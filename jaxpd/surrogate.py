@@ -32,6 +32,7 @@ from .simulate import run_jobs
 from .status import Status
 
 __all__ = ["Surrogate", "SeedMeans", "seed_means", "simulate_design", "sweep_means", "finite_mean", "masked_moments", "seed_stats",
+           "seed_spread", "pooled_correlation",
            "fit_surrogate", "chebyshev_basis", "chebyshev_eval", "chebyshev_lstsq", "SMOOTHINGS"]
 
 
@@ -145,6 +146,31 @@ def sweep_means(sweep) -> SeedMeans:
     per_seed = np.stack([np.where(np.asarray(c.status) == Status.CONVERGED, c.g, np.nan)
                          for c in sweep.curves.values()], axis=1)  # (R, A, D)
     return SeedMeans.of(list(sweep.curves), sweep.d_effective, per_seed)
+
+
+def seed_spread(means: SeedMeans) -> SeedMeans:
+    """The standard deviation of ``g`` over seeds on the grid of ``means`` (as ``g``) with its
+    standard error ``s / sqrt(2 (n − 1))`` (as ``se``), to fit a surrogate of the seed spread."""
+    ok = np.isfinite(means.per_seed)
+    _, var, n = masked_moments(means.per_seed, ok)
+    sd = np.sqrt(var)
+    return means._replace(g=sd, se=np.maximum(sd, 1e-6) / np.sqrt(2 * np.maximum(n - 1, 1)))
+
+
+def pooled_correlation(per_seed):
+    """The correlation over seeds of ``g`` between death fractions, ``per_seed`` (R, P, D),
+    averaged over the P points where it is defined (identity where no point defines it)."""
+    per_seed = np.asarray(per_seed, float)
+    D = per_seed.shape[-1]
+    acc, count = np.zeros((D, D)), 0
+    for p in range(per_seed.shape[1]):
+        x = per_seed[:, p, :]
+        x = x[np.all(np.isfinite(x), axis=1)]
+        if len(x) > 2 and np.all(np.std(x, axis=0) > 0):
+            acc += np.corrcoef(x, rowvar=False).reshape(D, D)
+            count += 1
+    return np.eye(D) if count == 0 else acc / count
+
 
 
 # --------------------------------------------------------------------------- Chebyshev (JAX)

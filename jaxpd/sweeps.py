@@ -46,7 +46,7 @@ from .surrogate import Surrogate, seed_stats
 __all__ = [
     "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
     "Curve", "AlphaSweep", "DeathSweep",
-    "a1", "a2", "sweep_alpha", "sweep_death", "below_a2",
+    "a1", "a2", "sweep_alpha", "sweep_death", "below_a2", "cached_study",
     "plot_fig5", "plot_fig6", "record_alpha", "record_death",
 ]
 
@@ -163,7 +163,9 @@ def _study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
     return Path(cache) / f"{tag}-{h}"
 
 
-def _study(samples, seeds, d, settings, cache, tag, chunk_size, lanes, progress):
+def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=1024, lanes=None, progress=False):
+    """:func:`jaxpd.study.run_study` in a folder under ``cache`` named by ``tag`` and a hash of the
+    arguments and of the physics code (``cache=None``: nothing on disk)."""
     out = _study_dir(cache, tag, samples, seeds, d, settings, chunk_size)
     return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress)
 
@@ -185,7 +187,7 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
     samples, inverse = np.unique(rows, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     t0 = time.perf_counter()
-    study = _study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress)
+    study = cached_study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress)
     g, status = study.data["g"][:, inverse], study.data["status"][:, inverse]
     n_a = len(alphas)
     delta_curves = {float(dl): _curve(alphas, g[:, i * n_a:(i + 1) * n_a], status[:, i * n_a:(i + 1) * n_a])
@@ -215,7 +217,7 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     t0 = time.perf_counter()
     g, status, n_chunks, computed = [], [], 0, 0
     for d in ds:
-        study = _study(samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes,
+        study = cached_study(samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes,
                        progress)
         g.append(study.data["g"])
         status.append(study.data["status"])

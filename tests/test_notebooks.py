@@ -31,7 +31,8 @@ def kernel_env(tmp_path_factory):
 
 
 def test_there_are_notebooks():
-    assert {"quickstart.ipynb", "sobol.ipynb", "sweeps.ipynb", "calibration.ipynb"} <= {p.name for p in NOTEBOOKS}
+    assert {"quickstart.ipynb", "sobol.ipynb", "sweeps.ipynb", "calibration.ipynb", "posterior.ipynb"} <= {
+        p.name for p in NOTEBOOKS}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
