@@ -4,14 +4,15 @@ Synthetic observations from the paper's model on 37 cells (``--rings 3``) at ``d
 0.7}``, made with seeds never used to build the model:
 
 * **α alone** (δ = 1.08, β = 0.5): the model is ``--seeds`` seeds (0 …) on a 15-point α grid;
-  ``--n-obs`` true α drawn uniformly in [0.3, 1] are simulated with 8 held-out seeds
-  (10 000 …). Observation ``j`` is one tissue (``observed_n = 1``), seed ``10 000 + j mod 8``:
-  a single ``g`` at d = 0.5, and the curve at the three ``d``. Also every (α, seed) pair
-  (8 × as many, correlated within an α) and the mean of the 8 seeds (``observed_n = 8``).
+  ``--n-obs`` true α drawn uniformly in [0.3, 1], each simulated with 4 seeds of its own
+  (observation ``j``: seeds ``10 000 + 4j … 10 000 + 4j + 3``, so no two observations share a
+  seed and the coverage events are independent): one tissue (``observed_n = 1``, the first
+  seed) as a single ``g`` at d = 0.5 and as the curve at the three ``d``, and the curve of the
+  mean of the 4 tissues (``observed_n = 4``).
 * **joint** (uniform prior on Table 1's box): the model is a ``--design``-point Sobol design ×
-  ``--design-seeds`` seeds (0 …); ``--joint-n-obs`` true (δ, α, β) drawn uniformly in the box,
-  simulated with 4 held-out seeds (20 000 …); the curve of one tissue (seed ``20 000 + j mod 4``)
-  and the mean of the 4 (``observed_n = 4``). Per parameter: the coverage of its 90% interval
+  ``--design-seeds`` seeds (0 …) with a GP emulator (``--joint-kind``); ``--joint-n-obs`` true
+  (δ, α, β) drawn uniformly in the box, each with 4 seeds of its own (``20 000 + 4j …``): the
+  curve of one tissue and of the mean of the 4. Per parameter: the coverage of its 90% interval
   and the posterior sd over the prior sd (near 1: not identified).
 
 Passed when the 90% intervals of α cover the true α in 80–97% of the primary observations.
@@ -46,17 +47,28 @@ from jaxpd.sweeps import cached_study  # noqa: E402
 
 DELTA, BETA = 1.08, 0.5
 DS = (0.3, 0.5, 0.7)
-OBS_SEEDS_1D = np.arange(10_000, 10_008)
-OBS_SEEDS_JOINT = np.arange(20_000, 20_004)
+OBS_SEED_1D, OBS_SEED_JOINT, K = 10_000, 20_000, 4  # observation j: seeds first + K j … first + K j + K − 1
 
 
-def simulate(samples, seeds, settings, cache, tag, lanes):
+def simulate(samples, seeds, settings, cache, tag, lanes, progress=True):
     """``g`` (R, C, D) of ``samples`` × ``seeds`` at every d of :data:`DS` (NaN: not converged)."""
     out = []
     for d in DS:
-        s = cached_study(samples, seeds, d, settings, cache, f"{tag}-d{d:.2f}", lanes=lanes, progress=True)
+        s = cached_study(samples, seeds, d, settings, cache, f"{tag}-d{d:.2f}", lanes=lanes, progress=progress)
         out.append(np.where(s.data["status"] == Status.CONVERGED, s.data["g"], np.nan))
     return np.stack(out, axis=-1)
+
+
+def simulate_each(samples, first_seed, k, settings, cache, tag, lanes):
+    """``g`` (k, C, D): sample ``c`` with its own ``k`` seeds ``first_seed + k c …``, so that no two
+    observations share a seed (independent coverage events)."""
+    out = []
+    for c in range(len(samples)):
+        out.append(simulate(samples[c:c + 1], first_seed + k * c + np.arange(k), settings, cache, f"{tag}-{c}", lanes,
+                            progress=False)[:, 0])
+        print(f"\r{tag}: {c + 1}/{len(samples)} observations", end="", flush=True)
+    print()
+    return np.stack(out, axis=1)
 
 
 def _cover(truth, ci):
@@ -83,14 +95,12 @@ def alpha_study(args, settings, cache):
     samples = np.stack([np.full(15, DELTA), grid, np.full(15, BETA)], axis=1)
     model = alpha_model(SeedMeans.of(grid, DS, simulate(samples, seeds, settings, cache, "alpha-grid", args.lanes)))
     truth = np.random.default_rng(2026).uniform(0.3, 1.0, args.n_obs)
-    obs = simulate(np.stack([np.full(args.n_obs, DELTA), truth, np.full(args.n_obs, BETA)], axis=1), OBS_SEEDS_1D,
-                   settings, cache, "alpha-obs", args.lanes)  # (8, n_obs, 3)
+    obs = simulate_each(np.stack([np.full(args.n_obs, DELTA), truth, np.full(args.n_obs, BETA)], axis=1), OBS_SEED_1D,
+                        K, settings, cache, "alpha-obs", args.lanes)  # (K, n_obs, 3)
     variants = {
-        "single g at d=0.5, one tissue": [(j, obs[j % 8, j, 1:2], [0.5], 1) for j in range(args.n_obs)],
-        "curve g(d), one tissue": [(j, obs[j % 8, j], list(DS), 1) for j in range(args.n_obs)],
-        "curve g(d), one tissue, every (alpha, seed)": [(j, obs[r, j], list(DS), 1) for j in range(args.n_obs)
-                                                        for r in range(8)],
-        "curve g(d), mean of 8 tissues": [(j, np.nanmean(obs[:, j], axis=0), list(DS), 8) for j in range(args.n_obs)],
+        "single g at d=0.5, one tissue": [(j, obs[0, j, 1:2], [0.5], 1) for j in range(args.n_obs)],
+        "curve g(d), one tissue": [(j, obs[0, j], list(DS), 1) for j in range(args.n_obs)],
+        f"curve g(d), mean of {K} tissues": [(j, np.nanmean(obs[:, j], axis=0), list(DS), K) for j in range(args.n_obs)],
     }
     rows, per_obs = {}, {}
     for name, items in variants.items():
@@ -123,9 +133,9 @@ def joint_study(args, settings, cache):
     rng = np.random.default_rng(2027)
     lo, hi = model.lo[:3], model.hi[:3]
     truth = lo + rng.uniform(size=(args.joint_n_obs, 3)) * (hi - lo)
-    obs = simulate(truth, OBS_SEEDS_JOINT, settings, cache, "joint-obs", args.lanes)  # (4, n, 3)
-    variants = {"curve g(d), one tissue": [(j, obs[j % 4, j], 1) for j in range(args.joint_n_obs)],
-                "curve g(d), mean of 4 tissues": [(j, np.nanmean(obs[:, j], axis=0), 4) for j in range(args.joint_n_obs)]}
+    obs = simulate_each(truth, OBS_SEED_JOINT, K, settings, cache, "joint-obs", args.lanes)  # (K, n, 3)
+    variants = {"curve g(d), one tissue": [(j, obs[0, j], 1) for j in range(args.joint_n_obs)],
+                f"curve g(d), mean of {K} tissues": [(j, np.nanmean(obs[:, j], axis=0), K) for j in range(args.joint_n_obs)]}
     rows, per_obs = {}, {}
     for name, items in variants.items():
         hits = {n: [] for n in NAMES}
@@ -206,8 +216,8 @@ def main(argv=None):
     result = {"command": " ".join(["python", *sys.argv]), "machine": machine(), "jax": jax.__version__,
               "settings": {"rings": args.rings, "tol": settings.tol, "g_inc": settings.g_inc, "ds": DS,
                            "delta": DELTA, "beta": BETA, "joint_kind": args.joint_kind, "design": args.design},
-              "seeds": {"alpha_model": [0, args.seeds - 1], "alpha_observations": OBS_SEEDS_1D,
-                        "joint_model": [0, args.design_seeds - 1], "joint_observations": OBS_SEEDS_JOINT},
+              "seeds": {"alpha_model": [0, args.seeds - 1], "joint_model": [0, args.design_seeds - 1],
+                        "observation_j": f"{K} seeds of its own: {OBS_SEED_1D} + {K} j … (alpha), {OBS_SEED_JOINT} + {K} j … (joint)"},
               "alpha": alpha_study(args, settings, args.cache)}
     if not args.no_joint:
         result["joint"] = joint_study(args, settings, args.cache)
