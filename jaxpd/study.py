@@ -76,7 +76,7 @@ class StudyResult(NamedTuple):
 # foreign, even when no setting changed. Listed by exclusion, so a new physics module is
 # fingerprinted without anyone remembering to add it.
 NOT_PHYSICS = frozenset({"cli", "commands", "plots", "animate", "io", "study", "sobol", "adaptive_sobol", "emulate",
-                         "emulated_sobol", "sweeps", "surrogate", "calibrate"})
+                         "emulated_sobol", "sweeps", "surrogate", "calibrate", "posterior", "sampler"})
 
 
 def physics_modules() -> list[Path]:
