@@ -105,7 +105,7 @@ def main(argv=None):
     p.add_argument("--out", type=Path, default=HERE / "results" / "adaptive_sobol.json")
     p.add_argument("--cache", type=Path, default=HERE.parent / "out" / "adaptive_sobol_bench",
                    help="cache folder of the adaptive study (resumes if rerun)")
-    p.add_argument("--scaling-from", type=Path, default=Path("/work/runs/sobol_hex91_N128_R4/study"),
+    p.add_argument("--scaling-from", type=Path, default=Path("out/sobol_n128_r4/study"),
                    help="run_study folder of a full study at the same scene (read only); skipped if absent")
     p.add_argument("--predict-ci", type=float, default=0.05)
     p.add_argument("--target-ci", type=float, default=0.15)

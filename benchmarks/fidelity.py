@@ -22,6 +22,7 @@ redrawn without simulating.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -38,6 +39,7 @@ import jaxpd  # noqa: E402
 import jaxpd.sobol  # noqa: E402
 from jaxpd import Settings  # noqa: E402
 from jaxpd.scene import hex_lattice, n_cells_for_rings  # noqa: E402
+from jaxpd.study import run_study  # noqa: E402
 from jaxpd.sweeps import a2  # noqa: E402
 
 DELTA, BETA = 1.08, 0.5
@@ -46,26 +48,42 @@ DS = (0.3, 0.5, 0.7, 0.9)
 
 
 # --------------------------------------------------------------------------------------- A2
-def a2_stage(rings: int, n_seeds: int, seed0: int = 0) -> dict:
-    """g [R, len(ALPHAS)] per d at one size; seeds ``seed0 .. seed0 + n_seeds − 1``."""
+def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cache: Path | None = None) -> dict:
+    """g [R, len(ALPHAS)] per d at one size and packing; seeds ``seed0 .. seed0 + n_seeds − 1``,
+    resumable through :func:`jaxpd.study.run_study` chunks under ``cache``."""
     n = n_cells_for_rings(rings)
     seeds = list(range(seed0, seed0 + n_seeds))
     samples = np.array([[DELTA, a, BETA] for a in ALPHAS])
-    settings = Settings(rings=rings)
-    out = {"rings": rings, "n_cells": n, "seeds": seeds, "alphas": list(ALPHAS), "ds": list(DS),
+    settings = Settings(rings=rings, packing=packing)
+    out = {"rings": rings, "n_cells": n, "packing": packing, "seeds": seeds, "alphas": list(ALPHAS), "ds": list(DS),
            "delta": DELTA, "beta": BETA, "settings": _settings_dict(settings), "g": {}, "status": {},
            "seconds": {}, "layout": None}
     for d in DS:
         t = time.perf_counter()
-        batch = jaxpd.simulate_batch(samples, jaxpd.noises_for_seeds(seeds, n, d), settings)
-        g = np.asarray(batch.result.g, dtype=float)
-        status = np.asarray(batch.result.status, dtype=int)
+        folder = None if cache is None else cache / f"a2_{packing}_r{rings}_d{d}_seeds{seed0}-{seed0 + n_seeds - 1}"
+        study = run_study(samples, seeds, d, settings, folder, chunk_size=32, progress=False)
+        g = np.asarray(study.data["g"], dtype=float)
+        status = np.asarray(study.data["status"], dtype=int)
         out["g"][str(d)] = _nan_to_none(g)
         out["status"][str(d)] = status.tolist()
         out["seconds"][str(d)] = time.perf_counter() - t
-        out["layout"] = batch.layout
-        print(f"  rings {rings}, d = {d}: {g.size} simulations in {out['seconds'][str(d)]:.1f} s, "
+        out["layout"] = study.layout
+        print(f"  {packing} rings {rings}, d = {d}: {g.size} simulations in {out['seconds'][str(d)]:.1f} s, "
               f"{int((status != 0).sum())} not converged", flush=True)
+    return out
+
+
+def extend_a2(prev: dict, rings: int, n_seeds: int, packing: str, cache: Path | None) -> dict:
+    """An A2 stage of ``n_seeds`` seeds from ``prev`` (the same points with seeds ``0 … k − 1``):
+    only the seeds ``k …`` are simulated (seeds are independent), then the rows are joined."""
+    k = len(prev["seeds"])
+    if k >= n_seeds:
+        return prev
+    more = a2_stage(rings, n_seeds - k, packing, seed0=k, cache=cache)
+    out = dict(prev, seeds=prev["seeds"] + more["seeds"], layout=more["layout"])
+    for key in ("g", "status"):
+        out[key] = {d: prev[key][d] + more[key][d] for d in prev[key]}
+    out["seconds"] = {d: prev["seconds"][d] + more["seconds"][d] for d in prev["seconds"]}
     return out
 
 
@@ -82,58 +100,58 @@ def a2_table(stage: dict) -> list[dict]:
             std = float(np.std(x, ddof=1)) if n > 1 else float("nan")
             se = std / np.sqrt(n) if n > 1 else float("nan")
             ref = float(a2(d))
-            rows.append({"rings": stage["rings"], "n_cells": stage["n_cells"], "alpha": a, "d": d,
+            rows.append({"packing": stage.get("packing", "hex"), "rings": stage["rings"], "n_cells": stage["n_cells"],
+                         "alpha": a, "d": d,
                          "mean": mean, "se": se, "std": std, "n_ok": n, "n_seeds": int(len(status)),
                          "a2": ref, "margin": mean - ref, "margin_se": (mean - ref) / se if se > 0 else float("nan")})
     return rows
 
 
 def print_a2(rows: list[dict]) -> None:
-    print("\n| cells | α | d | mean g ± se | converged / seeds | A2 | mean − A2 | margin (se) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("\n| packing | cells | α | d | mean g ± se | converged / seeds | A2 | mean − A2 | margin (se) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        print(f"| {r['n_cells']} | {r['alpha']} | {r['d']} | {r['mean']:.4f} ± {r['se']:.4f} | "
+        print(f"| {r['packing']} | {r['n_cells']} | {r['alpha']} | {r['d']} | {r['mean']:.4f} ± {r['se']:.4f} | "
               f"{r['n_ok']} / {r['n_seeds']} | {r['a2']:.4f} | {r['margin']:+.4f} | {r['margin_se']:+.1f} |")
 
 
 def plot_a2(rows: list[dict], path: Path) -> None:
+    """g and its margin above A2 against d, one column per packing, one line per size and α."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 4.6), layout="constrained")
-    ax, bx = fig.subplots(1, 2)
+    packings = [p for p in ("hex", "disordered") if any(r["packing"] == p for r in rows)]
+    fig = Figure(figsize=(5.6 * len(packings), 8), layout="constrained")
+    axes = np.asarray(fig.subplots(2, len(packings), squeeze=False))
     dd = np.linspace(0, 0.95, 200)
-    ax.plot(dd, a2(dd), color="k", lw=1.2, label="A2: $\\sqrt{1-d}-1$")
-    ax.axhline(0, color="0.6", lw=0.8, ls=":", label="A1: $g = 0$")
-    bx.axhline(0, color="k", lw=1.2, label="A2")
-    sizes = sorted({r["n_cells"] for r in rows})
     colours = {0.3: "tab:red", 0.5: "tab:blue"}
-    markers = {sizes[0]: "o", sizes[-1]: "s"}
-    for i, n in enumerate(sizes):
-        for a in ALPHAS:
-            sel = [r for r in rows if r["n_cells"] == n and r["alpha"] == a]
-            if not sel:
-                continue
-            x = np.array([r["d"] for r in sel]) + (i - 0.5) * 0.012 + (0.006 if a == 0.5 else -0.006)
-            m = np.array([r["mean"] for r in sel])
-            se = np.array([r["se"] for r in sel])
-            nseed = sel[0]["n_seeds"]
-            style = dict(color=colours[a], marker=markers[n], ms=5, capsize=3, lw=1,
-                         ls="-" if n == sizes[0] else "--", mfc="white" if n == sizes[-1] else colours[a])
-            lab = f"α = {a}, {n} cells ({nseed} seeds)"
-            ax.errorbar(x, m, yerr=2 * se, label=lab, **style)
-            bx.errorbar(x, m - a2(np.array([r["d"] for r in sel])), yerr=2 * se, label=lab, **style)
-    ax.set_xlabel("fraction of dying cells d")
-    ax.set_ylabel("population growth g")
-    ax.set_title(f"g against d (δ = {DELTA}, β = {BETA}), mean ± 2 se")
-    ax.legend(fontsize=8, loc="lower left")
-    ax.set_xlim(0.2, 1.0)
-    bx.set_xlabel("fraction of dying cells d")
-    bx.set_ylabel("g − A2")
-    bx.set_title("margin above A2, mean ± 2 se (below 0: shrinks more than the lost volume)")
-    bx.title.set_fontsize(9)
-    bx.set_xlim(0.2, 1.0)
-    bx.legend(fontsize=8, loc="best")
-    fig.savefig(path, dpi=130)
+    sizes = sorted({r["n_cells"] for r in rows})
+    markers = dict(zip(sizes, "osD^"))
+    for col, packing in enumerate(packings):
+        ax, bx = axes[0, col], axes[1, col]
+        ax.plot(dd, a2(dd), color="k", lw=1.2, label="A2: $\\sqrt{1-d}-1$")
+        ax.axhline(0, color="0.6", lw=0.8, ls=":", label="A1: $g = 0$")
+        bx.axhline(0, color="k", lw=1.2, label="A2")
+        for i, n in enumerate(sizes):
+            for a in ALPHAS:
+                sel = [r for r in rows if r["packing"] == packing and r["n_cells"] == n and r["alpha"] == a]
+                if not sel:
+                    continue
+                d = np.array([r["d"] for r in sel])
+                x = d + (i - 0.5) * 0.012 + (0.006 if a == 0.5 else -0.006)
+                m, se = np.array([r["mean"] for r in sel]), np.array([r["se"] for r in sel])
+                style = dict(color=colours[a], marker=markers[n], ms=5, capsize=3, lw=1,
+                             ls="-" if i == 0 else "--", mfc=colours[a] if i == 0 else "white")
+                lab = f"α = {a}, {n} cells ({sel[0]['n_seeds']} seeds)"
+                ax.errorbar(x, m, yerr=2 * se, label=lab, **style)
+                bx.errorbar(x, m - a2(d), yerr=2 * se, label=lab, **style)
+        ax.set(xlabel="fraction of dying cells d", ylabel="population growth g", xlim=(0.2, 1.0),
+               title=f"{packing} packing: g against d (δ = {DELTA}, β = {BETA}), mean ± 2 se")
+        bx.set(xlabel="fraction of dying cells d", ylabel="g − A2", xlim=(0.2, 1.0),
+               title="margin above A2, mean ± 2 se (below 0: shrinks more than the lost volume)")
+        for axis in (ax, bx):
+            axis.title.set_fontsize(9)
+            axis.legend(fontsize=7, loc="lower left" if axis is ax else "best")
+    fig.savefig(path, dpi=120)
 
 
 # ---------------------------------------------------------------------------------- path noise
@@ -145,11 +163,11 @@ def rotation(deg: float) -> np.ndarray:
 PERTURBATIONS = ("rotate_1deg", "rotate_2deg", "rotate_3deg", "density_margin_1.6", "queue_lanes_8")
 
 
-def path_stage(sobol_N: int, pair_seeds: int, var_seeds: int, d: float, rings: int) -> dict:
+def path_stage(sobol_N: int, pair_seeds: int, var_seeds: int, d: float, rings: int, packing: str = "hex") -> dict:
     samples = np.asarray(jaxpd.sobol.sample(sobol_N), dtype=float)
     n = n_cells_for_rings(rings)
-    base_settings = Settings(rings=rings)
-    out = {"sobol_N": sobol_N, "samples": samples.tolist(), "d": d, "rings": rings, "n_cells": n,
+    base_settings = Settings(rings=rings, packing=packing)
+    out = {"sobol_N": sobol_N, "samples": samples.tolist(), "d": d, "rings": rings, "n_cells": n, "packing": packing,
            "pair_seeds": list(range(pair_seeds)), "var_seeds": list(range(var_seeds)),
            "settings": _settings_dict(base_settings), "runs": {}, "seconds": {}}
 
@@ -164,15 +182,20 @@ def path_stage(sobol_N: int, pair_seeds: int, var_seeds: int, d: float, rings: i
 
     # the base run holds the seed-variance seeds; its first pair_seeds rows are the pairs' base
     t = time.perf_counter()
-    record("base", jaxpd.simulate_batch(samples, jaxpd.noises_for_seeds(out["var_seeds"], n, d), base_settings), t)
-    noises = jaxpd.noises_for_seeds(out["pair_seeds"], n, d)
-    lattice = hex_lattice(rings)
+    record("base", jaxpd.simulate_batch(samples, jaxpd.noises_for_seeds(out["var_seeds"], n, d, packing),
+                                        base_settings), t)
+    noises = jaxpd.noises_for_seeds(out["pair_seeds"], n, d, packing)
     for deg in (1, 2, 3):
         t = time.perf_counter()
-        record(f"rotate_{deg}deg", jaxpd.simulate_batch(samples, noises, base_settings,
-                                                        positions=lattice @ rotation(deg).T), t)
+        if noises.positions is None:  # the lattice, rotated
+            run = jaxpd.simulate_batch(samples, noises, base_settings, positions=hex_lattice(rings) @ rotation(deg).T)
+        else:  # every seed's own packing, rotated
+            run = jaxpd.simulate_batch(samples, noises._replace(positions=noises.positions @ rotation(deg).T),
+                                       base_settings)
+        record(f"rotate_{deg}deg", run, t)
     t = time.perf_counter()
-    record("density_margin_1.6", jaxpd.simulate_batch(samples, noises, Settings(rings=rings, density_margin=1.6)), t)
+    record("density_margin_1.6", jaxpd.simulate_batch(samples, noises, dataclasses.replace(base_settings,
+                                                                                           density_margin=1.6)), t)
     t = time.perf_counter()
     record("queue_lanes_8", jaxpd.simulate_batch(samples, noises, base_settings, layout="queue", lanes=8), t)
     return out
@@ -288,29 +311,194 @@ def _f(v):
     return None if not np.isfinite(v) else float(v)
 
 
+# ------------------------------------------------------------------------------------- packings
+def plot_packings(path: Path, rings=(5, 10), seeds=(0, 1)) -> dict:
+    """The hexagonal lattice and disordered packings (seeds ``seeds``) at each size, every cell
+    drawn at radius r0 and coloured by its horizon partners at δ = 1.08, β = 0.5 (the largest
+    initial size). Returns the packings' statistics (:func:`jaxpd.packing.packing_stats`)."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+
+    from jaxpd.neighbours import horizon
+    from jaxpd.packing import disordered_packing, packing_stats
+
+    r0 = Settings().material.r0
+    reach = float(horizon(np.cbrt(1.0 + BETA), DELTA, r0))
+    scenes = [(f"hex, {n_cells_for_rings(r)} cells", hex_lattice(r, r0)) for r in rings]
+    scenes += [(f"disordered seed {s}, {n_cells_for_rings(r)} cells", disordered_packing(s, n_cells_for_rings(r), r0))
+               for r in rings for s in seeds]
+    fig = Figure(figsize=(3.2 * len(scenes) / 2, 6.6), layout="constrained")
+    axes = np.asarray(fig.subplots(2, len(scenes) // 2)).T.ravel()
+    stats = {}
+    for ax, (title, y) in zip(axes, scenes):
+        st = packing_stats(y, r0, reach)
+        stats[title] = st
+        d = np.sqrt(np.sum((y[:, None] - y[None]) ** 2, axis=-1))
+        partners = np.sum(d < reach, axis=1) - 1
+        coll = PatchCollection([Circle(p, r0) for p in y], cmap="viridis", edgecolor="k", linewidth=0.3)
+        coll.set_array(partners)
+        coll.set_clim(0, 8)
+        ax.add_collection(coll)
+        ax.set_xlim(y[:, 0].min() - 2 * r0, y[:, 0].max() + 2 * r0)
+        ax.set_ylim(y[:, 1].min() - 2 * r0, y[:, 1].max() + 2 * r0)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{title}\npartners {st['partners_mean']:.2f} (min {st['partners_min']}), "
+                     f"min gap {st['min_distance_over_2r0']:.3f}·2r0", fontsize=8)
+    fig.colorbar(coll, ax=list(axes), shrink=0.6, label="horizon partners (δ = 1.08, β = 0.5)")
+    fig.savefig(path, dpi=110)
+    return stats
+
+
+# ------------------------------------------------------------------------------ Sobol, hex vs disordered
+def sobol_stage(folder: Path, packing: str) -> dict:
+    """The indices of a finished ``jaxpd sobol --packing PACKING --out FOLDER`` study (its
+    ``g.npz``), both methods, with the per-seed g kept so the tables can be redrawn."""
+    with np.load(Path(folder) / "g.npz") as f:
+        g, status, samples, seeds = (np.asarray(f[k]) for k in ("g", "status", "samples", "seeds"))
+    info = json.loads((Path(folder) / "indices.json").read_text())
+    return {"packing": packing, "folder": str(folder), "N": info["N"], "R": info["R"], "d": info["d"],
+            "n_cells": info["n_cells"], "layout": info.get("layout"), "simulation_seconds": info["simulation_seconds"],
+            "samples": samples.tolist(), "seeds": seeds.tolist(), "g": _nan_to_none(np.where(status == 0, g, np.nan)),
+            "status": status.tolist()}
+
+
+def sobol_indices(stage: dict) -> dict:
+    """Method 1 and Method 2 first-order and total indices with their 95% half-widths."""
+    g = _none_to_nan(stage["g"])
+    out = {}
+    for method, fn in (("method1", jaxpd.sobol.analyze_method1), ("method2", jaxpd.sobol.analyze_method2)):
+        r = fn(g)
+        out[method] = {name: {k: float(r[k][name]) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+                       for name in jaxpd.sobol.NAMES}
+    seed_var = np.nanmean(np.nanvar(g, axis=0, ddof=1))  # at a sample, over seeds
+    out["mean_seed_variance"] = float(seed_var)
+    out["variance_of_seed_means"] = float(np.nanvar(np.nanmean(g, axis=0), ddof=1))
+    out["variance_per_seed"] = float(np.nanmean(np.nanvar(g, axis=1, ddof=1)))
+    return out
+
+
+def print_sobol(res: dict) -> None:
+    print("\n| index | " + " | ".join(f"{p} Method 2 | {p} Method 1" for p in res) + " |")
+    print("| --- |" + " --- | --- |" * len(res))
+    for name in jaxpd.sobol.NAMES:
+        for kind in ("S1", "ST"):
+            cells = []
+            for p in res:
+                for m in ("method2", "method1"):
+                    v = res[p][m][name]
+                    cells.append(f"{v[kind]:.2f} ± {v[kind + '_conf']:.2f}")
+            print(f"| {kind[:1]}{'_T' if kind == 'ST' else ''} {name} | " + " | ".join(cells) + " |")
+    print("\n| packing | mean variance over seeds (at a sample) | variance of the seed means | variance over samples "
+          "(per seed) |\n| --- | --- | --- | --- |")
+    for p, r in res.items():
+        print(f"| {p} | {r['mean_seed_variance']:.2e} | {r['variance_of_seed_means']:.2e} | {r['variance_per_seed']:.2e} |")
+
+
+# ------------------------------------------------------------------------------------- Fig. 5 trends
+def _made(folder: Path, holds: str, command: list) -> Path:
+    """``folder``, after running ``jaxpd COMMAND --out FOLDER`` into it when it lacks ``holds``
+    (the commands resume from their own checkpoints)."""
+    if not (folder / holds).exists():
+        from jaxpd.cli import main as jaxpd_main
+
+        print(f"  jaxpd {' '.join(command)} --out {folder}", flush=True)
+        if jaxpd_main([*command, "--out", str(folder)]) != 0:
+            raise SystemExit(f"jaxpd {' '.join(command)} --out {folder} failed")
+    return folder
+
+
+def fig5_stage(folder: Path, packing: str) -> dict:
+    """The Fig. 5 curves of a finished ``jaxpd sweep --figure 5 --packing PACKING`` (its sweep.json)."""
+    doc = json.loads((Path(folder) / "sweep.json").read_text())
+    f5 = doc["fig5"]
+    keep = ("delta", "beta", "x", "mean", "std", "n_ok")
+    return {"packing": packing, "folder": str(folder), "n_cells": f5["n_cells"], "d": f5["d"], "seeds": f5["seeds"],
+            "alphas": f5["alphas"], "delta_curves": [{k: c[k] for k in keep} for c in f5["delta_curves"]],
+            "beta_curves": [{k: c[k] for k in keep} for c in f5["beta_curves"]]}
+
+
+def fig5_trends(stage: dict) -> dict:
+    """The paper's three Fig. 5 statements, measured: g rises with α (to 0 at α = 1, β = 0);
+    larger δ shrinks more; larger β shrinks more. For the last two, the difference of the
+    extreme curves at every α with its standard error, and at how many α it has the paper's sign
+    by more than 2 standard errors."""
+    def curve(kind, value):
+        c = next(c for c in stage[f"{kind}_curves"] if c[kind] == value)
+        m, s, n = (np.asarray(c[k], float) for k in ("mean", "std", "n_ok"))
+        return m, s / np.sqrt(np.maximum(n, 1))
+
+    out = {"n_cells": stage["n_cells"], "n_seeds": len(stage["seeds"]), "alphas": stage["alphas"]}
+    rising = [bool(np.all(np.diff(curve(k, c[k])[0]) > -2 * np.hypot(curve(k, c[k])[1][1:], curve(k, c[k])[1][:-1])))
+              for k in ("delta", "beta") for c in stage[f"{k}_curves"]]
+    m0, s0 = curve("beta", 0.0)
+    out["rises_with_alpha"] = all(rising)
+    out["g_at_alpha1_beta0"] = [float(m0[-1]), float(s0[-1])]
+    for kind in ("delta", "beta"):
+        values = sorted(c[kind] for c in stage[f"{kind}_curves"])
+        (lo_m, lo_s), (hi_m, hi_s) = curve(kind, values[0]), curve(kind, values[-1])
+        diff, se = hi_m - lo_m, np.hypot(hi_s, lo_s)
+        out[kind] = {"low": values[0], "high": values[-1], "difference": diff.tolist(), "se": se.tolist(),
+                     "more_shrinkage_2se": int(np.sum(diff < -2 * se)), "less_shrinkage_2se": int(np.sum(diff > 2 * se)),
+                     "mean_difference": float(np.mean(diff))}
+    return out
+
+
+def print_fig5(res: dict) -> None:
+    print("\n| packing | cells, seeds | g rises with α | g at α = 1, β = 0 | δ 1.15 − 1.01: mean, α with more / less "
+          "shrinkage (2 se) | β 1 − 0: mean, α with more / less shrinkage (2 se) |\n| --- | --- | --- | --- | --- | --- |")
+    for p, r in res.items():
+        cells = [f"{r[k]['mean_difference']:+.3f}, {r[k]['more_shrinkage_2se']} / {r[k]['less_shrinkage_2se']} of "
+                 f"{len(r['alphas'])}" for k in ("delta", "beta")]
+        print(f"| {p} | {r['n_cells']}, {r['n_seeds']} | {'yes' if r['rises_with_alpha'] else 'no'} | "
+              f"{r['g_at_alpha1_beta0'][0]:+.4f} ± {r['g_at_alpha1_beta0'][1]:.4f} | {cells[0]} | {cells[1]} |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "fidelity.json")
-    ap.add_argument("--seeds-small", type=int, default=64, help="seeds per A2 point at 91 cells")
-    ap.add_argument("--seeds-large", type=int, default=16, help="seeds per A2 point at the large size")
+    ap.add_argument("--seeds", type=int, default=64, help="seeds per A2 point")
+    ap.add_argument("--rings-small", type=int, default=5)
     ap.add_argument("--rings-large", type=int, default=10)
     ap.add_argument("--sobol-N", type=int, default=4, help="Saltelli base points (6 N samples) for the path noise")
     ap.add_argument("--pair-seeds", type=int, default=4)
     ap.add_argument("--var-seeds", type=int, default=16, help="seeds per sample for the seed variance")
-    ap.add_argument("--stages", default="a2_small,path,a2_large")
+    ap.add_argument("--sobol-hex", type=Path, default=Path("out/sobol_n128_r4"),
+                    help="folder of `jaxpd sobol --N 128 --R 4 --packing hex` (run into it if it holds none)")
+    ap.add_argument("--sobol-disordered", type=Path, default=Path("out/sobol_n128_r4_disordered"),
+                    help="folder of `jaxpd sobol --N 128 --R 4 --packing disordered` (run into it if it holds none)")
+    ap.add_argument("--sweep5-hex", type=Path, default=Path("out/sweep5_hex"),
+                    help="folder of `jaxpd sweep --figure 5 --rings 3 --seeds 8 --packing hex` (run into it if empty)")
+    ap.add_argument("--sweep5-disordered", type=Path, default=Path("out/sweep5_disordered"),
+                    help="folder of `jaxpd sweep --figure 5 --rings 3 --seeds 8 --packing disordered` (likewise)")
+    ap.add_argument("--cache", type=Path, default=Path("out/fidelity"), help="checkpoints of the A2 studies")
+    ap.add_argument("--stages", default="a2_hex_small,a2_hex_large,a2_disordered_small,a2_disordered_large,"
+                                        "path_hex,path_disordered,sobol_hex,sobol_disordered,fig5_hex,fig5_disordered")
     ap.add_argument("--recompute", action="store_true")
     args = ap.parse_args(argv)
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
     old = json.loads(args.out.read_text()) if args.out.exists() and not args.recompute else {}
+    stages = dict(old.get("stages", {}))
+    for before, after in (("a2_small", "a2_hex_small"), ("a2_large", "a2_hex_large"), ("path", "path_hex")):
+        if before in stages:  # names of the hexagonal-only version of this file
+            stages.setdefault(after, stages.pop(before))
+            stages[after]["config"].setdefault("packing", "hex")
     doc = {"benchmark": "fidelity", "machine": machine(), "jax": jax.__version__,
            "command": "python benchmarks/fidelity.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-           "stages": dict(old.get("stages", {}))}
-    configs = {
-        "a2_small": {"rings": 5, "n_seeds": args.seeds_small},
-        "a2_large": {"rings": args.rings_large, "n_seeds": args.seeds_large},
-        "path": {"sobol_N": args.sobol_N, "pair_seeds": args.pair_seeds, "var_seeds": args.var_seeds, "d": 0.5, "rings": 5},
-    }
+           "stages": stages}
+    configs = {}
+    for packing in ("hex", "disordered"):
+        for size, rings in (("small", args.rings_small), ("large", args.rings_large)):
+            configs[f"a2_{packing}_{size}"] = {"rings": rings, "n_seeds": args.seeds, "packing": packing}
+        configs[f"path_{packing}"] = {"sobol_N": args.sobol_N, "pair_seeds": args.pair_seeds,
+                                      "var_seeds": args.var_seeds, "d": 0.5, "rings": 5, "packing": packing}
+        folder = getattr(args, f"sobol_{packing}")
+        configs[f"sobol_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder)}
+        folder = getattr(args, f"sweep5_{packing}")
+        configs[f"fig5_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder)}
 
     def save():
         tmp = args.out.with_suffix(".json.tmp")
@@ -326,25 +514,57 @@ def main(argv=None) -> int:
             continue
         print(f"{name}: {cfg}", flush=True)
         t = time.perf_counter()
-        data = a2_stage(**cfg) if name.startswith("a2") else path_stage(**cfg)
-        doc["stages"][name] = {"config": cfg, "data": data, "seconds_total": time.perf_counter() - t}
+        if name.startswith("a2"):
+            same = prev is not None and all(prev["config"].get(k) == cfg[k] for k in ("rings", "packing"))
+            if same and len(prev["data"]["seeds"]) < cfg["n_seeds"]:
+                data = extend_a2(prev["data"], cfg["rings"], cfg["n_seeds"], cfg["packing"], args.cache)
+            else:
+                data = a2_stage(cfg["rings"], cfg["n_seeds"], cfg["packing"], cache=args.cache)
+        elif name.startswith("path"):
+            data = path_stage(**cfg)
+        elif name.startswith("fig5"):
+            data = fig5_stage(_made(Path(cfg["folder"]), "sweep.json", ["sweep", "--figure", "5", "--rings", "3",
+                                                                      "--seeds", "8", "--packing", cfg["packing"]]),
+                              cfg["packing"])
+        else:
+            data = sobol_stage(_made(Path(cfg["folder"]), "g.npz", ["sobol", "--N", "128", "--R", "4",
+                                                                   "--packing", cfg["packing"]]), cfg["packing"])
+        spent = time.perf_counter() - t + (prev.get("seconds_total", 0.0) if prev and name.startswith("a2") else 0.0)
+        doc["stages"][name] = {"config": cfg, "data": data, "seconds_total": spent}
         save()
 
     rows = []
-    for name in ("a2_small", "a2_large"):
-        if name in doc["stages"]:
+    for name in configs:
+        if name.startswith("a2") and name in doc["stages"]:
             rows += a2_table(doc["stages"][name]["data"])
     doc["a2"] = rows
     if rows:
         print_a2(rows)
         print("\nmean below A2 by more than 2 se: " + (", ".join(
-            f"{r['n_cells']} cells α={r['alpha']} d={r['d']}" for r in rows if r["margin_se"] < -2) or "nowhere"))
+            f"{r['packing']} {r['n_cells']} cells α={r['alpha']} d={r['d']}" for r in rows if r["margin_se"] < -2)
+            or "nowhere"))
         png = args.out.with_name("fidelity_a2.png")
         plot_a2(rows, png)
         print(f"figure: {png}")
-    if "path" in doc["stages"]:
-        doc["path_noise"] = path_analysis(doc["stages"]["path"]["data"])
-        print_path(doc["path_noise"], doc["stages"]["path"]["data"])
+    doc["packings"] = plot_packings(args.out.with_name("packings.png"))
+    print("\n| packing | partners mean (min–max) | contacts mean | smallest gap / 2 r0 |\n| --- | --- | --- | --- |")
+    for title, st in doc["packings"].items():
+        print(f"| {title} | {st['partners_mean']:.2f} ({st['partners_min']}–{st['partners_max']}) | "
+              f"{st['contacts_mean']:.2f} | {st['min_distance_over_2r0']:.4f} |")
+    doc["path_noise"] = {}
+    for packing in ("hex", "disordered"):
+        if f"path_{packing}" in doc["stages"]:
+            doc["path_noise"][packing] = path_analysis(doc["stages"][f"path_{packing}"]["data"])
+            print(f"\n### {packing}")
+            print_path(doc["path_noise"][packing], doc["stages"][f"path_{packing}"]["data"])
+    doc["sobol"] = {p: sobol_indices(doc["stages"][f"sobol_{p}"]["data"]) for p in ("hex", "disordered")
+                    if f"sobol_{p}" in doc["stages"]}
+    if doc["sobol"]:
+        print_sobol(doc["sobol"])
+    doc["fig5"] = {p: fig5_trends(doc["stages"][f"fig5_{p}"]["data"]) for p in ("hex", "disordered")
+                   if f"fig5_{p}" in doc["stages"]}
+    if doc["fig5"]:
+        print_fig5(doc["fig5"])
     doc["seconds_this_run"] = time.perf_counter() - t0
     doc["seconds_simulating"] = sum(s.get("seconds_total", 0.0) for s in doc["stages"].values())
     save()

@@ -48,10 +48,18 @@ BENCHMARKS = {
     "scaling": Benchmark("scaling.py", ("--out", f"{R}/scaling.json"), ("scaling.json",), 16),
     "relaxation": Benchmark("relaxation.py", ("--out", f"{R}/relaxation.json"), ("relaxation.json",), 10),
     "calibration": Benchmark("calibration.py", ("--out", f"{R}/calibration.json"), ("calibration.json",), 45),
-    "fidelity": Benchmark("fidelity.py", ("--out", f"{R}/fidelity.json"), ("fidelity.json", "fidelity_a2.png"), 17),
+    "fidelity": Benchmark("fidelity.py", ("--out", f"{R}/fidelity.json"),
+                          ("fidelity.json", "fidelity_a2.png", "packings.png"), 180),
+    "emulator": Benchmark("emulator.py", ("--study", "out/sobol_n128_r4", "--out", f"{R}/emulator.json"),
+                          ("emulator.json", "emulator.png"), 5),
+    "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
+                                ("adaptive_sobol.json", "adaptive_sobol.png"), 25),
+    "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
+                           15),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
-is not one (batch_throughput times it; run alone it prints a demonstration);
+is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes
+the 91-cell Sobol study ``out/sobol_n128_r4`` that ``emulator`` and ``adaptive_sobol`` read;
 ``results/g_before_fast_path.json`` holds g of an older version of the code and is kept as it is."""
 
 NOT_BENCHMARKS = {"common.py", "tables.py", "run_all.py", "numpy_baseline.py"}
