@@ -75,8 +75,9 @@ class StudyResult(NamedTuple):
 # the package (subpackages included) is physics: a change to any of them makes old checkpoints
 # foreign, even when no setting changed. Listed by exclusion, so a new physics module is
 # fingerprinted without anyone remembering to add it.
-NOT_PHYSICS = frozenset({"cli", "commands", "plots", "animate", "io", "study", "sobol", "adaptive_sobol", "emulate",
-                         "emulated_sobol", "sweeps", "surrogate", "calibrate", "posterior", "sampler"})
+NOT_PHYSICS = frozenset({"cli", "commands", "command_checks", "sobol_commands", "plots", "animate", "io", "study",
+                         "sobol", "adaptive_sobol", "emulate", "emulated_sobol", "sweeps", "surrogate", "calibrate",
+                         "posterior", "sampler"})
 
 
 def physics_modules() -> list[Path]:

@@ -53,3 +53,38 @@ def test_path_share(fidelity):
     assert res["mean_seed_var"] == pytest.approx(seed_var)
     assert res["share"] == pytest.approx(res["mean_path_var"] / seed_var)
     assert 0 < res["share_se_bootstrap"] < res["share"]
+
+
+def test_fig5_trends_sign_and_count(fidelity):
+    alphas = [0.3, 0.6, 1.0]
+    base = np.array([-0.3, -0.15, 0.0])
+
+    def curve(kind, value, shift, std=0.01):
+        c = {"delta": 1.08, "beta": 0.5, "x": alphas, "mean": (base + shift).tolist(), "std": [std] * 3, "n_ok": [16] * 3}
+        c[kind] = value
+        return c
+
+    stage = {"n_cells": 37, "seeds": list(range(16)), "alphas": alphas,
+             "delta_curves": [curve("delta", 1.01, 0.0), curve("delta", 1.15, -0.003)],  # within noise
+             "beta_curves": [curve("beta", 0.0, 0.0), curve("beta", 1.0, -0.05)]}  # clearly more shrinkage
+    res = fidelity.fig5_trends(stage)
+    assert res["rises_with_alpha"] and res["g_at_alpha1_beta0"][0] == pytest.approx(0.0)
+    assert res["beta"]["more_shrinkage_2se"] == 3 and res["beta"]["less_shrinkage_2se"] == 0
+    assert res["delta"]["more_shrinkage_2se"] == 0 and res["delta"]["mean_difference"] == pytest.approx(-0.003)
+
+
+def test_extend_a2_joins_new_seeds_after_the_old(fidelity, monkeypatch):
+    prev = {"seeds": [0, 1], "g": {"0.5": [[1.0, 2.0], [3.0, 4.0]]}, "status": {"0.5": [[0, 0], [0, 0]]},
+            "seconds": {"0.5": 1.0}, "layout": "cores", "rings": 2}
+    calls = []
+
+    def fake(rings, n_seeds, packing, seed0, cache):
+        calls.append((rings, n_seeds, packing, seed0))
+        return {"seeds": list(range(seed0, seed0 + n_seeds)), "g": {"0.5": [[5.0, 6.0]] * n_seeds},
+                "status": {"0.5": [[0, 0]] * n_seeds}, "seconds": {"0.5": 2.0}, "layout": "cores"}
+
+    monkeypatch.setattr(fidelity, "a2_stage", fake)
+    out = fidelity.extend_a2(prev, 2, 4, "hex", None)
+    assert calls == [(2, 2, "hex", 2)]
+    assert out["seeds"] == [0, 1, 2, 3] and out["g"]["0.5"][:2] == prev["g"]["0.5"] and len(out["g"]["0.5"]) == 4
+    assert fidelity.extend_a2(prev, 2, 2, "hex", None) is prev
