@@ -32,6 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
+import tables  # noqa: E402
 
 import jax  # noqa: E402
 
@@ -113,19 +114,6 @@ def print_a2(rows: list[dict]) -> None:
     for r in rows:
         print(f"| {r['packing']} | {r['n_cells']} | {r['alpha']} | {r['d']} | {r['mean']:.4f} ± {r['se']:.4f} | "
               f"{r['n_ok']} / {r['n_seeds']} | {r['a2']:.4f} | {r['margin']:+.4f} | {r['margin_se']:+.1f} |")
-
-
-def print_a2_margins(rows: list[dict]) -> None:
-    """One line per packing, size and α: the margin above A2 (mean g − A2 ± se) at every d."""
-    ds = sorted({r["d"] for r in rows})
-    print("\n| packing | cells | α | " + " | ".join(f"d = {d}" for d in ds) + " | seeds |")
-    print("| --- | --- | --- |" + " --- |" * len(ds) + " --- |")
-    keys = sorted({(r["packing"], r["n_cells"], r["alpha"]) for r in rows}, key=lambda k: (k[0] != "hex", k[1], k[2]))
-    for p, n, a in keys:
-        sel = {r["d"]: r for r in rows if (r["packing"], r["n_cells"], r["alpha"]) == (p, n, a)}
-        cells = [(f"**{sel[d]['margin']:+.3f} ± {sel[d]['se']:.3f}**" if sel[d]["margin_se"] < -2 else
-                  f"{sel[d]['margin']:+.3f} ± {sel[d]['se']:.3f}") if d in sel else "" for d in ds]
-        print(f"| {p} | {n} | {a} | " + " | ".join(cells) + f" | {max(r['n_seeds'] for r in sel.values())} |")
 
 
 def plot_a2(rows: list[dict], path: Path) -> None:
@@ -553,7 +541,7 @@ def main(argv=None) -> int:
     doc["a2"] = rows
     if rows:
         print_a2(rows)
-        print_a2_margins(rows)
+        print("\n" + tables.render("fidelity_a2", {"a2": rows}))
         print("\nmean below A2 by more than 2 se: " + (", ".join(
             f"{r['packing']} {r['n_cells']} cells α={r['alpha']} d={r['d']}" for r in rows if r["margin_se"] < -2)
             or "nowhere"))

@@ -148,12 +148,37 @@ def calibration(d: dict) -> str:
     return markdown_table(["α_true", "observation", "method", "α̂ ± std", "error", "steps", "within ±0.03"], rows)
 
 
+def fidelity_a2(d: dict) -> str:
+    """One row per packing, size and α: the margin above A2 (mean g − A2 ± se) at every d; bold
+    where the mean is below A2 by more than 2 se."""
+    rows_in = d["a2"]
+    ds = sorted({r["d"] for r in rows_in})
+    keys = sorted({(r.get("packing", "hex"), r["n_cells"], r["alpha"]) for r in rows_in},
+                  key=lambda k: (k[0] != "hex", k[1], k[2]))
+    rows = []
+    for p, n, a in keys:
+        sel = {r["d"]: r for r in rows_in if (r.get("packing", "hex"), r["n_cells"], r["alpha"]) == (p, n, a)}
+        cells = []
+        for x in ds:
+            r = sel.get(x)
+            text = "" if r is None else _minus(f"{r['margin']:+.3f} ± {r['se']:.3f}")
+            if r is not None and r["margin_se"] < -2:
+                text = f"**{text}**"
+            elif r is not None and r["margin_se"] < 0:
+                z = _minus(f"{r['margin_se']:.2f}")
+                text = f"{text} ({z} se)"
+            cells.append(text)
+        rows.append([p, n, f"{a:g}", *cells, max(r["n_seeds"] for r in sel.values())])
+    return markdown_table(["packing", "cells", "α", *(f"d = {x:g}" for x in ds), "seeds"], rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
     "batch_throughput": ("batch_throughput.json", batch_throughput),
     "relaxation": ("relaxation.json", relaxation),
     "calibration": ("calibration.json", calibration),
+    "fidelity_a2": ("fidelity.json", fidelity_a2),
 }
 """README table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 
