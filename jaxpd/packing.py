@@ -52,12 +52,11 @@ def disc_radius(n_cells: int, r0: float = 5.0) -> float:
 
 def _contact_forces(x):
     """Forces of the contact repulsion in units of ``r0`` (contact distance 2): for every pair
-    closer than 2, ``(2 − |x_ij|) x̂_ij`` pushes them apart. Returns ``(forces, largest overlap)``."""
+    closer than 2, ``(2 − |x_ij|) x̂_ij`` pushes them apart."""
     from scipy.spatial import cKDTree
 
     pairs = cKDTree(x).query_pairs(2.0, output_type="ndarray")
     f = np.zeros_like(x)
-    overlap = 0.0
     if len(pairs):
         i, j = pairs[:, 0], pairs[:, 1]
         d = x[i] - x[j]
@@ -65,8 +64,7 @@ def _contact_forces(x):
         push = ((2.0 - dist) / np.maximum(dist, 1e-12))[:, None] * d
         np.add.at(f, i, push)
         np.add.at(f, j, -push)
-        overlap = float(np.max(2.0 - dist))
-    return f, overlap
+    return f
 
 
 def _fire(x, trap: float, max_steps: int = MAX_STEPS, tol: float = CONTACT_TOL):
@@ -76,7 +74,7 @@ def _fire(x, trap: float, max_steps: int = MAX_STEPS, tol: float = CONTACT_TOL):
     v = np.zeros_like(x)
     dt, dt_max, a, since = 0.05, 0.5, 0.1, 0
     for step in range(max_steps):
-        f = _contact_forces(x)[0] - trap * x
+        f = _contact_forces(x) - trap * x
         if np.max(np.abs(f)) < tol:
             return x, step
         if float(np.sum(f * v)) > 0:

@@ -272,7 +272,7 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
         order = np.argsort(-cost, kind="stable")
     if concrete and layout == "cores":
         params_np = Params(*(np.asarray(v, np.float64) for v in params))
-        noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))  # positions: above
+        noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))
         start = start_capacity(positions, params_np, settings)
         return _run_cores(params_np, noise_np, positions, settings, start, settings.capacity is None, order,
                           int(workers or default_workers()))
