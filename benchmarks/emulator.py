@@ -11,7 +11,10 @@ simulation; the other 672 samples × 4 seeds are held out.
    ``RBFInterpolator`` (thin-plate spline, smoothing by 5-fold cross-validation) and a Chebyshev
    least-squares polynomial (total degree by 5-fold cross-validation).
 2. **Emulated vs simulated indices**: :func:`jaxpd.emulated_sobol.emulated_indices` on
-   ``N_eval = 4096`` (24,576 points), Method 1 and Method 2, beside the study's indices.
+   ``N_eval = 4096`` (24,576 points), Method 1 and Method 2, beside the study's indices. Method 1
+   is emulated at the study's R (the seed-mean GP's noise variance as the seeds' remainder) and
+   at R → ∞ (the smooth part alone), beside the study's indices averaged over R' ≤ R seeds and
+   their fit ``a + b / R'``.
 3. **Method 2 and the jumps**: per seed, Jansen's total-index numerator
    ``E[(g_r(A) − g_r(AB_i))²] / 2`` of the simulated study split into the Saltelli pairs whose
    difference is a jump (``> --jump``) and the rest; the per-seed GP's nugget share of ``Var g_r``.
@@ -214,13 +217,19 @@ def main(argv=None) -> int:
           f"Method 1 {n_in['method1']}/8, Method 2 {n_in['method2']}/8\n")
     by_R = method1_by_seeds(g)
     print("## Simulated Method 1 against the seeds averaged R' (R' = 1: Method 2), fit a + b/R'\n")
-    print("| parameter | " + " | ".join(f"T (R' = {r})" for r in by_R["R"]) + " | a (R' → ∞) | b | T emulated M1 |")
-    print("| --- " * (len(by_R["R"]) + 4) + "|")
+    R = len(g)
+    print("| parameter | " + " | ".join(f"T (R' = {r})" for r in by_R["R"]) +
+          f" | a (R' → ∞) | b | T emulated M1, R → ∞ | T emulated M1, R = {R} |")
+    print("| --- " * (len(by_R["R"]) + 5) + "|")
     for n in sobol.NAMES:
         f = by_R["fit"][n]
         print(f"| {sobol.SYMBOLS[n]} | " + " | ".join(f"{t:.3f}" for t in by_R["ST"][n]) +
-              f" | {f['a']:.3f} | {f['b']:.3f} | {rec['method1']['ST'][n]:.3f} |")
-    print()
+              f" | {f['a']:.3f} | {f['b']:.3f} | {rec['method1_smooth']['ST'][n]:.3f} | {rec['method1']['ST'][n]:.3f} |")
+    rem = rec["seed_remainder"]
+    implied = {n: by_R["fit"][n]["b"] / (R * (1 - by_R["fit"][n]["a"])) for n in ("delta", "beta")}
+    print(f"\nseed remainder at R = {R}: the seed-mean GP's noise variance is {rem['share']:.3f} of the emulated "
+          f"variance; the fits a + b/R' imply b / (R (1 − a)) = " +
+          ", ".join(f"{v:.3f} ({sobol.SYMBOLS[n]})" for n, v in implied.items()) + "\n")
 
     # 3. Method 2 and the jumps
     split = jump_split(g, args.jump)
@@ -236,11 +245,11 @@ def main(argv=None) -> int:
 
     # 4. DGSM
     print("## DGSM (seed-mean emulator) and the bound on the total index\n")
-    print("| parameter | ν_i | bound (b−a)²ν/(π²V) | T emulated M1 | T simulated M1 | bound, per-seed emulators | T simulated M2 |")
+    print("| parameter | ν_i | bound (b−a)²ν/(π²V) | T emulated M1 (smooth) | T simulated M1 | bound, per-seed emulators | T simulated M2 |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     d1, d2 = rec["dgsm"]["method1"], rec["dgsm"]["method2"]
     for n in sobol.NAMES:
-        print(f"| {sobol.SYMBOLS[n]} | {d1['nu'][n]:.3g} | {d1['bound_ST'][n]:.3f} | {rec['method1']['ST'][n]:.3f} | "
+        print(f"| {sobol.SYMBOLS[n]} | {d1['nu'][n]:.3g} | {d1['bound_ST'][n]:.3f} | {rec['method1_smooth']['ST'][n]:.3f} | "
               f"{simulated['method1']['ST'][n]:.3f} | {d2['bound_ST'][n]:.3f} | {simulated['method2']['ST'][n]:.3f} |")
 
     keep = ("S1", "S1_conf", "ST", "ST_conf")
@@ -252,7 +261,8 @@ def main(argv=None) -> int:
         "train_N": args.train_N, "jump": args.jump,
         "simulated": {m: {k: simulated[m][k] for k in keep} for m in simulated},
         "emulated": rec, "inside_simulated_interval": inside, "n_inside": n_in,
-        "emulator_choice": choice, "method2_jumps": split, "method1_by_seeds": by_R, "nugget_share_per_seed": nugget,
+        "emulator_choice": choice, "method2_jumps": split, "method1_by_seeds": by_R | {"implied_remainder_share": implied},
+        "nugget_share_per_seed": nugget,
         "seconds": time.time() - t0,
     }
     write_json(args.out, result)
@@ -294,8 +304,9 @@ def _plot(path, simulated, rec, em, X_te, g_te, by_R):
         f = by_R["fit"][n]
         ax[3].plot(1 / Rs, by_R["ST"][n], "o", color=colour, label=f"T_{sobol.SYMBOLS[n]} simulated M1 (R')")
         ax[3].plot(1 / r, f["a"] + f["b"] / r, "-", color=colour, lw=0.8)
-        ax[3].plot([0], [rec["method1"]["ST"][n]], "*", ms=10, color=colour)
-    ax[3].set_xlabel("1 / R' (seeds averaged; star: emulated M1)")
+        ax[3].plot([0], [rec["method1_smooth"]["ST"][n]], "*", ms=10, color=colour)
+        ax[3].plot([1 / rec["seed_remainder"]["R"]], [rec["method1"]["ST"][n]], "D", mfc="none", ms=8, color=colour)
+    ax[3].set_xlabel("1 / R'   (emulated M1: ★ R → ∞, ◇ the study's R)")
     ax[3].set_ylabel("total index")
     ax[3].set_yscale("symlog", linthresh=0.05)
     ax[3].legend(fontsize=7)

@@ -12,6 +12,14 @@ Method 1, the t-interval over seeds for Method 2) and the emulator's error, the 
 indices over ``n_draws`` posterior functions of the GPs (:func:`jaxpd.emulate.gp_sample_paths`);
 the half-widths add in quadrature.
 
+Method 1 at ``R`` seeds is the analysis of the ``R``-seed mean ``ḡ_R(x) = m(x) + e_R(x)``: the
+smooth part ``m`` and a remainder ``e_R`` of the seeds' jumps between equilibria, which changes on
+scales finer than any design resolves and shrinks as ``1/R``. The seed-mean GP separates the two:
+its mean is ``m``, its noise variance ``σ_n²`` the remainder's. Taken as white over ``(δ, α, β)``
+(uncorrelated between distinct design points, independent of the dummy; :func:`with_seed_remainder`)
+it gives the emulated indices of ``ḡ_R``, the quantity ``jaxpd sobol`` estimates at the same
+``R`` (``method1``); the indices of ``m`` alone are the ``R → ∞`` limit (``method1_smooth``).
+
 DGSM (Sobol' & Kucherenko 2009): ``ν_i = E[(∂g/∂x_i)²]`` over the uniform input box, from
 ``jax.grad`` of the emulator mean, and for uniform ``x_i ∈ [a_i, b_i]`` the bound
 ``S_Ti ≤ (b_i − a_i)² ν_i / (π² V)``, ``V = Var(g)``.
@@ -30,7 +38,8 @@ from . import sobol
 from .emulate import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
 from .params import ParameterError, Settings
 
-__all__ = ["Emulators", "fit_emulators", "seed_mean", "emulated_indices", "dgsm", "validate", "run"]
+__all__ = ["Emulators", "fit_emulators", "seed_mean", "emulated_indices", "with_seed_remainder", "dgsm", "validate",
+           "run"]
 
 _KEYS = ("S1", "ST")
 
@@ -129,6 +138,29 @@ def dgsm(gp: GP, n: int = 4096, seed: int = 0) -> dict:
     return {"nu": sobol._named(nu), "bound_ST": sobol._named(bound), "var": var}
 
 
+def with_seed_remainder(indices: dict, var_smooth: float, remainder_var: float) -> dict:
+    """The Sobol indices of ``m(x) + e(x)`` from those of the smooth ``m`` (``indices``: ``S1``,
+    ``ST`` and their ``_conf`` half-widths, as :func:`jaxpd.sobol.analyze_method1` returns them),
+    for a remainder ``e`` white over the physical inputs: variance ``remainder_var``, uncorrelated
+    between points that differ in any of ``δ, α, β``, and unchanged by the dummy. Saltelli's
+    estimators then give, with ``k = V_m / (V_m + σ²)`` and ``V_m = var_smooth``:
+    ``S_i → k S_i`` for every input, ``T_i → k T_i + (1 − k)`` for ``δ, α, β`` (the remainder is
+    their full interaction) and ``T_γ → k T_γ`` for the dummy; every half-width scales by ``k``."""
+    if not var_smooth > 0 or not remainder_var >= 0:
+        raise ParameterError(f"var_smooth must be > 0 and remainder_var >= 0, got {var_smooth!r}, {remainder_var!r}")
+    k = var_smooth / (var_smooth + remainder_var)
+    physical = np.array([n != "dummy" for n in sobol.NAMES])
+    out = dict(indices)
+    for key in _KEYS:
+        vals = k * np.array([indices[key][n] for n in sobol.NAMES])
+        if key == "ST":
+            vals = vals + (1 - k) * physical
+        out[key] = sobol._named(vals)
+        if key + "_conf" in indices:
+            out[key + "_conf"] = sobol._named(k * np.array([indices[key + "_conf"][n] for n in sobol.NAMES]))
+    return out
+
+
 def _summary(point: dict, draws: list[dict], z: float) -> dict:
     """Point indices with the sampling half-width, the emulator's (z · spread over posterior draws)
     and both in quadrature."""
@@ -164,15 +196,22 @@ def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, 
     em = fit_emulators(g, X, seeds, kernel) if emulators is None else emulators
     z = float(stats.norm.ppf(0.5 + conf_level / 2))
     m2_point = sobol.analyze_method2(np.stack([np.asarray(gp_mean(gp, design)) for gp in em.per_seed]), conf_level)
-    m1_point = sobol.analyze_method1(np.asarray(gp_mean(em.mean, design)), conf_level)
+    m1_mean = np.asarray(gp_mean(em.mean, design))
+    m1_point = sobol.analyze_method1(m1_mean, conf_level)
     keys = jax.random.split(jax.random.key(key), len(em.per_seed) + 1)
     paths = [np.asarray(gp_sample_paths(gp, design, k, n_draws, n_features)) for gp, k in zip(em.per_seed, keys)]
     mean_paths = np.asarray(gp_sample_paths(em.mean, design, keys[-1], n_draws, n_features))
     m2_draws = [sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level) for s in range(n_draws)]
     m1_draws = [sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2) for s in range(n_draws)]
+    remainder = em.mean.noise_variance
+    m1_rem = [with_seed_remainder(m1_point, float(np.var(m1_mean)), remainder)] + [
+        with_seed_remainder(d, float(np.var(p)), remainder) for d, p in zip(m1_draws, mean_paths)]
     per_seed_dgsm = [dgsm(gp) for gp in em.per_seed]
     return {
-        "method1": _summary(m1_point, m1_draws, z),
+        "method1": _summary(m1_rem[0], m1_rem[1:], z),
+        "method1_smooth": _summary(m1_point, m1_draws, z),
+        "seed_remainder": {"noise_variance": remainder, "var_smooth": float(np.var(m1_mean)),
+                           "share": remainder / (remainder + float(np.var(m1_mean))), "R": int(len(g))},
         "method2": _summary(m2_point, m2_draws, z) | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist()
                                                                     for n in sobol.NAMES}},
         "dgsm": {"method1": dgsm(em.mean),

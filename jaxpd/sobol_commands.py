@@ -125,6 +125,10 @@ def _sobol_emulated(args, settings, n_samples) -> int:
         print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
         return 3
     print(sobol.table(rec["method1"], rec["method2"]))
+    rem, smooth = rec["seed_remainder"], rec["method1_smooth"]["ST"]
+    print(f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
+          f"{rem['share']:.3f} of the variance; without it (R → ∞) T = " +
+          ", ".join(f"{sobol.SYMBOLS[n]} {t:.3f}" for n, t in smooth.items()))
     v = rec["validation"]
     print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4f} (95% coverage {v['per_seed_coverage95']:.2f}), "
           f"seed mean {v['seed_mean']['rmse']:.4f} (coverage {v['seed_mean']['coverage95']:.2f})")

@@ -46,7 +46,48 @@ def test_dgsm_bound_of_a_linear_model(linear):
     exact = COEF ** 2 / np.sum(COEF ** 2)
     bound = np.array([rec["dgsm"]["method1"]["bound_ST"][n] for n in sobol.NAMES])
     np.testing.assert_allclose(bound, 12 / np.pi ** 2 * exact, rtol=0.1, atol=0.01)  # ν from a GP fit to 48 runs
-    assert np.all(bound + 1e-6 >= np.array([rec["method1"]["ST"][n] for n in sobol.NAMES]) - 0.02)
+    assert np.all(bound + 1e-6 >= np.array([rec["method1_smooth"]["ST"][n] for n in sobol.NAMES]) - 0.02)
+
+
+def white(X, sd, seed=0):
+    """A function of the physical coordinates (δ, α, β) with independent N(0, sd²) values at any two
+    points that differ in one of them, and blind to the dummy: the seed remainder's model."""
+    _, inverse = np.unique(np.asarray(X)[:, :3], axis=0, return_inverse=True)
+    return sd * np.random.default_rng(seed).normal(size=inverse.max() + 1)[inverse.ravel()]
+
+
+def test_seed_remainder_is_what_saltelli_estimates():
+    """The transform of with_seed_remainder against SALib on m + e, e white over (δ, α, β)."""
+    X = sobol.sample(2048, seed=3)
+    m = linear_g(X, R=1)[0]
+    sd = 0.15  # Var m = Σc²/12 = 0.112, so the remainder's share is 0.17
+    smooth = sobol.analyze_method1(m[None], num_resamples=2)
+    direct = sobol.analyze_method1((m + white(X, sd))[None], num_resamples=2)
+    got = es.with_seed_remainder(smooth, float(np.var(m)), sd ** 2)
+    for key in ("S1", "ST"):
+        np.testing.assert_allclose([got[key][n] for n in sobol.NAMES], [direct[key][n] for n in sobol.NAMES],
+                                   atol=0.03)
+    assert direct["ST"]["delta"] > smooth["ST"]["delta"] + 0.1  # the shift is real, not inside the tolerance
+    assert got["ST"]["dummy"] == pytest.approx(0, abs=1e-9)
+    with pytest.raises(ParameterError, match="remainder_var"):
+        es.with_seed_remainder(smooth, 1.0, -1.0)
+
+
+def test_emulated_method1_carries_the_seed_remainder():
+    """Two seeds of a linear model, each with its own white remainder (sd 0.1): the seed-mean GP's
+    noise variance finds the remainder of the mean (0.005), and ``method1`` (the R-seed mean) matches
+    the simulated Method 1 on a large design where ``method1_smooth`` (R → ∞) does not."""
+    X = sobol.sample(16)
+    g = linear_g(X, R=2) + np.stack([white(X, 0.1, seed=s) for s in (1, 2)])
+    rec = es.emulated_indices(g, X, N_eval=512, n_draws=4, n_features=256)
+    assert 0.0025 < rec["seed_remainder"]["noise_variance"] < 0.01
+    Xe = sobol.sample(2048, seed=5)
+    simulated = sobol.analyze_method1(linear_g(Xe, R=2) + np.stack([white(Xe, 0.1, seed=s) for s in (1, 2)]),
+                                      num_resamples=2)
+    for n in ("delta", "beta"):
+        emulated, smooth, sim = rec["method1"]["ST"][n], rec["method1_smooth"]["ST"][n], simulated["ST"][n]
+        assert abs(emulated - sim) < 0.02 < abs(smooth - sim)
+    assert abs(rec["method1"]["ST"]["dummy"]) < 0.01
 
 
 def test_seed_mean_skips_failed_seeds():
