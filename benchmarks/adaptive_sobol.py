@@ -108,8 +108,8 @@ def main(argv=None):
     p.add_argument("--scaling-from", type=Path, default=Path("out/sobol_n128_r4/study"),
                    help="run_study folder of a full study at the same scene (read only); skipped if absent")
     p.add_argument("--predict-ci", type=float, default=0.05)
-    p.add_argument("--target-ci", type=float, default=0.15)
-    p.add_argument("--budget", type=int, default=6144)
+    p.add_argument("--target-ci", type=float, default=0.05)
+    p.add_argument("--budget", type=int, default=100000)
     p.add_argument("--targets", nargs="+", default=list(REQUIRED), choices=ad.TARGETS)
     p.add_argument("--N0", type=int, default=16)
     p.add_argument("--R0", type=int, default=2)

@@ -53,7 +53,7 @@ BENCHMARKS = {
     "emulator": Benchmark("emulator.py", ("--study", "out/sobol_n128_r4", "--out", f"{R}/emulator.json"),
                           ("emulator.json", "emulator.png"), 5),
     "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
-                                ("adaptive_sobol.json", "adaptive_sobol.png"), 25),
+                                ("adaptive_sobol.json", "adaptive_sobol.png"), 120),
     "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
                            15),
 }

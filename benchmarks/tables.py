@@ -172,6 +172,73 @@ def fidelity_a2(d: dict) -> str:
     return markdown_table(["packing", "cells", "α", *(f"d = {x:g}" for x in ds), "seeds"], rows)
 
 
+def _index_label(key: str | None) -> str:
+    """``method1.ST.alpha`` → ``M1 T_α``."""
+    if not key:
+        return "–"
+    from jaxpd.sobol import SYMBOLS
+
+    m, k, n = key.split(".")
+    return f"M{m[-1]} {k[0] if k == 'S1' else 'T'}_{SYMBOLS[n]}"
+
+
+def adaptive_sobol(d: dict) -> str:
+    """The adaptive study's steps: design, its simulations (added by the step's doubling),
+    cumulative compute seconds, the worst half-width over the target and the doubling chosen."""
+    a = d["adaptive"]
+    rows, before = [], 0
+    for s in a["steps"]:
+        rows.append([s["N"], s["R"], f"{s['simulations']:,}", f"{s['simulations'] - before:,}",
+                     f"{s['compute_seconds']:,.0f}", fmt(s["worst_ratio"], ".2f"), _index_label(s["worst_index"]),
+                     s["next"] or ("target reached" if a["reason"] == "target" else "budget reached")])
+        before = s["simulations"]
+    return markdown_table(["N", "R", "simulations", "added", "compute s (cumulative)",
+                           f"worst half-width / {a['target_ci']:g}", "worst index", "next"], rows)
+
+
+def adaptive_indices(d: dict) -> str:
+    """The indices at the adaptive study's last step ± their 95% half-widths; bold where a
+    targeted index is still wider than the target."""
+    from jaxpd.sobol import NAMES, SYMBOLS
+
+    a = d["adaptive"]
+    last, H = a["steps"][-1], a["target_ci"]
+    rows = []
+    for n in NAMES:
+        cells = []
+        for m in ("method1", "method2"):
+            for k in ("S1", "ST"):
+                hw = last["half_widths"][m][k][n]
+                text = _minus(f"{last['indices'][m][k][n]:.3f} ± {hw:.3f}")
+                cells.append(f"**{text}**" if f"{m}.{k}" in a["targets"] and hw > H else text)
+        rows.append([SYMBOLS[n], *cells])
+    return markdown_table(["parameter", "M1 S", "M1 T", "M2 S", "M2 T"], rows)
+
+
+def emulator_validation(d: dict) -> str:
+    """Emulated against simulated indices (± 95% half-width), Method 1 emulated at the study's R
+    (with the seed remainder) and at R → ∞; a mark where the emulated index (at the study's R) is
+    outside the simulated interval (or farther than 0.005 where it has zero width)."""
+    from jaxpd.sobol import NAMES, SYMBOLS
+
+    sim, emu, inside = d["simulated"], d["emulated"], d["inside_simulated_interval"]
+    R = emu["seed_remainder"]["R"]
+
+    def pm(src, key, n):
+        return _minus(f"{src[key][n]:.3f} ± {src[key + '_conf'][n]:.3f}")
+
+    rows = []
+    for n in NAMES:
+        for key, letter in (("ST", "T"), ("S1", "S")):
+            ok = inside[f"{key}_{n}"]
+            rows.append([f"{letter}_{SYMBOLS[n]}", pm(sim["method1"], key, n),
+                         pm(emu["method1"], key, n) + ("" if ok[0] else " ✗"), pm(emu["method1_smooth"], key, n),
+                         pm(sim["method2"], key, n), pm(emu["method2"], key, n) + ("" if ok[1] else " ✗")])
+    return markdown_table(["index", f"simulated M1 ({d['study_simulations']:,})",
+                           f"emulated M1, R = {R} ({d['train_simulations']:,})", "emulated M1, R → ∞",
+                           "simulated M2", "emulated M2"], rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
@@ -179,6 +246,9 @@ TABLES = {
     "relaxation": ("relaxation.json", relaxation),
     "calibration": ("calibration.json", calibration),
     "fidelity_a2": ("fidelity.json", fidelity_a2),
+    "adaptive_sobol": ("adaptive_sobol.json", adaptive_sobol),
+    "adaptive_indices": ("adaptive_sobol.json", adaptive_indices),
+    "emulator_validation": ("emulator.json", emulator_validation),
 }
 """README table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 
