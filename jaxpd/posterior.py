@@ -32,7 +32,7 @@ import numpy as np
 
 from .emulate import fit_gp, gp_mean, gp_predict
 from .params import PARAM_RANGES, ParameterError
-from .sampler import metropolis
+from .sampler import R_HAT_LIMIT, metropolis, mixed
 from .surrogate import (SeedMeans, Surrogate, chebyshev_eval, chebyshev_lstsq, fit_surrogate, masked_moments,
                         pooled_correlation, seed_spread)
 
@@ -64,6 +64,18 @@ class Posterior(NamedTuple):
     d: np.ndarray
     likelihood: dict
     diagnostics: dict
+
+    def mixing_warning(self) -> str | None:
+        """A sentence for the user when the joint sampler's chains did not mix (``R̂`` above
+        :data:`jaxpd.sampler.R_HAT_LIMIT`: the chains sit in different modes and the intervals may
+        miss one); ``None`` when they mixed or for a grid posterior."""
+        diag = self.diagnostics or {}
+        if "r_hat" not in diag or diag.get("mixed", True):
+            return None
+        worst = max(diag["r_hat"], key=lambda n: diag["r_hat"][n])
+        return (f"the sampler's chains did not mix (R-hat of {worst} = {diag['r_hat'][worst]:.2f} > "
+                f"{diag.get('r_hat_limit', R_HAT_LIMIT)}): they sit in different modes, so the intervals may "
+                "miss one; look at posterior.png")
 
     def record(self) -> dict:
         """The JSON keys of ``posterior.json``: ``<name>_median``, ``<name>_ci90``, ``<name>_sd``,
@@ -366,7 +378,8 @@ def joint_posterior(model: JointModel, observed, d, *, observed_se=None, observe
                   "corr_across_d": model.corr[np.ix_(cols, cols)],
                   "prior": {k: list(v) for k, v in box.items()}}
     diagnostics = {"sampler": "random-walk Metropolis (jax.lax.scan)", "chains": chains, "warmup": warmup,
-                   "samples_per_chain": samples, "acceptance": acc, "r_hat": dict(zip(NAMES, map(float, r_hat)))}
+                   "samples_per_chain": samples, "acceptance": acc, "r_hat": dict(zip(NAMES, map(float, r_hat))),
+                   "mixed": mixed(r_hat), "r_hat_limit": R_HAT_LIMIT}
     return Posterior(NAMES, med, ci, sd, psd, None, None, draws, observed, d, likelihood, diagnostics)
 
 

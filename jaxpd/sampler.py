@@ -11,7 +11,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["metropolis", "r_hat"]
+__all__ = ["metropolis", "r_hat", "R_HAT_LIMIT", "mixed"]
+
+R_HAT_LIMIT = 1.1
+"""Chains whose split ``R̂`` exceeds this in any dimension did not mix (Gelman et al.'s rule)."""
 
 
 def r_hat(chains):
@@ -22,6 +25,12 @@ def r_hat(chains):
     w = x.var(axis=1, ddof=1).mean(axis=0)
     b = n * x.mean(axis=1).var(axis=0, ddof=1)
     return np.sqrt(((n - 1) / n * w + b / n) / np.maximum(w, 1e-300))
+
+
+def mixed(r_hat, limit: float = R_HAT_LIMIT) -> bool:
+    """Whether every dimension's ``R̂`` is at most ``limit`` (finite)."""
+    r = np.asarray(r_hat, float)
+    return bool(np.all(np.isfinite(r)) and np.all(r <= limit))
 
 
 def metropolis(log_density: Callable, lo, hi, *, key, data=(), chains: int = 4, warmup: int = 1500,

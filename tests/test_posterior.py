@@ -13,9 +13,9 @@ from scipy.stats import multivariate_normal, norm
 from jaxpd import ParameterError, Settings
 from jaxpd.calibrate import calibrate
 from jaxpd.cli import main
-from jaxpd.posterior import (alpha_model, alpha_posterior, check_posterior_args, grid_posterior, joint_model,
-                             joint_posterior, log_likelihood)
-from jaxpd.sampler import metropolis
+from jaxpd.posterior import (Posterior, alpha_model, alpha_posterior, check_posterior_args, grid_posterior,
+                             joint_model, joint_posterior, log_likelihood)
+from jaxpd.sampler import R_HAT_LIMIT, metropolis, mixed
 from jaxpd.surrogate import SeedMeans, seed_means, seed_spread
 
 S = Settings(rings=2)
@@ -55,6 +55,24 @@ def test_metropolis_recovers_a_known_gaussian():
     assert draws.shape == (16000, 2) and 0.15 < acc < 0.6 and np.all(r_hat < 1.05)
     np.testing.assert_array_less(np.abs(draws.mean(axis=0) - m), 0.15 * s)
     np.testing.assert_allclose(draws.std(axis=0), s, rtol=0.1)
+
+
+def test_metropolis_flags_chains_stuck_in_separate_modes():
+    """Two narrow modes far apart (sd 0.01 at 0.2 and 0.8): random-walk chains started at random
+    stay in the mode they find, R̂ says so, and the posterior's warning names it."""
+    def two_modes(x, data):
+        return jnp.logaddexp(-0.5 * ((x[0] - 0.2) / 0.01) ** 2, -0.5 * ((x[0] - 0.8) / 0.01) ** 2)
+
+    draws, _, r_hat = metropolis(two_modes, np.zeros(1), np.ones(1), key=jax.random.PRNGKey(0), chains=8,
+                                 warmup=600, samples=1000)
+    chain_means = draws.reshape(8, 1000).mean(axis=1)
+    assert (chain_means < 0.5).any() and (chain_means > 0.5).any()  # both modes found, by different chains
+    assert r_hat[0] > 2 and not mixed(r_hat)
+    diag = {"r_hat": {"delta": 1.0, "alpha": float(r_hat[0]), "beta": 1.0}, "mixed": False, "r_hat_limit": R_HAT_LIMIT}
+    post = Posterior(("delta", "alpha", "beta"), {}, {}, {}, {}, None, None, draws, np.zeros(1), np.zeros(1), {}, diag)
+    assert "R-hat of alpha" in post.mixing_warning()
+    assert post._replace(diagnostics=diag | {"mixed": True}).mixing_warning() is None
+    assert mixed([1.0, 1.05]) and not mixed([1.0, float("nan")])
 
 
 def _toy_means(R=40, seed=0):
@@ -127,6 +145,7 @@ def test_joint_posterior_of_a_toy_model_identifies_alpha_not_beta():
     assert post.sd["alpha"] / post.prior_sd["alpha"] < 0.3
     assert post.sd["beta"] / post.prior_sd["beta"] > 0.8
     assert set(post.record()) >= {"delta_median", "delta_ci90", "beta_median", "beta_ci90", "alpha_median"}
+    assert post.diagnostics["mixed"] and post.mixing_warning() is None
 
 
 @pytest.fixture(scope="module")
