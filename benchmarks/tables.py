@@ -215,6 +215,24 @@ def adaptive_indices(d: dict) -> str:
     return markdown_table(["parameter", "M1 S", "M1 T", "M2 S", "M2 T"], rows)
 
 
+def adaptive_cost(d: dict) -> str:
+    """What the adaptive study cost against the paper's 105,000 simulations (its hours: the
+    simulations' wall-clock time, summed over the blocks), and what the rule predicts, from the last
+    step's variance terms, for the target on the same indices and on every index (Method 2's
+    totals included)."""
+    a = d["adaptive"]
+    paper = a["paper_simulations"]
+    reached = "reached" if a["reason"] == "target" else "not reached (budget)"
+    rows = [["this study: " + ", ".join(a["targets"]) + f" to ±{a['target_ci']:g}, {reached}", a["N"], a["R"],
+             f"{a['simulations']:,}", f"{a['simulations'] / paper:.2f}", f"{a['compute_seconds'] / 3600:.2f}"]]
+    for name, label in (("required", "predicted, the same indices"), ("all", "predicted, every index")):
+        end = a["plans"][name][-1]
+        rows.append([f"{label} to ±{d['scaling']['predict_ci'] if 'scaling' in d else a['target_ci']:g}",
+                     end["N"], end["R"], f"{end['simulations']:,}", f"{end['simulations'] / paper:.2f}", ""])
+    rows.append(["the paper (R = 70, C = 1,500)", 250, 70, f"{paper:,}", "1.00", ""])
+    return markdown_table(["design", "N", "R", "simulations", "× the paper's", "hours"], rows)
+
+
 def emulator_validation(d: dict) -> str:
     """Emulated against simulated indices (± 95% half-width), Method 1 emulated at the study's R
     (with the seed remainder) and at R → ∞; a mark where the emulated index (at the study's R) is
@@ -248,6 +266,7 @@ TABLES = {
     "fidelity_a2": ("fidelity.json", fidelity_a2),
     "adaptive_sobol": ("adaptive_sobol.json", adaptive_sobol),
     "adaptive_indices": ("adaptive_sobol.json", adaptive_indices),
+    "adaptive_cost": ("adaptive_sobol.json", adaptive_cost),
     "emulator_validation": ("emulator.json", emulator_validation),
 }
 """README table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
