@@ -259,8 +259,9 @@ def cmd_calibrate(args) -> int:
         print("posterior: " + "; ".join(f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
                                         f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}" for n in p.names))
         print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
-        if p.mixing_warning():
-            print(f"jaxpd calibrate: warning: {p.mixing_warning()}", file=sys.stderr)
+        warning = p.mixing_warning()
+        if warning:
+            print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
     print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
     print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
     if not fit.converged:

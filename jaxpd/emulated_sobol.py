@@ -203,15 +203,15 @@ def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, 
     mean_paths = np.asarray(gp_sample_paths(em.mean, design, keys[-1], n_draws, n_features))
     m2_draws = [sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level) for s in range(n_draws)]
     m1_draws = [sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2) for s in range(n_draws)]
-    remainder = em.mean.noise_variance
-    m1_rem = [with_seed_remainder(m1_point, float(np.var(m1_mean)), remainder)] + [
+    remainder, var_smooth = em.mean.noise_variance, float(np.var(m1_mean))
+    m1_rem = [with_seed_remainder(m1_point, var_smooth, remainder)] + [
         with_seed_remainder(d, float(np.var(p)), remainder) for d, p in zip(m1_draws, mean_paths)]
     per_seed_dgsm = [dgsm(gp) for gp in em.per_seed]
     return {
         "method1": _summary(m1_rem[0], m1_rem[1:], z),
         "method1_smooth": _summary(m1_point, m1_draws, z),
-        "seed_remainder": {"noise_variance": remainder, "var_smooth": float(np.var(m1_mean)),
-                           "share": remainder / (remainder + float(np.var(m1_mean))), "R": int(len(g))},
+        "seed_remainder": {"noise_variance": remainder, "var_smooth": var_smooth,
+                           "share": remainder / (remainder + var_smooth), "R": int(len(g))},
         "method2": _summary(m2_point, m2_draws, z) | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist()
                                                                     for n in sobol.NAMES}},
         "dgsm": {"method1": dgsm(em.mean),
