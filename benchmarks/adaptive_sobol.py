@@ -109,7 +109,7 @@ def main(argv=None):
                    help="run_study folder of a full study at the same scene (read only); skipped if absent")
     p.add_argument("--predict-ci", type=float, default=0.05)
     p.add_argument("--target-ci", type=float, default=0.05)
-    p.add_argument("--budget", type=int, default=60000)
+    p.add_argument("--budget", type=int, default=100000)
     p.add_argument("--targets", nargs="+", default=list(REQUIRED), choices=ad.TARGETS)
     p.add_argument("--N0", type=int, default=16)
     p.add_argument("--R0", type=int, default=2)

@@ -12,12 +12,20 @@ checks it) and a seed's noise ω(r) does not depend on which other seeds run. A 
 continuation with a larger budget, walks the same path over the blocks on disk and computes
 nothing it already has.
 
+**First-order estimator.** Both methods take ``S1`` from :func:`jaxpd.sobol.first_order_combined`:
+per index, the minimum-variance mix of SALib's (Saltelli et al. 2010) and Janon et al.'s (2014)
+estimator over the same simulations. On the 91-cell scene ``S_α ≈ 0.86``, where SALib's estimator
+is least precise (its error does not vanish as ``S → 1``) and Janon's most: at ``N = 2048, R = 4``
+Method 1's ``S_α`` half-width is ±0.012 against SALib's ±0.055, the ``N = 4096`` SALib would need
+for ±0.05 made unnecessary. The small indices keep SALib's (weight ≈ 1). Totals stay SALib's
+(Jansen). ``jaxpd sobol`` without a target keeps SALib's estimators, the paper's.
+
 **Where the next doubling goes (N or R).** Both double the simulations, so the rule picks the
 one predicted to shrink the worst ``half-width / H`` more. The prediction comes from variance
 terms measured at the current design for every index ``j`` (``z`` the normal and ``t_{R-1}``
 the Student quantile of the interval):
 
-* ``u_j = N · mean_r (c_rj / z)²``: one seed's sampling variance × ``N``, from SALib's bootstrap
+* ``u_j = N · mean_r (c_rj / z)²``: one seed's sampling variance × ``N``, from the bootstrap
   half-widths ``c_rj`` of each seed's own analysis (``sobol.analyze_method2``'s ``*_boot_seeds``);
 * ``m_j = N · (h1_j / z)²``: Method 1's sampling variance × ``N`` (``h1_j`` its bootstrap
   half-width), the sampling variance of the seed mean ``ḡ_R``.
@@ -58,7 +66,7 @@ __all__ = ["TARGETS", "PAPER_SIMULATIONS", "BOOTSTRAP", "AdaptiveStudy", "check_
 TARGETS = ("method1.S1", "method1.ST", "method2.S1", "method2.ST")
 """The index families a target may cover: method × ``S1`` (first order) or ``ST`` (total)."""
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
-BOOTSTRAP = 200  # SALib bootstrap resamples per analysis
+BOOTSTRAP = 200  # bootstrap resamples per analysis (SALib's and the combined first-order estimator's)
 KEYS = ("S1", "ST")
 D2 = len(NAMES) + 2  # Saltelli rows per base point
 
@@ -180,12 +188,13 @@ def _quantiles(R: int, conf_level: float) -> tuple[float, float]:
 
 
 def analyse(g, conf_level: float = 0.95) -> dict:
-    """Both methods on ``g`` ``(R, 6 N)`` and the variance terms of the module docstring:
+    """Both methods on ``g`` ``(R, 6 N)`` (first-order indices by the combined estimator, module
+    docstring) and the variance terms of the module docstring:
     ``{"indices", "half_widths": {method: {key: {name}}}, "terms": {key: {"u", "m", "s2", "a", "b":
     {name}}}, "N", "R"}``. Raises ``ValueError`` where an analysis is undefined."""
     g = np.asarray(g, dtype=float)
-    m1 = analyze_method1(g, conf_level, num_resamples=BOOTSTRAP)
-    m2 = analyze_method2(g, conf_level, num_resamples=BOOTSTRAP)
+    m1 = analyze_method1(g, conf_level, num_resamples=BOOTSTRAP, first_order="combined")
+    m2 = analyze_method2(g, conf_level, num_resamples=BOOTSTRAP, first_order="combined")
     N, R = g.shape[1] // D2, m2["n_seeds_used"]
     z = _quantiles(R, conf_level)[0]
     terms = {key: {k: {} for k in ("u", "m", "s2", "a", "b")} for key in KEYS}
@@ -346,6 +355,7 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0, "d": d,
               "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": n_cells_for_rings(settings.rings),
               "settings": dataclasses.asdict(settings), "paper_simulations": PAPER_SIMULATIONS,
+              "first_order": "combined",
               "reason": None, "steps": []}
     t_start, N, R, samples = time.perf_counter(), N0, R0, None
     while True:

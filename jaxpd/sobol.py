@@ -24,7 +24,8 @@ import numpy as np
 from .params import PARAM_RANGES, ParameterError, Settings
 
 __all__ = [
-    "NAMES", "PAPER", "problem", "sample", "analyze_method1", "analyze_method2", "convergence",
+    "NAMES", "PAPER", "FIRST_ORDER", "problem", "sample", "first_order_saltelli", "first_order_janon",
+    "first_order_combined", "analyze_method1", "analyze_method2", "convergence",
     "plot_convergence", "table", "salib_model", "CHUNK", "SobolStudy", "run",
 ]
 
@@ -91,7 +92,69 @@ def _named(values) -> dict:
     return {n: float(v) for n, v in zip(NAMES, values)}
 
 
-def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 2) -> dict:
+FIRST_ORDER = ("saltelli", "combined")
+"""First-order estimators: SALib's (Saltelli et al. 2010, the paper's) or :func:`first_order_combined`."""
+
+
+def first_order_saltelli(A, AB, B):
+    """``S_i = mean(f_B (f_ABi − f_A)) / V`` (Saltelli et al. 2010, Table 2 (b); SALib's
+    estimator), ``V`` the variance of ``f_A, f_B``. ``A, B`` ``(..., N)``, ``AB`` ``(..., N, D)``
+    (base points on the last axis but one); the output should be centred, as SALib centres it:
+    this estimator is not shift invariant. Its error is small where ``T_i`` is (``f_ABi ≈ f_A``)."""
+    V = np.var(np.concatenate([A, B], axis=-1), axis=-1)
+    return np.mean(B[..., None] * (AB - A[..., None]), axis=-2) / V[..., None]
+
+
+def first_order_janon(A, AB, B):
+    """``S_i = (mean(Y Y') − m²) / (mean((Y² + Y'²) / 2) − m²)``, ``m = mean((Y + Y') / 2)``, on
+    the pick-freeze pair ``Y = f_B``, ``Y' = f_ABi`` that shares ``x_i`` alone (Janon et al. 2014,
+    ESAIM: P&S 18, the estimator ``T_N``; Monod et al. 2006, §4.2.4.2). Asymptotically efficient
+    among estimators from that pair; its variance vanishes as ``S_i → 1``, where Saltelli's does
+    not, and is about ``1/N`` near ``S_i = 0``. Shapes as :func:`first_order_saltelli`."""
+    Y, Yp = B[..., None], AB
+    m = np.mean((Y + Yp) / 2, axis=-2)
+    return (np.mean(Y * Yp, axis=-2) - m ** 2) / (np.mean((Y ** 2 + Yp ** 2) / 2, axis=-2) - m ** 2)
+
+
+def _pick_freeze(y):
+    """``(A, AB, B)`` of one design ``y`` ``(N (D + 2),)`` in SALib's block order, standardised."""
+    blocks = np.asarray(y, dtype=float).reshape(-1, D + 2)
+    blocks = (blocks - blocks.mean()) / (blocks.std() or 1.0)
+    return blocks[:, 0], blocks[:, 1:-1], blocks[:, -1]
+
+
+def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, seed: int = 0) -> dict:
+    """First-order indices of one design ``y`` as ``w S_Saltelli + (1 − w) S_Janon`` per index,
+    with the weight that minimises the bootstrap variance of the combination,
+    ``w = (v_J − c) / (v_S + v_J − 2c)`` clipped to ``[0, 1]`` (``v`` the variances, ``c`` the
+    covariance of the two over ``num_resamples`` resamples of the base points; ``w = 1`` where both
+    are constant). Both estimate the same index from the same simulations; the combination is never
+    less precise than the better of the two (Saltelli's for small indices with small totals, Janon's
+    for large ones). ``S1_conf``: the normal-quantile half-width of the combination's bootstrap;
+    ``S1_weight``: ``w``."""
+    from scipy import stats
+
+    if isinstance(num_resamples, bool) or not isinstance(num_resamples, (int, np.integer)) or num_resamples < 50:
+        raise ValueError(f"the combined estimator needs num_resamples >= 50 for its weights, got {num_resamples!r}")
+    A, AB, B = _pick_freeze(y)
+    k = np.random.default_rng(seed).integers(0, len(A), (num_resamples, len(A)))
+    boot = np.stack([first_order_saltelli(A[k], AB[k], B[k]), first_order_janon(A[k], AB[k], B[k])])  # (2, n, D)
+    dev = boot - boot.mean(axis=1, keepdims=True)
+    vs, vj, c = (dev[0] ** 2).mean(0), (dev[1] ** 2).mean(0), (dev[0] * dev[1]).mean(0)
+    den = vs + vj - 2 * c
+    w = np.clip(np.where(den > 1e-300, (vj - c) / np.where(den > 1e-300, den, 1.0), 1.0), 0.0, 1.0)
+    point = w * first_order_saltelli(A, AB, B) + (1 - w) * first_order_janon(A, AB, B)
+    q = stats.norm.ppf(0.5 + conf_level / 2)
+    return {"S1": point, "S1_conf": q * np.std(w * boot[0] + (1 - w) * boot[1], axis=0, ddof=1), "S1_weight": w}
+
+
+def _check_first_order(first_order: str) -> None:
+    if first_order not in FIRST_ORDER:
+        raise ValueError(f"first_order must be one of {', '.join(FIRST_ORDER)}, got {first_order!r}")
+
+
+def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 2,
+                    first_order: str = "saltelli") -> dict:
     """Method 2: one SALib analysis per seed row of ``g``, then the mean over seeds.
 
     The design is made of blocks of ``D + 2`` columns, one per base sample (SALib's order: ``A``,
@@ -104,8 +167,10 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     single seed). ``S1_seeds``/``ST_seeds`` hold the per-seed values (the distribution of
     Algorithm 1). SALib's bootstrap does not enter these intervals; ``S1_boot_seeds``/
     ``ST_boot_seeds`` hold its per-seed half-widths (the sampling error of one seed's indices,
-    meaningful with ``num_resamples`` of about 100 or more).
+    meaningful with ``num_resamples`` of about 100 or more). ``first_order="combined"`` takes each
+    seed's ``S1`` (and its bootstrap) from :func:`first_order_combined` instead of SALib.
     """
+    _check_first_order(first_order)
     g = _as_g(g)
     blocks = g.reshape(len(g), -1, D + 2)  # (R, N, D + 2)
     complete = np.isfinite(blocks).all(axis=2)  # (R, N)
@@ -113,6 +178,9 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     if not ok.any():
         raise ValueError(f"no seed row of g has 2 complete Saltelli blocks (all {len(g)} rows hold NaN)")
     per = [_salib(blocks[r][complete[r]].reshape(-1), num_resamples, conf_level, seed) for r in np.flatnonzero(ok)]
+    if first_order == "combined":
+        for r, p in zip(np.flatnonzero(ok), per):
+            p.update(first_order_combined(blocks[r][complete[r]].reshape(-1), num_resamples, conf_level, seed))
     R = len(per)
     out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
     from scipy import stats
@@ -130,14 +198,18 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     return out
 
 
-def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 100) -> dict:
+def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 100,
+                    first_order: str = "saltelli") -> dict:
     """Method 1: average ``g`` over seeds per sample, then one SALib analysis whose
     ``S1_conf``/``ST_conf`` are SALib's bootstrap half-widths (normal quantile).
+    ``first_order="combined"`` takes ``S1``, ``S1_conf`` (and ``S1_weight``) from
+    :func:`first_order_combined` instead.
 
     Each sample is averaged over the seeds that converged there; ``n_failed`` counts the samples
     where some seed did not (their mean mixes fewer seeds). A sample without any converged seed
     raises ``ValueError``.
     """
+    _check_first_order(first_order)
     g = _as_g(g)
     finite = np.isfinite(g)
     counts = finite.sum(axis=0)
@@ -150,6 +222,9 @@ def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     mean = np.where(finite, g, 0.0).sum(axis=0) / counts
     res = _salib(mean, num_resamples, conf_level, seed)
     out = {"n_seeds_used": int(finite.any(axis=1).sum()), "n_failed": int((counts < len(g)).sum())}
+    if first_order == "combined":
+        res.update(first_order_combined(mean, num_resamples, conf_level, seed))
+        out["S1_weight"] = _named(res["S1_weight"])
     for key in ("S1", "S1_conf", "ST", "ST_conf"):
         out[key] = _named(res[key])
     return out

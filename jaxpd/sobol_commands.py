@@ -102,6 +102,8 @@ def _cmd_adaptive_sobol(args) -> int:
     m1, m2 = ({**last["indices"][m], **{k + "_conf": v for k, v in last["half_widths"][m].items()}}
               for m in ("method1", "method2"))
     print(table(m1, m2))
+    print("first-order indices: the minimum-variance mix of SALib's and Janon's estimators "
+          "(jaxpd.sobol.first_order_combined); totals: SALib's")
     reached = "target reached" if study.reached else "budget reached (the next doubling would exceed --budget)"
     pred = rec["predicted"]
     print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, "

@@ -56,6 +56,21 @@ def test_terms_reproduce_the_measured_half_widths():
         assert res["half_widths"]["method1"]["S1"][n] == 0 and res["terms"]["S1"]["u"][n] == 0
 
 
+def test_first_order_indices_come_from_the_combined_estimator():
+    """g = x_alpha + x_delta / 2 on every seed: S_alpha = 0.8, and SALib's estimator carries an
+    error Janon's does not; the study's Method 1 interval is the combined one, several times
+    narrower, and both methods agree with the analytic index within it."""
+    from jaxpd import sobol
+
+    g = _model(256, 4, 0.0)
+    res = ad.analyse(g)
+    salib = sobol.analyze_method1(g, num_resamples=ad.BOOTSTRAP)
+    for m in ("method1", "method2"):
+        assert res["indices"][m]["S1"]["alpha"] == pytest.approx(0.8, abs=0.02)
+    assert res["half_widths"]["method1"]["S1"]["alpha"] < salib["S1_conf"]["alpha"] / 3
+    assert res["indices"]["method1"]["ST"] == salib["ST"]  # totals: SALib's Jansen estimator
+
+
 def test_rule_doubles_N_without_seed_spread_and_R_with_a_large_one():
     calm = ad.analyse(_model(32, 4, 0.0))
     assert max(calm["half_widths"]["method2"]["ST"].values()) == 0  # all seeds agree exactly

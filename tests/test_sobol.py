@@ -229,3 +229,60 @@ def test_run_is_the_study_the_command_line_prints(tmp_path):
     assert record["n_failed"] == int(np.sum(study.status != 0)) and record["C"] == 24
     with np.load(tmp_path / "g.npz") as f:
         np.testing.assert_array_equal(f["g"], study.g)
+
+
+def dominant_run(X):
+    """On the unit cube, g = u_α + ½ u_δ u_β, whose indices are known:
+    V = 1/12 + 7/576; S_α = 48/55, S_δ = S_β = 3/55, T_δ = T_β = 4/55, the dummy 0 (a large first-order
+    index and two small ones, as in the 91-cell model)."""
+    u = unit(X)
+    return u[:, 1] + 0.5 * u[:, 0] * u[:, 2]
+
+
+DOMINANT_S1 = np.array([3, 48, 3, 0]) / 55
+
+
+def iid_design(n, seed):
+    """A Saltelli design in SALib's block order from independent uniform A and B (no Sobol
+    sequence, so the bootstrap's independence assumption holds exactly)."""
+    rng = np.random.default_rng(seed)
+    A, B = LO + (HI - LO) * rng.random((2, n, D))
+    blocks = np.repeat(A[:, None], D + 2, axis=1)
+    for j in range(D):
+        blocks[:, 1 + j, j] = B[:, j]
+    blocks[:, -1] = B
+    return blocks.reshape(-1, D)
+
+
+def test_combined_first_order_is_sharper_where_the_index_is_large_and_never_worse():
+    X = sobol.sample(N)
+    y = dominant_run(X)[None]
+    salib = sobol.analyze_method1(y, num_resamples=200)
+    comb = sobol.analyze_method1(y, num_resamples=200, first_order="combined")
+    for j, n in enumerate(NAMES):
+        assert comb["S1"][n] == pytest.approx(DOMINANT_S1[j], abs=max(3 * comb["S1_conf"][n], 1e-9)), n
+        assert comb["S1_conf"][n] <= 1.1 * salib["S1_conf"][n] + 1e-12, n  # the better of the two, or close
+    assert comb["S1_conf"]["alpha"] < salib["S1_conf"]["alpha"] / 3  # Janon's estimator carries S_α ≈ 0.87
+    assert comb["S1_weight"]["alpha"] < 0.2 and comb["S1_weight"]["dummy"] == 1.0
+    assert comb["ST"] == salib["ST"]  # the totals stay SALib's (Jansen)
+
+
+def test_combined_first_order_intervals_cover_the_analytic_indices():
+    """95% intervals from 200 independent designs of N = 256: the weights are fitted on the same
+    bootstrap that gives the interval, so this is where an optimistic interval would show."""
+    inside = np.zeros(D)
+    runs = 200
+    for s in range(runs):
+        res = sobol.first_order_combined(dominant_run(iid_design(256, s)), num_resamples=100, seed=s)
+        inside += np.abs(res["S1"] - DOMINANT_S1) <= res["S1_conf"] + 1e-12
+    rate = inside / runs
+    assert np.all(rate[:3] >= 0.90), rate  # Binomial(200, 0.95): 0.90 is 3.2 sd below
+    assert rate[3] == 1.0  # the dummy's index is exactly 0 with a zero interval
+
+
+def test_first_order_estimator_arguments_are_checked():
+    y = dominant_run(sobol.sample(16))[None]
+    with pytest.raises(ValueError, match="first_order must be one of saltelli, combined"):
+        sobol.analyze_method1(y, first_order="janon")
+    with pytest.raises(ValueError, match="num_resamples >= 50"):
+        sobol.analyze_method2(np.repeat(y, 2, axis=0), first_order="combined")
