@@ -182,6 +182,23 @@ def _index_label(key: str | None) -> str:
     return f"M{m[-1]} {k[0] if k == 'S1' else 'T'}_{SYMBOLS[n]}"
 
 
+def adaptive_scaling(d: dict) -> str:
+    """Part 1 of the adaptive benchmark: on each prefix of the full study, the worst half-width of
+    each family (method × S or T) over δ, α, β, with the parameter it belongs to."""
+    from jaxpd.sobol import NAMES, SYMBOLS
+
+    rows = []
+    for p in sorted(d["scaling"]["points"], key=lambda p: (-p["R"], p["N"])):
+        cells = []
+        for m in ("method1", "method2"):
+            for k in ("S1", "ST"):
+                hw = p["half_widths"][m][k]
+                worst = max(NAMES[:3], key=lambda n: hw[n])
+                cells.append(f"{hw[worst]:.2f} ({SYMBOLS[worst]})")
+        rows.append([p["N"], p["R"], f"{p['simulations']:,}", *cells])
+    return markdown_table(["N", "R", "simulations", "M1 S", "M1 T", "M2 S", "M2 T"], rows)
+
+
 def adaptive_sobol(d: dict) -> str:
     """The adaptive study's steps: design, its simulations (added by the step's doubling),
     cumulative compute seconds, the worst half-width over the target and the doubling chosen."""
@@ -264,6 +281,7 @@ TABLES = {
     "relaxation": ("relaxation.json", relaxation),
     "calibration": ("calibration.json", calibration),
     "fidelity_a2": ("fidelity.json", fidelity_a2),
+    "adaptive_scaling": ("adaptive_sobol.json", adaptive_scaling),
     "adaptive_sobol": ("adaptive_sobol.json", adaptive_sobol),
     "adaptive_indices": ("adaptive_sobol.json", adaptive_indices),
     "adaptive_cost": ("adaptive_sobol.json", adaptive_cost),
