@@ -128,8 +128,8 @@ def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, 
     with the weight that minimises the bootstrap variance of the combination,
     ``w = (v_J − c) / (v_S + v_J − 2c)`` clipped to ``[0, 1]`` (``v`` the variances, ``c`` the
     covariance of the two over ``num_resamples`` resamples of the base points; ``w = 1`` where both
-    are constant). Both estimate the same index from the same simulations; the combination is never
-    less precise than the better of the two (Saltelli's for small indices with small totals, Janon's
+    are constant). Both estimate the same index from the same simulations; the combination's bootstrap
+    variance is never larger than the better one's (Saltelli's for small indices with small totals, Janon's
     for large ones). ``S1_conf``: the normal-quantile half-width of the combination's bootstrap;
     ``S1_weight``: ``w``."""
     from scipy import stats
@@ -177,10 +177,11 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     ok = complete.sum(axis=1) >= 2
     if not ok.any():
         raise ValueError(f"no seed row of g has 2 complete Saltelli blocks (all {len(g)} rows hold NaN)")
-    per = [_salib(blocks[r][complete[r]].reshape(-1), num_resamples, conf_level, seed) for r in np.flatnonzero(ok)]
+    designs = [blocks[r][complete[r]].reshape(-1) for r in np.flatnonzero(ok)]
+    per = [_salib(y, num_resamples, conf_level, seed) for y in designs]
     if first_order == "combined":
-        for r, p in zip(np.flatnonzero(ok), per):
-            p.update(first_order_combined(blocks[r][complete[r]].reshape(-1), num_resamples, conf_level, seed))
+        for y, p in zip(designs, per):
+            p.update(first_order_combined(y, num_resamples, conf_level, seed))
     R = len(per)
     out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
     from scipy import stats
