@@ -141,8 +141,9 @@ def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, 
     boot = np.stack([first_order_saltelli(A[k], AB[k], B[k]), first_order_janon(A[k], AB[k], B[k])])  # (2, n, D)
     dev = boot - boot.mean(axis=1, keepdims=True)
     vs, vj, c = (dev[0] ** 2).mean(0), (dev[1] ** 2).mean(0), (dev[0] * dev[1]).mean(0)
-    den = vs + vj - 2 * c
-    w = np.clip(np.where(den > 1e-300, (vj - c) / np.where(den > 1e-300, den, 1.0), 1.0), 0.0, 1.0)
+    den, w = vs + vj - 2 * c, np.ones(D)
+    varies = den > 1e-300
+    w[varies] = np.clip((vj - c)[varies] / den[varies], 0.0, 1.0)
     point = w * first_order_saltelli(A, AB, B) + (1 - w) * first_order_janon(A, AB, B)
     q = stats.norm.ppf(0.5 + conf_level / 2)
     return {"S1": point, "S1_conf": q * np.std(w * boot[0] + (1 - w) * boot[1], axis=0, ddof=1), "S1_weight": w}
