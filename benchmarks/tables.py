@@ -1,18 +1,21 @@
-"""The README's tables of benchmark results, rendered from ``benchmarks/results/*.json``.
+"""The documentation's tables of benchmark results, rendered from ``benchmarks/results/*.json``.
 
-Each table stands in the README between two markers::
+Each table stands once in the pages (``docs/*.md``, and ``README.md`` where a block is kept there)
+between two markers::
 
     <!-- table:NAME -->
     (the table, rendered here from the JSON of NAME; never edited by hand)
     <!-- /table -->
 
-    python benchmarks/tables.py            # rewrite every block of README.md from the JSON
-    python benchmarks/tables.py --check    # exit 1 (and show the difference) where README.md differs
+    python benchmarks/tables.py            # rewrite every block of the pages from the JSON
+    python benchmarks/tables.py --check    # exit 1 (and show the difference) where a page differs
     python benchmarks/tables.py --print NAME
+    python benchmarks/tables.py [--check] PAGE...   # only these pages
 
-A benchmark script prints its README table with :func:`render` after writing its JSON, so the
-table in the README and the one on the terminal are one rendering. Numbers missing from a JSON
-(``null``, what NaN is written as) render as ``–``.
+``--check`` also fails where a table of :data:`TABLES` is in none of the pages or in more than one.
+A benchmark script prints its table with :func:`render` after writing its JSON, so the table in
+the docs and the one on the terminal are one rendering. Numbers missing from a JSON (``null``,
+what NaN is written as) render as ``–``.
 """
 
 from __future__ import annotations
@@ -28,13 +31,33 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, ROOT, fmt, markdown_table, number  # noqa: E402
 
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
 BLOCK = re.compile(r"(<!-- table:(?P<name>[a-z0-9_]+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.S)
 
-__all__ = ["TABLES", "render", "render_file", "rewrite", "differences", "main"]
+__all__ = ["TABLES", "render", "render_file", "rewrite", "differences", "pages", "placement", "misplaced", "main"]
+
+
+def pages(root: Path = ROOT) -> list[Path]:
+    """The pages that may hold table blocks: ``README.md`` and every ``docs/*.md``."""
+    root = Path(root)
+    return [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+
+
+def _names_symbols():
+    """The Sobol parameters' names and symbols (their one definition, in the study design)."""
+    import importlib
+
+    for name in ("jaxpd.studies.design", "jaxpd.studies.sobol", "jaxpd.sobol"):  # the layout, then older ones
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        return module.NAMES, module.SYMBOLS
+    raise ImportError("jaxpd has no module with the Sobol parameters' NAMES and SYMBOLS")
 
 
 def _minus(text: str) -> str:
-    """A typographic minus for the README (``-0.02`` → ``−0.02``)."""
+    """A typographic minus for the tables (``-0.02`` → ``−0.02``)."""
     return text.replace("-", "−")
 
 
@@ -51,7 +74,7 @@ def speed_vs_error(d: dict) -> str:
     """Error of g against the reference per setting (dtype, tol). Errors of a setting where more
     than half of the simulations failed are not shown (they would describe the few that
     converged); the default setting (:class:`jaxpd.Settings`) is in bold."""
-    from jaxpd.params import Settings
+    from jaxpd import Settings
 
     default = Settings()
     rows = []
@@ -176,7 +199,7 @@ def _index_label(key: str | None) -> str:
     """``method1.ST.alpha`` → ``M1 T_α``."""
     if not key:
         return "–"
-    from jaxpd.sobol import SYMBOLS
+    _, SYMBOLS = _names_symbols()
 
     m, k, n = key.split(".")
     return f"M{m[-1]} {k[0] if k == 'S1' else 'T'}_{SYMBOLS[n]}"
@@ -185,7 +208,7 @@ def _index_label(key: str | None) -> str:
 def adaptive_scaling(d: dict) -> str:
     """Part 1 of the adaptive benchmark: on each prefix of the full study, the worst half-width of
     each family (method × S or T) over δ, α, β, with the parameter it belongs to."""
-    from jaxpd.sobol import NAMES, SYMBOLS
+    NAMES, SYMBOLS = _names_symbols()
 
     rows = []
     for p in sorted(d["scaling"]["points"], key=lambda p: (-p["R"], p["N"])):
@@ -216,7 +239,7 @@ def adaptive_sobol(d: dict) -> str:
 def adaptive_indices(d: dict) -> str:
     """The indices at the adaptive study's last step ± their 95% half-widths; bold where a
     targeted index is still wider than the target."""
-    from jaxpd.sobol import NAMES, SYMBOLS
+    NAMES, SYMBOLS = _names_symbols()
 
     a = d["adaptive"]
     last, H = a["steps"][-1], a["target_ci"]
@@ -254,7 +277,7 @@ def emulator_validation(d: dict) -> str:
     """Emulated against simulated indices (± 95% half-width), Method 1 emulated at the study's R
     (with the seed remainder) and at R → ∞; a mark where the emulated index (at the study's R) is
     outside the simulated interval (or farther than 0.005 where it has zero width)."""
-    from jaxpd.sobol import NAMES, SYMBOLS
+    NAMES, SYMBOLS = _names_symbols()
 
     sim, emu, inside = d["simulated"], d["emulated"], d["inside_simulated_interval"]
     R = emu["seed_remainder"]["R"]
@@ -287,7 +310,7 @@ TABLES = {
     "adaptive_cost": ("adaptive_sobol.json", adaptive_cost),
     "emulator_validation": ("emulator.json", emulator_validation),
 }
-"""README table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
+"""Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 
 
 def render(name: str, record: dict) -> str:
@@ -308,7 +331,7 @@ def render_file(name: str, results: Path = RESULTS, path: Path | None = None) ->
 
 
 def rewrite(text: str, results: Path = RESULTS) -> str:
-    """``text`` (the README) with every table block rendered afresh from the JSON."""
+    """``text`` (a page) with every table block rendered afresh from the JSON."""
     return BLOCK.sub(lambda m: f"{m.group(1)}\n{render_file(m.group('name'), results)}\n\n{m.group(4)}", text)
 
 
@@ -318,38 +341,74 @@ def differences(text: str, results: Path = RESULTS) -> list[str]:
             if m.group("body") != f"\n{render_file(m.group('name'), results)}\n\n"]
 
 
+def _shown(page) -> str:
+    """A page's path as messages show it: relative to the repository where it lies there."""
+    try:
+        return str(Path(page).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(page)
+
+
+def placement(texts: dict) -> dict[str, list]:
+    """Table name → the pages (keys of ``texts``, page → its text) whose blocks name it, once per block."""
+    where: dict[str, list] = {}
+    for page, text in texts.items():
+        for m in BLOCK.finditer(text):
+            where.setdefault(m.group("name"), []).append(page)
+    return where
+
+
+def misplaced(texts: dict) -> list[str]:
+    """What is wrong with where the tables stand: each table of :data:`TABLES` must be in exactly
+    one block of ``texts`` (page → its text). Empty when every table stands once."""
+    where = placement(texts)
+    problems = [f"table {name} is in no page" for name in TABLES if name not in where]
+    problems += [f"table {name} is in {len(p)} blocks ({', '.join(map(_shown, p))})"
+                 for name, p in where.items() if len(p) > 1]
+    return problems
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--check", action="store_true", help="change nothing; exit 1 where the README differs")
+    ap.add_argument("pages", nargs="*", type=Path, metavar="PAGE",
+                    help="the pages to rewrite or check (default: README.md and docs/*.md)")
+    ap.add_argument("--check", action="store_true",
+                    help="change nothing; exit 1 where a page differs or a table stands in no page or twice")
     ap.add_argument("--print", dest="show", metavar="NAME", choices=sorted(TABLES), help="print one table")
-    ap.add_argument("--readme", type=Path, default=README)
     ap.add_argument("--results", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     if args.show:
         print(render_file(args.show, args.results))
         return 0
-    text = args.readme.read_text()
+    paths = args.pages or pages()
     try:
-        new = rewrite(text, args.results)
-        changed = differences(text, args.results)
-    except (ValueError, OSError) as exc:  # a block naming no table, a result not there
+        texts = {p: p.read_text() for p in paths}
+        new = {p: rewrite(text, args.results) for p, text in texts.items()}
+        changed = {p: differences(text, args.results) for p, text in texts.items()}
+    except (ValueError, OSError) as exc:  # a block naming no table, a result or a page not there
         print(f"tables.py: error: {exc}", file=sys.stderr)
         return 2
+    changed = {p: names for p, names in changed.items() if names}
+    problems = misplaced(texts)
+    for problem in problems:
+        print(f"tables.py: {problem}", file=sys.stderr)
     if args.check:
-        if changed:
-            sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
-                                                       str(args.readme), "rendered from the JSON"))
-            print(f"{args.readme}: tables differ from benchmarks/results: {', '.join(changed)}; "
+        for p, names in changed.items():
+            sys.stdout.writelines(difflib.unified_diff(texts[p].splitlines(True), new[p].splitlines(True),
+                                                       _shown(p), "rendered from the JSON"))
+            print(f"{_shown(p)}: tables differ from benchmarks/results: {', '.join(names)}; "
                   "run python benchmarks/tables.py", file=sys.stderr)
+        if changed or problems:
             return 1
-        print(f"{args.readme}: {len(BLOCK.findall(text))} tables agree with the JSON")
+        print(f"{len(paths)} pages: {sum(len(BLOCK.findall(t)) for t in texts.values())} tables agree with the JSON")
         return 0
     if changed:
         from jaxpd.io import atomic_path
 
-        with atomic_path(args.readme) as tmp:
-            Path(tmp).write_text(new)
-    print(f"{args.readme}: rewrote {', '.join(changed) or 'nothing'}")
+        for p in changed:
+            with atomic_path(p) as tmp:
+                Path(tmp).write_text(new[p])
+    print(f"rewrote {'; '.join(f'{_shown(p)}: ' + ', '.join(n) for p, n in changed.items()) or 'nothing'}")
     return 0
 
 
