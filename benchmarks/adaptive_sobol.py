@@ -4,11 +4,11 @@ Two parts:
 
 1. **Scaling** (no simulation): the half-widths of both methods on prefixes ``N' ≤ N``, ``R' ≤ R``
    of an existing full study (``jaxpd sobol --N 128 --R 4``: its checkpoint folder, read only,
-   ``--scaling-from``), the variance terms of :mod:`jaxpd.adaptive_sobol` measured at the largest
+   ``--scaling-from``), the variance terms of :mod:`jaxpd.studies.adaptive` measured at the largest
    prefix, the half-widths those terms predict for the smaller prefixes (the check of the
    scaling law), and the design the adaptive rule is predicted to need for ``--predict-ci``
    (0.05) on every Method 1 index and the first-order Method 2 indices, and on every index.
-2. **Adaptive study** (simulates, resumable: cache ``--cache``): :func:`jaxpd.adaptive_sobol.run`
+2. **Adaptive study** (simulates, resumable: cache ``--cache``): :func:`jaxpd.studies.adaptive.run`
    with ``--target-ci`` and ``--budget`` (set them to what the machine's time allows, from part 1);
    the designs the rule predicts for ``--predict-ci`` from its last step; and its ``g`` against
    the full study of part 1 where they overlap (the blocks must give the same numbers).
@@ -36,9 +36,9 @@ import jax  # noqa: E402
 
 from common import machine  # noqa: E402
 from jaxpd import Settings  # noqa: E402
-from jaxpd import adaptive_sobol as ad  # noqa: E402
+from jaxpd.studies import adaptive as ad  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
-from jaxpd.sobol import NAMES  # noqa: E402
+from jaxpd.studies.sobol import NAMES  # noqa: E402
 
 REQUIRED = ("method1.S1", "method1.ST", "method2.S1")  # every Method 1 index, Method 2's first order
 

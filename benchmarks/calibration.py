@@ -3,13 +3,13 @@
 Observations are made with the **paper's** model (``removal_window = horizon_edge = 0``) at
 ``α_true ∈ {0.4, 0.6, 0.8}`` from 64 held-out seeds (``1000 …``): a single ``g`` at ``d = 0.5``
 and a curve ``g(d)`` at ``d ∈ {0.3, 0.5, 0.7}`` (δ = 1.08, β = 0.5). Each is fitted by
-:func:`jaxpd.calibrate.calibrate` with ``R = 64`` other seeds (``0 … 63``) and at most 50
+:func:`jaxpd.inference.calibrate.calibrate` with ``R = 64`` other seeds (``0 … 63``) and at most 50
 optimiser steps, with ``method="surrogate"`` (a Chebyshev surrogate of the seed mean on a
 15-point α grid) and, at ``--relaxed-alphas`` (default 0.6), ``method="relaxed"`` (AD through the
 differentiable relaxation, averaged over the seeds at every step; each evaluation is 64 × D
 simulations with derivatives, ~5 minutes for the curve here). Passed when ``|α̂ − α_true| ≤ 0.03`` within ≤ 50 steps.
 
-The simulations of the surrogate route are :func:`jaxpd.study.run_study` studies (one per
+The simulations of the surrogate route are :func:`jaxpd.studies.runner.run_study` studies (one per
 death fraction) cached under ``--cache`` (default ``out/benchmarks/calibration``), in folders
 named by the arguments and the physics code: a rerun resumes them and recomputes nothing.
 Writes ``benchmarks/results/calibration.json`` (or ``--out``) and prints the README's table.
@@ -29,9 +29,10 @@ import numpy as np
 
 from common import ROOT, add_out, write_record
 from jaxpd import Settings
-from jaxpd.calibrate import calibrate
-from jaxpd.study import code_hash, run_study
-from jaxpd.surrogate import SeedMeans, finite_mean
+from jaxpd.inference.calibrate import calibrate
+from jaxpd.studies.fingerprint import code_hash
+from jaxpd.studies.runner import run_study
+from jaxpd.studies.seeds import SeedMeans, finite_mean
 import tables
 
 DELTA, BETA = 1.08, 0.5
@@ -40,8 +41,8 @@ SINGLE_D = 0.5
 
 
 def study_means(folder: Path, alpha, d, seeds, settings, lanes) -> tuple[SeedMeans, float]:
-    """The seed means of the paper's model on ``alpha`` × ``d`` (as :func:`jaxpd.surrogate.seed_means`
-    gives them), each death fraction one :func:`jaxpd.study.run_study` under ``folder``; and the
+    """The seed means of the paper's model on ``alpha`` × ``d`` (as :func:`jaxpd.inference.surrogate.seed_means`
+    gives them), each death fraction one :func:`jaxpd.studies.runner.run_study` under ``folder``; and the
     seconds spent simulating in this call (0 when every chunk was on disk)."""
     samples = np.stack([np.full_like(alpha, DELTA), alpha, np.full_like(alpha, BETA)], axis=1)
     runs = [run_study(samples, seeds, float(x), settings, folder / f"d{x:g}", lanes=lanes) for x in d]

@@ -9,8 +9,9 @@ import time
 import numpy as np
 
 from common import add_out, timings, write_record
-from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate, simulate_batch
-from jaxpd.scene import n_cells_for_rings
+from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate_batch
+from jaxpd import simulate
+from jaxpd.model.packing import n_cells_for_rings
 
 POINTS = ((1.08, 0.5, 0.5), (1.15, 0.3, 1.0))
 

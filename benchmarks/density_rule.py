@@ -26,8 +26,9 @@ import numpy as np
 
 from common import add_out, write_record
 import jaxpd
-from jaxpd import Settings, Status, sobol
-from jaxpd.scene import n_cells_for_rings
+from jaxpd import Settings, Status
+from jaxpd.studies import sobol
+from jaxpd.model.packing import n_cells_for_rings
 
 RULES = (("gershgorin", 1.5), ("gershgorin", 1.0), ("pairwise", 1.0), ("pairwise", 1.5))
 

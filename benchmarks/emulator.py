@@ -10,7 +10,7 @@ simulation; the other 672 samples × 4 seeds are held out.
    (Matérn 5/2 and RBF kernels; coverage of the 95% predictive interval), scipy's smoothing
    ``RBFInterpolator`` (thin-plate spline, smoothing by 5-fold cross-validation) and a Chebyshev
    least-squares polynomial (total degree by 5-fold cross-validation).
-2. **Emulated vs simulated indices**: :func:`jaxpd.emulated_sobol.emulated_indices` on
+2. **Emulated vs simulated indices**: :func:`jaxpd.inference.emulated_sobol.emulated_indices` on
    ``N_eval = 4096`` (24,576 points), Method 1 and Method 2, beside the study's indices. Method 1
    is emulated at the study's R (the seed-mean GP's noise variance as the seeds' remainder) and
    at R → ∞ (the smooth part alone), beside the study's indices averaged over R' ≤ R seeds and
@@ -41,8 +41,9 @@ from common import machine  # noqa: E402
 import jax  # noqa: E402
 
 import jaxpd  # noqa: E402
-from jaxpd import emulated_sobol as es, sobol  # noqa: E402
-from jaxpd.emulate import fit_gp, gp_predict  # noqa: E402
+from jaxpd.inference import emulated_sobol as es  # noqa: E402
+from jaxpd.studies import sobol  # noqa: E402
+from jaxpd.inference.gp import fit_gp, gp_predict  # noqa: E402
 from jaxpd.io import write_json  # noqa: E402
 
 

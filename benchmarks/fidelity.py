@@ -37,11 +37,11 @@ import tables  # noqa: E402
 import jax  # noqa: E402
 
 import jaxpd  # noqa: E402
-import jaxpd.sobol  # noqa: E402
+import jaxpd.studies.sobol  # noqa: E402
 from jaxpd import Settings  # noqa: E402
-from jaxpd.scene import hex_lattice, n_cells_for_rings  # noqa: E402
-from jaxpd.study import run_study  # noqa: E402
-from jaxpd.sweeps import a2  # noqa: E402
+from jaxpd.model.packing import hex_lattice, n_cells_for_rings  # noqa: E402
+from jaxpd.studies.runner import run_study  # noqa: E402
+from jaxpd.studies.sweeps import a2  # noqa: E402
 
 DELTA, BETA = 1.08, 0.5
 ALPHAS = (0.3, 0.5)
@@ -51,7 +51,7 @@ DS = (0.3, 0.5, 0.7, 0.9)
 # --------------------------------------------------------------------------------------- A2
 def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cache: Path | None = None) -> dict:
     """g [R, len(ALPHAS)] per d at one size and packing; seeds ``seed0 .. seed0 + n_seeds − 1``,
-    resumable through :func:`jaxpd.study.run_study` chunks under ``cache``."""
+    resumable through :func:`jaxpd.studies.runner.run_study` chunks under ``cache``."""
     n = n_cells_for_rings(rings)
     seeds = list(range(seed0, seed0 + n_seeds))
     samples = np.array([[DELTA, a, BETA] for a in ALPHAS])
@@ -165,7 +165,7 @@ PERTURBATIONS = ("rotate_1deg", "rotate_2deg", "rotate_3deg", "density_margin_1.
 
 
 def path_stage(sobol_N: int, pair_seeds: int, var_seeds: int, d: float, rings: int, packing: str = "hex") -> dict:
-    samples = np.asarray(jaxpd.sobol.sample(sobol_N), dtype=float)
+    samples = np.asarray(jaxpd.studies.sobol.sample(sobol_N), dtype=float)
     n = n_cells_for_rings(rings)
     base_settings = Settings(rings=rings, packing=packing)
     out = {"sobol_N": sobol_N, "samples": samples.tolist(), "d": d, "rings": rings, "n_cells": n, "packing": packing,
@@ -316,13 +316,13 @@ def _f(v):
 def plot_packings(path: Path, rings=(5, 10), seeds=(0, 1)) -> dict:
     """The hexagonal lattice and disordered packings (seeds ``seeds``) at each size, every cell
     drawn at radius r0 and coloured by its horizon partners at δ = 1.08, β = 0.5 (the largest
-    initial size). Returns the packings' statistics (:func:`jaxpd.packing.packing_stats`)."""
+    initial size). Returns the packings' statistics (:func:`jaxpd.model.packing.packing_stats`)."""
     from matplotlib.collections import PatchCollection
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle
 
-    from jaxpd.neighbours import horizon
-    from jaxpd.packing import disordered_packing, packing_stats
+    from jaxpd.model.neighbours import horizon
+    from jaxpd.model.packing import disordered_packing, packing_stats
 
     r0 = Settings().material.r0
     reach = float(horizon(np.cbrt(1.0 + BETA), DELTA, r0))
@@ -370,10 +370,10 @@ def sobol_indices(stage: dict) -> dict:
     """Method 1 and Method 2 first-order and total indices with their 95% half-widths."""
     g = _none_to_nan(stage["g"])
     out = {}
-    for method, fn in (("method1", jaxpd.sobol.analyze_method1), ("method2", jaxpd.sobol.analyze_method2)):
+    for method, fn in (("method1", jaxpd.studies.sobol.analyze_method1), ("method2", jaxpd.studies.sobol.analyze_method2)):
         r = fn(g)
         out[method] = {name: {k: float(r[k][name]) for k in ("S1", "S1_conf", "ST", "ST_conf")}
-                       for name in jaxpd.sobol.NAMES}
+                       for name in jaxpd.studies.sobol.NAMES}
     seed_var = np.nanmean(np.nanvar(g, axis=0, ddof=1))  # at a sample, over seeds
     out["mean_seed_variance"] = float(seed_var)
     out["variance_of_seed_means"] = float(np.nanvar(np.nanmean(g, axis=0), ddof=1))
@@ -384,7 +384,7 @@ def sobol_indices(stage: dict) -> dict:
 def print_sobol(res: dict) -> None:
     print("\n| index | " + " | ".join(f"{p} Method 2 | {p} Method 1" for p in res) + " |")
     print("| --- |" + " --- | --- |" * len(res))
-    for name in jaxpd.sobol.NAMES:
+    for name in jaxpd.studies.sobol.NAMES:
         for kind in ("S1", "ST"):
             cells = []
             for p in res:

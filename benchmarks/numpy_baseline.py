@@ -1,6 +1,6 @@
 """A careful plain serial NumPy implementation of jaxpd's model: the baseline a user would write.
 
-Same model and algorithm as :func:`jaxpd.simulate` (docs/model.md), one simulation at a time in
+Same model and algorithm as :func:`jaxpd.solve.driver` (docs/model.md), one simulation at a time in
 one process, float64, with a Python loop over relaxation iterations and load steps:
 
 - force law: the state-based linear peridynamic solid with growth, dual-horizon form
@@ -9,7 +9,7 @@ one process, float64, with a Python loop over relaxation iterations and load ste
   configuration with the sizes *before* the increment, frozen while relaxing, measured once more
   before the final relaxation;
 - adaptive dynamic relaxation (Kilic & Madenci 2010, ``Δt = 1``) with the Gershgorin bound of
-  ``jaxpd.forces.stiffness_bound`` (computed once per relaxation) as fictitious density, adaptive
+  ``jaxpd.model.forces.stiffness_bound`` (computed once per relaxation) as fictitious density, adaptive
   damping below ``C_MAX``, and the residual criterion ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``
   checked before every step;
 - load steps GROW (Eq. 8 in ``growth_steps`` equal parts) → DEATH (shrink
@@ -29,7 +29,7 @@ through the general force routine. The arithmetic is that of the general routine
 
 No JAX and no jaxpd is imported: the material constants, the settings, the lattice and the noise
 draws are defined here; :func:`hex_lattice` and :func:`draw_noise` give bit-identical positions
-and noise to ``jaxpd.scene``. :func:`simulate_numpy` also accepts jaxpd's ``Params``, ``Noise``
+and noise to ``jaxpd.model.scene``. :func:`simulate_numpy` also accepts jaxpd's ``Params``, ``Noise``
 and ``Settings`` (it reads their fields by name).
 
 Agreement with jaxpd is limited by the solver, not the model: the adaptive damping of ADR is
@@ -56,7 +56,7 @@ __all__ = [
     "simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "C_MAX",
 ]
 
-C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.adr.C_MAX)
+C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.solve.adr.C_MAX)
 
 
 # --------------------------------------------------------------------------- constants, parameters, scene
@@ -121,7 +121,7 @@ class Noise(NamedTuple):
 
 def hex_lattice(rings: int = 5, r0: float = 5.0) -> np.ndarray:
     """Hexagonal lattice of spacing ``2 r0`` (cells touching), ``rings`` rings around the origin,
-    ordered by ring (as ``jaxpd.scene.hex_lattice``). Returns float64 positions (N, 2) in μm."""
+    ordered by ring (as ``jaxpd.model.packing.hex_lattice``). Returns float64 positions (N, 2) in μm."""
     if isinstance(rings, bool) or not isinstance(rings, (int, np.integer)) or rings < 1:
         raise ValueError(f"rings must be an integer >= 1, got {rings!r}")
     a = 2.0 * r0
@@ -135,7 +135,7 @@ def hex_lattice(rings: int = 5, r0: float = 5.0) -> np.ndarray:
 
 
 def draw_noise(seed: int, n_cells: int, d: float) -> Noise:
-    """ω(r) for seed ``seed`` (as ``jaxpd.scene.draw_noise``, NumPy's PCG64): per-cell U(0, 1)
+    """ω(r) for seed ``seed`` (as ``jaxpd.model.scene.draw_noise``, NumPy's PCG64): per-cell U(0, 1)
     draws for Eq. (8) and a random dying subset of ``round(d N)`` cells."""
     d = float(d)
     if not (0.0 <= d <= 1.0):
@@ -279,7 +279,7 @@ def force_density(y, bonds, material):
 
 def stiffness_bound(y, forces, bonds, material):
     """Gershgorin bound ``max_i Σ_(k,l) |K_(j,i),(k,l)|`` on ``K = −∂L/∂y`` per cell, as in
-    ``jaxpd.forces.stiffness_bound``: ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c`` per
+    ``jaxpd.model.forces.stiffness_bound``: ``∂t_b/∂e_c = 15μ/m δ_bc + 3(3κ − 5μ)/m² ξ_b ξ_c ΔV_c`` per
     owner, ``Σ |∂e_c/∂y| = 2 |û_c|₁``, plus the turning of the bond ``2 |t| (1 − û_i² + |û_1 û_2|)/r``."""
     n, kappa, mu = material.n, material.kappa, material.mu
     w_own, inv_m, xi, dv_k, r = forces.w_own, forces.inv_m, bonds.xi, bonds.dv_k, forces.r
@@ -461,7 +461,7 @@ class _Run:
 
 
 def simulate_numpy(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> dict:
-    """One simulation of the model, as :func:`jaxpd.simulate`, in serial NumPy (float64).
+    """One simulation of the model, as :func:`jaxpd.solve.driver`, in serial NumPy (float64).
 
     ``params``, ``noise`` and ``settings`` may be this module's or jaxpd's (fields read by name).
 

@@ -16,7 +16,7 @@ Synthetic observations from the paper's model on 37 cells (``--rings 3``) at ``d
   and the posterior sd over the prior sd (near 1: not identified).
 
 Passed when the 90% intervals of α cover the true α in 80–97% of the primary observations.
-Every study is a :func:`jaxpd.study.run_study` cache under ``--cache`` (a rerun computes
+Every study is a :func:`jaxpd.studies.runner.run_study` cache under ``--cache`` (a rerun computes
 nothing). Writes ``--out`` (JSON) and ``posterior_coverage.png`` beside it, prints a table.
 """
 
@@ -41,9 +41,10 @@ from matplotlib.figure import Figure  # noqa: E402
 from benchmarks.common import machine  # noqa: E402
 from jaxpd import ParameterError, Settings, Status  # noqa: E402
 from jaxpd.io import save_figure, write_json  # noqa: E402
-from jaxpd.posterior import NAMES, alpha_model, alpha_posterior, joint_design, joint_model, joint_posterior  # noqa: E402
-from jaxpd.surrogate import SeedMeans  # noqa: E402
-from jaxpd.sweeps import cached_study  # noqa: E402
+from jaxpd.inference.observations import joint_design  # noqa: E402
+from jaxpd.inference.posterior import NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
+from jaxpd.studies.seeds import SeedMeans  # noqa: E402
+from jaxpd.studies.sweeps import cached_study  # noqa: E402
 
 DELTA, BETA = 1.08, 0.5
 DS = (0.3, 0.5, 0.7)

@@ -27,7 +27,7 @@ import numpy as np
 
 from common import add_out, write_record
 from jaxpd import Settings
-from jaxpd.surrogate import seed_means
+from jaxpd.inference.surrogate import seed_means
 import tables
 
 DELTA, BETA, D = 1.08, 0.5, 0.5

@@ -2,7 +2,7 @@
 
 Writes ``benchmarks/results/scaling.json`` (or ``--out``) and prints tables:
 
-1. ``neighbours``: one horizon measurement (:func:`jaxpd.neighbours.measure_horizon`) with the
+1. ``neighbours``: one horizon measurement (:func:`jaxpd.model.neighbours.measure_horizon`) with the
    dense method and with the cell list, for one lane and for a batch of lanes (as the load
    steps of a batch are taken), with the scratch memory XLA allocates for each.
 2. ``cells``: whole simulations against the number of cells (hexagonal scenes of ``rings``
@@ -38,18 +38,18 @@ from common import add_out, load_average, timings, write_record
 import jax
 import jax.numpy as jnp
 
-import jaxpd.lane
+import jaxpd.solve.death
 from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs
-from jaxpd.batch import flatten_design
-from jaxpd.neighbours import (
+from jaxpd.solve.batch import flatten_design
+from jaxpd.model.neighbours import (
     CELL_LIST_MIN_CELLS,
     default_capacity,
     measure_horizon,
     uses_cell_list,
 )
-from jaxpd.params import Params
-from jaxpd.scene import hex_lattice, n_cells_for_rings
-from jaxpd.status import Status
+from jaxpd.model.params import Params
+from jaxpd.model.packing import hex_lattice, n_cells_for_rings
+from jaxpd.model.status import Status
 
 
 def _timeit(fn, *args, repeat=5):
@@ -132,11 +132,11 @@ def _transition_seconds(settings, n, delta, alpha, beta, d, seed, repeat):
     try:
         y0 = jnp.asarray(hex_lattice(settings.rings), settings.dtype)
         z = draw_noise(seed, n, d)
-        const = jaxpd.lane.job_consts(Params(np.array([delta]), np.array([alpha]), np.array([beta])),
+        const = jaxpd.solve.death.job_consts(Params(np.array([delta]), np.array([alpha]), np.array([beta])),
                                       np.asarray(z.omega)[None], np.asarray(z.dying)[None], settings.dtype)
         capacity = settings.capacity or default_capacity(n)
-        lane = jax.vmap(lambda c: jaxpd.lane.lane_init(y0, c, 0, settings, capacity))(const)
-        step = jax.jit(jax.vmap(lambda s: jaxpd.lane.lane_transition(s, settings, capacity)))
+        lane = jax.vmap(lambda c: jaxpd.solve.death.lane_init(y0, c, 0, settings, capacity))(const)
+        step = jax.jit(jax.vmap(lambda s: jaxpd.solve.death.lane_transition(s, settings, capacity)))
         return _timeit(step, lane, repeat=repeat)
     except Exception as exc:  # internals changed: report the rest without this split
         print(f"  (transition timing unavailable: {type(exc).__name__}: {exc})", flush=True)
@@ -238,10 +238,10 @@ def bench_lanes(rings, lanes_list, delta, alpha, beta, d, base: Settings):
 
 def bench_dense_vs_cells(rings_list, seed, delta, alpha, beta, d, base: Settings):
     """Whole simulations with the horizon measured densely (``method="dense"`` patched into
-    :mod:`jaxpd.lane`, where every horizon is measured, and compiled under distinct static
+    :mod:`jaxpd.solve.death`, where every horizon is measured, and compiled under distinct static
     settings) against the default cell list."""
     rows = []
-    original = jaxpd.lane.measure_horizon
+    original = jaxpd.solve.death.measure_horizon
     for rings in rings_list:
         n = n_cells_for_rings(rings)
         row = {"rings": rings, "n": n, "seed": seed}
@@ -249,13 +249,13 @@ def bench_dense_vs_cells(rings_list, seed, delta, alpha, beta, d, base: Settings
         dense_settings = dataclasses.replace(cells_settings, max_iterations=base.max_iterations + 1)  # own compile
         for method, settings in (("cells", cells_settings), ("dense", dense_settings)):
             if method == "dense":
-                jaxpd.lane.measure_horizon = lambda *a, **k: original(*a, **k, method="dense")
+                jaxpd.solve.death.measure_horizon = lambda *a, **k: original(*a, **k, method="dense")
             try:
                 _warm_up(n, settings, 1, delta, d)
                 params, noise = _jobs(n, [seed], delta, alpha, beta, d)
                 batch, wall = _run(params, noise, settings, 1)
             finally:
-                jaxpd.lane.measure_horizon = original
+                jaxpd.solve.death.measure_horizon = original
             row[f"{method}_wall_s"] = wall
             row[f"{method}_g"] = float(batch.result.g[0])
             row[f"{method}_dr_iterations"] = int(batch.result.dr_iterations[0])

@@ -56,8 +56,8 @@ import jax
 import jaxpd
 from jaxpd import Settings, Status
 from jaxpd.io import save_figure
-from jaxpd.status import status_counts
-from jaxpd.scene import n_cells_for_rings
+from jaxpd.model.status import status_counts
+from jaxpd.model.packing import n_cells_for_rings
 import tables
 
 # Table 1's box: the centre, the hard corner (strong shrinkage, long horizon, wide sizes), and

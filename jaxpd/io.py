@@ -67,8 +67,8 @@ def save_figure(fig, path, **kwargs):
 
 def check_output_dir(path, name: str = "out") -> Path:
     """Create the output folder ``path`` and make sure a file can be written there, before any
-    work starts. Raises :class:`jaxpd.params.ParameterError` naming ``name`` when it cannot."""
-    from .params import ParameterError
+    work starts. Raises :class:`jaxpd.model.params.ParameterError` naming ``name`` when it cannot."""
+    from .checks import ParameterError
 
     path = Path(path)
     if path.exists() and not path.is_dir():

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import jaxpd
-from jaxpd import Params, Settings, draw_noise, simulate
+from jaxpd import Params, Settings, draw_noise
+from jaxpd import simulate
 
 SMALL = Settings(rings=2)  # 19 cells
 

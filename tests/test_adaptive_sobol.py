@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from jaxpd import ParameterError, Settings
-from jaxpd import adaptive_sobol as ad
-from jaxpd import study as study_module
+from jaxpd.studies import adaptive as ad
+from jaxpd.studies import runner as study_module
 from jaxpd.cli import main
-from jaxpd.sobol import NAMES, sample
+from jaxpd.studies.sobol import NAMES, sample
 
 TINY = Settings(rings=1)  # 7 cells
 
@@ -60,7 +60,7 @@ def test_first_order_indices_come_from_the_combined_estimator():
     """g = x_alpha + x_delta / 2 on every seed: S_alpha = 0.8, and SALib's estimator carries an
     error Janon's does not; the study's Method 1 interval is the combined one, several times
     narrower, and both methods agree with the analytic index within it."""
-    from jaxpd import sobol
+    from jaxpd.studies import sobol
 
     g = _model(256, 4, 0.0)
     res = ad.analyse(g)

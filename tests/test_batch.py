@@ -9,9 +9,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from jaxpd import Noise, Params, Settings, Status, noises_for_seeds, simulate, simulate_batch
-from jaxpd.params import ParameterError
-from jaxpd.study import StudyError, run_study
+from jaxpd import Noise, Params, Settings, Status, noises_for_seeds, simulate_batch
+from jaxpd import simulate
+from jaxpd.model.params import ParameterError
+from jaxpd.studies.runner import StudyError, run_study
 
 TINY = Settings(rings=1)  # 7 cells
 SAMPLES = np.array([[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5],
@@ -47,7 +48,7 @@ def queued():
 
 
 def test_flatten_design_is_seed_major():
-    from jaxpd.batch import flatten_design
+    from jaxpd.solve.batch import flatten_design
 
     noises = noises_for_seeds(SEEDS, 7, 0.5)
     params, noise = flatten_design(SAMPLES, noises)
@@ -172,7 +173,7 @@ def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
         assert jax.process_count() == 2 and jax.process_index() == int(sys.argv[1])
         import numpy as np
         from jaxpd import Settings
-        from jaxpd.study import run_study
+        from jaxpd.studies.runner import run_study
         r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}", chunk_size=4,
                       progress=False, lanes=4)
         print("computed", r.computed_chunks, "of", r.n_chunks)

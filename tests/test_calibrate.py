@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from jaxpd import ParameterError, Settings
-from jaxpd.calibrate import calibrate
-from jaxpd.surrogate import fit_surrogate, seed_means
+from jaxpd.inference.calibrate import calibrate
+from jaxpd.inference.surrogate import fit_surrogate, seed_means
 
 S = Settings(rings=2)
 SEEDS = np.arange(12)
@@ -61,7 +61,7 @@ def test_reachable_range_is_the_simulated_one(means):
 def test_a_surrogate_too_poor_to_calibrate_with_is_refused(means):
     """Seed means that zigzag in alpha (as with very few seeds on a tiny scene): no smooth
     surrogate predicts the held-out points, so there is nothing to calibrate with."""
-    from jaxpd.calibrate import CalibrationError
+    from jaxpd.inference.calibrate import CalibrationError
 
     g = means.g.copy()
     g[1::2] += 0.3

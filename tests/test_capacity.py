@@ -1,9 +1,9 @@
-"""Neighbour slots sized to the scene (jaxpd.simulate.start_capacity, grown_capacity)."""
+"""Neighbour slots sized to the scene (jaxpd.solve.driver.start_capacity, grown_capacity)."""
 
 import numpy as np
 
 from jaxpd import Params, Settings, hex_lattice
-from jaxpd.simulate import _most_within, grown_capacity, start_capacity
+from jaxpd.solve.driver import _most_within, grown_capacity, start_capacity
 
 
 def test_start_capacity_is_the_packings_partners_plus_a_margin():

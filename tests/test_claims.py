@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from jaxpd import Settings
-from jaxpd.study import run_study
+from jaxpd.studies.runner import run_study
 
 TINY = Settings(rings=1)  # 7 cells
 SAMPLES = np.array([[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5],
@@ -25,7 +25,7 @@ def test_two_processes_on_one_folder_compute_every_chunk_once(tmp_path):
     script = textwrap.dedent(f"""
         import json, sys, numpy as np
         from jaxpd import Settings
-        from jaxpd.study import run_study
+        from jaxpd.studies.runner import run_study
         r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}", chunk_size=2,
                       progress=False, workers=1)
         print(json.dumps({{"computed": r.computed_chunks, "complete": r.complete}}))

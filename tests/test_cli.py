@@ -8,7 +8,7 @@ import numpy as np
 
 from jaxpd import draw_noise, save_scene
 from jaxpd.cli import main
-from jaxpd.scene import hex_lattice
+from jaxpd.model.packing import hex_lattice
 
 
 def test_simulate_writes_result_and_picture(tmp_path, capsys):

@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd.deformation import deformation_gradient, deformation_gradient_pairs, population_growth
-from jaxpd.status import Status
+from jaxpd.model.deformation import deformation_gradient, deformation_gradient_pairs, population_growth
+from jaxpd.model.status import Status
 
 VECTORS = Path(__file__).resolve().parent / "data" / "vectors" / "force_law.npz"
 

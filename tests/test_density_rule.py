@@ -5,11 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd import Params, Settings, Status, draw_noise, simulate
-from jaxpd.forces import bonds, force_density, pairwise_stiffness_bound, stiffness_bound
-from jaxpd.neighbours import measure_horizon
-from jaxpd.params import Material, ParameterError
-from jaxpd.scene import hex_lattice
+from jaxpd import Params, Settings, Status, draw_noise
+from jaxpd import simulate
+from jaxpd.model.forces import bonds, force_density, pairwise_stiffness_bound, stiffness_bound
+from jaxpd.model.neighbours import measure_horizon
+from jaxpd.model.params import Material, ParameterError
+from jaxpd.model.packing import hex_lattice
 
 MAT = Material()
 

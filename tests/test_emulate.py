@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import jaxpd  # noqa: F401  (64-bit mode)
-from jaxpd.emulate import KERNELS, fit_gp, gp_mean, gp_predict, gp_sample_paths
-from jaxpd.params import ParameterError
+from jaxpd.inference.gp import KERNELS, fit_gp, gp_mean, gp_predict, gp_sample_paths
+from jaxpd.model.params import ParameterError
 
 BOUNDS = [[1.0, 2.0], [-1.0, 1.0], [0.0, 10.0]]  # the last input enters nothing
 
@@ -122,7 +122,7 @@ def test_prediction_refuses_the_wrong_width(fitted):
 
 def test_leave_one_out_equals_refitting_without_the_point(fitted):
     """Eq. 5.12 against the explicit computation with the same hyperparameters."""
-    from jaxpd.emulate import GP, _kernel, gp_loo
+    from jaxpd.inference.gp import GP, _kernel, gp_loo
 
     X, gps = fitted
     gp = gps["rbf"]

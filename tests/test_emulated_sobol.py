@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 import jaxpd  # noqa: F401
-from jaxpd import emulated_sobol as es, sobol
+from jaxpd.inference import emulated_sobol as es
+from jaxpd.studies import sobol
 from jaxpd.cli import main
-from jaxpd.params import ParameterError
+from jaxpd.studies.seeds import seed_mean
+from jaxpd.model.params import ParameterError
 
 COEF = np.array([0.3, 1.0, 0.5, 0.0])  # on the unit-scaled δ, α, β, γ: an additive linear model
 
@@ -92,7 +94,7 @@ def test_emulated_method1_carries_the_seed_remainder():
 
 def test_seed_mean_skips_failed_seeds():
     g = np.array([[1.0, np.nan, 3.0], [3.0, 2.0, np.nan]])
-    np.testing.assert_allclose(es.seed_mean(g), [2.0, 2.0, 3.0])
+    np.testing.assert_allclose(seed_mean(g), [2.0, 2.0, 3.0])
 
 
 @pytest.mark.parametrize("kwargs, name", [

@@ -8,9 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd.forces import bonds, cell_volume, force_density, stiffness_bound
-from jaxpd.neighbours import measure_horizon
-from jaxpd.params import Material
+from jaxpd.model.forces import bonds, cell_volume, force_density, stiffness_bound
+from jaxpd.model.neighbours import measure_horizon
+from jaxpd.model.params import Material
 
 MAT = Material()
 VECTORS = Path(__file__).resolve().parent / "data" / "vectors" / "force_law.npz"
@@ -48,7 +48,7 @@ def numpy_force_density(y, g, delta, mat=MAT):
 
 
 def random_scene(seed, rings=2, jitter=1.5, gspread=0.3):
-    from jaxpd.scene import hex_lattice
+    from jaxpd.model.packing import hex_lattice
 
     r = np.random.default_rng(seed)
     y = hex_lattice(rings) + r.normal(scale=jitter, size=(1 + 3 * rings * (rings + 1), 2))

@@ -9,8 +9,9 @@ import time
 
 import numpy as np
 
-from jaxpd import Settings, sobol
-from jaxpd.study import run_study
+from jaxpd import Settings
+from jaxpd.studies import sobol
+from jaxpd.studies.runner import run_study
 
 N, R, RINGS, CHUNK = 16, 4, 1, 8  # 384 simulations of 7 cells in 48 chunks: seconds, not minutes
 

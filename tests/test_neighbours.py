@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd.neighbours import (
+from jaxpd.model.neighbours import (
     CELL_LIST_MIN_CELLS,
     Neighbours,
     default_run_capacity,
@@ -18,8 +18,8 @@ from jaxpd.neighbours import (
     measure_horizon,
     uses_cell_list,
 )
-from jaxpd.params import Material
-from jaxpd.scene import hex_lattice, n_cells_for_rings
+from jaxpd.model.params import Material
+from jaxpd.model.packing import hex_lattice, n_cells_for_rings
 
 R0 = Material().r0
 RINGS = 8  # 217 cells (the cell list's default from 200): 21 x 21 bins, interior, edge and corner
@@ -197,9 +197,10 @@ def test_simulation_with_the_cell_list_equals_the_dense_one(monkeypatch):
     horizon measured densely (compiled apart under distinct static settings)."""
     import importlib
 
-    from jaxpd import Params, Settings, Status, draw_noise, simulate
+    from jaxpd import Params, Settings, Status, draw_noise
+    from jaxpd import simulate
 
-    sim = importlib.import_module("jaxpd.lane")
+    sim = importlib.import_module("jaxpd.solve.death")
     noise = draw_noise(0, n_cells_for_rings(8), 0.5)
     params = Params(1.08, 0.5, 0.5)
     cells = simulate(params, noise, Settings(rings=8))

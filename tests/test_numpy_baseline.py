@@ -1,5 +1,5 @@
 """The serial NumPy baseline (benchmarks/numpy_baseline.py): independent of JAX and jaxpd, same
-scene and noise as jaxpd.scene, and the same model as jaxpd.simulate on a 19-cell scene."""
+scene and noise as jaxpd.model.scene, and the same model as jaxpd.solve.driver on a 19-cell scene."""
 
 import importlib.util
 import subprocess
@@ -38,10 +38,10 @@ def test_imports_without_jax():
 
 
 def test_scene_matches_jaxpd(nb):
-    from jaxpd import scene
+    from jaxpd.model import scene
 
     for rings in (1, 2, 5):
-        a, b = nb.hex_lattice(rings, 5.0), scene.hex_lattice(rings, 5.0)
+        a, b = nb.hex_lattice(rings, 5.0), packing.hex_lattice(rings, 5.0)
         assert a.dtype == b.dtype and np.array_equal(a, b)
     for seed, n, d in ((0, 19, 0.5), (7, 91, 0.3), (123, 37, 1.0)):
         a, b = nb.draw_noise(seed, n, d), scene.draw_noise(seed, n, d)
@@ -49,7 +49,8 @@ def test_scene_matches_jaxpd(nb):
 
 
 def test_agrees_with_jaxpd(nb):
-    from jaxpd import Params, Settings, draw_noise, simulate
+    from jaxpd import Params, Settings, draw_noise
+    from jaxpd import simulate
 
     params, settings = Params(1.08, 0.5, 0.5), Settings(rings=2)
     noise = draw_noise(3, 19, 0.5)

@@ -1,4 +1,4 @@
-"""The disordered packing (jaxpd.packing): deterministic per seed, at the lattice's density, no
+"""The disordered packing (jaxpd.model.packing): deterministic per seed, at the lattice's density, no
 overlap beyond contact, its neighbour counts reported, and carried through every layout as part
 of a seed's noise."""
 
@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import jaxpd
-from jaxpd.study import run_study
+from jaxpd.studies.runner import run_study
 from jaxpd import ParameterError, Params, Settings
-from jaxpd.packing import disc_radius, disordered_packing, packing_stats
-from jaxpd.scene import draw_noise, hex_lattice, n_cells_for_rings
+from jaxpd.model.packing import disc_radius, disordered_packing, packing_stats
+from jaxpd.model.scene import draw_noise
+from jaxpd.model.packing import hex_lattice, n_cells_for_rings
 
 R0 = 5.0
 
@@ -72,9 +73,9 @@ def test_refusals():
         disordered_packing(-1, 7)
     noise = draw_noise(0, 7, 0.5, packing="disordered")
     with pytest.raises(ParameterError, match="given twice"):
-        jaxpd.simulate(Params(), noise, Settings(rings=1), positions=hex_lattice(1))
+        jaxpd.solve.driver(Params(), noise, Settings(rings=1), positions=hex_lattice(1))
     with pytest.raises(ParameterError, match="gives every seed its own positions"):
-        jaxpd.simulate(Params(), draw_noise(0, 7, 0.5), Settings(rings=1, packing="disordered"))
+        jaxpd.solve.driver(Params(), draw_noise(0, 7, 0.5), Settings(rings=1, packing="disordered"))
 
 
 def test_a_disordered_seed_runs_on_its_own_packing_in_every_layout():
@@ -91,7 +92,7 @@ def test_a_disordered_seed_runs_on_its_own_packing_in_every_layout():
     # each seed starts from its own packing: the reference positions are that packing
     for r in range(2):
         ref = np.asarray(cores.result.reference_positions)[r, 0]
-        one = jaxpd.simulate(Params(1.08, 0.6, 0.5), noises.select(r), settings)
+        one = jaxpd.solve.driver(Params(1.08, 0.6, 0.5), noises.select(r), settings)
         assert float(one.g) == float(np.asarray(cores.result.g)[r, 0])
         assert np.asarray(one.reference_positions).shape == ref.shape
     # and the same ω on the lattice gives another g

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from jaxpd import ParameterError, Params, Settings, draw_noise, hex_lattice, load_scene, simulate
-from jaxpd.scene import Noise
+from jaxpd import ParameterError, Params, Settings, draw_noise, hex_lattice, load_scene
+from jaxpd import simulate
+from jaxpd.model.scene import Noise
 
 
 @pytest.mark.parametrize(
@@ -79,7 +80,7 @@ def test_malformed_scene_files(tmp_path):
 
 
 def test_shrink_steps():
-    from jaxpd.params import shrink_steps
+    from jaxpd.model.params import shrink_steps
 
     # (1 − 0.02)^n = α: n load steps from size 1, fewer from a smaller start
     np.testing.assert_allclose(shrink_steps(0.98 ** 7, -0.02), 7.0)

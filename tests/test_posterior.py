@@ -11,12 +11,14 @@ import pytest
 from scipy.stats import multivariate_normal, norm
 
 from jaxpd import ParameterError, Settings
-from jaxpd.calibrate import calibrate
+from jaxpd.inference.calibrate import calibrate
 from jaxpd.cli import main
-from jaxpd.posterior import (Posterior, alpha_model, alpha_posterior, check_posterior_args, grid_posterior,
-                             joint_model, joint_posterior, log_likelihood)
-from jaxpd.sampler import R_HAT_LIMIT, metropolis, mixed
-from jaxpd.surrogate import SeedMeans, seed_means, seed_spread
+from jaxpd.inference.observations import check_posterior_args
+from jaxpd.inference.posterior import (Posterior, alpha_model, alpha_posterior, grid_posterior, joint_model,
+                                       joint_posterior, log_likelihood)
+from jaxpd.inference.mcmc import R_HAT_LIMIT, metropolis, mixed
+from jaxpd.inference.surrogate import seed_means
+from jaxpd.studies.seeds import SeedMeans, seed_spread
 
 S = Settings(rings=2)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxpd.cli import main
-from jaxpd.scene import hex_lattice
+from jaxpd.model.packing import hex_lattice
 
 OMEGA, DYING = np.full(7, 0.5), np.arange(7) < 3
 

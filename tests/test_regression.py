@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxpd import Settings, noises_for_seeds, simulate_batch, sobol
+from jaxpd import Settings, noises_for_seeds, simulate_batch
+from jaxpd.studies import sobol
 
 STORED = Path(__file__).resolve().parent / "data" / "g_before_fast_path_rings2.json"
 

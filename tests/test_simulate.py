@@ -5,8 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd import Noise, Params, Settings, Status, draw_noise, hex_lattice, simulate
-from jaxpd.deformation import population_growth
+from jaxpd import Noise, Params, Settings, Status, draw_noise, hex_lattice
+from jaxpd import simulate
+from jaxpd.model.deformation import population_growth
 
 from conftest import SMALL
 
@@ -127,8 +128,8 @@ def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
     assert check_status_consistent(r) is Status.CONVERGED
     assert float(r.g) < 0.0
     # the rule itself: the first death load step keeps the bond between two touching dying cells
-    from jaxpd.lane import lane_init, lane_transition
-    from jaxpd.state import DEATH, JobConst
+    from jaxpd.solve.death import lane_init, lane_transition
+    from jaxpd.solve.state import DEATH, JobConst
 
     y = jnp.asarray(hex_lattice(1))
     dying = jnp.zeros(7, bool).at[jnp.array([0, 1])].set(True)

@@ -1,4 +1,4 @@
-"""The Sobol analysis (jaxpd.sobol) on synthetic stochastic models with known indices.
+"""The Sobol analysis (jaxpd.studies.sobol) on synthetic stochastic models with known indices.
 
 Each model is g_r(X) = f(X, ω_r): seed r's noise ω_r is drawn once and is the same at every
 sample, as in Algorithm 1, and the dummy γ enters nothing.
@@ -9,8 +9,9 @@ import pytest
 from SALib import ProblemSpec
 
 from jaxpd import ParameterError
-from jaxpd import sobol
-from jaxpd.sobol import D, NAMES
+from jaxpd.figures.sobol import plot_convergence
+from jaxpd.studies import sobol, sobol_study
+from jaxpd.studies.sobol import D, NAMES
 
 LO = np.array([1.01, 0.3, 0.0, 0.0])
 HI = np.array([1.15, 1.0, 1.0, 1.0])
@@ -194,7 +195,7 @@ def test_convergence_and_plot(design, tmp_path):
     with pytest.raises(ValueError):
         sobol.convergence(g, Ns=[2 * N], Rs=[1])
     path = tmp_path / "fig4.png"
-    sobol.plot_convergence(conv, path)
+    plot_convergence(conv, path)
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
 
@@ -215,12 +216,12 @@ def test_table_has_paper_numbers(ishigami, design):
 
 
 def test_run_is_the_study_the_command_line_prints(tmp_path):
-    """sobol.run: the simulations, both methods and the files, returned as written."""
+    """sobol_study.run: the simulations, both methods and the files, returned as written."""
     import json
 
     from jaxpd import Settings
 
-    study = sobol.run(4, 2, 0.5, Settings(rings=1), tmp_path, progress=False)
+    study = sobol_study.run(4, 2, 0.5, Settings(rings=1), tmp_path, progress=False)
     assert study.ok and study.g.shape == study.status.shape == (2, 24) and study.samples.shape == (24, 4)
     assert study.files == (tmp_path / "g.npz", tmp_path / "indices.json", tmp_path / "convergence.png")
     assert all(f.exists() for f in study.files)

@@ -9,11 +9,14 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxpd import ParameterError, Params, Settings, draw_noise, sweeps
-from jaxpd.animate import animate
+from jaxpd import ParameterError, Params, Settings, draw_noise
+from jaxpd.studies import sweeps
+from jaxpd.figures.animation import animate
 from jaxpd.cli import main
 from jaxpd.io import to_jsonable
-from jaxpd.surrogate import fit_surrogate, seed_stats
+from jaxpd.inference.surrogate import fit_surrogate
+from jaxpd.studies.seeds import seed_stats
+from jaxpd.model.deformation import a1, a2
 
 SETTINGS = Settings(rings=2)  # 19 cells
 SEEDS = 6
@@ -58,9 +61,9 @@ def test_alpha_one_stays_near_a1(fig6):
     c = fig6.curves[1.0]
     d = c.x
     assert np.all(c.n_ok == SEEDS)
-    assert np.all(np.abs(c.mean - sweeps.a1(d)) < 0.05)
+    assert np.all(np.abs(c.mean - a1(d)) < 0.05)
     # much nearer A1 than A2 at every d, and below alpha = 0.5's curve
-    assert np.all(np.abs(c.mean - sweeps.a1(d)) < 0.25 * np.abs(sweeps.a2(d)))
+    assert np.all(np.abs(c.mean - a1(d)) < 0.25 * np.abs(a2(d)))
     assert np.all(fig6.curves[0.5].mean < c.mean)
 
 
@@ -102,15 +105,16 @@ def test_rerun_computes_nothing(fig5, fig6, cache):
 
 
 def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
-    from jaxpd import study
+    from jaxpd.studies import fingerprint
 
-    names = {p.name for p in study.physics_modules()}
-    assert {"adr.py", "forces.py", "lane.py", "queue.py", "simulate.py", "__init__.py"} <= names
-    assert not names & {f"{m}.py" for m in study.NOT_PHYSICS}
+    paths = {p.relative_to(p.parents[1]).as_posix() for p in fingerprint.physics_modules()}
+    assert {"solve/adr.py", "model/forces.py", "solve/death.py", "solve/wide_queue.py", "solve/driver.py",
+            "model/weights.py", "model/__init__.py"} <= paths
+    assert {p.split("/")[0] for p in paths} == {"model", "solve"}  # studies, inference, figures, cli are not physics
     samples = np.array([[1.08, 0.5, 0.5]])
     before = sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
     assert sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) == before
-    monkeypatch.setattr(sweeps, "code_hash", lambda: "an edited physics module")
+    monkeypatch.setattr(fingerprint, "code_hash", lambda: "an edited physics module")
     assert sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) != before  # recomputes, not refused
 
 

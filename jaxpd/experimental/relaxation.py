@@ -1,59 +1,24 @@
-"""A differentiable relaxation of the paper's model (opt-in through ``Settings``).
+"""The differentiable relaxation of the paper's model: how to ask for it.
 
-Per seed the paper's model gives a ``g`` that is piecewise constant in ``α`` (docs/model.md,
-"Path dependence and multistability"): a dying cell is removed at one load step, and where that step falls jumps with ``α``. Two
-weights, both frozen with the bonds of each relaxation (so forces stay those of a fixed
-elastic network within a relaxation), make every discrete event continuous:
-
-- **removal fade** (``Settings.removal_window = w``): a dying cell of size ``s = 1 + g`` carries
-  ``φ = S((s − α + w/2) / w)``, ``S`` the C¹ smoothstep; it shrinks down to ``α − w/2``, where
-  ``φ = 0`` and its removal changes nothing. A bond ``(j, k)`` is weighted by ``φ_j φ_k``
-  (symmetric, so ``Σ ΔV_j L_j = 0`` still holds).
-- **horizon edge** (``Settings.horizon_edge = ε``): a bond of owner ``j`` at measured distance
-  ``r`` is weighted by ``S((δ*_j − r) / (ε δ*_j))``: new bonds appear gradually.
-
-With ``w = ε = 0`` the weights are 1 and the model is the paper's.
+The relaxation makes every discrete event of a simulation continuous: a dying cell fades out of
+its bonds while ``1 + g`` crosses ``[α − w/2, α + w/2]`` (the removal window ``w``), and new
+bonds enter the horizon over a relative edge ``ε``. The weights themselves are part of the
+model (:mod:`jaxpd.model.weights`), which computes nothing of them unless the settings ask; this
+module only builds those settings. ``calibrate(method="relaxed")`` differentiates through them.
 """
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import dataclasses
 
-from ..neighbours import Neighbours, horizon
+from ..model.params import Settings
 
-__all__ = ["smoothstep", "removal_floor", "fade", "bond_weights"]
-
-
-def smoothstep(x):
-    """``S(x) = 3x² − 2x³`` on ``[0, 1]``, 0 below, 1 above (C¹)."""
-    t = jnp.clip(x, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
+__all__ = ["relaxed_settings"]
 
 
-def removal_floor(alpha, window):
-    """Size at which a dying cell is removed: ``α`` (paper), ``α − w/2`` (relaxed)."""
-    return alpha - 0.5 * window
-
-
-def fade(size, dying, alpha, window):
-    """``φ`` per cell: 1 for survivors (and everywhere when ``window == 0``)."""
-    if window == 0:
-        return jnp.ones_like(size)
-    return jnp.where(dying, smoothstep((size - removal_floor(alpha, window)) / window), 1.0)
-
-
-def bond_weights(y, size_measured, nbrs: Neighbours, phi, delta, r0, edge):
-    """Weights of the owned and dual slots: ``φ_j φ_k`` times the horizon-edge weight of the
-    bond's owner (``j`` for owned slots, the partner for dual ones), measured at ``y`` with the
-    sizes of the horizon measurement."""
-    n = y.shape[0]
-    idx = jnp.minimum(nbrs.idx, n - 1)
-    pair = phi[:, None] * phi[idx]
-    if edge == 0:
-        return pair, pair
-    diff = y[idx] - y[:, None, :]
-    r = jnp.sqrt(jnp.sum(diff * diff, axis=-1))
-    reach = horizon(size_measured, delta, r0)
-    own = smoothstep((reach[:, None] - r) / (edge * reach[:, None]))
-    dual = smoothstep((reach[idx] - r) / (edge * reach[idx]))
-    return pair * own, pair * dual
+def relaxed_settings(settings: Settings = Settings(), *, removal_window: float = 0.1,
+                     horizon_edge: float = 0.05) -> Settings:
+    """``settings`` with the differentiable relaxation switched on (validated): a removal window
+    ``w`` in ``[0, 2)`` (below ``2 α`` of every sample) and a horizon edge ``ε`` in ``[0, 1)``;
+    both 0 give the paper's model back."""
+    return dataclasses.replace(settings, removal_window=removal_window, horizon_edge=horizon_edge).validate()

@@ -1,0 +1,79 @@
+"""The argument-check kit shared by the library and the command line: one way to refuse a bad
+value, before any work starts, with one line that names the parameter and the values allowed.
+
+Every refusal is a :class:`ParameterError` (a ``ValueError``). The command line words the same
+checks with its option names (``--N`` instead of ``N``); the checks themselves live here."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["ParameterError", "is_integer", "is_power_of_two", "check_integer", "check_finite", "check_number",
+           "check_fraction", "check_real", "show"]
+
+
+class ParameterError(ValueError):
+    """A parameter outside its allowed range; the message names the parameter and the range."""
+
+
+def is_integer(value) -> bool:
+    """A Python or NumPy integer, not a bool (``True`` is no count)."""
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
+
+
+def is_power_of_two(value, minimum: int = 1) -> bool:
+    """An integer ``>= minimum`` that is a power of two."""
+    return is_integer(value) and value >= minimum and not value & (value - 1)
+
+
+def check_integer(name: str, value, minimum: int) -> int:
+    """``value`` must be an integer ``>= minimum``; returns it."""
+    if not is_integer(value) or value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def check_finite(name: str, value) -> None:
+    """Every entry of ``value`` must be a finite number."""
+    try:
+        ok = bool(np.all(np.isfinite(np.asarray(value, dtype=float))))
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a finite number, got {value!r}") from None
+    if not ok:
+        raise ParameterError(f"{name} must be a finite number, got {value!r}")
+
+
+def check_number(name: str, value) -> float:
+    """``value`` as a float (a bool, a string or ``None`` is refused)."""
+    try:
+        if isinstance(value, bool):
+            raise ValueError
+        return float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+
+
+def check_fraction(d, name: str = "d") -> float:
+    """The fraction of dying cells: a number in ``[0, 1]``; returns it as a float."""
+    try:
+        d = float(d)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number in [0, 1], got {d!r}") from None
+    if not math.isfinite(d) or not (0.0 <= d <= 1.0):
+        raise ParameterError(f"{name} (fraction of dying cells) must lie in [0, 1], got {d}")
+    return d
+
+
+def check_real(name: str, values) -> np.ndarray:
+    """``values`` as float64, refusing what is not real numbers (strings, complex, objects)."""
+    a = np.asarray(values)
+    if a.dtype.kind not in "iuf":
+        raise ParameterError(f"{name} must hold real numbers, got values of type {a.dtype}")
+    return a.astype(np.float64)
+
+
+def show(a: np.ndarray):
+    """An array in a message: its value when it has one, else its range."""
+    return a.item() if a.size == 1 else f"values in [{a.min()}, {a.max()}]"

@@ -1,0 +1,197 @@
+"""Command line: ``jaxpd simulate | sobol | sweep | animate | calibrate``: the parser and
+:func:`main` (exit codes). What each command does is in :mod:`jaxpd.cli.commands`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _settings_args(p, rings: int | None = None):
+    """The options of :class:`jaxpd.Settings`, with its defaults (``rings`` overrides the lattice's)."""
+    from ..model.params import Settings
+    from ..model.packing import n_cells_for_rings
+
+    s = Settings()
+    rings = s.rings if rings is None else rings
+    p.add_argument("--rings", type=int, default=rings,
+                   help=f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
+    p.add_argument("--packing", choices=("hex", "disordered"), default=s.packing,
+                   help=f"initial population: hex lattice, or every seed its own disordered packing of as many "
+                        f"cells (default {s.packing})")
+    p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
+    p.add_argument("--tol", type=float, default=s.tol,
+                   help=f"relaxation tolerance (default {s.tol:g}, from benchmarks/speed_vs_error.py)")
+    p.add_argument("--max-iterations", type=int, default=s.max_iterations,
+                   help=f"iteration cap per relaxation (default {s.max_iterations})")
+    p.add_argument("--capacity", type=int, default=s.capacity, help="neighbour slots per cell (default: automatic)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default=s.dtype)
+
+
+def _point_args(p):
+    """One simulation's parameters (defaults those of :class:`jaxpd.Params`) and seed (``simulate``, ``animate``)."""
+    from ..model.params import Params
+
+    p.add_argument("--delta", type=float, default=Params().delta, help="horizon factor δ > 1 (Eq. 1)")
+    p.add_argument("--alpha", type=float, default=Params().alpha, help="shrinkage α in (0, 1] (Eq. 7)")
+    p.add_argument("--beta", type=float, default=Params().beta, help="initial size spread β >= 0 (Eq. 8)")
+    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r)")
+
+
+def _layout_args(p):
+    p.add_argument("--layout", choices=("cores", "queue"), default=None,
+                   help="cores: one lean loop per job on every CPU core (default on a CPU); queue: one wide "
+                        "while loop of --lanes lanes per device (default on an accelerator)")
+    p.add_argument("--workers", type=int, default=None, help="layout cores: host threads (default: one per core)")
+    p.add_argument("--lanes", type=int, default=None, help="layout queue: worker lanes per device (picks that layout)")
+
+
+def _parser():
+    from ..model.params import Params
+    from ..studies.runner import CHUNK
+
+    parser = argparse.ArgumentParser(prog="jaxpd", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("simulate", help="one simulation: prints g and writes result.json, population.png")
+    _point_args(p)
+    p.add_argument("--scene", type=Path, default=None, help=".npz with positions, omega, dying (replaces lattice and seed)")
+    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    _settings_args(p)
+
+    p = sub.add_parser("sobol", help="the paper's stochastic Sobol study (Method 2 and Method 1)")
+    p.add_argument("--N", type=int, default=None, help="Saltelli base samples, a power of two (C = 6 N; default 64, "
+                                                       "adaptive: the start, default 16)")
+    p.add_argument("--R", type=int, default=None, help="seeds (repeated stochastic runs; default 8, adaptive: the start, "
+                                                       "default 2)")
+    p.add_argument("--target-ci", default=None, help="adaptive: grow N and R until every targeted index has a 95%% "
+                                                     "interval half-width <= this (needs --budget)")
+    p.add_argument("--budget", default=None, help="adaptive: the most simulations the design may hold")
+    p.add_argument("--targets", nargs="+", default=None, metavar="METHOD.KEY",
+                   help="adaptive: the indices the target covers (default all: method1.S1 method1.ST method2.S1 "
+                        "method2.ST)")
+    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
+    p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help=f"simulations per checkpoint chunk (default {CHUNK}; a resumed study keeps its own)")
+    p.add_argument("--repair", action="store_true", help="recompute damaged checkpoints instead of refusing them")
+    _layout_args(p)
+    p.add_argument("--emulator", action="store_true",
+                   help="emulated indices: simulate only sobol.sample(--train-N) x R, fit Gaussian-process "
+                        "emulators (per seed and of the seed mean), analyse them on sobol.sample(--N-eval), with DGSM")
+    p.add_argument("--train-N", type=int, default=16, help="--emulator: simulated base samples, a power of two")
+    p.add_argument("--N-eval", type=int, default=4096, help="--emulator: emulated base samples, a power of two")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (resumes if rerun; default out/sobol, with --emulator out/sobol_emulated, "
+                        "adaptive out/sobol_adaptive)")
+    _settings_args(p)
+    _sweep_parser(sub)
+    _animate_parser(sub)
+
+    p = sub.add_parser("calibrate", help="fit alpha to observed population shrinkage g (one value or a g(d) curve) "
+                                         "through a surrogate of the seed-mean g")
+    p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
+    p.add_argument("--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations")
+    p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
+    p.add_argument("--delta", type=float, default=Params().delta, help="horizon factor δ (held fixed)")
+    p.add_argument("--beta", type=float, default=Params().beta, help="initial size spread β (held fixed)")
+    p.add_argument("--seeds", type=int, default=64, help="seeds R averaged in the model (default 64)")
+    p.add_argument("--grid", type=int, default=15, help="α values simulated for the surrogate")
+    p.add_argument("--steps", type=int, default=50, help="most optimiser steps")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device")
+    p.add_argument("--posterior", action="store_true", help="also the posterior of α (posterior.json, posterior.png)")
+    p.add_argument("--observed-se", type=float, nargs="+", default=None,
+                   help="measurement standard error of the observed g (one, or one per --d; default none)")
+    p.add_argument("--observed-n", type=int, default=1, help="tissues the observed g averages (default 1)")
+    p.add_argument("--joint", action="store_true", help="with --posterior: the joint posterior of (δ, α, β)")
+    p.add_argument("--design", type=int, default=64, help="with --joint: simulated (δ, α, β) points (default 64)")
+    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder")
+    _settings_args(p)
+    return parser
+
+
+def _folder_args(p, out: str, holds: str, figures: str):
+    """``--out`` (default ``out``, getting ``holds``), ``--figures`` (getting ``figures``) and the
+    settings with a 3-ring lattice (``sweep``, ``animate``)."""
+    holds = f": {holds}" if holds else ""
+    p.add_argument("--out", type=Path, default=Path(out), help=f"output folder{holds} (default {out})")
+    p.add_argument("--figures", type=Path, default=None, help=f"folder for {figures} (default OUT)")
+    _settings_args(p, rings=3)
+
+
+def _sweep_parser(sub):
+    p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against d)")
+    p.add_argument("--figure", choices=("5", "6", "all"), default="all", help="which sweep to run (default all)")
+    p.add_argument("--seeds", type=int, default=4, help="seeds per point (default 4; the paper used 200)")
+    p.add_argument("--seed-start", type=int, default=0, help="first seed (seeds are seed-start … seed-start+seeds-1)")
+    p.add_argument("--alphas", default="0.3:1.0:8", help="Fig. 5 alphas: list or lo:hi:n (default 0.3:1.0:8)")
+    p.add_argument("--deltas", default="1.01,1.08,1.15", help="Fig. 5 upper: deltas (default 1.01,1.08,1.15)")
+    p.add_argument("--betas", default="0,0.5,1", help="Fig. 5 lower: betas (default 0,0.5,1)")
+    p.add_argument("--delta-fixed", type=float, default=1.08, help="Fig. 5 lower: delta (default 1.08)")
+    p.add_argument("--beta-fixed", type=float, default=0.5, help="Fig. 5 upper: beta (default 0.5)")
+    p.add_argument("--ds", default="0.1:0.9:9", help="Fig. 6: dying fractions d (default 0.1:0.9:9)")
+    p.add_argument("--fig6-alphas", default="0.3,0.5,0.7,1.0", help="Fig. 6: alphas (default 0.3,0.5,0.7,1.0)")
+    p.add_argument("--fig6-delta", type=float, default=1.08, help="Fig. 6: delta (default 1.08)")
+    p.add_argument("--fig6-beta", type=float, default=0.5, help="Fig. 6: beta (default 0.5)")
+    p.add_argument("--holdout", type=float, default=0.2, help="fraction of Fig. 6 points held out to test the surrogate")
+    p.add_argument("--chunk-size", type=int, default=1024, help="simulations per checkpoint chunk")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
+    p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
+    _folder_args(p, "out/sweep", "sweep.json, PNGs", "the PNGs")
+    p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
+
+
+def _animate_parser(sub):
+    p = sub.add_parser("animate", help="a GIF of one death process and a before/after picture")
+    _point_args(p)
+    p.add_argument("--frames", type=int, default=24, help="frames of the GIF (default 24; fewer if fewer were recorded)")
+    p.add_argument("--frame-every", type=int, default=1, help="record every k-th death load step (default 1)")
+    p.add_argument("--fps", type=float, default=6.0, help="GIF frames per second (default 6)")
+    p.add_argument("--still", type=int, default=None, help="GIF frame saved as animation_frame.png (default the middle)")
+    _folder_args(p, "out/animate", "", "the GIF and PNGs")
+    p.description = "One simulation recording its relaxed states (Result.frames); nothing is re-run."
+
+
+def main(argv=None) -> int:
+    """Run one command. Exit codes: 0 done; 2 refused (bad input, a checkpoint that is damaged
+    or belongs to another study, an output that cannot be written), with one line naming what is
+    wrong; 3 the computation ran but its result is undefined (everything computed is written);
+    130 interrupted by Ctrl-C (what finished is kept, the message says how to resume)."""
+    args = _parser().parse_args(argv)
+    try:
+        return _run(args)
+    except KeyboardInterrupt as exc:
+        text = str(exc) or "interrupted; nothing half-written was kept"
+        print(f"\njaxpd {args.command}: {text}", file=sys.stderr)
+        return 130
+
+
+def _run(args) -> int:
+    from ..inference.calibrate import CalibrationError
+    from .commands import COMMANDS
+    from ..checks import ParameterError
+    from ..studies.runner import StudyError
+
+    try:
+        return COMMANDS[args.command](args)
+    except (ParameterError, StudyError) as exc:
+        print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except CalibrationError as exc:
+        print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
+        return 3
+    except OSError as exc:  # disk full, permissions, a path that became a file, ...
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"jaxpd {args.command}: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"jaxpd {args.command}: error: out of memory; use a smaller scene (--rings) or fewer parallel "
+              "simulations", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

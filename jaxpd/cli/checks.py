@@ -1,0 +1,93 @@
+"""The argument checks and shared steps of the ``jaxpd`` commands (:mod:`jaxpd.cli.commands`,
+:mod:`jaxpd.cli.sobol`): settings from the options, integer and finite checks, the memory
+estimate, output folders, value lists and CSV observations. Each refusal raises
+:class:`jaxpd.ParameterError` with one line naming the option."""
+
+from __future__ import annotations
+from ..checks import ParameterError, check_finite, check_integer
+
+
+def _settings(args):
+    from ..model.params import Settings
+
+    return Settings(
+        g_inc=args.g_inc, tol=args.tol, max_iterations=args.max_iterations,
+        capacity=args.capacity, rings=args.rings, packing=args.packing, dtype=args.dtype,
+    ).validate()
+
+
+def _integer(args, name: str, minimum: int):
+    """``--name`` (attribute ``name`` with ``-`` as ``_``) must be an integer >= ``minimum``."""
+    return check_integer(f"--{name}", getattr(args, name.replace("-", "_")), minimum)
+
+
+def _finite(args, name: str):
+    """``--name`` must be a finite number."""
+    value = getattr(args, name.replace("-", "_"))
+    check_finite(f"--{name}", value)
+    return value
+
+
+def _check_memory(n_cells: int, settings, positions=None, *, workers=None, lanes=None, what=None):
+    """Refuse, before anything is built, a scene too large for this machine's memory."""
+    import os
+
+    from ..model.neighbours import default_capacity
+    from ..model.params import check_memory, most_partners
+
+    capacity = settings.capacity or default_capacity(n_cells)
+    if positions is not None:  # crowded scenes get more slots automatically
+        capacity = max(capacity, min(most_partners(positions, settings.material.r0), n_cells - 1))
+    parallel = lanes or workers or os.cpu_count() or 1
+    check_memory(n_cells, capacity, min(parallel, 64),
+                 what=what or ("the scene" if positions is not None else f"--rings {settings.rings}"))
+
+
+def _layout_check(args):
+    for name in ("workers", "lanes"):
+        if getattr(args, name, None) is not None:
+            _integer(args, name, 1)
+
+
+def _out(path, name="out"):
+    from ..io import check_output_dir
+
+    return check_output_dir(path, name)
+
+
+def _values_arg(text: str, name: str):
+    """A list of numbers: ``"0.3,0.5,1"`` or ``"lo:hi:n"`` (``n`` evenly spaced, ends included)."""
+    import numpy as np
+
+    try:
+        if ":" in text:
+            lo, hi, n = text.split(":")
+            if int(n) < 1:
+                raise ValueError
+            return [float(v) for v in np.round(np.linspace(float(lo), float(hi), int(n)), 6)]
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
+
+
+def _read_csv(path):
+    """Observations from a CSV file with a header line ``d,g`` and at least one row of numbers."""
+    import warnings
+
+    import numpy as np
+
+    if not path.is_file():
+        raise ParameterError(f"--csv {path} is not a readable file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty file or a ragged row is an error, not a warning
+            table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+        d, observed = np.atleast_1d(table["d"]), np.atleast_1d(table["g"])
+    except Exception as exc:
+        raise ParameterError(f"--csv {path} must be a CSV file with a header line 'd,g' and rows of numbers "
+                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    if d.size == 0:
+        raise ParameterError(f"--csv {path} holds no observations (a header line 'd,g', then one row per d)")
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(observed))):
+        raise ParameterError(f"--csv {path}: every d and g must be a number (found an empty or non-numeric cell)")
+    return observed, d

@@ -1,0 +1,145 @@
+"""``jaxpd sobol``: the fixed study (:func:`jaxpd.studies.sobol_study.run`), the adaptive one
+(:func:`jaxpd.studies.adaptive.run`) and the emulated one (:func:`jaxpd.inference.emulated_sobol.run`)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .checks import _check_memory, _integer, _layout_check, _out, _settings
+from ..checks import is_power_of_two
+
+__all__ = ["cmd_sobol"]
+
+
+def cmd_sobol(args) -> int:
+    from ..studies import sobol, sobol_study
+    from ..checks import ParameterError
+    from ..checks import check_fraction
+    from ..model.packing import n_cells_for_rings
+    from ..studies.runner import chunk_size_for, stored_chunk_size
+
+    adaptive = args.target_ci is not None or args.budget is not None or args.targets is not None
+    if adaptive and args.emulator:
+        raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
+    if args.out is None:
+        args.out = Path("out/sobol_adaptive" if adaptive else "out/sobol_emulated" if args.emulator else "out/sobol")
+    if adaptive:
+        return _cmd_adaptive_sobol(args)
+    args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
+    settings = _settings(args)
+    _integer(args, "R", 1)
+    _integer(args, "sample-seed", 0)
+    check_fraction(args.d)
+    _layout_check(args)
+    if args.emulator:
+        for name in ("train-N", "N-eval"):
+            value = getattr(args, name.replace("-", "_"))
+            if not is_power_of_two(value, 2):
+                raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
+        args.N = args.train_N
+    n_samples = len(sobol.sample(args.N, seed=args.sample_seed))
+    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    stored = stored_chunk_size(args.out / "study")
+    if args.chunk_size is None:
+        args.chunk_size = chunk_size_for(args.out / "study")
+    _integer(args, "chunk-size", 1)
+    if stored is not None and stored != args.chunk_size:
+        raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
+                             f"{stored}; leave --chunk-size out to resume it, or use a new --out")
+    _out(args.out)
+    if args.emulator:
+        return _sobol_emulated(args, settings, n_samples)
+    print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
+          f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
+    study = sobol_study.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
+                      chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                      repair=args.repair)
+    n_failed = study.record["n_failed"]
+    by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
+    failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
+    if not study.ok:
+        print(f"{failed_text}; wrote {args.out / 'indices.json'} and {args.out / 'g.npz'} (g and status of every "
+              "simulation)")
+        print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(study.undefined)}", file=sys.stderr)
+        return 3
+    if study.convergence_skipped is not None:
+        print(f"convergence plot skipped: {study.convergence_skipped}")
+    print(sobol.table(study.method1, study.method2))
+    print(f"{failed_text} (left out, not averaged in)")
+    print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
+    return 0
+
+
+def _cmd_adaptive_sobol(args) -> int:
+    """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run`."""
+    from ..studies import adaptive as ad
+    from ..checks import ParameterError
+    from ..checks import check_fraction
+    from ..model.packing import n_cells_for_rings
+    from ..studies.sobol import table
+
+    for name in ("target-ci", "budget"):
+        if getattr(args, name.replace("-", "_")) is None:
+            raise ParameterError(f"--{name} is missing: the adaptive study needs both --target-ci and --budget")
+    N0, R0 = 16 if args.N is None else args.N, 2 if args.R is None else args.R
+    targets = ad.TARGETS if args.targets is None else tuple(args.targets)
+    settings = _settings(args)
+    H, budget, targets = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True)
+    _integer(args, "sample-seed", 0)
+    check_fraction(args.d)
+    _layout_check(args)
+    if args.chunk_size is not None:
+        _integer(args, "chunk-size", 1)
+    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    _out(args.out)
+    print(f"adaptive Sobol study: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations of "
+          f"{settings.rings} rings, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
+    study = ad.run(H, budget, args.d, settings, args.out, N0=N0, R0=R0, targets=targets, sample_seed=args.sample_seed,
+                   chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                   repair=args.repair)
+    rec, last = study.record, study.record["steps"][-1]
+    if last["undefined"]:
+        print(f"jaxpd sobol: error: the Sobol indices are undefined: {last['undefined']}", file=sys.stderr)
+        return 3
+    m1, m2 = ({**last["indices"][m], **{k + "_conf": v for k, v in last["half_widths"][m].items()}}
+              for m in ("method1", "method2"))
+    print(table(m1, m2))
+    print("first-order indices: the minimum-variance mix of SALib's and Janon's estimators "
+          "(jaxpd.studies.sobol.first_order_combined); totals: SALib's")
+    reached = "target reached" if study.reached else "budget reached (the next doubling would exceed --budget)"
+    pred = rec["predicted"]
+    print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, "
+          f"{rec['compute_seconds']:.0f} s of simulation; the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} "
+          f"simulations)")
+    print(f"wrote {study.files[0]} and {study.files[1]}")
+    return 0
+
+
+def _sobol_emulated(args, settings, n_samples) -> int:
+    from ..inference import emulated_sobol as es
+    from ..studies import sobol
+    from ..checks import ParameterError
+
+    print(f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
+          f"simulations of {settings.rings} rings, emulated on N = {args.N_eval}; checkpoints in {args.out}")
+    try:
+        rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
+                     chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                     repair=args.repair)
+    except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
+        print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
+        return 3
+    print(sobol.table(rec["method1"], rec["method2"]))
+    rem, smooth = rec["seed_remainder"], rec["method1_smooth"]["ST"]
+    print(f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
+          f"{rem['share']:.3f} of the variance; without it (R → ∞) T = " +
+          ", ".join(f"{sobol.SYMBOLS[n]} {t:.3f}" for n, t in smooth.items()))
+    v = rec["validation"]
+    print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4f} (95% coverage {v['per_seed_coverage95']:.2f}), "
+          f"seed mean {v['seed_mean']['rmse']:.4f} (coverage {v['seed_mean']['coverage95']:.2f})")
+    print("DGSM bound on T (seed-mean emulator): " + ", ".join(
+        f"{sobol.SYMBOLS[n]} {b:.3f}" for n, b in rec["dgsm"]["method1"]["bound_ST"].items()))
+    print(f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
+          f"{args.out / 'g.npz'}")
+    return 0

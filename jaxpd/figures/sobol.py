@@ -1,0 +1,80 @@
+"""Pictures of Sobol studies: Fig. 4's convergence panels and the adaptive study's trajectory.
+
+Both draw whatever inputs their record names (in its order), so they serve any design; the
+studies pass the symbols for the legend."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..io import save_figure
+
+__all__ = ["plot_convergence", "plot_trajectory"]
+
+COLOURS = {"delta": "tab:blue", "alpha": "tab:red", "beta": "tab:green", "dummy": "tab:grey"}
+
+
+def _names(per_name: dict) -> list[str]:
+    return list(per_name)
+
+
+def _symbol(name: str, symbols: dict | None) -> str:
+    return (symbols or {}).get(name, name)
+
+
+def _colour(name: str, i: int) -> str:
+    """A parameter's colour: Table 1's own, else the i-th of matplotlib's cycle."""
+    return COLOURS.get(name, f"C{i % 10}")
+
+
+def plot_convergence(conv: dict, path, symbols: dict | None = None) -> None:
+    """Two panels like Fig. 4: indices against ``C`` (upper) and against ``R`` (lower); ``S``
+    solid, ``T`` dashed, one colour per parameter (``symbols`` names them in the legend)."""
+    fig = Figure(figsize=(7, 7), constrained_layout=True)
+    axes = fig.subplots(2, 1)
+    for ax, x, key, label in ((axes[0], conv["C"], "by_N", "C"), (axes[1], conv["R"], "by_R", "R")):
+        for i, n in enumerate(_names(conv[key]["S1"])):
+            s = _symbol(n, symbols)
+            ax.plot(x, conv[key]["S1"][n], "-o", ms=3, color=_colour(n, i), label=f"$S_{s}$")
+            ax.plot(x, conv[key]["ST"][n], "--s", ms=3, color=_colour(n, i), label=f"$T_{s}$")
+        ax.set_xlabel(label)
+        ax.set_ylabel("Sobol index")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"convergence in C (R = {conv['R_all']})")
+    axes[1].set_title(f"convergence in R (C = {conv['C_all']})")
+    axes[0].legend(ncol=4, fontsize=8)
+    save_figure(fig, path, dpi=110)
+
+
+def plot_trajectory(record: dict, path, symbols: dict | None = None) -> None:
+    """Half-widths against simulations, log-log: one line per index and method (colour the
+    parameter, solid ``S``/dashed ``T``, circles Method 1/squares Method 2), the target dotted.
+    Zero half-widths (the dummy's) cannot be drawn on a log axis and are left out. ``symbols``
+    names the inputs in the legend (default: their names)."""
+    steps = record["steps"]
+    names = _names(next((s["half_widths"]["method1"]["S1"] for s in steps if s["half_widths"]), {}))
+    sims = np.array([s["simulations"] for s in steps], float)
+    fig = Figure(figsize=(7, 5), constrained_layout=True)
+    ax = fig.subplots()
+    for method, marker in (("method1", "o"), ("method2", "s")):
+        for key, style in (("S1", "-"), ("ST", "--")):
+            for i, n in enumerate(names):
+                hw = np.array([s["half_widths"][method][key][n] if s["half_widths"] else np.nan for s in steps], float)
+                keep = np.isfinite(hw) & (hw > 0)
+                if keep.any():
+                    label = f"{'S' if key == 'S1' else 'T'}$_{_symbol(n, symbols)}$ M{method[-1]}"
+                    ax.plot(sims[keep], hw[keep], style, marker=marker, ms=4, color=_colour(n, i), label=label)
+    ax.axhline(record["target_ci"], color="k", ls=":", label=f"target {record['target_ci']:g}")
+    if len(sims) > 1 and steps[0]["half_widths"]:  # the slope of 1/√(simulations) through the first step's worst
+        first = max(v for m in steps[0]["half_widths"].values() for k in m.values() for v in k.values())
+        ax.plot(sims, first * np.sqrt(sims[0] / sims), color="0.6", lw=0.8, label="∝ 1/√sims")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("simulations (6 N R)")
+    ax.set_ylabel("95% interval half-width")
+    ax.set_title(f"adaptive Sobol study: stopped on {record['reason'] or '…'}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(ncol=3, fontsize=7)
+    save_figure(fig, path, dpi=110)

@@ -1,0 +1,81 @@
+"""Population-scale deformation from cell positions (paper Section 2.2, Eqs. 9–12), and the two
+analytic curves of Eq. (16) that bracket it (A1: dying cells exert no influence; A2: the area
+follows the survivors)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from .status import Status
+
+__all__ = ["Deformation", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "a1", "a2"]
+
+
+class Deformation(NamedTuple):
+    """``F`` (2×2, Eq. 11), ``J = det F`` and ``g = sqrt(J) − 1`` (Eq. 12), and a status code
+    (``Status.CONVERGED`` or why ``g`` is NaN)."""
+
+    F: jnp.ndarray
+    J: jnp.ndarray
+    g: jnp.ndarray
+    status: jnp.ndarray
+
+
+def deformation_gradient(X0, X1, mask):
+    """Eq. (11) ``F = Λ Λ0ᵀ (Λ0 Λ0ᵀ)⁻¹`` over the ``p(p − 1)`` pair vectors of the cells where
+    ``mask`` holds, in O(p): ``Σ_{a≠b} (x_a − x_b)(X_a − X_b)ᵀ = 2p Σ_a (x_a − x̄)(X_a − X̄)ᵀ``.
+
+    Returns ``(F, A)`` with ``A = Λ0 Λ0ᵀ / (2p)`` (to judge singularity)."""
+    w = mask.astype(X0.dtype)
+    p = jnp.maximum(jnp.sum(w), 1.0)
+    c0 = X0 - jnp.sum(w[:, None] * X0, axis=0) / p
+    c1 = X1 - jnp.sum(w[:, None] * X1, axis=0) / p
+    A = jnp.einsum("a,ai,aj->ij", w, c0, c0)
+    B = jnp.einsum("a,ai,aj->ij", w, c1, c0)
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    safe = jnp.where(det != 0, det, 1.0)
+    A_inv = jnp.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / safe
+    return B @ A_inv, A
+
+
+def deformation_gradient_pairs(X0, X1):
+    """Eq. (11) by the direct sum over all ordered pairs (O(p²); for tests)."""
+    L0 = (X0[:, None, :] - X0[None, :, :]).reshape(-1, 2).T
+    L1 = (X1[:, None, :] - X1[None, :, :]).reshape(-1, 2).T
+    return L1 @ L0.T @ jnp.linalg.inv(L0 @ L0.T)
+
+
+def population_growth(X0, X1, mask) -> Deformation:
+    """Eqs. (11)–(12) over the cells where ``mask`` holds, with the degenerate cases reported:
+    fewer than 3 cells, a singular ``Λ0 Λ0ᵀ`` (collinear reference) or ``J <= 0`` give NaN ``g``."""
+    F, A = deformation_gradient(X0, X1, mask)
+    p = jnp.sum(mask)
+    trace = A[0, 0] + A[1, 1]
+    det_a = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    eps = jnp.finfo(X0.dtype).eps
+    singular = det_a <= 1e3 * eps * trace * trace
+    J = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+    status = jnp.where(
+        p < 3,
+        Status.TOO_FEW_SURVIVORS,
+        jnp.where(singular, Status.SINGULAR_REFERENCE,
+                  jnp.where(J > 0, Status.CONVERGED, Status.NONPOSITIVE_JACOBIAN)),
+    ).astype(jnp.int32)
+    ok = status == Status.CONVERGED
+    nan = jnp.asarray(jnp.nan, X0.dtype)
+    g = jnp.where(ok, jnp.sqrt(jnp.where(ok, J, 1.0)) - 1.0, nan)
+    F = jnp.where(p >= 3, F, nan)
+    return Deformation(F=F, J=jnp.where(p >= 3, J, nan), g=g, status=status)
+
+
+def a1(d):
+    """Curve A1 of Eq. (16): dying cells exert no influence, ``g = 0``."""
+    return np.zeros_like(np.asarray(d, dtype=float))
+
+
+def a2(d):
+    """Curve A2 of Eq. (16): population area proportional to the survivors, ``g = sqrt(1 − d) − 1``."""
+    return np.sqrt(1.0 - np.asarray(d, dtype=float)) - 1.0

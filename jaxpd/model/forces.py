@@ -1,0 +1,212 @@
+"""State-based linear peridynamic solid with growth, dual-horizon form (paper Eq. 4, A.3–A.14).
+
+All functions are pure and act on one population over padded neighbour lists
+(:mod:`jaxpd.model.neighbours`). Sizes are stored as ``size = 1 + g`` (radius over ``r0``, Eq. 5).
+Bonds are *owned*: bond ``(j, k)`` with ``k ∈ H_j`` carries the scalar force state ``t_kj``
+of (A.12) computed from ``j``'s dilation and weighted volume; it pulls ``j`` towards ``k`` with
+density ``t_kj ΔV_k`` and ``k`` towards ``j`` with ``t_kj ΔV_j`` (tension attracts), which is
+Eq. (4) with (A.14). The reaction on ``k`` is found by a gather from ``k``'s own list
+(its ``in_dual`` slot for ``j``), never by a scatter.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from .neighbours import Neighbours, gather
+from .params import Material
+
+__all__ = [
+    "cell_volume",
+    "Bonds",
+    "bonds",
+    "influence",
+    "weighted_volume",
+    "dilation",
+    "force_state",
+    "ForceInfo",
+    "force_density",
+    "stiffness_bound",
+    "pairwise_stiffness_bound",
+    "residual",
+]
+
+
+def cell_volume(size, volume0):
+    """(A.3): ``ΔV_j = (1 + g_j)^n ΔV0`` with ``n = 3``."""
+    return size**3 * volume0
+
+
+class Bonds(NamedTuple):
+    """The bonds of one relaxation, frozen with the horizon (docs/model.md, "Horizon timing"): per slot (N, K) the
+    partner ``idx`` (clipped; ``valid`` marks real partners), the force-free length ``xi``
+    (A.4), and the partner volume ``ΔV_k`` (A.3) where ``k ∈ H_j`` (``own``) and where
+    ``k ∈ H'_j`` (``dual``), zero elsewhere. Sizes do not change within a relaxation."""
+
+    idx: jnp.ndarray
+    valid: jnp.ndarray
+    xi: jnp.ndarray
+    own: jnp.ndarray
+    dual: jnp.ndarray
+
+
+def bonds(size, alive, nbrs: Neighbours, material: Material, own_weight=1.0, dual_weight=1.0) -> Bonds:
+    """Freeze the bonds of a relaxation from a measured horizon and the cells' sizes.
+
+    (A.4): ``‖ξ_jk‖ = (1 + g_j) r0 + (1 + g_k) r0``; (A.3): ``ΔV_k = (1 + g_k)^3 ΔV0``.
+    ``own_weight``/``dual_weight`` (per slot) scale the bonds for the differentiable
+    relaxation of the model (:func:`jaxpd.model.weights.relaxation_weights`); 1 in the paper's model."""
+    n = size.shape[0]
+    valid = (nbrs.idx < n) & gather(alive, nbrs.idx, False) & alive[:, None]
+    size_k = gather(size, nbrs.idx, 1.0)
+    dv_k = jnp.where(valid, cell_volume(size_k, material.volume0), 0.0)
+    return Bonds(
+        idx=jnp.minimum(nbrs.idx, n - 1),
+        valid=valid,
+        xi=(size[:, None] + size_k) * material.r0,
+        own=jnp.where(nbrs.in_horizon, dv_k * own_weight, 0.0),
+        dual=jnp.where(nbrs.in_dual, dv_k * dual_weight, 0.0),
+    )
+
+
+def influence(e, xi, s_max):
+    """(A.5)–(A.7): stretch ``s = e / ‖ξ‖``; influence ``ω = γ = 1`` if ``s < s_max``, else 0."""
+    return e < s_max * xi
+
+
+def weighted_volume(w, xi):
+    """(A.8): ``m_j = Σ_{k∈H_j} ω_jk ‖ξ_jk‖² ΔV_k`` with ``w = ω ΔV_k``."""
+    return jnp.sum(w * xi * xi, axis=-1)
+
+
+def _safe_inverse(m):
+    ok = m > 0
+    return jnp.where(ok, 1.0 / jnp.where(ok, m, 1.0), 0.0)
+
+
+def dilation(w, xi, e, m, n=3):
+    """(A.10): ``θ_j = n / m_j Σ_{k∈H_j} ω_jk ‖ξ_jk‖ e_jk ΔV_k`` (``w = ω ΔV_k``); zero for a
+    cell with no bonds."""
+    return n * _safe_inverse(m) * jnp.sum(w * xi * e, axis=-1)
+
+
+def force_state(theta, m, kappa, mu, n=3):
+    """(A.11)–(A.12) as two coefficients of the owner: ``t = ω (A ‖ξ‖ + C e)``.
+
+    ``t = n κ θ / m ω ‖ξ‖ + n (n + 2) μ / m ω e^d`` with ``e^d = e − θ ‖ξ‖ / n`` gives
+    ``A = (n κ − (n + 2) μ) θ / m`` and ``C = n (n + 2) μ / m``; both zero without bonds."""
+    inv_m = _safe_inverse(m)
+    return (n * kappa - (n + 2) * mu) * theta * inv_m, n * (n + 2) * mu * inv_m
+
+
+class ForceInfo(NamedTuple):
+    """Net force density ``L`` (N, 2) of Eq. (4); per cell the dilation ``theta`` (A.10),
+    weighted volume ``m`` (A.8) and bonds ``n_bonds`` (``|H_j|`` with ``ω = 1``); per slot the
+    owned force state ``t_own`` (A.12), the partner-owned one ``t_dual`` (A.13) and the current
+    distance ``r``."""
+
+    L: jnp.ndarray
+    theta: jnp.ndarray
+    m: jnp.ndarray
+    n_bonds: jnp.ndarray
+    t_own: jnp.ndarray
+    t_dual: jnp.ndarray
+    r: jnp.ndarray
+
+
+def force_density(y, b: Bonds, material: Material) -> ForceInfo:
+    """Eq. (4): ``L_j = Σ_{k∈H'_j} f_jk ΔV_k − Σ_{k∈H_j} f_kj ΔV_k`` with (A.9)–(A.14).
+
+    A bond ``k ∈ H_j`` pulls ``j`` towards ``k`` with ``t_kj ΔV_k`` (owner ``j``'s state), a bond
+    ``j ∈ H_k`` with ``t_jk ΔV_k`` (owner ``k``'s state, gathered). Tension attracts. Safe at
+    zero distance (no direction, no NaN in values or gradients) and for cells with no bonds.
+    Coordinates are handled one component at a time, which XLA vectorises far better; the
+    partners' positions and their two force-state coefficients are gathered once each (two
+    gathers per slot, the cost that dominates on a CPU)."""
+    n = material.n
+    y_k = y[b.idx]  # (N, K, 2)
+    d1 = y_k[..., 0] - y[:, None, 0]
+    d2 = y_k[..., 1] - y[:, None, 1]
+    r2 = d1 * d1 + d2 * d2
+    nonzero = b.valid & (r2 > 0)
+    r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
+    inv_r = jnp.where(nonzero, 1.0 / jnp.where(nonzero, r, 1.0), 0.0)
+    e = r - b.xi  # (A.9)
+    intact = influence(e, b.xi, material.s_max)
+    w_own = jnp.where(intact, b.own, 0.0)
+    w_dual = jnp.where(intact, b.dual, 0.0)
+    m = weighted_volume(w_own, b.xi)
+    theta = dilation(w_own, b.xi, e, m, n)
+    a, c = force_state(theta, m, material.kappa, material.mu, n)
+    t_own = jnp.where(w_own > 0, a[:, None] * b.xi + c[:, None] * e, 0.0)
+    ac_k = jnp.stack([a, c], axis=-1)[b.idx]  # the partner's (A, C): its state for the bond it owns
+    t_dual = jnp.where(w_dual > 0, ac_k[..., 0] * b.xi + ac_k[..., 1] * e, 0.0)
+    coef = (w_own * t_own + w_dual * t_dual) * inv_r
+    L = jnp.stack([jnp.sum(coef * d1, axis=-1), jnp.sum(coef * d2, axis=-1)], axis=-1)
+    return ForceInfo(
+        L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own > 0, axis=-1).astype(jnp.int32),
+        t_own=t_own, t_dual=t_dual, r=r,
+    )
+
+
+def _intact_bonds(info: ForceInfo, b: Bonds, material: Material):
+    """What both stiffness bounds need: the distance (1 where it is 0), the owned and dual
+    partner volumes of the intact bonds (A.5–A.7) and ``1/m`` (0 without bonds)."""
+    intact = influence(info.r - b.xi, b.xi, material.s_max) & b.valid
+    return (jnp.where(info.r > 0, info.r, 1.0), jnp.where(intact, b.own, 0.0), jnp.where(intact, b.dual, 0.0),
+            _safe_inverse(info.m))
+
+
+def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
+    """Gershgorin bound ``max_i Σ_(k,l) |K_(j,i),(k,l)|`` on the stiffness ``K = −∂L/∂y`` of the
+    force density, per cell; adaptive dynamic relaxation uses ``λ_jj = ¼`` of it.
+
+    A bond ``b`` at ``j`` with owner ``o`` adds ``w_b t_b û_b`` to ``L_j`` (``w_b`` the partner
+    volume). Its state (A.12) depends on every elongation of ``o``'s horizon,
+    ``∂t_b/∂e_c = C_o δ_bc + B_o ξ_b ξ_c ΔV_c`` with ``C = n(n+2)μ/m`` and
+    ``B = (nκ − (n+2)μ) n/m²``, and ``Σ_(k,l) |∂e_c/∂y_(k,l)| = 2 |û_c|₁``; the turning of the
+    bond adds ``|t_b| · 2 (1 − û_i² + |û_1 û_2|) / r``. Evaluated at the start of a relaxation."""
+    n, kappa, mu = material.n, material.kappa, material.mu
+    r_safe, w_own, w_dual, inv_m = _intact_bonds(info, b, material)
+    u1 = jnp.where(info.r > 0, (y[b.idx, 0] - y[:, None, 0]) / r_safe, 0.0)
+    u2 = jnp.where(info.r > 0, (y[b.idx, 1] - y[:, None, 1]) / r_safe, 0.0)
+    l1 = jnp.abs(u1) + jnp.abs(u2)
+    c = n * (n + 2) * mu * inv_m
+    s_own = jnp.sum(w_own * b.xi * l1, axis=-1)  # Σ_c ξ_c ΔV_c |û_c|₁ over the owner's bonds
+    coupled = jnp.abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * s_own
+    elastic = 2.0 * (w_own * (c[:, None] * l1 + coupled[:, None] * b.xi)
+                     + w_dual * (c[b.idx] * l1 + coupled[b.idx] * b.xi))
+    turning = 2.0 * (w_own * jnp.abs(info.t_own) + w_dual * jnp.abs(info.t_dual)) / r_safe
+    cross = jnp.abs(u1 * u2)
+    row1 = jnp.sum(jnp.abs(u1) * elastic + turning * (1.0 - u1 * u1 + cross), axis=-1)
+    row2 = jnp.sum(jnp.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross), axis=-1)
+    return jnp.maximum(row1, row2)
+
+
+def pairwise_stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
+    """A per-bond bound on the stiffness of the force density, per cell (``λ_jj = ¼`` of it):
+    with ``A_j = n(n+2)μ/m_j``, ``B_j = n|nκ − (n+2)μ|/m_j²`` and ``S_j = Σ_l ω ξ_jl ΔV_l``, every
+    intact bond of owner ``j`` and partner ``k`` adds ``k_jk = 2ω(A_j + B_j ‖ξ_jk‖ S_j) + 2|t_kj|/r``
+    times the other end's volume to both ends. It bounds the same matrix as
+    :func:`stiffness_bound` without its per-component geometry (so it may be smaller or larger
+    cell by cell); ``Settings.density_rule = "pairwise"`` selects it."""
+    n, kappa, mu = material.n, material.kappa, material.mu
+    r_safe, w_own, w_dual, inv_m = _intact_bonds(info, b, material)
+    a = n * (n + 2) * mu * inv_m
+    bb = n * jnp.abs(n * kappa - (n + 2) * mu) * inv_m * inv_m
+    s_sum = jnp.sum(w_own * b.xi, axis=-1)
+    coef = jnp.stack([a, bb, s_sum], axis=-1)[b.idx]  # the partner's (A, B, S)
+    own = 2.0 * (a[:, None] + bb[:, None] * b.xi * s_sum[:, None]) + 2.0 * jnp.abs(info.t_own) / r_safe
+    dual = 2.0 * (coef[..., 0] + coef[..., 1] * b.xi * coef[..., 2]) + 2.0 * jnp.abs(info.t_dual) / r_safe
+    return jnp.sum(w_own * own + w_dual * dual, axis=-1)
+
+
+def residual(L, size, alive, material: Material):
+    """Convergence measure of a relaxation: ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0)`` over alive cells
+    (force on a cell, made dimensionless with the bulk modulus and the reference cell)."""
+    force = cell_volume(size, material.volume0)[:, None] * L
+    norm = jnp.sqrt(jnp.sum(force * force, axis=-1))
+    scale = material.r0 / (material.kappa * material.volume0)
+    return jnp.max(jnp.where(alive, norm, 0.0)) * scale

@@ -1,0 +1,176 @@
+"""Initial packings of the population: the hexagonal lattice and a disordered disc.
+
+The paper does not say how its initial population was made (Section 2.1 places cells of radius
+``r0``; the authors' earlier model grew populations by proliferation). jaxpd offers two
+packings (``Settings.packing``):
+
+``"hex"``
+    the hexagonal lattice of :func:`hex_lattice`, cells touching, the same for every
+    seed;
+``"disordered"``
+    a seeded disordered packing (:func:`disordered_packing`), made as a compact population
+    would be: ``N`` centres drawn uniformly in a disc with the lattice's density of centres (one
+    cell per ``2√3 r0²``, the area of a hexagonal cell of spacing ``2 r0``), then relaxed to
+    mechanical equilibrium (FIRE minimisation) under a contact repulsion that pushes apart
+    cells closer than ``2 r0`` (harmonic in the overlap) and a weak trap that gathers them into
+    one cluster, so that every cell is held by its neighbours; the last overlaps (< 0.5 %) are
+    then relaxed away without the trap. Its randomness is part of the seed's noise ω(r): seed ``r``
+    gives the same packing for every parameter sample (Algorithm 1) and for every ``d``.
+
+The relaxation uses a contact law and not the peridynamic forces of :mod:`jaxpd.model.forces`: the
+packing *is* the reference configuration of the peridynamic bonds, so every packing is at rest
+under them before the growth of Eq. (8). Equal discs that touch at most cannot be disordered at
+the lattice's density (the hexagonal packing is the densest); the compact packing ends at
+about 0.93–0.96 of it (centres per hull area, :func:`hull_density`). A hard wall at the
+lattice's density instead leaves voids and a dense shell of cells on the wall, and cells held
+by one or two neighbours. :func:`packing_stats` reports the density, the smallest centre
+distance, contacts and horizon partners per cell.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ..checks import ParameterError, is_integer
+
+__all__ = ["PACKINGS", "PACKING_STREAM", "n_cells_for_rings", "hex_lattice", "disc_radius", "disordered_packing", "hull_density", "packing_stats"]
+
+PACKINGS = ("hex", "disordered")
+PACKING_STREAM = 1  # spawn key of the packing's random stream, apart from ω and the dying subset
+TRAP = 1e-4  # stiffness of the gathering trap against the contact's 1: overlaps below 0.5 %
+CONTACT_TOL = 1e-9  # FIRE stops when the largest contact force is below this (units of r0)
+MAX_STEPS = 20_000
+
+
+def n_cells_for_rings(rings: int) -> int:
+    """Cells in a hexagon of ``rings`` rings around one cell: ``1 + 3 rings (rings + 1)``."""
+    return 1 + 3 * rings * (rings + 1)
+
+
+def hex_lattice(rings: int = 5, r0: float = 5.0) -> np.ndarray:
+    """Hexagonal lattice of spacing ``2 r0`` (cells touching), ``rings`` rings around the origin.
+
+    Returns float64 positions (N, 2) in μm, ordered by ring."""
+    if not is_integer(rings) or rings < 1:
+        raise ParameterError(f"rings must be an integer >= 1, got {rings!r}")
+    a = 2.0 * r0
+    pts = []
+    for q in range(-rings, rings + 1):
+        for r in range(max(-rings, -q - rings), min(rings, -q + rings) + 1):
+            pts.append((a * (q + r / 2.0), a * (r * np.sqrt(3.0) / 2.0)))
+    pts = np.asarray(pts, dtype=np.float64)
+    order = np.lexsort((np.arctan2(pts[:, 1], pts[:, 0]), np.round(np.hypot(*pts.T), 6)))
+    return pts[order]
+
+
+def disc_radius(n_cells: int, r0: float = 5.0) -> float:
+    """Radius of the disc holding ``n_cells`` centres at the hexagonal lattice's density:
+    ``π R² = N · 2√3 r0²``."""
+    return float(np.sqrt(n_cells * 2.0 * np.sqrt(3.0) * r0 * r0 / np.pi))
+
+
+def _contact_forces(x):
+    """Forces of the contact repulsion in units of ``r0`` (contact distance 2): for every pair
+    closer than 2, ``(2 − |x_ij|) x̂_ij`` pushes them apart."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(x).query_pairs(2.0, output_type="ndarray")
+    f = np.zeros_like(x)
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = x[i] - x[j]
+        dist = np.sqrt(np.sum(d * d, axis=1))
+        push = ((2.0 - dist) / np.maximum(dist, 1e-12))[:, None] * d
+        np.add.at(f, i, push)
+        np.add.at(f, j, -push)
+    return f
+
+
+def _fire(x, trap: float, max_steps: int = MAX_STEPS, tol: float = CONTACT_TOL):
+    """FIRE minimisation (Bitzek et al., PRL 97, 170201, 2006), unit mass, of the contact energy
+    plus a weak harmonic trap ``trap |x|² / 2`` that gathers the cells into one compact cluster.
+    Returns ``(positions, steps)``; ``steps == max_steps`` if not relaxed."""
+    v = np.zeros_like(x)
+    dt, dt_max, a, since = 0.05, 0.5, 0.1, 0
+    for step in range(max_steps):
+        f = _contact_forces(x) - trap * x
+        if np.max(np.abs(f)) < tol:
+            return x, step
+        if float(np.sum(f * v)) > 0:
+            v = (1 - a) * v + a * np.sqrt(np.sum(v * v)) * f / np.sqrt(np.sum(f * f))
+            since += 1
+            if since > 5:
+                dt, a = min(dt * 1.1, dt_max), a * 0.99
+        else:
+            v[:] = 0.0
+            dt, a, since = dt * 0.5, 0.1, 0
+        v = v + dt * f
+        x = x + dt * v
+    return x, max_steps
+
+
+def disordered_packing(seed: int, n_cells: int, r0: float = 5.0) -> np.ndarray:
+    """The disordered packing of seed ``seed`` (module docstring): positions (N, 2) in μm,
+    float64, ordered by distance from the centre. Deterministic per seed; its random stream is
+    spawned apart from the seed's ω and dying draws (:data:`PACKING_STREAM`). Packings already
+    made are kept (a study asks for the same seed at every ``d``)."""
+    out = _disordered_packing(seed, n_cells, r0)
+    return out.copy()
+
+
+@functools.lru_cache(maxsize=1024)
+def _disordered_packing(seed, n_cells, r0) -> np.ndarray:
+    if not is_integer(seed) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    if not is_integer(n_cells) or n_cells < 1:
+        raise ParameterError(f"n_cells must be an integer >= 1, got {n_cells!r}")
+    if not (np.isfinite(r0) and r0 > 0):
+        raise ParameterError(f"r0 must be a finite number > 0, got {r0!r}")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(PACKING_STREAM,)))
+    radius = disc_radius(int(n_cells), 1.0)
+    rad = radius * np.sqrt(rng.uniform(0.0, 1.0, n_cells))
+    phi = rng.uniform(0.0, 2.0 * np.pi, n_cells)
+    x, steps = _fire(np.stack([rad * np.cos(phi), rad * np.sin(phi)], axis=1), TRAP)
+    if steps >= MAX_STEPS:  # pragma: no cover - never seen up to 1,000 cells
+        raise RuntimeError(f"the disordered packing of seed {seed} did not relax in {MAX_STEPS} steps")
+    x, _ = _fire(x, 0.0)  # without the trap the last overlaps (< 0.5 %) open: touching at most
+    x = x - np.mean(x, axis=0)
+    x = x - np.mean(x, axis=0)
+    order = np.lexsort((np.arctan2(x[:, 1], x[:, 0]), np.round(np.hypot(*x.T), 9)))
+    return np.ascontiguousarray(x[order] * float(r0))
+
+
+def hull_density(positions, r0: float = 5.0) -> float:
+    """Centres per area of their convex hull, relative to the hexagonal lattice's of as many
+    rings (1 for the lattice itself; boundary cells count alike in both)."""
+    from scipy.spatial import ConvexHull
+
+
+    y = np.asarray(positions, float)
+    rings = int(round((-3 + np.sqrt(9 + 12 * (len(y) - 1))) / 6))
+    lattice = hex_lattice(max(rings, 1), r0)
+    return float((len(y) / ConvexHull(y).volume) / (len(lattice) / ConvexHull(lattice).volume))
+
+
+def packing_stats(positions, r0: float = 5.0, reach: float | None = None) -> dict:
+    """What a packing looks like: its density against the lattice's (:func:`hull_density`),
+    the smallest centre distance over ``2 r0``, the largest
+    overlap ``1 − d_ij / 2 r0``, contacts per cell (neighbours closer than ``2.05 r0``), and,
+    if ``reach`` (a horizon radius in μm) is given, the horizon partners per cell."""
+    y = np.asarray(positions, float)
+    d = np.sqrt(np.sum((y[:, None, :] - y[None, :, :]) ** 2, axis=-1))
+    np.fill_diagonal(d, np.inf)
+    contacts = np.sum(d < 2.05 * r0, axis=1)
+    out = {"n_cells": int(len(y)), "density_vs_lattice": hull_density(y, r0) if len(y) >= 7 else float("nan"),
+           "min_distance_over_2r0": float(np.min(d) / (2 * r0)),
+           "max_overlap": float(max(0.0, 1.0 - np.min(d) / (2 * r0))),
+           "contacts_mean": float(np.mean(contacts)), "contacts_min": int(np.min(contacts)),
+           "contacts_max": int(np.max(contacts)),
+           "contacts_histogram": {int(k): int(v) for k, v in zip(*np.unique(contacts, return_counts=True))}}
+    if reach is not None:
+        partners = np.sum(d < reach, axis=1)
+        out.update(partners_mean=float(np.mean(partners)), partners_min=int(np.min(partners)),
+                   partners_max=int(np.max(partners)))
+    return out

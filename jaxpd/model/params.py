@@ -1,0 +1,247 @@
+"""Material constants, model parameters and solver settings, validated once at the boundary.
+
+Everything here is checked in plain Python *before* any tracing, so a bad value raises a
+:class:`ParameterError` that names the parameter and its allowed range instead of turning into a
+NaN or a hang inside a compiled loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..checks import ParameterError, check_finite, check_integer, show
+
+__all__ = [
+    "Material",
+    "Params",
+    "Settings",
+    "validate_params",
+    "shrink_steps",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Material:
+    """Table A.1: Young's modulus ``E`` (kPa), Poisson ratio ``nu``, cell radius ``r0`` (μm),
+    critical stretch ``s_max``; ``n = 3`` is the dimension of the constitutive law."""
+
+    E: float = 1.0
+    nu: float = 0.45
+    r0: float = 5.0
+    s_max: float = 1.15
+    n: int = 3
+
+    @property
+    def kappa(self) -> float:
+        """Bulk modulus ``E / (3 (1 - 2ν))`` entering (A.12)."""
+        return self.E / (3.0 * (1.0 - 2.0 * self.nu))
+
+    @property
+    def mu(self) -> float:
+        """Shear modulus ``E / (2 (1 + ν))`` entering (A.12)."""
+        return self.E / (2.0 * (1.0 + self.nu))
+
+    @property
+    def volume0(self) -> float:
+        """Reference cell volume ``ΔV0 = 4/3 π r0³`` of (A.3)."""
+        return 4.0 / 3.0 * math.pi * self.r0**3
+
+    def validate(self) -> "Material":
+        check_finite("E", self.E)
+        check_finite("nu", self.nu)
+        check_finite("r0", self.r0)
+        check_finite("s_max", self.s_max)
+        if self.E <= 0:
+            raise ParameterError(f"E must be > 0 (kPa), got {self.E}")
+        if not (-1.0 < self.nu < 0.5):
+            raise ParameterError(f"nu must lie in (-1, 0.5), got {self.nu}")
+        if self.r0 <= 0:
+            raise ParameterError(f"r0 must be > 0 (μm), got {self.r0}")
+        if self.s_max <= 0:
+            raise ParameterError(f"s_max must be > 0, got {self.s_max}")
+        if self.n != 3:
+            raise ParameterError(f"n must be 3 (cells are 3-D objects in (A.3)), got {self.n}")
+        return self
+
+
+class Params(NamedTuple):
+    """The model's epistemic parameters (paper Table 1): horizon factor ``delta`` (Eq. 1),
+    shrinkage ``alpha`` (Eq. 7) and initial size spread ``beta`` (Eq. 8).
+
+    Fields may be Python floats or JAX arrays (traced, batched, differentiated)."""
+
+    delta: float = 1.08
+    alpha: float = 0.5
+    beta: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Everything that fixes the compiled computation (hashable: a static jit argument).
+
+    - ``g_inc``: shrink increment of Eq. (6) per load step (< 0). Part of the model, see README.
+    - ``tol``: relaxation converges when ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``.
+    - ``max_iterations``: cap on the iterations of one relaxation; hitting it is reported.
+    - ``growth_steps``: equal increments in which the initial growth of Eq. (8) is applied.
+    - ``capacity``: neighbour slots per cell (``None``: derived from the scene).
+    - ``rings``: hexagonal rings of the default lattice (used when no positions are given);
+      the disordered packing has as many cells, ``1 + 3 rings (rings + 1)``.
+    - ``packing``: the initial population, ``"hex"`` (the hexagonal lattice, the same for every
+      seed) or ``"disordered"`` (every seed its own disordered packing in a disc at the
+      lattice's density, drawn with its noise: :mod:`jaxpd.model.packing`).
+    - ``dtype``: ``"float64"`` or ``"float32"``.
+    - ``removal_window``: 0 (the paper's model) or the width ``w`` of the differentiable
+      relaxation: dying cells shrink to ``α − w/2`` and fade out of their bonds smoothly while
+      ``1 + g`` crosses ``[α − w/2, α + w/2]`` (experimental: :mod:`jaxpd.experimental.relaxation`).
+    - ``horizon_edge``: 0 (the paper's model) or the relative width ``ε`` of a smooth horizon
+      edge, a bond weight falling from 1 at ``(1 − ε) δ*`` to 0 at ``δ*``, frozen per load step.
+    - ``frames``: record the relaxed population (positions, sizes, alive) at up to ``frames``
+      moments (``Result.frames``): after the initial growth, after every ``frame_every``-th
+      death load step, and, always in the last slot, at the end. 0 records nothing.
+    - ``density_margin``: the fictitious density is ``margin × ¼ ×`` the Gershgorin bound on
+      the stiffness at the start of each relaxation; tension builds up during a relaxation, and
+      with margin 1 seven of ten seeds at (δ, α, β) = (1.15, 0.3, 1) stalled at the iteration cap.
+    - ``density_rule``: the stiffness bound behind the fictitious density: ``"gershgorin"``
+      (the model's: per-component row sums of the stiffness, :func:`jaxpd.model.forces.stiffness_bound`)
+      or ``"pairwise"`` (a per-bond bound added to both ends,
+      :func:`jaxpd.model.forces.pairwise_stiffness_bound`). It changes the relaxation path, so the
+      equilibrium a multistable seed lands in (benchmarks/density_rule.py measures both).
+    - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
+      differentiation of every equilibrium, carried forward through the load steps
+      (:mod:`jaxpd.solve.derivatives` computes it; the README explains what it means for the paper's model).
+    """
+
+    g_inc: float = -0.02
+    tol: float = 1e-7
+    max_iterations: int = 100_000
+    growth_steps: int = 5
+    capacity: int | None = None
+    rings: int = 5
+    packing: str = "hex"
+    dtype: str = "float64"
+    removal_window: float = 0.0
+    horizon_edge: float = 0.0
+    frames: int = 0
+    frame_every: int = 1
+    derivatives: bool = False
+    density_margin: float = 1.5
+    density_rule: str = "gershgorin"
+    material: Material = Material()
+
+    def validate(self) -> "Settings":
+        check_finite("g_inc", self.g_inc)
+        check_finite("tol", self.tol)
+        if not (-1.0 < self.g_inc < 0.0):
+            raise ParameterError(f"g_inc must lie in (-1, 0) (a shrink), got {self.g_inc}")
+        if self.tol <= 0:
+            raise ParameterError(f"tol must be > 0, got {self.tol}")
+        check_integer("max_iterations", self.max_iterations, 1)
+        check_integer("growth_steps", self.growth_steps, 1)
+        check_integer("rings", self.rings, 1)
+        if self.packing not in ("hex", "disordered"):
+            raise ParameterError(f"packing must be 'hex' or 'disordered', got {self.packing!r}")
+        check_integer("frame_every", self.frame_every, 1)
+        check_finite("density_margin", self.density_margin)
+        if self.density_margin < 1.0:
+            raise ParameterError(f"density_margin must be >= 1 (ADR stability), got {self.density_margin}")
+        if self.density_rule not in ("gershgorin", "pairwise"):
+            raise ParameterError(f"density_rule must be 'gershgorin' or 'pairwise', got {self.density_rule!r}")
+        if not isinstance(self.derivatives, bool):
+            raise ParameterError(f"derivatives must be True or False, got {self.derivatives!r}")
+        if self.frames != 0:
+            check_integer("frames", self.frames, 2)
+        if self.capacity is not None:
+            check_integer("capacity", self.capacity, 1)
+        check_finite("removal_window", self.removal_window)
+        check_finite("horizon_edge", self.horizon_edge)
+        if not (0.0 <= self.removal_window < 2.0):
+            raise ParameterError(f"removal_window must lie in [0, 2) (and below 2 alpha), got {self.removal_window}")
+        if not (0.0 <= self.horizon_edge < 1.0):
+            raise ParameterError(f"horizon_edge must lie in [0, 1), got {self.horizon_edge}")
+        if self.dtype not in ("float64", "float32"):
+            raise ParameterError(f"dtype must be 'float64' or 'float32', got {self.dtype!r}")
+        self.material.validate()
+        return self
+
+
+def validate_params(params: Params) -> Params:
+    """Check ``delta > 1``, ``0 < alpha <= 1``, ``beta >= 0`` (all finite, any shape).
+
+    Values must be concrete (call this outside jit); the studies' Table 1 box lies inside."""
+    p = Params(*params)
+    for name in Params._fields:
+        check_finite(name, getattr(p, name))
+    delta, alpha, beta = (np.asarray(v, dtype=float) for v in p)
+    if np.any(delta <= 1.0):
+        raise ParameterError(f"delta must be > 1 (Eq. 1; Table 1 uses 1.01–1.15), got {show(delta)}")
+    if np.any(alpha <= 0.0) or np.any(alpha > 1.0):
+        raise ParameterError(f"alpha must lie in (0, 1] (Eq. 7; Table 1 uses 0.3–1.0), got {show(alpha)}")
+    if np.any(beta < 0.0):
+        raise ParameterError(f"beta must be >= 0 (Eq. 8; Table 1 uses 0–1), got {show(beta)}")
+    return p
+
+
+def shrink_steps(alpha, g_inc: float, size=1.0):
+    """How many load steps a dying cell of size ``size`` (``1 + g``) takes to shrink to ``α`` at
+    ``1 + g_inc`` per step (Eq. 6), as a real number: ``log(α / size) / log(1 + g_inc)``. The
+    host driver orders jobs longest first by it; the animation bounds its frames with it."""
+    return np.log(np.asarray(alpha, float) / size) / np.log1p(g_inc)
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new computation (``MemAvailable``, else physical memory)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+BYTES_PER_SLOT = 96
+"""Estimated bytes per neighbour slot of one running simulation (partner lists, flags, bond
+state, forces and the relaxation's work arrays, with room for the compiler's temporaries)."""
+
+
+def most_partners(positions, r0: float = 5.0) -> int:
+    """An upper bound on the partners of any cell of ``positions``: the cells in the 3×3 block of
+    square bins of side ``4 r0`` around it (``4 r0`` covers a horizon up to ``δ (1 + g) = 2``).
+    Linear in the number of cells, so it is cheap where an exact count would not be."""
+    pos = np.asarray(positions, dtype=float)
+    if len(pos) < 2:
+        return 0
+    bins = np.floor((pos - pos.min(axis=0)) / (4.0 * r0)).astype(np.int64) + 1
+    width = int(bins[:, 1].max()) + 2
+    keys, counts = np.unique(bins[:, 0] * width + bins[:, 1], return_counts=True)
+    block = np.zeros(len(keys), np.int64)
+    for a in (-1, 0, 1):
+        for b in (-1, 0, 1):
+            where = np.clip(np.searchsorted(keys, keys + a * width + b), 0, len(keys) - 1)
+            block += np.where(keys[where] == keys + a * width + b, counts[where], 0)
+    best = int(block.max())
+    return int(best - 1)
+
+
+def check_memory(n_cells: int, capacity: int, parallel: int = 1, *, what: str = "the scene") -> int:
+    """Refuse a computation that cannot fit in memory: ``parallel`` simulations of ``n_cells``
+    cells with ``capacity`` neighbour slots each need about ``BYTES_PER_SLOT`` bytes per slot.
+    Returns the estimate in bytes; raises :class:`ParameterError` with it."""
+    need = int(BYTES_PER_SLOT) * int(n_cells) * (int(capacity) + 8) * max(int(parallel), 1)
+    have = available_memory()
+    if need > 0.8 * have:
+        raise ParameterError(
+            f"{what} needs about {need / 2**30:.3g} GiB ({n_cells} cells × {capacity} neighbour slots × "
+            f"{max(int(parallel), 1)} simulations at a time) but {have / 2**30:.3g} GiB are available; "
+            "use fewer cells (--rings), a sparser scene or fewer parallel simulations")
+    return need

@@ -1,0 +1,122 @@
+"""Initial population and aleatoric noise ω(r) (paper Sections 2.1 and 3.2).
+
+The noise of one seed is drawn *before* the simulation (Algorithm 1) and is an explicit pytree
+that a user can also build by hand, so that every parameter sample sees the same noise.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .packing import PACKINGS, disordered_packing
+from ..checks import ParameterError, check_fraction, check_real, is_integer
+
+__all__ = ["Noise", "draw_noise", "load_scene", "save_scene"]
+
+
+class Noise(NamedTuple):
+    """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8), ``dying``
+    (N,) bool, the cells that undergo cell death, and ``positions`` (N, 2) in μm, the seed's own
+    initial packing (:mod:`jaxpd.model.packing`), or ``None`` for the scene's shared one (the
+    hexagonal lattice, or the positions given to the simulation). Batched noises carry a
+    leading axis on every field."""
+
+    omega: np.ndarray
+    dying: np.ndarray
+    positions: np.ndarray | None = None
+
+    def select(self, index) -> "Noise":
+        """The noise of the jobs (or seeds) ``index`` of a batched noise: every field indexed."""
+        return Noise(*(None if v is None else v[index] for v in self))
+
+
+def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
+    """ω(r) for seed ``seed``: per-cell U(0, 1) draws for Eq. (8) and a random dying subset of
+    ``round(d N)`` cells (nested across ``d``), and for ``packing="disordered"`` the seed's own
+    packing of ``n_cells`` cells of radius ``r0`` (:func:`jaxpd.model.packing.disordered_packing`).
+    The same seed always gives the same noise (NumPy's PCG64)."""
+    check_fraction(d)
+    if packing not in PACKINGS:
+        raise ParameterError(f"packing must be one of {', '.join(PACKINGS)}, got {packing!r}")
+    if not is_integer(seed) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    omega = rng.uniform(0.0, 1.0, size=n_cells)
+    dying = np.zeros(n_cells, dtype=bool)
+    dying[rng.permutation(n_cells)[: int(round(d * n_cells))]] = True
+    positions = disordered_packing(int(seed), int(n_cells), r0) if packing == "disordered" else None
+    return Noise(omega=omega, dying=dying, positions=positions)
+
+
+def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
+    """Validate a scene: positions (N, 2) finite (or (J, N, 2), one packing per job of a batched
+    noise), omega (..., N) in [0, 1], dying (..., N) bool. Returns ``(positions, noise)``; the
+    noise's own ``positions`` field is not checked here (:func:`jaxpd.solve.driver.prepare_scene`
+    moves it into ``positions`` first)."""
+    pos = check_real("positions", positions)
+    if pos.ndim not in (2, 3) or pos.shape[-1] != 2 or pos.shape[-2] < 1:
+        raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1 (or (J, N, 2), one packing "
+                             f"per job), got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ParameterError("positions must be finite numbers")
+    n = pos.shape[-2]
+    omega = check_real("omega", noise.omega)
+    dying = np.asarray(noise.dying)
+    if dying.dtype.kind not in "biuf":
+        raise ParameterError(f"dying must be a boolean array (or 0/1), got values of type {dying.dtype}")
+    if omega.ndim < 1 or omega.shape[-1] != n:
+        raise ParameterError(f"omega must have shape ({n},) to match positions, got {omega.shape}")
+    if pos.ndim == 3 and omega.shape[:-1] != pos.shape[:1]:
+        raise ParameterError(f"positions of shape {pos.shape} need one packing per job of omega {omega.shape}")
+    if not np.all(np.isfinite(omega)) or np.any(omega < 0) or np.any(omega > 1):
+        raise ParameterError("omega (the Eq. 8 draws) must lie in [0, 1]")
+    if dying.shape != omega.shape:
+        raise ParameterError(f"dying must have shape {omega.shape} to match omega, got {dying.shape}")
+    if dying.dtype != bool:
+        if not np.all(np.isin(dying, (0, 1))):
+            raise ParameterError("dying must be a boolean array (or 0/1)")
+        dying = dying.astype(bool)
+    return pos, Noise(omega=omega, dying=dying)
+
+
+def load_scene(path) -> tuple[np.ndarray, Noise]:
+    """Read a scene file (``.npz`` with ``positions`` (N×2, μm), ``omega`` (N), ``dying`` (N))."""
+    try:
+        f = np.load(path, allow_pickle=False)
+        if not isinstance(f, np.lib.npyio.NpzFile):
+            raise ValueError("a single array, not an .npz archive of named arrays")
+    except Exception as exc:  # missing, unreadable, not an npz, ...
+        raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
+    with f:
+        missing = [k for k in ("positions", "omega", "dying") if k not in f.files]
+        if missing:
+            raise ParameterError(
+                f"scene file {path} lacks array(s) {', '.join(missing)}; it needs positions (N×2), "
+                "omega (N) and dying (N)"
+            )
+        try:
+            positions, omega, dying = f["positions"], f["omega"], f["dying"]
+        except ValueError as exc:
+            if "allow_pickle" in str(exc):
+                raise ParameterError(f"scene file {path} holds pickled Python objects, which are never loaded; "
+                                     "save plain number arrays (jaxpd.save_scene)") from None
+            raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
+        except Exception as exc:
+            raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
+    try:
+        n = len(positions) if np.ndim(positions) == 2 else None
+        for name, a in (("omega", omega), ("dying", dying)):
+            if np.ndim(a) != 1 or (n is not None and len(a) != n):
+                raise ParameterError(f"{name} must have shape ({n if n is not None else 'N'},), one value per cell "
+                                     f"of positions, got shape {np.shape(a)}")
+        return check_scene(positions, Noise(omega=omega, dying=dying))
+    except ParameterError as exc:
+        raise ParameterError(f"scene file {path}: {exc}") from None
+
+
+def save_scene(path, positions, noise: Noise) -> None:
+    """Write a scene file that :func:`load_scene` (and ``jaxpd simulate --scene``) reads."""
+    pos, noise = check_scene(positions, noise)
+    np.savez(path, positions=pos, omega=noise.omega, dying=noise.dying)

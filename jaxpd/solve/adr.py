@@ -1,0 +1,66 @@
+"""Adaptive dynamic relaxation (Kilic & Madenci 2010) to static equilibrium, ``Δt = 1``.
+
+``adr_init`` starts a relaxation from positions and a fictitious density ``λ`` (a Gershgorin
+bound on the stiffness, :func:`jaxpd.model.forces.stiffness_bound`, set once per relaxation);
+``adr_step`` takes one damped explicit step from the current force density. Convergence is
+judged by the caller on :func:`jaxpd.model.forces.residual`, so a relaxation is a state of a single
+``lax.while_loop`` that the simulation shares between load steps (and, in a batch, lanes).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["ADRState", "adr_init", "adr_step", "damping", "C_MAX"]
+
+# The adaptive damping coefficient is kept strictly below 2 (critical damping of the
+# lowest mode with Δt = 1).
+C_MAX = 1.999
+
+
+class ADRState(NamedTuple):
+    """``v`` (N, 2) the half-step velocity ``vⁿ⁻½``; ``L_prev`` the previous force density;
+    ``y_start`` the positions at the start of the relaxation (``u = y − y_start``); ``lam`` (N,)
+    the fictitious density; ``it`` the iterations taken in this relaxation."""
+
+    v: jnp.ndarray
+    L_prev: jnp.ndarray
+    y_start: jnp.ndarray
+    lam: jnp.ndarray
+    it: jnp.ndarray
+
+
+def adr_init(y, lam) -> ADRState:
+    """Start a relaxation at ``y``; the fictitious density ``λ`` is algorithmic and held
+    constant under differentiation."""
+    lam = jax.lax.stop_gradient(lam)
+    zeros = jnp.zeros_like(y)
+    safe_lam = jnp.where(lam > 0, lam, 1.0)
+    return ADRState(v=zeros, L_prev=zeros, y_start=y, lam=safe_lam, it=jnp.zeros((), jnp.int32))
+
+
+def damping(y, L, state: ADRState, alive):
+    """``c = 2 sqrt(uᵀ K¹ u / uᵀ u)`` with the local diagonal stiffness
+    ``K¹_ii = −(L_iⁿ − L_iⁿ⁻¹) / (λ_ii v_iⁿ⁻½)``; 0 when the quotient is ≤ 0, below 2."""
+    u = y - state.y_start
+    denom = state.lam[:, None] * state.v
+    ok = alive[:, None] & (denom != 0)
+    k1 = jnp.where(ok, -(L - state.L_prev) / jnp.where(ok, denom, 1.0), 0.0)
+    num = jnp.sum(u * k1 * u)
+    den = jnp.sum(u * u)
+    q = jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 0.0)
+    c = jnp.where(q > 0, 2.0 * jnp.sqrt(jnp.where(q > 0, q, 0.0)), 0.0)
+    return jnp.minimum(c, C_MAX)
+
+
+def adr_step(y, L, state: ADRState, alive):
+    """One step: first ``v½ = L⁰ / (2λ)``, then ``vⁿ⁺½ = ((2 − c) vⁿ⁻½ + 2 Lⁿ/λ) / (2 + c)``;
+    ``yⁿ⁺¹ = yⁿ + vⁿ⁺½``. Removed cells do not move."""
+    a = L / state.lam[:, None]
+    c = damping(y, L, state, alive)
+    v = jnp.where(state.it == 0, 0.5 * a, ((2.0 - c) * state.v + 2.0 * a) / (2.0 + c))
+    v = jnp.where(alive[:, None], v, 0.0)
+    return y + v, state._replace(v=v, L_prev=L, it=state.it + 1)

@@ -1,0 +1,241 @@
+"""One simulation's death process (paper Section 2.1, Appendix A; docs in :mod:`jaxpd.solve.state`).
+
+The lean loop (:func:`advance`) is two nested ``lax.while_loop``: the inner one is nothing but
+adaptive dynamic relaxation (force density, residual, ADR step: :func:`relax`), the outer one
+takes the load-step transition (:func:`lane_transition`: horizon measurement, shrink, removal,
+growth increment, frames, tangents) once per converged relaxation. So every relaxation
+iteration costs what the bare ADR kernel costs, and the rare transitions cost nothing on the
+iterations that do not need them. The wide queue of :mod:`jaxpd.solve.wide_queue` steps many lanes with
+the same :func:`lane_transition`.
+
+The horizon is always measured in the relaxed configuration with the sizes *before* the next
+increment, then frozen while relaxing (docs/model.md, README: the model as implemented).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..model.deformation import population_growth
+from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
+from ..model.neighbours import Neighbours, measure_horizon
+from ..model.params import Params, Settings
+from ..model.weights import relaxation_weights, removal_floor
+from .adr import ADRState, adr_init, adr_step
+from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames,
+                    zero_tangent)
+from ..model.status import Status
+from .derivatives import equilibrium_tangent, growth_derivative
+
+__all__ = ["initial_growth", "job_consts", "begin_relaxation", "lane_init", "size_increment", "record_frame",
+           "lane_transition", "take_transition", "relax", "advance", "results"]
+
+
+def initial_growth(omega, beta):
+    """Eq. (8): ``g0 = (ω β + 1)^(1/3) − 1`` with ``ω ~ U(0, 1)``."""
+    return jnp.cbrt(omega * beta + 1.0) - 1.0
+
+
+def job_consts(params: Params, omega, dying, dtype) -> JobConst:
+    """The constants of jobs (params fields (J,), omega and dying (J, N)): ``g0`` of Eq. (8)
+    and its derivative in β, the dying cells, δ and α."""
+    delta, alpha, beta = (jnp.asarray(v, dtype) for v in params)
+    omega = jnp.asarray(omega, dtype)
+    g0, dg0 = jax.jvp(lambda b: initial_growth(omega, b[:, None]), (beta,), (jnp.ones_like(beta),))
+    return JobConst(g0=g0, dg0_dbeta=dg0, dying=jnp.asarray(dying, bool), delta=delta, alpha=alpha)
+
+
+def begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: JobConst,
+                     settings: Settings) -> tuple[Bonds, ADRState]:
+    """Freeze the bonds of the next relaxation (with the weights of the differentiable
+    relaxation, all 1 in the paper's model) and set its fictitious density
+    ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
+    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, const.alpha, const.delta, settings)
+    b = bonds(size, alive, nbrs, settings.material, w_own, w_dual)
+    info = force_density(y, b, settings.material)
+    bound = pairwise_stiffness_bound if settings.density_rule == "pairwise" else stiffness_bound
+    return b, adr_init(y, 0.25 * settings.density_margin * bound(y, info, b, settings.material))
+
+
+def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> Lane:
+    """A lane at the start of job ``job``: the packing at ``g = 0``, its first relaxation begun."""
+    n = y0.shape[0]
+    dtype = y0.dtype
+    size = jnp.ones(n, dtype)
+    alive = jnp.ones(n, bool)
+    nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
+    i0 = jnp.zeros((), jnp.int32)
+    b, adr = begin_relaxation(y0, size, size, alive, nbrs, const, settings)
+    return Lane(
+        const=const, job=jnp.asarray(job, jnp.int32),
+        y=y0, size=size, alive=alive, bonds=b, adr=adr, y_ref=y0,
+        phase=jnp.where(nbrs.overflow, DONE, GROW).astype(jnp.int32), grow_k=i0, load_steps=i0,
+        relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
+        status=jnp.where(nbrs.overflow, Status.NEIGHBOUR_OVERFLOW, Status.CONVERGED).astype(jnp.int32),
+        max_count=nbrs.max_count.astype(jnp.int32),
+        frames=no_frames(n, settings.frames, dtype), n_frames=i0, size_meas=size,
+        tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype),
+        floppy_modes=jnp.asarray(-1, jnp.int32), pending=jnp.asarray(False),
+    )
+
+
+def size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, more_growth, start_death, alive, k):
+    """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
+    of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
+    ``1 + g ← max((1 + g)(1 + g_inc), α)`` for every alive dying cell, or nothing."""
+    g_inc = jnp.asarray(settings.g_inc, size.dtype)
+    floor = removal_floor(alpha, settings.removal_window)
+    grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
+    shrunk = jnp.where(alive & const.dying, jnp.maximum(size * (1.0 + g_inc), floor), size)
+    return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
+
+
+def record_frame(s: Lane, settings: Settings) -> Lane:
+    """Store the just-relaxed state in the next frame slot (the end always in the last)."""
+    if not settings.frames:
+        return s
+    last = settings.frames - 1
+    growth_done = (s.phase == GROW) & (s.grow_k == settings.growth_steps)
+    death = (s.phase == DEATH) & (s.load_steps % settings.frame_every == 0)
+    final = s.phase == FINAL
+    take = final | ((growth_done | death) & (s.n_frames < last))
+    slot = jnp.where(final, last, jnp.minimum(s.n_frames, last))
+    f = s.frames
+    frames = f._replace(
+        y=jnp.where(take, f.y.at[slot].set(s.y), f.y),
+        size=jnp.where(take, f.size.at[slot].set(s.size), f.size),
+        alive=jnp.where(take, f.alive.at[slot].set(s.alive), f.alive),
+        load_step=jnp.where(take, f.load_step.at[slot].set(s.load_steps), f.load_step),
+    )
+    return s._replace(frames=frames, n_frames=s.n_frames + (take & ~final))
+
+
+def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, jax.Array]:
+    """What a lane does when its relaxation has converged: the next load step (or the end).
+
+    Returns ``(lane, overflow)``: ``overflow`` says that the horizon just measured had more
+    partners than ``capacity`` slots (the caller decides: stop the lane, or keep it pending for
+    more slots); the returned lane's ``max_count`` includes that measurement."""
+    s = record_frame(s, settings)
+    if settings.derivatives:
+        ydot, floppy = equilibrium_tangent(s, settings)
+    else:
+        ydot, floppy = s.tangent.y, s.floppy_modes
+    const = s.const
+    growing = s.phase == GROW
+    more_growth = growing & (s.grow_k < settings.growth_steps)
+    y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
+    floor = removal_floor(const.alpha, settings.removal_window)
+    removed = (s.phase == DEATH) & const.dying & s.alive & (s.size <= floor)
+    alive = s.alive & ~removed
+    dying_left = jnp.any(alive & const.dying)
+    leaving = ~more_growth & (s.phase != FINAL)
+    start_death = leaving & dying_left
+    to_final = leaving & ~dying_left
+    phase = jnp.where(more_growth, GROW, jnp.where(start_death, DEATH, jnp.where(to_final, FINAL, DONE)))
+    done = phase == DONE
+    # (i) the horizon, in the relaxed configuration, with the sizes before the increment
+    nbrs = measure_horizon(s.y, s.size, alive, const.delta, settings.material.r0, capacity)
+    # (ii) the increment: growth (Eq. 8 in equal parts) or shrink (Eq. 6), never below α
+    k = (s.grow_k + 1).astype(s.size.dtype)
+    increment = lambda sz, a, bd: size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
+    size = increment(s.size, const.alpha, jnp.zeros((), s.size.dtype))
+    b, adr = begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
+    tangent = s.tangent
+    if settings.derivatives:
+        eye = jnp.eye(N_DIRECTIONS, dtype=size.dtype)
+        sdot = jnp.stack([jax.jvp(increment, (s.size, const.alpha, jnp.zeros((), size.dtype)),
+                                  (s.tangent.size[p], eye[p, 1], eye[p, 2]))[1] for p in range(N_DIRECTIONS)])
+        tangent = Tangent(size=sdot, size_meas=s.tangent.size, y_meas=ydot, y=ydot,
+                          y_ref=jnp.where(growing & ~more_growth, ydot, s.tangent.y_ref))
+    overflow = nbrs.overflow & ~done
+    lane = s._replace(
+        size=size, alive=alive, bonds=b, adr=adr, y_ref=y_ref, size_meas=s.size, tangent=tangent,
+        floppy_modes=floppy, phase=phase.astype(jnp.int32),
+        grow_k=s.grow_k + more_growth,
+        load_steps=s.load_steps + start_death,
+        relaxations=s.relaxations + ~done,
+        lane_iterations=s.lane_iterations + 1,
+        max_count=jnp.maximum(s.max_count, jnp.where(done, 0, nbrs.max_count)).astype(jnp.int32),
+        pending=jnp.asarray(False),
+    )
+    return lane, overflow
+
+
+def relax(s: Lane, settings: Settings) -> Lane:
+    """Run the lane's relaxation to its end: ADR steps (Kilic & Madenci) with the bonds frozen
+    until the residual is below ``tol`` (then the lane is ``pending`` its transition), the
+    iteration cap is reached (``MAX_ITERATIONS``) or the state is not finite (``NONFINITE``).
+    The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
+    mat = settings.material
+    tol = jnp.asarray(settings.tol, s.y.dtype)
+
+    def measure(y):
+        L = force_density(y, s.bonds, mat).L
+        return L, residual(L, s.size, s.alive, mat)
+
+    def cond(c):
+        _, adr, _, res = c
+        return jnp.isfinite(res) & (res >= tol) & (adr.it < settings.max_iterations)
+
+    def body(c):
+        y, adr, L, _ = c
+        y, adr = adr_step(y, L, adr, s.alive)
+        return (y, adr, *measure(y))
+
+    y, adr, _, res = jax.lax.while_loop(cond, body, (s.y, s.adr, *measure(s.y)))
+    steps = adr.it - s.adr.it
+    finite = jnp.isfinite(res)
+    converged = finite & (res < tol)
+    stop_status = jnp.where(finite, Status.MAX_ITERATIONS, Status.NONFINITE)
+    return s._replace(
+        y=y, adr=adr, iterations=s.iterations + steps, lane_iterations=s.lane_iterations + steps, residual=res,
+        phase=jnp.where(converged, s.phase, DONE).astype(jnp.int32),
+        status=jnp.where(~converged & (s.status == Status.CONVERGED), stop_status, s.status).astype(jnp.int32),
+        pending=converged,
+    )
+
+
+def take_transition(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
+    """:func:`lane_transition`, with what a horizon that overflows ``capacity`` does: with
+    ``resumable`` the lane stops before the transition (still ``pending``, phase unchanged,
+    status ``NEIGHBOUR_OVERFLOW``, ``max_count`` the partners measured), so the host can
+    continue it with more slots; otherwise the lane ends with ``NEIGHBOUR_OVERFLOW``."""
+    new, overflow = lane_transition(s, settings, capacity)
+    if resumable:
+        stopped = s._replace(status=jnp.asarray(Status.NEIGHBOUR_OVERFLOW, jnp.int32), max_count=new.max_count)
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(overflow, a, b), stopped, new)
+    status = jnp.where(overflow & (new.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, new.status)
+    return new._replace(phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32), status=status.astype(jnp.int32))
+
+
+def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
+    """The lean loop: relax, take the transition (:func:`take_transition`), relax, … until the
+    lane is ``DONE`` or stopped for more slots."""
+
+    def body(s):
+        return jax.lax.cond(s.pending, lambda s: take_transition(s, settings, capacity, resumable),
+                            lambda s: relax(s, settings), s)
+
+    return jax.lax.while_loop(lambda s: (s.phase != DONE) & (s.status == Status.CONVERGED), body, s)
+
+
+def results(done, g0, settings: Settings) -> Result:
+    """The :class:`Result` of finished jobs (``done``: per-job fields of :class:`Lane` with a
+    leading job axis: y, y_ref, alive, size, counters, status, frames, tangent): Eqs. (11)–(12)
+    over the survivors, with the status of the run or of the deformation."""
+    dtype = done.y.dtype
+    deform = jax.vmap(population_growth)(done.y_ref, done.y, done.alive)
+    status = jnp.where(done.status == Status.CONVERGED, deform.status, done.status)
+    nan = jnp.asarray(jnp.nan, dtype)
+    return Result(
+        g=jnp.where(status == Status.CONVERGED, deform.g, nan), F=deform.F, J=deform.J,
+        positions=done.y, reference_positions=done.y_ref, alive=done.alive, size=done.size,
+        initial_size=1.0 + g0, load_steps=done.load_steps, relaxations=done.relaxations,
+        dr_iterations=done.iterations, residual=done.residual, status=status.astype(jnp.int32),
+        max_neighbours=done.max_count, lane_iterations=done.lane_iterations, frames=done.frames,
+        dg=growth_derivative(done.y_ref, done.y, done.alive, done.tangent.y_ref, done.tangent.y, status,
+                             settings, dtype),
+        floppy_modes=done.floppy_modes,
+    )
