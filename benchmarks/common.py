@@ -1,6 +1,7 @@
-"""What the benchmark scripts share: the provenance every result carries (machine, versions, the
-command), the ``--out`` option, timings, JSON writing, markdown tables and the missing numbers
-of JSON (``null``) read back as NaN.
+"""What the benchmark scripts share: the provenance every result carries (:func:`provenance`:
+machine, load, versions, the command and the code that ran), the ``--out`` option, timings, JSON
+writing (every script writes its JSON through :func:`write_record`), markdown tables and the
+missing numbers of JSON (``null``) read back as NaN.
 
 A script runs as ``python benchmarks/NAME.py``, which puts this folder first on ``sys.path``
 (``from common import …``); importing this module puts the checkout's root before any installed
@@ -10,9 +11,11 @@ jaxpd, so a script measures the code beside it. jax and jaxpd are imported only 
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,8 +25,12 @@ RESULTS = ROOT / "benchmarks" / "results"
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-__all__ = ["ROOT", "RESULTS", "machine", "versions", "load_average", "command", "provenance", "add_out",
-           "write_record", "timings", "number", "fmt", "markdown_table"]
+__all__ = ["ROOT", "RESULTS", "PROVENANCE", "machine", "versions", "load_average", "command", "code", "provenance",
+           "add_out", "write_record", "timings", "number", "fmt", "markdown_table"]
+
+PROVENANCE = ("machine", "load_average", "jax_version", "jaxlib_version", "numpy_version", "jaxpd_version",
+              "jax_enable_x64", "command", "code")
+"""The keys of :func:`provenance`, in every record :func:`write_record` writes."""
 
 
 def machine() -> dict:
@@ -85,9 +92,33 @@ def command(argv=None) -> str:
     return " ".join(["python", script.as_posix(), *args])
 
 
+def _git(*args) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):  # pragma: no cover - no git
+        return ""
+
+
+@functools.lru_cache(maxsize=None)
+def code() -> dict:
+    """Which code ran: ``physics_sha256``, :func:`jaxpd.studies.fingerprint.code_hash` (the physics
+    modules, the hash every cache key of the benchmarks and studies is built on), the checkout's
+    git ``commit`` and its ``uncommitted_paths`` (``""`` and ``[]`` without git). Read once per
+    process, like the code hash, so every record of one run names the same code."""
+    from jaxpd.studies.fingerprint import code_hash
+
+    dirty = [line[3:] for line in _git("status", "--porcelain").splitlines() if line.strip()]
+    return {"physics_sha256": code_hash(), "commit": _git("rev-parse", "HEAD").strip(), "uncommitted_paths": dirty}
+
+
 def provenance(argv=None) -> dict:
-    """What every result records besides its numbers: ``machine``, the versions, ``command``."""
-    return {"machine": machine(), **versions(), "command": command(argv)}
+    """What every result records besides its numbers (the keys :data:`PROVENANCE`): ``machine``,
+    the ``load_average`` when it is written, the versions, ``jax_enable_x64`` (whether float64 is
+    on), ``command`` and the ``code`` that ran (:func:`code`)."""
+    import jax
+
+    return {"machine": machine(), "load_average": load_average(), **versions(),
+            "jax_enable_x64": bool(jax.config.jax_enable_x64), "command": command(argv), "code": code()}
 
 
 def add_out(parser, default: str, help: str = "JSON output") -> None:
@@ -97,7 +128,8 @@ def add_out(parser, default: str, help: str = "JSON output") -> None:
 
 def write_record(path, record: dict, argv=None) -> Path:
     """``record`` with its :func:`provenance` (the record's own keys win) written atomically as JSON
-    (NaN becomes ``null``, arrays lists: :func:`jaxpd.io.write_json`)."""
+    (NaN becomes ``null``, arrays lists: :func:`jaxpd.io.write_json`). The one way a benchmark
+    writes its JSON, so every result carries the same provenance."""
     from jaxpd.io import write_json
 
     path = write_json(path, provenance(argv) | record)
