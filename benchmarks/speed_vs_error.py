@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import ROOT, RESULTS, load_average, write_record
+from common import RESULTS, code, load_average, write_record
 import jax
 
 import jaxpd
@@ -74,27 +74,6 @@ DEFAULT_G_INC = -0.02
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _code_state() -> dict:
-    """Git commit, uncommitted paths and a hash of the jaxpd sources that ran (the working tree
-    may hold uncommitted changes)."""
-    import hashlib
-    import subprocess
-
-    def run(*cmd):
-        try:
-            return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=10).stdout
-        except Exception:  # pragma: no cover
-            return ""
-
-    h = hashlib.sha256()
-    for f in sorted((ROOT / "jaxpd").glob("*.py")):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    dirty = [line[3:] for line in run("git", "status", "--porcelain").splitlines() if line.strip()]
-    return {"commit": run("git", "rev-parse", "HEAD").strip(), "uncommitted_paths": dirty,
-            "jaxpd_sources_sha256": h.hexdigest()}
 
 
 def _cheap(samples):
@@ -472,14 +451,13 @@ def parse(argv=None):
 def main(argv=None):
     args = parse(argv)
     t_start = time.perf_counter()
-    meta = {"quick": args.quick, "code": _code_state(), "load_average_start": load_average(),
-            "other_processes_may_run": True}
+    code()  # the code that runs is the code now: read before the minutes of simulation, not at the writing
+    meta = {"quick": args.quick, "load_average_start": load_average(), "other_processes_may_run": True}
 
     def write(name, started, part):
         path = args.out / f"{name}.json"
         write_record(path, {"benchmark": name, **meta, "load_average_end": load_average(),
-                            "elapsed_s": time.perf_counter() - started,
-                            "jaxpd_sources_sha256_end": _code_state()["jaxpd_sources_sha256"], **part}, argv)
+                            "elapsed_s": time.perf_counter() - started, **part}, argv)
         print(tables.render_file(name, path=path), flush=True)
 
     if args.part in ("1", "both"):
