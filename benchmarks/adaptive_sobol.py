@@ -32,12 +32,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-import jax  # noqa: E402
-
-from common import machine  # noqa: E402
+from common import write_record  # noqa: E402
 from jaxpd import Settings  # noqa: E402
 from jaxpd.studies import adaptive as ad  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
+from jaxpd.studies.fingerprint import fingerprint  # noqa: E402
 from jaxpd.studies.sobol import NAMES  # noqa: E402
 
 REQUIRED = ("method1.S1", "method1.ST", "method2.S1")  # every Method 1 index, Method 2's first order
@@ -104,7 +102,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=HERE / "results" / "adaptive_sobol.json")
     p.add_argument("--cache", type=Path, default=HERE.parent / "out" / "adaptive_sobol_bench",
-                   help="cache folder of the adaptive study (resumes if rerun)")
+                   help="cache of the adaptive study: a folder in it per N0, R0, d, settings and physics code "
+                        "(resumes if rerun)")
     p.add_argument("--scaling-from", type=Path, default=Path("out/sobol_n128_r4/study"),
                    help="run_study folder of a full study at the same scene (read only); skipped if absent")
     p.add_argument("--predict-ci", type=float, default=0.05)
@@ -118,9 +117,12 @@ def main(argv=None):
     p.add_argument("--skip-study", action="store_true", help="part 1 only")
     args = p.parse_args(argv)
     settings = Settings(rings=args.rings)
-    record = {"command": " ".join([Path(sys.argv[0]).name] + sys.argv[1:]), "machine": machine(),
-              "jax": jax.__version__, "settings": {"rings": args.rings, "d": args.d, "defaults": "Settings()"},
+    record = {"settings": {"rings": args.rings, "d": args.d, "defaults": "Settings()"},
               "paper_simulations": ad.PAPER_SIMULATIONS}
+    # the study's folder is keyed by what its blocks' numbers depend on (not the target or the
+    # budget, so a rerun with a larger one resumes), with the physics code: an edit makes a new one
+    key = fingerprint("adaptive_sobol", args.d, settings, args.N0, args.R0)
+    cache = args.cache / f"N0{args.N0}-R0{args.R0}-{key[:12]}"
     if args.scaling_from.is_dir():
         g = read_study(args.scaling_from)
         record["scaling"] = scaling(g, args.predict_ci) | {"source": str(args.scaling_from)}
@@ -137,10 +139,10 @@ def main(argv=None):
             print(f"\npredicted for ±{args.predict_ci} ({name}): N = {end['N']}, R = {end['R']}, "
                   f"{end['simulations']} simulations ({end['simulations'] / ad.PAPER_SIMULATIONS:.2f} × the paper's "
                   f"{ad.PAPER_SIMULATIONS}); path {[(s['N'], s['R']) for s in path]}")
-        write_json(args.out, record)
+        write_record(args.out, record, argv)
     if not args.skip_study:
         t0 = time.perf_counter()
-        study = ad.run(args.target_ci, args.budget, args.d, settings, args.cache, N0=args.N0, R0=args.R0,
+        study = ad.run(args.target_ci, args.budget, args.d, settings, cache, N0=args.N0, R0=args.R0,
                        targets=args.targets)
         rec = study.record
         record["adaptive"] = rec | {"wall_seconds_this_call": time.perf_counter() - t0}
@@ -168,8 +170,8 @@ def main(argv=None):
                 "max_abs_difference": float(np.nanmax(np.abs(a - b)))}
             print(f"the blocks' g at R = {R}, C = {C} against {args.scaling_from}: "
                   f"{'bit-identical' if record['adaptive']['against_full_study']['identical'] else 'different'}")
-        shutil.copyfile(args.cache / "adaptive.png", args.out.with_suffix(".png"))
-        write_json(args.out, record)
+        shutil.copyfile(cache / "adaptive.png", args.out.with_suffix(".png"))
+        write_record(args.out, record, argv)
 
 
 if __name__ == "__main__":
