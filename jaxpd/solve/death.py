@@ -26,6 +26,7 @@ from .adr import ADRState, adr_init, adr_step
 from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames,
                     zero_tangent)
 from ..model.status import Status
+from .termination import first_failure, relaxation_outcome
 from .derivatives import equilibrium_tangent, growth_derivative
 
 __all__ = ["initial_growth", "job_consts", "begin_relaxation", "lane_init", "size_increment", "record_frame",
@@ -72,7 +73,7 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
         y=y0, size=size, alive=alive, bonds=b, adr=adr, y_ref=y0,
         phase=jnp.where(nbrs.overflow, DONE, GROW).astype(jnp.int32), grow_k=i0, load_steps=i0,
         relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
-        status=jnp.where(nbrs.overflow, Status.NEIGHBOUR_OVERFLOW, Status.CONVERGED).astype(jnp.int32),
+        status=first_failure(jnp.int32(Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, nbrs.overflow),
         max_count=nbrs.max_count.astype(jnp.int32),
         frames=no_frames(n, settings.frames, dtype), n_frames=i0, size_meas=size,
         tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype),
@@ -165,11 +166,10 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
 
 def relax(s: Lane, settings: Settings) -> Lane:
     """Run the lane's relaxation to its end: ADR steps (Kilic & Madenci) with the bonds frozen
-    until the residual is below ``tol`` (then the lane is ``pending`` its transition), the
-    iteration cap is reached (``MAX_ITERATIONS``) or the state is not finite (``NONFINITE``).
+    until it converges (then the lane is ``pending`` its transition) or fails (the iteration cap,
+    a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
     The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
     mat = settings.material
-    tol = jnp.asarray(settings.tol, s.y.dtype)
 
     def measure(y):
         L = force_density(y, s.bonds, mat).L
@@ -177,7 +177,7 @@ def relax(s: Lane, settings: Settings) -> Lane:
 
     def cond(c):
         _, adr, _, res = c
-        return jnp.isfinite(res) & (res >= tol) & (adr.it < settings.max_iterations)
+        return relaxation_outcome(res, adr.it, settings).going_on
 
     def body(c):
         y, adr, L, _ = c
@@ -186,14 +186,12 @@ def relax(s: Lane, settings: Settings) -> Lane:
 
     y, adr, _, res = jax.lax.while_loop(cond, body, (s.y, s.adr, *measure(s.y)))
     steps = adr.it - s.adr.it
-    finite = jnp.isfinite(res)
-    converged = finite & (res < tol)
-    stop_status = jnp.where(finite, Status.MAX_ITERATIONS, Status.NONFINITE)
+    end = relaxation_outcome(res, adr.it, settings)
     return s._replace(
         y=y, adr=adr, iterations=s.iterations + steps, lane_iterations=s.lane_iterations + steps, residual=res,
-        phase=jnp.where(converged, s.phase, DONE).astype(jnp.int32),
-        status=jnp.where(~converged & (s.status == Status.CONVERGED), stop_status, s.status).astype(jnp.int32),
-        pending=converged,
+        phase=jnp.where(end.converged, s.phase, DONE).astype(jnp.int32),
+        status=first_failure(s.status, end.status, end.failed),
+        pending=end.converged,
     )
 
 
@@ -206,8 +204,8 @@ def take_transition(s: Lane, settings: Settings, capacity: int, resumable: bool)
     if resumable:
         stopped = s._replace(status=jnp.asarray(Status.NEIGHBOUR_OVERFLOW, jnp.int32), max_count=new.max_count)
         return jax.tree_util.tree_map(lambda a, b: jnp.where(overflow, a, b), stopped, new)
-    status = jnp.where(overflow & (new.status == Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, new.status)
-    return new._replace(phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32), status=status.astype(jnp.int32))
+    return new._replace(phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32),
+                        status=first_failure(new.status, Status.NEIGHBOUR_OVERFLOW, overflow))
 
 
 def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
@@ -227,7 +225,7 @@ def results(done, g0, settings: Settings) -> Result:
     over the survivors, with the status of the run or of the deformation."""
     dtype = done.y.dtype
     deform = jax.vmap(population_growth)(done.y_ref, done.y, done.alive)
-    status = jnp.where(done.status == Status.CONVERGED, deform.status, done.status)
+    status = first_failure(done.status, deform.status)
     nan = jnp.asarray(jnp.nan, dtype)
     return Result(
         g=jnp.where(status == Status.CONVERGED, deform.g, nan), F=deform.F, J=deform.J,

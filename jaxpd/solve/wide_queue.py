@@ -22,7 +22,7 @@ from .death import job_consts, lane_init, results, take_transition
 from ..model.params import Params, Settings
 from .adr import adr_step
 from .state import DONE, GROW, N_DIRECTIONS, Finished, Lane, no_frames, zero_tangent
-from ..model.status import Status
+from .termination import first_failure, relaxation_outcome
 
 __all__ = ["run_queue", "run_queue_jit", "sharded_queue"]
 
@@ -58,23 +58,19 @@ def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
     L = jax.vmap(lambda y, b: force_density(y, b, mat).L)(s.y, s.bonds)
     res = jax.vmap(lambda L, size, alive: residual(L, size, alive, mat))(L, s.size, s.alive)
     active = s.phase != DONE
-    finite = jnp.isfinite(res)
-    converged = active & finite & (res < settings.tol)
-    capped = active & finite & ~converged & (s.adr.it >= settings.max_iterations)
-    broken = active & ~finite
-    stepping = active & finite & ~converged & ~capped
+    end = relaxation_outcome(res, s.adr.it, settings)
+    converged = active & end.converged
+    failed = active & end.failed
+    stepping = active & end.going_on
     y_new, adr_new = jax.vmap(adr_step)(s.y, L, s.adr, s.alive)
-    stop_status = jnp.where(broken, Status.NONFINITE, Status.MAX_ITERATIONS)
     s = s._replace(
         y=_select(stepping, y_new, s.y),
         adr=_select(stepping, adr_new, s.adr),
         iterations=s.iterations + stepping,
         lane_iterations=s.lane_iterations + stepping,
         residual=jnp.where(active, res, s.residual),
-        phase=jnp.where(capped | broken, DONE, s.phase).astype(jnp.int32),
-        status=jnp.where((capped | broken) & (s.status == Status.CONVERGED), stop_status, s.status).astype(
-            jnp.int32
-        ),
+        phase=jnp.where(failed, DONE, s.phase).astype(jnp.int32),
+        status=first_failure(s.status, end.status, failed),
     )
     move = jax.vmap(lambda lane: take_transition(lane, settings, capacity, resumable=False))  # the host reruns overflows
     return jax.lax.cond(
