@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from jaxpd import draw_noise, save_scene
 from jaxpd.cli import main
@@ -94,3 +95,14 @@ def test_calibrate_with_a_poor_surrogate_says_so_and_exits_3(tmp_path, capsys):
         err = capsys.readouterr().err
         assert "too poor to calibrate with" in err and "Traceback" not in err
     assert not (out / "fit.json").exists()
+
+
+@pytest.mark.parametrize("command", [[], ["simulate"], ["sobol"], ["sweep"], ["animate"], ["calibrate"]])
+def test_help_speaks_to_users(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([*command, "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: jaxpd")
+    for markup in (":func:", ":mod:", ":class:", ":data:", "``", "jaxpd.studies", "jaxpd.solve", "benchmarks/"):
+        assert markup not in text, markup

@@ -1,5 +1,5 @@
-"""Command line: ``jaxpd simulate | sobol | sweep | animate | calibrate``: the parser and
-:func:`main` (exit codes). What each command does is in :mod:`jaxpd.cli.commands`."""
+"""The ``jaxpd`` command line: the parser, ``main`` and its exit codes; what each command does is in
+``jaxpd.cli.commands`` and ``jaxpd.cli.sobol``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,17 @@ import sys
 from pathlib import Path
 
 __all__ = ["main"]
+
+DESCRIPTION = """\
+Simulate how cell death shrinks a tissue: a stochastic peridynamic agent-based model (Lejeune
+et al.), each load step relaxed to equilibrium; g = sqrt(det F) - 1 of the surviving cells.
+Run 'jaxpd COMMAND --help' for a command's options."""
+
+EPILOG = """\
+exit codes: 0 done; 2 refused before any work (a bad option, a damaged or foreign checkpoint, an
+output that cannot be written), with one line naming what is wrong; 3 the computation ran but its
+result is undefined (what was computed is written, the status says why); 130 interrupted by
+Ctrl-C (finished chunks are kept: rerun the same command to resume)."""
 
 
 def _settings_args(p, rings: int | None = None):
@@ -24,7 +35,7 @@ def _settings_args(p, rings: int | None = None):
                         f"cells (default {s.packing})")
     p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
     p.add_argument("--tol", type=float, default=s.tol,
-                   help=f"relaxation tolerance (default {s.tol:g}, from benchmarks/speed_vs_error.py)")
+                   help=f"relaxation tolerance (default {s.tol:g}: where g stops changing, see the accuracy page)")
     p.add_argument("--max-iterations", type=int, default=s.max_iterations,
                    help=f"iteration cap per relaxation (default {s.max_iterations})")
     p.add_argument("--capacity", type=int, default=s.capacity, help="neighbour slots per cell (default: automatic)")
@@ -54,7 +65,8 @@ def _parser():
     from ..model.params import Params
     from ..studies.runner import CHUNK
 
-    parser = argparse.ArgumentParser(prog="jaxpd", description=__doc__)
+    parser = argparse.ArgumentParser(prog="jaxpd", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="one simulation: prints g and writes result.json, population.png")
     _point_args(p)
@@ -80,8 +92,9 @@ def _parser():
     p.add_argument("--repair", action="store_true", help="recompute damaged checkpoints instead of refusing them")
     _layout_args(p)
     p.add_argument("--emulator", action="store_true",
-                   help="emulated indices: simulate only sobol.sample(--train-N) x R, fit Gaussian-process "
-                        "emulators (per seed and of the seed mean), analyse them on sobol.sample(--N-eval), with DGSM")
+                   help="emulated indices: simulate only the Saltelli design of --train-N base points x R seeds, "
+                        "fit Gaussian-process emulators (per seed and of the seed mean), analyse them on a "
+                        "design of --N-eval base points, with DGSM")
     p.add_argument("--train-N", type=int, default=16, help="--emulator: simulated base samples, a power of two")
     p.add_argument("--N-eval", type=int, default=4096, help="--emulator: emulated base samples, a power of two")
     p.add_argument("--out", type=Path, default=None,
