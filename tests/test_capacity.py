@@ -3,7 +3,7 @@
 import numpy as np
 
 from jaxpd import Params, Settings, hex_lattice
-from jaxpd.solve.driver import _most_within, grown_capacity, start_capacity
+from jaxpd.solve.driver import most_within, grown_capacity, start_capacity
 
 
 def test_start_capacity_is_the_packings_partners_plus_a_margin():
@@ -20,7 +20,7 @@ def test_the_tree_count_equals_the_dense_one():
     for reach in (10.5, 14.0, 17.9):
         d = y[:, None, :] - y[None, :, :]
         dense = int(np.max(np.sum(np.sum(d * d, -1) < reach * reach, 1))) - 1
-        assert _most_within(y, reach) == dense
+        assert most_within(y, reach) == dense
 
 
 def test_grown_capacity_rounds_up_and_always_grows():

@@ -122,7 +122,7 @@ def test_prediction_refuses_the_wrong_width(fitted):
 
 def test_leave_one_out_equals_refitting_without_the_point(fitted):
     """Eq. 5.12 against the explicit computation with the same hyperparameters."""
-    from jaxpd.inference.gp import GP, _kernel, gp_loo
+    from jaxpd.inference.gp import GP, covariance, gp_loo
 
     X, gps = fitted
     gp = gps["rbf"]
@@ -130,7 +130,7 @@ def test_leave_one_out_equals_refitting_without_the_point(fitted):
     i = 7
     keep = np.arange(len(X)) != i
     U = gp.U[keep]
-    K = _kernel(U, U, gp.log_ls, gp.log_sf2, gp.matern) + (jnp.exp(gp.log_sn2) + 1e-8) * jnp.eye(len(U))
+    K = covariance(U, U, gp.log_ls, gp.log_sf2, gp.matern) + (jnp.exp(gp.log_sn2) + 1e-8) * jnp.eye(len(U))
     L = jnp.linalg.cholesky(K)
     w = jax.scipy.linalg.cho_solve((L, True), gp.y_std[keep])
     sub = GP(U, L, w, gp.y_std[keep], *gp[4:])

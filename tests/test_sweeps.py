@@ -112,10 +112,10 @@ def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
             "model/weights.py", "model/__init__.py"} <= paths
     assert {p.split("/")[0] for p in paths} == {"model", "solve"}  # studies, inference, figures, cli are not physics
     samples = np.array([[1.08, 0.5, 0.5]])
-    before = sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
-    assert sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) == before
+    before = sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
+    assert sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) == before
     monkeypatch.setattr(fingerprint, "code_hash", lambda: "an edited physics module")
-    assert sweeps._study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) != before  # recomputes, not refused
+    assert sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) != before  # recomputes, not refused
 
 
 def test_sweep_cli_writes_json_and_pictures(tmp_path, fig5, fig6, cache, capsys):

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 
-__all__ = ["GP", "KERNELS", "fit_gp", "gp_mean", "gp_predict", "gp_loo", "gp_sample_paths", "log_marginal_likelihood"]
+__all__ = ["GP", "KERNELS", "covariance", "fit_gp", "gp_mean", "gp_predict", "gp_loo", "gp_sample_paths", "log_marginal_likelihood"]
 
 KERNELS = ("rbf", "matern52")
 _JITTER = 1e-8  # added to the diagonal (standardised units) so that K_y stays positive definite
@@ -80,7 +80,10 @@ def _rho(r2, matern):
     return jnp.where(matern > 0.5, m52, jnp.exp(-0.5 * r2))
 
 
-def _kernel(A, B, log_ls, log_sf2, matern):
+def covariance(A, B, log_ls, log_sf2, matern):
+    """The kernel matrix ``k(A_i, B_j) = σ_f² ρ(‖(A_i − B_j) / ℓ‖²)`` (squared exponential, or
+    Matérn 5/2 when ``matern``) between points in the unit box, with log length scales ``log_ls``
+    and log signal variance ``log_sf2``."""
     ls = jnp.exp(log_ls)
     diff = A[:, None, :] / ls - B[None, :, :] / ls
     return jnp.exp(log_sf2) * _rho(jnp.sum(diff ** 2, axis=-1), matern)
@@ -100,7 +103,7 @@ def log_marginal_likelihood(theta, U, y, matern, fixed_sn2=-1.0, mask=None):
     log_ls, log_sf2, log_sn2 = _clip(theta)
     sn2 = jnp.where(fixed_sn2 >= 0, fixed_sn2, jnp.exp(log_sn2))
     mask = jnp.ones(len(U)) if mask is None else mask
-    K = _kernel(U, U, log_ls, log_sf2, matern) * mask[:, None] * mask[None, :]
+    K = covariance(U, U, log_ls, log_sf2, matern) * mask[:, None] * mask[None, :]
     K = K + jnp.diag(jnp.where(mask > 0, sn2 + _JITTER, 1.0))
     L = jnp.linalg.cholesky(K)
     a = jax.scipy.linalg.cho_solve((L, True), y * mask)
@@ -172,7 +175,7 @@ def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "mate
     log_ls, log_sf2, log_sn2 = _clip(best)
     if noise is not None:
         log_sn2 = jnp.log(jnp.maximum(jnp.asarray(fixed), 1e-300))
-    K = _kernel(U, U, log_ls, log_sf2, matern) + (jnp.exp(log_sn2) + _JITTER) * jnp.eye(n)
+    K = covariance(U, U, log_ls, log_sf2, matern) + (jnp.exp(log_sn2) + _JITTER) * jnp.eye(n)
     L = jnp.linalg.cholesky(K)
     w = jax.scipy.linalg.cho_solve((L, True), ys)
     return GP(U, L, w, ys, log_ls, log_sf2, log_sn2, jnp.asarray(lo), jnp.asarray(width),
@@ -216,7 +219,7 @@ def _scaled(gp: GP, X):
 def gp_mean(gp: GP, X) -> jnp.ndarray:
     """Predictive mean ``m(x)`` (Eq. 2.25) at ``X (m, D)``, in the output's units; differentiable
     in ``X`` (``jax.grad`` of a sum gives the gradient field used by DGSM)."""
-    Ks = _kernel(_scaled(gp, X), gp.U, gp.log_ls, gp.log_sf2, gp.matern)
+    Ks = covariance(_scaled(gp, X), gp.U, gp.log_ls, gp.log_sf2, gp.matern)
     return gp.y_mean + gp.y_scale * (Ks @ gp.w)
 
 
@@ -225,7 +228,7 @@ def gp_predict(gp: GP, X, observed: bool = False):
     function, or with ``observed`` that of a new observation (``+ σ_n²`` and the jitter, as in
     ``K_y``), in the output's units."""
     U = _scaled(gp, X)
-    Ks = _kernel(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
+    Ks = covariance(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
     v = jax.scipy.linalg.solve_triangular(gp.L, Ks.T, lower=True)
     var = jnp.exp(gp.log_sf2) - jnp.sum(v ** 2, axis=0)
     var = jnp.maximum(var, 0.0) + jnp.where(observed, jnp.exp(gp.log_sn2) + _JITTER, 0.0)
@@ -281,5 +284,5 @@ def _path(gp, U, key, n_features):
 
     eps = jnp.sqrt(jnp.exp(gp.log_sn2) + _JITTER) * jax.random.normal(k5, (len(gp.U),))
     coef = jax.scipy.linalg.cho_solve((gp.L, True), gp.y_std - prior(gp.U) - eps)
-    Ks = _kernel(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
+    Ks = covariance(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
     return gp.y_mean + gp.y_scale * (prior(U) + Ks @ coef)

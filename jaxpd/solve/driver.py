@@ -45,7 +45,7 @@ from .state import DONE, DEATH, FINAL, GROW, BatchResult, Finished, Frames, Lane
 from ..model.status import Status
 
 __all__ = ["Result", "Frames", "BatchResult", "simulate", "run_jobs", "prepare_scene", "start_capacity",
-           "grown_capacity", "default_layout", "choose_layout", "default_workers", "LAYOUTS", "GROW", "DEATH", "FINAL", "DONE"]
+           "most_within", "grown_capacity", "default_layout", "choose_layout", "default_workers", "LAYOUTS", "GROW", "DEATH", "FINAL", "DONE"]
 
 LAYOUTS = ("cores", "queue")
 CAPACITY_MARGIN = 2  # slots beyond the partners measured, before rounding up to a multiple of 4
@@ -68,11 +68,11 @@ def start_capacity(positions, params: Params, settings: Settings) -> int:
     size = float(np.cbrt(1.0 + np.max(np.asarray(params.beta, float))))
     reach = float(horizon(size, delta, settings.material.r0))
     packings = np.unique(y.reshape(-1, n * 2), axis=0).reshape(-1, n, 2) if y.ndim == 3 else y[None]
-    most = max(_most_within(p, reach) for p in packings)
+    most = max(most_within(p, reach) for p in packings)
     return int(max(1, min(n - 1, _round_up4(most + CAPACITY_MARGIN))))
 
 
-def _most_within(y, reach: float) -> int:
+def most_within(y, reach: float) -> int:
     """The most other points any point of ``y`` has closer than ``reach``: dense for small
     scenes, a k-d tree (scipy, which SALib brings) from 2,048 points on, O(N log N)."""
     if len(y) <= 2048:

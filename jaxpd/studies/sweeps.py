@@ -47,7 +47,7 @@ from .seeds import seed_stats
 __all__ = [
     "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
     "Curve", "AlphaSweep", "DeathSweep",
-    "sweep_alpha", "sweep_death", "below_a2", "cached_study",
+    "sweep_alpha", "sweep_death", "below_a2", "cached_study", "study_dir",
     "record_alpha", "record_death",
 ]
 
@@ -146,7 +146,9 @@ def _seeds(seeds) -> np.ndarray:
     return s.astype(np.int64)
 
 
-def _study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
+def study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
+    """The folder under ``cache`` of a sweep's study: ``tag`` and the first 12 hex digits of its
+    fingerprint (:func:`jaxpd.studies.fingerprint.fingerprint`); ``None`` without a cache."""
     if cache is None:
         return None
     key = fingerprint(tag, np.round(np.asarray(samples, np.float64), 12), np.asarray(seeds, np.int64), float(d),
@@ -157,7 +159,7 @@ def _study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
 def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=1024, lanes=None, progress=False):
     """:func:`jaxpd.studies.runner.run_study` in a folder under ``cache`` named by ``tag`` and a hash of the
     arguments and of the physics code (``cache=None``: nothing on disk)."""
-    out = _study_dir(cache, tag, samples, seeds, d, settings, chunk_size)
+    out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size)
     return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress)
 
 
