@@ -36,15 +36,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine  # noqa: E402
+from common import write_record  # noqa: E402
 
-import jax  # noqa: E402
-
-import jaxpd  # noqa: E402
 from jaxpd.inference import emulated_sobol as es  # noqa: E402
 from jaxpd.studies import sobol  # noqa: E402
 from jaxpd.inference.gp import fit_gp, gp_predict  # noqa: E402
-from jaxpd.io import write_json  # noqa: E402
 
 
 def _unit(X):
@@ -255,8 +251,6 @@ def main(argv=None) -> int:
 
     keep = ("S1", "S1_conf", "ST", "ST_conf")
     result = {
-        "command": " ".join(["benchmarks/emulator.py"] + (argv if argv is not None else sys.argv[1:])),
-        "machine": machine(), "jax": jax.__version__, "jaxpd": jaxpd.__version__,
         "study": str(args.study), "study_simulations": int(g.size),
         "study_settings": {k: study_record.get(k) for k in ("N", "C", "R", "d", "n_cells", "n_failed")}, "train_simulations": int(g_tr.size),
         "train_N": args.train_N, "jump": args.jump,
@@ -266,9 +260,9 @@ def main(argv=None) -> int:
         "nugget_share_per_seed": nugget,
         "seconds": time.time() - t0,
     }
-    write_json(args.out, result)
+    write_record(args.out, result, argv)
     _plot(args.out.with_suffix(".png"), simulated, rec, em, X_te, g_te, by_R)
-    print(f"\nwrote {args.out} and {args.out.with_suffix('.png')} ({time.time() - t0:.0f} s)")
+    print(f"wrote {args.out.with_suffix('.png')} ({time.time() - t0:.0f} s)")
     return 0
 
 
