@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, write_record  # noqa: E402  (puts the checkout first on sys.path)
 
 import jax  # noqa: E402
 
@@ -38,9 +38,8 @@ jax.config.update("jax_enable_x64", True)
 
 from matplotlib.figure import Figure  # noqa: E402
 
-from benchmarks.common import machine  # noqa: E402
 from jaxpd import ParameterError, Settings, Status  # noqa: E402
-from jaxpd.io import save_figure, write_json  # noqa: E402
+from jaxpd.io import save_figure  # noqa: E402
 from jaxpd.inference.observations import joint_design  # noqa: E402
 from jaxpd.inference.posterior import NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
 from jaxpd.studies.seeds import SeedMeans  # noqa: E402
@@ -214,8 +213,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     settings = Settings(rings=args.rings)
     t0 = time.perf_counter()
-    result = {"command": " ".join(["python", *sys.argv]), "machine": machine(), "jax": jax.__version__,
-              "settings": {"rings": args.rings, "tol": settings.tol, "g_inc": settings.g_inc, "ds": DS,
+    result = {"settings": {"rings": args.rings, "tol": settings.tol, "g_inc": settings.g_inc, "ds": DS,
                            "delta": DELTA, "beta": BETA, "joint_kind": args.joint_kind, "design": args.design},
               "seeds": {"alpha_model": [0, args.seeds - 1], "joint_model": [0, args.design_seeds - 1],
                         "observation_j": f"{K} seeds of its own: {OBS_SEED_1D} + {K} j … (alpha), {OBS_SEED_JOINT} + {K} j … (joint)"},
@@ -226,8 +224,7 @@ def main(argv=None):
     single = result["alpha"]["rows"]["single g at d=0.5, one tissue"]
     result["passed"] = all(0.80 <= r["rate"] <= 0.97 for r in (primary, single))
     result["seconds"] = time.perf_counter() - t0
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.out, result)
+    write_record(args.out, result, argv)
     png = plot(result, args.out.parent / "posterior_coverage.png")
     print("| α alone | covered / n | rate ± se | median 90% width | refused |\n| --- | --- | --- | --- | --- |")
     for name, r in result["alpha"]["rows"].items():
