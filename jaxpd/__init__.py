@@ -3,7 +3,7 @@ tissue shrinkage (Lejeune et al.).
 
 Importing jaxpd turns on JAX's 64-bit mode for the whole process (``jax_enable_x64``): the
 model's default precision is float64, which its tolerance needs (float32 cannot reach
-``tol = 1e-7``; see the README's accuracy table). Arrays your own JAX code creates without a
+``tol = 1e-7``; see the accuracy table of docs/accuracy.md). Arrays your own JAX code creates without a
 dtype are then float64 too; ``Settings(dtype="float32")`` still runs a simulation in float32.
 Nothing else is changed globally: matplotlib's backend is left alone (pictures are drawn on
 ``matplotlib.figure.Figure`` objects, which need no backend)."""

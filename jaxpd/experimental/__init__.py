@@ -8,7 +8,7 @@ measured dead end: the seed-mean AD derivative ``∂g/∂α`` of the relaxed mod
 machine precision, against a slope of the seed mean of 0.4–0.5), because every load step
 measures the horizon afresh and the final equilibrium belongs to the survivors alone, so α
 reaches ``g`` only through discrete choices of the path that a fade does not make
-differentiable (README, "Derivatives and calibration"; ``benchmarks/relaxation.py``). With
+differentiable (docs/calibration.md; ``benchmarks/relaxation.py``). With
 ``w = ε = 0`` (the defaults) the weights are 1 and the model is the paper's.
 
 No module outside this package imports it: the core computes nothing of the relaxation unless

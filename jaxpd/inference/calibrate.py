@@ -14,7 +14,7 @@ L-BFGS step (no line search: each evaluation is a batch of simulations; steps in
 ±1) on the loss with the seed means of ``g`` and ``∂g/∂α``. The seeds stay the same at every
 step (common random numbers), so the loss is a deterministic function of α. When the seed-mean
 derivative vanishes the fit stops and says so in ``message``: the relaxation does not carry α
-into the final equilibrium (README, "Derivatives and calibration"), so this is what happens at
+into the final equilibrium (docs/calibration.md), so this is what happens at
 the windows measured so far. The uncertainty linearises each seed group's misfit with its own
 derivative.
 """
@@ -183,7 +183,7 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     surrogate of the seed mean. ``method="relaxed"`` is experimental (:mod:`jaxpd.experimental`):
     it needs ``Settings(removal_window > 0 and/or horizon_edge > 0)``, and because the seed-mean
     AD derivative of the relaxed model vanishes it stops and says so in ``message`` rather than
-    move α (README, "Derivatives and calibration").
+    move α (docs/calibration.md).
 
     ``seeds``: a count (seeds ``0 … R−1``) or the list of seeds to simulate with; ``means``:
     precomputed :func:`jaxpd.inference.surrogate.seed_means` on the α grid (skips the simulations).

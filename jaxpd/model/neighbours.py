@@ -252,7 +252,7 @@ def default_capacity(n_cells: int) -> int:
 
     Horizons reach at most ``2 (1 + g) δ r0 ≤ 2.9 r0`` (Table 1), i.e. the six touching
     neighbours of a packed layer; shrunken dying cells can crowd in more. 20 slots cover every
-    scene of Table 1's box we measured (see README); overflow is reported if not."""
+    scene of Table 1's box we measured (docs/speed.md); overflow is reported if not."""
     return int(min(max(n_cells - 1, 1), 20))
 
 

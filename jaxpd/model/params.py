@@ -83,7 +83,7 @@ class Params(NamedTuple):
 class Settings:
     """Everything that fixes the compiled computation (hashable: a static jit argument).
 
-    - ``g_inc``: shrink increment of Eq. (6) per load step (< 0). Part of the model, see README.
+    - ``g_inc``: shrink increment of Eq. (6) per load step (< 0). Part of the model, see docs/accuracy.md.
     - ``tol``: relaxation converges when ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``.
     - ``max_iterations``: cap on the iterations of one relaxation; hitting it is reported.
     - ``growth_steps``: equal increments in which the initial growth of Eq. (8) is applied.
@@ -112,7 +112,7 @@ class Settings:
       equilibrium a multistable seed lands in (benchmarks/density_rule.py measures both).
     - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
       differentiation of every equilibrium, carried forward through the load steps
-      (:mod:`jaxpd.solve.derivatives` computes it; the README explains what it means for the paper's model).
+      (:mod:`jaxpd.solve.derivatives` computes it; docs/calibration.md explains what it means for the paper's model).
     """
 
     g_inc: float = -0.02

@@ -9,7 +9,7 @@ iterations that do not need them. The wide queue of :mod:`jaxpd.solve.wide_queue
 the same :func:`lane_transition`.
 
 The horizon is always measured in the relaxed configuration with the sizes *before* the next
-increment, then frozen while relaxing (docs/model.md, README: the model as implemented).
+increment, then frozen while relaxing (docs/model.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Implicit derivatives of the death process (``Settings.derivatives``; README, derivatives).
+"""Implicit derivatives of the death process (``Settings.derivatives``; docs/calibration.md).
 
 At every converged equilibrium the tangent ``ẏ* = −J⁻¹ L̇`` is carried forward along δ, α and β
 (:func:`equilibrium_tangent`); at the end :func:`growth_derivative` turns the tangents of the

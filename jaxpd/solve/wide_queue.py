@@ -5,7 +5,7 @@ one simulation: a parameter sample with the noise of one seed). A lane whose rel
 converged takes its own next load step (:func:`jaxpd.solve.death.lane_transition`) in the same
 iteration, so lanes never wait for each other between load steps, and a lane that finishes its
 job writes it out and takes the next one. On a GPU the width pays; on XLA:CPU ``vmap`` makes
-each lane-iteration dearer than the lean loop of :mod:`jaxpd.solve.death` (README, speed), which is
+each lane-iteration dearer than the lean loop of :mod:`jaxpd.solve.death` (docs/speed.md), which is
 why :func:`jaxpd.solve.driver.run_jobs` uses this layout only off the CPU unless asked.
 """
 
