@@ -15,8 +15,9 @@
 
 prints markdown tables, writes the JSON (machine, JAX version, settings, seeds, every per-seed
 g and status) and the figure ``fidelity_a2.png`` beside it. Stages already in the JSON with the
-same configuration are reused (``--recompute`` reruns them), so the figure and the tables can be
-redrawn without simulating.
+same configuration, computed by the same physics code (their ``code_fingerprint``,
+:func:`jaxpd.studies.fingerprint.fingerprint`), are reused (``--recompute`` reruns them), so the
+figure and the tables can be redrawn without simulating.
 """
 
 from __future__ import annotations
@@ -31,17 +32,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine  # noqa: E402
+from common import write_record  # noqa: E402
 import tables  # noqa: E402
-
-import jax  # noqa: E402
 
 import jaxpd  # noqa: E402
 import jaxpd.studies.sobol  # noqa: E402
 from jaxpd import Settings  # noqa: E402
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings  # noqa: E402
-from jaxpd.studies.runner import run_study  # noqa: E402
-from jaxpd.studies.sweeps import a2  # noqa: E402
+from jaxpd.studies.fingerprint import fingerprint  # noqa: E402
+from jaxpd.studies.sweeps import a2, cached_study  # noqa: E402
 
 DELTA, BETA = 1.08, 0.5
 ALPHAS = (0.3, 0.5)
@@ -51,7 +50,8 @@ DS = (0.3, 0.5, 0.7, 0.9)
 # --------------------------------------------------------------------------------------- A2
 def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cache: Path | None = None) -> dict:
     """g [R, len(ALPHAS)] per d at one size and packing; seeds ``seed0 .. seed0 + n_seeds − 1``,
-    resumable through :func:`jaxpd.studies.runner.run_study` chunks under ``cache``."""
+    resumable through :func:`jaxpd.studies.sweeps.cached_study` studies under ``cache`` (a folder per
+    study, keyed by its arguments and the physics code)."""
     n = n_cells_for_rings(rings)
     seeds = list(range(seed0, seed0 + n_seeds))
     samples = np.array([[DELTA, a, BETA] for a in ALPHAS])
@@ -61,8 +61,7 @@ def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cac
            "seconds": {}, "layout": None}
     for d in DS:
         t = time.perf_counter()
-        folder = None if cache is None else cache / f"a2_{packing}_r{rings}_d{d}_seeds{seed0}-{seed0 + n_seeds - 1}"
-        study = run_study(samples, seeds, d, settings, folder, chunk_size=32, progress=False)
+        study = cached_study(samples, seeds, d, settings, cache, f"a2_{packing}_r{rings}_d{d}", chunk_size=32)
         g = np.asarray(study.data["g"], dtype=float)
         status = np.asarray(study.data["status"], dtype=int)
         out["g"][str(d)] = _nan_to_none(g)
@@ -487,9 +486,8 @@ def main(argv=None) -> int:
         if before in stages:  # names of the hexagonal-only version of this file
             stages.setdefault(after, stages.pop(before))
             stages[after]["config"].setdefault("packing", "hex")
-    doc = {"benchmark": "fidelity", "machine": machine(), "jax": jax.__version__,
-           "command": "python benchmarks/fidelity.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-           "stages": stages}
+    doc = {"benchmark": "fidelity", "stages": stages}
+    code = fingerprint()  # the physics code and jaxpd's version: a stage computed by other code is not reused
     configs = {}
     for packing in ("hex", "disordered"):
         for size, rings in (("small", args.rings_small), ("large", args.rings_large)):
@@ -502,14 +500,14 @@ def main(argv=None) -> int:
         configs[f"fig5_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder)}
 
     def save():
-        tmp = args.out.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(doc, indent=1))
-        tmp.replace(args.out)
+        write_record(args.out, doc, argv)
 
     t0 = time.perf_counter()
     for name in [s for s in args.stages.split(",") if s]:
         cfg = configs[name]
         prev = doc["stages"].get(name)
+        if prev is not None and prev.get("code_fingerprint") != code:
+            prev = None
         if prev is not None and prev.get("config") == cfg:
             print(f"{name}: reused from {args.out}", flush=True)
             continue
@@ -531,7 +529,7 @@ def main(argv=None) -> int:
             data = sobol_stage(_made(Path(cfg["folder"]), "g.npz", ["sobol", "--N", "128", "--R", "4",
                                                                    "--packing", cfg["packing"]]), cfg["packing"])
         spent = time.perf_counter() - t + (prev.get("seconds_total", 0.0) if prev and name.startswith("a2") else 0.0)
-        doc["stages"][name] = {"config": cfg, "data": data, "seconds_total": spent}
+        doc["stages"][name] = {"config": cfg, "code_fingerprint": code, "data": data, "seconds_total": spent}
         save()
 
     rows = []
