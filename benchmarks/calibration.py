@@ -9,9 +9,10 @@ optimiser steps, with ``method="surrogate"`` (a Chebyshev surrogate of the seed 
 differentiable relaxation, averaged over the seeds at every step; each evaluation is 64 × D
 simulations with derivatives, ~5 minutes for the curve here). Passed when ``|α̂ − α_true| ≤ 0.03`` within ≤ 50 steps.
 
-The simulations of the surrogate route are :func:`jaxpd.studies.runner.run_study` studies (one per
-death fraction) cached under ``--cache`` (default ``out/benchmarks/calibration``), in folders
-named by the arguments and the physics code: a rerun resumes them and recomputes nothing.
+The simulations of the surrogate route are :func:`jaxpd.studies.sweeps.cached_study` studies (one
+per death fraction) under ``--cache`` (default ``out/benchmarks/calibration``), in folders keyed by
+their arguments and the physics code (:func:`jaxpd.studies.fingerprint.fingerprint`): a rerun
+resumes them and recomputes nothing, a physics edit starts new ones.
 Writes ``benchmarks/results/calibration.json`` (or ``--out``) and prints the README's table.
 ``--rings 3`` (37 cells, the default: ~4,600 simulations, ~11 minutes on one core here) is a
 reduced scene; ``--rings 5`` is the paper's default scene (~5× the cost); ``--quick`` is a
@@ -30,9 +31,8 @@ import numpy as np
 from common import ROOT, add_out, write_record
 from jaxpd import Settings
 from jaxpd.inference.calibrate import calibrate
-from jaxpd.studies.fingerprint import code_hash
-from jaxpd.studies.runner import run_study
 from jaxpd.studies.seeds import SeedMeans, finite_mean
+from jaxpd.studies.sweeps import cached_study
 import tables
 
 DELTA, BETA = 1.08, 0.5
@@ -40,12 +40,14 @@ CURVE_D = (0.3, 0.5, 0.7)
 SINGLE_D = 0.5
 
 
-def study_means(folder: Path, alpha, d, seeds, settings, lanes) -> tuple[SeedMeans, float]:
+def study_means(cache: Path, tag: str, alpha, d, seeds, settings, lanes) -> tuple[SeedMeans, float]:
     """The seed means of the paper's model on ``alpha`` × ``d`` (as :func:`jaxpd.inference.surrogate.seed_means`
-    gives them), each death fraction one :func:`jaxpd.studies.runner.run_study` under ``folder``; and the
-    seconds spent simulating in this call (0 when every chunk was on disk)."""
+    gives them), each death fraction one :func:`jaxpd.studies.sweeps.cached_study` under ``cache``
+    (its tag ``tag`` with the lanes, which the queue layout's numbers depend on); and the seconds
+    spent simulating in this call (0 when every chunk was on disk)."""
     samples = np.stack([np.full_like(alpha, DELTA), alpha, np.full_like(alpha, BETA)], axis=1)
-    runs = [run_study(samples, seeds, float(x), settings, folder / f"d{x:g}", lanes=lanes) for x in d]
+    runs = [cached_study(samples, seeds, float(x), settings, cache, f"{tag}-lanes{lanes or 'auto'}-d{x:g}",
+                         lanes=lanes, progress=True) for x in d]
     g = np.stack([r.data["g"] for r in runs], axis=-1)  # (R, A, D)
     mean, se, count = finite_mean(g)
     if np.any(count == 0):
@@ -78,10 +80,9 @@ def main(argv=None) -> int:
     fit_seeds = np.arange(args.seeds)
     obs_seeds = np.arange(1000, 1000 + args.seeds)
     ds = np.array(CURVE_D)
-    cache = args.cache / f"{code_hash()[:12]}_r{args.rings}_s{args.seeds}_lanes{args.lanes or 'auto'}"
     grid = np.linspace(0.3, 1.0, args.grid)
-    fit_means, t_fit = study_means(cache / f"fit_g{args.grid}", grid, ds, fit_seeds, settings, args.lanes)
-    obs_means, t_obs = study_means(cache / f"observed_{args.alphas}", alphas_true, ds, obs_seeds, settings, args.lanes)
+    fit_means, t_fit = study_means(args.cache, "fit", grid, ds, fit_seeds, settings, args.lanes)
+    obs_means, t_obs = study_means(args.cache, "observed", alphas_true, ds, obs_seeds, settings, args.lanes)
     print(f"{args.rings} rings; fit: {grid.size} α × {ds.size} d × {args.seeds} seeds ({t_fit:.0f} s), "
           f"observations: {alphas_true.size} α × {ds.size} d × {args.seeds} held-out seeds ({t_obs:.0f} s); "
           f"failed {fit_means.n_failed} + {obs_means.n_failed}")
