@@ -43,19 +43,6 @@ def pages(root: Path = ROOT) -> list[Path]:
     return [root / "README.md", *sorted((root / "docs").glob("*.md"))]
 
 
-def _names_symbols():
-    """The Sobol parameters' names and symbols (their one definition, in the study design)."""
-    import importlib
-
-    for name in ("jaxpd.studies.design", "jaxpd.studies.sobol", "jaxpd.sobol"):  # the layout, then older ones
-        try:
-            module = importlib.import_module(name)
-        except ImportError:
-            continue
-        return module.NAMES, module.SYMBOLS
-    raise ImportError("jaxpd has no module with the Sobol parameters' NAMES and SYMBOLS")
-
-
 def _minus(text: str) -> str:
     """A typographic minus for the tables (``-0.02`` → ``−0.02``)."""
     return text.replace("-", "−")
@@ -199,7 +186,7 @@ def _index_label(key: str | None) -> str:
     """``method1.ST.alpha`` → ``M1 T_α``."""
     if not key:
         return "–"
-    _, SYMBOLS = _names_symbols()
+    from jaxpd.studies.design import SYMBOLS
 
     m, k, n = key.split(".")
     return f"M{m[-1]} {k[0] if k == 'S1' else 'T'}_{SYMBOLS[n]}"
@@ -208,7 +195,7 @@ def _index_label(key: str | None) -> str:
 def adaptive_scaling(d: dict) -> str:
     """Part 1 of the adaptive benchmark: on each prefix of the full study, the worst half-width of
     each family (method × S or T) over δ, α, β, with the parameter it belongs to."""
-    NAMES, SYMBOLS = _names_symbols()
+    from jaxpd.studies.design import NAMES, SYMBOLS
 
     rows = []
     for p in sorted(d["scaling"]["points"], key=lambda p: (-p["R"], p["N"])):
@@ -239,7 +226,7 @@ def adaptive_sobol(d: dict) -> str:
 def adaptive_indices(d: dict) -> str:
     """The indices at the adaptive study's last step ± their 95% half-widths; bold where a
     targeted index is still wider than the target."""
-    NAMES, SYMBOLS = _names_symbols()
+    from jaxpd.studies.design import NAMES, SYMBOLS
 
     a = d["adaptive"]
     last, H = a["steps"][-1], a["target_ci"]
@@ -277,7 +264,7 @@ def emulator_validation(d: dict) -> str:
     """Emulated against simulated indices (± 95% half-width), Method 1 emulated at the study's R
     (with the seed remainder) and at R → ∞; a mark where the emulated index (at the study's R) is
     outside the simulated interval (or farther than 0.005 where it has zero width)."""
-    NAMES, SYMBOLS = _names_symbols()
+    from jaxpd.studies.design import NAMES, SYMBOLS
 
     sim, emu, inside = d["simulated"], d["emulated"], d["inside_simulated_interval"]
     R = emu["seed_remainder"]["R"]
