@@ -20,7 +20,7 @@ markdown_extensions:
       permalink: true
   - pymdownx.superfences
   - pymdownx.snippets:  # the README's tables, included where the site needs them (one source)
-      base_path: ["."]
+      base_path: !relative $config_dir
       check_paths: true
 
 plugins:
