@@ -51,7 +51,7 @@ def study_means(cache: Path, tag: str, alpha, d, seeds, settings, lanes) -> tupl
     g = np.stack([r.data["g"] for r in runs], axis=-1)  # (R, A, D)
     mean, se, count = finite_mean(g)
     if np.any(count == 0):
-        raise SystemExit(f"{folder}: some (alpha, d) has no converged simulation; change the grid or the settings")
+        raise SystemExit(f"{cache} ({tag}): some (alpha, d) has no converged simulation; change the grid or the settings")
     return (SeedMeans(alpha=alpha, d=np.asarray(d, float), g=mean, se=se, per_seed=g,
                       n_failed=int((~np.isfinite(g)).sum())), sum(r.seconds for r in runs))
 

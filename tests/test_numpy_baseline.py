@@ -38,7 +38,7 @@ def test_imports_without_jax():
 
 
 def test_scene_matches_jaxpd(nb):
-    from jaxpd.model import scene
+    from jaxpd.model import packing, scene
 
     for rings in (1, 2, 5):
         a, b = nb.hex_lattice(rings, 5.0), packing.hex_lattice(rings, 5.0)

@@ -17,12 +17,9 @@ indices are the significance threshold of Marino et al. The design and its sampl
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import NamedTuple
-
 import numpy as np
 
-from ..checks import ParameterError, is_integer
+from ..checks import is_integer
 from .design import D, NAMES, SYMBOLS, problem, sample  # the design, re-exported for the analysis' users
 
 __all__ = [
