@@ -303,7 +303,7 @@ def main(argv=None):
 
 
 def print_table(o):
-    """The README's table of the record (as written), then what the README says of it in prose."""
+    """The docs' table of the record (as written), then what docs/speed.md says of it in prose."""
     b = o["batch"]
     print()
     print(f"{o['scene']['n_cells']} cells, {o['dtype']}, tol {o['settings']['tol']}, batch {o['batch_size']} sims; "

@@ -13,7 +13,7 @@ The simulations of the surrogate route are :func:`jaxpd.studies.sweeps.cached_st
 per death fraction) under ``--cache`` (default ``out/benchmarks/calibration``), in folders keyed by
 their arguments and the physics code (:func:`jaxpd.studies.fingerprint.fingerprint`): a rerun
 resumes them and recomputes nothing, a physics edit starts new ones.
-Writes ``benchmarks/results/calibration.json`` (or ``--out``) and prints the README's table.
+Writes ``benchmarks/results/calibration.json`` (or ``--out``) and prints its table in docs/calibration.md.
 ``--rings 3`` (37 cells, the default: ~4,600 simulations, ~11 minutes on one core here) is a
 reduced scene; ``--rings 5`` is the paper's default scene (~5× the cost); ``--quick`` is a
 smoke run (rings 2, 16 seeds, one α).

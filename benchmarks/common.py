@@ -6,7 +6,7 @@ missing numbers of JSON (``null``) read back as NaN.
 A script runs as ``python benchmarks/NAME.py``, which puts this folder first on ``sys.path``
 (``from common import …``); importing this module puts the checkout's root before any installed
 jaxpd, so a script measures the code beside it. jax and jaxpd are imported only where used, so
-:mod:`tables` (README tables from the JSON) starts without them.
+:mod:`tables` (the docs' tables from the JSON) starts without them.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ For each setting ``(removal_window w, horizon_edge ε)`` (``(0, 0)`` is the pape
 - **shift**: the seed-mean g against the paper's model with the same seeds (paired difference
   and its standard error), at the middle of ``--slope-alphas``.
 
-Writes ``benchmarks/results/relaxation.json`` (or ``--out``) and prints the README's table.
+Writes ``benchmarks/results/relaxation.json`` (or ``--out``) and prints its table in docs/calibration.md.
 Defaults: rings 2 (19 cells), 4 scan seeds, 32 slope seeds, 4 settings; ~10 minutes on one core
 here. ``--quick``: 2 settings, fewer points.
 """

@@ -1,5 +1,5 @@
 """Regenerate every benchmark result of ``benchmarks/results`` with one command, then the
-README's tables from them (:mod:`tables`).
+docs' tables from them (:mod:`tables`).
 
     python benchmarks/run_all.py --list                 # each script, its command and duration; runs nothing
     python benchmarks/run_all.py                        # everything (~1 h 50 min on 2 idle cores), then the tables
@@ -77,7 +77,7 @@ def listing(names) -> str:
         b = BENCHMARKS[name]
         lines.append(f"{name:<17} ~{b.minutes:g} min  python benchmarks/{b.script} {' '.join(b.args)}\n"
                      f"{'':<17} writes {', '.join(b.writes)}")
-    lines.append(f"{'tables':<17} seconds  python benchmarks/tables.py  (the README's tables from the JSON)")
+    lines.append(f"{'tables':<17} seconds  python benchmarks/tables.py  (the docs' tables from the JSON)")
     lines.append(f"in all ~{sum(BENCHMARKS[n].minutes for n in names):g} min")
     missing = unregistered()
     if missing:
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", choices=list(BENCHMARKS), metavar="NAME",
                     help=f"run only this benchmark (repeatable): {', '.join(BENCHMARKS)}")
     ap.add_argument("--list", action="store_true", help="list the benchmarks, their commands and durations; run nothing")
-    ap.add_argument("--no-tables", action="store_true", help="leave the README's tables as they are")
+    ap.add_argument("--no-tables", action="store_true", help="leave the docs' tables as they are")
     args = ap.parse_args(argv)
     names = [n for n in BENCHMARKS if not args.only or n in args.only]
     if args.list:

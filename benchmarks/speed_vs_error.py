@@ -29,7 +29,7 @@ load average before and after); on a shared machine compare them within one run,
 ``relaxation_iterations`` (machine independent) and ``cpu_seconds`` as the cost beside them.
 
 Both JSON files and the figure go to the folder ``--out`` (default ``benchmarks/results``); each
-part prints its README table (:mod:`tables`). Run ``python benchmarks/speed_vs_error.py`` or
+part prints its table in docs/accuracy.md (:mod:`tables`). Run ``python benchmarks/speed_vs_error.py`` or
 ``--quick`` (a smoke run: rings = 2, tol 1e-6 only, ~2 minutes on 2 shared cores, of which ~1.5
 minutes compile). The defaults (part 1: rings = 3,
 37 cells, 5 points × 6 seeds, 4 lanes, 8 settings + reference + check; part 2: the same scene,
