@@ -41,7 +41,7 @@ from ..model.packing import n_cells_for_rings
 from ..model.deformation import a1, a2
 from ..model.status import status_counts
 from .fingerprint import fingerprint
-from .runner import run_study
+from .runner import LARGE_CHUNK, run_study
 from .seeds import seed_stats
 
 __all__ = [
@@ -146,26 +146,28 @@ def _seeds(seeds) -> np.ndarray:
     return s.astype(np.int64)
 
 
-def study_dir(cache, tag, samples, seeds, d, settings, chunk_size):
+def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None):
     """The folder under ``cache`` of a sweep's study: ``tag`` and the first 12 hex digits of its
-    fingerprint (:func:`jaxpd.studies.fingerprint.fingerprint`); ``None`` without a cache."""
+    fingerprint (:func:`jaxpd.studies.fingerprint.fingerprint`; ``lanes`` is part of it, since the
+    queue layout's numbers depend on its width); ``None`` without a cache."""
     if cache is None:
         return None
-    key = fingerprint(tag, np.round(np.asarray(samples, np.float64), 12), np.asarray(seeds, np.int64), float(d),
-                      settings, int(chunk_size))
+    parts = (tag, np.round(np.asarray(samples, np.float64), 12), np.asarray(seeds, np.int64), float(d), settings,
+             int(chunk_size))
+    key = fingerprint(*parts) if lanes is None else fingerprint(*parts, int(lanes))
     return Path(cache) / f"{tag}-{key[:12]}"
 
 
-def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=1024, lanes=None, progress=False):
+def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=LARGE_CHUNK, lanes=None, progress=False):
     """:func:`jaxpd.studies.runner.run_study` in a folder under ``cache`` named by ``tag`` and a hash of the
     arguments and of the physics code (``cache=None``: nothing on disk)."""
-    out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size)
+    out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes)
     return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress)
 
 
 def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=8, settings: Settings = Settings(),
                 cache=None, *, d: float = 0.5, delta_fixed: float = 1.08, beta_fixed: float = 0.5,
-                chunk_size: int = 1024, lanes: int | None = None, progress: bool = False) -> AlphaSweep:
+                chunk_size: int = LARGE_CHUNK, lanes: int | None = None, progress: bool = False) -> AlphaSweep:
     """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``) and each of
     ``betas`` (at ``δ = delta_fixed``), with the noise of ``seeds`` (a count: seeds ``0 … R−1``, or
     a list) and dying fraction ``d``. ``cache`` (a folder, or ``None`` for nothing on disk) keeps
@@ -195,7 +197,7 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
 
 
 def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Settings(), cache=None, *,
-                delta: float = 1.08, beta: float = 0.5, chunk_size: int = 1024, lanes: int | None = None,
+                delta: float = 1.08, beta: float = 0.5, chunk_size: int = LARGE_CHUNK, lanes: int | None = None,
                 progress: bool = False) -> DeathSweep:
     """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
     at ``delta``, ``beta``; one ``run_study`` per ``d`` (the noise depends on ``d``)."""
