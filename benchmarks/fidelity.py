@@ -64,7 +64,7 @@ def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cac
         study = cached_study(samples, seeds, d, settings, cache, f"a2_{packing}_r{rings}_d{d}", chunk_size=32)
         g = np.asarray(study.data["g"], dtype=float)
         status = np.asarray(study.data["status"], dtype=int)
-        out["g"][str(d)] = _nan_to_none(g)
+        out["g"][str(d)] = nan_to_none(g)
         out["status"][str(d)] = status.tolist()
         out["seconds"][str(d)] = time.perf_counter() - t
         out["layout"] = study.layout
@@ -172,7 +172,7 @@ def path_stage(sobol_N: int, pair_seeds: int, var_seeds: int, d: float, rings: i
            "settings": _settings_dict(base_settings), "runs": {}, "seconds": {}}
 
     def record(name, batch, t):
-        out["runs"][name] = {"g": _nan_to_none(np.asarray(batch.result.g, dtype=float)),
+        out["runs"][name] = {"g": nan_to_none(np.asarray(batch.result.g, dtype=float)),
                              "status": np.asarray(batch.result.status, dtype=int).tolist(),
                              "layout": batch.layout}
         out["seconds"][name] = time.perf_counter() - t
@@ -299,7 +299,8 @@ def _settings_dict(s: Settings) -> dict:
     return dataclasses.asdict(s)
 
 
-def _nan_to_none(a: np.ndarray):
+def nan_to_none(a: np.ndarray):
+    """Rows of ``a`` as JSON lists, ``None`` where a value is not finite."""
     return [[None if not np.isfinite(v) else float(v) for v in row] for row in np.atleast_2d(a)]
 
 
@@ -361,7 +362,7 @@ def sobol_stage(folder: Path, packing: str) -> dict:
     info = json.loads((Path(folder) / "indices.json").read_text())
     return {"packing": packing, "folder": str(folder), "N": info["N"], "R": info["R"], "d": info["d"],
             "n_cells": info["n_cells"], "layout": info.get("layout"), "simulation_seconds": info["simulation_seconds"],
-            "samples": samples.tolist(), "seeds": seeds.tolist(), "g": _nan_to_none(np.where(status == 0, g, np.nan)),
+            "samples": samples.tolist(), "seeds": seeds.tolist(), "g": nan_to_none(np.where(status == 0, g, np.nan)),
             "status": status.tolist()}
 
 

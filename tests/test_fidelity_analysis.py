@@ -20,7 +20,7 @@ def fidelity():
 def test_a2_table_margin(fidelity):
     g = np.array([[-0.30, -0.20], [-0.32, -0.22], [np.nan, -0.21]])
     stage = {"rings": 5, "n_cells": 91, "alphas": [0.3, 0.5], "ds": [0.5],
-             "g": {"0.5": fidelity._nan_to_none(g)}, "status": {"0.5": [[0, 0], [0, 0], [1, 0]]}}
+             "g": {"0.5": fidelity.nan_to_none(g)}, "status": {"0.5": [[0, 0], [0, 0], [1, 0]]}}
     rows = fidelity.a2_table(stage)
     r = rows[0]
     assert r["n_ok"] == 2 and r["n_seeds"] == 3
@@ -35,11 +35,11 @@ def test_path_share(fidelity):
     rng = np.random.default_rng(0)
     P, C, V = 4, 6, 16
     base = rng.normal(-0.25, 0.02, size=(V, C))
-    runs = {"base": {"g": fidelity._nan_to_none(base), "status": np.zeros((V, C), int).tolist()}}
+    runs = {"base": {"g": fidelity.nan_to_none(base), "status": np.zeros((V, C), int).tolist()}}
     path = 1e-3
     for name in fidelity.PERTURBATIONS:
         g = base[:P] + rng.normal(0, path, size=(P, C))
-        runs[name] = {"g": fidelity._nan_to_none(g), "status": np.zeros((P, C), int).tolist()}
+        runs[name] = {"g": fidelity.nan_to_none(g), "status": np.zeros((P, C), int).tolist()}
     g = np.asarray(runs["queue_lanes_8"]["g"])
     g[0, 0] += 0.05
     runs["queue_lanes_8"]["g"] = g.tolist()
