@@ -7,7 +7,7 @@ On one scene (``--rings``, default 5: 91 cells), the default :class:`jaxpd.Setti
 
 (a) ``batch``: the whole ``R × C`` design in one ``jaxpd.simulate_batch`` call in the automatic
     layout (on a CPU: ``"cores"``, the lean loop on one host thread per core);
-(b) ``loop``:  a Python loop over ``jaxpd.solve.driver`` (one jitted simulation per call, one core)
+(b) ``loop``:  a Python loop over ``jaxpd.simulate`` (one jitted simulation per call, one core)
     on a subset of the same pairs;
 (c) ``numpy``: the serial NumPy baseline (``benchmarks/numpy_baseline.py``) on a subset of (b);
 (d) ``bare``:  the floor, ``force_density`` + ``residual`` + ``adr_step`` in one while loop and
@@ -155,12 +155,12 @@ def lean_overhead(pairs, b, params_of, noise_of, rings, repeats, capacity=12):
     fit = [rc for rc in pairs if most[rc] <= capacity - 2][:8]
     settings = Settings(rings=rings, capacity=capacity)
     for rc in fit:
-        jaxpd.solve.driver(params_of(rc), noise_of(rc), settings)
+        jaxpd.simulate(params_of(rc), noise_of(rc), settings)
     loop_us, bare_us = [], []
     for _ in range(repeats):
         t0, its = time.perf_counter(), 0
         for rc in fit:
-            its += int(jaxpd.solve.driver(params_of(rc), noise_of(rc), settings).dr_iterations)
+            its += int(jaxpd.simulate(params_of(rc), noise_of(rc), settings).dr_iterations)
         loop_us.append(1e6 * (time.perf_counter() - t0) / its)
         bare_us.append(bare_kernel(rings, capacity, (1,), 20000, 1)[1])
     return {"capacity": capacity, "pairs": fit, "loop_us_per_iteration": loop_us, "bare_us_per_iteration": bare_us,
@@ -198,7 +198,7 @@ def parse_args(argv=None):
     p.add_argument("--N", type=int, default=16, help="Saltelli base samples (C = 6 N)")
     p.add_argument("--R", type=int, default=4, help="seeds: the batch holds R × C simulations")
     p.add_argument("--rings", type=int, default=5, help="hexagonal rings (5: 91 cells)")
-    p.add_argument("--loop", type=int, default=32, help="pairs for the loop of jaxpd.solve.driver")
+    p.add_argument("--loop", type=int, default=32, help="pairs for the loop of jaxpd.simulate")
     p.add_argument("--numpy", type=int, default=8, help="pairs (a subset of the loop's) for the NumPy baseline")
     p.add_argument("--repeats", type=int, default=3, help="timed repeats of every path")
     p.add_argument("--queue-jobs", type=int, default=0, help="also time the queue layout on this many jobs (0: no)")
@@ -233,14 +233,14 @@ def main(argv=None):
     noise_of = lambda rc: Noise(noises.omega[rc[0]], noises.dying[rc[0]])  # noqa: E731
 
     def jax_one(rc):
-        r = jaxpd.solve.driver(params_of(rc), noise_of(rc), settings)
+        r = jaxpd.simulate(params_of(rc), noise_of(rc), settings)
         return float(r.g), int(r.status), int(r.dr_iterations)
 
     def numpy_one(rc):
         r = simulate_numpy(params_of(rc), noise_of(rc), settings)
         return r["g"], r["status"], r["dr_iterations"]
 
-    print(f"(b) loop over jaxpd.solve.driver, {len(loop_pairs)} pairs", flush=True)
+    print(f"(b) loop over jaxpd.simulate, {len(loop_pairs)} pairs", flush=True)
     for rc in loop_pairs:
         jax_one(rc)  # warm-up: every capacity these pairs meet
     loop = measure_serial(jax_one, loop_pairs, args.repeats, "loop")

@@ -1,6 +1,6 @@
 """A careful plain serial NumPy implementation of jaxpd's model: the baseline a user would write.
 
-Same model and algorithm as :func:`jaxpd.solve.driver` (docs/model.md), one simulation at a time in
+Same model and algorithm as :func:`jaxpd.simulate` (docs/model.md), one simulation at a time in
 one process, float64, with a Python loop over relaxation iterations and load steps:
 
 - force law: the state-based linear peridynamic solid with growth, dual-horizon form
@@ -461,7 +461,7 @@ class _Run:
 
 
 def simulate_numpy(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> dict:
-    """One simulation of the model, as :func:`jaxpd.solve.driver`, in serial NumPy (float64).
+    """One simulation of the model, as :func:`jaxpd.simulate`, in serial NumPy (float64).
 
     ``params``, ``noise`` and ``settings`` may be this module's or jaxpd's (fields read by name).
 

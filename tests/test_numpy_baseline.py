@@ -1,5 +1,5 @@
 """The serial NumPy baseline (benchmarks/numpy_baseline.py): independent of JAX and jaxpd, same
-scene and noise as jaxpd.model.scene, and the same model as jaxpd.solve.driver on a 19-cell scene."""
+scene and noise as jaxpd.model.scene, and the same model as jaxpd.simulate on a 19-cell scene."""
 
 import importlib.util
 import subprocess

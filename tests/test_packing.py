@@ -73,9 +73,9 @@ def test_refusals():
         disordered_packing(-1, 7)
     noise = draw_noise(0, 7, 0.5, packing="disordered")
     with pytest.raises(ParameterError, match="given twice"):
-        jaxpd.solve.driver(Params(), noise, Settings(rings=1), positions=hex_lattice(1))
+        jaxpd.simulate(Params(), noise, Settings(rings=1), positions=hex_lattice(1))
     with pytest.raises(ParameterError, match="gives every seed its own positions"):
-        jaxpd.solve.driver(Params(), draw_noise(0, 7, 0.5), Settings(rings=1, packing="disordered"))
+        jaxpd.simulate(Params(), draw_noise(0, 7, 0.5), Settings(rings=1, packing="disordered"))
 
 
 def test_a_disordered_seed_runs_on_its_own_packing_in_every_layout():
@@ -92,7 +92,7 @@ def test_a_disordered_seed_runs_on_its_own_packing_in_every_layout():
     # each seed starts from its own packing: the reference positions are that packing
     for r in range(2):
         ref = np.asarray(cores.result.reference_positions)[r, 0]
-        one = jaxpd.solve.driver(Params(1.08, 0.6, 0.5), noises.select(r), settings)
+        one = jaxpd.simulate(Params(1.08, 0.6, 0.5), noises.select(r), settings)
         assert float(one.g) == float(np.asarray(cores.result.g)[r, 0])
         assert np.asarray(one.reference_positions).shape == ref.shape
     # and the same ω on the lattice gives another g
