@@ -6,8 +6,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .checks import _check_memory, _integer, _layout_check, _out, _settings
 from ..checks import is_power_of_two
+from .checks import _check_memory, _integer, _layout_check, _out, _settings
 
 __all__ = ["cmd_sobol"]
 

@@ -18,12 +18,12 @@ from typing import NamedTuple
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..io import atomic_path, save_figure
 from ..checks import ParameterError, is_integer
+from ..io import atomic_path, save_figure
 from ..model.params import Params, Settings, shrink_steps, validate_params
-from .plots import COLOURS, draw_cells, legend_handles
 from ..model.scene import Noise
 from ..solve.driver import Result, simulate
+from .plots import COLOURS, draw_cells, legend_handles
 
 __all__ = ["Animation", "max_load_steps", "record", "frame_indices", "pick_frames", "draw_frame", "write_gif",
            "write_snapshot", "write_frame", "animate"]

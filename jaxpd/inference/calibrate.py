@@ -33,8 +33,8 @@ import optax
 from ..checks import ParameterError
 from ..model.params import Settings
 from ..studies.design import PARAM_RANGES
-from .surrogate import Surrogate, chebyshev_eval, fit_surrogate, seed_means, simulate_design
 from ..studies.seeds import SeedMeans, finite_mean
+from .surrogate import Surrogate, chebyshev_eval, fit_surrogate, seed_means, simulate_design
 
 __all__ = ["Calibration", "CalibrationError", "calibrate", "fit_alpha", "POOR_SURROGATE"]
 

@@ -34,11 +34,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..checks import ParameterError, is_integer, is_power_of_two
+from ..model.params import Settings
 from ..studies import sobol
 from ..studies.seeds import seed_mean
 from .gp import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
-from ..checks import ParameterError, is_integer, is_power_of_two
-from ..model.params import Settings
 
 __all__ = ["Emulators", "fit_emulators", "emulated_indices", "with_seed_remainder", "dgsm", "validate",
            "run"]

@@ -30,12 +30,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .gp import fit_gp, gp_mean, gp_predict
 from ..checks import ParameterError
 from ..studies.design import INPUTS, PARAM_RANGES
+from ..studies.seeds import SeedMeans, masked_moments, pooled_correlation, seed_spread
+from .gp import fit_gp, gp_mean, gp_predict
 from .mcmc import R_HAT_LIMIT, metropolis, mixed
 from .observations import _check_observed_n, _columns, check_observed, check_observed_se
-from ..studies.seeds import SeedMeans, masked_moments, pooled_correlation, seed_spread
 from .surrogate import Surrogate, chebyshev_eval, chebyshev_lstsq, fit_surrogate
 
 __all__ = ["Posterior", "AlphaModel", "JointModel", "log_likelihood", "grid_posterior",

@@ -24,11 +24,11 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from ..solve.batch import flatten_design, noises_for_seeds
 from ..checks import ParameterError
+from ..model.packing import n_cells_for_rings
 from ..model.params import Params, Settings
 from ..model.scene import Noise
-from ..model.packing import n_cells_for_rings
+from ..solve.batch import flatten_design, noises_for_seeds
 from ..solve.driver import run_jobs
 from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
 

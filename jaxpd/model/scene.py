@@ -10,8 +10,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .packing import PACKINGS, disordered_packing
 from ..checks import ParameterError, check_fraction, check_real, is_integer
+from .packing import PACKINGS, disordered_packing
 
 __all__ = ["Noise", "draw_noise", "load_scene", "save_scene"]
 

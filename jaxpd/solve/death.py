@@ -21,13 +21,13 @@ from ..model.deformation import population_growth
 from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Params, Settings
+from ..model.status import Status
 from ..model.weights import relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
+from .derivatives import equilibrium_tangent, growth_derivative
 from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames,
                     zero_tangent)
-from ..model.status import Status
 from .termination import first_failure, relaxation_outcome
-from .derivatives import equilibrium_tangent, growth_derivative
 
 __all__ = ["initial_growth", "job_consts", "begin_relaxation", "lane_init", "size_increment", "record_frame",
            "lane_transition", "take_transition", "relax", "advance", "results"]

@@ -15,9 +15,9 @@ from ..model.deformation import population_growth
 from ..model.forces import bonds, force_density
 from ..model.neighbours import Neighbours
 from ..model.params import Settings
+from ..model.status import Status
 from ..model.weights import relaxation_weights
 from .state import N_DIRECTIONS, Lane
-from ..model.status import Status
 
 __all__ = ["equilibrium_tangent", "growth_derivative"]
 

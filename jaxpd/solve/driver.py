@@ -34,15 +34,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .death import advance, job_consts, lane_init, results
-from ..model.neighbours import default_capacity, horizon
 from ..checks import ParameterError, is_integer
-from ..model.params import Params, Settings, shrink_steps, validate_params
-from .wide_queue import run_queue_jit, sharded_queue
-from ..model.scene import Noise, check_scene
+from ..model.neighbours import default_capacity, horizon
 from ..model.packing import hex_lattice
-from .state import DONE, DEATH, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
+from ..model.params import Params, Settings, shrink_steps, validate_params
+from ..model.scene import Noise, check_scene
 from ..model.status import Status
+from .death import advance, job_consts, lane_init, results
+from .state import DONE, DEATH, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
+from .wide_queue import run_queue_jit, sharded_queue
 
 __all__ = ["Result", "Frames", "BatchResult", "simulate", "run_jobs", "prepare_scene", "start_capacity",
            "most_within", "grown_capacity", "default_layout", "choose_layout", "default_workers", "LAYOUTS", "GROW", "DEATH", "FINAL", "DONE"]

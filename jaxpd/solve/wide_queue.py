@@ -18,9 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.forces import force_density, residual
-from .death import job_consts, lane_init, results, take_transition
 from ..model.params import Params, Settings
 from .adr import adr_step
+from .death import job_consts, lane_init, results, take_transition
 from .state import DONE, GROW, N_DIRECTIONS, Finished, Lane, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 

@@ -21,13 +21,13 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import __version__
-from ..solve.batch import flatten_design, noises_for_seeds, params_from_samples
-from ..io import ChunkClaim, write_json, write_npz
 from ..checks import ParameterError, is_integer
-from ..model.params import Params, Settings
+from ..io import ChunkClaim, write_json, write_npz
 from ..model.packing import n_cells_for_rings
-from ..solve.driver import choose_layout, prepare_scene, run_jobs
+from ..model.params import Params, Settings
 from ..model.status import MISSING
+from ..solve.batch import flatten_design, noises_for_seeds, params_from_samples
+from ..solve.driver import choose_layout, prepare_scene, run_jobs
 from .fingerprint import checksum, fingerprint
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size", "chunk_size_for", "CHUNK", "LARGE_CHUNK",

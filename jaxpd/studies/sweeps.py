@@ -35,10 +35,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..checks import ParameterError
-from ..model.params import Params, Settings, validate_params
 from ..checks import check_fraction
-from ..model.packing import n_cells_for_rings
 from ..model.deformation import a1, a2
+from ..model.packing import n_cells_for_rings
+from ..model.params import Params, Settings, validate_params
 from ..model.status import status_counts
 from .fingerprint import fingerprint
 from .runner import LARGE_CHUNK, run_study
