@@ -83,12 +83,11 @@ def cmd_sweep(args) -> int:
     from ..studies import sweeps
     from ..inference.surrogate import fit_surrogate
     from ..io import write_json
-    from ..checks import ParameterError
+    from ..checks import ParameterError, check_fraction
 
     import numpy as np
 
     from ..model.params import Params, validate_params
-    from ..checks import check_fraction
     from ..model.packing import n_cells_for_rings
 
     settings = _settings(args)
@@ -171,13 +170,12 @@ def cmd_animate(args) -> int:
 
     from ..figures.animation import animate
     from ..io import write_json
-    from ..model.params import Params
+    from ..model.params import Params, validate_params
     from ..model.scene import draw_noise
     from ..model.packing import n_cells_for_rings
     from ..model.status import Status
 
     from ..checks import ParameterError
-    from ..model.params import validate_params
 
     settings = _settings(args)
     validate_params(Params(args.delta, args.alpha, args.beta))
@@ -211,12 +209,11 @@ def cmd_animate(args) -> int:
 def cmd_calibrate(args) -> int:
     import numpy as np
 
-    from ..inference.calibrate import calibrate
+    from ..inference.calibrate import _observations, calibrate
     from ..io import write_json
     from ..checks import ParameterError
     from ..figures.plots import plot_calibration
 
-    from ..inference.calibrate import _observations
     from ..model.params import Params, validate_params
     from ..model.packing import n_cells_for_rings
 

@@ -14,8 +14,7 @@ __all__ = ["cmd_sobol"]
 
 def cmd_sobol(args) -> int:
     from ..studies import sobol, sobol_study
-    from ..checks import ParameterError
-    from ..checks import check_fraction
+    from ..checks import ParameterError, check_fraction
     from ..model.packing import n_cells_for_rings
     from ..studies.runner import chunk_size_for, stored_chunk_size
 
@@ -74,8 +73,7 @@ def cmd_sobol(args) -> int:
 def _cmd_adaptive_sobol(args) -> int:
     """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run`."""
     from ..studies import adaptive as ad
-    from ..checks import ParameterError
-    from ..checks import check_fraction
+    from ..checks import ParameterError, check_fraction
     from ..model.packing import n_cells_for_rings
     from ..studies.sobol import table
 

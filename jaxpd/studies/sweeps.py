@@ -34,8 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..checks import ParameterError
-from ..checks import check_fraction
+from ..checks import ParameterError, check_fraction
 from ..model.deformation import a1, a2
 from ..model.packing import n_cells_for_rings
 from ..model.params import Params, Settings, validate_params
