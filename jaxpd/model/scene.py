@@ -10,22 +10,26 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..checks import ParameterError, check_fraction, check_real, is_integer
+from ..checks import ParameterError, check_fraction, check_real, is_integer, show
 from .packing import PACKINGS, disordered_packing
 
-__all__ = ["Noise", "draw_noise", "load_scene", "save_scene"]
+__all__ = ["Noise", "draw_noise", "death_rank", "dying_for", "load_scene", "save_scene"]
 
 
 class Noise(NamedTuple):
     """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8), ``dying``
     (N,) bool, the cells that undergo cell death, and ``positions`` (N, 2) in μm, the seed's own
     initial packing (:mod:`jaxpd.model.packing`), or ``None`` for the scene's shared one (the
-    hexagonal lattice, or the positions given to the simulation). Batched noises carry a
-    leading axis on every field."""
+    hexagonal lattice, or the positions given to the simulation). ``rank`` (N,) int, each
+    cell's place in the seed's death order (:func:`death_rank`): the cells that die at death
+    fraction ``d`` are those of rank below ``round(d N)`` (:func:`dying_for`), so the dying sets
+    of one seed are nested across ``d``; ``None`` for a noise built by hand, whose ``dying`` is
+    then the only death fraction it has. Batched noises carry a leading axis on every field."""
 
     omega: np.ndarray
     dying: np.ndarray
     positions: np.ndarray | None = None
+    rank: np.ndarray | None = None
 
     def select(self, index) -> "Noise":
         """The noise of the jobs (or seeds) ``index`` of a batched noise: every field indexed."""
@@ -33,8 +37,9 @@ class Noise(NamedTuple):
 
 
 def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
-    """ω(r) for seed ``seed``: per-cell U(0, 1) draws for Eq. (8) and a random dying subset of
-    ``round(d N)`` cells (nested across ``d``), and for ``packing="disordered"`` the seed's own
+    """ω(r) for seed ``seed``: per-cell U(0, 1) draws for Eq. (8), the cells' death order
+    (``rank``, one random permutation) and the dying subset of ``d`` (the ``round(d N)`` cells
+    first in that order, so nested across ``d``), and for ``packing="disordered"`` the seed's own
     packing of ``n_cells`` cells of radius ``r0`` (:func:`jaxpd.model.packing.disordered_packing`).
     The same seed always gives the same noise (NumPy's PCG64)."""
     check_fraction(d)
@@ -44,10 +49,34 @@ def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: floa
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     omega = rng.uniform(0.0, 1.0, size=n_cells)
-    dying = np.zeros(n_cells, dtype=bool)
-    dying[rng.permutation(n_cells)[: int(round(d * n_cells))]] = True
+    rank = death_rank(rng.permutation(n_cells))
     positions = disordered_packing(int(seed), int(n_cells), r0) if packing == "disordered" else None
-    return Noise(omega=omega, dying=dying, positions=positions)
+    return Noise(omega=omega, dying=dying_for(rank, d), positions=positions, rank=rank)
+
+
+def death_rank(order) -> np.ndarray:
+    """Each cell's place in a death order: ``rank[order[i]] = i`` for the permutation ``order``
+    of the cells (the first ``k`` cells of ``order`` are those of rank below ``k``)."""
+    order = np.asarray(order)
+    rank = np.empty(order.shape[-1], dtype=np.int64)
+    rank[order] = np.arange(order.shape[-1])
+    return rank
+
+
+def dying_for(rank, d) -> np.ndarray:
+    """The cells that undergo cell death at death fraction ``d``: ``rank < round(d N)``.
+
+    ``rank`` (N,) or (J, N) (:func:`death_rank`); ``d`` a number or one per job (J,), each in
+    ``[0, 1]``. Returns bool (N,) or (J, N). The sets of one rank are nested: a cell dying at
+    ``d`` dies at every larger ``d``."""
+    rank = np.asarray(rank)
+    d = np.asarray(d, dtype=float)
+    if d.ndim > 1 or (d.ndim == 1 and rank.ndim != 2) or (d.ndim == 1 and d.shape[0] != rank.shape[0]):
+        raise ParameterError(f"d must be a number or one value per job of rank {rank.shape}, got shape {d.shape}")
+    if not np.all(np.isfinite(d)) or np.any(d < 0.0) or np.any(d > 1.0):
+        raise ParameterError(f"d (fraction of dying cells) must lie in [0, 1], got {show(d)}")
+    count = np.round(d * rank.shape[-1]).astype(np.int64)
+    return rank < (count[..., None] if d.ndim == 1 else count)
 
 
 def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
