@@ -11,7 +11,8 @@ import numpy as np
 
 from .status import Status
 
-__all__ = ["Deformation", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "a1", "a2"]
+__all__ = ["Deformation", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
+           "anisotropy", "a1", "a2"]
 
 
 class Deformation(NamedTuple):
@@ -69,6 +70,23 @@ def population_growth(X0, X1, mask) -> Deformation:
     g = jnp.where(ok, jnp.sqrt(jnp.where(ok, J, 1.0)) - 1.0, nan)
     F = jnp.where(p >= 3, F, nan)
     return Deformation(F=F, J=jnp.where(p >= 3, J, nan), g=g, status=status)
+
+
+def principal_stretches(F):
+    """The principal stretches of ``F`` (..., D, D): its singular values, largest first (the
+    square roots of the eigenvalues of ``Fᵀ F``; NaN where ``F`` is)."""
+    F = np.asarray(F, dtype=float)
+    finite = np.all(np.isfinite(F), axis=(-2, -1))
+    safe = np.where(finite[..., None, None], F, 0.0)
+    return np.where(finite[..., None], np.linalg.svd(safe, compute_uv=False), np.nan)
+
+
+def anisotropy(F):
+    """The anisotropy of the shrinkage: the largest over the smallest principal stretch of ``F``
+    (1 for a uniform shrinkage; NaN where ``F`` is NaN or singular)."""
+    s = principal_stretches(F)
+    small = s[..., -1]
+    return np.where(small > 0, s[..., 0] / np.where(small > 0, small, 1.0), np.nan)
 
 
 def a1(d):

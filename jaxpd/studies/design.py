@@ -1,14 +1,27 @@
-"""The study design of the paper: Table 1's inputs and ranges, the dummy, and their Saltelli
-sampling (Section 3, Appendix B). The one home of the names, ranges and symbols that the Sobol
-studies, the emulators, calibration and the posterior share."""
+"""The study design: which model inputs vary, on which ranges and distributions, which stay
+fixed, and which outputs are analysed (Section 3, Appendix B). The one home of the names,
+ranges and symbols that the Sobol studies, the emulators, calibration and the posterior share.
+
+:class:`Design` is modelled on SALib's ``ProblemSpec``: ``names``, ``bounds``, ``dists``
+(SALib's names), plus ``outputs`` and ``fixed``; a dummy ``γ ∈ [0, 1]`` that enters nothing is
+appended unless ``dummy=False``. :data:`TABLE1` is the paper's design (Table 1: δ, α, β
+uniform, the output g); :func:`problem` and :func:`sample` are its SALib problem and Saltelli
+samples. A design file is TOML with the same keys (:func:`load_design`, :meth:`Design.to_toml`).
+"""
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
 
 import numpy as np
 
 from ..checks import ParameterError, is_power_of_two
 
-__all__ = ["INPUTS", "NAMES", "D", "SYMBOLS", "PARAM_RANGES", "problem", "sample"]
+__all__ = ["INPUTS", "NAMES", "D", "SYMBOLS", "PARAM_RANGES", "problem", "sample", "Design", "TABLE1",
+           "MODEL_INPUTS", "ALLOWED", "DISTS", "DEFAULT_VALUES", "DesignError", "load_design", "parse_design",
+           "check_outputs", "design_from_problem"]
 
 # Table 1 of the paper: the ranges of the sensitivity analysis.
 PARAM_RANGES = {
@@ -19,13 +32,348 @@ PARAM_RANGES = {
 INPUTS = ("delta", "alpha", "beta")  # the model inputs of Table 1, in this order everywhere
 NAMES = (*INPUTS, "dummy")  # with the dummy γ on [0, 1] that enters nothing
 D = len(NAMES)
-SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "dummy": "γ"}
+
+MODEL_INPUTS = ("delta", "alpha", "beta", "d", "E", "nu", "s_max")
+"""Every model input a study may vary: Table 1's three, the death fraction ``d`` and the
+material's Young's modulus ``E``, Poisson ratio ``nu`` and critical stretch ``s_max`` (Table A.1)."""
+
+SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "dummy": "γ", "d": "d", "E": "E", "nu": "ν", "s_max": "s_max"}
+
+ALLOWED = {
+    # name: (low, high, low included, high included, what it is)
+    "delta": (1.0, math.inf, False, False, "the horizon factor δ of Eq. 1"),
+    "alpha": (0.0, 1.0, False, True, "the shrinkage α of Eq. 7"),
+    "beta": (0.0, math.inf, True, False, "the initial size spread β of Eq. 8"),
+    "d": (0.0, 1.0, True, True, "the fraction of dying cells"),
+    "E": (0.0, math.inf, False, False, "Young's modulus E (kPa)"),
+    "nu": (-1.0, 0.5, False, False, "the Poisson ratio ν"),
+    "s_max": (0.0, math.inf, False, False, "the critical stretch s_max"),
+}
+"""The range the model allows each input (:data:`MODEL_INPUTS`): a design's bounds must lie in it."""
+
+DEFAULT_VALUES = {"delta": 1.08, "alpha": 0.5, "beta": 0.5, "d": 0.5, "E": 1.0, "nu": 0.45, "s_max": 1.15}
+"""The value an input takes when a design neither varies nor fixes it: :class:`jaxpd.Params`'
+defaults, the paper's ``d = 0.5`` and the material of Table A.1 (the material of the study's
+settings, and ``d`` from ``--d``, where those are given)."""
+
+DISTS = {
+    # SALib's name: (number of bound values, what they mean)
+    "unif": (2, "[low, high]"),
+    "triang": (3, "[low, high, peak as a fraction of the width in [0, 1)]"),
+    "norm": (2, "[mean, standard deviation]"),
+    "truncnorm": (4, "[low, high, mean, standard deviation]"),
+    "lognorm": (2, "[mean, standard deviation] of the logarithm"),
+}
+"""The distributions a design may give an input, with SALib's names and bound layouts."""
+
+SETTINGS_NAMES = ("rings", "packing", "tol", "dtype", "g_inc", "max_iterations", "growth_steps", "capacity",
+                  "r0", "n", "density_margin", "density_rule", "removal_window", "horizon_edge", "frames")
+"""Settings that fix the compiled computation's shape or path: fixed per study, never a design name."""
+
+
+class DesignError(ParameterError):
+    """A design that cannot be run; the message names the file (if any), the key and what is allowed."""
+
+
+def _interval(name: str) -> str:
+    low, high, low_in, high_in, what = ALLOWED[name]
+    return f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
+
+
+def _inside(name: str, value: float) -> bool:
+    low, high, low_in, high_in, _ = ALLOWED[name]
+    return (value > low or (low_in and value == low)) and (value < high or (high_in and value == high))
+
+
+def _support(dist: str, b: tuple) -> tuple[float, float]:
+    """The interval a distribution's samples can take."""
+    if dist in ("unif", "triang", "truncnorm"):
+        return b[0], b[1]
+    if dist == "lognorm":
+        return 0.0, math.inf
+    return -math.inf, math.inf
+
+
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """A study design: ``names`` (model inputs, :data:`MODEL_INPUTS`) varied on ``bounds`` with
+    ``dists`` (SALib's: ``unif`` by default, :data:`DISTS`), ``fixed`` values of inputs that do not
+    vary (a mapping, stored as sorted pairs), ``outputs`` analysed (:data:`jaxpd.studies.outputs.OUTPUTS`),
+    and a ``dummy`` γ on [0, 1] appended to the sampled columns. Validated on construction:
+    a bad design raises :class:`DesignError` (``source`` names its file in the message)."""
+
+    names: tuple = INPUTS
+    bounds: tuple = tuple(PARAM_RANGES[n] for n in INPUTS)
+    dists: tuple | None = None
+    outputs: tuple = ("g",)
+    fixed: tuple = ()
+    dummy: bool = True
+    source: str | None = dataclasses.field(default=None, compare=False)
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        where = f"design file {self.source}: " if self.source else "design: "
+
+        def fail(key, msg):
+            raise DesignError(f"{where}{key}: {msg}")
+
+        names = self.names
+        if isinstance(names, str) or not isinstance(names, (list, tuple)) or not names:
+            fail("names", f"must be a non-empty list of model inputs ({', '.join(MODEL_INPUTS)}), got {names!r}")
+        for n in names:
+            if n in SETTINGS_NAMES:
+                fail("names", f"{n!r} is a setting that fixes the compiled computation (its shape or its path), "
+                              "so it is fixed per study: set it on the command line (--" + n.replace("_", "-") +
+                              ") or in Settings, one study per value")
+            if n == "dummy":
+                fail("names", "the dummy γ is added by itself (dummy = true); leave it out of names")
+            if n not in MODEL_INPUTS:
+                fail("names", f"unknown input {n!r}; the inputs are {', '.join(MODEL_INPUTS)}")
+        if len(set(names)) != len(names):
+            fail("names", f"each input may appear once, got {list(names)}")
+        set_("names", tuple(str(n) for n in names))
+        dists = self.dists
+        if dists is None:
+            dists = ("unif",) * len(names)
+        if isinstance(dists, str) or not isinstance(dists, (list, tuple)) or len(dists) != len(names):
+            fail("dists", f"must be a list of {len(names)} distribution names, one per input of names, got {dists!r}")
+        for n, dist in zip(names, dists):
+            if dist not in DISTS:
+                fail("dists", f"unknown distribution {dist!r} for {n}; the distributions are {', '.join(DISTS)}")
+        set_("dists", tuple(dists))
+        bounds = self.bounds
+        if isinstance(bounds, (str, bytes)) or not isinstance(bounds, (list, tuple)) or len(bounds) != len(names):
+            fail("bounds", f"must be a list of {len(names)} entries, one per input of names, got {bounds!r}")
+        clean = []
+        for n, dist, b in zip(names, dists, bounds):
+            count, layout = DISTS[dist]
+            if isinstance(b, (str, bytes)) or not isinstance(b, (list, tuple)) or len(b) != count:
+                fail("bounds", f"{n} ({dist}) needs {count} numbers {layout}, got {b!r}")
+            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in b):
+                fail("bounds", f"{n} needs numbers, got {list(b)!r}")
+            b = tuple(float(v) for v in b)
+            if not all(math.isfinite(v) for v in b):
+                fail("bounds", f"{n} needs finite numbers, got {list(b)!r}")
+            if dist in ("unif", "triang", "truncnorm") and not b[0] < b[1]:
+                fail("bounds", f"{n}: the low bound {b[0]:g} must be below the high bound {b[1]:g}")
+            if dist == "triang" and not 0.0 <= b[2] < 1.0:
+                fail("bounds", f"{n}: the triangle's peak {b[2]:g} must be a fraction of the width in [0, 1)")
+            if dist in ("norm", "lognorm") and not b[1] > 0:
+                fail("bounds", f"{n}: the standard deviation {b[1]:g} must be > 0")
+            if dist == "truncnorm" and not b[3] > 0:
+                fail("bounds", f"{n}: the standard deviation {b[3]:g} must be > 0")
+            low, high = _support(dist, b)
+            open_low = dist == "lognorm" and low == ALLOWED[n][0]  # an open support (0, inf) inside (0, inf)
+            open_high = high == math.inf == ALLOWED[n][1]
+            if not (_inside(n, low) or open_low) or not (_inside(n, high) or open_high):
+                hint = ("; norm has unbounded support, use truncnorm with bounds inside it"
+                        if dist == "norm" else "; lognorm is for inputs allowed all of (0, inf)" if dist == "lognorm"
+                        else "")
+                fail("bounds", f"{n} ({ALLOWED[n][4]}) must lie in {_interval(n)}, but {dist} {list(b)} reaches "
+                               f"[{low:g}, {high:g}]{hint}")
+            clean.append(b)
+        set_("bounds", tuple(clean))
+        outputs = self.outputs
+        if isinstance(outputs, str) or not isinstance(outputs, (list, tuple)) or not outputs:
+            fail("outputs", f"must be a non-empty list of outputs, got {outputs!r}")
+        set_("outputs", check_outputs(outputs, lambda msg: fail("outputs", msg)))
+        fixed = dict(self.fixed)
+        for n, v in fixed.items():
+            if n in SETTINGS_NAMES:
+                fail("fixed", f"{n!r} is a setting, not a model input: set it on the command line or in Settings")
+            if n not in MODEL_INPUTS:
+                fail("fixed", f"unknown input {n!r}; the inputs are {', '.join(MODEL_INPUTS)}")
+            if n in names:
+                fail("fixed", f"{n} is both varied (names) and fixed; keep one")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                fail("fixed", f"{n} must be a finite number, got {v!r}")
+            if not _inside(n, float(v)):
+                fail("fixed", f"{n} ({ALLOWED[n][4]}) must lie in {_interval(n)}, got {v!r}")
+        set_("fixed", tuple(sorted((n, float(v)) for n, v in fixed.items())))
+        if not isinstance(self.dummy, bool):
+            fail("dummy", f"must be true or false, got {self.dummy!r}")
+
+    # -- what a study needs ------------------------------------------------------------------
+    @property
+    def columns(self) -> tuple:
+        """The sampled columns: ``names``, then ``"dummy"`` when the design has one."""
+        return self.names + (("dummy",) if self.dummy else ())
+
+    @property
+    def D(self) -> int:
+        """Columns per sample (the Saltelli blocks are ``D + 2`` rows)."""
+        return len(self.columns)
+
+    def fixed_values(self) -> dict:
+        """``fixed`` as a dict."""
+        return dict(self.fixed)
+
+    def problem(self) -> dict:
+        """A fresh SALib problem dict of the sampled columns (no ``dists`` key when every input is
+        uniform, as SALib's own default, so Table 1 samples exactly as before)."""
+        bounds = [list(b) for b in self.bounds] + ([[0.0, 1.0]] if self.dummy else [])
+        out = {"num_vars": self.D, "names": list(self.columns), "bounds": bounds}
+        if any(dist != "unif" for dist in self.dists):
+            out["dists"] = list(self.dists) + (["unif"] if self.dummy else [])
+        return out
+
+    def sample(self, N: int, seed: int = 0) -> np.ndarray:
+        """Saltelli samples ``(N (D + 2), D)`` of the sampled columns (:func:`sample` for Table 1)."""
+        if not is_power_of_two(N, 1):
+            raise ParameterError(f"N must be a positive power of two (Sobol balance), got N={N!r}")
+        from SALib.sample import sobol as sobol_sample  # SALib, scipy and matplotlib load when first used
+
+        return sobol_sample.sample(self.problem(), int(N), calc_second_order=False, seed=seed)
+
+    @property
+    def is_table1(self) -> bool:
+        """The paper's design (today's studies, with their fingerprints)."""
+        return self == TABLE1
+
+    def key(self) -> dict:
+        """What a study's fingerprint takes from the design (the outputs are analysis only)."""
+        return {"names": list(self.columns), "bounds": [list(b) for b in self.bounds], "dists": list(self.dists),
+                "fixed": dict(self.fixed)}
+
+    def record(self) -> dict:
+        """The design as written into ``study.json`` and the studies' records."""
+        return {"names": list(self.names), "bounds": [list(b) for b in self.bounds], "dists": list(self.dists),
+                "outputs": list(self.outputs), "fixed": dict(self.fixed), "dummy": self.dummy}
+
+    def inputs(self, samples, d: float | None = None, material=None) -> dict:
+        """Every model input (:data:`MODEL_INPUTS`) of each sample row ``(C, D)``: its column where
+        the design varies it, else its fixed value, else the default (``d``, the ``material``'s
+        constants, :data:`DEFAULT_VALUES`), as arrays ``(C,)``."""
+        samples = np.asarray(samples, dtype=float)
+        if samples.ndim != 2 or samples.shape[1] != self.D:
+            raise ParameterError(f"samples must have shape (C, {self.D}), one column per input of "
+                                 f"{', '.join(self.columns)}; got {samples.shape}")
+        defaults = dict(DEFAULT_VALUES)
+        if d is not None:
+            defaults["d"] = float(d)
+        if material is not None:
+            defaults.update(E=material.E, nu=material.nu, s_max=material.s_max)
+        defaults.update(self.fixed_values())
+        C = len(samples)
+        return {n: samples[:, self.columns.index(n)] if n in self.columns else np.full(C, float(defaults[n]))
+                for n in MODEL_INPUTS}
+
+    def with_outputs(self, outputs) -> "Design":
+        return dataclasses.replace(self, outputs=tuple(outputs))
+
+    def to_toml(self, comments: bool = True) -> str:
+        """The design as a TOML file that :func:`load_design` reads back to an equal design."""
+        def num(v):
+            return repr(float(v))
+
+        lines = []
+        if comments:
+            lines += ["# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(MODEL_INPUTS) + ".",
+                      "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in DISTS.items()) + ".",
+                      "# outputs: " + ", ".join(_output_names()) + "."]
+        lines.append("names = [" + ", ".join(f'"{n}"' for n in self.names) + "]")
+        lines.append("bounds = [" + ", ".join("[" + ", ".join(num(v) for v in b) + "]" for b in self.bounds) + "]")
+        lines.append("dists = [" + ", ".join(f'"{d}"' for d in self.dists) + "]")
+        lines.append("outputs = [" + ", ".join(f'"{o}"' for o in self.outputs) + "]")
+        lines.append(f"dummy = {'true' if self.dummy else 'false'}")
+        lines.append("")
+        lines.append("[fixed]")
+        if comments:
+            rest = [n for n in MODEL_INPUTS if n not in self.names and n not in dict(self.fixed)]
+            lines.append("# inputs that do not vary; one not named here takes its default (d from --d, the material "
+                         "from Table A.1):")
+            lines += [f"# {n} = {num(DEFAULT_VALUES[n])}" for n in rest]
+        lines += [f"{n} = {num(v)}" for n, v in self.fixed]
+        return "\n".join(lines) + "\n"
+
+
+def design_from_problem(problem: dict, fixed: dict | None = None, outputs=("g",)) -> Design:
+    """The :class:`Design` of a SALib problem dict (or ``ProblemSpec``) whose names are model
+    inputs (:data:`MODEL_INPUTS`), a last name ``"dummy"`` being the dummy γ; ``fixed`` values
+    for inputs it does not vary. Refused (:class:`DesignError`) as a design file would be."""
+    try:
+        names, bounds = list(problem["names"]), [list(b) for b in problem["bounds"]]
+    except (KeyError, TypeError):
+        raise DesignError("problem: must be a SALib problem with names and bounds") from None
+    dists = problem.get("dists") if hasattr(problem, "get") else None
+    dummy = bool(names) and names[-1] == "dummy"
+    if dummy:
+        names, bounds = names[:-1], bounds[:-1]
+        dists = None if dists is None else list(dists)[:-1]
+    if "dummy" in names:
+        raise DesignError("problem: names: the dummy may only be the last name (it is the last column)")
+    return Design(names=tuple(names), bounds=tuple(tuple(b) for b in bounds),
+                  dists=None if dists is None else tuple(dists), outputs=tuple(outputs),
+                  fixed=tuple((fixed or {}).items()), dummy=dummy)
+
+
+def _output_names():
+    from .outputs import OUTPUTS
+
+    return tuple(OUTPUTS)
+
+
+def check_outputs(outputs, fail=None) -> tuple:
+    """``outputs`` as a tuple of known output names, each once (else :class:`DesignError`)."""
+    known = _output_names()
+
+    def refuse(msg):
+        if fail is not None:
+            fail(msg)
+        raise DesignError(f"outputs: {msg}")
+
+    for o in outputs:
+        if o not in known:
+            refuse(f"unknown output {o!r}; the outputs are {', '.join(known)}")
+    if len(set(outputs)) != len(outputs):
+        refuse(f"each output may appear once, got {list(outputs)}")
+    return tuple(outputs)
+
+
+TABLE1 = Design()
+"""The paper's design: δ, α, β uniform on Table 1's ranges, the dummy, the output g."""
+
+_KEYS = ("names", "bounds", "dists", "outputs", "fixed", "dummy")
+
+
+def parse_design(text: str, source: str = "<text>") -> Design:
+    """A :class:`Design` from the text of a TOML design file (keys :data:`_KEYS`)."""
+    import tomllib
+
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"design file {source}: not valid TOML: {exc}") from None
+    unknown = [k for k in raw if k not in _KEYS]
+    if unknown:
+        raise DesignError(f"design file {source}: {unknown[0]}: unknown key; the keys are {', '.join(_KEYS)}")
+    if "names" not in raw or "bounds" not in raw:
+        missing = "names" if "names" not in raw else "bounds"
+        raise DesignError(f"design file {source}: {missing}: missing; a design needs names and bounds")
+    fixed = raw.get("fixed", {})
+    if not isinstance(fixed, dict):
+        raise DesignError(f"design file {source}: fixed: must be a table of input = value, got {fixed!r}")
+    return Design(names=raw["names"], bounds=raw["bounds"], dists=raw.get("dists"),
+                  outputs=raw.get("outputs", ["g"]), fixed=tuple(fixed.items()), dummy=raw.get("dummy", True),
+                  source=source)
+
+
+def load_design(path) -> Design:
+    """Read a design file (TOML); a missing, unreadable or malformed file raises :class:`DesignError`."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise DesignError(f"design file {path}: cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise DesignError(f"design file {path}: not a text (UTF-8) file") from None
+    return parse_design(text, str(path))
 
 
 def problem() -> dict:
     """A fresh SALib problem dict: Table 1's ranges and the dummy ``γ ∈ [0, 1]``."""
-    bounds = [list(PARAM_RANGES[n]) for n in NAMES[:3]] + [[0.0, 1.0]]
-    return {"num_vars": D, "names": list(NAMES), "bounds": bounds}
+    return TABLE1.problem()
 
 
 def sample(N: int, seed: int = 0) -> np.ndarray:
@@ -38,8 +386,4 @@ def sample(N: int, seed: int = 0) -> np.ndarray:
     equal ``sample(N', seed)``: a prefix of the columns of ``g`` is itself a valid design, which
     :func:`convergence` uses.
     """
-    if not is_power_of_two(N, 1):
-        raise ParameterError(f"N must be a positive power of two (Sobol balance), got N={N!r}")
-    from SALib.sample import sobol as sobol_sample  # SALib, scipy and matplotlib load when first used
-
-    return sobol_sample.sample(problem(), int(N), calc_second_order=False, seed=seed)
+    return TABLE1.sample(N, seed)

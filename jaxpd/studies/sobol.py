@@ -40,7 +40,13 @@ PAPER = {
 }
 
 
-def _as_g(g) -> np.ndarray:
+def _problem(prob: dict | None) -> dict:
+    """The SALib problem of an analysis: Table 1's (:func:`problem`) unless one is given."""
+    return problem() if prob is None else prob
+
+
+def _as_g(g, prob: dict | None = None) -> np.ndarray:
+    D = _problem(prob)["num_vars"]
     g = np.asarray(g, dtype=float)
     if g.ndim == 1:
         g = g[None, :]
@@ -49,18 +55,18 @@ def _as_g(g) -> np.ndarray:
     return g
 
 
-def _salib(y, num_resamples, conf_level, seed):
+def _salib(y, num_resamples, conf_level, seed, prob: dict | None = None):
     # SALib ignores a falsy seed (0) and would draw from NumPy's global state: shift by one.
     from SALib.analyze import sobol as sobol_analyze
 
     return sobol_analyze.analyze(
-        problem(), y, calc_second_order=False, num_resamples=num_resamples,
+        _problem(prob), y, calc_second_order=False, num_resamples=num_resamples,
         conf_level=conf_level, seed=seed + 1,
     )
 
 
-def _named(values) -> dict:
-    return {n: float(v) for n, v in zip(NAMES, values)}
+def _named(values, prob: dict | None = None) -> dict:
+    return {n: float(v) for n, v in zip(_problem(prob)["names"], values)}
 
 
 FIRST_ORDER = ("saltelli", "combined")
@@ -87,14 +93,15 @@ def first_order_janon(A, AB, B):
     return (np.mean(Y * Yp, axis=-2) - m ** 2) / (np.mean((Y ** 2 + Yp ** 2) / 2, axis=-2) - m ** 2)
 
 
-def _pick_freeze(y):
+def _pick_freeze(y, D: int = D):
     """``(A, AB, B)`` of one design ``y`` ``(N (D + 2),)`` in SALib's block order, standardised."""
     blocks = np.asarray(y, dtype=float).reshape(-1, D + 2)
     blocks = (blocks - blocks.mean()) / (blocks.std() or 1.0)
     return blocks[:, 0], blocks[:, 1:-1], blocks[:, -1]
 
 
-def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, seed: int = 0) -> dict:
+def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, seed: int = 0,
+                         D: int = D) -> dict:
     """First-order indices of one design ``y`` as ``w S_Saltelli + (1 − w) S_Janon`` per index,
     with the weight that minimises the bootstrap variance of the combination,
     ``w = (v_J − c) / (v_S + v_J − 2c)`` clipped to ``[0, 1]`` (``v`` the variances, ``c`` the
@@ -107,7 +114,7 @@ def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, 
 
     if not is_integer(num_resamples) or num_resamples < 50:
         raise ValueError(f"the combined estimator needs num_resamples >= 50 for its weights, got {num_resamples!r}")
-    A, AB, B = _pick_freeze(y)
+    A, AB, B = _pick_freeze(y, D)
     k = np.random.default_rng(seed).integers(0, len(A), (num_resamples, len(A)))
     boot = np.stack([first_order_saltelli(A[k], AB[k], B[k]), first_order_janon(A[k], AB[k], B[k])])  # (2, n, D)
     dev = boot - boot.mean(axis=1, keepdims=True)
@@ -126,7 +133,7 @@ def _check_first_order(first_order: str) -> None:
 
 
 def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 2,
-                    first_order: str = "saltelli") -> dict:
+                    first_order: str = "saltelli", problem: dict | None = None) -> dict:
     """Method 2: one SALib analysis per seed row of ``g``, then the mean over seeds.
 
     The design is made of blocks of ``D + 2`` columns, one per base sample (SALib's order: ``A``,
@@ -141,19 +148,23 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     ``ST_boot_seeds`` hold its per-seed half-widths (the sampling error of one seed's indices,
     meaningful with ``num_resamples`` of about 100 or more). ``first_order="combined"`` takes each
     seed's ``S1`` (and its bootstrap) from :func:`first_order_combined` instead of SALib.
+    ``problem``: the SALib problem of the design's sampled columns
+    (:meth:`jaxpd.studies.design.Design.problem`; default Table 1's).
     """
     _check_first_order(first_order)
-    g = _as_g(g)
+    g = _as_g(g, problem)
+    names = _problem(problem)["names"]
+    D = len(names)
     blocks = g.reshape(len(g), -1, D + 2)  # (R, N, D + 2)
     complete = np.isfinite(blocks).all(axis=2)  # (R, N)
     ok = complete.sum(axis=1) >= 2
     if not ok.any():
         raise ValueError(f"no seed row of g has 2 complete Saltelli blocks (all {len(g)} rows hold NaN)")
     designs = [blocks[r][complete[r]].reshape(-1) for r in np.flatnonzero(ok)]
-    per = [_salib(y, num_resamples, conf_level, seed) for y in designs]
+    per = [_salib(y, num_resamples, conf_level, seed, problem) for y in designs]
     if first_order == "combined":
         for y, p in zip(designs, per):
-            p.update(first_order_combined(y, num_resamples, conf_level, seed))
+            p.update(first_order_combined(y, num_resamples, conf_level, seed, D))
     R = len(per)
     out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
     from scipy import stats
@@ -162,17 +173,17 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     for key in ("S1", "ST"):
         vals = np.array([p[key] for p in per])  # (R, D)
         std = vals.std(axis=0, ddof=1) if R > 1 else np.zeros(D)
-        out[key] = _named(vals.mean(axis=0))
-        out[key + "_std"] = _named(std)
-        out[key + "_conf"] = _named(q * std / np.sqrt(R))
-        out[key + "_seeds"] = {n: vals[:, j] for j, n in enumerate(NAMES)}
+        out[key] = _named(vals.mean(axis=0), problem)
+        out[key + "_std"] = _named(std, problem)
+        out[key + "_conf"] = _named(q * std / np.sqrt(R), problem)
+        out[key + "_seeds"] = {n: vals[:, j] for j, n in enumerate(names)}
         boot = np.array([p[key + "_conf"] for p in per])
-        out[key + "_boot_seeds"] = {n: boot[:, j] for j, n in enumerate(NAMES)}
+        out[key + "_boot_seeds"] = {n: boot[:, j] for j, n in enumerate(names)}
     return out
 
 
 def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 100,
-                    first_order: str = "saltelli") -> dict:
+                    first_order: str = "saltelli", problem: dict | None = None) -> dict:
     """Method 1: average ``g`` over seeds per sample, then one SALib analysis whose
     ``S1_conf``/``ST_conf`` are SALib's bootstrap half-widths (normal quantile).
     ``first_order="combined"`` takes ``S1``, ``S1_conf`` (and ``S1_weight``) from
@@ -180,10 +191,10 @@ def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
 
     Each sample is averaged over the seeds that converged there; ``n_failed`` counts the samples
     where some seed did not (their mean mixes fewer seeds). A sample without any converged seed
-    raises ``ValueError``.
+    raises ``ValueError``. ``problem`` as for :func:`analyze_method2`.
     """
     _check_first_order(first_order)
-    g = _as_g(g)
+    g = _as_g(g, problem)
     finite = np.isfinite(g)
     counts = finite.sum(axis=0)
     if (counts == 0).any():
@@ -193,24 +204,26 @@ def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
             "Method 1 needs at least one per sample"
         )
     mean = np.where(finite, g, 0.0).sum(axis=0) / counts
-    res = _salib(mean, num_resamples, conf_level, seed)
+    res = _salib(mean, num_resamples, conf_level, seed, problem)
     out = {"n_seeds_used": int(finite.any(axis=1).sum()), "n_failed": int((counts < len(g)).sum())}
     if first_order == "combined":
-        res.update(first_order_combined(mean, num_resamples, conf_level, seed))
-        out["S1_weight"] = _named(res["S1_weight"])
+        res.update(first_order_combined(mean, num_resamples, conf_level, seed, _problem(problem)["num_vars"]))
+        out["S1_weight"] = _named(res["S1_weight"], problem)
     for key in ("S1", "S1_conf", "ST", "ST_conf"):
-        out[key] = _named(res[key])
+        out[key] = _named(res[key], problem)
     return out
 
 
-def convergence(g, Ns, Rs, conf_level: float = 0.95) -> dict:
+def convergence(g, Ns, Rs, conf_level: float = 0.95, problem: dict | None = None) -> dict:
     """Method 2's indices against the design size (first ``N' (D + 2)`` columns, all seeds) and
     against the number of seeds (first ``R'`` rows, all columns), for Fig. 4.
 
     Returns ``{"N", "C", "R": arrays, "by_N", "by_R": {"S1", "ST", "S1_conf", "ST_conf":
     {name: array}}, "R_all", "C_all": the full sizes held fixed in each sweep}``. Powers of two ``N'`` make each prefix exactly ``sample(N')``.
     """
-    g = _as_g(g)
+    g = _as_g(g, problem)
+    names = _problem(problem)["names"]
+    D = len(names)
     N_max = g.shape[1] // (D + 2)
     Ns, Rs = [int(n) for n in Ns], [int(r) for r in Rs]
     if any(not 2 <= n <= N_max for n in Ns):
@@ -220,25 +233,33 @@ def convergence(g, Ns, Rs, conf_level: float = 0.95) -> dict:
 
     def collect(results):
         keys = ("S1", "ST", "S1_conf", "ST_conf")
-        return {k: {n: np.array([res[k][n] for res in results]) for n in NAMES} for k in keys}
+        return {k: {n: np.array([res[k][n] for res in results]) for n in names} for k in keys}
 
-    by_N = [analyze_method2(g[:, : n * (D + 2)], conf_level) for n in Ns]
-    by_R = [analyze_method2(g[:r], conf_level) for r in Rs]
+    by_N = [analyze_method2(g[:, : n * (D + 2)], conf_level, problem=problem) for n in Ns]
+    by_R = [analyze_method2(g[:r], conf_level, problem=problem) for r in Rs]
     return {
         "N": np.array(Ns), "C": np.array(Ns) * (D + 2), "R": np.array(Rs),
         "by_N": collect(by_N), "by_R": collect(by_R), "R_all": len(g), "C_all": g.shape[1],
     }
 
 
-def table(method1: dict, method2: dict) -> str:
-    """Table B.1's layout, ours (± confidence half-width) beside the paper's numbers."""
-    head = f"{'':6}{'ours M1':>16}{'ours M2':>16}{'paper M1':>10}{'paper M2':>10}"
+def table(method1: dict, method2: dict, names=None) -> str:
+    """Table B.1's layout, ours (± confidence half-width) beside the paper's numbers (the paper's
+    columns only for Table 1's names; ``names`` default :data:`NAMES`)."""
+    names = NAMES if names is None else tuple(names)
+    if names == NAMES:
+        head = f"{'':6}{'ours M1':>16}{'ours M2':>16}{'paper M1':>10}{'paper M2':>10}"
+    else:
+        head = f"{'':8}{'ours M1':>16}{'ours M2':>16}"
     lines = [head, "-" * len(head)]
-    for n in NAMES:
+    for n in names:
         for letter, key in (("T", "ST"), ("S", "S1")):
             ours = [f"{m[key][n]:.2f} ± {m[key + '_conf'][n]:.2f}" for m in (method1, method2)]
-            paper = [f"{PAPER[m][key][n]:.2f}" for m in ("method1", "method2")]
-            lines.append(f"{letter}_{SYMBOLS[n]:<4}{ours[0]:>16}{ours[1]:>16}{paper[0]:>10}{paper[1]:>10}")
+            if names == NAMES:
+                paper = [f"{PAPER[m][key][n]:.2f}" for m in ("method1", "method2")]
+                lines.append(f"{letter}_{SYMBOLS[n]:<4}{ours[0]:>16}{ours[1]:>16}{paper[0]:>10}{paper[1]:>10}")
+            else:
+                lines.append(f"{letter}_{SYMBOLS.get(n, n):<6}{ours[0]:>16}{ours[1]:>16}")
     return "\n".join(lines)
 
 

@@ -1,0 +1,66 @@
+"""The outputs a study can analyse, each computed from the numbers the study runner keeps per
+simulation (:data:`jaxpd.studies.runner.FIELDS`): the population growth g (Eq. 12, the
+default), the area ratio J, the anisotropy of the shrinkage, the surviving fraction and the
+cost (load steps, relaxation iterations).
+
+Every output is NaN where the simulation did not converge (its status says why), so the
+analyses leave out the same simulations for every output. An output that does not vary over
+a design (within :data:`CONSTANT_RTOL` of its mean, as g does when only ``E`` varies) is
+reported as constant instead of being given indices of rounding noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.deformation import anisotropy
+from ..model.status import Status
+
+__all__ = ["OUTPUTS", "output_values", "is_constant", "CONSTANT_RTOL"]
+
+OUTPUTS = {
+    "g": "population growth g = sqrt(det F) - 1 of the survivors (Eq. 12)",
+    "J": "area ratio J = det F of the survivors (Eq. 11)",
+    "anisotropy": "ratio of F's principal stretches, largest over smallest (1: the shrinkage is isotropic)",
+    "survivors": "surviving fraction of the cells (every dying cell is removed in a converged run)",
+    "load_steps": "death load steps the simulation took",
+    "iterations": "relaxation iterations in all (the cost)",
+}
+"""Output name → what it is."""
+
+CONSTANT_RTOL = 1e-9
+"""An output whose spread (max − min over the converged simulations) is at most this fraction of
+its largest magnitude (or absolute, below 1) is constant over the design: rounding, not signal."""
+
+
+def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None = None) -> np.ndarray:
+    """Output ``name`` of every simulation of a study, shape ``[R, C]`` like ``data["g"]``, NaN
+    where the simulation did not converge. ``data``: the runner's arrays (:data:`FIELDS`);
+    ``dying_counts`` ``[R, C]`` (or broadcastable) and ``n_cells`` for ``"survivors"``."""
+    ok = np.asarray(data["status"]) == Status.CONVERGED
+    if name == "g":
+        return np.asarray(data["g"], float)
+    if name == "J":
+        value = np.asarray(data["J"], float)
+    elif name == "anisotropy":
+        value = anisotropy(np.asarray(data["F"], float))
+    elif name == "survivors":
+        if dying_counts is None or n_cells is None:
+            raise ValueError("the surviving fraction needs the dying cells' counts and the number of cells")
+        value = np.broadcast_to(1.0 - np.asarray(dying_counts, float) / n_cells, ok.shape)
+    elif name == "load_steps":
+        value = np.asarray(data["load_steps"], float)
+    elif name == "iterations":
+        value = np.asarray(data["dr_iterations"], float)
+    else:
+        raise ValueError(f"unknown output {name!r}; the outputs are {', '.join(OUTPUTS)}")
+    return np.where(ok, value, np.nan)
+
+
+def is_constant(values) -> bool:
+    """Whether ``values`` (NaN left out) do not vary beyond :data:`CONSTANT_RTOL` (see there)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return False
+    return float(v.max() - v.min()) <= CONSTANT_RTOL * max(1.0, float(np.abs(v).max()))
