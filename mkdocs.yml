@@ -56,6 +56,7 @@ nav:
       - Accuracy: accuracy.md
       - Speed: speed.md
       - Batched studies and Sobol: studies.md
+      - Your own study: own_study.md
       - Adaptive Sobol: adaptive_sobol.md
       - Emulated Sobol and DGSM: emulation.md
       - Fidelity to the paper: fidelity.md

@@ -10,7 +10,7 @@ Nothing else is changed globally: matplotlib's backend is left alone (pictures a
 
 import jax
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: F401 (the package's version)
 
 # Physics defaults to float64 (Settings.dtype), process-wide (see the docstring); float32 remains
 # available per simulation.
@@ -23,8 +23,10 @@ from .model.scene import Noise, draw_noise, load_scene, save_scene  # noqa: E402
 from .model.status import Status  # noqa: E402
 from .solve.batch import noises_for_seeds, simulate_batch  # noqa: E402
 from .solve.driver import BatchResult, Result, run_jobs, simulate  # noqa: E402
+from .studies.sobol_study import salib_model  # noqa: E402
 
 __all__ = [
     "Material", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice",
     "load_scene", "save_scene", "BatchResult", "Result", "run_jobs", "simulate", "simulate_batch", "noises_for_seeds", "Status",
+    "salib_model",
 ]

@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "jaxpd"
 
 # Bottom to top. A module may import its own layer and the layers below it, never above.
 LAYERS = {
-    "checks": 0, "io": 0,
+    "checks": 0, "io": 0, "version": 0,
     "model": 1,
     "solve": 2,
     "figures": 3,

@@ -85,7 +85,11 @@ def _parser():
     p.add_argument("--targets", nargs="+", default=None, metavar="METHOD.KEY",
                    help="adaptive: the indices the target covers (default all: method1.S1 method1.ST method2.S1 "
                         "method2.ST)")
-    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells (paper: 0.5)")
+    p.add_argument("--d", type=float, default=None, help="fraction of dying cells (default 0.5, the paper's; "
+                                                         "a design file may fix or vary it instead)")
+    p.add_argument("--design", type=Path, default=None, metavar="FILE",
+                   help="the study design, a TOML file (inputs varied and their ranges, inputs fixed, outputs; "
+                        "'jaxpd design' prints the default, Table 1)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling")
     p.add_argument("--chunk-size", type=int, default=None,
                    help=f"simulations per checkpoint chunk (default {CHUNK}; a resumed study keeps its own)")
@@ -103,6 +107,15 @@ def _parser():
     _settings_args(p)
     _sweep_parser(sub)
     _animate_parser(sub)
+
+    p = sub.add_parser("design", help="print the default study design (Table 1) as a TOML file to edit and pass "
+                                      "with --design")
+    p.description = ("Print the paper's study design (Table 1: delta, alpha, beta uniform, the dummy, the output g) "
+                     "as a TOML design file. Edit it to vary other inputs (d, E, nu, s_max), other ranges or "
+                     "distributions, or other outputs, and pass it with 'jaxpd sobol --design FILE'.")
+    p.add_argument("--check", type=Path, default=None, metavar="FILE",
+                   help="instead, read the design file FILE and print it as the studies will read it (or say "
+                        "what is wrong)")
 
     p = sub.add_parser("calibrate", help="fit alpha to observed population shrinkage g (one value or a g(d) curve) "
                                          "through a surrogate of the seed-mean g")

@@ -91,3 +91,17 @@ def _read_csv(path):
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(observed))):
         raise ParameterError(f"--csv {path}: every d and g must be a number (found an empty or non-numeric cell)")
     return observed, d
+
+
+def _design(args):
+    """The study design of ``--design FILE`` (Table 1 without it) and the death fraction ``d``:
+    ``--d`` (default 0.5), unless the design fixes or varies ``d``, which a ``--d`` then contradicts."""
+    from ..checks import check_fraction
+    from ..studies.design import TABLE1, load_design
+
+    design = TABLE1 if getattr(args, "design", None) is None else load_design(args.design)
+    if args.d is not None and ("d" in design.names or "d" in design.fixed_values()):
+        how = "varies" if "d" in design.names else "fixes"
+        raise ParameterError(f"--d {args.d}: the design file {args.design} {how} d; leave --d out")
+    d = design.fixed_values().get("d", 0.5 if args.d is None else args.d)
+    return design, check_fraction(d)

@@ -9,7 +9,7 @@ import time
 from .checks import _settings, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv
 from .sobol import cmd_sobol
 
-__all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate"]
+__all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate", "cmd_design"]
 
 
 def cmd_simulate(args) -> int:
@@ -273,5 +273,14 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_design(args) -> int:
+    """``jaxpd design``: print the default design file, or (``--check FILE``) a design as read."""
+    from ..studies.design import TABLE1, load_design
+
+    design = TABLE1 if args.check is None else load_design(args.check)
+    sys.stdout.write(design.to_toml())
+    return 0
+
+
 COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol, "sweep": cmd_sweep, "animate": cmd_animate,
-            "calibrate": cmd_calibrate}
+            "calibrate": cmd_calibrate, "design": cmd_design}

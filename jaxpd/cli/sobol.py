@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..checks import is_power_of_two
-from .checks import _check_memory, _integer, _layout_check, _out, _settings
+from .checks import _check_memory, _design, _integer, _layout_check, _out, _settings
 
 __all__ = ["cmd_sobol"]
 
@@ -21,6 +21,11 @@ def cmd_sobol(args) -> int:
     adaptive = args.target_ci is not None or args.budget is not None or args.targets is not None
     if adaptive and args.emulator:
         raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
+    design, args.d = _design(args)  # refused here, before any folder is made
+    if not design.is_table1 and (adaptive or args.emulator):
+        kind = "--emulator" if args.emulator else "--target-ci/--budget"
+        raise ParameterError(f"--design {args.design} with {kind}: the adaptive and emulated studies run Table 1's "
+                             "design only so far; run the fixed study (leave out " + kind + ")")
     if args.out is None:
         args.out = Path("out/sobol_adaptive" if adaptive else "out/sobol_emulated" if args.emulator else "out/sobol")
     if adaptive:
@@ -37,7 +42,7 @@ def cmd_sobol(args) -> int:
             if not is_power_of_two(value, 2):
                 raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
         args.N = args.train_N
-    n_samples = len(sobol.sample(args.N, seed=args.sample_seed))
+    n_samples = len(design.sample(args.N, seed=args.sample_seed))  # refuses an N that is no power of two
     _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
     stored = stored_chunk_size(args.out / "study")
     if args.chunk_size is None:
@@ -49,11 +54,12 @@ def cmd_sobol(args) -> int:
     _out(args.out)
     if args.emulator:
         return _sobol_emulated(args, settings, n_samples)
-    print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
+    inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
+    print(f"Sobol study{inputs}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
           f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
     study = sobol_study.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
-                      chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
-                      repair=args.repair)
+                            chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
+                            repair=args.repair, design=design)
     n_failed = study.record["n_failed"]
     by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
     failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
@@ -64,7 +70,14 @@ def cmd_sobol(args) -> int:
         return 3
     if study.convergence_skipped is not None:
         print(f"convergence plot skipped: {study.convergence_skipped}")
-    print(sobol.table(study.method1, study.method2))
+    for output, analysis in study.analyses.items():
+        if len(study.analyses) > 1:
+            print(f"\noutput {output}:")
+        if "constant" in analysis:
+            print(f"{output} = {analysis['constant']:.6g} for every simulation (spread {analysis['spread']:.2g}): it "
+                  "does not vary over the design, so it has no indices")
+        else:
+            print(sobol.table(study.analyses[output]["method1"], study.analyses[output]["method2"], design.columns))
     print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
     return 0

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 
 __all__ = ["PHYSICS_PACKAGES", "physics_modules", "code_hash", "fingerprint", "checksum"]
 

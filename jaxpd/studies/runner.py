@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..checks import ParameterError, is_integer
 from ..io import ChunkClaim, write_json, write_npz
 from ..model.packing import n_cells_for_rings
@@ -28,6 +28,8 @@ from ..model.params import Params, Settings
 from ..model.status import MISSING
 from ..solve.batch import flatten_design, noises_for_seeds, params_from_samples
 from ..solve.driver import choose_layout, prepare_scene, run_jobs
+from .design import TABLE1, Design
+from .design_jobs import design_jobs
 from .fingerprint import checksum, fingerprint
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size", "chunk_size_for", "CHUNK", "LARGE_CHUNK",
@@ -78,11 +80,15 @@ class StudyResult(NamedTuple):
     layout: str = "cores"
 
 
-def study_key(samples, seeds, d: float, settings: Settings, positions, layout: str = "cores") -> str:
+def study_key(samples, seeds, d: float, settings: Settings, positions, layout: str = "cores",
+              design: Design = TABLE1) -> str:
     """The fingerprint of a study (:func:`jaxpd.studies.fingerprint.fingerprint`): its samples,
-    seeds, packing, ``d``, settings and layout, with the physics code and jaxpd's version."""
+    seeds, packing, ``d``, settings and layout, with the physics code and jaxpd's version, and
+    the design's names and fixed values where it is not Table 1's (so Table 1's studies keep
+    their fingerprints)."""
+    parts = () if design.is_table1 else (design.key(),)
     return fingerprint(np.asarray(samples, np.float64), np.asarray(seeds, np.int64), np.asarray(positions, np.float64),
-                       float(d), settings, layout)
+                       float(d), settings, layout, *parts)
 
 
 _REPAIR = "rerun with --repair (run_study(..., repair=True)) to recompute it, or delete it"
@@ -164,7 +170,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
               chunk_size: int = LARGE_CHUNK, lanes: int | None = None, devices=None, layout: str | None = None,
               workers: int | None = None, progress: bool = True, repair: bool = False,
               process_index: int | None = None, process_count: int | None = None,
-              claim_timeout: float = 3600.0) -> StudyResult:
+              claim_timeout: float = 3600.0, design: Design = TABLE1) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
     (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
@@ -178,9 +184,17 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     computes it (:class:`jaxpd.io.ChunkClaim`), skips chunks another live process holds, and at the end waits
     for those to appear (taking over any whose claim expired: its process is gone, or the claim is
     older than ``claim_timeout`` seconds), so together they compute every chunk once and each
-    returns the whole study."""
+    returns the whole study.
+
+    ``design`` (:class:`jaxpd.studies.design.Design`, default Table 1's) names the columns of
+    ``samples``: each varied model input takes its column, the others their fixed or default
+    values (``d`` for the death fraction); a design other than Table 1's enters the fingerprint
+    and ``study.json``."""
     samples = np.asarray(samples, dtype=float)
-    params_from_samples(samples)  # validates the shape
+    if design.is_table1:
+        params_from_samples(samples)  # validates the shape
+    else:
+        design.inputs(samples, d)  # validates the shape
     seeds = np.asarray(seeds, dtype=np.int64)
     if seeds.ndim != 1 or seeds.size < 1:
         raise ParameterError(f"seeds must be a non-empty list of integers, got shape {seeds.shape}")
@@ -191,7 +205,9 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
         positions = None
-    flat, flat_noise = flatten_design(samples, noises)
+    settings, job_samples, job_d, job_material = design_jobs(design, samples, d, settings)
+    flat, flat_noise = flatten_design(job_samples, noises, job_d)
+    flat_material = None if job_material is None else {k: np.tile(v, len(seeds)) for k, v in job_material.items()}
     n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
     if process_index is None or process_count is None:
         import jax
@@ -205,14 +221,15 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
     else:
         layout_key = layout
-    study_fp = study_key(samples, seeds, d, settings, noises.positions if positions is None else positions, layout_key)
+    study_fp = study_key(samples, seeds, d, settings, noises.positions if positions is None else positions, layout_key,
+                         design)
     n_chunks = -(-n_jobs // chunk_size)
     out = None if out is None else Path(out)
     if out is not None:
         manifest = out / "study.json"
         record = {"fingerprint": study_fp, "n_jobs": n_jobs, "chunk_size": chunk_size, "n_chunks": n_chunks,
                   "n_samples": n_samples, "n_seeds": len(seeds), "d": d, "jaxpd": __version__,
-                  "layout": layout_key}
+                  "layout": layout_key, "design": design.record()}
         old = None
         if manifest.exists():
             try:
@@ -257,8 +274,10 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         nonlocal computed, seconds, executed, useful
         t0 = time.perf_counter()
         try:
+            material = None if flat_material is None else {k: v[lo:hi] for k, v in flat_material.items()}
             batch = run_jobs(Params(*(v[lo:hi] for v in flat)), flat_noise.select(slice(lo, hi)), settings,
-                             positions, lanes=lanes, devices=devices, layout=layout, workers=workers)
+                             positions, lanes=lanes, devices=devices, layout=layout, workers=workers,
+                             **({} if material is None else {"material": material}))
         except KeyboardInterrupt:
             bar.close()
             where = "" if out is None else f" in {out}"
