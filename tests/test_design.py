@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from jaxpd.cli import main
-from jaxpd.studies.design import (ALLOWED, MODEL_INPUTS, TABLE1, Design, DesignError, load_design, parse_design,
-                                  problem, sample)
+from jaxpd.studies.design import ALLOWED, MODEL_INPUTS, TABLE1, Design, DesignError, problem, sample
+from jaxpd.studies.design_file import load_design, parse_design
 
 
 def test_table1_samples_as_salib_gives_them():

@@ -97,7 +97,8 @@ def _design(args):
     """The study design of ``--design FILE`` (Table 1 without it) and the death fraction ``d``:
     ``--d`` (default 0.5), unless the design fixes or varies ``d``, which a ``--d`` then contradicts."""
     from ..checks import check_fraction
-    from ..studies.design import TABLE1, load_design
+    from ..studies.design import TABLE1
+    from ..studies.design_file import load_design
 
     design = TABLE1 if getattr(args, "design", None) is None else load_design(args.design)
     if args.d is not None and ("d" in design.names or "d" in design.fixed_values()):

@@ -275,7 +275,8 @@ def cmd_calibrate(args) -> int:
 
 def cmd_design(args) -> int:
     """``jaxpd design``: print the default design file, or (``--check FILE``) a design as read."""
-    from ..studies.design import TABLE1, load_design
+    from ..studies.design import TABLE1
+    from ..studies.design_file import load_design
 
     design = TABLE1 if args.check is None else load_design(args.check)
     sys.stdout.write(design.to_toml())

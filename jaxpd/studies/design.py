@@ -6,22 +6,20 @@ ranges and symbols that the Sobol studies, the emulators, calibration and the po
 (SALib's names), plus ``outputs`` and ``fixed``; a dummy ``γ ∈ [0, 1]`` that enters nothing is
 appended unless ``dummy=False``. :data:`TABLE1` is the paper's design (Table 1: δ, α, β
 uniform, the output g); :func:`problem` and :func:`sample` are its SALib problem and Saltelli
-samples. A design file is TOML with the same keys (:func:`load_design`, :meth:`Design.to_toml`).
+samples. A design file is TOML with the same keys (:meth:`Design.to_toml`; read by
+:func:`jaxpd.studies.design_file.load_design`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
-
 import numpy as np
 
 from ..checks import ParameterError, is_power_of_two
 
 __all__ = ["INPUTS", "NAMES", "D", "SYMBOLS", "PARAM_RANGES", "problem", "sample", "Design", "TABLE1",
-           "MODEL_INPUTS", "ALLOWED", "DISTS", "DEFAULT_VALUES", "DesignError", "load_design", "parse_design",
-           "check_outputs", "design_from_problem"]
+           "MODEL_INPUTS", "ALLOWED", "DISTS", "DEFAULT_VALUES", "DesignError", "check_outputs"]
 
 # Table 1 of the paper: the ranges of the sensitivity analysis.
 PARAM_RANGES = {
@@ -225,6 +223,28 @@ class Design:
 
         return sobol_sample.sample(self.problem(), int(N), calc_second_order=False, seed=seed)
 
+    def box(self) -> np.ndarray:
+        """``(D, 2)``: the range of each sampled column (a lognormal's central 99.9%), the box the
+        emulators scale their inputs to."""
+        rows = []
+        for dist, b in zip(self.dists, self.bounds):
+            if dist in ("unif", "triang", "truncnorm"):
+                rows.append((b[0], b[1]))
+            elif dist == "lognorm":
+                rows.append((math.exp(b[0] - 3.29 * b[1]), math.exp(b[0] + 3.29 * b[1])))
+            else:
+                rows.append((b[0] - 3.29 * b[1], b[0] + 3.29 * b[1]))
+        return np.asarray(rows + ([(0.0, 1.0)] if self.dummy else []), dtype=float)
+
+    @property
+    def uniform(self) -> tuple:
+        """Whether each sampled column is uniform (the dummy is)."""
+        return tuple(dist == "unif" for dist in self.dists) + ((True,) if self.dummy else ())
+
+    def named(self, values) -> dict:
+        """``{column name: float}`` of one value per sampled column."""
+        return {n: float(v) for n, v in zip(self.columns, values)}
+
     @property
     def is_table1(self) -> bool:
         """The paper's design (today's studies, with their fingerprints)."""
@@ -262,7 +282,8 @@ class Design:
         return dataclasses.replace(self, outputs=tuple(outputs))
 
     def to_toml(self, comments: bool = True) -> str:
-        """The design as a TOML file that :func:`load_design` reads back to an equal design."""
+        """The design as a TOML file that :func:`jaxpd.studies.design_file.load_design` reads back
+        to an equal design."""
         def num(v):
             return repr(float(v))
 
@@ -285,26 +306,6 @@ class Design:
             lines += [f"# {n} = {num(DEFAULT_VALUES[n])}" for n in rest]
         lines += [f"{n} = {num(v)}" for n, v in self.fixed]
         return "\n".join(lines) + "\n"
-
-
-def design_from_problem(problem: dict, fixed: dict | None = None, outputs=("g",)) -> Design:
-    """The :class:`Design` of a SALib problem dict (or ``ProblemSpec``) whose names are model
-    inputs (:data:`MODEL_INPUTS`), a last name ``"dummy"`` being the dummy γ; ``fixed`` values
-    for inputs it does not vary. Refused (:class:`DesignError`) as a design file would be."""
-    try:
-        names, bounds = list(problem["names"]), [list(b) for b in problem["bounds"]]
-    except (KeyError, TypeError):
-        raise DesignError("problem: must be a SALib problem with names and bounds") from None
-    dists = problem.get("dists") if hasattr(problem, "get") else None
-    dummy = bool(names) and names[-1] == "dummy"
-    if dummy:
-        names, bounds = names[:-1], bounds[:-1]
-        dists = None if dists is None else list(dists)[:-1]
-    if "dummy" in names:
-        raise DesignError("problem: names: the dummy may only be the last name (it is the last column)")
-    return Design(names=tuple(names), bounds=tuple(tuple(b) for b in bounds),
-                  dists=None if dists is None else tuple(dists), outputs=tuple(outputs),
-                  fixed=tuple((fixed or {}).items()), dummy=dummy)
 
 
 def _output_names():
@@ -332,44 +333,6 @@ def check_outputs(outputs, fail=None) -> tuple:
 
 TABLE1 = Design()
 """The paper's design: δ, α, β uniform on Table 1's ranges, the dummy, the output g."""
-
-_KEYS = ("names", "bounds", "dists", "outputs", "fixed", "dummy")
-
-
-def parse_design(text: str, source: str = "<text>") -> Design:
-    """A :class:`Design` from the text of a TOML design file (keys :data:`_KEYS`)."""
-    import tomllib
-
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignError(f"design file {source}: not valid TOML: {exc}") from None
-    unknown = [k for k in raw if k not in _KEYS]
-    if unknown:
-        raise DesignError(f"design file {source}: {unknown[0]}: unknown key; the keys are {', '.join(_KEYS)}")
-    if "names" not in raw or "bounds" not in raw:
-        missing = "names" if "names" not in raw else "bounds"
-        raise DesignError(f"design file {source}: {missing}: missing; a design needs names and bounds")
-    fixed = raw.get("fixed", {})
-    if not isinstance(fixed, dict):
-        raise DesignError(f"design file {source}: fixed: must be a table of input = value, got {fixed!r}")
-    return Design(names=raw["names"], bounds=raw["bounds"], dists=raw.get("dists"),
-                  outputs=raw.get("outputs", ["g"]), fixed=tuple(fixed.items()), dummy=raw.get("dummy", True),
-                  source=source)
-
-
-def load_design(path) -> Design:
-    """Read a design file (TOML); a missing, unreadable or malformed file raises :class:`DesignError`."""
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise DesignError(f"design file {path}: cannot be read: {exc.strerror or exc}") from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise DesignError(f"design file {path}: not a text (UTF-8) file") from None
-    return parse_design(text, str(path))
-
 
 def problem() -> dict:
     """A fresh SALib problem dict: Table 1's ranges and the dummy ``γ ∈ [0, 1]``."""

@@ -166,7 +166,7 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
     the problem does not vary; ``d`` the death fraction unless the problem varies or fixes it.
     The problem is checked at once, as a design file would be."""
     from ..model.packing import n_cells_for_rings
-    from .design import design_from_problem
+    from .design_file import design_from_problem
     from .design_jobs import dying_counts
     from .outputs import output_values
     from .runner import run_study
