@@ -22,10 +22,10 @@ def cmd_sobol(args) -> int:
     if adaptive and args.emulator:
         raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
     design, args.d = _design(args)  # refused here, before any folder is made
-    if not design.is_table1 and (adaptive or args.emulator):
-        kind = "--emulator" if args.emulator else "--target-ci/--budget"
-        raise ParameterError(f"--design {args.design} with {kind}: the adaptive and emulated studies run Table 1's "
-                             "design only so far; run the fixed study (leave out " + kind + ")")
+    if not design.is_table1 and adaptive:
+        raise ParameterError(f"--design {args.design} with --target-ci/--budget: the adaptive study runs Table 1's "
+                             "design only so far; run the fixed study (leave out --target-ci/--budget) or the "
+                             "emulated one (--emulator)")
     if args.out is None:
         args.out = Path("out/sobol_adaptive" if adaptive else "out/sobol_emulated" if args.emulator else "out/sobol")
     if adaptive:
@@ -53,7 +53,7 @@ def cmd_sobol(args) -> int:
                              f"{stored}; leave --chunk-size out to resume it, or use a new --out")
     _out(args.out)
     if args.emulator:
-        return _sobol_emulated(args, settings, n_samples)
+        return _sobol_emulated(args, settings, n_samples, design)
     inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
     print(f"Sobol study{inputs}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
           f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
@@ -127,7 +127,7 @@ def _cmd_adaptive_sobol(args) -> int:
     return 0
 
 
-def _sobol_emulated(args, settings, n_samples) -> int:
+def _sobol_emulated(args, settings, n_samples, design) -> int:
     from ..inference import emulated_sobol as es
     from ..studies import sobol
     from ..checks import ParameterError
@@ -137,20 +137,28 @@ def _sobol_emulated(args, settings, n_samples) -> int:
     try:
         rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
                      chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
-                     repair=args.repair)
+                     repair=args.repair, design=design)
     except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
         print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
         return 3
-    print(sobol.table(rec["method1"], rec["method2"]))
-    rem, smooth = rec["seed_remainder"], rec["method1_smooth"]["ST"]
-    print(f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
-          f"{rem['share']:.3f} of the variance; without it (R → ∞) T = " +
-          ", ".join(f"{sobol.SYMBOLS[n]} {t:.3f}" for n, t in smooth.items()))
-    v = rec["validation"]
-    print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4f} (95% coverage {v['per_seed_coverage95']:.2f}), "
-          f"seed mean {v['seed_mean']['rmse']:.4f} (coverage {v['seed_mean']['coverage95']:.2f})")
-    print("DGSM bound on T (seed-mean emulator): " + ", ".join(
-        f"{sobol.SYMBOLS[n]} {b:.3f}" for n, b in rec["dgsm"]["method1"]["bound_ST"].items()))
+    per_output = rec.get("outputs", {design.outputs[0]: rec})
+    for output, r in per_output.items():
+        if len(per_output) > 1:
+            print(f"\noutput {output}:")
+        if "constant" in r:
+            print(f"{output} = {r['constant']:.6g} for every simulation (spread {r['spread']:.2g}): it does not vary "
+                  "over the design, so it has no indices")
+            continue
+        print(sobol.table(r["method1"], r["method2"], design.columns))
+        rem, smooth = r["seed_remainder"], r["method1_smooth"]["ST"]
+        print(f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
+              f"{rem['share']:.3f} of the variance; without it (R → ∞) T = " +
+              ", ".join(f"{sobol.SYMBOLS.get(n, n)} {t:.3f}" for n, t in smooth.items()))
+        v = r["validation"]
+        print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4g} (95% coverage {v['per_seed_coverage95']:.2f}), "
+              f"seed mean {v['seed_mean']['rmse']:.4g} (coverage {v['seed_mean']['coverage95']:.2f})")
+        print("DGSM bound on T (seed-mean emulator): " + ", ".join(
+            f"{sobol.SYMBOLS.get(n, n)} {b:.3f}" for n, b in r["dgsm"]["method1"]["bound_ST"].items()))
     print(f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
           f"{args.out / 'g.npz'}")
     return 0

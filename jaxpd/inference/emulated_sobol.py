@@ -1,7 +1,7 @@
 """Emulated Sobol indices and derivative-based sensitivity measures (DGSM).
 
 The simulated study (:mod:`jaxpd.studies.sobol`) needs ``R × 6 N`` simulations. Here a small training
-design (``sobol.sample(train_N)`` × ``R`` seeds, itself a prefix of any larger Saltelli design of
+design (``sobol.sample(train_N)`` × ``R`` seeds, or any study design's own samples, itself a prefix of any larger Saltelli design of
 the same sample seed) is simulated once, Gaussian-process emulators (:mod:`jaxpd.inference.gp`) are
 fitted to it, one per seed ``x ↦ g_r(x)`` (Method 2) and one to the seed mean
 ``x ↦ ḡ(x) = mean_r g_r(x)`` (Method 1), and the indices are computed by :mod:`jaxpd.studies.sobol`'s own
@@ -37,6 +37,7 @@ import numpy as np
 from ..checks import ParameterError, is_integer, is_power_of_two
 from ..model.params import Settings
 from ..studies import sobol
+from ..studies.design import TABLE1, Design
 from ..studies.seeds import seed_mean
 from .gp import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
 
@@ -53,10 +54,10 @@ class Emulators(NamedTuple):
     mean: GP
 
 
-def _check_training(train_g, train_samples, seeds):
+def _check_training(train_g, train_samples, seeds, design: Design = TABLE1):
     X = np.asarray(train_samples, dtype=float)
-    if X.ndim != 2 or X.shape[1] != sobol.D or len(X) < 2:
-        raise ParameterError(f"train_samples must have shape (C, {sobol.D}) with C >= 2, got {X.shape}")
+    if X.ndim != 2 or X.shape[1] != design.D or len(X) < 2:
+        raise ParameterError(f"train_samples must have shape (C, {design.D}) with C >= 2, got {X.shape}")
     g = np.asarray(train_g, dtype=float)
     if g.ndim != 2 or g.shape[1] != len(X):
         raise ParameterError(f"train_g must have shape (R, {len(X)}) to match train_samples, got {g.shape}")
@@ -75,18 +76,16 @@ def _power_of_two(name: str, value) -> int:
     return int(value)
 
 
-def _bounds() -> np.ndarray:
-    return np.asarray(sobol.problem()["bounds"], dtype=float)
-
-
-def fit_emulators(train_g, train_samples, seeds=None, kernel: str = "matern52") -> Emulators:
+def fit_emulators(train_g, train_samples, seeds=None, kernel: str = "matern52", design: Design = TABLE1) -> Emulators:
     """Fit the per-seed GPs (rows of ``train_g (R, C)``, failed simulations left out) and the GP of
-    the seed mean on the inputs ``train_samples (C, 4)`` over :func:`jaxpd.studies.sobol.problem`'s box."""
-    g, X, _ = _check_training(train_g, train_samples, seeds)
-    per = tuple(fit_gp(X[np.isfinite(row)], row[np.isfinite(row)], _bounds(), kernel=kernel) for row in g)
+    the seed mean on the inputs ``train_samples (C, D)`` over the design's box
+    (:meth:`jaxpd.studies.design.Design.box`; Table 1's by default)."""
+    g, X, _ = _check_training(train_g, train_samples, seeds, design)
+    box = design.box()
+    per = tuple(fit_gp(X[np.isfinite(row)], row[np.isfinite(row)], box, kernel=kernel) for row in g)
     mean = seed_mean(g)
     ok = np.isfinite(mean)
-    return Emulators(per, fit_gp(X[ok], mean[ok], _bounds(), kernel=kernel))
+    return Emulators(per, fit_gp(X[ok], mean[ok], box, kernel=kernel))
 
 
 def _coverage(y, mean, var, z=1.959963984540054) -> float:
@@ -119,135 +118,174 @@ def validate(emulators: Emulators, samples=None, g=None) -> dict:
             "seed_mean": one(emulators.mean, seed_mean(g) if held else None)}
 
 
-def dgsm(gp: GP, n: int = 4096, seed: int = 0) -> dict:
-    """DGSM of one emulator over :func:`jaxpd.studies.sobol.problem`'s box: ``ν_i = E[(∂m/∂x_i)²]`` by
-    ``jax.grad`` of the GP mean at ``n`` uniform points, ``V = Var(m)`` there, and the upper bound
-    of the total index for uniform inputs, ``(b_i − a_i)² ν_i / (π² V)`` (Sobol' & Kucherenko 2009)."""
-    b = _bounds()
-    X = b[:, 0] + (b[:, 1] - b[:, 0]) * np.random.default_rng(seed).uniform(size=(n, sobol.D))
+def dgsm(gp: GP, n: int = 4096, seed: int = 0, design: Design = TABLE1) -> dict:
+    """DGSM of one emulator over the design's inputs: ``ν_i = E[(∂m/∂x_i)²]`` by ``jax.grad`` of
+    the GP mean at ``n`` points drawn from the design's distributions (Table 1's box by default),
+    ``V = Var(m)`` there, and for a uniform input the upper bound of its total index,
+    ``(b_i − a_i)² ν_i / (π² V)`` (Sobol' & Kucherenko 2009; NaN for an input of another
+    distribution, whose Poincaré constant is not that of the uniform)."""
+    from scipy.stats import qmc
+
+    b = design.box()
+    if design.is_table1:
+        X = b[:, 0] + (b[:, 1] - b[:, 0]) * np.random.default_rng(seed).uniform(size=(n, design.D))
+    else:  # the design's own distributions, through SALib's scaling of uniform draws
+        from SALib.util import scale_samples
+
+        X = scale_samples(qmc.Sobol(design.D, seed=seed).random(n), design.problem())
     grads = np.asarray(jax.vmap(jax.grad(lambda x: gp_mean(gp, x[None])[0]))(jnp.asarray(X)))
     var = float(np.var(np.asarray(gp_mean(gp, X))))
     nu = np.mean(grads ** 2, axis=0)
-    bound = (b[:, 1] - b[:, 0]) ** 2 * nu / (np.pi ** 2 * var)
-    return {"nu": sobol._named(nu), "bound_ST": sobol._named(bound), "var": var}
+    bound = np.where(design.uniform, (b[:, 1] - b[:, 0]) ** 2 * nu / (np.pi ** 2 * var), np.nan)
+    return {"nu": design.named(nu), "bound_ST": design.named(bound), "var": var}
 
 
-def with_seed_remainder(indices: dict, var_smooth: float, remainder_var: float) -> dict:
+def with_seed_remainder(indices: dict, var_smooth: float, remainder_var: float, design: Design = TABLE1) -> dict:
     """The Sobol indices of ``m(x) + e(x)`` from those of the smooth ``m`` (``indices``: ``S1``,
     ``ST`` and their ``_conf`` half-widths, as :func:`jaxpd.studies.sobol.analyze_method1` returns them),
     for a remainder ``e`` white over the physical inputs: variance ``remainder_var``, uncorrelated
     between points that differ in any of ``δ, α, β``, and unchanged by the dummy. Saltelli's
     estimators then give, with ``k = V_m / (V_m + σ²)`` and ``V_m = var_smooth``:
     ``S_i → k S_i`` for every input, ``T_i → k T_i + (1 − k)`` for ``δ, α, β`` (the remainder is
-    their full interaction) and ``T_γ → k T_γ`` for the dummy; every half-width scales by ``k``."""
+    their full interaction) and ``T_γ → k T_γ`` for the dummy; every half-width scales by ``k``.
+    (For another design, read its inputs for ``δ, α, β``.)"""
     if not var_smooth > 0 or not remainder_var >= 0:
         raise ParameterError(f"var_smooth must be > 0 and remainder_var >= 0, got {var_smooth!r}, {remainder_var!r}")
     k = var_smooth / (var_smooth + remainder_var)
-    physical = np.array([n != "dummy" for n in sobol.NAMES])
+    names = design.columns
+    physical = np.array([n != "dummy" for n in names])
     out = dict(indices)
     for key in _KEYS:
-        vals = k * np.array([indices[key][n] for n in sobol.NAMES])
+        vals = k * np.array([indices[key][n] for n in names])
         if key == "ST":
             vals = vals + (1 - k) * physical
-        out[key] = sobol._named(vals)
+        out[key] = design.named(vals)
         if key + "_conf" in indices:
-            out[key + "_conf"] = sobol._named(k * np.array([indices[key + "_conf"][n] for n in sobol.NAMES]))
+            out[key + "_conf"] = design.named(k * np.array([indices[key + "_conf"][n] for n in names]))
     return out
 
 
-def _summary(point: dict, draws: list[dict], z: float) -> dict:
+def _summary(point: dict, draws: list[dict], z: float, design: Design = TABLE1) -> dict:
     """Point indices with the sampling half-width, the emulator's (z · spread over posterior draws)
     and both in quadrature."""
-    out = {}
+    out, names = {}, design.columns
     for key in _KEYS:
-        vals = np.array([[d[key][n] for n in sobol.NAMES] for d in draws])  # (n_draws, D)
-        emu = z * vals.std(axis=0, ddof=1) if len(draws) > 1 else np.zeros(sobol.D)
-        samp = np.array([point[key + "_conf"][n] for n in sobol.NAMES])
+        vals = np.array([[d[key][n] for n in names] for d in draws])  # (n_draws, D)
+        emu = z * vals.std(axis=0, ddof=1) if len(draws) > 1 else np.zeros(design.D)
+        samp = np.array([point[key + "_conf"][n] for n in names])
         samp = np.where(np.isfinite(samp), samp, 0.0)
         out[key] = dict(point[key])
-        out[key + "_conf_sampling"] = sobol._named(samp)
-        out[key + "_conf_emulator"] = sobol._named(emu)
-        out[key + "_conf"] = sobol._named(np.hypot(samp, emu))
+        out[key + "_conf_sampling"] = design.named(samp)
+        out[key + "_conf_emulator"] = design.named(emu)
+        out[key + "_conf"] = design.named(np.hypot(samp, emu))
     return out
 
 
 def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, n_draws: int = 16,
                      n_features: int = 1024, kernel: str = "matern52", sample_seed: int = 1, key: int = 0,
-                     conf_level: float = 0.95, emulators: Emulators | None = None) -> dict:
+                     conf_level: float = 0.95, emulators: Emulators | None = None, design: Design = TABLE1) -> dict:
     """Method 1 and Method 2 Sobol indices of the emulators of ``train_g (R, C)`` at
-    ``train_samples (C, 4)``, on ``sobol.sample(N_eval, sample_seed)`` (``6 N_eval`` points), with
-    intervals from both errors (see the module docstring), DGSM per emulator and the
-    leave-one-out validation. ``emulators`` reuses a fit. Returns a JSON-ready dict."""
+    ``train_samples (C, D)``, on ``design.sample(N_eval, sample_seed)`` (``N_eval (D + 2)`` points;
+    Table 1's design by default), with intervals from both errors (see the module docstring), DGSM
+    per emulator and the leave-one-out validation. ``emulators`` reuses a fit. Returns a JSON-ready
+    dict."""
     from scipy import stats
 
-    g, X, seeds = _check_training(train_g, train_samples, seeds)
+    g, X, seeds = _check_training(train_g, train_samples, seeds, design)
     for name, v in (("n_draws", n_draws), ("n_features", n_features)):
         if not is_integer(v) or v < 1:
             raise ParameterError(f"{name} must be an integer >= 1, got {v!r}")
     if not 0 < conf_level < 1:
         raise ParameterError(f"conf_level must lie in (0, 1), got {conf_level!r}")
-    design = sobol.sample(_power_of_two("N_eval", N_eval), seed=sample_seed)
-    em = fit_emulators(g, X, seeds, kernel) if emulators is None else emulators
+    points = design.sample(_power_of_two("N_eval", N_eval), seed=sample_seed)
+    problem = None if design.is_table1 else design.problem()
+    em = fit_emulators(g, X, seeds, kernel, design) if emulators is None else emulators
     z = float(stats.norm.ppf(0.5 + conf_level / 2))
-    m2_point = sobol.analyze_method2(np.stack([np.asarray(gp_mean(gp, design)) for gp in em.per_seed]), conf_level)
-    m1_mean = np.asarray(gp_mean(em.mean, design))
-    m1_point = sobol.analyze_method1(m1_mean, conf_level)
+    m2_point = sobol.analyze_method2(np.stack([np.asarray(gp_mean(gp, points)) for gp in em.per_seed]), conf_level,
+                                     problem=problem)
+    m1_mean = np.asarray(gp_mean(em.mean, points))
+    m1_point = sobol.analyze_method1(m1_mean, conf_level, problem=problem)
     keys = jax.random.split(jax.random.key(key), len(em.per_seed) + 1)
-    paths = [np.asarray(gp_sample_paths(gp, design, k, n_draws, n_features)) for gp, k in zip(em.per_seed, keys)]
-    mean_paths = np.asarray(gp_sample_paths(em.mean, design, keys[-1], n_draws, n_features))
-    m2_draws = [sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level) for s in range(n_draws)]
-    m1_draws = [sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2) for s in range(n_draws)]
+    paths = [np.asarray(gp_sample_paths(gp, points, k, n_draws, n_features)) for gp, k in zip(em.per_seed, keys)]
+    mean_paths = np.asarray(gp_sample_paths(em.mean, points, keys[-1], n_draws, n_features))
+    m2_draws = [sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level, problem=problem)
+                for s in range(n_draws)]
+    m1_draws = [sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2, problem=problem)
+                for s in range(n_draws)]
     remainder, var_smooth = em.mean.noise_variance, float(np.var(m1_mean))
-    m1_rem = [with_seed_remainder(m1_point, var_smooth, remainder)] + [
-        with_seed_remainder(d, float(np.var(p)), remainder) for d, p in zip(m1_draws, mean_paths)]
-    per_seed_dgsm = [dgsm(gp) for gp in em.per_seed]
+    m1_rem = [with_seed_remainder(m1_point, var_smooth, remainder, design)] + [
+        with_seed_remainder(d, float(np.var(p)), remainder, design) for d, p in zip(m1_draws, mean_paths)]
+    per_seed_dgsm = [dgsm(gp, design=design) for gp in em.per_seed]
+    names = design.columns
     return {
-        "method1": _summary(m1_rem[0], m1_rem[1:], z),
-        "method1_smooth": _summary(m1_point, m1_draws, z),
+        "method1": _summary(m1_rem[0], m1_rem[1:], z, design),
+        "method1_smooth": _summary(m1_point, m1_draws, z, design),
         "seed_remainder": {"noise_variance": remainder, "var_smooth": var_smooth,
                            "share": remainder / (remainder + var_smooth), "R": int(len(g))},
-        "method2": _summary(m2_point, m2_draws, z) | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist()
-                                                                    for n in sobol.NAMES}},
-        "dgsm": {"method1": dgsm(em.mean),
-                 "method2": {"bound_ST": sobol._named(np.mean([[d["bound_ST"][n] for n in sobol.NAMES]
+        "method2": _summary(m2_point, m2_draws, z, design) | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist()
+                                                                            for n in names}},
+        "dgsm": {"method1": dgsm(em.mean, design=design),
+                 "method2": {"bound_ST": design.named(np.mean([[d["bound_ST"][n] for n in names]
                                                                for d in per_seed_dgsm], axis=0))},
                  "per_seed": per_seed_dgsm},
         "validation": validate(em),
-        "hyperparameters": {"seed_mean": _hyper(em.mean), "per_seed": [_hyper(gp) for gp in em.per_seed]},
+        "hyperparameters": {"seed_mean": _hyper(em.mean, design), "per_seed": [_hyper(gp, design) for gp in em.per_seed]},
         "settings": {"train_C": int(len(X)), "R": int(len(g)), "seeds": [int(s) for s in seeds],
-                     "N_eval": int(N_eval), "C_eval": int(len(design)), "n_draws": int(n_draws),
+                     "N_eval": int(N_eval), "C_eval": int(len(points)), "n_draws": int(n_draws),
                      "n_features": int(n_features), "kernel": kernel, "eval_sample_seed": int(sample_seed),
                      "key": int(key), "conf_level": conf_level},
     }
 
 
-def _hyper(gp: GP) -> dict:
-    return {"length_scales": sobol._named(gp.length_scales), "noise_variance": gp.noise_variance,
+def _hyper(gp: GP, design: Design = TABLE1) -> dict:
+    return {"length_scales": design.named(gp.length_scales), "noise_variance": gp.noise_variance,
             "signal_variance": float(jnp.exp(gp.log_sf2) * gp.y_scale ** 2)}
 
 
 def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol_emulated", *,
         sample_seed: int = 0, N_eval: int = 4096, n_draws: int = 16, kernel: str = "matern52",
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True) -> dict:
-    """Simulate the training design ``sobol.sample(train_N, sample_seed)`` × seeds ``0 … R − 1``
-    through :func:`jaxpd.studies.runner.run_study` (checkpoints in ``out/study``, resumable), compute
-    :func:`emulated_indices` and write ``out/g.npz`` and ``out/emulated.json``. Returns the record."""
+        lanes: int | None = None, repair: bool = False, progress: bool = True, design: Design = TABLE1) -> dict:
+    """Simulate the training design ``design.sample(train_N, sample_seed)`` (Table 1's by
+    default) × seeds ``0 … R − 1`` through :func:`jaxpd.studies.runner.run_study` (checkpoints in
+    ``out/study``, resumable), compute :func:`emulated_indices` of every output of the design (one
+    set of emulators per output; an output that does not vary is reported as constant) and write
+    ``out/g.npz`` and ``out/emulated.json``: the first output's record at the top, as before, and
+    every output's under ``outputs``. Returns the record."""
     from ..io import write_json, write_npz
+    from ..model.packing import n_cells_for_rings
     from ..model.status import failure_record
+    from ..studies.design_jobs import dying_counts
+    from ..studies.outputs import is_constant, output_values
     from ..studies.runner import chunk_size_for, run_study
 
     out = Path(out)
-    samples = sobol.sample(_power_of_two("train_N", train_N), seed=sample_seed)
+    samples = design.sample(_power_of_two("train_N", train_N), seed=sample_seed)
     _power_of_two("N_eval", N_eval)  # refused before any simulation
     seeds = np.arange(R)
+    d = design.fixed_values().get("d", d)
     chunk_size = chunk_size_for(out / "study", chunk_size)
     study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress)
+                      layout=layout, workers=workers, repair=repair, progress=progress, design=design)
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
-    write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(sobol.NAMES))
-    record = emulated_indices(g, samples, seeds, N_eval, n_draws=n_draws, kernel=kernel)
-    record |= {"train_N": int(train_N), "d": d, **failure_record(status),
-               "simulation_seconds": study.seconds, "sample_seed": int(sample_seed)}
+    n_cells = n_cells_for_rings(settings.rings)
+    counts = dying_counts(samples, d, n_cells, design) if "survivors" in design.outputs else None
+    values = {o: output_values(o, study.data, counts, n_cells) for o in design.outputs}
+    extra = {o: v for o, v in values.items() if o != "g"}
+    write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
+              **extra)
+    per_output = {}
+    for o, y in values.items():
+        if is_constant(y):
+            finite = y[np.isfinite(y)]
+            per_output[o] = {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
+                             "note": "does not vary over the design (beyond rounding); no emulator, no indices"}
+        else:
+            per_output[o] = emulated_indices(y, samples, seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design)
+    record = dict(per_output[design.outputs[0]])
+    record |= {"train_N": int(train_N), "d": "varied" if "d" in design.names else d, **failure_record(status),
+               "simulation_seconds": study.seconds, "sample_seed": int(sample_seed), "design": design.record()}
+    if len(per_output) > 1:
+        record["outputs"] = per_output
     write_json(out / "emulated.json", record)
     return record
