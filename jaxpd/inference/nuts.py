@@ -1,0 +1,208 @@
+"""The No-U-Turn sampler (blackjax's NUTS after its Stan-style window adaptation) for a density
+on a box (some or all of its sides infinite), several chains vmapped in one compiled call, with the standard
+convergence diagnostics of Vehtari et al. (2021) from arviz-stats: the rank-normalised split
+``R̂`` and the bulk effective sample size. The sampler for joint posteriors over more than three
+names, where the random walk of :mod:`jaxpd.inference.mcmc` mixes ever more slowly.
+
+A box ``lo < x < hi`` is sampled in ``z = logit((x − lo)/(hi − lo))`` with the log-Jacobian
+``Σ log(hi − lo) + log σ(z) + log σ(−z)`` added, so every draw lies inside the box and the
+sampler sees a smooth density on R^k (a uniform prior on the box is ``logdensity`` plus
+nothing). blackjax and arviz-stats are the ``nuts`` extra (``pip install 'jaxpd[nuts]'``)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..checks import ParameterError, check_integer, check_real
+
+__all__ = ["NutsResult", "sample_nuts", "split_r_hat", "bulk_ess", "R_HAT_LIMIT", "MIN_ESS_PER_CHAIN"]
+
+R_HAT_LIMIT = 1.01
+"""Chains whose rank-normalised split ``R̂`` exceeds this in any dimension have not mixed
+(Vehtari et al. 2021)."""
+
+MIN_ESS_PER_CHAIN = 100
+"""The bulk effective sample size below which ``R̂`` and the Monte Carlo error are themselves
+unreliable: 100 per chain (Vehtari et al. 2021)."""
+
+MIN_WARMUP, MIN_SAMPLES = 20, 10  # below 20 steps blackjax's window adaptation tunes no mass matrix
+
+
+def _libraries():
+    try:
+        import blackjax
+        from arviz_stats.base import array_stats
+    except ImportError as error:
+        raise ImportError("jaxpd.inference.nuts needs blackjax and arviz-stats: pip install 'jaxpd[nuts]'") from error
+    return blackjax, array_stats
+
+
+def split_r_hat(samples) -> np.ndarray:
+    """Rank-normalised split ``R̂`` (the larger of the bulk and the folded one) per dimension of
+    ``samples`` (chains, draws, dim), by arviz-stats."""
+    _, array_stats = _libraries()
+    return np.asarray(array_stats.rhat(np.asarray(samples, float), chain_axis=0, draw_axis=1, method="rank"), float)
+
+
+def bulk_ess(samples) -> np.ndarray:
+    """Bulk effective sample size (of the rank-normalised split chains) per dimension of
+    ``samples`` (chains, draws, dim), by arviz-stats."""
+    _, array_stats = _libraries()
+    return np.asarray(array_stats.ess(np.asarray(samples, float), chain_axis=0, draw_axis=1, method="bulk"), float)
+
+
+class NutsResult(NamedTuple):
+    """``samples`` (chains, draws, dim) in the original space (inside the box); ``r_hat`` and
+    ``ess`` (bulk) per dimension; ``acceptance`` the mean acceptance rate of the draws;
+    ``divergences`` the number of divergent transitions among the draws (warm-up excluded);
+    ``step_size`` (chains,) each chain's adapted step size (in the unconstrained space)."""
+
+    samples: np.ndarray
+    r_hat: np.ndarray
+    ess: np.ndarray
+    acceptance: float
+    divergences: int
+    step_size: np.ndarray
+
+    def problems(self, names=None) -> list[str]:
+        """One sentence per reason not to trust the draws: ``R̂`` above :data:`R_HAT_LIMIT`
+        (or not finite), bulk ESS below :data:`MIN_ESS_PER_CHAIN` per chain, divergences. Empty
+        when none; ``names`` label the dimensions (default ``x0``, ``x1``, ...)."""
+        names = list(names) if names is not None else [f"x{i}" for i in range(self.samples.shape[2])]
+        chains, out = self.samples.shape[0], []
+        bad = [i for i, r in enumerate(self.r_hat) if not r <= R_HAT_LIMIT]
+        if bad:
+            worst = max(bad, key=lambda i: self.r_hat[i] if np.isfinite(self.r_hat[i]) else np.inf)
+            out.append(f"the chains did not mix: R-hat of {names[worst]} = {self.r_hat[worst]:.3f} > {R_HAT_LIMIT} "
+                       f"({len(bad)} of {len(names)} names above)")
+        low = [i for i, e in enumerate(self.ess) if not e >= MIN_ESS_PER_CHAIN * chains]
+        if low:
+            worst = min(low, key=lambda i: self.ess[i] if np.isfinite(self.ess[i]) else -np.inf)
+            out.append(f"too few effective draws: bulk ESS of {names[worst]} = {self.ess[worst]:.0f} < "
+                       f"{MIN_ESS_PER_CHAIN} per chain × {chains} chains")
+        if self.divergences:
+            out.append(f"{self.divergences} divergent transitions: the draws may miss part of the density")
+        return out
+
+
+def _check_key(key):
+    try:
+        typed = jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+        raw = key.dtype == jnp.uint32 and key.shape == (2,)
+    except AttributeError:
+        typed = raw = False
+    if not (typed and key.shape == ()) and not raw:
+        raise ParameterError(f"key must be one JAX random key (jax.random.key(seed)), got {key!r}")
+    return key if typed else jax.random.wrap_key_data(key)
+
+
+def _check_args(logdensity, initial_positions, n_warmup, n_samples, bounds, target_acceptance):
+    if not callable(logdensity):
+        raise ParameterError(f"logdensity must be a function of a position (dim,), got {logdensity!r}")
+    x0 = check_real("initial_positions", initial_positions)
+    if x0.ndim != 2 or x0.shape[0] < 2 or x0.shape[1] < 1:
+        raise ParameterError(f"initial_positions must be an array (chains, dim) with chains >= 2 and dim >= 1, "
+                             f"got shape {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ParameterError("initial_positions must be finite numbers")
+    check_integer("n_warmup", n_warmup, MIN_WARMUP)
+    check_integer("n_samples", n_samples, MIN_SAMPLES)
+    if isinstance(target_acceptance, bool) or not isinstance(target_acceptance, (int, float)) \
+            or not 0.0 < target_acceptance < 1.0:
+        raise ParameterError(f"target_acceptance must be a number in (0, 1), got {target_acceptance!r}")
+    dim = x0.shape[1]
+    box = np.tile([-np.inf, np.inf], (dim, 1)) if bounds is None else check_real("bounds", bounds)
+    if box.shape != (dim, 2):
+        raise ParameterError(f"bounds must be (dim, 2) = ({dim}, 2) rows [lo, hi], got shape {box.shape}")
+    free = (box[:, 0] == -np.inf) & (box[:, 1] == np.inf)
+    ok = free | (np.isfinite(box).all(axis=1) & (box[:, 0] < box[:, 1]))
+    if not ok.all():
+        row = int(np.flatnonzero(~ok)[0])
+        raise ParameterError(f"bounds[{row}] must be finite with lo < hi (or [-inf, inf]: unbounded), "
+                             f"got {box[row].tolist()}")
+    outside = ~((x0 > box[:, 0]) & (x0 < box[:, 1]))
+    if outside.any():
+        c, i = map(int, np.argwhere(outside)[0])
+        raise ParameterError(f"initial_positions[{c}, {i}] = {x0[c, i]} must lie strictly inside bounds[{i}] = "
+                             f"({box[i, 0]}, {box[i, 1]})")
+    return x0, box
+
+
+def sample_nuts(logdensity: Callable, initial_positions, n_warmup: int, n_samples: int, key, bounds=None, *,
+                data=None, target_acceptance: float = 0.8, dense_mass: bool = False) -> NutsResult:
+    """NUTS draws from the unnormalised ``logdensity(x)`` (``logdensity(x, data)`` when ``data``
+    is given), ``x`` of shape (dim,), for one chain per row of ``initial_positions`` (chains, dim).
+
+    Each chain runs ``n_warmup`` steps of blackjax's window adaptation (its step size towards the
+    mean acceptance ``target_acceptance``, and its inverse mass matrix: diagonal, or dense with
+    ``dense_mass``) and then ``n_samples`` NUTS steps; the chains are vmapped and the whole run is
+    one jitted function, compiled once per ``logdensity`` and shapes: pass what changes from call
+    to call (e.g. an observation) in the pytree ``data``. ``bounds`` (dim, 2) rows ``[lo, hi]``:
+    the density lives on that box (the module docstring), and a row ``[-inf, inf]`` leaves its
+    dimension unbounded; ``None``: all of R^dim. A box and no box share one compilation.
+    ``logdensity`` must be differentiable by JAX and finite at every start. The arguments are
+    checked before anything compiles (:class:`jaxpd.checks.ParameterError`, naming the argument
+    and the values allowed)."""
+    x0, box = _check_args(logdensity, initial_positions, n_warmup, n_samples, bounds, target_acceptance)
+    key = _check_key(key)
+    _libraries()
+    data_args = () if data is None else (data,)
+    start = np.asarray(jax.vmap(lambda x: logdensity(x, *data_args))(jnp.asarray(x0)), float)
+    if start.shape != (x0.shape[0],):
+        raise ParameterError(f"logdensity must return one number per position, got shape {start.shape[1:]}")
+    if not np.all(np.isfinite(start)):
+        c = int(np.flatnonzero(~np.isfinite(start))[0])
+        raise ParameterError(f"logdensity must be finite at every start, got {start[c]} at initial_positions[{c}]")
+    lo, hi = box[:, 0], box[:, 1]
+    boxed = np.isfinite(lo)
+    u = (x0 - np.where(boxed, lo, 0.0)) / np.where(boxed, hi - lo, 1.0)
+    z0 = np.where(boxed, np.log(np.where(boxed, u, 0.5)) - np.log1p(-np.where(boxed, u, 0.5)), x0)
+    xs, acc, div, step = _run(logdensity, data is not None, n_warmup, n_samples, float(target_acceptance),
+                              bool(dense_mass), data, jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(z0),
+                              jax.random.split(key, x0.shape[0]))
+    xs = np.asarray(xs)
+    return NutsResult(xs, split_r_hat(xs), bulk_ess(xs), float(np.mean(acc)), int(np.sum(div)), np.asarray(step))
+
+
+def _to_box(z, lo, hi):
+    """``x`` and ``log |dx/dz|`` of the unconstrained ``z``: the logistic map into ``(lo, hi)``
+    where the bounds are finite, the identity where they are ``[-inf, inf]`` (chosen with traced
+    masks, so a box and no box share one compilation; the other branch sees safe values, so no
+    NaN enters the gradient)."""
+    boxed = jnp.isfinite(lo)
+    base, width = jnp.where(boxed, lo, 0.0), jnp.where(boxed, hi - lo, 1.0)
+    x = jnp.where(boxed, base + width * jax.nn.sigmoid(z), z)
+    return x, jnp.sum(jnp.where(boxed, jnp.log(width) + jax.nn.log_sigmoid(z) + jax.nn.log_sigmoid(-z), 0.0))
+
+
+@functools.partial(jax.jit, static_argnames=("logdensity", "has_data", "n_warmup", "n_samples", "target_acceptance",
+                                             "dense_mass"))
+def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mass, data, lo, hi, z0, keys):
+    blackjax, _ = _libraries()
+
+    def logp(z):
+        x, log_jacobian = _to_box(z, lo, hi)
+        value = logdensity(x, data) if has_data else logdensity(x)
+        return jnp.where(jnp.isfinite(value), value + log_jacobian, -jnp.inf)
+
+    def chain(key, z):
+        k_warm, k_draw = jax.random.split(key)
+        warmup = blackjax.window_adaptation(
+            blackjax.nuts, logp, is_mass_matrix_diagonal=not dense_mass, target_acceptance_rate=target_acceptance,
+            adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn())
+        (state, parameters), _ = warmup.run(k_warm, z, num_steps=n_warmup)
+        kernel = blackjax.nuts(logp, **parameters)
+
+        def step(state, k):
+            state, info = kernel.step(k, state)
+            return state, (_to_box(state.position, lo, hi)[0], info.acceptance_rate, info.is_divergent)
+
+        _, (xs, acc, div) = jax.lax.scan(step, state, jax.random.split(k_draw, n_samples))
+        return xs, acc, div, parameters["step_size"]
+
+    return jax.vmap(chain)(keys, z0)
