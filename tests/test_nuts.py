@@ -65,8 +65,8 @@ def test_a_correlated_gaussian(compiled_before):
 
 
 def test_a_gaussian_truncated_to_a_box_stays_inside_with_the_truncated_moments(compiled_before):
-    """Independent N(m_i, s_i²) on boxes cut 0.5 sd below the mean (mass piled at that edge), 1 sd
-    above it, wholly beyond it (the density rising to the upper edge), and no box at all."""
+    """Independent N(m_i, s_i²) on boxes from 0.5 sd below the mean to 3 above (mass piled at the
+    lower edge), ±1 sd, wholly below the mean (the density rising to the upper edge), and none."""
     sd = np.array([1.0, 0.5, 2.0, 1.0])
     a, b = np.array([-0.5, -1.0, -3.0, -np.inf]), np.array([3.0, 1.0, -1.0, np.inf])  # in sd from the mean
     bounds = np.stack([MEAN + a * sd, MEAN + b * sd], axis=1)
