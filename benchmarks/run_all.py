@@ -44,6 +44,7 @@ BENCHMARKS = {
                                   ("batch_throughput.json",), 6),
     "speed_vs_error": Benchmark("speed_vs_error.py", ("--out", R),
                                 ("speed_vs_error.json", "speed_vs_error.png", "g_inc_sensitivity.json"), 7),
+    "design_cost": Benchmark("design_cost.py", ("--out", f"{R}/design_cost.json"), ("design_cost.json",), 10),
     "density_rule": Benchmark("density_rule.py", ("--out", f"{R}/density_rule.json"), ("density_rule.json",), 5),
     "scaling": Benchmark("scaling.py", ("--out", f"{R}/scaling.json"), ("scaling.json",), 16),
     "relaxation": Benchmark("relaxation.py", ("--out", f"{R}/relaxation.json"), ("relaxation.json",), 10),
