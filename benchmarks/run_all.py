@@ -55,6 +55,7 @@ BENCHMARKS = {
                           ("emulator.json", "emulator.png"), 5),
     "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
                                 ("adaptive_sobol.json", "adaptive_sobol.png"), 120),
+    "own_study": Benchmark("own_study.py", ("--out", f"{R}/own_study.json"), ("own_study.json", "own_study.png"), 25),
     "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
                            15),
 }

@@ -1,4 +1,5 @@
-"""Pictures of Sobol studies: Fig. 4's convergence panels and the adaptive study's trajectory.
+"""Pictures of Sobol studies: Fig. 4's convergence panels, the adaptive study's trajectory and the
+indices of several outputs side by side.
 
 Both draw whatever inputs their record names (in its order), so they serve any design; the
 studies pass the symbols for the legend."""
@@ -10,7 +11,7 @@ from matplotlib.figure import Figure
 
 from ..io import save_figure
 
-__all__ = ["plot_convergence", "plot_trajectory"]
+__all__ = ["plot_convergence", "plot_trajectory", "plot_indices"]
 
 COLOURS = {"delta": "tab:blue", "alpha": "tab:red", "beta": "tab:green", "dummy": "tab:grey"}
 
@@ -77,4 +78,41 @@ def plot_trajectory(record: dict, path, symbols: dict | None = None) -> None:
     ax.set_title(f"adaptive Sobol study: stopped on {record['reason'] or '…'}")
     ax.grid(alpha=0.3, which="both")
     ax.legend(ncol=3, fontsize=7)
+    save_figure(fig, path, dpi=110)
+
+
+def plot_indices(panels: dict, path, symbols: dict | None = None, title: str = "") -> None:
+    """One panel per output: ``S`` (light) and ``T`` (dark) bars per input with their 95% half-widths,
+    one group of bars per study in the panel (e.g. emulated and simulated). ``panels``:
+    ``{output: {study label: {"S1", "ST", "S1_conf", "ST_conf": {name: value}}}}``; an output whose
+    value is a string (e.g. "constant") is drawn as that text."""
+    widths = [max(3.2, 0.22 * len(next(iter(v.values()))["ST"]) * 2 * len(v)) if not isinstance(v, str) else 3.2
+              for v in panels.values()]
+    fig = Figure(figsize=(sum(widths) + 0.8, 3.8), constrained_layout=True)
+    axes = np.atleast_1d(fig.subplots(1, max(len(panels), 1), squeeze=False)[0])
+    for ax, (output, studies) in zip(axes, panels.items()):
+        ax.set_title(output)
+        if isinstance(studies, str):
+            ax.text(0.5, 0.5, studies, ha="center", va="center", transform=ax.transAxes, wrap=True)
+            ax.set_axis_off()
+            continue
+        names = _names(next(iter(studies.values()))["ST"])
+        width = 0.8 / (2 * len(studies))
+        x = np.arange(len(names))
+        for j, (label, m) in enumerate(studies.items()):
+            for k, key in enumerate(("S1", "ST")):
+                offset = (2 * j + k - len(studies) + 0.5) * width
+                values = np.array([m[key][n] for n in names])
+                err = np.array([m.get(key + "_conf", {}).get(n, np.nan) for n in names])
+                ax.bar(x + offset, values, width, yerr=np.where(np.isfinite(err), err, 0), capsize=2,
+                       color=f"C{j}", alpha=0.45 if key == "S1" else 0.9,
+                       label=f"{'S' if key == 'S1' else 'T'}, {label}")
+        ax.set_xticks(x, [_symbol(n, symbols) for n in names])
+        ax.set_ylim(-0.1, 1.1)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_ylabel("Sobol index (± 95%)")
+    axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
     save_figure(fig, path, dpi=110)
