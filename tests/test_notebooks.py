@@ -32,7 +32,7 @@ def kernel_env(tmp_path_factory):
 
 def test_there_are_notebooks():
     expected = {"quickstart.ipynb", "sobol.ipynb", "sweeps.ipynb", "calibration.ipynb", "adaptive_sobol.ipynb",
-                "emulated_sobol.ipynb", "posterior.ipynb"}
+                "emulated_sobol.ipynb", "posterior.ipynb", "own_study.ipynb"}
     assert expected <= {p.name for p in NOTEBOOKS}
 
 
