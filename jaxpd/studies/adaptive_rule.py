@@ -34,6 +34,11 @@ Method 1's bootstrap carries it.) So the rule sends effort to ``N`` while Method
 sampling part) limits, and to ``R`` once the seeds' own spread does: the measured terms decide,
 not a fixed split. :func:`plan` walks the same rule on the measured terms to predict the cost
 of a tighter target.
+
+**Several outputs.** A design with several outputs (:mod:`jaxpd.studies.outputs`) has indices
+and terms per output; the target covers every output that varies over the design, so the rule
+takes the worst ratio over all of them (:func:`analyse_outputs`; :func:`choose` and :func:`plan`
+take ``{output: terms}``). An output that does not vary is reported as constant, not targeted.
 """
 
 from __future__ import annotations
@@ -42,22 +47,22 @@ import math
 
 import numpy as np
 
-from .design import NAMES
+from .design import D, NAMES
 from .sobol import analyze_method1, analyze_method2
 
-__all__ = ["TARGETS", "BOOTSTRAP", "KEYS", "design_cost", "analyse", "predict", "worst_index", "worst_ratio",
-           "choose", "plan"]
+__all__ = ["TARGETS", "BOOTSTRAP", "KEYS", "design_cost", "analyse", "analyse_outputs", "predict", "worst_index",
+           "worst_ratio", "choose", "plan"]
 
 TARGETS = ("method1.S1", "method1.ST", "method2.S1", "method2.ST")
 """The index families a target may cover: method × ``S1`` (first order) or ``ST`` (total)."""
 BOOTSTRAP = 200  # bootstrap resamples per analysis (SALib's and the combined first-order estimator's)
 KEYS = ("S1", "ST")
-D2 = len(NAMES) + 2  # Saltelli rows per base point
 
 
-def design_cost(N: int, R: int) -> int:
-    """Simulations of the design ``(N, R)``: ``C R = 6 N R``."""
-    return D2 * int(N) * int(R)
+def design_cost(N: int, R: int, D: int = D) -> int:
+    """Simulations of the design ``(N, R)`` of ``D`` sampled columns: ``C R = (D + 2) N R``
+    (``6 N R`` for Table 1's four)."""
+    return (int(D) + 2) * int(N) * int(R)
 
 
 def _quantiles(R: int, conf_level: float) -> tuple[float, float]:
@@ -66,19 +71,22 @@ def _quantiles(R: int, conf_level: float) -> tuple[float, float]:
     return float(stats.norm.ppf(0.5 + conf_level / 2)), float(stats.t.ppf(0.5 + conf_level / 2, max(R - 1, 1)))
 
 
-def analyse(g, conf_level: float = 0.95) -> dict:
-    """Both methods on ``g`` ``(R, 6 N)`` (first-order indices by the combined estimator, module
-    docstring) and the variance terms of the module docstring:
+def analyse(g, conf_level: float = 0.95, problem: dict | None = None) -> dict:
+    """Both methods on one output ``g`` ``(R, N (D + 2))`` (first-order indices by the combined
+    estimator, module docstring) and the variance terms of the module docstring:
     ``{"indices", "half_widths": {method: {key: {name}}}, "terms": {key: {"u", "m", "s2", "a", "b":
-    {name}}}, "N", "R"}``. Raises ``ValueError`` where an analysis is undefined."""
+    {name}}}, "N", "R"}``. ``problem``: the design's SALib problem
+    (:meth:`jaxpd.studies.design.Design.problem`; ``None``: Table 1's). Raises ``ValueError``
+    where an analysis is undefined."""
     g = np.asarray(g, dtype=float)
-    m1 = analyze_method1(g, conf_level, num_resamples=BOOTSTRAP, first_order="combined")
-    m2 = analyze_method2(g, conf_level, num_resamples=BOOTSTRAP, first_order="combined")
-    N, R = g.shape[1] // D2, m2["n_seeds_used"]
+    names = NAMES if problem is None else tuple(problem["names"])
+    m1 = analyze_method1(g, conf_level, num_resamples=BOOTSTRAP, first_order="combined", problem=problem)
+    m2 = analyze_method2(g, conf_level, num_resamples=BOOTSTRAP, first_order="combined", problem=problem)
+    N, R = g.shape[1] // (len(names) + 2), m2["n_seeds_used"]
     z = _quantiles(R, conf_level)[0]
     terms = {key: {k: {} for k in ("u", "m", "s2", "a", "b")} for key in KEYS}
     for key in KEYS:
-        for n in NAMES:
+        for n in names:
             u = N * float(np.mean((np.asarray(m2[key + "_boot_seeds"][n]) / z) ** 2))
             m = N * (m1[key + "_conf"][n] / z) ** 2
             b = max(u - m, 0.0) * R / (R - 1) if R > 1 else 0.0
@@ -93,25 +101,73 @@ def analyse(g, conf_level: float = 0.95) -> dict:
     }
 
 
+def _constant(y) -> dict:
+    finite = y[np.isfinite(y)]
+    return {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
+            "note": "does not vary over the design (beyond rounding); not targeted, no indices"}
+
+
+def analyse_outputs(values: dict, H: float, targets=TARGETS, conf_level: float = 0.95,
+                    problem: dict | None = None) -> tuple[dict, float, str | None, str | None]:
+    """:func:`analyse` of every output ``{name: (R, C)}``: ``(entries, ratio, index, undefined)``.
+    ``entries[name]`` holds ``indices``, ``half_widths``, ``terms``, the output's own
+    ``worst_ratio``/``worst_index`` and ``undefined`` (``None``, or why its analysis is undefined),
+    or, for an output that does not vary (:func:`jaxpd.studies.outputs.is_constant`), its
+    ``constant`` value and ``spread``: such an output is not targeted. ``ratio`` and ``index``
+    are the worst over the targeted outputs (``inf`` and ``None`` where an analysis is undefined,
+    ``0`` and ``None`` where no output varies); with several outputs an index and a reason carry
+    the output's name in front (``"J.method1.S1.alpha"``, ``"J: …"``)."""
+    from .outputs import is_constant
+
+    several = len(values) > 1
+    entries, found, undefined = {}, [], []
+    for name, y in values.items():
+        if is_constant(y):
+            entries[name] = _constant(np.asarray(y, float))
+            continue
+        try:
+            res = analyse(y, conf_level, problem)
+        except ValueError as exc:
+            entries[name] = {"indices": None, "half_widths": None, "terms": None, "worst_ratio": math.inf,
+                             "worst_index": None, "undefined": str(exc)}
+            undefined.append(f"{name}: {exc}" if several else str(exc))
+            continue
+        ratio, index = worst_index(res["half_widths"], H, targets)
+        index = f"{name}.{index}" if several else index
+        entries[name] = {"indices": res["indices"], "half_widths": res["half_widths"], "terms": res["terms"],
+                         "worst_ratio": ratio, "worst_index": index, "undefined": None}
+        found.append((ratio, index))
+    if undefined:
+        return entries, math.inf, None, "; ".join(undefined)
+    ratio, index = max(found, key=lambda f: f[0], default=(0.0, None))
+    return entries, ratio, index, None
+
+
+def _per_output(terms: dict) -> dict:
+    """``{output: terms}``, from one output's terms (keys ``S1``, ``ST``) or several outputs'."""
+    return {None: terms} if set(terms) == set(KEYS) else dict(terms)
+
+
 def predict(terms: dict, N: int, R: int, conf_level: float = 0.95) -> dict:
-    """Half-widths ``{method: {key: {name}}}`` the terms predict for the design ``(N, R)``."""
+    """Half-widths ``{method: {key: {name}}}`` one output's terms predict for the design ``(N, R)``
+    (the names are the terms' own: any design's columns)."""
     z, t = _quantiles(R, conf_level)
     out = {"method1": {}, "method2": {}}
     for key in KEYS:
         T = terms[key]
-        out["method1"][key] = {n: z * math.sqrt((T["a"][n] + T["b"][n] / R) / N) for n in NAMES}
-        out["method2"][key] = {n: t * math.sqrt((T["s2"][n] + T["b"][n] / N) / R) for n in NAMES}
+        out["method1"][key] = {n: z * math.sqrt((T["a"][n] + T["b"][n] / R) / N) for n in T["a"]}
+        out["method2"][key] = {n: t * math.sqrt((T["s2"][n] + T["b"][n] / N) / R) for n in T["a"]}
     return out
 
 
 def worst_index(half_widths: dict, H: float, targets=TARGETS) -> tuple[float, str]:
-    """The largest ``half-width / H`` over the targeted indices (``inf`` where one is undefined)
-    and which index it is (``"method1.S1.alpha"``)."""
+    """The largest ``half-width / H`` over the targeted indices of one output (``inf`` where one
+    is undefined) and which index it is (``"method1.S1.alpha"``)."""
     ratios = {}
     for target in targets:
         method, key = target.split(".")
-        for n in NAMES:
-            r = half_widths[method][key][n] / H
+        for n, hw in half_widths[method][key].items():
+            r = hw / H
             ratios[f"{target}.{n}"] = r if np.isfinite(r) else math.inf
     label = max(ratios, key=ratios.get)
     return ratios[label], label
@@ -122,22 +178,30 @@ def worst_ratio(half_widths: dict, H: float, targets=TARGETS) -> float:
     return worst_index(half_widths, H, targets)[0]
 
 
+def _predicted_ratio(terms: dict, N: int, R: int, H: float, targets, conf_level: float) -> float:
+    """The worst ratio the terms (one output's or ``{output: terms}``) predict for ``(N, R)``."""
+    return max((worst_ratio(predict(t, N, R, conf_level), H, targets) for t in _per_output(terms).values()),
+               default=0.0)
+
+
 def choose(terms: dict, N: int, R: int, H: float, targets=TARGETS, conf_level: float = 0.95) -> str:
-    """``"N"`` or ``"R"``: the doubling predicted to leave the smaller worst ratio (``N`` on a tie)."""
-    by_N = worst_ratio(predict(terms, 2 * N, R, conf_level), H, targets)
-    by_R = worst_ratio(predict(terms, N, 2 * R, conf_level), H, targets)
+    """``"N"`` or ``"R"``: the doubling predicted to leave the smaller worst ratio (``N`` on a tie).
+    ``terms``: one output's, or ``{output: terms}`` of every targeted output (the worst over them)."""
+    by_N = _predicted_ratio(terms, 2 * N, R, H, targets, conf_level)
+    by_R = _predicted_ratio(terms, N, 2 * R, H, targets, conf_level)
     return "N" if by_N <= by_R else "R"
 
 
 def plan(terms: dict, N: int, R: int, H: float, targets=TARGETS, budget: float = 1e9,
-         conf_level: float = 0.95) -> list[dict]:
-    """The designs the rule would visit from ``(N, R)`` if the terms held: ``[{"N", "R",
+         conf_level: float = 0.95, D: int = D) -> list[dict]:
+    """The designs the rule would visit from ``(N, R)`` if the terms held (one output's, or
+    ``{output: terms}``, as for :func:`choose`; ``D`` sampled columns): ``[{"N", "R",
     "simulations", "worst_ratio"}]`` up to the first predicted to meet ``H`` (or the budget)."""
     path = []
     while True:
-        ratio = worst_ratio(predict(terms, N, R, conf_level), H, targets)
-        path.append({"N": N, "R": R, "simulations": design_cost(N, R), "worst_ratio": ratio})
-        if ratio <= 1 or 2 * design_cost(N, R) > budget or not np.isfinite(ratio):
+        ratio = _predicted_ratio(terms, N, R, H, targets, conf_level)
+        path.append({"N": N, "R": R, "simulations": design_cost(N, R, D), "worst_ratio": ratio})
+        if ratio <= 1 or 2 * design_cost(N, R, D) > budget or not np.isfinite(ratio):
             return path
         if choose(terms, N, R, H, targets, conf_level) == "N":
             N *= 2
