@@ -1,14 +1,16 @@
 """Adaptive Sobol study: how many simulations give indices whose 95% intervals are at most ``H``.
 
-The design of :mod:`jaxpd.studies.sobol` (``C = 6 N`` Saltelli samples × ``R`` seeds) is grown from
-``(N0, R0)`` by doubling either ``N`` or ``R`` until every targeted index (``S`` and ``T`` of
-δ, α, β and the dummy γ, for Method 1 and Method 2) has an interval half-width ``<= H``, or the
-next doubling would exceed the budget. Each step simulates only the new blocks: the simulations
+The Saltelli design of a study design (:class:`jaxpd.studies.design.Design`, Table 1's by
+default: ``C = 6 N`` samples of δ, α, β and the dummy γ; ``C = (D + 2) N`` for ``D`` sampled
+columns) × ``R`` seeds is grown from ``(N0, R0)`` by doubling either ``N`` or ``R`` until every
+targeted index (``S`` and ``T`` of every column, for Method 1 and Method 2, of every output that
+varies) has an interval half-width ``<= H``, or the next doubling would exceed the budget. Each
+step simulates only the new blocks: the simulations
 live in one :func:`jaxpd.studies.runner.run_study` folder per block of base points ``[n0, n1)`` × block of
 seeds ``[r0, r1)`` (``out/blocks/N{n0}-{n1}_R{r0}-{r1}``), the blocks of the doubling
 ``[0, N0), [N0, 2 N0), [2 N0, 4 N0) …``. That is sound because the Saltelli design for ``N`` is
-the first ``6 N`` rows of the design for ``2 N`` with the same sample seed (:func:`sample`
-checks it) and a seed's noise ω(r) does not depend on which other seeds run. A rerun, or a
+the first ``(D + 2) N`` rows of the design for ``2 N`` with the same sample seed (checked at
+every step) and a seed's noise ω(r) does not depend on which other seeds run. A rerun, or a
 continuation with a larger budget, walks the same path over the blocks on disk and computes
 nothing it already has.
 
@@ -28,13 +30,13 @@ import numpy as np
 
 from ..checks import ParameterError, check_number, is_integer, is_power_of_two
 from ..model.params import Settings
-from .adaptive_rule import (BOOTSTRAP, D2, TARGETS, analyse, choose, design_cost, plan, predict, worst_index,
-                            worst_ratio)
-from .design import SYMBOLS, sample
+from .adaptive_rule import (BOOTSTRAP, TARGETS, analyse, analyse_outputs, choose, design_cost, plan, predict,
+                            worst_index, worst_ratio)
+from .design import SYMBOLS, TABLE1, Design
 
 __all__ = ["TARGETS", "PAPER_SIMULATIONS", "BOOTSTRAP", "AdaptiveStudy", "check_settings", "check_target",
-           "check_budget", "design_cost", "blocks", "analyse", "predict", "worst_index", "worst_ratio", "choose",
-           "plan", "run"]
+           "check_budget", "design_cost", "blocks", "analyse", "analyse_outputs", "predict", "worst_index",
+           "worst_ratio", "choose", "plan", "run"]
 
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
 
@@ -47,9 +49,9 @@ def check_target(target_ci, name: str = "target_ci") -> float:
     return H
 
 
-def check_budget(budget, N0: int, R0: int, name: str = "budget") -> int:
+def check_budget(budget, N0: int, R0: int, name: str = "budget", D: int = TABLE1.D) -> int:
     """The most simulations the design may hold: an integer (an integral float such as ``1e5``
-    is accepted) of at least one starting design, ``6 N0 R0``."""
+    is accepted) of at least one starting design, ``(D + 2) N0 R0`` (``6 N0 R0`` for Table 1)."""
     if isinstance(budget, str):
         try:
             budget = float(budget)
@@ -58,7 +60,7 @@ def check_budget(budget, N0: int, R0: int, name: str = "budget") -> int:
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer, float, np.floating)) or (
             isinstance(budget, (float, np.floating)) and not (math.isfinite(budget) and float(budget).is_integer())):
         raise ParameterError(f"{name} must be an integer number of simulations, got {budget!r}")
-    smallest = design_cost(N0, R0)
+    smallest = design_cost(N0, R0, D)
     if int(budget) < smallest:
         raise ParameterError(f"{name} {int(budget)} is smaller than the starting design N = {N0} × R = {R0} "
                              f"({smallest} simulations); give at least {smallest}")
@@ -89,8 +91,8 @@ def blocks(start: int, size: int) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:]))
 
 
-def _design(N: int, sample_seed: int, previous: np.ndarray | None) -> np.ndarray:
-    samples = sample(N, seed=sample_seed)
+def _samples(design: Design, N: int, sample_seed: int, previous: np.ndarray | None) -> np.ndarray:
+    samples = design.sample(N, seed=sample_seed)
     if previous is not None and not np.array_equal(samples[: len(previous)], previous):
         raise RuntimeError(f"SALib's design for N = {N} does not start with the design for N = {N // 2}: "
                            "the blocks on disk cannot be reused (SALib's sampler changed)")
@@ -99,6 +101,7 @@ def _design(N: int, sample_seed: int, previous: np.ndarray | None) -> np.ndarray
 
 class _Block(NamedTuple):
     g: np.ndarray
+    values: dict  # every output of the design, (seeds, rows)
     status: np.ndarray
     computed: int  # simulations computed in this call
     seconds: float  # compute seconds of the block over all calls (block.json)
@@ -109,19 +112,23 @@ def _chunks_on_disk(folder: Path) -> set[int]:
     return {int(p.stem[6:]) for p in (folder / "chunks").glob("chunk_*.npz")}
 
 
-def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict) -> _Block:
+def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict, design: Design) -> _Block:
     """One block of base points ``base = (n0, n1)`` × seeds ``[r0, r1)`` through ``run_study``."""
     import json
 
     from ..io import write_json
+    from ..model.packing import n_cells_for_rings
+    from .design_jobs import dying_counts
+    from .outputs import output_values
     from .runner import chunk_size_for, run_study
 
     chunk = chunk_size_for(folder, opts["chunk_size"])
-    rows = samples[D2 * base[0]: D2 * base[1]]
+    rows = samples[(design.D + 2) * base[0]: (design.D + 2) * base[1]]
     n_jobs = len(rows) * (seeds[1] - seeds[0])
     before = _chunks_on_disk(folder)
     res = run_study(rows, np.arange(*seeds), d, settings, folder, chunk_size=chunk, layout=opts["layout"],
-                    workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"])
+                    workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"],
+                    design=design)
     computed = sum(min(chunk, n_jobs - k * chunk) for k in _chunks_on_disk(folder) - before)
     ledger = folder / "block.json"
     try:
@@ -132,105 +139,139 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict)
         seconds += res.seconds
         write_json(ledger, {"compute_seconds": seconds, "simulations": n_jobs, "base_points": list(base),
                             "seeds": list(seeds)})
-    return _Block(np.asarray(res.data["g"]), np.asarray(res.data["status"]), computed, seconds)
+    n_cells = n_cells_for_rings(settings.rings)
+    counts = dying_counts(rows, d, n_cells, design) if "survivors" in design.outputs else None
+    values = {o: output_values(o, res.data, counts, n_cells) for o in design.outputs}
+    return _Block(np.asarray(res.data["g"]), values, np.asarray(res.data["status"]), computed, seconds)
 
 
 class AdaptiveStudy(NamedTuple):
-    """What :func:`run` computed: ``record`` (the content of ``adaptive.json``: settings, every
-    step's design, cost, indices and half-widths, the reason it stopped, the variance terms and
-    the predicted cost of the target), the last design's ``g``/``status`` ``(R, 6 N)``, ``files``."""
+    """What :func:`run` computed: ``record`` (the content of ``adaptive.json``: settings, the
+    design, every step's design, cost, indices and half-widths, the reason it stopped, the
+    variance terms and the predicted cost of the target), the last design's ``g``/``status``
+    ``(R, C)``, ``files``, and ``outputs``: every output of the design ``(R, C)`` there."""
 
     record: dict
     g: np.ndarray
     status: np.ndarray
     files: tuple[Path, ...]
+    outputs: dict = {}
 
     @property
     def reached(self) -> bool:
         return self.record["reason"] == "target"
 
 
-def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False):
-    """``(H, budget, targets)`` checked (:func:`check_target`, :func:`check_budget`, the start
-    design and the targets), or :class:`jaxpd.ParameterError` naming the argument (as the
-    command line spells it when ``cli``)."""
+def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False, design: Design = TABLE1):
+    """``(H, budget, targets)`` checked (:func:`check_target`, :func:`check_budget` for the
+    design's ``D + 2`` rows per base point, the start design and the targets), or
+    :class:`jaxpd.ParameterError` naming the argument (as the command line spells it when ``cli``)."""
     names = ("--target-ci", "--budget", "--N", "--R", "--targets") if cli else (
         "target_ci", "budget", "N0", "R0", "targets")
     targets = _check_start(N0, R0, targets, names[2:])
-    return check_target(target_ci, names[0]), check_budget(budget, N0, R0, names[1]), targets
+    return check_target(target_ci, names[0]), check_budget(budget, N0, R0, names[1], design.D), targets
+
+
+def _step_outputs(values: dict, H: float, targets, conf_level: float, design: Design) -> dict:
+    """One step's analysis: the first output's indices, half-widths and terms and the worst ratio
+    over the targeted outputs at the top, every output's entry under ``outputs``."""
+    problem = None if design.is_table1 else design.problem()
+    entries, ratio, worst, undefined = analyse_outputs(values, H, targets, conf_level, problem)
+    first = entries[design.outputs[0]]
+    top = {k: first.get(k) for k in ("indices", "half_widths", "terms")}
+    return {**top, "worst_ratio": ratio, "worst_index": worst, "undefined": undefined, "outputs": entries}
+
+
+def _targeted_terms(step: dict) -> dict:
+    """``{output: terms}`` of the outputs the step targets (those that vary)."""
+    return {o: e["terms"] for o, e in step["outputs"].items() if "constant" not in e}
+
+
+def _drawn(record: dict) -> dict:
+    """The record as :func:`jaxpd.figures.sobol.plot_trajectory` draws it: each step's half-widths
+    those of the first output that varies (the figure shows one output)."""
+    entries = record["steps"][-1]["outputs"]
+    output = next((o for o, e in entries.items() if "constant" not in e), next(iter(entries)))
+    steps = [{**s, "half_widths": s["outputs"][output].get("half_widths")} for s in record["steps"]]
+    return {**record, "steps": steps}
 
 
 def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Settings(), out="out/adaptive_sobol", *,
         N0: int = 16, R0: int = 2, targets=TARGETS, sample_seed: int = 0, conf_level: float = 0.95,
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True, log=print) -> AdaptiveStudy:
-    """Grow the design from ``(N0, R0)`` (seeds ``0 … R − 1``, samples ``sample(N, sample_seed)``,
-    death fraction ``d``) until every index of ``targets`` has a ``conf_level`` half-width
-    ``<= target_ci`` (``reason = "target"``) or the next doubling would make the design larger
-    than ``budget`` simulations (``reason = "budget"``). Simulations are cached in
-    ``out/blocks`` (module docstring); ``out/adaptive.json`` (the trajectory) is rewritten
-    atomically after every step and ``out/adaptive.png`` drawn from it. Every argument is
-    checked before anything is simulated (:class:`jaxpd.ParameterError`); Ctrl-C raises
-    :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on disk. ``log`` receives one
-    line per step (``None``: silent)."""
+        lanes: int | None = None, repair: bool = False, progress: bool = True, log=print,
+        design: Design = TABLE1) -> AdaptiveStudy:
+    """Grow the design from ``(N0, R0)`` (seeds ``0 … R − 1``, samples ``design.sample(N,
+    sample_seed)``, Table 1's by default; death fraction ``d`` unless the design varies or fixes
+    it) until every index of ``targets`` of every output of the design that varies has a
+    ``conf_level`` half-width ``<= target_ci`` (``reason = "target"``) or the next doubling
+    would make the design larger than ``budget`` simulations (``reason = "budget"``). An output
+    that does not vary over the design is reported as constant and not targeted. Simulations are
+    cached in ``out/blocks`` (module docstring); ``out/adaptive.json`` (the trajectory: each
+    step's first output at the step's top, every output's under ``outputs``; the design under
+    ``design``) is rewritten atomically after every step and ``out/adaptive.png`` drawn from it.
+    Every argument is checked before anything is simulated (:class:`jaxpd.ParameterError`);
+    Ctrl-C raises :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on
+    disk. ``log`` receives one line per step (``None``: silent)."""
     from ..checks import check_fraction
     from ..figures.sobol import plot_trajectory
     from ..io import write_json
     from ..model.packing import n_cells_for_rings
     from ..model.status import failure_record
 
-    H, budget, targets = check_settings(target_ci, budget, N0, R0, targets)
+    H, budget, targets = check_settings(target_ci, budget, N0, R0, targets, design=design)
+    d = design.fixed_values().get("d", d)
     check_fraction(d)
     settings = settings.validate()
-    out = Path(out)
+    out, rows = Path(out), design.D + 2
     opts = {"chunk_size": chunk_size, "layout": layout, "workers": workers, "lanes": lanes, "repair": repair,
             "progress": progress}
-    record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0, "d": d,
+    record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0,
+              "d": "varied" if "d" in design.names else d,
               "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": n_cells_for_rings(settings.rings),
               "settings": dataclasses.asdict(settings), "paper_simulations": PAPER_SIMULATIONS,
               "first_order": "combined",
-              "reason": None, "steps": []}
+              "reason": None, "steps": [], "design": design.record()}
     t_start, N, R, samples = time.perf_counter(), N0, R0, None
     while True:
-        samples = _design(N, sample_seed, samples)
+        samples = _samples(design, N, sample_seed, samples)
         g = np.full((R, len(samples)), np.nan)
+        values = {o: np.full((R, len(samples)), np.nan) for o in design.outputs}
         status = np.zeros((R, len(samples)), np.int64)
         computed, seconds = 0, 0.0
         for base in blocks(N0, N):
             for seeds in blocks(R0, R):
                 folder = out / "blocks" / f"N{base[0]}-{base[1]}_R{seeds[0]}-{seeds[1]}"
-                blk = _simulate_block(samples, base, seeds, d, settings, folder, opts)
-                cols = slice(D2 * base[0], D2 * base[1])
+                blk = _simulate_block(samples, base, seeds, d, settings, folder, opts, design)
+                cols = slice(rows * base[0], rows * base[1])
+                for o, v in blk.values.items():
+                    values[o][seeds[0]:seeds[1], cols] = v
                 g[seeds[0]:seeds[1], cols], status[seeds[0]:seeds[1], cols] = blk.g, blk.status
                 computed, seconds = computed + blk.computed, seconds + blk.seconds
         step = {"N": N, "R": R, "C": len(samples), "simulations": g.size, "new_simulations": computed,
                 "compute_seconds": seconds, "wall_seconds": time.perf_counter() - t_start,
                 **failure_record(status)}
-        try:
-            res = analyse(g, conf_level)
-            (ratio, worst), undefined = worst_index(res["half_widths"], H, targets), None
-        except ValueError as exc:
-            res, ratio, worst, undefined = None, math.inf, None, str(exc)
-        step |= {"indices": res and res["indices"], "half_widths": res and res["half_widths"],
-                 "terms": res and res["terms"], "worst_ratio": ratio, "worst_index": worst, "undefined": undefined,
-                 "next": None}
+        step |= _step_outputs(values, H, targets, conf_level, design) | {"next": None}
+        ratio, defined = step["worst_ratio"], step["undefined"] is None
         if ratio <= 1:
             record["reason"] = "target"
         elif 2 * g.size > budget:
             record["reason"] = "budget"
         else:
-            step["next"] = "N" if res is None else choose(res["terms"], N, R, H, targets, conf_level)
+            step["next"] = choose(_targeted_terms(step), N, R, H, targets, conf_level) if defined else "N"
         record["steps"].append(step)
         record |= {"N": N, "R": R, "simulations": g.size, "compute_seconds": seconds,
                    "wall_seconds": step["wall_seconds"]}
-        if res is not None:
-            record["predicted"] = plan(res["terms"], N, R, H, targets, conf_level=conf_level)[-1]
+        if defined and _targeted_terms(step):
+            record["predicted"] = plan(_targeted_terms(step), N, R, H, targets, conf_level=conf_level,
+                                       D=design.D)[-1]
         write_json(out / "adaptive.json", record)
-        plot_trajectory(record, out / "adaptive.png", SYMBOLS)
+        plot_trajectory(_drawn(record), out / "adaptive.png", SYMBOLS)
         if log is not None:
+            worst = step["worst_index"] or ("every output is constant" if defined else "undefined")
             log(f"N = {N:5d}, R = {R:3d}: {g.size:7d} simulations ({computed} new), worst half-width / target "
                 f"{ratio:.2f} ({worst})"
                 + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})"))
         if record["reason"]:
-            return AdaptiveStudy(record, g, status, (out / "adaptive.json", out / "adaptive.png"))
+            return AdaptiveStudy(record, g, status, (out / "adaptive.json", out / "adaptive.png"), values)
         N, R = (2 * N, R) if step["next"] == "N" else (N, 2 * R)
