@@ -22,14 +22,10 @@ def cmd_sobol(args) -> int:
     if adaptive and args.emulator:
         raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
     design, args.d = _design(args)  # refused here, before any folder is made
-    if not design.is_table1 and adaptive:
-        raise ParameterError(f"--design {args.design} with --target-ci/--budget: the adaptive study runs Table 1's "
-                             "design only so far; run the fixed study (leave out --target-ci/--budget) or the "
-                             "emulated one (--emulator)")
     if args.out is None:
         args.out = Path("out/sobol_adaptive" if adaptive else "out/sobol_emulated" if args.emulator else "out/sobol")
     if adaptive:
-        return _cmd_adaptive_sobol(args)
+        return _cmd_adaptive_sobol(args, design)
     args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
     settings = _settings(args)
     _integer(args, "R", 1)
@@ -74,8 +70,7 @@ def cmd_sobol(args) -> int:
         if len(study.analyses) > 1:
             print(f"\noutput {output}:")
         if "constant" in analysis:
-            print(f"{output} = {analysis['constant']:.6g} for every simulation (spread {analysis['spread']:.2g}): it "
-                  "does not vary over the design, so it has no indices")
+            print(_constant_line(output, analysis))
         else:
             print(sobol.table(study.analyses[output]["method1"], study.analyses[output]["method2"], design.columns))
     print(f"{failed_text} (left out, not averaged in)")
@@ -83,8 +78,13 @@ def cmd_sobol(args) -> int:
     return 0
 
 
-def _cmd_adaptive_sobol(args) -> int:
-    """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run`."""
+def _constant_line(output: str, entry: dict) -> str:
+    return (f"{output} = {entry['constant']:.6g} for every simulation (spread {entry['spread']:.2g}): it does not vary "
+            "over the design, so it has no indices")
+
+
+def _cmd_adaptive_sobol(args, design) -> int:
+    """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run` of the design."""
     from ..studies import adaptive as ad
     from ..checks import ParameterError, check_fraction
     from ..model.packing import n_cells_for_rings
@@ -96,7 +96,7 @@ def _cmd_adaptive_sobol(args) -> int:
     N0, R0 = 16 if args.N is None else args.N, 2 if args.R is None else args.R
     targets = ad.TARGETS if args.targets is None else tuple(args.targets)
     settings = _settings(args)
-    H, budget, targets = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True)
+    H, budget, targets = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True, design=design)
     _integer(args, "sample-seed", 0)
     check_fraction(args.d)
     _layout_check(args)
@@ -104,25 +104,33 @@ def _cmd_adaptive_sobol(args) -> int:
         _integer(args, "chunk-size", 1)
     _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
     _out(args.out)
-    print(f"adaptive Sobol study: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations of "
-          f"{settings.rings} rings, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
+    inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
+    print(f"adaptive Sobol study{inputs}: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations "
+          f"of {settings.rings} rings, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
     study = ad.run(H, budget, args.d, settings, args.out, N0=N0, R0=R0, targets=targets, sample_seed=args.sample_seed,
                    chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
-                   repair=args.repair)
+                   repair=args.repair, design=design)
     rec, last = study.record, study.record["steps"][-1]
     if last["undefined"]:
         print(f"jaxpd sobol: error: the Sobol indices are undefined: {last['undefined']}", file=sys.stderr)
         return 3
-    m1, m2 = ({**last["indices"][m], **{k + "_conf": v for k, v in last["half_widths"][m].items()}}
-              for m in ("method1", "method2"))
-    print(table(m1, m2))
+    for output, entry in last["outputs"].items():
+        if len(last["outputs"]) > 1:
+            print(f"\noutput {output}:")
+        if "constant" in entry:
+            print(_constant_line(output, entry))
+            continue
+        m1, m2 = ({**entry["indices"][m], **{k + "_conf": v for k, v in entry["half_widths"][m].items()}}
+                  for m in ("method1", "method2"))
+        print(table(m1, m2, design.columns))
     print("first-order indices: the minimum-variance mix of SALib's and Janon's estimators "
           "(jaxpd.studies.sobol.first_order_combined); totals: SALib's")
     reached = "target reached" if study.reached else "budget reached (the next doubling would exceed --budget)"
-    pred = rec["predicted"]
+    pred = rec.get("predicted")
     print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, "
-          f"{rec['compute_seconds']:.0f} s of simulation; the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} "
-          f"simulations)")
+          f"{rec['compute_seconds']:.0f} s of simulation; " + (
+              f"the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} simulations)"
+              if pred else "no output varies over the design, so nothing was targeted"))
     print(f"wrote {study.files[0]} and {study.files[1]}")
     return 0
 
@@ -146,8 +154,7 @@ def _sobol_emulated(args, settings, n_samples, design) -> int:
         if len(per_output) > 1:
             print(f"\noutput {output}:")
         if "constant" in r:
-            print(f"{output} = {r['constant']:.6g} for every simulation (spread {r['spread']:.2g}): it does not vary "
-                  "over the design, so it has no indices")
+            print(_constant_line(output, r))
             continue
         print(sobol.table(r["method1"], r["method2"], design.columns))
         rem, smooth = r["seed_remainder"], r["method1_smooth"]["ST"]
