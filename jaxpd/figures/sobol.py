@@ -72,7 +72,7 @@ def plot_trajectory(record: dict, path, symbols: dict | None = None) -> None:
         ax.plot(sims, first * np.sqrt(sims[0] / sims), color="0.6", lw=0.8, label="∝ 1/√sims")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("simulations (6 N R)")
+    ax.set_xlabel(f"simulations ({steps[0]['C'] // steps[0]['N']} N R)")  # D + 2 rows per base point
     ax.set_ylabel("95% interval half-width")
     ax.set_title(f"adaptive Sobol study: stopped on {record['reason'] or '…'}")
     ax.grid(alpha=0.3, which="both")
