@@ -18,13 +18,13 @@ jax.config.update("jax_enable_x64", True)
 
 from .checks import ParameterError  # noqa: E402
 from .model.packing import hex_lattice  # noqa: E402
-from .model.params import Material, Params, Settings  # noqa: E402
+from .model.params import Material, MaterialParams, Params, Settings  # noqa: E402
 from .model.scene import Noise, draw_noise, load_scene, save_scene  # noqa: E402
 from .model.status import Status  # noqa: E402
-from .solve.batch import noises_for_seeds, simulate_batch  # noqa: E402
+from .solve.batch import design_jobs, noises_for_seeds, simulate_batch  # noqa: E402
 from .solve.driver import BatchResult, Result, run_jobs, simulate  # noqa: E402
 
 __all__ = [
-    "Material", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice",
-    "load_scene", "save_scene", "BatchResult", "Result", "run_jobs", "simulate", "simulate_batch", "noises_for_seeds", "Status",
+    "Material", "MaterialParams", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice",
+    "load_scene", "save_scene", "BatchResult", "Result", "run_jobs", "simulate", "simulate_batch", "noises_for_seeds", "design_jobs", "Status",
 ]

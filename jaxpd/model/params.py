@@ -11,12 +11,17 @@ import dataclasses
 import math
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from ..checks import ParameterError, check_finite, check_integer, show
 
 __all__ = [
     "Material",
+    "MaterialParams",
+    "MaterialState",
+    "material_state",
+    "validate_material",
     "Params",
     "Settings",
     "validate_params",
@@ -79,6 +84,71 @@ class Params(NamedTuple):
     beta: float = 0.5
 
 
+class MaterialParams(NamedTuple):
+    """The material inputs that may vary per job (Table A.1): Young's modulus ``E`` (kPa),
+    Poisson ratio ``nu`` and critical stretch ``s_max``. Fields are numbers or arrays (one per
+    job; traced, batched, differentiated), or ``None`` for the value of ``Settings.material``.
+    The cell radius ``r0`` and the dimension ``n`` fix the scene and stay in the static
+    :class:`Material`."""
+
+    E: float | None = None
+    nu: float | None = None
+    s_max: float | None = None
+
+    def filled(self, material: "Material") -> "MaterialParams":
+        """Every ``None`` field replaced by the value of ``material``."""
+        return MaterialParams(*(getattr(material, k) if v is None else v for k, v in zip(self._fields, self)))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class MaterialState:
+    """The constants of (A.5)–(A.14) that the force density reads, as a pytree: ``kappa``,
+    ``mu`` and ``s_max`` are (traced) leaves, one job's each; ``r0`` and ``n`` are static.
+    It has the attributes of :class:`Material` that :mod:`jaxpd.model.forces` uses, so the
+    force density takes either."""
+
+    kappa: jax.Array
+    mu: jax.Array
+    s_max: jax.Array
+    r0: float = dataclasses.field(default=5.0, metadata=dict(static=True))
+    n: int = dataclasses.field(default=3, metadata=dict(static=True))
+
+    @property
+    def volume0(self) -> float:
+        """Reference cell volume ``ΔV0 = 4/3 π r0³`` of (A.3)."""
+        return 4.0 / 3.0 * math.pi * self.r0**3
+
+
+def material_state(inputs: MaterialParams | None, material: "Material") -> "MaterialState | Material":
+    """The force density's constants of one job from its ``E``, ``nu``, ``s_max`` (no ``None``):
+    the bulk modulus ``κ = E / (3 (1 − 2ν))`` and the shear modulus ``μ = E / (2 (1 + ν))`` of
+    (A.12), with ``r0`` and ``n`` of the static ``material``. Pure and differentiable.
+    ``inputs=None`` gives the static ``material`` itself (its Python numbers)."""
+    if inputs is None:
+        return material
+    E, nu, s_max = inputs
+    return MaterialState(kappa=E / (3.0 * (1.0 - 2.0 * nu)), mu=E / (2.0 * (1.0 + nu)), s_max=s_max,
+                         r0=material.r0, n=material.n)
+
+
+def validate_material(inputs: MaterialParams) -> MaterialParams:
+    """Check ``E > 0``, ``-1 < nu < 0.5``, ``s_max > 0`` (all finite, any shape; ``None`` fields
+    are left as they are). Values must be concrete (call this outside jit)."""
+    m = MaterialParams(*inputs)
+    for name in m._fields:
+        if getattr(m, name) is not None:
+            check_finite(name, getattr(m, name))
+    E, nu, s_max = (None if v is None else np.asarray(v, dtype=float) for v in m)
+    if E is not None and np.any(E <= 0):
+        raise ParameterError(f"E must be > 0 (kPa), got {show(E)}")
+    if nu is not None and (np.any(nu <= -1.0) or np.any(nu >= 0.5)):
+        raise ParameterError(f"nu must lie in (-1, 0.5), got {show(nu)}")
+    if s_max is not None and np.any(s_max <= 0):
+        raise ParameterError(f"s_max must be > 0, got {show(s_max)}")
+    return m
+
+
 @dataclasses.dataclass(frozen=True)
 class Settings:
     """Everything that fixes the compiled computation (hashable: a static jit argument).
@@ -110,6 +180,9 @@ class Settings:
       or ``"pairwise"`` (a per-bond bound added to both ends,
       :func:`jaxpd.model.forces.pairwise_stiffness_bound`). It changes the relaxation path, so the
       equilibrium a multistable seed lands in (benchmarks/density_rule.py measures both).
+    - ``material``: the :class:`Material`; its ``E``, ``nu`` and ``s_max`` are the values of the
+      jobs that do not set their own (``run_jobs(..., material=MaterialParams(...))``: per-job
+      values are traced, so they do not recompile), ``r0`` and ``n`` fix the scene.
     - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
       differentiation of every equilibrium, carried forward through the load steps
       (:mod:`jaxpd.solve.derivatives` computes it; docs/calibration.md explains what it means for the paper's model).

@@ -7,16 +7,43 @@ the same noise ω(r) for every sample of seed ``r``.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..checks import ParameterError
-from ..model.params import Params, Settings
+from ..checks import ParameterError, check_finite
+from ..model.params import MaterialParams, Params, Settings, validate_material, validate_params
 from ..model.scene import Noise, draw_noise, dying_for
 from .driver import BatchResult, run_jobs
 
-__all__ = ["BatchResult", "flatten_design", "noises_for_seeds", "params_from_samples", "simulate_batch"]
+__all__ = ["BatchResult", "INPUT_NAMES", "TABLE1_NAMES", "Jobs", "design_jobs", "flatten_design", "noises_for_seeds",
+           "params_from_samples", "simulate_batch"]
+
+INPUT_NAMES = ("delta", "alpha", "beta", "d", "E", "nu", "s_max", "dummy")
+"""The names a design's columns (and fixed values) may have: every model input that may vary per
+job, and the Sobol study's dummy (a column that no simulation reads)."""
+
+TABLE1_NAMES = ("delta", "alpha", "beta", "dummy")
+"""The columns of the Table 1 design, in order (a design of 3 columns has no dummy)."""
+
+
+class Jobs(NamedTuple):
+    """A flat list of jobs: ``params`` (δ, α, β), ``noise`` and ``material`` (E, ν, s_max;
+    ``None`` fields take ``Settings.material``), every array with a leading job axis, as
+    :func:`jaxpd.solve.driver.run_jobs` takes them."""
+
+    params: Params
+    noise: Noise
+    material: MaterialParams
+
+    def select(self, index) -> "Jobs":
+        """The jobs ``index`` (a slice, an index array): every array indexed."""
+        pick = lambda v: None if v is None else np.asarray(v)[index]  # noqa: E731
+        return Jobs(Params(*(pick(v) for v in self.params)), self.noise.select(index),
+                    MaterialParams(*(pick(v) for v in self.material)))
 
 
 def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
@@ -49,18 +76,68 @@ def flatten_design(samples, noises: Noise, d=None) -> tuple[Params, Noise]:
     ``d``: ``None`` keeps the noises' dying sets; a number, or one death fraction per sample
     (C,), gives each job the dying set of its ``d`` from its seed's death order (``noises.rank``,
     :func:`jaxpd.model.scene.dying_for`; nested across ``d``, and equal to the noise's own set
-    at the ``d`` it was drawn with)."""
-    params = params_from_samples(samples)
-    n_samples = params.delta.shape[0]
+    at the ``d`` it was drawn with). :func:`design_jobs` is the same for any inputs."""
+    params_from_samples(samples)
+    jobs = design_jobs(samples, noises, fixed=None if d is None else {"d": d})
+    return jobs.params, jobs.noise
+
+
+def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
+    """The ``R × C`` jobs of a design over any model inputs, seed-major as :func:`flatten_design`.
+
+    ``samples`` (C, P): column ``i`` is the input ``names[i]``, one of :data:`INPUT_NAMES`
+    (``dummy`` columns are read by no simulation); ``names=None`` is Table 1,
+    :data:`TABLE1_NAMES` for 4 columns or its first 3 for 3. ``fixed``: a dict of values (a
+    number, or one per sample) for inputs that do not vary. An input neither named nor fixed
+    keeps its default: δ, α, β of :class:`~jaxpd.model.params.Params`, ``d`` the noises' dying
+    sets, ``E``, ``nu``, ``s_max`` of ``Settings.material`` (``None`` in ``material``). The
+    default arguments give exactly the jobs of the Table 1 design. Values are checked here
+    (:func:`jaxpd.model.params.validate_params`, :func:`~jaxpd.model.params.validate_material`,
+    ``0 <= d <= 1``), before any work."""
+    samples = np.asarray(samples, dtype=float)
+    if samples.ndim != 2:
+        raise ParameterError(f"samples must have shape (C, P), one column per input; got {samples.shape}")
+    if names is None:
+        if samples.shape[1] not in (3, 4):
+            raise ParameterError(f"samples must have shape (C, 3) or (C, 4) with columns delta, alpha, beta[, dummy] "
+                                 f"(or give names); got {samples.shape}")
+        names = TABLE1_NAMES[: samples.shape[1]]
+    values = design_values(samples, tuple(names), dict(fixed or {}))
     omega = np.asarray(noises.omega)
     if omega.ndim != 2:
         raise ParameterError(f"noises must have fields of shape (R, N); got omega of shape {omega.shape}")
-    n_seeds = omega.shape[0]
-    flat_params = Params(*(np.tile(v, n_seeds) for v in params))
-    flat_noise = Noise(*(None if v is None else np.repeat(np.asarray(v), n_samples, axis=0) for v in noises))
-    if d is not None:
-        flat_noise = flat_noise._replace(dying=job_dying(flat_noise, np.tile(per_sample("d", d, n_samples), n_seeds)))
-    return flat_params, flat_noise
+    n_seeds, n_samples = omega.shape[0], samples.shape[0]
+    per_job = lambda name, default: np.tile(values[name], n_seeds) if name in values else default  # noqa: E731
+    params = Params(*(per_job(k, np.full(n_seeds * n_samples, v)) for k, v in zip(Params._fields, Params())))
+    noise = Noise(*(None if v is None else np.repeat(np.asarray(v), n_samples, axis=0) for v in noises))
+    if "d" in values:
+        noise = noise._replace(dying=job_dying(noise, per_job("d", None)))
+    material = MaterialParams(*(per_job(k, None) for k in MaterialParams._fields))
+    validate_params(params)
+    validate_material(material)
+    return Jobs(params, noise, material)
+
+
+def design_values(samples, names: tuple, fixed: dict) -> dict:
+    """Each input's value per sample (C,), from the columns ``names`` of ``samples`` and the
+    ``fixed`` values; refuses an unknown name, a name given twice, a wrong column count."""
+    settings_names = {f.name for f in dataclasses.fields(Settings)} | {"r0", "n"}
+    for name in list(names) + list(fixed):
+        if name in settings_names:
+            raise ParameterError(f"{name!r} shapes the computation and stays fixed per study: set it in Settings, "
+                                 f"not as a design input (inputs: {', '.join(INPUT_NAMES)})")
+        if name not in INPUT_NAMES:
+            raise ParameterError(f"unknown input {name!r}; the inputs are {', '.join(INPUT_NAMES)}")
+    twice = sorted({n for n in names if list(names).count(n) > 1 and n != "dummy"} | (set(names) & set(fixed)))
+    if twice:
+        raise ParameterError(f"input(s) {', '.join(twice)} given twice (each is a column of samples or fixed, once)")
+    if samples.shape[1] != len(names):
+        raise ParameterError(f"samples have {samples.shape[1]} columns but names has {len(names)}: {', '.join(names)}")
+    values = {name: samples[:, i] for i, name in enumerate(names) if name != "dummy"}
+    values.update({name: per_sample(name, v, samples.shape[0]) for name, v in fixed.items() if name != "dummy"})
+    for name, v in values.items():
+        check_finite(name, v)
+    return values
 
 
 def per_sample(name: str, value, n_samples: int) -> np.ndarray:
@@ -81,16 +158,22 @@ def job_dying(noise: Noise, d) -> np.ndarray:
 
 
 def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
-                   d=None, lanes: int | None = None, devices=None, layout: str | None = None,
-                   workers: int | None = None) -> BatchResult:
+                   names=None, fixed=None, d=None, lanes: int | None = None, devices=None,
+                   layout: str | None = None, workers: int | None = None) -> BatchResult:
     """Run every sample (rows of ``samples``) with every seed's noise (``noises`` fields of
-    shape (R, N)) in one call; results have leading axes ``[R, C]``. ``d``: ``None`` (the
-    noises' dying sets), a death fraction or one per sample (C,), as for :func:`flatten_design`.
+    shape (R, N)) in one call; results have leading axes ``[R, C]``. ``names`` and ``fixed``:
+    which input each column is and the values of inputs that do not vary, as for
+    :func:`design_jobs` (default: Table 1's columns). ``d``: a death fraction or one per sample
+    (C,), the same as ``fixed={"d": d}``; ``None`` keeps the noises' dying sets.
     ``layout``, ``workers``, ``lanes`` and ``devices`` as for :func:`jaxpd.solve.driver.run_jobs`
     (on a CPU by default every core runs the lean loop, job after job)."""
-    flat_params, flat_noise = flatten_design(samples, noises, d)
+    if d is not None:
+        if "d" in (fixed or {}):
+            raise ParameterError("d is given twice, as d and in fixed; give one of them")
+        fixed = {**(fixed or {}), "d": d}
+    jobs = design_jobs(samples, noises, names, fixed)
     n_seeds, n_samples = np.shape(noises.omega)[0], np.shape(samples)[0]
-    batch = run_jobs(flat_params, flat_noise, settings, positions, lanes=lanes, devices=devices, layout=layout,
-                     workers=workers)
+    batch = run_jobs(jobs.params, jobs.noise, settings, positions, material=jobs.material, lanes=lanes,
+                     devices=devices, layout=layout, workers=workers)
     shaped = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (n_seeds, n_samples) + a.shape[1:]), batch.result)
     return batch._replace(result=shaped)

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from ..model.deformation import population_growth
 from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
-from ..model.params import Params, Settings
+from ..model.params import Material, MaterialParams, MaterialState, Params, Settings, material_state
 from ..model.status import Status
 from ..model.weights import relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
@@ -29,7 +29,7 @@ from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Resu
                     zero_tangent)
 from .termination import first_failure, relaxation_outcome
 
-__all__ = ["initial_growth", "job_consts", "begin_relaxation", "lane_init", "size_increment", "record_frame",
+__all__ = ["initial_growth", "job_consts", "job_material", "begin_relaxation", "lane_init", "size_increment", "record_frame",
            "lane_transition", "take_transition", "relax", "advance", "results"]
 
 
@@ -38,13 +38,22 @@ def initial_growth(omega, beta):
     return jnp.cbrt(omega * beta + 1.0) - 1.0
 
 
-def job_consts(params: Params, omega, dying, dtype) -> JobConst:
-    """The constants of jobs (params fields (J,), omega and dying (J, N)): ``g0`` of Eq. (8)
-    and its derivative in β, the dying cells, δ and α."""
+def job_consts(params: Params, omega, dying, dtype, material: MaterialParams | None = None) -> JobConst:
+    """The constants of jobs (params and material fields (J,), omega and dying (J, N)): ``g0``
+    of Eq. (8) and its derivative in β, the dying cells, δ, α and the material inputs (``None``:
+    ``Settings.material``'s)."""
     delta, alpha, beta = (jnp.asarray(v, dtype) for v in params)
     omega = jnp.asarray(omega, dtype)
     g0, dg0 = jax.jvp(lambda b: initial_growth(omega, b[:, None]), (beta,), (jnp.ones_like(beta),))
-    return JobConst(g0=g0, dg0_dbeta=dg0, dying=jnp.asarray(dying, bool), delta=delta, alpha=alpha)
+    return JobConst(g0=g0, dg0_dbeta=dg0, dying=jnp.asarray(dying, bool), delta=delta, alpha=alpha,
+                    material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)))
+
+
+def job_material(const: JobConst, settings: Settings) -> MaterialState | Material:
+    """The force density's constants of a job (κ, μ of (A.12) and ``s_max`` of (A.7) from its
+    traced inputs; ``r0`` and ``n`` from the static ``Settings.material``, which gives all of
+    them to a job without inputs of its own)."""
+    return material_state(const.material, settings.material)
 
 
 def begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: JobConst,
@@ -53,10 +62,11 @@ def begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: Job
     relaxation, all 1 in the paper's model) and set its fictitious density
     ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
     w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, const.alpha, const.delta, settings)
-    b = bonds(size, alive, nbrs, settings.material, w_own, w_dual)
-    info = force_density(y, b, settings.material)
+    mat = job_material(const, settings)
+    b = bonds(size, alive, nbrs, mat, w_own, w_dual)
+    info = force_density(y, b, mat)
     bound = pairwise_stiffness_bound if settings.density_rule == "pairwise" else stiffness_bound
-    return b, adr_init(y, 0.25 * settings.density_margin * bound(y, info, b, settings.material))
+    return b, adr_init(y, 0.25 * settings.density_margin * bound(y, info, b, mat))
 
 
 def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> Lane:
@@ -169,7 +179,7 @@ def relax(s: Lane, settings: Settings) -> Lane:
     until it converges (then the lane is ``pending`` its transition) or fails (the iteration cap,
     a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
     The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
-    mat = settings.material
+    mat = job_material(s.const, settings)
 
     def measure(y):
         L = force_density(y, s.bonds, mat).L

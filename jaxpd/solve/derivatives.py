@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from ..model.deformation import population_growth
 from ..model.forces import bonds, force_density
 from ..model.neighbours import Neighbours
-from ..model.params import Settings
+from ..model.params import Settings, material_state
 from ..model.status import Status
 from ..model.weights import relaxation_weights
 from .state import N_DIRECTIONS, Lane
@@ -28,7 +28,8 @@ def equilibrium_tangent(s: Lane, settings: Settings):
     (sizes, the configuration and sizes its horizon was measured in, α, δ) move along each
     direction. Least squares, so rigid-body modes (which leave ``det F`` unchanged) get the
     minimum-norm answer. Returns ``(ẏ* (P, N, 2), floppy modes)``."""
-    mat, const, n = settings.material, s.const, s.y.shape[0]
+    const, n = s.const, s.y.shape[0]
+    mat = material_state(const.material, settings.material)
     flags = Neighbours(idx=jnp.where(s.bonds.valid, s.bonds.idx, n), in_horizon=s.bonds.own > 0,
                        in_dual=s.bonds.dual > 0, overflow=jnp.asarray(False), max_count=jnp.asarray(0))
 

@@ -37,7 +37,7 @@ import numpy as np
 from ..checks import ParameterError, is_integer
 from ..model.neighbours import default_capacity, horizon
 from ..model.packing import hex_lattice
-from ..model.params import Params, Settings, shrink_steps, validate_params
+from ..model.params import MaterialParams, Params, Settings, shrink_steps, validate_material, validate_params
 from ..model.scene import Noise, check_scene
 from ..model.status import Status
 from .death import advance, job_consts, lane_init, results
@@ -154,10 +154,13 @@ def default_lanes(n_jobs: int) -> int:
 # --------------------------------------------------------------------------- the "cores" layout
 
 
-def _lean_lane(y0, delta, alpha, beta, omega, dying, settings: Settings, capacity: int, resumable: bool) -> Lane:
+def _lean_lane(y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings: Settings, capacity: int,
+               resumable: bool) -> Lane:
     """One job from the packing to its end (or to a horizon that outgrows ``capacity``)."""
     dtype = jnp.dtype(settings.dtype)
-    const = job_consts(Params(*(jnp.reshape(v, (1,)) for v in (delta, alpha, beta))), omega[None], dying[None], dtype)
+    one = lambda *v: tuple(jnp.reshape(x, (1,)) for x in v)  # noqa: E731
+    const = job_consts(Params(*one(delta, alpha, beta)), omega[None], dying[None], dtype,
+                       MaterialParams(*one(E, nu, s_max)))
     const = jax.tree_util.tree_map(lambda a: a[0], const)
     return advance(lane_init(jnp.asarray(y0, dtype), const, 0, settings, capacity), settings, capacity, resumable)
 
@@ -168,8 +171,8 @@ def _one_result(lane: Lane, settings: Settings) -> Result:
 
 
 @functools.partial(jax.jit, static_argnames=("settings", "capacity", "resumable"))
-def _start(y0, delta, alpha, beta, omega, dying, settings: Settings, capacity: int, resumable: bool):
-    lane = _lean_lane(y0, delta, alpha, beta, omega, dying, settings, capacity, resumable)
+def _start(y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings: Settings, capacity: int, resumable: bool):
+    lane = _lean_lane(y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings, capacity, resumable)
     return lane, _one_result(lane, settings)
 
 
@@ -185,7 +188,7 @@ def _resume(lane: Lane, settings: Settings, capacity: int):
 
 
 def _run_job(job: tuple, settings: Settings, capacity: int, resumable: bool):
-    """One job ``(y0, δ, α, β, ω, dying)`` in the calling thread: ``(Result, capacities used)``."""
+    """One job ``(y0, δ, α, β, ω, dying, E, ν, s_max)`` in the calling thread: ``(Result, capacities used)``."""
     y0 = job[0]
     lane, result = _start(*job, settings=settings, capacity=capacity, resumable=resumable)
     used = [capacity]
@@ -198,11 +201,12 @@ def _run_job(job: tuple, settings: Settings, capacity: int, resumable: bool):
 
 
 def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capacity: int, resumable: bool,
-               order, workers: int):
+               order, workers: int, material: MaterialParams):
     """Every job on the lean loop, ``workers`` host threads taking them in ``order``."""
     y0 = np.asarray(positions)
-    jobs = [(y0 if y0.ndim == 2 else y0[j], np.float64(params.delta[j]), np.float64(params.alpha[j]), np.float64(params.beta[j]),
-             np.asarray(noise.omega[j], np.float64), np.asarray(noise.dying[j], bool)) for j in range(len(params.delta))]
+    jobs = [(y0 if y0.ndim == 2 else y0[j], *(np.float64(v[j]) for v in params),
+             np.asarray(noise.omega[j], np.float64), np.asarray(noise.dying[j], bool),
+             *(np.float64(v[j]) for v in material)) for j in range(len(params.delta))]
     out: list = [None] * len(jobs)
     busy: dict = {}  # per thread: [seconds, relaxation iterations]
     caps: set = set()
@@ -241,9 +245,13 @@ def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capa
 
 
 def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,
-             lanes: int | None = None, devices=None, layout: str | None = None,
-             workers: int | None = None) -> BatchResult:
+             material: MaterialParams | None = None, lanes: int | None = None, devices=None,
+             layout: str | None = None, workers: int | None = None) -> BatchResult:
     """Run a flat list of ``J`` simulations (``params`` fields of shape (J,), ``noise`` (J, N)).
+
+    ``material``: the jobs' ``E``, ``nu``, ``s_max`` (a :class:`~jaxpd.model.params.MaterialParams`
+    of numbers or arrays (J,)); ``None`` fields (and ``material=None``) take the value of
+    ``settings.material``. They are traced job constants: jobs of any material share one compile.
 
     ``layout``: ``"cores"`` (lean loop per job on ``workers`` host threads, default one per
     core) or ``"queue"`` (one wide while loop of ``lanes`` worker lanes per device over
@@ -256,8 +264,10 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
     Returns a :class:`BatchResult` (``result`` with leading axis J, in the order given)."""
     positions, capacity = prepare_scene(noise, settings, positions)
     params = Params(*(jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1]) for v in params))
+    material = MaterialParams(*(jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1])
+                                for v in MaterialParams(*(material or ())).filled(settings.material)))
     n_jobs = int(np.shape(noise.omega)[0])
-    concrete = _is_concrete((params, noise))
+    concrete = _is_concrete((params, noise, material))
     if layout is not None and layout not in LAYOUTS:
         raise ParameterError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
     for name, value in (("lanes", lanes), ("workers", workers)):
@@ -265,6 +275,7 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
             raise ParameterError(f"{name} must be an integer >= 1, got {value!r}")
     if concrete:
         validate_params(params)
+        validate_material(material)
         if settings.removal_window and np.any(np.asarray(params.alpha) - settings.removal_window / 2 <= 0):
             raise ParameterError(
                 f"removal_window={settings.removal_window} must be below 2 alpha (dying cells shrink to alpha - w/2 > 0)"
@@ -282,11 +293,11 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
         noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))
         start = start_capacity(positions, params_np, settings)
         return _run_cores(params_np, noise_np, positions, settings, start, settings.capacity is None, order,
-                          int(workers or default_workers()))
-    return _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices)
+                          int(workers or default_workers()), MaterialParams(*(np.asarray(v, np.float64) for v in material)))
+    return _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices, material)
 
 
-def _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices):
+def _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices, material):
     n_jobs = int(np.shape(noise.omega)[0])
     if concrete and settings.capacity is None:
         capacity = start_capacity(positions, Params(*(np.asarray(v, float) for v in params)), settings)
@@ -304,21 +315,22 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
         order = padded.reshape(per_device, n_dev).T.reshape(-1)
     take = lambda a: jnp.asarray(a)[order]  # noqa: E731
     params_o = Params(*(take(v) for v in params))
+    material_o = MaterialParams(*(take(v) for v in material))
     noise_o = Noise(take(noise.omega), take(noise.dying))
     if positions.ndim == 3:
         positions = take(positions)
     if n_dev > 1:
         run = sharded_queue(settings, capacity, width, picks, devices[:n_dev], positions.ndim == 3)
-        result, loops = run(params_o, noise_o.omega, noise_o.dying, jnp.asarray(positions))
+        result, loops = run(params_o, noise_o.omega, noise_o.dying, jnp.asarray(positions), material_o)
     else:
         result, loops = run_queue_jit(params_o, noise_o.omega, noise_o.dying, positions, settings, capacity,
-                                      width, picks)
+                                      width, picks, material_o)
         loops = loops[None]
     executed = width * jnp.sum(loops)
     caps = (capacity,)
     if settings.capacity is None and concrete:
         result, loops, executed, caps = _retry_overflow(result, loops, executed, params_o, noise_o, positions,
-                                                        settings, capacity, width)
+                                                        settings, capacity, width, material_o)
     if n_dev > 1 or n_jobs > width:
         first = np.zeros(n_jobs, dtype=np.int64)
         first[order[::-1]] = np.arange(len(order))[::-1]  # first slot of each job (padding repeats)
@@ -331,7 +343,7 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
                        layout="queue", workers=1, capacities=caps)
 
 
-def _retry_overflow(result, loops, executed, params, noise, positions, settings, capacity, width):
+def _retry_overflow(result, loops, executed, params, noise, positions, settings, capacity, width, material):
     """Rerun the jobs of the queue that overflowed with more slots (outside jit), so a crowded
     scene costs a recompile instead of a failed simulation."""
     n = positions.shape[-2]
@@ -345,30 +357,36 @@ def _retry_overflow(result, loops, executed, params, noise, positions, settings,
         sub = Params(*(jnp.asarray(v)[over] for v in params))
         w = min(width, over.size)
         again, more = run_queue_jit(sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over],
-                                    positions if positions.ndim == 2 else jnp.asarray(positions)[over], settings, capacity, w, max(1, w // 8))
+                                    positions if positions.ndim == 2 else jnp.asarray(positions)[over], settings, capacity, w, max(1, w // 8),
+                                    MaterialParams(*(jnp.asarray(v)[over] for v in material)))
         result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
         loops = jnp.concatenate([loops, more[None]])
         executed = executed + w * more
     return result, loops, executed, tuple(caps)
 
 
-def simulate(params: Params, noise: Noise, settings: Settings = Settings(), positions=None) -> Result:
+def simulate(params: Params, noise: Noise, settings: Settings = Settings(), positions=None,
+             material: MaterialParams | None = None) -> Result:
     """One simulation of the paper's model: ``(params, noise, settings) -> Result``.
 
     ``params`` a :class:`~jaxpd.model.params.Params` (δ, α, β; floats or traced scalars), ``noise``
     the seed's :class:`~jaxpd.model.scene.Noise`, ``settings`` static :class:`~jaxpd.model.params.Settings`;
-    ``positions`` (N, 2) in μm replaces the hexagonal lattice of ``settings.rings``.
+    ``positions`` (N, 2) in μm replaces the hexagonal lattice of ``settings.rings``;
+    ``material`` the job's ``E``, ``nu``, ``s_max`` (:class:`~jaxpd.model.params.MaterialParams`,
+    floats or traced scalars; ``None`` fields from ``settings.material``).
     Compatible with ``jax.jit`` (settings static) and ``jax.vmap`` (over params and noise);
     concrete inputs are validated here, before anything is compiled, and run on the lean loop
     in the calling thread."""
     params = Params(*params)
+    material = MaterialParams(*(material or ())).filled(settings.material)
     own = None if noise.positions is None else jnp.asarray(noise.positions)[None]
     batch_noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None], own)
-    if _is_concrete((params, noise)):
+    if _is_concrete((params, noise, material)):
         batch = run_jobs(Params(*(jnp.asarray(v)[None] for v in params)), batch_noise, settings, positions,
-                         layout="cores", workers=1)
+                         material=MaterialParams(*(jnp.asarray(v)[None] for v in material)), layout="cores", workers=1)
         return jax.tree_util.tree_map(lambda a: a[0], batch.result)
     positions, capacity = prepare_scene(batch_noise, settings, positions)
     lane = _lean_lane(positions if own is None else positions[0], *(jnp.asarray(v) for v in params),
-                      jnp.asarray(noise.omega), jnp.asarray(noise.dying), settings, capacity, False)
+                      jnp.asarray(noise.omega), jnp.asarray(noise.dying), *(jnp.asarray(v) for v in material),
+                      settings, capacity, False)
     return _one_result(lane, settings)

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.forces import Bonds
+from ..model.params import MaterialParams
 from .adr import ADRState
 
 __all__ = ["GROW", "DEATH", "FINAL", "DONE", "N_DIRECTIONS", "Result", "Frames", "BatchResult", "JobConst",
@@ -103,13 +104,17 @@ class BatchResult(NamedTuple):
 
 class JobConst(NamedTuple):
     """What a job fixes for the whole run: the initial growth ``g0`` (N,) of Eq. (8) and its
-    derivative in β, the dying cells (N,) and the parameters δ and α."""
+    derivative in β, the dying cells (N,), the parameters δ and α and the job's material
+    inputs ``E``, ``ν``, ``s_max`` (a :class:`~jaxpd.model.params.MaterialParams` of traced
+    scalars, from which :func:`jaxpd.solve.death.job_material` makes the force density's
+    constants; ``None``: those of ``Settings.material``)."""
 
     g0: jax.Array
     dg0_dbeta: jax.Array
     dying: jax.Array
     delta: jax.Array
     alpha: jax.Array
+    material: MaterialParams | None = None
 
 
 class Tangent(NamedTuple):

@@ -18,9 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.forces import force_density, residual
-from ..model.params import Params, Settings
+from ..model.params import MaterialParams, Params, Settings
 from .adr import adr_step
-from .death import job_consts, lane_init, results, take_transition
+from .death import job_consts, job_material, lane_init, results, take_transition
 from .state import DONE, GROW, N_DIRECTIONS, Finished, Lane, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 
@@ -54,9 +54,9 @@ def _on_lanes(mask, fn, state, picks: int):
 def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
     """One loop iteration for all lanes: force density, convergence test, an ADR step for the
     lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
-    mat = settings.material
-    L = jax.vmap(lambda y, b: force_density(y, b, mat).L)(s.y, s.bonds)
-    res = jax.vmap(lambda L, size, alive: residual(L, size, alive, mat))(L, s.size, s.alive)
+    mat = jax.vmap(lambda c: job_material(c, settings))(s.const)
+    L = jax.vmap(lambda y, b, m: force_density(y, b, m).L)(s.y, s.bonds, mat)
+    res = jax.vmap(lambda L, size, alive, m: residual(L, size, alive, m))(L, s.size, s.alive, mat)
     active = s.phase != DONE
     end = relaxation_outcome(res, s.adr.it, settings)
     converged = active & end.converged
@@ -84,15 +84,16 @@ def _harvest(s: Lane, out: Finished) -> Finished:
     return jax.tree_util.tree_map(lambda o, v: o.at[job].set(v, mode="drop"), out, Finished.of(s))
 
 
-def run_queue(params: Params, omega, dying, positions, settings: Settings, capacity: int, width: int, picks: int):
-    """Run ``J`` jobs (params fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
+def run_queue(params: Params, omega, dying, positions, settings: Settings, capacity: int, width: int, picks: int,
+              material: MaterialParams):
+    """Run ``J`` jobs (params and material fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
     while loop, from the packing ``positions`` (N, 2), or each job from its own (J, N, 2). A
     lane that finishes its job writes it out and takes the next job in the same iteration; jobs
     are taken in order. Returns ``(Result (J, ...), loop iterations)``."""
     dtype = jnp.dtype(settings.dtype)
     y0 = jnp.asarray(positions, dtype)
     n_jobs = omega.shape[0]
-    jobs = job_consts(params, omega, dying, dtype)
+    jobs = job_consts(params, omega, dying, dtype, material)
     packing = (lambda j: y0) if y0.ndim == 2 else (lambda j: y0[j])  # noqa: E731
     start = lambda consts, job: jax.vmap(  # noqa: E731
         lambda c, j: lane_init(packing(j), c, j, settings, capacity))(consts, job)
@@ -159,11 +160,11 @@ def sharded_queue(settings: Settings, capacity: int, width: int, picks: int, dev
     mesh = jax.sharding.Mesh(np.asarray(devices), ("jobs",))
     spec = jax.sharding.PartitionSpec("jobs")
 
-    def local(params, omega, dying, positions):
-        result, loops = run_queue(params, omega, dying, positions, settings, capacity, width, picks)
+    def local(params, omega, dying, positions, material):
+        result, loops = run_queue(params, omega, dying, positions, settings, capacity, width, picks, material)
         return result, loops[None]
 
     packing = spec if per_job_positions else jax.sharding.PartitionSpec()
-    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, packing),
+    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, packing, spec),
                         out_specs=(spec, spec), check_vma=False)
     return jax.jit(run)
