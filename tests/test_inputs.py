@@ -177,3 +177,17 @@ def test_refusals_before_any_work(monkeypatch, names, fixed, match):
     samples = np.column_stack([SAMPLES, np.full(2, 1.5)]) if len(names) == 4 else SAMPLES
     with pytest.raises(ParameterError, match=match):
         simulate_batch(samples, noises, SMALL, names=names, fixed=fixed)
+
+
+def test_dg_along_nu_matches_finite_differences():
+    """The implicit derivative of g in ν (Result.dg[3]) against central differences, on the rigid
+    survivor network of tests/test_gradients.py (d = 0.2: every equilibrium isolated), at two ν."""
+    from jaxpd import MaterialParams, Settings, simulate
+
+    tight, with_dg = Settings(rings=2, tol=1e-10), Settings(rings=2, tol=1e-10, derivatives=True)
+    point, noise, h = Params(1.08, 0.6, 0.5), draw_noise(0, N, 0.2), 1e-5
+    for nu in (0.45, 0.3):
+        r = simulate(point, noise, with_dg, material=MaterialParams(nu=nu))
+        assert int(r.floppy_modes) == 0 and np.asarray(r.dg).shape == (4,)
+        up, down = (float(simulate(point, noise, tight, material=MaterialParams(nu=nu + s)).g) for s in (h, -h))
+        assert abs(float(r.dg[3]) - (up - down) / (2 * h)) < 1e-5, nu

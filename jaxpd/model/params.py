@@ -183,7 +183,7 @@ class Settings:
     - ``material``: the :class:`Material`; its ``E``, ``nu`` and ``s_max`` are the values of the
       jobs that do not set their own (``run_jobs(..., material=MaterialParams(...))``: per-job
       values are traced, so they do not recompile), ``r0`` and ``n`` fix the scene.
-    - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β)`` by implicit
+    - ``derivatives``: also compute ``Result.dg = (∂g/∂δ, ∂g/∂α, ∂g/∂β, ∂g/∂ν)`` by implicit
       differentiation of every equilibrium, carried forward through the load steps
       (:mod:`jaxpd.solve.derivatives` computes it; docs/calibration.md explains what it means for the paper's model).
     """

@@ -1,8 +1,8 @@
 """Implicit derivatives of the death process (``Settings.derivatives``; docs/calibration.md).
 
-At every converged equilibrium the tangent ``ẏ* = −J⁻¹ L̇`` is carried forward along δ, α and β
-(:func:`equilibrium_tangent`); at the end :func:`growth_derivative` turns the tangents of the
-reference and the last equilibrium into ``∂g/∂(δ, α, β)`` of Eq. (12). ADR's damping and
+At every converged equilibrium the tangent ``ẏ* = −J⁻¹ L̇`` is carried forward along δ, α, β
+and Poisson's ratio ν (:func:`equilibrium_tangent`); at the end :func:`growth_derivative` turns the
+tangents of the reference and the last equilibrium into ``∂g/∂(δ, α, β, ν)`` of Eq. (12). ADR's damping and
 density are algorithmic and held constant under differentiation.
 """
 
@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from ..model.deformation import population_growth
 from ..model.forces import bonds, force_density
 from ..model.neighbours import Neighbours
-from ..model.params import Settings, material_state
+from ..model.params import MaterialParams, Settings, material_state
 from ..model.status import Status
 from ..model.weights import relaxation_weights
 from .state import N_DIRECTIONS, Lane
@@ -25,25 +25,27 @@ __all__ = ["equilibrium_tangent", "growth_derivative"]
 def equilibrium_tangent(s: Lane, settings: Settings):
     """``ẏ* = −J⁻¹ L̇`` at the converged equilibrium ``y*`` of the running relaxation: ``J = ∂L/∂y``
     with the bonds frozen, ``L̇`` the change of the force density when the relaxation's inputs
-    (sizes, the configuration and sizes its horizon was measured in, α, δ) move along each
+    (sizes, the configuration and sizes its horizon was measured in, α, δ, and ν through κ and
+    μ of (A.12)) move along each
     direction. Least squares, so rigid-body modes (which leave ``det F`` unchanged) get the
     minimum-norm answer. Returns ``(ẏ* (P, N, 2), floppy modes)``."""
     const, n = s.const, s.y.shape[0]
-    mat = material_state(const.material, settings.material)
+    inputs = MaterialParams(*(const.material or MaterialParams().filled(settings.material)))
     flags = Neighbours(idx=jnp.where(s.bonds.valid, s.bonds.idx, n), in_horizon=s.bonds.own > 0,
                        in_dual=s.bonds.dual > 0, overflow=jnp.asarray(False), max_count=jnp.asarray(0))
 
-    def forces(y, size, size_meas, y_meas, alpha, delta):
+    def forces(y, size, size_meas, y_meas, alpha, delta, nu):
         c = const._replace(alpha=alpha, delta=delta)
+        mat = material_state(inputs._replace(nu=nu), settings.material)
         w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, c.alpha, c.delta, settings)
         return force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), mat).L
 
-    args = (s.y, s.size, s.size_meas, s.adr.y_start, const.alpha, const.delta)
+    args = (s.y, s.size, s.size_meas, s.adr.y_start, const.alpha, const.delta, jnp.asarray(inputs.nu, s.y.dtype))
     t = s.tangent
     eye = jnp.eye(N_DIRECTIONS, dtype=s.y.dtype)
 
     def rhs(p):
-        tangents = (jnp.zeros_like(s.y), t.size[p], t.size_meas[p], t.y_meas[p], eye[p, 1], eye[p, 0])
+        tangents = (jnp.zeros_like(s.y), t.size[p], t.size_meas[p], t.y_meas[p], eye[p, 1], eye[p, 0], eye[p, 3])
         return jax.jvp(forces, args, tangents)[1].reshape(-1)
 
     b = jnp.stack([rhs(p) for p in range(N_DIRECTIONS)], axis=1)  # (2N, P)
@@ -57,7 +59,7 @@ def equilibrium_tangent(s: Lane, settings: Settings):
 
 
 def growth_derivative(y_ref, y, alive, tangent_ref, tangent_y, status, settings: Settings, dtype):
-    """``(∂g/∂δ, ∂g/∂α, ∂g/∂β)`` per job (leading axis) from the carried equilibrium
+    """``(∂g/∂δ, ∂g/∂α, ∂g/∂β, ∂g/∂ν)`` per job (leading axis) from the carried equilibrium
     derivatives of the reference and the last equilibrium: the jvp of Eq. (12). NaN when not
     requested or where ``g`` is undefined."""
     n_jobs = y.shape[0]

@@ -30,7 +30,7 @@ __all__ = ["GROW", "DEATH", "FINAL", "DONE", "N_DIRECTIONS", "Result", "Frames",
            "Tangent", "Lane", "FINISHED_FIELDS", "Finished", "no_frames", "zero_tangent"]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
-N_DIRECTIONS = 3  # δ, α, β: the directions of Result.dg
+N_DIRECTIONS = 4  # δ, α, β, ν: the directions of Result.dg
 
 
 class Frames(NamedTuple):
@@ -56,7 +56,7 @@ class Result(NamedTuple):
     horizon partners any cell had (compare with the capacity); ``lane_iterations`` loop
     iterations in which this simulation did work (relaxation iterations plus load-step
     transitions); ``frames`` the recorded states (``Settings.frames``); ``dg``
-    ``(∂g/∂δ, ∂g/∂α, ∂g/∂β)`` and ``floppy_modes`` the zero modes of the final equilibrium
+    ``(∂g/∂δ, ∂g/∂α, ∂g/∂β, ∂g/∂ν)`` and ``floppy_modes`` the zero modes of the final equilibrium
     beyond rigid motions (``Settings.derivatives``; else NaN and −1): where it is > 0 the
     equilibrium is not isolated and ``dg`` is the minimum-norm implicit derivative, not the
     derivative of the solver's path."""
@@ -118,7 +118,7 @@ class JobConst(NamedTuple):
 
 
 class Tangent(NamedTuple):
-    """Forward derivatives along the ``P`` directions δ, α, β (``P = 0`` unless
+    """Forward derivatives along the ``P`` directions δ, α, β, ν (``P = 0`` unless
     ``Settings.derivatives``): of the sizes of the running relaxation, of the sizes and positions
     at its horizon measurement, of the reference and of the last equilibrium."""
 
