@@ -66,6 +66,8 @@ def test_d_refusals():
     by_hand = Noise(noises.omega, noises.dying)
     with pytest.raises(ParameterError, match="death order"):
         flatten_design(SAMPLES, by_hand, d=0.3)
+    with pytest.raises(ParameterError, match="Noise.rank must be integers"):
+        flatten_design(SAMPLES, noises._replace(rank=noises.rank[:, :5]), d=0.3)
     for bad in (1.2, -0.1, np.nan, [0.2, 0.3, 0.4]):
         with pytest.raises(ParameterError, match="d "):
             simulate_batch(SAMPLES, noises, SMALL, d=bad)

@@ -154,7 +154,11 @@ def job_dying(noise: Noise, d) -> np.ndarray:
     if noise.rank is None:
         raise ParameterError("d can vary only with noises that carry their death order (Noise.rank, as "
                              "draw_noise and noises_for_seeds give them); a noise built by hand has one dying set")
-    return dying_for(noise.rank, d)
+    rank = np.asarray(noise.rank)
+    if rank.shape != np.shape(noise.omega) or rank.dtype.kind not in "iu":
+        raise ParameterError(f"Noise.rank must be integers of shape {np.shape(noise.omega)} (one place in the death "
+                             f"order per cell), got {rank.dtype} of shape {rank.shape}")
+    return dying_for(rank, d)
 
 
 def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
