@@ -23,13 +23,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.forces import Bonds
+from ..model.params import MaterialParams
 from .adr import ADRState
 
 __all__ = ["GROW", "DEATH", "FINAL", "DONE", "N_DIRECTIONS", "Result", "Frames", "BatchResult", "JobConst",
            "Tangent", "Lane", "FINISHED_FIELDS", "Finished", "no_frames", "zero_tangent"]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
-N_DIRECTIONS = 3  # δ, α, β: the directions of Result.dg
+N_DIRECTIONS = 4  # δ, α, β, ν: the directions of Result.dg
 
 
 class Frames(NamedTuple):
@@ -55,7 +56,7 @@ class Result(NamedTuple):
     horizon partners any cell had (compare with the capacity); ``lane_iterations`` loop
     iterations in which this simulation did work (relaxation iterations plus load-step
     transitions); ``frames`` the recorded states (``Settings.frames``); ``dg``
-    ``(∂g/∂δ, ∂g/∂α, ∂g/∂β)`` and ``floppy_modes`` the zero modes of the final equilibrium
+    ``(∂g/∂δ, ∂g/∂α, ∂g/∂β, ∂g/∂ν)`` and ``floppy_modes`` the zero modes of the final equilibrium
     beyond rigid motions (``Settings.derivatives``; else NaN and −1): where it is > 0 the
     equilibrium is not isolated and ``dg`` is the minimum-norm implicit derivative, not the
     derivative of the solver's path."""
@@ -103,17 +104,21 @@ class BatchResult(NamedTuple):
 
 class JobConst(NamedTuple):
     """What a job fixes for the whole run: the initial growth ``g0`` (N,) of Eq. (8) and its
-    derivative in β, the dying cells (N,) and the parameters δ and α."""
+    derivative in β, the dying cells (N,), the parameters δ and α and the job's material
+    inputs ``E``, ``ν``, ``s_max`` (a :class:`~jaxpd.model.params.MaterialParams` of traced
+    scalars, from which :func:`jaxpd.solve.death.job_material` makes the force density's
+    constants; ``None``: those of ``Settings.material``)."""
 
     g0: jax.Array
     dg0_dbeta: jax.Array
     dying: jax.Array
     delta: jax.Array
     alpha: jax.Array
+    material: MaterialParams | None = None
 
 
 class Tangent(NamedTuple):
-    """Forward derivatives along the ``P`` directions δ, α, β (``P = 0`` unless
+    """Forward derivatives along the ``P`` directions δ, α, β, ν (``P = 0`` unless
     ``Settings.derivatives``): of the sizes of the running relaxation, of the sizes and positions
     at its horizon measurement, of the reference and of the last equilibrium."""
 
