@@ -41,10 +41,11 @@ def test_issue_example_file(tmp_path):
     assert X.shape == (4 * 6, 4)
     lo, hi = np.array([b[0] for b in design.bounds]), np.array([b[1] for b in design.bounds])
     assert np.all((X[:, :3] >= lo) & (X[:, :3] <= hi))
-    inputs = design.inputs(X, d=None)
-    assert set(inputs) == set(MODEL_INPUTS)
+    from jaxpd.solve.batch import design_values
+
+    inputs = design_values(X, design.columns, design.fixed_values())
     np.testing.assert_array_equal(inputs["nu"], X[:, 2])
-    assert np.all(inputs["delta"] == 1.08) and np.all(inputs["E"] == 1.0)
+    assert np.all(inputs["delta"] == 1.08) and np.all(inputs["beta"] == 0.5)
 
 
 def test_distributions_stay_in_their_support():

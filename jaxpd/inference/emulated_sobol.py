@@ -255,7 +255,6 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
     from ..io import write_json, write_npz
     from ..model.packing import n_cells_for_rings
     from ..model.status import failure_record
-    from ..studies.design_jobs import dying_counts
     from ..studies.outputs import is_constant, output_values
     from ..studies.runner import chunk_size_for, run_study
 
@@ -269,7 +268,7 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
                       layout=layout, workers=workers, repair=repair, progress=progress, design=design)
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
     n_cells = n_cells_for_rings(settings.rings)
-    counts = dying_counts(samples, d, n_cells, design) if "survivors" in design.outputs else None
+    counts = design.dying_counts(samples, d, n_cells) if "survivors" in design.outputs else None
     values = {o: output_values(o, study.data, counts, n_cells) for o in design.outputs}
     extra = {o: v for o, v in values.items() if o != "g"}
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),

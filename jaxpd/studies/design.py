@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from ..checks import ParameterError, is_power_of_two
+from ..solve.batch import INPUT_NAMES
 
 __all__ = ["INPUTS", "NAMES", "D", "SYMBOLS", "PARAM_RANGES", "problem", "sample", "Design", "TABLE1",
            "MODEL_INPUTS", "ALLOWED", "DISTS", "DEFAULT_VALUES", "DesignError", "check_outputs"]
@@ -31,8 +32,8 @@ INPUTS = ("delta", "alpha", "beta")  # the model inputs of Table 1, in this orde
 NAMES = (*INPUTS, "dummy")  # with the dummy γ on [0, 1] that enters nothing
 D = len(NAMES)
 
-MODEL_INPUTS = ("delta", "alpha", "beta", "d", "E", "nu", "s_max")
-"""Every model input a study may vary: Table 1's three, the death fraction ``d`` and the
+MODEL_INPUTS = tuple(n for n in INPUT_NAMES if n != "dummy")
+"""Every model input a study may vary (the solver's :data:`jaxpd.solve.batch.INPUT_NAMES`): Table 1's three, the death fraction ``d`` and the
 material's Young's modulus ``E``, Poisson ratio ``nu`` and critical stretch ``s_max`` (Table A.1)."""
 
 SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "dummy": "γ", "d": "d", "E": "E", "nu": "ν", "s_max": "s_max"}
@@ -260,23 +261,15 @@ class Design:
         return {"names": list(self.names), "bounds": [list(b) for b in self.bounds], "dists": list(self.dists),
                 "outputs": list(self.outputs), "fixed": dict(self.fixed), "dummy": self.dummy}
 
-    def inputs(self, samples, d: float | None = None, material=None) -> dict:
-        """Every model input (:data:`MODEL_INPUTS`) of each sample row ``(C, D)``: its column where
-        the design varies it, else its fixed value, else the default (``d``, the ``material``'s
-        constants, :data:`DEFAULT_VALUES`), as arrays ``(C,)``."""
-        samples = np.asarray(samples, dtype=float)
-        if samples.ndim != 2 or samples.shape[1] != self.D:
-            raise ParameterError(f"samples must have shape (C, {self.D}), one column per input of "
-                                 f"{', '.join(self.columns)}; got {samples.shape}")
-        defaults = dict(DEFAULT_VALUES)
-        if d is not None:
-            defaults["d"] = float(d)
-        if material is not None:
-            defaults.update(E=material.E, nu=material.nu, s_max=material.s_max)
-        defaults.update(self.fixed_values())
-        C = len(samples)
-        return {n: samples[:, self.columns.index(n)] if n in self.columns else np.full(C, float(defaults[n]))
-                for n in MODEL_INPUTS}
+    def dying_counts(self, samples, d: float, n_cells: int) -> np.ndarray:
+        """The number of dying cells of each sample ``(C,)``, behind the surviving fraction:
+        ``round(d N)`` (as the noise draws them, :func:`jaxpd.model.scene.draw_noise`) at the
+        sample's own ``d`` where the design varies it, else at its fixed ``d`` or ``d``."""
+        if "d" in self.columns:
+            ds = np.asarray(samples, float)[:, self.columns.index("d")]
+        else:
+            ds = np.full(len(samples), self.fixed_values().get("d", d), float)
+        return np.array([int(round(float(x) * n_cells)) for x in ds])
 
     def with_outputs(self, outputs) -> "Design":
         return dataclasses.replace(self, outputs=tuple(outputs))

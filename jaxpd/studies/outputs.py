@@ -5,7 +5,7 @@ cost (load steps, relaxation iterations).
 
 Every output is NaN where the simulation did not converge (its status says why), so the
 analyses leave out the same simulations for every output. An output that does not vary over
-a design (within :data:`CONSTANT_RTOL` of its mean, as g does when only ``E`` varies) is
+a design (seed by seed within :data:`CONSTANT_RTOL`, as g does when only ``E`` varies) is
 reported as constant instead of being given indices of rounding noise.
 """
 
@@ -28,9 +28,12 @@ OUTPUTS = {
 }
 """Output name → what it is."""
 
-CONSTANT_RTOL = 1e-9
-"""An output whose spread (max − min over the converged simulations) is at most this fraction of
-its largest magnitude (or absolute, below 1) is constant over the design: rounding, not signal."""
+CONSTANT_RTOL = 1e-4
+"""An output whose spread over the design, seed by seed (max − min over each seed's converged
+simulations), is at most this fraction of its largest magnitude (absolute, below 1) is constant
+over the design: the relaxation does not resolve a seed's g finer (at the default tolerance a
+seed's g lies within ~1e-4 of its tightly relaxed value, docs/accuracy.md; rounding amplified by
+the path moves it as much, tests/test_inputs.py). The seeds' own spread is not the design's."""
 
 
 def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None = None) -> np.ndarray:
@@ -58,9 +61,11 @@ def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None 
 
 
 def is_constant(values) -> bool:
-    """Whether ``values`` (NaN left out) do not vary beyond :data:`CONSTANT_RTOL` (see there)."""
+    """Whether ``values`` ``[R, C]`` (NaN left out) do not vary over the design beyond
+    :data:`CONSTANT_RTOL`, seed by seed (see there)."""
     v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
+    rows = [row[np.isfinite(row)] for row in np.atleast_2d(v)]
+    rows = [row for row in rows if row.size]
+    if not rows:
         return False
-    return float(v.max() - v.min()) <= CONSTANT_RTOL * max(1.0, float(np.abs(v).max()))
+    return all(float(row.max() - row.min()) <= CONSTANT_RTOL * max(1.0, float(np.abs(row).max())) for row in rows)

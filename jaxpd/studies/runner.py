@@ -24,12 +24,11 @@ from ..version import __version__
 from ..checks import ParameterError, is_integer
 from ..io import ChunkClaim, write_json, write_npz
 from ..model.packing import n_cells_for_rings
-from ..model.params import Params, Settings
+from ..model.params import Settings
 from ..model.status import MISSING
-from ..solve.batch import flatten_design, noises_for_seeds, params_from_samples
+from ..solve.batch import design_jobs, noises_for_seeds, params_from_samples
 from ..solve.driver import choose_layout, prepare_scene, run_jobs
 from .design import TABLE1, Design
-from .design_jobs import design_jobs
 from .fingerprint import checksum, fingerprint
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size", "chunk_size_for", "CHUNK", "LARGE_CHUNK",
@@ -193,8 +192,9 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     samples = np.asarray(samples, dtype=float)
     if design.is_table1:
         params_from_samples(samples)  # validates the shape
+        names, fixed = None, None
     else:
-        design.inputs(samples, d)  # validates the shape
+        names, fixed = design.columns, design.fixed_values()
     seeds = np.asarray(seeds, dtype=np.int64)
     if seeds.ndim != 1 or seeds.size < 1:
         raise ParameterError(f"seeds must be a non-empty list of integers, got shape {seeds.shape}")
@@ -205,9 +205,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
         positions = None
-    settings, job_samples, job_d, job_material = design_jobs(design, samples, d, settings)
-    flat, flat_noise = flatten_design(job_samples, noises, job_d)
-    flat_material = None if job_material is None else {k: np.tile(v, len(seeds)) for k, v in job_material.items()}
+    jobs = design_jobs(samples, noises, names, fixed)  # every value checked here, before any work
     n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
     if process_index is None or process_count is None:
         import jax
@@ -274,10 +272,9 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         nonlocal computed, seconds, executed, useful
         t0 = time.perf_counter()
         try:
-            material = None if flat_material is None else {k: v[lo:hi] for k, v in flat_material.items()}
-            batch = run_jobs(Params(*(v[lo:hi] for v in flat)), flat_noise.select(slice(lo, hi)), settings,
-                             positions, lanes=lanes, devices=devices, layout=layout, workers=workers,
-                             **({} if material is None else {"material": material}))
+            chunk = jobs.select(slice(lo, hi))
+            batch = run_jobs(chunk.params, chunk.noise, settings, positions, material=chunk.material, lanes=lanes,
+                             devices=devices, layout=layout, workers=workers)
         except KeyboardInterrupt:
             bar.close()
             where = "" if out is None else f" in {out}"

@@ -89,7 +89,6 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     from ..io import write_json, write_npz
     from ..model.packing import n_cells_for_rings
     from ..model.status import failure_record
-    from .design_jobs import dying_counts
     from .outputs import is_constant, output_values
     from .runner import chunk_size_for, run_study
 
@@ -103,7 +102,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     n_cells = n_cells_for_rings(settings.rings)
-    counts = dying_counts(samples, d, n_cells, design) if "survivors" in design.outputs else None
+    counts = design.dying_counts(samples, d, n_cells) if "survivors" in design.outputs else None
     values = {o: output_values(o, study.data, counts, n_cells) for o in design.outputs}
     extra = {o: v for o, v in values.items() if o not in ("g", "status")}
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
@@ -167,7 +166,6 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
     The problem is checked at once, as a design file would be."""
     from ..model.packing import n_cells_for_rings
     from .design_file import design_from_problem
-    from .design_jobs import dying_counts
     from .outputs import output_values
     from .runner import run_study
     from .sobol import salib_model as seed_columns
@@ -180,7 +178,7 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
     def run(X):
         study = run_study(X, seeds, d, settings, design=design, **runner)
         n_cells = n_cells_for_rings(settings.rings)
-        counts = dying_counts(X, d, n_cells, design) if output == "survivors" else None
+        counts = design.dying_counts(X, d, n_cells) if output == "survivors" else None
         return output_values(output, study.data, counts, n_cells)
 
     return seed_columns(run)
