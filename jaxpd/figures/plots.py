@@ -16,7 +16,7 @@ from ..io import save_figure
 from ..model.deformation import a1, a2
 
 __all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_posterior", "plot_fig5",
-           "plot_fig6"]
+           "plot_fig6", "plot_sweep"]
 
 COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
 
@@ -224,5 +224,53 @@ def plot_fig6(s, surrogate, path):
     ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
     ax.set_xlabel("fraction of dying cells d")
     ax.set_ylabel("cell shrinkage α")
+    save_figure(fig, path, dpi=100)
+    return path
+
+
+# --------------------------------------------------------------------------- a sweep of any input
+
+
+AXIS_LABELS = {"delta": "horizon factor δ", "alpha": "cell shrinkage α", "beta": "initial size spread β",
+               "d": "fraction of dying cells d = round(dN)/N", "E": "Young's modulus E (kPa)", "nu": "Poisson ratio ν",
+               "s_max": "critical stretch s_max", "g": "population growth g", "J": "area ratio J = det F",
+               "anisotropy": "anisotropy (largest over smallest stretch)", "survivors": "surviving fraction",
+               "load_steps": "death load steps", "iterations": "relaxation iterations"}
+SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "nu": "ν"}
+
+
+def _sweep_panel(ax, s, output: str):
+    """One output of a sweep against x: a line per curve value, its ± standard error band."""
+    for i, (cv, ln) in enumerate(s.lines[output].items()):
+        failed = int(ln.n_failed.sum())
+        label = "" if cv is None else f"{SYMBOLS.get(s.curves, s.curves)} = {cv:g}"
+        label = (label + (f" ({failed} failed)" if failed else "")).strip()
+        ax.plot(ln.x, ln.mean, "-o", color=f"C{i}", ms=4, lw=1.2, label=label or None)
+        ax.fill_between(ln.x, ln.mean - np.nan_to_num(ln.se), ln.mean + np.nan_to_num(ln.se), color=f"C{i}",
+                        alpha=0.25, lw=0)
+    if s.x == "d" and output == "g":
+        dd = np.linspace(0.0, max(0.95, float(np.max(s.x_effective))), 100)
+        ax.plot(dd, a2(dd), "k--", lw=1, label="A2: g = √(1−d) − 1")
+    ax.set_ylabel(AXIS_LABELS.get(output, output))
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+
+
+def plot_sweep(s, path, outputs=None):
+    """A sweep of any input (:class:`jaxpd.studies.design_sweep.DesignSweep` ``s``): each of
+    ``outputs`` (default all of the sweep's) against ``x``, one panel each, a line per curve
+    value with its mean ± standard error band over the converged seeds; A2 of Eq. 16 dashed
+    where ``x`` is ``d`` and the output ``g``."""
+    outputs = tuple(s.outputs if outputs is None else outputs)
+    fig = Figure(figsize=(6.4, 2.2 + 2.6 * len(outputs)), constrained_layout=True)
+    axes = np.atleast_1d(fig.subplots(len(outputs), 1, sharex=True, squeeze=False)[:, 0])
+    for ax, output in zip(axes, outputs):
+        _sweep_panel(ax, s, output)
+    axes[-1].set_xlabel(AXIS_LABELS.get(s.x, s.x))
+    held = {**({} if "d" in (s.x, s.curves) else {"d": s.d}), **s.fixed}
+    fixed = ", ".join(f"{SYMBOLS.get(k, k)} = {v:g}" for k, v in sorted(held.items()))
+    fig.suptitle(f"{s.n_cells} cells, mean ± standard error over {len(s.seeds)} seeds"
+                 + (f"; {fixed}" if fixed else ""), fontsize=10)
     save_figure(fig, path, dpi=100)
     return path
