@@ -168,6 +168,31 @@ def _sweep_parser(sub):
     p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
     _folder_args(p, "out/sweep", "sweep.json, PNGs", "the PNGs")
     p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
+    _any_sweep_args(p)
+
+
+def _any_sweep_args(p):
+    """``jaxpd sweep --x NAME``: a sweep of any input, the mode chosen by ``--x`` (``--figure`` then
+    has no default, so that giving both is refused)."""
+    from ..studies.design import MODEL_INPUTS
+    from ..studies.outputs import OUTPUTS
+
+    inputs = ", ".join(MODEL_INPUTS)
+    p.add_argument("--x", default=None, metavar="NAME",
+                   help=f"a sweep of any input instead of the figures: the input on the x-axis ({inputs})")
+    p.add_argument("--values", default=None, metavar="LIST", help="--x: its values, list or lo:hi:n")
+    p.add_argument("--curves", default=None, metavar="NAME", help="--x: one curve per value of this input")
+    p.add_argument("--curve-values", default=None, metavar="LIST", help="--curves: its values, list or lo:hi:n")
+    p.add_argument("--output", nargs="+", default=None, metavar="NAME",
+                   help=f"--x: the output(s) on the y-axis ({', '.join(OUTPUTS)}; default g, or the design file's)")
+    p.add_argument("--design", type=Path, default=None, metavar="FILE",
+                   help="--x: a design file whose [fixed] values hold the other inputs (default: their defaults)")
+    p.set_defaults(figure_defaults={k: p.get_default(k) for k in (
+        "alphas", "deltas", "betas", "delta_fixed", "beta_fixed", "ds", "fig6_alphas", "fig6_delta", "fig6_beta",
+        "holdout")})
+    p.set_defaults(figure=None)
+    p.description += (" With --x NAME --values LIST: any output (--output) against any model input, one curve per "
+                      "value of --curves, written to sweep.json and sweep.png.")
 
 
 def _animate_parser(sub):

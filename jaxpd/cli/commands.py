@@ -79,6 +79,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from .design_sweep import cmd_any_sweep, figure_mode
+
+    if not figure_mode(args):
+        return cmd_any_sweep(args)
     from ..figures.plots import plot_fig5, plot_fig6
     from ..studies import sweeps
     from ..inference.surrogate import fit_surrogate
