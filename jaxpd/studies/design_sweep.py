@@ -177,14 +177,16 @@ def _line(x, values, status) -> SweepLine:
 
 def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, settings: Settings = Settings(),
           cache=None, *, fixed=None, d: float = 0.5, chunk_size: int = LARGE_CHUNK, lanes: int | None = None,
-          progress: bool = False) -> DesignSweep:
+          progress: bool = False, **run_options) -> DesignSweep:
     """``output`` (a name of :data:`jaxpd.studies.outputs.OUTPUTS`, or several) against the model
     input ``x`` at ``x_values``, one curve per value of the input ``curves`` (``curve_values``;
     none: one curve), the other inputs at ``fixed`` (a dict, else their defaults; ``d`` the
     death fraction unless swept or fixed), with the noise of ``seeds`` (a count: seeds
     ``0 … R−1``, or a list). Every point × every seed runs in one study, in a folder under
-    ``cache`` (``None``: nothing on disk) that a rerun reads instead of computing. Everything is
-    checked before any work (:func:`check_sweep`)."""
+    ``cache`` (``None``: nothing on disk) that a rerun reads instead of computing;
+    ``run_options`` (``layout``, ``workers``, ``devices``, ``repair``, ...) go to
+    :func:`jaxpd.studies.runner.run_study`. Everything is checked before any work
+    (:func:`check_sweep`)."""
     x, x_values, curves, curve_values, outputs, fixed = check_sweep(x, x_values, curves, curve_values, output, fixed)
     seeds = _seeds(seeds)
     settings.validate()
@@ -196,7 +198,7 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
     t0 = time.perf_counter()
     study = run_study(samples, seeds, d, settings, sweep_dir(cache, design, samples, seeds, d, settings, chunk_size,
                                                              lanes),
-                      chunk_size=chunk_size, lanes=lanes, progress=progress, design=design)
+                      chunk_size=chunk_size, lanes=lanes, progress=progress, design=design, **run_options)
     counts = dying_counts(samples, d, n, design)[None, :]
     status = study.data["status"]
     shape = (len(seeds), len(curve_values), len(x_values))
