@@ -77,6 +77,18 @@ def test_one_input_alone_has_first_order_index_near_one(tmp_path, name, bounds):
         m = study.analyses["g"][method]
         assert m["S1"][name] + m["S1_conf"][name] >= 0.9 and m["ST"][name] + m["ST_conf"][name] >= 0.9, (method, m)
         assert m["ST"]["dummy"] == 0.0
+    if name == "d":  # g's derivative in d is undefined (round(d N) steps); the emulator's is checked
+        import jax.numpy as jnp
+
+        from jaxpd.inference.emulated_sobol import fit_emulators
+        from jaxpd.inference.gp import gp_mean
+
+        gp = fit_emulators(g, study.samples, design=design).mean
+        f = lambda x: gp_mean(gp, x[None])[0]  # noqa: E731
+        for x0 in ([0.4, 0.5], [0.6, 0.2]):
+            x, h = jnp.asarray(x0), 1e-5
+            fd = (f(x.at[0].add(h)) - f(x.at[0].add(-h))) / (2 * h)
+            np.testing.assert_allclose(float(jax.grad(f)(x)[0]), float(fd), rtol=1e-5, atol=1e-8)
     survivors = study.analyses["survivors"]
     if name == "nu":  # the surviving fraction is 1 - round(d N) / N: it does not move with nu
         assert survivors["constant"] == pytest.approx(1 - 10 / 19)
