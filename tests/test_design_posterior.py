@@ -1,0 +1,133 @@
+"""The posterior over a design's own names (four of them here, more than the random walk serves)
+given observations of two outputs: it covers the point the observations come from, reports the
+sampler's diagnostics, resumes its study without simulating, and refuses bad arguments before any
+simulation. The 7-cell scene, 24 training points × 2 seeds and short chains: one simulation
+compilation and one NUTS compilation for the whole file."""
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+
+from jaxpd import ParameterError, Settings
+from jaxpd.inference.design_emulator import fit_design_emulator
+from jaxpd.inference.design_posterior import (_log_prior, _prior_arrays, check_observations, design_posterior,
+                                              posterior_from_emulator)
+from jaxpd.studies.design import Design
+
+TINY = Settings(rings=1)  # 7 cells
+DESIGN = Design(names=("delta", "alpha", "beta", "d"), bounds=((1.01, 1.15), (0.3, 1.0), (0.0, 1.0), (0.3, 0.7)),
+                outputs=("g", "anisotropy"), dummy=False)
+TRUTH = np.array([1.08, 0.6, 0.4, 0.5])
+SAMPLER = dict(observed_n=16, n_chains=4, n_warmup=150, n_samples=150, key=3)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("design_posterior")
+    return out, fit_design_emulator(DESIGN, ("g", "anisotropy"), 2, TINY, out, train_N=4)
+
+
+def _observed(emulator, x):
+    """The emulator's own prediction of both outputs at ``x``, as observations."""
+    m = np.asarray(emulator.predict(x)[0])[0]
+    return [("g", float(m[0]), 0.002), ("anisotropy", float(m[1]), 0.01)]
+
+
+@pytest.fixture(scope="module")
+def posterior(study):
+    return posterior_from_emulator(study[1], _observed(study[1], TRUTH), **SAMPLER)
+
+
+def test_posterior_over_four_names_covers_the_point_the_observations_come_from(posterior):
+    post = posterior
+    assert post.names == DESIGN.names and post.samples.shape == (4, 150, 4)
+    for i, n in enumerate(post.names):
+        lo, hi = post.ci95[n]
+        assert lo <= TRUTH[i] <= hi, (n, post.ci95[n])
+        assert DESIGN.bounds[i][0] < lo < post.mean[n] < hi < DESIGN.bounds[i][1]
+        assert 0 < post.sd[n] and post.prior_sd[n] == pytest.approx(np.diff(DESIGN.bounds[i])[0] / np.sqrt(12), rel=1e-3)
+        assert np.isfinite(post.r_hat[n]) and post.ess[n] > 0
+    assert isinstance(post.divergences, int) and 0 < post.acceptance <= 1
+    assert post.problems == post.nuts.problems(post.names)  # the sampler's sentences (short chains may have some)
+    assert [r["output"] for r in post.observations] == ["g", "anisotropy"]
+    assert all(r["reachable"] and r["simulated_range"][0] < r["simulated_range"][1] for r in post.observations)
+    assert np.asarray(post.likelihood["corr_across_outputs"]).shape == (2, 2)
+    rec = json.loads(json.dumps(post.record()))
+    assert {"alpha_mean", "alpha_ci95", "d_r_hat", "d_ess", "delta_sd_over_prior_sd", "problems"} <= set(rec)
+
+
+def test_design_posterior_resumes_its_study_and_gives_the_same_draws(study, posterior, monkeypatch):
+    out, emulator = study
+    import jaxpd.studies.runner as runner
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("the study should resume from its checkpoints")
+
+    monkeypatch.setattr(runner, "run_jobs", no_simulation)
+    obs = _observed(emulator, TRUTH)
+    post = design_posterior(DESIGN, obs, 2, TINY, out, train_N=4, **SAMPLER)
+    np.testing.assert_allclose(post.samples, posterior.samples)
+    assert post.likelihood["seeds"] == [0, 1] and post.likelihood["fixed"] == {}
+
+
+def test_an_unreachable_observation_is_refused(study):
+    _, emulator = study
+    with pytest.raises(ParameterError, match="observed anisotropy = 50 is outside what the model reaches"):
+        posterior_from_emulator(emulator, [("anisotropy", 50.0, 0.01)], **SAMPLER)
+    with pytest.raises(ParameterError, match="J not emulated"):
+        posterior_from_emulator(emulator, [("J", 0.9, 0.01)], **SAMPLER)
+
+
+def test_the_prior_is_the_designs_distributions():
+    design = Design(names=("alpha", "beta", "E", "s_max"), dists=("triang", "truncnorm", "lognorm", "unif"),
+                    bounds=((0.3, 1.0, 0.25), (0.0, 1.0, 0.4, 0.2), (0.0, 0.3), (1.1, 1.2)))
+    prior = _prior_arrays(design)
+    dists = [stats.triang(0.25, 0.3, 0.7), stats.truncnorm(-2, 3, 0.4, 0.2), stats.lognorm(0.3),
+             stats.uniform(1.1, 0.1)]
+    rng = np.random.default_rng(0)
+    x, y = (np.array([dist.rvs(random_state=rng) for dist in dists]) for _ in range(2))
+    got = float(_log_prior(jnp.asarray(x), prior) - _log_prior(jnp.asarray(y), prior))
+    want = sum(dist.logpdf(a) - dist.logpdf(b) for dist, a, b in zip(dists, x, y))
+    assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("observations, message", [
+    ([], "observations must be a non-empty list"),
+    ("g", "observations must be a non-empty list"),
+    ([("G", 0.1)], "unknown output 'G'"),
+    ([("g", 0.1), ("g", 0.2)], "g is observed twice"),
+    ([("g", float("nan"))], "the value of g must be a finite number"),
+    ([("g", -0.1, 0.0)], "the standard error of g must be a positive"),
+    ([("g",)], "each entry must be"),
+])
+def test_bad_observations_are_refused(observations, message):
+    with pytest.raises(ParameterError, match=message):
+        check_observations(observations)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(design="table1"), "design must be a jaxpd.studies.design.Design"),
+    (dict(observations=[("g", 0.1, -1.0)]), "standard error of g"),
+    (dict(seeds=1), "seeds must be an integer >= 2"),
+    (dict(seeds=[3, 3]), "seeds must be a count >= 2 or a list"),
+    (dict(settings={"rings": 1}), "settings must be a jaxpd.Settings"),
+    (dict(train_N=3), "train_N must be a positive power of two"),
+    (dict(train_N=1), "an emulator needs at least 8"),
+    (dict(d=0.3), "the design varies d; leave d out"),
+    (dict(n_chains=1), "n_chains must be an integer >= 2"),
+    (dict(n_warmup=5), "n_warmup must be an integer >= 20"),
+    (dict(n_samples=2), "n_samples must be an integer >= 10"),
+    (dict(key="seed"), "key must be one JAX random key"),
+    (dict(observed_n=0), "observed-n"),
+    (dict(kernel="cubic"), "kernel must be one of"),
+    (dict(out=3), "out must be a folder"),
+])
+def test_bad_arguments_are_refused_before_any_simulation(tmp_path, kwargs, message):
+    args = dict(design=DESIGN, observations=[("g", -0.1, 0.01)], seeds=2, settings=TINY, out=tmp_path / "x",
+                train_N=4) | kwargs
+    with pytest.raises(ParameterError, match=message):
+        design_posterior(args.pop("design"), args.pop("observations"), args.pop("seeds"), **args)
+    assert not (tmp_path / "x").exists()
