@@ -43,7 +43,8 @@ from .observations import REACH_MARGIN, _check_observed_n
 from .posterior import log_likelihood
 
 
-__all__ = ["DesignPosterior", "check_observations", "posterior_from_emulator", "design_posterior"]
+__all__ = ["DesignPosterior", "check_observations", "check_design_posterior", "posterior_from_emulator",
+           "design_posterior"]
 
 # --------------------------------------------------------------------------- checks
 
@@ -255,6 +256,19 @@ def posterior_from_emulator(emulator: DesignEmulator, observations, *, observed_
                            result.acceptance, problems, reach, likelihood, result)
 
 
+def check_design_posterior(design, observations, seeds, settings=Settings(), out=None, *, train_N=16, n_chains=4,
+                           n_warmup=500, n_samples=1000, key=0, observed_n=1, d=None, sample_seed=0,
+                           kernel="matern52", target_acceptance=0.8) -> tuple:
+    """Every argument of :func:`design_posterior` that can be checked before any simulation
+    (:class:`jaxpd.checks.ParameterError` naming it); returns the observed outputs."""
+    outputs, _, _ = check_observations(observations)
+    _check_fit_args(design, seeds, settings, train_N, d, sample_seed, kernel)
+    _check_sampler_args(n_chains, n_warmup, n_samples, key, observed_n, target_acceptance)
+    if out is not None and not isinstance(out, (str, Path)):
+        raise ParameterError(f"out must be a folder (a path) or None, got {out!r}")
+    return outputs
+
+
 def design_posterior(design: Design, observations, seeds, settings: Settings = Settings(), out=None, *,
                      train_N: int = 16, n_chains: int = 4, n_warmup: int = 500, n_samples: int = 1000, key=0,
                      observed_n: int = 1, d: float | None = None, sample_seed: int = 0, kernel: str = "matern52",
@@ -265,11 +279,9 @@ def design_posterior(design: Design, observations, seeds, settings: Settings = S
     (:class:`jaxpd.checks.ParameterError` naming it), then :func:`fit_design_emulator` (the
     observed outputs, ``train_N``, ``seeds``, ``settings``, ``out``) and
     :func:`posterior_from_emulator`. See the module docstring."""
-    outputs, _, _ = check_observations(observations)
-    _check_fit_args(design, seeds, settings, train_N, d, sample_seed, kernel)
-    _check_sampler_args(n_chains, n_warmup, n_samples, key, observed_n, target_acceptance)
-    if out is not None and not isinstance(out, (str, Path)):
-        raise ParameterError(f"out must be a folder (a path) or None, got {out!r}")
+    outputs = check_design_posterior(design, observations, seeds, settings, out, train_N=train_N, n_chains=n_chains,
+                                     n_warmup=n_warmup, n_samples=n_samples, key=key, observed_n=observed_n, d=d,
+                                     sample_seed=sample_seed, kernel=kernel, target_acceptance=target_acceptance)
     emulator = fit_design_emulator(design, outputs, seeds, settings, out, train_N=train_N, d=d,
                                    sample_seed=sample_seed, kernel=kernel, lanes=lanes, workers=workers,
                                    progress=progress)
