@@ -134,6 +134,17 @@ def _parser():
     p.add_argument("--observed-n", type=int, default=1, help="tissues the observed g averages (default 1)")
     p.add_argument("--joint", action="store_true", help="with --posterior: the joint posterior of (δ, α, β)")
     p.add_argument("--design", type=int, default=64, help="with --joint: simulated (δ, α, β) points (default 64)")
+    p.add_argument("--study-design", type=Path, default=None, metavar="FILE",
+                   help="instead, the posterior over the names the design file FILE varies (as 'jaxpd design' "
+                        "prints it), given --observe, by NUTS on emulators of its training design")
+    p.add_argument("--observe", nargs="+", default=None, metavar="OUTPUT=VALUE[:SE]",
+                   help="with --study-design: observed outputs at the design's fixed values, e.g. g=-0.21:0.01 "
+                        "anisotropy=1.12:0.02 (SE: the measurement's standard error; default none)")
+    p.add_argument("--train-N", type=int, default=16,
+                   help="with --study-design: simulated base samples, a power of two (default 16)")
+    p.add_argument("--chains", type=int, default=4, help="with --study-design: NUTS chains (default 4)")
+    p.add_argument("--warmup", type=int, default=500, help="with --study-design: adaptation steps per chain (default 500)")
+    p.add_argument("--draws", type=int, default=1000, help="with --study-design: draws per chain (default 1000)")
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder")
     _settings_args(p)
     return parser

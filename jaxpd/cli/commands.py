@@ -207,6 +207,10 @@ def cmd_animate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
+        from .design_posterior import cmd_design_posterior
+
+        return cmd_design_posterior(args)
     import numpy as np
 
     from ..inference.calibrate import _observations, calibrate
