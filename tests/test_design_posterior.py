@@ -1,8 +1,9 @@
 """The posterior over a design's own names (four of them here, more than the random walk serves)
 given observations of two outputs: it covers the point the observations come from, reports the
-sampler's diagnostics, resumes its study without simulating, and refuses bad arguments before any
-simulation. The 7-cell scene, 24 training points × 2 seeds and short chains: one simulation
-compilation and one NUTS compilation for the whole file."""
+sampler's diagnostics, resumes its study without simulating (from the command line, given the
+design's file) and refuses bad arguments before any simulation. The 7-cell scene, 24 training
+points × 2 seeds and short chains: one simulation compilation and one NUTS compilation for the
+whole file."""
 
 import json
 
@@ -12,6 +13,7 @@ import pytest
 from scipy import stats
 
 from jaxpd import ParameterError, Settings
+from jaxpd.cli import main
 from jaxpd.inference.design_emulator import fit_design_emulator
 from jaxpd.inference.design_posterior import (_log_prior, _prior_arrays, check_observations, design_posterior,
                                               posterior_from_emulator)
@@ -21,7 +23,7 @@ TINY = Settings(rings=1)  # 7 cells
 DESIGN = Design(names=("delta", "alpha", "beta", "d"), bounds=((1.01, 1.15), (0.3, 1.0), (0.0, 1.0), (0.3, 0.7)),
                 outputs=("g", "anisotropy"), dummy=False)
 TRUTH = np.array([1.08, 0.6, 0.4, 0.5])
-SAMPLER = dict(observed_n=16, n_chains=4, n_warmup=150, n_samples=150, key=3)
+SAMPLER = dict(observed_n=16, n_chains=4, n_warmup=150, n_samples=150, key=0)  # the command line's key
 
 
 @pytest.fixture(scope="module")
@@ -57,20 +59,6 @@ def test_posterior_over_four_names_covers_the_point_the_observations_come_from(p
     assert np.asarray(post.likelihood["corr_across_outputs"]).shape == (2, 2)
     rec = json.loads(json.dumps(post.record()))
     assert {"alpha_mean", "alpha_ci95", "d_r_hat", "d_ess", "delta_sd_over_prior_sd", "problems"} <= set(rec)
-
-
-def test_design_posterior_resumes_its_study_and_gives_the_same_draws(study, posterior, monkeypatch):
-    out, emulator = study
-    import jaxpd.studies.runner as runner
-
-    def no_simulation(*args, **kwargs):
-        raise AssertionError("the study should resume from its checkpoints")
-
-    monkeypatch.setattr(runner, "run_jobs", no_simulation)
-    obs = _observed(emulator, TRUTH)
-    post = design_posterior(DESIGN, obs, 2, TINY, out, train_N=4, **SAMPLER)
-    np.testing.assert_allclose(post.samples, posterior.samples)
-    assert post.likelihood["seeds"] == [0, 1] and post.likelihood["fixed"] == {}
 
 
 def test_an_unreachable_observation_is_refused(study):
@@ -131,3 +119,53 @@ def test_bad_arguments_are_refused_before_any_simulation(tmp_path, kwargs, messa
     with pytest.raises(ParameterError, match=message):
         design_posterior(args.pop("design"), args.pop("observations"), args.pop("seeds"), **args)
     assert not (tmp_path / "x").exists()
+
+
+def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(study, posterior, tmp_path, capsys,
+                                                                         monkeypatch):
+    out, emulator = study
+    import jaxpd.studies.runner as runner
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("the study should resume from its checkpoints")
+
+    monkeypatch.setattr(runner, "run_jobs", no_simulation)
+    file = tmp_path / "design.toml"
+    file.write_text(DESIGN.to_toml())
+    (_, g, gse), (_, a, ase) = _observed(emulator, TRUTH)
+    code = main(["calibrate", "--study-design", str(file), "--observe", f"g={g!r}:{gse}", f"anisotropy={a!r}:{ase}",
+                 "--seeds", "2", "--train-N", "4", "--rings", "1", "--observed-n", "16", "--chains", "4",
+                 "--warmup", "150", "--draws", "150", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0 and "alpha = " in printed and "R-hat" in printed
+    rec = json.loads((out / "posterior.json").read_text())
+    assert rec["names"] == list(DESIGN.names) and [o["output"] for o in rec["observations"]] == ["g", "anisotropy"]
+    for n in DESIGN.names:  # design_posterior from the file: the same simulations, emulators and draws
+        assert rec[f"{n}_mean"] == pytest.approx(posterior.mean[n], rel=1e-9)
+        assert rec[f"{n}_ci95"] == pytest.approx(posterior.ci95[n], rel=1e-9)
+    assert rec["likelihood"]["seeds"] == [0, 1] and rec["likelihood"]["fixed"] == {}
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--observe", "g"], "--observe 'g': give OUTPUT=VALUE"),
+    (["--observe", "g=-0.1:x"], "give OUTPUT=VALUE or OUTPUT=VALUE:SE"),
+    (["--observe", "G=-0.1"], "--observe: unknown output 'G'"),
+    (["--observe", "g=-0.1", "--chains", "1"], "--chains must be an integer >= 2"),
+    (["--observe", "g=-0.1", "--train-N", "3"], "--train-N must be a positive power of two"),
+    (["--observe", "g=-0.1", "--posterior"], "leave out --posterior"),
+    (["--observe", "g=-0.1", "--d", "0.3"], "fix d in the design file"),
+    ([], "--study-design needs --observe"),
+    (["--study-design", "missing.toml", "--observe", "g=-0.1"], "missing.toml: cannot be read"),
+])
+def test_the_command_line_refuses_before_any_work(tmp_path, capsys, extra, message):
+    file = tmp_path / "design.toml"
+    file.write_text(DESIGN.to_toml())
+    args = ["calibrate", "--study-design", str(file), *extra, "--rings", "1", "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_observe_needs_a_study_design(tmp_path, capsys):
+    assert main(["calibrate", "--observe", "g=-0.1", "--out", str(tmp_path / "o")]) == 2
+    assert "--observe needs --study-design" in capsys.readouterr().err and not (tmp_path / "o").exists()
