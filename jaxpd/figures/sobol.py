@@ -82,14 +82,15 @@ def plot_trajectory(record: dict, path, symbols: dict | None = None) -> None:
 
 
 def plot_indices(panels: dict, path, symbols: dict | None = None, title: str = "") -> None:
-    """One panel per output: ``S`` (light) and ``T`` (dark) bars per input with their 95% half-widths,
+    """One panel per output, one above the other: ``S`` (light) and ``T`` (dark) bars per input with their 95% half-widths,
     one group of bars per study in the panel (e.g. emulated and simulated). ``panels``:
     ``{output: {study label: {"S1", "ST", "S1_conf", "ST_conf": {name: value}}}}``; an output whose
     value is a string (e.g. "constant") is drawn as that text."""
-    widths = [max(3.2, 0.22 * len(next(iter(v.values()))["ST"]) * 2 * len(v)) if not isinstance(v, str) else 3.2
-              for v in panels.values()]
-    fig = Figure(figsize=(sum(widths) + 0.8, 3.8), constrained_layout=True)
-    axes = np.atleast_1d(fig.subplots(1, max(len(panels), 1), squeeze=False)[0])
+    n_bars = max((len(next(iter(v.values()))["ST"]) * 2 * len(v) for v in panels.values() if not isinstance(v, str)),
+                 default=8)
+    fig = Figure(figsize=(min(max(6.0, 0.16 * n_bars + 1.5), 12.0), 3.0 * max(len(panels), 1) + 0.4),
+                 constrained_layout=True)
+    axes = np.atleast_1d(fig.subplots(max(len(panels), 1), 1, squeeze=False)[:, 0])
     for ax, (output, studies) in zip(axes, panels.items()):
         ax.set_title(output)
         if isinstance(studies, str):
@@ -111,8 +112,9 @@ def plot_indices(panels: dict, path, symbols: dict | None = None, title: str = "
         ax.set_ylim(-0.1, 1.1)
         ax.axhline(0, color="k", lw=0.6)
         ax.grid(alpha=0.3, axis="y")
-    axes[0].set_ylabel("Sobol index (± 95%)")
-    axes[0].legend(fontsize=7)
+    for ax in axes:
+        ax.set_ylabel("Sobol index (± 95%)")
+    axes[0].legend(fontsize=7, ncol=max(1, len(next(iter(panels.values()), {})) // 2) if panels else 1)
     if title:
         fig.suptitle(title)
     save_figure(fig, path, dpi=110)
