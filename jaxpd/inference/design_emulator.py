@@ -110,11 +110,10 @@ def _predict(means, spreads, X):
 def _output_table(outputs, data, samples, d, settings, design):
     """Every output of ``outputs`` of the study's simulations, (R, C, K)."""
     from ..model.packing import n_cells_for_rings
-    from ..studies.design_jobs import dying_counts
     from ..studies.outputs import output_values
 
     n_cells = n_cells_for_rings(settings.rings)
-    counts = dying_counts(samples, d, n_cells, design) if "survivors" in outputs else None
+    counts = design.dying_counts(samples, d, n_cells) if "survivors" in outputs else None
     return np.stack([output_values(o, data, counts, n_cells) for o in outputs], axis=-1)
 
 

@@ -24,7 +24,6 @@ from ..checks import ParameterError
 from ..model.params import Settings
 from ..model.status import status_counts
 from .design import ALLOWED, MODEL_INPUTS, Design, _inside, _interval, check_outputs
-from .design_jobs import dying_counts
 from .fingerprint import fingerprint
 from .outputs import OUTPUTS, output_values
 from .runner import LARGE_CHUNK, run_study
@@ -199,7 +198,7 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
     study = run_study(samples, seeds, d, settings, sweep_dir(cache, design, samples, seeds, d, settings, chunk_size,
                                                              lanes),
                       chunk_size=chunk_size, lanes=lanes, progress=progress, design=design, **run_options)
-    counts = dying_counts(samples, d, n, design)[None, :]
+    counts = design.dying_counts(samples, d, n)[None, :]
     status = study.data["status"]
     shape = (len(seeds), len(curve_values), len(x_values))
     x_eff = np.round(x_values * n) / n if x == "d" else x_values
