@@ -106,3 +106,13 @@ def _design(args):
         raise ParameterError(f"--d {args.d}: the design file {args.design} {how} d; leave --d out")
     d = design.fixed_values().get("d", 0.5 if args.d is None else args.d)
     return design, check_fraction(d)
+
+
+def _sweep_folders(args):
+    """A sweep's seeds and folders, each checked writable: ``(seeds, out, cache, figures)``, the
+    cache ``OUT/cache`` and the figures ``OUT`` unless given."""
+    seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+    figures = _out(args.figures, "figures") if args.figures else None
+    cache = _out(args.cache, "cache") if args.cache else None
+    out = _out(args.out)
+    return seeds, out, cache or out / "cache", figures or out

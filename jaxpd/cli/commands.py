@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
-from .checks import _settings, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv
+from .checks import _settings, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv, _sweep_folders
 from .sobol import cmd_sobol
 
 __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate", "cmd_design"]
@@ -127,11 +127,7 @@ def cmd_sweep(args) -> int:
               lambda: validate_params(Params(np.full(len(fig6_alphas), args.fig6_delta), np.asarray(fig6_alphas),
                                              np.full(len(fig6_alphas), args.fig6_beta))))
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
-    seeds = list(range(args.seed_start, args.seed_start + args.seeds))
-    figures = _out(args.figures, "figures") if args.figures else None
-    cache = _out(args.cache, "cache") if args.cache else None
-    out = _out(args.out)
-    cache, figures = cache or out / "cache", figures or out
+    seeds, out, cache, figures = _sweep_folders(args)
     common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
     record = {"size": {"rings": settings.rings, "seeds": seeds},
               "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,

@@ -5,7 +5,7 @@ folder is made."""
 
 from __future__ import annotations
 
-from .checks import _settings, _integer, _check_memory, _layout_check, _out, _values_arg
+from .checks import _settings, _integer, _check_memory, _layout_check, _values_arg, _sweep_folders
 
 __all__ = ["FIGURE_ONLY", "ANY_ONLY", "figure_mode", "sweep_arguments", "cmd_any_sweep"]
 
@@ -104,11 +104,7 @@ def cmd_any_sweep(args) -> int:
     _layout_check(args)
     x, x_values, curves, curve_values, outputs, fixed = sweep_arguments(args)
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
-    seeds = list(range(args.seed_start, args.seed_start + args.seeds))
-    figures = _out(args.figures, "figures") if args.figures else None
-    cache = _out(args.cache, "cache") if args.cache else None
-    out = _out(args.out)
-    cache, figures = cache or out / "cache", figures or out
+    seeds, out, cache, figures = _sweep_folders(args)
     s = sweep(x, x_values, curves, None if curves is None else curve_values, outputs, seeds, settings, cache,
               fixed=fixed, chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
     record = {"size": {"rings": settings.rings, "seeds": seeds},
