@@ -7,7 +7,9 @@ atomically to ``out/chunks/chunk_XXXXX.npz`` with the study's fingerprint and a 
 arrays. Rerunning the same study skips finished chunks (so it resumes, and gives results
 bit-identical to an uninterrupted run: each chunk is the same computation either way).
 Process ``i`` of ``n`` (``jax.process_index()`` / ``jax.process_count()`` after
-``jax.distributed.initialize``) computes chunks ``k ≡ i (mod n)`` into the same folder.
+``jax.distributed.initialize``) computes chunks ``k ≡ i (mod n)`` into the same folder. With an
+``executor`` (a Dask cluster, :mod:`jaxpd.studies.executors`) the chunks are computed by its
+workers and written here, by this process alone.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from ..model.params import Params, Settings
 from ..model.status import MISSING
 from ..solve.batch import flatten_design, noises_for_seeds, params_from_samples
 from ..solve.driver import choose_layout, prepare_scene, run_jobs
+from .executors import FIELDS
 from .fingerprint import checksum, fingerprint
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size", "chunk_size_for", "CHUNK", "LARGE_CHUNK",
@@ -40,11 +43,6 @@ at most that (the partial chunk is dropped)."""
 
 LARGE_CHUNK = 1024
 """Default chunk of :func:`run_study` itself and of the sweeps: many short simulations, few files."""
-
-# Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
-FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
-          "max_neighbours", "lane_iterations")
-
 
 class StudyError(RuntimeError):
     """A checkpoint that does not belong to this study, or that is damaged."""
@@ -67,7 +65,9 @@ class StudyResult(NamedTuple):
     this call; ``seconds`` of computing in this call; ``lane_utilisation`` useful over executed
     lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``, or ``"queue"`` with its
     lanes and devices: part of the fingerprint, since the queue's numbers depend on its width
-    by rounding, while the cores layout gives the same numbers for any number of workers)."""
+    by rounding, while the cores layout gives the same numbers for any number of workers);
+    ``executor`` what computed the chunks (:func:`jaxpd.studies.executors.describe`, with the
+    ``hosts`` and ``chunk_seconds`` of the chunks computed in this call), ``None`` locally."""
 
     data: dict
     complete: bool
@@ -76,6 +76,7 @@ class StudyResult(NamedTuple):
     seconds: float
     lane_utilisation: float
     layout: str = "cores"
+    executor: dict | None = None
 
 
 def study_key(samples, seeds, d: float, settings: Settings, positions, layout: str = "cores") -> str:
@@ -164,7 +165,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
               chunk_size: int = LARGE_CHUNK, lanes: int | None = None, devices=None, layout: str | None = None,
               workers: int | None = None, progress: bool = True, repair: bool = False,
               process_index: int | None = None, process_count: int | None = None,
-              claim_timeout: float = 3600.0) -> StudyResult:
+              claim_timeout: float = 3600.0, executor=None, window: int | None = None) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
     (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
@@ -178,7 +179,16 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     computes it (:class:`jaxpd.io.ChunkClaim`), skips chunks another live process holds, and at the end waits
     for those to appear (taking over any whose claim expired: its process is gone, or the claim is
     older than ``claim_timeout`` seconds), so together they compute every chunk once and each
-    returns the whole study."""
+    returns the whole study.
+
+    ``executor`` (a Dask ``distributed.Client`` or any ``concurrent.futures.Executor``) computes
+    the chunks instead, one task per chunk, at most ``window`` in flight
+    (:func:`jaxpd.studies.executors.run_chunks`); this process alone writes the chunks and
+    ``study.json`` (no shared filesystem, no claims), and records the executor, its workers and
+    their hosts in ``study.json``. The numbers are those of the local run, bit for bit, in the
+    cores layout (a chunk's numbers do not depend on the threads that run it), so a study begun
+    locally may be resumed on an executor and the other way round; ``devices`` are then the
+    workers' own (each runs the queue layout on its first device)."""
     samples = np.asarray(samples, dtype=float)
     params_from_samples(samples)  # validates the shape
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -198,10 +208,23 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
 
         process_index, process_count = jax.process_index(), jax.process_count()
     layout = choose_layout(layout, lanes)
+    if executor is not None:
+        from .executors import ExecutorError, prepare
+
+        if process_count > 1:
+            raise ParameterError("an executor spreads the chunks over its workers itself: run one driver process, "
+                                 f"not {process_count}")
+        if devices is not None:
+            raise ParameterError("devices are the workers' own with an executor (each runs the queue layout on its "
+                                 "first device): start one worker per device and leave devices out")
+        try:
+            described = prepare(executor)
+        except ExecutorError as exc:
+            raise StudyError(str(exc)) from None
     if layout == "queue":
         import jax
 
-        n_dev = len(jax.local_devices() if devices is None else devices)
+        n_dev = 1 if executor is not None else len(jax.local_devices() if devices is None else devices)
         layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
     else:
         layout_key = layout
@@ -306,8 +329,28 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             bar.skip(hi - lo)
         return True
 
-    mine = [k for k in range(n_chunks) if k % process_count == process_index]
-    for k in range(n_chunks):
+    if executor is not None:
+        from .executors import ChunkLost, run_remote
+
+        try:
+            described = run_remote(executor, described, window, chunk_size, n_jobs, load, out, study_fp, bar, pieces,
+                                   (flat, flat_noise, settings, positions, layout, lanes, workers))
+        except KeyboardInterrupt:
+            bar.close()
+            done = sum(len(a["g"]) for a in pieces.values())
+            where = "" if out is None else f" in {out}"
+            raise StudyInterrupted(
+                f"interrupted: {len(pieces)} of {n_chunks} chunks ({done} of {n_jobs} simulations) are done{where}; "
+                "run the same command again to resume (finished chunks are not recomputed)") from None
+        except ChunkLost as exc:
+            bar.close()
+            raise StudyError(str(exc)) from None
+        computed, seconds = described["chunks_computed"], described["wall_seconds"]
+        executed, useful = described.pop("executed"), described.pop("useful")
+        if out is not None and computed:
+            write_json(out / "study.json", {**(old or record), "executor": described})
+    mine = [] if executor is not None else [k for k in range(n_chunks) if k % process_count == process_index]
+    for k in range(n_chunks if executor is None else 0):
         if k not in mine:
             lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
             path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
@@ -340,4 +383,4 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         data[key] = full.reshape((len(seeds), n_samples) + template.shape[1:])
     return StudyResult(data=data, complete=complete, n_chunks=n_chunks, computed_chunks=computed,
                        seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"),
-                       layout=layout_key)
+                       layout=layout_key, executor=described if executor is not None else None)

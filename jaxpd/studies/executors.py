@@ -1,0 +1,291 @@
+"""A study's chunks computed by an executor: a Dask ``distributed.Client`` (a cluster of
+``dask worker`` processes, a ``LocalCluster``, dask-jobqueue's ``SLURMCluster``) or any
+``concurrent.futures.Executor``.
+
+One task is one chunk: :func:`compute_chunk`, a pure top-level function of picklable arguments
+(the chunk's δ, α, β, its noise ω and dying subset, the packing, the settings and the layout),
+which returns the arrays of :data:`FIELDS` of its simulations. The driver
+(:func:`jaxpd.studies.runner.run_study`) is the only process that writes: it checks, checksums
+and writes each chunk as it comes back, so the workers need no shared filesystem. The local
+run computes the same function in-process, so a chunk's numbers do not depend on where it ran
+(the cores layout gives the same numbers for any number of threads).
+
+:func:`run_chunks` keeps a bounded window of chunks in flight. A worker that is lost or killed
+is the scheduler's to handle (Dask recomputes its tasks elsewhere); a chunk Dask gives up on
+(``KilledWorker``: its workers died while computing it) is resubmitted up to
+:data:`KILLED_RETRIES` times, then :class:`ChunkLost` names it.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import queue
+import socket
+import time
+import uuid
+
+import numpy as np
+
+from ..io import write_npz
+from ..model.params import Params
+from ..solve.driver import default_workers, run_jobs
+from .fingerprint import checksum
+
+__all__ = ["FIELDS", "KILLED_RETRIES", "ChunkLost", "ExecutorError", "compute_chunk", "is_dask", "describe",
+           "prepare", "run_chunks", "run_remote", "threads_per_task"]
+
+# Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
+FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
+          "max_neighbours", "lane_iterations")
+
+KILLED_RETRIES = 3
+"""Resubmissions of a chunk that Dask reports as ``KilledWorker`` (each time after its own
+``distributed.scheduler.allowed-failures`` worker deaths) before the study stops."""
+
+
+class ChunkLost(RuntimeError):
+    """A chunk that could not be computed by the executor (``chunk``: its index)."""
+
+    def __init__(self, chunk: int, message: str):
+        super().__init__(message)
+        self.chunk = chunk
+
+
+class ExecutorError(RuntimeError):
+    """An executor that cannot take work (a Dask client not connected to its scheduler)."""
+
+
+def compute_chunk(params, noise, settings, positions, layout: str, lanes=None, workers=None, devices=None) -> dict:
+    """The simulations of one chunk (:func:`jaxpd.solve.driver.run_jobs` on ``params`` (J,) and
+    ``noise`` (J, N)): ``{"arrays": {field: (J, …)}, "lane_utilisation", "seconds", "host", "pid"}``.
+    Runs wherever the executor puts it; importing this module (jaxpd) turns on float64 first."""
+    import jax
+
+    if not jax.config.jax_enable_x64:
+        raise ExecutorError(f"float64 (jax_enable_x64) is off in the worker process on {socket.gethostname()}; "
+                            "the model needs it (import jaxpd turns it on)")
+    if workers is None and layout == "cores":
+        workers = threads_per_task()
+    t0 = time.perf_counter()
+    batch = run_jobs(params, noise, settings, positions, lanes=lanes, devices=devices, layout=layout,
+                     workers=workers)
+    arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
+    return {"arrays": arrays, "lane_utilisation": float(batch.lane_utilisation),
+            "seconds": time.perf_counter() - t0, "host": socket.gethostname(), "pid": os.getpid()}
+
+
+def threads_per_task() -> int:
+    """Host threads of one chunk: this process's cores, shared among the tasks a Dask worker
+    runs at once (its ``--nthreads``); all of them outside a Dask worker."""
+    import sys
+
+    cores = default_workers()
+    if "distributed" in sys.modules:
+        try:
+            from distributed import get_worker
+
+            return max(1, cores // max(1, int(get_worker().state.nthreads)))
+        except (ValueError, AttributeError):  # not in a Dask worker
+            pass
+    return cores
+
+
+def is_dask(executor) -> bool:
+    """Whether ``executor`` is a Dask ``distributed.Client``."""
+    return type(executor).__module__.split(".")[0] == "distributed" and hasattr(executor, "scheduler_info")
+
+
+def prepare(executor) -> dict:
+    """Check that ``executor`` can take work and set its workers up (Dask: float64 on every
+    worker, checked); return what it is (:func:`describe`). Raises :class:`ExecutorError`."""
+    if is_dask(executor):
+        if getattr(executor, "status", "running") != "running":
+            raise ExecutorError(f"the Dask client is not connected to a scheduler (status {executor.status!r}); "
+                                "connect it (Client(address)) before the study")
+        try:
+            from .dask_worker import Float64
+
+            executor.register_plugin(Float64(), name=Float64.name)
+        except (OSError, TimeoutError) as exc:
+            raise ExecutorError(f"the Dask scheduler {_address(executor)} cannot be reached ({exc})") from None
+    elif not callable(getattr(executor, "submit", None)):
+        raise ExecutorError(f"executor must be a Dask distributed.Client or a concurrent.futures.Executor, "
+                            f"got {type(executor).__name__}")
+    return describe(executor)
+
+
+def _address(executor) -> str:
+    try:
+        return str(executor.scheduler.address)
+    except Exception:
+        return "(unknown address)"
+
+
+def describe(executor) -> dict:
+    """The executor's kind, and for Dask its scheduler and its workers with their hosts and threads."""
+    if executor is None:
+        return {"kind": "local"}
+    if not is_dask(executor):
+        return {"kind": type(executor).__name__, "max_workers": getattr(executor, "_max_workers", None)}
+    try:
+        info = executor.scheduler_info(n_workers=-1)
+    except TypeError:  # older distributed
+        info = executor.scheduler_info()
+    workers = {addr: {"host": w.get("host"), "nthreads": w.get("nthreads"), "name": str(w.get("name"))}
+               for addr, w in info.get("workers", {}).items()}
+    return {"kind": "dask", "scheduler": _address(executor), "workers": workers,
+            "hosts": sorted({w["host"] for w in workers.values() if w["host"]})}
+
+
+def _slots(executor) -> int:
+    if is_dask(executor):
+        try:
+            return max(1, sum(executor.nthreads().values()))
+        except Exception:
+            return 1
+    return max(1, int(getattr(executor, "_max_workers", 1) or 1))
+
+
+def _submit(executor, k: int, args: tuple):
+    if is_dask(executor):  # a fresh key each time, so a resubmission is a new task
+        return executor.submit(compute_chunk, *args, key=f"jaxpd-chunk-{k:05d}-{uuid.uuid4().hex[:12]}",
+                               pure=False)
+    return executor.submit(compute_chunk, *args)
+
+
+def _killed(exc) -> bool:
+    return any(c.__name__ == "KilledWorker" for c in type(exc).__mro__)
+
+
+def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None,
+               retries: int = KILLED_RETRIES) -> None:
+    """Compute ``chunks`` (indices) on ``executor``, at most ``window`` in flight (default twice
+    the executor's threads, at least 2), and call ``commit(k, output)`` in this thread as each
+    comes back (output of :func:`compute_chunk` on ``args_of(k)``). An error of a chunk's
+    computation is raised here; Ctrl-C (``KeyboardInterrupt``) and any error cancel the chunks in
+    flight."""
+    todo = collections.deque(chunks)
+    done = queue.SimpleQueue()
+    pending: dict = {}  # id(future) -> (future, chunk)
+    killed = collections.Counter()
+    checked, slots = 0.0, 1
+
+    def submit(k):
+        f = _submit(executor, k, args_of(k))
+        pending[id(f)] = (f, k)
+        f.add_done_callback(done.put)
+
+    try:
+        while todo or pending:
+            if window is None and time.monotonic() - checked > 2.0:
+                checked, slots = time.monotonic(), _slots(executor)
+            limit = window or max(2, 2 * slots)
+            while todo and len(pending) < limit:
+                submit(todo.popleft())
+            try:
+                f = done.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if id(f) not in pending:
+                continue
+            _, k = pending.pop(id(f))
+            exc = _exception(f, k)
+            if exc is None:
+                commit(k, f.result())
+            elif _killed(exc):
+                killed[k] += 1
+                if killed[k] > retries:
+                    raise ChunkLost(k, f"chunk {k} was lost {killed[k]} times: the workers computing it died each time "
+                                       f"(Dask: {exc}); look at the workers' logs (memory, wall time) and rerun to resume "
+                                       "(finished chunks are kept)")
+                todo.appendleft(k)
+            else:
+                raise exc
+    finally:
+        futures = [f for f, _ in pending.values()]
+        if futures:
+            if is_dask(executor):
+                try:
+                    executor.cancel(futures)
+                except Exception:
+                    pass
+            else:
+                for f in futures:
+                    f.cancel()
+
+
+def _exception(f, k):
+    """The future's error, or ``None``; a lost connection or a broken pool as :class:`ChunkLost`."""
+    import concurrent.futures
+
+    try:
+        exc = f.exception()
+    except concurrent.futures.CancelledError:
+        return ChunkLost(k, f"chunk {k} was cancelled by the executor (its scheduler or pool shut down); finished "
+                            "chunks are kept: rerun to resume")
+    if exc is not None and type(exc).__name__ in ("BrokenProcessPool", "BrokenExecutor", "BrokenThreadPool"):
+        return ChunkLost(k, f"the process pool broke while computing chunk {k} (a worker process died: {exc}); "
+                            "finished chunks are kept: rerun to resume")
+    return exc
+
+
+def run_remote(executor, described: dict, window, chunk_size: int, n_jobs: int, load, out, study_fp: str, bar,
+               pieces: dict, job: tuple) -> dict:
+    """The executor's part of :func:`jaxpd.studies.runner.run_study`: every chunk on disk loaded
+    (``load(k, path, size)``, into ``pieces``), the others computed by ``executor`` and written
+    here as they come back, each once. ``job``: the flat design ``(params, noise)``, settings,
+    positions and layout arguments. Returns ``described`` with ``hosts`` (of the workers that
+    computed chunks in this call), ``chunks_computed``, ``chunk_seconds`` (on the workers),
+    ``wall_seconds`` and the lane-iterations ``useful`` and ``executed``."""
+    flat, flat_noise, settings, positions, layout, lanes, workers = job
+    import json
+
+    def bounds(k):
+        return k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
+
+    def path_of(k):
+        return None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
+
+    todo = []
+    for k in range(-(-n_jobs // chunk_size)):
+        lo, hi = bounds(k)
+        stored = load(k, path_of(k), hi - lo)
+        if stored is None:
+            todo.append(k)
+        else:
+            pieces[k] = stored
+            bar.skip(hi - lo)
+    if workers is None and layout == "cores" and not is_dask(executor):  # pools on this machine share its cores
+        workers = max(1, default_workers() // _slots(executor))
+
+    def args_of(k):
+        lo, hi = bounds(k)
+        return (Params(*(v[lo:hi] for v in flat)), flat_noise.select(slice(lo, hi)), settings, positions, layout,
+                lanes, workers)
+
+    stats = {"hosts": collections.Counter(), "chunk_seconds": [], "useful": 0.0, "executed": 0.0}
+
+    def commit(k, output):
+        lo, hi = bounds(k)
+        arrays = {key: np.asarray(output["arrays"][key]) for key in FIELDS}
+        if any(len(a) != hi - lo for a in arrays.values()):
+            raise ChunkLost(k, f"chunk {k} came back with the wrong number of simulations")
+        path = path_of(k)
+        if path is not None:
+            meta = {"fingerprint": study_fp, "chunk": k, "checksum": checksum(arrays)}
+            write_npz(path, _meta=np.asarray(json.dumps(meta)), **arrays)
+        pieces[k] = arrays
+        chunk_useful = float(np.sum(arrays["lane_iterations"]))
+        stats["useful"] += chunk_useful
+        stats["executed"] += chunk_useful / max(output["lane_utilisation"], 1e-12)
+        stats["hosts"][output["host"]] += 1
+        stats["chunk_seconds"].append(output["seconds"])
+        bar.computed(hi - lo, len(pieces))
+
+    t0 = time.perf_counter()
+    run_chunks(executor, todo, args_of, commit, window=window)
+    return {**described, "hosts": sorted(stats["hosts"]), "chunks_by_host": dict(stats["hosts"]),
+            "chunks_computed": len(stats["chunk_seconds"]), "chunk_seconds": stats["chunk_seconds"],
+            "wall_seconds": time.perf_counter() - t0 if todo else 0.0, "useful": stats["useful"],
+            "executed": stats["executed"]}

@@ -1,0 +1,174 @@
+"""Studies on an executor (jaxpd.studies.executors): a Dask LocalCluster of two worker processes
+on the 19-cell scene gives the local run's numbers bit for bit, survives a worker killed without
+warning, resumes after the driver stops, and refuses a scheduler it cannot reach; a
+concurrent.futures pool does the same work; a chunk whose workers keep dying stops the study
+with an error naming it."""
+
+import concurrent.futures
+import os
+import signal
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed", reason="Dask (distributed) is not installed: pip install 'jaxpd[dask]'")
+
+from jaxpd import Settings  # noqa: E402
+from jaxpd.studies import executors, sobol  # noqa: E402
+from jaxpd.studies.runner import StudyError, StudyInterrupted, run_study  # noqa: E402
+
+SMALL = Settings(rings=2)  # 19 cells
+SAMPLES = sobol.sample(2)  # 12 Saltelli samples
+SEEDS = [0, 1]
+CHUNK = 4  # 24 simulations in 6 chunks
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return run_study(SAMPLES, SEEDS, 0.5, SMALL, None, chunk_size=CHUNK, progress=False)
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       silence_logs=40)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _same(result, reference):
+    assert result.complete
+    for key in ("g", "status", "load_steps", "dr_iterations", "F"):
+        assert np.asarray(result.data[key]).tobytes() == np.asarray(reference.data[key]).tobytes(), key
+
+
+def _writes(monkeypatch, after=None):
+    """Count the chunk files the driver writes (``after(n)`` runs once the n-th is on disk)."""
+    written = []
+    real = executors.write_npz
+
+    def counting(path, **arrays):
+        out = real(path, **arrays)
+        written.append(path.name)
+        if after is not None:
+            after(len(written))
+        return out
+
+    monkeypatch.setattr(executors, "write_npz", counting)
+    return written
+
+
+def _leftovers(out):
+    return [p.name for p in out.rglob("*") if p.name.startswith(".") or p.suffix in (".tmp", ".claim")]
+
+
+def test_a_local_cluster_gives_the_local_numbers_and_records_its_workers(client, reference, tmp_path, monkeypatch):
+    written = _writes(monkeypatch)
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
+                  workers=1)
+    _same(r, reference)
+    assert r.computed_chunks == 6 and sorted(written) == sorted(set(written)) and len(written) == 6
+    import json
+
+    record = json.loads((tmp_path / "s" / "study.json").read_text())
+    assert record["executor"]["kind"] == "dask" and len(record["executor"]["workers"]) == 2
+    assert record["executor"]["hosts"] and sum(record["executor"]["chunks_by_host"].values()) == 6
+    assert r.executor["kind"] == "dask" and not _leftovers(tmp_path / "s")
+    again = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False)
+    assert again.computed_chunks == 0  # the local runner accepts the cluster's chunks: the same study
+    _same(again, reference)
+
+
+def test_a_worker_killed_after_the_first_commit(client, reference, tmp_path, monkeypatch):
+    pids = client.run(os.getpid)
+    killed = []
+
+    def kill(n):
+        if n == 1:
+            victim = next(iter(pids.values()))
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    written = _writes(monkeypatch, kill)
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
+                  workers=1)
+    assert killed
+    _same(r, reference)
+    assert len(written) == 6 and len(set(written)) == 6  # every chunk committed once
+    assert not _leftovers(tmp_path / "s")
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts it
+
+
+def test_the_driver_stopped_then_rerun_computes_only_the_missing_chunks(client, reference, tmp_path, monkeypatch):
+    def stop(n):
+        if n == 2:
+            raise KeyboardInterrupt
+
+    _writes(monkeypatch, stop)
+    with pytest.raises(StudyInterrupted, match="run the same command again to resume"):
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
+                  workers=1)
+    kept = sorted(p.name for p in (tmp_path / "s" / "chunks").glob("chunk_*.npz"))
+    assert len(kept) == 2
+    written = _writes(monkeypatch)
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
+                  workers=1)
+    assert r.computed_chunks == 4 and not set(written) & set(kept)
+    _same(r, reference)
+
+
+def test_a_thread_pool_is_an_executor_too(reference, tmp_path):
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=pool)
+    _same(r, reference)
+    assert r.executor["kind"] == "ThreadPoolExecutor"
+
+
+class _Killed(distributed.KilledWorker):
+    def __init__(self):
+        Exception.__init__(self, "the workers running it died")
+
+    def __str__(self):
+        return "the workers running it died"
+
+
+class _Dying(concurrent.futures.Executor):
+    """Runs each chunk in the calling thread, except that the first ``fail`` tasks (all, when
+    ``None``) come back as Dask's KilledWorker."""
+
+    def __init__(self, fail=None):
+        self.fail, self.calls = fail, 0
+
+    def submit(self, fn, *args):
+        self.calls += 1
+        f = concurrent.futures.Future()
+        if self.fail is None or self.calls <= self.fail:
+            f.set_exception(_Killed())
+        else:
+            f.set_result(fn(*args))
+        return f
+
+
+def test_killed_worker_is_resubmitted_then_named(reference, tmp_path):
+    flaky = _Dying(fail=3)
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", chunk_size=CHUNK, progress=False, executor=flaky,
+                  window=2)
+    _same(r, reference)
+    assert flaky.calls == 6 + 3
+    dead = _Dying()
+    with pytest.raises(StudyError, match=r"chunk 0 was lost 4 times"):
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", chunk_size=CHUNK, progress=False, executor=dead,
+                  window=1)
+    assert dead.calls == executors.KILLED_RETRIES + 1
+    assert not list((tmp_path / "b" / "chunks").glob("*"))
+
+
+def test_a_closed_client_is_refused_before_any_work(tmp_path):
+    c = distributed.Client(distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None))
+    c.cluster.close()
+    c.close()
+    with pytest.raises(StudyError, match="not connected"):
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=c)
+    assert not (tmp_path / "s").exists()
