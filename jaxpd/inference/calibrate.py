@@ -176,7 +176,7 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
               seeds=64, settings: Settings = Settings(), alpha_bounds=PARAM_RANGES["alpha"], grid: int = 15,
               steps: int = 50, tol: float = 1e-5, groups: int = 4, lanes: int | None = None,
               means: SeedMeans | None = None, posterior: bool = False, observed_se=None, observed_n: int = 1,
-              joint: bool = False, design: int = 64) -> Calibration:
+              joint: bool = False, design: int = 64, executor=None) -> Calibration:
     """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` (see the module docstring).
 
     ``method="surrogate"`` (the default, and what ``jaxpd calibrate`` runs) differentiates a
@@ -192,7 +192,9 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     observation is ``observed_n`` tissues averaged with standard error ``observed_se``), or with
     ``joint=True`` that of ``(δ, α, β)`` from ``design`` simulated points of Table 1's box
     (:func:`jaxpd.inference.posterior.joint_posterior`). The posterior's reachability test (with its
-    likelihood's margin) then replaces the point estimate's."""
+    likelihood's margin) then replaces the point estimate's. ``executor`` (a Dask client) computes
+    the surrogate's and the joint design's simulations on a cluster
+    (:func:`jaxpd.inference.surrogate.simulate_design`)."""
     observed, d = _observations(observed, d)
     if posterior:
         from .observations import check_posterior_args
@@ -208,7 +210,8 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     if method == "relaxed":
         return _calibrate_relaxed(observed, d, delta, beta, seeds, settings, (lo, hi), steps, tol, groups, lanes)
     if means is None:
-        means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes)
+        means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes,
+                           executor=executor)
     sur = fit_surrogate(means)
     reach = _simulated_range(means, d)
     span = max(r["g_max"] - r["g_min"] for r in reach)
@@ -227,7 +230,8 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     post = None
     if posterior:
         post = _posterior(means, observed, d, (lo, hi), observed_se=observed_se, observed_n=observed_n,
-                             joint=joint, design=design, seeds=seeds, settings=settings, lanes=lanes)
+                             joint=joint, design=design, seeds=seeds, settings=settings, lanes=lanes,
+                             executor=executor)
     else:
         _check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
     alpha, n_steps, loss, history, converged = fit_alpha(surrogate_model, surrogate_coef(sur), observed, d, (lo, hi),
@@ -247,7 +251,7 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
 
 
 def _posterior(means: SeedMeans, observed, d, bounds, *, observed_se=None, observed_n=1, joint=False, design=64,
-               seeds=None, settings=None, lanes=None):
+               seeds=None, settings=None, lanes=None, executor=None):
     """The posterior that :func:`jaxpd.inference.calibrate.calibrate` asks for: of ``α`` from the grid
     simulations ``means``, or (``joint``) of ``(δ, α, β)`` from ``design`` new simulated points
     at the observed ``d`` with ``seeds``."""
@@ -259,7 +263,7 @@ def _posterior(means: SeedMeans, observed, d, bounds, *, observed_se=None, obser
                                bounds=bounds)
     samples = joint_design(design)
     ds = np.unique(d)
-    per_seed = simulate_design(samples, ds, seeds, settings, lanes=lanes)
+    per_seed = simulate_design(samples, ds, seeds, settings, lanes=lanes, executor=executor)
     return joint_posterior(joint_model(samples, ds, per_seed), observed, d, observed_se=observed_se,
                            observed_n=observed_n)
 

@@ -229,9 +229,10 @@ def _hyper(gp: GP) -> dict:
 def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol_emulated", *,
         sample_seed: int = 0, N_eval: int = 4096, n_draws: int = 16, kernel: str = "matern52",
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True) -> dict:
+        lanes: int | None = None, repair: bool = False, progress: bool = True, executor=None) -> dict:
     """Simulate the training design ``sobol.sample(train_N, sample_seed)`` × seeds ``0 … R − 1``
-    through :func:`jaxpd.studies.runner.run_study` (checkpoints in ``out/study``, resumable), compute
+    through :func:`jaxpd.studies.runner.run_study` (checkpoints in ``out/study``, resumable; on
+    ``executor``, a Dask client, when given), compute
     :func:`emulated_indices` and write ``out/g.npz`` and ``out/emulated.json``. Returns the record."""
     from ..io import write_json, write_npz
     from ..model.status import failure_record
@@ -243,7 +244,7 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
     seeds = np.arange(R)
     chunk_size = chunk_size_for(out / "study", chunk_size)
     study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress)
+                      layout=layout, workers=workers, repair=repair, progress=progress, executor=executor)
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(sobol.NAMES))
     record = emulated_indices(g, samples, seeds, N_eval, n_draws=n_draws, kernel=kernel)

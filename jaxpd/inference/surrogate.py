@@ -35,12 +35,24 @@ from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
 __all__ = ["Surrogate", "seed_means", "simulate_design", "fit_surrogate", "chebyshev_basis", "chebyshev_eval", "chebyshev_lstsq", "SMOOTHINGS"]
 
 
-def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes=None) -> np.ndarray:
+def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes=None, executor=None) -> np.ndarray:
     """``g`` of every sample ``(δ, α, β)`` of ``samples`` (C, 3) at every death fraction of ``d``
-    (D,) with every seed (one job queue): (R, C, D), NaN where a simulation did not converge."""
+    (D,) with every seed: (R, C, D), NaN where a simulation did not converge.
+
+    One study of :func:`jaxpd.studies.runner.run_study` over every death fraction (nothing on disk;
+    one chunk of ``D × R × C`` jobs, one job queue, or chunks of :data:`jaxpd.studies.runner.CHUNK`
+    on ``executor``, a Dask client, so the cluster shares them out). With ``Settings(derivatives=True)`` (the
+    experimental relaxed calibration) it also returns ``∂g/∂α`` (R, C, D), from one job queue."""
     samples = np.atleast_2d(np.asarray(samples, float))
     d = np.atleast_1d(np.asarray(d, float))
     seeds = np.asarray(seeds, int)
+    if not settings.derivatives:
+        from ..studies.runner import CHUNK, run_study
+
+        jobs = len(d) * len(seeds) * len(samples)
+        study = run_study(samples, seeds, d, settings, None, chunk_size=jobs if executor is None else min(jobs, CHUNK),
+                          lanes=lanes, progress=False, executor=executor)
+        return np.asarray(study.data["g"]).transpose(1, 2, 0)  # (D, R, C) -> (R, C, D)
     n = n_cells_for_rings(settings.rings)
     noises = [noises_for_seeds(seeds, n, dd, settings.packing, settings.material.r0) for dd in d]  # each (R, N)
     R, C, D = len(seeds), len(samples), len(d)
@@ -49,17 +61,17 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes
     noise = Noise(*(None if v[0] is None else np.concatenate(v) for v in zip(*(z for _, z in jobs))))
     batch = run_jobs(params, noise, settings, lanes=lanes)
     g = np.asarray(batch.result.g).reshape(D, R, C).transpose(1, 2, 0)
-    if settings.derivatives:
-        dg = np.asarray(batch.result.dg)[:, 1].reshape(D, R, C).transpose(1, 2, 0)
-        return g, np.where(np.isfinite(g), dg, np.nan)
-    return g
+    dg = np.asarray(batch.result.dg)[:, 1].reshape(D, R, C).transpose(1, 2, 0)
+    return g, np.where(np.isfinite(g), dg, np.nan)
 
 
-def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None) -> SeedMeans:
-    """Simulate every ``(α, d)`` of the grid with every seed (one job queue) and average."""
+def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None,
+               executor=None) -> SeedMeans:
+    """Simulate every ``(α, d)`` of the grid with every seed (:func:`simulate_design`, on
+    ``executor`` when given) and average."""
     alpha = np.atleast_1d(np.asarray(alpha, float))
     samples = np.stack([np.full_like(alpha, delta), alpha, np.full_like(alpha, beta)], axis=1)
-    out = simulate_design(samples, d, seeds, settings, lanes=lanes)
+    out = simulate_design(samples, d, seeds, settings, lanes=lanes, executor=executor)
     g, dg = out if settings.derivatives else (out, None)
     means = SeedMeans.of(alpha, d, g)
     if np.any(np.isfinite(g).sum(axis=0) == 0):

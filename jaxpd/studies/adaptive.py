@@ -160,7 +160,8 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict)
     n_jobs = len(rows) * (seeds[1] - seeds[0])
     before = _chunks_on_disk(folder)
     res = run_study(rows, np.arange(*seeds), d, settings, folder, chunk_size=chunk, layout=opts["layout"],
-                    workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"])
+                    workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"],
+                    executor=opts["executor"])
     computed = sum(min(chunk, n_jobs - k * chunk) for k in _chunks_on_disk(folder) - before)
     ledger = folder / "block.json"
     try:
@@ -287,7 +288,8 @@ def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False
 def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Settings(), out="out/adaptive_sobol", *,
         N0: int = 16, R0: int = 2, targets=TARGETS, sample_seed: int = 0, conf_level: float = 0.95,
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True, log=print) -> AdaptiveStudy:
+        lanes: int | None = None, repair: bool = False, progress: bool = True, log=print,
+        executor=None) -> AdaptiveStudy:
     """Grow the design from ``(N0, R0)`` (seeds ``0 … R − 1``, samples ``sample(N, sample_seed)``,
     death fraction ``d``) until every index of ``targets`` has a ``conf_level`` half-width
     ``<= target_ci`` (``reason = "target"``) or the next doubling would make the design larger
@@ -296,7 +298,8 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     atomically after every step and ``out/adaptive.png`` drawn from it. Every argument is
     checked before anything is simulated (:class:`jaxpd.ParameterError`); Ctrl-C raises
     :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on disk. ``log`` receives one
-    line per step (``None``: silent)."""
+    line per step (``None``: silent). ``executor`` (a Dask client) computes the blocks' chunks
+    (:func:`jaxpd.studies.runner.run_study`)."""
     from ..checks import check_fraction
     from ..figures.sobol import plot_trajectory
     from ..io import write_json
@@ -308,7 +311,7 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     settings = settings.validate()
     out = Path(out)
     opts = {"chunk_size": chunk_size, "layout": layout, "workers": workers, "lanes": lanes, "repair": repair,
-            "progress": progress}
+            "progress": progress, "executor": executor}
     record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0, "d": d,
               "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": n_cells_for_rings(settings.rings),
               "settings": dataclasses.asdict(settings), "paper_simulations": PAPER_SIMULATIONS,

@@ -27,6 +27,7 @@ from ..checks import ParameterError, is_integer
 from ..io import ChunkClaim, write_json, write_npz
 from ..model.packing import n_cells_for_rings
 from ..model.params import Params, Settings
+from ..model.scene import Noise
 from ..model.status import MISSING
 from ..solve.batch import flatten_design, noises_for_seeds, params_from_samples
 from ..solve.driver import choose_layout, prepare_scene, run_jobs
@@ -83,7 +84,7 @@ def study_key(samples, seeds, d: float, settings: Settings, positions, layout: s
     """The fingerprint of a study (:func:`jaxpd.studies.fingerprint.fingerprint`): its samples,
     seeds, packing, ``d``, settings and layout, with the physics code and jaxpd's version."""
     return fingerprint(np.asarray(samples, np.float64), np.asarray(seeds, np.int64), np.asarray(positions, np.float64),
-                       float(d), settings, layout)
+                       float(d) if np.ndim(d) == 0 else np.asarray(d, np.float64), settings, layout)
 
 
 _REPAIR = "rerun with --repair (run_study(..., repair=True)) to recompute it, or delete it"
@@ -167,7 +168,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
               process_index: int | None = None, process_count: int | None = None,
               claim_timeout: float = 3600.0, executor=None, window: int | None = None) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
-    (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
+    (death fraction ``d``; a list of them (D,) runs every one, leading axes ``[D, R, C]``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
     ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.solve.driver.run_jobs`.
 
@@ -197,12 +198,16 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     if not is_integer(chunk_size) or chunk_size < 1:
         raise ParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     n_cells = n_cells_for_rings(settings.rings) if positions is None else len(positions)
-    noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
+    if np.ndim(d) == 0:
+        noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
+    else:  # every death fraction with every seed: the noise rows d-major
+        each = [noises_for_seeds(seeds, n_cells, float(x), settings.packing, settings.material.r0) for x in d]
+        noises = Noise(*(None if v[0] is None else np.concatenate(v) for v in zip(*each)))
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
         positions = None
     flat, flat_noise = flatten_design(samples, noises)
-    n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
+    n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(noises.omega)
     if process_index is None or process_count is None:
         import jax
 
@@ -380,7 +385,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             full[...] = np.nan
         for k, arrays in pieces.items():
             full[k * chunk_size: k * chunk_size + len(arrays[key])] = arrays[key]
-        data[key] = full.reshape((len(seeds), n_samples) + template.shape[1:])
+        data[key] = full.reshape(np.shape(d) + (len(seeds), n_samples) + template.shape[1:])
     return StudyResult(data=data, complete=complete, n_chunks=n_chunks, computed_chunks=computed,
                        seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"),
                        layout=layout_key, executor=described if executor is not None else None)

@@ -45,12 +45,13 @@ class SobolStudy(NamedTuple):
 
 def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol", *, sample_seed: int = 0,
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True) -> SobolStudy:
+        lanes: int | None = None, repair: bool = False, progress: bool = True, executor=None) -> SobolStudy:
     """The stochastic Sobol study of the paper: :func:`sample` ``(N, sample_seed)`` (``C = 6 N``
     samples) × seeds ``0 … R − 1`` at death fraction ``d``, simulated by
     :func:`jaxpd.studies.runner.run_study` with checkpoints in ``out/study`` (rerunning resumes;
     ``chunk_size`` ``None`` keeps a begun study's own, else :data:`jaxpd.studies.runner.CHUNK`; ``layout``,
-    ``workers``, ``lanes``, ``repair``, ``progress`` as there), then Method 2 and Method 1.
+    ``workers``, ``lanes``, ``repair``, ``progress``, ``executor`` (a Dask client: the chunks on a
+    cluster) as there), then Method 2 and Method 1.
 
     Writes ``out/g.npz`` (g and status of every simulation, samples, seeds, names) and
     ``out/indices.json`` (both methods, failures by status, sizes, the paper's numbers, timing,
@@ -68,7 +69,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     seeds = np.arange(R)
     chunk_size = chunk_size_for(out / "study", chunk_size)
     study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress)
+                      layout=layout, workers=workers, repair=repair, progress=progress, executor=executor)
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(NAMES))

@@ -157,20 +157,25 @@ def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None):
     return Path(cache) / f"{tag}-{key[:12]}"
 
 
-def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=LARGE_CHUNK, lanes=None, progress=False):
+def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=LARGE_CHUNK, lanes=None, progress=False,
+                 executor=None):
     """:func:`jaxpd.studies.runner.run_study` in a folder under ``cache`` named by ``tag`` and a hash of the
-    arguments and of the physics code (``cache=None``: nothing on disk)."""
+    arguments and of the physics code (``cache=None``: nothing on disk); ``executor`` (a Dask
+    client) computes its chunks on a cluster (the folder is the same: the numbers are)."""
     out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes)
-    return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress)
+    return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress,
+                     executor=executor)
 
 
 def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=8, settings: Settings = Settings(),
                 cache=None, *, d: float = 0.5, delta_fixed: float = 1.08, beta_fixed: float = 0.5,
-                chunk_size: int = LARGE_CHUNK, lanes: int | None = None, progress: bool = False) -> AlphaSweep:
+                chunk_size: int = LARGE_CHUNK, lanes: int | None = None, progress: bool = False,
+                executor=None) -> AlphaSweep:
     """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``) and each of
     ``betas`` (at ``δ = delta_fixed``), with the noise of ``seeds`` (a count: seeds ``0 … R−1``, or
     a list) and dying fraction ``d``. ``cache`` (a folder, or ``None`` for nothing on disk) keeps
-    the study's chunks; rerunning with the same arguments recomputes nothing."""
+    the study's chunks; rerunning with the same arguments recomputes nothing. ``executor`` (a Dask
+    client) computes them on a cluster."""
     alphas, deltas, betas = _values("alphas", alphas), _values("deltas", deltas), _values("betas", betas)
     seeds = _seeds(seeds)
     check_fraction(d)
@@ -181,7 +186,7 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
     samples, inverse = np.unique(rows, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     t0 = time.perf_counter()
-    study = cached_study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress)
+    study = cached_study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress, executor)
     g, status = study.data["g"][:, inverse], study.data["status"][:, inverse]
     n_a = len(alphas)
     delta_curves = {float(dl): _curve(alphas, g[:, i * n_a:(i + 1) * n_a], status[:, i * n_a:(i + 1) * n_a])
@@ -197,7 +202,7 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
 
 def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Settings(), cache=None, *,
                 delta: float = 1.08, beta: float = 0.5, chunk_size: int = LARGE_CHUNK, lanes: int | None = None,
-                progress: bool = False) -> DeathSweep:
+                progress: bool = False, executor=None) -> DeathSweep:
     """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
     at ``delta``, ``beta``; one ``run_study`` per ``d`` (the noise depends on ``d``)."""
     ds, alphas = _values("ds", ds), _values("alphas", alphas)
@@ -212,7 +217,7 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     g, status, n_chunks, computed = [], [], 0, 0
     for d in ds:
         study = cached_study(samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes,
-                       progress)
+                             progress, executor)
         g.append(study.data["g"])
         status.append(study.data["status"])
         n_chunks += study.n_chunks
