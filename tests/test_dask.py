@@ -172,3 +172,17 @@ def test_a_closed_client_is_refused_before_any_work(tmp_path):
     with pytest.raises(StudyError, match="not connected"):
         run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=c)
     assert not (tmp_path / "s").exists()
+
+
+def test_jaxpd_sobol_on_a_local_cluster_gives_the_local_numbers(tmp_path, capsys):
+    from jaxpd.cli import main
+
+    args = ["sobol", "--N", "2", "--R", "2", "--rings", "1", "--chunk-size", "6"]
+    assert main([*args, "--out", str(tmp_path / "local")]) == 0
+    assert main([*args, "--cluster", "local", "--workers", "2", "--out", str(tmp_path / "dask")]) == 0
+    with np.load(tmp_path / "local" / "g.npz") as a, np.load(tmp_path / "dask" / "g.npz") as b:
+        assert a["g"].tobytes() == b["g"].tobytes() and a["status"].tobytes() == b["status"].tobytes()
+    import json
+
+    record = json.loads((tmp_path / "dask" / "study" / "study.json").read_text())
+    assert record["executor"]["kind"] == "dask" and len(record["executor"]["workers"]) == 2

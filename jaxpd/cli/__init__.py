@@ -57,12 +57,14 @@ def _layout_args(p):
     p.add_argument("--layout", choices=("cores", "queue"), default=None,
                    help="cores: one lean loop per job on every CPU core (default on a CPU); queue: one wide "
                         "while loop of --lanes lanes per device (default on an accelerator)")
-    p.add_argument("--workers", type=int, default=None, help="layout cores: host threads (default: one per core)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="layout cores: host threads (default: one per core); with --cluster local: worker processes")
     p.add_argument("--lanes", type=int, default=None, help="layout queue: worker lanes per device (picks that layout)")
 
 
 def _parser():
     from ..model.params import Params
+    from .cluster import cluster_args
     from ..studies.runner import CHUNK
 
     parser = argparse.ArgumentParser(prog="jaxpd", description=DESCRIPTION, epilog=EPILOG,
@@ -101,6 +103,7 @@ def _parser():
                    help="output folder (resumes if rerun; default out/sobol, with --emulator out/sobol_emulated, "
                         "adaptive out/sobol_adaptive)")
     _settings_args(p)
+    cluster_args(p, workers=False)
     _sweep_parser(sub)
     _animate_parser(sub)
 
@@ -123,6 +126,7 @@ def _parser():
     p.add_argument("--design", type=int, default=64, help="with --joint: simulated (δ, α, β) points (default 64)")
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder")
     _settings_args(p)
+    cluster_args(p)
     return parser
 
 
@@ -136,6 +140,8 @@ def _folder_args(p, out: str, holds: str, figures: str):
 
 
 def _sweep_parser(sub):
+    from .cluster import cluster_args
+
     p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against d)")
     p.add_argument("--figure", choices=("5", "6", "all"), default="all", help="which sweep to run (default all)")
     p.add_argument("--seeds", type=int, default=4, help="seeds per point (default 4; the paper used 200)")
@@ -154,6 +160,7 @@ def _sweep_parser(sub):
     p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
     p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
     _folder_args(p, "out/sweep", "sweep.json, PNGs", "the PNGs")
+    cluster_args(p)
     p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
 
 
@@ -188,8 +195,11 @@ def _run(args) -> int:
     from ..checks import ParameterError
     from ..studies.runner import StudyError
 
+    from .cluster import closing
+
     try:
-        return COMMANDS[args.command](args)
+        with closing(args):  # a cluster the command starts is closed when it ends
+            return COMMANDS[args.command](args)
     except (ParameterError, StudyError) as exc:
         print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from .cluster import check as check_cluster, chunk_threads, connect
 from .checks import _settings, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv
 from .sobol import cmd_sobol
 
@@ -90,6 +91,7 @@ def cmd_sweep(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.packing import n_cells_for_rings
 
+    check_cluster(args)
     settings = _settings(args)
     _integer(args, "seeds", 1)
     _integer(args, "seed-start", 0)
@@ -124,11 +126,12 @@ def cmd_sweep(args) -> int:
                                              np.full(len(fig6_alphas), args.fig6_beta))))
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+    executor = connect(args)
     figures = _out(args.figures, "figures") if args.figures else None
     cache = _out(args.cache, "cache") if args.cache else None
     out = _out(args.out)
     cache, figures = cache or out / "cache", figures or out
-    common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
+    common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
     record = {"size": {"rings": settings.rings, "seeds": seeds},
               "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
                            "dtype": settings.dtype, "capacity": settings.capacity},
@@ -217,6 +220,7 @@ def cmd_calibrate(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.packing import n_cells_for_rings
 
+    check_cluster(args)
     settings = _settings(args)
     if args.csv is not None:
         observed, d = _read_csv(args.csv)
@@ -240,12 +244,14 @@ def cmd_calibrate(args) -> int:
         except ParameterError as exc:
             raise ParameterError(f"--{exc}" if str(exc).startswith(("observed-", "design")) else str(exc)) from None
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    executor = connect(args)
     _out(args.out)
     print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
           f"of {settings.rings} rings (surrogate)")
     fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method="surrogate", seeds=args.seeds,
                     settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes, posterior=args.posterior,
-                    observed_se=args.observed_se, observed_n=args.observed_n, joint=args.joint, design=args.design)
+                    observed_se=args.observed_se, observed_n=args.observed_n, joint=args.joint, design=args.design,
+                    executor=executor)
     record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
               "method": fit.method, "converged": fit.converged, "message": fit.message, "delta": args.delta, "beta": args.beta,
               "observed": {"d": np.asarray(d), "g": np.asarray(observed)}, "seeds": args.seeds,

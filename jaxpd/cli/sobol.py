@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..checks import is_power_of_two
+from .cluster import check as check_cluster, chunk_threads, connect
 from .checks import _check_memory, _integer, _layout_check, _out, _settings
 
 __all__ = ["cmd_sobol"]
@@ -18,6 +19,7 @@ def cmd_sobol(args) -> int:
     from ..model.packing import n_cells_for_rings
     from ..studies.runner import chunk_size_for, stored_chunk_size
 
+    check_cluster(args)
     adaptive = args.target_ci is not None or args.budget is not None or args.targets is not None
     if adaptive and args.emulator:
         raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
@@ -46,14 +48,15 @@ def cmd_sobol(args) -> int:
     if stored is not None and stored != args.chunk_size:
         raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
                              f"{stored}; leave --chunk-size out to resume it, or use a new --out")
+    executor = connect(args)
     _out(args.out)
     if args.emulator:
-        return _sobol_emulated(args, settings, n_samples)
+        return _sobol_emulated(args, settings, n_samples, executor)
     print(f"Sobol study: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
           f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
     study = sobol_study.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
-                      chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
-                      repair=args.repair)
+                      chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
+                      lanes=args.lanes, repair=args.repair, executor=executor)
     n_failed = study.record["n_failed"]
     by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
     failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
@@ -90,12 +93,13 @@ def _cmd_adaptive_sobol(args) -> int:
     if args.chunk_size is not None:
         _integer(args, "chunk-size", 1)
     _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    executor = connect(args)
     _out(args.out)
     print(f"adaptive Sobol study: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations of "
           f"{settings.rings} rings, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
     study = ad.run(H, budget, args.d, settings, args.out, N0=N0, R0=R0, targets=targets, sample_seed=args.sample_seed,
-                   chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
-                   repair=args.repair)
+                   chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
+                   lanes=args.lanes, repair=args.repair, executor=executor)
     rec, last = study.record, study.record["steps"][-1]
     if last["undefined"]:
         print(f"jaxpd sobol: error: the Sobol indices are undefined: {last['undefined']}", file=sys.stderr)
@@ -114,7 +118,7 @@ def _cmd_adaptive_sobol(args) -> int:
     return 0
 
 
-def _sobol_emulated(args, settings, n_samples) -> int:
+def _sobol_emulated(args, settings, n_samples, executor) -> int:
     from ..inference import emulated_sobol as es
     from ..studies import sobol
     from ..checks import ParameterError
@@ -123,8 +127,8 @@ def _sobol_emulated(args, settings, n_samples) -> int:
           f"simulations of {settings.rings} rings, emulated on N = {args.N_eval}; checkpoints in {args.out}")
     try:
         rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
-                     chunk_size=args.chunk_size, layout=args.layout, workers=args.workers, lanes=args.lanes,
-                     repair=args.repair)
+                     chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
+                     lanes=args.lanes, repair=args.repair, executor=executor)
     except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
         print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
         return 3

@@ -76,8 +76,9 @@ def compute_chunk(params, noise, settings, positions, layout: str, lanes=None, w
 
 
 def threads_per_task() -> int:
-    """Host threads of one chunk: this process's cores, shared among the tasks a Dask worker
-    runs at once (its ``--nthreads``); all of them outside a Dask worker."""
+    """Host threads of one chunk: this process's cores (or the worker's resource ``cores``, as
+    ``dask worker --resources cores=C`` declares it), shared among the tasks a Dask worker runs at
+    once (its ``--nthreads``); all of them outside a Dask worker."""
     import sys
 
     cores = default_workers()
@@ -85,7 +86,9 @@ def threads_per_task() -> int:
         try:
             from distributed import get_worker
 
-            return max(1, cores // max(1, int(get_worker().state.nthreads)))
+            state = get_worker().state
+            cores = int(state.total_resources.get("cores", cores))
+            return max(1, cores // max(1, int(state.nthreads)))
         except (ValueError, AttributeError):  # not in a Dask worker
             pass
     return cores

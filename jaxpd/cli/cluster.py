@@ -1,0 +1,202 @@
+"""Where the study commands (``jaxpd sobol``, ``jaxpd sweep``, ``jaxpd calibrate``) run their
+simulations: this machine's cores (the default), or a Dask cluster
+(:func:`jaxpd.studies.runner.run_study` with an executor, docs/cluster.md):
+
+* ``--scheduler ADDRESS`` / ``--scheduler-file FILE``: an existing cluster (``dask scheduler``
+  and ``dask worker`` processes, dask-mpi);
+* ``--cluster local --workers N``: ``N`` worker processes on this machine, its cores shared
+  among them;
+* ``--cluster slurm --jobs N --cores C --memory M --walltime T [--queue Q]``: ``N`` batch jobs of
+  dask-jobqueue's ``SLURMCluster``, one worker process of ``C`` threads each, which retires a
+  little before its wall time (``--lifetime``) and is replaced by a new job.
+
+:func:`check` refuses bad or incomplete flags, and flags without Dask installed, before any
+work; :func:`connect` connects (refusing a scheduler it cannot reach) just before the command's
+first output, and the command closes what it started when it ends (:func:`closing`)."""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from pathlib import Path
+
+from ..checks import ParameterError
+
+__all__ = ["cluster_args", "check", "connect", "closing", "chunk_threads", "walltime_seconds", "lifetime",
+           "CONNECT_TIMEOUT"]
+
+CONNECT_TIMEOUT = 10.0
+"""Seconds to reach a scheduler before the command refuses it."""
+
+INSTALL = "pip install 'jaxpd[dask]'"
+
+
+def cluster_args(p, workers: bool = True) -> None:
+    """The cluster options of a study command (``workers``: add ``--workers``, which ``jaxpd
+    sobol`` already has for its threads)."""
+    g = p.add_argument_group("cluster", f"run the simulations on a Dask cluster (needs {INSTALL}); the default is "
+                                        "this machine's cores. See docs/cluster.md")
+    g.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="address of a running Dask scheduler, e.g. tcp://head-node:8786 (dask scheduler + dask worker)")
+    g.add_argument("--scheduler-file", type=Path, metavar="FILE", default=None,
+                   help="the scheduler's JSON file (dask scheduler --scheduler-file FILE, dask-mpi)")
+    g.add_argument("--cluster", choices=("local", "slurm"), default=None,
+                   help="start a cluster: local (--workers processes on this machine) or slurm (--jobs batch jobs)")
+    if workers:
+        g.add_argument("--workers", type=int, default=None,
+                       help="--cluster local: worker processes (default one per core)")
+    g.add_argument("--jobs", type=int, default=None, help="--cluster slurm: batch jobs, one worker (node) each")
+    g.add_argument("--cores", type=int, default=None, help="--cluster slurm: cores per job (one thread each)")
+    g.add_argument("--memory", default=None, help="--cluster slurm: memory per job, e.g. 64GB")
+    g.add_argument("--walltime", default=None, help="--cluster slurm: wall time per job, [D-]HH:MM:SS")
+    g.add_argument("--queue", default=None, help="--cluster slurm: partition (default the site's)")
+
+
+def walltime_seconds(text: str) -> int:
+    """Seconds of a SLURM wall time ``[D-]HH:MM:SS``; ParameterError otherwise."""
+    m = re.fullmatch(r"(?:(\d+)-)?(\d{1,3}):(\d{2}):(\d{2})", str(text).strip())
+    if not m or int(m.group(3)) >= 60 or int(m.group(4)) >= 60:
+        raise ParameterError(f"--walltime must be [D-]HH:MM:SS (SLURM's format, e.g. 04:00:00), got {text!r}")
+    days, hours, minutes, seconds = (int(g or 0) for g in m.groups())
+    total = ((days * 24 + hours) * 60 + minutes) * 60 + seconds
+    if total < 300:
+        raise ParameterError(f"--walltime must be at least 5 minutes, got {text!r}")
+    return total
+
+
+def lifetime(walltime: int) -> int:
+    """A worker's ``--lifetime`` in seconds: a little under its job's wall time (5 %, at least 2
+    minutes), so it hands its work back and retires before SLURM kills the job."""
+    return max(60, walltime - max(120, walltime // 20))
+
+
+def _given(args) -> list[str]:
+    names = [("scheduler", "--scheduler"), ("scheduler_file", "--scheduler-file"), ("cluster", "--cluster")]
+    return [flag for attr, flag in names if getattr(args, attr, None) is not None]
+
+
+def _slurm_only(args) -> list[str]:
+    return [f"--{n}" for n in ("jobs", "cores", "memory", "walltime", "queue") if getattr(args, n, None) is not None]
+
+
+def check(args) -> None:
+    """Refuse, before any work, cluster flags that conflict, are incomplete or malformed, or
+    that need Dask when it is not installed (one line saying how to install it)."""
+    given = _given(args)
+    slurm = _slurm_only(args)
+    workers = getattr(args, "workers", None)
+    if not given:
+        if slurm:
+            raise ParameterError(f"{', '.join(slurm)} belong to --cluster slurm; add it or leave them out")
+        if workers is not None and getattr(args, "command", None) != "sobol":
+            raise ParameterError("--workers counts the worker processes of --cluster local; add it or leave "
+                                 "--workers out")
+        return
+    if len(given) > 1:
+        raise ParameterError(f"{' and '.join(given)} are two ways to find a cluster; give one of them")
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ParameterError(f"{given[0]} needs Dask, which is not installed: {INSTALL}") from None
+    if args.cluster != "slurm" and slurm:
+        raise ParameterError(f"{', '.join(slurm)} belong to --cluster slurm, not {given[0]}")
+    if args.cluster == "slurm":
+        try:
+            import dask_jobqueue  # noqa: F401
+        except ImportError:
+            raise ParameterError(f"--cluster slurm needs dask-jobqueue, which is not installed: {INSTALL}") from None
+        missing = [f"--{n}" for n in ("jobs", "cores", "memory", "walltime") if getattr(args, n) is None]
+        if missing:
+            raise ParameterError(f"--cluster slurm needs {', '.join(missing)} (e.g. --jobs 4 --cores 32 --memory 64GB "
+                                 "--walltime 04:00:00)")
+        for name in ("jobs", "cores"):
+            if not isinstance(getattr(args, name), int) or getattr(args, name) < 1:
+                raise ParameterError(f"--{name} must be an integer >= 1, got {getattr(args, name)}")
+        from dask.utils import parse_bytes
+
+        try:
+            if parse_bytes(args.memory) <= 0:
+                raise ValueError
+        except (ValueError, TypeError):
+            raise ParameterError(f"--memory must be an amount like 64GB or 500MiB, got {args.memory!r}") from None
+        walltime_seconds(args.walltime)
+    if args.scheduler_file is not None and not Path(args.scheduler_file).is_file():
+        raise ParameterError(f"--scheduler-file {args.scheduler_file} is not a file (the scheduler writes it: "
+                             "dask scheduler --scheduler-file FILE)")
+    if workers is not None and args.cluster != "local":
+        raise ParameterError(f"--workers belongs to --cluster local; with {given[0]} each worker sizes its own threads")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise ParameterError(f"--workers must be an integer >= 1, got {workers}")
+
+
+@contextlib.contextmanager
+def closing(args):
+    """Around a command: whatever :func:`connect` starts for it is closed when it ends."""
+    with contextlib.ExitStack() as stack:
+        args._cluster_stack = stack
+        yield
+
+
+def chunk_threads(args):
+    """The ``workers`` (host threads) a study command passes on: ``--workers`` on this machine;
+    ``None`` on a cluster, where each worker sizes its own (there ``--workers`` counts processes)."""
+    return None if _given(args) else getattr(args, "workers", None)
+
+
+def connect(args):
+    """The Dask client of the cluster the flags ask for (``None``: this machine), connected and
+    with workers on their way; a scheduler that cannot be reached is refused here."""
+    if not _given(args):
+        return None
+    import distributed
+
+    stack = getattr(args, "_cluster_stack", None) or contextlib.ExitStack()
+    try:
+        if args.cluster == "local":
+            client = _local(distributed, args, stack)
+        elif args.cluster == "slurm":
+            client = _slurm(args, stack)
+        else:
+            where = (f"--scheduler {args.scheduler}" if args.scheduler is not None
+                     else f"--scheduler-file {args.scheduler_file}")
+            try:
+                if args.scheduler is not None:
+                    client = distributed.Client(args.scheduler, timeout=CONNECT_TIMEOUT)
+                else:
+                    client = distributed.Client(scheduler_file=str(args.scheduler_file), timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError, ValueError) as exc:
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ParameterError(f"{where}: cannot reach the Dask scheduler within {CONNECT_TIMEOUT:g} s ({reason}); "
+                                     "check the address, or start one with 'dask scheduler'") from None
+            stack.callback(client.close)
+    except ParameterError:
+        stack.close()
+        raise
+    return client
+
+
+def _local(distributed, args, stack):
+    from ..solve.driver import default_workers
+
+    cores = default_workers()
+    n = args.workers or cores
+    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       resources={"cores": max(1, cores // n)})
+    stack.callback(cluster.close)
+    client = distributed.Client(cluster)
+    stack.callback(client.close)
+    return client
+
+
+def _slurm(args, stack):
+    import distributed
+    from dask_jobqueue import SLURMCluster
+
+    wall = walltime_seconds(args.walltime)
+    cluster = SLURMCluster(cores=args.cores, processes=1, memory=args.memory, walltime=args.walltime, queue=args.queue,
+                           worker_extra_args=["--lifetime", f"{lifetime(wall)}s", "--lifetime-stagger", "60s"])
+    stack.callback(cluster.close)
+    cluster.adapt(minimum_jobs=args.jobs, maximum_jobs=args.jobs)  # a job that ends is replaced
+    client = distributed.Client(cluster)
+    stack.callback(client.close)
+    return client

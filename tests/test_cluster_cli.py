@@ -1,0 +1,69 @@
+"""The cluster flags of the study commands (jaxpd.cli.cluster) refuse, before any work and
+without creating the output folder, what cannot run: Dask not installed, flags that conflict or
+are incomplete, a wall time SLURM would not take, a scheduler that cannot be reached."""
+
+import sys
+
+import pytest
+
+from jaxpd.cli import cluster, main
+
+STUDIES = {"sobol": ["sobol", "--N", "2", "--R", "2", "--rings", "1"],
+           "sweep": ["sweep", "--seeds", "1", "--rings", "1", "--figure", "5"],
+           "calibrate": ["calibrate", "--observed-g", "-0.2", "--rings", "1", "--seeds", "2", "--grid", "6"]}
+
+
+def _refused(tmp_path, capsys, argv, *words):
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    for word in words:
+        assert word in err, err
+    assert not out.exists()
+    return err
+
+
+@pytest.mark.parametrize("command", sorted(STUDIES))
+@pytest.mark.parametrize("flags", [["--scheduler", "tcp://127.0.0.1:1"], ["--cluster", "local"],
+                                   ["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "8GB",
+                                    "--walltime", "01:00:00"]], ids=["scheduler", "local", "slurm"])
+def test_without_dask_the_flags_say_how_to_install_it(command, flags, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
+    monkeypatch.setitem(sys.modules, "dask_jobqueue", None)
+    _refused(tmp_path, capsys, [*STUDIES[command], *flags], "pip install 'jaxpd[dask]'", flags[0])
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--scheduler", "tcp://a:1", "--cluster", "local"], ["two ways to find a cluster"]),
+    (["--jobs", "2"], ["--jobs", "--cluster slurm"]),
+    (["--cluster", "slurm", "--jobs", "2"], ["--cluster slurm", "needs"]),
+    (["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "8GB", "--walltime", "1h"], ["--walltime"]),
+    (["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "lots", "--walltime", "01:00:00"],
+     ["--memory"]),
+    (["--scheduler-file", "no-such-file.json"], ["--scheduler-file", "not a file"]),
+])
+def test_conflicting_or_incomplete_flags_are_refused(flags, words, tmp_path, capsys):
+    pytest.importorskip("distributed", reason="these refusals come after the check that Dask is installed")
+    pytest.importorskip("dask_jobqueue", reason="these refusals come after the check that dask-jobqueue is installed")
+    _refused(tmp_path, capsys, [*STUDIES["sobol"], *flags], *words)
+
+
+def test_workers_without_a_local_cluster_is_refused_where_it_counts_processes(tmp_path, capsys):
+    _refused(tmp_path, capsys, [*STUDIES["sweep"], "--workers", "2"], "--workers", "--cluster local")
+
+
+def test_an_unreachable_scheduler_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed", reason="Dask (distributed) is not installed")
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 2.0)
+    _refused(tmp_path, capsys, [*STUDIES["sobol"], "--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler",
+             "tcp://127.0.0.1:1")
+
+
+def test_walltime_and_lifetime():
+    assert cluster.walltime_seconds("01:00:00") == 3600
+    assert cluster.walltime_seconds("2-00:00:00") == 2 * 86400
+    assert cluster.walltime_seconds("00:30:00") == 1800
+    with pytest.raises(Exception, match="walltime"):
+        cluster.walltime_seconds("30:00")
+    assert 3600 - 300 < cluster.lifetime(3600) < 3600 and cluster.lifetime(86400) == 86400 - 4320
