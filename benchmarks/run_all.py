@@ -54,6 +54,7 @@ BENCHMARKS = {
                           ("emulator.json", "emulator.png"), 5),
     "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
                                 ("adaptive_sobol.json", "adaptive_sobol.png"), 120),
+    "dask_overhead": Benchmark("dask_overhead.py", ("--out", f"{R}/dask_overhead.json"), ("dask_overhead.json",), 4),
     "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
                            15),
 }
