@@ -62,6 +62,7 @@ nav:
       - Figures: figures.md
       - Derivatives and calibration: calibration.md
       - Posterior: posterior.md
+  - On a cluster: cluster.md
   - Development: development.md
   - API reference:
       - jaxpd: api/index.md
