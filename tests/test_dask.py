@@ -174,15 +174,17 @@ def test_a_closed_client_is_refused_before_any_work(tmp_path):
     assert not (tmp_path / "s").exists()
 
 
-def test_jaxpd_sobol_on_a_local_cluster_gives_the_local_numbers(tmp_path, capsys):
+def test_jaxpd_sobol_with_scheduler_gives_the_local_numbers(client, reference, tmp_path, capsys):
     from jaxpd.cli import main
 
-    args = ["sobol", "--N", "2", "--R", "2", "--rings", "1", "--chunk-size", "6"]
+    args = ["sobol", "--N", "2", "--R", "2", "--rings", "2", "--chunk-size", str(CHUNK)]  # the study above
     assert main([*args, "--out", str(tmp_path / "local")]) == 0
-    assert main([*args, "--cluster", "local", "--workers", "2", "--out", str(tmp_path / "dask")]) == 0
+    assert main([*args, "--scheduler", client.scheduler.address, "--out", str(tmp_path / "dask")]) == 0
     with np.load(tmp_path / "local" / "g.npz") as a, np.load(tmp_path / "dask" / "g.npz") as b:
         assert a["g"].tobytes() == b["g"].tobytes() and a["status"].tobytes() == b["status"].tobytes()
+        assert a["g"].tobytes() == np.asarray(reference.data["g"]).tobytes()
     import json
 
     record = json.loads((tmp_path / "dask" / "study" / "study.json").read_text())
-    assert record["executor"]["kind"] == "dask" and len(record["executor"]["workers"]) == 2
+    assert record["executor"]["kind"] == "dask" and record["executor"]["scheduler"] == client.scheduler.address
+    assert client.status == "running"  # the command closed its own client, not the cluster
