@@ -67,3 +67,14 @@ def test_walltime_and_lifetime():
     with pytest.raises(Exception, match="walltime"):
         cluster.walltime_seconds("30:00")
     assert 3600 - 300 < cluster.lifetime(3600) < 3600 and cluster.lifetime(86400) == 86400 - 4320
+
+
+def test_the_slurm_job_script_asks_for_what_the_flags_say(capsys):
+    pytest.importorskip("dask_jobqueue", reason="dask-jobqueue is not installed")
+    import argparse
+
+    args = argparse.Namespace(cores=8, memory="16GB", walltime="01:00:00", queue="short")
+    with cluster.slurm_cluster(args) as slurm:  # no job is submitted
+        script = slurm.job_script()
+    assert "#SBATCH -t 01:00:00" in script and "#SBATCH -p short" in script and "--nthreads 8" in script
+    assert f"--lifetime {cluster.lifetime(3600)}s" in script

@@ -124,6 +124,10 @@ def test_a_thread_pool_is_an_executor_too(reference, tmp_path):
         r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=pool)
     _same(r, reference)
     assert r.executor["kind"] == "ThreadPoolExecutor"
+    from jaxpd import ParameterError
+
+    with pytest.raises(ParameterError, match="window"):
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, None, chunk_size=CHUNK, progress=False, executor=pool, window=0)
 
 
 class _Killed(distributed.KilledWorker):

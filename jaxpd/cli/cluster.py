@@ -23,7 +23,7 @@ from pathlib import Path
 from ..checks import ParameterError
 
 __all__ = ["cluster_args", "check", "connect", "closing", "chunk_threads", "walltime_seconds", "lifetime",
-           "CONNECT_TIMEOUT"]
+           "slurm_cluster", "CONNECT_TIMEOUT"]
 
 CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler before the command refuses it."""
@@ -188,13 +188,20 @@ def _local(distributed, args, stack):
     return client
 
 
-def _slurm(args, stack):
-    import distributed
+def slurm_cluster(args):
+    """dask-jobqueue's ``SLURMCluster`` of the flags, no job submitted yet: one worker process of
+    ``--cores`` threads per job, retiring :func:`lifetime` seconds into its wall time."""
     from dask_jobqueue import SLURMCluster
 
     wall = walltime_seconds(args.walltime)
-    cluster = SLURMCluster(cores=args.cores, processes=1, memory=args.memory, walltime=args.walltime, queue=args.queue,
-                           worker_extra_args=["--lifetime", f"{lifetime(wall)}s", "--lifetime-stagger", "60s"])
+    return SLURMCluster(cores=args.cores, processes=1, memory=args.memory, walltime=args.walltime, queue=args.queue,
+                        worker_extra_args=["--lifetime", f"{lifetime(wall)}s", "--lifetime-stagger", "60s"])
+
+
+def _slurm(args, stack):
+    import distributed
+
+    cluster = slurm_cluster(args)
     stack.callback(cluster.close)
     cluster.adapt(minimum_jobs=args.jobs, maximum_jobs=args.jobs)  # a job that ends is replaced
     client = distributed.Client(cluster)

@@ -7,8 +7,9 @@ One task is one chunk: :func:`compute_chunk`, a pure top-level function of pickl
 which returns the arrays of :data:`FIELDS` of its simulations. The driver
 (:func:`jaxpd.studies.runner.run_study`) is the only process that writes: it checks, checksums
 and writes each chunk as it comes back, so the workers need no shared filesystem. The local
-run computes the same function in-process, so a chunk's numbers do not depend on where it ran
-(the cores layout gives the same numbers for any number of threads).
+run makes the same :func:`jaxpd.solve.driver.run_jobs` call on the same jobs in-process, so a
+chunk's numbers do not depend on where it ran (the cores layout gives the same numbers for any
+number of threads; the queue layout runs on the worker's first device, as one device locally).
 
 :func:`run_chunks` keeps a bounded window of chunks in flight. A worker that is lost or killed
 is the scheduler's to handle (Dask recomputes its tasks elsewhere); a chunk Dask gives up on
@@ -59,7 +60,9 @@ class ExecutorError(RuntimeError):
 def compute_chunk(params, noise, settings, positions, layout: str, lanes=None, workers=None, devices=None) -> dict:
     """The simulations of one chunk (:func:`jaxpd.solve.driver.run_jobs` on ``params`` (J,) and
     ``noise`` (J, N)): ``{"arrays": {field: (J, …)}, "lane_utilisation", "seconds", "host", "pid"}``.
-    Runs wherever the executor puts it; importing this module (jaxpd) turns on float64 first."""
+    Runs wherever the executor puts it; importing this module (jaxpd) turns on float64 first.
+    The queue layout runs on ``devices``, default the first device of the process (one worker
+    per device)."""
     import jax
 
     if not jax.config.jax_enable_x64:
@@ -67,6 +70,8 @@ def compute_chunk(params, noise, settings, positions, layout: str, lanes=None, w
                             "the model needs it (import jaxpd turns it on)")
     if workers is None and layout == "cores":
         workers = threads_per_task()
+    if devices is None and layout == "queue":
+        devices = jax.local_devices()[:1]
     t0 = time.perf_counter()
     batch = run_jobs(params, noise, settings, positions, lanes=lanes, devices=devices, layout=layout,
                      workers=workers)

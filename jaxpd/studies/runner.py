@@ -216,6 +216,8 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     if executor is not None:
         from .executors import ExecutorError, prepare
 
+        if window is not None and (not is_integer(window) or window < 1):
+            raise ParameterError(f"window must be an integer >= 1 (chunks in flight), got {window!r}")
         if process_count > 1:
             raise ParameterError("an executor spreads the chunks over its workers itself: run one driver process, "
                                  f"not {process_count}")
