@@ -245,12 +245,13 @@ def _hyper(gp: GP, design: Design = TABLE1) -> dict:
 def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol_emulated", *,
         sample_seed: int = 0, N_eval: int = 4096, n_draws: int = 16, kernel: str = "matern52",
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True, design: Design = TABLE1) -> dict:
+        lanes: int | None = None, repair: bool = False, progress: bool = True, design: Design = TABLE1,
+        executor=None) -> dict:
     """Simulate the training design ``design.sample(train_N, sample_seed)`` (Table 1's by
     default) × seeds ``0 … R − 1`` through :func:`jaxpd.studies.runner.run_study` (checkpoints in
-    ``out/study``, resumable), compute :func:`emulated_indices` of every output of the design (one
-    set of emulators per output; an output that does not vary is reported as constant) and write
-    ``out/g.npz`` and ``out/emulated.json``: the first output's record at the top, as before, and
+    ``out/study``, resumable; on ``executor``, a Dask client, when given), compute
+    :func:`emulated_indices` of every output of the design (one set of emulators per output; an
+    output that does not vary is reported as constant) and write ``out/g.npz`` and ``out/emulated.json``: the first output's record at the top, as before, and
     every output's under ``outputs``. Returns the record."""
     from ..io import write_json, write_npz
     from ..model.packing import n_cells_for_rings
@@ -265,7 +266,8 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
     d = design.fixed_values().get("d", d)
     chunk_size = chunk_size_for(out / "study", chunk_size)
     study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress, design=design)
+                      layout=layout, workers=workers, repair=repair, progress=progress, design=design,
+                      executor=executor)
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
     n_cells = n_cells_for_rings(settings.rings)
     counts = design.dying_counts(samples, d, n_cells) if "survivors" in design.outputs else None

@@ -127,7 +127,7 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
     before = _chunks_on_disk(folder)
     res = run_study(rows, np.arange(*seeds), d, settings, folder, chunk_size=chunk, layout=opts["layout"],
                     workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"],
-                    design=design)
+                    design=design, executor=opts["executor"])
     computed = sum(min(chunk, n_jobs - k * chunk) for k in _chunks_on_disk(folder) - before)
     ledger = folder / "block.json"
     try:
@@ -199,7 +199,7 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
         N0: int = 16, R0: int = 2, targets=TARGETS, sample_seed: int = 0, conf_level: float = 0.95,
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
         lanes: int | None = None, repair: bool = False, progress: bool = True, log=print,
-        design: Design = TABLE1) -> AdaptiveStudy:
+        design: Design = TABLE1, executor=None) -> AdaptiveStudy:
     """Grow the design from ``(N0, R0)`` (seeds ``0 … R − 1``, samples ``design.sample(N,
     sample_seed)``, Table 1's by default; death fraction ``d`` unless the design varies or fixes
     it) until every index of ``targets`` of every output of the design that varies has a
@@ -211,7 +211,8 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     ``design``) is rewritten atomically after every step and ``out/adaptive.png`` drawn from it.
     Every argument is checked before anything is simulated (:class:`jaxpd.ParameterError`);
     Ctrl-C raises :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on
-    disk. ``log`` receives one line per step (``None``: silent)."""
+    disk. ``log`` receives one line per step (``None``: silent). ``executor`` (a Dask client)
+    computes the blocks' chunks (:func:`jaxpd.studies.runner.run_study`)."""
     from ..checks import check_fraction
     from ..figures.sobol import plot_trajectory
     from ..io import write_json
@@ -224,7 +225,7 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     settings = settings.validate()
     out, rows = Path(out), design.D + 2
     opts = {"chunk_size": chunk_size, "layout": layout, "workers": workers, "lanes": lanes, "repair": repair,
-            "progress": progress}
+            "progress": progress, "executor": executor}
     record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0,
               "d": "varied" if "d" in design.names else d,
               "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": n_cells_for_rings(settings.rings),

@@ -7,13 +7,14 @@ atomically to ``out/chunks/chunk_XXXXX.npz`` with the study's fingerprint and a 
 arrays. Rerunning the same study skips finished chunks (so it resumes, and gives results
 bit-identical to an uninterrupted run: each chunk is the same computation either way).
 Process ``i`` of ``n`` (``jax.process_index()`` / ``jax.process_count()`` after
-``jax.distributed.initialize``) computes chunks ``k ≡ i (mod n)`` into the same folder.
+``jax.distributed.initialize``) computes chunks ``k ≡ i (mod n)`` into the same folder. With an
+``executor`` (a Dask cluster, :mod:`jaxpd.studies.executors`) the chunks are computed by its
+workers and written here, by this process alone.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -25,11 +26,14 @@ from ..checks import ParameterError, is_integer
 from ..io import ChunkClaim, write_json, write_npz
 from ..model.packing import n_cells_for_rings
 from ..model.params import Settings
+from ..model.scene import Noise
 from ..model.status import MISSING
 from ..solve.batch import design_jobs, noises_for_seeds, params_from_samples
 from ..solve.driver import choose_layout, prepare_scene, run_jobs
 from .design import TABLE1, Design
+from .executors import FIELDS
 from .fingerprint import checksum, fingerprint
+from .progress import Progress
 
 __all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size", "chunk_size_for", "CHUNK", "LARGE_CHUNK",
            "FIELDS"]
@@ -41,10 +45,6 @@ at most that (the partial chunk is dropped)."""
 
 LARGE_CHUNK = 1024
 """Default chunk of :func:`run_study` itself and of the sweeps: many short simulations, few files."""
-
-# Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
-FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
-          "max_neighbours", "lane_iterations")
 
 
 class StudyError(RuntimeError):
@@ -68,7 +68,9 @@ class StudyResult(NamedTuple):
     this call; ``seconds`` of computing in this call; ``lane_utilisation`` useful over executed
     lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``, or ``"queue"`` with its
     lanes and devices: part of the fingerprint, since the queue's numbers depend on its width
-    by rounding, while the cores layout gives the same numbers for any number of workers)."""
+    by rounding, while the cores layout gives the same numbers for any number of workers);
+    ``executor`` what computed the chunks (:func:`jaxpd.studies.executors.describe`, with the
+    ``hosts`` and ``chunk_seconds`` of the chunks computed in this call), ``None`` locally."""
 
     data: dict
     complete: bool
@@ -77,6 +79,7 @@ class StudyResult(NamedTuple):
     seconds: float
     lane_utilisation: float
     layout: str = "cores"
+    executor: dict | None = None
 
 
 def study_key(samples, seeds, d: float, settings: Settings, positions, layout: str = "cores",
@@ -87,7 +90,7 @@ def study_key(samples, seeds, d: float, settings: Settings, positions, layout: s
     their fingerprints)."""
     parts = () if design.is_table1 else (design.key(),)
     return fingerprint(np.asarray(samples, np.float64), np.asarray(seeds, np.int64), np.asarray(positions, np.float64),
-                       float(d), settings, layout, *parts)
+                       float(d) if np.ndim(d) == 0 else np.asarray(d, np.float64), settings, layout, *parts)
 
 
 _REPAIR = "rerun with --repair (run_study(..., repair=True)) to recompute it, or delete it"
@@ -134,44 +137,14 @@ def _read_chunk(path: Path, study_fp: str, k: int, size: int) -> dict:
     return arrays
 
 
-class _Progress:
-    """The study's progress bar on stderr (tqdm): this process's simulations, rate and time
-    left, chunks in the postfix. Drawn from the first chunk this process computes, so a study
-    refused at its start (or found complete on disk) prints nothing."""
-
-    def __init__(self, total_sims: int, total_chunks: int, enabled: bool):
-        self.total, self.total_chunks, self.enabled, self.bar = total_sims, total_chunks, enabled, None
-
-    def skip(self, sims: int) -> None:
-        """Sims this process does not compute (on disk already, or another process's)."""
-        self.total -= sims
-        if self.bar is not None:
-            self.bar.total = max(self.total, self.bar.n)
-            self.bar.refresh()
-
-    def computed(self, sims: int, chunks_done: int) -> None:
-        if not self.enabled:
-            return
-        if self.bar is None:
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=max(self.total, sims), unit="sim", file=sys.stderr, dynamic_ncols=True,
-                            desc="study", smoothing=0.1)
-        self.bar.update(sims)
-        self.bar.set_postfix(chunks=f"{chunks_done}/{self.total_chunks}")
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
 def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
               chunk_size: int = LARGE_CHUNK, lanes: int | None = None, devices=None, layout: str | None = None,
               workers: int | None = None, progress: bool = True, repair: bool = False,
               process_index: int | None = None, process_count: int | None = None,
-              claim_timeout: float = 3600.0, design: Design = TABLE1) -> StudyResult:
+              claim_timeout: float = 3600.0, executor=None, window: int | None = None,
+              design: Design = TABLE1) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
-    (death fraction ``d``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
+    (death fraction ``d``; a list of them (D,) runs every one, leading axes ``[D, R, C]``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
     ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.solve.driver.run_jobs`.
 
@@ -185,10 +158,15 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     older than ``claim_timeout`` seconds), so together they compute every chunk once and each
     returns the whole study.
 
-    ``design`` (:class:`jaxpd.studies.design.Design`, default Table 1's) names the columns of
-    ``samples``: each varied model input takes its column, the others their fixed or default
-    values (``d`` for the death fraction); a design other than Table 1's enters the fingerprint
-    and ``study.json``."""
+    ``executor`` (a Dask ``distributed.Client`` or any ``concurrent.futures.Executor``) computes
+    the chunks instead, one task per chunk, at most ``window`` in flight
+    (:func:`jaxpd.studies.executors.run_chunks`); this process alone writes the chunks and
+    ``study.json`` (with the executor, its workers and hosts). The cores layout's numbers are the
+    local run's, bit for bit, so a study may be resumed locally or on an executor; ``devices`` are
+    then the workers' own (each runs the queue layout on its first device). ``design``
+    (:class:`jaxpd.studies.design.Design`, default Table 1's) names the columns of ``samples``
+    (the other inputs take their fixed or default values, ``d`` the death fraction); one other
+    than Table 1's enters the fingerprint."""
     samples = np.asarray(samples, dtype=float)
     if design.is_table1:
         params_from_samples(samples)  # validates the shape
@@ -201,21 +179,40 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     if not is_integer(chunk_size) or chunk_size < 1:
         raise ParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     n_cells = n_cells_for_rings(settings.rings) if positions is None else len(positions)
-    noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
+    if np.ndim(d) == 0:
+        noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
+    else:  # every death fraction with every seed: the noise rows d-major
+        each = [noises_for_seeds(seeds, n_cells, float(x), settings.packing, settings.material.r0) for x in d]
+        noises = Noise(*(None if v[0] is None else np.concatenate(v) for v in zip(*each)))
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
         positions = None
     jobs = design_jobs(samples, noises, names, fixed)  # every value checked here, before any work
-    n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(seeds)
+    n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(noises.omega)
     if process_index is None or process_count is None:
         import jax
 
         process_index, process_count = jax.process_index(), jax.process_count()
     layout = choose_layout(layout, lanes)
+    if executor is not None:
+        from .executors import ExecutorError, prepare
+
+        if window is not None and (not is_integer(window) or window < 1):
+            raise ParameterError(f"window must be an integer >= 1 (chunks in flight), got {window!r}")
+        if process_count > 1:
+            raise ParameterError("an executor spreads the chunks over its workers itself: run one driver process, "
+                                 f"not {process_count}")
+        if devices is not None:
+            raise ParameterError("devices are the workers' own with an executor (each runs the queue layout on its "
+                                 "first device): start one worker per device and leave devices out")
+        try:
+            described = prepare(executor)
+        except ExecutorError as exc:
+            raise StudyError(str(exc)) from None
     if layout == "queue":
         import jax
 
-        n_dev = len(jax.local_devices() if devices is None else devices)
+        n_dev = 1 if executor is not None else len(jax.local_devices() if devices is None else devices)
         layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
     else:
         layout_key = layout
@@ -251,7 +248,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         elif process_index == 0:
             write_json(manifest, record)
     data = {key: None for key in FIELDS}
-    bar = _Progress(n_jobs, n_chunks, progress)
+    bar = Progress(n_jobs, n_chunks, progress)
     computed, seconds, executed, useful, done_sims, done_chunks = 0, 0.0, 0.0, 0.0, 0, 0
     pieces = {}
     if out is not None:
@@ -322,8 +319,28 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             bar.skip(hi - lo)
         return True
 
-    mine = [k for k in range(n_chunks) if k % process_count == process_index]
-    for k in range(n_chunks):
+    if executor is not None:
+        from .executors import ChunkLost, run_remote
+
+        try:
+            described = run_remote(executor, described, window, chunk_size, n_jobs, load, out, study_fp, bar, pieces,
+                                   (jobs, settings, positions, layout, lanes, workers))
+        except KeyboardInterrupt:
+            bar.close()
+            done = sum(len(a["g"]) for a in pieces.values())
+            where = "" if out is None else f" in {out}"
+            raise StudyInterrupted(
+                f"interrupted: {len(pieces)} of {n_chunks} chunks ({done} of {n_jobs} simulations) are done{where}; "
+                "run the same command again to resume (finished chunks are not recomputed)") from None
+        except ChunkLost as exc:
+            bar.close()
+            raise StudyError(str(exc)) from None
+        computed, seconds = described["chunks_computed"], described["wall_seconds"]
+        executed, useful = described.pop("executed"), described.pop("useful")
+        if out is not None and computed:
+            write_json(out / "study.json", {**(old or record), "executor": described})
+    mine = [] if executor is not None else [k for k in range(n_chunks) if k % process_count == process_index]
+    for k in range(n_chunks if executor is None else 0):
         if k not in mine:
             lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
             path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
@@ -353,7 +370,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             full[...] = np.nan
         for k, arrays in pieces.items():
             full[k * chunk_size: k * chunk_size + len(arrays[key])] = arrays[key]
-        data[key] = full.reshape((len(seeds), n_samples) + template.shape[1:])
+        data[key] = full.reshape(np.shape(d) + (len(seeds), n_samples) + template.shape[1:])
     return StudyResult(data=data, complete=complete, n_chunks=n_chunks, computed_chunks=computed,
                        seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"),
-                       layout=layout_key)
+                       layout=layout_key, executor=described if executor is not None else None)

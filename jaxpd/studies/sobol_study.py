@@ -68,13 +68,14 @@ def _analyse(y, problem, label: str, undefined: list) -> tuple[dict | None, dict
 def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol", *, sample_seed: int = 0,
         chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
         lanes: int | None = None, repair: bool = False, progress: bool = True,
-        design: Design = TABLE1) -> SobolStudy:
+        design: Design = TABLE1, executor=None) -> SobolStudy:
     """The stochastic Sobol study of the paper: ``design.sample(N, sample_seed)`` (``C = N (D + 2)``
     samples; Table 1 by default: :func:`jaxpd.studies.design.sample`) × seeds ``0 … R − 1`` at death fraction ``d``
     (unless the design varies or fixes it), simulated by
     :func:`jaxpd.studies.runner.run_study` with checkpoints in ``out/study`` (rerunning resumes;
     ``chunk_size`` ``None`` keeps a begun study's own, else :data:`jaxpd.studies.runner.CHUNK`; ``layout``,
-    ``workers``, ``lanes``, ``repair``, ``progress`` as there), then Method 2 and Method 1 of every
+    ``workers``, ``lanes``, ``repair``, ``progress``, ``executor`` (a Dask client: the chunks on a
+    cluster) as there), then Method 2 and Method 1 of every
     output of the design (:mod:`jaxpd.studies.outputs`; one that does not vary is reported as
     constant instead).
 
@@ -98,7 +99,8 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     d = design.fixed_values().get("d", d)
     chunk_size = chunk_size_for(out / "study", chunk_size)
     study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress, design=design)
+                      layout=layout, workers=workers, repair=repair, progress=progress, design=design,
+                      executor=executor)
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     n_cells = n_cells_for_rings(settings.rings)
