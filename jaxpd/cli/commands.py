@@ -82,6 +82,7 @@ def cmd_simulate(args) -> int:
 def cmd_sweep(args) -> int:
     from .design_sweep import cmd_any_sweep, figure_mode
 
+    check_cluster(args)
     if not figure_mode(args):
         return cmd_any_sweep(args)
     from ..figures.plots import plot_fig5, plot_fig6
@@ -210,6 +211,7 @@ def cmd_animate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    check_cluster(args)
     if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
         from .design_posterior import cmd_design_posterior
 

@@ -9,6 +9,7 @@ import sys
 
 from ..checks import ParameterError
 from .checks import _check_memory, _out, _settings
+from .cluster import connect
 
 __all__ = ["cmd_design_posterior", "parse_observe"]
 
@@ -65,11 +66,12 @@ def cmd_design_posterior(args) -> int:
                 break
         raise ParameterError(text) from None
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    executor = connect(args)
     _out(args.out)
     print(f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
           f"{args.train_N} base samples × {args.seeds} seeds of {settings.rings} rings, then NUTS")
     post = design_posterior(design, observations, args.seeds, settings, args.out, lanes=args.lanes, progress=True,
-                            **sampler)
+                            executor=executor, **sampler)
     write_json(args.out / "posterior.json", post.record())
     for n in post.names:
         lo, hi = post.ci95[n]

@@ -6,6 +6,7 @@ folder is made."""
 from __future__ import annotations
 
 from .checks import _settings, _integer, _check_memory, _layout_check, _values_arg, _sweep_folders
+from .cluster import connect
 
 __all__ = ["FIGURE_ONLY", "ANY_ONLY", "figure_mode", "sweep_arguments", "cmd_any_sweep"]
 
@@ -104,9 +105,10 @@ def cmd_any_sweep(args) -> int:
     _layout_check(args)
     x, x_values, curves, curve_values, outputs, fixed = sweep_arguments(args)
     _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    executor = connect(args)
     seeds, out, cache, figures = _sweep_folders(args)
     s = sweep(x, x_values, curves, None if curves is None else curve_values, outputs, seeds, settings, cache,
-              fixed=fixed, chunk_size=args.chunk_size, lanes=args.lanes, progress=True)
+              fixed=fixed, chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
     record = {"size": {"rings": settings.rings, "seeds": seeds},
               "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
                            "dtype": settings.dtype, "capacity": settings.capacity},

@@ -119,11 +119,11 @@ def _output_table(outputs, data, samples, d, settings, design):
 
 def fit_design_emulator(design: Design, outputs, seeds, settings: Settings = Settings(), out=None, *, train_N: int = 16,
                         d: float | None = None, sample_seed: int = 0, kernel: str = "matern52", lanes=None,
-                        workers=None, progress: bool = False) -> DesignEmulator:
+                        workers=None, progress: bool = False, executor=None) -> DesignEmulator:
     """Simulate ``design.sample(train_N, sample_seed)`` × ``seeds`` (a count or a list) at the
     design's fixed values (``d``: the design's, else the argument, else 0.5) through
     :func:`jaxpd.studies.runner.run_study` (checkpoints under ``out/study``, resumable; ``None``
-    keeps nothing) and fit the GPs of the seed mean and seed spread of each of ``outputs``."""
+    keeps nothing; on ``executor``, a Dask client, when given) and fit the GPs of the seed mean and seed spread of each of ``outputs``."""
     from ..studies.runner import chunk_size_for, run_study
 
     outputs = tuple(outputs)
@@ -134,7 +134,7 @@ def fit_design_emulator(design: Design, outputs, seeds, settings: Settings = Set
     where = None if out is None else Path(out) / "study"
     chunk = {} if where is None else {"chunk_size": chunk_size_for(where)}
     study = run_study(samples, seeds, d, settings, where, lanes=lanes, workers=workers, progress=progress,
-                      design=design, **chunk)
+                      design=design, executor=executor, **chunk)
     per_seed = _output_table(outputs, study.data, samples, d, settings, design)
     return emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kernel)
 

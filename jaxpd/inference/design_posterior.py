@@ -273,7 +273,7 @@ def design_posterior(design: Design, observations, seeds, settings: Settings = S
                      train_N: int = 16, n_chains: int = 4, n_warmup: int = 500, n_samples: int = 1000, key=0,
                      observed_n: int = 1, d: float | None = None, sample_seed: int = 0, kernel: str = "matern52",
                      target_acceptance: float = 0.8, dense_mass: bool = False, lanes=None, workers=None,
-                     progress: bool = False) -> DesignPosterior:
+                     progress: bool = False, executor=None) -> DesignPosterior:
     """The posterior over ``design.names`` given ``observations`` (a list of ``(output, value[,
     se])``, all at the design's fixed values): every argument is checked first
     (:class:`jaxpd.checks.ParameterError` naming it), then :func:`fit_design_emulator` (the
@@ -284,7 +284,7 @@ def design_posterior(design: Design, observations, seeds, settings: Settings = S
                                      sample_seed=sample_seed, kernel=kernel, target_acceptance=target_acceptance)
     emulator = fit_design_emulator(design, outputs, seeds, settings, out, train_N=train_N, d=d,
                                    sample_seed=sample_seed, kernel=kernel, lanes=lanes, workers=workers,
-                                   progress=progress)
+                                   progress=progress, executor=executor)
     return posterior_from_emulator(emulator, observations, observed_n=observed_n, n_chains=n_chains,
                                    n_warmup=n_warmup, n_samples=n_samples, key=key,
                                    target_acceptance=target_acceptance, dense_mass=dense_mass)
