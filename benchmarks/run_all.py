@@ -56,6 +56,7 @@ BENCHMARKS = {
     "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
                                 ("adaptive_sobol.json", "adaptive_sobol.png"), 120),
     "own_study": Benchmark("own_study.py", ("--out", f"{R}/own_study.json"), ("own_study.json", "own_study.png"), 25),
+    "compile_cache": Benchmark("compile_cache.py", ("--out", f"{R}/compile_cache.json"), ("compile_cache.json",), 3),
     "dask_overhead": Benchmark("dask_overhead.py", ("--out", f"{R}/dask_overhead.json"), ("dask_overhead.json",), 4),
     "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
                            15),
