@@ -76,9 +76,10 @@ def _parser():
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     _settings_args(p)
 
-    p = sub.add_parser("sobol", help="the paper's stochastic Sobol study (Method 2 and Method 1)")
-    p.add_argument("--N", type=int, default=None, help="Saltelli base samples, a power of two (C = 6 N; default 64, "
-                                                       "adaptive: the start, default 16)")
+    p = sub.add_parser("sobol", help="the stochastic Sobol study (Method 2 and Method 1) of the paper's design, or of "
+                                     "your own (--design FILE)")
+    p.add_argument("--N", type=int, default=None, help="Saltelli base samples, a power of two (C = N (D + 2), 6 N for "
+                                                       "Table 1; default 64, adaptive: the start, default 16)")
     p.add_argument("--R", type=int, default=None, help="seeds (repeated stochastic runs; default 8, adaptive: the start, "
                                                        "default 2)")
     p.add_argument("--target-ci", default=None, help="adaptive: grow N and R until every targeted index has a 95%% "
@@ -121,7 +122,8 @@ def _parser():
                         "what is wrong)")
 
     p = sub.add_parser("calibrate", help="fit alpha to observed population shrinkage g (one value or a g(d) curve) "
-                                         "through a surrogate of the seed-mean g")
+                                         "through a surrogate of the seed-mean g, or (--study-design FILE) the "
+                                         "posterior of a design file's inputs given observed outputs")
     p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
     p.add_argument("--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations")
     p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
@@ -166,7 +168,8 @@ def _folder_args(p, out: str, holds: str, figures: str):
 def _sweep_parser(sub):
     from .cluster import cluster_args
 
-    p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against d)")
+    p = sub.add_parser("sweep", help="parameter sweeps of Section 4.2: Fig. 5 (g against alpha) and Fig. 6 (g against "
+                                     "d), or (--x NAME) any input against any output")
     p.add_argument("--figure", choices=("5", "6", "all"), default="all", help="which sweep to run (default all)")
     p.add_argument("--seeds", type=int, default=4, help="seeds per point (default 4; the paper used 200)")
     p.add_argument("--seed-start", type=int, default=0, help="first seed (seeds are seed-start … seed-start+seeds-1)")
