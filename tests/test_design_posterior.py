@@ -169,3 +169,26 @@ def test_the_command_line_refuses_before_any_work(tmp_path, capsys, extra, messa
 def test_observe_needs_a_study_design(tmp_path, capsys):
     assert main(["calibrate", "--observe", "g=-0.1", "--out", str(tmp_path / "o")]) == 2
     assert "--observe needs --study-design" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_design_file_as_design_of_calibrate(tmp_path, capsys, monkeypatch):
+    """``calibrate --design FILE`` is ``--study-design FILE`` (an integer ``--design`` stays the joint
+    design's size): the same refusals, before any work, and the two together are refused."""
+    file = tmp_path / "design.toml"
+    file.write_text(DESIGN.to_toml())
+    out = tmp_path / "o"
+    assert main(["calibrate", "--design", str(file), "--rings", "1", "--out", str(out)]) == 2
+    assert "--study-design needs --observe" in capsys.readouterr().err and not out.exists()
+    assert main(["calibrate", "--design", str(file), "--study-design", str(file), "--observe", "g=-0.1",
+                 "--out", str(out)]) == 2
+    assert "name the same thing" in capsys.readouterr().err and not out.exists()
+    seen = {}
+    import jaxpd.cli.design_posterior as dp
+
+    def stop(args):
+        seen["design"] = args.study_design
+        return 0
+
+    monkeypatch.setattr(dp, "cmd_design_posterior", stop)
+    assert main(["calibrate", "--design", str(file), "--observe", "g=-0.1", "--out", str(out)]) == 0
+    assert seen["design"] == file

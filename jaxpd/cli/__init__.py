@@ -42,6 +42,14 @@ def _settings_args(p, rings: int | None = None):
     p.add_argument("--dtype", choices=("float64", "float32"), default=s.dtype)
 
 
+def _points_or_file(text: str):
+    """``--design`` of ``calibrate``: a number of points (an integer), or a design file's path."""
+    try:
+        return int(text)
+    except ValueError:
+        return Path(text)
+
+
 def _point_args(p):
     """One simulation's parameters (defaults those of :class:`jaxpd.Params`) and seed (``simulate``, ``animate``)."""
     from ..model.params import Params
@@ -138,7 +146,8 @@ def _parser():
                    help="measurement standard error of the observed g (one, or one per --d; default none)")
     p.add_argument("--observed-n", type=int, default=1, help="tissues the observed g averages (default 1)")
     p.add_argument("--joint", action="store_true", help="with --posterior: the joint posterior of (δ, α, β)")
-    p.add_argument("--design", type=int, default=64, help="with --joint: simulated (δ, α, β) points (default 64)")
+    p.add_argument("--design", type=_points_or_file, default=64, metavar="N|FILE",
+                   help="with --joint: simulated (δ, α, β) points (default 64); or a design file, as --study-design")
     p.add_argument("--study-design", type=Path, default=None, metavar="FILE",
                    help="instead, the posterior over the names the design file FILE varies (as 'jaxpd design' "
                         "prints it), given --observe, by NUTS on emulators of its training design")

@@ -96,7 +96,6 @@ def cmd_sweep(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.packing import n_cells_for_rings
 
-    check_cluster(args)
     settings = _settings(args)
     _integer(args, "seeds", 1)
     _integer(args, "seed-start", 0)
@@ -211,7 +210,15 @@ def cmd_animate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    from pathlib import Path
+
+    from ..checks import ParameterError
+
     check_cluster(args)
+    if isinstance(args.design, Path):  # --design FILE: the design posterior, as --study-design FILE
+        if args.study_design is not None:
+            raise ParameterError("--design FILE and --study-design FILE name the same thing; give one")
+        args.study_design, args.design = args.design, 64
     if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
         from .design_posterior import cmd_design_posterior
 
@@ -220,13 +227,11 @@ def cmd_calibrate(args) -> int:
 
     from ..inference.calibrate import _observations, calibrate
     from ..io import write_json
-    from ..checks import ParameterError
     from ..figures.plots import plot_calibration
 
     from ..model.params import Params, validate_params
     from ..model.packing import n_cells_for_rings
 
-    check_cluster(args)
     settings = _settings(args)
     if args.csv is not None:
         observed, d = _read_csv(args.csv)
