@@ -14,22 +14,13 @@ from jaxpd.studies import adaptive as ad
 from jaxpd.studies import runner as study_module
 from jaxpd.studies.design import TABLE1, Design
 from jaxpd.studies.design_file import parse_design
+from test_adaptive_sobol import _counting  # the study's run_jobs calls, counted
 
 TINY = Settings(rings=1)  # 7 cells
 OWN = Design(names=("alpha", "d"), bounds=((0.3, 1.0), (0.2, 0.5)), outputs=("g", "anisotropy"))
 TIMING = ("compute_seconds", "wall_seconds")
 
 
-def _counting(monkeypatch):
-    counted = []
-    real = study_module.run_jobs
-
-    def run_jobs(params, *args, **kwargs):
-        counted.append(len(np.asarray(params.delta)))
-        return real(params, *args, **kwargs)
-
-    monkeypatch.setattr(study_module, "run_jobs", run_jobs)
-    return counted
 
 
 def _untimed(record: dict) -> str:

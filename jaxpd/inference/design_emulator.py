@@ -110,11 +110,9 @@ def _predict(means, spreads, X):
 def _output_table(outputs, data, samples, d, settings, design):
     """Every output of ``outputs`` of the study's simulations, (R, C, K)."""
     from ..model.packing import n_cells_for_rings
-    from ..studies.outputs import output_values
 
-    n_cells = n_cells_for_rings(settings.rings)
-    counts = design.dying_counts(samples, d, n_cells) if "survivors" in outputs else None
-    return np.stack([output_values(o, data, counts, n_cells) for o in outputs], axis=-1)
+    values = design.output_values(data, samples, d, n_cells_for_rings(settings.rings), outputs)
+    return np.stack([values[o] for o in outputs], axis=-1)
 
 
 def fit_design_emulator(design: Design, outputs, seeds, settings: Settings = Settings(), out=None, *, train_N: int = 16,

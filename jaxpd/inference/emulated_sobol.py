@@ -256,7 +256,7 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
     from ..io import write_json, write_npz
     from ..model.packing import n_cells_for_rings
     from ..model.status import failure_record
-    from ..studies.outputs import is_constant, output_values
+    from ..studies.outputs import constant_record, is_constant
     from ..studies.runner import chunk_size_for, run_study
 
     out = Path(out)
@@ -269,18 +269,14 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
                       layout=layout, workers=workers, repair=repair, progress=progress, design=design,
                       executor=executor)
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
-    n_cells = n_cells_for_rings(settings.rings)
-    counts = design.dying_counts(samples, d, n_cells) if "survivors" in design.outputs else None
-    values = {o: output_values(o, study.data, counts, n_cells) for o in design.outputs}
+    values = design.output_values(study.data, samples, d, n_cells_for_rings(settings.rings))
     extra = {o: v for o, v in values.items() if o != "g"}
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
               **extra)
     per_output = {}
     for o, y in values.items():
         if is_constant(y):
-            finite = y[np.isfinite(y)]
-            per_output[o] = {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
-                             "note": "does not vary over the design (beyond rounding); no emulator, no indices"}
+            per_output[o] = constant_record(y, "no emulator, no indices")
         else:
             per_output[o] = emulated_indices(y, samples, seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design)
     record = dict(per_output[design.outputs[0]])

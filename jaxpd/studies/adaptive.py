@@ -118,7 +118,6 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
 
     from ..io import write_json
     from ..model.packing import n_cells_for_rings
-    from .outputs import output_values
     from .runner import chunk_size_for, run_study
 
     chunk = chunk_size_for(folder, opts["chunk_size"])
@@ -138,9 +137,7 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
         seconds += res.seconds
         write_json(ledger, {"compute_seconds": seconds, "simulations": n_jobs, "base_points": list(base),
                             "seeds": list(seeds)})
-    n_cells = n_cells_for_rings(settings.rings)
-    counts = design.dying_counts(rows, d, n_cells) if "survivors" in design.outputs else None
-    values = {o: output_values(o, res.data, counts, n_cells) for o in design.outputs}
+    values = design.output_values(res.data, rows, d, n_cells_for_rings(settings.rings))
     return _Block(np.asarray(res.data["g"]), values, np.asarray(res.data["status"]), computed, seconds)
 
 

@@ -102,9 +102,9 @@ def analyse(g, conf_level: float = 0.95, problem: dict | None = None) -> dict:
 
 
 def _constant(y) -> dict:
-    finite = y[np.isfinite(y)]
-    return {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
-            "note": "does not vary over the design (beyond rounding); not targeted, no indices"}
+    from .outputs import constant_record
+
+    return constant_record(y, "not targeted, no indices")
 
 
 def analyse_outputs(values: dict, H: float, targets=TARGETS, conf_level: float = 0.95,

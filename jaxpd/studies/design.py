@@ -271,6 +271,15 @@ class Design:
             ds = np.full(len(samples), self.fixed_values().get("d", d), float)
         return np.array([int(round(float(x) * n_cells)) for x in ds])
 
+    def output_values(self, data: dict, samples, d: float, n_cells: int, outputs=None) -> dict:
+        """Every output of ``outputs`` (default the design's) of a study's simulations, ``{name:
+        [R, C]}`` (:func:`jaxpd.studies.outputs.output_values`; the dying counts where needed)."""
+        from .outputs import output_values
+
+        outputs = self.outputs if outputs is None else tuple(outputs)
+        counts = self.dying_counts(samples, d, n_cells) if "survivors" in outputs else None
+        return {o: output_values(o, data, counts, n_cells) for o in outputs}
+
     def with_outputs(self, outputs) -> "Design":
         return dataclasses.replace(self, outputs=tuple(outputs))
 

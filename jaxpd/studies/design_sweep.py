@@ -25,7 +25,7 @@ from ..model.params import Settings
 from ..model.status import status_counts
 from .design import ALLOWED, MODEL_INPUTS, Design, _inside, _interval, check_outputs
 from .fingerprint import fingerprint
-from .outputs import OUTPUTS, output_values
+from .outputs import OUTPUTS
 from .runner import LARGE_CHUNK, run_study
 from .seeds import seed_stats
 from .sweeps import _n_cells, _SweepRun, _seeds
@@ -198,14 +198,14 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
     study = run_study(samples, seeds, d, settings, sweep_dir(cache, design, samples, seeds, d, settings, chunk_size,
                                                              lanes),
                       chunk_size=chunk_size, lanes=lanes, progress=progress, design=design, **run_options)
-    counts = design.dying_counts(samples, d, n)[None, :]
+    values = design.output_values(study.data, samples, d, n, outputs)
     status = study.data["status"]
     shape = (len(seeds), len(curve_values), len(x_values))
     x_eff = np.round(x_values * n) / n if x == "d" else x_values
     lines = {}
     for o in outputs:
-        values = output_values(o, study.data, counts, n).reshape(shape)
-        lines[o] = {cv: _line(x_eff, values[:, i], status.reshape(shape)[:, i]) for i, cv in enumerate(curve_values)}
+        lines[o] = {cv: _line(x_eff, values[o].reshape(shape)[:, i], status.reshape(shape)[:, i])
+                    for i, cv in enumerate(curve_values)}
     return DesignSweep(x=x, x_values=x_values, x_effective=x_eff, curves=curves, curve_values=curve_values,
                        outputs=outputs, fixed=fixed, d=d, design=design, lines=lines, seeds=seeds, n_cells=n,
                        failed_by_status=status_counts(status), n_chunks=study.n_chunks,

@@ -16,7 +16,7 @@ import numpy as np
 from ..model.deformation import anisotropy
 from ..model.status import Status
 
-__all__ = ["OUTPUTS", "output_values", "is_constant", "CONSTANT_RTOL"]
+__all__ = ["OUTPUTS", "output_values", "is_constant", "constant_record", "CONSTANT_RTOL"]
 
 OUTPUTS = {
     "g": "population growth g = sqrt(det F) - 1 of the survivors (Eq. 12)",
@@ -69,3 +69,12 @@ def is_constant(values) -> bool:
     if not rows:
         return False
     return all(float(row.max() - row.min()) <= CONSTANT_RTOL * max(1.0, float(np.abs(row).max())) for row in rows)
+
+
+def constant_record(values, consequence: str = "no indices") -> dict:
+    """What a study reports of an output that is constant over its design (:func:`is_constant`):
+    its mean and spread over the converged simulations, and a note ending in ``consequence``."""
+    v = np.asarray(values, float)
+    finite = v[np.isfinite(v)]
+    return {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
+            "note": f"does not vary over the design (beyond rounding); {consequence}"}

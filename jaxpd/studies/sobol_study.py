@@ -90,7 +90,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     from ..io import write_json, write_npz
     from ..model.packing import n_cells_for_rings
     from ..model.status import failure_record
-    from .outputs import is_constant, output_values
+    from .outputs import constant_record, is_constant
     from .runner import chunk_size_for, run_study
 
     out = Path(out)
@@ -104,9 +104,8 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     n_cells = n_cells_for_rings(settings.rings)
-    counts = design.dying_counts(samples, d, n_cells) if "survivors" in design.outputs else None
-    values = {o: output_values(o, study.data, counts, n_cells) for o in design.outputs}
-    extra = {o: v for o, v in values.items() if o not in ("g", "status")}
+    values = design.output_values(study.data, samples, d, n_cells)
+    extra = {o: v for o, v in values.items() if o != "g"}
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
               **extra)
     problem = None if design.is_table1 else design.problem()
@@ -114,9 +113,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     for o, y in values.items():
         label = "" if len(values) == 1 else f"{o}: "
         if is_constant(y):
-            finite = y[np.isfinite(y)]
-            analyses[o] = {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
-                           "note": "does not vary over the design (beyond rounding); no indices"}
+            analyses[o] = constant_record(y)
             full[o] = (None, None)
             continue
         m1, m2, analyses[o] = _analyse(y, problem, label, undefined)
@@ -168,7 +165,6 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
     The problem is checked at once, as a design file would be."""
     from ..model.packing import n_cells_for_rings
     from .design_file import design_from_problem
-    from .outputs import output_values
     from .runner import run_study
     from .sobol import salib_model as seed_columns
 
@@ -179,8 +175,6 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
 
     def run(X):
         study = run_study(X, seeds, d, settings, design=design, **runner)
-        n_cells = n_cells_for_rings(settings.rings)
-        counts = design.dying_counts(X, d, n_cells) if output == "survivors" else None
-        return output_values(output, study.data, counts, n_cells)
+        return design.output_values(study.data, X, d, n_cells_for_rings(settings.rings))[output]
 
     return seed_columns(run)
