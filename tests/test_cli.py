@@ -37,6 +37,13 @@ def test_undefined_g_is_null_with_a_status(tmp_path):
     assert record["g"] is None and record["status"] == "too_few_survivors"
 
 
+def test_three_nearly_collinear_survivors_have_no_g(tmp_path):
+    # 7 cells, 3 survivors nearly on a line: F is exactly determined but means nothing
+    assert main(["simulate", "--rings", "1", "--seed", "2", "--d", "0.5", "--out", str(tmp_path)]) == 3
+    record = json.loads((tmp_path / "result.json").read_text())
+    assert record["g"] is None and record["status"] == "degenerate_reference"
+
+
 def test_bad_input_exits_nonzero_without_traceback(tmp_path):
     bad = tmp_path / "bad.npz"
     np.savez(bad, positions=np.zeros((2, 2)))

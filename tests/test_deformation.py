@@ -6,7 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd.model.deformation import deformation_gradient, deformation_gradient_pairs, population_growth
+from jaxpd.model.deformation import (DEGENERATE_RATIO, deformation_gradient, deformation_gradient_pairs,
+                                     population_growth, spread_ratio)
 from jaxpd.model.status import Status
 
 VECTORS = Path(__file__).resolve().parent / "data" / "vectors" / "force_law.npz"
@@ -48,3 +49,21 @@ def test_degenerate_cases_give_nan_with_a_status():
     assert np.isnan(line.g) and Status.of(line.status) is Status.SINGULAR_REFERENCE
     flipped = population_growth(jnp.asarray(X0), jnp.asarray(X0 * np.array([-1.0, 1.0])), jnp.ones(4, bool))
     assert np.isnan(flipped.g) and Status.of(flipped.status) is Status.NONPOSITIVE_JACOBIAN
+
+
+@pytest.mark.parametrize("width, degenerate", [(0.05, True), (0.09, True), (0.11, False), (0.5, False)])
+def test_a_nearly_collinear_reference_is_degenerate(width, degenerate):
+    # a 1 x width rectangle: second moments 1/4 and width^2/4, so the spread ratio is width^2
+    X0 = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, width], [1.0, width]]) * 10.0
+    _, A = deformation_gradient(jnp.asarray(X0), jnp.asarray(X0), jnp.ones(4, bool))
+    np.testing.assert_allclose(spread_ratio(A), width**2, rtol=1e-12)
+    out = population_growth(jnp.asarray(X0), jnp.asarray(0.9 * X0), jnp.ones(4, bool))
+    expected = Status.DEGENERATE_REFERENCE if degenerate else Status.CONVERGED
+    assert Status.of(out.status) is expected and np.isnan(out.g) == degenerate
+    assert (width**2 < DEGENERATE_RATIO) == degenerate
+
+
+def test_an_isotropic_spread_has_ratio_one():
+    X0 = np.array([[np.cos(t), np.sin(t)] for t in np.linspace(0, 2 * np.pi, 6, endpoint=False)])
+    _, A = deformation_gradient(jnp.asarray(X0), jnp.asarray(X0), jnp.ones(6, bool))
+    np.testing.assert_allclose(spread_ratio(A), 1.0, rtol=1e-12)

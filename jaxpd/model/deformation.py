@@ -11,8 +11,16 @@ import numpy as np
 
 from .status import Status
 
-__all__ = ["Deformation", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
+__all__ = ["DEGENERATE_RATIO", "Deformation", "spread_ratio", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
            "anisotropy", "a1", "a2"]
+
+
+DEGENERATE_RATIO = 1e-2
+"""The survivors' reference configuration is degenerate (status ``DEGENERATE_REFERENCE``) when
+:func:`spread_ratio` of it is below this: their spread is then nearly a line, and F is fitted
+to it exactly but means nothing. Chosen from the initial scenes (``docs/model.md``): the 91-cell
+scene's ratio is never below 0.07 at any d ≤ 0.9, and three survivors of 7 cells are either a
+triangle (ratio ≥ 1/3) or a line (ratio near 0)."""
 
 
 class Deformation(NamedTuple):
@@ -42,6 +50,14 @@ def deformation_gradient(X0, X1, mask):
     return B @ A_inv, A
 
 
+def spread_ratio(A):
+    """The smallest over the largest eigenvalue of the survivors' reference second-moment matrix
+    ``A = Λ0 Λ0ᵀ / (2p)`` (D × D, from :func:`deformation_gradient`): 1 for an isotropic spread,
+    0 for cells on a line (in 3-D: in a plane or on a line)."""
+    w = jnp.linalg.eigvalsh(A)
+    return w[0] / jnp.where(w[-1] > 0, w[-1], 1.0)
+
+
 def deformation_gradient_pairs(X0, X1):
     """Eq. (11) by the direct sum over all ordered pairs (O(p²); for tests)."""
     L0 = (X0[:, None, :] - X0[None, :, :]).reshape(-1, 2).T
@@ -51,7 +67,8 @@ def deformation_gradient_pairs(X0, X1):
 
 def population_growth(X0, X1, mask) -> Deformation:
     """Eqs. (11)–(12) over the cells where ``mask`` holds, with the degenerate cases reported:
-    fewer than 3 cells, a singular ``Λ0 Λ0ᵀ`` (collinear reference) or ``J <= 0`` give NaN ``g``."""
+    fewer than 3 cells, a singular ``Λ0 Λ0ᵀ`` (collinear reference), a nearly collinear reference
+    (:func:`spread_ratio` below :data:`DEGENERATE_RATIO`) or ``J <= 0`` give NaN ``g``."""
     F, A = deformation_gradient(X0, X1, mask)
     p = jnp.sum(mask)
     trace = A[0, 0] + A[1, 1]
@@ -63,7 +80,8 @@ def population_growth(X0, X1, mask) -> Deformation:
         p < 3,
         Status.TOO_FEW_SURVIVORS,
         jnp.where(singular, Status.SINGULAR_REFERENCE,
-                  jnp.where(J > 0, Status.CONVERGED, Status.NONPOSITIVE_JACOBIAN)),
+                  jnp.where(spread_ratio(A) < DEGENERATE_RATIO, Status.DEGENERATE_REFERENCE,
+                            jnp.where(J > 0, Status.CONVERGED, Status.NONPOSITIVE_JACOBIAN))),
     ).astype(jnp.int32)
     ok = status == Status.CONVERGED
     nan = jnp.asarray(jnp.nan, X0.dtype)

@@ -24,6 +24,7 @@ class Status(enum.IntEnum):
     TOO_FEW_SURVIVORS = 4
     SINGULAR_REFERENCE = 5
     NONPOSITIVE_JACOBIAN = 6
+    DEGENERATE_REFERENCE = 7
 
     @property
     def message(self) -> str:
@@ -73,5 +74,10 @@ _MESSAGES = {
     ),
     Status.NONPOSITIVE_JACOBIAN: (
         "the survivors were scrambled so that J = det F <= 0 (Eq. 12): g = sqrt(J) - 1 is undefined"
+    ),
+    Status.DEGENERATE_REFERENCE: (
+        "the survivors' reference positions are nearly collinear: the smallest over the largest "
+        "eigenvalue of their second-moment matrix is below 0.01, so F (Eq. 11) is fitted to a line "
+        "and g is undefined"
     ),
 }
