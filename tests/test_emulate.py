@@ -137,3 +137,26 @@ def test_leave_one_out_equals_refitting_without_the_point(fitted):
     m_i, v_i = gp_predict(sub, X[i:i + 1], observed=True)
     np.testing.assert_allclose(mean[i], float(m_i[0]), rtol=1e-6)
     np.testing.assert_allclose(var[i], float(v_i[0]), rtol=1e-4)
+
+
+def test_leaving_a_group_out_equals_refitting_without_it(fitted):
+    """The block form of Eq. 5.12 (a Saltelli block held out at once) against the explicit
+    prediction from the other points with the same hyperparameters; it differs from one-by-one."""
+    from jaxpd.inference.gp import GP, covariance, gp_loo
+
+    X, gps = fitted
+    gp = gps["rbf"]
+    groups = np.arange(len(X)) // 4
+    mean, var = (np.asarray(a) for a in gp_loo(gp, groups))
+    out = groups == 1
+    U = gp.U[~out]
+    K = covariance(U, U, gp.log_ls, gp.log_sf2, gp.matern) + (jnp.exp(gp.log_sn2) + 1e-8) * jnp.eye(len(U))
+    L = jnp.linalg.cholesky(K)
+    w = jax.scipy.linalg.cho_solve((L, True), gp.y_std[~out])
+    sub = GP(U, L, w, gp.y_std[~out], *gp[4:])
+    m_b, v_b = gp_predict(sub, X[out], observed=True)
+    np.testing.assert_allclose(mean[out], np.asarray(m_b), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(var[out], np.asarray(v_b), rtol=1e-4)
+    assert not np.allclose(mean[out], np.asarray(gp_loo(gp)[0])[out], rtol=1e-6)
+    with pytest.raises(ParameterError, match="groups"):
+        gp_loo(gp, groups[:-1])

@@ -130,8 +130,37 @@ def test_cli_emulated_study_writes_and_resumes(tmp_path, capsys):
     for m in ("method1", "method2"):
         assert set(rec[m]["ST"]) == set(sobol.NAMES)
         assert abs(rec[m]["ST"]["dummy"]) < 0.05  # the dummy enters nothing
-    assert "DGSM" in capsys.readouterr().out
+    assert all(len(rec[m][k + "_interval"]["alpha"]) == 2 for m in ("method1", "method2") for k in ("S1", "ST"))
+    printed = capsys.readouterr().out
+    assert "DGSM" in printed and "T_δ [" in printed
     chunks = sorted((out / "study" / "chunks").glob("*.npz"))
     mtimes = [c.stat().st_mtime_ns for c in chunks]
     assert main(argv) == 0  # resumes: no chunk recomputed
     assert [c.stat().st_mtime_ns for c in chunks] == mtimes
+
+
+def test_bounded_interval_adds_the_unexplained_share_to_physical_inputs_only():
+    iv = es.bounded_interval([0.5, 0.1], [0.1, 0.0], 0.2, [True, False])
+    np.testing.assert_allclose(iv, [[0.32, 0.68], [0.08, 0.08]])
+    np.testing.assert_allclose(es.bounded_interval([0.5], [0.1], 0.0, [True]), [[0.4, 0.6]])
+
+
+def test_intervals_cover_a_model_with_jumps_the_emulator_cannot_see():
+    """Four seeds of a smooth model plus each seed's own white remainder (a quarter of the
+    variance): the smooth emulators miss the remainder's share of the totals (T_δ is about twice
+    the smooth one), and every interval of both methods still holds the simulated index."""
+    def model(X, R=4):
+        return linear_g(X, R=R) + np.stack([white(X, 0.19, seed=10 + s) for s in range(R)])
+
+    X = sobol.sample(16)
+    rec = es.emulated_indices(model(X), X, N_eval=512, n_draws=4, n_features=256)
+    Xe = sobol.sample(1024, seed=5)
+    g = model(Xe)
+    simulated = {"method2": sobol.analyze_method2(g), "method1": sobol.analyze_method1(g, num_resamples=2)}
+    assert 0.1 < rec["unexplained_share"]["method2"] < 0.5
+    assert simulated["method2"]["ST"]["delta"] > rec["method2"]["ST"]["delta"] + 0.1  # the point misses
+    for m in ("method1", "method2"):
+        for key in ("S1", "ST"):
+            for n in sobol.NAMES:
+                lo, hi = rec[m][key + "_interval"][n]
+                assert lo - 0.01 <= simulated[m][key][n] <= hi + 0.01, (m, key, n, lo, hi, simulated[m][key][n])

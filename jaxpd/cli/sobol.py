@@ -165,6 +165,13 @@ def _sobol_emulated(args, settings, n_samples, design, executor) -> int:
         print(f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
               f"{rem['share']:.3f} of the variance; without it (R → ∞) T = " +
               ", ".join(f"{sobol.SYMBOLS.get(n, n)} {t:.3f}" for n, t in smooth.items()))
+        share = r["unexplained_share"]
+        for method, u in (("method1", share["method1"]), ("method2", share["method2"])):
+            print(f"Method {method[-1]} intervals with what the emulator cannot see (the jumps between equilibria, "
+                  f"{u:.2f} of the variance by leave-one-block-out):")
+            for key, letter in (("S1", "S"), ("ST", "T")):
+                print("  " + ", ".join(f"{letter}_{sobol.SYMBOLS.get(n, n)} [{lo:.3f}, {hi:.3f}]"
+                                       for n, (lo, hi) in r[method][key + "_interval"].items()))
         v = r["validation"]
         print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4g} (95% coverage {v['per_seed_coverage95']:.2f}), "
               f"seed mean {v['seed_mean']['rmse']:.4g} (coverage {v['seed_mean']['coverage95']:.2f})")

@@ -20,6 +20,18 @@ its mean is ``m``, its noise variance ``σ_n²`` the remainder's. Taken as white
 it gives the emulated indices of ``ḡ_R``, the quantity ``jaxpd sobol`` estimates at the same
 ``R`` (``method1``); the indices of ``m`` alone are the ``R → ∞`` limit (``method1_smooth``).
 
+**Intervals that cover** (``<index>_interval: [lo, hi]``, :func:`bounded_interval`). A smooth
+emulator cannot see the jumps between equilibria: by leave-one-out it leaves a share ``u`` of the
+training variance unexplained (:func:`unexplained_share`; about 0.2 per seed on the default
+scene). Written ``g = m + e`` with ``e`` that share, an index of ``g`` is ``(1 − u) I_m + u I_e``
+with ``I_m`` the emulator's and ``I_e ∈ [0, 1]`` the jumps' own index, which the emulator cannot
+identify. The interval takes both ends: ``[(1 − u)(I_m − h), (1 − u)(I_m + h) + u]`` with ``h``
+the half-width above, per seed for Method 2 (then the t-interval of the seed means of each end)
+and with the seed-mean emulator's ``u`` for Method 1. The dummy moves no jump: its upper end
+gets no ``u``. Method 1's interval holds at every number of seeds from the training ``R`` on
+(the remainder only shrinks with more seeds), so it bounds ``method1`` and ``method1_smooth``
+alike.
+
 DGSM (Sobol' & Kucherenko 2009): ``ν_i = E[(∂g/∂x_i)²]`` over the uniform input box, from
 ``jax.grad`` of the emulator mean, and for uniform ``x_i ∈ [a_i, b_i]`` the bound
 ``S_Ti ≤ (b_i − a_i)² ν_i / (π² V)``, ``V = Var(g)``.
@@ -41,8 +53,8 @@ from ..studies.design import TABLE1, Design
 from ..studies.seeds import seed_mean
 from .gp import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
 
-__all__ = ["Emulators", "fit_emulators", "emulated_indices", "with_seed_remainder", "dgsm", "validate",
-           "run"]
+__all__ = ["Emulators", "fit_emulators", "emulated_indices", "with_seed_remainder", "unexplained_share",
+           "bounded_interval", "dgsm", "validate", "run"]
 
 _KEYS = ("S1", "ST")
 
@@ -165,6 +177,55 @@ def with_seed_remainder(indices: dict, var_smooth: float, remainder_var: float, 
     return out
 
 
+def unexplained_share(gp: GP, groups=None) -> float:
+    """The share of the training outputs' variance that ``gp`` does not explain: the mean squared
+    leave-out residual (:func:`jaxpd.inference.gp.gp_loo`, observation noise included; ``groups``:
+    leave a whole Saltelli block out at a time, as a point of a new design has no neighbour that
+    differs in one input only) over the variance of the outputs, in ``[0, 1]``."""
+    mean, _ = gp_loo(gp, groups)
+    y = np.asarray(gp.y_mean + gp.y_scale * gp.y_std)
+    var = float(np.var(y))
+    return float(np.clip(np.mean((y - np.asarray(mean)) ** 2) / var, 0.0, 1.0)) if var > 0 else 0.0
+
+
+def bounded_interval(point, half_width, share, physical) -> np.ndarray:
+    """``[lo, hi]`` per input (shape (D, 2)) of an index of ``g = m + e`` given the emulator's
+    index ``point`` of ``m`` with ``half_width``, the unexplained share ``share`` of the variance
+    (``e``'s, :func:`unexplained_share`) and which inputs are ``physical`` (the dummy moves no
+    jump): ``lo = (1 − u)(I − h)``, ``hi = (1 − u)(I + h) + u`` (``+ u`` only where physical).
+    ``e``'s own index lies anywhere in ``[0, 1]``: the emulator cannot identify it."""
+    point, h = np.asarray(point, float), np.asarray(half_width, float)
+    keep = 1.0 - float(share)
+    return np.stack([keep * (point - h), keep * (point + h) + share * np.asarray(physical, float)], axis=-1)
+
+
+def _intervals(summary: dict, shares, design: Design, seeds: dict | None = None, conf_level: float = 0.95) -> dict:
+    """``S1_interval``/``ST_interval`` (name → [lo, hi]) of a :func:`_summary`. Method 1: one share,
+    the summary's combined half-width. Method 2 (``seeds``: the per-seed indices ``S1_seeds``/
+    ``ST_seeds`` of the point): each seed's ends with its own share, then the mean of each end
+    over the seeds widened by its t-interval and by the emulator's half-width in quadrature."""
+    from scipy import stats
+
+    names = design.columns
+    physical = np.array([n != "dummy" for n in names])
+    out = {}
+    for key in _KEYS:
+        emu = np.array([summary[key + "_conf_emulator"][n] for n in names])
+        if seeds is None:
+            conf = np.array([summary[key + "_conf"][n] for n in names])
+            iv = bounded_interval([summary[key][n] for n in names], conf, shares, physical)
+        else:
+            per = np.array([[seeds[key + "_seeds"][n][r] for n in names] for r in range(len(shares))])
+            ends = np.stack([bounded_interval(row, 0.0, u, physical) for row, u in zip(per, shares)])  # (R, D, 2)
+            R = len(shares)
+            t = stats.t.ppf(0.5 + conf_level / 2, R - 1) if R > 1 else 0.0
+            samp = t * ends.std(axis=0, ddof=1) / np.sqrt(R) if R > 1 else np.zeros_like(ends[0])
+            half = np.hypot(samp, (1.0 - np.mean(shares)) * emu[:, None])
+            iv = ends.mean(axis=0) + np.stack([-half[:, 0], half[:, 1]], axis=-1)
+        out[key + "_interval"] = {n: [float(a), float(b)] for n, (a, b) in zip(names, iv)}
+    return out
+
+
 def _summary(point: dict, draws: list[dict], z: float, design: Design = TABLE1) -> dict:
     """Point indices with the sampling half-width, the emulator's (z · spread over posterior draws)
     and both in quadrature."""
@@ -217,13 +278,20 @@ def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, 
         with_seed_remainder(d, float(np.var(p)), remainder, design) for d, p in zip(m1_draws, mean_paths)]
     per_seed_dgsm = [dgsm(gp, design=design) for gp in em.per_seed]
     names = design.columns
+    block = np.arange(len(X)) // (design.D + 2)  # the training design's Saltelli blocks
+    share1 = unexplained_share(em.mean, block[np.isfinite(seed_mean(g))])
+    shares2 = [unexplained_share(gp, block[np.isfinite(row)]) for gp, row in zip(em.per_seed, g)]
+    smooth = _summary(m1_point, m1_draws, z, design)
+    m1_interval = _intervals(smooth, share1, design)
+    m2 = _summary(m2_point, m2_draws, z, design)
     return {
-        "method1": _summary(m1_rem[0], m1_rem[1:], z, design),
-        "method1_smooth": _summary(m1_point, m1_draws, z, design),
+        "method1": _summary(m1_rem[0], m1_rem[1:], z, design) | m1_interval,
+        "method1_smooth": smooth | m1_interval,
         "seed_remainder": {"noise_variance": remainder, "var_smooth": var_smooth,
                            "share": remainder / (remainder + var_smooth), "R": int(len(g))},
-        "method2": _summary(m2_point, m2_draws, z, design) | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist()
-                                                                            for n in names}},
+        "unexplained_share": {"method1": share1, "method2": float(np.mean(shares2)), "per_seed": shares2},
+        "method2": m2 | _intervals(m2, shares2, design, m2_point, conf_level)
+        | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist() for n in names}},
         "dgsm": {"method1": dgsm(em.mean, design=design),
                  "method2": {"bound_ST": design.named(np.mean([[d["bound_ST"][n] for n in names]
                                                                for d in per_seed_dgsm], axis=0))},

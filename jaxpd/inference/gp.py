@@ -235,13 +235,29 @@ def gp_predict(gp: GP, X, observed: bool = False):
     return gp.y_mean + gp.y_scale * (Ks @ gp.w), gp.y_scale ** 2 * var
 
 
-def gp_loo(gp: GP):
+def gp_loo(gp: GP, groups=None):
     """Leave-one-out predictions at the training points for the fitted hyperparameters
     (Rasmussen & Williams Eq. 5.12): ``μ_i = y_i − [K_y⁻¹ y]_i / [K_y⁻¹]_ii`` and the variance of
-    the held-out observation ``σ_i² = 1 / [K_y⁻¹]_ii``, in the output's units; no refit."""
+    the held-out observation ``σ_i² = 1 / [K_y⁻¹]_ii``, in the output's units; no refit.
+
+    ``groups`` (n,) leaves out a whole group at a time instead (a Saltelli block, whose points
+    differ in one input each, so that one of them predicts the next too well): for the group
+    ``B``, ``μ_B = y_B − ([K_y⁻¹]_BB)⁻¹ [K_y⁻¹ y]_B`` and the variances are the diagonal of
+    ``([K_y⁻¹]_BB)⁻¹``."""
     Kinv = jax.scipy.linalg.cho_solve((gp.L, True), jnp.eye(len(gp.U)))
-    d = jnp.diag(Kinv)
-    return gp.y_mean + gp.y_scale * (gp.y_std - gp.w / d), gp.y_scale ** 2 / d
+    if groups is None:
+        d = jnp.diag(Kinv)
+        return gp.y_mean + gp.y_scale * (gp.y_std - gp.w / d), gp.y_scale ** 2 / d
+    groups = np.asarray(groups)
+    if groups.shape != (len(gp.U),):
+        raise ParameterError(f"groups must have one entry per training point ({len(gp.U)}), got shape {groups.shape}")
+    Kinv, w, y = np.asarray(Kinv), np.asarray(gp.w), np.asarray(gp.y_std)
+    mean, var = np.empty(len(y)), np.empty(len(y))
+    for b in np.unique(groups):
+        idx = np.flatnonzero(groups == b)
+        cov = np.linalg.inv(Kinv[np.ix_(idx, idx)])
+        mean[idx], var[idx] = y[idx] - cov @ w[idx], np.diag(cov)
+    return gp.y_mean + gp.y_scale * jnp.asarray(mean), gp.y_scale ** 2 * jnp.asarray(var)
 
 
 def gp_sample_paths(gp: GP, X, key, n_draws: int = 64, n_features: int = 2048) -> jnp.ndarray:
