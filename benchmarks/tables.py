@@ -284,6 +284,88 @@ def emulator_validation(d: dict) -> str:
                            "simulated M2", "emulated M2"], rows)
 
 
+def emulated_coverage(d: dict) -> str:
+    """Per index of both methods: the reference value of the precise study, then per train-N the
+    emulated interval ``[lo, hi]`` (✗ where it misses the reference), and the coverage."""
+    from jaxpd.studies.design import SYMBOLS
+
+    runs = d["runs"]
+    head = ["index", f"simulated ({d['reference']['simulations']:,})"] + [
+        f"emulated, train-N {r['train_N']} ({r['simulations']:,})" for r in runs]
+    rows = []
+    for i, first in enumerate(runs[0]["rows"]):
+        label = f"M{first['method'][-1]} {'T' if first['index'] == 'ST' else 'S'}_{SYMBOLS[first['name']]}"
+        cells = [_minus(f"{first['reference']:.3f} ± {first['reference_half_width']:.3f}")]
+        for r in runs:
+            row = r["rows"][i]
+            lo, hi = row["interval"]
+            cells.append(_minus(f"[{lo:.3f}, {hi:.3f}]") + ("" if row["covers"] else " ✗"))
+        rows.append([label, *cells])
+    rows.append(["covered", ""] + [f"{r['covered']} of {r['indices']}" for r in runs])
+    return markdown_table(head, rows)
+
+
+def readings(d: dict) -> str:
+    """One row per reading of the paper: its design, Method 2's T_δ ± the t half-width over the
+    seeds, its paired change against jaxpd's reading, what else moves (S_α, T_α, T_β of Method
+    2; the mean g) and the failures."""
+    rows = []
+    for r in d["rows"]:
+        m2 = r["method2"]
+        rows.append([r["what"], f"{r['N']} × {r['R']}", _minus(f"{r['T_delta']:.3f} ± {r['T_delta_half_width']:.3f}"),
+                     "" if r["reading"] == "jaxpd" else _minus(f"{r['change']:+.3f} ± {r['change_half_width']:.3f}"),
+                     _minus(f"{m2['S1']['alpha']:.2f}"), _minus(f"{r['T']['alpha']:.2f}"),
+                     _minus(f"{r['T']['beta']:.2f}"), _minus(f"{r['mean_g']:.3f}"), r["n_failed"]])
+    return markdown_table(["reading", "N × R", "M2 T_δ", "change of T_δ (paired)", "S_α", "T_α", "T_β", "mean g",
+                           "failed"], rows)
+
+
+def degenerate_reference(d: dict) -> str:
+    """Per packing, size and d: seeds, how many have fewer than 3 survivors, the smallest spread
+    ratio and its 1% quantile, and the share of seeds below each threshold (bold: the one used)."""
+    thresholds = list(d["rows"][0]["below"])
+    rows = []
+    for r in d["rows"]:
+        if r["min"] is None:
+            continue  # fewer than 3 survivors in every seed: too_few_survivors, not this status
+        shares = [("–" if r["below"][t] is None else f"{r['below'][t]:.3f}") for t in thresholds]
+        rows.append([r["packing"], r["n_cells"], f"{r['d']:g}", r["seeds"], r["too_few"],
+                     _minus(f"{max(r['min'], 0.0):.3f}"), _minus(f"{max(r['q01'], 0.0):.3f}"), *shares])
+    head = ["packing", "cells", "d", "seeds", "< 3 survivors", "smallest ratio", "1% quantile"] + [
+        (f"**below {t}**" if float(t) == d["threshold"] else f"below {t}") for t in thresholds]
+    return markdown_table(head, rows)
+
+
+def fidelity_fig5(d: dict) -> str:
+    """Fig. 5 per packing: the scene, the simulations per point, whether g rises with α, g at α = 1,
+    β = 0, and the δ (1.15 − 1.01) and β (1 − 0) effects: the difference of the extreme curves
+    averaged over the α, ± its standard error (paired over the seeds), the α where it is beyond 2
+    se, and the verdict."""
+    rows = []
+    for packing, r in d.get("fig5", {}).items():
+        cells = []
+        for kind in ("delta", "beta"):
+            e, se = r[kind]["effect"]
+            more, less = r[kind]["more_shrinkage_2se"], r[kind]["less_shrinkage_2se"]
+            if more and less:
+                verdict = f"resolved, its sign changes with α (mean over α {'beyond' if abs(e) > 2 * se else 'below'} 2 se)"
+            elif e < -2 * se or more:
+                verdict = "more shrinkage" + (" at every α" if more == len(r["alphas"]) else "")
+            elif e > 2 * se or less:
+                verdict = "less shrinkage" + (" at every α" if less == len(r["alphas"]) else "")
+            else:
+                verdict = "below 2 se at every α"
+            cells += [_minus(f"{e:+.4f} ± {se:.4f}"),
+                      f"{r[kind]['more_shrinkage_2se']} / {r[kind]['less_shrinkage_2se']} of {len(r['alphas'])}",
+                      verdict]
+        g1, s1 = r["g_at_alpha1_beta0"]
+        rows.append([packing, r["n_cells"], r["n_seeds"], "yes" if r["rises_with_alpha"] else "no",
+                     _minus(f"{g1:+.4f} ± {s1:.4f}"), *cells])
+    return markdown_table(["packing", "cells", "simulations per point", "g rises with α", "g at α = 1, β = 0",
+                           "δ effect", "α more / less (2 se)", "δ verdict", "β effect", "α more / less (2 se)",
+                           "β verdict"], rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
@@ -291,11 +373,15 @@ TABLES = {
     "relaxation": ("relaxation.json", relaxation),
     "calibration": ("calibration.json", calibration),
     "fidelity_a2": ("fidelity.json", fidelity_a2),
+    "fidelity_fig5": ("fidelity.json", fidelity_fig5),
     "adaptive_scaling": ("adaptive_sobol.json", adaptive_scaling),
     "adaptive_sobol": ("adaptive_sobol.json", adaptive_sobol),
     "adaptive_indices": ("adaptive_sobol.json", adaptive_indices),
     "adaptive_cost": ("adaptive_sobol.json", adaptive_cost),
     "emulator_validation": ("emulator.json", emulator_validation),
+    "emulated_coverage": ("emulated_coverage.json", emulated_coverage),
+    "readings": ("readings.json", readings),
+    "degenerate_reference": ("degenerate_reference.json", degenerate_reference),
 }
 """Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 
