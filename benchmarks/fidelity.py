@@ -412,24 +412,31 @@ def _made(folder: Path, holds: str, command: list) -> Path:
 
 
 def fig5_stage(folder: Path, packing: str) -> dict:
-    """The Fig. 5 curves of a finished ``jaxpd sweep --figure 5 --packing PACKING`` (its sweep.json)."""
+    """The Fig. 5 curves of a finished ``jaxpd sweep --figure 5 --packing PACKING`` (its sweep.json),
+    with every seed's g (the seeds are common to every point, so the effects are paired)."""
     doc = json.loads((Path(folder) / "sweep.json").read_text())
     f5 = doc["fig5"]
-    keep = ("delta", "beta", "x", "mean", "std", "n_ok")
+    keep = ("delta", "beta", "x", "mean", "std", "n_ok", "g_per_seed")
     return {"packing": packing, "folder": str(folder), "n_cells": f5["n_cells"], "d": f5["d"], "seeds": f5["seeds"],
-            "alphas": f5["alphas"], "delta_curves": [{k: c[k] for k in keep} for c in f5["delta_curves"]],
-            "beta_curves": [{k: c[k] for k in keep} for c in f5["beta_curves"]]}
+            "alphas": f5["alphas"], "delta_curves": [{k: c[k] for k in keep if k in c} for c in f5["delta_curves"]],
+            "beta_curves": [{k: c[k] for k in keep if k in c} for c in f5["beta_curves"]]}
 
 
 def fig5_trends(stage: dict) -> dict:
     """The paper's three Fig. 5 statements, measured: g rises with α (to 0 at α = 1, β = 0);
     larger δ shrinks more; larger β shrinks more. For the last two, the difference of the
     extreme curves at every α with its standard error, and at how many α it has the paper's sign
-    by more than 2 standard errors."""
+    by more than 2 standard errors. Where the stage holds every seed's g, the differences are
+    paired seed by seed (the same seeds at every point), and ``effect`` is the difference averaged
+    over the α, per seed, then its mean ± standard error over the seeds."""
     def curve(kind, value):
         c = next(c for c in stage[f"{kind}_curves"] if c[kind] == value)
         m, s, n = (np.asarray(c[k], float) for k in ("mean", "std", "n_ok"))
         return m, s / np.sqrt(np.maximum(n, 1))
+
+    def per_seed(kind, value):
+        c = next(c for c in stage[f"{kind}_curves"] if c[kind] == value)
+        return None if "g_per_seed" not in c else np.asarray(c["g_per_seed"], float)  # (R, len(alphas))
 
     out = {"n_cells": stage["n_cells"], "n_seeds": len(stage["seeds"]), "alphas": stage["alphas"]}
     rising = [bool(np.all(np.diff(curve(k, c[k])[0]) > -2 * np.hypot(curve(k, c[k])[1][1:], curve(k, c[k])[1][:-1])))
@@ -441,9 +448,21 @@ def fig5_trends(stage: dict) -> dict:
         values = sorted(c[kind] for c in stage[f"{kind}_curves"])
         (lo_m, lo_s), (hi_m, hi_s) = curve(kind, values[0]), curve(kind, values[-1])
         diff, se = hi_m - lo_m, np.hypot(hi_s, lo_s)
+        lo_g, hi_g = per_seed(kind, values[0]), per_seed(kind, values[-1])
+        paired = lo_g is not None
+        if paired:
+            d = hi_g - lo_g  # (R, len(alphas)); NaN where either run failed
+            n = np.sum(np.isfinite(d), axis=0)
+            diff = np.nanmean(d, axis=0)
+            se = np.nanstd(d, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))
+            avg = np.nanmean(d, axis=1)
+            avg = avg[np.isfinite(avg)]
+            effect = [float(avg.mean()), float(avg.std(ddof=1) / np.sqrt(len(avg)))]
+        else:
+            effect = [float(np.mean(diff)), float(np.sqrt(np.sum(se ** 2)) / len(se))]
         out[kind] = {"low": values[0], "high": values[-1], "difference": diff.tolist(), "se": se.tolist(),
                      "more_shrinkage_2se": int(np.sum(diff < -2 * se)), "less_shrinkage_2se": int(np.sum(diff > 2 * se)),
-                     "mean_difference": float(np.mean(diff))}
+                     "mean_difference": float(np.mean(diff)), "effect": effect, "paired": paired}
     return out
 
 
@@ -470,10 +489,12 @@ def main(argv=None) -> int:
                     help="folder of `jaxpd sobol --N 128 --R 4 --packing hex` (run into it if it holds none)")
     ap.add_argument("--sobol-disordered", type=Path, default=Path("out/sobol_n128_r4_disordered"),
                     help="folder of `jaxpd sobol --N 128 --R 4 --packing disordered` (run into it if it holds none)")
-    ap.add_argument("--sweep5-hex", type=Path, default=Path("out/sweep5_hex"),
-                    help="folder of `jaxpd sweep --figure 5 --rings 3 --seeds 8 --packing hex` (run into it if empty)")
-    ap.add_argument("--sweep5-disordered", type=Path, default=Path("out/sweep5_disordered"),
-                    help="folder of `jaxpd sweep --figure 5 --rings 3 --seeds 8 --packing disordered` (likewise)")
+    ap.add_argument("--fig5-seeds", type=int, default=200, help="seeds per Fig. 5 point (the paper's 200)")
+    ap.add_argument("--fig5-rings", type=int, default=5, help="rings of the Fig. 5 scene (5: 91 cells)")
+    ap.add_argument("--sweep5-hex", type=Path, default=Path("out/sweep5_hex_r5_200"),
+                    help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing hex` (run into it if empty)")
+    ap.add_argument("--sweep5-disordered", type=Path, default=Path("out/sweep5_dis_r5_200"),
+                    help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing disordered` (likewise)")
     ap.add_argument("--cache", type=Path, default=Path("out/fidelity"), help="checkpoints of the A2 studies")
     ap.add_argument("--stages", default="a2_hex_small,a2_hex_large,a2_disordered_small,a2_disordered_large,"
                                         "path_hex,path_disordered,sobol_hex,sobol_disordered,fig5_hex,fig5_disordered")
@@ -498,7 +519,8 @@ def main(argv=None) -> int:
         folder = getattr(args, f"sobol_{packing}")
         configs[f"sobol_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder)}
         folder = getattr(args, f"sweep5_{packing}")
-        configs[f"fig5_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder)}
+        configs[f"fig5_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder),
+                                      "rings": args.fig5_rings, "seeds": args.fig5_seeds}
 
     def save():
         write_record(args.out, doc, argv)
@@ -523,9 +545,9 @@ def main(argv=None) -> int:
         elif name.startswith("path"):
             data = path_stage(**cfg)
         elif name.startswith("fig5"):
-            data = fig5_stage(_made(Path(cfg["folder"]), "sweep.json", ["sweep", "--figure", "5", "--rings", "3",
-                                                                      "--seeds", "8", "--packing", cfg["packing"]]),
-                              cfg["packing"])
+            data = fig5_stage(_made(Path(cfg["folder"]), "sweep.json",
+                                    ["sweep", "--figure", "5", "--rings", str(cfg["rings"]), "--seeds",
+                                     str(cfg["seeds"]), "--packing", cfg["packing"]]), cfg["packing"])
         else:
             data = sobol_stage(_made(Path(cfg["folder"]), "g.npz", ["sobol", "--N", "128", "--R", "4",
                                                                    "--packing", cfg["packing"]]), cfg["packing"])

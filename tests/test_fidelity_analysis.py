@@ -88,3 +88,30 @@ def test_extend_a2_joins_new_seeds_after_the_old(fidelity, monkeypatch):
     assert calls == [(2, 2, "hex", 2)]
     assert out["seeds"] == [0, 1, 2, 3] and out["g"]["0.5"][:2] == prev["g"]["0.5"] and len(out["g"]["0.5"]) == 4
     assert fidelity.extend_a2(prev, 2, 2, "hex", None) is prev
+
+
+def test_fig5_effects_are_paired_over_the_seeds(fidelity):
+    """Seeds that differ by much more than the effect: unpaired, a shift of −0.004 is lost in the
+    seed spread; paired seed by seed it is resolved, and the averaged effect carries its se."""
+    alphas = [0.3, 0.6, 1.0]
+    rng = np.random.default_rng(0)
+    seeds = rng.normal(0, 0.05, size=(64, 1)) + np.array([-0.3, -0.15, 0.0])
+
+    def curve(kind, value, g):
+        c = {"delta": 1.08, "beta": 0.5, "x": alphas, "mean": g.mean(0).tolist(), "std": g.std(0, ddof=1).tolist(),
+             "n_ok": [len(g)] * 3, "g_per_seed": g.tolist()}
+        c[kind] = value
+        return c
+
+    shifted = seeds - 0.004 + rng.normal(0, 0.001, size=seeds.shape)
+    stage = {"n_cells": 91, "seeds": list(range(64)), "alphas": alphas,
+             "delta_curves": [curve("delta", 1.01, seeds), curve("delta", 1.15, shifted)],
+             "beta_curves": [curve("beta", 0.0, seeds), curve("beta", 1.0, seeds)]}
+    res = fidelity.fig5_trends(stage)
+    assert res["delta"]["paired"] and res["delta"]["more_shrinkage_2se"] == 3
+    effect, se = res["delta"]["effect"]
+    assert effect == pytest.approx(-0.004, abs=5e-4) and 0 < se < 5e-4
+    assert res["beta"]["effect"] == [0.0, 0.0]
+    for c in (*stage["delta_curves"], *stage["beta_curves"]):
+        del c["g_per_seed"]
+    assert fidelity.fig5_trends(stage)["delta"]["more_shrinkage_2se"] == 0  # unpaired: within the seed spread
