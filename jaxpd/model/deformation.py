@@ -11,7 +11,7 @@ import numpy as np
 
 from .status import Status
 
-__all__ = ["DEGENERATE_RATIO", "Deformation", "spread_ratio", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
+__all__ = ["DEGENERATE_RATIO", "Deformation", "spread_ratio", "determinant", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
            "anisotropy", "a1", "a2"]
 
 
@@ -24,8 +24,8 @@ triangle (ratio ≥ 1/3) or a line (ratio near 0)."""
 
 
 class Deformation(NamedTuple):
-    """``F`` (2×2, Eq. 11), ``J = det F`` and ``g = sqrt(J) − 1`` (Eq. 12), and a status code
-    (``Status.CONVERGED`` or why ``g`` is NaN)."""
+    """``F`` (D×D, Eq. 11), ``J = det F`` and ``g = J^(1/D) − 1`` (Eq. 12; ``sqrt(J) − 1`` in
+    2-D), and a status code (``Status.CONVERGED`` or why ``g`` is NaN)."""
 
     F: jnp.ndarray
     J: jnp.ndarray
@@ -33,9 +33,32 @@ class Deformation(NamedTuple):
     status: jnp.ndarray
 
 
+def determinant(A):
+    """``det A`` of a 2×2 or 3×3 matrix, written out (no pivoting: exact zeros stay zero and
+    the derivative is the polynomial's)."""
+    if A.shape[-1] == 2:
+        return A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return jnp.dot(A[0], _cofactors(A)[0])
+
+
+def _cofactors(A):
+    """The cofactor matrix of a 3×3 ``A`` (``adj A = cofᵀ``; rows ``a_j × a_k``)."""
+    return jnp.stack([jnp.cross(A[1], A[2]), jnp.cross(A[2], A[0]), jnp.cross(A[0], A[1])])
+
+
+def _safe_inverse(A, det):
+    """``A⁻¹ = adj A / det A`` (2×2 or 3×3), with ``det A = 0`` giving ``adj A`` (finite; the
+    caller reports the singular reference)."""
+    safe = jnp.where(det != 0, det, 1.0)
+    if A.shape[-1] == 2:
+        return jnp.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / safe
+    return _cofactors(A).T / safe
+
+
 def deformation_gradient(X0, X1, mask):
     """Eq. (11) ``F = Λ Λ0ᵀ (Λ0 Λ0ᵀ)⁻¹`` over the ``p(p − 1)`` pair vectors of the cells where
     ``mask`` holds, in O(p): ``Σ_{a≠b} (x_a − x_b)(X_a − X_b)ᵀ = 2p Σ_a (x_a − x̄)(X_a − X̄)ᵀ``.
+    Positions (N, D), D = 2 or 3 (a static shape), so ``F`` is D × D.
 
     Returns ``(F, A)`` with ``A = Λ0 Λ0ᵀ / (2p)`` (to judge singularity)."""
     w = mask.astype(X0.dtype)
@@ -44,10 +67,7 @@ def deformation_gradient(X0, X1, mask):
     c1 = X1 - jnp.sum(w[:, None] * X1, axis=0) / p
     A = jnp.einsum("a,ai,aj->ij", w, c0, c0)
     B = jnp.einsum("a,ai,aj->ij", w, c1, c0)
-    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    safe = jnp.where(det != 0, det, 1.0)
-    A_inv = jnp.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / safe
-    return B @ A_inv, A
+    return B @ _safe_inverse(A, determinant(A)), A
 
 
 def spread_ratio(A):
@@ -60,24 +80,33 @@ def spread_ratio(A):
 
 def deformation_gradient_pairs(X0, X1):
     """Eq. (11) by the direct sum over all ordered pairs (O(p²); for tests)."""
-    L0 = (X0[:, None, :] - X0[None, :, :]).reshape(-1, 2).T
-    L1 = (X1[:, None, :] - X1[None, :, :]).reshape(-1, 2).T
+    dim = X0.shape[-1]
+    L0 = (X0[:, None, :] - X0[None, :, :]).reshape(-1, dim).T
+    L1 = (X1[:, None, :] - X1[None, :, :]).reshape(-1, dim).T
     return L1 @ L0.T @ jnp.linalg.inv(L0 @ L0.T)
 
 
 def population_growth(X0, X1, mask) -> Deformation:
     """Eqs. (11)–(12) over the cells where ``mask`` holds, with the degenerate cases reported:
-    fewer than 3 cells, a singular ``Λ0 Λ0ᵀ`` (collinear reference), a nearly collinear reference
-    (:func:`spread_ratio` below :data:`DEGENERATE_RATIO`) or ``J <= 0`` give NaN ``g``."""
+    fewer than 3 cells (in 3-D also fewer than 4), a singular ``Λ0 Λ0ᵀ`` (a collinear reference;
+    in 3-D a coplanar one), a nearly degenerate reference (:func:`spread_ratio` below
+    :data:`DEGENERATE_RATIO`: nearly a line, or in 3-D nearly a plane) or ``J <= 0`` give NaN
+    ``g``. In D dimensions ``g = J^(1/D) − 1`` (D = 2: ``sqrt``, D = 3: ``cbrt``)."""
     F, A = deformation_gradient(X0, X1, mask)
+    dim = X0.shape[-1]
     p = jnp.sum(mask)
-    trace = A[0, 0] + A[1, 1]
-    det_a = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    if dim == 2:
+        trace = A[0, 0] + A[1, 1]
+        scale = trace * trace
+    else:
+        trace = jnp.trace(A)
+        scale = trace * trace * trace
+    det_a = determinant(A)
     eps = jnp.finfo(X0.dtype).eps
-    singular = det_a <= 1e3 * eps * trace * trace
-    J = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+    singular = det_a <= 1e3 * eps * scale
+    J = determinant(F)
     status = jnp.where(
-        p < 3,
+        p < (3 if dim == 2 else dim + 1),
         Status.TOO_FEW_SURVIVORS,
         jnp.where(singular, Status.SINGULAR_REFERENCE,
                   jnp.where(spread_ratio(A) < DEGENERATE_RATIO, Status.DEGENERATE_REFERENCE,
@@ -85,9 +114,11 @@ def population_growth(X0, X1, mask) -> Deformation:
     ).astype(jnp.int32)
     ok = status == Status.CONVERGED
     nan = jnp.asarray(jnp.nan, X0.dtype)
-    g = jnp.where(ok, jnp.sqrt(jnp.where(ok, J, 1.0)) - 1.0, nan)
-    F = jnp.where(p >= 3, F, nan)
-    return Deformation(F=F, J=jnp.where(p >= 3, J, nan), g=g, status=status)
+    root = jnp.sqrt if dim == 2 else jnp.cbrt
+    g = jnp.where(ok, root(jnp.where(ok, J, 1.0)) - 1.0, nan)
+    enough = p >= (3 if dim == 2 else dim + 1)
+    F = jnp.where(enough, F, nan)
+    return Deformation(F=F, J=jnp.where(enough, J, nan), g=g, status=status)
 
 
 def principal_stretches(F):
@@ -112,6 +143,11 @@ def a1(d):
     return np.zeros_like(np.asarray(d, dtype=float))
 
 
-def a2(d):
-    """Curve A2 of Eq. (16): population area proportional to the survivors, ``g = sqrt(1 − d) − 1``."""
-    return np.sqrt(1.0 - np.asarray(d, dtype=float)) - 1.0
+def a2(d, dim: int = 2):
+    """Curve A2 of Eq. (16): population area (in 3-D: volume) proportional to the survivors,
+    ``g = (1 − d)^(1/D) − 1`` (``sqrt(1 − d) − 1`` in 2-D)."""
+    if dim == 2:
+        return np.sqrt(1.0 - np.asarray(d, dtype=float)) - 1.0
+    if dim != 3:
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    return np.cbrt(1.0 - np.asarray(d, dtype=float)) - 1.0

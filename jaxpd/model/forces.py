@@ -102,7 +102,7 @@ def force_state(theta, m, kappa, mu, n=3):
 
 
 class ForceInfo(NamedTuple):
-    """Net force density ``L`` (N, 2) of Eq. (4); per cell the dilation ``theta`` (A.10),
+    """Net force density ``L`` (N, D) of Eq. (4); per cell the dilation ``theta`` (A.10),
     weighted volume ``m`` (A.8) and bonds ``n_bonds`` (``|H_j|`` with ``ω = 1``); per slot the
     owned force state ``t_own`` (A.12), the partner-owned one ``t_dual`` (A.13) and the current
     distance ``r``."""
@@ -116,6 +116,14 @@ class ForceInfo(NamedTuple):
     r: jnp.ndarray
 
 
+def _norm2(ds):
+    """``Σ_i d_i²`` over the components, added in order (``d1*d1 + d2*d2`` in 2-D)."""
+    r2 = ds[0] * ds[0]
+    for d in ds[1:]:
+        r2 = r2 + d * d
+    return r2
+
+
 def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     """Eq. (4): ``L_j = Σ_{k∈H'_j} f_jk ΔV_k − Σ_{k∈H_j} f_kj ΔV_k`` with (A.9)–(A.14).
 
@@ -124,12 +132,12 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     zero distance (no direction, no NaN in values or gradients) and for cells with no bonds.
     Coordinates are handled one component at a time, which XLA vectorises far better; the
     partners' positions and their two force-state coefficients are gathered once each (two
-    gathers per slot, the cost that dominates on a CPU)."""
+    gathers per slot, the cost that dominates on a CPU). Positions (N, D), D = 2 or 3 (static):
+    the law is the same in both (the constitutive dimension ``n = 3``)."""
     n = material.n
-    y_k = y[b.idx]  # (N, K, 2)
-    d1 = y_k[..., 0] - y[:, None, 0]
-    d2 = y_k[..., 1] - y[:, None, 1]
-    r2 = d1 * d1 + d2 * d2
+    y_k = y[b.idx]  # (N, K, D)
+    ds = [y_k[..., i] - y[:, None, i] for i in range(y.shape[-1])]
+    r2 = _norm2(ds)
     nonzero = b.valid & (r2 > 0)
     r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
     inv_r = jnp.where(nonzero, 1.0 / jnp.where(nonzero, r, 1.0), 0.0)
@@ -144,7 +152,7 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     ac_k = jnp.stack([a, c], axis=-1)[b.idx]  # the partner's (A, C): its state for the bond it owns
     t_dual = jnp.where(w_dual > 0, ac_k[..., 0] * b.xi + ac_k[..., 1] * e, 0.0)
     coef = (w_own * t_own + w_dual * t_dual) * inv_r
-    L = jnp.stack([jnp.sum(coef * d1, axis=-1), jnp.sum(coef * d2, axis=-1)], axis=-1)
+    L = jnp.stack([jnp.sum(coef * d, axis=-1) for d in ds], axis=-1)
     return ForceInfo(
         L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own > 0, axis=-1).astype(jnp.int32),
         t_own=t_own, t_dual=t_dual, r=r,
@@ -167,22 +175,30 @@ def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     volume). Its state (A.12) depends on every elongation of ``o``'s horizon,
     ``∂t_b/∂e_c = C_o δ_bc + B_o ξ_b ξ_c ΔV_c`` with ``C = n(n+2)μ/m`` and
     ``B = (nκ − (n+2)μ) n/m²``, and ``Σ_(k,l) |∂e_c/∂y_(k,l)| = 2 |û_c|₁``; the turning of the
-    bond adds ``|t_b| · 2 (1 − û_i² + |û_1 û_2|) / r``. Evaluated at the start of a relaxation."""
+    bond adds ``|t_b| · 2 (1 − û_i² + Σ_{l≠i} |û_i û_l|) / r`` (2-D: ``|û_1 û_2|``). Evaluated
+    at the start of a relaxation; positions (N, D), D = 2 or 3."""
     n, kappa, mu = material.n, material.kappa, material.mu
     r_safe, w_own, w_dual, inv_m = _intact_bonds(info, b, material)
-    u1 = jnp.where(info.r > 0, (y[b.idx, 0] - y[:, None, 0]) / r_safe, 0.0)
-    u2 = jnp.where(info.r > 0, (y[b.idx, 1] - y[:, None, 1]) / r_safe, 0.0)
-    l1 = jnp.abs(u1) + jnp.abs(u2)
+    us = [jnp.where(info.r > 0, (y[b.idx, i] - y[:, None, i]) / r_safe, 0.0) for i in range(y.shape[-1])]
+    l1 = jnp.abs(us[0])
+    for u in us[1:]:
+        l1 = l1 + jnp.abs(u)
     c = n * (n + 2) * mu * inv_m
     s_own = jnp.sum(w_own * b.xi * l1, axis=-1)  # Σ_c ξ_c ΔV_c |û_c|₁ over the owner's bonds
     coupled = jnp.abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * s_own
     elastic = 2.0 * (w_own * (c[:, None] * l1 + coupled[:, None] * b.xi)
                      + w_dual * (c[b.idx] * l1 + coupled[b.idx] * b.xi))
     turning = 2.0 * (w_own * jnp.abs(info.t_own) + w_dual * jnp.abs(info.t_dual)) / r_safe
-    cross = jnp.abs(u1 * u2)
-    row1 = jnp.sum(jnp.abs(u1) * elastic + turning * (1.0 - u1 * u1 + cross), axis=-1)
-    row2 = jnp.sum(jnp.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross), axis=-1)
-    return jnp.maximum(row1, row2)
+    if len(us) == 2:
+        u1, u2 = us
+        cross = jnp.abs(u1 * u2)
+        row1 = jnp.sum(jnp.abs(u1) * elastic + turning * (1.0 - u1 * u1 + cross), axis=-1)
+        row2 = jnp.sum(jnp.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross), axis=-1)
+        return jnp.maximum(row1, row2)
+    # D = 3: row i of |I − û ûᵀ| sums to 1 − û_i² + |û_i| Σ_{l≠i} |û_l|
+    rows = [jnp.sum(jnp.abs(u) * elastic + turning * (1.0 - u * u + jnp.abs(u) * (l1 - jnp.abs(u))), axis=-1)
+            for u in us]
+    return jnp.maximum(jnp.maximum(rows[0], rows[1]), rows[2])
 
 
 def pairwise_stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):

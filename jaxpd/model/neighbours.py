@@ -23,6 +23,10 @@ flags, ``overflow`` and ``max_count``, bit for bit):
   hide partners: it is reported through ``overflow`` (never a silent drop), so the only
   difference from the dense method is that it may report an overflow the dense one would not
   (:func:`default_run_capacity` makes that rare; a rerun with more slots removes it).
+
+Both take positions (N, 2) or (N, 3) (the dimension is the array's static shape): in 3-D the
+grid has ``G³`` cubic bins and the ``3 × 3 × 3`` block around a cell is read as nine runs of
+three bins.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ __all__ = [
     "default_capacity",
     "default_run_capacity",
     "grid_bins",
+    "runs_per_cell",
     "uses_cell_list",
     "max_run_length",
     "CELL_LIST_MIN_CELLS",
@@ -85,22 +90,34 @@ def default_run_capacity(capacity: int) -> int:
     return int(capacity) + int(capacity) // 4 + 8
 
 
-def grid_bins(n_cells: int) -> int:
+def grid_bins(n_cells: int, dim: int = 2) -> int:
     """Grid bins per axis of the cell list, from the number of cells alone (static).
 
     A hexagonal packing of ``N ≈ 3 R²`` cells (spacing ``2 r0``) spans ``4 R r0`` while the
     smallest largest-reach is ``2 δ r0 ≥ 2 r0``: ``2 R ≈ 1.15 √N`` bins of side ``max δ*``
     cover it. With ``G = ⌈1.25 √N⌉ + 2`` they do with room to spare; a sparser scene gets wider
-    bins (``h = extent / (G − 1)``) rather than more of them."""
-    return int(math.ceil(1.25 * math.sqrt(max(n_cells, 1)))) + 2
+    bins (``h = extent / (G − 1)``) rather than more of them.
+
+    In 3-D (``dim=3``) a ball of ``N`` touching cells (the face-centred-cubic density, one cell
+    per ``4√2 r0³``) has a radius ``R ≈ 1.62 N^(1/3) r0``: ``G = ⌈2 N^(1/3)⌉ + 2`` bins of side
+    ``≥ 2 r0`` cover its ``2 R``."""
+    if dim == 2:
+        return int(math.ceil(1.25 * math.sqrt(max(n_cells, 1)))) + 2
+    return int(math.ceil(2.0 * max(n_cells, 1) ** (1.0 / 3.0))) + 2
 
 
-def uses_cell_list(n_cells: int, capacity: int, run_capacity: int | None = None) -> bool:
+def runs_per_cell(dim: int) -> int:
+    """Runs of three consecutive bins the cell list reads per cell: the ``3^(D−1)`` rows of the
+    ``3^D`` block of bins around it (3 in 2-D, 9 in 3-D)."""
+    return 3 ** (int(dim) - 1)
+
+
+def uses_cell_list(n_cells: int, capacity: int, run_capacity: int | None = None, dim: int = 2) -> bool:
     """Whether ``method="auto"`` measures with the cell list: from ``CELL_LIST_MIN_CELLS`` cells
     on, unless the candidates per cell (three runs) would reach ``N`` anyway (then the dense
     method is both exact without any occupancy limit and no more expensive)."""
     w = default_run_capacity(capacity) if run_capacity is None else int(run_capacity)
-    return n_cells >= CELL_LIST_MIN_CELLS and capacity < n_cells - 1 and 3 * w < n_cells
+    return n_cells >= CELL_LIST_MIN_CELLS and capacity < n_cells - 1 and runs_per_cell(dim) * w < n_cells
 
 
 def measure_horizon(y, size, alive, delta, r0, capacity: int, *, method: str = "auto",
@@ -116,7 +133,7 @@ def measure_horizon(y, size, alive, delta, r0, capacity: int, *, method: str = "
     n = y.shape[0]
     w = default_run_capacity(capacity) if run_capacity is None else int(run_capacity)
     if method == "auto":
-        method = "cells" if uses_cell_list(n, capacity, w) else "dense"
+        method = "cells" if uses_cell_list(n, capacity, w, y.shape[-1]) else "dense"
     if method == "dense":
         return _measure_dense(y, size, alive, delta, r0, capacity)
     if method == "cells":
@@ -166,32 +183,42 @@ def _bin_geometry(y, reach, alive, bins: int):
 
 
 def _bins(y, size, alive, delta, r0):
-    """Bin of every cell (N, 2) in ``1..G`` (removed cells too, never used) and its sort key
-    (row-major over the padded ``(G + 2) × (G + 2)`` grid; removed cells get the key past the
+    """Bin of every cell (N, D) in ``1..G`` (removed cells too, never used) and its sort key
+    (row-major over the padded ``(G + 2)^D`` grid; removed cells get the key past the
     last bin, so they sort last and fall in no run)."""
-    n = y.shape[0]
-    g = grid_bins(n)
+    n, dim = y.shape
+    g = grid_bins(n, dim)
     stride = g + 2  # one empty bin of padding on every side: the 3 × 3 block never leaves the grid
     reach = horizon(size, delta, r0)
     lo, h = _bin_geometry(y, reach, alive, g)
     t = (y - lo) / h
     t = jnp.where(jnp.isfinite(t), t, 0.0)
     b = jnp.clip(jnp.floor(t), 0, g - 1).astype(jnp.int32) + 1  # clipping only merges bins
-    key = jnp.where(alive, b[:, 1] * stride + b[:, 0], stride * stride)
+    key = b[:, dim - 1]
+    for i in range(dim - 2, -1, -1):
+        key = key * stride + b[:, i]
+    key = jnp.where(alive, key, stride**dim)
     return b, key, stride
 
 
 def _runs(y, size, alive, delta, r0):
-    """The cell list: cells sorted by bin (then index), and for every cell the three runs of
-    that order (``start``, ``end``: (N, 3)) holding the bins ``(bx − 1 .. bx + 1, by + dy)``,
-    ``dy = −1, 0, 1`` (consecutive keys); a run's ``length`` is 0 for a removed cell."""
+    """The cell list: cells sorted by bin (then index), and for every cell the runs of that
+    order (``start``, ``end``: (N, 3^(D−1))) holding the bins ``(bx − 1 .. bx + 1, by + dy)``,
+    ``dy = −1, 0, 1`` (in 3-D also ``bz + dz``; consecutive keys); a run's ``length`` is 0 for
+    a removed cell."""
     b, key, stride = _bins(y, size, alive, delta, r0)
-    n_keys = stride * stride
+    dim = y.shape[-1]
+    n_keys = stride**dim
     order = jnp.argsort(key, stable=True).astype(jnp.int32)
     # where each bin's cells begin in that order: an exclusive prefix sum of the bin counts
     counts = jnp.zeros(n_keys + 1, jnp.int32).at[key].add(1)
     begin = jnp.cumsum(counts) - counts
-    first = (b[:, 1:2] + jnp.arange(-1, 2, dtype=jnp.int32)[None, :]) * stride + b[:, 0:1] - 1
+    step = jnp.arange(-1, 2, dtype=jnp.int32)[None, :]
+    if dim == 2:
+        first = (b[:, 1:2] + step) * stride + b[:, 0:1] - 1
+    else:  # rows (dz, dy) in order: (N, 9)
+        rows = ((b[:, 2:3] + step)[:, :, None] * stride + (b[:, 1:2] + step)[:, None, :]).reshape(-1, 9)
+        first = rows * stride + b[:, 0:1] - 1
     start = begin[first]
     end = begin[first + 3]
     length = jnp.where(alive[:, None], end - start, 0)
@@ -208,12 +235,13 @@ def _measure_cells(y, size, alive, delta, r0, capacity: int, run_capacity: int) 
     """Cell list (module docstring): the same lists as :func:`_measure_dense` in O(N log N)."""
     n = y.shape[0]
     w = int(run_capacity)
+    n_runs = runs_per_cell(y.shape[-1])
     reach = horizon(size, delta, r0)
     reach2 = reach * reach
     order, start, end, length = _runs(y, size, alive, delta, r0)
-    pos = start[:, :, None] + jnp.arange(w, dtype=jnp.int32)  # (N, 3, W)
-    in_run = (pos < end[:, :, None]).reshape(n, 3 * w)
-    cand = order[jnp.minimum(pos, n - 1)].reshape(n, 3 * w)
+    pos = start[:, :, None] + jnp.arange(w, dtype=jnp.int32)  # (N, 3^(D-1), W)
+    in_run = (pos < end[:, :, None]).reshape(n, n_runs * w)
+    cand = order[jnp.minimum(pos, n - 1)].reshape(n, n_runs * w)
     rows = jnp.arange(n, dtype=jnp.int32)[:, None]
     ok = in_run & (cand != rows) & alive[:, None]
     # the dense method's arithmetic, so the same bits and flags (written as ``dx*dx + dy*dy``,
@@ -227,7 +255,7 @@ def _measure_cells(y, size, alive, delta, r0, capacity: int, run_capacity: int) 
     # the first ``capacity`` partners in index order (each is one candidate: bins are disjoint),
     # their two flags packed into the sort key
     packed = jnp.where(partner, cand * 4 + in_h.astype(jnp.int32) * 2 + in_d.astype(jnp.int32), 4 * n)
-    k = min(capacity, 3 * w)
+    k = min(capacity, n_runs * w)
     packed = jnp.sort(packed, axis=1)[:, :k]
     if k < capacity:
         packed = jnp.concatenate([packed, jnp.full((n, capacity - k), 4 * n, packed.dtype)], axis=1)

@@ -35,9 +35,14 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 
-__all__ = ["PACKINGS", "PACKING_STREAM", "n_cells_for_rings", "hex_lattice", "disc_radius", "disordered_packing", "hull_density", "packing_stats"]
+__all__ = ["PACKINGS", "PACKING_DIMS", "OWN_PACKINGS", "PACKING_STREAM", "n_cells_for_rings", "hex_lattice", "disc_radius", "disordered_packing", "hull_density", "packing_stats"]
 
-PACKINGS = ("hex", "disordered")
+PACKINGS = ("hex", "disordered", "fcc", "disordered3d")
+"""Every packing ``Settings.packing`` may name; the last two are 3-D (:mod:`jaxpd.model.packing3d`)."""
+PACKING_DIMS = {"hex": 2, "disordered": 2, "fcc": 3, "disordered3d": 3}
+"""The dimension of each packing's positions."""
+OWN_PACKINGS = ("disordered", "disordered3d")
+"""The packings that give every seed its own positions, drawn with its noise."""
 PACKING_STREAM = 1  # spawn key of the packing's random stream, apart from ω and the dying subset
 TRAP = 1e-4  # stiffness of the gathering trap against the contact's 1: overlaps below 0.5 %
 CONTACT_TOL = 1e-9  # FIRE stops when the largest contact force is below this (units of r0)

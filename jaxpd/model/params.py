@@ -15,6 +15,7 @@ import jax
 import numpy as np
 
 from ..checks import ParameterError, check_finite, check_integer, show
+from .packing import PACKINGS
 
 __all__ = [
     "Material",
@@ -162,7 +163,11 @@ class Settings:
       the disordered packing has as many cells, ``1 + 3 rings (rings + 1)``.
     - ``packing``: the initial population, ``"hex"`` (the hexagonal lattice, the same for every
       seed) or ``"disordered"`` (every seed its own disordered packing in a disc at the
-      lattice's density, drawn with its noise: :mod:`jaxpd.model.packing`).
+      lattice's density, drawn with its noise: :mod:`jaxpd.model.packing`); in 3-D ``"fcc"``
+      (a face-centred-cubic ball of ``shells`` shells) or ``"disordered3d"`` (every seed its own
+      disordered packing in a ball of as many cells: :mod:`jaxpd.model.packing3d`).
+    - ``shells``: lattice spacings of the radius of the 3-D ball (``"fcc"``, ``"disordered3d"``;
+      ``rings`` is the size of the 2-D packings).
     - ``dtype``: ``"float64"`` or ``"float32"``.
     - ``removal_window``: 0 (the paper's model) or the width ``w`` of the differentiable
       relaxation: dying cells shrink to ``α − w/2`` and fade out of their bonds smoothly while
@@ -195,6 +200,7 @@ class Settings:
     capacity: int | None = None
     rings: int = 5
     packing: str = "hex"
+    shells: int = 2
     dtype: str = "float64"
     removal_window: float = 0.0
     horizon_edge: float = 0.0
@@ -215,8 +221,9 @@ class Settings:
         check_integer("max_iterations", self.max_iterations, 1)
         check_integer("growth_steps", self.growth_steps, 1)
         check_integer("rings", self.rings, 1)
-        if self.packing not in ("hex", "disordered"):
-            raise ParameterError(f"packing must be 'hex' or 'disordered', got {self.packing!r}")
+        if self.packing not in PACKINGS:
+            raise ParameterError(f"packing must be one of {', '.join(PACKINGS)}, got {self.packing!r}")
+        check_integer("shells", self.shells, 1)
         check_integer("frame_every", self.frame_every, 1)
         check_finite("density_margin", self.density_margin)
         if self.density_margin < 1.0:
@@ -288,20 +295,24 @@ state, forces and the relaxation's work arrays, with room for the compiler's tem
 
 
 def most_partners(positions, r0: float = 5.0) -> int:
-    """An upper bound on the partners of any cell of ``positions``: the cells in the 3×3 block of
-    square bins of side ``4 r0`` around it (``4 r0`` covers a horizon up to ``δ (1 + g) = 2``).
-    Linear in the number of cells, so it is cheap where an exact count would not be."""
+    """An upper bound on the partners of any cell of ``positions`` (N, 2) or (N, 3): the cells in
+    the 3×3 (3×3×3) block of bins of side ``4 r0`` around it (``4 r0`` covers a horizon up to
+    ``δ (1 + g) = 2``). Linear in the number of cells, so it is cheap where an exact count would
+    not be."""
+    import itertools
+
     pos = np.asarray(positions, dtype=float)
     if len(pos) < 2:
         return 0
     bins = np.floor((pos - pos.min(axis=0)) / (4.0 * r0)).astype(np.int64) + 1
-    width = int(bins[:, 1].max()) + 2
-    keys, counts = np.unique(bins[:, 0] * width + bins[:, 1], return_counts=True)
+    width = int(bins[:, 1:].max()) + 2
+    weights = width ** np.arange(pos.shape[1] - 1, -1, -1, dtype=np.int64)  # row-major, axis 0 slowest
+    keys, counts = np.unique(bins @ weights, return_counts=True)
     block = np.zeros(len(keys), np.int64)
-    for a in (-1, 0, 1):
-        for b in (-1, 0, 1):
-            where = np.clip(np.searchsorted(keys, keys + a * width + b), 0, len(keys) - 1)
-            block += np.where(keys[where] == keys + a * width + b, counts[where], 0)
+    for offset in itertools.product((-1, 0, 1), repeat=pos.shape[1]):
+        shift = int(np.dot(offset, weights))
+        where = np.clip(np.searchsorted(keys, keys + shift), 0, len(keys) - 1)
+        block += np.where(keys[where] == keys + shift, counts[where], 0)
     best = int(block.max())
     return int(best - 1)
 

@@ -11,14 +11,36 @@ from typing import NamedTuple
 import numpy as np
 
 from ..checks import ParameterError, check_fraction, check_real, is_integer, show
-from .packing import PACKINGS, disordered_packing
+from .packing import OWN_PACKINGS, PACKING_DIMS, PACKINGS, disordered_packing, hex_lattice, n_cells_for_rings
+from .packing3d import disordered_ball, fcc_ball, n_cells_for_shells
 
-__all__ = ["Noise", "draw_noise", "death_rank", "dying_for", "load_scene", "save_scene"]
+__all__ = ["Noise", "draw_noise", "death_rank", "dying_for", "load_scene", "save_scene", "scene_cells",
+           "shared_positions", "DIMENSIONS"]
+
+DIMENSIONS = (2, 3)
+"""The dimensions a scene may have: positions (N, 2) or (N, 3)."""
+
+
+def scene_cells(settings) -> int:
+    """Cells of the packing ``settings`` describe: ``1 + 3 rings (rings + 1)`` in 2-D
+    (``"hex"``, ``"disordered"``), those of the face-centred-cubic ball of ``shells`` shells in
+    3-D (``"fcc"``, ``"disordered3d"``)."""
+    if PACKING_DIMS[settings.packing] == 3:
+        return n_cells_for_shells(settings.shells)
+    return n_cells_for_rings(settings.rings)
+
+
+def shared_positions(settings) -> np.ndarray:
+    """The positions every seed shares for a lattice packing: the hexagonal lattice of ``rings``
+    (``"hex"``) or the face-centred-cubic ball of ``shells`` (``"fcc"``)."""
+    if settings.packing == "fcc":
+        return fcc_ball(shells=settings.shells, r0=settings.material.r0)
+    return hex_lattice(settings.rings, settings.material.r0)
 
 
 class Noise(NamedTuple):
     """Aleatoric noise of one seed: ``omega`` (N,) the U(0, 1) draws of Eq. (8), ``dying``
-    (N,) bool, the cells that undergo cell death, and ``positions`` (N, 2) in μm, the seed's own
+    (N,) bool, the cells that undergo cell death, and ``positions`` (N, D) in μm, the seed's own
     initial packing (:mod:`jaxpd.model.packing`), or ``None`` for the scene's shared one (the
     hexagonal lattice, or the positions given to the simulation). ``rank`` (N,) int, each
     cell's place in the seed's death order (:func:`death_rank`): the cells that die at death
@@ -40,7 +62,8 @@ def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: floa
     """ω(r) for seed ``seed``: per-cell U(0, 1) draws for Eq. (8), the cells' death order
     (``rank``, one random permutation) and the dying subset of ``d`` (the ``round(d N)`` cells
     first in that order, so nested across ``d``), and for ``packing="disordered"`` the seed's own
-    packing of ``n_cells`` cells of radius ``r0`` (:func:`jaxpd.model.packing.disordered_packing`).
+    packing of ``n_cells`` cells of radius ``r0`` (:func:`jaxpd.model.packing.disordered_packing`;
+    ``"disordered3d"``: :func:`jaxpd.model.packing3d.disordered_ball`).
     The same seed always gives the same noise (NumPy's PCG64)."""
     check_fraction(d)
     if packing not in PACKINGS:
@@ -50,7 +73,8 @@ def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: floa
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     omega = rng.uniform(0.0, 1.0, size=n_cells)
     rank = death_rank(rng.permutation(n_cells))
-    positions = disordered_packing(int(seed), int(n_cells), r0) if packing == "disordered" else None
+    own = {"disordered": disordered_packing, "disordered3d": disordered_ball}
+    positions = own[packing](int(seed), int(n_cells), r0) if packing in OWN_PACKINGS else None
     return Noise(omega=omega, dying=dying_for(rank, d), positions=positions, rank=rank)
 
 
@@ -80,14 +104,14 @@ def dying_for(rank, d) -> np.ndarray:
 
 
 def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
-    """Validate a scene: positions (N, 2) finite (or (J, N, 2), one packing per job of a batched
-    noise), omega (..., N) in [0, 1], dying (..., N) bool. Returns ``(positions, noise)``; the
-    noise's own ``positions`` field is not checked here (:func:`jaxpd.solve.driver.prepare_scene`
-    moves it into ``positions`` first)."""
+    """Validate a scene: positions (N, D) finite, D = 2 or 3 (or (J, N, D), one packing per job
+    of a batched noise), omega (..., N) in [0, 1], dying (..., N) bool. Returns
+    ``(positions, noise)``; the noise's own ``positions`` field is not checked here
+    (:func:`jaxpd.solve.driver.prepare_scene` moves it into ``positions`` first)."""
     pos = check_real("positions", positions)
-    if pos.ndim not in (2, 3) or pos.shape[-1] != 2 or pos.shape[-2] < 1:
-        raise ParameterError(f"positions must be an array of shape (N, 2) with N >= 1 (or (J, N, 2), one packing "
-                             f"per job), got {pos.shape}")
+    if pos.ndim not in (2, 3) or pos.shape[-1] not in DIMENSIONS or pos.shape[-2] < 1:
+        raise ParameterError(f"positions must be an array of shape (N, 2) or (N, 3) with N >= 1 (or (J, N, 2) or "
+                             f"(J, N, 3), one packing per job), got {pos.shape}")
     if not np.all(np.isfinite(pos)):
         raise ParameterError("positions must be finite numbers")
     n = pos.shape[-2]
@@ -111,7 +135,7 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
 
 
 def load_scene(path) -> tuple[np.ndarray, Noise]:
-    """Read a scene file (``.npz`` with ``positions`` (N×2, μm), ``omega`` (N), ``dying`` (N))."""
+    """Read a scene file (``.npz`` with ``positions`` (N×2 or N×3, μm), ``omega`` (N), ``dying`` (N))."""
     try:
         f = np.load(path, allow_pickle=False)
         if not isinstance(f, np.lib.npyio.NpzFile):
@@ -122,7 +146,7 @@ def load_scene(path) -> tuple[np.ndarray, Noise]:
         missing = [k for k in ("positions", "omega", "dying") if k not in f.files]
         if missing:
             raise ParameterError(
-                f"scene file {path} lacks array(s) {', '.join(missing)}; it needs positions (N×2), "
+                f"scene file {path} lacks array(s) {', '.join(missing)}; it needs positions (N×2 or N×3), "
                 "omega (N) and dying (N)"
             )
         try:

@@ -22,7 +22,7 @@ C_MAX = 1.999
 
 
 class ADRState(NamedTuple):
-    """``v`` (N, 2) the half-step velocity ``vⁿ⁻½``; ``L_prev`` the previous force density;
+    """``v`` (N, D) the half-step velocity ``vⁿ⁻½``; ``L_prev`` the previous force density;
     ``y_start`` the positions at the start of the relaxation (``u = y − y_start``); ``lam`` (N,)
     the fictitious density; ``it`` the iterations taken in this relaxation."""
 

@@ -85,8 +85,8 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
         relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
         status=first_failure(jnp.int32(Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, nbrs.overflow),
         max_count=nbrs.max_count.astype(jnp.int32),
-        frames=no_frames(n, settings.frames, dtype), n_frames=i0, size_meas=size,
-        tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype),
+        frames=no_frames(n, settings.frames, dtype, y0.shape[-1]), n_frames=i0, size_meas=size,
+        tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, y0.shape[-1]),
         floppy_modes=jnp.asarray(-1, jnp.int32), pending=jnp.asarray(False),
     )
 

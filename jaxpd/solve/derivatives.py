@@ -28,8 +28,8 @@ def equilibrium_tangent(s: Lane, settings: Settings):
     (sizes, the configuration and sizes its horizon was measured in, α, δ, and ν through κ and
     μ of (A.12)) move along each
     direction. Least squares, so rigid-body modes (which leave ``det F`` unchanged) get the
-    minimum-norm answer. Returns ``(ẏ* (P, N, 2), floppy modes)``."""
-    const, n = s.const, s.y.shape[0]
+    minimum-norm answer. Returns ``(ẏ* (P, N, D), floppy modes)``."""
+    const, (n, dim) = s.const, s.y.shape
     inputs = MaterialParams(*(const.material or MaterialParams().filled(settings.material)))
     flags = Neighbours(idx=jnp.where(s.bonds.valid, s.bonds.idx, n), in_horizon=s.bonds.own > 0,
                        in_dual=s.bonds.dual > 0, overflow=jnp.asarray(False), max_count=jnp.asarray(0))
@@ -48,14 +48,15 @@ def equilibrium_tangent(s: Lane, settings: Settings):
         tangents = (jnp.zeros_like(s.y), t.size[p], t.size_meas[p], t.y_meas[p], eye[p, 1], eye[p, 0], eye[p, 3])
         return jax.jvp(forces, args, tangents)[1].reshape(-1)
 
-    b = jnp.stack([rhs(p) for p in range(N_DIRECTIONS)], axis=1)  # (2N, P)
-    jac = jax.jacfwd(lambda y: forces(y, *args[1:]).reshape(-1))(s.y).reshape(2 * n, 2 * n)
+    b = jnp.stack([rhs(p) for p in range(N_DIRECTIONS)], axis=1)  # (D N, P)
+    jac = jax.jacfwd(lambda y: forces(y, *args[1:]).reshape(-1))(s.y).reshape(dim * n, dim * n)
     u, sv, vt = jnp.linalg.svd(jac)
     nonzero = sv > 1e-9 * sv[0]
     ydot = vt.T @ (jnp.where(nonzero, 1.0 / jnp.where(nonzero, sv, 1.0), 0.0)[:, None] * (u.T @ -b))
-    # zero modes beyond the 2 per removed cell and the 3 rigid-body modes of the population
-    floppy = jnp.maximum(jnp.sum(~nonzero) - 2 * jnp.sum(~s.alive) - 3, 0).astype(jnp.int32)
-    return ydot.T.reshape(N_DIRECTIONS, n, 2), floppy
+    # zero modes beyond the D per removed cell and the D (D + 1) / 2 rigid-body modes of the
+    # population (3 in 2-D, 6 in 3-D)
+    floppy = jnp.maximum(jnp.sum(~nonzero) - dim * jnp.sum(~s.alive) - dim * (dim + 1) // 2, 0).astype(jnp.int32)
+    return ydot.T.reshape(N_DIRECTIONS, n, dim), floppy
 
 
 def growth_derivative(y_ref, y, alive, tangent_ref, tangent_y, status, settings: Settings, dtype):

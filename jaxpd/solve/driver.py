@@ -36,9 +36,9 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 from ..model.neighbours import default_capacity, horizon
-from ..model.packing import hex_lattice
+from ..model.packing import OWN_PACKINGS
 from ..model.params import MaterialParams, Params, Settings, shrink_steps, validate_material, validate_params
-from ..model.scene import Noise, check_scene
+from ..model.scene import Noise, check_scene, shared_positions
 from ..model.status import Status
 from .death import advance, job_consts, lane_init, results
 from .state import DONE, DEATH, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
@@ -57,7 +57,7 @@ def _round_up4(k: int) -> int:
 
 def start_capacity(positions, params: Params, settings: Settings) -> int:
     """Slots a job starts with: the most horizon partners (Eqs. 1–3) of any cell of the packing
-    (of any packing, for per-job positions (J, N, 2)) with every cell at the largest initial
+    (of any packing, for per-job positions (J, N, D)) with every cell at the largest initial
     size ``(1 + max β)^(1/3)`` and the largest δ of the jobs, plus :data:`CAPACITY_MARGIN`,
     rounded up to a multiple of 4 (at most ``N − 1``). A fixed ``Settings.capacity`` wins."""
     y = np.asarray(positions, float)
@@ -67,7 +67,8 @@ def start_capacity(positions, params: Params, settings: Settings) -> int:
     delta = float(np.max(np.asarray(params.delta, float)))
     size = float(np.cbrt(1.0 + np.max(np.asarray(params.beta, float))))
     reach = float(horizon(size, delta, settings.material.r0))
-    packings = np.unique(y.reshape(-1, n * 2), axis=0).reshape(-1, n, 2) if y.ndim == 3 else y[None]
+    dim = y.shape[-1]
+    packings = np.unique(y.reshape(-1, n * dim), axis=0).reshape(-1, n, dim) if y.ndim == 3 else y[None]
     most = max(most_within(p, reach) for p in packings)
     return int(max(1, min(n - 1, _round_up4(most + CAPACITY_MARGIN))))
 
@@ -92,11 +93,11 @@ def grown_capacity(capacity: int, partners: int, n_cells: int) -> int:
 
 def prepare_scene(noise: Noise, settings: Settings, positions=None):
     """Validate the scene at the boundary; return ``(positions, capacity)`` where ``positions``
-    is (N, 2), or (B, N, 2) when the noise carries every job's own packing, and ``capacity``
+    is (N, D), or (B, N, D) when the noise carries every job's own packing (D = 2 or 3), and ``capacity``
     is ``Settings.capacity`` or, when that is ``None``, the fixed capacity of traced calls
     (:func:`jaxpd.model.neighbours.default_capacity`).
 
-    ``noise`` fields have shape (B, N) (positions (B, N, 2)); concrete ones are checked lane by
+    ``noise`` fields have shape (B, N) (positions (B, N, D)); concrete ones are checked lane by
     lane."""
     settings.validate()
     if noise.positions is not None:
@@ -105,17 +106,18 @@ def prepare_scene(noise: Noise, settings: Settings, positions=None):
                                  "(Noise.positions); give one of them")
         positions = noise.positions
     elif positions is None:
-        if settings.packing != "hex":
+        if settings.packing in OWN_PACKINGS:
             raise ParameterError(f"packing={settings.packing!r} gives every seed its own positions, drawn with its "
                                  "noise: use draw_noise(..., packing=...) or noises_for_seeds(..., packing=...)")
-        positions = hex_lattice(settings.rings, settings.material.r0)
+        positions = shared_positions(settings)
     concrete = _is_concrete((noise, positions))
     positions = np.asarray(positions, dtype=np.float64) if concrete else jnp.asarray(positions)
     n = positions.shape[-2] if positions.ndim in (2, 3) else -1
     for name in ("omega", "dying"):
         shape = np.shape(getattr(noise, name))
         if len(shape) != 2 or shape[1] != n:
-            where = f"the lattice of rings={settings.rings}" if n > 0 else "the positions"
+            lattice = f"shells={settings.shells}" if settings.packing == "fcc" else f"rings={settings.rings}"
+            where = f"the lattice of {lattice}" if n > 0 else "the positions"
             raise ParameterError(f"noise {name} is for {shape[-1] if shape else 0} cells but {where} has {n}")
     if concrete:
         positions, _ = check_scene(positions, noise)
@@ -371,7 +373,8 @@ def simulate(params: Params, noise: Noise, settings: Settings = Settings(), posi
 
     ``params`` a :class:`~jaxpd.model.params.Params` (δ, α, β; floats or traced scalars), ``noise``
     the seed's :class:`~jaxpd.model.scene.Noise`, ``settings`` static :class:`~jaxpd.model.params.Settings`;
-    ``positions`` (N, 2) in μm replaces the hexagonal lattice of ``settings.rings``;
+    ``positions`` (N, 2) or (N, 3) in μm replaces the lattice of ``settings`` (the hexagonal
+    lattice of ``rings``, or for ``packing="fcc"`` the face-centred-cubic ball of ``shells``);
     ``material`` the job's ``E``, ``nu``, ``s_max`` (:class:`~jaxpd.model.params.MaterialParams`,
     floats or traced scalars; ``None`` fields from ``settings.material``).
     Compatible with ``jax.jit`` (settings static) and ``jax.vmap`` (over params and noise);

@@ -34,7 +34,7 @@ N_DIRECTIONS = 4  # δ, α, β, ν: the directions of Result.dg
 
 
 class Frames(NamedTuple):
-    """Recorded relaxed states (``Settings.frames``): ``y`` (F, N, 2), ``size`` (F, N),
+    """Recorded relaxed states (``Settings.frames``): ``y`` (F, N, D), ``size`` (F, N),
     ``alive`` (F, N) and the death ``load_step`` of each frame (−1 for an unused slot; the
     reference state after growth is step 0, the last slot is the end of the run)."""
 
@@ -124,9 +124,9 @@ class Tangent(NamedTuple):
 
     size: jax.Array  # (P, N)
     size_meas: jax.Array  # (P, N)
-    y_meas: jax.Array  # (P, N, 2)
-    y_ref: jax.Array  # (P, N, 2)
-    y: jax.Array  # (P, N, 2)
+    y_meas: jax.Array  # (P, N, D)
+    y_ref: jax.Array  # (P, N, D)
+    y: jax.Array  # (P, N, D)
 
 
 class Lane(NamedTuple):
@@ -179,14 +179,15 @@ class Finished(NamedTuple("FinishedFields", [(name, Lane.__annotations__[name]) 
         return cls(*(getattr(lane, name) for name in cls._fields))
 
 
-def no_frames(n, count, dtype) -> Frames:
-    """``count`` empty frame slots for ``n`` cells."""
-    return Frames(y=jnp.zeros((count, n, 2), dtype), size=jnp.zeros((count, n), dtype),
+def no_frames(n, count, dtype, dim: int = 2) -> Frames:
+    """``count`` empty frame slots for ``n`` cells in ``dim`` dimensions."""
+    return Frames(y=jnp.zeros((count, n, dim), dtype), size=jnp.zeros((count, n), dtype),
                   alive=jnp.zeros((count, n), bool), load_step=jnp.full((count,), -1, jnp.int32))
 
 
-def zero_tangent(n, p, dtype) -> Tangent:
-    """Tangents along ``p`` directions (0 when derivatives are off), all zero."""
+def zero_tangent(n, p, dtype, dim: int = 2) -> Tangent:
+    """Tangents along ``p`` directions (0 when derivatives are off), all zero, for ``n`` cells in
+    ``dim`` dimensions."""
     return Tangent(size=jnp.zeros((p, n), dtype), size_meas=jnp.zeros((p, n), dtype),
-                   y_meas=jnp.zeros((p, n, 2), dtype), y_ref=jnp.zeros((p, n, 2), dtype),
-                   y=jnp.zeros((p, n, 2), dtype))
+                   y_meas=jnp.zeros((p, n, dim), dtype), y_ref=jnp.zeros((p, n, dim), dtype),
+                   y=jnp.zeros((p, n, dim), dtype))

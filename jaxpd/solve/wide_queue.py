@@ -87,7 +87,7 @@ def _harvest(s: Lane, out: Finished) -> Finished:
 def run_queue(params: Params, omega, dying, positions, settings: Settings, capacity: int, width: int, picks: int,
               material: MaterialParams):
     """Run ``J`` jobs (params and material fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
-    while loop, from the packing ``positions`` (N, 2), or each job from its own (J, N, 2). A
+    while loop, from the packing ``positions`` (N, D), or each job from its own (J, N, D). A
     lane that finishes its job writes it out and takes the next job in the same iteration; jobs
     are taken in order. Returns ``(Result (J, ...), loop iterations)``."""
     dtype = jnp.dtype(settings.dtype)
@@ -98,14 +98,14 @@ def run_queue(params: Params, omega, dying, positions, settings: Settings, capac
     start = lambda consts, job: jax.vmap(  # noqa: E731
         lambda c, j: lane_init(packing(j), c, j, settings, capacity))(consts, job)
     lanes = start(jax.tree_util.tree_map(lambda a: a[:width], jobs), jnp.arange(width))
-    n = y0.shape[-2]
+    n, dim = y0.shape[-2:]
     batched = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype), tree)  # noqa: E731
     zeros = lambda *shape, dt=jnp.int32: jnp.zeros((n_jobs, *shape), dt)  # noqa: E731
-    out = Finished(y=zeros(n, 2, dt=dtype), y_ref=zeros(n, 2, dt=dtype), alive=zeros(n, dt=bool),
+    out = Finished(y=zeros(n, dim, dt=dtype), y_ref=zeros(n, dim, dt=dtype), alive=zeros(n, dt=bool),
                    size=zeros(n, dt=dtype), load_steps=zeros(), relaxations=zeros(), iterations=zeros(),
                    lane_iterations=zeros(), residual=zeros(dt=dtype), status=zeros(), max_count=zeros(),
-                   frames=batched(no_frames(n, settings.frames, dtype)),
-                   tangent=batched(zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype)),
+                   frames=batched(no_frames(n, settings.frames, dtype, dim)),
+                   tangent=batched(zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, dim)),
                    floppy_modes=zeros())
 
     def refill(carry):
