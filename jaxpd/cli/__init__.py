@@ -24,15 +24,22 @@ Ctrl-C (finished chunks are kept: rerun the same command to resume)."""
 def _settings_args(p, rings: int | None = None):
     """The options of :class:`jaxpd.Settings`, with its defaults (``rings`` overrides the lattice's)."""
     from ..model.params import Settings
-    from ..model.packing import n_cells_for_rings
+    from ..model.packing import PACKINGS, n_cells_for_rings
+    from ..model.packing3d import n_cells_for_shells
 
     s = Settings()
     rings = s.rings if rings is None else rings
-    p.add_argument("--rings", type=int, default=rings,
-                   help=f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
-    p.add_argument("--packing", choices=("hex", "disordered"), default=s.packing,
+    # the sizes default to None so that a 3-D scene can refuse the 2-D one (and the reverse)
+    p.set_defaults(rings_default=rings)
+    p.add_argument("--rings", type=int, default=None,
+                   help=f"2-D packings: hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
+    p.add_argument("--shells", type=int, default=None,
+                   help=f"3-D packings (fcc, disordered3d): lattice spacings of the ball's radius (default {s.shells}: "
+                        f"{n_cells_for_shells(s.shells)} cells)")
+    p.add_argument("--packing", choices=PACKINGS, default=s.packing,
                    help=f"initial population: hex lattice, or every seed its own disordered packing of as many "
-                        f"cells (default {s.packing})")
+                        f"cells; in 3-D the face-centred-cubic ball (fcc) or every seed its own disordered ball "
+                        f"(disordered3d) (default {s.packing})")
     p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
     p.add_argument("--tol", type=float, default=s.tol,
                    help=f"relaxation tolerance (default {s.tol:g}: where g stops changing, see the accuracy page)")

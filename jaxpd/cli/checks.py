@@ -7,13 +7,35 @@ from __future__ import annotations
 from ..checks import ParameterError, check_finite, check_integer
 
 
-def _settings(args):
+def _settings(args, dim: int | None = None):
+    """The :class:`jaxpd.Settings` of the options. ``dim``: the scene's dimension when a scene
+    file gives it (else the packing's). A size option of the other dimension is refused:
+    ``--rings`` sizes the 2-D packings, ``--shells`` the 3-D ones."""
+    from ..model.packing import PACKING_DIMS
     from ..model.params import Settings
 
+    dim = PACKING_DIMS.get(args.packing, 2) if dim is None else dim
+    rings, shells = getattr(args, "rings", None), getattr(args, "shells", None)
+    if dim == 3 and rings is not None:
+        raise ParameterError("--rings sizes the 2-D packings (hex, disordered); a 3-D scene is sized by --shells "
+                             "(packings fcc, disordered3d) or by its scene file")
+    if dim == 2 and shells is not None:
+        raise ParameterError("--shells sizes the 3-D packings (fcc, disordered3d); a 2-D scene is sized by --rings")
+    defaults = Settings()
     return Settings(
-        g_inc=args.g_inc, tol=args.tol, max_iterations=args.max_iterations,
-        capacity=args.capacity, rings=args.rings, packing=args.packing, dtype=args.dtype,
+        g_inc=args.g_inc, tol=args.tol, max_iterations=args.max_iterations, capacity=args.capacity,
+        rings=getattr(args, "rings_default", defaults.rings) if rings is None else rings,
+        shells=defaults.shells if shells is None else shells, packing=args.packing, dtype=args.dtype,
     ).validate()
+
+
+def _scene_size(settings) -> str:
+    """The size of the packing ``settings`` describe, in words: ``5 rings`` or ``2 shells``."""
+    from ..model.packing import PACKING_DIMS
+
+    if PACKING_DIMS[settings.packing] == 3:
+        return f"{settings.shells} shells"
+    return f"{settings.rings} rings"
 
 
 def _integer(args, name: str, minimum: int):
@@ -40,7 +62,7 @@ def _check_memory(n_cells: int, settings, positions=None, *, workers=None, lanes
         capacity = max(capacity, min(most_partners(positions, settings.material.r0), n_cells - 1))
     parallel = lanes or workers or os.cpu_count() or 1
     check_memory(n_cells, capacity, min(parallel, 64),
-                 what=what or ("the scene" if positions is not None else f"--rings {settings.rings}"))
+                 what=what or ("the scene" if positions is not None else _scene_size(settings)))
 
 
 def _layout_check(args):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 import time
 from .cluster import check as check_cluster, chunk_threads, connect
-from .checks import _settings, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv, _sweep_folders
+from .checks import _settings, _scene_size, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv, _sweep_folders
 from .sobol import cmd_sobol
 
 __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate", "cmd_design"]
@@ -20,21 +20,26 @@ def cmd_simulate(args) -> int:
     from ..checks import ParameterError
     from ..model.params import Params, validate_params
     from ..model.scene import draw_noise, load_scene
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..solve.driver import simulate
     from ..model.status import Status
 
-    settings = _settings(args)
+    if args.scene is not None:
+        if args.packing != "hex":
+            raise ParameterError("--scene gives the positions itself; leave out --packing with it")
+        if args.shells is not None:
+            raise ParameterError("--scene gives the positions itself; leave out --shells with it")
+        positions, noise = load_scene(args.scene)
+        settings = _settings(args, positions.shape[-1])
+    else:
+        settings = _settings(args)
     params = validate_params(Params(args.delta, args.alpha, args.beta))
     if args.scene is not None:
-        if settings.packing != "hex":
-            raise ParameterError("--scene gives the positions itself; leave out --packing with it")
-        positions, noise = load_scene(args.scene)
         d = float(np.mean(noise.dying))
     else:
-        _check_memory(n_cells_for_rings(settings.rings), settings)
+        _check_memory(scene_cells(settings), settings)
         positions, d = None, args.d
-        noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), d, settings.packing, settings.material.r0)
+        noise = draw_noise(args.seed, scene_cells(settings), d, settings.packing, settings.material.r0)
     n_cells = len(noise.omega)
     if positions is not None:
         _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")
@@ -51,7 +56,9 @@ def cmd_simulate(args) -> int:
         "message": status.message,
         "params": {"delta": args.delta, "alpha": args.alpha, "beta": args.beta, "d": d},
         "seed": None if args.scene else args.seed,
-        "scene": str(args.scene) if args.scene else f"hexagonal lattice, rings={settings.rings}",
+        "scene": str(args.scene) if args.scene else (f"hexagonal lattice, rings={settings.rings}" if settings.packing == "hex"
+                                                     else f"{settings.packing} packing, {_scene_size(settings)}"),
+        "dimension": int(np.shape(result.positions)[-1]),
         "n_cells": n_cells,
         "n_dying": int(np.sum(noise.dying)),
         "n_survivors": int(np.sum(result.alive)),
@@ -94,7 +101,7 @@ def cmd_sweep(args) -> int:
     import numpy as np
 
     from ..model.params import Params, validate_params
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
 
     settings = _settings(args)
     _integer(args, "seeds", 1)
@@ -128,7 +135,7 @@ def cmd_sweep(args) -> int:
         check("--fig6-alphas, --fig6-delta, --fig6-beta",
               lambda: validate_params(Params(np.full(len(fig6_alphas), args.fig6_delta), np.asarray(fig6_alphas),
                                              np.full(len(fig6_alphas), args.fig6_beta))))
-    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     seeds, out, cache, figures = _sweep_folders(args)
     common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
@@ -175,7 +182,7 @@ def cmd_animate(args) -> int:
     from ..io import write_json
     from ..model.params import Params, validate_params
     from ..model.scene import draw_noise
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..model.status import Status
 
     from ..checks import ParameterError
@@ -189,8 +196,8 @@ def cmd_animate(args) -> int:
     if args.still is not None and not -args.frames <= args.still < args.frames:
         raise ParameterError(f"--still must index one of the at most {args.frames} GIF frames "
                              f"(-{args.frames} … {args.frames - 1}), got {args.still}")
-    _check_memory(n_cells_for_rings(settings.rings), settings, workers=1)
-    noise = draw_noise(args.seed, n_cells_for_rings(settings.rings), args.d, settings.packing, settings.material.r0)
+    _check_memory(scene_cells(settings), settings, workers=1)
+    noise = draw_noise(args.seed, scene_cells(settings), args.d, settings.packing, settings.material.r0)
     figures = _out(args.figures, "figures") if args.figures else args.out
     _out(args.out)
     a = animate(Params(args.delta, args.alpha, args.beta), noise, settings, figures, n_frames=args.frames,
@@ -230,7 +237,7 @@ def cmd_calibrate(args) -> int:
     from ..figures.plots import plot_calibration
 
     from ..model.params import Params, validate_params
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
 
     settings = _settings(args)
     if args.csv is not None:
@@ -254,11 +261,11 @@ def cmd_calibrate(args) -> int:
             check_posterior_args(observed, d, args.observed_se, args.observed_n, args.joint, args.design)
         except ParameterError as exc:
             raise ParameterError(f"--{exc}" if str(exc).startswith(("observed-", "design")) else str(exc)) from None
-    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
     print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
-          f"of {settings.rings} rings (surrogate)")
+          f"of {_scene_size(settings)} (surrogate)")
     fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method="surrogate", seeds=args.seeds,
                     settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes, posterior=args.posterior,
                     observed_se=args.observed_se, observed_n=args.observed_n, joint=args.joint, design=args.design,

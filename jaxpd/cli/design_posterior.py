@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 
 from ..checks import ParameterError
-from .checks import _check_memory, _out, _settings
+from .checks import _check_memory, _out, _scene_size, _settings
 from .cluster import connect
 
 __all__ = ["cmd_design_posterior", "parse_observe"]
@@ -36,7 +36,7 @@ def parse_observe(items) -> list:
 def cmd_design_posterior(args) -> int:
     from ..inference.design_posterior import check_design_posterior, design_posterior
     from ..io import write_json
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..studies.design_file import load_design
 
     if args.study_design is None:
@@ -65,11 +65,11 @@ def cmd_design_posterior(args) -> int:
                 text = flag + text[len(api):]
                 break
         raise ParameterError(text) from None
-    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
     print(f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
-          f"{args.train_N} base samples × {args.seeds} seeds of {settings.rings} rings, then NUTS")
+          f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS")
     post = design_posterior(design, observations, args.seeds, settings, args.out, lanes=args.lanes, progress=True,
                             executor=executor, **sampler)
     write_json(args.out / "posterior.json", post.record())

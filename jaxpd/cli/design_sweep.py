@@ -95,7 +95,7 @@ def cmd_any_sweep(args) -> int:
     """``jaxpd sweep --x NAME --values LIST``: writes sweep.json and sweep.png in ``--out``."""
     from ..figures.plots import plot_sweep
     from ..io import write_json
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..studies.design_sweep import record_sweep, sweep
 
     settings = _settings(args)
@@ -104,7 +104,7 @@ def cmd_any_sweep(args) -> int:
     _integer(args, "chunk-size", 1)
     _layout_check(args)
     x, x_values, curves, curve_values, outputs, fixed = sweep_arguments(args)
-    _check_memory(n_cells_for_rings(settings.rings), settings, lanes=args.lanes)
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     seeds, out, cache, figures = _sweep_folders(args)
     s = sweep(x, x_values, curves, None if curves is None else curve_values, outputs, seeds, settings, cache,

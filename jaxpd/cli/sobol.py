@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..checks import is_power_of_two
 from .cluster import check as check_cluster, chunk_threads, connect
-from .checks import _check_memory, _design, _integer, _layout_check, _out, _settings
+from .checks import _check_memory, _design, _integer, _layout_check, _out, _scene_size, _settings
 
 __all__ = ["cmd_sobol"]
 
@@ -16,7 +16,7 @@ __all__ = ["cmd_sobol"]
 def cmd_sobol(args) -> int:
     from ..studies import sobol, sobol_study
     from ..checks import ParameterError, check_fraction
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..studies.runner import chunk_size_for, stored_chunk_size
 
     check_cluster(args)
@@ -41,7 +41,7 @@ def cmd_sobol(args) -> int:
                 raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
         args.N = args.train_N
     n_samples = len(design.sample(args.N, seed=args.sample_seed))  # refuses an N that is no power of two
-    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
     stored = stored_chunk_size(args.out / "study")
     if args.chunk_size is None:
         args.chunk_size = chunk_size_for(args.out / "study")
@@ -55,7 +55,7 @@ def cmd_sobol(args) -> int:
         return _sobol_emulated(args, settings, n_samples, design, executor)
     inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
     print(f"Sobol study{inputs}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
-          f"{n_samples * args.R} simulations of {settings.rings} rings; checkpoints in {args.out}")
+          f"{n_samples * args.R} simulations of {_scene_size(settings)}; checkpoints in {args.out}")
     study = sobol_study.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
                             chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
                             lanes=args.lanes, repair=args.repair, design=design, executor=executor)
@@ -90,7 +90,7 @@ def _cmd_adaptive_sobol(args, design) -> int:
     """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run` of the design."""
     from ..studies import adaptive as ad
     from ..checks import ParameterError, check_fraction
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..studies.sobol import table
 
     for name in ("target-ci", "budget"):
@@ -105,12 +105,12 @@ def _cmd_adaptive_sobol(args, design) -> int:
     _layout_check(args)
     if args.chunk_size is not None:
         _integer(args, "chunk-size", 1)
-    _check_memory(n_cells_for_rings(settings.rings), settings, None, workers=args.workers, lanes=args.lanes)
+    _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
     inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
     print(f"adaptive Sobol study{inputs}: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations "
-          f"of {settings.rings} rings, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
+          f"of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
     study = ad.run(H, budget, args.d, settings, args.out, N0=N0, R0=R0, targets=targets, sample_seed=args.sample_seed,
                    chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
                    lanes=args.lanes, repair=args.repair, design=design, executor=executor)
@@ -145,7 +145,7 @@ def _sobol_emulated(args, settings, n_samples, design, executor) -> int:
     from ..checks import ParameterError
 
     print(f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
-          f"simulations of {settings.rings} rings, emulated on N = {args.N_eval}; checkpoints in {args.out}")
+          f"simulations of {_scene_size(settings)}, emulated on N = {args.N_eval}; checkpoints in {args.out}")
     try:
         rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
                      chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),

@@ -7,47 +7,22 @@ window, and matplotlib's backend is left as the user set it (nothing here needs 
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Circle
 
 from ..io import save_figure
 from ..model.deformation import a1, a2
+from .cells import COLOURS, draw_cells, legend_handles
+from .population3d import plot_population_3d
 
 __all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_posterior", "plot_fig5",
            "plot_fig6", "plot_sweep"]
 
-COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
-
-
-def legend_handles() -> list:
-    """Legend entries for the three kinds of cell (:data:`COLOURS`)."""
-    return [Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in COLOURS.items()]
-
-
-def draw_cells(ax, positions, radii, colours, *, alpha=0.85, dashed=None):
-    """Draw circles of ``radii`` at ``positions`` on ``ax``; ``dashed`` (bool per cell) draws an
-    unfilled dashed outline instead (for removed cells)."""
-    positions = np.asarray(positions)
-    dashed = np.zeros(len(positions), bool) if dashed is None else np.asarray(dashed)
-    filled = [Circle(p, r) for p, r, d in zip(positions, radii, dashed) if not d]
-    fc = [c for c, d in zip(colours, dashed) if not d]
-    ax.add_collection(PatchCollection(filled, facecolors=fc, edgecolors="k", linewidths=0.4, alpha=alpha))
-    ghosts = [Circle(p, r) for p, r, d in zip(positions, radii, dashed) if d]
-    if ghosts:
-        ax.add_collection(
-            PatchCollection(ghosts, facecolors="none", edgecolors=COLOURS["removed"], linestyles="--", linewidths=0.6)
-        )
-    ax.set_aspect("equal")
-    ax.autoscale_view()
-    ax.set_xlabel("x (μm)")
-    ax.set_ylabel("y (μm)")
-
-
 def plot_population(result, dying, path, *, r0=5.0, title=None):
     """Two panels: the reference population after initial growth (dying cells marked) and the
-    final one (survivors filled, removed cells as dashed outlines of their last radius)."""
+    final one (survivors filled, removed cells as dashed outlines of their last radius). A 3-D
+    scene gets mid-plane slices beside 3-D views (:func:`jaxpd.figures.population3d.plot_population_3d`)."""
+    if np.shape(result.positions)[-1] == 3:
+        return plot_population_3d(result, dying, path, r0=r0, title=title)
     dying = np.asarray(dying, bool)
     alive = np.asarray(result.alive, bool)
     fig = Figure(figsize=(10, 5), constrained_layout=True)

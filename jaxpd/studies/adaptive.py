@@ -117,7 +117,7 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
     import json
 
     from ..io import write_json
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from .runner import chunk_size_for, run_study
 
     chunk = chunk_size_for(folder, opts["chunk_size"])
@@ -137,7 +137,7 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
         seconds += res.seconds
         write_json(ledger, {"compute_seconds": seconds, "simulations": n_jobs, "base_points": list(base),
                             "seeds": list(seeds)})
-    values = design.output_values(res.data, rows, d, n_cells_for_rings(settings.rings))
+    values = design.output_values(res.data, rows, d, scene_cells(settings))
     return _Block(np.asarray(res.data["g"]), values, np.asarray(res.data["status"]), computed, seconds)
 
 
@@ -213,7 +213,7 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     from ..checks import check_fraction
     from ..figures.sobol import plot_trajectory
     from ..io import write_json
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..model.status import failure_record
 
     H, budget, targets = check_settings(target_ci, budget, N0, R0, targets, design=design)
@@ -225,7 +225,7 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
             "progress": progress, "executor": executor}
     record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0,
               "d": "varied" if "d" in design.names else d,
-              "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": n_cells_for_rings(settings.rings),
+              "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": scene_cells(settings),
               "settings": dataclasses.asdict(settings), "paper_simulations": PAPER_SIMULATIONS,
               "first_order": "combined",
               "reason": None, "steps": [], "design": design.record()}

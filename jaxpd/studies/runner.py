@@ -24,7 +24,7 @@ import numpy as np
 from ..version import __version__
 from ..checks import ParameterError, is_integer
 from ..io import ChunkClaim, write_json, write_npz
-from ..model.packing import n_cells_for_rings
+from ..model.scene import scene_cells
 from ..model.params import Settings
 from ..model.scene import Noise
 from ..model.status import MISSING
@@ -178,7 +178,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         raise ParameterError(f"seeds must be a non-empty list of integers, got shape {seeds.shape}")
     if not is_integer(chunk_size) or chunk_size < 1:
         raise ParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-    n_cells = n_cells_for_rings(settings.rings) if positions is None else len(positions)
+    n_cells = scene_cells(settings) if positions is None else len(positions)
     if np.ndim(d) == 0:
         noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
     else:  # every death fraction with every seed: the noise rows d-major

@@ -88,7 +88,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     ``SobolStudy.undefined`` says why."""
     from ..figures.sobol import plot_convergence
     from ..io import write_json, write_npz
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..model.status import failure_record
     from .outputs import constant_record, is_constant
     from .runner import chunk_size_for, run_study
@@ -103,7 +103,7 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
                       executor=executor)
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
-    n_cells = n_cells_for_rings(settings.rings)
+    n_cells = scene_cells(settings)
     values = design.output_values(study.data, samples, d, n_cells)
     extra = {o: v for o, v in values.items() if o != "g"}
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
@@ -163,7 +163,7 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
     column per seed, NaN where a simulation did not converge. ``fixed``: values of the inputs
     the problem does not vary; ``d`` the death fraction unless the problem varies or fixes it.
     The problem is checked at once, as a design file would be."""
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from .design_file import design_from_problem
     from .runner import run_study
     from .sobol import salib_model as seed_columns
@@ -175,6 +175,6 @@ def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | 
 
     def run(X):
         study = run_study(X, seeds, d, settings, design=design, **runner)
-        return design.output_values(study.data, X, d, n_cells_for_rings(settings.rings))[output]
+        return design.output_values(study.data, X, d, scene_cells(settings))[output]
 
     return seed_columns(run)
