@@ -67,7 +67,7 @@ def test_packing_is_independent_of_d_and_omega_of_packing():
 def test_refusals():
     with pytest.raises(ParameterError, match="packing must be one of hex, disordered"):
         draw_noise(0, 7, 0.5, packing="square")
-    with pytest.raises(ParameterError, match="packing must be 'hex' or 'disordered'"):
+    with pytest.raises(ParameterError, match="packing must be one of hex, disordered, fcc, disordered3d"):
         Settings(packing="square").validate()
     with pytest.raises(ParameterError, match="seed must be an integer >= 0"):
         disordered_packing(-1, 7)

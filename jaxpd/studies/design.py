@@ -65,7 +65,7 @@ DISTS = {
 }
 """The distributions a design may give an input, with SALib's names and bound layouts."""
 
-SETTINGS_NAMES = ("rings", "packing", "tol", "dtype", "g_inc", "max_iterations", "growth_steps", "capacity",
+SETTINGS_NAMES = ("rings", "shells", "packing", "tol", "dtype", "g_inc", "max_iterations", "growth_steps", "capacity",
                   "r0", "n", "density_margin", "density_rule", "removal_window", "horizon_edge", "frames")
 """Settings that fix the compiled computation's shape or path: fixed per study, never a design name."""
 
