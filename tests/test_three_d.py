@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd import ParameterError, Params, Settings, Status, draw_noise, simulate
+from jaxpd import ParameterError, Params, Settings, Status, draw_noise, noises_for_seeds, simulate, simulate_batch
 from jaxpd.cli import main
 from jaxpd.model.deformation import a2, deformation_gradient_pairs, population_growth
 from jaxpd.model.forces import bonds, cell_volume, force_density, stiffness_bound
@@ -192,14 +192,16 @@ def test_a_flat_3d_scene_moves_as_the_2d_scene():
 
 
 Y13 = fcc_ball(shells=1)
-TIGHT = Settings(tol=1e-10)
+# the pairwise density rule is rotation-invariant (the Gershgorin bound is per component, so a
+# rotation changes the relaxation path), so a rotated scene differs from the original by rounding
+TIGHT = Settings(tol=1e-10, density_rule="pairwise")
 
 
 @pytest.fixture(scope="module")
 def ball_run():
     """13 cells, 4 of them dying: the survivors form a network without floppy modes."""
     noise = draw_noise(0, 13, 0.3)
-    return noise, simulate(POINT, noise, Settings(tol=1e-10, derivatives=True), Y13)
+    return noise, simulate(POINT, noise, Settings(tol=1e-10, density_rule="pairwise", derivatives=True), Y13)
 
 
 def test_fcc_packing_is_the_fcc_ball():
@@ -216,15 +218,11 @@ def test_g_is_invariant_under_rigid_motions_and_permutations(ball_run):
     np.testing.assert_allclose(float(r.g), np.cbrt(float(r.J)) - 1, atol=1e-14)
     perm = np.random.default_rng(6).permutation(13)
     noise_p = noise._replace(omega=noise.omega[perm], dying=noise.dying[perm], rank=None)
-    shifted = simulate(POINT, noise_p, TIGHT, Y13[perm] + np.array([3.0, -1.0, 2.0]))
-    assert Status.of(shifted.status).ok and abs(float(shifted.g) - float(r.g)) < 1e-6
-    # the Gershgorin density is per component, so a rotation changes the relaxation path; the
-    # pairwise density rule is rotation-invariant, so only rounding differs
-    pairwise = Settings(tol=1e-10, density_rule="pairwise")
-    plain = simulate(POINT, noise, pairwise, Y13)
-    rotated = simulate(POINT, noise_p, pairwise, Y13[perm] @ _rotation(7).T + 1.0)
-    assert Status.of(rotated.status).ok and abs(float(rotated.g) - float(plain.g)) < 1e-6
-    assert abs(float(plain.g) - float(r.g)) < 1e-3
+    plain = simulate(POINT, noise, TIGHT, Y13)
+    assert abs(float(plain.g) - float(r.g)) < 1e-8
+    for Q in (np.eye(3), _rotation(7), _rotation(8)):
+        moved = simulate(POINT, noise_p, TIGHT, Y13[perm] @ Q.T + np.array([3.0, -1.0, 2.0]))
+        assert Status.of(moved.status).ok and abs(float(moved.g) - float(plain.g)) < 1e-6
 
 
 def test_derivatives_match_finite_differences_in_3d(ball_run):
@@ -238,3 +236,24 @@ def test_derivatives_match_finite_differences_in_3d(ball_run):
         down = float(simulate(Params(*(point - e)), noise, TIGHT, Y13).g)
         assert abs(float(r.dg[i]) - (up - down) / (2 * h)) < 1e-4, i
     assert float(r.dg[2]) != 0.0
+
+
+def test_both_layouts_run_3d_batches():
+    noise = noises_for_seeds([0], 13, 0.3)
+    samples = np.array([[1.08, 0.6, 0.5], [1.12, 0.5, 0.8]])
+    queue = simulate_batch(samples, noise, TIGHT, Y13, layout="queue")
+    assert np.asarray(queue.result.positions).shape == (1, 2, 13, 3)
+    for c, row in enumerate(samples):
+        lean = simulate(Params(*row), noise.select(0), TIGHT, Y13)
+        assert int(queue.result.status[0, c]) == int(lean.status)
+        assert abs(float(queue.result.g[0, c]) - float(lean.g)) < 1e-6
+
+
+def test_sobol_runs_on_the_fcc_ball_and_2d_only_commands_refuse_it(tmp_path, capsys):
+    out = tmp_path / "sobol"
+    assert main(["sobol", "--packing", "fcc", "--shells", "1", "--N", "2", "--R", "1", "--out", str(out)]) == 0
+    assert (out / "indices.json").exists()
+    for command in (["animate"], ["sweep"], ["calibrate"], ["sobol", "--emulator"]):
+        assert main([*command, "--packing", "fcc", "--out", str(tmp_path / "no")]) == 2
+        assert "runs 2-D scenes only" in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()

@@ -7,14 +7,18 @@ from __future__ import annotations
 from ..checks import ParameterError, check_finite, check_integer
 
 
-def _settings(args, dim: int | None = None):
+def _settings(args, dim: int | None = None, *, two_d_only: str | None = None):
     """The :class:`jaxpd.Settings` of the options. ``dim``: the scene's dimension when a scene
     file gives it (else the packing's). A size option of the other dimension is refused:
-    ``--rings`` sizes the 2-D packings, ``--shells`` the 3-D ones."""
+    ``--rings`` sizes the 2-D packings, ``--shells`` the 3-D ones. ``two_d_only``: the name of
+    a command that runs 2-D scenes only, which then refuses a 3-D packing."""
     from ..model.packing import PACKING_DIMS
     from ..model.params import Settings
 
     dim = PACKING_DIMS.get(args.packing, 2) if dim is None else dim
+    if two_d_only and dim == 3:
+        raise ParameterError(f"--packing {args.packing}: {two_d_only} runs 2-D scenes only (--packing hex or "
+                             "disordered); 3-D scenes run in jaxpd simulate and jaxpd sobol (fixed and adaptive)")
     rings, shells = getattr(args, "rings", None), getattr(args, "shells", None)
     if dim == 3 and rings is not None:
         raise ParameterError("--rings sizes the 2-D packings (hex, disordered); a 3-D scene is sized by --shells "
@@ -34,7 +38,7 @@ def _scene_size(settings) -> str:
     from ..model.packing import PACKING_DIMS
 
     if PACKING_DIMS[settings.packing] == 3:
-        return f"{settings.shells} shells"
+        return f"{settings.shells} shell{'' if settings.shells == 1 else 's'}"
     return f"{settings.rings} rings"
 
 

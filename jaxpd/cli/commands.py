@@ -103,7 +103,7 @@ def cmd_sweep(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
 
-    settings = _settings(args)
+    settings = _settings(args, two_d_only="jaxpd sweep")
     _integer(args, "seeds", 1)
     _integer(args, "seed-start", 0)
     _integer(args, "chunk-size", 1)
@@ -187,7 +187,7 @@ def cmd_animate(args) -> int:
 
     from ..checks import ParameterError
 
-    settings = _settings(args)
+    settings = _settings(args, two_d_only="jaxpd animate")
     validate_params(Params(args.delta, args.alpha, args.beta))
     _integer(args, "frames", 2)
     _integer(args, "frame-every", 1)
@@ -239,7 +239,7 @@ def cmd_calibrate(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
 
-    settings = _settings(args)
+    settings = _settings(args, two_d_only="jaxpd calibrate")
     if args.csv is not None:
         observed, d = _read_csv(args.csv)
     elif args.observed_g is None:

@@ -98,7 +98,7 @@ def cmd_any_sweep(args) -> int:
     from ..model.scene import scene_cells
     from ..studies.design_sweep import record_sweep, sweep
 
-    settings = _settings(args)
+    settings = _settings(args, two_d_only="jaxpd sweep")
     _integer(args, "seeds", 1)
     _integer(args, "seed-start", 0)
     _integer(args, "chunk-size", 1)
