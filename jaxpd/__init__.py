@@ -18,6 +18,7 @@ jax.config.update("jax_enable_x64", True)
 
 from .checks import ParameterError  # noqa: E402
 from .model.packing import hex_lattice  # noqa: E402
+from .model.packing3d import fcc_ball  # noqa: E402
 from .model.params import Material, MaterialParams, Params, Settings  # noqa: E402
 from .model.scene import Noise, draw_noise, load_scene, save_scene  # noqa: E402
 from .model.status import Status  # noqa: E402
@@ -26,7 +27,7 @@ from .solve.driver import BatchResult, Result, run_jobs, simulate  # noqa: E402
 from .studies.sobol_study import salib_model  # noqa: E402
 
 __all__ = [
-    "Material", "MaterialParams", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice",
+    "Material", "MaterialParams", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "fcc_ball",
     "load_scene", "save_scene", "BatchResult", "Result", "run_jobs", "simulate", "simulate_batch", "noises_for_seeds",
     "design_jobs", "Status", "salib_model",
 ]

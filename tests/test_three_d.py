@@ -12,7 +12,7 @@ from jaxpd.model.deformation import a2, deformation_gradient_pairs, population_g
 from jaxpd.model.forces import bonds, cell_volume, force_density, stiffness_bound
 from jaxpd.model.neighbours import measure_horizon
 from jaxpd.model.packing import hex_lattice
-from jaxpd.model.packing3d import ball_radius, disordered_ball, fcc_ball, n_cells_for_shells
+from jaxpd.model.packing3d import ball_density, ball_radius, disordered_ball, fcc_ball, n_cells_for_shells
 from jaxpd.model.params import Material
 from jaxpd.model.scene import Noise, check_scene, load_scene, save_scene, scene_cells
 from jaxpd.solve.driver import prepare_scene
@@ -68,6 +68,7 @@ def test_disordered_ball_is_seeded_touching_at_most_and_dense():
     np.fill_diagonal(d, np.inf)
     assert np.min(d) > 2 * R0 * (1 - 1e-6)
     assert np.max(np.sqrt(np.sum(y * y, axis=1))) < 1.5 * ball_radius(40, R0)
+    assert 0.7 < ball_density(y) < 1.0 and abs(ball_density(fcc_ball(n_cells=40)) - 1.0) < 1e-12
     noise = draw_noise(3, 40, 0.5, "disordered3d")
     np.testing.assert_array_equal(noise.positions, y)
 

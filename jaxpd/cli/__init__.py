@@ -11,7 +11,8 @@ __all__ = ["main"]
 
 DESCRIPTION = """\
 Simulate how cell death shrinks a tissue: a stochastic peridynamic agent-based model (Lejeune
-et al.), each load step relaxed to equilibrium; g = sqrt(det F) - 1 of the surviving cells.
+et al.), each load step relaxed to equilibrium; g = sqrt(det F) - 1 of the surviving cells
+(in 3-D scenes, --packing fcc or disordered3d or a scene of (N, 3) positions: cbrt(det F) - 1).
 Run 'jaxpd COMMAND --help' for a command's options."""
 
 EPILOG = """\

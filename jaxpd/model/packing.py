@@ -160,7 +160,8 @@ def hull_density(positions, r0: float = 5.0) -> float:
 
 
 def packing_stats(positions, r0: float = 5.0, reach: float | None = None) -> dict:
-    """What a packing looks like: its density against the lattice's (:func:`hull_density`),
+    """What a packing (N, 2) or (N, 3) looks like: in 2-D its density against the lattice's
+    (:func:`hull_density`; NaN in 3-D),
     the smallest centre distance over ``2 r0``, the largest
     overlap ``1 − d_ij / 2 r0``, contacts per cell (neighbours closer than ``2.05 r0``), and,
     if ``reach`` (a horizon radius in μm) is given, the horizon partners per cell."""
@@ -168,7 +169,8 @@ def packing_stats(positions, r0: float = 5.0, reach: float | None = None) -> dic
     d = np.sqrt(np.sum((y[:, None, :] - y[None, :, :]) ** 2, axis=-1))
     np.fill_diagonal(d, np.inf)
     contacts = np.sum(d < 2.05 * r0, axis=1)
-    out = {"n_cells": int(len(y)), "density_vs_lattice": hull_density(y, r0) if len(y) >= 7 else float("nan"),
+    flat = y.shape[-1] == 2  # the density of a 3-D packing: jaxpd.model.packing3d.ball_density
+    out = {"n_cells": int(len(y)), "density_vs_lattice": hull_density(y, r0) if len(y) >= 7 and flat else float("nan"),
            "min_distance_over_2r0": float(np.min(d) / (2 * r0)),
            "max_overlap": float(max(0.0, 1.0 - np.min(d) / (2 * r0))),
            "contacts_mean": float(np.mean(contacts)), "contacts_min": int(np.min(contacts)),

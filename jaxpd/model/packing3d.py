@@ -22,7 +22,7 @@ import numpy as np
 from ..checks import ParameterError, is_integer
 from .packing import MAX_STEPS, PACKING_STREAM, TRAP, _fire
 
-__all__ = ["fcc_ball", "n_cells_for_shells", "ball_radius", "disordered_ball"]
+__all__ = ["fcc_ball", "n_cells_for_shells", "ball_radius", "disordered_ball", "ball_density"]
 
 
 def _fcc_sites(reach: int) -> np.ndarray:
@@ -104,3 +104,13 @@ def _disordered_ball(seed, n_cells, r0) -> np.ndarray:
     x, _ = _fire(x, 0.0)
     x = x - np.mean(x, axis=0)
     return np.ascontiguousarray(_ordered(x, 9) * float(r0))
+
+
+def ball_density(positions, r0: float = 5.0) -> float:
+    """Centres per volume of their convex hull, relative to the face-centred-cubic ball of as
+    many cells (:func:`fcc_ball` with ``n_cells``; 1 for that ball itself)."""
+    from scipy.spatial import ConvexHull
+
+    y = np.asarray(positions, float)
+    lattice = fcc_ball(n_cells=len(y), r0=r0)
+    return float((len(y) / ConvexHull(y).volume) / (len(lattice) / ConvexHull(lattice).volume))

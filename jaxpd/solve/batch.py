@@ -48,7 +48,8 @@ class Jobs(NamedTuple):
 
 def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
     """Stack the noise of each seed (:func:`jaxpd.model.scene.draw_noise`): fields of shape (R, N),
-    and for ``packing="disordered"`` every seed's packing, ``positions`` (R, N, 2). ``dying`` is
+    and for ``packing="disordered"`` (or ``"disordered3d"``) every seed's packing, ``positions``
+    (R, N, 2) (or (R, N, 3)). ``dying`` is
     the dying set of ``d``; ``rank`` (R, N), each seed's death order, gives that of any other
     death fraction (``flatten_design(..., d=...)``, nested across ``d``)."""
     noises = [draw_noise(int(s), n_cells, d, packing, r0) for s in seeds]
@@ -70,7 +71,7 @@ def params_from_samples(samples) -> Params:
 def flatten_design(samples, noises: Noise, d=None) -> tuple[Params, Noise]:
     """The ``R × C`` jobs of a design as one flat list, seed-major: job ``r C + c`` is sample ``c``
     (row of ``samples``, as for :func:`params_from_samples`) with the noise of seed ``r``
-    (``noises`` fields of shape (R, N), and (R, N, 2) for per-seed packings), so every sample of
+    (``noises`` fields of shape (R, N), and (R, N, D) for per-seed packings), so every sample of
     a seed sees the same ω(r).
 
     ``d``: ``None`` keeps the noises' dying sets; a number, or one death fraction per sample
