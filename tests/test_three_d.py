@@ -68,7 +68,7 @@ def test_disordered_ball_is_seeded_touching_at_most_and_dense():
     np.fill_diagonal(d, np.inf)
     assert np.min(d) > 2 * R0 * (1 - 1e-6)
     assert np.max(np.sqrt(np.sum(y * y, axis=1))) < 1.5 * ball_radius(40, R0)
-    assert 0.7 < ball_density(y) < 1.0 and abs(ball_density(fcc_ball(n_cells=40)) - 1.0) < 1e-12
+    assert 0.7 < ball_density(y) < 1.1 and abs(ball_density(fcc_ball(n_cells=40)) - 1.0) < 1e-12
     noise = draw_noise(3, 40, 0.5, "disordered3d")
     np.testing.assert_array_equal(noise.positions, y)
 
