@@ -19,8 +19,8 @@ from ..model.status import Status
 __all__ = ["OUTPUTS", "output_values", "is_constant", "constant_record", "CONSTANT_RTOL"]
 
 OUTPUTS = {
-    "g": "population growth g = sqrt(det F) - 1 of the survivors (Eq. 12)",
-    "J": "area ratio J = det F of the survivors (Eq. 11)",
+    "g": "population growth g = sqrt(det F) - 1 of the survivors (Eq. 12; cbrt in 3-D scenes)",
+    "J": "area ratio J = det F of the survivors (Eq. 11; the volume ratio in 3-D scenes)",
     "anisotropy": "ratio of F's principal stretches, largest over smallest (1: the shrinkage is isotropic)",
     "survivors": "surviving fraction of the cells (every dying cell is removed in a converged run)",
     "load_steps": "death load steps the simulation took",
