@@ -88,7 +88,7 @@ def _parser():
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="one simulation: prints g and writes result.json, population.png")
     _point_args(p)
-    p.add_argument("--scene", type=Path, default=None, help=".npz with positions, omega, dying (replaces lattice and seed)")
+    p.add_argument("--scene", type=Path, default=None, help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     _settings_args(p)
 

@@ -165,10 +165,10 @@ def _measure_dense(y, size, alive, delta, r0, capacity: int) -> Neighbours:
 
 
 def _bin_geometry(y, reach, alive, bins: int):
-    """Origin (2,) and bin side ``h`` of the grid: ``h`` at least the largest alive reach
+    """Origin (D,) and bin side ``h`` of the grid: ``h`` at least the largest alive reach
     (with a margin of a few ulps of the reach and of the scene's extent, so rounding in the
     binning can never separate two partners by two bins) and at least ``extent / (G − 1)``, so
-    every alive cell falls inside the ``G × G`` bins."""
+    every alive cell falls inside the ``G^D`` bins."""
     eps = jnp.finfo(y.dtype).eps
     any_alive = jnp.any(alive)
     big = jnp.asarray(jnp.finfo(y.dtype).max, y.dtype)
