@@ -9,6 +9,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from ..checks import ParameterError
 from .status import Status
 
 __all__ = ["DEGENERATE_RATIO", "Deformation", "spread_ratio", "determinant", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
@@ -149,5 +150,5 @@ def a2(d, dim: int = 2):
     if dim == 2:
         return np.sqrt(1.0 - np.asarray(d, dtype=float)) - 1.0
     if dim != 3:
-        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+        raise ParameterError(f"dim must be 2 or 3, got {dim!r}")
     return np.cbrt(1.0 - np.asarray(d, dtype=float)) - 1.0
