@@ -18,7 +18,7 @@ def _settings(args, dim: int | None = None, *, two_d_only: str | None = None):
     dim = PACKING_DIMS.get(args.packing, 2) if dim is None else dim
     if two_d_only and dim == 3:
         raise ParameterError(f"--packing {args.packing}: {two_d_only} runs 2-D scenes only (--packing hex or "
-                             "disordered); 3-D scenes run in jaxpd simulate and jaxpd sobol (fixed and adaptive)")
+                             "disordered); 3-D scenes run in jaxpd simulate, animate and sobol (fixed and adaptive)")
     rings, shells = getattr(args, "rings", None), getattr(args, "shells", None)
     if dim == 3 and rings is not None:
         raise ParameterError("--rings sizes the 2-D packings (hex, disordered); a 3-D scene is sized by --shells "

@@ -187,7 +187,7 @@ def cmd_animate(args) -> int:
 
     from ..checks import ParameterError
 
-    settings = _settings(args, two_d_only="jaxpd animate")
+    settings = _settings(args)
     validate_params(Params(args.delta, args.alpha, args.beta))
     _integer(args, "frames", 2)
     _integer(args, "frame-every", 1)

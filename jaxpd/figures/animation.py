@@ -6,7 +6,9 @@ after each ``frame_every``-th death load step, and at the end); nothing is re-ru
 frames :func:`write_gif` writes a GIF (matplotlib's Pillow writer) and :func:`write_snapshot` a
 before/after PNG. Cells are circles of their current radii ``r0 (1 + g)``, coloured by state
 (:data:`jaxpd.figures.plots.COLOURS`): survivor (alive, not dying), dying (alive, shrinking), removed
-(a dashed outline of its last radius where it was removed).
+(a dashed outline of its last radius where it was removed). A 3-D scene is drawn as its mid-plane
+slice (:func:`jaxpd.figures.population3d.mid_plane_slice`, at the mean height of the cells after
+growth): the discs the spheres cut in it.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from ..model.params import Params, Settings, shrink_steps, validate_params
 from ..model.scene import Noise
 from ..solve.driver import Result, simulate
 from .plots import COLOURS, draw_cells, legend_handles
+from .population3d import mid_plane_slice
 
 __all__ = ["Animation", "max_load_steps", "record", "frame_indices", "pick_frames", "draw_frame", "write_gif",
            "write_snapshot", "write_frame", "animate"]
@@ -90,12 +93,19 @@ def _limits(frames, r0):
 
 
 def draw_frame(ax, frames, k: int, dying, *, r0: float = 5.0, limits=None, title: str | None = None):
-    """Draw recorded state ``k`` of ``frames`` on ``ax``."""
+    """Draw recorded state ``k`` of ``frames`` on ``ax`` (a 3-D scene: its mid-plane slice)."""
     dying = np.asarray(dying, bool)
     alive = np.asarray(frames.alive)[k]
     colours = [COLOURS["removed"] if not a else COLOURS["dying"] if d else COLOURS["survivor"]
                for a, d in zip(alive, dying)]
-    draw_cells(ax, np.asarray(frames.y)[k], r0 * np.asarray(frames.size)[k], colours, dashed=~alive)
+    y, radii = np.asarray(frames.y)[k], r0 * np.asarray(frames.size)[k]
+    if y.shape[-1] == 3:
+        z0 = float(np.mean(np.asarray(frames.y)[frame_indices(frames)[0], :, 2]))
+        shown, y, radii = mid_plane_slice(y, radii, z0)
+        y, radii, colours, alive_drawn = y[shown], radii[shown], [c for c, s in zip(colours, shown) if s], alive[shown]
+        draw_cells(ax, y, radii, colours, dashed=~alive_drawn)
+    else:
+        draw_cells(ax, y, radii, colours, dashed=~alive)
     if limits is not None:
         ax.set_xlim(*limits[0])
         ax.set_ylim(*limits[1])
