@@ -63,8 +63,8 @@ def test_malformed_scene_files(tmp_path):
     with pytest.raises(ParameterError, match="dying"):
         load_scene(bad)
     shape = tmp_path / "shape.npz"
-    np.savez(shape, positions=np.zeros((3, 3)), omega=np.zeros(3), dying=np.zeros(3, bool))
-    with pytest.raises(ParameterError, match="positions"):
+    np.savez(shape, positions=np.zeros((3, 4)), omega=np.zeros(3), dying=np.zeros(3, bool))
+    with pytest.raises(ParameterError, match=r"positions must be an array of shape \(N, 2\) or \(N, 3\)"):
         load_scene(shape)
     rng = tmp_path / "omega.npz"
     np.savez(rng, positions=np.zeros((3, 2)), omega=np.full(3, 2.0), dying=np.zeros(3, bool))

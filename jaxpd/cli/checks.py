@@ -66,7 +66,16 @@ def _check_memory(n_cells: int, settings, positions=None, *, workers=None, lanes
         capacity = max(capacity, min(most_partners(positions, settings.material.r0), n_cells - 1))
     parallel = lanes or workers or os.cpu_count() or 1
     check_memory(n_cells, capacity, min(parallel, 64),
-                 what=what or ("the scene" if positions is not None else _scene_size(settings)))
+                 what=what or ("the scene" if positions is not None else _size_option(settings)))
+
+
+def _size_option(settings) -> str:
+    """The option that sized the packing ``settings`` describe: ``--rings 5`` or ``--shells 2``."""
+    from ..model.packing import PACKING_DIMS
+
+    if PACKING_DIMS[settings.packing] == 3:
+        return f"--shells {settings.shells}"
+    return f"--rings {settings.rings}"
 
 
 def _layout_check(args):
