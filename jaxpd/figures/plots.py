@@ -158,9 +158,15 @@ def plot_fig5(s, path):
     return path
 
 
+def _a2_curve(ax, dd, dim, style):
+    """Curve A2 of Eq. 16 of the scene's dimension on ``ax``: ``(1 − d)^(1/D) − 1``."""
+    label = "A2: g = √(1−d) − 1" if dim == 2 else "A2: g = (1 − d)^(1/3) − 1"
+    ax.plot(dd, a2(dd, dim=dim), style, lw=1, label=label)
+
+
 def plot_fig6(s, surrogate, path):
     """Fig. 6 of a :class:`jaxpd.studies.sweeps.DeathSweep` ``s``: upper, ``g`` against the dying
-    fraction for each ``α`` with A1 (dashed) and A2 (solid); lower, the ``surrogate`` ``g(d, α)``
+    fraction for each ``α`` with A1 (dashed) and A2 (solid, of the sweep's dimension); lower, the ``surrogate`` ``g(d, α)``
     (a :class:`jaxpd.inference.surrogate.Surrogate`, or ``None``) as a contour with the sweep points."""
     fig = Figure(figsize=(6.4, 8.0), constrained_layout=True)
     axes = fig.subplots(2, 1)
@@ -168,7 +174,7 @@ def plot_fig6(s, surrogate, path):
     _sweep_errorbars(ax, s.curves, "α = {:g}", "-o")
     dd = np.linspace(0.0, max(0.95, float(s.d_effective.max())), 100)
     ax.plot(dd, a1(dd), "k--", lw=1, label="A1: g = 0")
-    ax.plot(dd, a2(dd), "k-", lw=1, label="A2: g = √(1−d) − 1")
+    _a2_curve(ax, dd, s.dim, "k-")
     ax.set_xlabel("fraction of dying cells d = round(dN)/N")
     ax.set_ylabel("population growth g")
     ax.set_title(f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds",
@@ -225,7 +231,7 @@ def _sweep_panel(ax, s, output: str):
                         alpha=0.25, lw=0)
     if s.x == "d" and output == "g":
         dd = np.linspace(0.0, max(0.95, float(np.max(s.x_effective))), 100)
-        ax.plot(dd, a2(dd), "k--", lw=1, label="A2: g = √(1−d) − 1")
+        _a2_curve(ax, dd, s.dim, "k--")
     ax.set_ylabel(AXIS_LABELS.get(output, output))
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:

@@ -14,7 +14,7 @@ from ..checks import ParameterError, check_fraction, check_real, is_integer, sho
 from .packing import OWN_PACKINGS, PACKING_DIMS, PACKINGS, disordered_packing, hex_lattice, n_cells_for_rings
 from .packing3d import disordered_ball, fcc_ball, n_cells_for_shells
 
-__all__ = ["Noise", "draw_noise", "death_rank", "dying_for", "load_scene", "save_scene", "scene_cells",
+__all__ = ["Noise", "draw_noise", "death_rank", "dying_for", "load_scene", "save_scene", "scene_cells", "scene_dim",
            "shared_positions", "DIMENSIONS"]
 
 DIMENSIONS = (2, 3)
@@ -28,6 +28,11 @@ def scene_cells(settings) -> int:
     if PACKING_DIMS[settings.packing] == 3:
         return n_cells_for_shells(settings.shells)
     return n_cells_for_rings(settings.rings)
+
+
+def scene_dim(settings) -> int:
+    """The dimension (2 or 3) of the packing ``settings`` describe."""
+    return PACKING_DIMS[settings.packing]
 
 
 def shared_positions(settings) -> np.ndarray:

@@ -28,7 +28,8 @@ from .fingerprint import fingerprint
 from .outputs import OUTPUTS
 from .runner import LARGE_CHUNK, run_study
 from .seeds import seed_stats
-from .sweeps import _n_cells, _SweepRun, _seeds
+from ..model.scene import scene_cells, scene_dim
+from .sweeps import _SweepRun, _seeds
 
 __all__ = ["LABELS", "SweepLine", "DesignSweep", "check_sweep", "sweep_design", "sweep_dir", "sweep", "record_sweep"]
 
@@ -56,7 +57,7 @@ class DesignSweep(_SweepRun):
     """A sweep of ``x`` over ``x_values`` (``x_effective``: the dying fraction ``round(d N) / N``
     when ``x`` is ``d``, else the values), one curve per ``curve_values`` of ``curves`` (``None``:
     one curve, key ``None``), the other inputs at ``fixed`` (and ``d``). ``lines[output][value]``
-    is a :class:`SweepLine`; ``design`` the study's design."""
+    is a :class:`SweepLine`; ``design`` the study's design; ``dim`` the scene's dimension (2 or 3)."""
 
     x: str
     x_values: np.ndarray
@@ -68,6 +69,7 @@ class DesignSweep(_SweepRun):
     d: float
     design: Design
     lines: dict
+    dim: int = 2
 
 
 # --------------------------------------------------------------------------- checks
@@ -193,7 +195,7 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
     d = float(design.fixed_values().get("d", d))
     if not _inside("d", d):
         raise ParameterError(f"d ({ALLOWED['d'][4]}) must lie in {_interval('d')}, got {d:g}")
-    n = _n_cells(settings)
+    n = scene_cells(settings)
     t0 = time.perf_counter()
     study = run_study(samples, seeds, d, settings, sweep_dir(cache, design, samples, seeds, d, settings, chunk_size,
                                                              lanes),
@@ -209,7 +211,8 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
     return DesignSweep(x=x, x_values=x_values, x_effective=x_eff, curves=curves, curve_values=curve_values,
                        outputs=outputs, fixed=fixed, d=d, design=design, lines=lines, seeds=seeds, n_cells=n,
                        failed_by_status=status_counts(status), n_chunks=study.n_chunks,
-                       computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0)
+                       computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0,
+                       dim=scene_dim(settings))
 
 
 # --------------------------------------------------------------------------- records
@@ -226,7 +229,7 @@ def record_sweep(s: DesignSweep) -> dict:
     return {
         "x": s.x, "x_values": s.x_values, "x_effective": s.x_effective, "curves": s.curves,
         "curve_values": list(s.curve_values), "outputs": list(s.outputs), "fixed": s.fixed, "d": s.d,
-        "design": s.design.record(), "seeds": s.seeds, "n_cells": s.n_cells,
+        "design": s.design.record(), "seeds": s.seeds, "n_cells": s.n_cells, "dim": s.dim,
         "lines": {o: [line(cv, ln) for cv, ln in per.items()] for o, per in s.lines.items()},
         "n_failed": int(sum(int(ln.n_failed.sum()) for ln in first.values())),
         "failed_by_status": s.failed_by_status,

@@ -36,8 +36,8 @@ import numpy as np
 
 from ..checks import ParameterError, check_fraction
 from ..model.deformation import a1, a2
-from ..model.packing import n_cells_for_rings
 from ..model.params import Params, Settings, validate_params
+from ..model.scene import scene_cells, scene_dim
 from ..model.status import status_counts
 from .fingerprint import fingerprint
 from .runner import LARGE_CHUNK, run_study
@@ -88,7 +88,7 @@ class _SweepRun:
 @dataclasses.dataclass(frozen=True)
 class AlphaSweep(_SweepRun):
     """Fig. 5: ``delta_curves[δ]`` (β = ``beta_fixed``) and ``beta_curves[β]`` (δ = ``delta_fixed``),
-    each a :class:`Curve` over ``alphas``."""
+    each a :class:`Curve` over ``alphas``; ``dim`` the scene's dimension (2 or 3)."""
 
     alphas: np.ndarray
     d: float
@@ -96,12 +96,13 @@ class AlphaSweep(_SweepRun):
     beta_fixed: float
     delta_curves: dict
     beta_curves: dict
+    dim: int = 2
 
 
 @dataclasses.dataclass(frozen=True)
 class DeathSweep(_SweepRun):
     """Fig. 6 upper: ``curves[α]`` a :class:`Curve` over ``d_effective`` (``ds`` as asked),
-    at ``delta``, ``beta``."""
+    at ``delta``, ``beta``; ``dim`` the scene's dimension (2 or 3), which A2 takes."""
 
     ds: np.ndarray
     d_effective: np.ndarray
@@ -109,6 +110,7 @@ class DeathSweep(_SweepRun):
     delta: float
     beta: float
     curves: dict
+    dim: int = 2
 
 
 # --------------------------------------------------------------------------- statistics
@@ -195,9 +197,9 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
     beta_curves = {float(b): _curve(alphas, g[:, off + i * n_a: off + (i + 1) * n_a],
                                     status[:, off + i * n_a: off + (i + 1) * n_a]) for i, b in enumerate(betas)}
     return AlphaSweep(alphas=alphas, d=float(d), delta_fixed=float(delta_fixed), beta_fixed=float(beta_fixed),
-                      delta_curves=delta_curves, beta_curves=beta_curves, seeds=seeds, n_cells=_n_cells(settings),
+                      delta_curves=delta_curves, beta_curves=beta_curves, seeds=seeds, n_cells=scene_cells(settings),
                       failed_by_status=status_counts(study.data["status"]), n_chunks=study.n_chunks,
-                      computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0)
+                      computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0, dim=scene_dim(settings))
 
 
 def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Settings(), cache=None, *,
@@ -212,7 +214,7 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     settings.validate()
     samples = np.asarray([(delta, a, beta) for a in alphas], dtype=float)
     validate_params(Params(samples[:, 0], samples[:, 1], samples[:, 2]))
-    n = _n_cells(settings)
+    n = scene_cells(settings)
     t0 = time.perf_counter()
     g, status, n_chunks, computed = [], [], 0, 0
     for d in ds:
@@ -227,21 +229,19 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     curves = {float(a): _curve(d_eff, g[:, i], status[:, i]) for i, a in enumerate(alphas)}
     return DeathSweep(ds=ds, d_effective=d_eff, alphas=alphas, delta=float(delta), beta=float(beta), curves=curves,
                       seeds=seeds, n_cells=n, failed_by_status=status_counts(status), n_chunks=n_chunks,
-                      computed_chunks=computed, seconds=time.perf_counter() - t0)
-
-
-def _n_cells(settings: Settings) -> int:
-    return n_cells_for_rings(settings.rings)
+                      computed_chunks=computed, seconds=time.perf_counter() - t0,
+                      dim=scene_dim(settings))
 
 
 def below_a2(sweep: DeathSweep) -> list:
-    """The points whose seed mean lies below A2 (``g < sqrt(1 − d) − 1``): each with ``alpha``,
+    """The points whose seed mean lies below A2 (``g < sqrt(1 − d) − 1``; in 3-D
+    ``cbrt(1 − d) − 1``, :func:`jaxpd.model.deformation.a2` of the sweep's ``dim``): each with ``alpha``,
     ``d`` (effective), ``mean``, ``a2``, ``margin = a2 − mean`` and ``z`` = margin / standard error
     (the crossing is clear of seed noise when ``z > 2``)."""
     out = []
     for alpha, c in sweep.curves.items():
         for x, mean, std, n in zip(c.x, c.mean, c.std, c.n_ok):
-            ref = float(a2(x))
+            ref = float(a2(x, dim=sweep.dim))
             if np.isfinite(mean) and mean < ref:
                 se = std / np.sqrt(n) if n > 1 and np.isfinite(std) else np.nan
                 out.append({"alpha": alpha, "d": float(x), "mean": float(mean), "a2": ref,
@@ -260,7 +260,7 @@ def _curve_record(c: Curve, **labels) -> dict:
 def record_alpha(s: AlphaSweep) -> dict:
     """JSON-able numbers of a Fig. 5 sweep."""
     return {
-        "alphas": s.alphas, "d": s.d, "seeds": s.seeds, "n_cells": s.n_cells,
+        "alphas": s.alphas, "d": s.d, "seeds": s.seeds, "n_cells": s.n_cells, "dim": s.dim,
         "delta_curves": [_curve_record(c, delta=dl, beta=s.beta_fixed) for dl, c in s.delta_curves.items()],
         "beta_curves": [_curve_record(c, delta=s.delta_fixed, beta=b) for b, c in s.beta_curves.items()],
         "n_failed": int(sum(int(c.n_failed.sum()) for c in (*s.delta_curves.values(), *s.beta_curves.values()))),
@@ -274,9 +274,9 @@ def record_death(s: DeathSweep, surrogate=None) -> dict:
     :class:`jaxpd.inference.surrogate.Surrogate`, when given)."""
     rec = {
         "ds": s.ds, "d_effective": s.d_effective, "alphas": s.alphas, "delta": s.delta, "beta": s.beta,
-        "seeds": s.seeds, "n_cells": s.n_cells,
+        "seeds": s.seeds, "n_cells": s.n_cells, "dim": s.dim,
         "curves": [_curve_record(c, alpha=a) for a, c in s.curves.items()],
-        "A1": a1(s.d_effective), "A2": a2(s.d_effective),
+        "A1": a1(s.d_effective), "A2": a2(s.d_effective, dim=s.dim),
         "below_A2": below_a2(s),
         "n_failed": int(sum(int(c.n_failed.sum()) for c in s.curves.values())),
         "failed_by_status": s.failed_by_status,
