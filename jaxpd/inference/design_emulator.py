@@ -109,9 +109,9 @@ def _predict(means, spreads, X):
 
 def _output_table(outputs, data, samples, d, settings, design):
     """Every output of ``outputs`` of the study's simulations, (R, C, K)."""
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
 
-    values = design.output_values(data, samples, d, n_cells_for_rings(settings.rings), outputs)
+    values = design.output_values(data, samples, d, scene_cells(settings), outputs)
     return np.stack([values[o] for o in outputs], axis=-1)
 
 

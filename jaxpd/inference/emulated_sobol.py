@@ -322,7 +322,7 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
     output that does not vary is reported as constant) and write ``out/g.npz`` and ``out/emulated.json``: the first output's record at the top, as before, and
     every output's under ``outputs``. Returns the record."""
     from ..io import write_json, write_npz
-    from ..model.packing import n_cells_for_rings
+    from ..model.scene import scene_cells
     from ..model.status import failure_record
     from ..studies.outputs import constant_record, is_constant
     from ..studies.runner import chunk_size_for, run_study
@@ -337,7 +337,7 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
                       layout=layout, workers=workers, repair=repair, progress=progress, design=design,
                       executor=executor)
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
-    values = design.output_values(study.data, samples, d, n_cells_for_rings(settings.rings))
+    values = design.output_values(study.data, samples, d, scene_cells(settings))
     extra = {o: v for o, v in values.items() if o != "g"}
     write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
               **extra)

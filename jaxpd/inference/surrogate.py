@@ -25,9 +25,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..checks import ParameterError
-from ..model.packing import n_cells_for_rings
 from ..model.params import Params, Settings
-from ..model.scene import Noise
+from ..model.scene import Noise, scene_cells
 from ..solve.batch import flatten_design, noises_for_seeds
 from ..solve.driver import run_jobs
 from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
@@ -53,7 +52,7 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes
         study = run_study(samples, seeds, d, settings, None, chunk_size=jobs if executor is None else min(jobs, CHUNK),
                           lanes=lanes, progress=False, executor=executor)
         return np.asarray(study.data["g"]).transpose(1, 2, 0)  # (D, R, C) -> (R, C, D)
-    n = n_cells_for_rings(settings.rings)
+    n = scene_cells(settings)
     noises = [noises_for_seeds(seeds, n, dd, settings.packing, settings.material.r0) for dd in d]  # each (R, N)
     R, C, D = len(seeds), len(samples), len(d)
     jobs = [flatten_design(samples, z) for z in noises]  # per d: (R C) jobs, seed-major
