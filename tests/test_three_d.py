@@ -250,14 +250,16 @@ def test_both_layouts_run_3d_batches():
         assert abs(float(queue.result.g[0, c]) - float(lean.g)) < 1e-6
 
 
-def test_sobol_and_animate_run_on_the_fcc_ball_and_2d_only_commands_refuse_it(tmp_path, capsys):
+def test_sobol_and_animate_run_on_the_fcc_ball_and_the_studies_refuse_rings_for_it(tmp_path, capsys):
     out = tmp_path / "sobol"
     assert main(["sobol", "--packing", "fcc", "--shells", "1", "--N", "2", "--R", "1", "--out", str(out)]) == 0
     assert (out / "indices.json").exists()
     movie = tmp_path / "movie"
     assert main(["animate", "--packing", "fcc", "--shells", "1", "--frames", "3", "--out", str(movie)]) in (0, 3)
     assert (movie / "animation.gif").exists() and (movie / "animation_before_after.png").exists()
-    for command in (["sweep"], ["calibrate"], ["sobol", "--emulator"]):
-        assert main([*command, "--packing", "fcc", "--out", str(tmp_path / "no")]) == 2
-        assert "runs 2-D scenes only" in capsys.readouterr().err
+    # the sweep, calibration and emulated study run 3-D scenes (tests/test_three_d_studies.py); a
+    # 2-D size option is still refused before any work
+    for command in (["sweep"], ["calibrate", "--observed-g", "-0.1"], ["sobol", "--emulator"]):
+        assert main([*command, "--packing", "fcc", "--rings", "1", "--out", str(tmp_path / "no")]) == 2
+        assert "--rings sizes the 2-D packings" in capsys.readouterr().err
     assert not (tmp_path / "no").exists()

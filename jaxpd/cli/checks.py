@@ -7,18 +7,14 @@ from __future__ import annotations
 from ..checks import ParameterError, check_finite, check_integer
 
 
-def _settings(args, dim: int | None = None, *, two_d_only: str | None = None):
+def _settings(args, dim: int | None = None):
     """The :class:`jaxpd.Settings` of the options. ``dim``: the scene's dimension when a scene
     file gives it (else the packing's). A size option of the other dimension is refused:
-    ``--rings`` sizes the 2-D packings, ``--shells`` the 3-D ones. ``two_d_only``: the name of
-    a command that runs 2-D scenes only, which then refuses a 3-D packing."""
+    ``--rings`` sizes the 2-D packings, ``--shells`` the 3-D ones."""
     from ..model.packing import PACKING_DIMS
     from ..model.params import Settings
 
     dim = PACKING_DIMS.get(args.packing, 2) if dim is None else dim
-    if two_d_only and dim == 3:
-        raise ParameterError(f"--packing {args.packing}: {two_d_only} runs 2-D scenes only (--packing hex or "
-                             "disordered); 3-D scenes run in jaxpd simulate, animate and sobol (fixed and adaptive)")
     rings, shells = getattr(args, "rings", None), getattr(args, "shells", None)
     if dim == 3 and rings is not None:
         raise ParameterError("--rings sizes the 2-D packings (hex, disordered); a 3-D scene is sized by --shells "
@@ -40,6 +36,14 @@ def _scene_size(settings) -> str:
     if PACKING_DIMS[settings.packing] == 3:
         return f"{settings.shells} shell{'' if settings.shells == 1 else 's'}"
     return f"{settings.rings} rings"
+
+
+def _size_record(settings) -> dict:
+    """The size of the packing ``settings`` describe, for a record: ``{"rings": 5}`` or
+    ``{"shells": 2}``."""
+    from ..model.scene import scene_dim
+
+    return {"shells": settings.shells} if scene_dim(settings) == 3 else {"rings": settings.rings}
 
 
 def _integer(args, name: str, minimum: int):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 import time
 from .cluster import check as check_cluster, chunk_threads, connect
-from .checks import _settings, _scene_size, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv, _sweep_folders
+from .checks import _settings, _scene_size, _size_record, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv, _sweep_folders
 from .sobol import cmd_sobol
 
 __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate", "cmd_design"]
@@ -103,7 +103,7 @@ def cmd_sweep(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
 
-    settings = _settings(args, two_d_only="jaxpd sweep")
+    settings = _settings(args)
     _integer(args, "seeds", 1)
     _integer(args, "seed-start", 0)
     _integer(args, "chunk-size", 1)
@@ -139,7 +139,7 @@ def cmd_sweep(args) -> int:
     executor = connect(args)
     seeds, out, cache, figures = _sweep_folders(args)
     common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
-    record = {"size": {"rings": settings.rings, "seeds": seeds},
+    record = {"size": {**_size_record(settings), "seeds": seeds},
               "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
                            "dtype": settings.dtype, "capacity": settings.capacity},
               "cache": str(cache)}
@@ -239,7 +239,7 @@ def cmd_calibrate(args) -> int:
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
 
-    settings = _settings(args, two_d_only="jaxpd calibrate")
+    settings = _settings(args)
     if args.csv is not None:
         observed, d = _read_csv(args.csv)
     elif args.observed_g is None:

@@ -51,7 +51,7 @@ def cmd_design_posterior(args) -> int:
                              "the design file's [fixed] table")
     observations = parse_observe(args.observe)
     design = load_design(args.study_design)
-    settings = _settings(args, two_d_only="jaxpd calibrate")
+    settings = _settings(args)
     sampler = dict(train_N=args.train_N, n_chains=args.chains, n_warmup=args.warmup, n_samples=args.draws,
                    observed_n=args.observed_n)
     try:

@@ -5,7 +5,7 @@ folder is made."""
 
 from __future__ import annotations
 
-from .checks import _settings, _integer, _check_memory, _layout_check, _values_arg, _sweep_folders
+from .checks import _settings, _size_record, _integer, _check_memory, _layout_check, _values_arg, _sweep_folders
 from .cluster import connect
 
 __all__ = ["FIGURE_ONLY", "ANY_ONLY", "figure_mode", "sweep_arguments", "cmd_any_sweep"]
@@ -98,7 +98,7 @@ def cmd_any_sweep(args) -> int:
     from ..model.scene import scene_cells
     from ..studies.design_sweep import record_sweep, sweep
 
-    settings = _settings(args, two_d_only="jaxpd sweep")
+    settings = _settings(args)
     _integer(args, "seeds", 1)
     _integer(args, "seed-start", 0)
     _integer(args, "chunk-size", 1)
@@ -109,7 +109,7 @@ def cmd_any_sweep(args) -> int:
     seeds, out, cache, figures = _sweep_folders(args)
     s = sweep(x, x_values, curves, None if curves is None else curve_values, outputs, seeds, settings, cache,
               fixed=fixed, chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
-    record = {"size": {"rings": settings.rings, "seeds": seeds},
+    record = {"size": {**_size_record(settings), "seeds": seeds},
               "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
                            "dtype": settings.dtype, "capacity": settings.capacity},
               "cache": str(cache), "sweep": record_sweep(s)}

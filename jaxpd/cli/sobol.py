@@ -29,7 +29,7 @@ def cmd_sobol(args) -> int:
     if adaptive:
         return _cmd_adaptive_sobol(args, design)
     args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
-    settings = _settings(args, two_d_only="jaxpd sobol --emulator" if args.emulator else None)
+    settings = _settings(args)
     _integer(args, "R", 1)
     _integer(args, "sample-seed", 0)
     check_fraction(args.d)
