@@ -68,16 +68,19 @@ _MESSAGES = {
         "a cell had more horizon partners than the neighbour capacity; raise Settings.capacity"
     ),
     Status.NONFINITE: "positions or forces became non-finite during a relaxation",
-    Status.TOO_FEW_SURVIVORS: "fewer than 3 cells survived, so F (Eq. 11) and g are undefined",
+    Status.TOO_FEW_SURVIVORS: (
+        "fewer than D + 1 cells survived (3 in 2-D, 4 in 3-D), so F (Eq. 11) and g are undefined"
+    ),
     Status.SINGULAR_REFERENCE: (
-        "the survivors' reference positions are collinear: Λ0 Λ0ᵀ (Eq. 11) is singular, g undefined"
+        "the survivors' reference positions are collinear (coplanar in 3-D): Λ0 Λ0ᵀ (Eq. 11) is singular, "
+        "g undefined"
     ),
     Status.NONPOSITIVE_JACOBIAN: (
-        "the survivors were scrambled so that J = det F <= 0 (Eq. 12): g = sqrt(J) - 1 is undefined"
+        "the survivors were scrambled so that J = det F <= 0 (Eq. 12): g = J^(1/D) - 1 is undefined"
     ),
     Status.DEGENERATE_REFERENCE: (
-        "the survivors' reference positions are nearly collinear: the smallest over the largest "
-        "eigenvalue of their second-moment matrix is below 0.01, so F (Eq. 11) is fitted to a line "
-        "and g is undefined"
+        "the survivors' reference positions are nearly collinear (nearly coplanar in 3-D): the smallest "
+        "over the largest eigenvalue of their second-moment matrix is below 0.01, so F (Eq. 11) is "
+        "fitted to a line (in 3-D a plane or a line) and g is undefined"
     ),
 }
