@@ -60,6 +60,7 @@ BENCHMARKS = {
     "dask_overhead": Benchmark("dask_overhead.py", ("--out", f"{R}/dask_overhead.json"), ("dask_overhead.json",), 4),
     "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
                            15),
+    "scaling3d": Benchmark("scaling3d.py", ("--out", f"{R}/scaling3d.json"), ("scaling3d.json",), 40),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
 is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes
