@@ -11,7 +11,8 @@ __all__ = ["main"]
 
 DESCRIPTION = """\
 Simulate how cell death shrinks a tissue: a stochastic peridynamic agent-based model (Lejeune
-et al.), each load step relaxed to equilibrium; g = sqrt(det F) - 1 of the surviving cells.
+et al.), each load step relaxed to equilibrium; g = sqrt(det F) - 1 of the surviving cells
+(in 3-D scenes, --packing fcc or disordered3d or a scene of (N, 3) positions: cbrt(det F) - 1).
 Run 'jaxpd COMMAND --help' for a command's options."""
 
 EPILOG = """\
@@ -24,15 +25,22 @@ Ctrl-C (finished chunks are kept: rerun the same command to resume)."""
 def _settings_args(p, rings: int | None = None):
     """The options of :class:`jaxpd.Settings`, with its defaults (``rings`` overrides the lattice's)."""
     from ..model.params import Settings
-    from ..model.packing import n_cells_for_rings
+    from ..model.packing import PACKINGS, n_cells_for_rings
+    from ..model.packing3d import n_cells_for_shells
 
     s = Settings()
     rings = s.rings if rings is None else rings
-    p.add_argument("--rings", type=int, default=rings,
-                   help=f"hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
-    p.add_argument("--packing", choices=("hex", "disordered"), default=s.packing,
+    # the sizes default to None so that a 3-D scene can refuse the 2-D one (and the reverse)
+    p.set_defaults(rings_default=rings)
+    p.add_argument("--rings", type=int, default=None,
+                   help=f"2-D packings: hexagonal rings of the lattice (default {rings}: {n_cells_for_rings(rings)} cells)")
+    p.add_argument("--shells", type=int, default=None,
+                   help=f"3-D packings (fcc, disordered3d): lattice spacings of the ball's radius (default {s.shells}: "
+                        f"{n_cells_for_shells(s.shells)} cells)")
+    p.add_argument("--packing", choices=PACKINGS, default=s.packing,
                    help=f"initial population: hex lattice, or every seed its own disordered packing of as many "
-                        f"cells (default {s.packing})")
+                        f"cells; in 3-D the face-centred-cubic ball (fcc) or every seed its own disordered ball "
+                        f"(disordered3d) (default {s.packing})")
     p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
     p.add_argument("--tol", type=float, default=s.tol,
                    help=f"relaxation tolerance (default {s.tol:g}: where g stops changing, see the accuracy page)")
@@ -80,7 +88,7 @@ def _parser():
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="one simulation: prints g and writes result.json, population.png")
     _point_args(p)
-    p.add_argument("--scene", type=Path, default=None, help=".npz with positions, omega, dying (replaces lattice and seed)")
+    p.add_argument("--scene", type=Path, default=None, help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     _settings_args(p)
 

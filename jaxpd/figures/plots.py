@@ -7,47 +7,22 @@ window, and matplotlib's backend is left as the user set it (nothing here needs 
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Circle
 
 from ..io import save_figure
 from ..model.deformation import a1, a2
+from .cells import COLOURS, draw_cells, legend_handles
+from .population3d import plot_population_3d
 
 __all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_posterior", "plot_fig5",
            "plot_fig6", "plot_sweep"]
 
-COLOURS = {"survivor": "#4C9BE8", "dying": "#E8704C", "removed": "#B0B0B0"}
-
-
-def legend_handles() -> list:
-    """Legend entries for the three kinds of cell (:data:`COLOURS`)."""
-    return [Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in COLOURS.items()]
-
-
-def draw_cells(ax, positions, radii, colours, *, alpha=0.85, dashed=None):
-    """Draw circles of ``radii`` at ``positions`` on ``ax``; ``dashed`` (bool per cell) draws an
-    unfilled dashed outline instead (for removed cells)."""
-    positions = np.asarray(positions)
-    dashed = np.zeros(len(positions), bool) if dashed is None else np.asarray(dashed)
-    filled = [Circle(p, r) for p, r, d in zip(positions, radii, dashed) if not d]
-    fc = [c for c, d in zip(colours, dashed) if not d]
-    ax.add_collection(PatchCollection(filled, facecolors=fc, edgecolors="k", linewidths=0.4, alpha=alpha))
-    ghosts = [Circle(p, r) for p, r, d in zip(positions, radii, dashed) if d]
-    if ghosts:
-        ax.add_collection(
-            PatchCollection(ghosts, facecolors="none", edgecolors=COLOURS["removed"], linestyles="--", linewidths=0.6)
-        )
-    ax.set_aspect("equal")
-    ax.autoscale_view()
-    ax.set_xlabel("x (μm)")
-    ax.set_ylabel("y (μm)")
-
-
 def plot_population(result, dying, path, *, r0=5.0, title=None):
     """Two panels: the reference population after initial growth (dying cells marked) and the
-    final one (survivors filled, removed cells as dashed outlines of their last radius)."""
+    final one (survivors filled, removed cells as dashed outlines of their last radius). A 3-D
+    scene gets mid-plane slices beside 3-D views (:func:`jaxpd.figures.population3d.plot_population_3d`)."""
+    if np.shape(result.positions)[-1] == 3:
+        return plot_population_3d(result, dying, path, r0=r0, title=title)
     dying = np.asarray(dying, bool)
     alive = np.asarray(result.alive, bool)
     fig = Figure(figsize=(10, 5), constrained_layout=True)
@@ -183,9 +158,15 @@ def plot_fig5(s, path):
     return path
 
 
+def _a2_curve(ax, dd, dim, style):
+    """Curve A2 of Eq. 16 of the scene's dimension on ``ax``: ``(1 − d)^(1/D) − 1``."""
+    label = "A2: g = √(1−d) − 1" if dim == 2 else "A2: g = (1 − d)^(1/3) − 1"
+    ax.plot(dd, a2(dd, dim=dim), style, lw=1, label=label)
+
+
 def plot_fig6(s, surrogate, path):
     """Fig. 6 of a :class:`jaxpd.studies.sweeps.DeathSweep` ``s``: upper, ``g`` against the dying
-    fraction for each ``α`` with A1 (dashed) and A2 (solid); lower, the ``surrogate`` ``g(d, α)``
+    fraction for each ``α`` with A1 (dashed) and A2 (solid, of the sweep's dimension); lower, the ``surrogate`` ``g(d, α)``
     (a :class:`jaxpd.inference.surrogate.Surrogate`, or ``None``) as a contour with the sweep points."""
     fig = Figure(figsize=(6.4, 8.0), constrained_layout=True)
     axes = fig.subplots(2, 1)
@@ -193,7 +174,7 @@ def plot_fig6(s, surrogate, path):
     _sweep_errorbars(ax, s.curves, "α = {:g}", "-o")
     dd = np.linspace(0.0, max(0.95, float(s.d_effective.max())), 100)
     ax.plot(dd, a1(dd), "k--", lw=1, label="A1: g = 0")
-    ax.plot(dd, a2(dd), "k-", lw=1, label="A2: g = √(1−d) − 1")
+    _a2_curve(ax, dd, s.dim, "k-")
     ax.set_xlabel("fraction of dying cells d = round(dN)/N")
     ax.set_ylabel("population growth g")
     ax.set_title(f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds",
@@ -250,7 +231,7 @@ def _sweep_panel(ax, s, output: str):
                         alpha=0.25, lw=0)
     if s.x == "d" and output == "g":
         dd = np.linspace(0.0, max(0.95, float(np.max(s.x_effective))), 100)
-        ax.plot(dd, a2(dd), "k--", lw=1, label="A2: g = √(1−d) − 1")
+        _a2_curve(ax, dd, s.dim, "k--")
     ax.set_ylabel(AXIS_LABELS.get(output, output))
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
