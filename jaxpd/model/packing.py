@@ -35,7 +35,7 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 
-__all__ = ["PACKINGS", "PACKING_DIMS", "OWN_PACKINGS", "PACKING_STREAM", "n_cells_for_rings", "hex_lattice", "disc_radius", "disordered_packing", "hull_density", "packing_stats"]
+__all__ = ["PACKINGS", "PACKING_DIMS", "OWN_PACKINGS", "PACKING_STREAM", "n_cells_for_rings", "hex_lattice", "disc_radius", "packing_stream", "relaxed_packing", "disordered_packing", "hull_density", "packing_stats"]
 
 PACKINGS = ("hex", "disordered", "fcc", "disordered3d")
 """Every packing ``Settings.packing`` may name; the last two are 3-D (:mod:`jaxpd.model.packing3d`)."""
@@ -125,24 +125,36 @@ def disordered_packing(seed: int, n_cells: int, r0: float = 5.0) -> np.ndarray:
     return out.copy()
 
 
-@functools.lru_cache(maxsize=1024)
-def _disordered_packing(seed, n_cells, r0) -> np.ndarray:
+def packing_stream(seed, n_cells, r0) -> np.random.Generator:
+    """The random stream of seed ``seed``'s own packing (spawned apart from its ω and dying
+    draws, :data:`PACKING_STREAM`), once ``seed``, ``n_cells`` and ``r0`` are checked."""
     if not is_integer(seed) or seed < 0:
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
     if not is_integer(n_cells) or n_cells < 1:
         raise ParameterError(f"n_cells must be an integer >= 1, got {n_cells!r}")
     if not (np.isfinite(r0) and r0 > 0):
         raise ParameterError(f"r0 must be a finite number > 0, got {r0!r}")
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(PACKING_STREAM,)))
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(PACKING_STREAM,)))
+
+
+def relaxed_packing(x, seed) -> np.ndarray:
+    """Soft contacts of random centres ``x`` (N, D) relaxed by FIRE, first gathered by the trap,
+    then without it (the last overlaps, < 0.5 %, open: touching at most), centred at 0."""
+    x, steps = _fire(x, TRAP)
+    if steps >= MAX_STEPS:  # pragma: no cover - never seen up to 1,000 cells
+        raise RuntimeError(f"the disordered packing of seed {seed} did not relax in {MAX_STEPS} steps")
+    x, _ = _fire(x, 0.0)
+    x = x - np.mean(x, axis=0)
+    return x - np.mean(x, axis=0)
+
+
+@functools.lru_cache(maxsize=1024)
+def _disordered_packing(seed, n_cells, r0) -> np.ndarray:
+    rng = packing_stream(seed, n_cells, r0)
     radius = disc_radius(int(n_cells), 1.0)
     rad = radius * np.sqrt(rng.uniform(0.0, 1.0, n_cells))
     phi = rng.uniform(0.0, 2.0 * np.pi, n_cells)
-    x, steps = _fire(np.stack([rad * np.cos(phi), rad * np.sin(phi)], axis=1), TRAP)
-    if steps >= MAX_STEPS:  # pragma: no cover - never seen up to 1,000 cells
-        raise RuntimeError(f"the disordered packing of seed {seed} did not relax in {MAX_STEPS} steps")
-    x, _ = _fire(x, 0.0)  # without the trap the last overlaps (< 0.5 %) open: touching at most
-    x = x - np.mean(x, axis=0)
-    x = x - np.mean(x, axis=0)
+    x = relaxed_packing(np.stack([rad * np.cos(phi), rad * np.sin(phi)], axis=1), seed)
     order = np.lexsort((np.arctan2(x[:, 1], x[:, 0]), np.round(np.hypot(*x.T), 9)))
     return np.ascontiguousarray(x[order] * float(r0))
 

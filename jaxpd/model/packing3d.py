@@ -20,7 +20,7 @@ import functools
 import numpy as np
 
 from ..checks import ParameterError, is_integer
-from .packing import MAX_STEPS, PACKING_STREAM, TRAP, _fire
+from .packing import packing_stream, relaxed_packing
 
 __all__ = ["fcc_ball", "n_cells_for_shells", "ball_radius", "disordered_ball", "ball_density"]
 
@@ -87,22 +87,11 @@ def disordered_ball(seed: int, n_cells: int, r0: float = 5.0) -> np.ndarray:
 
 @functools.lru_cache(maxsize=256)
 def _disordered_ball(seed, n_cells, r0) -> np.ndarray:
-    if not is_integer(seed) or seed < 0:
-        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
-    if not is_integer(n_cells) or n_cells < 1:
-        raise ParameterError(f"n_cells must be an integer >= 1, got {n_cells!r}")
-    if not (np.isfinite(r0) and r0 > 0):
-        raise ParameterError(f"r0 must be a finite number > 0, got {r0!r}")
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(PACKING_STREAM,)))
+    rng = packing_stream(seed, n_cells, r0)
     radius = ball_radius(int(n_cells), 1.0)
     direction = rng.normal(size=(n_cells, 3))
     direction /= np.maximum(np.sqrt(np.sum(direction * direction, axis=1)), 1e-300)[:, None]
-    x = direction * (radius * np.cbrt(rng.uniform(0.0, 1.0, n_cells)))[:, None]
-    x, steps = _fire(x, TRAP)
-    if steps >= MAX_STEPS:  # pragma: no cover
-        raise RuntimeError(f"the disordered ball of seed {seed} did not relax in {MAX_STEPS} steps")
-    x, _ = _fire(x, 0.0)
-    x = x - np.mean(x, axis=0)
+    x = relaxed_packing(direction * (radius * np.cbrt(rng.uniform(0.0, 1.0, n_cells)))[:, None], seed)
     return np.ascontiguousarray(_ordered(x, 9) * float(r0))
 
 
