@@ -229,7 +229,7 @@ def test_g_is_invariant_under_rigid_motions_and_permutations(ball_run):
 def test_derivatives_match_finite_differences_in_3d(ball_run):
     noise, r = ball_run
     assert int(r.floppy_modes) == 0
-    point, h = np.array(POINT), 1e-6
+    point, h = np.array(POINT), 1e-4  # the relaxation's tolerance over 2h stays far below the bound
     for i in (0, 2):  # δ and β (∂g/∂α is 0 in the paper's model)
         e = np.zeros(3)
         e[i] = h
