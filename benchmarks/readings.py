@@ -11,7 +11,7 @@ Two readings change no simulation, only the estimator of the total index on jaxp
 simulations: Homma & Saltelli's (Sobol' 2007) ``E[f_A (f_A − f_ABi)] / V`` in place of Jansen's,
 and the variance over every seed's samples (the seeds' spread included) as the denominator.
 
-    python benchmarks/readings.py [--only NAME ...] [--out benchmarks/results/readings.json]
+    python benchmarks/readings.py [--only NAME ...] [--recompute] [--out benchmarks/results/readings.json]
 """
 
 from __future__ import annotations
@@ -46,12 +46,21 @@ ESTIMATORS = {
 }
 
 
-def simulate(name: str, out: Path) -> dict:
-    """The reading's study (run or resumed) → its g (R, C), status, samples and seconds."""
+def simulate(name: str, out: Path, recompute: bool = False) -> dict:
+    """The reading's study (run or resumed) → its g (R, C), status, samples and seconds. A
+    finished study's ``g.npz`` of the right size is read as it is unless ``recompute`` (a study
+    resumes only under the physics code that began it: its fingerprint; the 2-D results are
+    bit-identical across code changes that keep ``tests/test_regression.py``)."""
     from jaxpd.model.params import Settings
     from jaxpd.studies import sobol_study
 
     _, fields, N = READINGS[name]
+    done = out / name / "g.npz"
+    if done.exists() and not recompute:
+        d = np.load(done)
+        if d["g"].shape == (R, N * 6):
+            print(f"{name}: read {done}", flush=True)
+            return {"g": d["g"], "status": d["status"], "N": N, "n_cells": None, "seconds": None}
     settings = dataclasses.replace(Settings(), **fields)
     t0 = time.perf_counter()
     study = sobol_study.run(N, R, 0.5, settings, out / name, progress=True)
@@ -115,10 +124,11 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", choices=list(READINGS), metavar="NAME",
                     help=f"simulate only these readings (repeatable; jaxpd's is always run): {', '.join(READINGS)}")
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "readings", help="the studies' folder")
+    ap.add_argument("--recompute", action="store_true", help="simulate again the readings whose studies are finished")
     add_out(ap, "readings.json")
     args = ap.parse_args(argv)
     names = [n for n in READINGS if n == BASE or not args.only or n in args.only]
-    runs = {n: simulate(n, args.cache) for n in names}
+    runs = {n: simulate(n, args.cache, args.recompute) for n in names}
     base = runs[BASE]["g"]
     rows = [summarise(n, READINGS[n][0], r["g"], r["status"], r["N"], base, r["seconds"]) for n, r in runs.items()]
     for name, what in ESTIMATORS.items():
