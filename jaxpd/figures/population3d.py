@@ -55,6 +55,7 @@ def plot_population_3d(result, dying, path, *, r0=5.0, title=None):
     alive = np.asarray(result.alive, bool)
     ref, fin = np.asarray(result.reference_positions, float), np.asarray(result.positions, float)
     z0 = float(np.mean(ref[:, 2]))
+    z_shown = round(z0, 1) + 0.0  # no "-0.0" in the titles
     fig = Figure(figsize=(10, 10), constrained_layout=True)
     top = [fig.add_subplot(2, 2, 1), fig.add_subplot(2, 2, 2)]
     bottom = [fig.add_subplot(2, 2, 3, projection="3d"), fig.add_subplot(2, 2, 4, projection="3d")]
@@ -67,8 +68,8 @@ def plot_population_3d(result, dying, path, *, r0=5.0, title=None):
     _view(bottom[0], ref, r_initial, initial, none, r0)
     _view(bottom[1], fin, r_final, final, ~alive, r0)
     g = float(result.g)
-    top[0].set_title(f"initial, slice z = {z0:.1f} μm: {len(dying)} cells, {int(dying.sum())} will die")
-    top[1].set_title(f"final, slice z = {z0:.1f} μm: {int(alive.sum())} survivors, "
+    top[0].set_title(f"initial, slice z = {z_shown:.1f} μm: {len(dying)} cells, {int(dying.sum())} will die")
+    top[1].set_title(f"final, slice z = {z_shown:.1f} μm: {int(alive.sum())} survivors, "
                      + (f"g = {g:.4f}" if np.isfinite(g) else "g undefined"))
     bottom[0].set_title("initial, 3-D view")
     bottom[1].set_title("final, 3-D view (removed cells grey)")
