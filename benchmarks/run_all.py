@@ -57,7 +57,7 @@ BENCHMARKS = {
                                       ("degenerate_reference.json",), 2),
     "emulated_coverage": Benchmark("emulated_coverage.py", ("--out", f"{R}/emulated_coverage.json"),
                                    ("emulated_coverage.json",), 8),
-    "readings": Benchmark("readings.py", ("--out", f"{R}/readings.json"), ("readings.json",), 70),
+    "readings": Benchmark("readings.py", ("--out", f"{R}/readings.json"), ("readings.json",), 90),
     "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
                                 ("adaptive_sobol.json", "adaptive_sobol.png"), 120),
     "own_study": Benchmark("own_study.py", ("--out", f"{R}/own_study.json"), ("own_study.json", "own_study.png"), 25),
