@@ -94,10 +94,9 @@ def total_index(g, estimator: str = "jansen", pooled: bool = False):
 
 
 def _t_half(x):
-    from scipy import stats
+    from jaxpd.studies.seeds import t_half_width
 
-    x = np.asarray(x, float)
-    return float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+    return float(t_half_width(x))
 
 
 def summarise(name: str, what: str, g, status, N: int, base_g, seconds=None, ST=None) -> dict:

@@ -100,6 +100,17 @@ def test_method2_confidence_is_student_t_half_width(ishigami):
     assert res["S1_conf"]["alpha"] == pytest.approx(half)
 
 
+def test_t_half_width_analytic_and_single_seed():
+    from jaxpd.studies.seeds import t_half_width
+
+    # three seeds 1, 2, 3: s = 1, t_2(0.975) = 4.302653; per column over the leading axis
+    x = np.array([[1.0, 10.0], [2.0, 10.0], [3.0, 10.0]])
+    np.testing.assert_allclose(t_half_width(x), [4.302653 / np.sqrt(3), 0.0], rtol=1e-6)
+    assert t_half_width([1.0, 2.0, 3.0], conf_level=0.5) == pytest.approx(0.8164966 / np.sqrt(3), rel=1e-6)
+    assert np.isnan(t_half_width([0.3]))  # one seed: no sampling interval, unless told what stands for it
+    np.testing.assert_array_equal(t_half_width(np.ones((1, 2, 2)), single=0.0), np.zeros((2, 2)))
+
+
 def test_failed_blocks_and_rows_are_excluded_and_counted(design, ishigami):
     """A failed simulation drops its Saltelli block (D + 2 columns) from its seed's analysis;
     a seed with fewer than 2 complete blocks is dropped whole."""

@@ -50,7 +50,7 @@ from ..checks import ParameterError, is_integer, is_power_of_two
 from ..model.params import Settings
 from ..studies import sobol
 from ..studies.design import TABLE1, Design
-from ..studies.seeds import seed_mean
+from ..studies.seeds import seed_mean, t_half_width
 from .gp import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
 
 __all__ = ["Emulators", "fit_emulators", "emulated_indices", "with_seed_remainder", "unexplained_share",
@@ -204,8 +204,6 @@ def _intervals(summary: dict, shares, design: Design, seeds: dict | None = None,
     the summary's combined half-width. Method 2 (``seeds``: the per-seed indices ``S1_seeds``/
     ``ST_seeds`` of the point): each seed's ends with its own share, then the mean of each end
     over the seeds widened by its t-interval and by the emulator's half-width in quadrature."""
-    from scipy import stats
-
     names = design.columns
     physical = np.array([n != "dummy" for n in names])
     out = {}
@@ -217,9 +215,7 @@ def _intervals(summary: dict, shares, design: Design, seeds: dict | None = None,
         else:
             per = np.array([[seeds[key + "_seeds"][n][r] for n in names] for r in range(len(shares))])
             ends = np.stack([bounded_interval(row, 0.0, u, physical) for row, u in zip(per, shares)])  # (R, D, 2)
-            R = len(shares)
-            t = stats.t.ppf(0.5 + conf_level / 2, R - 1) if R > 1 else 0.0
-            samp = t * ends.std(axis=0, ddof=1) / np.sqrt(R) if R > 1 else np.zeros_like(ends[0])
+            samp = t_half_width(ends, conf_level, single=0.0)
             half = np.hypot(samp, (1.0 - np.mean(shares)) * emu[:, None])
             iv = ends.mean(axis=0) + np.stack([-half[:, 0], half[:, 1]], axis=-1)
         out[key + "_interval"] = {n: [float(a), float(b)] for n, (a, b) in zip(names, iv)}

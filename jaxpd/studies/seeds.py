@@ -14,7 +14,7 @@ import numpy as np
 from ..model.status import Status
 
 __all__ = ["SeedMeans", "masked_moments", "finite_mean", "seed_mean", "seed_stats", "sweep_means", "seed_spread",
-           "pooled_correlation"]
+           "t_half_width", "pooled_correlation"]
 
 
 class SeedMeans(NamedTuple):
@@ -111,6 +111,20 @@ def seed_spread(means: SeedMeans) -> SeedMeans:
     _, var, n = masked_moments(means.per_seed, ok)
     sd = np.sqrt(var)
     return means._replace(g=sd, se=np.maximum(sd, 1e-6) / np.sqrt(2 * np.maximum(n - 1, 1)))
+
+
+def t_half_width(values, conf_level: float = 0.95, single=np.nan):
+    """The Student-t half-width of the mean over the leading (seed) axis of ``values`` (R, ...):
+    ``t_{R−1}(0.5 + conf_level / 2) · s / sqrt(R)`` with ``s`` the spread (ddof 1); ``single``
+    (NaN unless told, e.g. 0 for a bound that has no sampling part) wherever R = 1."""
+    from scipy import stats
+
+    values = np.asarray(values, dtype=float)
+    R = len(values)
+    if R < 2:
+        return np.full(values.shape[1:], single, dtype=float)[()]
+    q = stats.t.ppf(0.5 + conf_level / 2, R - 1)
+    return q * values.std(axis=0, ddof=1) / np.sqrt(R)
 
 
 def pooled_correlation(per_seed):

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..checks import is_integer
 from .design import D, NAMES, SYMBOLS, problem, sample  # the design, re-exported for the analysis' users
+from .seeds import t_half_width
 
 __all__ = [
     "NAMES", "D", "SYMBOLS", "problem", "sample", "PAPER", "FIRST_ORDER", "first_order_saltelli", "first_order_janon", "first_order_combined",
@@ -167,15 +168,12 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
             p.update(first_order_combined(y, num_resamples, conf_level, seed, D))
     R = len(per)
     out = {"n_seeds_used": R, "n_failed": int((~ok).sum()), "n_blocks_dropped": int((~complete[ok]).sum())}
-    from scipy import stats
-
-    q = stats.t.ppf(0.5 + conf_level / 2, R - 1) if R > 1 else np.nan
     for key in ("S1", "ST"):
         vals = np.array([p[key] for p in per])  # (R, D)
         std = vals.std(axis=0, ddof=1) if R > 1 else np.zeros(D)
         out[key] = _named(vals.mean(axis=0), problem)
         out[key + "_std"] = _named(std, problem)
-        out[key + "_conf"] = _named(q * std / np.sqrt(R), problem)
+        out[key + "_conf"] = _named(t_half_width(vals, conf_level), problem)
         out[key + "_seeds"] = {n: vals[:, j] for j, n in enumerate(names)}
         boot = np.array([p[key + "_conf"] for p in per])
         out[key + "_boot_seeds"] = {n: boot[:, j] for j, n in enumerate(names)}
