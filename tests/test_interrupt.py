@@ -74,3 +74,23 @@ def test_sigint_then_sigkill_then_resume_is_bit_identical(tmp_path):
     with np.load(out / "g.npz") as f:
         assert f["g"].tobytes() == np.asarray(reference.data["g"]).tobytes()
         np.testing.assert_array_equal(f["status"], reference.data["status"])
+
+
+def test_progress_bar_counts_the_time_of_the_first_chunk():
+    """A one-chunk study's bar starts with its chunk: the time and rate it shows are the chunk's,
+    not 0 s and millions of simulations per second."""
+    import time
+
+    from jaxpd.studies.progress import Progress
+
+    bar = Progress(8, 1, enabled=True)
+    bar.computing(8)
+    assert bar.bar is not None and bar.bar.n == 0 and bar.bar.total == 8
+    time.sleep(0.05)
+    bar.computed(8, 1)
+    assert bar.bar.n == 8 and bar.bar.format_dict["elapsed"] >= 0.05
+    bar.close()
+    off = Progress(8, 1, enabled=False)
+    off.computing(8)
+    off.computed(8, 1)
+    assert off.bar is None

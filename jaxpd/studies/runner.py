@@ -268,6 +268,7 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
     def compute(k, lo, hi, path):
         nonlocal computed, seconds, executed, useful
         t0 = time.perf_counter()
+        bar.computing(hi - lo)
         try:
             chunk = jobs.select(slice(lo, hi))
             batch = run_jobs(chunk.params, chunk.noise, settings, positions, material=chunk.material, lanes=lanes,
