@@ -40,6 +40,7 @@ import jaxpd.studies.sobol  # noqa: E402
 from jaxpd import Settings  # noqa: E402
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings  # noqa: E402
 from jaxpd.studies.fingerprint import fingerprint  # noqa: E402
+from jaxpd.studies.seeds import finite_mean  # noqa: E402
 from jaxpd.studies.sweeps import a2, cached_study  # noqa: E402
 
 DELTA, BETA = 1.08, 0.5
@@ -87,8 +88,74 @@ def extend_a2(prev: dict, rings: int, n_seeds: int, packing: str, cache: Path | 
     return out
 
 
+def fig6_stage(folder: Path, packing: str) -> dict:
+    """The Fig. 6 curves of a finished ``jaxpd sweep --figure 6 --packing PACKING`` (its sweep.json),
+    with every seed's g and status (the dying subsets of a seed are nested across d and shared
+    across α, so the points of a curve are paired)."""
+    doc = json.loads((Path(folder) / "sweep.json").read_text())
+    f6 = doc["fig6"]
+    keep = ("alpha", "x", "mean", "std", "n_ok", "n_failed", "g_per_seed", "status_per_seed")
+    return {"packing": packing, "folder": str(folder), "n_cells": f6["n_cells"], "dim": f6.get("dim", 2),
+            "ds": f6["ds"], "d_effective": f6["d_effective"], "alphas": f6["alphas"], "delta": f6["delta"],
+            "beta": f6["beta"], "seeds": f6["seeds"], "curves": [{k: c[k] for k in keep} for c in f6["curves"]],
+            "n_failed": f6["n_failed"], "surrogate": f6.get("surrogate")}
+
+
+def a2_from_fig6(stage: dict, rings: int | None = None) -> dict:
+    """The A2 points (α of :data:`ALPHAS` × d of :data:`DS` where the sweep has them) of a
+    :func:`fig6_stage`, laid out as an :func:`a2_stage` (``g``/``status`` per d, (R, len(alphas)))."""
+    ds = [d for d in DS if any(abs(d - x) < 1e-9 for x in stage["ds"])]
+    curves = [c for a in ALPHAS for c in stage["curves"] if abs(c["alpha"] - a) < 1e-9]
+    cols = [next(i for i, x in enumerate(stage["ds"]) if abs(d - x) < 1e-9) for d in ds]
+    out = {"rings": rings, "n_cells": stage["n_cells"], "dim": stage["dim"], "packing": stage["packing"],
+           "seeds": stage["seeds"], "alphas": [c["alpha"] for c in curves], "ds": ds, "g": {}, "status": {}}
+    for d, j in zip(ds, cols):
+        out["g"][str(d)] = [[c["g_per_seed"][r][j] for c in curves] for r in range(len(stage["seeds"]))]
+        out["status"][str(d)] = [[c["status_per_seed"][r][j] for c in curves] for r in range(len(stage["seeds"]))]
+    return out
+
+
+def fig6_trends(stage: dict) -> dict:
+    """Fig. 6's statements, measured on every curve: g falls as d grows (each step down or within
+    2 se, paired seed by seed), α = 1 (removal without shrinkage) against A1 (g = 0), and every
+    point's margin above A2 (``(1 − d)^(1/D) − 1`` at the effective fraction) in standard errors."""
+    dim = stage["dim"]
+    x = np.asarray(stage["d_effective"], float)
+    out = {"n_cells": stage["n_cells"], "n_seeds": len(stage["seeds"]), "dim": dim, "alphas": stage["alphas"],
+           "d_effective": x.tolist(), "curves": {}}
+    for c in stage["curves"]:
+        g = _none_to_nan(c["g_per_seed"])  # (R, n_d)
+        g = np.where(np.asarray(c["status_per_seed"]) == 0, g, np.nan)
+        step, step_se = _paired_mean(np.diff(g, axis=1))  # the same seed at neighbouring d
+        mean, se = _paired_mean(g)
+        margin = mean - a2(x, dim=dim)
+        seen = np.isfinite(step) & np.isfinite(step_se)
+        z = np.where(np.isfinite(margin) & (se > 0), margin / np.where(se > 0, se, 1.0), np.inf)
+        near, far = int(np.argmin(z)), int(np.nanargmax(np.where(np.isfinite(mean), np.abs(mean), -np.inf)))
+        out["curves"][str(c["alpha"])] = {
+            "mean": mean.tolist(), "se": se.tolist(), "margin_a2": margin.tolist(),  # NaN: null in the JSON
+            "n_ok": np.sum(np.isfinite(g), axis=0).tolist(),
+            "falls_with_d": bool(np.all(step[seen] < 2 * step_se[seen])),
+            "rises_2se": int(np.sum(step[seen] > 2 * step_se[seen])),
+            "below_a2_2se": int(np.sum(margin[np.isfinite(z)] < -2 * se[np.isfinite(z)])),
+            "min_margin": [float(margin[near]), float(se[near]), float(x[near])],
+            "max_abs_a1": [float(abs(mean[far])), float(se[far])]}
+    return out
+
+
+def _paired_mean(values):
+    """:func:`jaxpd.studies.seeds.finite_mean` over the leading (seed) axis, NaN where fewer than
+    one (mean) or two (standard error) entries are finite."""
+    mean, se, n = finite_mean(values)
+    return np.where(n > 0, mean, np.nan), np.where(n > 1, se, np.nan)
+
+
 def a2_table(stage: dict) -> list[dict]:
+    """One row per (d, α) of an A2 stage: the seed mean of the converged seeds ± its standard error
+    and its margin above A2 at the effective fraction ``round(d N) / N`` of dying cells (the
+    fraction the simulations use, :func:`jaxpd.model.scene.dying_for`) in ``dim`` dimensions."""
     rows = []
+    n_cells, dim = stage["n_cells"], stage.get("dim", 2)
     for d in stage["ds"]:
         g = _none_to_nan(stage["g"][str(d)])
         status = np.asarray(stage["status"][str(d)])
@@ -99,9 +166,9 @@ def a2_table(stage: dict) -> list[dict]:
             mean = float(np.mean(x)) if n else float("nan")
             std = float(np.std(x, ddof=1)) if n > 1 else float("nan")
             se = std / np.sqrt(n) if n > 1 else float("nan")
-            ref = float(a2(d))
-            rows.append({"packing": stage.get("packing", "hex"), "rings": stage["rings"], "n_cells": stage["n_cells"],
-                         "alpha": a, "d": d,
+            ref = float(a2(round(d * n_cells) / n_cells, dim=dim))
+            rows.append({"packing": stage.get("packing", "hex"), "rings": stage["rings"], "n_cells": n_cells,
+                         "dim": dim, "alpha": a, "d": d,
                          "mean": mean, "se": se, "std": std, "n_ok": n, "n_seeds": int(len(status)),
                          "a2": ref, "margin": mean - ref, "margin_se": (mean - ref) / se if se > 0 else float("nan")})
     return rows
@@ -119,7 +186,7 @@ def plot_a2(rows: list[dict], path: Path) -> None:
     """g and its margin above A2 against d, one column per packing, one line per size and α."""
     from matplotlib.figure import Figure
 
-    packings = [p for p in ("hex", "disordered") if any(r["packing"] == p for r in rows)]
+    packings = list(dict.fromkeys(r["packing"] for r in rows))
     fig = Figure(figsize=(5.6 * len(packings), 8), layout="constrained")
     axes = np.asarray(fig.subplots(2, len(packings), squeeze=False))
     dd = np.linspace(0, 0.95, 200)
@@ -128,7 +195,9 @@ def plot_a2(rows: list[dict], path: Path) -> None:
     markers = dict(zip(sizes, "osD^"))
     for col, packing in enumerate(packings):
         ax, bx = axes[0, col], axes[1, col]
-        ax.plot(dd, a2(dd), color="k", lw=1.2, label="A2: $\\sqrt{1-d}-1$")
+        dim = next(r.get("dim", 2) for r in rows if r["packing"] == packing)
+        root = "\\sqrt{1-d}" if dim == 2 else "\\sqrt[3]{1-d}"
+        ax.plot(dd, a2(dd, dim=dim), color="k", lw=1.2, label=f"A2: ${root}-1$")
         ax.axhline(0, color="0.6", lw=0.8, ls=":", label="A1: $g = 0$")
         bx.axhline(0, color="k", lw=1.2, label="A2")
         for i, n in enumerate(sizes):
@@ -143,7 +212,7 @@ def plot_a2(rows: list[dict], path: Path) -> None:
                              ls="-" if i == 0 else "--", mfc=colours[a] if i == 0 else "white")
                 lab = f"α = {a}, {n} cells ({sel[0]['n_seeds']} seeds)"
                 ax.errorbar(x, m, yerr=2 * se, label=lab, **style)
-                bx.errorbar(x, m - a2(d), yerr=2 * se, label=lab, **style)
+                bx.errorbar(x, [r["margin"] for r in sel], yerr=2 * se, label=lab, **style)
         ax.set(xlabel="fraction of dying cells d", ylabel="population growth g", xlim=(0.2, 1.0),
                title=f"{packing} packing: g against d (δ = {DELTA}, β = {BETA}), mean ± 2 se")
         bx.set(xlabel="fraction of dying cells d", ylabel="g − A2", xlim=(0.2, 1.0),
@@ -495,9 +564,17 @@ def main(argv=None) -> int:
                     help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing hex` (run into it if empty)")
     ap.add_argument("--sweep5-disordered", type=Path, default=Path("out/sweep5_dis_r5_200"),
                     help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing disordered` (likewise)")
+    ap.add_argument("--fig6-seeds", type=int, default=200, help="seeds per Fig. 6 point (the paper's 200)")
+    ap.add_argument("--sweep6-hex", type=Path, default=Path("out/sweep6_hex_r5_200"),
+                    help="folder of `jaxpd sweep --figure 6 --rings R --seeds S --packing hex` (run into it if empty); "
+                         "its 91-cell points give the small A2 rows")
+    ap.add_argument("--sweep6-disordered", type=Path, default=Path("out/sweep6_dis_r5_200"),
+                    help="folder of `jaxpd sweep --figure 6 --rings R --seeds S --packing disordered` (likewise)")
     ap.add_argument("--cache", type=Path, default=Path("out/fidelity"), help="checkpoints of the A2 studies")
-    ap.add_argument("--stages", default="a2_hex_small,a2_hex_large,a2_disordered_small,a2_disordered_large,"
-                                        "path_hex,path_disordered,sobol_hex,sobol_disordered,fig5_hex,fig5_disordered")
+    ap.add_argument("--stages", default="fig6_hex,fig6_disordered,a2_hex_large,a2_disordered_large,"
+                                        "path_hex,path_disordered,sobol_hex,sobol_disordered,fig5_hex,fig5_disordered",
+                    help="stages to run or reuse (a2_hex_small, a2_disordered_small: the 91-cell A2 points at "
+                         "--seeds, which the fig6 stages replace)")
     ap.add_argument("--recompute", action="store_true")
     args = ap.parse_args(argv)
 
@@ -521,6 +598,9 @@ def main(argv=None) -> int:
         folder = getattr(args, f"sweep5_{packing}")
         configs[f"fig5_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder),
                                       "rings": args.fig5_rings, "seeds": args.fig5_seeds}
+        folder = getattr(args, f"sweep6_{packing}")
+        configs[f"fig6_{packing}"] = {"packing": packing, "folder": str(folder), "rings": args.rings_small,
+                                      "seeds": args.fig6_seeds}
 
     def save():
         write_record(args.out, doc, argv)
@@ -544,10 +624,11 @@ def main(argv=None) -> int:
                 data = a2_stage(cfg["rings"], cfg["n_seeds"], cfg["packing"], cache=args.cache)
         elif name.startswith("path"):
             data = path_stage(**cfg)
-        elif name.startswith("fig5"):
-            data = fig5_stage(_made(Path(cfg["folder"]), "sweep.json",
-                                    ["sweep", "--figure", "5", "--rings", str(cfg["rings"]), "--seeds",
-                                     str(cfg["seeds"]), "--packing", cfg["packing"]]), cfg["packing"])
+        elif name.startswith("fig5") or name.startswith("fig6"):
+            fig = name[3]
+            folder = _made(Path(cfg["folder"]), "sweep.json", ["sweep", "--figure", fig, "--rings", str(cfg["rings"]),
+                                                               "--seeds", str(cfg["seeds"]), "--packing", cfg["packing"]])
+            data = (fig5_stage if fig == "5" else fig6_stage)(folder, cfg["packing"])
         else:
             data = sobol_stage(_made(Path(cfg["folder"]), "g.npz", ["sobol", "--N", "128", "--R", "4",
                                                                    "--packing", cfg["packing"]]), cfg["packing"])
@@ -556,9 +637,14 @@ def main(argv=None) -> int:
         save()
 
     rows = []
-    for name in configs:
-        if name.startswith("a2") and name in doc["stages"]:
-            rows += a2_table(doc["stages"][name]["data"])
+    for packing in ("hex", "disordered"):
+        small = doc["stages"].get(f"fig6_{packing}")
+        if small is not None:  # the 91-cell points at the paper's count, from the Fig. 6 sweep
+            rows += a2_table(a2_from_fig6(small["data"], small["config"]["rings"]))
+        elif f"a2_{packing}_small" in doc["stages"]:
+            rows += a2_table(doc["stages"][f"a2_{packing}_small"]["data"])
+        if f"a2_{packing}_large" in doc["stages"]:
+            rows += a2_table(doc["stages"][f"a2_{packing}_large"]["data"])
     doc["a2"] = rows
     if rows:
         print_a2(rows)
@@ -588,6 +674,10 @@ def main(argv=None) -> int:
                    if f"fig5_{p}" in doc["stages"]}
     if doc["fig5"]:
         print_fig5(doc["fig5"])
+    doc["fig6"] = {p: fig6_trends(doc["stages"][f"fig6_{p}"]["data"]) for p in ("hex", "disordered")
+                   if f"fig6_{p}" in doc["stages"]}
+    if doc["fig6"]:
+        print("\n" + tables.render("fidelity_fig6", doc))
     doc["seconds_this_run"] = time.perf_counter() - t0
     doc["seconds_simulating"] = sum(s.get("seconds_total", 0.0) for s in doc["stages"].values())
     save()

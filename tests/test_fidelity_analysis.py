@@ -26,7 +26,7 @@ def test_a2_table_margin(fidelity):
     assert r["n_ok"] == 2 and r["n_seeds"] == 3
     assert r["mean"] == pytest.approx(-0.31)
     assert r["se"] == pytest.approx(np.std([-0.30, -0.32], ddof=1) / np.sqrt(2))
-    assert r["margin"] == pytest.approx(-0.31 - (np.sqrt(0.5) - 1))
+    assert r["margin"] == pytest.approx(-0.31 - (np.sqrt(1 - 46 / 91) - 1))  # 46 of 91 cells die at d = 0.5
     assert r["margin_se"] == pytest.approx(r["margin"] / r["se"])
     assert rows[1]["n_ok"] == 3
 
@@ -115,3 +115,76 @@ def test_fig5_effects_are_paired_over_the_seeds(fidelity):
     for c in (*stage["delta_curves"], *stage["beta_curves"]):
         del c["g_per_seed"]
     assert fidelity.fig5_trends(stage)["delta"]["more_shrinkage_2se"] == 0  # unpaired: within the seed spread
+
+
+def test_a2_margin_is_at_the_effective_fraction_in_the_scene_dimension(fidelity):
+    stage = {"rings": None, "n_cells": 177, "dim": 3, "alphas": [0.3], "ds": [0.3],
+             "g": {"0.3": [[-0.2], [-0.1]]}, "status": {"0.3": [[0], [0]]}}
+    (r,) = fidelity.a2_table(stage)
+    assert r["a2"] == pytest.approx(np.cbrt(1 - 53 / 177) - 1)  # round(0.3 · 177) = 53 cells die
+    assert r["dim"] == 3 and r["margin"] == pytest.approx(-0.15 - r["a2"])
+
+
+def _fig6_sweep(tmp_path, g, status, ds, alphas, n_cells=91):
+    """A sweep.json as ``jaxpd sweep --figure 6`` writes it, of per-seed ``g`` (R, n_alpha, n_d)."""
+    import json
+
+    curves = [{"alpha": a, "x": ds, "mean": np.nanmean(g[:, i], 0).tolist(), "std": [0.0] * len(ds),
+               "n_ok": [len(g)] * len(ds), "n_failed": [0] * len(ds), "g_per_seed": g[:, i].tolist(),
+               "status_per_seed": status[:, i].tolist()} for i, a in enumerate(alphas)]
+    rec = {"fig6": {"ds": ds, "d_effective": [round(d * n_cells) / n_cells for d in ds], "alphas": alphas,
+                    "delta": 1.08, "beta": 0.5, "seeds": list(range(len(g))), "n_cells": n_cells, "dim": 2,
+                    "curves": curves, "n_failed": 0}}
+    (tmp_path / "sweep.json").write_text(json.dumps(rec))
+    return tmp_path
+
+
+def test_fig6_stage_gives_the_a2_points_of_the_sweep(fidelity, tmp_path):
+    ds, alphas = [0.1, 0.3, 0.5], [0.3, 0.5, 1.0]
+    g = np.arange(4 * 3 * 3, dtype=float).reshape(4, 3, 3) / -100  # (seed, alpha, d): every value its own
+    status = np.zeros(g.shape, int)
+    status[2, 1, 2] = 3
+    stage = fidelity.fig6_stage(_fig6_sweep(tmp_path, g, status, ds, alphas), "hex")
+    a2 = fidelity.a2_from_fig6(stage, rings=5)
+    assert a2["alphas"] == [0.3, 0.5] and a2["ds"] == [0.3, 0.5]  # the A2 points the sweep has
+    assert np.array_equal(a2["g"]["0.5"], g[:, :2, 2]) and np.array_equal(a2["g"]["0.3"], g[:, :2, 1])
+    rows = fidelity.a2_table(a2)
+    r = next(r for r in rows if r["alpha"] == 0.5 and r["d"] == 0.5)
+    assert r["n_ok"] == 3 and r["mean"] == pytest.approx(np.mean(np.delete(g[:, 1, 2], 2)))
+
+
+def test_fig6_trends_finds_a_rise_and_a_crossing(fidelity, tmp_path):
+    rng = np.random.default_rng(1)
+    ds, alphas = [0.3, 0.5, 0.7], [0.3, 1.0]
+    a2 = np.sqrt(1 - np.round(np.array(ds) * 91) / 91) - 1
+    seed = rng.normal(0, 0.01, size=(32, 1, 1))  # a seed's offset, shared by its points
+    g = seed + rng.normal(0, 0.002, size=(32, 2, 3))
+    g[:, 0] += a2 + np.array([0.05, -0.05, 0.0])  # below A2 at d = 0.5 by about 25 se, falling
+    g[:, 1] += np.array([0.0, 0.02, 0.0])  # α = 1: up by 0.02 at d = 0.5, resolved only when paired
+    trends = fidelity.fig6_trends(fidelity.fig6_stage(_fig6_sweep(tmp_path, g, np.zeros(g.shape, int), ds, alphas),
+                                                      "hex"))
+    low, one = trends["curves"]["0.3"], trends["curves"]["1.0"]
+    assert low["falls_with_d"] and low["rises_2se"] == 0 and low["below_a2_2se"] == 1
+    assert low["min_margin"][2] == pytest.approx(46 / 91) and low["min_margin"][0] == pytest.approx(-0.05, abs=0.01)
+    assert not one["falls_with_d"] and one["rises_2se"] == 1
+    assert one["max_abs_a1"][0] == pytest.approx(abs(g[:, 1, 1].mean()))
+    assert np.shape(low["mean"]) == (3,) and np.shape(low["margin_a2"]) == (3,)  # one per d
+
+
+def test_space_table_marks_an_emulated_interval_that_misses_the_simulated_point():
+    import sys
+
+    sys.path.insert(0, str(_PATH.parent))
+    import tables
+
+    names = ("delta", "alpha", "beta", "dummy")
+    point = {n: {"S1": 0.1, "S1_conf": 0.01, "ST": 0.2, "ST_conf": 0.02} for n in names}
+    interval = {n: {"S1": 0.1, "ST": 0.2, "S1_interval": [0.0, 0.3], "ST_interval": [0.1, 0.3]} for n in names}
+    interval["alpha"] = {"S1": 0.5, "ST": 0.6, "S1_interval": [0.4, 0.6], "ST_interval": [0.1, 0.3]}
+    doc = {"sobol": {"plane": None, "space": {"n_cells": 177, "N": 64, "R": 4, "simulated":
+                                                  {"method1": point, "method2": point},
+                                                  "emulated": {"16": {"method1": interval, "method2": interval}}}}}
+    text = tables.render("fidelity3d_sobol", doc)
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines()[2:]}
+    assert "[0.40, 0.60] ✗" in rows["S_α"] and "✗" not in rows["T_α"] and "✗" not in rows["S_δ"]
+    assert text.count("✗") == 2  # S_α of both methods
