@@ -51,6 +51,8 @@ BENCHMARKS = {
     "calibration": Benchmark("calibration.py", ("--out", f"{R}/calibration.json"), ("calibration.json",), 45),
     "fidelity": Benchmark("fidelity.py", ("--out", f"{R}/fidelity.json"),
                           ("fidelity.json", "fidelity_a2.png", "packings.png"), 180),
+    "fidelity3d": Benchmark("fidelity3d.py", ("--out", f"{R}/fidelity3d.json"), ("fidelity3d.json", "fidelity3d_a2.png"),
+                            50),
     "emulator": Benchmark("emulator.py", ("--study", "out/sobol_n128_r4", "--out", f"{R}/emulator.json"),
                           ("emulator.json", "emulator.png"), 5),
     "degenerate_reference": Benchmark("degenerate_reference.py", ("--out", f"{R}/degenerate_reference.json"),
@@ -69,7 +71,8 @@ BENCHMARKS = {
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
 is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes
-the 91-cell Sobol study ``out/sobol_n128_r4`` that ``emulator`` and ``adaptive_sobol`` read;
+the 91-cell Sobol study ``out/sobol_n128_r4`` that ``emulator`` and ``adaptive_sobol`` read, and
+the plane's Table B.1 record that ``fidelity3d`` sets beside space;
 ``results/g_before_fast_path.json`` holds g of an older version of the code and is kept as it is."""
 
 NOT_BENCHMARKS = {"common.py", "tables.py", "run_all.py", "numpy_baseline.py"}

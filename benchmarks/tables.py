@@ -163,8 +163,9 @@ def fidelity_a2(d: dict) -> str:
     where the mean is below A2 by more than 2 se."""
     rows_in = d["a2"]
     ds = sorted({r["d"] for r in rows_in})
+    order = ("hex", "disordered", "fcc", "disordered3d")
     keys = sorted({(r.get("packing", "hex"), r["n_cells"], r["alpha"]) for r in rows_in},
-                  key=lambda k: (k[0] != "hex", k[1], k[2]))
+                  key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[1], k[2]))
     rows = []
     for p, n, a in keys:
         sel = {r["d"]: r for r in rows_in if (r.get("packing", "hex"), r["n_cells"], r["alpha"]) == (p, n, a)}
@@ -366,6 +367,70 @@ def fidelity_fig5(d: dict) -> str:
                            "β verdict"], rows)
 
 
+def fidelity_fig6(d: dict) -> str:
+    """Fig. 6 per packing and α: the scene, the simulations per point, whether g falls as d grows
+    (paired steps; the steps up beyond 2 se), the largest |g| on the α = 1 curve against A1
+    (g = 0), the points below A2 beyond 2 se and the smallest margin above A2 (± se, at its d)."""
+    rows = []
+    for packing, r in d.get("fig6", {}).items():
+        for alpha, c in r["curves"].items():
+            m, se, x = c["min_margin"]
+            a1 = _minus(f"{c['max_abs_a1'][0]:.4f} ± {c['max_abs_a1'][1]:.4f}") if float(alpha) == 1.0 else ""
+            falls = "yes" if c["falls_with_d"] else f"no: {c['rises_2se']} steps up beyond 2 se"
+            rows.append([packing, r["n_cells"], r["n_seeds"], f"{float(alpha):g}", falls, a1,
+                         f"{c['below_a2_2se']} of {len(r['d_effective'])}",
+                         _minus(f"{m:+.3f} ± {se:.3f} (d = {x:.2f})")])
+    return markdown_table(["packing", "cells", "simulations per point", "α", "g falls as d grows",
+                           "largest abs(g), α = 1 (A1: 0)", "below A2 beyond 2 se", "point nearest A2: margin ± se"], rows)
+
+
+def fidelity3d_sobol(d: dict) -> str:
+    """Table B.1 in the plane and in space: per index, Method 2 and Method 1 ± the 95% half-width
+    of the plane's study, of the simulated 3-D study, and the 3-D emulated intervals from each
+    training prefix (✗ where the interval misses the simulated 3-D point)."""
+    space, plane = d["sobol"]["space"], d["sobol"].get("plane")
+    sim = space["simulated"]
+    trains = sorted(space["emulated"], key=int)
+    head = ["index"]
+    for m in ("method2", "method1"):
+        tag = "M2" if m == "method2" else "M1"
+        if plane is not None:
+            head.append(f"{tag}, plane ({plane['n_cells']} cells, N = {plane['N']}, R = {plane['R']})")
+        head.append(f"{tag}, space ({space['n_cells']} cells, N = {space['N']}, R = {space['R']})")
+        head += [f"{tag}, space emulated from N = {n}" for n in trains]
+    rows = []
+    for name in ("delta", "alpha", "beta", "dummy"):
+        for k in ("S1", "ST"):
+            cells = []
+            for m in ("method2", "method1"):
+                if plane is not None:
+                    v = plane["indices"][m][name]
+                    cells.append(_minus(f"{v[k]:.2f} ± {v[k + '_conf']:.2f}"))
+                v = sim[m][name]
+                cells.append(_minus(f"{v[k]:.2f} ± {v[k + '_conf']:.2f}"))
+                for n in trains:
+                    lo, hi = space["emulated"][n][m][name][k + "_interval"]
+                    cells.append(_minus(f"[{lo:.2f}, {hi:.2f}]") + ("" if lo <= v[k] <= hi else " ✗"))
+            rows.append([_index_label(f"{m}.{k}.{name}").split(" ", 1)[1], *cells])
+    return markdown_table(head, rows)
+
+
+def scaling3d(d: dict) -> str:
+    """One row per scene (2-D lattice, then 3-D FCC ball): cells, seconds per simulation, sims/s,
+    relaxation iterations, μs per iteration, the slots it ran with and the most partners a cell
+    had; then the exponents p of cost ∝ N^p per dimension."""
+    rows = [[f"{p['dim']}-D", p["n"], f"{p['wall_s_per_sim']:.3g}", f"{p['sims_per_s']:.3g}",
+             f"{p['dr_iterations']:,.0f}", f"{p['us_per_iteration']:.1f}", ", ".join(map(str, p["capacities"])),
+             p["max_neighbours"]] for p in d["per_n"]]
+    for key, what in (("wall_s_per_sim", "s per simulation"), ("us_per_iteration", "μs per iteration"),
+                      ("dr_iterations", "iterations")):
+        e2, e3 = (d["fits"][f"{k}d"][key]["exponent"] for k in (2, 3))
+        rows.append([f"exponent p, {what}", "", "", "", "", "", "2-D " + ("–" if e2 is None else f"{e2:.2f}"),
+                     "3-D " + ("–" if e3 is None else f"{e3:.2f}")])
+    return markdown_table(["scene", "cells", "s per simulation", "sims/s", "iterations", "μs per iteration", "slots",
+                           "most partners"], rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
@@ -374,6 +439,10 @@ TABLES = {
     "calibration": ("calibration.json", calibration),
     "fidelity_a2": ("fidelity.json", fidelity_a2),
     "fidelity_fig5": ("fidelity.json", fidelity_fig5),
+    "fidelity_fig6": ("fidelity.json", fidelity_fig6),
+    "fidelity3d_a2": ("fidelity3d.json", fidelity_a2),
+    "fidelity3d_sobol": ("fidelity3d.json", fidelity3d_sobol),
+    "scaling3d": ("scaling3d.json", scaling3d),
     "adaptive_scaling": ("adaptive_sobol.json", adaptive_scaling),
     "adaptive_sobol": ("adaptive_sobol.json", adaptive_sobol),
     "adaptive_indices": ("adaptive_sobol.json", adaptive_indices),
@@ -451,7 +520,11 @@ def main(argv=None) -> int:
     ap.add_argument("--results", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     if args.show:
-        print(render_file(args.show, args.results))
+        try:
+            print(render_file(args.show, args.results))
+        except (ValueError, OSError) as exc:  # its result not there
+            print(f"tables.py: error: {exc}", file=sys.stderr)
+            return 2
         return 0
     paths = args.pages or pages()
     try:
