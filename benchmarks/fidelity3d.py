@@ -1,12 +1,12 @@
 """The plane against space: the plane's answers to the paper's questions, asked of cells in 3-D.
 
 1. **A2 in 3-D.** The seed mean of g (± standard error) at δ = 1.08, β = 0.5, α = 0.3 and 0.5,
-   d = 0.3, 0.5, 0.7, 0.9 on both 3-D packings (the face-centred-cubic ball and the disordered
+   d = 0.3, 0.5, 0.7 on both 3-D packings (the face-centred-cubic ball and the disordered
    ball of its own per seed) and its margin above A2 = (1 − d)^(1/3) − 1, from
-   ``jaxpd sweep --figure 6 --packing fcc|disordered3d --shells S --seeds 64 --ds 0.3,0.5,0.7,0.9
-   --fig6-alphas 0.3,0.5`` at 3 shells (177 cells; run into ``out/sweep6_fcc_s3_64`` and
-   ``out/sweep6_dis3d_s3_64`` where they hold no sweep.json; the sweeps resume from their own
-   checkpoints; ``--shells 2 3`` adds the 55-cell balls).
+   ``jaxpd sweep --figure 6 --packing fcc|disordered3d --shells S --seeds 64 --ds 0.3,0.5,0.7
+   --fig6-alphas 0.3,0.5`` (:data:`DS_3D`: not d = 0.9): the FCC ball of 3 and 2 shells (177 and 55 cells) and the disordered
+   ball of 55 cells (``--a2``), run into ``out/sweep6_fcc_s3_64`` and so on where they hold no
+   sweep.json (the sweeps resume from their own checkpoints).
 2. **Table B.1 in 3-D.** Both methods' indices of Table 1's design on the FCC ball from
    ``jaxpd sobol --N 32 --R 4 --packing fcc --shells 3`` (simulated), and the emulated indices
    with their intervals from the emulators trained on its first ``--train-N`` base points (the
@@ -16,7 +16,7 @@
     .venv/bin/python benchmarks/fidelity3d.py [--out benchmarks/results/fidelity3d.json]
 
 prints the tables, writes the JSON (every per-seed g and status) and ``fidelity3d_a2.png``
-beside it. About 50 minutes on 2 cores when nothing is simulated yet.
+beside it. About an hour on 2 cores when nothing is simulated yet.
 """
 
 from __future__ import annotations
@@ -35,13 +35,18 @@ import fidelity  # noqa: E402
 import tables  # noqa: E402
 
 PACKINGS_3D = ("fcc", "disordered3d")
+DS_3D = (0.3, 0.5, 0.7)
+"""The plane's A2 fractions but d = 0.9: at 177 cells, 128 simulations there (159 cells dying)
+had not finished after 33 minutes on 2 cores, and the process had begun to fail to compile
+("LLVM compilation error: Cannot allocate memory"), so this benchmark stops at d = 0.7."""
 FOLDER_NAMES = {"fcc": "fcc", "disordered3d": "dis3d"}
 
 
-def a2_sweep(packing: str, shells: int, seeds: int, folder: Path) -> dict:
-    """The 3-D A2 points of one packing, simulated into ``folder`` where it holds none."""
+def a2_sweep(packing: str, shells: int, seeds: int, folder: Path, ds=DS_3D) -> dict:
+    """The 3-D A2 points of one packing at the fractions ``ds``, simulated into ``folder`` where
+    it holds none."""
     command = ["sweep", "--figure", "6", "--packing", packing, "--shells", str(shells), "--seeds", str(seeds),
-               "--ds", ",".join(map(str, fidelity.DS)), "--fig6-alphas", ",".join(map(str, fidelity.ALPHAS)),
+               "--ds", ",".join(map(str, ds)), "--fig6-alphas", ",".join(map(str, fidelity.ALPHAS)),
                "--fig6-delta", str(fidelity.DELTA), "--fig6-beta", str(fidelity.BETA)]
     return fidelity.fig6_stage(fidelity._made(folder, "sweep.json", command), packing)
 
@@ -93,8 +98,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_out(ap, "fidelity3d.json")
     ap.add_argument("--seeds", type=int, default=64, help="seeds per A2 point (default 64)")
-    ap.add_argument("--shells", type=int, nargs="+", default=[3],
-                    help="FCC shells of the A2 scenes, one size each (default 3: 177 cells)")
+    ap.add_argument("--a2", nargs="+", default=["fcc:3", "fcc:2", "disordered3d:2"], metavar="PACKING:SHELLS",
+                    help="the A2 scenes, a 3-D packing and its shells each (default fcc:3 fcc:2 disordered3d:2: "
+                         "177 and 55 cells)")
     ap.add_argument("--sobol-shells", type=int, default=3, help="FCC shells of the Sobol study (default 3: 177 cells)")
     ap.add_argument("--sobol-N", type=int, default=32, help="Saltelli base points of the simulated study (default 32)")
     ap.add_argument("--sobol-R", type=int, default=4, help="seeds of the Sobol study (default 4)")
@@ -107,8 +113,13 @@ def main(argv=None) -> int:
     for name in ("seeds", "sobol_shells", "sobol_R"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
-    if min(args.shells) < 1:
-        ap.error(f"--shells must be positive integers, got {args.shells}")
+    scenes = []
+    for text in args.a2:
+        packing, _, shells = text.partition(":")
+        if packing not in PACKINGS_3D or not shells.isdigit() or int(shells) < 1:
+            ap.error(f"--a2 takes PACKING:SHELLS with PACKING one of {', '.join(PACKINGS_3D)} and SHELLS a positive "
+                     f"integer, got {text!r}")
+        scenes.append((packing, int(shells)))
     if any(n > args.sobol_N for n in args.train_N):
         ap.error(f"--train-N must not exceed --sobol-N ({args.sobol_N}), got {args.train_N}")
 
@@ -116,12 +127,11 @@ def main(argv=None) -> int:
     doc = {"benchmark": "fidelity3d", "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
                                                 if k != "out"}}
     stages, rows = {}, []
-    for shells in args.shells:
-        for packing in PACKINGS_3D:
-            folder = args.work / f"sweep6_{FOLDER_NAMES[packing]}_s{shells}_{args.seeds}"
-            print(f"A2, {packing}, {shells} shells: {folder}", flush=True)
-            stages[f"{packing}_s{shells}"] = stage = a2_sweep(packing, shells, args.seeds, folder)
-            rows += fidelity.a2_table(fidelity.a2_from_fig6(stage))
+    for packing, shells in scenes:
+        folder = args.work / f"sweep6_{FOLDER_NAMES[packing]}_s{shells}_{args.seeds}"
+        print(f"A2, {packing}, {shells} shells: {folder}", flush=True)
+        stages[f"{packing}_s{shells}"] = stage = a2_sweep(packing, shells, args.seeds, folder, DS_3D)
+        rows += fidelity.a2_table(fidelity.a2_from_fig6(stage))
     doc["a2_stages"] = stages
     doc["a2"] = rows
     print("\n" + tables.render("fidelity3d_a2", doc))

@@ -52,7 +52,7 @@ BENCHMARKS = {
     "fidelity": Benchmark("fidelity.py", ("--out", f"{R}/fidelity.json"),
                           ("fidelity.json", "fidelity_a2.png", "packings.png"), 180),
     "fidelity3d": Benchmark("fidelity3d.py", ("--out", f"{R}/fidelity3d.json"), ("fidelity3d.json", "fidelity3d_a2.png"),
-                            50),
+                            60),
     "emulator": Benchmark("emulator.py", ("--study", "out/sobol_n128_r4", "--out", f"{R}/emulator.json"),
                           ("emulator.json", "emulator.png"), 5),
     "degenerate_reference": Benchmark("degenerate_reference.py", ("--out", f"{R}/degenerate_reference.json"),
