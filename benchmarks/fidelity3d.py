@@ -60,8 +60,8 @@ def sobol_space(folder: Path, shells: int, N: int, R: int, train_Ns) -> dict:
     fidelity._made(folder, "g.npz", ["sobol", "--N", str(N), "--R", str(R), "--packing", "fcc", "--shells", str(shells)])
     stage = fidelity.sobol_stage(folder, "fcc")
     simulated = fidelity.sobol_indices(stage)
-    with np.load(folder / "g.npz") as f:
-        g, samples, seeds = np.asarray(f["g"]), np.asarray(f["samples"]), np.asarray(f["seeds"])
+    g = fidelity._none_to_nan(stage["g"])  # NaN where a simulation failed, as the simulated indices see it
+    samples, seeds = np.asarray(stage["samples"]), np.asarray(stage["seeds"])
     emulated = {}
     for train_N in train_Ns:
         C = train_N * (TABLE1.D + 2)
