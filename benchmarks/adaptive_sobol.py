@@ -33,6 +33,7 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 from common import write_record  # noqa: E402
+
 from jaxpd import Settings  # noqa: E402
 from jaxpd.studies import adaptive as ad  # noqa: E402
 from jaxpd.studies.fingerprint import fingerprint  # noqa: E402
@@ -51,7 +52,7 @@ def read_study(folder: Path):
         if path.exists():
             with np.load(path) as f:
                 g = np.where(f["status"] == 0, f["g"], np.nan)
-                flat[k * size: k * size + len(g)] = g
+                flat[k * size : k * size + len(g)] = g
     return flat.reshape(R, C)
 
 
@@ -67,27 +68,54 @@ def scaling(g, predict_ci: float) -> dict:
     for R in Rs:
         for N in Ns:
             res = ad.analyse(g[:R, : 6 * N])
-            points.append({"N": N, "R": R, "simulations": 6 * N * R, "half_widths": res["half_widths"],
-                           "indices": res["indices"], "terms": res["terms"]})
+            points.append(
+                {
+                    "N": N,
+                    "R": R,
+                    "simulations": 6 * N * R,
+                    "half_widths": res["half_widths"],
+                    "indices": res["indices"],
+                    "terms": res["terms"],
+                }
+            )
     last = points[-1]
     for p in points:
         p["predicted_from_largest"] = ad.predict(last["terms"], p["N"], p["R"])
     check = {}
     for m in ("method1", "method2"):
-        ratios = [p["half_widths"][m][k][n] / p["predicted_from_largest"][m][k][n] for p in points[:-1]
-                  for k in ("S1", "ST") for n in NAMES[:3] if p["predicted_from_largest"][m][k][n] > 0]
-        check[m] = {"median": float(np.median(ratios)), "q10": float(np.quantile(ratios, 0.1)),
-                    "q90": float(np.quantile(ratios, 0.9)), "n": len(ratios)}
-    plans = {name: ad.plan(last["terms"], last["N"], last["R"], predict_ci, targets)
-             for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))}
-    return {"points": points, "fitted_at": {"N": last["N"], "R": last["R"]}, "predict_ci": predict_ci,
-            "measured_over_predicted": check, "plans": plans}
+        ratios = [
+            p["half_widths"][m][k][n] / p["predicted_from_largest"][m][k][n]
+            for p in points[:-1]
+            for k in ("S1", "ST")
+            for n in NAMES[:3]
+            if p["predicted_from_largest"][m][k][n] > 0
+        ]
+        check[m] = {
+            "median": float(np.median(ratios)),
+            "q10": float(np.quantile(ratios, 0.1)),
+            "q90": float(np.quantile(ratios, 0.9)),
+            "n": len(ratios),
+        }
+    plans = {
+        name: ad.plan(last["terms"], last["N"], last["R"], predict_ci, targets)
+        for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))
+    }
+    return {
+        "points": points,
+        "fitted_at": {"N": last["N"], "R": last["R"]},
+        "predict_ci": predict_ci,
+        "measured_over_predicted": check,
+        "plans": plans,
+    }
 
 
 def table(points, key) -> str:
     cols = [f"{m}.{k}.{n}" for m in ("method1", "method2") for k in ("S1", "ST") for n in NAMES if n != "dummy"]
-    head = "| N | R | sims | " + " | ".join(c.replace("method", "M").replace(".S1.", " S ").replace(".ST.", " T ")
-                                            for c in cols) + " |"
+    head = (
+        "| N | R | sims | "
+        + " | ".join(c.replace("method", "M").replace(".S1.", " S ").replace(".ST.", " T ") for c in cols)
+        + " |"
+    )
     lines = [head, "|" + "---|" * (3 + len(cols))]
     for p in points:
         vals = []
@@ -101,11 +129,18 @@ def table(points, key) -> str:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=HERE / "results" / "adaptive_sobol.json")
-    p.add_argument("--cache", type=Path, default=HERE.parent / "out" / "adaptive_sobol_bench",
-                   help="cache of the adaptive study: a folder in it per N0, R0, d, settings and physics code "
-                        "(resumes if rerun)")
-    p.add_argument("--scaling-from", type=Path, default=Path("out/sobol_n128_r4/study"),
-                   help="run_study folder of a full study at the same scene (read only); skipped if absent")
+    p.add_argument(
+        "--cache",
+        type=Path,
+        default=HERE.parent / "out" / "adaptive_sobol_bench",
+        help="cache of the adaptive study: a folder in it per N0, R0, d, settings and physics code (resumes if rerun)",
+    )
+    p.add_argument(
+        "--scaling-from",
+        type=Path,
+        default=Path("out/sobol_n128_r4/study"),
+        help="run_study folder of a full study at the same scene (read only); skipped if absent",
+    )
     p.add_argument("--predict-ci", type=float, default=0.05)
     p.add_argument("--target-ci", type=float, default=0.05)
     p.add_argument("--budget", type=int, default=100000)
@@ -117,8 +152,10 @@ def main(argv=None):
     p.add_argument("--skip-study", action="store_true", help="part 1 only")
     args = p.parse_args(argv)
     settings = Settings(rings=args.rings)
-    record = {"settings": {"rings": args.rings, "d": args.d, "defaults": "Settings()"},
-              "paper_simulations": ad.PAPER_SIMULATIONS}
+    record = {
+        "settings": {"rings": args.rings, "d": args.d, "defaults": "Settings()"},
+        "paper_simulations": ad.PAPER_SIMULATIONS,
+    }
     # the study's folder is keyed by what its blocks' numbers depend on (not the target or the
     # budget, so a rerun with a larger one resumes), with the physics code: an edit makes a new one
     key = fingerprint("adaptive_sobol", args.d, settings, args.N0, args.R0)
@@ -132,44 +169,62 @@ def main(argv=None):
         print(f"\n## Predicted from the terms at N = {sc['fitted_at']['N']}, R = {sc['fitted_at']['R']}\n")
         print(table(sc["points"], "predicted_from_largest"))
         for m, c in sc["measured_over_predicted"].items():
-            print(f"\n{m}: measured / predicted half-width over the smaller prefixes: median {c['median']:.2f} "
-                  f"(10-90%: {c['q10']:.2f}-{c['q90']:.2f}, {c['n']} values)")
+            print(
+                f"\n{m}: measured / predicted half-width over the smaller prefixes: median {c['median']:.2f} "
+                f"(10-90%: {c['q10']:.2f}-{c['q90']:.2f}, {c['n']} values)"
+            )
         for name, path in sc["plans"].items():
             end = path[-1]
-            print(f"\npredicted for ±{args.predict_ci} ({name}): N = {end['N']}, R = {end['R']}, "
-                  f"{end['simulations']} simulations ({end['simulations'] / ad.PAPER_SIMULATIONS:.2f} × the paper's "
-                  f"{ad.PAPER_SIMULATIONS}); path {[(s['N'], s['R']) for s in path]}")
+            print(
+                f"\npredicted for ±{args.predict_ci} ({name}): N = {end['N']}, R = {end['R']}, "
+                f"{end['simulations']} simulations ({end['simulations'] / ad.PAPER_SIMULATIONS:.2f} × the paper's "
+                f"{ad.PAPER_SIMULATIONS}); path {[(s['N'], s['R']) for s in path]}"
+            )
         write_record(args.out, record, argv)
     if not args.skip_study:
         t0 = time.perf_counter()
-        study = ad.run(args.target_ci, args.budget, args.d, settings, cache, N0=args.N0, R0=args.R0,
-                       targets=args.targets)
+        study = ad.run(
+            args.target_ci, args.budget, args.d, settings, cache, N0=args.N0, R0=args.R0, targets=args.targets
+        )
         rec = study.record
         record["adaptive"] = rec | {"wall_seconds_this_call": time.perf_counter() - t0}
         print(f"\n## Adaptive study (target ±{args.target_ci} on {', '.join(args.targets)}, budget {args.budget})\n")
         print("| N | R | simulations | new | compute s | worst / target | worst index | next |")
         print("|---|---|---|---|---|---|---|---|")
         for s in rec["steps"]:
-            print(f"| {s['N']} | {s['R']} | {s['simulations']} | {s['new_simulations']} | {s['compute_seconds']:.0f} "
-                  f"| {s['worst_ratio']:.2f} | {s['worst_index']} | {s['next'] or rec['reason']} |")
-        print(f"\nstopped on {rec['reason']}: {rec['simulations']} simulations, {rec['compute_seconds']:.0f} s of "
-              f"simulation ({rec['simulations'] / ad.PAPER_SIMULATIONS:.3f} × the paper's {ad.PAPER_SIMULATIONS})")
+            print(
+                f"| {s['N']} | {s['R']} | {s['simulations']} | {s['new_simulations']} | {s['compute_seconds']:.0f} "
+                f"| {s['worst_ratio']:.2f} | {s['worst_index']} | {s['next'] or rec['reason']} |"
+            )
+        print(
+            f"\nstopped on {rec['reason']}: {rec['simulations']} simulations, {rec['compute_seconds']:.0f} s of "
+            f"simulation ({rec['simulations'] / ad.PAPER_SIMULATIONS:.3f} × the paper's {ad.PAPER_SIMULATIONS})"
+        )
         terms = rec["steps"][-1]["terms"]
-        record["adaptive"]["plans"] = {name: ad.plan(terms, rec["N"], rec["R"], args.predict_ci, targets)
-                                       for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))}
+        record["adaptive"]["plans"] = {
+            name: ad.plan(terms, rec["N"], rec["R"], args.predict_ci, targets)
+            for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))
+        }
         for name, path in record["adaptive"]["plans"].items():
             end = path[-1]
-            print(f"from the last step's terms, predicted for ±{args.predict_ci} ({name}): N = {end['N']}, "
-                  f"R = {end['R']}, {end['simulations']} simulations; path {[(s['N'], s['R']) for s in path]}")
+            print(
+                f"from the last step's terms, predicted for ±{args.predict_ci} ({name}): N = {end['N']}, "
+                f"R = {end['R']}, {end['simulations']} simulations; path {[(s['N'], s['R']) for s in path]}"
+            )
         if "scaling" in record:  # the blocks against the one full study of the same samples and seeds
             ref = read_study(args.scaling_from)
             R, C = min(len(ref), len(study.g)), min(ref.shape[1], study.g.shape[1])
             a, b = study.g[:R, :C], ref[:R, :C]
             record["adaptive"]["against_full_study"] = {
-                "R": R, "C": C, "identical": bool(np.array_equal(a, b, equal_nan=True)),
-                "max_abs_difference": float(np.nanmax(np.abs(a - b)))}
-            print(f"the blocks' g at R = {R}, C = {C} against {args.scaling_from}: "
-                  f"{'bit-identical' if record['adaptive']['against_full_study']['identical'] else 'different'}")
+                "R": R,
+                "C": C,
+                "identical": bool(np.array_equal(a, b, equal_nan=True)),
+                "max_abs_difference": float(np.nanmax(np.abs(a - b))),
+            }
+            print(
+                f"the blocks' g at R = {R}, C = {C} against {args.scaling_from}: "
+                f"{'bit-identical' if record['adaptive']['against_full_study']['identical'] else 'different'}"
+            )
         shutil.copyfile(cache / "adaptive.png", args.out.with_suffix(".png"))
         write_record(args.out, record, argv)
 

@@ -33,22 +33,21 @@ import json
 import os
 import time
 
-import numpy as np
-
-from common import RESULTS, add_out, load_average, timings, write_record
 import jax
 import jax.numpy as jnp
+import numpy as np
+import tables
+from common import RESULTS, add_out, load_average, timings, write_record
+from numpy_baseline import simulate_numpy
 
 import jaxpd
 from jaxpd import Noise, Params, Settings, Status
-from jaxpd.studies import sobol
 from jaxpd.model.forces import bonds, force_density, residual, stiffness_bound
 from jaxpd.model.neighbours import measure_horizon
-from jaxpd.solve.adr import adr_init, adr_step
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
+from jaxpd.solve.adr import adr_init, adr_step
 from jaxpd.solve.driver import grown_capacity
-from numpy_baseline import simulate_numpy
-import tables
+from jaxpd.studies import sobol
 
 BEFORE = RESULTS / "g_before_fast_path.json"
 PAPER_SIMS = 70 * 1500  # R = 70 seeds × C = 1500 Saltelli samples (paper, Table B.1)
@@ -56,10 +55,12 @@ PAPER_SIMS = 70 * 1500  # R = 70 seeds × C = 1500 Saltelli samples (paper, Tabl
 
 def _busy_cores(seconds=1.0):
     """CPU cores kept busy by other processes over ``seconds`` (from /proc/stat), before timing."""
+
     def snap():
         with open("/proc/stat") as f:
             v = [int(x) for x in f.readline().split()[1:]]
         return sum(v), v[3] + v[4]
+
     try:
         t0, i0 = snap()
         time.sleep(seconds)
@@ -80,16 +81,24 @@ def measure_batch(samples, noises, settings, repeats, **layout):
         if last is not None:
             assert np.array_equal(g, np.asarray(last.result.g), equal_nan=True), "batch not repeatable"
         last = b
-        print(f"  batch {b.layout} run {i + 1}/{repeats}: {times[-1]:.2f} s ({g.size / times[-1]:.2f} sims/s)",
-              flush=True)
+        print(
+            f"  batch {b.layout} run {i + 1}/{repeats}: {times[-1]:.2f} s ({g.size / times[-1]:.2f} sims/s)", flush=True
+        )
     r = last.result
     it = int(np.sum(np.asarray(r.dr_iterations)))
     med = float(np.median(times))
     return last, {
-        "layout": last.layout, "workers": last.workers, "lanes": last.lanes, "n_sims": int(np.asarray(r.g).size),
-        "times_s": times, "median_s": med, "sims_per_s": np.asarray(r.g).size / med,
-        "dr_iterations_total": it, "us_per_iteration": 1e6 * med / it,
-        "core_utilisation": last.core_utilisation, "lane_utilisation": last.lane_utilisation,
+        "layout": last.layout,
+        "workers": last.workers,
+        "lanes": last.lanes,
+        "n_sims": int(np.asarray(r.g).size),
+        "times_s": times,
+        "median_s": med,
+        "sims_per_s": np.asarray(r.g).size / med,
+        "dr_iterations_total": it,
+        "us_per_iteration": 1e6 * med / it,
+        "core_utilisation": last.core_utilisation,
+        "lane_utilisation": last.lane_utilisation,
         "capacities": list(last.capacities),
         "non_converged": int(np.sum(np.asarray(r.status) != Status.CONVERGED)),
         "max_neighbours": int(np.max(np.asarray(r.max_neighbours))),
@@ -109,9 +118,16 @@ def measure_serial(run, pairs, repeats, label):
             per[rep, i] = time.perf_counter() - t0
         print(f"  {label} pass {rep + 1}/{repeats}: {per[rep].sum():.2f} s for {len(pairs)} sims", flush=True)
     total = float(np.sum(np.median(per, axis=0)))
-    return {"n_sims": len(pairs), "repeats": repeats, "pass_s": per.sum(axis=1).tolist(), "total_s": total,
-            "sims_per_s": len(pairs) / total, "dr_iterations_total": int(its.sum()),
-            "us_per_iteration": 1e6 * total / max(int(its.sum()), 1), "g": g.tolist()}
+    return {
+        "n_sims": len(pairs),
+        "repeats": repeats,
+        "pass_s": per.sum(axis=1).tolist(),
+        "total_s": total,
+        "sims_per_s": len(pairs) / total,
+        "dr_iterations_total": int(its.sum()),
+        "us_per_iteration": 1e6 * total / max(int(its.sum()), 1),
+        "g": g.tolist(),
+    }
 
 
 def bare_kernel(rings, capacity, widths, iterations, repeats):
@@ -163,8 +179,13 @@ def lean_overhead(pairs, b, params_of, noise_of, rings, repeats, capacity=12):
             its += int(jaxpd.simulate(params_of(rc), noise_of(rc), settings).dr_iterations)
         loop_us.append(1e6 * (time.perf_counter() - t0) / its)
         bare_us.append(bare_kernel(rings, capacity, (1,), 20000, 1)[1])
-    return {"capacity": capacity, "pairs": fit, "loop_us_per_iteration": loop_us, "bare_us_per_iteration": bare_us,
-            "ratio": float(np.median(loop_us) / np.median(bare_us))}
+    return {
+        "capacity": capacity,
+        "pairs": fit,
+        "loop_us_per_iteration": loop_us,
+        "bare_us_per_iteration": bare_us,
+        "ratio": float(np.median(loop_us) / np.median(bare_us)),
+    }
 
 
 def agreement_with_before(samples, g, settings, rings):
@@ -178,19 +199,32 @@ def agreement_with_before(samples, g, settings, rings):
     old = np.array([r["g"] for r in rows])
     new = np.array([g[r["seed"], r["sample"]] for r in rows])
     d = np.abs(new - old)
-    big = [dict(seed=r["seed"], sample=r["sample"], params=r["params"], g_before=r["g"], g_now=float(x),
-                abs_diff=float(e)) for r, x, e in zip(rows, new, d) if e > 1e-4]
-    failed = [dict(seed=r["seed"], sample=r["sample"], params=r["params"], status_before=r["status"])
-              for r, x in zip(rows, new) if not (np.isfinite(x) and np.isfinite(r["g"]))]
+    big = [
+        dict(seed=r["seed"], sample=r["sample"], params=r["params"], g_before=r["g"], g_now=float(x), abs_diff=float(e))
+        for r, x, e in zip(rows, new, d)
+        if e > 1e-4
+    ]
+    failed = [
+        dict(seed=r["seed"], sample=r["sample"], params=r["params"], status_before=r["status"])
+        for r, x in zip(rows, new)
+        if not (np.isfinite(x) and np.isfinite(r["g"]))
+    ]
     seeds = sorted({r["seed"] for r in rows})
     both = np.isfinite(new) & np.isfinite(old)
     seed_of = np.array([r["seed"] for r in rows])
     mean_diff = [float(np.mean(new[both & (seed_of == s)]) - np.mean(old[both & (seed_of == s)])) for s in seeds]
-    return {"reference_commit": ref["commit"], "n": len(rows), "n_both_converged": int(both.sum()),
-            "share_within_1e-4": float(np.mean(d[both] <= 1e-4)),
-            "max_abs_diff": float(np.max(d[both])), "median_abs_diff": float(np.median(d[both])),
-            "mean_g_diff_over_all": float(np.mean(new[both]) - np.mean(old[both])),
-            "seed_mean_diff_per_seed": mean_diff, "larger_than_1e-4": big, "not_converged": failed}
+    return {
+        "reference_commit": ref["commit"],
+        "n": len(rows),
+        "n_both_converged": int(both.sum()),
+        "share_within_1e-4": float(np.mean(d[both] <= 1e-4)),
+        "max_abs_diff": float(np.max(d[both])),
+        "median_abs_diff": float(np.median(d[both])),
+        "mean_g_diff_over_all": float(np.mean(new[both]) - np.mean(old[both])),
+        "seed_mean_diff_per_seed": mean_diff,
+        "larger_than_1e-4": big,
+        "not_converged": failed,
+    }
 
 
 def parse_args(argv=None):
@@ -215,8 +249,11 @@ def main(argv=None):
     seeds = list(range(args.R))
     noises = jaxpd.noises_for_seeds(seeds, n_cells, 0.5)
     quiet = {"load_average_before": load_average(), "cores_busy_before": _busy_cores()}
-    print(f"batch throughput: {n_cells} cells, {settings.dtype}, tol {settings.tol}; {len(samples)} samples x "
-          f"{args.R} seeds = {len(samples) * args.R} sims; jax {jax.__version__}; quiet check {quiet}", flush=True)
+    print(
+        f"batch throughput: {n_cells} cells, {settings.dtype}, tol {settings.tol}; {len(samples)} samples x "
+        f"{args.R} seeds = {len(samples) * args.R} sims; jax {jax.__version__}; quiet check {quiet}",
+        flush=True,
+    )
 
     print("(a) simulate_batch, automatic layout", flush=True)
     b, batch = measure_batch(samples, noises, settings, args.repeats)
@@ -274,27 +311,38 @@ def main(argv=None):
     g_np = np.array(npy["g"])
     agree = {
         "max_abs_dg_batch_vs_loop": float(np.nanmax(np.abs(g_loop - np.array([g_batch[r, c] for r, c in loop_pairs])))),
-        "max_abs_dg_loop_vs_numpy": float(np.nanmax(np.abs(g_np - np.array([g_loop[loop_pairs.index(p)]
-                                                                             for p in numpy_pairs])))),
+        "max_abs_dg_loop_vs_numpy": float(
+            np.nanmax(np.abs(g_np - np.array([g_loop[loop_pairs.index(p)] for p in numpy_pairs])))
+        ),
         "before_fast_path": agreement_with_before(samples, g_batch, settings, args.rings),
     }
     out = {
         "benchmark": "batch_throughput",
         "speedup_vs_numpy": batch["sims_per_s"] / npy["sims_per_s"],
         "speedup_vs_loop": batch["sims_per_s"] / loop["sims_per_s"],
-        "loop_over_bare_kernel": overhead["ratio"], "lean_overhead": overhead,
+        "loop_over_bare_kernel": overhead["ratio"],
+        "lean_overhead": overhead,
         "loop_over_bare_kernel_at_last_capacities": loop["us_per_iteration"] / floor_us,
         "loop_over_bare_kernel_at_start_capacity": loop["us_per_iteration"] / floor_low_us,
         "paper_study_projected_h": PAPER_SIMS / batch["sims_per_s"] / 3600.0,
-        "batch": batch, "loop": loop, "numpy": npy, "queue": queue,
-        "bare_kernel_us_per_lane_iteration": bare, "bare_kernel_floor_for_loop_us": floor_us,
+        "batch": batch,
+        "loop": loop,
+        "numpy": npy,
+        "queue": queue,
+        "bare_kernel_us_per_lane_iteration": bare,
+        "bare_kernel_floor_for_loop_us": floor_us,
         "bare_kernel_at_start_capacity_us": floor_low_us,
         "agreement": agree,
         "quiet": quiet | {"load_average_after": load_average()},
-        "dtype": settings.dtype, "settings": dataclasses.asdict(settings), "seeds": seeds,
+        "dtype": settings.dtype,
+        "settings": dataclasses.asdict(settings),
+        "seeds": seeds,
         "scene": {"rings": args.rings, "n_cells": n_cells, "d": 0.5},
-        "design": {"N": args.N, "C": len(samples), "R": args.R}, "batch_size": len(samples) * args.R,
-        "repeats": args.repeats, "loop_pairs": loop_pairs, "numpy_pairs": numpy_pairs,
+        "design": {"N": args.N, "C": len(samples), "R": args.R},
+        "batch_size": len(samples) * args.R,
+        "repeats": args.repeats,
+        "loop_pairs": loop_pairs,
+        "numpy_pairs": numpy_pairs,
         "wall_s_total": time.perf_counter() - t_start,
     }
     write_record(args.out, out, argv)
@@ -306,33 +354,49 @@ def print_table(o):
     """The docs' table of the record (as written), then what docs/speed.md says of it in prose."""
     b = o["batch"]
     print()
-    print(f"{o['scene']['n_cells']} cells, {o['dtype']}, tol {o['settings']['tol']}, batch {o['batch_size']} sims; "
-          f"{o['machine']['cpu_model']}, {o['machine']['cpus_usable']} cores; jax {o['jax_version']}; "
-          f"medians of {o['repeats']}; quiet check {o['quiet']}")
+    print(
+        f"{o['scene']['n_cells']} cells, {o['dtype']}, tol {o['settings']['tol']}, batch {o['batch_size']} sims; "
+        f"{o['machine']['cpu_model']}, {o['machine']['cpus_usable']} cores; jax {o['jax_version']}; "
+        f"medians of {o['repeats']}; quiet check {o['quiet']}"
+    )
     print(tables.render("batch_throughput", o))
-    print(f"bare kernel floor (one lane, the loop's slots): {o['bare_kernel_floor_for_loop_us']:.1f} μs/iteration "
-          f"({o['bare_kernel_at_start_capacity_us']:.1f} at the start capacity)")
+    print(
+        f"bare kernel floor (one lane, the loop's slots): {o['bare_kernel_floor_for_loop_us']:.1f} μs/iteration "
+        f"({o['bare_kernel_at_start_capacity_us']:.1f} at the start capacity)"
+    )
     lo = o["lean_overhead"]
-    print(f"lean loop at {lo['capacity']} fixed slots ({len(lo['pairs'])} pairs): "
-          f"{np.median(lo['loop_us_per_iteration']):.2f} μs/iteration against the bare kernel's "
-          f"{np.median(lo['bare_us_per_iteration']):.2f}: {lo['ratio']:.2f}×")
-    print(f"batch / loop {o['speedup_vs_loop']:.2f}×; loop / bare kernel at the loop's last slots "
-          f"{o['loop_over_bare_kernel_at_last_capacities']:.2f}× "
-          f"({o['loop_over_bare_kernel_at_start_capacity']:.2f}× against the start capacity); "
-          f"core utilisation {b['core_utilisation']:.2f}; capacities {b['capacities']}; "
-          f"paper study projected {o['paper_study_projected_h']:.2f} h")
-    print("bare kernel μs per lane-iteration by slots and lane width:",
-          {k: {w: round(v, 2) for w, v in d.items()} for k, d in o["bare_kernel_us_per_lane_iteration"].items()})
+    print(
+        f"lean loop at {lo['capacity']} fixed slots ({len(lo['pairs'])} pairs): "
+        f"{np.median(lo['loop_us_per_iteration']):.2f} μs/iteration against the bare kernel's "
+        f"{np.median(lo['bare_us_per_iteration']):.2f}: {lo['ratio']:.2f}×"
+    )
+    print(
+        f"batch / loop {o['speedup_vs_loop']:.2f}×; loop / bare kernel at the loop's last slots "
+        f"{o['loop_over_bare_kernel_at_last_capacities']:.2f}× "
+        f"({o['loop_over_bare_kernel_at_start_capacity']:.2f}× against the start capacity); "
+        f"core utilisation {b['core_utilisation']:.2f}; capacities {b['capacities']}; "
+        f"paper study projected {o['paper_study_projected_h']:.2f} h"
+    )
+    print(
+        "bare kernel μs per lane-iteration by slots and lane width:",
+        {k: {w: round(v, 2) for w, v in d.items()} for k, d in o["bare_kernel_us_per_lane_iteration"].items()},
+    )
     a = o["agreement"]
-    print(f"max |dg| batch vs loop {a['max_abs_dg_batch_vs_loop']:.1e}, loop vs NumPy {a['max_abs_dg_loop_vs_numpy']:.1e}")
+    print(
+        f"max |dg| batch vs loop {a['max_abs_dg_batch_vs_loop']:.1e}, loop vs NumPy {a['max_abs_dg_loop_vs_numpy']:.1e}"
+    )
     bf = a["before_fast_path"]
     if bf:
-        print(f"against the code before the fast path ({bf['reference_commit'][:7]}, {bf['n']} sims): "
-              f"{100 * bf['share_within_1e-4']:.0f}% within 1e-4, median |dg| {bf['median_abs_diff']:.1e}, "
-              f"max {bf['max_abs_diff']:.2e}; seed means differ by {bf['seed_mean_diff_per_seed']}")
+        print(
+            f"against the code before the fast path ({bf['reference_commit'][:7]}, {bf['n']} sims): "
+            f"{100 * bf['share_within_1e-4']:.0f}% within 1e-4, median |dg| {bf['median_abs_diff']:.1e}, "
+            f"max {bf['max_abs_diff']:.2e}; seed means differ by {bf['seed_mean_diff_per_seed']}"
+        )
         for x in bf["larger_than_1e-4"]:
-            print(f"  seed {x['seed']} sample {x['sample']} {np.round(x['params'], 3).tolist()}: "
-                  f"{x['g_before']:.5f} -> {x['g_now']:.5f}")
+            print(
+                f"  seed {x['seed']} sample {x['sample']} {np.round(x['params'], 3).tolist()}: "
+                f"{x['g_before']:.5f} -> {x['g_now']:.5f}"
+            )
 
 
 if __name__ == "__main__":

@@ -27,13 +27,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-
+import tables
 from common import ROOT, add_out, write_record
+
 from jaxpd import Settings
 from jaxpd.inference.calibrate import calibrate
 from jaxpd.studies.seeds import SeedMeans, finite_mean
 from jaxpd.studies.sweeps import cached_study
-import tables
 
 DELTA, BETA = 1.08, 0.5
 CURVE_D = (0.3, 0.5, 0.7)
@@ -46,14 +46,31 @@ def study_means(cache: Path, tag: str, alpha, d, seeds, settings, lanes) -> tupl
     (its tag ``tag`` with the lanes, which the queue layout's numbers depend on); and the seconds
     spent simulating in this call (0 when every chunk was on disk)."""
     samples = np.stack([np.full_like(alpha, DELTA), alpha, np.full_like(alpha, BETA)], axis=1)
-    runs = [cached_study(samples, seeds, float(x), settings, cache, f"{tag}-lanes{lanes or 'auto'}-d{x:g}",
-                         lanes=lanes, progress=True) for x in d]
+    runs = [
+        cached_study(
+            samples,
+            seeds,
+            float(x),
+            settings,
+            cache,
+            f"{tag}-lanes{lanes or 'auto'}-d{x:g}",
+            lanes=lanes,
+            progress=True,
+        )
+        for x in d
+    ]
     g = np.stack([r.data["g"] for r in runs], axis=-1)  # (R, A, D)
     mean, se, count = finite_mean(g)
     if np.any(count == 0):
-        raise SystemExit(f"{cache} ({tag}): some (alpha, d) has no converged simulation; change the grid or the settings")
-    return (SeedMeans(alpha=alpha, d=np.asarray(d, float), g=mean, se=se, per_seed=g,
-                      n_failed=int((~np.isfinite(g)).sum())), sum(r.seconds for r in runs))
+        raise SystemExit(
+            f"{cache} ({tag}): some (alpha, d) has no converged simulation; change the grid or the settings"
+        )
+    return (
+        SeedMeans(
+            alpha=alpha, d=np.asarray(d, float), g=mean, se=se, per_seed=g, n_failed=int((~np.isfinite(g)).sum())
+        ),
+        sum(r.seconds for r in runs),
+    )
 
 
 def main(argv=None) -> int:
@@ -64,13 +81,20 @@ def main(argv=None) -> int:
     ap.add_argument("--alphas", default="0.4,0.6,0.8", help="α_true values")
     ap.add_argument("--relaxed-window", type=float, default=0.2, help="removal_window of method relaxed")
     ap.add_argument("--relaxed-edge", type=float, default=0.1, help="horizon_edge of method relaxed")
-    ap.add_argument("--relaxed-alphas", default="0.6",
-                    help="α_true values also fitted by method relaxed ('' for none): it stops at its first "
-                         "evaluation, whose derivative does not depend on the observation")
+    ap.add_argument(
+        "--relaxed-alphas",
+        default="0.6",
+        help="α_true values also fitted by method relaxed ('' for none): it stops at its first "
+        "evaluation, whose derivative does not depend on the observation",
+    )
     ap.add_argument("--lanes", type=int, default=None)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--cache", type=Path, default=ROOT / "out" / "benchmarks" / "calibration",
-                    help="folder of the cached studies (default out/benchmarks/calibration)")
+    ap.add_argument(
+        "--cache",
+        type=Path,
+        default=ROOT / "out" / "benchmarks" / "calibration",
+        help="folder of the cached studies (default out/benchmarks/calibration)",
+    )
     add_out(ap, "calibration.json")
     args = ap.parse_args(argv)
     if args.quick:
@@ -83,9 +107,11 @@ def main(argv=None) -> int:
     grid = np.linspace(0.3, 1.0, args.grid)
     fit_means, t_fit = study_means(args.cache, "fit", grid, ds, fit_seeds, settings, args.lanes)
     obs_means, t_obs = study_means(args.cache, "observed", alphas_true, ds, obs_seeds, settings, args.lanes)
-    print(f"{args.rings} rings; fit: {grid.size} α × {ds.size} d × {args.seeds} seeds ({t_fit:.0f} s), "
-          f"observations: {alphas_true.size} α × {ds.size} d × {args.seeds} held-out seeds ({t_obs:.0f} s); "
-          f"failed {fit_means.n_failed} + {obs_means.n_failed}")
+    print(
+        f"{args.rings} rings; fit: {grid.size} α × {ds.size} d × {args.seeds} seeds ({t_fit:.0f} s), "
+        f"observations: {alphas_true.size} α × {ds.size} d × {args.seeds} held-out seeds ({t_obs:.0f} s); "
+        f"failed {fit_means.n_failed} + {obs_means.n_failed}"
+    )
     relaxed = dataclasses.replace(settings, removal_window=args.relaxed_window, horizon_edge=args.relaxed_edge)
     rows = []
     for i, a_true in enumerate(alphas_true):
@@ -96,33 +122,79 @@ def main(argv=None) -> int:
                 t = time.perf_counter()
                 try:
                     if method == "surrogate":
-                        fit = calibrate(observed, d, delta=DELTA, beta=BETA, seeds=fit_seeds, settings=settings,
-                                        means=fit_means.select(d=d), steps=50)
+                        fit = calibrate(
+                            observed,
+                            d,
+                            delta=DELTA,
+                            beta=BETA,
+                            seeds=fit_seeds,
+                            settings=settings,
+                            means=fit_means.select(d=d),
+                            steps=50,
+                        )
                     else:
-                        fit = calibrate(observed, d, delta=DELTA, beta=BETA, method="relaxed", seeds=fit_seeds,
-                                        settings=relaxed, steps=50, lanes=args.lanes)
-                    row = {"alpha_hat": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps,
-                           "converged": fit.converged, "message": fit.message, "alpha_start": fit.history["alpha"][0]}
+                        fit = calibrate(
+                            observed,
+                            d,
+                            delta=DELTA,
+                            beta=BETA,
+                            method="relaxed",
+                            seeds=fit_seeds,
+                            settings=relaxed,
+                            steps=50,
+                            lanes=args.lanes,
+                        )
+                    row = {
+                        "alpha_hat": fit.alpha,
+                        "alpha_std": fit.alpha_std,
+                        "steps": fit.steps,
+                        "converged": fit.converged,
+                        "message": fit.message,
+                        "alpha_start": fit.history["alpha"][0],
+                    }
                 except Exception as exc:  # an unreachable observation is a result too
-                    row = {"alpha_hat": float("nan"), "alpha_std": float("nan"), "steps": 0, "converged": False,
-                           "message": f"{type(exc).__name__}: {exc}"}
-                row.update(alpha_true=float(a_true), observation=kind, method=method,
-                           observed=np.asarray(observed).tolist(), d=d.tolist(), seconds=time.perf_counter() - t)
+                    row = {
+                        "alpha_hat": float("nan"),
+                        "alpha_std": float("nan"),
+                        "steps": 0,
+                        "converged": False,
+                        "message": f"{type(exc).__name__}: {exc}",
+                    }
+                row.update(
+                    alpha_true=float(a_true),
+                    observation=kind,
+                    method=method,
+                    observed=np.asarray(observed).tolist(),
+                    d=d.tolist(),
+                    seconds=time.perf_counter() - t,
+                )
                 row["error"] = abs(row["alpha_hat"] - a_true)
                 row["passed"] = bool(row["error"] <= 0.03 and row["steps"] <= 50)
                 rows.append(row)
-                print(f"α_true {a_true:.2f} {kind:10s} {method:9s}: α̂ = {row['alpha_hat']:.4f} ± "
-                      f"{row['alpha_std']:.4f}, error {row['error']:.4f}, {row['steps']} steps, "
-                      f"{'passed' if row['passed'] else 'FAILED'}  {row['message']}", flush=True)
+                print(
+                    f"α_true {a_true:.2f} {kind:10s} {method:9s}: α̂ = {row['alpha_hat']:.4f} ± "
+                    f"{row['alpha_std']:.4f}, error {row['error']:.4f}, {row['steps']} steps, "
+                    f"{'passed' if row['passed'] else 'FAILED'}  {row['message']}",
+                    flush=True,
+                )
     record = {
-        "benchmark": "calibration", "dtype": settings.dtype, "rings": args.rings,
-        "delta": DELTA, "beta": BETA, "seeds_fit": args.seeds, "seeds_observed": args.seeds,
-        "grid": grid.tolist(), "curve_d": ds.tolist(), "single_d": SINGLE_D,
+        "benchmark": "calibration",
+        "dtype": settings.dtype,
+        "rings": args.rings,
+        "delta": DELTA,
+        "beta": BETA,
+        "seeds_fit": args.seeds,
+        "seeds_observed": args.seeds,
+        "grid": grid.tolist(),
+        "curve_d": ds.tolist(),
+        "single_d": SINGLE_D,
         "settings": dataclasses.asdict(settings),
         "relaxed_settings": {"removal_window": args.relaxed_window, "horizon_edge": args.relaxed_edge},
         "simulation_seconds": {"fit": t_fit, "observations": t_obs},
-        "observed_seed_means": obs_means.g.tolist(), "observed_se": obs_means.se.tolist(),
-        "rows": rows, "all_passed": all(r["passed"] for r in rows),
+        "observed_seed_means": obs_means.g.tolist(),
+        "observed_se": obs_means.se.tolist(),
+        "rows": rows,
+        "all_passed": all(r["passed"] for r in rows),
     }
     write_record(args.out, record, argv)
     print(tables.render_file("calibration", path=args.out))

@@ -25,11 +25,35 @@ RESULTS = ROOT / "benchmarks" / "results"
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-__all__ = ["ROOT", "RESULTS", "PROVENANCE", "machine", "versions", "load_average", "command", "code", "provenance",
-           "add_out", "write_record", "timings", "number", "fmt", "markdown_table"]
+__all__ = [
+    "ROOT",
+    "RESULTS",
+    "PROVENANCE",
+    "machine",
+    "versions",
+    "load_average",
+    "command",
+    "code",
+    "provenance",
+    "add_out",
+    "write_record",
+    "timings",
+    "number",
+    "fmt",
+    "markdown_table",
+]
 
-PROVENANCE = ("machine", "load_average", "jax_version", "jaxlib_version", "numpy_version", "jaxpd_version",
-              "jax_enable_x64", "command", "code")
+PROVENANCE = (
+    "machine",
+    "load_average",
+    "jax_version",
+    "jaxlib_version",
+    "numpy_version",
+    "jaxpd_version",
+    "jax_enable_x64",
+    "command",
+    "code",
+)
 """The keys of :func:`provenance`, in every record :func:`write_record` writes."""
 
 
@@ -50,8 +74,12 @@ def machine() -> dict:
     except OSError:
         pass
     return {
-        "processor": platform.processor(), "cpu_model": model, "uname": platform.uname()._asdict(),
-        "cpu_count": os.cpu_count(), "cpus_usable": usable, "python": platform.python_version(),
+        "processor": platform.processor(),
+        "cpu_model": model,
+        "uname": platform.uname()._asdict(),
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": usable,
+        "python": platform.python_version(),
         "jax_devices": [str(d) for d in jax.devices()],
     }
 
@@ -69,8 +97,12 @@ def versions() -> dict:
         jaxlib = importlib.metadata.version("jaxlib")
     except importlib.metadata.PackageNotFoundError:  # pragma: no cover
         jaxlib = None
-    return {"jax_version": jax.__version__, "jaxlib_version": jaxlib, "numpy_version": np.__version__,
-            "jaxpd_version": getattr(jaxpd, "__version__", None)}
+    return {
+        "jax_version": jax.__version__,
+        "jaxlib_version": jaxlib,
+        "numpy_version": np.__version__,
+        "jaxpd_version": getattr(jaxpd, "__version__", None),
+    }
 
 
 def load_average() -> list | None:
@@ -117,8 +149,14 @@ def provenance(argv=None) -> dict:
     on), ``command`` and the ``code`` that ran (:func:`code`)."""
     import jax
 
-    return {"machine": machine(), "load_average": load_average(), **versions(),
-            "jax_enable_x64": bool(jax.config.jax_enable_x64), "command": command(argv), "code": code()}
+    return {
+        "machine": machine(),
+        "load_average": load_average(),
+        **versions(),
+        "jax_enable_x64": bool(jax.config.jax_enable_x64),
+        "command": command(argv),
+        "code": code(),
+    }
 
 
 def add_out(parser, default: str, help: str = "JSON output") -> None:
@@ -163,6 +201,7 @@ def fmt(x, spec: str = ".2f", missing: str = "–") -> str:
 
 def markdown_table(header, rows) -> str:
     """A markdown table: ``header`` (cells) then ``rows`` (lists of cells, ``""`` an empty one)."""
+
     def line(cells):
         return "|" + "|".join(f" {c} " if str(c) else " " for c in cells) + "|"
 

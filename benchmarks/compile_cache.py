@@ -45,13 +45,26 @@ def fresh(jobs: int, rings: int, cache: str | None) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
     env["PYTHONPATH"] = str(ROOT)
     if cache is not None:
-        env.update(JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
-                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
-    out = subprocess.run([sys.executable, "-c", CHILD, str(jobs), str(rings)], env=env, capture_output=True, text=True,
-                         check=True, cwd=tempfile.gettempdir())
+        env.update(
+            JAX_COMPILATION_CACHE_DIR=cache,
+            JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+            JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
+        )
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, str(jobs), str(rings)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tempfile.gettempdir(),
+    )
     imported, first, again = (float(x) for x in out.stdout.split())
-    return {"import_seconds": imported, "first_chunk_seconds": first, "warm_chunk_seconds": again,
-            "compile_seconds": first - again}
+    return {
+        "import_seconds": imported,
+        "first_chunk_seconds": first,
+        "warm_chunk_seconds": again,
+        "compile_seconds": first - again,
+    }
 
 
 def main(argv=None):
@@ -73,18 +86,31 @@ def main(argv=None):
                 runs["warm cache"].append(fresh(jobs, args.rings, cache))
         rows[jobs] = {k: {m: float(np.median([r[m] for r in v])) for m in v[0]} for k, v in runs.items()}
         rows[jobs]["runs"] = runs
-    saving = {j: rows[j]["no cache"]["first_chunk_seconds"] - rows[j]["warm cache"]["first_chunk_seconds"] for j in rows}
-    record = {"rings": args.rings, "rounds": args.rounds, "dtype": "float64", "rows": rows,
-              "first_chunk_saving_seconds": saving, "load_before": load_before, "load_after": load_average()}
+    saving = {
+        j: rows[j]["no cache"]["first_chunk_seconds"] - rows[j]["warm cache"]["first_chunk_seconds"] for j in rows
+    }
+    record = {
+        "rings": args.rings,
+        "rounds": args.rounds,
+        "dtype": "float64",
+        "rows": rows,
+        "first_chunk_saving_seconds": saving,
+        "load_before": load_before,
+        "load_after": load_average(),
+    }
     write_record(args.out, record)
     print(f"{'jobs':>4} {'cache':<12}{'first chunk s':>14}{'warm chunk s':>13}{'compile s':>10}")
     for j in rows:
         for k in ("no cache", "empty cache", "warm cache"):
             r = rows[j][k]
-            print(f"{j:>4} {k:<12}{r['first_chunk_seconds']:>14.2f}{r['warm_chunk_seconds']:>13.2f}"
-                  f"{r['compile_seconds']:>10.2f}")
-    print("seconds the warm cache saves of a fresh worker's first chunk: " +
-          ", ".join(f"{j} jobs {s:.2f}" for j, s in saving.items()))
+            print(
+                f"{j:>4} {k:<12}{r['first_chunk_seconds']:>14.2f}{r['warm_chunk_seconds']:>13.2f}"
+                f"{r['compile_seconds']:>10.2f}"
+            )
+    print(
+        "seconds the warm cache saves of a fresh worker's first chunk: "
+        + ", ".join(f"{j} jobs {s:.2f}" for j, s in saving.items())
+    )
 
 
 if __name__ == "__main__":

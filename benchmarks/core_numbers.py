@@ -7,10 +7,9 @@ import dataclasses
 import time
 
 import numpy as np
-
 from common import add_out, timings, write_record
-from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate_batch
-from jaxpd import simulate
+
+from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate, simulate_batch
 from jaxpd.model.packing import n_cells_for_rings
 
 POINTS = ((1.08, 0.5, 0.5), (1.15, 0.3, 1.0))
@@ -33,24 +32,43 @@ def main(argv=None):
     first = time.perf_counter() - t0
     run_s = float(np.median(timings(lambda: simulate(p, noise, settings).g, args.repeats)))
     record = {
-        "benchmark": "core_numbers", "settings": dataclasses.asdict(settings), "dtype": settings.dtype, "n_cells": n,
-        "compile_s": first - run_s, "run_s": run_s, "repeats": args.repeats,
-        "reference_point": {"params": list(POINTS[0]), "seed": 0, "g": float(r.g),
-                            "load_steps": int(r.load_steps), "relaxations": int(r.relaxations),
-                            "dr_iterations": int(r.dr_iterations), "status": Status.of(r.status).name.lower()},
-        "seeds": list(range(args.seeds)), "seed_means": {},
+        "benchmark": "core_numbers",
+        "settings": dataclasses.asdict(settings),
+        "dtype": settings.dtype,
+        "n_cells": n,
+        "compile_s": first - run_s,
+        "run_s": run_s,
+        "repeats": args.repeats,
+        "reference_point": {
+            "params": list(POINTS[0]),
+            "seed": 0,
+            "g": float(r.g),
+            "load_steps": int(r.load_steps),
+            "relaxations": int(r.relaxations),
+            "dr_iterations": int(r.dr_iterations),
+            "status": Status.of(r.status).name.lower(),
+        },
+        "seeds": list(range(args.seeds)),
+        "seed_means": {},
     }
     noises = noises_for_seeds(range(args.seeds), n, 0.5)
     for point in POINTS:
         b = simulate_batch(np.array([point]), noises, settings)
         g = np.asarray(b.result.g)[:, 0]
         ok = np.isfinite(g)
-        record["seed_means"][str(point)] = {"mean": float(g[ok].mean()), "std": float(g[ok].std(ddof=1)),
-                                            "n": int(ok.sum()), "n_failed": int((~ok).sum()), "g": g.tolist()}
+        record["seed_means"][str(point)] = {
+            "mean": float(g[ok].mean()),
+            "std": float(g[ok].std(ddof=1)),
+            "n": int(ok.sum()),
+            "n_failed": int((~ok).sum()),
+            "g": g.tolist(),
+        }
     print(f"{n} cells; compile {record['compile_s']:.1f} s; one simulation {run_s:.2f} s (median of {args.repeats})")
     rp = record["reference_point"]
-    print(f"{POINTS[0]} seed 0: g = {rp['g']:.5f}, {rp['load_steps']} load steps, "
-          f"{rp['relaxations']} relaxations, {rp['dr_iterations']} relaxation iterations")
+    print(
+        f"{POINTS[0]} seed 0: g = {rp['g']:.5f}, {rp['load_steps']} load steps, "
+        f"{rp['relaxations']} relaxations, {rp['dr_iterations']} relaxation iterations"
+    )
     for k, v in record["seed_means"].items():
         print(f"{k}: g = {v['mean']:.4f} ± {v['std']:.4f} over {v['n']} seeds ({v['n_failed']} failed)")
     write_record(args.out, record, argv)

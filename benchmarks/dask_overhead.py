@@ -26,7 +26,6 @@ import argparse
 import time
 
 import numpy as np
-
 from common import add_out, load_average, write_record
 
 PAPER_SIMS = 70 * 1500  # R = 70 seeds × C = 1500 Saltelli samples (paper, Table B.1)
@@ -79,8 +78,11 @@ def main(argv=None):
     n_sims = len(samples) * len(seeds)
     cores = default_workers()
     quiet = {"load_average_before": load_average()}
-    print(f"dask overhead: {n_cells_for_rings(args.rings)} cells, {n_sims} simulations in chunks of {args.chunk_size}; "
-          f"{args.workers} workers against the local cores layout on {cores} cores", flush=True)
+    print(
+        f"dask overhead: {n_cells_for_rings(args.rings)} cells, {n_sims} simulations in chunks of {args.chunk_size}; "
+        f"{args.workers} workers against the local cores layout on {cores} cores",
+        flush=True,
+    )
 
     def local():
         return run_study(samples, seeds, 0.5, settings, None, chunk_size=args.chunk_size, progress=False)
@@ -88,21 +90,32 @@ def main(argv=None):
     print("local cores layout", flush=True)
     local_cold, local_times, ref = timed(local, args.repeats)
     share = max(1, cores // args.workers)
-    with distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, resources={"cores": share}, silence_logs=40) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=args.workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            resources={"cores": share},
+            silence_logs=40,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         t0 = time.perf_counter()
         client.wait_for_workers(args.workers)
         startup = time.perf_counter() - t0
 
         def on_cluster():
-            return run_study(samples, seeds, 0.5, settings, None, chunk_size=args.chunk_size, progress=False,
-                             executor=client)
+            return run_study(
+                samples, seeds, 0.5, settings, None, chunk_size=args.chunk_size, progress=False, executor=client
+            )
 
         print(f"LocalCluster of {args.workers} workers", flush=True)
         dask_cold, dask_times, got = timed(on_cluster, args.repeats)
-    identical = all(np.asarray(ref.data[k]).tobytes() == np.asarray(got.data[k]).tobytes()
-                    for k in ("g", "status", "load_steps", "dr_iterations"))
+    identical = all(
+        np.asarray(ref.data[k]).tobytes() == np.asarray(got.data[k]).tobytes()
+        for k in ("g", "status", "load_steps", "dr_iterations")
+    )
     local_s, dask_s = float(np.median(local_times)), float(np.median(dask_times))
     n_chunks = got.n_chunks
     slots = args.workers  # one thread per worker: one chunk at a time each
@@ -116,25 +129,46 @@ def main(argv=None):
         "throughput_ratio": ratio,
         "overhead_per_chunk_s": overhead,
         "bit_identical": identical,
-        "local": {"sims_per_s": n_sims / local_s, "seconds": local_times, "cold_seconds": local_cold,
-                  "threads": cores},
-        "dask": {"sims_per_s": n_sims / dask_s, "seconds": dask_times, "cold_seconds": dask_cold,
-                 "workers": args.workers, "threads_per_worker": 1, "threads_per_chunk": share,
-                 "cluster_startup_s": startup, "chunk_seconds": chunk_seconds,
-                 "hosts": got.executor["hosts"]},
+        "local": {"sims_per_s": n_sims / local_s, "seconds": local_times, "cold_seconds": local_cold, "threads": cores},
+        "dask": {
+            "sims_per_s": n_sims / dask_s,
+            "seconds": dask_times,
+            "cold_seconds": dask_cold,
+            "workers": args.workers,
+            "threads_per_worker": 1,
+            "threads_per_chunk": share,
+            "cluster_startup_s": startup,
+            "chunk_seconds": chunk_seconds,
+            "hosts": got.executor["hosts"],
+        },
         "paper_study_projected_h": projected,
-        "projection": {"nodes": list(NODES), "cores_per_node": CORES_PER_NODE, "simulations": PAPER_SIMS,
-                       "assumes": "the local per-core rate of this machine times the measured ratio, on every "
-                                  "core of every node"},
-        "design": {"N": args.N, "C": len(samples), "R": args.R, "rings": args.rings,
-                   "n_cells": n_cells_for_rings(args.rings), "d": 0.5},
-        "chunk_size": args.chunk_size, "n_chunks": n_chunks, "repeats": args.repeats, "quick": args.quick,
+        "projection": {
+            "nodes": list(NODES),
+            "cores_per_node": CORES_PER_NODE,
+            "simulations": PAPER_SIMS,
+            "assumes": "the local per-core rate of this machine times the measured ratio, on every core of every node",
+        },
+        "design": {
+            "N": args.N,
+            "C": len(samples),
+            "R": args.R,
+            "rings": args.rings,
+            "n_cells": n_cells_for_rings(args.rings),
+            "d": 0.5,
+        },
+        "chunk_size": args.chunk_size,
+        "n_chunks": n_chunks,
+        "repeats": args.repeats,
+        "quick": args.quick,
         "quiet": quiet | {"load_average_after": load_average()},
         "wall_s_total": time.perf_counter() - t_start,
     }
-    print(f"local {n_sims / local_s:.2f} sims/s, cluster {n_sims / dask_s:.2f} sims/s: ratio {ratio:.3f}; "
-          f"overhead {overhead * 1000:.0f} ms per chunk; bit-identical {identical}; paper study on "
-          + ", ".join(f"{n} nodes {h:.2f} h" for n, h in projected.items()), flush=True)
+    print(
+        f"local {n_sims / local_s:.2f} sims/s, cluster {n_sims / dask_s:.2f} sims/s: ratio {ratio:.3f}; "
+        f"overhead {overhead * 1000:.0f} ms per chunk; bit-identical {identical}; paper study on "
+        + ", ".join(f"{n} nodes {h:.2f} h" for n, h in projected.items()),
+        flush=True,
+    )
     write_record(args.out, record, argv)
     return 0 if identical else 1
 

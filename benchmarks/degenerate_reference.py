@@ -49,9 +49,13 @@ def ratios(packing: str, rings: int, d: float, seeds: int) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=2000, help="seeds per point on the lattice (default 2000)")
-    ap.add_argument("--disordered-seeds", type=int, default=200,
-                    help="seeds per point on the disordered packing, whose scenes take a relaxation each "
-                         "(default 200; 40 at 91 cells)")
+    ap.add_argument(
+        "--disordered-seeds",
+        type=int,
+        default=200,
+        help="seeds per point on the disordered packing, whose scenes take a relaxation each "
+        "(default 200; 40 at 91 cells)",
+    )
     add_out(ap, "degenerate_reference.json")
     args = ap.parse_args(argv)
     from jaxpd.model.deformation import DEGENERATE_RATIO
@@ -61,15 +65,25 @@ def main(argv=None) -> int:
     for packing in ("hex", "disordered"):
         for rings in RINGS:
             for d in DS:
-                seeds = args.seeds if packing == "hex" else (args.disordered_seeds if rings < 5 else
-                                                             max(args.disordered_seeds // 5, 2))
+                seeds = (
+                    args.seeds
+                    if packing == "hex"
+                    else (args.disordered_seeds if rings < 5 else max(args.disordered_seeds // 5, 2))
+                )
                 r = ratios(packing, rings, d, seeds)
                 ok = r[np.isfinite(r)]
-                rows.append({"packing": packing, "n_cells": n_cells_for_rings(rings), "d": d, "seeds": seeds,
-                             "too_few": int(np.isnan(r).sum()),
-                             "min": float(ok.min()) if len(ok) else None,
-                             "q01": float(np.quantile(ok, 0.01)) if len(ok) else None,
-                             "below": {f"{t:g}": float(np.mean(ok < t)) if len(ok) else None for t in THRESHOLDS}})
+                rows.append(
+                    {
+                        "packing": packing,
+                        "n_cells": n_cells_for_rings(rings),
+                        "d": d,
+                        "seeds": seeds,
+                        "too_few": int(np.isnan(r).sum()),
+                        "min": float(ok.min()) if len(ok) else None,
+                        "q01": float(np.quantile(ok, 0.01)) if len(ok) else None,
+                        "below": {f"{t:g}": float(np.mean(ok < t)) if len(ok) else None for t in THRESHOLDS},
+                    }
+                )
                 print(rows[-1], flush=True)
     write_record(args.out, {"threshold": DEGENERATE_RATIO, "rows": rows}, argv)
     from tables import render

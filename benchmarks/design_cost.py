@@ -22,10 +22,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-from common import ROOT, RESULTS, add_out, load_average, write_record
+from common import ROOT, add_out, load_average, write_record
 
-OWN = {"names": ["nu", "E", "s_max", "d", "alpha"], "bounds": [[0.3, 0.49], [0.5, 2.0], [1.1, 1.3], [0.3, 0.7],
-                                                               [0.3, 1.0]]}
+OWN = {
+    "names": ["nu", "E", "s_max", "d", "alpha"],
+    "bounds": [[0.3, 0.49], [0.5, 2.0], [1.1, 1.3], [0.3, 0.7], [0.3, 1.0]],
+}
 
 CHILD = r"""
 import json, sys, time
@@ -58,15 +60,22 @@ print(json.dumps({"times": times, "sims": int(g.size), "g_sum": float(np.nansum(
 
 def measure(code_dir: Path, N: int, R: int, rings: int, repeats: int, own: str) -> dict:
     env = dict(os.environ, PYTHONPATH=str(code_dir))
-    out = subprocess.run([sys.executable, "-c", CHILD.replace("__OWN__", repr(OWN)), str(N), str(R), str(rings), str(repeats), own],
-                         env=env, cwd=tempfile.gettempdir(), capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD.replace("__OWN__", repr(OWN)), str(N), str(R), str(rings), str(repeats), own],
+        env=env,
+        cwd=tempfile.gettempdir(),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--baseline", default="d923d39", help="commit of the code to compare with (default: before the "
-                                                         "design object)")
+    p.add_argument(
+        "--baseline", default="d923d39", help="commit of the code to compare with (default: before the design object)"
+    )
     p.add_argument("--N", type=int, default=4, help="Saltelli base samples (C = 6 N)")
     p.add_argument("--R", type=int, default=2, help="seeds")
     p.add_argument("--rings", type=int, default=5, help="hexagonal rings (5: 91 cells)")
@@ -83,8 +92,11 @@ def main(argv=None):
     load_before = load_average()
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline], check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
+            check=True,
+            capture_output=True,
+        )
         try:
             runs = {"baseline": [], "here": [], "own_design": []}
             for _ in range(args.rounds):
@@ -97,14 +109,31 @@ def main(argv=None):
     for key, rs in runs.items():
         times = [t for r in rs for t in r["times"]]
         median = float(np.median(times))
-        rows[key] = {"median_seconds": median, "sims": rs[0]["sims"], "sims_per_second": rs[0]["sims"] / median,
-                     "ms_per_sim": 1e3 * median / rs[0]["sims"], "times": times, "g_sum": rs[0]["g_sum"],
-                     "converged": rs[0]["converged"]}
+        rows[key] = {
+            "median_seconds": median,
+            "sims": rs[0]["sims"],
+            "sims_per_second": rs[0]["sims"] / median,
+            "ms_per_sim": 1e3 * median / rs[0]["sims"],
+            "times": times,
+            "g_sum": rs[0]["g_sum"],
+            "converged": rs[0]["converged"],
+        }
     ratio = rows["here"]["median_seconds"] / rows["baseline"]["median_seconds"]
-    record = {"baseline_commit": args.baseline, "N": args.N, "R": args.R, "rings": args.rings,
-              "repeats": args.repeats, "rounds": args.rounds, "dtype": "float64", "own_design": OWN, "rows": rows,
-              "here_over_baseline": ratio, "same_g": rows["here"]["g_sum"] == rows["baseline"]["g_sum"],
-              "load_before": load_before, "load_after": load_average()}
+    record = {
+        "baseline_commit": args.baseline,
+        "N": args.N,
+        "R": args.R,
+        "rings": args.rings,
+        "repeats": args.repeats,
+        "rounds": args.rounds,
+        "dtype": "float64",
+        "own_design": OWN,
+        "rows": rows,
+        "here_over_baseline": ratio,
+        "same_g": rows["here"]["g_sum"] == rows["baseline"]["g_sum"],
+        "load_before": load_before,
+        "load_after": load_average(),
+    }
     write_record(args.out, record)
     print(f"{'code':<12}{'sims':>6}{'median s':>10}{'ms/sim':>9}{'sims/s':>8}")
     for key, r in rows.items():

@@ -65,29 +65,56 @@ def coverage(train: dict, ref: dict, train_N: int) -> dict:
             for name in TABLE1.columns:
                 lo, hi = rec[m][k + "_interval"][name]
                 value = ref["indices"][m][k][name]
-                rows.append({"method": m, "index": k, "name": name, "point": rec[m][k][name],
-                             "half_width": rec[m][k + "_conf"][name], "interval": [lo, hi],
-                             "reference": value, "reference_half_width": ref["half_widths"][m][k][name],
-                             "covers": bool(lo <= value <= hi)})
-    return {"train_N": train_N, "simulations": int(C * train["g"].shape[0]), "rows": rows,
-            "covered": int(sum(r["covers"] for r in rows)), "indices": len(rows),
-            "unexplained_share": rec["unexplained_share"], "seconds": time.perf_counter() - t0}
+                rows.append(
+                    {
+                        "method": m,
+                        "index": k,
+                        "name": name,
+                        "point": rec[m][k][name],
+                        "half_width": rec[m][k + "_conf"][name],
+                        "interval": [lo, hi],
+                        "reference": value,
+                        "reference_half_width": ref["half_widths"][m][k][name],
+                        "covers": bool(lo <= value <= hi),
+                    }
+                )
+    return {
+        "train_N": train_N,
+        "simulations": int(C * train["g"].shape[0]),
+        "rows": rows,
+        "covered": int(sum(r["covers"] for r in rows)),
+        "indices": len(rows),
+        "unexplained_share": rec["unexplained_share"],
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--study", type=Path, default=ROOT / "out" / "sobol_n64_r4",
-                    help="the simulated N = 64, R = 4 study whose prefixes train the emulators")
-    ap.add_argument("--reference", type=Path, default=RESULTS / "adaptive_sobol.json",
-                    help="the precise study (its last adaptive step)")
+    ap.add_argument(
+        "--study",
+        type=Path,
+        default=ROOT / "out" / "sobol_n64_r4",
+        help="the simulated N = 64, R = 4 study whose prefixes train the emulators",
+    )
+    ap.add_argument(
+        "--reference",
+        type=Path,
+        default=RESULTS / "adaptive_sobol.json",
+        help="the precise study (its last adaptive step)",
+    )
     ap.add_argument("--R", type=int, default=4, help="seeds of the training study (default 4)")
     add_out(ap, "emulated_coverage.json")
     args = ap.parse_args(argv)
     ref = reference(args.reference)
     train = study(args.study, args.R)
     runs = [coverage(train, ref, n) for n in TRAIN_NS]
-    record = {"reference": {k: ref[k] for k in ("N", "R", "simulations")}, "runs": runs,
-              "covered": sum(r["covered"] for r in runs), "indices": sum(r["indices"] for r in runs)}
+    record = {
+        "reference": {k: ref[k] for k in ("N", "R", "simulations")},
+        "runs": runs,
+        "covered": sum(r["covered"] for r in runs),
+        "indices": sum(r["indices"] for r in runs),
+    }
     write_record(args.out, record, argv)
     from tables import render
 

@@ -39,8 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import write_record  # noqa: E402
 
 from jaxpd.inference import emulated_sobol as es  # noqa: E402
-from jaxpd.studies import sobol  # noqa: E402
 from jaxpd.inference.gp import fit_gp, gp_predict  # noqa: E402
+from jaxpd.studies import sobol  # noqa: E402
 
 
 def _unit(X):
@@ -78,8 +78,11 @@ def _cheb_basis(X, degree):
 
     T = 2 * _unit(X) - 1
     V = [chebyshev.chebvander(T[:, j], degree) for j in range(T.shape[1])]
-    cols = [np.prod([V[j][:, p[j]] for j in range(T.shape[1])], axis=0)
-            for p in product(range(degree + 1), repeat=T.shape[1]) if sum(p) <= degree]
+    cols = [
+        np.prod([V[j][:, p[j]] for j in range(T.shape[1])], axis=0)
+        for p in product(range(degree + 1), repeat=T.shape[1])
+        if sum(p) <= degree
+    ]
     return np.stack(cols, axis=1)
 
 
@@ -94,9 +97,11 @@ def candidates(Xtr, ytr, Xte, yte) -> dict:
     for kernel in ("matern52", "rbf"):
         gp = fit_gp(Xtr, ytr, np.asarray(sobol.problem()["bounds"]), kernel=kernel)
         mean, var = (np.asarray(a) for a in gp_predict(gp, Xte, observed=True))
-        out[f"GP {kernel}"] = {"rmse": float(np.sqrt(np.mean((mean - yte) ** 2))),
-                               "coverage95": float(np.mean(np.abs(yte - mean) <= 1.96 * np.sqrt(var))),
-                               "noise_share": gp.noise_variance / float(np.var(ytr))}
+        out[f"GP {kernel}"] = {
+            "rmse": float(np.sqrt(np.mean((mean - yte) ** 2))),
+            "coverage95": float(np.mean(np.abs(yte - mean) <= 1.96 * np.sqrt(var))),
+            "noise_share": gp.noise_variance / float(np.var(ytr)),
+        }
     s = _cv_pick(Xtr, ytr, _rbf, [0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0])
     out["RBF thin-plate"] = {"rmse": float(np.sqrt(np.mean((_rbf(Xtr, ytr, s)(Xte) - yte) ** 2))), "smoothing": s}
     p = _cv_pick(Xtr, ytr, _cheb, [1, 2, 3, 4, 5])
@@ -118,7 +123,7 @@ def jump_split(g, jump: float) -> dict:
         for j, n in enumerate(sobol.NAMES):
             diff = A - blocks[:, 1 + j]
             big = np.abs(diff) > jump
-            out[n]["ST"].append(0.5 * np.mean(diff ** 2) / V)
+            out[n]["ST"].append(0.5 * np.mean(diff**2) / V)
             out[n]["ST_from_jumps"].append(0.5 * np.mean(np.where(big, diff, 0.0) ** 2) / V)
             out[n]["pairs_with_jumps"].append(float(np.mean(big)))
     return {n: {k: float(np.mean(v)) for k, v in d.items()} for n, d in out.items()}
@@ -150,8 +155,12 @@ def _fmt(v, c=None):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--study", type=Path, default=Path("out/sobol_n128_r4"),
-                    help="folder of a finished `jaxpd sobol` study (g.npz, indices.json), read only")
+    ap.add_argument(
+        "--study",
+        type=Path,
+        default=Path("out/sobol_n128_r4"),
+        help="folder of a finished `jaxpd sobol` study (g.npz, indices.json), read only",
+    )
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "emulator.json")
     ap.add_argument("--train-N", type=int, default=16, help="training design sobol.sample(train_N), a prefix")
     ap.add_argument("--N-eval", type=int, default=4096)
@@ -179,10 +188,20 @@ def main(argv=None) -> int:
     mean_tr, mean_te = es.seed_mean(g_tr), es.seed_mean(g_te)
     seed_mean = candidates(X_tr, mean_tr, X_te, mean_te)
     names = list(seed_mean)
-    choice = {"per_seed": {c: {k: float(np.mean([p[c][k] for p in per_seed]))
-                               for k in per_seed[0][c] if isinstance(per_seed[0][c][k], float)} for c in names},
-              "seed_mean": seed_mean, "per_seed_each": per_seed,
-              "sd_g_per_seed": float(np.mean([np.nanstd(r) for r in g_te])), "sd_seed_mean": float(np.std(mean_te))}
+    choice = {
+        "per_seed": {
+            c: {
+                k: float(np.mean([p[c][k] for p in per_seed]))
+                for k in per_seed[0][c]
+                if isinstance(per_seed[0][c][k], float)
+            }
+            for c in names
+        },
+        "seed_mean": seed_mean,
+        "per_seed_each": per_seed,
+        "sd_g_per_seed": float(np.mean([np.nanstd(r) for r in g_te])),
+        "sd_seed_mean": float(np.std(mean_te)),
+    }
     print(f"## Held-out RMSE ({C_tr} training samples × {len(g)} seeds, {g_te.shape[1]} held-out samples)\n")
     print("| emulator | per seed RMSE | per seed 95% coverage | seed mean RMSE | seed mean 95% coverage |")
     print("| --- | --- | --- | --- | --- |")
@@ -196,8 +215,10 @@ def main(argv=None) -> int:
     em = es.fit_emulators(g_tr, X_tr)
     rec = es.emulated_indices(g_tr, X_tr, np.arange(len(g)), args.N_eval, n_draws=args.draws, emulators=em)
     inside = {}
-    print(f"## Emulated ({len(g)} × {C_tr} = {g_tr.size} simulations, N_eval = {args.N_eval}) vs simulated "
-          f"({g.size} simulations)\n")
+    print(
+        f"## Emulated ({len(g)} × {C_tr} = {g_tr.size} simulations, N_eval = {args.N_eval}) vs simulated "
+        f"({g.size} simulations)\n"
+    )
     print("| index | simulated M1 | emulated M1 | simulated M2 | emulated M2 |")
     print("| --- | --- | --- | --- | --- |")
     for n in sobol.NAMES:
@@ -207,56 +228,86 @@ def main(argv=None) -> int:
             emu = [rec[m][key][n] for m in ("method1", "method2")]
             emuc = [rec[m][key + "_conf"][n] for m in ("method1", "method2")]
             inside[f"{key}_{n}"] = [bool(abs(e - s) <= max(c, 0.005)) for e, s, c in zip(emu, sim, simc)]
-            print(f"| {letter}_{sobol.SYMBOLS[n]} | {_fmt(sim[0], simc[0])} | {_fmt(emu[0], emuc[0])} | "
-                  f"{_fmt(sim[1], simc[1])} | {_fmt(emu[1], emuc[1])} |")
+            print(
+                f"| {letter}_{sobol.SYMBOLS[n]} | {_fmt(sim[0], simc[0])} | {_fmt(emu[0], emuc[0])} | "
+                f"{_fmt(sim[1], simc[1])} | {_fmt(emu[1], emuc[1])} |"
+            )
     n_in = {m: sum(v[i] for v in inside.values()) for i, m in enumerate(("method1", "method2"))}
-    print(f"\nemulated inside the simulated 95% interval (or within 0.005 where it has zero width: the dummy): "
-          f"Method 1 {n_in['method1']}/8, Method 2 {n_in['method2']}/8\n")
+    print(
+        f"\nemulated inside the simulated 95% interval (or within 0.005 where it has zero width: the dummy): "
+        f"Method 1 {n_in['method1']}/8, Method 2 {n_in['method2']}/8\n"
+    )
     by_R = method1_by_seeds(g)
     print("## Simulated Method 1 against the seeds averaged R' (R' = 1: Method 2), fit a + b/R'\n")
     R = len(g)
-    print("| parameter | " + " | ".join(f"T (R' = {r})" for r in by_R["R"]) +
-          f" | a (R' → ∞) | b | T emulated M1, R → ∞ | T emulated M1, R = {R} |")
+    print(
+        "| parameter | "
+        + " | ".join(f"T (R' = {r})" for r in by_R["R"])
+        + f" | a (R' → ∞) | b | T emulated M1, R → ∞ | T emulated M1, R = {R} |"
+    )
     print("| --- " * (len(by_R["R"]) + 5) + "|")
     for n in sobol.NAMES:
         f = by_R["fit"][n]
-        print(f"| {sobol.SYMBOLS[n]} | " + " | ".join(f"{t:.3f}" for t in by_R["ST"][n]) +
-              f" | {f['a']:.3f} | {f['b']:.3f} | {rec['method1_smooth']['ST'][n]:.3f} | {rec['method1']['ST'][n]:.3f} |")
+        print(
+            f"| {sobol.SYMBOLS[n]} | "
+            + " | ".join(f"{t:.3f}" for t in by_R["ST"][n])
+            + f" | {f['a']:.3f} | {f['b']:.3f} | {rec['method1_smooth']['ST'][n]:.3f} | {rec['method1']['ST'][n]:.3f} |"
+        )
     rem = rec["seed_remainder"]
     implied = {n: by_R["fit"][n]["b"] / (R * (1 - by_R["fit"][n]["a"])) for n in ("delta", "beta")}
-    print(f"\nseed remainder at R = {R}: the seed-mean GP's noise variance is {rem['share']:.3f} of the emulated "
-          f"variance; the fits a + b/R' imply b / (R (1 − a)) = " +
-          ", ".join(f"{v:.3f} ({sobol.SYMBOLS[n]})" for n, v in implied.items()) + "\n")
+    print(
+        f"\nseed remainder at R = {R}: the seed-mean GP's noise variance is {rem['share']:.3f} of the emulated "
+        f"variance; the fits a + b/R' imply b / (R (1 − a)) = "
+        + ", ".join(f"{v:.3f} ({sobol.SYMBOLS[n]})" for n, v in implied.items())
+        + "\n"
+    )
 
     # 3. Method 2 and the jumps
     split = jump_split(g, args.jump)
     nugget = [h["noise_variance"] / float(np.nanvar(g_tr[r])) for r, h in enumerate(rec["hyperparameters"]["per_seed"])]
     print(f"## Method 2 totals and the jumps of g_r (|Δg| > {args.jump})\n")
-    print("| parameter | T (M2, simulated) | from jump pairs | pairs with a jump | T (M1, simulated) | T (M2, smooth emulator) |")
+    print(
+        "| parameter | T (M2, simulated) | from jump pairs | pairs with a jump | T (M1, simulated) | T (M2, smooth emulator) |"
+    )
     print("| --- | --- | --- | --- | --- | --- |")
     for n in sobol.NAMES:
         s = split[n]
-        print(f"| {sobol.SYMBOLS[n]} | {s['ST']:.3f} | {s['ST_from_jumps']:.3f} | {s['pairs_with_jumps']:.3f} | "
-              f"{simulated['method1']['ST'][n]:.3f} | {rec['method2']['ST'][n]:.3f} |")
-    print(f"\nper-seed GP nugget σ_n² / Var g_r: {', '.join(f'{x:.3f}' for x in nugget)} (mean {np.mean(nugget):.3f})\n")
+        print(
+            f"| {sobol.SYMBOLS[n]} | {s['ST']:.3f} | {s['ST_from_jumps']:.3f} | {s['pairs_with_jumps']:.3f} | "
+            f"{simulated['method1']['ST'][n]:.3f} | {rec['method2']['ST'][n]:.3f} |"
+        )
+    print(
+        f"\nper-seed GP nugget σ_n² / Var g_r: {', '.join(f'{x:.3f}' for x in nugget)} (mean {np.mean(nugget):.3f})\n"
+    )
 
     # 4. DGSM
     print("## DGSM (seed-mean emulator) and the bound on the total index\n")
-    print("| parameter | ν_i | bound (b−a)²ν/(π²V) | T emulated M1 (smooth) | T simulated M1 | bound, per-seed emulators | T simulated M2 |")
+    print(
+        "| parameter | ν_i | bound (b−a)²ν/(π²V) | T emulated M1 (smooth) | T simulated M1 | bound, per-seed emulators | T simulated M2 |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- |")
     d1, d2 = rec["dgsm"]["method1"], rec["dgsm"]["method2"]
     for n in sobol.NAMES:
-        print(f"| {sobol.SYMBOLS[n]} | {d1['nu'][n]:.3g} | {d1['bound_ST'][n]:.3f} | {rec['method1_smooth']['ST'][n]:.3f} | "
-              f"{simulated['method1']['ST'][n]:.3f} | {d2['bound_ST'][n]:.3f} | {simulated['method2']['ST'][n]:.3f} |")
+        print(
+            f"| {sobol.SYMBOLS[n]} | {d1['nu'][n]:.3g} | {d1['bound_ST'][n]:.3f} | {rec['method1_smooth']['ST'][n]:.3f} | "
+            f"{simulated['method1']['ST'][n]:.3f} | {d2['bound_ST'][n]:.3f} | {simulated['method2']['ST'][n]:.3f} |"
+        )
 
     keep = ("S1", "S1_conf", "ST", "ST_conf")
     result = {
-        "study": str(args.study), "study_simulations": int(g.size),
-        "study_settings": {k: study_record.get(k) for k in ("N", "C", "R", "d", "n_cells", "n_failed")}, "train_simulations": int(g_tr.size),
-        "train_N": args.train_N, "jump": args.jump,
+        "study": str(args.study),
+        "study_simulations": int(g.size),
+        "study_settings": {k: study_record.get(k) for k in ("N", "C", "R", "d", "n_cells", "n_failed")},
+        "train_simulations": int(g_tr.size),
+        "train_N": args.train_N,
+        "jump": args.jump,
         "simulated": {m: {k: simulated[m][k] for k in keep} for m in simulated},
-        "emulated": rec, "inside_simulated_interval": inside, "n_inside": n_in,
-        "emulator_choice": choice, "method2_jumps": split, "method1_by_seeds": by_R | {"implied_remainder_share": implied},
+        "emulated": rec,
+        "inside_simulated_interval": inside,
+        "n_inside": n_in,
+        "emulator_choice": choice,
+        "method2_jumps": split,
+        "method1_by_seeds": by_R | {"implied_remainder_share": implied},
         "nugget_share_per_seed": nugget,
         "seconds": time.time() - t0,
     }
@@ -274,10 +325,23 @@ def _plot(path, simulated, rec, em, X_te, g_te, by_R):
     x = np.arange(sobol.D)
     for k, (m, title) in enumerate((("method1", "Method 1 (seed mean)"), ("method2", "Method 2 (per seed)"))):
         for off, src, lab in ((-0.15, simulated[m], "simulated"), (0.15, rec[m], "emulated")):
-            ax[k].errorbar(x + off, [src["ST"][n] for n in sobol.NAMES], [src["ST_conf"][n] for n in sobol.NAMES],
-                           fmt="s", capsize=3, label=f"T {lab}")
-            ax[k].errorbar(x + off, [src["S1"][n] for n in sobol.NAMES], [src["S1_conf"][n] for n in sobol.NAMES],
-                           fmt="o", mfc="none", capsize=3, label=f"S {lab}")
+            ax[k].errorbar(
+                x + off,
+                [src["ST"][n] for n in sobol.NAMES],
+                [src["ST_conf"][n] for n in sobol.NAMES],
+                fmt="s",
+                capsize=3,
+                label=f"T {lab}",
+            )
+            ax[k].errorbar(
+                x + off,
+                [src["S1"][n] for n in sobol.NAMES],
+                [src["S1_conf"][n] for n in sobol.NAMES],
+                fmt="o",
+                mfc="none",
+                capsize=3,
+                label=f"S {lab}",
+            )
         ax[k].set_xticks(x, [sobol.SYMBOLS[n] for n in sobol.NAMES])
         ax[k].set_title(title)
         ax[k].set_ylim(-0.15, 1.15)

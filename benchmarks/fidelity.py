@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import write_record  # noqa: E402
 import tables  # noqa: E402
+from common import write_record  # noqa: E402
 
 import jaxpd  # noqa: E402
 import jaxpd.studies.sobol  # noqa: E402
@@ -57,9 +57,21 @@ def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cac
     seeds = list(range(seed0, seed0 + n_seeds))
     samples = np.array([[DELTA, a, BETA] for a in ALPHAS])
     settings = Settings(rings=rings, packing=packing)
-    out = {"rings": rings, "n_cells": n, "packing": packing, "seeds": seeds, "alphas": list(ALPHAS), "ds": list(DS),
-           "delta": DELTA, "beta": BETA, "settings": _settings_dict(settings), "g": {}, "status": {},
-           "seconds": {}, "layout": None}
+    out = {
+        "rings": rings,
+        "n_cells": n,
+        "packing": packing,
+        "seeds": seeds,
+        "alphas": list(ALPHAS),
+        "ds": list(DS),
+        "delta": DELTA,
+        "beta": BETA,
+        "settings": _settings_dict(settings),
+        "g": {},
+        "status": {},
+        "seconds": {},
+        "layout": None,
+    }
     for d in DS:
         t = time.perf_counter()
         study = cached_study(samples, seeds, d, settings, cache, f"a2_{packing}_r{rings}_d{d}", chunk_size=32)
@@ -69,8 +81,11 @@ def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cac
         out["status"][str(d)] = status.tolist()
         out["seconds"][str(d)] = time.perf_counter() - t
         out["layout"] = study.layout
-        print(f"  {packing} rings {rings}, d = {d}: {g.size} simulations in {out['seconds'][str(d)]:.1f} s, "
-              f"{int((status != 0).sum())} not converged", flush=True)
+        print(
+            f"  {packing} rings {rings}, d = {d}: {g.size} simulations in {out['seconds'][str(d)]:.1f} s, "
+            f"{int((status != 0).sum())} not converged",
+            flush=True,
+        )
     return out
 
 
@@ -95,10 +110,21 @@ def fig6_stage(folder: Path, packing: str) -> dict:
     doc = json.loads((Path(folder) / "sweep.json").read_text())
     f6 = doc["fig6"]
     keep = ("alpha", "x", "mean", "std", "n_ok", "n_failed", "g_per_seed", "status_per_seed")
-    return {"packing": packing, "folder": str(folder), "n_cells": f6["n_cells"], "dim": f6.get("dim", 2),
-            "ds": f6["ds"], "d_effective": f6["d_effective"], "alphas": f6["alphas"], "delta": f6["delta"],
-            "beta": f6["beta"], "seeds": f6["seeds"], "curves": [{k: c[k] for k in keep} for c in f6["curves"]],
-            "n_failed": f6["n_failed"], "surrogate": f6.get("surrogate")}
+    return {
+        "packing": packing,
+        "folder": str(folder),
+        "n_cells": f6["n_cells"],
+        "dim": f6.get("dim", 2),
+        "ds": f6["ds"],
+        "d_effective": f6["d_effective"],
+        "alphas": f6["alphas"],
+        "delta": f6["delta"],
+        "beta": f6["beta"],
+        "seeds": f6["seeds"],
+        "curves": [{k: c[k] for k in keep} for c in f6["curves"]],
+        "n_failed": f6["n_failed"],
+        "surrogate": f6.get("surrogate"),
+    }
 
 
 def a2_from_fig6(stage: dict, rings: int | None = None) -> dict:
@@ -107,8 +133,17 @@ def a2_from_fig6(stage: dict, rings: int | None = None) -> dict:
     ds = [d for d in DS if any(abs(d - x) < 1e-9 for x in stage["ds"])]
     curves = [c for a in ALPHAS for c in stage["curves"] if abs(c["alpha"] - a) < 1e-9]
     cols = [next(i for i, x in enumerate(stage["ds"]) if abs(d - x) < 1e-9) for d in ds]
-    out = {"rings": rings, "n_cells": stage["n_cells"], "dim": stage["dim"], "packing": stage["packing"],
-           "seeds": stage["seeds"], "alphas": [c["alpha"] for c in curves], "ds": ds, "g": {}, "status": {}}
+    out = {
+        "rings": rings,
+        "n_cells": stage["n_cells"],
+        "dim": stage["dim"],
+        "packing": stage["packing"],
+        "seeds": stage["seeds"],
+        "alphas": [c["alpha"] for c in curves],
+        "ds": ds,
+        "g": {},
+        "status": {},
+    }
     for d, j in zip(ds, cols):
         out["g"][str(d)] = [[c["g_per_seed"][r][j] for c in curves] for r in range(len(stage["seeds"]))]
         out["status"][str(d)] = [[c["status_per_seed"][r][j] for c in curves] for r in range(len(stage["seeds"]))]
@@ -121,8 +156,14 @@ def fig6_trends(stage: dict) -> dict:
     point's margin above A2 (``(1 − d)^(1/D) − 1`` at the effective fraction) in standard errors."""
     dim = stage["dim"]
     x = np.asarray(stage["d_effective"], float)
-    out = {"n_cells": stage["n_cells"], "n_seeds": len(stage["seeds"]), "dim": dim, "alphas": stage["alphas"],
-           "d_effective": x.tolist(), "curves": {}}
+    out = {
+        "n_cells": stage["n_cells"],
+        "n_seeds": len(stage["seeds"]),
+        "dim": dim,
+        "alphas": stage["alphas"],
+        "d_effective": x.tolist(),
+        "curves": {},
+    }
     for c in stage["curves"]:
         g = _none_to_nan(c["g_per_seed"])  # (R, n_d)
         g = np.where(np.asarray(c["status_per_seed"]) == 0, g, np.nan)
@@ -133,13 +174,16 @@ def fig6_trends(stage: dict) -> dict:
         z = np.where(np.isfinite(margin) & (se > 0), margin / np.where(se > 0, se, 1.0), np.inf)
         near, far = int(np.argmin(z)), int(np.nanargmax(np.where(np.isfinite(mean), np.abs(mean), -np.inf)))
         out["curves"][str(c["alpha"])] = {
-            "mean": mean.tolist(), "se": se.tolist(), "margin_a2": margin.tolist(),  # NaN: null in the JSON
+            "mean": mean.tolist(),
+            "se": se.tolist(),
+            "margin_a2": margin.tolist(),  # NaN: null in the JSON
             "n_ok": np.sum(np.isfinite(g), axis=0).tolist(),
             "falls_with_d": bool(np.all(step[seen] < 2 * step_se[seen])),
             "rises_2se": int(np.sum(step[seen] > 2 * step_se[seen])),
             "below_a2_2se": int(np.sum(margin[np.isfinite(z)] < -2 * se[np.isfinite(z)])),
             "min_margin": [float(margin[near]), float(se[near]), float(x[near])],
-            "max_abs_a1": [float(abs(mean[far])), float(se[far])]}
+            "max_abs_a1": [float(abs(mean[far])), float(se[far])],
+        }
     return out
 
 
@@ -167,10 +211,24 @@ def a2_table(stage: dict) -> list[dict]:
             std = float(np.std(x, ddof=1)) if n > 1 else float("nan")
             se = std / np.sqrt(n) if n > 1 else float("nan")
             ref = float(a2(round(d * n_cells) / n_cells, dim=dim))
-            rows.append({"packing": stage.get("packing", "hex"), "rings": stage["rings"], "n_cells": n_cells,
-                         "dim": dim, "alpha": a, "d": d,
-                         "mean": mean, "se": se, "std": std, "n_ok": n, "n_seeds": int(len(status)),
-                         "a2": ref, "margin": mean - ref, "margin_se": (mean - ref) / se if se > 0 else float("nan")})
+            rows.append(
+                {
+                    "packing": stage.get("packing", "hex"),
+                    "rings": stage["rings"],
+                    "n_cells": n_cells,
+                    "dim": dim,
+                    "alpha": a,
+                    "d": d,
+                    "mean": mean,
+                    "se": se,
+                    "std": std,
+                    "n_ok": n,
+                    "n_seeds": int(len(status)),
+                    "a2": ref,
+                    "margin": mean - ref,
+                    "margin_se": (mean - ref) / se if se > 0 else float("nan"),
+                }
+            )
     return rows
 
 
@@ -178,8 +236,10 @@ def print_a2(rows: list[dict]) -> None:
     print("\n| packing | cells | α | d | mean g ± se | converged / seeds | A2 | mean − A2 | margin (se) |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        print(f"| {r['packing']} | {r['n_cells']} | {r['alpha']} | {r['d']} | {r['mean']:.4f} ± {r['se']:.4f} | "
-              f"{r['n_ok']} / {r['n_seeds']} | {r['a2']:.4f} | {r['margin']:+.4f} | {r['margin_se']:+.1f} |")
+        print(
+            f"| {r['packing']} | {r['n_cells']} | {r['alpha']} | {r['d']} | {r['mean']:.4f} ± {r['se']:.4f} | "
+            f"{r['n_ok']} / {r['n_seeds']} | {r['a2']:.4f} | {r['margin']:+.4f} | {r['margin_se']:+.1f} |"
+        )
 
 
 def plot_a2(rows: list[dict], path: Path) -> None:
@@ -208,15 +268,30 @@ def plot_a2(rows: list[dict], path: Path) -> None:
                 d = np.array([r["d"] for r in sel])
                 x = d + (i - 0.5) * 0.012 + (0.006 if a == 0.5 else -0.006)
                 m, se = np.array([r["mean"] for r in sel]), np.array([r["se"] for r in sel])
-                style = dict(color=colours[a], marker=markers[n], ms=5, capsize=3, lw=1,
-                             ls="-" if i == 0 else "--", mfc=colours[a] if i == 0 else "white")
+                style = dict(
+                    color=colours[a],
+                    marker=markers[n],
+                    ms=5,
+                    capsize=3,
+                    lw=1,
+                    ls="-" if i == 0 else "--",
+                    mfc=colours[a] if i == 0 else "white",
+                )
                 lab = f"α = {a}, {n} cells ({sel[0]['n_seeds']} seeds)"
                 ax.errorbar(x, m, yerr=2 * se, label=lab, **style)
                 bx.errorbar(x, [r["margin"] for r in sel], yerr=2 * se, label=lab, **style)
-        ax.set(xlabel="fraction of dying cells d", ylabel="population growth g", xlim=(0.2, 1.0),
-               title=f"{packing} packing: g against d (δ = {DELTA}, β = {BETA}), mean ± 2 se")
-        bx.set(xlabel="fraction of dying cells d", ylabel="g − A2", xlim=(0.2, 1.0),
-               title="margin above A2, mean ± 2 se (below 0: shrinks more than the lost volume)")
+        ax.set(
+            xlabel="fraction of dying cells d",
+            ylabel="population growth g",
+            xlim=(0.2, 1.0),
+            title=f"{packing} packing: g against d (δ = {DELTA}, β = {BETA}), mean ± 2 se",
+        )
+        bx.set(
+            xlabel="fraction of dying cells d",
+            ylabel="g − A2",
+            xlim=(0.2, 1.0),
+            title="margin above A2, mean ± 2 se (below 0: shrinks more than the lost volume)",
+        )
         for axis in (ax, bx):
             axis.title.set_fontsize(9)
             axis.legend(fontsize=7, loc="lower left" if axis is ax else "best")
@@ -236,35 +311,54 @@ def path_stage(sobol_N: int, pair_seeds: int, var_seeds: int, d: float, rings: i
     samples = np.asarray(jaxpd.studies.sobol.sample(sobol_N), dtype=float)
     n = n_cells_for_rings(rings)
     base_settings = Settings(rings=rings, packing=packing)
-    out = {"sobol_N": sobol_N, "samples": samples.tolist(), "d": d, "rings": rings, "n_cells": n, "packing": packing,
-           "pair_seeds": list(range(pair_seeds)), "var_seeds": list(range(var_seeds)),
-           "settings": _settings_dict(base_settings), "runs": {}, "seconds": {}}
+    out = {
+        "sobol_N": sobol_N,
+        "samples": samples.tolist(),
+        "d": d,
+        "rings": rings,
+        "n_cells": n,
+        "packing": packing,
+        "pair_seeds": list(range(pair_seeds)),
+        "var_seeds": list(range(var_seeds)),
+        "settings": _settings_dict(base_settings),
+        "runs": {},
+        "seconds": {},
+    }
 
     def record(name, batch, t):
-        out["runs"][name] = {"g": nan_to_none(np.asarray(batch.result.g, dtype=float)),
-                             "status": np.asarray(batch.result.status, dtype=int).tolist(),
-                             "layout": batch.layout}
+        out["runs"][name] = {
+            "g": nan_to_none(np.asarray(batch.result.g, dtype=float)),
+            "status": np.asarray(batch.result.status, dtype=int).tolist(),
+            "layout": batch.layout,
+        }
         out["seconds"][name] = time.perf_counter() - t
         st = np.asarray(batch.result.status)
-        print(f"  {name}: {st.size} simulations in {out['seconds'][name]:.1f} s, "
-              f"{int((st != 0).sum())} not converged", flush=True)
+        print(
+            f"  {name}: {st.size} simulations in {out['seconds'][name]:.1f} s, {int((st != 0).sum())} not converged",
+            flush=True,
+        )
 
     # the base run holds the seed-variance seeds; its first pair_seeds rows are the pairs' base
     t = time.perf_counter()
-    record("base", jaxpd.simulate_batch(samples, jaxpd.noises_for_seeds(out["var_seeds"], n, d, packing),
-                                        base_settings), t)
+    record(
+        "base", jaxpd.simulate_batch(samples, jaxpd.noises_for_seeds(out["var_seeds"], n, d, packing), base_settings), t
+    )
     noises = jaxpd.noises_for_seeds(out["pair_seeds"], n, d, packing)
     for deg in (1, 2, 3):
         t = time.perf_counter()
         if noises.positions is None:  # the lattice, rotated
             run = jaxpd.simulate_batch(samples, noises, base_settings, positions=hex_lattice(rings) @ rotation(deg).T)
         else:  # every seed's own packing, rotated
-            run = jaxpd.simulate_batch(samples, noises._replace(positions=noises.positions @ rotation(deg).T),
-                                       base_settings)
+            run = jaxpd.simulate_batch(
+                samples, noises._replace(positions=noises.positions @ rotation(deg).T), base_settings
+            )
         record(f"rotate_{deg}deg", run, t)
     t = time.perf_counter()
-    record("density_margin_1.6", jaxpd.simulate_batch(samples, noises, dataclasses.replace(base_settings,
-                                                                                           density_margin=1.6)), t)
+    record(
+        "density_margin_1.6",
+        jaxpd.simulate_batch(samples, noises, dataclasses.replace(base_settings, density_margin=1.6)),
+        t,
+    )
     t = time.perf_counter()
     record("queue_lanes_8", jaxpd.simulate_batch(samples, noises, base_settings, layout="queue", lanes=8), t)
     return out
@@ -279,16 +373,17 @@ def path_analysis(stage: dict, n_boot: int = 4000, rng_seed: int = 0) -> dict:
     for name in PERTURBATIONS:
         g = _none_to_nan(stage["runs"][name]["g"])
         runs.append(np.where(np.asarray(stage["runs"][name]["status"]) == 0, g, np.nan))
-    stack = np.stack(runs)                          # [1 + K, P, C]
-    complete = np.all(np.isfinite(stack), axis=0)    # [P, C] pairs with every run converged
+    stack = np.stack(runs)  # [1 + K, P, C]
+    complete = np.all(np.isfinite(stack), axis=0)  # [P, C] pairs with every run converged
     path_var = np.where(complete, np.var(np.where(complete, stack, 0.0), axis=0, ddof=1), np.nan)
     path_sd = np.sqrt(path_var)
-    delta = stack[1:] - stack[0]                     # [K, P, C]
+    delta = stack[1:] - stack[0]  # [K, P, C]
     max_move = np.where(complete, np.max(np.abs(np.where(complete, delta, 0.0)), axis=0), np.nan)
     # seed variance per sample over the var seeds (converged ones)
     C = base_all.shape[1]
-    seed_var = np.array([np.nanvar(base_all[:, c], ddof=1) if np.isfinite(base_all[:, c]).sum() > 2 else np.nan
-                         for c in range(C)])
+    seed_var = np.array(
+        [np.nanvar(base_all[:, c], ddof=1) if np.isfinite(base_all[:, c]).sum() > 2 else np.nan for c in range(C)]
+    )
     seed_n = np.isfinite(base_all).sum(axis=0)
     # per-sample mean path-noise variance (over its complete pairs)
     with np.errstate(invalid="ignore"):
@@ -306,28 +401,45 @@ def path_analysis(stage: dict, n_boot: int = 4000, rng_seed: int = 0) -> dict:
     moved = complete & (max_move > 0.01)
     worst = np.unravel_index(np.nanargmax(max_move), max_move.shape)
     per_pert_moved = {name: int(np.sum(complete & (np.abs(delta[k]) > 0.01))) for k, name in enumerate(PERTURBATIONS)}
-    per_pert_median = {name: float(np.nanmedian(np.abs(np.where(complete, delta[k], np.nan))))
-                       for k, name in enumerate(PERTURBATIONS)}
+    per_pert_median = {
+        name: float(np.nanmedian(np.abs(np.where(complete, delta[k], np.nan)))) for k, name in enumerate(PERTURBATIONS)
+    }
     pairs = []
     for p in range(P):
         for c in range(C):
-            pairs.append({"sample": c, "seed": stage["pair_seeds"][p], "params": samples[c, :3].tolist(),
-                          "g_base": _f(stack[0, p, c]),
-                          "g_perturbed": {name: _f(stack[k + 1, p, c]) for k, name in enumerate(PERTURBATIONS)},
-                          "path_sd": _f(path_sd[p, c]), "max_move": _f(max_move[p, c]),
-                          "seed_sd": _f(np.sqrt(seed_var[c])), "seed_n": int(seed_n[c])})
+            pairs.append(
+                {
+                    "sample": c,
+                    "seed": stage["pair_seeds"][p],
+                    "params": samples[c, :3].tolist(),
+                    "g_base": _f(stack[0, p, c]),
+                    "g_perturbed": {name: _f(stack[k + 1, p, c]) for k, name in enumerate(PERTURBATIONS)},
+                    "path_sd": _f(path_sd[p, c]),
+                    "max_move": _f(max_move[p, c]),
+                    "seed_sd": _f(np.sqrt(seed_var[c])),
+                    "seed_n": int(seed_n[c]),
+                }
+            )
     return {
-        "pairs_total": int(P * C), "pairs_complete": int(complete.sum()),
+        "pairs_total": int(P * C),
+        "pairs_complete": int(complete.sum()),
         "samples_used": int(use.sum()),
-        "mean_path_var": float(np.nanmean(pv_sample[use])), "mean_seed_var": float(np.nanmean(seed_var[use])),
-        "median_path_sd": float(np.nanmedian(path_sd)), "median_seed_sd": float(np.nanmedian(np.sqrt(seed_var))),
-        "share": share, "share_se_bootstrap": float(np.std(boots, ddof=1)),
+        "mean_path_var": float(np.nanmean(pv_sample[use])),
+        "mean_seed_var": float(np.nanmean(seed_var[use])),
+        "median_path_sd": float(np.nanmedian(path_sd)),
+        "median_seed_sd": float(np.nanmedian(np.sqrt(seed_var))),
+        "share": share,
+        "share_se_bootstrap": float(np.std(boots, ddof=1)),
         "share_ci95_bootstrap": [float(np.quantile(boots, 0.025)), float(np.quantile(boots, 0.975))],
         "bootstrap": f"{n_boot} resamples of the {int(use.sum())} samples (each with all its pairs)",
         "largest_move": float(max_move[worst]),
-        "largest_move_pair": {"sample": int(worst[1]), "seed": stage["pair_seeds"][int(worst[0])],
-                              "params": samples[worst[1], :3].tolist()},
-        "pairs_moved_over_0.01": int(moved.sum()), "pairs_moved_by_perturbation": per_pert_moved,
+        "largest_move_pair": {
+            "sample": int(worst[1]),
+            "seed": stage["pair_seeds"][int(worst[0])],
+            "params": samples[worst[1], :3].tolist(),
+        },
+        "pairs_moved_over_0.01": int(moved.sum()),
+        "pairs_moved_by_perturbation": per_pert_moved,
         "median_abs_move_by_perturbation": per_pert_median,
         "path_sd_over_seed_sd_median": float(np.nanmedian(path_sd / np.sqrt(seed_var)[None, :])),
         "pairs": pairs,
@@ -335,30 +447,43 @@ def path_analysis(stage: dict, n_boot: int = 4000, rng_seed: int = 0) -> dict:
 
 
 def print_path(res: dict, stage: dict) -> None:
-    print(f"\nPath noise: {res['pairs_complete']} of {res['pairs_total']} (sample, seed) pairs converged in all "
-          f"{1 + len(PERTURBATIONS)} runs; seed variance over {len(stage['var_seeds'])} seeds per sample, "
-          f"{res['samples_used']} samples, {stage['n_cells']} cells, d = {stage['d']}")
+    print(
+        f"\nPath noise: {res['pairs_complete']} of {res['pairs_total']} (sample, seed) pairs converged in all "
+        f"{1 + len(PERTURBATIONS)} runs; seed variance over {len(stage['var_seeds'])} seeds per sample, "
+        f"{res['samples_used']} samples, {stage['n_cells']} cells, d = {stage['d']}"
+    )
     print("\n| quantity | value |\n| --- | --- |")
     print(f"| mean path-noise variance | {res['mean_path_var']:.3e} |")
     print(f"| mean seed variance | {res['mean_seed_var']:.3e} |")
     lo, hi = res["share_ci95_bootstrap"]
-    print(f"| share (path / seed) | {res['share']:.2e} ± {res['share_se_bootstrap']:.2e} (95% bootstrap {lo:.2e}–{hi:.2e}) |")
+    print(
+        f"| share (path / seed) | {res['share']:.2e} ± {res['share_se_bootstrap']:.2e} (95% bootstrap {lo:.2e}–{hi:.2e}) |"
+    )
     print(f"| median path sd / median seed sd | {res['median_path_sd']:.2e} / {res['median_seed_sd']:.3f} |")
     print(f"| median of path sd / seed sd per pair | {res['path_sd_over_seed_sd_median']:.2e} |")
     w = res["largest_move_pair"]
-    print(f"| largest move of any pair | {res['largest_move']:.2e} (sample {w['sample']}, seed {w['seed']}, "
-          f"(δ, α, β) = ({', '.join(f'{v:.3f}' for v in w['params'])})) |")
+    print(
+        f"| largest move of any pair | {res['largest_move']:.2e} (sample {w['sample']}, seed {w['seed']}, "
+        f"(δ, α, β) = ({', '.join(f'{v:.3f}' for v in w['params'])})) |"
+    )
     print(f"| pairs moving > 0.01 under some perturbation | {res['pairs_moved_over_0.01']} / {res['pairs_complete']} |")
     print("\n| perturbation | median abs move | pairs moving > 0.01 |\n| --- | --- | --- |")
     for name in PERTURBATIONS:
-        print(f"| {name} | {res['median_abs_move_by_perturbation'][name]:.1e} | {res['pairs_moved_by_perturbation'][name]} |")
-    big = sorted([p for p in res["pairs"] if p["max_move"] is not None and p["max_move"] > 0.01],
-                 key=lambda p: -p["max_move"])
+        print(
+            f"| {name} | {res['median_abs_move_by_perturbation'][name]:.1e} | {res['pairs_moved_by_perturbation'][name]} |"
+        )
+    big = sorted(
+        [p for p in res["pairs"] if p["max_move"] is not None and p["max_move"] > 0.01], key=lambda p: -p["max_move"]
+    )
     if big:
-        print("\n| sample (δ, α, β) | seed | g base | largest move | path sd | seed sd |\n| --- | --- | --- | --- | --- | --- |")
+        print(
+            "\n| sample (δ, α, β) | seed | g base | largest move | path sd | seed sd |\n| --- | --- | --- | --- | --- | --- |"
+        )
         for p in big:
-            print(f"| ({', '.join(f'{v:.3f}' for v in p['params'])}) | {p['seed']} | {p['g_base']:.4f} | "
-                  f"{p['max_move']:.4f} | {p['path_sd']:.4f} | {p['seed_sd']:.4f} |")
+            print(
+                f"| ({', '.join(f'{v:.3f}' for v in p['params'])}) | {p['seed']} | {p['g_base']:.4f} | "
+                f"{p['max_move']:.4f} | {p['path_sd']:.4f} | {p['seed_sd']:.4f} |"
+            )
 
 
 # ------------------------------------------------------------------------------------- helpers
@@ -396,8 +521,11 @@ def plot_packings(path: Path, rings=(5, 10), seeds=(0, 1)) -> dict:
     r0 = Settings().material.r0
     reach = float(horizon(np.cbrt(1.0 + BETA), DELTA, r0))
     scenes = [(f"hex, {n_cells_for_rings(r)} cells", hex_lattice(r, r0)) for r in rings]
-    scenes += [(f"disordered seed {s}, {n_cells_for_rings(r)} cells", disordered_packing(s, n_cells_for_rings(r), r0))
-               for r in rings for s in seeds]
+    scenes += [
+        (f"disordered seed {s}, {n_cells_for_rings(r)} cells", disordered_packing(s, n_cells_for_rings(r), r0))
+        for r in rings
+        for s in seeds
+    ]
     fig = Figure(figsize=(3.2 * len(scenes) / 2, 6.6), layout="constrained")
     axes = np.asarray(fig.subplots(2, len(scenes) // 2)).T.ravel()
     stats = {}
@@ -415,8 +543,11 @@ def plot_packings(path: Path, rings=(5, 10), seeds=(0, 1)) -> dict:
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
-        ax.set_title(f"{title}\npartners {st['partners_mean']:.2f} (min {st['partners_min']}), "
-                     f"min gap {st['min_distance_over_2r0']:.3f}·2r0", fontsize=8)
+        ax.set_title(
+            f"{title}\npartners {st['partners_mean']:.2f} (min {st['partners_min']}), "
+            f"min gap {st['min_distance_over_2r0']:.3f}·2r0",
+            fontsize=8,
+        )
     fig.colorbar(coll, ax=list(axes), shrink=0.6, label="horizon partners (δ = 1.08, β = 0.5)")
     fig.savefig(path, dpi=110)
     return stats
@@ -429,20 +560,35 @@ def sobol_stage(folder: Path, packing: str) -> dict:
     with np.load(Path(folder) / "g.npz") as f:
         g, status, samples, seeds = (np.asarray(f[k]) for k in ("g", "status", "samples", "seeds"))
     info = json.loads((Path(folder) / "indices.json").read_text())
-    return {"packing": packing, "folder": str(folder), "N": info["N"], "R": info["R"], "d": info["d"],
-            "n_cells": info["n_cells"], "layout": info.get("layout"), "simulation_seconds": info["simulation_seconds"],
-            "samples": samples.tolist(), "seeds": seeds.tolist(), "g": nan_to_none(np.where(status == 0, g, np.nan)),
-            "status": status.tolist()}
+    return {
+        "packing": packing,
+        "folder": str(folder),
+        "N": info["N"],
+        "R": info["R"],
+        "d": info["d"],
+        "n_cells": info["n_cells"],
+        "layout": info.get("layout"),
+        "simulation_seconds": info["simulation_seconds"],
+        "samples": samples.tolist(),
+        "seeds": seeds.tolist(),
+        "g": nan_to_none(np.where(status == 0, g, np.nan)),
+        "status": status.tolist(),
+    }
 
 
 def sobol_indices(stage: dict) -> dict:
     """Method 1 and Method 2 first-order and total indices with their 95% half-widths."""
     g = _none_to_nan(stage["g"])
     out = {}
-    for method, fn in (("method1", jaxpd.studies.sobol.analyze_method1), ("method2", jaxpd.studies.sobol.analyze_method2)):
+    for method, fn in (
+        ("method1", jaxpd.studies.sobol.analyze_method1),
+        ("method2", jaxpd.studies.sobol.analyze_method2),
+    ):
         r = fn(g)
-        out[method] = {name: {k: float(r[k][name]) for k in ("S1", "S1_conf", "ST", "ST_conf")}
-                       for name in jaxpd.studies.sobol.NAMES}
+        out[method] = {
+            name: {k: float(r[k][name]) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+            for name in jaxpd.studies.sobol.NAMES
+        }
     seed_var = np.nanmean(np.nanvar(g, axis=0, ddof=1))  # at a sample, over seeds
     out["mean_seed_variance"] = float(seed_var)
     out["variance_of_seed_means"] = float(np.nanvar(np.nanmean(g, axis=0), ddof=1))
@@ -461,10 +607,14 @@ def print_sobol(res: dict) -> None:
                     v = res[p][m][name]
                     cells.append(f"{v[kind]:.2f} ± {v[kind + '_conf']:.2f}")
             print(f"| {kind[:1]}{'_T' if kind == 'ST' else ''} {name} | " + " | ".join(cells) + " |")
-    print("\n| packing | mean variance over seeds (at a sample) | variance of the seed means | variance over samples "
-          "(per seed) |\n| --- | --- | --- | --- |")
+    print(
+        "\n| packing | mean variance over seeds (at a sample) | variance of the seed means | variance over samples "
+        "(per seed) |\n| --- | --- | --- | --- |"
+    )
     for p, r in res.items():
-        print(f"| {p} | {r['mean_seed_variance']:.2e} | {r['variance_of_seed_means']:.2e} | {r['variance_per_seed']:.2e} |")
+        print(
+            f"| {p} | {r['mean_seed_variance']:.2e} | {r['variance_of_seed_means']:.2e} | {r['variance_per_seed']:.2e} |"
+        )
 
 
 # ------------------------------------------------------------------------------------- Fig. 5 trends
@@ -486,9 +636,16 @@ def fig5_stage(folder: Path, packing: str) -> dict:
     doc = json.loads((Path(folder) / "sweep.json").read_text())
     f5 = doc["fig5"]
     keep = ("delta", "beta", "x", "mean", "std", "n_ok", "g_per_seed")
-    return {"packing": packing, "folder": str(folder), "n_cells": f5["n_cells"], "d": f5["d"], "seeds": f5["seeds"],
-            "alphas": f5["alphas"], "delta_curves": [{k: c[k] for k in keep if k in c} for c in f5["delta_curves"]],
-            "beta_curves": [{k: c[k] for k in keep if k in c} for c in f5["beta_curves"]]}
+    return {
+        "packing": packing,
+        "folder": str(folder),
+        "n_cells": f5["n_cells"],
+        "d": f5["d"],
+        "seeds": f5["seeds"],
+        "alphas": f5["alphas"],
+        "delta_curves": [{k: c[k] for k in keep if k in c} for c in f5["delta_curves"]],
+        "beta_curves": [{k: c[k] for k in keep if k in c} for c in f5["beta_curves"]],
+    }
 
 
 def fig5_trends(stage: dict) -> dict:
@@ -498,6 +655,7 @@ def fig5_trends(stage: dict) -> dict:
     by more than 2 standard errors. Where the stage holds every seed's g, the differences are
     paired seed by seed (the same seeds at every point), and ``effect`` is the difference averaged
     over the α, per seed, then its mean ± standard error over the seeds."""
+
     def curve(kind, value):
         c = next(c for c in stage[f"{kind}_curves"] if c[kind] == value)
         m, s, n = (np.asarray(c[k], float) for k in ("mean", "std", "n_ok"))
@@ -508,8 +666,11 @@ def fig5_trends(stage: dict) -> dict:
         return None if "g_per_seed" not in c else np.asarray(c["g_per_seed"], float)  # (R, len(alphas))
 
     out = {"n_cells": stage["n_cells"], "n_seeds": len(stage["seeds"]), "alphas": stage["alphas"]}
-    rising = [bool(np.all(np.diff(curve(k, c[k])[0]) > -2 * np.hypot(curve(k, c[k])[1][1:], curve(k, c[k])[1][:-1])))
-              for k in ("delta", "beta") for c in stage[f"{k}_curves"]]
+    rising = [
+        bool(np.all(np.diff(curve(k, c[k])[0]) > -2 * np.hypot(curve(k, c[k])[1][1:], curve(k, c[k])[1][:-1])))
+        for k in ("delta", "beta")
+        for c in stage[f"{k}_curves"]
+    ]
     m0, s0 = curve("beta", 0.0)
     out["rises_with_alpha"] = all(rising)
     out["g_at_alpha1_beta0"] = [float(m0[-1]), float(s0[-1])]
@@ -528,21 +689,36 @@ def fig5_trends(stage: dict) -> dict:
             avg = avg[np.isfinite(avg)]
             effect = [float(avg.mean()), float(avg.std(ddof=1) / np.sqrt(len(avg)))]
         else:
-            effect = [float(np.mean(diff)), float(np.sqrt(np.sum(se ** 2)) / len(se))]
-        out[kind] = {"low": values[0], "high": values[-1], "difference": diff.tolist(), "se": se.tolist(),
-                     "more_shrinkage_2se": int(np.sum(diff < -2 * se)), "less_shrinkage_2se": int(np.sum(diff > 2 * se)),
-                     "mean_difference": float(np.mean(diff)), "effect": effect, "paired": paired}
+            effect = [float(np.mean(diff)), float(np.sqrt(np.sum(se**2)) / len(se))]
+        out[kind] = {
+            "low": values[0],
+            "high": values[-1],
+            "difference": diff.tolist(),
+            "se": se.tolist(),
+            "more_shrinkage_2se": int(np.sum(diff < -2 * se)),
+            "less_shrinkage_2se": int(np.sum(diff > 2 * se)),
+            "mean_difference": float(np.mean(diff)),
+            "effect": effect,
+            "paired": paired,
+        }
     return out
 
 
 def print_fig5(res: dict) -> None:
-    print("\n| packing | cells, seeds | g rises with α | g at α = 1, β = 0 | δ 1.15 − 1.01: mean, α with more / less "
-          "shrinkage (2 se) | β 1 − 0: mean, α with more / less shrinkage (2 se) |\n| --- | --- | --- | --- | --- | --- |")
+    print(
+        "\n| packing | cells, seeds | g rises with α | g at α = 1, β = 0 | δ 1.15 − 1.01: mean, α with more / less "
+        "shrinkage (2 se) | β 1 − 0: mean, α with more / less shrinkage (2 se) |\n| --- | --- | --- | --- | --- | --- |"
+    )
     for p, r in res.items():
-        cells = [f"{r[k]['mean_difference']:+.3f}, {r[k]['more_shrinkage_2se']} / {r[k]['less_shrinkage_2se']} of "
-                 f"{len(r['alphas'])}" for k in ("delta", "beta")]
-        print(f"| {p} | {r['n_cells']}, {r['n_seeds']} | {'yes' if r['rises_with_alpha'] else 'no'} | "
-              f"{r['g_at_alpha1_beta0'][0]:+.4f} ± {r['g_at_alpha1_beta0'][1]:.4f} | {cells[0]} | {cells[1]} |")
+        cells = [
+            f"{r[k]['mean_difference']:+.3f}, {r[k]['more_shrinkage_2se']} / {r[k]['less_shrinkage_2se']} of "
+            f"{len(r['alphas'])}"
+            for k in ("delta", "beta")
+        ]
+        print(
+            f"| {p} | {r['n_cells']}, {r['n_seeds']} | {'yes' if r['rises_with_alpha'] else 'no'} | "
+            f"{r['g_at_alpha1_beta0'][0]:+.4f} ± {r['g_at_alpha1_beta0'][1]:.4f} | {cells[0]} | {cells[1]} |"
+        )
 
 
 def main(argv=None) -> int:
@@ -554,27 +730,54 @@ def main(argv=None) -> int:
     ap.add_argument("--sobol-N", type=int, default=4, help="Saltelli base points (6 N samples) for the path noise")
     ap.add_argument("--pair-seeds", type=int, default=4)
     ap.add_argument("--var-seeds", type=int, default=16, help="seeds per sample for the seed variance")
-    ap.add_argument("--sobol-hex", type=Path, default=Path("out/sobol_n128_r4"),
-                    help="folder of `jaxpd sobol --N 128 --R 4 --packing hex` (run into it if it holds none)")
-    ap.add_argument("--sobol-disordered", type=Path, default=Path("out/sobol_n128_r4_disordered"),
-                    help="folder of `jaxpd sobol --N 128 --R 4 --packing disordered` (run into it if it holds none)")
+    ap.add_argument(
+        "--sobol-hex",
+        type=Path,
+        default=Path("out/sobol_n128_r4"),
+        help="folder of `jaxpd sobol --N 128 --R 4 --packing hex` (run into it if it holds none)",
+    )
+    ap.add_argument(
+        "--sobol-disordered",
+        type=Path,
+        default=Path("out/sobol_n128_r4_disordered"),
+        help="folder of `jaxpd sobol --N 128 --R 4 --packing disordered` (run into it if it holds none)",
+    )
     ap.add_argument("--fig5-seeds", type=int, default=200, help="seeds per Fig. 5 point (the paper's 200)")
     ap.add_argument("--fig5-rings", type=int, default=5, help="rings of the Fig. 5 scene (5: 91 cells)")
-    ap.add_argument("--sweep5-hex", type=Path, default=Path("out/sweep5_hex_r5_200"),
-                    help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing hex` (run into it if empty)")
-    ap.add_argument("--sweep5-disordered", type=Path, default=Path("out/sweep5_dis_r5_200"),
-                    help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing disordered` (likewise)")
+    ap.add_argument(
+        "--sweep5-hex",
+        type=Path,
+        default=Path("out/sweep5_hex_r5_200"),
+        help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing hex` (run into it if empty)",
+    )
+    ap.add_argument(
+        "--sweep5-disordered",
+        type=Path,
+        default=Path("out/sweep5_dis_r5_200"),
+        help="folder of `jaxpd sweep --figure 5 --rings R --seeds S --packing disordered` (likewise)",
+    )
     ap.add_argument("--fig6-seeds", type=int, default=200, help="seeds per Fig. 6 point (the paper's 200)")
-    ap.add_argument("--sweep6-hex", type=Path, default=Path("out/sweep6_hex_r5_200"),
-                    help="folder of `jaxpd sweep --figure 6 --rings R --seeds S --packing hex` (run into it if empty); "
-                         "its 91-cell points give the small A2 rows")
-    ap.add_argument("--sweep6-disordered", type=Path, default=Path("out/sweep6_dis_r5_200"),
-                    help="folder of `jaxpd sweep --figure 6 --rings R --seeds S --packing disordered` (likewise)")
+    ap.add_argument(
+        "--sweep6-hex",
+        type=Path,
+        default=Path("out/sweep6_hex_r5_200"),
+        help="folder of `jaxpd sweep --figure 6 --rings R --seeds S --packing hex` (run into it if empty); "
+        "its 91-cell points give the small A2 rows",
+    )
+    ap.add_argument(
+        "--sweep6-disordered",
+        type=Path,
+        default=Path("out/sweep6_dis_r5_200"),
+        help="folder of `jaxpd sweep --figure 6 --rings R --seeds S --packing disordered` (likewise)",
+    )
     ap.add_argument("--cache", type=Path, default=Path("out/fidelity"), help="checkpoints of the A2 studies")
-    ap.add_argument("--stages", default="fig6_hex,fig6_disordered,a2_hex_large,a2_disordered_large,"
-                                        "path_hex,path_disordered,sobol_hex,sobol_disordered,fig5_hex,fig5_disordered",
-                    help="stages to run or reuse (a2_hex_small, a2_disordered_small: the 91-cell A2 points at "
-                         "--seeds, which the fig6 stages replace)")
+    ap.add_argument(
+        "--stages",
+        default="fig6_hex,fig6_disordered,a2_hex_large,a2_disordered_large,"
+        "path_hex,path_disordered,sobol_hex,sobol_disordered,fig5_hex,fig5_disordered",
+        help="stages to run or reuse (a2_hex_small, a2_disordered_small: the 91-cell A2 points at "
+        "--seeds, which the fig6 stages replace)",
+    )
     ap.add_argument("--recompute", action="store_true")
     args = ap.parse_args(argv)
 
@@ -591,16 +794,30 @@ def main(argv=None) -> int:
     for packing in ("hex", "disordered"):
         for size, rings in (("small", args.rings_small), ("large", args.rings_large)):
             configs[f"a2_{packing}_{size}"] = {"rings": rings, "n_seeds": args.seeds, "packing": packing}
-        configs[f"path_{packing}"] = {"sobol_N": args.sobol_N, "pair_seeds": args.pair_seeds,
-                                      "var_seeds": args.var_seeds, "d": 0.5, "rings": 5, "packing": packing}
+        configs[f"path_{packing}"] = {
+            "sobol_N": args.sobol_N,
+            "pair_seeds": args.pair_seeds,
+            "var_seeds": args.var_seeds,
+            "d": 0.5,
+            "rings": 5,
+            "packing": packing,
+        }
         folder = getattr(args, f"sobol_{packing}")
         configs[f"sobol_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder)}
         folder = getattr(args, f"sweep5_{packing}")
-        configs[f"fig5_{packing}"] = {"packing": packing, "folder": None if folder is None else str(folder),
-                                      "rings": args.fig5_rings, "seeds": args.fig5_seeds}
+        configs[f"fig5_{packing}"] = {
+            "packing": packing,
+            "folder": None if folder is None else str(folder),
+            "rings": args.fig5_rings,
+            "seeds": args.fig5_seeds,
+        }
         folder = getattr(args, f"sweep6_{packing}")
-        configs[f"fig6_{packing}"] = {"packing": packing, "folder": str(folder), "rings": args.rings_small,
-                                      "seeds": args.fig6_seeds}
+        configs[f"fig6_{packing}"] = {
+            "packing": packing,
+            "folder": str(folder),
+            "rings": args.rings_small,
+            "seeds": args.fig6_seeds,
+        }
 
     def save():
         write_record(args.out, doc, argv)
@@ -626,12 +843,27 @@ def main(argv=None) -> int:
             data = path_stage(**cfg)
         elif name.startswith("fig5") or name.startswith("fig6"):
             fig = name[3]
-            folder = _made(Path(cfg["folder"]), "sweep.json", ["sweep", "--figure", fig, "--rings", str(cfg["rings"]),
-                                                               "--seeds", str(cfg["seeds"]), "--packing", cfg["packing"]])
+            folder = _made(
+                Path(cfg["folder"]),
+                "sweep.json",
+                [
+                    "sweep",
+                    "--figure",
+                    fig,
+                    "--rings",
+                    str(cfg["rings"]),
+                    "--seeds",
+                    str(cfg["seeds"]),
+                    "--packing",
+                    cfg["packing"],
+                ],
+            )
             data = (fig5_stage if fig == "5" else fig6_stage)(folder, cfg["packing"])
         else:
-            data = sobol_stage(_made(Path(cfg["folder"]), "g.npz", ["sobol", "--N", "128", "--R", "4",
-                                                                   "--packing", cfg["packing"]]), cfg["packing"])
+            data = sobol_stage(
+                _made(Path(cfg["folder"]), "g.npz", ["sobol", "--N", "128", "--R", "4", "--packing", cfg["packing"]]),
+                cfg["packing"],
+            )
         spent = time.perf_counter() - t + (prev.get("seconds_total", 0.0) if prev and name.startswith("a2") else 0.0)
         doc["stages"][name] = {"config": cfg, "code_fingerprint": code, "data": data, "seconds_total": spent}
         save()
@@ -649,40 +881,61 @@ def main(argv=None) -> int:
     if rows:
         print_a2(rows)
         print("\n" + tables.render("fidelity_a2", {"a2": rows}))
-        print("\nmean below A2 by more than 2 se: " + (", ".join(
-            f"{r['packing']} {r['n_cells']} cells α={r['alpha']} d={r['d']}" for r in rows if r["margin_se"] < -2)
-            or "nowhere"))
+        print(
+            "\nmean below A2 by more than 2 se: "
+            + (
+                ", ".join(
+                    f"{r['packing']} {r['n_cells']} cells α={r['alpha']} d={r['d']}"
+                    for r in rows
+                    if r["margin_se"] < -2
+                )
+                or "nowhere"
+            )
+        )
         png = args.out.with_name("fidelity_a2.png")
         plot_a2(rows, png)
         print(f"figure: {png}")
     doc["packings"] = plot_packings(args.out.with_name("packings.png"))
     print("\n| packing | partners mean (min–max) | contacts mean | smallest gap / 2 r0 |\n| --- | --- | --- | --- |")
     for title, st in doc["packings"].items():
-        print(f"| {title} | {st['partners_mean']:.2f} ({st['partners_min']}–{st['partners_max']}) | "
-              f"{st['contacts_mean']:.2f} | {st['min_distance_over_2r0']:.4f} |")
+        print(
+            f"| {title} | {st['partners_mean']:.2f} ({st['partners_min']}–{st['partners_max']}) | "
+            f"{st['contacts_mean']:.2f} | {st['min_distance_over_2r0']:.4f} |"
+        )
     doc["path_noise"] = {}
     for packing in ("hex", "disordered"):
         if f"path_{packing}" in doc["stages"]:
             doc["path_noise"][packing] = path_analysis(doc["stages"][f"path_{packing}"]["data"])
             print(f"\n### {packing}")
             print_path(doc["path_noise"][packing], doc["stages"][f"path_{packing}"]["data"])
-    doc["sobol"] = {p: sobol_indices(doc["stages"][f"sobol_{p}"]["data"]) for p in ("hex", "disordered")
-                    if f"sobol_{p}" in doc["stages"]}
+    doc["sobol"] = {
+        p: sobol_indices(doc["stages"][f"sobol_{p}"]["data"])
+        for p in ("hex", "disordered")
+        if f"sobol_{p}" in doc["stages"]
+    }
     if doc["sobol"]:
         print_sobol(doc["sobol"])
-    doc["fig5"] = {p: fig5_trends(doc["stages"][f"fig5_{p}"]["data"]) for p in ("hex", "disordered")
-                   if f"fig5_{p}" in doc["stages"]}
+    doc["fig5"] = {
+        p: fig5_trends(doc["stages"][f"fig5_{p}"]["data"])
+        for p in ("hex", "disordered")
+        if f"fig5_{p}" in doc["stages"]
+    }
     if doc["fig5"]:
         print_fig5(doc["fig5"])
-    doc["fig6"] = {p: fig6_trends(doc["stages"][f"fig6_{p}"]["data"]) for p in ("hex", "disordered")
-                   if f"fig6_{p}" in doc["stages"]}
+    doc["fig6"] = {
+        p: fig6_trends(doc["stages"][f"fig6_{p}"]["data"])
+        for p in ("hex", "disordered")
+        if f"fig6_{p}" in doc["stages"]
+    }
     if doc["fig6"]:
         print("\n" + tables.render("fidelity_fig6", doc))
     doc["seconds_this_run"] = time.perf_counter() - t0
     doc["seconds_simulating"] = sum(s.get("seconds_total", 0.0) for s in doc["stages"].values())
     save()
-    print(f"\nwrote {args.out} ({doc['seconds_this_run']:.0f} s this run, "
-          f"{doc['seconds_simulating']:.0f} s of simulation in all stages)")
+    print(
+        f"\nwrote {args.out} ({doc['seconds_this_run']:.0f} s this run, "
+        f"{doc['seconds_simulating']:.0f} s of simulation in all stages)"
+    )
     return 0
 
 

@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, ROOT, add_out, write_record  # noqa: E402
 import fidelity  # noqa: E402
 import tables  # noqa: E402
+from common import RESULTS, ROOT, add_out, write_record  # noqa: E402
 
 PACKINGS_3D = ("fcc", "disordered3d")
 DS_3D = (0.3, 0.5, 0.7)
@@ -45,9 +45,25 @@ FOLDER_NAMES = {"fcc": "fcc", "disordered3d": "dis3d"}
 def a2_sweep(packing: str, shells: int, seeds: int, folder: Path, ds=DS_3D) -> dict:
     """The 3-D A2 points of one packing at the fractions ``ds``, simulated into ``folder`` where
     it holds none."""
-    command = ["sweep", "--figure", "6", "--packing", packing, "--shells", str(shells), "--seeds", str(seeds),
-               "--ds", ",".join(map(str, ds)), "--fig6-alphas", ",".join(map(str, fidelity.ALPHAS)),
-               "--fig6-delta", str(fidelity.DELTA), "--fig6-beta", str(fidelity.BETA)]
+    command = [
+        "sweep",
+        "--figure",
+        "6",
+        "--packing",
+        packing,
+        "--shells",
+        str(shells),
+        "--seeds",
+        str(seeds),
+        "--ds",
+        ",".join(map(str, ds)),
+        "--fig6-alphas",
+        ",".join(map(str, fidelity.ALPHAS)),
+        "--fig6-delta",
+        str(fidelity.DELTA),
+        "--fig6-beta",
+        str(fidelity.BETA),
+    ]
     return fidelity.fig6_stage(fidelity._made(folder, "sweep.json", command), packing)
 
 
@@ -57,7 +73,9 @@ def sobol_space(folder: Path, shells: int, N: int, R: int, train_Ns) -> dict:
     from jaxpd.inference import emulated_sobol as es
     from jaxpd.studies.design import TABLE1
 
-    fidelity._made(folder, "g.npz", ["sobol", "--N", str(N), "--R", str(R), "--packing", "fcc", "--shells", str(shells)])
+    fidelity._made(
+        folder, "g.npz", ["sobol", "--N", str(N), "--R", str(R), "--packing", "fcc", "--shells", str(shells)]
+    )
     stage = fidelity.sobol_stage(folder, "fcc")
     simulated = fidelity.sobol_indices(stage)
     g = fidelity._none_to_nan(stage["g"])  # NaN where a simulation failed, as the simulated indices see it
@@ -70,15 +88,27 @@ def sobol_space(folder: Path, shells: int, N: int, R: int, train_Ns) -> dict:
         t = time.perf_counter()
         rec = es.emulated_indices(g[:, :C], samples[:C], seeds)
         emulated[str(train_N)] = {
-            m: {name: {k: float(rec[m][k][name]) for k in ("S1", "ST")} | {
-                f"{k}_interval": [float(v) for v in rec[m][f"{k}_interval"][name]] for k in ("S1", "ST")}
-                for name in TABLE1.columns} for m in ("method1", "method2")}
+            m: {
+                name: {k: float(rec[m][k][name]) for k in ("S1", "ST")}
+                | {f"{k}_interval": [float(v) for v in rec[m][f"{k}_interval"][name]] for k in ("S1", "ST")}
+                for name in TABLE1.columns
+            }
+            for m in ("method1", "method2")
+        }
         emulated[str(train_N)]["simulations"] = int(C * g.shape[0])
         emulated[str(train_N)]["unexplained_share"] = rec["unexplained_share"]
         emulated[str(train_N)]["seconds"] = time.perf_counter() - t
-    return {"n_cells": stage["n_cells"], "N": stage["N"], "R": stage["R"], "d": stage["d"], "folder": str(folder),
-            "simulation_seconds": stage["simulation_seconds"],
-            "n_failed": int(np.sum(np.asarray(stage["status"]) != 0)), "simulated": simulated, "emulated": emulated}
+    return {
+        "n_cells": stage["n_cells"],
+        "N": stage["N"],
+        "R": stage["R"],
+        "d": stage["d"],
+        "folder": str(folder),
+        "simulation_seconds": stage["simulation_seconds"],
+        "n_failed": int(np.sum(np.asarray(stage["status"]) != 0)),
+        "simulated": simulated,
+        "emulated": emulated,
+    }
 
 
 def sobol_plane(path: Path) -> dict | None:
@@ -90,24 +120,42 @@ def sobol_plane(path: Path) -> dict | None:
     if stage is None:
         return None
     data = stage["data"]
-    return {"n_cells": data["n_cells"], "N": data["N"], "R": data["R"], "d": data["d"],
-            "indices": doc.get("sobol", {}).get("hex") or fidelity.sobol_indices(data)}
+    return {
+        "n_cells": data["n_cells"],
+        "N": data["N"],
+        "R": data["R"],
+        "d": data["d"],
+        "indices": doc.get("sobol", {}).get("hex") or fidelity.sobol_indices(data),
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_out(ap, "fidelity3d.json")
     ap.add_argument("--seeds", type=int, default=64, help="seeds per A2 point (default 64)")
-    ap.add_argument("--a2", nargs="+", default=["fcc:3", "fcc:2", "disordered3d:2"], metavar="PACKING:SHELLS",
-                    help="the A2 scenes, a 3-D packing and its shells each (default fcc:3 fcc:2 disordered3d:2: "
-                         "177 and 55 cells)")
+    ap.add_argument(
+        "--a2",
+        nargs="+",
+        default=["fcc:3", "fcc:2", "disordered3d:2"],
+        metavar="PACKING:SHELLS",
+        help="the A2 scenes, a 3-D packing and its shells each (default fcc:3 fcc:2 disordered3d:2: 177 and 55 cells)",
+    )
     ap.add_argument("--sobol-shells", type=int, default=3, help="FCC shells of the Sobol study (default 3: 177 cells)")
     ap.add_argument("--sobol-N", type=int, default=32, help="Saltelli base points of the simulated study (default 32)")
     ap.add_argument("--sobol-R", type=int, default=4, help="seeds of the Sobol study (default 4)")
-    ap.add_argument("--train-N", type=int, nargs="+", default=[16],
-                    help="base points that train the emulators (prefixes of the simulated study; default 16)")
-    ap.add_argument("--plane", type=Path, default=RESULTS / "fidelity.json",
-                    help="the plane's fidelity record, for its Table B.1 study")
+    ap.add_argument(
+        "--train-N",
+        type=int,
+        nargs="+",
+        default=[16],
+        help="base points that train the emulators (prefixes of the simulated study; default 16)",
+    )
+    ap.add_argument(
+        "--plane",
+        type=Path,
+        default=RESULTS / "fidelity.json",
+        help="the plane's fidelity record, for its Table B.1 study",
+    )
     ap.add_argument("--work", type=Path, default=ROOT / "out", help="where the sweeps and the study are run")
     args = ap.parse_args(argv)
     for name in ("seeds", "sobol_shells", "sobol_R"):
@@ -117,15 +165,19 @@ def main(argv=None) -> int:
     for text in args.a2:
         packing, _, shells = text.partition(":")
         if packing not in PACKINGS_3D or not shells.isdigit() or int(shells) < 1:
-            ap.error(f"--a2 takes PACKING:SHELLS with PACKING one of {', '.join(PACKINGS_3D)} and SHELLS a positive "
-                     f"integer, got {text!r}")
+            ap.error(
+                f"--a2 takes PACKING:SHELLS with PACKING one of {', '.join(PACKINGS_3D)} and SHELLS a positive "
+                f"integer, got {text!r}"
+            )
         scenes.append((packing, int(shells)))
     if any(n > args.sobol_N for n in args.train_N):
         ap.error(f"--train-N must not exceed --sobol-N ({args.sobol_N}), got {args.train_N}")
 
     t0 = time.perf_counter()
-    doc = {"benchmark": "fidelity3d", "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
-                                                if k != "out"}}
+    doc = {
+        "benchmark": "fidelity3d",
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "out"},
+    }
     stages, rows = {}, []
     for packing, shells in scenes:
         folder = args.work / f"sweep6_{FOLDER_NAMES[packing]}_s{shells}_{args.seeds}"
@@ -135,17 +187,25 @@ def main(argv=None) -> int:
     doc["a2_stages"] = stages
     doc["a2"] = rows
     print("\n" + tables.render("fidelity3d_a2", doc))
-    print("\nmean below A2 by more than 2 se: " + (", ".join(
-        f"{r['packing']} {r['n_cells']} cells α={r['alpha']} d={r['d']}" for r in rows if r["margin_se"] < -2)
-        or "nowhere"))
+    print(
+        "\nmean below A2 by more than 2 se: "
+        + (
+            ", ".join(
+                f"{r['packing']} {r['n_cells']} cells α={r['alpha']} d={r['d']}" for r in rows if r["margin_se"] < -2
+            )
+            or "nowhere"
+        )
+    )
     png = args.out.with_name("fidelity3d_a2.png")
     fidelity.plot_a2(rows, png)
     print(f"figure: {png}")
 
     folder = args.work / f"sobol3d_fcc_s{args.sobol_shells}_n{args.sobol_N}_r{args.sobol_R}"
     print(f"\nTable B.1 in 3-D: {folder}", flush=True)
-    doc["sobol"] = {"space": sobol_space(folder, args.sobol_shells, args.sobol_N, args.sobol_R, args.train_N),
-                    "plane": sobol_plane(args.plane)}
+    doc["sobol"] = {
+        "space": sobol_space(folder, args.sobol_shells, args.sobol_N, args.sobol_R, args.train_N),
+        "plane": sobol_plane(args.plane),
+    }
     print("\n" + tables.render("fidelity3d_sobol", doc))
     doc["seconds_this_run"] = time.perf_counter() - t0
     write_record(args.out, doc, argv)

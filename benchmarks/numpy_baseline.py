@@ -52,9 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = [
-    "simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "C_MAX",
-]
+__all__ = ["simulate_numpy", "Material", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "C_MAX"]
 
 C_MAX = 1.999  # the adaptive damping coefficient stays strictly below 2 (jaxpd.solve.adr.C_MAX)
 
@@ -214,8 +212,15 @@ def make_bonds(size, H, material):
     where = np.full((n, n), -1)
     where[j, k] = np.arange(len(j))
     xi = (size[j] + size[k]) * material.r0
-    return Bonds(j=j, k=k, rev=where[k, j], own=H[j, k].astype(np.float64), xi=xi,
-                 dv_k=cell_volume(size, material.volume0)[k], n_cells=n)
+    return Bonds(
+        j=j,
+        k=k,
+        rev=where[k, j],
+        own=H[j, k].astype(np.float64),
+        xi=xi,
+        dv_k=cell_volume(size, material.volume0)[k],
+        n_cells=n,
+    )
 
 
 def _row_sum(bonds, values):
@@ -290,8 +295,9 @@ def stiffness_bound(y, forces, bonds, material):
     dual_w = w_own[bonds.rev] * dv_k  # the bond the partner owns, seen from j
     c = n * (n + 2) * mu * inv_m
     coupled = abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * _row_sum(bonds, own_w * xi * l1)
-    elastic = 2.0 * (own_w * (c[bonds.j] * l1 + coupled[bonds.j] * xi)
-                     + dual_w * (c[bonds.k] * l1 + coupled[bonds.k] * xi))
+    elastic = 2.0 * (
+        own_w * (c[bonds.j] * l1 + coupled[bonds.j] * xi) + dual_w * (c[bonds.k] * l1 + coupled[bonds.k] * xi)
+    )
     t = np.abs(forces.t_own)
     turning = 2.0 * (own_w * t + dual_w * t[bonds.rev]) / np.where(r > 0, r, 1.0) * (r > 0)
     cross = np.abs(u1 * u2)
@@ -503,9 +509,19 @@ def simulate_numpy(params: Params, noise: Noise, settings: Settings = Settings()
     F, J, g, deform_status = population_growth(y_ref, run.y, run.alive)
     status = deform_status if run.ok else run.status
     return dict(
-        g=g if status == "converged" else np.nan, F=F, J=J, positions=run.y, reference_positions=y_ref,
-        alive=run.alive, size=run.size, initial_size=1.0 + g0, load_steps=run.load_steps,
-        relaxations=run.relaxations, dr_iterations=run.dr_iterations, residual=run.residual, status=status,
+        g=g if status == "converged" else np.nan,
+        F=F,
+        J=J,
+        positions=run.y,
+        reference_positions=y_ref,
+        alive=run.alive,
+        size=run.size,
+        initial_size=1.0 + g0,
+        load_steps=run.load_steps,
+        relaxations=run.relaxations,
+        dr_iterations=run.dr_iterations,
+        residual=run.residual,
+        status=status,
     )
 
 

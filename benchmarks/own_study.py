@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from common import ROOT, add_out, write_record
 
 
@@ -85,37 +84,61 @@ def main(argv=None):
                 ok = [_overlap(sim[m], emu[m], key, n) for m in ("method1", "method2")]
                 agree[f"{key}.{n}"] = ok
                 rows.append(f"| {letter}_{SYMBOLS.get(n, n)} | " + " | ".join(cells) + " |")
-        head = (f"| {o} | simulated M1 | emulated M1 | simulated M2 | emulated M2 |\n"
-                "| --- | --- | --- | --- | --- |")
+        head = f"| {o} | simulated M1 | emulated M1 | simulated M2 | emulated M2 |\n| --- | --- | --- | --- | --- |"
         tables.append(head + "\n" + "\n".join(rows))
-        outputs[o] = {"simulated": {m: sim[m] for m in ("method1", "method2")},
-                      "emulated": {m: {k: emu[m][k] for k in ("S1", "S1_conf", "ST", "ST_conf")}
-                                   for m in ("method1", "method2")},
-                      "emulated_method1_smooth_ST": emu["method1_smooth"]["ST"],
-                      "seed_remainder_share": emu["seed_remainder"]["share"],
-                      "validation": {"per_seed_rmse": emu["validation"]["per_seed_rmse"],
-                                     "seed_mean_rmse": emu["validation"]["seed_mean"]["rmse"]},
-                      "dgsm_bound_ST": emu["dgsm"]["method1"]["bound_ST"],
-                      "intervals_overlap": agree,
-                      "overlap_count": [int(sum(bool(v[i]) for v in agree.values())) for i in (0, 1)],
-                      "indices": 2 * design.D}
-        panels[o] = {label: m for label, m in ((f"simulated M2 (N={args.N})", sim["method2"]),
-                                               (f"emulated M2 (N={args.train_N})", emu["method2"]),
-                                               (f"simulated M1 (N={args.N})", sim["method1"]),
-                                               (f"emulated M1 (N={args.train_N})", emu["method1"])) if "ST" in m}
+        outputs[o] = {
+            "simulated": {m: sim[m] for m in ("method1", "method2")},
+            "emulated": {m: {k: emu[m][k] for k in ("S1", "S1_conf", "ST", "ST_conf")} for m in ("method1", "method2")},
+            "emulated_method1_smooth_ST": emu["method1_smooth"]["ST"],
+            "seed_remainder_share": emu["seed_remainder"]["share"],
+            "validation": {
+                "per_seed_rmse": emu["validation"]["per_seed_rmse"],
+                "seed_mean_rmse": emu["validation"]["seed_mean"]["rmse"],
+            },
+            "dgsm_bound_ST": emu["dgsm"]["method1"]["bound_ST"],
+            "intervals_overlap": agree,
+            "overlap_count": [int(sum(bool(v[i]) for v in agree.values())) for i in (0, 1)],
+            "indices": 2 * design.D,
+        }
+        panels[o] = {
+            label: m
+            for label, m in (
+                (f"simulated M2 (N={args.N})", sim["method2"]),
+                (f"emulated M2 (N={args.train_N})", emu["method2"]),
+                (f"simulated M1 (N={args.N})", sim["method1"]),
+                (f"emulated M1 (N={args.train_N})", emu["method1"]),
+            )
+            if "ST" in m
+        }
     figure = Path(args.out).with_name("own_study.png")
-    plot_indices(panels, figure, SYMBOLS, f"{', '.join(SYMBOLS.get(n, n) for n in design.names)}: "
-                                          f"{settings.rings} rings, R = {args.R}")
-    record = {"design": design.record(), "design_file": str(args.design.relative_to(ROOT)) if args.design.is_relative_to(ROOT)
-              else str(args.design), "N": args.N, "train_N": args.train_N, "N_eval": args.N_eval, "R": args.R,
-              "rings": args.rings, "simulations": int(study.g.size), "training_simulations": int(train_C * args.R),
-              "n_failed": study.record["n_failed"], "simulated_seconds": simulated_seconds, "outputs": outputs}
+    plot_indices(
+        panels,
+        figure,
+        SYMBOLS,
+        f"{', '.join(SYMBOLS.get(n, n) for n in design.names)}: {settings.rings} rings, R = {args.R}",
+    )
+    record = {
+        "design": design.record(),
+        "design_file": str(args.design.relative_to(ROOT)) if args.design.is_relative_to(ROOT) else str(args.design),
+        "N": args.N,
+        "train_N": args.train_N,
+        "N_eval": args.N_eval,
+        "R": args.R,
+        "rings": args.rings,
+        "simulations": int(study.g.size),
+        "training_simulations": int(train_C * args.R),
+        "n_failed": study.record["n_failed"],
+        "simulated_seconds": simulated_seconds,
+        "outputs": outputs,
+    }
     write_record(args.out, record)
     print("\n\n".join(tables))
     for o, r in outputs.items():
         if "overlap_count" in r:
-            print(f"{o}: emulated and simulated intervals overlap for {r['overlap_count'][0]} of {r['indices']} "
-                  f"Method 1 and {r['overlap_count'][1]} of {r['indices']} Method 2 indices")
+            print(
+                f"{o}: emulated and simulated intervals overlap for {r['overlap_count'][0]} of {r['indices']} "
+                f"Method 1 and {r['overlap_count'][1]} of {r['indices']} Method 2 indices"
+            )
 
 
 if __name__ == "__main__":

@@ -30,18 +30,17 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, write_record  # noqa: E402  (puts the checkout first on sys.path)
-
 import jax  # noqa: E402
+from common import ROOT, write_record  # noqa: E402  (puts the checkout first on sys.path)
 
 jax.config.update("jax_enable_x64", True)
 
 from matplotlib.figure import Figure  # noqa: E402
 
 from jaxpd import ParameterError, Settings, Status  # noqa: E402
-from jaxpd.io import save_figure  # noqa: E402
 from jaxpd.inference.observations import joint_design  # noqa: E402
 from jaxpd.inference.posterior import NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
+from jaxpd.io import save_figure  # noqa: E402
 from jaxpd.studies.seeds import SeedMeans  # noqa: E402
 from jaxpd.studies.sweeps import cached_study  # noqa: E402
 
@@ -64,8 +63,17 @@ def simulate_each(samples, first_seed, k, settings, cache, tag, lanes):
     observations share a seed (independent coverage events)."""
     out = []
     for c in range(len(samples)):
-        out.append(simulate(samples[c:c + 1], first_seed + k * c + np.arange(k), settings, cache, f"{tag}-{c}", lanes,
-                            progress=False)[:, 0])
+        out.append(
+            simulate(
+                samples[c : c + 1],
+                first_seed + k * c + np.arange(k),
+                settings,
+                cache,
+                f"{tag}-{c}",
+                lanes,
+                progress=False,
+            )[:, 0]
+        )
         print(f"\r{tag}: {c + 1}/{len(samples)} observations", end="", flush=True)
     print()
     return np.stack(out, axis=1)
@@ -79,7 +87,12 @@ def _rate(hits):
     hits = np.asarray(hits, bool)
     n = len(hits)
     p = hits.mean() if n else float("nan")
-    return {"covered": int(hits.sum()), "n": n, "rate": float(p), "binomial_se": float(np.sqrt(p * (1 - p) / max(n, 1)))}
+    return {
+        "covered": int(hits.sum()),
+        "n": n,
+        "rate": float(p),
+        "binomial_se": float(np.sqrt(p * (1 - p) / max(n, 1))),
+    }
 
 
 def _posterior_or_refusal(fn):
@@ -95,12 +108,21 @@ def alpha_study(args, settings, cache):
     samples = np.stack([np.full(15, DELTA), grid, np.full(15, BETA)], axis=1)
     model = alpha_model(SeedMeans.of(grid, DS, simulate(samples, seeds, settings, cache, "alpha-grid", args.lanes)))
     truth = np.random.default_rng(2026).uniform(0.3, 1.0, args.n_obs)
-    obs = simulate_each(np.stack([np.full(args.n_obs, DELTA), truth, np.full(args.n_obs, BETA)], axis=1), OBS_SEED_1D,
-                        K, settings, cache, "alpha-obs", args.lanes)  # (K, n_obs, 3)
+    obs = simulate_each(
+        np.stack([np.full(args.n_obs, DELTA), truth, np.full(args.n_obs, BETA)], axis=1),
+        OBS_SEED_1D,
+        K,
+        settings,
+        cache,
+        "alpha-obs",
+        args.lanes,
+    )  # (K, n_obs, 3)
     variants = {
         "single g at d=0.5, one tissue": [(j, obs[0, j, 1:2], [0.5], 1) for j in range(args.n_obs)],
         "curve g(d), one tissue": [(j, obs[0, j], list(DS), 1) for j in range(args.n_obs)],
-        f"curve g(d), mean of {K} tissues": [(j, np.nanmean(obs[:, j], axis=0), list(DS), K) for j in range(args.n_obs)],
+        f"curve g(d), mean of {K} tissues": [
+            (j, np.nanmean(obs[:, j], axis=0), list(DS), K) for j in range(args.n_obs)
+        ],
     }
     rows, per_obs = {}, {}
     for name, items in variants.items():
@@ -117,25 +139,38 @@ def alpha_study(args, settings, cache):
             hits.append(_cover(truth[j], ci))
             widths.append(ci[1] - ci[0])
             rec.append({"alpha_true": truth[j], "observed": y, "alpha_median": post.median["alpha"], "alpha_ci90": ci})
-        rows[name] = {**_rate(hits), "median_ci90_width": float(np.median(widths)) if widths else None,
-                      "refused": len(refused), "refusals": refused[:5]}
+        rows[name] = {
+            **_rate(hits),
+            "median_ci90_width": float(np.median(widths)) if widths else None,
+            "refused": len(refused),
+            "refusals": refused[:5],
+        }
         per_obs[name] = rec
-    fit = {"mean_holdout_rmse": model.mean.holdout_rmse, "spread_holdout_rmse": model.spread.holdout_rmse,
-           "corr_across_d": model.corr, "seed_sd_range": [float(np.nanmin(model.means.per_seed.std(0))),
-                                                          float(np.nanmax(model.means.per_seed.std(0)))]}
+    fit = {
+        "mean_holdout_rmse": model.mean.holdout_rmse,
+        "spread_holdout_rmse": model.spread.holdout_rmse,
+        "corr_across_d": model.corr,
+        "seed_sd_range": [float(np.nanmin(model.means.per_seed.std(0))), float(np.nanmax(model.means.per_seed.std(0)))],
+    }
     return {"rows": rows, "observations": per_obs, "model": fit, "alpha_true": truth}
 
 
 def joint_study(args, settings, cache):
     samples = joint_design(args.design)
-    model = joint_model(samples, np.asarray(DS), simulate(samples, np.arange(args.design_seeds), settings, cache,
-                                                          "joint-design", args.lanes), kind=args.joint_kind)
+    model = joint_model(
+        samples,
+        np.asarray(DS),
+        simulate(samples, np.arange(args.design_seeds), settings, cache, "joint-design", args.lanes),
+        kind=args.joint_kind,
+    )
     rng = np.random.default_rng(2027)
     lo, hi = model.lo[:3], model.hi[:3]
     truth = lo + rng.uniform(size=(args.joint_n_obs, 3)) * (hi - lo)
     obs = simulate_each(truth, OBS_SEED_JOINT, K, settings, cache, "joint-obs", args.lanes)  # (K, n, 3)
-    variants = {"curve g(d), one tissue": [(j, obs[0, j], 1) for j in range(args.joint_n_obs)],
-                f"curve g(d), mean of {K} tissues": [(j, np.nanmean(obs[:, j], axis=0), K) for j in range(args.joint_n_obs)]}
+    variants = {
+        "curve g(d), one tissue": [(j, obs[0, j], 1) for j in range(args.joint_n_obs)],
+        f"curve g(d), mean of {K} tissues": [(j, np.nanmean(obs[:, j], axis=0), K) for j in range(args.joint_n_obs)],
+    }
     rows, per_obs = {}, {}
     for name, items in variants.items():
         hits = {n: [] for n in NAMES}
@@ -145,7 +180,9 @@ def joint_study(args, settings, cache):
             if not np.all(np.isfinite(y)):
                 refused.append("observation did not converge")
                 continue
-            post, why = _posterior_or_refusal(lambda: joint_posterior(model, y, DS, observed_n=n, key=jax.random.PRNGKey(j)))
+            post, why = _posterior_or_refusal(
+                lambda: joint_posterior(model, y, DS, observed_n=n, key=jax.random.PRNGKey(j))
+            )
             if post is None:
                 refused.append(why)
                 continue
@@ -153,12 +190,24 @@ def joint_study(args, settings, cache):
                 hits[p].append(_cover(truth[j, i], post.ci90[p]))
                 ratios[p].append(post.sd[p] / post.prior_sd[p])
             r_hat.append(max(post.diagnostics["r_hat"].values()))
-            rec.append({"true": dict(zip(NAMES, truth[j])), "observed": y, "median": post.median, "ci90": post.ci90,
-                        "sd_over_prior_sd": {p: post.sd[p] / post.prior_sd[p] for p in NAMES},
-                        "acceptance": post.diagnostics["acceptance"], "r_hat": post.diagnostics["r_hat"]})
-        rows[name] = {"coverage": {p: _rate(hits[p]) for p in NAMES},
-                      "sd_over_prior_sd_median": {p: float(np.median(ratios[p])) if ratios[p] else None for p in NAMES},
-                      "refused": len(refused), "refusals": refused[:5], "max_r_hat": float(max(r_hat, default=np.nan))}
+            rec.append(
+                {
+                    "true": dict(zip(NAMES, truth[j])),
+                    "observed": y,
+                    "median": post.median,
+                    "ci90": post.ci90,
+                    "sd_over_prior_sd": {p: post.sd[p] / post.prior_sd[p] for p in NAMES},
+                    "acceptance": post.diagnostics["acceptance"],
+                    "r_hat": post.diagnostics["r_hat"],
+                }
+            )
+        rows[name] = {
+            "coverage": {p: _rate(hits[p]) for p in NAMES},
+            "sd_over_prior_sd_median": {p: float(np.median(ratios[p])) if ratios[p] else None for p in NAMES},
+            "refused": len(refused),
+            "refusals": refused[:5],
+            "max_r_hat": float(max(r_hat, default=np.nan)),
+        }
         per_obs[name] = rec
     return {"rows": rows, "observations": per_obs, "emulator": model.fit_error}
 
@@ -174,8 +223,16 @@ def plot(result, path):
     inside = (ci[:, 0] <= t) & (t <= ci[:, 1])
     for ok, colour, label in ((True, "#4C9BE8", "covers"), (False, "#E8704C", "misses")):
         k = inside == ok
-        ax.errorbar(t[k], m[k], yerr=[m[k] - ci[k, 0], ci[k, 1] - m[k]], fmt="o", ms=3, color=colour, lw=0.8,
-                    label=f"{label} ({k.sum()})")
+        ax.errorbar(
+            t[k],
+            m[k],
+            yerr=[m[k] - ci[k, 0], ci[k, 1] - m[k]],
+            fmt="o",
+            ms=3,
+            color=colour,
+            lw=0.8,
+            label=f"{label} ({k.sum()})",
+        )
     ax.plot([0.3, 1], [0.3, 1], "k--", lw=0.8)
     ax.set_xlabel("true α")
     ax.set_ylabel("posterior median and 90% interval")
@@ -213,11 +270,24 @@ def main(argv=None):
     args = ap.parse_args(argv)
     settings = Settings(rings=args.rings)
     t0 = time.perf_counter()
-    result = {"settings": {"rings": args.rings, "tol": settings.tol, "g_inc": settings.g_inc, "ds": DS,
-                           "delta": DELTA, "beta": BETA, "joint_kind": args.joint_kind, "design": args.design},
-              "seeds": {"alpha_model": [0, args.seeds - 1], "joint_model": [0, args.design_seeds - 1],
-                        "observation_j": f"{K} seeds of its own: {OBS_SEED_1D} + {K} j … (alpha), {OBS_SEED_JOINT} + {K} j … (joint)"},
-              "alpha": alpha_study(args, settings, args.cache)}
+    result = {
+        "settings": {
+            "rings": args.rings,
+            "tol": settings.tol,
+            "g_inc": settings.g_inc,
+            "ds": DS,
+            "delta": DELTA,
+            "beta": BETA,
+            "joint_kind": args.joint_kind,
+            "design": args.design,
+        },
+        "seeds": {
+            "alpha_model": [0, args.seeds - 1],
+            "joint_model": [0, args.design_seeds - 1],
+            "observation_j": f"{K} seeds of its own: {OBS_SEED_1D} + {K} j … (alpha), {OBS_SEED_JOINT} + {K} j … (joint)",
+        },
+        "alpha": alpha_study(args, settings, args.cache),
+    }
     if not args.no_joint:
         result["joint"] = joint_study(args, settings, args.cache)
     primary = result["alpha"]["rows"]["curve g(d), one tissue"]
@@ -229,16 +299,22 @@ def main(argv=None):
     print("| α alone | covered / n | rate ± se | median 90% width | refused |\n| --- | --- | --- | --- | --- |")
     for name, r in result["alpha"]["rows"].items():
         width = "–" if r["median_ci90_width"] is None else f"{r['median_ci90_width']:.3f}"
-        print(f"| {name} | {r['covered']}/{r['n']} | {r['rate']:.3f} ± {r['binomial_se']:.3f} | {width} | {r['refused']} |")
+        print(
+            f"| {name} | {r['covered']}/{r['n']} | {r['rate']:.3f} ± {r['binomial_se']:.3f} | {width} | {r['refused']} |"
+        )
     if "joint" in result:
         print("\n| joint | δ: cover, sd/prior | α: cover, sd/prior | β: cover, sd/prior | refused | max R̂ |")
         print("| --- | --- | --- | --- | --- | --- |")
         for name, r in result["joint"]["rows"].items():
-            cells = [f"{r['coverage'][p]['covered']}/{r['coverage'][p]['n']}, {r['sd_over_prior_sd_median'][p]:.2f}"
-                     for p in NAMES]
+            cells = [
+                f"{r['coverage'][p]['covered']}/{r['coverage'][p]['n']}, {r['sd_over_prior_sd_median'][p]:.2f}"
+                for p in NAMES
+            ]
             print(f"| {name} | " + " | ".join(cells) + f" | {r['refused']} | {r['max_r_hat']:.3f} |")
-    print(f"\npassed: {result['passed']} (α 90% intervals cover in 80–97%); wrote {args.out} and {png}; "
-          f"{result['seconds']:.0f} s")
+    print(
+        f"\npassed: {result['passed']} (α 90% intervals cover in 80–97%); wrote {args.out} and {png}; "
+        f"{result['seconds']:.0f} s"
+    )
     return 0 if result["passed"] else 1
 
 

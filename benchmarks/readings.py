@@ -64,9 +64,13 @@ def simulate(name: str, out: Path, recompute: bool = False) -> dict:
     settings = dataclasses.replace(Settings(), **fields)
     t0 = time.perf_counter()
     study = sobol_study.run(N, R, 0.5, settings, out / name, progress=True)
-    return {"g": np.asarray(study.g), "status": np.asarray(study.status), "N": N,
-            "n_cells": int(study.record.get("n_cells", 0)),
-            "seconds": time.perf_counter() - t0}
+    return {
+        "g": np.asarray(study.g),
+        "status": np.asarray(study.status),
+        "N": N,
+        "n_cells": int(study.record.get("n_cells", 0)),
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def _blocks(g, D=4):
@@ -111,17 +115,35 @@ def summarise(name: str, what: str, g, status, N: int, base_g, seconds=None, ST=
     base_ST = np.array([sobol.analyze_method2(base)["ST_seeds"][n] for n in NAMES]).T
     delta = ST[:, 0] - base_ST[:, 0]
     pick = lambda rec: {k: {n: float(rec[k][n]) for n in NAMES} for k in ("S1", "ST", "S1_conf", "ST_conf")}  # noqa: E731
-    return {"reading": name, "what": what, "N": N, "R": int(len(g)), "simulations": int(g.size),
-            "T_delta": float(np.mean(ST[:, 0])), "T_delta_half_width": _t_half(ST[:, 0]),
-            "T_delta_seeds": ST[:, 0].tolist(), "T": {n: float(ST[:, i].mean()) for i, n in enumerate(NAMES)}, "change": float(delta.mean()), "change_half_width": _t_half(delta),
-            "method2": pick(m2), "method1": pick(m1), "mean_g": float(np.nanmean(g)),
-            **failure_record(status), "seconds": seconds}
+    return {
+        "reading": name,
+        "what": what,
+        "N": N,
+        "R": int(len(g)),
+        "simulations": int(g.size),
+        "T_delta": float(np.mean(ST[:, 0])),
+        "T_delta_half_width": _t_half(ST[:, 0]),
+        "T_delta_seeds": ST[:, 0].tolist(),
+        "T": {n: float(ST[:, i].mean()) for i, n in enumerate(NAMES)},
+        "change": float(delta.mean()),
+        "change_half_width": _t_half(delta),
+        "method2": pick(m2),
+        "method1": pick(m1),
+        "mean_g": float(np.nanmean(g)),
+        **failure_record(status),
+        "seconds": seconds,
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", action="append", choices=list(READINGS), metavar="NAME",
-                    help=f"simulate only these readings (repeatable; jaxpd's is always run): {', '.join(READINGS)}")
+    ap.add_argument(
+        "--only",
+        action="append",
+        choices=list(READINGS),
+        metavar="NAME",
+        help=f"simulate only these readings (repeatable; jaxpd's is always run): {', '.join(READINGS)}",
+    )
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "readings", help="the studies' folder")
     ap.add_argument("--recompute", action="store_true", help="simulate again the readings whose studies are finished")
     add_out(ap, "readings.json")

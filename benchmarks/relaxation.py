@@ -24,11 +24,11 @@ import dataclasses
 import time
 
 import numpy as np
-
+import tables
 from common import add_out, write_record
+
 from jaxpd import Settings
 from jaxpd.inference.surrogate import seed_means
-import tables
 
 DELTA, BETA, D = 1.08, 0.5, 0.5
 
@@ -65,8 +65,14 @@ def main(argv=None) -> int:
         base = Settings(rings=args.rings, removal_window=w, horizon_edge=eps)
         sc = seed_means(scan, [D], scan_seeds, DELTA, BETA, base)
         rough = [roughness(sc.per_seed[r, :, 0]) for r in range(len(scan_seeds))]
-        dv = seed_means(slope_alphas, [D], slope_seeds, DELTA, BETA,
-                        Settings(rings=args.rings, removal_window=w, horizon_edge=eps, derivatives=True))
+        dv = seed_means(
+            slope_alphas,
+            [D],
+            slope_seeds,
+            DELTA,
+            BETA,
+            Settings(rings=args.rings, removal_window=w, horizon_edge=eps, derivatives=True),
+        )
         per_seed = dv.per_seed[:, :, 0]
         ok = np.all(np.isfinite(per_seed), axis=1)
         slopes = np.array([np.polyfit(slope_alphas, per_seed[r], 1)[0] for r in np.flatnonzero(ok)])
@@ -76,27 +82,46 @@ def main(argv=None) -> int:
         shift = per_seed[:, mid] - paper_mid if paper_mid is not None else np.full(len(slope_seeds), np.nan)
         fine = np.isfinite(shift)
         row = {
-            "removal_window": w, "horizon_edge": eps,
-            "tv_over_net": [r[0] for r in rough], "max_jump": [r[1] for r in rough], "net_change": [r[2] for r in rough],
+            "removal_window": w,
+            "horizon_edge": eps,
+            "tv_over_net": [r[0] for r in rough],
+            "max_jump": [r[1] for r in rough],
+            "net_change": [r[2] for r in rough],
             "jump_criterion_met": bool(all(r[1] <= 0.1 * r[2] for r in rough)),
             "ad_mean_dg_dalpha": dv.dg_dalpha[:, 0].tolist(),
-            "slope_of_mean": float(slopes.mean()), "slope_se": float(slopes.std(ddof=1) / np.sqrt(len(slopes))),
+            "slope_of_mean": float(slopes.mean()),
+            "slope_se": float(slopes.std(ddof=1) / np.sqrt(len(slopes))),
             "mean_g": dv.g[:, 0].tolist(),
             "shift_vs_paper": float(shift[fine].mean()) if fine.any() else None,
             "shift_se": float(shift[fine].std(ddof=1) / np.sqrt(fine.sum())) if fine.sum() > 1 else None,
-            "n_failed": int(sc.n_failed + dv.n_failed), "seconds": time.perf_counter() - t,
+            "n_failed": int(sc.n_failed + dv.n_failed),
+            "seconds": time.perf_counter() - t,
         }
         ad = row["ad_mean_dg_dalpha"][mid]
-        row["derivative_criterion_met"] = bool(abs(ad - row["slope_of_mean"]) <= max(0.2 * abs(row["slope_of_mean"]),
-                                                                                      2 * row["slope_se"]))
+        row["derivative_criterion_met"] = bool(
+            abs(ad - row["slope_of_mean"]) <= max(0.2 * abs(row["slope_of_mean"]), 2 * row["slope_se"])
+        )
         rows.append(row)
-        print(f"w = {w:g}, ε = {eps:g}: TV/net median {np.median(row['tv_over_net']):.1f}, max jump "
-              f"{max(row['max_jump']):.4f} (net {np.median(row['net_change']):.4f}); AD mean dg/dα {ad:.3g} vs slope "
-              f"{row['slope_of_mean']:.3f} ± {row['slope_se']:.3f}; shift {row['shift_vs_paper']} "
-              f"({row['seconds']:.0f} s)", flush=True)
-    record = {"benchmark": "relaxation", "settings": dataclasses.asdict(Settings(rings=args.rings)), "rings": args.rings,
-              "delta": DELTA, "beta": BETA, "d": D, "scan_alpha": scan.tolist(), "scan_seeds": scan_seeds.tolist(),
-              "slope_alphas": slope_alphas.tolist(), "slope_seeds": slope_seeds.tolist(), "rows": rows}
+        print(
+            f"w = {w:g}, ε = {eps:g}: TV/net median {np.median(row['tv_over_net']):.1f}, max jump "
+            f"{max(row['max_jump']):.4f} (net {np.median(row['net_change']):.4f}); AD mean dg/dα {ad:.3g} vs slope "
+            f"{row['slope_of_mean']:.3f} ± {row['slope_se']:.3f}; shift {row['shift_vs_paper']} "
+            f"({row['seconds']:.0f} s)",
+            flush=True,
+        )
+    record = {
+        "benchmark": "relaxation",
+        "settings": dataclasses.asdict(Settings(rings=args.rings)),
+        "rings": args.rings,
+        "delta": DELTA,
+        "beta": BETA,
+        "d": D,
+        "scan_alpha": scan.tolist(),
+        "scan_seeds": scan_seeds.tolist(),
+        "slope_alphas": slope_alphas.tolist(),
+        "slope_seeds": slope_seeds.tolist(),
+        "rows": rows,
+    }
     write_record(args.out, record, argv)
     print(tables.render_file("relaxation", path=args.out))
     return 0

@@ -40,33 +40,48 @@ class Benchmark(NamedTuple):
 R = "benchmarks/results"
 BENCHMARKS = {
     "core_numbers": Benchmark("core_numbers.py", ("--out", f"{R}/core_numbers.json"), ("core_numbers.json",), 1),
-    "batch_throughput": Benchmark("batch_throughput.py", ("--queue-jobs", "48", "--out", f"{R}/batch_throughput.json"),
-                                  ("batch_throughput.json",), 6),
-    "speed_vs_error": Benchmark("speed_vs_error.py", ("--out", R),
-                                ("speed_vs_error.json", "speed_vs_error.png", "g_inc_sensitivity.json"), 7),
+    "batch_throughput": Benchmark(
+        "batch_throughput.py",
+        ("--queue-jobs", "48", "--out", f"{R}/batch_throughput.json"),
+        ("batch_throughput.json",),
+        6,
+    ),
+    "speed_vs_error": Benchmark(
+        "speed_vs_error.py", ("--out", R), ("speed_vs_error.json", "speed_vs_error.png", "g_inc_sensitivity.json"), 7
+    ),
     "design_cost": Benchmark("design_cost.py", ("--out", f"{R}/design_cost.json"), ("design_cost.json",), 10),
     "density_rule": Benchmark("density_rule.py", ("--out", f"{R}/density_rule.json"), ("density_rule.json",), 5),
     "scaling": Benchmark("scaling.py", ("--out", f"{R}/scaling.json"), ("scaling.json",), 16),
     "relaxation": Benchmark("relaxation.py", ("--out", f"{R}/relaxation.json"), ("relaxation.json",), 10),
     "calibration": Benchmark("calibration.py", ("--out", f"{R}/calibration.json"), ("calibration.json",), 45),
-    "fidelity": Benchmark("fidelity.py", ("--out", f"{R}/fidelity.json"),
-                          ("fidelity.json", "fidelity_a2.png", "packings.png"), 180),
-    "fidelity3d": Benchmark("fidelity3d.py", ("--out", f"{R}/fidelity3d.json"), ("fidelity3d.json", "fidelity3d_a2.png"),
-                            60),
-    "emulator": Benchmark("emulator.py", ("--study", "out/sobol_n128_r4", "--out", f"{R}/emulator.json"),
-                          ("emulator.json", "emulator.png"), 5),
-    "degenerate_reference": Benchmark("degenerate_reference.py", ("--out", f"{R}/degenerate_reference.json"),
-                                      ("degenerate_reference.json",), 2),
-    "emulated_coverage": Benchmark("emulated_coverage.py", ("--out", f"{R}/emulated_coverage.json"),
-                                   ("emulated_coverage.json",), 8),
+    "fidelity": Benchmark(
+        "fidelity.py", ("--out", f"{R}/fidelity.json"), ("fidelity.json", "fidelity_a2.png", "packings.png"), 180
+    ),
+    "fidelity3d": Benchmark(
+        "fidelity3d.py", ("--out", f"{R}/fidelity3d.json"), ("fidelity3d.json", "fidelity3d_a2.png"), 60
+    ),
+    "emulator": Benchmark(
+        "emulator.py",
+        ("--study", "out/sobol_n128_r4", "--out", f"{R}/emulator.json"),
+        ("emulator.json", "emulator.png"),
+        5,
+    ),
+    "degenerate_reference": Benchmark(
+        "degenerate_reference.py", ("--out", f"{R}/degenerate_reference.json"), ("degenerate_reference.json",), 2
+    ),
+    "emulated_coverage": Benchmark(
+        "emulated_coverage.py", ("--out", f"{R}/emulated_coverage.json"), ("emulated_coverage.json",), 8
+    ),
     "readings": Benchmark("readings.py", ("--out", f"{R}/readings.json"), ("readings.json",), 90),
-    "adaptive_sobol": Benchmark("adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"),
-                                ("adaptive_sobol.json", "adaptive_sobol.png"), 120),
+    "adaptive_sobol": Benchmark(
+        "adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"), ("adaptive_sobol.json", "adaptive_sobol.png"), 120
+    ),
     "own_study": Benchmark("own_study.py", ("--out", f"{R}/own_study.json"), ("own_study.json", "own_study.png"), 25),
     "compile_cache": Benchmark("compile_cache.py", ("--out", f"{R}/compile_cache.json"), ("compile_cache.json",), 3),
     "dask_overhead": Benchmark("dask_overhead.py", ("--out", f"{R}/dask_overhead.json"), ("dask_overhead.json",), 4),
-    "posterior": Benchmark("posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"),
-                           15),
+    "posterior": Benchmark(
+        "posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"), 15
+    ),
     "scaling3d": Benchmark("scaling3d.py", ("--out", f"{R}/scaling3d.json"), ("scaling3d.json",), 40),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
@@ -88,8 +103,10 @@ def listing(names) -> str:
     lines = []
     for name in names:
         b = BENCHMARKS[name]
-        lines.append(f"{name:<17} ~{b.minutes:g} min  python benchmarks/{b.script} {' '.join(b.args)}\n"
-                     f"{'':<17} writes {', '.join(b.writes)}")
+        lines.append(
+            f"{name:<17} ~{b.minutes:g} min  python benchmarks/{b.script} {' '.join(b.args)}\n"
+            f"{'':<17} writes {', '.join(b.writes)}"
+        )
     lines.append(f"{'tables':<17} seconds  python benchmarks/tables.py  (the docs' tables from the JSON)")
     lines.append(f"in all ~{sum(BENCHMARKS[n].minutes for n in names):g} min")
     missing = unregistered()
@@ -100,9 +117,16 @@ def listing(names) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", action="append", choices=list(BENCHMARKS), metavar="NAME",
-                    help=f"run only this benchmark (repeatable): {', '.join(BENCHMARKS)}")
-    ap.add_argument("--list", action="store_true", help="list the benchmarks, their commands and durations; run nothing")
+    ap.add_argument(
+        "--only",
+        action="append",
+        choices=list(BENCHMARKS),
+        metavar="NAME",
+        help=f"run only this benchmark (repeatable): {', '.join(BENCHMARKS)}",
+    )
+    ap.add_argument(
+        "--list", action="store_true", help="list the benchmarks, their commands and durations; run nothing"
+    )
     ap.add_argument("--no-tables", action="store_true", help="leave the docs' tables as they are")
     args = ap.parse_args(argv)
     names = [n for n in BENCHMARKS if not args.only or n in args.only]

@@ -32,24 +32,18 @@ import argparse
 import dataclasses
 import time
 
-import numpy as np
-
-from common import add_out, load_average, timings, write_record
 import jax
 import jax.numpy as jnp
+import numpy as np
+from common import add_out, load_average, timings, write_record
 
 import jaxpd.solve.death
 from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs
-from jaxpd.solve.batch import flatten_design
-from jaxpd.model.neighbours import (
-    CELL_LIST_MIN_CELLS,
-    default_capacity,
-    measure_horizon,
-    uses_cell_list,
-)
-from jaxpd.model.params import Params
+from jaxpd.model.neighbours import CELL_LIST_MIN_CELLS, default_capacity, measure_horizon, uses_cell_list
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
+from jaxpd.model.params import Params
 from jaxpd.model.status import Status
+from jaxpd.solve.batch import flatten_design
 
 
 def _timeit(fn, *args, repeat=5):
@@ -85,12 +79,18 @@ def bench_neighbours(rings_list, lanes_list, delta, repeat):
             y, size, alive = _perturbed_scene(rings, lanes)
             n = y.shape[1]
             capacity = default_capacity(n)
-            row = {"rings": rings, "n": n, "lanes": lanes, "capacity": capacity,
-                   "auto_method": "cells" if uses_cell_list(n, capacity) else "dense"}
+            row = {
+                "rings": rings,
+                "n": n,
+                "lanes": lanes,
+                "capacity": capacity,
+                "auto_method": "cells" if uses_cell_list(n, capacity) else "dense",
+            }
             outs = {}
             for method in ("dense", "cells"):
-                fn = jax.jit(jax.vmap(lambda y, s, a, m=method: measure_horizon(
-                    y, s, a, delta, 5.0, capacity, method=m)))
+                fn = jax.jit(
+                    jax.vmap(lambda y, s, a, m=method: measure_horizon(y, s, a, delta, 5.0, capacity, method=m))
+                )
                 row[f"{method}_s"] = _timeit(fn, y, size, alive, repeat=repeat)
                 row[f"{method}_s_per_lane"] = row[f"{method}_s"] / lanes
                 row[f"{method}_temp_bytes"] = _temp_bytes(fn, y, size, alive)
@@ -98,10 +98,13 @@ def bench_neighbours(rings_list, lanes_list, delta, repeat):
             row["speedup"] = row["dense_s"] / row["cells_s"]
             row["identical"] = all(bool(jnp.array_equal(a, b)) for a, b in zip(outs["dense"], outs["cells"]))
             rows.append(row)
-            print(f"  N={n:5d} lanes={lanes:3d}  dense {row['dense_s'] * 1e3:9.3f} ms  cells "
-                  f"{row['cells_s'] * 1e3:8.3f} ms  x{row['speedup']:6.2f}  scratch "
-                  f"{_mib(row['dense_temp_bytes'])} / {_mib(row['cells_temp_bytes'])} MiB  "
-                  f"identical={row['identical']}", flush=True)
+            print(
+                f"  N={n:5d} lanes={lanes:3d}  dense {row['dense_s'] * 1e3:9.3f} ms  cells "
+                f"{row['cells_s'] * 1e3:8.3f} ms  x{row['speedup']:6.2f}  scratch "
+                f"{_mib(row['dense_temp_bytes'])} / {_mib(row['cells_temp_bytes'])} MiB  "
+                f"identical={row['identical']}",
+                flush=True,
+            )
     return rows
 
 
@@ -132,8 +135,12 @@ def _transition_seconds(settings, n, delta, alpha, beta, d, seed, repeat):
     try:
         y0 = jnp.asarray(hex_lattice(settings.rings), settings.dtype)
         z = draw_noise(seed, n, d)
-        const = jaxpd.solve.death.job_consts(Params(np.array([delta]), np.array([alpha]), np.array([beta])),
-                                      np.asarray(z.omega)[None], np.asarray(z.dying)[None], settings.dtype)
+        const = jaxpd.solve.death.job_consts(
+            Params(np.array([delta]), np.array([alpha]), np.array([beta])),
+            np.asarray(z.omega)[None],
+            np.asarray(z.dying)[None],
+            settings.dtype,
+        )
         capacity = settings.capacity or default_capacity(n)
         lane = jax.vmap(lambda c: jaxpd.solve.death.lane_init(y0, c, 0, settings, capacity))(const)
         step = jax.jit(jax.vmap(lambda s: jaxpd.solve.death.lane_transition(s, settings, capacity)))
@@ -158,23 +165,33 @@ def bench_cells(rings_list, seeds, delta, alpha, beta, d, repeat, base: Settings
             loops = int(np.sum(batch.loop_iterations))
             transitions = None if t_tr is None else relax * t_tr
             row = {
-                "rings": rings, "n": n, "seed": seed, "wall_s": wall,
-                "load_steps": int(r.load_steps[0]), "relaxations": relax, "dr_iterations": its,
-                "loop_iterations": loops, "overflow_reruns": int(len(batch.loop_iterations) - 1),
+                "rings": rings,
+                "n": n,
+                "seed": seed,
+                "wall_s": wall,
+                "load_steps": int(r.load_steps[0]),
+                "relaxations": relax,
+                "dr_iterations": its,
+                "loop_iterations": loops,
+                "overflow_reruns": int(len(batch.loop_iterations) - 1),
                 "s_per_iteration": wall / max(its, 1),
-                "transition_s": t_tr, "transitions_s": transitions,
+                "transition_s": t_tr,
+                "transitions_s": transitions,
                 "transition_share": None if transitions is None else transitions / wall,
                 "s_per_iteration_net": None if transitions is None else max(wall - transitions, 0.0) / max(its, 1),
                 "neighbour_method": "cells" if uses_cell_list(n, settings.capacity or default_capacity(n)) else "dense",
-                "status": Status.of(int(r.status[0])).name.lower(), "g": float(r.g[0]),
+                "status": Status.of(int(r.status[0])).name.lower(),
+                "g": float(r.g[0]),
                 "max_neighbours": int(r.max_neighbours[0]),
             }
             rows.append(row)
             net = row["s_per_iteration_net"]
-            print(f"  N={n:5d} seed={seed}  {wall:7.2f} s  steps {row['load_steps']:3d}  its {its:6d}  "
-                  f"{row['s_per_iteration'] * 1e6:7.1f} us/it  net {'   ?' if net is None else f'{net * 1e6:7.1f}'} "
-                  f"us/it  transition {'?' if t_tr is None else f'{t_tr * 1e3:.2f} ms'}  {row['status']}",
-                  flush=True)
+            print(
+                f"  N={n:5d} seed={seed}  {wall:7.2f} s  steps {row['load_steps']:3d}  its {its:6d}  "
+                f"{row['s_per_iteration'] * 1e6:7.1f} us/it  net {'   ?' if net is None else f'{net * 1e6:7.1f}'} "
+                f"us/it  transition {'?' if t_tr is None else f'{t_tr * 1e3:.2f} ms'}  {row['status']}",
+                flush=True,
+            )
     return rows
 
 
@@ -184,21 +201,37 @@ def _fit(x, y):
     if ok.sum() < 2 or np.ptp(np.log(x[ok])) == 0:
         return {"exponent": None, "points": int(ok.sum())}
     p, c = np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)
-    return {"exponent": float(p), "prefactor": float(np.exp(c)), "points": int(ok.sum()),
-            "n_min": int(x[ok].min()), "n_max": int(x[ok].max())}
+    return {
+        "exponent": float(p),
+        "prefactor": float(np.exp(c)),
+        "points": int(ok.sum()),
+        "n_min": int(x[ok].min()),
+        "n_max": int(x[ok].max()),
+    }
 
 
 def per_n(rows):
     out = []
     for n in sorted({r["n"] for r in rows}):
         sel = [r for r in rows if r["n"] == n]
-        mean = lambda k: (float(np.mean([r[k] for r in sel])) if all(r[k] is not None for r in sel) else None)  # noqa: E731
-        out.append({"n": n, "rings": sel[0]["rings"], "seeds": len(sel), "wall_s_per_sim": mean("wall_s"),
-                    "load_steps": mean("load_steps"), "relaxations": mean("relaxations"),
-                    "dr_iterations": mean("dr_iterations"),
-                    "s_per_iteration": float(np.sum([r["wall_s"] for r in sel]) / np.sum([r["dr_iterations"] for r in sel])),
-                    "s_per_iteration_net": mean("s_per_iteration_net"), "transition_s": sel[0]["transition_s"],
-                    "transition_share": mean("transition_share")})
+        mean = lambda k: float(np.mean([r[k] for r in sel])) if all(r[k] is not None for r in sel) else None  # noqa: E731
+        out.append(
+            {
+                "n": n,
+                "rings": sel[0]["rings"],
+                "seeds": len(sel),
+                "wall_s_per_sim": mean("wall_s"),
+                "load_steps": mean("load_steps"),
+                "relaxations": mean("relaxations"),
+                "dr_iterations": mean("dr_iterations"),
+                "s_per_iteration": float(
+                    np.sum([r["wall_s"] for r in sel]) / np.sum([r["dr_iterations"] for r in sel])
+                ),
+                "s_per_iteration_net": mean("s_per_iteration_net"),
+                "transition_s": sel[0]["transition_s"],
+                "transition_share": mean("transition_share"),
+            }
+        )
     return out
 
 
@@ -206,8 +239,14 @@ def fits(points):
     n = [p["n"] for p in points]
     big = [i for i, v in enumerate(n) if v >= 500]
     out = {}
-    for key in ("wall_s_per_sim", "s_per_iteration", "s_per_iteration_net", "dr_iterations", "load_steps",
-                "transition_s"):
+    for key in (
+        "wall_s_per_sim",
+        "s_per_iteration",
+        "s_per_iteration_net",
+        "dr_iterations",
+        "load_steps",
+        "transition_s",
+    ):
         vals = [np.nan if p[key] is None else p[key] for p in points]
         out[key] = {"all": _fit(n, vals), "n_ge_500": _fit([n[i] for i in big], [vals[i] for i in big])}
     return out
@@ -224,15 +263,27 @@ def bench_lanes(rings, lanes_list, delta, alpha, beta, d, base: Settings):
         r = batch.result
         its = int(np.sum(r.dr_iterations))
         loops = int(np.sum(batch.loop_iterations))
-        row = {"rings": rings, "n": n, "lanes": lanes, "jobs": lanes, "wall_s": wall, "wall_s_per_sim": wall / lanes,
-               "dr_iterations_per_sim": its / lanes, "loop_iterations": loops,
-               "s_per_loop_iteration": wall / max(loops, 1), "s_per_iteration": wall / max(its, 1),
-               "lane_utilisation": float(batch.lane_utilisation),
-               "converged": int(np.sum(np.asarray(r.status) == Status.CONVERGED))}
+        row = {
+            "rings": rings,
+            "n": n,
+            "lanes": lanes,
+            "jobs": lanes,
+            "wall_s": wall,
+            "wall_s_per_sim": wall / lanes,
+            "dr_iterations_per_sim": its / lanes,
+            "loop_iterations": loops,
+            "s_per_loop_iteration": wall / max(loops, 1),
+            "s_per_iteration": wall / max(its, 1),
+            "lane_utilisation": float(batch.lane_utilisation),
+            "converged": int(np.sum(np.asarray(r.status) == Status.CONVERGED)),
+        }
         rows.append(row)
-        print(f"  N={n:5d} lanes={lanes:3d}  {wall:7.2f} s  {row['wall_s_per_sim']:6.3f} s/sim  "
-              f"{row['s_per_iteration'] * 1e6:7.1f} us per lane-iteration  utilisation {row['lane_utilisation']:.2f}  "
-              f"converged {row['converged']}/{lanes}", flush=True)
+        print(
+            f"  N={n:5d} lanes={lanes:3d}  {wall:7.2f} s  {row['wall_s_per_sim']:6.3f} s/sim  "
+            f"{row['s_per_iteration'] * 1e6:7.1f} us per lane-iteration  utilisation {row['lane_utilisation']:.2f}  "
+            f"converged {row['converged']}/{lanes}",
+            flush=True,
+        )
     return rows
 
 
@@ -262,8 +313,11 @@ def bench_dense_vs_cells(rings_list, seed, delta, alpha, beta, d, base: Settings
         row["speedup"] = row["dense_wall_s"] / row["cells_wall_s"]
         row["same_g"] = row["dense_g"] == row["cells_g"]
         rows.append(row)
-        print(f"  N={n:5d}  dense {row['dense_wall_s']:7.2f} s  cells {row['cells_wall_s']:7.2f} s  "
-              f"x{row['speedup']:5.2f}  g {row['dense_g']:.6f} / {row['cells_g']:.6f}", flush=True)
+        print(
+            f"  N={n:5d}  dense {row['dense_wall_s']:7.2f} s  cells {row['cells_wall_s']:7.2f} s  "
+            f"x{row['speedup']:5.2f}  g {row['dense_g']:.6f} / {row['cells_g']:.6f}",
+            flush=True,
+        )
     return rows
 
 
@@ -278,11 +332,20 @@ def main(argv=None):
     ap.add_argument("--beta", type=float, default=0.5)
     ap.add_argument("--d", type=float, default=0.5)
     ap.add_argument("--tol", type=float, default=Settings().tol, help="relaxation tolerance (default: Settings())")
-    ap.add_argument("--max-iterations", type=int, default=200_000,
-                    help="iteration cap per relaxation (default 200000, above Settings().max_iterations: "
-                         "large scenes at tol 1e-7 need more, and a capped run measures nothing)")
-    ap.add_argument("--skip", nargs="+", default=[], choices=["neighbours", "lanes", "dense"],
-                    help="sections to leave out (the N scan always runs)")
+    ap.add_argument(
+        "--max-iterations",
+        type=int,
+        default=200_000,
+        help="iteration cap per relaxation (default 200000, above Settings().max_iterations: "
+        "large scenes at tol 1e-7 need more, and a capped run measures nothing)",
+    )
+    ap.add_argument(
+        "--skip",
+        nargs="+",
+        default=[],
+        choices=["neighbours", "lanes", "dense"],
+        help="sections to leave out (the N scan always runs)",
+    )
     args = ap.parse_args(argv)
     quick = args.quick
     rings = args.rings or ([2, 4] if quick else [3, 5, 7, 9, 11, 13, 14, 15])
@@ -317,7 +380,8 @@ def main(argv=None):
     out = {
         "what": "cost per simulation against cells N and lanes; exponents of cost ∝ N^p (log-log least squares)",
         "exponent": pick("wall_s_per_sim"),
-        "exponent_basis": "wall_s_per_sim, N >= 500" if fit["wall_s_per_sim"]["n_ge_500"]["exponent"] is not None
+        "exponent_basis": "wall_s_per_sim, N >= 500"
+        if fit["wall_s_per_sim"]["n_ge_500"]["exponent"] is not None
         else "wall_s_per_sim, all N",
         "exponent_all": fit["wall_s_per_sim"]["all"]["exponent"],
         "exponent_per_iteration": pick("s_per_iteration"),
@@ -331,22 +395,31 @@ def main(argv=None):
         "lanes": lanes,
         "neighbours": neighbours,
         "simulation_dense_vs_cells": dense_vs_cells,
-        "parameters": model | {"seeds": seeds, "rings": rings,
-                               "settings": {k: v for k, v in dataclasses.asdict(base).items() if k not in ("rings", "material")}},
-        "load_average_start": load0, "load_average_end": load_average(),
+        "parameters": model
+        | {
+            "seeds": seeds,
+            "rings": rings,
+            "settings": {k: v for k, v in dataclasses.asdict(base).items() if k not in ("rings", "material")},
+        },
+        "load_average_start": load0,
+        "load_average_end": load_average(),
         "quick": quick,
         "total_s": time.perf_counter() - t0,
     }
     write_record(args.out, out, argv)
 
     print("\nper N (mean over seeds)")
-    print(f"{'N':>6} {'s/sim':>8} {'steps':>6} {'iterations':>10} {'us/it':>8} {'net us/it':>9} {'trans ms':>9} {'share':>6}")
+    print(
+        f"{'N':>6} {'s/sim':>8} {'steps':>6} {'iterations':>10} {'us/it':>8} {'net us/it':>9} {'trans ms':>9} {'share':>6}"
+    )
     for p in points:
         net = "?" if p["s_per_iteration_net"] is None else f"{p['s_per_iteration_net'] * 1e6:.1f}"
         tr = "?" if p["transition_s"] is None else f"{p['transition_s'] * 1e3:.2f}"
         sh = "?" if p["transition_share"] is None else f"{p['transition_share']:.2f}"
-        print(f"{p['n']:6d} {p['wall_s_per_sim']:8.2f} {p['load_steps']:6.0f} {p['dr_iterations']:10.0f} "
-              f"{p['s_per_iteration'] * 1e6:8.1f} {net:>9} {tr:>9} {sh:>6}")
+        print(
+            f"{p['n']:6d} {p['wall_s_per_sim']:8.2f} {p['load_steps']:6.0f} {p['dr_iterations']:10.0f} "
+            f"{p['s_per_iteration'] * 1e6:8.1f} {net:>9} {tr:>9} {sh:>6}"
+        )
     print("\nexponents p of cost ∝ N^p      all N     N >= 500")
     for key in ("wall_s_per_sim", "s_per_iteration", "s_per_iteration_net", "dr_iterations", "transition_s"):
         a, b = fit[key]["all"]["exponent"], fit[key]["n_ge_500"]["exponent"]

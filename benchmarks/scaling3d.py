@@ -30,9 +30,9 @@ import dataclasses
 import time
 
 import numpy as np
-
 from common import add_out, load_average, timings, write_record
 from scaling import _fit
+
 from jaxpd import Settings, noises_for_seeds, run_jobs
 from jaxpd.model.packing import hex_lattice
 from jaxpd.model.packing3d import fcc_ball
@@ -57,8 +57,9 @@ def bench_scene(dim, label, positions, seeds, model, settings, repeat):
     n = len(positions)
     rows = []
     for seed in seeds:
-        params, noise = flatten_design([[model["delta"], model["alpha"], model["beta"]]],
-                                       noises_for_seeds([seed], n, model["d"]))
+        params, noise = flatten_design(
+            [[model["delta"], model["alpha"], model["beta"]]], noises_for_seeds([seed], n, model["d"])
+        )
 
         def run():
             return run_jobs(params, noise, settings, positions, layout="cores", workers=1)
@@ -70,16 +71,31 @@ def bench_scene(dim, label, positions, seeds, model, settings, repeat):
         r = batch.result
         wall = float(np.median(walls))
         its = int(r.dr_iterations[0])
-        row = {"dim": dim, **label, "n": n, "seed": int(seed), "first_run_s": first, "walls_s": walls,
-               "wall_s": wall, "sims_per_s": 1.0 / wall, "dr_iterations": its,
-               "us_per_iteration": 1e6 * wall / max(its, 1), "load_steps": int(r.load_steps[0]),
-               "relaxations": int(r.relaxations[0]), "capacities": list(batch.capacities),
-               "max_neighbours": int(r.max_neighbours[0]), "status": Status.of(int(r.status[0])).name.lower(),
-               "g": float(r.g[0])}
+        row = {
+            "dim": dim,
+            **label,
+            "n": n,
+            "seed": int(seed),
+            "first_run_s": first,
+            "walls_s": walls,
+            "wall_s": wall,
+            "sims_per_s": 1.0 / wall,
+            "dr_iterations": its,
+            "us_per_iteration": 1e6 * wall / max(its, 1),
+            "load_steps": int(r.load_steps[0]),
+            "relaxations": int(r.relaxations[0]),
+            "capacities": list(batch.capacities),
+            "max_neighbours": int(r.max_neighbours[0]),
+            "status": Status.of(int(r.status[0])).name.lower(),
+            "g": float(r.g[0]),
+        }
         rows.append(row)
-        print(f"  {dim}-D N={n:5d} seed={seed}  {wall:8.2f} s (median of {len(walls)})  {row['sims_per_s']:8.3f} sims/s  "
-              f"its {its:7d}  {row['us_per_iteration']:8.1f} us/it  slots {row['capacities']}  "
-              f"partners {row['max_neighbours']}  {row['status']}", flush=True)
+        print(
+            f"  {dim}-D N={n:5d} seed={seed}  {wall:8.2f} s (median of {len(walls)})  {row['sims_per_s']:8.3f} sims/s  "
+            f"its {its:7d}  {row['us_per_iteration']:8.1f} us/it  slots {row['capacities']}  "
+            f"partners {row['max_neighbours']}  {row['status']}",
+            flush=True,
+        )
     return rows
 
 
@@ -89,12 +105,20 @@ def per_n(rows):
     for dim, n in sorted({(r["dim"], r["n"]) for r in rows}):
         sel = [r for r in rows if (r["dim"], r["n"]) == (dim, n)]
         wall = float(np.mean([r["wall_s"] for r in sel]))
-        out.append({"dim": dim, "n": n, "seeds": len(sel), "wall_s_per_sim": wall, "sims_per_s": 1.0 / wall,
-                    "dr_iterations": float(np.mean([r["dr_iterations"] for r in sel])),
-                    "us_per_iteration": 1e6 * sum(r["wall_s"] for r in sel) / max(sum(r["dr_iterations"] for r in sel), 1),
-                    "capacities": sorted({c for r in sel for c in r["capacities"]}),
-                    "max_neighbours": max(r["max_neighbours"] for r in sel),
-                    "converged": sum(r["status"] == "converged" for r in sel)})
+        out.append(
+            {
+                "dim": dim,
+                "n": n,
+                "seeds": len(sel),
+                "wall_s_per_sim": wall,
+                "sims_per_s": 1.0 / wall,
+                "dr_iterations": float(np.mean([r["dr_iterations"] for r in sel])),
+                "us_per_iteration": 1e6 * sum(r["wall_s"] for r in sel) / max(sum(r["dr_iterations"] for r in sel), 1),
+                "capacities": sorted({c for r in sel for c in r["capacities"]}),
+                "max_neighbours": max(r["max_neighbours"] for r in sel),
+                "converged": sum(r["status"] == "converged" for r in sel),
+            }
+        )
     return out
 
 
@@ -103,17 +127,25 @@ def fits(points):
     for dim in (2, 3):
         sel = [p for p in points if p["dim"] == dim]
         n = [p["n"] for p in sel]
-        out[f"{dim}d"] = {key: _fit(n, [p[key] for p in sel])
-                          for key in ("wall_s_per_sim", "us_per_iteration", "dr_iterations")}
+        out[f"{dim}d"] = {
+            key: _fit(n, [p[key] for p in sel]) for key in ("wall_s_per_sim", "us_per_iteration", "dr_iterations")
+        }
     return out
 
 
 def ratios(points):
     """3-D over 2-D, the sizes paired in order."""
     two, three = ([p for p in points if p["dim"] == d] for d in (2, 3))
-    return [{"n_2d": a["n"], "n_3d": b["n"], "wall_s_per_sim": b["wall_s_per_sim"] / a["wall_s_per_sim"],
-             "us_per_iteration": b["us_per_iteration"] / a["us_per_iteration"],
-             "dr_iterations": b["dr_iterations"] / max(a["dr_iterations"], 1)} for a, b in zip(two, three)]
+    return [
+        {
+            "n_2d": a["n"],
+            "n_3d": b["n"],
+            "wall_s_per_sim": b["wall_s_per_sim"] / a["wall_s_per_sim"],
+            "us_per_iteration": b["us_per_iteration"] / a["us_per_iteration"],
+            "dr_iterations": b["dr_iterations"] / max(a["dr_iterations"], 1),
+        }
+        for a, b in zip(two, three)
+    ]
 
 
 def main(argv=None):
@@ -121,9 +153,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="a smoke run: two small scenes per dimension, one timed run")
     add_out(ap, "scaling3d.json")
     ap.add_argument("--cells-3d", type=int, nargs="+", help=f"3-D ball sizes (default {' '.join(map(str, CELLS_3D))})")
-    ap.add_argument("--rings-2d", type=int, nargs="+", help=f"2-D lattice rings (default {' '.join(map(str, RINGS_2D))})")
+    ap.add_argument(
+        "--rings-2d", type=int, nargs="+", help=f"2-D lattice rings (default {' '.join(map(str, RINGS_2D))})"
+    )
     ap.add_argument("--seeds", type=int, default=1, help="seeds per scene (default 1)")
-    ap.add_argument("--repeat", type=int, default=None, help="timed runs per job, their median reported (default 3; 1 with --quick)")
+    ap.add_argument(
+        "--repeat", type=int, default=None, help="timed runs per job, their median reported (default 3; 1 with --quick)"
+    )
     ap.add_argument("--max-iterations", type=int, default=200_000, help="iteration cap per relaxation (default 200000)")
     args = ap.parse_args(argv)
     quick = args.quick
@@ -144,29 +180,48 @@ def main(argv=None):
     paired = ratios(points)
     out = {
         "what": "3-D (FCC ball) against 2-D (hexagonal lattice) simulations: sims/s, us per relaxation iteration, "
-                "slots; exponents of cost ∝ N^p",
+        "slots; exponents of cost ∝ N^p",
         "exponent_3d": fit["3d"]["wall_s_per_sim"]["exponent"],
         "exponent_2d": fit["2d"]["wall_s_per_sim"]["exponent"],
         "exponent_per_iteration_3d": fit["3d"]["us_per_iteration"]["exponent"],
         "exponent_per_iteration_2d": fit["2d"]["us_per_iteration"]["exponent"],
-        "fits": fit, "per_n": points, "ratio_3d_over_2d": paired, "runs": rows,
-        "parameters": model | {"seeds": seeds, "repeat": repeat, "cells_3d": list(cells_3d), "rings_2d": list(rings_2d),
-                               "layout": "cores", "workers": 1,
-                               "settings": {k: v for k, v in dataclasses.asdict(settings).items()
-                                            if k not in ("rings", "shells", "material")}},
-        "load_average_start": load0, "load_average_end": load_average(), "quick": quick,
+        "fits": fit,
+        "per_n": points,
+        "ratio_3d_over_2d": paired,
+        "runs": rows,
+        "parameters": model
+        | {
+            "seeds": seeds,
+            "repeat": repeat,
+            "cells_3d": list(cells_3d),
+            "rings_2d": list(rings_2d),
+            "layout": "cores",
+            "workers": 1,
+            "settings": {
+                k: v for k, v in dataclasses.asdict(settings).items() if k not in ("rings", "shells", "material")
+            },
+        },
+        "load_average_start": load0,
+        "load_average_end": load_average(),
+        "quick": quick,
         "total_s": time.perf_counter() - t0,
     }
     write_record(args.out, out, argv)
 
-    print(f"\n{'dim':>3} {'N':>6} {'s/sim':>9} {'sims/s':>9} {'iterations':>10} {'us/it':>8} {'slots':>12} {'partners':>8}")
+    print(
+        f"\n{'dim':>3} {'N':>6} {'s/sim':>9} {'sims/s':>9} {'iterations':>10} {'us/it':>8} {'slots':>12} {'partners':>8}"
+    )
     for p in points:
-        print(f"{p['dim']:>3} {p['n']:6d} {p['wall_s_per_sim']:9.3f} {p['sims_per_s']:9.3f} {p['dr_iterations']:10.0f} "
-              f"{p['us_per_iteration']:8.1f} {','.join(map(str, p['capacities'])):>12} {p['max_neighbours']:8d}")
+        print(
+            f"{p['dim']:>3} {p['n']:6d} {p['wall_s_per_sim']:9.3f} {p['sims_per_s']:9.3f} {p['dr_iterations']:10.0f} "
+            f"{p['us_per_iteration']:8.1f} {','.join(map(str, p['capacities'])):>12} {p['max_neighbours']:8d}"
+        )
     print("\n3-D over 2-D at about the same N")
     for q in paired:
-        print(f"  N {q['n_2d']:5d} / {q['n_3d']:5d}: s/sim x{q['wall_s_per_sim']:.2f}, us/it x{q['us_per_iteration']:.2f}, "
-              f"iterations x{q['dr_iterations']:.2f}")
+        print(
+            f"  N {q['n_2d']:5d} / {q['n_3d']:5d}: s/sim x{q['wall_s_per_sim']:.2f}, us/it x{q['us_per_iteration']:.2f}, "
+            f"iterations x{q['dr_iterations']:.2f}"
+        )
     fmt = lambda v: "      -" if v is None else f"{v:7.3f}"  # noqa: E731
     print("\nexponents p of cost ∝ N^p        2-D      3-D")
     for key in ("wall_s_per_sim", "us_per_iteration", "dr_iterations"):

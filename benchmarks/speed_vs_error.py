@@ -48,27 +48,20 @@ import dataclasses
 import time
 from pathlib import Path
 
-import numpy as np
-
-from common import RESULTS, code, load_average, write_record
 import jax
+import numpy as np
+import tables
+from common import RESULTS, code, load_average, write_record
 
 import jaxpd
 from jaxpd import Settings, Status
 from jaxpd.io import save_figure
-from jaxpd.model.status import status_counts
 from jaxpd.model.packing import n_cells_for_rings
-import tables
+from jaxpd.model.status import status_counts
 
 # Table 1's box: the centre, the hard corner (strong shrinkage, long horizon, wide sizes), and
 # points towards the other faces and corners.
-DEFAULT_POINTS = [
-    (1.08, 0.5, 0.5),
-    (1.15, 0.3, 1.0),
-    (1.01, 0.4, 0.25),
-    (1.04, 0.75, 1.0),
-    (1.12, 0.9, 0.0),
-]
+DEFAULT_POINTS = [(1.08, 0.5, 0.5), (1.15, 0.3, 1.0), (1.01, 0.4, 0.25), (1.04, 0.75, 1.0), (1.12, 0.9, 0.0)]
 DEFAULT_SENS_POINTS = [(1.08, 0.5, 0.5), (1.15, 0.3, 1.0)]
 DEFAULT_G_INC = -0.02
 
@@ -116,9 +109,12 @@ def run_setting(samples, noises, settings: Settings, lanes, label: str) -> dict:
         "n_failed": int(np.sum(status != Status.CONVERGED)),
         "status_counts": status_counts(status, include_converged=True),
     }
-    print(f"  {label:<34} {seconds:8.2f} s  (compile {t_warm:6.1f} s, cpu {cpu:7.1f} s, "
-          f"{out['relaxation_iterations']:>9} it, util {out['lane_utilisation']:.2f}, "
-          f"failed {out['n_failed']}/{out['n_sims']})", flush=True)
+    print(
+        f"  {label:<34} {seconds:8.2f} s  (compile {t_warm:6.1f} s, cpu {cpu:7.1f} s, "
+        f"{out['relaxation_iterations']:>9} it, util {out['lane_utilisation']:.2f}, "
+        f"failed {out['n_failed']}/{out['n_sims']})",
+        flush=True,
+    )
     return out
 
 
@@ -181,15 +177,27 @@ def part1(args) -> dict:
     n_cells = n_cells_for_rings(args.rings)
     noises = jaxpd.noises_for_seeds(seeds, n_cells, args.d)
     base = Settings(rings=args.rings, g_inc=args.g_inc)
-    print(f"part 1: {len(points)} points x {len(seeds)} seeds = {len(points) * len(seeds)} sims per setting, "
-          f"rings={args.rings} ({n_cells} cells), d={args.d}, g_inc={args.g_inc}, lanes={args.lanes or 'jaxpd default'}",
-          flush=True)
+    print(
+        f"part 1: {len(points)} points x {len(seeds)} seeds = {len(points) * len(seeds)} sims per setting, "
+        f"rings={args.rings} ({n_cells} cells), d={args.d}, g_inc={args.g_inc}, lanes={args.lanes or 'jaxpd default'}",
+        flush=True,
+    )
 
     runs = {}
-    ref = run_setting(points, noises, dataclasses.replace(base, tol=args.ref_tol), args.lanes,
-                      f"reference float64 tol={args.ref_tol:g}")
-    check = run_setting(points, noises, dataclasses.replace(base, tol=args.check_tol), args.lanes,
-                        f"check     float64 tol={args.check_tol:g}")
+    ref = run_setting(
+        points,
+        noises,
+        dataclasses.replace(base, tol=args.ref_tol),
+        args.lanes,
+        f"reference float64 tol={args.ref_tol:g}",
+    )
+    check = run_setting(
+        points,
+        noises,
+        dataclasses.replace(base, tol=args.check_tol),
+        args.lanes,
+        f"check     float64 tol={args.check_tol:g}",
+    )
     for dtype in args.dtypes:
         for tol in args.tols:
             s = dataclasses.replace(base, tol=tol, dtype=dtype)
@@ -199,36 +207,54 @@ def part1(args) -> dict:
     records = []
     for (tol, dtype), run in runs.items():
         cmp = compare(run["g"], ref["g"])
-        records.append({
-            "g_inc": args.g_inc, "tol": tol, "dtype": dtype, "solver": "adr",
-            "seconds": run["seconds"],
-            "max_abs_error": cmp["max_abs_error"], "mean_abs_error": cmp["mean_abs_error"],
-            "median_abs_error": cmp["median_abs_error"], "seed_mean_max_error": cmp["seed_mean_max_error"],
-            "n_failed": run["n_failed"],
-            "n_sims": run["n_sims"], "status_counts": run["status_counts"],
-            "cpu_seconds": run["cpu_seconds"], "compile_s": run["compile_s"],
-            "relaxation_iterations": run["relaxation_iterations"],
-            "lanes": run["lanes"], "lane_utilisation": run["lane_utilisation"],
-            "loop_iterations": run["loop_iterations"],
-            "seed_mean_error_per_point": cmp["seed_mean_error_per_point"],
-            "n_paired_per_point": cmp["n_paired_per_point"],
-            "n_compared": cmp["n_compared"],
-            "n_errors_above_1e-3": cmp["n_errors_above_1e-3"],
-            "n_errors_above_1e-4": cmp["n_errors_above_1e-4"],
-            "worst": cmp["worst"],
-            "g": run["g"], "status": run["status"],
-        })
+        records.append(
+            {
+                "g_inc": args.g_inc,
+                "tol": tol,
+                "dtype": dtype,
+                "solver": "adr",
+                "seconds": run["seconds"],
+                "max_abs_error": cmp["max_abs_error"],
+                "mean_abs_error": cmp["mean_abs_error"],
+                "median_abs_error": cmp["median_abs_error"],
+                "seed_mean_max_error": cmp["seed_mean_max_error"],
+                "n_failed": run["n_failed"],
+                "n_sims": run["n_sims"],
+                "status_counts": run["status_counts"],
+                "cpu_seconds": run["cpu_seconds"],
+                "compile_s": run["compile_s"],
+                "relaxation_iterations": run["relaxation_iterations"],
+                "lanes": run["lanes"],
+                "lane_utilisation": run["lane_utilisation"],
+                "loop_iterations": run["loop_iterations"],
+                "seed_mean_error_per_point": cmp["seed_mean_error_per_point"],
+                "n_paired_per_point": cmp["n_paired_per_point"],
+                "n_compared": cmp["n_compared"],
+                "n_errors_above_1e-3": cmp["n_errors_above_1e-3"],
+                "n_errors_above_1e-4": cmp["n_errors_above_1e-4"],
+                "worst": cmp["worst"],
+                "g": run["g"],
+                "status": run["status"],
+            }
+        )
 
     ref_ok = np.isfinite(ref["g"])
-    seed_means_ref = [float(np.mean(ref["g"][ref_ok[:, c], c])) if ref_ok[:, c].any() else float("nan")
-                      for c in range(len(points))]
+    seed_means_ref = [
+        float(np.mean(ref["g"][ref_ok[:, c], c])) if ref_ok[:, c].any() else float("nan") for c in range(len(points))
+    ]
     reference = {
-        "tol": args.ref_tol, "dtype": "float64", "check_tol": args.check_tol,
-        "seconds": ref["seconds"], "cpu_seconds": ref["cpu_seconds"],
+        "tol": args.ref_tol,
+        "dtype": "float64",
+        "check_tol": args.check_tol,
+        "seconds": ref["seconds"],
+        "cpu_seconds": ref["cpu_seconds"],
         "relaxation_iterations": ref["relaxation_iterations"],
-        "check_seconds": check["seconds"], "check_relaxation_iterations": check["relaxation_iterations"],
-        "n_failed": ref["n_failed"], "status_counts": ref["status_counts"],
-        "check_n_failed": check["n_failed"], "check_status_counts": check["status_counts"],
+        "check_seconds": check["seconds"],
+        "check_relaxation_iterations": check["relaxation_iterations"],
+        "n_failed": ref["n_failed"],
+        "status_counts": ref["status_counts"],
+        "check_n_failed": check["n_failed"],
+        "check_status_counts": check["status_counts"],
         "max_abs_change": ref_change["max_abs_error"],
         "median_abs_change": ref_change["median_abs_error"],
         "seed_mean_max_change": ref_change["seed_mean_max_error"],
@@ -236,38 +262,61 @@ def part1(args) -> dict:
         "n_changes_above_1e-4": ref_change["n_errors_above_1e-4"],
         "worst_change": ref_change["worst"],
         "seed_mean_g_per_point": seed_means_ref,
-        "seed_std_g_per_point": [float(np.std(ref["g"][ref_ok[:, c], c], ddof=1)) if ref_ok[:, c].sum() > 1
-                                 else float("nan") for c in range(len(points))],
-        "g": ref["g"], "status": ref["status"], "check_g": check["g"], "check_status": check["status"],
+        "seed_std_g_per_point": [
+            float(np.std(ref["g"][ref_ok[:, c], c], ddof=1)) if ref_ok[:, c].sum() > 1 else float("nan")
+            for c in range(len(points))
+        ],
+        "g": ref["g"],
+        "status": ref["status"],
+        "check_g": check["g"],
+        "check_status": check["status"],
     }
 
     # ---- table
     print()
-    print(f"reference float64 tol={args.ref_tol:g}: {ref['seconds']:.1f} s, failed {ref['n_failed']}/{ref['n_sims']}; "
-          f"against tol={args.check_tol:g} ({check['seconds']:.1f} s, failed {check['n_failed']}): "
-          f"per seed max {_fmt(ref_change['max_abs_error'])}, median {_fmt(ref_change['median_abs_error'])}, "
-          f"seed mean max {_fmt(ref_change['seed_mean_max_error'])}")
-    head = (f"{'dtype':<8} {'tol':>7} {'seconds':>8} {'cpu_s':>7} {'iters':>9} {'median':>9} {'mean':>9} "
-            f"{'worst':>9} {'seedmean':>9} {'>1e-3':>5} {'failed':>7}")
+    print(
+        f"reference float64 tol={args.ref_tol:g}: {ref['seconds']:.1f} s, failed {ref['n_failed']}/{ref['n_sims']}; "
+        f"against tol={args.check_tol:g} ({check['seconds']:.1f} s, failed {check['n_failed']}): "
+        f"per seed max {_fmt(ref_change['max_abs_error'])}, median {_fmt(ref_change['median_abs_error'])}, "
+        f"seed mean max {_fmt(ref_change['seed_mean_max_error'])}"
+    )
+    head = (
+        f"{'dtype':<8} {'tol':>7} {'seconds':>8} {'cpu_s':>7} {'iters':>9} {'median':>9} {'mean':>9} "
+        f"{'worst':>9} {'seedmean':>9} {'>1e-3':>5} {'failed':>7}"
+    )
     print(head)
     print("-" * len(head))
     for rec in records:
-        print(f"{rec['dtype']:<8} {rec['tol']:>7.0e} {rec['seconds']:>8.1f} {rec['cpu_seconds']:>7.1f} "
-              f"{rec['relaxation_iterations']:>9} {_fmt(rec['median_abs_error']):>9} {_fmt(rec['mean_abs_error']):>9} "
-              f"{_fmt(rec['max_abs_error']):>9} {_fmt(rec['seed_mean_max_error']):>9} "
-              f"{rec['n_errors_above_1e-3']:>5} {rec['n_failed']:>3}/{rec['n_sims']:<3}")
+        print(
+            f"{rec['dtype']:<8} {rec['tol']:>7.0e} {rec['seconds']:>8.1f} {rec['cpu_seconds']:>7.1f} "
+            f"{rec['relaxation_iterations']:>9} {_fmt(rec['median_abs_error']):>9} {_fmt(rec['mean_abs_error']):>9} "
+            f"{_fmt(rec['max_abs_error']):>9} {_fmt(rec['seed_mean_max_error']):>9} "
+            f"{rec['n_errors_above_1e-3']:>5} {rec['n_failed']:>3}/{rec['n_sims']:<3}"
+        )
     print("per-point seed-mean error (columns: points)")
     print("  points: " + "  ".join(f"P{c}=({p[0]:g},{p[1]:g},{p[2]:g})" for c, p in enumerate(points)))
     for rec in records:
-        print(f"  {rec['dtype']:<8} {rec['tol']:>7.0e} " + " ".join(f"{_fmt(x):>9}" for x in rec["seed_mean_error_per_point"]))
+        print(
+            f"  {rec['dtype']:<8} {rec['tol']:>7.0e} "
+            + " ".join(f"{_fmt(x):>9}" for x in rec["seed_mean_error_per_point"])
+        )
     print("  ref mean g      " + " ".join(f"{x:>9.4f}" for x in seed_means_ref))
     print(flush=True)
 
     return {
-        "points": points, "point_columns": ["delta", "alpha", "beta"], "seeds": seeds, "rings": args.rings,
-        "n_cells": n_cells, "d": args.d, "g_inc": args.g_inc, "tols": args.tols, "dtypes": args.dtypes,
-        "batch_size": len(points) * len(seeds), "lanes_requested": args.lanes,
-        "reference": reference, "records": records,
+        "points": points,
+        "point_columns": ["delta", "alpha", "beta"],
+        "seeds": seeds,
+        "rings": args.rings,
+        "n_cells": n_cells,
+        "d": args.d,
+        "g_inc": args.g_inc,
+        "tols": args.tols,
+        "dtypes": args.dtypes,
+        "batch_size": len(points) * len(seeds),
+        "lanes_requested": args.lanes,
+        "reference": reference,
+        "records": records,
     }
 
 
@@ -280,8 +329,10 @@ def pareto_plot(p1: dict, path: Path):
     floor = 1e-12  # an error of exactly 0 is drawn at this floor
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
     colors = {"float64": "tab:blue", "float32": "tab:orange"}
-    metrics = [("seed_mean_max_error", "worst seed-mean error over points"),
-               ("median_abs_error", "per-seed error: median (dot) and worst (x)")]
+    metrics = [
+        ("seed_mean_max_error", "worst seed-mean error over points"),
+        ("median_abs_error", "per-seed error: median (dot) and worst (x)"),
+    ]
     ref = p1["reference"]
     for ax, (key, title) in zip(axes, metrics):
         pts = []
@@ -292,8 +343,14 @@ def pareto_plot(p1: dict, path: Path):
             x = max(x, floor)
             t = rec["seconds"]
             filled = rec["n_failed"] == 0
-            ax.scatter([x], [t], s=60, color=colors.get(rec["dtype"], "k"),
-                       facecolors=colors.get(rec["dtype"], "k") if filled else "none", zorder=3)
+            ax.scatter(
+                [x],
+                [t],
+                s=60,
+                color=colors.get(rec["dtype"], "k"),
+                facecolors=colors.get(rec["dtype"], "k") if filled else "none",
+                zorder=3,
+            )
             label = f"f{rec['dtype'][-2:]} {rec['tol']:.0e}" + ("" if filled else f" ({rec['n_failed']} failed)")
             ax.annotate(label, (x, t), textcoords="offset points", xytext=(5, 4), fontsize=8)
             if key == "median_abs_error" and np.isfinite(rec["max_abs_error"]):
@@ -312,7 +369,13 @@ def pareto_plot(p1: dict, path: Path):
             ax.step(fx, ft, where="post", color="grey", lw=1, ls="--", label="Pareto front (no failures)")
         rc = ref[{"seed_mean_max_error": "seed_mean_max_change", "median_abs_error": "median_abs_change"}[key]]
         if rc is not None and np.isfinite(rc):
-            ax.axvline(max(rc, floor), color="k", lw=0.8, ls=":", label=f"reference change tol {ref['tol']:g}→{ref['check_tol']:g}")
+            ax.axvline(
+                max(rc, floor),
+                color="k",
+                lw=0.8,
+                ls=":",
+                label=f"reference change tol {ref['tol']:g}→{ref['check_tol']:g}",
+            )
         ax.axvline(1e-3, color="tab:red", lw=0.8, ls="-.", label="target 1e-3")
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -321,8 +384,11 @@ def pareto_plot(p1: dict, path: Path):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, loc="best", framealpha=0.6)
     axes[0].set_ylabel("wall seconds of the batch (compile excluded)")
-    fig.suptitle(f"speed vs error: {len(p1['points'])} points × {len(p1['seeds'])} seeds, rings={p1['rings']}, "
-                 f"g_inc={p1['g_inc']}; open markers: runs with failures (left out of errors)", fontsize=10)
+    fig.suptitle(
+        f"speed vs error: {len(p1['points'])} points × {len(p1['seeds'])} seeds, rings={p1['rings']}, "
+        f"g_inc={p1['g_inc']}; open markers: runs with failures (left out of errors)",
+        fontsize=10,
+    )
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
@@ -337,8 +403,11 @@ def part2(args) -> dict:
     n_cells = n_cells_for_rings(args.sens_rings)
     noises = jaxpd.noises_for_seeds(seeds, n_cells, args.d)
     g_incs = sorted(set(args.g_incs) | {DEFAULT_G_INC}, reverse=True)
-    print(f"part 2: g_inc in {g_incs}; {len(points)} points x {len(seeds)} paired seeds, rings={args.sens_rings} "
-          f"({n_cells} cells), tol={args.sens_tol:g}, float64", flush=True)
+    print(
+        f"part 2: g_inc in {g_incs}; {len(points)} points x {len(seeds)} paired seeds, rings={args.sens_rings} "
+        f"({n_cells} cells), tol={args.sens_tol:g}, float64",
+        flush=True,
+    )
     runs = {}
     for gi in g_incs:
         s = Settings(rings=args.sens_rings, g_inc=gi, tol=args.sens_tol)
@@ -354,46 +423,71 @@ def part2(args) -> dict:
             both = ok & np.isfinite(g0)
             d = g[both] - g0[both]
             n = int(both.sum())
-            records.append({
-                "g_inc": gi, "point": p, "mean_g": float(np.mean(g[ok])) if ok.any() else float("nan"),
-                "std_g": float(np.std(g[ok], ddof=1)) if ok.sum() > 1 else float("nan"),
-                "se_mean_g": float(np.std(g[ok], ddof=1) / np.sqrt(ok.sum())) if ok.sum() > 1 else float("nan"),
-                "paired_diff_vs_default": float(np.mean(d)) if n else float("nan"),
-                "paired_diff_se": float(np.std(d, ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
-                "paired_diff_std": float(np.std(d, ddof=1)) if n > 1 else float("nan"),
-                "paired_diff_max_abs": float(np.max(np.abs(d))) if n else float("nan"),
-                "seeds_needed_for_se_0.005": (int(np.ceil((np.std(d, ddof=1) / 0.005) ** 2))
-                                              if n > 1 and np.std(d, ddof=1) > 0 else None),
-                "n_paired": n, "n_failed": int(np.sum(run["status"][:, c] != Status.CONVERGED)),
-                "seconds": float(run["seconds"] * share[c]),
-                "seconds_batch": run["seconds"],
-                "relaxation_iterations_mean": float(run["relaxation_iterations_per_point"][c] / len(seeds)),
-                "load_steps_mean": float(run["load_steps_mean_per_point"][c]),
-            })
+            records.append(
+                {
+                    "g_inc": gi,
+                    "point": p,
+                    "mean_g": float(np.mean(g[ok])) if ok.any() else float("nan"),
+                    "std_g": float(np.std(g[ok], ddof=1)) if ok.sum() > 1 else float("nan"),
+                    "se_mean_g": float(np.std(g[ok], ddof=1) / np.sqrt(ok.sum())) if ok.sum() > 1 else float("nan"),
+                    "paired_diff_vs_default": float(np.mean(d)) if n else float("nan"),
+                    "paired_diff_se": float(np.std(d, ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
+                    "paired_diff_std": float(np.std(d, ddof=1)) if n > 1 else float("nan"),
+                    "paired_diff_max_abs": float(np.max(np.abs(d))) if n else float("nan"),
+                    "seeds_needed_for_se_0.005": (
+                        int(np.ceil((np.std(d, ddof=1) / 0.005) ** 2)) if n > 1 and np.std(d, ddof=1) > 0 else None
+                    ),
+                    "n_paired": n,
+                    "n_failed": int(np.sum(run["status"][:, c] != Status.CONVERGED)),
+                    "seconds": float(run["seconds"] * share[c]),
+                    "seconds_batch": run["seconds"],
+                    "relaxation_iterations_mean": float(run["relaxation_iterations_per_point"][c] / len(seeds)),
+                    "load_steps_mean": float(run["load_steps_mean_per_point"][c]),
+                }
+            )
     print()
-    head = (f"{'point':<18} {'g_inc':>7} {'mean_g':>8} {'diff':>9} {'se':>8} {'|d|/se':>6} {'max|d|':>7} "
-            f"{'n_se.005':>8} {'iters':>8} {'steps':>6} {'seconds':>8} {'failed':>6}")
+    head = (
+        f"{'point':<18} {'g_inc':>7} {'mean_g':>8} {'diff':>9} {'se':>8} {'|d|/se':>6} {'max|d|':>7} "
+        f"{'n_se.005':>8} {'iters':>8} {'steps':>6} {'seconds':>8} {'failed':>6}"
+    )
     print(head)
     print("-" * len(head))
     for rec in sorted(records, key=lambda r: (tuple(r["point"]), -r["g_inc"])):
         p = rec["point"]
-        z = abs(rec["paired_diff_vs_default"]) / rec["paired_diff_se"] if rec["paired_diff_se"] and np.isfinite(
-            rec["paired_diff_se"]) and rec["paired_diff_se"] > 0 else float("nan")
-        print(f"({p[0]:g},{p[1]:g},{p[2]:g})".ljust(18) +
-              f" {rec['g_inc']:>7g} {rec['mean_g']:>8.4f} {rec['paired_diff_vs_default']:>+9.4f} "
-              f"{_fmt(rec['paired_diff_se'], '.4f'):>8} {_fmt(z, '.1f'):>6} {_fmt(rec['paired_diff_max_abs'], '.3f'):>7} "
-              f"{rec['seeds_needed_for_se_0.005'] if rec['seeds_needed_for_se_0.005'] is not None else '-':>8} "
-              f"{rec['relaxation_iterations_mean']:>8.0f} {rec['load_steps_mean']:>6.1f} {rec['seconds']:>8.1f} "
-              f"{rec['n_failed']:>6}")
-    print("(diff: paired mean g(g_inc) - g(-0.02) over the same seeds, se its standard error; n_se.005: "
-          "seeds needed for se = 0.005 at this spread)")
-    print("(seconds: the batch's wall time shared out by each point's lane iterations; "
-          "batch seconds per g_inc: " + ", ".join(f"{gi:g}: {runs[gi]['seconds']:.1f}" for gi in g_incs) + ")")
+        z = (
+            abs(rec["paired_diff_vs_default"]) / rec["paired_diff_se"]
+            if rec["paired_diff_se"] and np.isfinite(rec["paired_diff_se"]) and rec["paired_diff_se"] > 0
+            else float("nan")
+        )
+        print(
+            f"({p[0]:g},{p[1]:g},{p[2]:g})".ljust(18)
+            + f" {rec['g_inc']:>7g} {rec['mean_g']:>8.4f} {rec['paired_diff_vs_default']:>+9.4f} "
+            f"{_fmt(rec['paired_diff_se'], '.4f'):>8} {_fmt(z, '.1f'):>6} {_fmt(rec['paired_diff_max_abs'], '.3f'):>7} "
+            f"{rec['seeds_needed_for_se_0.005'] if rec['seeds_needed_for_se_0.005'] is not None else '-':>8} "
+            f"{rec['relaxation_iterations_mean']:>8.0f} {rec['load_steps_mean']:>6.1f} {rec['seconds']:>8.1f} "
+            f"{rec['n_failed']:>6}"
+        )
+    print(
+        "(diff: paired mean g(g_inc) - g(-0.02) over the same seeds, se its standard error; n_se.005: "
+        "seeds needed for se = 0.005 at this spread)"
+    )
+    print(
+        "(seconds: the batch's wall time shared out by each point's lane iterations; "
+        "batch seconds per g_inc: " + ", ".join(f"{gi:g}: {runs[gi]['seconds']:.1f}" for gi in g_incs) + ")"
+    )
     print(flush=True)
     return {
-        "points": points, "seeds": seeds, "rings": args.sens_rings, "n_cells": n_cells, "d": args.d,
-        "tol": args.sens_tol, "dtype": "float64", "default_g_inc": DEFAULT_G_INC, "g_incs": g_incs,
-        "batch_size": len(points) * len(seeds), "lanes_requested": args.lanes,
+        "points": points,
+        "seeds": seeds,
+        "rings": args.sens_rings,
+        "n_cells": n_cells,
+        "d": args.d,
+        "tol": args.sens_tol,
+        "dtype": "float64",
+        "default_g_inc": DEFAULT_G_INC,
+        "g_incs": g_incs,
+        "batch_size": len(points) * len(seeds),
+        "lanes_requested": args.lanes,
         "runs": {f"{gi:g}": {k: v for k, v in runs[gi].items()} for gi in g_incs},
         "records": records,
     }
@@ -404,32 +498,56 @@ def part2(args) -> dict:
 
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true",
-                   help="smoke run: rings=2, 2 points x 3 seeds, tol 1e-6 only; part 2 one point x 6 seeds, g_inc -0.02/-0.05")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="smoke run: rings=2, 2 points x 3 seeds, tol 1e-6 only; part 2 one point x 6 seeds, g_inc -0.02/-0.05",
+    )
     p.add_argument("--part", choices=("1", "2", "both"), default="both")
     p.add_argument("--rings", type=int, default=None, help="part 1 scene (default 3; quick 2)")
     p.add_argument("--seeds", type=int, default=None, help="part 1 seeds 0..R-1 (default 6; quick 3)")
     p.add_argument("--d", type=float, default=0.5)
-    p.add_argument("--points", type=_points, default=None,
-                   help="part 1 points 'delta,alpha,beta;delta,alpha,beta;...' (default: 5 spanning Table 1)")
+    p.add_argument(
+        "--points",
+        type=_points,
+        default=None,
+        help="part 1 points 'delta,alpha,beta;delta,alpha,beta;...' (default: 5 spanning Table 1)",
+    )
     p.add_argument("--tols", type=_floats, default=None, help="default 1e-4,1e-5,1e-6,1e-7")
-    p.add_argument("--dtypes", type=lambda s: [x for x in s.split(",") if x], default=None,
-                   help="default float64,float32")
+    p.add_argument(
+        "--dtypes", type=lambda s: [x for x in s.split(",") if x], default=None, help="default float64,float32"
+    )
     p.add_argument("--g-inc", type=float, default=DEFAULT_G_INC, help="part 1 g_inc (reference at the same)")
     p.add_argument("--ref-tol", type=float, default=1e-8)
     p.add_argument("--check-tol", type=float, default=1e-9)
-    p.add_argument("--lanes", type=int, default=4,
-                   help="worker lanes per batch (default 4: on 2 shared cores, rings=3, 30 jobs, tol 1e-6, "
-                        "4 lanes took 17 s, 8 lanes 22 s; 0: jaxpd's default)")
-    p.add_argument("--g-incs", type=_floats, default=None,
-                   help="part 2, as --g-incs=-0.005,-0.01 (default -0.005,-0.01,-0.02,-0.05; -0.02 always added)")
+    p.add_argument(
+        "--lanes",
+        type=int,
+        default=4,
+        help="worker lanes per batch (default 4: on 2 shared cores, rings=3, 30 jobs, tol 1e-6, "
+        "4 lanes took 17 s, 8 lanes 22 s; 0: jaxpd's default)",
+    )
+    p.add_argument(
+        "--g-incs",
+        type=_floats,
+        default=None,
+        help="part 2, as --g-incs=-0.005,-0.01 (default -0.005,-0.01,-0.02,-0.05; -0.02 always added)",
+    )
     p.add_argument("--sens-rings", type=int, default=None, help="part 2 scene (default: part 1's)")
     p.add_argument("--sens-seeds", type=int, default=None, help="part 2 paired seeds (default 15; quick 6)")
-    p.add_argument("--sens-points", type=_points, default=None,
-                   help="part 2 points (default (1.08,0.5,0.5);(1.15,0.3,1.0); quick the first)")
+    p.add_argument(
+        "--sens-points",
+        type=_points,
+        default=None,
+        help="part 2 points (default (1.08,0.5,0.5);(1.15,0.3,1.0); quick the first)",
+    )
     p.add_argument("--sens-tol", type=float, default=1e-6)
-    p.add_argument("--out", type=Path, default=RESULTS,
-                   help="folder of speed_vs_error.json and .png and g_inc_sensitivity.json (default results/)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=RESULTS,
+        help="folder of speed_vs_error.json and .png and g_inc_sensitivity.json (default results/)",
+    )
     a = p.parse_args(argv)
     q = a.quick
     a.rings = a.rings or (2 if q else 3)
@@ -456,8 +574,17 @@ def main(argv=None):
 
     def write(name, started, part):
         path = args.out / f"{name}.json"
-        write_record(path, {"benchmark": name, **meta, "load_average_end": load_average(),
-                            "elapsed_s": time.perf_counter() - started, **part}, argv)
+        write_record(
+            path,
+            {
+                "benchmark": name,
+                **meta,
+                "load_average_end": load_average(),
+                "elapsed_s": time.perf_counter() - started,
+                **part,
+            },
+            argv,
+        )
         print(tables.render_file(name, path=path), flush=True)
 
     if args.part in ("1", "both"):

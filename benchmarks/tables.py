@@ -69,11 +69,30 @@ def speed_vs_error(d: dict) -> str:
         bold = r["dtype"] == default.dtype and r["tol"] == default.tol
         b = (lambda s: f"**{s}**") if bold else (lambda s: s)  # noqa: E731
         shown = r["n_failed"] <= r["n_sims"] / 2
-        err = (lambda k: _sci(r[k]) if shown else "–")  # noqa: E731
-        rows.append([b(r["dtype"]), b(_sci(r["tol"], 0)), f"{r['relaxation_iterations']:,}", err("median_abs_error"),
-                     err("max_abs_error"), b(err("seed_mean_max_error")), f"{r['n_failed']}/{r['n_sims']}"])
-    return markdown_table(["dtype", "tol", "relaxation iterations", "per-seed median", "per-seed worst",
-                           "worst seed-mean error", "failed"], rows)
+        err = lambda k: _sci(r[k]) if shown else "–"  # noqa: E731
+        rows.append(
+            [
+                b(r["dtype"]),
+                b(_sci(r["tol"], 0)),
+                f"{r['relaxation_iterations']:,}",
+                err("median_abs_error"),
+                err("max_abs_error"),
+                b(err("seed_mean_max_error")),
+                f"{r['n_failed']}/{r['n_sims']}",
+            ]
+        )
+    return markdown_table(
+        [
+            "dtype",
+            "tol",
+            "relaxation iterations",
+            "per-seed median",
+            "per-seed worst",
+            "worst seed-mean error",
+            "failed",
+        ],
+        rows,
+    )
 
 
 def g_inc_sensitivity(d: dict) -> str:
@@ -83,10 +102,20 @@ def g_inc_sensitivity(d: dict) -> str:
     for p in d["points"]:
         mine = [r for r in d["records"] if r["point"] == p]
         for i, r in enumerate(sorted(mine, key=lambda r: -r["g_inc"])):
-            shift = ("0" if r["g_inc"] == d["default_g_inc"] else
-                     _minus(f"{r['paired_diff_vs_default']:+.4f} ± {r['paired_diff_se']:.4f}"))
-            rows.append(["(" + ", ".join(str(float(v)) for v in p) + ")" if i == 0 else "", _minus(f"{r['g_inc']:g}"),
-                         _minus(fmt(r["mean_g"], ".4f")), shift, f"{r['relaxation_iterations_mean']:,.0f}"])
+            shift = (
+                "0"
+                if r["g_inc"] == d["default_g_inc"]
+                else _minus(f"{r['paired_diff_vs_default']:+.4f} ± {r['paired_diff_se']:.4f}")
+            )
+            rows.append(
+                [
+                    "(" + ", ".join(str(float(v)) for v in p) + ")" if i == 0 else "",
+                    _minus(f"{r['g_inc']:g}"),
+                    _minus(fmt(r["mean_g"], ".4f")),
+                    shift,
+                    f"{r['relaxation_iterations_mean']:,.0f}",
+                ]
+            )
     return markdown_table(["point (δ, α, β)", "g_inc", "mean g", "shift", "relaxation iterations / sim"], rows)
 
 
@@ -105,19 +134,35 @@ def batch_throughput(d: dict) -> str:
     else:
         width, us = f"{b['lanes']} lanes", f"{b['us_per_iteration']:.1f}"
     rows = [
-        ["serial NumPy (`benchmarks/numpy_baseline.py`: flat directed-pair list, `np.bincount`, no padding, "
-         "same algorithm and tol)", npy["n_sims"], f"{base:.2f}", f"{npy['us_per_iteration']:.1f}", "1"],
+        [
+            "serial NumPy (`benchmarks/numpy_baseline.py`: flat directed-pair list, `np.bincount`, no padding, "
+            "same algorithm and tol)",
+            npy["n_sims"],
+            f"{base:.2f}",
+            f"{npy['us_per_iteration']:.1f}",
+            "1",
+        ],
         row("loop of jitted `simulate` (one core)", lp, f"{lp['us_per_iteration']:.1f}"),
         row(f"`simulate_batch`, automatic layout: `{b['layout']}`, {width}", b, us, strong=True),
     ]
     if q:
         former = " (the former default on a CPU)" if b["layout"] == "cores" else ""
-        rows.append(row(f"`simulate_batch`, layout `queue`, {q['lanes']} lanes{former}", q,
-                        f"{q['us_per_iteration']:.1f}"))
+        rows.append(
+            row(f"`simulate_batch`, layout `queue`, {q['lanes']} lanes{former}", q, f"{q['us_per_iteration']:.1f}")
+        )
     bare = d["bare_kernel_us_per_lane_iteration"]
     slots = sorted(bare, key=int)
-    rows.append(["bare kernel (`force_density` + `residual` + `adr_step` in one while loop), "
-                 + " / ".join(slots) + " slots", "–", "–", " / ".join(f"{bare[k]['1']:.1f}" for k in slots), "–"])
+    rows.append(
+        [
+            "bare kernel (`force_density` + `residual` + `adr_step` in one while loop), "
+            + " / ".join(slots)
+            + " slots",
+            "–",
+            "–",
+            " / ".join(f"{bare[k]['1']:.1f}" for k in slots),
+            "–",
+        ]
+    )
     return markdown_table(["path", "sims", "sims/s", "μs per relaxation iteration", "vs. NumPy"], rows)
 
 
@@ -132,13 +177,36 @@ def relaxation(d: dict) -> str:
         paper = r["removal_window"] == 0 and r["horizon_edge"] == 0
         jump = max(j / max(n, 1e-12) for j, n in zip(r["max_jump"], r["net_change"]))
         ad = r["ad_mean_dg_dalpha"][mid]
-        shift = ("0" if paper else "–" if r["shift_vs_paper"] is None else
-                 _minus(f"{r['shift_vs_paper']:.3f} ± {r['shift_se']:.3f}"))
-        rows.append(["0 (paper)" if paper else f"{r['removal_window']:g}", f"{r['horizon_edge']:g}",
-                     f"{statistics.median(r['tv_over_net']):.1f}", f"{jump:.2g}",
-                     "0" if ad == 0 else _sci(ad, 0), f"{r['slope_of_mean']:.2f} ± {r['slope_se']:.2f}", shift])
-    return markdown_table(["w", "ε", "TV / net change (median seed)", "largest jump / net change (worst seed)",
-                           "AD seed-mean ∂g/∂α", "slope of the seed mean", "shift of the seed mean"], rows)
+        shift = (
+            "0"
+            if paper
+            else "–"
+            if r["shift_vs_paper"] is None
+            else _minus(f"{r['shift_vs_paper']:.3f} ± {r['shift_se']:.3f}")
+        )
+        rows.append(
+            [
+                "0 (paper)" if paper else f"{r['removal_window']:g}",
+                f"{r['horizon_edge']:g}",
+                f"{statistics.median(r['tv_over_net']):.1f}",
+                f"{jump:.2g}",
+                "0" if ad == 0 else _sci(ad, 0),
+                f"{r['slope_of_mean']:.2f} ± {r['slope_se']:.2f}",
+                shift,
+            ]
+        )
+    return markdown_table(
+        [
+            "w",
+            "ε",
+            "TV / net change (median seed)",
+            "largest jump / net change (worst seed)",
+            "AD seed-mean ∂g/∂α",
+            "slope of the seed mean",
+            "shift of the seed mean",
+        ],
+        rows,
+    )
 
 
 def calibration(d: dict) -> str:
@@ -153,8 +221,17 @@ def calibration(d: dict) -> str:
             start = r.get("alpha_start", (d["grid"][0] + d["grid"][-1]) / 2)
             method = f"relaxed (w = {rs['removal_window']:g}, ε = {rs['horizon_edge']:g})"
             alpha = f"{number(r['alpha_hat']):.3f} (start {start:g})"
-        rows.append([f"{r['alpha_true']:g}", r["observation"], method, alpha, fmt(r["error"], ".3f"), r["steps"],
-                     "yes" if r["passed"] else "no"])
+        rows.append(
+            [
+                f"{r['alpha_true']:g}",
+                r["observation"],
+                method,
+                alpha,
+                fmt(r["error"], ".3f"),
+                r["steps"],
+                "yes" if r["passed"] else "no",
+            ]
+        )
     return markdown_table(["α_true", "observation", "method", "α̂ ± std", "error", "steps", "within ±0.03"], rows)
 
 
@@ -164,8 +241,10 @@ def fidelity_a2(d: dict) -> str:
     rows_in = d["a2"]
     ds = sorted({r["d"] for r in rows_in})
     order = ("hex", "disordered", "fcc", "disordered3d")
-    keys = sorted({(r.get("packing", "hex"), r["n_cells"], r["alpha"]) for r in rows_in},
-                  key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[1], k[2]))
+    keys = sorted(
+        {(r.get("packing", "hex"), r["n_cells"], r["alpha"]) for r in rows_in},
+        key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[1], k[2]),
+    )
     rows = []
     for p, n, a in keys:
         sel = {r["d"]: r for r in rows_in if (r.get("packing", "hex"), r["n_cells"], r["alpha"]) == (p, n, a)}
@@ -216,12 +295,32 @@ def adaptive_sobol(d: dict) -> str:
     a = d["adaptive"]
     rows, before = [], 0
     for s in a["steps"]:
-        rows.append([s["N"], s["R"], f"{s['simulations']:,}", f"{s['simulations'] - before:,}",
-                     f"{s['compute_seconds']:,.0f}", fmt(s["worst_ratio"], ".2f"), _index_label(s["worst_index"]),
-                     s["next"] or ("target reached" if a["reason"] == "target" else "budget reached")])
+        rows.append(
+            [
+                s["N"],
+                s["R"],
+                f"{s['simulations']:,}",
+                f"{s['simulations'] - before:,}",
+                f"{s['compute_seconds']:,.0f}",
+                fmt(s["worst_ratio"], ".2f"),
+                _index_label(s["worst_index"]),
+                s["next"] or ("target reached" if a["reason"] == "target" else "budget reached"),
+            ]
+        )
         before = s["simulations"]
-    return markdown_table(["N", "R", "simulations", "added", "compute s (cumulative)",
-                           f"worst half-width / {a['target_ci']:g}", "worst index", "next"], rows)
+    return markdown_table(
+        [
+            "N",
+            "R",
+            "simulations",
+            "added",
+            "compute s (cumulative)",
+            f"worst half-width / {a['target_ci']:g}",
+            "worst index",
+            "next",
+        ],
+        rows,
+    )
 
 
 def adaptive_indices(d: dict) -> str:
@@ -251,12 +350,28 @@ def adaptive_cost(d: dict) -> str:
     a = d["adaptive"]
     paper = a["paper_simulations"]
     reached = "reached" if a["reason"] == "target" else "not reached (budget)"
-    rows = [["this study: " + ", ".join(a["targets"]) + f" to ±{a['target_ci']:g}, {reached}", a["N"], a["R"],
-             f"{a['simulations']:,}", f"{a['simulations'] / paper:.2f}", f"{a['compute_seconds'] / 3600:.2f}"]]
+    rows = [
+        [
+            "this study: " + ", ".join(a["targets"]) + f" to ±{a['target_ci']:g}, {reached}",
+            a["N"],
+            a["R"],
+            f"{a['simulations']:,}",
+            f"{a['simulations'] / paper:.2f}",
+            f"{a['compute_seconds'] / 3600:.2f}",
+        ]
+    ]
     for name, label in (("required", "predicted, the same indices"), ("all", "predicted, every index")):
         end = a["plans"][name][-1]
-        rows.append([f"{label} to ±{d['scaling']['predict_ci'] if 'scaling' in d else a['target_ci']:g}",
-                     end["N"], end["R"], f"{end['simulations']:,}", f"{end['simulations'] / paper:.2f}", ""])
+        rows.append(
+            [
+                f"{label} to ±{d['scaling']['predict_ci'] if 'scaling' in d else a['target_ci']:g}",
+                end["N"],
+                end["R"],
+                f"{end['simulations']:,}",
+                f"{end['simulations'] / paper:.2f}",
+                "",
+            ]
+        )
     rows.append(["the paper (R = 70, C = 1,500)", 250, 70, f"{paper:,}", "1.00", ""])
     return markdown_table(["design", "N", "R", "simulations", "× the paper's", "hours"], rows)
 
@@ -277,12 +392,27 @@ def emulator_validation(d: dict) -> str:
     for n in NAMES:
         for key, letter in (("ST", "T"), ("S1", "S")):
             ok = inside[f"{key}_{n}"]
-            rows.append([f"{letter}_{SYMBOLS[n]}", pm(sim["method1"], key, n),
-                         pm(emu["method1"], key, n) + ("" if ok[0] else " ✗"), pm(emu["method1_smooth"], key, n),
-                         pm(sim["method2"], key, n), pm(emu["method2"], key, n) + ("" if ok[1] else " ✗")])
-    return markdown_table(["index", f"simulated M1 ({d['study_simulations']:,})",
-                           f"emulated M1, R = {R} ({d['train_simulations']:,})", "emulated M1, R → ∞",
-                           "simulated M2", "emulated M2"], rows)
+            rows.append(
+                [
+                    f"{letter}_{SYMBOLS[n]}",
+                    pm(sim["method1"], key, n),
+                    pm(emu["method1"], key, n) + ("" if ok[0] else " ✗"),
+                    pm(emu["method1_smooth"], key, n),
+                    pm(sim["method2"], key, n),
+                    pm(emu["method2"], key, n) + ("" if ok[1] else " ✗"),
+                ]
+            )
+    return markdown_table(
+        [
+            "index",
+            f"simulated M1 ({d['study_simulations']:,})",
+            f"emulated M1, R = {R} ({d['train_simulations']:,})",
+            "emulated M1, R → ∞",
+            "simulated M2",
+            "emulated M2",
+        ],
+        rows,
+    )
 
 
 def emulated_coverage(d: dict) -> str:
@@ -292,7 +422,8 @@ def emulated_coverage(d: dict) -> str:
 
     runs = d["runs"]
     head = ["index", f"simulated ({d['reference']['simulations']:,})"] + [
-        f"emulated, train-N {r['train_N']} ({r['simulations']:,})" for r in runs]
+        f"emulated, train-N {r['train_N']} ({r['simulations']:,})" for r in runs
+    ]
     rows = []
     for i, first in enumerate(runs[0]["rows"]):
         label = f"M{first['method'][-1]} {'T' if first['index'] == 'ST' else 'S'}_{SYMBOLS[first['name']]}"
@@ -313,12 +444,22 @@ def readings(d: dict) -> str:
     rows = []
     for r in d["rows"]:
         m2 = r["method2"]
-        rows.append([r["what"], f"{r['N']} × {r['R']}", _minus(f"{r['T_delta']:.3f} ± {r['T_delta_half_width']:.3f}"),
-                     "" if r["reading"] == "jaxpd" else _minus(f"{r['change']:+.3f} ± {r['change_half_width']:.3f}"),
-                     _minus(f"{m2['S1']['alpha']:.2f}"), _minus(f"{r['T']['alpha']:.2f}"),
-                     _minus(f"{r['T']['beta']:.2f}"), _minus(f"{r['mean_g']:.3f}"), r["n_failed"]])
-    return markdown_table(["reading", "N × R", "M2 T_δ", "change of T_δ (paired)", "S_α", "T_α", "T_β", "mean g",
-                           "failed"], rows)
+        rows.append(
+            [
+                r["what"],
+                f"{r['N']} × {r['R']}",
+                _minus(f"{r['T_delta']:.3f} ± {r['T_delta_half_width']:.3f}"),
+                "" if r["reading"] == "jaxpd" else _minus(f"{r['change']:+.3f} ± {r['change_half_width']:.3f}"),
+                _minus(f"{m2['S1']['alpha']:.2f}"),
+                _minus(f"{r['T']['alpha']:.2f}"),
+                _minus(f"{r['T']['beta']:.2f}"),
+                _minus(f"{r['mean_g']:.3f}"),
+                r["n_failed"],
+            ]
+        )
+    return markdown_table(
+        ["reading", "N × R", "M2 T_δ", "change of T_δ (paired)", "S_α", "T_α", "T_β", "mean g", "failed"], rows
+    )
 
 
 def degenerate_reference(d: dict) -> str:
@@ -330,10 +471,21 @@ def degenerate_reference(d: dict) -> str:
         if r["min"] is None:
             continue  # fewer than 3 survivors in every seed: too_few_survivors, not this status
         shares = [("–" if r["below"][t] is None else f"{r['below'][t]:.3f}") for t in thresholds]
-        rows.append([r["packing"], r["n_cells"], f"{r['d']:g}", r["seeds"], r["too_few"],
-                     _minus(f"{max(r['min'], 0.0):.3f}"), _minus(f"{max(r['q01'], 0.0):.3f}"), *shares])
+        rows.append(
+            [
+                r["packing"],
+                r["n_cells"],
+                f"{r['d']:g}",
+                r["seeds"],
+                r["too_few"],
+                _minus(f"{max(r['min'], 0.0):.3f}"),
+                _minus(f"{max(r['q01'], 0.0):.3f}"),
+                *shares,
+            ]
+        )
     head = ["packing", "cells", "d", "seeds", "< 3 survivors", "smallest ratio", "1% quantile"] + [
-        (f"**below {t}**" if float(t) == d["threshold"] else f"below {t}") for t in thresholds]
+        (f"**below {t}**" if float(t) == d["threshold"] else f"below {t}") for t in thresholds
+    ]
     return markdown_table(head, rows)
 
 
@@ -349,22 +501,47 @@ def fidelity_fig5(d: dict) -> str:
             e, se = r[kind]["effect"]
             more, less = r[kind]["more_shrinkage_2se"], r[kind]["less_shrinkage_2se"]
             if more and less:
-                verdict = f"resolved, its sign changes with α (mean over α {'beyond' if abs(e) > 2 * se else 'below'} 2 se)"
+                verdict = (
+                    f"resolved, its sign changes with α (mean over α {'beyond' if abs(e) > 2 * se else 'below'} 2 se)"
+                )
             elif e < -2 * se or more:
                 verdict = "more shrinkage" + (" at every α" if more == len(r["alphas"]) else "")
             elif e > 2 * se or less:
                 verdict = "less shrinkage" + (" at every α" if less == len(r["alphas"]) else "")
             else:
                 verdict = "below 2 se at every α"
-            cells += [_minus(f"{e:+.4f} ± {se:.4f}"),
-                      f"{r[kind]['more_shrinkage_2se']} / {r[kind]['less_shrinkage_2se']} of {len(r['alphas'])}",
-                      verdict]
+            cells += [
+                _minus(f"{e:+.4f} ± {se:.4f}"),
+                f"{r[kind]['more_shrinkage_2se']} / {r[kind]['less_shrinkage_2se']} of {len(r['alphas'])}",
+                verdict,
+            ]
         g1, s1 = r["g_at_alpha1_beta0"]
-        rows.append([packing, r["n_cells"], r["n_seeds"], "yes" if r["rises_with_alpha"] else "no",
-                     _minus(f"{g1:+.4f} ± {s1:.4f}"), *cells])
-    return markdown_table(["packing", "cells", "simulations per point", "g rises with α", "g at α = 1, β = 0",
-                           "δ effect", "α more / less (2 se)", "δ verdict", "β effect", "α more / less (2 se)",
-                           "β verdict"], rows)
+        rows.append(
+            [
+                packing,
+                r["n_cells"],
+                r["n_seeds"],
+                "yes" if r["rises_with_alpha"] else "no",
+                _minus(f"{g1:+.4f} ± {s1:.4f}"),
+                *cells,
+            ]
+        )
+    return markdown_table(
+        [
+            "packing",
+            "cells",
+            "simulations per point",
+            "g rises with α",
+            "g at α = 1, β = 0",
+            "δ effect",
+            "α more / less (2 se)",
+            "δ verdict",
+            "β effect",
+            "α more / less (2 se)",
+            "β verdict",
+        ],
+        rows,
+    )
 
 
 def fidelity_fig6(d: dict) -> str:
@@ -377,11 +554,31 @@ def fidelity_fig6(d: dict) -> str:
             m, se, x = c["min_margin"]
             a1 = _minus(f"{c['max_abs_a1'][0]:.4f} ± {c['max_abs_a1'][1]:.4f}") if float(alpha) == 1.0 else ""
             falls = "yes" if c["falls_with_d"] else f"no: {c['rises_2se']} steps up beyond 2 se"
-            rows.append([packing, r["n_cells"], r["n_seeds"], f"{float(alpha):g}", falls, a1,
-                         f"{c['below_a2_2se']} of {len(r['d_effective'])}",
-                         _minus(f"{m:+.3f} ± {se:.3f} (d = {x:.2f})")])
-    return markdown_table(["packing", "cells", "simulations per point", "α", "g falls as d grows",
-                           "largest abs(g), α = 1 (A1: 0)", "below A2 beyond 2 se", "point nearest A2: margin ± se"], rows)
+            rows.append(
+                [
+                    packing,
+                    r["n_cells"],
+                    r["n_seeds"],
+                    f"{float(alpha):g}",
+                    falls,
+                    a1,
+                    f"{c['below_a2_2se']} of {len(r['d_effective'])}",
+                    _minus(f"{m:+.3f} ± {se:.3f} (d = {x:.2f})"),
+                ]
+            )
+    return markdown_table(
+        [
+            "packing",
+            "cells",
+            "simulations per point",
+            "α",
+            "g falls as d grows",
+            "largest abs(g), α = 1 (A1: 0)",
+            "below A2 beyond 2 se",
+            "point nearest A2: margin ± se",
+        ],
+        rows,
+    )
 
 
 def fidelity3d_sobol(d: dict) -> str:
@@ -419,16 +616,41 @@ def scaling3d(d: dict) -> str:
     """One row per scene (2-D lattice, then 3-D FCC ball): cells, seconds per simulation, sims/s,
     relaxation iterations, μs per iteration, the slots it ran with and the most partners a cell
     had; then the exponents p of cost ∝ N^p per dimension."""
-    rows = [[f"{p['dim']}-D", p["n"], f"{p['wall_s_per_sim']:.3g}", f"{p['sims_per_s']:.3g}",
-             f"{p['dr_iterations']:,.0f}", f"{p['us_per_iteration']:.1f}", ", ".join(map(str, p["capacities"])),
-             p["max_neighbours"]] for p in d["per_n"]]
-    for key, what in (("wall_s_per_sim", "s per simulation"), ("us_per_iteration", "μs per iteration"),
-                      ("dr_iterations", "iterations")):
+    rows = [
+        [
+            f"{p['dim']}-D",
+            p["n"],
+            f"{p['wall_s_per_sim']:.3g}",
+            f"{p['sims_per_s']:.3g}",
+            f"{p['dr_iterations']:,.0f}",
+            f"{p['us_per_iteration']:.1f}",
+            ", ".join(map(str, p["capacities"])),
+            p["max_neighbours"],
+        ]
+        for p in d["per_n"]
+    ]
+    for key, what in (
+        ("wall_s_per_sim", "s per simulation"),
+        ("us_per_iteration", "μs per iteration"),
+        ("dr_iterations", "iterations"),
+    ):
         e2, e3 = (d["fits"][f"{k}d"][key]["exponent"] for k in (2, 3))
-        rows.append([f"exponent p, {what}", "", "", "", "", "", "2-D " + ("–" if e2 is None else f"{e2:.2f}"),
-                     "3-D " + ("–" if e3 is None else f"{e3:.2f}")])
-    return markdown_table(["scene", "cells", "s per simulation", "sims/s", "iterations", "μs per iteration", "slots",
-                           "most partners"], rows)
+        rows.append(
+            [
+                f"exponent p, {what}",
+                "",
+                "",
+                "",
+                "",
+                "",
+                "2-D " + ("–" if e2 is None else f"{e2:.2f}"),
+                "3-D " + ("–" if e3 is None else f"{e3:.2f}"),
+            ]
+        )
+    return markdown_table(
+        ["scene", "cells", "s per simulation", "sims/s", "iterations", "μs per iteration", "slots", "most partners"],
+        rows,
+    )
 
 
 TABLES = {
@@ -479,8 +701,11 @@ def rewrite(text: str, results: Path = RESULTS) -> str:
 
 def differences(text: str, results: Path = RESULTS) -> list[str]:
     """The names of the blocks of ``text`` that differ from their rendering."""
-    return [m.group("name") for m in BLOCK.finditer(text)
-            if m.group("body") != f"\n{render_file(m.group('name'), results)}\n\n"]
+    return [
+        m.group("name")
+        for m in BLOCK.finditer(text)
+        if m.group("body") != f"\n{render_file(m.group('name'), results)}\n\n"
+    ]
 
 
 def _shown(page) -> str:
@@ -505,17 +730,26 @@ def misplaced(texts: dict) -> list[str]:
     one block of ``texts`` (page → its text). Empty when every table stands once."""
     where = placement(texts)
     problems = [f"table {name} is in no page" for name in TABLES if name not in where]
-    problems += [f"table {name} is in {len(p)} blocks ({', '.join(map(_shown, p))})"
-                 for name, p in where.items() if len(p) > 1]
+    problems += [
+        f"table {name} is in {len(p)} blocks ({', '.join(map(_shown, p))})" for name, p in where.items() if len(p) > 1
+    ]
     return problems
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("pages", nargs="*", type=Path, metavar="PAGE",
-                    help="the pages to rewrite or check (default: README.md and docs/*.md)")
-    ap.add_argument("--check", action="store_true",
-                    help="change nothing; exit 1 where a page differs or a table stands in no page or twice")
+    ap.add_argument(
+        "pages",
+        nargs="*",
+        type=Path,
+        metavar="PAGE",
+        help="the pages to rewrite or check (default: README.md and docs/*.md)",
+    )
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="change nothing; exit 1 where a page differs or a table stands in no page or twice",
+    )
     ap.add_argument("--print", dest="show", metavar="NAME", choices=sorted(TABLES), help="print one table")
     ap.add_argument("--results", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
@@ -540,10 +774,16 @@ def main(argv=None) -> int:
         print(f"tables.py: {problem}", file=sys.stderr)
     if args.check:
         for p, names in changed.items():
-            sys.stdout.writelines(difflib.unified_diff(texts[p].splitlines(True), new[p].splitlines(True),
-                                                       _shown(p), "rendered from the JSON"))
-            print(f"{_shown(p)}: tables differ from benchmarks/results: {', '.join(names)}; "
-                  "run python benchmarks/tables.py", file=sys.stderr)
+            sys.stdout.writelines(
+                difflib.unified_diff(
+                    texts[p].splitlines(True), new[p].splitlines(True), _shown(p), "rendered from the JSON"
+                )
+            )
+            print(
+                f"{_shown(p)}: tables differ from benchmarks/results: {', '.join(names)}; "
+                "run python benchmarks/tables.py",
+                file=sys.stderr,
+            )
         if changed or problems:
             return 1
         print(f"{len(paths)} pages: {sum(len(BLOCK.findall(t)) for t in texts.values())} tables agree with the JSON")

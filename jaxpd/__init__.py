@@ -27,7 +27,24 @@ from .solve.driver import BatchResult, Result, run_jobs, simulate  # noqa: E402
 from .studies.sobol_study import salib_model  # noqa: E402
 
 __all__ = [
-    "Material", "MaterialParams", "ParameterError", "Params", "Settings", "Noise", "draw_noise", "hex_lattice", "fcc_ball",
-    "load_scene", "save_scene", "BatchResult", "Result", "run_jobs", "simulate", "simulate_batch", "noises_for_seeds",
-    "design_jobs", "Status", "salib_model",
+    "Material",
+    "MaterialParams",
+    "ParameterError",
+    "Params",
+    "Settings",
+    "Noise",
+    "draw_noise",
+    "hex_lattice",
+    "fcc_ball",
+    "load_scene",
+    "save_scene",
+    "BatchResult",
+    "Result",
+    "run_jobs",
+    "simulate",
+    "simulate_batch",
+    "noises_for_seeds",
+    "design_jobs",
+    "Status",
+    "salib_model",
 ]

@@ -10,8 +10,17 @@ import math
 
 import numpy as np
 
-__all__ = ["ParameterError", "is_integer", "is_power_of_two", "check_integer", "check_finite", "check_number",
-           "check_fraction", "check_real", "show"]
+__all__ = [
+    "ParameterError",
+    "is_integer",
+    "is_power_of_two",
+    "check_integer",
+    "check_finite",
+    "check_number",
+    "check_fraction",
+    "check_real",
+    "show",
+]
 
 
 class ParameterError(ValueError):

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 import jaxpd
-from jaxpd import Params, Settings, draw_noise
-from jaxpd import simulate
+from jaxpd import Params, Settings, draw_noise, simulate
 
 SMALL = Settings(rings=2)  # 19 cells
 

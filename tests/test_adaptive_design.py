@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from test_adaptive_sobol import _counting  # the study's run_jobs calls, counted
 
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
@@ -14,13 +15,10 @@ from jaxpd.studies import adaptive as ad
 from jaxpd.studies import runner as study_module
 from jaxpd.studies.design import TABLE1, Design
 from jaxpd.studies.design_file import parse_design
-from test_adaptive_sobol import _counting  # the study's run_jobs calls, counted
 
 TINY = Settings(rings=1)  # 7 cells
 OWN = Design(names=("alpha", "d"), bounds=((0.3, 1.0), (0.2, 0.5)), outputs=("g", "anisotropy"))
 TIMING = ("compute_seconds", "wall_seconds")
-
-
 
 
 def _untimed(record: dict) -> str:
@@ -39,9 +37,18 @@ def test_costs_and_checks_count_the_designs_columns():
 
 def test_rule_takes_the_worst_output():
     """Two outputs' terms: the prediction, the choice and the plan follow the worse one."""
+
     def terms(a, b, s2):
-        return {k: {"a": {"alpha": a, "dummy": 0.0}, "b": {"alpha": b, "dummy": 0.0},
-                    "s2": {"alpha": s2, "dummy": 0.0}, "u": {}, "m": {}} for k in ("S1", "ST")}
+        return {
+            k: {
+                "a": {"alpha": a, "dummy": 0.0},
+                "b": {"alpha": b, "dummy": 0.0},
+                "s2": {"alpha": s2, "dummy": 0.0},
+                "u": {},
+                "m": {},
+            }
+            for k in ("S1", "ST")
+        }
 
     design_bound, seed_bound = terms(4.0, 0.0, 0.0), terms(0.0, 0.0, 0.5)
     assert set(ad.predict(design_bound, 8, 2)["method1"]["S1"]) == {"alpha", "dummy"}
@@ -51,14 +58,16 @@ def test_rule_takes_the_worst_output():
     assert path[-1]["worst_ratio"] <= 1 and path[-1]["N"] > 8 and path[-1]["R"] > 2
     assert path[0]["simulations"] == 4 * 8 * 2
     for p in path:
-        assert p["worst_ratio"] == max(ad.plan(t, p["N"], p["R"], 0.1, budget=0, D=2)[0]["worst_ratio"]
-                                       for t in both.values())
+        assert p["worst_ratio"] == max(
+            ad.plan(t, p["N"], p["R"], 0.1, budget=0, D=2)[0]["worst_ratio"] for t in both.values()
+        )
 
 
 def test_own_design_runs_to_a_loose_target_and_resumes(tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
-    kwargs = dict(settings=TINY, out=tmp_path, N0=4, R0=2, targets=("method1.S1",), progress=False, log=None,
-                  design=OWN)
+    kwargs = dict(
+        settings=TINY, out=tmp_path, N0=4, R0=2, targets=("method1.S1",), progress=False, log=None, design=OWN
+    )
     study = ad.run(0.5, 400, **kwargs)
     rec = study.record
     assert rec["reason"] == "target" and study.reached, [s["worst_ratio"] for s in rec["steps"]]
@@ -95,8 +104,9 @@ def test_own_design_runs_to_a_loose_target_and_resumes(tmp_path, monkeypatch):
 def test_a_constant_output_is_reported_and_not_targeted(tmp_path):
     """With d fixed the surviving fraction is the same in every simulation: reported as constant,
     and the target (and the rule) covers g alone."""
-    design = Design(names=("alpha", "beta"), bounds=((0.3, 1.0), (0.0, 1.0)), outputs=("survivors", "g"),
-                    fixed=(("d", 3 / 7),))
+    design = Design(
+        names=("alpha", "beta"), bounds=((0.3, 1.0), (0.0, 1.0)), outputs=("survivors", "g"), fixed=(("d", 3 / 7),)
+    )
     study = ad.run(1.0, 40, settings=TINY, out=tmp_path, N0=2, R0=2, progress=False, log=None, design=design)
     step = study.record["steps"][-1]
     survivors = step["outputs"]["survivors"]
@@ -111,8 +121,23 @@ def test_cli_runs_a_design_and_prints_every_output(tmp_path, capsys):
     f = tmp_path / "design.toml"
     f.write_text('names = ["alpha", "beta"]\nbounds = [[0.3, 1.0], [0.0, 1.0]]\noutputs = ["g", "survivors"]\n')
     out = tmp_path / "study"
-    argv = ["sobol", "--design", str(f), "--rings", "1", "--N", "2", "--R", "2", "--target-ci", "0.9",
-            "--budget", "40", "--out", str(out)]
+    argv = [
+        "sobol",
+        "--design",
+        str(f),
+        "--rings",
+        "1",
+        "--N",
+        "2",
+        "--R",
+        "2",
+        "--target-ci",
+        "0.9",
+        "--budget",
+        "40",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "adaptive Sobol study over alpha, beta (g, survivors)" in text

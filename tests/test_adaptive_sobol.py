@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from jaxpd import ParameterError, Settings
+from jaxpd.cli import main
 from jaxpd.studies import adaptive as ad
 from jaxpd.studies import runner as study_module
-from jaxpd.cli import main
 from jaxpd.studies.sobol import NAMES, sample
 
 TINY = Settings(rings=1)  # 7 cells
@@ -116,28 +116,32 @@ def test_continuation_reuses_every_simulation_and_stops_on_budget(tmp_path, monk
 
 
 def test_loose_target_stops_at_once(tmp_path):
-    res = ad.run(1.0, 10_000, settings=TINY, out=tmp_path, N0=16, R0=2, targets=("method2.S1",),
-                 progress=False, log=None)
+    res = ad.run(
+        1.0, 10_000, settings=TINY, out=tmp_path, N0=16, R0=2, targets=("method2.S1",), progress=False, log=None
+    )
     steps = res.record["steps"]
     assert res.reached and res.record["reason"] == "target" and res.record["simulations"] < 10_000 // 2
     assert steps[-1]["worst_ratio"] <= 1 and all(s["worst_ratio"] > 1 for s in steps[:-1])
     assert steps[-1]["next"] is None and all(s["next"] in ("N", "R") for s in steps[:-1])
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"target_ci": 0}, "target_ci must be a half-width in (0, 1]"),
-    ({"target_ci": -0.1}, "target_ci must be a half-width in (0, 1]"),
-    ({"target_ci": float("nan")}, "target_ci must be a half-width in (0, 1]"),
-    ({"target_ci": "wide"}, "target_ci must be a number"),
-    ({"target_ci": True}, "target_ci must be a number"),
-    ({"budget": 100.5}, "budget must be an integer number of simulations"),
-    ({"budget": "lots"}, "budget must be an integer number of simulations"),
-    ({"budget": 47}, "budget 47 is smaller than the starting design N = 4 × R = 2 (48 simulations)"),
-    ({"N0": 3}, "N0 (the starting N) must be a power of two >= 2"),
-    ({"R0": 1}, "R0 (the starting R) must be an integer >= 2"),
-    ({"targets": ("method3.S1",)}, "targets must be a non-empty subset of"),
-    ({"d": 1.5}, "d (fraction of dying cells) must lie in [0, 1]"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"target_ci": 0}, "target_ci must be a half-width in (0, 1]"),
+        ({"target_ci": -0.1}, "target_ci must be a half-width in (0, 1]"),
+        ({"target_ci": float("nan")}, "target_ci must be a half-width in (0, 1]"),
+        ({"target_ci": "wide"}, "target_ci must be a number"),
+        ({"target_ci": True}, "target_ci must be a number"),
+        ({"budget": 100.5}, "budget must be an integer number of simulations"),
+        ({"budget": "lots"}, "budget must be an integer number of simulations"),
+        ({"budget": 47}, "budget 47 is smaller than the starting design N = 4 × R = 2 (48 simulations)"),
+        ({"N0": 3}, "N0 (the starting N) must be a power of two >= 2"),
+        ({"R0": 1}, "R0 (the starting R) must be an integer >= 2"),
+        ({"targets": ("method3.S1",)}, "targets must be a non-empty subset of"),
+        ({"d": 1.5}, "d (fraction of dying cells) must lie in [0, 1]"),
+    ],
+)
 def test_refusals_before_any_simulation(kwargs, message, tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
     args = {"target_ci": 0.1, "budget": 1000, "settings": TINY, "out": tmp_path / "x", "N0": 4, "R0": 2} | kwargs
@@ -147,17 +151,20 @@ def test_refusals_before_any_simulation(kwargs, message, tmp_path, monkeypatch):
     assert counted == [] and not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--target-ci", "0", "--budget", "1000"], "--target-ci must be a half-width in (0, 1], got '0'"),
-    (["--target-ci", "abc", "--budget", "1000"], "--target-ci must be a number, got 'abc'"),
-    (["--target-ci", "0.1", "--budget", "1e2.5"], "--budget must be an integer number of simulations"),
-    (["--target-ci", "0.1", "--budget", "150.5"], "--budget must be an integer number of simulations"),
-    (["--target-ci", "0.1", "--budget", "100"], "--budget 100 is smaller than the starting design N = 16 × R = 2"),
-    (["--target-ci", "0.1"], "--budget is missing"),
-    (["--budget", "1000"], "--target-ci is missing"),
-    (["--target-ci", "0.1", "--budget", "1000", "--R", "1"], "--R (the starting R) must be an integer >= 2"),
-    (["--target-ci", "0.1", "--budget", "1000", "--targets", "m1"], "--targets must be a non-empty subset"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--target-ci", "0", "--budget", "1000"], "--target-ci must be a half-width in (0, 1], got '0'"),
+        (["--target-ci", "abc", "--budget", "1000"], "--target-ci must be a number, got 'abc'"),
+        (["--target-ci", "0.1", "--budget", "1e2.5"], "--budget must be an integer number of simulations"),
+        (["--target-ci", "0.1", "--budget", "150.5"], "--budget must be an integer number of simulations"),
+        (["--target-ci", "0.1", "--budget", "100"], "--budget 100 is smaller than the starting design N = 16 × R = 2"),
+        (["--target-ci", "0.1"], "--budget is missing"),
+        (["--budget", "1000"], "--target-ci is missing"),
+        (["--target-ci", "0.1", "--budget", "1000", "--R", "1"], "--R (the starting R) must be an integer >= 2"),
+        (["--target-ci", "0.1", "--budget", "1000", "--targets", "m1"], "--targets must be a non-empty subset"),
+    ],
+)
 def test_cli_refusals_exit_2(argv, message, tmp_path, capsys, monkeypatch):
     counted = _counting(monkeypatch)
     assert main(["sobol", "--rings", "1", "--out", str(tmp_path / "x")] + argv) == 2
@@ -167,8 +174,21 @@ def test_cli_refusals_exit_2(argv, message, tmp_path, capsys, monkeypatch):
 
 
 def test_cli_runs_and_accepts_an_integral_float_budget(tmp_path, capsys):
-    argv = ["sobol", "--rings", "1", "--N", "4", "--R", "2", "--target-ci", "1e-3", "--budget", "1e2",
-            "--out", str(tmp_path)]
+    argv = [
+        "sobol",
+        "--rings",
+        "1",
+        "--N",
+        "4",
+        "--R",
+        "2",
+        "--target-ci",
+        "1e-3",
+        "--budget",
+        "1e2",
+        "--out",
+        str(tmp_path),
+    ]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "budget reached" in out and "96 simulations" in out

@@ -9,14 +9,14 @@ import textwrap
 import numpy as np
 import pytest
 
-from jaxpd import Noise, Params, Settings, Status, noises_for_seeds, simulate_batch
-from jaxpd import simulate
+from jaxpd import Noise, Params, Settings, Status, noises_for_seeds, simulate, simulate_batch
 from jaxpd.model.params import ParameterError
 from jaxpd.studies.runner import StudyError, run_study
 
 TINY = Settings(rings=1)  # 7 cells
-SAMPLES = np.array([[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5],
-                    [1.08, 0.5, 0.5, 0.7], [1.12, 0.7, 0.3, 0.2]])
+SAMPLES = np.array(
+    [[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5], [1.08, 0.5, 0.5, 0.7], [1.12, 0.7, 0.3, 0.2]]
+)
 SEEDS = [0, 1, 2]
 
 
@@ -180,14 +180,24 @@ def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
         jax.distributed.shutdown()
     """)
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    procs = [subprocess.Popen([sys.executable, "-c", script, str(i)], env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, cwd=tmp_path) for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, str(i)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=tmp_path,
+        )
+        for i in range(2)
+    ]
     outputs = [p.communicate(timeout=600) for p in procs]
     for p, (stdout, stderr) in zip(procs, outputs):
         assert p.returncode == 0, stderr[-3000:]
     # 15 jobs in chunks of 4: process 0 takes chunks 0 and 2, process 1 chunks 1 and 3
     assert [o[0].split()[1] for o in outputs] == ["2", "2"]
-    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=1,
-                      lanes=4)
+    whole = run_study(
+        SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=1, lanes=4
+    )
     assert whole.complete and whole.computed_chunks == 0
     np.testing.assert_allclose(whole.data["g"], np.asarray(batch.result.g), atol=1e-4, equal_nan=True)

@@ -72,14 +72,22 @@ def test_no_script_writes_json_or_provenance_of_its_own(script):
     tree = _tree(script)
     writers = {"json.dump", "json.dumps", "write_json", "jaxpd.io.write_json", "io.write_json"}
     assert not _called(tree) & writers, f"{script.name} writes JSON itself: use common.write_record"
-    imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
-                for a in n.names} | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names} | {
+        n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+    }
     assert "hashlib" not in imported, f"{script.name} hashes by itself: key caches with jaxpd.studies.fingerprint"
-    assert "code_hash" not in imported, (f"{script.name} takes the code hash itself: caches are keyed by "
-                                         "fingerprint(), the code that ran is recorded by common.provenance")
+    assert "code_hash" not in imported, (
+        f"{script.name} takes the code hash itself: caches are keyed by "
+        "fingerprint(), the code that ran is recorded by common.provenance"
+    )
     own = {"machine", "command", "jax", "jaxpd", "jax_version", "jaxpd_version", "code"}
-    keys = {k.value for n in ast.walk(tree) if isinstance(n, ast.Dict) for k in n.keys
-            if isinstance(k, ast.Constant) and isinstance(k.value, str)}
+    keys = {
+        k.value
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Dict)
+        for k in n.keys
+        if isinstance(k, ast.Constant) and isinstance(k.value, str)
+    }
     assert not keys & own, f"{script.name} records {sorted(keys & own)} itself: common.provenance does"
 
 

@@ -102,8 +102,28 @@ def test_command_line_calibrates_through_the_surrogate_only(tmp_path, capsys):
             main(["calibrate", "--observed-g", "-0.2", *option])
         assert exc.value.code == 2 and "unrecognized arguments" in capsys.readouterr().err
     out = tmp_path / "fit"
-    assert main(["calibrate", "--observed-g", "-0.15", "--d", "0.6", "--seeds", "4", "--grid", "6", "--rings", "2",
-                 "--steps", "1", "--out", str(out)]) == 3
+    assert (
+        main(
+            [
+                "calibrate",
+                "--observed-g",
+                "-0.15",
+                "--d",
+                "0.6",
+                "--seeds",
+                "4",
+                "--grid",
+                "6",
+                "--rings",
+                "2",
+                "--steps",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 3
+    )
     assert "the fit did not converge" in capsys.readouterr().err
     assert (out / "fit.png").stat().st_size > 10_000
     record = json.loads((out / "fit.json").read_text())

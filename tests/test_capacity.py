@@ -3,7 +3,7 @@
 import numpy as np
 
 from jaxpd import Params, Settings, hex_lattice
-from jaxpd.solve.driver import most_within, grown_capacity, start_capacity
+from jaxpd.solve.driver import grown_capacity, most_within, start_capacity
 
 
 def test_start_capacity_is_the_packings_partners_plus_a_margin():

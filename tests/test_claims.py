@@ -15,8 +15,16 @@ from jaxpd import Settings
 from jaxpd.studies.runner import run_study
 
 TINY = Settings(rings=1)  # 7 cells
-SAMPLES = np.array([[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5],
-                    [1.08, 0.5, 0.5, 0.7], [1.12, 0.7, 0.3, 0.2], [1.05, 0.4, 0.8, 0.3]])
+SAMPLES = np.array(
+    [
+        [1.08, 0.5, 0.5, 0.1],
+        [1.15, 0.3, 1.0, 0.9],
+        [1.01, 0.9, 0.0, 0.5],
+        [1.08, 0.5, 0.5, 0.7],
+        [1.12, 0.7, 0.3, 0.2],
+        [1.05, 0.4, 0.8, 0.3],
+    ]
+)
 SEEDS = list(range(6))
 
 
@@ -31,8 +39,15 @@ def test_two_processes_on_one_folder_compute_every_chunk_once(tmp_path):
         print(json.dumps({{"computed": r.computed_chunks, "complete": r.complete}}))
         np.save(sys.argv[1], r.data["g"])
     """)
-    procs = [subprocess.Popen([sys.executable, "-c", script, str(tmp_path / f"g{i}.npy")], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, str(tmp_path / f"g{i}.npy")],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
     outputs = [p.communicate(timeout=600) for p in procs]
     for p, (stdout, stderr) in zip(procs, outputs):
         assert p.returncode == 0, stderr[-3000:]
@@ -55,7 +70,8 @@ def test_a_crashed_claim_expires(tmp_path):
     (out / "chunks" / "chunk_00000.claim").write_text(json.dumps({"host": host, "pid": pid, "time": time.time()}))
     # a claim of a live process on another host, older than the timeout, expires too
     (out / "chunks" / "chunk_00001.claim").write_text(
-        json.dumps({"host": host + "-elsewhere", "pid": os.getpid(), "time": time.time() - 10.0}))
+        json.dumps({"host": host + "-elsewhere", "pid": os.getpid(), "time": time.time() - 10.0})
+    )
     r = run_study(SAMPLES[:2], [0], 0.5, TINY, out, chunk_size=1, progress=False, claim_timeout=5.0)
     assert r.complete and r.computed_chunks == 2
     assert not list((out / "chunks").glob("*.claim"))

@@ -47,10 +47,17 @@ def test_three_nearly_collinear_survivors_have_no_g(tmp_path):
 def test_bad_input_exits_nonzero_without_traceback(tmp_path):
     bad = tmp_path / "bad.npz"
     np.savez(bad, positions=np.zeros((2, 2)))
-    for args, word in ((["--delta", "1.0"], "delta"), (["--d", "2"], "d (fraction"),
-                       (["--scene", str(bad)], "omega"), (["--tol", "0"], "tol")):
-        proc = subprocess.run([sys.executable, "-m", "jaxpd.cli", "simulate", "--rings", "1", *args,
-                               "--out", str(tmp_path)], capture_output=True, text=True)
+    for args, word in (
+        (["--delta", "1.0"], "delta"),
+        (["--d", "2"], "d (fraction"),
+        (["--scene", str(bad)], "omega"),
+        (["--tol", "0"], "tol"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "jaxpd.cli", "simulate", "--rings", "1", *args, "--out", str(tmp_path)],
+            capture_output=True,
+            text=True,
+        )
         assert proc.returncode == 2, proc.stderr
         assert word in proc.stderr and "Traceback" not in proc.stderr
 
@@ -97,8 +104,10 @@ def test_calibrate_with_a_poor_surrogate_says_so_and_exits_3(tmp_path, capsys):
     order of the whole range), so no observation is calibrated, reachable-looking or not."""
     out = tmp_path / "fit"
     for g in ("-0.9", "-0.2"):
-        assert main(["calibrate", "--rings", "1", "--seeds", "4", "--grid", "6", f"--observed-g={g}",
-                     "--out", str(out)]) == 3
+        assert (
+            main(["calibrate", "--rings", "1", "--seeds", "4", "--grid", "6", f"--observed-g={g}", "--out", str(out)])
+            == 3
+        )
         err = capsys.readouterr().err
         assert "too poor to calibrate with" in err and "Traceback" not in err
     assert not (out / "fit.json").exists()

@@ -8,9 +8,11 @@ import pytest
 
 from jaxpd.cli import cluster, main
 
-STUDIES = {"sobol": ["sobol", "--N", "2", "--R", "2", "--rings", "1"],
-           "sweep": ["sweep", "--seeds", "1", "--rings", "1", "--figure", "5"],
-           "calibrate": ["calibrate", "--observed-g", "-0.2", "--rings", "1", "--seeds", "2", "--grid", "6"]}
+STUDIES = {
+    "sobol": ["sobol", "--N", "2", "--R", "2", "--rings", "1"],
+    "sweep": ["sweep", "--seeds", "1", "--rings", "1", "--figure", "5"],
+    "calibrate": ["calibrate", "--observed-g", "-0.2", "--rings", "1", "--seeds", "2", "--grid", "6"],
+}
 
 
 def _refused(tmp_path, capsys, argv, *words):
@@ -25,24 +27,35 @@ def _refused(tmp_path, capsys, argv, *words):
 
 
 @pytest.mark.parametrize("command", sorted(STUDIES))
-@pytest.mark.parametrize("flags", [["--scheduler", "tcp://127.0.0.1:1"], ["--cluster", "local"],
-                                   ["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "8GB",
-                                    "--walltime", "01:00:00"]], ids=["scheduler", "local", "slurm"])
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--scheduler", "tcp://127.0.0.1:1"],
+        ["--cluster", "local"],
+        ["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "8GB", "--walltime", "01:00:00"],
+    ],
+    ids=["scheduler", "local", "slurm"],
+)
 def test_without_dask_the_flags_say_how_to_install_it(command, flags, tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
     monkeypatch.setitem(sys.modules, "dask_jobqueue", None)
     _refused(tmp_path, capsys, [*STUDIES[command], *flags], "pip install 'jaxpd[dask]'", flags[0])
 
 
-@pytest.mark.parametrize("flags, words", [
-    (["--scheduler", "tcp://a:1", "--cluster", "local"], ["two ways to find a cluster"]),
-    (["--jobs", "2"], ["--jobs", "--cluster slurm"]),
-    (["--cluster", "slurm", "--jobs", "2"], ["--cluster slurm", "needs"]),
-    (["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "8GB", "--walltime", "1h"], ["--walltime"]),
-    (["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "lots", "--walltime", "01:00:00"],
-     ["--memory"]),
-    (["--scheduler-file", "no-such-file.json"], ["--scheduler-file", "not a file"]),
-])
+@pytest.mark.parametrize(
+    "flags, words",
+    [
+        (["--scheduler", "tcp://a:1", "--cluster", "local"], ["two ways to find a cluster"]),
+        (["--jobs", "2"], ["--jobs", "--cluster slurm"]),
+        (["--cluster", "slurm", "--jobs", "2"], ["--cluster slurm", "needs"]),
+        (["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "8GB", "--walltime", "1h"], ["--walltime"]),
+        (
+            ["--cluster", "slurm", "--jobs", "2", "--cores", "4", "--memory", "lots", "--walltime", "01:00:00"],
+            ["--memory"],
+        ),
+        (["--scheduler-file", "no-such-file.json"], ["--scheduler-file", "not a file"]),
+    ],
+)
 def test_conflicting_or_incomplete_flags_are_refused(flags, words, tmp_path, capsys):
     pytest.importorskip("distributed", reason="these refusals come after the check that Dask is installed")
     pytest.importorskip("dask_jobqueue", reason="these refusals come after the check that dask-jobqueue is installed")
@@ -56,8 +69,13 @@ def test_workers_without_a_local_cluster_is_refused_where_it_counts_processes(tm
 def test_an_unreachable_scheduler_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed", reason="Dask (distributed) is not installed")
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 2.0)
-    _refused(tmp_path, capsys, [*STUDIES["sobol"], "--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler",
-             "tcp://127.0.0.1:1")
+    _refused(
+        tmp_path,
+        capsys,
+        [*STUDIES["sobol"], "--scheduler", "tcp://127.0.0.1:1"],
+        "cannot reach the Dask scheduler",
+        "tcp://127.0.0.1:1",
+    )
 
 
 def test_walltime_and_lifetime():

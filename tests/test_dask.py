@@ -11,7 +11,9 @@ import signal
 import numpy as np
 import pytest
 
-distributed = pytest.importorskip("distributed", reason="Dask (distributed) is not installed: pip install 'jaxpd[dask]'")
+distributed = pytest.importorskip(
+    "distributed", reason="Dask (distributed) is not installed: pip install 'jaxpd[dask]'"
+)
 
 from jaxpd import Settings  # noqa: E402
 from jaxpd.studies import executors, sobol  # noqa: E402
@@ -30,8 +32,9 @@ def reference():
 
 @pytest.fixture(scope="module")
 def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=40)
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+    )
     c = distributed.Client(cluster)
     yield c
     c.close()
@@ -66,8 +69,9 @@ def _leftovers(out):
 
 def test_a_local_cluster_gives_the_local_numbers_and_records_its_workers(client, reference, tmp_path, monkeypatch):
     written = _writes(monkeypatch)
-    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
-                  workers=1)
+    r = run_study(
+        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
+    )
     _same(r, reference)
     assert r.computed_chunks == 6 and sorted(written) == sorted(set(written)) and len(written) == 6
     import json
@@ -92,8 +96,9 @@ def test_a_worker_killed_after_the_first_commit(client, reference, tmp_path, mon
             killed.append(victim)
 
     written = _writes(monkeypatch, kill)
-    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
-                  workers=1)
+    r = run_study(
+        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
+    )
     assert killed
     _same(r, reference)
     assert len(written) == 6 and len(set(written)) == 6  # every chunk committed once
@@ -108,13 +113,15 @@ def test_the_driver_stopped_then_rerun_computes_only_the_missing_chunks(client, 
 
     _writes(monkeypatch, stop)
     with pytest.raises(StudyInterrupted, match="run the same command again to resume"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
-                  workers=1)
+        run_study(
+            SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
+        )
     kept = sorted(p.name for p in (tmp_path / "s" / "chunks").glob("chunk_*.npz"))
     assert len(kept) == 2
     written = _writes(monkeypatch)
-    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client,
-                  workers=1)
+    r = run_study(
+        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
+    )
     assert r.computed_chunks == 4 and not set(written) & set(kept)
     _same(r, reference)
 
@@ -157,14 +164,14 @@ class _Dying(concurrent.futures.Executor):
 
 def test_killed_worker_is_resubmitted_then_named(reference, tmp_path):
     flaky = _Dying(fail=3)
-    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", chunk_size=CHUNK, progress=False, executor=flaky,
-                  window=2)
+    r = run_study(
+        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", chunk_size=CHUNK, progress=False, executor=flaky, window=2
+    )
     _same(r, reference)
     assert flaky.calls == 6 + 3
     dead = _Dying()
     with pytest.raises(StudyError, match=r"chunk 0 was lost 4 times"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", chunk_size=CHUNK, progress=False, executor=dead,
-                  window=1)
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", chunk_size=CHUNK, progress=False, executor=dead, window=1)
     assert dead.calls == executors.KILLED_RETRIES + 1
     assert not list((tmp_path / "b" / "chunks").glob("*"))
 

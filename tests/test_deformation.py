@@ -6,8 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd.model.deformation import (DEGENERATE_RATIO, deformation_gradient, deformation_gradient_pairs,
-                                     population_growth, spread_ratio)
+from jaxpd.model.deformation import (
+    DEGENERATE_RATIO,
+    deformation_gradient,
+    deformation_gradient_pairs,
+    population_growth,
+    spread_ratio,
+)
 from jaxpd.model.status import Status
 
 VECTORS = Path(__file__).resolve().parent / "data" / "vectors" / "force_law.npz"

@@ -5,12 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpd import Params, Settings, Status, draw_noise
-from jaxpd import simulate
+from jaxpd import Params, Settings, Status, draw_noise, simulate
 from jaxpd.model.forces import bonds, force_density, pairwise_stiffness_bound, stiffness_bound
 from jaxpd.model.neighbours import measure_horizon
-from jaxpd.model.params import Material, ParameterError
 from jaxpd.model.packing import hex_lattice
+from jaxpd.model.params import Material, ParameterError
 
 MAT = Material()
 

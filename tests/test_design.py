@@ -15,8 +15,11 @@ def test_table1_samples_as_salib_gives_them():
     studies' samples, and so their g, are unchanged)."""
     from SALib.sample import sobol as ss
 
-    table1 = {"num_vars": 4, "names": ["delta", "alpha", "beta", "dummy"],
-              "bounds": [[1.01, 1.15], [0.3, 1.0], [0.0, 1.0], [0.0, 1.0]]}
+    table1 = {
+        "num_vars": 4,
+        "names": ["delta", "alpha", "beta", "dummy"],
+        "bounds": [[1.01, 1.15], [0.3, 1.0], [0.0, 1.0], [0.0, 1.0]],
+    }
     assert problem() == table1
     np.testing.assert_array_equal(sample(8, seed=3), ss.sample(table1, 8, calc_second_order=False, seed=3))
     np.testing.assert_array_equal(TABLE1.sample(8, seed=3), sample(8, seed=3))
@@ -25,8 +28,12 @@ def test_table1_samples_as_salib_gives_them():
 def test_file_round_trip_and_default_text():
     text = TABLE1.to_toml()
     assert parse_design(text) == TABLE1 and parse_design(text).is_table1
-    own = Design(names=("alpha", "d", "nu"), bounds=((0.3, 1.0), (0.3, 0.7), (0.3, 0.49)), outputs=("g", "J"),
-                 fixed=(("delta", 1.08), ("beta", 0.5)))
+    own = Design(
+        names=("alpha", "d", "nu"),
+        bounds=((0.3, 1.0), (0.3, 0.7), (0.3, 0.49)),
+        outputs=("g", "J"),
+        fixed=(("delta", 1.08), ("beta", 0.5)),
+    )
     back = parse_design(own.to_toml())
     assert back == own and not back.is_table1
     assert back.columns == ("alpha", "d", "nu", "dummy") and back.fixed_values() == {"beta": 0.5, "delta": 1.08}
@@ -34,8 +41,10 @@ def test_file_round_trip_and_default_text():
 
 def test_issue_example_file(tmp_path):
     f = tmp_path / "own.toml"
-    f.write_text('names = ["alpha", "d", "nu"]\nbounds = [[0.3, 1.0], [0.3, 0.7], [0.3, 0.49]]\n'
-                 'outputs = ["g", "J"]\n[fixed]\ndelta = 1.08\nbeta = 0.5\n')
+    f.write_text(
+        'names = ["alpha", "d", "nu"]\nbounds = [[0.3, 1.0], [0.3, 0.7], [0.3, 0.49]]\n'
+        'outputs = ["g", "J"]\n[fixed]\ndelta = 1.08\nbeta = 0.5\n'
+    )
     design = load_design(f)
     X = design.sample(4)
     assert X.shape == (4 * 6, 4)

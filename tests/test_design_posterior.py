@@ -15,13 +15,22 @@ from scipy import stats
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.inference.design_emulator import fit_design_emulator
-from jaxpd.inference.design_posterior import (_log_prior, _prior_arrays, check_observations, design_posterior,
-                                              posterior_from_emulator)
+from jaxpd.inference.design_posterior import (
+    _log_prior,
+    _prior_arrays,
+    check_observations,
+    design_posterior,
+    posterior_from_emulator,
+)
 from jaxpd.studies.design import Design
 
 TINY = Settings(rings=1)  # 7 cells
-DESIGN = Design(names=("delta", "alpha", "beta", "d"), bounds=((1.01, 1.15), (0.3, 1.0), (0.0, 1.0), (0.3, 0.7)),
-                outputs=("g", "anisotropy"), dummy=False)
+DESIGN = Design(
+    names=("delta", "alpha", "beta", "d"),
+    bounds=((1.01, 1.15), (0.3, 1.0), (0.0, 1.0), (0.3, 0.7)),
+    outputs=("g", "anisotropy"),
+    dummy=False,
+)
 TRUTH = np.array([1.08, 0.6, 0.4, 0.5])
 SAMPLER = dict(observed_n=16, n_chains=4, n_warmup=150, n_samples=150, key=0)  # the command line's key
 
@@ -50,7 +59,9 @@ def test_posterior_over_four_names_covers_the_point_the_observations_come_from(p
         lo, hi = post.ci95[n]
         assert lo <= TRUTH[i] <= hi, (n, post.ci95[n])
         assert DESIGN.bounds[i][0] < lo < post.mean[n] < hi < DESIGN.bounds[i][1]
-        assert 0 < post.sd[n] and post.prior_sd[n] == pytest.approx(np.diff(DESIGN.bounds[i])[0] / np.sqrt(12), rel=1e-3)
+        assert 0 < post.sd[n] and post.prior_sd[n] == pytest.approx(
+            np.diff(DESIGN.bounds[i])[0] / np.sqrt(12), rel=1e-3
+        )
         assert np.isfinite(post.r_hat[n]) and post.ess[n] > 0
     assert isinstance(post.divergences, int) and 0 < post.acceptance <= 1
     assert post.problems == post.nuts.problems(post.names)  # the sampler's sentences (short chains may have some)
@@ -70,11 +81,18 @@ def test_an_unreachable_observation_is_refused(study):
 
 
 def test_the_prior_is_the_designs_distributions():
-    design = Design(names=("alpha", "beta", "E", "s_max"), dists=("triang", "truncnorm", "lognorm", "unif"),
-                    bounds=((0.3, 1.0, 0.25), (0.0, 1.0, 0.4, 0.2), (0.0, 0.3), (1.1, 1.2)))
+    design = Design(
+        names=("alpha", "beta", "E", "s_max"),
+        dists=("triang", "truncnorm", "lognorm", "unif"),
+        bounds=((0.3, 1.0, 0.25), (0.0, 1.0, 0.4, 0.2), (0.0, 0.3), (1.1, 1.2)),
+    )
     prior = _prior_arrays(design)
-    dists = [stats.triang(0.25, 0.3, 0.7), stats.truncnorm(-2, 3, 0.4, 0.2), stats.lognorm(0.3),
-             stats.uniform(1.1, 0.1)]
+    dists = [
+        stats.triang(0.25, 0.3, 0.7),
+        stats.truncnorm(-2, 3, 0.4, 0.2),
+        stats.lognorm(0.3),
+        stats.uniform(1.1, 0.1),
+    ]
     rng = np.random.default_rng(0)
     x, y = (np.array([dist.rvs(random_state=rng) for dist in dists]) for _ in range(2))
     got = float(_log_prior(jnp.asarray(x), prior) - _log_prior(jnp.asarray(y), prior))
@@ -82,47 +100,56 @@ def test_the_prior_is_the_designs_distributions():
     assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
 
 
-@pytest.mark.parametrize("observations, message", [
-    ([], "observations must be a non-empty list"),
-    ("g", "observations must be a non-empty list"),
-    ([("G", 0.1)], "unknown output 'G'"),
-    ([("g", 0.1), ("g", 0.2)], "g is observed twice"),
-    ([("g", float("nan"))], "the value of g must be a finite number"),
-    ([("g", -0.1, 0.0)], "the standard error of g must be a positive"),
-    ([("g",)], "each entry must be"),
-])
+@pytest.mark.parametrize(
+    "observations, message",
+    [
+        ([], "observations must be a non-empty list"),
+        ("g", "observations must be a non-empty list"),
+        ([("G", 0.1)], "unknown output 'G'"),
+        ([("g", 0.1), ("g", 0.2)], "g is observed twice"),
+        ([("g", float("nan"))], "the value of g must be a finite number"),
+        ([("g", -0.1, 0.0)], "the standard error of g must be a positive"),
+        ([("g",)], "each entry must be"),
+    ],
+)
 def test_bad_observations_are_refused(observations, message):
     with pytest.raises(ParameterError, match=message):
         check_observations(observations)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(design="table1"), "design must be a jaxpd.studies.design.Design"),
-    (dict(observations=[("g", 0.1, -1.0)]), "standard error of g"),
-    (dict(seeds=1), "seeds must be an integer >= 2"),
-    (dict(seeds=[3, 3]), "seeds must be a count >= 2 or a list"),
-    (dict(settings={"rings": 1}), "settings must be a jaxpd.Settings"),
-    (dict(train_N=3), "train_N must be a positive power of two"),
-    (dict(train_N=1), "an emulator needs at least 8"),
-    (dict(d=0.3), "the design varies d; leave d out"),
-    (dict(n_chains=1), "n_chains must be an integer >= 2"),
-    (dict(n_warmup=5), "n_warmup must be an integer >= 20"),
-    (dict(n_samples=2), "n_samples must be an integer >= 10"),
-    (dict(key="seed"), "key must be one JAX random key"),
-    (dict(observed_n=0), "observed-n"),
-    (dict(kernel="cubic"), "kernel must be one of"),
-    (dict(out=3), "out must be a folder"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(design="table1"), "design must be a jaxpd.studies.design.Design"),
+        (dict(observations=[("g", 0.1, -1.0)]), "standard error of g"),
+        (dict(seeds=1), "seeds must be an integer >= 2"),
+        (dict(seeds=[3, 3]), "seeds must be a count >= 2 or a list"),
+        (dict(settings={"rings": 1}), "settings must be a jaxpd.Settings"),
+        (dict(train_N=3), "train_N must be a positive power of two"),
+        (dict(train_N=1), "an emulator needs at least 8"),
+        (dict(d=0.3), "the design varies d; leave d out"),
+        (dict(n_chains=1), "n_chains must be an integer >= 2"),
+        (dict(n_warmup=5), "n_warmup must be an integer >= 20"),
+        (dict(n_samples=2), "n_samples must be an integer >= 10"),
+        (dict(key="seed"), "key must be one JAX random key"),
+        (dict(observed_n=0), "observed-n"),
+        (dict(kernel="cubic"), "kernel must be one of"),
+        (dict(out=3), "out must be a folder"),
+    ],
+)
 def test_bad_arguments_are_refused_before_any_simulation(tmp_path, kwargs, message):
-    args = dict(design=DESIGN, observations=[("g", -0.1, 0.01)], seeds=2, settings=TINY, out=tmp_path / "x",
-                train_N=4) | kwargs
+    args = (
+        dict(design=DESIGN, observations=[("g", -0.1, 0.01)], seeds=2, settings=TINY, out=tmp_path / "x", train_N=4)
+        | kwargs
+    )
     with pytest.raises(ParameterError, match=message):
         design_posterior(args.pop("design"), args.pop("observations"), args.pop("seeds"), **args)
     assert not (tmp_path / "x").exists()
 
 
-def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(study, posterior, tmp_path, capsys,
-                                                                         monkeypatch):
+def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(
+    study, posterior, tmp_path, capsys, monkeypatch
+):
     out, emulator = study
     import jaxpd.studies.runner as runner
 
@@ -133,9 +160,32 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(study, 
     file = tmp_path / "design.toml"
     file.write_text(DESIGN.to_toml())
     (_, g, gse), (_, a, ase) = _observed(emulator, TRUTH)
-    code = main(["calibrate", "--study-design", str(file), "--observe", f"g={g!r}:{gse}", f"anisotropy={a!r}:{ase}",
-                 "--seeds", "2", "--train-N", "4", "--rings", "1", "--observed-n", "16", "--chains", "4",
-                 "--warmup", "150", "--draws", "150", "--out", str(out)])
+    code = main(
+        [
+            "calibrate",
+            "--study-design",
+            str(file),
+            "--observe",
+            f"g={g!r}:{gse}",
+            f"anisotropy={a!r}:{ase}",
+            "--seeds",
+            "2",
+            "--train-N",
+            "4",
+            "--rings",
+            "1",
+            "--observed-n",
+            "16",
+            "--chains",
+            "4",
+            "--warmup",
+            "150",
+            "--draws",
+            "150",
+            "--out",
+            str(out),
+        ]
+    )
     printed = capsys.readouterr().out
     assert code == 0 and "alpha = " in printed and "R-hat" in printed
     rec = json.loads((out / "posterior.json").read_text())
@@ -146,17 +196,20 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(study, 
     assert rec["likelihood"]["seeds"] == [0, 1] and rec["likelihood"]["fixed"] == {}
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--observe", "g"], "--observe 'g': give OUTPUT=VALUE"),
-    (["--observe", "g=-0.1:x"], "give OUTPUT=VALUE or OUTPUT=VALUE:SE"),
-    (["--observe", "G=-0.1"], "--observe: unknown output 'G'"),
-    (["--observe", "g=-0.1", "--chains", "1"], "--chains must be an integer >= 2"),
-    (["--observe", "g=-0.1", "--train-N", "3"], "--train-N must be a positive power of two"),
-    (["--observe", "g=-0.1", "--posterior"], "leave out --posterior"),
-    (["--observe", "g=-0.1", "--d", "0.3"], "fix d in the design file"),
-    ([], "--study-design needs --observe"),
-    (["--study-design", "missing.toml", "--observe", "g=-0.1"], "missing.toml: cannot be read"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--observe", "g"], "--observe 'g': give OUTPUT=VALUE"),
+        (["--observe", "g=-0.1:x"], "give OUTPUT=VALUE or OUTPUT=VALUE:SE"),
+        (["--observe", "G=-0.1"], "--observe: unknown output 'G'"),
+        (["--observe", "g=-0.1", "--chains", "1"], "--chains must be an integer >= 2"),
+        (["--observe", "g=-0.1", "--train-N", "3"], "--train-N must be a positive power of two"),
+        (["--observe", "g=-0.1", "--posterior"], "leave out --posterior"),
+        (["--observe", "g=-0.1", "--d", "0.3"], "fix d in the design file"),
+        ([], "--study-design needs --observe"),
+        (["--study-design", "missing.toml", "--observe", "g=-0.1"], "missing.toml: cannot be read"),
+    ],
+)
 def test_the_command_line_refuses_before_any_work(tmp_path, capsys, extra, message):
     file = tmp_path / "design.toml"
     file.write_text(DESIGN.to_toml())
@@ -179,8 +232,12 @@ def test_design_file_as_design_of_calibrate(tmp_path, capsys, monkeypatch):
     out = tmp_path / "o"
     assert main(["calibrate", "--design", str(file), "--rings", "1", "--out", str(out)]) == 2
     assert "--study-design needs --observe" in capsys.readouterr().err and not out.exists()
-    assert main(["calibrate", "--design", str(file), "--study-design", str(file), "--observe", "g=-0.1",
-                 "--out", str(out)]) == 2
+    assert (
+        main(
+            ["calibrate", "--design", str(file), "--study-design", str(file), "--observe", "g=-0.1", "--out", str(out)]
+        )
+        == 2
+    )
     assert "name the same thing" in capsys.readouterr().err and not out.exists()
     seen = {}
     import jaxpd.cli.design_posterior as dp

@@ -29,8 +29,9 @@ def cache(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def death(cache):
-    return sweep("d", (0.2, 0.5, 0.8), output=("survivors", "g"), seeds=SEEDS, settings=SETTINGS, cache=cache,
-                 chunk_size=CHUNK)
+    return sweep(
+        "d", (0.2, 0.5, 0.8), output=("survivors", "g"), seeds=SEEDS, settings=SETTINGS, cache=cache, chunk_size=CHUNK
+    )
 
 
 @pytest.fixture(scope="module")
@@ -64,22 +65,34 @@ def test_rerun_computes_nothing(death, alpha, cache):
     again = sweep("alpha", ALPHAS, "delta", DELTAS, seeds=SEEDS, settings=SETTINGS, cache=cache, chunk_size=CHUNK)
     assert again.computed_chunks == 0 and again.n_chunks == alpha.n_chunks > 0
     np.testing.assert_array_equal(again.lines["g"][1.08].per_seed, alpha.lines["g"][1.08].per_seed)
-    other = sweep("alpha", ALPHAS, "delta", DELTAS, seeds=SEEDS, settings=SETTINGS, cache=cache, chunk_size=CHUNK,
-                  fixed={"beta": 0.0})  # another design: its own folder, never the old one's chunks
+    other = sweep(
+        "alpha",
+        ALPHAS,
+        "delta",
+        DELTAS,
+        seeds=SEEDS,
+        settings=SETTINGS,
+        cache=cache,
+        chunk_size=CHUNK,
+        fixed={"beta": 0.0},
+    )  # another design: its own folder, never the old one's chunks
     assert other.computed_chunks == other.n_chunks
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    (dict(x="foo", x_values=(1, 2)), ("x: unknown input 'foo'", "delta, alpha")),
-    (dict(x="alpha", x_values=(0.3, 1.2)), ("x_values: alpha", "(0, 1]", "1.2")),
-    (dict(x="alpha", x_values=(0.3,)), ("x_values: alpha needs at least 2",)),
-    (dict(x="alpha", x_values=(0.3, 0.3)), ("once",)),
-    (dict(x="d", x_values=(0.2, 0.5), curves="d", curve_values=(0.1,)), ("curves: d is already on the x-axis",)),
-    (dict(x="d", x_values=(0.2, 0.5), curves="nu", curve_values=(0.5,)), ("curve_values: nu", "(-1, 0.5)")),
-    (dict(x="d", x_values=(0.2, 0.5), curves="beta"), ("curves: give the values of beta",)),
-    (dict(x="d", x_values=(0.2, 0.5), output="h"), ("output: unknown output 'h'", "survivors")),
-    (dict(x="d", x_values=(0.2, 0.5), fixed={"d": 0.3}), ("fixed: d is swept",)),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(x="foo", x_values=(1, 2)), ("x: unknown input 'foo'", "delta, alpha")),
+        (dict(x="alpha", x_values=(0.3, 1.2)), ("x_values: alpha", "(0, 1]", "1.2")),
+        (dict(x="alpha", x_values=(0.3,)), ("x_values: alpha needs at least 2",)),
+        (dict(x="alpha", x_values=(0.3, 0.3)), ("once",)),
+        (dict(x="d", x_values=(0.2, 0.5), curves="d", curve_values=(0.1,)), ("curves: d is already on the x-axis",)),
+        (dict(x="d", x_values=(0.2, 0.5), curves="nu", curve_values=(0.5,)), ("curve_values: nu", "(-1, 0.5)")),
+        (dict(x="d", x_values=(0.2, 0.5), curves="beta"), ("curves: give the values of beta",)),
+        (dict(x="d", x_values=(0.2, 0.5), output="h"), ("output: unknown output 'h'", "survivors")),
+        (dict(x="d", x_values=(0.2, 0.5), fixed={"d": 0.3}), ("fixed: d is swept",)),
+    ],
+)
 def test_bad_sweeps_are_refused_before_any_work(kwargs, words, tmp_path):
     with pytest.raises(ParameterError) as exc:
         check_sweep(**kwargs)
@@ -94,9 +107,29 @@ def test_command_line_writes_json_and_picture(tmp_path, alpha, cache, capsys):
     design = tmp_path / "fixed.toml"
     design.write_text('names = ["alpha"]\nbounds = [[0.3, 1.0]]\noutputs = ["g", "J"]\n[fixed]\nbeta = 0.5\n')
     out = tmp_path / "out"
-    args = ["sweep", "--x", "alpha", "--values", "0.3,0.65,1", "--curves", "delta", "--curve-values", "1.01,1.08",
-            "--design", str(design), "--rings", "2", "--seeds", str(SEEDS), "--chunk-size", str(CHUNK),
-            "--cache", str(cache), "--out", str(out)]
+    args = [
+        "sweep",
+        "--x",
+        "alpha",
+        "--values",
+        "0.3,0.65,1",
+        "--curves",
+        "delta",
+        "--curve-values",
+        "1.01,1.08",
+        "--design",
+        str(design),
+        "--rings",
+        "2",
+        "--seeds",
+        str(SEEDS),
+        "--chunk-size",
+        str(CHUNK),
+        "--cache",
+        str(cache),
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     record = json.loads((out / "sweep.json").read_text())["sweep"]
     assert (out / "sweep.png").stat().st_size > 0
@@ -107,15 +140,18 @@ def test_command_line_writes_json_and_picture(tmp_path, alpha, cache, capsys):
     np.testing.assert_array_equal(np.asarray(g[1], float), alpha.lines["g"][1.08].per_seed)
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["--x", "alpha", "--values", "0.3,0.5", "--figure", "5"], "--x and --figure are two kinds of sweep"),
-    (["--x", "alpha", "--values", "0.3,0.5", "--ds", "0.1,0.2"], "--x and --ds"),
-    (["--curves", "delta", "--curve-values", "1.01"], "--curves, --curve-values: only for a sweep of any input"),
-    (["--x", "alpha"], "--x alpha needs --values"),
-    (["--x", "alpha", "--values", "0.3,1.5"], "--values: alpha"),
-    (["--x", "nu", "--values", "0.3,0.4", "--output", "h"], "--output: unknown output 'h'"),
-    (["--x", "alpha", "--values", "0.3,0.5", "--design", "missing.toml"], "missing.toml"),
-])
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--x", "alpha", "--values", "0.3,0.5", "--figure", "5"], "--x and --figure are two kinds of sweep"),
+        (["--x", "alpha", "--values", "0.3,0.5", "--ds", "0.1,0.2"], "--x and --ds"),
+        (["--curves", "delta", "--curve-values", "1.01"], "--curves, --curve-values: only for a sweep of any input"),
+        (["--x", "alpha"], "--x alpha needs --values"),
+        (["--x", "alpha", "--values", "0.3,1.5"], "--values: alpha"),
+        (["--x", "nu", "--values", "0.3,0.4", "--output", "h"], "--output: unknown output 'h'"),
+        (["--x", "alpha", "--values", "0.3,0.5", "--design", "missing.toml"], "missing.toml"),
+    ],
+)
 def test_command_line_refusals_make_no_folder(extra, words, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", *extra, "--rings", "2", "--out", str(out)]) == 2

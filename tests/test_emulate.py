@@ -94,18 +94,21 @@ def test_posterior_paths_match_the_predictive_moments():
     assert 0.75 < np.mean(np.abs(yt - mean) < 1.96 * np.sqrt(np.asarray(var_obs))) <= 1.0
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"X": np.ones(5)}, "X"),
-    ({"X": np.full((4, 3), np.nan)}, "X"),
-    ({"y": np.ones(3)}, "y"),
-    ({"y": np.array([1.0, np.nan, 2.0, 3.0])}, "y"),
-    ({"bounds": [[0, 1], [1, 0], [0, 1]]}, "bounds"),
-    ({"bounds": [[0, 1]]}, "bounds"),
-    ({"noise": -1.0}, "noise"),
-    ({"kernel": "cubic"}, "kernel"),
-    ({"steps": 0}, "steps"),
-    ({"restarts": 1.5}, "restarts"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"X": np.ones(5)}, "X"),
+        ({"X": np.full((4, 3), np.nan)}, "X"),
+        ({"y": np.ones(3)}, "y"),
+        ({"y": np.array([1.0, np.nan, 2.0, 3.0])}, "y"),
+        ({"bounds": [[0, 1], [1, 0], [0, 1]]}, "bounds"),
+        ({"bounds": [[0, 1]]}, "bounds"),
+        ({"noise": -1.0}, "noise"),
+        ({"kernel": "cubic"}, "kernel"),
+        ({"steps": 0}, "steps"),
+        ({"restarts": 1.5}, "restarts"),
+    ],
+)
 def test_refusals_name_the_argument(kwargs, name):
     args = {"X": design(4, 0), "y": np.arange(4.0), "bounds": BOUNDS} | kwargs
     with pytest.raises(ParameterError, match=name):
@@ -134,7 +137,7 @@ def test_leave_one_out_equals_refitting_without_the_point(fitted):
     L = jnp.linalg.cholesky(K)
     w = jax.scipy.linalg.cho_solve((L, True), gp.y_std[keep])
     sub = GP(U, L, w, gp.y_std[keep], *gp[4:])
-    m_i, v_i = gp_predict(sub, X[i:i + 1], observed=True)
+    m_i, v_i = gp_predict(sub, X[i : i + 1], observed=True)
     np.testing.assert_allclose(mean[i], float(m_i[0]), rtol=1e-6)
     np.testing.assert_allclose(var[i], float(v_i[0]), rtol=1e-4)
 

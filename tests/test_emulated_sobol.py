@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import jaxpd  # noqa: F401
-from jaxpd.inference import emulated_sobol as es
-from jaxpd.studies import sobol
 from jaxpd.cli import main
-from jaxpd.studies.seeds import seed_mean
+from jaxpd.inference import emulated_sobol as es
 from jaxpd.model.params import ParameterError
+from jaxpd.studies import sobol
+from jaxpd.studies.seeds import seed_mean
 
 COEF = np.array([0.3, 1.0, 0.5, 0.0])  # on the unit-scaled δ, α, β, γ: an additive linear model
 
@@ -32,7 +32,7 @@ def linear():
 def test_emulated_indices_of_a_linear_model(linear):
     """S_i = T_i = c_i² / Σ c² for independent uniform inputs."""
     _, _, rec = linear
-    exact = COEF ** 2 / np.sum(COEF ** 2)
+    exact = COEF**2 / np.sum(COEF**2)
     for m in ("method1", "method2"):
         for key in ("S1", "ST"):
             got = np.array([rec[m][key][n] for n in sobol.NAMES])
@@ -45,9 +45,9 @@ def test_emulated_indices_of_a_linear_model(linear):
 def test_dgsm_bound_of_a_linear_model(linear):
     """For g = Σ c_i u_i, ν_i = (c_i / (b_i − a_i))², V = Σ c²/12, so the bound is 12/π² · S_Ti."""
     _, _, rec = linear
-    exact = COEF ** 2 / np.sum(COEF ** 2)
+    exact = COEF**2 / np.sum(COEF**2)
     bound = np.array([rec["dgsm"]["method1"]["bound_ST"][n] for n in sobol.NAMES])
-    np.testing.assert_allclose(bound, 12 / np.pi ** 2 * exact, rtol=0.1, atol=0.01)  # ν from a GP fit to 48 runs
+    np.testing.assert_allclose(bound, 12 / np.pi**2 * exact, rtol=0.1, atol=0.01)  # ν from a GP fit to 48 runs
     assert np.all(bound + 1e-6 >= np.array([rec["method1_smooth"]["ST"][n] for n in sobol.NAMES]) - 0.02)
 
 
@@ -65,10 +65,9 @@ def test_seed_remainder_is_what_saltelli_estimates():
     sd = 0.15  # Var m = Σc²/12 = 0.112, so the remainder's share is 0.17
     smooth = sobol.analyze_method1(m[None], num_resamples=2)
     direct = sobol.analyze_method1((m + white(X, sd))[None], num_resamples=2)
-    got = es.with_seed_remainder(smooth, float(np.var(m)), sd ** 2)
+    got = es.with_seed_remainder(smooth, float(np.var(m)), sd**2)
     for key in ("S1", "ST"):
-        np.testing.assert_allclose([got[key][n] for n in sobol.NAMES], [direct[key][n] for n in sobol.NAMES],
-                                   atol=0.03)
+        np.testing.assert_allclose([got[key][n] for n in sobol.NAMES], [direct[key][n] for n in sobol.NAMES], atol=0.03)
     assert direct["ST"]["delta"] > smooth["ST"]["delta"] + 0.1  # the shift is real, not inside the tolerance
     assert got["ST"]["dummy"] == pytest.approx(0, abs=1e-9)
     with pytest.raises(ParameterError, match="remainder_var"):
@@ -84,8 +83,9 @@ def test_emulated_method1_carries_the_seed_remainder():
     rec = es.emulated_indices(g, X, N_eval=512, n_draws=4, n_features=256)
     assert 0.0025 < rec["seed_remainder"]["noise_variance"] < 0.01
     Xe = sobol.sample(2048, seed=5)
-    simulated = sobol.analyze_method1(linear_g(Xe, R=2) + np.stack([white(Xe, 0.1, seed=s) for s in (1, 2)]),
-                                      num_resamples=2)
+    simulated = sobol.analyze_method1(
+        linear_g(Xe, R=2) + np.stack([white(Xe, 0.1, seed=s) for s in (1, 2)]), num_resamples=2
+    )
     for n in ("delta", "beta"):
         emulated, smooth, sim = rec["method1"]["ST"][n], rec["method1_smooth"]["ST"][n], simulated["ST"][n]
         assert abs(emulated - sim) < 0.02 < abs(smooth - sim)
@@ -97,20 +97,24 @@ def test_seed_mean_skips_failed_seeds():
     np.testing.assert_allclose(seed_mean(g), [2.0, 2.0, 3.0])
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"train_samples": np.ones((48, 3))}, "train_samples"),
-    ({"train_g": np.ones((2, 47))}, "train_g"),
-    ({"seeds": [0, 1, 2]}, "seeds"),
-    ({"N_eval": 100}, "N_eval"),
-    ({"n_draws": 0}, "n_draws"),
-    ({"train_g": np.full((2, 48), np.nan)}, "fewer than 8 converged"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"train_samples": np.ones((48, 3))}, "train_samples"),
+        ({"train_g": np.ones((2, 47))}, "train_g"),
+        ({"seeds": [0, 1, 2]}, "seeds"),
+        ({"N_eval": 100}, "N_eval"),
+        ({"n_draws": 0}, "n_draws"),
+        ({"train_g": np.full((2, 48), np.nan)}, "fewer than 8 converged"),
+    ],
+)
 def test_refusals_name_the_argument(kwargs, name):
     X = sobol.sample(8)
     args = {"train_g": linear_g(X), "train_samples": X, "seeds": None, "N_eval": 64} | kwargs
     with pytest.raises(ParameterError, match=name):
-        es.emulated_indices(args.pop("train_g"), args.pop("train_samples"), args.pop("seeds"), args.pop("N_eval"),
-                            **args)
+        es.emulated_indices(
+            args.pop("train_g"), args.pop("train_samples"), args.pop("seeds"), args.pop("N_eval"), **args
+        )
 
 
 @pytest.mark.parametrize("flag, value", [("--train-N", "3"), ("--train-N", "1"), ("--N-eval", "100")])
@@ -149,6 +153,7 @@ def test_intervals_cover_a_model_with_jumps_the_emulator_cannot_see():
     """Four seeds of a smooth model plus each seed's own white remainder (a quarter of the
     variance): the smooth emulators miss the remainder's share of the totals (T_δ is about twice
     the smooth one), and every interval of both methods still holds the simulated index."""
+
     def model(X, R=4):
         return linear_g(X, R=R) + np.stack([white(X, 0.19, seed=10 + s) for s in range(R)])
 

@@ -19,8 +19,14 @@ def fidelity():
 
 def test_a2_table_margin(fidelity):
     g = np.array([[-0.30, -0.20], [-0.32, -0.22], [np.nan, -0.21]])
-    stage = {"rings": 5, "n_cells": 91, "alphas": [0.3, 0.5], "ds": [0.5],
-             "g": {"0.5": fidelity.nan_to_none(g)}, "status": {"0.5": [[0, 0], [0, 0], [1, 0]]}}
+    stage = {
+        "rings": 5,
+        "n_cells": 91,
+        "alphas": [0.3, 0.5],
+        "ds": [0.5],
+        "g": {"0.5": fidelity.nan_to_none(g)},
+        "status": {"0.5": [[0, 0], [0, 0], [1, 0]]},
+    }
     rows = fidelity.a2_table(stage)
     r = rows[0]
     assert r["n_ok"] == 2 and r["n_seeds"] == 3
@@ -43,8 +49,12 @@ def test_path_share(fidelity):
     g = np.asarray(runs["queue_lanes_8"]["g"])
     g[0, 0] += 0.05
     runs["queue_lanes_8"]["g"] = g.tolist()
-    stage = {"pair_seeds": list(range(P)), "var_seeds": list(range(V)), "runs": runs,
-             "samples": np.tile([1.08, 0.5, 0.5, 0.5], (C, 1)).tolist()}
+    stage = {
+        "pair_seeds": list(range(P)),
+        "var_seeds": list(range(V)),
+        "runs": runs,
+        "samples": np.tile([1.08, 0.5, 0.5, 0.5], (C, 1)).tolist(),
+    }
     res = fidelity.path_analysis(stage, n_boot=200)
     assert res["pairs_complete"] == P * C
     assert res["pairs_moved_over_0.01"] == 1
@@ -60,13 +70,24 @@ def test_fig5_trends_sign_and_count(fidelity):
     base = np.array([-0.3, -0.15, 0.0])
 
     def curve(kind, value, shift, std=0.01):
-        c = {"delta": 1.08, "beta": 0.5, "x": alphas, "mean": (base + shift).tolist(), "std": [std] * 3, "n_ok": [16] * 3}
+        c = {
+            "delta": 1.08,
+            "beta": 0.5,
+            "x": alphas,
+            "mean": (base + shift).tolist(),
+            "std": [std] * 3,
+            "n_ok": [16] * 3,
+        }
         c[kind] = value
         return c
 
-    stage = {"n_cells": 37, "seeds": list(range(16)), "alphas": alphas,
-             "delta_curves": [curve("delta", 1.01, 0.0), curve("delta", 1.15, -0.003)],  # within noise
-             "beta_curves": [curve("beta", 0.0, 0.0), curve("beta", 1.0, -0.05)]}  # clearly more shrinkage
+    stage = {
+        "n_cells": 37,
+        "seeds": list(range(16)),
+        "alphas": alphas,
+        "delta_curves": [curve("delta", 1.01, 0.0), curve("delta", 1.15, -0.003)],  # within noise
+        "beta_curves": [curve("beta", 0.0, 0.0), curve("beta", 1.0, -0.05)],
+    }  # clearly more shrinkage
     res = fidelity.fig5_trends(stage)
     assert res["rises_with_alpha"] and res["g_at_alpha1_beta0"][0] == pytest.approx(0.0)
     assert res["beta"]["more_shrinkage_2se"] == 3 and res["beta"]["less_shrinkage_2se"] == 0
@@ -74,14 +95,25 @@ def test_fig5_trends_sign_and_count(fidelity):
 
 
 def test_extend_a2_joins_new_seeds_after_the_old(fidelity, monkeypatch):
-    prev = {"seeds": [0, 1], "g": {"0.5": [[1.0, 2.0], [3.0, 4.0]]}, "status": {"0.5": [[0, 0], [0, 0]]},
-            "seconds": {"0.5": 1.0}, "layout": "cores", "rings": 2}
+    prev = {
+        "seeds": [0, 1],
+        "g": {"0.5": [[1.0, 2.0], [3.0, 4.0]]},
+        "status": {"0.5": [[0, 0], [0, 0]]},
+        "seconds": {"0.5": 1.0},
+        "layout": "cores",
+        "rings": 2,
+    }
     calls = []
 
     def fake(rings, n_seeds, packing, seed0, cache):
         calls.append((rings, n_seeds, packing, seed0))
-        return {"seeds": list(range(seed0, seed0 + n_seeds)), "g": {"0.5": [[5.0, 6.0]] * n_seeds},
-                "status": {"0.5": [[0, 0]] * n_seeds}, "seconds": {"0.5": 2.0}, "layout": "cores"}
+        return {
+            "seeds": list(range(seed0, seed0 + n_seeds)),
+            "g": {"0.5": [[5.0, 6.0]] * n_seeds},
+            "status": {"0.5": [[0, 0]] * n_seeds},
+            "seconds": {"0.5": 2.0},
+            "layout": "cores",
+        }
 
     monkeypatch.setattr(fidelity, "a2_stage", fake)
     out = fidelity.extend_a2(prev, 2, 4, "hex", None)
@@ -98,15 +130,26 @@ def test_fig5_effects_are_paired_over_the_seeds(fidelity):
     seeds = rng.normal(0, 0.05, size=(64, 1)) + np.array([-0.3, -0.15, 0.0])
 
     def curve(kind, value, g):
-        c = {"delta": 1.08, "beta": 0.5, "x": alphas, "mean": g.mean(0).tolist(), "std": g.std(0, ddof=1).tolist(),
-             "n_ok": [len(g)] * 3, "g_per_seed": g.tolist()}
+        c = {
+            "delta": 1.08,
+            "beta": 0.5,
+            "x": alphas,
+            "mean": g.mean(0).tolist(),
+            "std": g.std(0, ddof=1).tolist(),
+            "n_ok": [len(g)] * 3,
+            "g_per_seed": g.tolist(),
+        }
         c[kind] = value
         return c
 
     shifted = seeds - 0.004 + rng.normal(0, 0.001, size=seeds.shape)
-    stage = {"n_cells": 91, "seeds": list(range(64)), "alphas": alphas,
-             "delta_curves": [curve("delta", 1.01, seeds), curve("delta", 1.15, shifted)],
-             "beta_curves": [curve("beta", 0.0, seeds), curve("beta", 1.0, seeds)]}
+    stage = {
+        "n_cells": 91,
+        "seeds": list(range(64)),
+        "alphas": alphas,
+        "delta_curves": [curve("delta", 1.01, seeds), curve("delta", 1.15, shifted)],
+        "beta_curves": [curve("beta", 0.0, seeds), curve("beta", 1.0, seeds)],
+    }
     res = fidelity.fig5_trends(stage)
     assert res["delta"]["paired"] and res["delta"]["more_shrinkage_2se"] == 3
     effect, se = res["delta"]["effect"]
@@ -118,8 +161,15 @@ def test_fig5_effects_are_paired_over_the_seeds(fidelity):
 
 
 def test_a2_margin_is_at_the_effective_fraction_in_the_scene_dimension(fidelity):
-    stage = {"rings": None, "n_cells": 177, "dim": 3, "alphas": [0.3], "ds": [0.3],
-             "g": {"0.3": [[-0.2], [-0.1]]}, "status": {"0.3": [[0], [0]]}}
+    stage = {
+        "rings": None,
+        "n_cells": 177,
+        "dim": 3,
+        "alphas": [0.3],
+        "ds": [0.3],
+        "g": {"0.3": [[-0.2], [-0.1]]},
+        "status": {"0.3": [[0], [0]]},
+    }
     (r,) = fidelity.a2_table(stage)
     assert r["a2"] == pytest.approx(np.cbrt(1 - 53 / 177) - 1)  # round(0.3 · 177) = 53 cells die
     assert r["dim"] == 3 and r["margin"] == pytest.approx(-0.15 - r["a2"])
@@ -129,12 +179,33 @@ def _fig6_sweep(tmp_path, g, status, ds, alphas, n_cells=91):
     """A sweep.json as ``jaxpd sweep --figure 6`` writes it, of per-seed ``g`` (R, n_alpha, n_d)."""
     import json
 
-    curves = [{"alpha": a, "x": ds, "mean": np.nanmean(g[:, i], 0).tolist(), "std": [0.0] * len(ds),
-               "n_ok": [len(g)] * len(ds), "n_failed": [0] * len(ds), "g_per_seed": g[:, i].tolist(),
-               "status_per_seed": status[:, i].tolist()} for i, a in enumerate(alphas)]
-    rec = {"fig6": {"ds": ds, "d_effective": [round(d * n_cells) / n_cells for d in ds], "alphas": alphas,
-                    "delta": 1.08, "beta": 0.5, "seeds": list(range(len(g))), "n_cells": n_cells, "dim": 2,
-                    "curves": curves, "n_failed": 0}}
+    curves = [
+        {
+            "alpha": a,
+            "x": ds,
+            "mean": np.nanmean(g[:, i], 0).tolist(),
+            "std": [0.0] * len(ds),
+            "n_ok": [len(g)] * len(ds),
+            "n_failed": [0] * len(ds),
+            "g_per_seed": g[:, i].tolist(),
+            "status_per_seed": status[:, i].tolist(),
+        }
+        for i, a in enumerate(alphas)
+    ]
+    rec = {
+        "fig6": {
+            "ds": ds,
+            "d_effective": [round(d * n_cells) / n_cells for d in ds],
+            "alphas": alphas,
+            "delta": 1.08,
+            "beta": 0.5,
+            "seeds": list(range(len(g))),
+            "n_cells": n_cells,
+            "dim": 2,
+            "curves": curves,
+            "n_failed": 0,
+        }
+    }
     (tmp_path / "sweep.json").write_text(json.dumps(rec))
     return tmp_path
 
@@ -161,8 +232,9 @@ def test_fig6_trends_finds_a_rise_and_a_crossing(fidelity, tmp_path):
     g = seed + rng.normal(0, 0.002, size=(32, 2, 3))
     g[:, 0] += a2 + np.array([0.05, -0.05, 0.0])  # below A2 at d = 0.5 by about 25 se, falling
     g[:, 1] += np.array([0.0, 0.02, 0.0])  # α = 1: up by 0.02 at d = 0.5, resolved only when paired
-    trends = fidelity.fig6_trends(fidelity.fig6_stage(_fig6_sweep(tmp_path, g, np.zeros(g.shape, int), ds, alphas),
-                                                      "hex"))
+    trends = fidelity.fig6_trends(
+        fidelity.fig6_stage(_fig6_sweep(tmp_path, g, np.zeros(g.shape, int), ds, alphas), "hex")
+    )
     low, one = trends["curves"]["0.3"], trends["curves"]["1.0"]
     assert low["falls_with_d"] and low["rises_2se"] == 0 and low["below_a2_2se"] == 1
     assert low["min_margin"][2] == pytest.approx(46 / 91) and low["min_margin"][0] == pytest.approx(-0.05, abs=0.01)
@@ -181,9 +253,18 @@ def test_space_table_marks_an_emulated_interval_that_misses_the_simulated_point(
     point = {n: {"S1": 0.1, "S1_conf": 0.01, "ST": 0.2, "ST_conf": 0.02} for n in names}
     interval = {n: {"S1": 0.1, "ST": 0.2, "S1_interval": [0.0, 0.3], "ST_interval": [0.1, 0.3]} for n in names}
     interval["alpha"] = {"S1": 0.5, "ST": 0.6, "S1_interval": [0.4, 0.6], "ST_interval": [0.1, 0.3]}
-    doc = {"sobol": {"plane": None, "space": {"n_cells": 177, "N": 64, "R": 4, "simulated":
-                                                  {"method1": point, "method2": point},
-                                                  "emulated": {"16": {"method1": interval, "method2": interval}}}}}
+    doc = {
+        "sobol": {
+            "plane": None,
+            "space": {
+                "n_cells": 177,
+                "N": 64,
+                "R": 4,
+                "simulated": {"method1": point, "method2": point},
+                "emulated": {"16": {"method1": interval, "method2": interval}},
+            },
+        }
+    }
     text = tables.render("fidelity3d_sobol", doc)
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines()[2:]}
     assert "[0.40, 0.60] ✗" in rows["S_α"] and "✗" not in rows["T_α"] and "✗" not in rows["S_δ"]

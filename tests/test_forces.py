@@ -26,13 +26,16 @@ def numpy_force_density(y, g, delta, mat=MAT):
     e = lambda j, k: np.linalg.norm(y[k] - y[j]) - xi(j, k)  # noqa: E731
     om = lambda j, k: 1.0 if e(j, k) / xi(j, k) < mat.s_max else 0.0  # noqa: E731
     m = np.array([sum(om(j, k) * xi(j, k) ** 2 * dv[k] for k in H[j]) for j in range(n)])
-    theta = np.array([3 / m[j] * sum(om(j, k) * xi(j, k) * e(j, k) * dv[k] for k in H[j]) if m[j] > 0 else 0.0
-                      for j in range(n)])
+    theta = np.array(
+        [3 / m[j] * sum(om(j, k) * xi(j, k) * e(j, k) * dv[k] for k in H[j]) if m[j] > 0 else 0.0 for j in range(n)]
+    )
 
     def t(owner, other):  # (A.12): magnitude from the owner's state, for other ∈ H_owner
         ed = e(owner, other) - theta[owner] * xi(owner, other) / 3
-        return (3 * mat.kappa * theta[owner] / m[owner] * om(owner, other) * xi(owner, other)
-                + 15 * mat.mu / m[owner] * om(owner, other) * ed)
+        return (
+            3 * mat.kappa * theta[owner] / m[owner] * om(owner, other) * xi(owner, other)
+            + 15 * mat.mu / m[owner] * om(owner, other) * ed
+        )
 
     L = np.zeros((n, 2))
     for j in range(n):

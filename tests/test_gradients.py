@@ -4,8 +4,7 @@ steps) against central finite differences with common random numbers."""
 import numpy as np
 import pytest
 
-from jaxpd import Params, Settings, Status, draw_noise
-from jaxpd import simulate
+from jaxpd import Params, Settings, Status, draw_noise, simulate
 
 TIGHT = Settings(rings=2, tol=1e-10)
 WITH_DG = Settings(rings=2, tol=1e-10, derivatives=True)

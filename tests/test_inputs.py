@@ -4,12 +4,11 @@ traced per-job values (one compile for all of them)."""
 
 import numpy as np
 import pytest
+from conftest import SMALL
 
 from jaxpd import Noise, ParameterError, Params, draw_noise, noises_for_seeds, simulate_batch
 from jaxpd.model.scene import dying_for
 from jaxpd.solve.batch import flatten_design
-
-from conftest import SMALL
 
 N = 19
 SAMPLES = np.array([[1.08, 0.5, 0.5], [1.1, 0.7, 0.2]])
@@ -56,7 +55,7 @@ def test_d_varied_in_a_batch_matches_separate_noises():
     d = np.array([0.3, 0.6])
     varied = simulate_batch(SAMPLES, noises, SMALL, d=d).result
     for c in range(2):
-        alone = simulate_batch(SAMPLES[c:c + 1], noises_for_seeds([2], N, d[c]), SMALL).result
+        alone = simulate_batch(SAMPLES[c : c + 1], noises_for_seeds([2], N, d[c]), SMALL).result
         assert np.asarray(varied.g)[0, c] == np.asarray(alone.g)[0, 0]
         np.testing.assert_array_equal(np.asarray(varied.positions)[0, c], np.asarray(alone.positions)[0, 0])
 
@@ -87,8 +86,9 @@ def _material_design(rows):
 def test_default_material_columns_change_nothing():
     noises = noises_for_seeds([3], N, 0.5)
     today = simulate_batch(SAMPLES, noises, SMALL).result
-    named = simulate_batch(np.column_stack([SAMPLES, np.ones(2), np.full(2, 0.45), np.full(2, 1.15)]), noises, SMALL,
-                           names=MATERIAL_NAMES).result
+    named = simulate_batch(
+        np.column_stack([SAMPLES, np.ones(2), np.full(2, 0.45), np.full(2, 1.15)]), noises, SMALL, names=MATERIAL_NAMES
+    ).result
     fixed = simulate_batch(SAMPLES, noises, SMALL, fixed={"E": 1.0, "nu": 0.45, "d": 0.5}).result
     for other in (named, fixed):
         np.testing.assert_array_equal(np.asarray(other.g), np.asarray(today.g))
@@ -142,25 +142,36 @@ def test_one_queue_compile_across_material():
     from jaxpd.solve.wide_queue import run_queue_jit
 
     noises = noises_for_seeds([4], N, 0.5)
-    simulate_batch(_material_design([[1.0, 0.45, 1.15]] * 2), noises, SMALL, names=MATERIAL_NAMES, layout="queue",
-                   lanes=2)
+    simulate_batch(
+        _material_design([[1.0, 0.45, 1.15]] * 2), noises, SMALL, names=MATERIAL_NAMES, layout="queue", lanes=2
+    )
     compiled = run_queue_jit._cache_size()
-    r = simulate_batch(_material_design([[3.0, 0.2, 1.2], [0.5, 0.4, 1.0]]), noises, SMALL, names=MATERIAL_NAMES,
-                       layout="queue", lanes=2).result
+    r = simulate_batch(
+        _material_design([[3.0, 0.2, 1.2], [0.5, 0.4, 1.0]]),
+        noises,
+        SMALL,
+        names=MATERIAL_NAMES,
+        layout="queue",
+        lanes=2,
+    ).result
     assert np.all(np.isfinite(np.asarray(r.g)))
     assert run_queue_jit._cache_size() == compiled
-    cores = simulate_batch(_material_design([[3.0, 0.2, 1.2], [0.5, 0.4, 1.0]]), noises, SMALL,
-                           names=MATERIAL_NAMES).result
+    cores = simulate_batch(
+        _material_design([[3.0, 0.2, 1.2], [0.5, 0.4, 1.0]]), noises, SMALL, names=MATERIAL_NAMES
+    ).result
     np.testing.assert_allclose(np.asarray(r.g), np.asarray(cores.g), rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("names, fixed, match", [
-    (MATERIAL_NAMES, {}, None),
-    (("delta", "alpha", "beta", "gamma"), {}, "unknown input 'gamma'"),
-    (("delta", "alpha", "beta", "rings"), {}, "stays fixed per study"),
-    (("delta", "alpha", "beta"), {"alpha": 0.5}, "twice"),
-    (("delta", "alpha", "beta", "d"), {}, "d .fraction"),
-])
+@pytest.mark.parametrize(
+    "names, fixed, match",
+    [
+        (MATERIAL_NAMES, {}, None),
+        (("delta", "alpha", "beta", "gamma"), {}, "unknown input 'gamma'"),
+        (("delta", "alpha", "beta", "rings"), {}, "stays fixed per study"),
+        (("delta", "alpha", "beta"), {"alpha": 0.5}, "twice"),
+        (("delta", "alpha", "beta", "d"), {}, "d .fraction"),
+    ],
+)
 def test_refusals_before_any_work(monkeypatch, names, fixed, match):
     import jaxpd.solve.batch as batch
 
@@ -170,9 +181,13 @@ def test_refusals_before_any_work(monkeypatch, names, fixed, match):
     monkeypatch.setattr(batch, "run_jobs", no_work)
     noises = noises_for_seeds([0], N, 0.5)
     if match is None:  # each material value out of its range, one at a time
-        for bad, what in (([0.0, 0.45, 1.15], "E must be > 0"), ([1.0, 0.5, 1.15], "nu must lie"),
-                          ([1.0, -1.0, 1.15], "nu must lie"), ([1.0, 0.45, 0.0], "s_max must be > 0"),
-                          ([np.inf, 0.45, 1.15], "E must be a finite")):
+        for bad, what in (
+            ([0.0, 0.45, 1.15], "E must be > 0"),
+            ([1.0, 0.5, 1.15], "nu must lie"),
+            ([1.0, -1.0, 1.15], "nu must lie"),
+            ([1.0, 0.45, 0.0], "s_max must be > 0"),
+            ([np.inf, 0.45, 1.15], "E must be a finite"),
+        ):
             with pytest.raises(ParameterError, match=what):
                 simulate_batch(_material_design([bad]), noises, SMALL, names=names)
         return

@@ -17,11 +17,31 @@ N, R, RINGS, CHUNK = 16, 4, 1, 8  # 384 simulations of 7 cells in 48 chunks: sec
 
 
 def _start(out, env):
-    cmd = [sys.executable, "-m", "jaxpd.cli", "sobol", "--N", str(N), "--R", str(R), "--rings", str(RINGS),
-           "--chunk-size", str(CHUNK), "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "jaxpd.cli",
+        "sobol",
+        "--N",
+        str(N),
+        "--R",
+        str(R),
+        "--rings",
+        str(RINGS),
+        "--chunk-size",
+        str(CHUNK),
+        "--out",
+        str(out),
+    ]
     # a background process may inherit SIGINT ignored: give the child the default handler
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    return subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
 
 
 def _chunks(out):
@@ -38,8 +58,9 @@ def _wait_for(proc, out, n, timeout=120):
 
 def test_sigint_then_sigkill_then_resume_is_bit_identical(tmp_path):
     out = tmp_path / "study"
-    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jit"),
-               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
+    env = dict(
+        os.environ, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jit"), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"
+    )
 
     proc = _start(out, env)
     _wait_for(proc, out, 2)
@@ -69,8 +90,9 @@ def test_sigint_then_sigkill_then_resume_is_bit_identical(tmp_path):
     for c in kept:  # chunks written before an interruption are never recomputed
         assert c.stat().st_mtime_ns == stamps[c.name]
 
-    reference = run_study(sobol.sample(N), np.arange(R), 0.5, Settings(rings=RINGS), None, chunk_size=CHUNK,
-                          progress=False)
+    reference = run_study(
+        sobol.sample(N), np.arange(R), 0.5, Settings(rings=RINGS), None, chunk_size=CHUNK, progress=False
+    )
     with np.load(out / "g.npz") as f:
         assert f["g"].tobytes() == np.asarray(reference.data["g"]).tobytes()
         np.testing.assert_array_equal(f["status"], reference.data["status"])

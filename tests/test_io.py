@@ -64,10 +64,18 @@ def test_importing_jaxpd_leaves_the_matplotlib_backend_alone(tmp_path):
     import subprocess
     import sys
 
-    code = ("import matplotlib; matplotlib.use('svg'); "
-            "import jaxpd, jaxpd.figures.plots, jaxpd.figures.animation, jaxpd.figures.sobol, jaxpd.studies.sweeps, "
-            "jaxpd.studies.sobol_study, jaxpd.cli, jaxpd.cli.commands, jaxpd.cli.sobol, jax; "
-            "print(matplotlib.get_backend(), jax.config.jax_enable_x64)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=tmp_path,
-                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    code = (
+        "import matplotlib; matplotlib.use('svg'); "
+        "import jaxpd, jaxpd.figures.plots, jaxpd.figures.animation, jaxpd.figures.sobol, jaxpd.studies.sweeps, "
+        "jaxpd.studies.sobol_study, jaxpd.cli, jaxpd.cli.commands, jaxpd.cli.sobol, jax; "
+        "print(matplotlib.get_backend(), jax.config.jax_enable_x64)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+    )
     assert out.stdout.split() == ["svg", "True"]

@@ -15,7 +15,9 @@ PACKAGE = Path(__file__).resolve().parent.parent / "jaxpd"
 
 # Bottom to top. A module may import its own layer and the layers below it, never above.
 LAYERS = {
-    "checks": 0, "io": 0, "version": 0,
+    "checks": 0,
+    "io": 0,
+    "version": 0,
     "model": 1,
     "solve": 2,
     "figures": 3,
@@ -116,14 +118,21 @@ def test_no_import_circle():
 
 
 def test_imports_point_down_the_layers():
-    climbs = [(m, t) for m, targets in import_graph().items() for t in targets
-              if _layer(m) is not None and _layer(t) is not None and _layer(t) > _layer(m)]
+    climbs = [
+        (m, t)
+        for m, targets in import_graph().items()
+        for t in targets
+        if _layer(m) is not None and _layer(t) is not None and _layer(t) > _layer(m)
+    ]
     assert climbs == []
 
 
 def test_only_experimental_imports_experimental():
-    users = [m for m, targets in import_graph().items()
-             if any(t.startswith("jaxpd.experimental") for t in targets) and not m.startswith("jaxpd.experimental")]
+    users = [
+        m
+        for m, targets in import_graph().items()
+        if any(t.startswith("jaxpd.experimental") for t in targets) and not m.startswith("jaxpd.experimental")
+    ]
     assert users == []
 
 

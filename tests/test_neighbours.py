@@ -18,8 +18,8 @@ from jaxpd.model.neighbours import (
     measure_horizon,
     uses_cell_list,
 )
-from jaxpd.model.params import Material
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
+from jaxpd.model.params import Material
 
 R0 = Material().r0
 RINGS = 8  # 217 cells (the cell list's default from 200): 21 x 21 bins, interior, edge and corner
@@ -88,7 +88,8 @@ def test_cell_list_equals_dense_under_vmap():
     y, size, alive = (jnp.stack(parts) for parts in zip(*scenes))
     delta = jnp.array([1.02, 1.08, 1.15])
     cells = jax.jit(jax.vmap(lambda y, s, a, d: measure_horizon(y, s, a, d, R0, 20, method="cells")))(
-        y, size, alive, delta)
+        y, size, alive, delta
+    )
     for i in range(3):
         dense = measure(y[i], size[i], alive[i], float(delta[i]), 20, "dense")  # as compiled above
         assert_same(Neighbours(*(f[i] for f in cells)), dense)
@@ -127,10 +128,10 @@ def test_horizon_and_dual_against_brute_force():
             partners = np.flatnonzero(H[j] | H[:, j])
             row = idx[j][idx[j] < n]
             np.testing.assert_array_equal(row, partners)  # sorted by index, nothing missing
-            assert np.all(idx[j][len(row):] == n)  # sentinel in the empty slots
+            assert np.all(idx[j][len(row) :] == n)  # sentinel in the empty slots
             np.testing.assert_array_equal(in_h[j][: len(row)], H[j, row])
             np.testing.assert_array_equal(in_d[j][: len(row)], H[row, j])
-            assert not np.any(in_h[j][len(row):] | in_d[j][len(row):])
+            assert not np.any(in_h[j][len(row) :] | in_d[j][len(row) :])
         assert int(nb.max_count) == int((H | H.T).sum(1).max())
         assert not np.any(idx[~np.asarray(alive)] < n)  # removed cells have no partners
 
@@ -184,8 +185,10 @@ def test_auto_switches_to_the_cell_list_for_large_scenes():
     assert not uses_cell_list(721, 720)  # every cell a candidate: the dense method
     for rings, method in ((RINGS, "cells"), (2, "dense")):  # 217 cells: the cell list; 19: dense
         y, size, alive = scene(70, rings=rings)
-        trace = lambda m: str(jax.make_jaxpr(  # noqa: E731
-            lambda y, s, a: measure_horizon(y, s, a, 1.08, R0, 20, method=m))(y, size, alive))
+
+        def trace(m):
+            return str(jax.make_jaxpr(lambda y, s, a: measure_horizon(y, s, a, 1.08, R0, 20, method=m))(y, size, alive))
+
         assert trace("auto") == trace(method) != trace({"cells": "dense", "dense": "cells"}[method])
     with pytest.raises(ValueError, match="method"):
         measure_horizon(y, size, alive, 1.08, R0, 20, method="octree")
@@ -197,8 +200,7 @@ def test_simulation_with_the_cell_list_equals_the_dense_one(monkeypatch):
     horizon measured densely (compiled apart under distinct static settings)."""
     import importlib
 
-    from jaxpd import Params, Settings, Status, draw_noise
-    from jaxpd import simulate
+    from jaxpd import Params, Settings, Status, draw_noise, simulate
 
     sim = importlib.import_module("jaxpd.solve.death")
     noise = draw_noise(0, n_cells_for_rings(8), 0.5)

@@ -31,8 +31,16 @@ def kernel_env(tmp_path_factory):
 
 
 def test_there_are_notebooks():
-    expected = {"quickstart.ipynb", "sobol.ipynb", "sweeps.ipynb", "calibration.ipynb", "adaptive_sobol.ipynb",
-                "emulated_sobol.ipynb", "posterior.ipynb", "own_study.ipynb"}
+    expected = {
+        "quickstart.ipynb",
+        "sobol.ipynb",
+        "sweeps.ipynb",
+        "calibration.ipynb",
+        "adaptive_sobol.ipynb",
+        "emulated_sobol.ipynb",
+        "posterior.ipynb",
+        "own_study.ipynb",
+    }
     assert expected <= {p.name for p in NOTEBOOKS}
 
 
@@ -45,8 +53,9 @@ def test_notebook_runs(path, kernel_env, tmp_path, monkeypatch):
                 f"{path.name} is stored with outputs; clear them before committing"
             )
     monkeypatch.setenv("JAXPD_NOTEBOOK_OUT", str(tmp_path / "out"))
-    client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
     client.execute()  # raises CellExecutionError, naming the cell, if any cell errors
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors

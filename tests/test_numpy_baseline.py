@@ -49,8 +49,7 @@ def test_scene_matches_jaxpd(nb):
 
 
 def test_agrees_with_jaxpd(nb):
-    from jaxpd import Params, Settings, draw_noise
-    from jaxpd import simulate
+    from jaxpd import Params, Settings, draw_noise, simulate
 
     params, settings = Params(1.08, 0.5, 0.5), Settings(rings=2)
     noise = draw_noise(3, 19, 0.5)

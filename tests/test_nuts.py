@@ -60,7 +60,7 @@ def test_a_correlated_gaussian(compiled_before):
     x = result.samples.reshape(-1, 4)
     sd = np.sqrt(np.diag(COV))
     np.testing.assert_array_less(np.abs(x.mean(axis=0) - MEAN), 4 * sd / np.sqrt(result.ess))
-    cov_se = np.sqrt((np.outer(np.diag(COV), np.diag(COV)) + COV ** 2) / result.ess.min())
+    cov_se = np.sqrt((np.outer(np.diag(COV), np.diag(COV)) + COV**2) / result.ess.min())
     np.testing.assert_array_less(np.abs(np.cov(x.T) - COV), 5 * cov_se)
 
 
@@ -71,7 +71,7 @@ def test_a_gaussian_truncated_to_a_box_stays_inside_with_the_truncated_moments(c
     a, b = np.array([-0.5, -1.0, -3.0, -np.inf]), np.array([3.0, 1.0, -1.0, np.inf])  # in sd from the mean
     bounds = np.stack([MEAN + a * sd, MEAN + b * sd], axis=1)
     starts = MEAN + sd * np.random.default_rng(1).uniform(np.maximum(a, -3), np.minimum(b, 3), (CHAINS, 4))
-    result = _sample(starts, 1, one_gaussian(MEAN, np.diag(sd ** 2)), bounds=bounds)
+    result = _sample(starts, 1, one_gaussian(MEAN, np.diag(sd**2)), bounds=bounds)
     _check_mixed(result)
     x = result.samples.reshape(-1, 4)
     assert np.all((x > bounds[:, 0]) & (x < bounds[:, 1]))
@@ -85,12 +85,14 @@ def test_chains_in_separate_modes_fail_the_diagnostics(compiled_before):
     above 1.01 and the problems name it."""
     means = np.stack([np.full(4, 3.0), np.full(4, -3.0)])
     starts = np.repeat(means, 2, axis=0)
-    result = _sample(starts, 2, (means, np.eye(4) / 0.3 ** 2, np.log([0.5, 0.5])))
+    result = _sample(starts, 2, (means, np.eye(4) / 0.3**2, np.log([0.5, 0.5])))
     chain_means = result.samples[:, :, 0].mean(axis=1)
     assert np.all(chain_means[:2] > 2) and np.all(chain_means[2:] < -2)
     assert np.all(result.r_hat > 1.5)
-    assert re.fullmatch(r"the chains did not mix: R-hat of (alpha|beta|d|nu) = \d\.\d{3} > 1\.01 \(4 of 4 names above\)",
-                        result.problems(names=["alpha", "beta", "d", "nu"])[0])
+    assert re.fullmatch(
+        r"the chains did not mix: R-hat of (alpha|beta|d|nu) = \d\.\d{3} > 1\.01 \(4 of 4 names above\)",
+        result.problems(names=["alpha", "beta", "d", "nu"])[0],
+    )
 
 
 def test_the_three_runs_compiled_once(compiled_before):
@@ -108,31 +110,39 @@ def test_the_diagnostics_on_independent_and_on_shifted_draws():
 
 
 def _flat(x):
-    return -0.5 * jnp.sum(x ** 2)
+    return -0.5 * jnp.sum(x**2)
 
 
-GOOD = dict(logdensity=_flat, initial_positions=np.full((2, 2), 0.5), n_warmup=20, n_samples=10,
-            key=jax.random.key(0))
+GOOD = dict(logdensity=_flat, initial_positions=np.full((2, 2), 0.5), n_warmup=20, n_samples=10, key=jax.random.key(0))
 
 
-@pytest.mark.parametrize("change, message", [
-    (dict(logdensity="not a function"), "logdensity must be a function"),
-    (dict(initial_positions=np.zeros(3)), r"initial_positions must be an array \(chains, dim\) with chains >= 2"),
-    (dict(initial_positions=np.zeros((1, 3))), "chains >= 2"),
-    (dict(initial_positions=np.array([[0.0, np.nan], [0.0, 0.0]])), "initial_positions must be finite"),
-    (dict(initial_positions=np.array([["a", "b"], ["c", "d"]])), "initial_positions must hold real numbers"),
-    (dict(n_warmup=5), "n_warmup must be an integer >= 20, got 5"),
-    (dict(n_samples=2.5), "n_samples must be an integer >= 10"),
-    (dict(key=0), r"key must be one JAX random key \(jax.random.key\(seed\)\)"),
-    (dict(key=jax.random.split(jax.random.key(0), 3)), "key must be one JAX random key"),
-    (dict(target_acceptance=1.0), r"target_acceptance must be a number in \(0, 1\), got 1.0"),
-    (dict(bounds=np.zeros((3, 2))), r"bounds must be \(dim, 2\) = \(2, 2\)"),
-    (dict(bounds=[[0, 1], [1, 1]]), r"bounds\[1\] must be finite with lo < hi .*got \[1.0, 1.0\]"),
-    (dict(bounds=[[0, 1], [0, np.inf]]), r"bounds\[1\] must be finite with lo < hi \(or \[-inf, inf\]: unbounded\)"),
-    (dict(bounds=[[0, 1], [0, 0.5]]), r"initial_positions\[0, 1\] = 0.5 must lie strictly inside bounds\[1\] = \(0.0, 0.5\)"),
-    (dict(logdensity=lambda x: jnp.where(x[0] > 0, -jnp.inf, 0.0)), "logdensity must be finite at every start"),
-    (dict(logdensity=lambda x: x), "logdensity must return one number per position"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(logdensity="not a function"), "logdensity must be a function"),
+        (dict(initial_positions=np.zeros(3)), r"initial_positions must be an array \(chains, dim\) with chains >= 2"),
+        (dict(initial_positions=np.zeros((1, 3))), "chains >= 2"),
+        (dict(initial_positions=np.array([[0.0, np.nan], [0.0, 0.0]])), "initial_positions must be finite"),
+        (dict(initial_positions=np.array([["a", "b"], ["c", "d"]])), "initial_positions must hold real numbers"),
+        (dict(n_warmup=5), "n_warmup must be an integer >= 20, got 5"),
+        (dict(n_samples=2.5), "n_samples must be an integer >= 10"),
+        (dict(key=0), r"key must be one JAX random key \(jax.random.key\(seed\)\)"),
+        (dict(key=jax.random.split(jax.random.key(0), 3)), "key must be one JAX random key"),
+        (dict(target_acceptance=1.0), r"target_acceptance must be a number in \(0, 1\), got 1.0"),
+        (dict(bounds=np.zeros((3, 2))), r"bounds must be \(dim, 2\) = \(2, 2\)"),
+        (dict(bounds=[[0, 1], [1, 1]]), r"bounds\[1\] must be finite with lo < hi .*got \[1.0, 1.0\]"),
+        (
+            dict(bounds=[[0, 1], [0, np.inf]]),
+            r"bounds\[1\] must be finite with lo < hi \(or \[-inf, inf\]: unbounded\)",
+        ),
+        (
+            dict(bounds=[[0, 1], [0, 0.5]]),
+            r"initial_positions\[0, 1\] = 0.5 must lie strictly inside bounds\[1\] = \(0.0, 0.5\)",
+        ),
+        (dict(logdensity=lambda x: jnp.where(x[0] > 0, -jnp.inf, 0.0)), "logdensity must be finite at every start"),
+        (dict(logdensity=lambda x: x), "logdensity must return one number per position"),
+    ],
+)
 def test_bad_arguments_are_refused_before_anything_compiles(change, message):
     compiled = nuts._run._cache_size()
     with pytest.raises(ParameterError, match=message):

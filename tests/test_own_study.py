@@ -103,8 +103,9 @@ def test_one_input_alone_has_first_order_index_near_one(tmp_path, name, bounds):
 def test_no_recompile_per_sample(tmp_path):
     """A second study of the same design with other samples compiles nothing new: every input
     is traced."""
-    design = Design(names=("nu", "s_max", "E", "d", "alpha"),
-                    bounds=((0.3, 0.49), (1.1, 1.3), (0.5, 2.0), (0.3, 0.6), (0.4, 1.0)))
+    design = Design(
+        names=("nu", "s_max", "E", "d", "alpha"), bounds=((0.3, 0.49), (1.1, 1.3), (0.5, 2.0), (0.3, 0.6), (0.4, 1.0))
+    )
     run(2, 1, 0.5, TINY, tmp_path / "a", design=design, progress=False)
     compiles = []
 

@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 import jaxpd
-from jaxpd.studies.runner import run_study
 from jaxpd import ParameterError, Params, Settings
-from jaxpd.model.packing import disc_radius, disordered_packing, packing_stats
+from jaxpd.model.packing import disc_radius, disordered_packing, hex_lattice, n_cells_for_rings, packing_stats
 from jaxpd.model.scene import draw_noise
-from jaxpd.model.packing import hex_lattice, n_cells_for_rings
+from jaxpd.studies.runner import run_study
 
 R0 = 5.0
 

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxpd import ParameterError, Params, Settings, draw_noise, hex_lattice, load_scene
-from jaxpd import simulate
+from jaxpd import ParameterError, Params, Settings, draw_noise, hex_lattice, load_scene, simulate
 from jaxpd.model.scene import Noise
 
 
@@ -83,5 +82,5 @@ def test_shrink_steps():
     from jaxpd.model.params import shrink_steps
 
     # (1 − 0.02)^n = α: n load steps from size 1, fewer from a smaller start
-    np.testing.assert_allclose(shrink_steps(0.98 ** 7, -0.02), 7.0)
-    np.testing.assert_allclose(shrink_steps([0.98 ** 3, 1.0], -0.02, 0.98), [2.0, -1.0])
+    np.testing.assert_allclose(shrink_steps(0.98**7, -0.02), 7.0)
+    np.testing.assert_allclose(shrink_steps([0.98**3, 1.0], -0.02, 0.98), [2.0, -1.0])

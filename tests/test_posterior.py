@@ -11,12 +11,19 @@ import pytest
 from scipy.stats import multivariate_normal, norm
 
 from jaxpd import ParameterError, Settings
-from jaxpd.inference.calibrate import calibrate
 from jaxpd.cli import main
-from jaxpd.inference.observations import check_posterior_args
-from jaxpd.inference.posterior import (Posterior, alpha_model, alpha_posterior, grid_posterior, joint_model,
-                                       joint_posterior, log_likelihood)
+from jaxpd.inference.calibrate import calibrate
 from jaxpd.inference.mcmc import R_HAT_LIMIT, metropolis, mixed
+from jaxpd.inference.observations import check_posterior_args
+from jaxpd.inference.posterior import (
+    Posterior,
+    alpha_model,
+    alpha_posterior,
+    grid_posterior,
+    joint_model,
+    joint_posterior,
+    log_likelihood,
+)
 from jaxpd.inference.surrogate import seed_means
 from jaxpd.studies.seeds import SeedMeans, seed_spread
 
@@ -38,7 +45,9 @@ def test_grid_posterior_of_a_linear_gaussian_model_is_the_analytic_normal():
     one = jnp.ones(1)
 
     def logp(alpha):
-        return jax.vmap(lambda x: log_likelihood(a + b * x * one, s * one, jnp.eye(1), 0.0, y * one, 0.0 * one, 1))(alpha)
+        return jax.vmap(lambda x: log_likelihood(a + b * x * one, s * one, jnp.eye(1), 0.0, y * one, 0.0 * one, 1))(
+            alpha
+        )
 
     grid = np.linspace(0.0, 1.2, 4001)
     density, median, ci, sd = grid_posterior(logp, grid)
@@ -52,8 +61,16 @@ def test_grid_posterior_of_a_linear_gaussian_model_is_the_analytic_normal():
 def test_metropolis_recovers_a_known_gaussian():
     """A 2-D Gaussian well inside the box: mean within 0.15 sd, sd within 10% (4 × 4000 draws)."""
     m, s = np.array([0.3, 0.6]), np.array([0.05, 0.1])
-    draws, acc, r_hat = metropolis(lambda x, data: -0.5 * jnp.sum(((x - data[0]) / data[1]) ** 2), np.zeros(2), np.ones(2),
-                                   key=jax.random.PRNGKey(1), data=(m, s), chains=4, warmup=1000, samples=4000)
+    draws, acc, r_hat = metropolis(
+        lambda x, data: -0.5 * jnp.sum(((x - data[0]) / data[1]) ** 2),
+        np.zeros(2),
+        np.ones(2),
+        key=jax.random.PRNGKey(1),
+        data=(m, s),
+        chains=4,
+        warmup=1000,
+        samples=4000,
+    )
     assert draws.shape == (16000, 2) and 0.15 < acc < 0.6 and np.all(r_hat < 1.05)
     np.testing.assert_array_less(np.abs(draws.mean(axis=0) - m), 0.15 * s)
     np.testing.assert_allclose(draws.std(axis=0), s, rtol=0.1)
@@ -62,11 +79,13 @@ def test_metropolis_recovers_a_known_gaussian():
 def test_metropolis_flags_chains_stuck_in_separate_modes():
     """Two narrow modes far apart (sd 0.01 at 0.2 and 0.8): random-walk chains started at random
     stay in the mode they find, R̂ says so, and the posterior's warning names it."""
+
     def two_modes(x, data):
         return jnp.logaddexp(-0.5 * ((x[0] - 0.2) / 0.01) ** 2, -0.5 * ((x[0] - 0.8) / 0.01) ** 2)
 
-    draws, _, r_hat = metropolis(two_modes, np.zeros(1), np.ones(1), key=jax.random.PRNGKey(0), chains=8,
-                                 warmup=600, samples=1000)
+    draws, _, r_hat = metropolis(
+        two_modes, np.zeros(1), np.ones(1), key=jax.random.PRNGKey(0), chains=8, warmup=600, samples=1000
+    )
     chain_means = draws.reshape(8, 1000).mean(axis=1)
     assert (chain_means < 0.5).any() and (chain_means > 0.5).any()  # both modes found, by different chains
     assert r_hat[0] > 2 and not mixed(r_hat)
@@ -101,13 +120,16 @@ def test_alpha_posterior_of_the_toy_model_covers_and_carries_the_seed_spread():
     assert set(rec) >= {"alpha_median", "alpha_ci90", "grid", "density"} and len(rec["alpha_ci90"]) == 2
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(observed_se=0.0), "observed-se must be positive"),
-    (dict(observed_se=float("nan")), "observed-se must be positive"),
-    (dict(observed_se=[0.1, 0.1]), "observed-se: give one value"),
-    (dict(observed_n=0), "observed-n"),
-    (dict(observed_n=1.5), "observed-n"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(observed_se=0.0), "observed-se must be positive"),
+        (dict(observed_se=float("nan")), "observed-se must be positive"),
+        (dict(observed_se=[0.1, 0.1]), "observed-se: give one value"),
+        (dict(observed_n=0), "observed-n"),
+        (dict(observed_n=1.5), "observed-n"),
+    ],
+)
 def test_bad_noise_arguments_are_refused(kwargs, message):
     with pytest.raises(ParameterError, match=message):
         alpha_posterior(alpha_model(_toy_means()), -0.3, 0.6, **kwargs)
@@ -163,15 +185,63 @@ def test_calibrate_with_a_posterior_on_the_paper_model(means):
 
 
 def test_cli_posterior_writes_its_files_and_refuses_bad_se(tmp_path, capsys):
-    assert main(["calibrate", "--posterior", "--observed-se", "-1", "--observed-g", "-0.2", "--d", "0.5",
-                 "--rings", "1", "--out", str(tmp_path / "bad")]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                "--posterior",
+                "--observed-se",
+                "-1",
+                "--observed-g",
+                "-0.2",
+                "--d",
+                "0.5",
+                "--rings",
+                "1",
+                "--out",
+                str(tmp_path / "bad"),
+            ]
+        )
+        == 2
+    )
     assert "--observed-se" in capsys.readouterr().err and not (tmp_path / "bad").exists()
-    assert main(["calibrate", "--joint", "--observed-g", "-0.2", "--d", "0.5", "--rings", "1",
-                 "--out", str(tmp_path / "bad")]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                "--joint",
+                "--observed-g",
+                "-0.2",
+                "--d",
+                "0.5",
+                "--rings",
+                "1",
+                "--out",
+                str(tmp_path / "bad"),
+            ]
+        )
+        == 2
+    )
     assert "--joint needs --posterior" in capsys.readouterr().err
     out = tmp_path / "fit"
-    code = main(["calibrate", "--posterior", "--observed-g", "-0.25", "--d", "0.6", "--rings", "2", "--seeds", "8",
-                 "--grid", "6", "--out", str(out)])
+    code = main(
+        [
+            "calibrate",
+            "--posterior",
+            "--observed-g",
+            "-0.25",
+            "--d",
+            "0.6",
+            "--rings",
+            "2",
+            "--seeds",
+            "8",
+            "--grid",
+            "6",
+            "--out",
+            str(out),
+        ]
+    )
     assert code in (0, 3)
     rec = json.loads((out / "posterior.json").read_text())
     assert rec["alpha_ci90"][0] <= rec["alpha_median"] <= rec["alpha_ci90"][1] and (out / "posterior.png").exists()

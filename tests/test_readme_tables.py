@@ -35,8 +35,7 @@ def _page_with(texts, row):
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True,
-                          timeout=120)
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=120)
 
 
 def test_the_pages_are_the_readme_and_the_docs(tables):
@@ -110,7 +109,9 @@ def test_the_repository_pages_pass_check(tables):
 def test_rewrite_replaces_only_the_blocks(tables, tmp_path):
     text = "before\n\n<!-- table:relaxation -->\n\n| stale |\n\n<!-- /table -->\n\nafter\n"
     new = tables.rewrite(text)
-    assert new.startswith("before\n\n<!-- table:relaxation -->\n\n| w | ε |") and new.endswith("<!-- /table -->\n\nafter\n")
+    assert new.startswith("before\n\n<!-- table:relaxation -->\n\n| w | ε |") and new.endswith(
+        "<!-- /table -->\n\nafter\n"
+    )
     assert "| 0 (paper) | 0 | 4.9 | 2.8 | 0 | 0.44 ± 0.07 | 0 |" in new
     page = tmp_path / "page.md"
     page.write_text(text)

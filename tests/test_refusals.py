@@ -105,8 +105,14 @@ def test_scene_files_are_checked(tmp_path, capsys):
         "dying_short": (dict(dying=DYING[:5]), "dying must have shape (7,)"),
         "omega_range": (dict(omega=OMEGA + 1), "omega"),
         "nan": (dict(positions=np.where(p == p.max(), np.nan, p)), "finite"),
-        "crowded": (dict(positions=np.zeros((3_000_000, 2), np.float32), omega=np.zeros(3_000_000, np.float16),
-                         dying=np.zeros(3_000_000, bool)), "GiB"),
+        "crowded": (
+            dict(
+                positions=np.zeros((3_000_000, 2), np.float32),
+                omega=np.zeros(3_000_000, np.float16),
+                dying=np.zeros(3_000_000, bool),
+            ),
+            "GiB",
+        ),
     }
     for name, (arrays, word) in cases.items():
         path = _scene(tmp_path / f"{name}.npz", **arrays)
@@ -116,8 +122,11 @@ def test_scene_files_are_checked(tmp_path, capsys):
     np.savez(pickled, positions=np.array([object()] * 7, dtype=object), omega=OMEGA, dying=DYING)
     _refused(capsys, ["simulate", "--scene", str(pickled), "--out", str(tmp_path / "out")], "pickled")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    _refused(capsys, ["simulate", "--scene", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "out")],
-             "not a readable .npz")
+    _refused(
+        capsys,
+        ["simulate", "--scene", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "out")],
+        "not a readable .npz",
+    )
     assert not (tmp_path / "out").exists()
 
 
@@ -174,8 +183,12 @@ def test_all_failed_study_writes_statuses_and_exits_3(tmp_path, capsys):
 def test_a_refusal_from_a_fresh_process_has_no_traceback(tmp_path):
     bad = tmp_path / "bad.npz"
     np.savez(bad, positions=hex_lattice(1) + 0j, omega=OMEGA, dying=DYING)
-    proc = subprocess.run([sys.executable, "-m", "jaxpd.cli", "simulate", "--scene", str(bad), "--out",
-                           str(tmp_path / "out")], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxpd.cli", "simulate", "--scene", str(bad), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.strip().splitlines() == [f"jaxpd simulate: error: scene file {bad}: positions must hold "
-                                                "real numbers, got values of type complex128"]
+    assert proc.stderr.strip().splitlines() == [
+        f"jaxpd simulate: error: scene file {bad}: positions must hold real numbers, got values of type complex128"
+    ]

@@ -26,8 +26,9 @@ def test_every_registered_script_exists_and_takes_out(run_all):
 
 
 def test_list_runs_nothing_and_names_every_command(tmp_path):
-    out = subprocess.run([sys.executable, str(BENCH / "run_all.py"), "--list"], capture_output=True, text=True,
-                         timeout=60, cwd=tmp_path)
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "run_all.py"), "--list"], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
     assert out.returncode == 0, out.stderr
     for script in ("core_numbers.py", "batch_throughput.py --queue-jobs 48", "fidelity.py", "tables.py"):
         assert script in out.stdout

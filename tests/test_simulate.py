@@ -4,12 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-from jaxpd import Noise, Params, Settings, Status, draw_noise, hex_lattice
-from jaxpd import simulate
-from jaxpd.model.deformation import population_growth
-
 from conftest import SMALL
+
+from jaxpd import Noise, Params, Settings, Status, draw_noise, hex_lattice, simulate
+from jaxpd.model.deformation import population_growth
 
 N = 19
 
@@ -58,12 +56,15 @@ def test_removal_at_exactly_alpha(base_case):
     assert int(r.load_steps) == int(np.ceil(np.log(alpha / g0_max) / np.log(1 + SMALL.g_inc) - 1e-12))
 
 
-@pytest.mark.parametrize("transform,tolerance", [
-    ("translate", 1e-4),   # rounding floor of the path-dependent solver (~2e-5)
-    ("relabel", 1e-4),
-    ("rotate90", 1e-4),    # exact distances, so no bond flips: only summation order changes
-    ("rotate", 2e-3),      # rounding flips rare bonds at the horizon edge (docs/model.md: ~1e-3)
-])
+@pytest.mark.parametrize(
+    "transform,tolerance",
+    [
+        ("translate", 1e-4),  # rounding floor of the path-dependent solver (~2e-5)
+        ("relabel", 1e-4),
+        ("rotate90", 1e-4),  # exact distances, so no bond flips: only summation order changes
+        ("rotate", 2e-3),  # rounding flips rare bonds at the horizon edge (docs/model.md: ~1e-3)
+    ],
+)
 def test_frame_and_label_invariance(base_case, transform, tolerance):
     params, noise, r = base_case
     y = hex_lattice(2)
@@ -106,8 +107,7 @@ def test_default_capacity_grows_instead_of_failing():
 
 
 @pytest.mark.parametrize(
-    "params,d",
-    [((1.15, 0.3, 1.0), 0.5), ((1.08, 0.5, 0.5), 0.9), ((1.15, 0.3, 1.0), 0.9), ((1.08, 0.5, 0.5), 1.0)],
+    "params,d", [((1.15, 0.3, 1.0), 0.5), ((1.08, 0.5, 0.5), 0.9), ((1.15, 0.3, 1.0), 0.9), ((1.08, 0.5, 0.5), 1.0)]
 )
 def test_hard_cases_never_nan_without_status(params, d):
     """Each hard case ends the way its survivors decide: every dying cell is removed, so it
@@ -133,8 +133,9 @@ def test_equal_dying_cells_keep_their_bonds_at_small_horizon():
 
     y = jnp.asarray(hex_lattice(1))
     dying = jnp.zeros(7, bool).at[jnp.array([0, 1])].set(True)
-    const = JobConst(g0=jnp.zeros(7), dg0_dbeta=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01),
-                   alpha=jnp.asarray(0.5))
+    const = JobConst(
+        g0=jnp.zeros(7), dg0_dbeta=jnp.zeros(7), dying=dying, delta=jnp.asarray(1.01), alpha=jnp.asarray(0.5)
+    )
     lane = lane_init(y, const, 0, Settings(rings=1), 6)
     for _ in range(Settings().growth_steps + 1):  # the growth steps (nothing grows at β = 0)
         lane, overflow = lane_transition(lane, Settings(rings=1), 6)

@@ -11,7 +11,7 @@ from SALib import ProblemSpec
 from jaxpd import ParameterError
 from jaxpd.figures.sobol import plot_convergence
 from jaxpd.studies import sobol, sobol_study
-from jaxpd.studies.sobol import D, NAMES
+from jaxpd.studies.sobol import NAMES, D
 
 LO = np.array([1.01, 0.3, 0.0, 0.0])
 HI = np.array([1.15, 1.0, 1.0, 1.0])
@@ -121,7 +121,7 @@ def test_failed_blocks_and_rows_are_excluded_and_counted(design, ishigami):
     res = sobol.analyze_method2(bad)
     assert res["n_failed"] == 1 and res["n_seeds_used"] == len(g) - 1 and res["n_blocks_dropped"] == 1
     rest = sobol.analyze_method2(np.delete(g, [2, 7], axis=0))
-    alone = sobol.analyze_method2(g[2, D + 2:])
+    alone = sobol.analyze_method2(g[2, D + 2 :])
     for n in NAMES:
         assert np.isfinite(res["S1"][n]) and np.isfinite(res["ST"][n])
         pooled = np.append(rest["ST_seeds"][n][:2], [alone["ST"][n], *rest["ST_seeds"][n][2:]])
@@ -148,8 +148,11 @@ def test_method1_loses_noise_interaction_that_method2_keeps(design):
     w = np.random.default_rng(3).standard_normal(32)
     g = interacting_run(design, w)
     m1, m2 = sobol.analyze_method1(g), sobol.analyze_method2(g)
+
     # analytic: Var(α) = 1/12, Var(interaction) = 16 w² / 144 = w² / 9 (pure interaction)
-    share = lambda v: v / 9 / (1 / 12 + v / 9)
+    def share(v):
+        return v / 9 / (1 / 12 + v / 9)
+
     expect_T2, expect_T1 = share(w**2).mean(), share(w.mean() ** 2)
     for n in ("delta", "beta"):
         assert m2["ST"][n] == pytest.approx(expect_T2, abs=0.03)
@@ -217,9 +220,16 @@ def test_table_has_paper_numbers(ishigami, design):
     text = sobol.table(m1, m2)
     rows = {line.split()[0]: line for line in text.splitlines()[2:]}
     assert list(rows) == ["T_δ", "S_δ", "T_α", "S_α", "T_β", "S_β", "T_γ", "S_γ"]
-    paper = {"T_δ": ("0.08", "0.31"), "S_δ": ("0.03", "0.03"), "T_α": ("0.94", "0.90"),
-             "S_α": ("0.90", "0.67"), "T_β": ("0.02", "0.24"), "S_β": ("0.02", "0.02"),
-             "T_γ": ("0.00", "0.00"), "S_γ": ("0.00", "0.00")}
+    paper = {
+        "T_δ": ("0.08", "0.31"),
+        "S_δ": ("0.03", "0.03"),
+        "T_α": ("0.94", "0.90"),
+        "S_α": ("0.90", "0.67"),
+        "T_β": ("0.02", "0.24"),
+        "S_β": ("0.02", "0.02"),
+        "T_γ": ("0.00", "0.00"),
+        "S_γ": ("0.00", "0.00"),
+    }
     for key, (p1, p2) in paper.items():
         assert rows[key].split()[-2:] == [p1, p2], key
     assert f"{m2['ST']['delta']:.2f} ± {m2['ST_conf']['delta']:.2f}" in rows["T_δ"]

@@ -10,13 +10,13 @@ import pytest
 from PIL import Image
 
 from jaxpd import ParameterError, Params, Settings, draw_noise
-from jaxpd.studies import sweeps
-from jaxpd.figures.animation import animate
 from jaxpd.cli import main
-from jaxpd.io import to_jsonable
+from jaxpd.figures.animation import animate
 from jaxpd.inference.surrogate import fit_surrogate
-from jaxpd.studies.seeds import seed_stats
+from jaxpd.io import to_jsonable
 from jaxpd.model.deformation import a1, a2
+from jaxpd.studies import sweeps
+from jaxpd.studies.seeds import seed_stats
 
 SETTINGS = Settings(rings=2)  # 19 cells
 SEEDS = 6
@@ -108,8 +108,15 @@ def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
     from jaxpd.studies import fingerprint
 
     paths = {p.relative_to(p.parents[1]).as_posix() for p in fingerprint.physics_modules()}
-    assert {"solve/adr.py", "model/forces.py", "solve/death.py", "solve/wide_queue.py", "solve/driver.py",
-            "model/weights.py", "model/__init__.py"} <= paths
+    assert {
+        "solve/adr.py",
+        "model/forces.py",
+        "solve/death.py",
+        "solve/wide_queue.py",
+        "solve/driver.py",
+        "model/weights.py",
+        "model/__init__.py",
+    } <= paths
     assert {p.split("/")[0] for p in paths} == {"model", "solve"}  # studies, inference, figures, cli are not physics
     samples = np.array([[1.08, 0.5, 0.5]])
     before = sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
@@ -119,9 +126,29 @@ def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
 
 
 def test_sweep_cli_writes_json_and_pictures(tmp_path, fig5, fig6, cache, capsys):
-    args = ["sweep", "--rings", "2", "--seeds", str(SEEDS), "--alphas", "0.3,0.65,1", "--deltas", "1.08",
-            "--betas", "0,0.5", "--ds", "0.3,0.5,0.7", "--fig6-alphas", "0.5,1", "--chunk-size", str(CHUNK),
-            "--cache", str(cache), "--out", str(tmp_path)]
+    args = [
+        "sweep",
+        "--rings",
+        "2",
+        "--seeds",
+        str(SEEDS),
+        "--alphas",
+        "0.3,0.65,1",
+        "--deltas",
+        "1.08",
+        "--betas",
+        "0,0.5",
+        "--ds",
+        "0.3,0.5,0.7",
+        "--fig6-alphas",
+        "0.5,1",
+        "--chunk-size",
+        str(CHUNK),
+        "--cache",
+        str(cache),
+        "--out",
+        str(tmp_path),
+    ]
     assert main(args) == 0
     rec = json.loads((tmp_path / "sweep.json").read_text())
     assert rec["fig5"]["computed_chunks"] == 0 and rec["fig6"]["computed_chunks"] == 0  # the fixtures' cache

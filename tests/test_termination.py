@@ -13,15 +13,18 @@ from jaxpd.solve.termination import first_failure, relaxation_outcome
 SETTINGS = Settings(tol=1e-7, max_iterations=100)
 
 
-@pytest.mark.parametrize("res,it,expected", [
-    (5e-8, 3, ("converged", None)),
-    (5e-8, 100, ("converged", None)),  # converging on the last allowed step is converging
-    (1e-7, 3, ("going_on", None)),  # the tolerance itself is not below the tolerance
-    (1e-3, 99, ("going_on", None)),
-    (1e-3, 100, ("failed", Status.MAX_ITERATIONS)),
-    (np.nan, 3, ("failed", Status.NONFINITE)),
-    (np.inf, 100, ("failed", Status.NONFINITE)),  # not finite beats the cap
-])
+@pytest.mark.parametrize(
+    "res,it,expected",
+    [
+        (5e-8, 3, ("converged", None)),
+        (5e-8, 100, ("converged", None)),  # converging on the last allowed step is converging
+        (1e-7, 3, ("going_on", None)),  # the tolerance itself is not below the tolerance
+        (1e-3, 99, ("going_on", None)),
+        (1e-3, 100, ("failed", Status.MAX_ITERATIONS)),
+        (np.nan, 3, ("failed", Status.NONFINITE)),
+        (np.inf, 100, ("failed", Status.NONFINITE)),  # not finite beats the cap
+    ],
+)
 def test_relaxation_outcome(res, it, expected):
     out = relaxation_outcome(jnp.asarray(res), jnp.asarray(it), SETTINGS)
     flags = {k: bool(getattr(out, k)) for k in ("converged", "failed", "going_on")}
@@ -44,8 +47,10 @@ def test_the_first_failure_wins():
     np.testing.assert_array_equal(new, [Status.NEIGHBOUR_OVERFLOW, Status.MAX_ITERATIONS, Status.CONVERGED])
     assert new.dtype == jnp.int32
     # a per-lane new status, everywhere (the deformation's status after a converged run)
-    np.testing.assert_array_equal(first_failure(status, jnp.asarray([Status.SINGULAR_REFERENCE] * 3)),
-                                  [Status.SINGULAR_REFERENCE, Status.MAX_ITERATIONS, Status.SINGULAR_REFERENCE])
+    np.testing.assert_array_equal(
+        first_failure(status, jnp.asarray([Status.SINGULAR_REFERENCE] * 3)),
+        [Status.SINGULAR_REFERENCE, Status.MAX_ITERATIONS, Status.SINGULAR_REFERENCE],
+    )
 
 
 def test_the_papers_model_computes_no_bond_weight():

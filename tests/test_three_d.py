@@ -206,8 +206,9 @@ def ball_run():
 
 
 def test_fcc_packing_is_the_fcc_ball():
-    positions, _ = prepare_scene(Noise(*(np.asarray(v)[None] for v in draw_noise(0, 13, 0.3)[:2])),
-                                 Settings(packing="fcc", shells=1))
+    positions, _ = prepare_scene(
+        Noise(*(np.asarray(v)[None] for v in draw_noise(0, 13, 0.3)[:2])), Settings(packing="fcc", shells=1)
+    )
     np.testing.assert_array_equal(positions, Y13)
     assert scene_cells(Settings(packing="disordered3d", shells=2)) == 55
 

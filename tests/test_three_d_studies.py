@@ -24,7 +24,10 @@ D_EFF = np.round(np.array(DS) * 13) / 13  # 3/13, 5/13
 
 def test_scene_cells_and_dim_follow_the_packing():
     assert (scene_cells(BALL), scene_dim(BALL)) == (13, 3)
-    assert (scene_cells(Settings(packing="disordered3d", shells=2)), scene_dim(Settings(packing="disordered3d"))) == (55, 3)
+    assert (scene_cells(Settings(packing="disordered3d", shells=2)), scene_dim(Settings(packing="disordered3d"))) == (
+        55,
+        3,
+    )
     assert (scene_cells(Settings(rings=2)), scene_dim(Settings(rings=2))) == (19, 2)
 
 
@@ -48,8 +51,9 @@ def test_below_a2_compares_with_the_curve_of_the_scenes_dimension(fig6):
     below A2 in 3-D and not in 2-D."""
     x = fig6.d_effective
     between = 0.5 * ((np.cbrt(1 - x) - 1) + (np.sqrt(1 - x) - 1))
-    curve = sweeps.Curve(x, between, np.full(2, 0.01), np.full(2, 2), np.zeros(2, int), np.stack([between] * 2),
-                         np.zeros((2, 2), int))
+    curve = sweeps.Curve(
+        x, between, np.full(2, 0.01), np.full(2, 2), np.zeros(2, int), np.stack([between] * 2), np.zeros((2, 2), int)
+    )
     ball = dataclasses.replace(fig6, curves={0.5: curve})
     below = sweeps.below_a2(ball)
     assert [b["d"] for b in below] == pytest.approx(list(x))
@@ -77,8 +81,30 @@ def test_a_sweep_of_any_input_on_the_ball_counts_its_cells():
 
 def test_sweep_command_runs_fig5_on_the_ball(tmp_path):
     out = tmp_path / "sweep"
-    assert main(["sweep", "--figure", "5", "--packing", "fcc", "--shells", "1", "--seeds", "2", "--alphas", "0.5,1",
-                 "--deltas", "1.08", "--betas", "0.5", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--figure",
+                "5",
+                "--packing",
+                "fcc",
+                "--shells",
+                "1",
+                "--seeds",
+                "2",
+                "--alphas",
+                "0.5,1",
+                "--deltas",
+                "1.08",
+                "--betas",
+                "0.5",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rec = json.loads((out / "sweep.json").read_text())
     assert rec["size"] == {"shells": 1, "seeds": [0, 1]}
     assert rec["fig5"]["n_cells"] == 13 and rec["fig5"]["dim"] == 3
@@ -88,8 +114,27 @@ def test_sweep_command_runs_fig5_on_the_ball(tmp_path):
 
 def test_emulated_sobol_command_runs_on_the_ball(tmp_path):
     out = tmp_path / "emu"
-    assert main(["sobol", "--emulator", "--packing", "fcc", "--shells", "1", "--train-N", "2", "--N-eval", "64",
-                 "--R", "2", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sobol",
+                "--emulator",
+                "--packing",
+                "fcc",
+                "--shells",
+                "1",
+                "--train-N",
+                "2",
+                "--N-eval",
+                "64",
+                "--R",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rec = json.loads((out / "emulated.json").read_text())
     assert rec["settings"]["train_C"] == 12 and rec["settings"]["C_eval"] == 384
     assert all(len(rec[m][k + "_interval"]["alpha"]) == 2 for m in ("method1", "method2") for k in ("S1", "ST"))
@@ -99,8 +144,30 @@ def test_emulated_sobol_command_runs_on_the_ball(tmp_path):
 
 def test_calibrate_command_fits_alpha_on_the_ball(tmp_path):
     out = tmp_path / "fit"
-    assert main(["calibrate", "--packing", "fcc", "--shells", "1", "--observed-g", "-0.05", "--d", "0.3",
-                 "--seeds", "4", "--grid", "6", "--steps", "20", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "calibrate",
+                "--packing",
+                "fcc",
+                "--shells",
+                "1",
+                "--observed-g",
+                "-0.05",
+                "--d",
+                "0.3",
+                "--seeds",
+                "4",
+                "--grid",
+                "6",
+                "--steps",
+                "20",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rec = json.loads((out / "fit.json").read_text())
     assert rec["converged"] is True and 0.3 < rec["alpha"] < 1.0
     assert min(r["g_min"] for r in rec["reachable"]) < -0.05 < max(r["g_max"] for r in rec["reachable"])

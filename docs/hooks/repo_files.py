@@ -43,7 +43,10 @@ def on_page_markdown(markdown, page, config, files):
             return m.group(0)
         path, _, anchor = target.partition("#")
         resolved = posixpath.normpath(posixpath.join("docs", here, path))  # from the repository root
-        if not any(resolved.startswith(folder + "/") for folder in SERVED) or files.get_file_from_path(resolved) is None:
+        if (
+            not any(resolved.startswith(folder + "/") for folder in SERVED)
+            or files.get_file_from_path(resolved) is None
+        ):
             return m.group(0)
         new = posixpath.relpath(resolved, here or ".")
         return m.group(1) + new + (f"#{anchor}" if anchor else "")

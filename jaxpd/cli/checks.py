@@ -4,6 +4,7 @@ estimate, output folders, value lists and CSV observations. Each refusal raises
 :class:`jaxpd.ParameterError` with one line naming the option."""
 
 from __future__ import annotations
+
 from ..checks import ParameterError, check_finite, check_integer
 
 
@@ -17,15 +18,22 @@ def _settings(args, dim: int | None = None):
     dim = PACKING_DIMS.get(args.packing, 2) if dim is None else dim
     rings, shells = getattr(args, "rings", None), getattr(args, "shells", None)
     if dim == 3 and rings is not None:
-        raise ParameterError("--rings sizes the 2-D packings (hex, disordered); a 3-D scene is sized by --shells "
-                             "(packings fcc, disordered3d) or by its scene file")
+        raise ParameterError(
+            "--rings sizes the 2-D packings (hex, disordered); a 3-D scene is sized by --shells "
+            "(packings fcc, disordered3d) or by its scene file"
+        )
     if dim == 2 and shells is not None:
         raise ParameterError("--shells sizes the 3-D packings (fcc, disordered3d); a 2-D scene is sized by --rings")
     defaults = Settings()
     return Settings(
-        g_inc=args.g_inc, tol=args.tol, max_iterations=args.max_iterations, capacity=args.capacity,
+        g_inc=args.g_inc,
+        tol=args.tol,
+        max_iterations=args.max_iterations,
+        capacity=args.capacity,
         rings=getattr(args, "rings_default", defaults.rings) if rings is None else rings,
-        shells=defaults.shells if shells is None else shells, packing=args.packing, dtype=args.dtype,
+        shells=defaults.shells if shells is None else shells,
+        packing=args.packing,
+        dtype=args.dtype,
     ).validate()
 
 
@@ -69,8 +77,12 @@ def _check_memory(n_cells: int, settings, positions=None, *, workers=None, lanes
     if positions is not None:  # crowded scenes get more slots automatically
         capacity = max(capacity, min(most_partners(positions, settings.material.r0), n_cells - 1))
     parallel = lanes or workers or os.cpu_count() or 1
-    check_memory(n_cells, capacity, min(parallel, 64),
-                 what=what or ("the scene" if positions is not None else _size_option(settings)))
+    check_memory(
+        n_cells,
+        capacity,
+        min(parallel, 64),
+        what=what or ("the scene" if positions is not None else _size_option(settings)),
+    )
 
 
 def _size_option(settings) -> str:
@@ -106,7 +118,9 @@ def _values_arg(text: str, name: str):
             return [float(v) for v in np.round(np.linspace(float(lo), float(hi), int(n)), 6)]
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ParameterError(f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}") from None
+        raise ParameterError(
+            f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}"
+        ) from None
 
 
 def _read_csv(path):
@@ -123,8 +137,10 @@ def _read_csv(path):
             table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
         d, observed = np.atleast_1d(table["d"]), np.atleast_1d(table["g"])
     except Exception as exc:
-        raise ParameterError(f"--csv {path} must be a CSV file with a header line 'd,g' and rows of numbers "
-                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise ParameterError(
+            f"--csv {path} must be a CSV file with a header line 'd,g' and rows of numbers "
+            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
     if d.size == 0:
         raise ParameterError(f"--csv {path} holds no observations (a header line 'd,g', then one row per d)")
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(observed))):

@@ -22,8 +22,17 @@ from pathlib import Path
 
 from ..checks import ParameterError
 
-__all__ = ["cluster_args", "check", "connect", "closing", "chunk_threads", "walltime_seconds", "lifetime",
-           "slurm_cluster", "CONNECT_TIMEOUT"]
+__all__ = [
+    "cluster_args",
+    "check",
+    "connect",
+    "closing",
+    "chunk_threads",
+    "walltime_seconds",
+    "lifetime",
+    "slurm_cluster",
+    "CONNECT_TIMEOUT",
+]
 
 CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler before the command refuses it."""
@@ -34,17 +43,34 @@ INSTALL = "pip install 'jaxpd[dask]'"
 def cluster_args(p, workers: bool = True) -> None:
     """The cluster options of a study command (``workers``: add ``--workers``, which ``jaxpd
     sobol`` already has for its threads)."""
-    g = p.add_argument_group("cluster", f"run the simulations on a Dask cluster (needs {INSTALL}); the default is "
-                                        "this machine's cores. See docs/cluster.md")
-    g.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="address of a running Dask scheduler, e.g. tcp://head-node:8786 (dask scheduler + dask worker)")
-    g.add_argument("--scheduler-file", type=Path, metavar="FILE", default=None,
-                   help="the scheduler's JSON file (dask scheduler --scheduler-file FILE, dask-mpi)")
-    g.add_argument("--cluster", choices=("local", "slurm"), default=None,
-                   help="start a cluster: local (--workers processes on this machine) or slurm (--jobs batch jobs)")
+    g = p.add_argument_group(
+        "cluster",
+        f"run the simulations on a Dask cluster (needs {INSTALL}); the default is "
+        "this machine's cores. See docs/cluster.md",
+    )
+    g.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="address of a running Dask scheduler, e.g. tcp://head-node:8786 (dask scheduler + dask worker)",
+    )
+    g.add_argument(
+        "--scheduler-file",
+        type=Path,
+        metavar="FILE",
+        default=None,
+        help="the scheduler's JSON file (dask scheduler --scheduler-file FILE, dask-mpi)",
+    )
+    g.add_argument(
+        "--cluster",
+        choices=("local", "slurm"),
+        default=None,
+        help="start a cluster: local (--workers processes on this machine) or slurm (--jobs batch jobs)",
+    )
     if workers:
-        g.add_argument("--workers", type=int, default=None,
-                       help="--cluster local: worker processes (default one per core)")
+        g.add_argument(
+            "--workers", type=int, default=None, help="--cluster local: worker processes (default one per core)"
+        )
     g.add_argument("--jobs", type=int, default=None, help="--cluster slurm: batch jobs, one worker (node) each")
     g.add_argument("--cores", type=int, default=None, help="--cluster slurm: cores per job (one thread each)")
     g.add_argument("--memory", default=None, help="--cluster slurm: memory per job, e.g. 64GB")
@@ -89,8 +115,9 @@ def check(args) -> None:
         if slurm:
             raise ParameterError(f"{', '.join(slurm)} belong to --cluster slurm; add it or leave them out")
         if workers is not None and getattr(args, "command", None) != "sobol":
-            raise ParameterError("--workers counts the worker processes of --cluster local; add it or leave "
-                                 "--workers out")
+            raise ParameterError(
+                "--workers counts the worker processes of --cluster local; add it or leave --workers out"
+            )
         return
     if len(given) > 1:
         raise ParameterError(f"{' and '.join(given)} are two ways to find a cluster; give one of them")
@@ -107,8 +134,10 @@ def check(args) -> None:
             raise ParameterError(f"--cluster slurm needs dask-jobqueue, which is not installed: {INSTALL}") from None
         missing = [f"--{n}" for n in ("jobs", "cores", "memory", "walltime") if getattr(args, n) is None]
         if missing:
-            raise ParameterError(f"--cluster slurm needs {', '.join(missing)} (e.g. --jobs 4 --cores 32 --memory 64GB "
-                                 "--walltime 04:00:00)")
+            raise ParameterError(
+                f"--cluster slurm needs {', '.join(missing)} (e.g. --jobs 4 --cores 32 --memory 64GB "
+                "--walltime 04:00:00)"
+            )
         for name in ("jobs", "cores"):
             if not isinstance(getattr(args, name), int) or getattr(args, name) < 1:
                 raise ParameterError(f"--{name} must be an integer >= 1, got {getattr(args, name)}")
@@ -121,8 +150,10 @@ def check(args) -> None:
             raise ParameterError(f"--memory must be an amount like 64GB or 500MiB, got {args.memory!r}") from None
         walltime_seconds(args.walltime)
     if args.scheduler_file is not None and not Path(args.scheduler_file).is_file():
-        raise ParameterError(f"--scheduler-file {args.scheduler_file} is not a file (the scheduler writes it: "
-                             "dask scheduler --scheduler-file FILE)")
+        raise ParameterError(
+            f"--scheduler-file {args.scheduler_file} is not a file (the scheduler writes it: "
+            "dask scheduler --scheduler-file FILE)"
+        )
     if workers is not None and args.cluster != "local":
         raise ParameterError(f"--workers belongs to --cluster local; with {given[0]} each worker sizes its own threads")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
@@ -157,8 +188,11 @@ def connect(args):
         elif args.cluster == "slurm":
             client = _slurm(args, stack)
         else:
-            where = (f"--scheduler {args.scheduler}" if args.scheduler is not None
-                     else f"--scheduler-file {args.scheduler_file}")
+            where = (
+                f"--scheduler {args.scheduler}"
+                if args.scheduler is not None
+                else f"--scheduler-file {args.scheduler_file}"
+            )
             try:
                 if args.scheduler is not None:
                     client = distributed.Client(args.scheduler, timeout=CONNECT_TIMEOUT)
@@ -166,8 +200,10 @@ def connect(args):
                     client = distributed.Client(scheduler_file=str(args.scheduler_file), timeout=CONNECT_TIMEOUT)
             except (OSError, TimeoutError, ValueError) as exc:
                 reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                raise ParameterError(f"{where}: cannot reach the Dask scheduler within {CONNECT_TIMEOUT:g} s ({reason}); "
-                                     "check the address, or start one with 'dask scheduler'") from None
+                raise ParameterError(
+                    f"{where}: cannot reach the Dask scheduler within {CONNECT_TIMEOUT:g} s ({reason}); "
+                    "check the address, or start one with 'dask scheduler'"
+                ) from None
             stack.callback(client.close)
     except ParameterError:
         stack.close()
@@ -180,8 +216,13 @@ def _local(distributed, args, stack):
 
     cores = default_workers()
     n = args.workers or cores
-    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       resources={"cores": max(1, cores // n)})
+    cluster = distributed.LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        resources={"cores": max(1, cores // n)},
+    )
     stack.callback(cluster.close)
     client = distributed.Client(cluster)
     stack.callback(client.close)
@@ -194,8 +235,14 @@ def slurm_cluster(args):
     from dask_jobqueue import SLURMCluster
 
     wall = walltime_seconds(args.walltime)
-    return SLURMCluster(cores=args.cores, processes=1, memory=args.memory, walltime=args.walltime, queue=args.queue,
-                        worker_extra_args=["--lifetime", f"{lifetime(wall)}s", "--lifetime-stagger", "60s"])
+    return SLURMCluster(
+        cores=args.cores,
+        processes=1,
+        memory=args.memory,
+        walltime=args.walltime,
+        queue=args.queue,
+        worker_extra_args=["--lifetime", f"{lifetime(wall)}s", "--lifetime-stagger", "60s"],
+    )
 
 
 def _slurm(args, stack):

@@ -6,8 +6,22 @@ from __future__ import annotations
 
 import sys
 import time
-from .cluster import check as check_cluster, chunk_threads, connect
-from .checks import _settings, _scene_size, _size_record, _integer, _finite, _check_memory, _layout_check, _out, _values_arg, _read_csv, _sweep_folders
+
+from .checks import (
+    _check_memory,
+    _finite,
+    _integer,
+    _layout_check,
+    _out,
+    _read_csv,
+    _scene_size,
+    _settings,
+    _size_record,
+    _sweep_folders,
+    _values_arg,
+)
+from .cluster import check as check_cluster
+from .cluster import connect
 from .sobol import cmd_sobol
 
 __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", "cmd_calibrate", "cmd_design"]
@@ -16,13 +30,12 @@ __all__ = ["COMMANDS", "cmd_simulate", "cmd_sobol", "cmd_sweep", "cmd_animate", 
 def cmd_simulate(args) -> int:
     import numpy as np
 
-    from ..io import write_json
     from ..checks import ParameterError
+    from ..io import write_json
     from ..model.params import Params, validate_params
-    from ..model.scene import draw_noise, load_scene
-    from ..model.scene import scene_cells
-    from ..solve.driver import simulate
+    from ..model.scene import draw_noise, load_scene, scene_cells
     from ..model.status import Status
+    from ..solve.driver import simulate
 
     if args.scene is not None:
         if args.packing != "hex":
@@ -56,8 +69,13 @@ def cmd_simulate(args) -> int:
         "message": status.message,
         "params": {"delta": args.delta, "alpha": args.alpha, "beta": args.beta, "d": d},
         "seed": None if args.scene else args.seed,
-        "scene": str(args.scene) if args.scene else (f"hexagonal lattice, rings={settings.rings}" if settings.packing == "hex"
-                                                     else f"{settings.packing} packing, {_scene_size(settings)}"),
+        "scene": str(args.scene)
+        if args.scene
+        else (
+            f"hexagonal lattice, rings={settings.rings}"
+            if settings.packing == "hex"
+            else f"{settings.packing} packing, {_scene_size(settings)}"
+        ),
         "dimension": int(np.shape(result.positions)[-1]),
         "n_cells": n_cells,
         "n_dying": int(np.sum(noise.dying)),
@@ -69,19 +87,27 @@ def cmd_simulate(args) -> int:
         "F": np.asarray(result.F),
         "J": float(result.J),
         "max_neighbours": int(result.max_neighbours),
-        "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
-                     "dtype": settings.dtype, "capacity": settings.capacity},
+        "settings": {
+            "g_inc": settings.g_inc,
+            "tol": settings.tol,
+            "max_iterations": settings.max_iterations,
+            "dtype": settings.dtype,
+            "capacity": settings.capacity,
+        },
         "seconds": seconds,
     }
     write_json(out / "result.json", record)
     from ..figures.plots import plot_population
 
-    plot_population(result, noise.dying, out / "population.png",
-                    title=f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}")
+    plot_population(
+        result, noise.dying, out / "population.png", title=f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}"
+    )
     g_text = f"{g:.6f}" if np.isfinite(g) else "undefined (NaN)"
     print(f"g = {g_text}   status: {status.name.lower()} ({status.message})")
-    print(f"{n_cells} cells, {record['n_survivors']} survivors, {record['load_steps']} load steps, "
-          f"{record['dr_iterations']} relaxation iterations, {seconds:.2f} s")
+    print(
+        f"{n_cells} cells, {record['n_survivors']} survivors, {record['load_steps']} load steps, "
+        f"{record['dr_iterations']} relaxation iterations, {seconds:.2f} s"
+    )
     print(f"wrote {out / 'result.json'} and {out / 'population.png'}")
     return 0 if status.ok else 3
 
@@ -92,16 +118,15 @@ def cmd_sweep(args) -> int:
     check_cluster(args)
     if not figure_mode(args):
         return cmd_any_sweep(args)
-    from ..figures.plots import plot_fig5, plot_fig6
-    from ..studies import sweeps
-    from ..inference.surrogate import fit_surrogate
-    from ..io import write_json
-    from ..checks import ParameterError, check_fraction
-
     import numpy as np
 
+    from ..checks import ParameterError, check_fraction
+    from ..figures.plots import plot_fig5, plot_fig6
+    from ..inference.surrogate import fit_surrogate
+    from ..io import write_json
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
+    from ..studies import sweeps
 
     settings = _settings(args)
     _integer(args, "seeds", 1)
@@ -113,12 +138,18 @@ def cmd_sweep(args) -> int:
     # every list and every point is checked before the first simulation
     alphas, deltas, betas = (_values_arg(getattr(args, n), n) for n in ("alphas", "deltas", "betas"))
     ds, fig6_alphas = _values_arg(args.ds, "ds"), _values_arg(args.fig6_alphas, "fig6-alphas")
-    for name, values in (("alphas", alphas), ("deltas", deltas), ("betas", betas), ("ds", ds),
-                         ("fig6-alphas", fig6_alphas)):
+    for name, values in (
+        ("alphas", alphas),
+        ("deltas", deltas),
+        ("betas", betas),
+        ("ds", ds),
+        ("fig6-alphas", fig6_alphas),
+    ):
         if not values or not all(np.isfinite(values)):
             raise ParameterError(f"--{name} must list finite numbers, got {getattr(args, name.replace('-', '_'))!r}")
     for name in ("delta-fixed", "beta-fixed", "fig6-delta", "fig6-beta"):
         _finite(args, name)
+
     def check(names, what):
         try:
             what()
@@ -126,34 +157,65 @@ def cmd_sweep(args) -> int:
             raise ParameterError(f"{names}: {exc}") from None
 
     if args.figure in ("5", "all"):
-        rows = np.asarray([(dl, a, args.beta_fixed) for dl in deltas for a in alphas]
-                          + [(args.delta_fixed, a, b) for b in betas for a in alphas])
-        check("--alphas, --deltas, --betas, --delta-fixed, --beta-fixed",
-              lambda: validate_params(Params(rows[:, 0], rows[:, 1], rows[:, 2])))
+        rows = np.asarray(
+            [(dl, a, args.beta_fixed) for dl in deltas for a in alphas]
+            + [(args.delta_fixed, a, b) for b in betas for a in alphas]
+        )
+        check(
+            "--alphas, --deltas, --betas, --delta-fixed, --beta-fixed",
+            lambda: validate_params(Params(rows[:, 0], rows[:, 1], rows[:, 2])),
+        )
     if args.figure in ("6", "all"):
         check("--ds", lambda: [check_fraction(d) for d in ds])
-        check("--fig6-alphas, --fig6-delta, --fig6-beta",
-              lambda: validate_params(Params(np.full(len(fig6_alphas), args.fig6_delta), np.asarray(fig6_alphas),
-                                             np.full(len(fig6_alphas), args.fig6_beta))))
+        check(
+            "--fig6-alphas, --fig6-delta, --fig6-beta",
+            lambda: validate_params(
+                Params(
+                    np.full(len(fig6_alphas), args.fig6_delta),
+                    np.asarray(fig6_alphas),
+                    np.full(len(fig6_alphas), args.fig6_beta),
+                )
+            ),
+        )
     _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     seeds, out, cache, figures = _sweep_folders(args)
     common = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
-    record = {"size": {**_size_record(settings), "seeds": seeds},
-              "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
-                           "dtype": settings.dtype, "capacity": settings.capacity},
-              "cache": str(cache)}
+    record = {
+        "size": {**_size_record(settings), "seeds": seeds},
+        "settings": {
+            "g_inc": settings.g_inc,
+            "tol": settings.tol,
+            "max_iterations": settings.max_iterations,
+            "dtype": settings.dtype,
+            "capacity": settings.capacity,
+        },
+        "cache": str(cache),
+    }
     written = []
     if args.figure in ("5", "all"):
-        s5 = sweeps.sweep_alpha(alphas, deltas, betas, seeds, settings, cache,
-                                delta_fixed=args.delta_fixed, beta_fixed=args.beta_fixed, **common)
+        s5 = sweeps.sweep_alpha(
+            alphas,
+            deltas,
+            betas,
+            seeds,
+            settings,
+            cache,
+            delta_fixed=args.delta_fixed,
+            beta_fixed=args.beta_fixed,
+            **common,
+        )
         record["fig5"] = sweeps.record_alpha(s5)
         written.append(plot_fig5(s5, figures / "sweep_fig5.png"))
-        print(f"Fig. 5: {len(s5.alphas)} alphas × ({len(s5.delta_curves)} deltas + {len(s5.beta_curves)} betas) × "
-              f"{len(seeds)} seeds on {s5.n_cells} cells; {s5.computed_chunks} of {s5.n_chunks} chunks computed, "
-              f"{record['fig5']['n_failed']} simulations did not converge (left out of the means)")
+        print(
+            f"Fig. 5: {len(s5.alphas)} alphas × ({len(s5.delta_curves)} deltas + {len(s5.beta_curves)} betas) × "
+            f"{len(seeds)} seeds on {s5.n_cells} cells; {s5.computed_chunks} of {s5.n_chunks} chunks computed, "
+            f"{record['fig5']['n_failed']} simulations did not converge (left out of the means)"
+        )
     if args.figure in ("6", "all"):
-        s6 = sweeps.sweep_death(ds, fig6_alphas, seeds, settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common)
+        s6 = sweeps.sweep_death(
+            ds, fig6_alphas, seeds, settings, cache, delta=args.fig6_delta, beta=args.fig6_beta, **common
+        )
         try:
             sur = fit_surrogate(s6, kind="rbf", holdout=args.holdout)
         except ValueError as exc:
@@ -162,14 +224,24 @@ def cmd_sweep(args) -> int:
         record["fig6"] = sweeps.record_death(s6, sur)
         written.append(plot_fig6(s6, sur, figures / "sweep_fig6.png"))
         below = record["fig6"]["below_A2"]
-        print(f"Fig. 6: {len(s6.ds)} d × {len(s6.alphas)} alphas × {len(seeds)} seeds on {s6.n_cells} cells; "
-              f"{s6.computed_chunks} of {s6.n_chunks} chunks computed, {record['fig6']['n_failed']} did not converge")
+        print(
+            f"Fig. 6: {len(s6.ds)} d × {len(s6.alphas)} alphas × {len(seeds)} seeds on {s6.n_cells} cells; "
+            f"{s6.computed_chunks} of {s6.n_chunks} chunks computed, {record['fig6']['n_failed']} did not converge"
+        )
         if sur is not None:
             e = sur.fit_error
-            print(f"surrogate: held-out RMSE {e['holdout_rmse']:.4f} (max {e['holdout_max_abs']:.4f}) on "
-                  f"{e['n_test']} points; smoothing {sur.smoothing:g}")
-        print(f"{len(below)} points with the seed mean below A2" + (": " + ", ".join(
-            f"α={b['alpha']:g} d={b['d']:.3f} (by {b['margin']:.3f})" for b in below) if below else ""))
+            print(
+                f"surrogate: held-out RMSE {e['holdout_rmse']:.4f} (max {e['holdout_max_abs']:.4f}) on "
+                f"{e['n_test']} points; smoothing {sur.smoothing:g}"
+            )
+        print(
+            f"{len(below)} points with the seed mean below A2"
+            + (
+                ": " + ", ".join(f"α={b['alpha']:g} d={b['d']:.3f} (by {b['margin']:.3f})" for b in below)
+                if below
+                else ""
+            )
+        )
     write_json(out / "sweep.json", record)
     print("wrote " + ", ".join(str(p) for p in [out / "sweep.json", *written]))
     return 0
@@ -178,14 +250,12 @@ def cmd_sweep(args) -> int:
 def cmd_animate(args) -> int:
     import numpy as np
 
+    from ..checks import ParameterError
     from ..figures.animation import animate
     from ..io import write_json
     from ..model.params import Params, validate_params
-    from ..model.scene import draw_noise
-    from ..model.scene import scene_cells
+    from ..model.scene import draw_noise, scene_cells
     from ..model.status import Status
-
-    from ..checks import ParameterError
 
     settings = _settings(args)
     validate_params(Params(args.delta, args.alpha, args.beta))
@@ -194,24 +264,45 @@ def cmd_animate(args) -> int:
     if not (_finite(args, "fps") > 0):
         raise ParameterError(f"--fps must be > 0, got {args.fps}")
     if args.still is not None and not -args.frames <= args.still < args.frames:
-        raise ParameterError(f"--still must index one of the at most {args.frames} GIF frames "
-                             f"(-{args.frames} … {args.frames - 1}), got {args.still}")
+        raise ParameterError(
+            f"--still must index one of the at most {args.frames} GIF frames "
+            f"(-{args.frames} … {args.frames - 1}), got {args.still}"
+        )
     _check_memory(scene_cells(settings), settings, workers=1)
     noise = draw_noise(args.seed, scene_cells(settings), args.d, settings.packing, settings.material.r0)
     figures = _out(args.figures, "figures") if args.figures else args.out
     _out(args.out)
-    a = animate(Params(args.delta, args.alpha, args.beta), noise, settings, figures, n_frames=args.frames,
-                fps=args.fps, frame_every=args.frame_every, still=args.still)
+    a = animate(
+        Params(args.delta, args.alpha, args.beta),
+        noise,
+        settings,
+        figures,
+        n_frames=args.frames,
+        fps=args.fps,
+        frame_every=args.frame_every,
+        still=args.still,
+    )
     status = Status.of(a.result.status)
     g = float(a.result.g)
-    write_json(args.out / "animation.json", {
-        "g": g, "status": status.name.lower(), "params": {"delta": args.delta, "alpha": args.alpha,
-                                                          "beta": args.beta, "d": args.d},
-        "seed": args.seed, "rings": settings.rings, "n_cells": len(noise.omega), "n_frames": a.n_frames,
-        "frame_load_steps": a.load_steps, "load_steps": int(a.result.load_steps),
-        "files": [str(a.gif), str(a.snapshot), str(a.frame)]})
+    write_json(
+        args.out / "animation.json",
+        {
+            "g": g,
+            "status": status.name.lower(),
+            "params": {"delta": args.delta, "alpha": args.alpha, "beta": args.beta, "d": args.d},
+            "seed": args.seed,
+            "rings": settings.rings,
+            "n_cells": len(noise.omega),
+            "n_frames": a.n_frames,
+            "frame_load_steps": a.load_steps,
+            "load_steps": int(a.result.load_steps),
+            "files": [str(a.gif), str(a.snapshot), str(a.frame)],
+        },
+    )
     g_text = f"{g:.6f}" if np.isfinite(g) else "undefined (NaN)"
-    print(f"g = {g_text}   status: {status.name.lower()};  {a.n_frames} frames over {int(a.result.load_steps)} load steps")
+    print(
+        f"g = {g_text}   status: {status.name.lower()};  {a.n_frames} frames over {int(a.result.load_steps)} load steps"
+    )
     print(f"wrote {a.gif}, {a.snapshot}, {a.frame}, {args.out / 'animation.json'}")
     return 0 if status.ok else 3
 
@@ -232,10 +323,9 @@ def cmd_calibrate(args) -> int:
         return cmd_design_posterior(args)
     import numpy as np
 
+    from ..figures.plots import plot_calibration
     from ..inference.calibrate import _observations, calibrate
     from ..io import write_json
-    from ..figures.plots import plot_calibration
-
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
 
@@ -264,17 +354,45 @@ def cmd_calibrate(args) -> int:
     _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
-    print(f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
-          f"of {_scene_size(settings)} (surrogate)")
-    fit = calibrate(observed, d, delta=args.delta, beta=args.beta, method="surrogate", seeds=args.seeds,
-                    settings=settings, grid=args.grid, steps=args.steps, lanes=args.lanes, posterior=args.posterior,
-                    observed_se=args.observed_se, observed_n=args.observed_n, joint=args.joint, design=args.design,
-                    executor=executor)
-    record = {"alpha": fit.alpha, "alpha_std": fit.alpha_std, "steps": fit.steps, "loss": fit.loss,
-              "method": fit.method, "converged": fit.converged, "message": fit.message, "delta": args.delta, "beta": args.beta,
-              "observed": {"d": np.asarray(d), "g": np.asarray(observed)}, "seeds": args.seeds,
-              "reachable": fit.reachable, "group_alphas": fit.group_alphas, "history": fit.history,
-              "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None}
+    print(
+        f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
+        f"of {_scene_size(settings)} (surrogate)"
+    )
+    fit = calibrate(
+        observed,
+        d,
+        delta=args.delta,
+        beta=args.beta,
+        method="surrogate",
+        seeds=args.seeds,
+        settings=settings,
+        grid=args.grid,
+        steps=args.steps,
+        lanes=args.lanes,
+        posterior=args.posterior,
+        observed_se=args.observed_se,
+        observed_n=args.observed_n,
+        joint=args.joint,
+        design=args.design,
+        executor=executor,
+    )
+    record = {
+        "alpha": fit.alpha,
+        "alpha_std": fit.alpha_std,
+        "steps": fit.steps,
+        "loss": fit.loss,
+        "method": fit.method,
+        "converged": fit.converged,
+        "message": fit.message,
+        "delta": args.delta,
+        "beta": args.beta,
+        "observed": {"d": np.asarray(d), "g": np.asarray(observed)},
+        "seeds": args.seeds,
+        "reachable": fit.reachable,
+        "group_alphas": fit.group_alphas,
+        "history": fit.history,
+        "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None,
+    }
     write_json(args.out / "fit.json", record)
     plot_calibration(fit, observed, d, args.out / "fit.png")
     if fit.posterior is not None:
@@ -283,8 +401,14 @@ def cmd_calibrate(args) -> int:
         write_json(args.out / "posterior.json", {**fit.posterior.record(), "alpha_point_estimate": fit.alpha})
         plot_posterior(fit.posterior, args.out / "posterior.png", implied={"alpha": fit.alpha})
         p = fit.posterior
-        print("posterior: " + "; ".join(f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
-                                        f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}" for n in p.names))
+        print(
+            "posterior: "
+            + "; ".join(
+                f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
+                f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}"
+                for n in p.names
+            )
+        )
         print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
         warning = p.mixing_warning()
         if warning:
@@ -307,5 +431,11 @@ def cmd_design(args) -> int:
     return 0
 
 
-COMMANDS = {"simulate": cmd_simulate, "sobol": cmd_sobol, "sweep": cmd_sweep, "animate": cmd_animate,
-            "calibrate": cmd_calibrate, "design": cmd_design}
+COMMANDS = {
+    "simulate": cmd_simulate,
+    "sobol": cmd_sobol,
+    "sweep": cmd_sweep,
+    "animate": cmd_animate,
+    "calibrate": cmd_calibrate,
+    "design": cmd_design,
+}

@@ -47,36 +47,62 @@ def cmd_design_posterior(args) -> int:
     if not args.observe:
         raise ParameterError("--study-design needs --observe OUTPUT=VALUE[:SE] (one or more)")
     if list(args.d) != [0.5]:
-        raise ParameterError("--d: with --study-design the observations are at the design's fixed values; fix d in "
-                             "the design file's [fixed] table")
+        raise ParameterError(
+            "--d: with --study-design the observations are at the design's fixed values; fix d in "
+            "the design file's [fixed] table"
+        )
     observations = parse_observe(args.observe)
     design = load_design(args.study_design)
     settings = _settings(args)
-    sampler = dict(train_N=args.train_N, n_chains=args.chains, n_warmup=args.warmup, n_samples=args.draws,
-                   observed_n=args.observed_n)
+    sampler = dict(
+        train_N=args.train_N,
+        n_chains=args.chains,
+        n_warmup=args.warmup,
+        n_samples=args.draws,
+        observed_n=args.observed_n,
+    )
     try:
         check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler)
     except ParameterError as exc:
         text = str(exc)
-        for api, flag in (("n_chains", "--chains"), ("n_warmup", "--warmup"), ("n_samples", "--draws"),
-                          ("train_N", "--train-N"), ("observed-n", "--observed-n"), ("seeds", "--seeds"),
-                          ("observations", "--observe")):
+        for api, flag in (
+            ("n_chains", "--chains"),
+            ("n_warmup", "--warmup"),
+            ("n_samples", "--draws"),
+            ("train_N", "--train-N"),
+            ("observed-n", "--observed-n"),
+            ("seeds", "--seeds"),
+            ("observations", "--observe"),
+        ):
             if text.startswith(api):
-                text = flag + text[len(api):]
+                text = flag + text[len(api) :]
                 break
         raise ParameterError(text) from None
     _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
-    print(f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
-          f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS")
-    post = design_posterior(design, observations, args.seeds, settings, args.out, lanes=args.lanes, progress=True,
-                            executor=executor, **sampler)
+    print(
+        f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
+        f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
+    )
+    post = design_posterior(
+        design,
+        observations,
+        args.seeds,
+        settings,
+        args.out,
+        lanes=args.lanes,
+        progress=True,
+        executor=executor,
+        **sampler,
+    )
     write_json(args.out / "posterior.json", post.record())
     for n in post.names:
         lo, hi = post.ci95[n]
-        print(f"{n} = {post.mean[n]:.4g} ± {post.sd[n]:.2g}, 95% [{lo:.4g}, {hi:.4g}], sd/prior sd "
-              f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.r_hat[n]:.3f}, ESS {post.ess[n]:.0f}")
+        print(
+            f"{n} = {post.mean[n]:.4g} ± {post.sd[n]:.2g}, 95% [{lo:.4g}, {hi:.4g}], sd/prior sd "
+            f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.r_hat[n]:.3f}, ESS {post.ess[n]:.0f}"
+        )
     print(f"wrote {args.out / 'posterior.json'}")
     for problem in post.problems:
         print(f"jaxpd calibrate: warning: {problem}", file=sys.stderr)

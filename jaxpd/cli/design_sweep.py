@@ -5,13 +5,24 @@ folder is made."""
 
 from __future__ import annotations
 
-from .checks import _settings, _size_record, _integer, _check_memory, _layout_check, _values_arg, _sweep_folders
+from .checks import _check_memory, _integer, _layout_check, _settings, _size_record, _sweep_folders, _values_arg
 from .cluster import connect
 
 __all__ = ["FIGURE_ONLY", "ANY_ONLY", "figure_mode", "sweep_arguments", "cmd_any_sweep"]
 
-FIGURE_ONLY = ("figure", "alphas", "deltas", "betas", "delta_fixed", "beta_fixed", "ds", "fig6_alphas", "fig6_delta",
-               "fig6_beta", "holdout")
+FIGURE_ONLY = (
+    "figure",
+    "alphas",
+    "deltas",
+    "betas",
+    "delta_fixed",
+    "beta_fixed",
+    "ds",
+    "fig6_alphas",
+    "fig6_delta",
+    "fig6_beta",
+    "holdout",
+)
 """The options of the Figs. 5–6 mode (``--figure``)."""
 
 ANY_ONLY = ("values", "curves", "curve_values", "output", "design")
@@ -38,8 +49,10 @@ def figure_mode(args) -> bool:
         return True
     given = [_flag(k) for k in FIGURE_ONLY if k in defaults and getattr(args, k) != defaults[k]]
     if given:
-        raise ParameterError(f"--x and {', '.join(given)} are two kinds of sweep: --figure 5|6 (and its options) "
-                             "draws the paper's figures, --x NAME --values LIST sweeps any input; give one")
+        raise ParameterError(
+            f"--x and {', '.join(given)} are two kinds of sweep: --figure 5|6 (and its options) "
+            "draws the paper's figures, --x NAME --values LIST sweeps any input; give one"
+        )
     return False
 
 
@@ -55,8 +68,10 @@ def _design_file(args):
     swept = {args.x, args.curves}
     for name in design.names:
         if name not in swept:
-            raise ParameterError(f"--design {args.design}: names: the file varies {name}, which this sweep neither "
-                                 f"sweeps (--x {args.x}) nor draws as curves (--curves); fix it in [fixed] instead")
+            raise ParameterError(
+                f"--design {args.design}: names: the file varies {name}, which this sweep neither "
+                f"sweeps (--x {args.x}) nor draws as curves (--curves); fix it in [fixed] instead"
+            )
     fixed = design.fixed_values()
     for name in swept:
         if name in fixed:
@@ -76,8 +91,15 @@ def sweep_arguments(args):
     curve_values = None if args.curve_values is None else _values_arg(args.curve_values, "curve-values")
     fixed, file_outputs = _design_file(args)
     outputs = args.output or file_outputs or ("g",)
-    return check_sweep(args.x, x_values, args.curves, curve_values, outputs, fixed,
-                       labels=("--x", "--values", "--curves", "--curve-values", "--output"))
+    return check_sweep(
+        args.x,
+        x_values,
+        args.curves,
+        curve_values,
+        outputs,
+        fixed,
+        labels=("--x", "--values", "--curves", "--curve-values", "--output"),
+    )
 
 
 def _summary(s) -> list[str]:
@@ -107,18 +129,41 @@ def cmd_any_sweep(args) -> int:
     _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     seeds, out, cache, figures = _sweep_folders(args)
-    s = sweep(x, x_values, curves, None if curves is None else curve_values, outputs, seeds, settings, cache,
-              fixed=fixed, chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
-    record = {"size": {**_size_record(settings), "seeds": seeds},
-              "settings": {"g_inc": settings.g_inc, "tol": settings.tol, "max_iterations": settings.max_iterations,
-                           "dtype": settings.dtype, "capacity": settings.capacity},
-              "cache": str(cache), "sweep": record_sweep(s)}
+    s = sweep(
+        x,
+        x_values,
+        curves,
+        None if curves is None else curve_values,
+        outputs,
+        seeds,
+        settings,
+        cache,
+        fixed=fixed,
+        chunk_size=args.chunk_size,
+        lanes=args.lanes,
+        progress=True,
+        executor=executor,
+    )
+    record = {
+        "size": {**_size_record(settings), "seeds": seeds},
+        "settings": {
+            "g_inc": settings.g_inc,
+            "tol": settings.tol,
+            "max_iterations": settings.max_iterations,
+            "dtype": settings.dtype,
+            "capacity": settings.capacity,
+        },
+        "cache": str(cache),
+        "sweep": record_sweep(s),
+    }
     write_json(out / "sweep.json", record)
     picture = plot_sweep(s, figures / "sweep.png")
     n_failed = record["sweep"]["n_failed"]
-    print(f"{len(x_values)} values of {x} × {len(s.curve_values)} curve(s) × {len(seeds)} seeds on {s.n_cells} "
-          f"cells; {s.computed_chunks} of {s.n_chunks} chunks computed, {n_failed} simulations did not converge "
-          "(left out of the means)")
+    print(
+        f"{len(x_values)} values of {x} × {len(s.curve_values)} curve(s) × {len(seeds)} seeds on {s.n_cells} "
+        f"cells; {s.computed_chunks} of {s.n_chunks} chunks computed, {n_failed} simulations did not converge "
+        "(left out of the means)"
+    )
     print("\n".join(_summary(s)))
     print(f"wrote {out / 'sweep.json'}, {picture}")
     return 0

@@ -7,16 +7,17 @@ import sys
 from pathlib import Path
 
 from ..checks import is_power_of_two
-from .cluster import check as check_cluster, chunk_threads, connect
 from .checks import _check_memory, _design, _integer, _layout_check, _out, _scene_size, _settings
+from .cluster import check as check_cluster
+from .cluster import chunk_threads, connect
 
 __all__ = ["cmd_sobol"]
 
 
 def cmd_sobol(args) -> int:
-    from ..studies import sobol, sobol_study
     from ..checks import ParameterError, check_fraction
     from ..model.scene import scene_cells
+    from ..studies import sobol, sobol_study
     from ..studies.runner import chunk_size_for, stored_chunk_size
 
     check_cluster(args)
@@ -47,24 +48,44 @@ def cmd_sobol(args) -> int:
         args.chunk_size = chunk_size_for(args.out / "study")
     _integer(args, "chunk-size", 1)
     if stored is not None and stored != args.chunk_size:
-        raise ParameterError(f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
-                             f"{stored}; leave --chunk-size out to resume it, or use a new --out")
+        raise ParameterError(
+            f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
+            f"{stored}; leave --chunk-size out to resume it, or use a new --out"
+        )
     executor = connect(args)
     _out(args.out)
     if args.emulator:
         return _sobol_emulated(args, settings, n_samples, design, executor)
     inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
-    print(f"Sobol study{inputs}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
-          f"{n_samples * args.R} simulations of {_scene_size(settings)}; checkpoints in {args.out}")
-    study = sobol_study.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed,
-                            chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
-                            lanes=args.lanes, repair=args.repair, design=design, executor=executor)
+    print(
+        f"Sobol study{inputs}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
+        f"{n_samples * args.R} simulations of {_scene_size(settings)}; checkpoints in {args.out}"
+    )
+    study = sobol_study.run(
+        args.N,
+        args.R,
+        args.d,
+        settings,
+        args.out,
+        sample_seed=args.sample_seed,
+        chunk_size=args.chunk_size,
+        layout=args.layout,
+        workers=chunk_threads(args),
+        lanes=args.lanes,
+        repair=args.repair,
+        design=design,
+        executor=executor,
+    )
     n_failed = study.record["n_failed"]
     by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
-    failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (f" ({by_status})" if by_status else "")
+    failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (
+        f" ({by_status})" if by_status else ""
+    )
     if not study.ok:
-        print(f"{failed_text}; wrote {args.out / 'indices.json'} and {args.out / 'g.npz'} (g and status of every "
-              "simulation)")
+        print(
+            f"{failed_text}; wrote {args.out / 'indices.json'} and {args.out / 'g.npz'} (g and status of every "
+            "simulation)"
+        )
         print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(study.undefined)}", file=sys.stderr)
         return 3
     if study.convergence_skipped is not None:
@@ -82,15 +103,17 @@ def cmd_sobol(args) -> int:
 
 
 def _constant_line(output: str, entry: dict) -> str:
-    return (f"{output} = {entry['constant']:.6g} for every simulation (spread {entry['spread']:.2g}): it does not vary "
-            "over the design, so it has no indices")
+    return (
+        f"{output} = {entry['constant']:.6g} for every simulation (spread {entry['spread']:.2g}): it does not vary "
+        "over the design, so it has no indices"
+    )
 
 
 def _cmd_adaptive_sobol(args, design) -> int:
     """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run` of the design."""
-    from ..studies import adaptive as ad
     from ..checks import ParameterError, check_fraction
     from ..model.scene import scene_cells
+    from ..studies import adaptive as ad
     from ..studies.sobol import table
 
     for name in ("target-ci", "budget"):
@@ -109,11 +132,28 @@ def _cmd_adaptive_sobol(args, design) -> int:
     executor = connect(args)
     _out(args.out)
     inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
-    print(f"adaptive Sobol study{inputs}: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations "
-          f"of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}")
-    study = ad.run(H, budget, args.d, settings, args.out, N0=N0, R0=R0, targets=targets, sample_seed=args.sample_seed,
-                   chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
-                   lanes=args.lanes, repair=args.repair, design=design, executor=executor)
+    print(
+        f"adaptive Sobol study{inputs}: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations "
+        f"of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
+    )
+    study = ad.run(
+        H,
+        budget,
+        args.d,
+        settings,
+        args.out,
+        N0=N0,
+        R0=R0,
+        targets=targets,
+        sample_seed=args.sample_seed,
+        chunk_size=args.chunk_size,
+        layout=args.layout,
+        workers=chunk_threads(args),
+        lanes=args.lanes,
+        repair=args.repair,
+        design=design,
+        executor=executor,
+    )
     rec, last = study.record, study.record["steps"][-1]
     if last["undefined"]:
         print(f"jaxpd sobol: error: the Sobol indices are undefined: {last['undefined']}", file=sys.stderr)
@@ -124,32 +164,56 @@ def _cmd_adaptive_sobol(args, design) -> int:
         if "constant" in entry:
             print(_constant_line(output, entry))
             continue
-        m1, m2 = ({**entry["indices"][m], **{k + "_conf": v for k, v in entry["half_widths"][m].items()}}
-                  for m in ("method1", "method2"))
+        m1, m2 = (
+            {**entry["indices"][m], **{k + "_conf": v for k, v in entry["half_widths"][m].items()}}
+            for m in ("method1", "method2")
+        )
         print(table(m1, m2, design.columns))
-    print("first-order indices: the minimum-variance mix of SALib's and Janon's estimators "
-          "(jaxpd.studies.sobol.first_order_combined); totals: SALib's")
+    print(
+        "first-order indices: the minimum-variance mix of SALib's and Janon's estimators "
+        "(jaxpd.studies.sobol.first_order_combined); totals: SALib's"
+    )
     reached = "target reached" if study.reached else "budget reached (the next doubling would exceed --budget)"
     pred = rec.get("predicted")
-    print(f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, "
-          f"{rec['compute_seconds']:.0f} s of simulation; " + (
-              f"the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} simulations)"
-              if pred else "no output varies over the design, so nothing was targeted"))
+    print(
+        f"{reached}: N = {rec['N']}, R = {rec['R']}, {rec['simulations']} simulations, "
+        f"{rec['compute_seconds']:.0f} s of simulation; "
+        + (
+            f"the rule predicts the target at N = {pred['N']}, R = {pred['R']} ({pred['simulations']} simulations)"
+            if pred
+            else "no output varies over the design, so nothing was targeted"
+        )
+    )
     print(f"wrote {study.files[0]} and {study.files[1]}")
     return 0
 
 
 def _sobol_emulated(args, settings, n_samples, design, executor) -> int:
+    from ..checks import ParameterError
     from ..inference import emulated_sobol as es
     from ..studies import sobol
-    from ..checks import ParameterError
 
-    print(f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
-          f"simulations of {_scene_size(settings)}, emulated on N = {args.N_eval}; checkpoints in {args.out}")
+    print(
+        f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
+        f"simulations of {_scene_size(settings)}, emulated on N = {args.N_eval}; checkpoints in {args.out}"
+    )
     try:
-        rec = es.run(args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, N_eval=args.N_eval,
-                     chunk_size=args.chunk_size, layout=args.layout, workers=chunk_threads(args),
-                     lanes=args.lanes, repair=args.repair, design=design, executor=executor)
+        rec = es.run(
+            args.N,
+            args.R,
+            args.d,
+            settings,
+            args.out,
+            sample_seed=args.sample_seed,
+            N_eval=args.N_eval,
+            chunk_size=args.chunk_size,
+            layout=args.layout,
+            workers=chunk_threads(args),
+            lanes=args.lanes,
+            repair=args.repair,
+            design=design,
+            executor=executor,
+        )
     except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
         print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)
         return 3
@@ -162,21 +226,36 @@ def _sobol_emulated(args, settings, n_samples, design, executor) -> int:
             continue
         print(sobol.table(r["method1"], r["method2"], design.columns))
         rem, smooth = r["seed_remainder"], r["method1_smooth"]["ST"]
-        print(f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
-              f"{rem['share']:.3f} of the variance; without it (R → ∞) T = " +
-              ", ".join(f"{sobol.SYMBOLS.get(n, n)} {t:.3f}" for n, t in smooth.items()))
+        print(
+            f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
+            f"{rem['share']:.3f} of the variance; without it (R → ∞) T = "
+            + ", ".join(f"{sobol.SYMBOLS.get(n, n)} {t:.3f}" for n, t in smooth.items())
+        )
         share = r["unexplained_share"]
         for method, u in (("method1", share["method1"]), ("method2", share["method2"])):
-            print(f"Method {method[-1]} intervals with what the emulator cannot see (the jumps between equilibria, "
-                  f"{u:.2f} of the variance by leave-one-block-out):")
+            print(
+                f"Method {method[-1]} intervals with what the emulator cannot see (the jumps between equilibria, "
+                f"{u:.2f} of the variance by leave-one-block-out):"
+            )
             for key, letter in (("S1", "S"), ("ST", "T")):
-                print("  " + ", ".join(f"{letter}_{sobol.SYMBOLS.get(n, n)} [{lo:.3f}, {hi:.3f}]"
-                                       for n, (lo, hi) in r[method][key + "_interval"].items()))
+                print(
+                    "  "
+                    + ", ".join(
+                        f"{letter}_{sobol.SYMBOLS.get(n, n)} [{lo:.3f}, {hi:.3f}]"
+                        for n, (lo, hi) in r[method][key + "_interval"].items()
+                    )
+                )
         v = r["validation"]
-        print(f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4g} (95% coverage {v['per_seed_coverage95']:.2f}), "
-              f"seed mean {v['seed_mean']['rmse']:.4g} (coverage {v['seed_mean']['coverage95']:.2f})")
-        print("DGSM bound on T (seed-mean emulator): " + ", ".join(
-            f"{sobol.SYMBOLS.get(n, n)} {b:.3f}" for n, b in r["dgsm"]["method1"]["bound_ST"].items()))
-    print(f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
-          f"{args.out / 'g.npz'}")
+        print(
+            f"leave-one-out RMSE: per seed {v['per_seed_rmse']:.4g} (95% coverage {v['per_seed_coverage95']:.2f}), "
+            f"seed mean {v['seed_mean']['rmse']:.4g} (coverage {v['seed_mean']['coverage95']:.2f})"
+        )
+        print(
+            "DGSM bound on T (seed-mean emulator): "
+            + ", ".join(f"{sobol.SYMBOLS.get(n, n)} {b:.3f}" for n, b in r["dgsm"]["method1"]["bound_ST"].items())
+        )
+    print(
+        f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
+        f"{args.out / 'g.npz'}"
+    )
     return 0

@@ -16,8 +16,9 @@ from ..model.params import Settings
 __all__ = ["relaxed_settings"]
 
 
-def relaxed_settings(settings: Settings = Settings(), *, removal_window: float = 0.1,
-                     horizon_edge: float = 0.05) -> Settings:
+def relaxed_settings(
+    settings: Settings = Settings(), *, removal_window: float = 0.1, horizon_edge: float = 0.05
+) -> Settings:
     """``settings`` with the differentiable relaxation switched on (validated): a removal window
     ``w`` in ``[0, 2)`` (below ``2 α`` of every sample) and a horizon edge ``ε`` in ``[0, 1)``;
     both 0 give the paper's model back."""

@@ -28,8 +28,18 @@ from ..solve.driver import Result, simulate
 from .plots import COLOURS, draw_cells, legend_handles
 from .population3d import mid_plane_slice
 
-__all__ = ["Animation", "max_load_steps", "record", "frame_indices", "pick_frames", "draw_frame", "write_gif",
-           "write_snapshot", "write_frame", "animate"]
+__all__ = [
+    "Animation",
+    "max_load_steps",
+    "record",
+    "frame_indices",
+    "pick_frames",
+    "draw_frame",
+    "write_gif",
+    "write_snapshot",
+    "write_frame",
+    "animate",
+]
 
 
 class Animation(NamedTuple):
@@ -54,8 +64,9 @@ def max_load_steps(alpha: float, noise: Noise, beta: float, g_inc: float) -> int
     return max(1, math.ceil(float(shrink_steps(alpha, g_inc, biggest))) + 1)
 
 
-def record(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,
-           frame_every: int = 1) -> Result:
+def record(
+    params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *, frame_every: int = 1
+) -> Result:
     """One simulation whose ``Result.frames`` holds the reference state after growth, every
     ``frame_every``-th death load step and the end: enough slots for the whole process
     (:func:`max_load_steps`)."""
@@ -96,8 +107,9 @@ def draw_frame(ax, frames, k: int, dying, *, r0: float = 5.0, limits=None, title
     """Draw recorded state ``k`` of ``frames`` on ``ax`` (a 3-D scene: its mid-plane slice)."""
     dying = np.asarray(dying, bool)
     alive = np.asarray(frames.alive)[k]
-    colours = [COLOURS["removed"] if not a else COLOURS["dying"] if d else COLOURS["survivor"]
-               for a, d in zip(alive, dying)]
+    colours = [
+        COLOURS["removed"] if not a else COLOURS["dying"] if d else COLOURS["survivor"] for a, d in zip(alive, dying)
+    ]
     y, radii = np.asarray(frames.y)[k], r0 * np.asarray(frames.size)[k]
     if y.shape[-1] == 3:
         z0 = float(np.mean(np.asarray(frames.y)[frame_indices(frames)[0], :, 2]))
@@ -129,8 +141,17 @@ def _titles(frames, chosen):
     return out
 
 
-def write_gif(result: Result, dying, path, *, n_frames: int = 24, fps: float = 6.0, r0: float = 5.0,
-              title: str | None = None, dpi: int = 72) -> tuple[Path, list]:
+def write_gif(
+    result: Result,
+    dying,
+    path,
+    *,
+    n_frames: int = 24,
+    fps: float = 6.0,
+    r0: float = 5.0,
+    title: str | None = None,
+    dpi: int = 72,
+) -> tuple[Path, list]:
     """A GIF of ``n_frames`` recorded states of ``result.frames`` (evenly spaced in the recording,
     first and last included; all of them if fewer were recorded). Returns the path and the
     frame slots used."""
@@ -147,8 +168,7 @@ def write_gif(result: Result, dying, path, *, n_frames: int = 24, fps: float = 6
     with atomic_path(path) as tmp, writer.saving(fig, tmp, dpi):
         for k, text in zip(chosen, _titles(frames, chosen)):
             ax.cla()
-            draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits,
-                       title=f"{title}\n{text}" if title else text)
+            draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits, title=f"{title}\n{text}" if title else text)
             _legend(ax)
             writer.grab_frame()
     return path, [int(k) for k in chosen]
@@ -163,10 +183,18 @@ def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str |
     axes = fig.subplots(1, 2)
     g = float(result.g)
     n_dying = int(np.sum(np.asarray(dying, bool)))
-    draw_frame(axes[0], frames, int(idx[0]), dying, r0=r0, limits=limits,
-               title=f"before: {len(np.asarray(dying))} cells, {n_dying} will die")
+    draw_frame(
+        axes[0],
+        frames,
+        int(idx[0]),
+        dying,
+        r0=r0,
+        limits=limits,
+        title=f"before: {len(np.asarray(dying))} cells, {n_dying} will die",
+    )
     end = f"after: {int(np.asarray(frames.alive)[idx[-1]].sum())} survivors, " + (
-        f"g = {g:.4f}" if np.isfinite(g) else "g undefined")
+        f"g = {g:.4f}" if np.isfinite(g) else "g undefined"
+    )
     draw_frame(axes[1], frames, int(idx[-1]), dying, r0=r0, limits=limits, title=end)
     _legend(axes[1])
     if title:
@@ -189,9 +217,19 @@ def write_frame(result: Result, dying, k: int, path, *, r0: float = 5.0, title: 
     return Path(path)
 
 
-def animate(params: Params, noise: Noise, settings: Settings = Settings(), out=".", *, positions=None,
-            n_frames: int = 24, fps: float = 6.0, frame_every: int = 1, still: int | None = None,
-            prefix: str = "animation") -> Animation:
+def animate(
+    params: Params,
+    noise: Noise,
+    settings: Settings = Settings(),
+    out=".",
+    *,
+    positions=None,
+    n_frames: int = 24,
+    fps: float = 6.0,
+    frame_every: int = 1,
+    still: int | None = None,
+    prefix: str = "animation",
+) -> Animation:
     """Simulate once, recording frames, and write ``{prefix}.gif`` (``n_frames`` states),
     ``{prefix}_before_after.png`` and ``{prefix}_frame.png`` (GIF frame ``still``, default the
     middle one) into ``out``."""
@@ -201,8 +239,9 @@ def animate(params: Params, noise: Noise, settings: Settings = Settings(), out="
     if still is not None and (not is_integer(still)):
         raise ParameterError(f"still must be an integer index of a GIF frame, got {still!r}")
     if still is not None and not -n_frames <= still < n_frames:
-        raise ParameterError(f"still must index one of the at most {n_frames} GIF frames (-{n_frames} … "
-                             f"{n_frames - 1}), got {still}")
+        raise ParameterError(
+            f"still must index one of the at most {n_frames} GIF frames (-{n_frames} … {n_frames - 1}), got {still}"
+        )
     params = Params(*(float(v) for v in params))
     result = record(params, noise, settings, positions, frame_every=frame_every)
     r0 = settings.material.r0
@@ -212,10 +251,10 @@ def animate(params: Params, noise: Noise, settings: Settings = Settings(), out="
     n_chosen = len(pick_frames(frame_indices(result.frames), n_frames))
     k = n_chosen // 2 if still is None else int(still)
     if not -n_chosen <= k < n_chosen:  # checked before anything is written
-        raise ParameterError(f"still must index one of the {n_chosen} GIF frames (-{n_chosen} … {n_chosen - 1}), "
-                             f"got {still}")
-    gif, chosen = write_gif(result, noise.dying, out / f"{prefix}.gif", n_frames=n_frames, fps=fps, r0=r0,
-                            title=title)
+        raise ParameterError(
+            f"still must index one of the {n_chosen} GIF frames (-{n_chosen} … {n_chosen - 1}), got {still}"
+        )
+    gif, chosen = write_gif(result, noise.dying, out / f"{prefix}.gif", n_frames=n_frames, fps=fps, r0=r0, title=title)
     snapshot = write_snapshot(result, noise.dying, out / f"{prefix}_before_after.png", r0=r0, title=title)
     frame = write_frame(result, noise.dying, chosen[k], out / f"{prefix}_frame.png", r0=r0, title=title)
     steps = [int(np.asarray(result.frames.load_step)[c]) for c in chosen]

@@ -14,8 +14,17 @@ from ..model.deformation import a1, a2
 from .cells import COLOURS, draw_cells, legend_handles
 from .population3d import plot_population_3d
 
-__all__ = ["draw_cells", "legend_handles", "plot_population", "plot_calibration", "plot_posterior", "plot_fig5",
-           "plot_fig6", "plot_sweep"]
+__all__ = [
+    "draw_cells",
+    "legend_handles",
+    "plot_population",
+    "plot_calibration",
+    "plot_posterior",
+    "plot_fig5",
+    "plot_fig6",
+    "plot_sweep",
+]
+
 
 def plot_population(result, dying, path, *, r0=5.0, title=None):
     """Two panels: the reference population after initial growth (dying cells marked) and the
@@ -65,7 +74,9 @@ def plot_calibration(fit, observed, d, path):
     for i, dd in enumerate(np.unique(d)):
         if fit.surrogate is not None:
             grid = np.linspace(*fit.surrogate.alpha_range, 200)
-            ax2.plot(grid, np.asarray(fit.surrogate(grid, np.full_like(grid, dd))), f"C{i}-", label=f"model, d = {dd:.2f}")
+            ax2.plot(
+                grid, np.asarray(fit.surrogate(grid, np.full_like(grid, dd))), f"C{i}-", label=f"model, d = {dd:.2f}"
+            )
         sel = d == dd
         ax2.plot(np.full(sel.sum(), fit.alpha), observed[sel], f"C{i}o", ms=8, label=f"observed, d = {dd:.2f}")
     ax2.axvline(fit.alpha, color="k", ls=":", lw=1)
@@ -98,12 +109,18 @@ def plot_posterior(post, path, *, implied=None):
         lo, hi = post.ci90["alpha"]
         inside = (post.grid >= lo) & (post.grid <= hi)
         ax.plot(post.grid, post.density, "k-", lw=1.2)
-        ax.fill_between(post.grid[inside], post.density[inside], color="#4C9BE8", alpha=0.4,
-                        label=f"90%: [{lo:.3f}, {hi:.3f}]")
+        ax.fill_between(
+            post.grid[inside], post.density[inside], color="#4C9BE8", alpha=0.4, label=f"90%: [{lo:.3f}, {hi:.3f}]"
+        )
         ax.axvline(post.median["alpha"], color="#4C9BE8", lw=1, label=f"median {post.median['alpha']:.3f}")
         if "alpha" in implied:
-            ax.axvline(implied["alpha"], color="#E8704C", ls="--", lw=1.2,
-                       label=f"implied by the observation {implied['alpha']:.3f}")
+            ax.axvline(
+                implied["alpha"],
+                color="#E8704C",
+                ls="--",
+                lw=1.2,
+                label=f"implied by the observation {implied['alpha']:.3f}",
+            )
         ax.set_xlabel("cell shrinkage α")
         ax.set_ylabel("posterior density")
         ax.set_title("g = " + ", ".join(f"{y:.3f} (d = {x:.2f})" for y, x in zip(post.observed, post.d)), fontsize=9)
@@ -121,8 +138,10 @@ def plot_posterior(post, path, *, implied=None):
                     continue
                 if i == j:
                     ax.hist(post.samples[:, i], bins=40, range=box[ni], density=True, color="#4C9BE8")
-                    ax.set_title(f"{label[ni]}: {post.median[ni]:.3f} [{post.ci90[ni][0]:.3f}, {post.ci90[ni][1]:.3f}]",
-                                 fontsize=8)
+                    ax.set_title(
+                        f"{label[ni]}: {post.median[ni]:.3f} [{post.ci90[ni][0]:.3f}, {post.ci90[ni][1]:.3f}]",
+                        fontsize=8,
+                    )
                 else:
                     ax.plot(post.samples[::10, j], post.samples[::10, i], ".", ms=1, color="#4C9BE8", alpha=0.3)
                     ax.set_xlim(box[nj])
@@ -166,7 +185,8 @@ def _a2_curve(ax, dd, dim, style):
 
 def plot_fig6(s, surrogate, path):
     """Fig. 6 of a :class:`jaxpd.studies.sweeps.DeathSweep` ``s``: upper, ``g`` against the dying
-    fraction for each ``α`` with A1 (dashed) and A2 (solid, of the sweep's dimension); lower, the ``surrogate`` ``g(d, α)``
+    fraction for each ``α`` with A1 (dashed) and A2 (solid, of the sweep's dimension); lower, the
+    ``surrogate`` ``g(d, α)``
     (a :class:`jaxpd.inference.surrogate.Surrogate`, or ``None``) as a contour with the sweep points."""
     fig = Figure(figsize=(6.4, 8.0), constrained_layout=True)
     axes = fig.subplots(2, 1)
@@ -177,8 +197,9 @@ def plot_fig6(s, surrogate, path):
     _a2_curve(ax, dd, s.dim, "k-")
     ax.set_xlabel("fraction of dying cells d = round(dN)/N")
     ax.set_ylabel("population growth g")
-    ax.set_title(f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds",
-                 fontsize=10)
+    ax.set_title(
+        f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds", fontsize=10
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax = axes[1]
@@ -191,17 +212,37 @@ def plot_fig6(s, surrogate, path):
         ax.contour(D, A, G, levels=cs.levels, colors="k", linewidths=0.3)
         fig.colorbar(cs, ax=ax, label="g (surrogate)")
         e = surrogate.fit_error
-        ax.set_title(f"RBF surrogate (thin-plate, smoothing {surrogate.smoothing:g}); held-out RMSE "
-                     f"{e['holdout_rmse']:.3f} on {e['n_test']} points", fontsize=9)
+        ax.set_title(
+            f"RBF surrogate (thin-plate, smoothing {surrogate.smoothing:g}); held-out RMSE "
+            f"{e['holdout_rmse']:.3f} on {e['n_test']} points",
+            fontsize=9,
+        )
     else:
         ax.set_title("surrogate skipped (too few points)", fontsize=9)
     for i, (a, c) in enumerate(s.curves.items()):
-        ax.plot(c.x, np.full_like(c.x, a), "o", ms=4, mfc="w", mec="k", mew=0.5, clip_on=False,
-                label="sweep points" if i == 0 else None)
+        ax.plot(
+            c.x,
+            np.full_like(c.x, a),
+            "o",
+            ms=4,
+            mfc="w",
+            mec="k",
+            mew=0.5,
+            clip_on=False,
+            label="sweep points" if i == 0 else None,
+        )
     if surrogate is not None:
         held = surrogate.fit_error["holdout_points"]
-        ax.plot([h["d"] for h in held], [h["alpha"] for h in held], "x", color="r", ms=7, mew=1.5, clip_on=False,
-                label="held out (error test)")
+        ax.plot(
+            [h["d"] for h in held],
+            [h["alpha"] for h in held],
+            "x",
+            color="r",
+            ms=7,
+            mew=1.5,
+            clip_on=False,
+            label="held out (error test)",
+        )
     ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
     ax.set_xlabel("fraction of dying cells d")
     ax.set_ylabel("cell shrinkage α")
@@ -212,11 +253,21 @@ def plot_fig6(s, surrogate, path):
 # --------------------------------------------------------------------------- a sweep of any input
 
 
-AXIS_LABELS = {"delta": "horizon factor δ", "alpha": "cell shrinkage α", "beta": "initial size spread β",
-               "d": "fraction of dying cells d = round(dN)/N", "E": "Young's modulus E (kPa)", "nu": "Poisson ratio ν",
-               "s_max": "critical stretch s_max", "g": "population growth g", "J": "area ratio J = det F",
-               "anisotropy": "anisotropy (largest over smallest stretch)", "survivors": "surviving fraction",
-               "load_steps": "death load steps", "iterations": "relaxation iterations"}
+AXIS_LABELS = {
+    "delta": "horizon factor δ",
+    "alpha": "cell shrinkage α",
+    "beta": "initial size spread β",
+    "d": "fraction of dying cells d = round(dN)/N",
+    "E": "Young's modulus E (kPa)",
+    "nu": "Poisson ratio ν",
+    "s_max": "critical stretch s_max",
+    "g": "population growth g",
+    "J": "area ratio J = det F",
+    "anisotropy": "anisotropy (largest over smallest stretch)",
+    "survivors": "surviving fraction",
+    "load_steps": "death load steps",
+    "iterations": "relaxation iterations",
+}
 SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "nu": "ν"}
 
 
@@ -227,8 +278,9 @@ def _sweep_panel(ax, s, output: str):
         label = "" if cv is None else f"{SYMBOLS.get(s.curves, s.curves)} = {cv:g}"
         label = (label + (f" ({failed} failed)" if failed else "")).strip()
         ax.plot(ln.x, ln.mean, "-o", color=f"C{i}", ms=4, lw=1.2, label=label or None)
-        ax.fill_between(ln.x, ln.mean - np.nan_to_num(ln.se), ln.mean + np.nan_to_num(ln.se), color=f"C{i}",
-                        alpha=0.25, lw=0)
+        ax.fill_between(
+            ln.x, ln.mean - np.nan_to_num(ln.se), ln.mean + np.nan_to_num(ln.se), color=f"C{i}", alpha=0.25, lw=0
+        )
     if s.x == "d" and output == "g":
         dd = np.linspace(0.0, max(0.95, float(np.max(s.x_effective))), 100)
         _a2_curve(ax, dd, s.dim, "k--")
@@ -251,7 +303,9 @@ def plot_sweep(s, path, outputs=None):
     axes[-1].set_xlabel(AXIS_LABELS.get(s.x, s.x))
     held = {**({} if "d" in (s.x, s.curves) else {"d": s.d}), **s.fixed}
     fixed = ", ".join(f"{SYMBOLS.get(k, k)} = {v:g}" for k, v in sorted(held.items()))
-    fig.suptitle(f"{s.n_cells} cells, mean ± standard error over {len(s.seeds)} seeds"
-                 + (f"; {fixed}" if fixed else ""), fontsize=10)
+    fig.suptitle(
+        f"{s.n_cells} cells, mean ± standard error over {len(s.seeds)} seeds" + (f"; {fixed}" if fixed else ""),
+        fontsize=10,
+    )
     save_figure(fig, path, dpi=100)
     return path

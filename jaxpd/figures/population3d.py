@@ -37,8 +37,17 @@ def _view(ax, positions, radii, colours, dashed, r0):
     y = np.asarray(positions, float)
     shown = ~np.asarray(dashed, bool)
     sizes = 30.0 * (np.asarray(radii, float) / r0) ** 2
-    ax.scatter(y[shown, 0], y[shown, 1], y[shown, 2], s=sizes[shown], c=[c for c, s in zip(colours, shown) if s],
-               edgecolors="k", linewidths=0.2, alpha=0.8, depthshade=True)
+    ax.scatter(
+        y[shown, 0],
+        y[shown, 1],
+        y[shown, 2],
+        s=sizes[shown],
+        c=[c for c, s in zip(colours, shown) if s],
+        edgecolors="k",
+        linewidths=0.2,
+        alpha=0.8,
+        depthshade=True,
+    )
     if np.any(~shown):
         ax.scatter(y[~shown, 0], y[~shown, 1], y[~shown, 2], s=4, c="#B0B0B0", alpha=0.4)
     ax.set_xlabel("x (μm)")
@@ -69,8 +78,10 @@ def plot_population_3d(result, dying, path, *, r0=5.0, title=None):
     _view(bottom[1], fin, r_final, final, ~alive, r0)
     g = float(result.g)
     top[0].set_title(f"initial, slice z = {z_shown:.1f} μm: {len(dying)} cells, {int(dying.sum())} will die")
-    top[1].set_title(f"final, slice z = {z_shown:.1f} μm: {int(alive.sum())} survivors, "
-                     + (f"g = {g:.4f}" if np.isfinite(g) else "g undefined"))
+    top[1].set_title(
+        f"final, slice z = {z_shown:.1f} μm: {int(alive.sum())} survivors, "
+        + (f"g = {g:.4f}" if np.isfinite(g) else "g undefined")
+    )
     bottom[0].set_title("initial, 3-D view")
     bottom[1].set_title("final, 3-D view (removed cells grey)")
     lo = np.minimum(ref.min(0), fin.min(0)) - 2 * r0

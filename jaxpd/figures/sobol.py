@@ -82,14 +82,17 @@ def plot_trajectory(record: dict, path, symbols: dict | None = None) -> None:
 
 
 def plot_indices(panels: dict, path, symbols: dict | None = None, title: str = "") -> None:
-    """One panel per output, one above the other: ``S`` (light) and ``T`` (dark) bars per input with their 95% half-widths,
+    """One panel per output, one above the other: ``S`` (light) and ``T`` (dark) bars per input with their
+    95% half-widths,
     one group of bars per study in the panel (e.g. emulated and simulated). ``panels``:
     ``{output: {study label: {"S1", "ST", "S1_conf", "ST_conf": {name: value}}}}``; an output whose
     value is a string (e.g. "constant") is drawn as that text."""
-    n_bars = max((len(next(iter(v.values()))["ST"]) * 2 * len(v) for v in panels.values() if not isinstance(v, str)),
-                 default=8)
-    fig = Figure(figsize=(min(max(6.0, 0.16 * n_bars + 1.5), 12.0), 3.0 * max(len(panels), 1) + 0.4),
-                 constrained_layout=True)
+    n_bars = max(
+        (len(next(iter(v.values()))["ST"]) * 2 * len(v) for v in panels.values() if not isinstance(v, str)), default=8
+    )
+    fig = Figure(
+        figsize=(min(max(6.0, 0.16 * n_bars + 1.5), 12.0), 3.0 * max(len(panels), 1) + 0.4), constrained_layout=True
+    )
     axes = np.atleast_1d(fig.subplots(max(len(panels), 1), 1, squeeze=False)[:, 0])
     for ax, (output, studies) in zip(axes, panels.items()):
         ax.set_title(output)
@@ -105,9 +108,16 @@ def plot_indices(panels: dict, path, symbols: dict | None = None, title: str = "
                 offset = (2 * j + k - len(studies) + 0.5) * width
                 values = np.array([m[key][n] for n in names])
                 err = np.array([m.get(key + "_conf", {}).get(n, np.nan) for n in names])
-                ax.bar(x + offset, values, width, yerr=np.where(np.isfinite(err), err, 0), capsize=2,
-                       color=f"C{j}", alpha=0.45 if key == "S1" else 0.9,
-                       label=f"{'S' if key == 'S1' else 'T'}, {label}")
+                ax.bar(
+                    x + offset,
+                    values,
+                    width,
+                    yerr=np.where(np.isfinite(err), err, 0),
+                    capsize=2,
+                    color=f"C{j}",
+                    alpha=0.45 if key == "S1" else 0.9,
+                    label=f"{'S' if key == 'S1' else 'T'}, {label}",
+                )
         ax.set_xticks(x, [_symbol(n, symbols) for n in names])
         ax.set_ylim(-0.1, 1.1)
         ax.axhline(0, color="k", lw=0.6)

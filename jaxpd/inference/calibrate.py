@@ -8,7 +8,8 @@ bounds through ``α = lo + (hi − lo) sigmoid(θ)``; L-BFGS (optax) runs until 
 with its own surrogate, no new simulations), divided by ``√groups``.
 
 ``method="relaxed"`` (experimental, API only: :mod:`jaxpd.experimental`): at every step simulate
-the differentiable relaxation of the model (``Settings.removal_window``, ``horizon_edge``) with ``R`` seeds at the current α, with the AD
+the differentiable relaxation of the model (``Settings.removal_window``, ``horizon_edge``) with ``R`` seeds
+at the current α, with the AD
 derivative ``∂g/∂α`` of every simulation (``Settings(derivatives=True)``), and take an optax
 L-BFGS step (no line search: each evaluation is a batch of simulations; steps in θ clipped to
 ±1) on the loss with the seed means of ``g`` and ``∂g/∂α``. The seeds stay the same at every
@@ -122,8 +123,7 @@ def fit_alpha(model, coef, observed, d, bounds, *, steps: int = 50, tol: float =
     obs, dd = jnp.asarray(observed), jnp.asarray(d)
     theta = jnp.asarray(0.0 if start is None else float(np.log((start - lo) / (hi - start))))
     state = optax.lbfgs().init(theta)
-    history = {"alpha": [float(_to_alpha(theta, bounds))],
-               "loss": [float(_loss(theta, coef, obs, dd, model, bounds))]}
+    history = {"alpha": [float(_to_alpha(theta, bounds))], "loss": [float(_loss(theta, coef, obs, dd, model, bounds))]}
     converged, step = False, 0
     for step in range(1, steps + 1):
         theta, state, value = _lbfgs_step(theta, state, coef, obs, dd, model, bounds)
@@ -142,9 +142,16 @@ def _simulated_range(means: SeedMeans, d):
     for dd in np.unique(d):
         j = int(np.argmin(np.abs(means.d - dd)))
         lo, hi = int(np.argmin(means.g[:, j])), int(np.argmax(means.g[:, j]))
-        out.append({"d": float(dd), "g_min": float(means.g[lo, j]), "g_max": float(means.g[hi, j]),
-                    "se_ends": float(max(means.se[lo, j], means.se[hi, j])), "se_max": float(np.max(means.se[:, j])),
-                    "from": "simulated seed means on the alpha grid"})
+        out.append(
+            {
+                "d": float(dd),
+                "g_min": float(means.g[lo, j]),
+                "g_max": float(means.g[hi, j]),
+                "se_ends": float(max(means.se[lo, j], means.se[hi, j])),
+                "se_max": float(np.max(means.se[:, j])),
+                "from": "simulated seed means on the alpha grid",
+            }
+        )
     return out
 
 
@@ -168,15 +175,36 @@ def surrogate_model(coef, alpha, d):
 
 def surrogate_coef(sur: Surrogate):
     """The traced arguments of :func:`surrogate_model` for a Chebyshev :class:`Surrogate`."""
-    return (sur.coef, jnp.asarray([sur.alpha_range[0], sur.d_range[0]]),
-            jnp.asarray([sur.alpha_range[1], sur.d_range[1]]))
+    return (
+        sur.coef,
+        jnp.asarray([sur.alpha_range[0], sur.d_range[0]]),
+        jnp.asarray([sur.alpha_range[1], sur.d_range[1]]),
+    )
 
 
-def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method: str = "surrogate",
-              seeds=64, settings: Settings = Settings(), alpha_bounds=PARAM_RANGES["alpha"], grid: int = 15,
-              steps: int = 50, tol: float = 1e-5, groups: int = 4, lanes: int | None = None,
-              means: SeedMeans | None = None, posterior: bool = False, observed_se=None, observed_n: int = 1,
-              joint: bool = False, design: int = 64, executor=None) -> Calibration:
+def calibrate(
+    observed,
+    d=0.5,
+    *,
+    delta: float = 1.08,
+    beta: float = 0.5,
+    method: str = "surrogate",
+    seeds=64,
+    settings: Settings = Settings(),
+    alpha_bounds=PARAM_RANGES["alpha"],
+    grid: int = 15,
+    steps: int = 50,
+    tol: float = 1e-5,
+    groups: int = 4,
+    lanes: int | None = None,
+    means: SeedMeans | None = None,
+    posterior: bool = False,
+    observed_se=None,
+    observed_n: int = 1,
+    joint: bool = False,
+    design: int = 64,
+    executor=None,
+) -> Calibration:
     """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` (see the module docstring).
 
     ``method="surrogate"`` (the default, and what ``jaxpd calibrate`` runs) differentiates a
@@ -210,8 +238,9 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
     if method == "relaxed":
         return _calibrate_relaxed(observed, d, delta, beta, seeds, settings, (lo, hi), steps, tol, groups, lanes)
     if means is None:
-        means = seed_means(np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes,
-                           executor=executor)
+        means = seed_means(
+            np.linspace(lo, hi, grid), np.unique(d), seeds, delta, beta, settings, lanes=lanes, executor=executor
+        )
     sur = fit_surrogate(means)
     reach = _simulated_range(means, d)
     span = max(r["g_max"] - r["g_min"] for r in reach)
@@ -219,39 +248,79 @@ def calibrate(observed, d=0.5, *, delta: float = 1.08, beta: float = 0.5, method
         raise CalibrationError(
             f"the surrogate of the seed mean is too poor to calibrate with: its held-out RMSE "
             f"{sur.holdout_rmse:.3g} exceeds {POOR_SURROGATE:g} × the range {span:.3g} of the simulated seed means "
-            "over alpha; simulate more seeds, a larger scene or a finer alpha grid")
+            "over alpha; simulate more seeds, a larger scene or a finer alpha grid"
+        )
     for r in reach:
         if r["se_max"] > NOISY_MEANS * (r["g_max"] - r["g_min"]):
             raise CalibrationError(
                 f"the surrogate of the seed mean is too poor to calibrate with: at d = {r['d']:.3f} the standard "
                 f"error of the simulated seed means reaches {r['se_max']:.3g}, more than {NOISY_MEANS:g} × their "
                 f"range {r['g_max'] - r['g_min']:.3g} over alpha (g(alpha) is mostly seed noise); simulate more "
-                "seeds or a larger scene")
+                "seeds or a larger scene"
+            )
     post = None
     if posterior:
-        post = _posterior(means, observed, d, (lo, hi), observed_se=observed_se, observed_n=observed_n,
-                             joint=joint, design=design, seeds=seeds, settings=settings, lanes=lanes,
-                             executor=executor)
+        post = _posterior(
+            means,
+            observed,
+            d,
+            (lo, hi),
+            observed_se=observed_se,
+            observed_n=observed_n,
+            joint=joint,
+            design=design,
+            seeds=seeds,
+            settings=settings,
+            lanes=lanes,
+            executor=executor,
+        )
     else:
         _check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
-    alpha, n_steps, loss, history, converged = fit_alpha(surrogate_model, surrogate_coef(sur), observed, d, (lo, hi),
-                                                         steps=steps, tol=tol)
+    alpha, n_steps, loss, history, converged = fit_alpha(
+        surrogate_model, surrogate_coef(sur), observed, d, (lo, hi), steps=steps, tol=tol
+    )
     group_alphas = []
     if groups > 1 and len(seeds) >= 2 * groups:
         for part in np.array_split(np.arange(len(seeds)), groups):
             part_sur = fit_surrogate(means.select(seeds=part))
-            a, *_ = fit_alpha(surrogate_model, surrogate_coef(part_sur), observed, d, (lo, hi), steps=steps,
-                              tol=tol, start=alpha)
+            a, *_ = fit_alpha(
+                surrogate_model, surrogate_coef(part_sur), observed, d, (lo, hi), steps=steps, tol=tol, start=alpha
+            )
             group_alphas.append(a)
-    alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
-    return Calibration(alpha=alpha, alpha_std=alpha_std, steps=n_steps, loss=loss, method=method,
-                       history=history, converged=converged, reachable=reach, surrogate=sur,
-                       group_alphas=group_alphas, posterior=post,
-                       message="alpha moved less than tol" if converged else f"stopped after {n_steps} steps")
+    alpha_std = (
+        float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
+    )
+    return Calibration(
+        alpha=alpha,
+        alpha_std=alpha_std,
+        steps=n_steps,
+        loss=loss,
+        method=method,
+        history=history,
+        converged=converged,
+        reachable=reach,
+        surrogate=sur,
+        group_alphas=group_alphas,
+        posterior=post,
+        message="alpha moved less than tol" if converged else f"stopped after {n_steps} steps",
+    )
 
 
-def _posterior(means: SeedMeans, observed, d, bounds, *, observed_se=None, observed_n=1, joint=False, design=64,
-               seeds=None, settings=None, lanes=None, executor=None):
+def _posterior(
+    means: SeedMeans,
+    observed,
+    d,
+    bounds,
+    *,
+    observed_se=None,
+    observed_n=1,
+    joint=False,
+    design=64,
+    seeds=None,
+    settings=None,
+    lanes=None,
+    executor=None,
+):
     """The posterior that :func:`jaxpd.inference.calibrate.calibrate` asks for: of ``α`` from the grid
     simulations ``means``, or (``joint``) of ``(δ, α, β)`` from ``design`` new simulated points
     at the observed ``d`` with ``seeds``."""
@@ -259,13 +328,15 @@ def _posterior(means: SeedMeans, observed, d, bounds, *, observed_se=None, obser
     from .posterior import alpha_model, alpha_posterior, joint_model, joint_posterior
 
     if not joint:
-        return alpha_posterior(alpha_model(means), observed, d, observed_se=observed_se, observed_n=observed_n,
-                               bounds=bounds)
+        return alpha_posterior(
+            alpha_model(means), observed, d, observed_se=observed_se, observed_n=observed_n, bounds=bounds
+        )
     samples = joint_design(design)
     ds = np.unique(d)
     per_seed = simulate_design(samples, ds, seeds, settings, lanes=lanes, executor=executor)
-    return joint_posterior(joint_model(samples, ds, per_seed), observed, d, observed_se=observed_se,
-                           observed_n=observed_n)
+    return joint_posterior(
+        joint_model(samples, ds, per_seed), observed, d, observed_se=observed_se, observed_n=observed_n
+    )
 
 
 FLAT_SLOPE = 1e-4
@@ -283,8 +354,10 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
     is simulated only when the derivative at the start is usable; else ``reachable`` is empty."""
     lo, hi = bounds
     if not (settings.removal_window > 0 or settings.horizon_edge > 0):
-        raise ParameterError("method 'relaxed' needs Settings(removal_window > 0 and/or horizon_edge > 0); "
-                             "the paper's model (both 0) has dg/dalpha = 0 exactly")
+        raise ParameterError(
+            "method 'relaxed' needs Settings(removal_window > 0 and/or horizon_edge > 0); "
+            "the paper's model (both 0) has dg/dalpha = 0 exactly"
+        )
     if settings.removal_window >= 2 * lo:
         raise ParameterError(f"removal_window={settings.removal_window} must be below 2 x the lower alpha bound {lo}")
     settings = dataclasses.replace(settings, derivatives=True)
@@ -306,11 +379,17 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
         if step == 0 and np.isfinite(slope).all() and np.max(np.abs(slope)) >= FLAT_SLOPE:
             # a usable derivative: check that the observations are reachable (the model at the bounds)
             ends = [evaluate(lo)[3], evaluate(hi)[3]]
-            reach = [{"d": float(dd), "g_min": min(float(e.g[0, j]) for e in ends),
-                      "g_max": max(float(e.g[0, j]) for e in ends)} for j, dd in enumerate(ds)]
+            reach = [
+                {
+                    "d": float(dd),
+                    "g_min": min(float(e.g[0, j]) for e in ends),
+                    "g_max": max(float(e.g[0, j]) for e in ends),
+                }
+                for j, dd in enumerate(ds)
+            ]
             _check_reachable(observed, d, reach, margin=1e-3)
         residual = gbar - observed
-        loss = float(np.mean(residual ** 2))
+        loss = float(np.mean(residual**2))
         dloss = float(np.mean(2 * residual * slope))
         history["alpha"].append(alpha)
         history["loss"].append(loss)
@@ -320,15 +399,19 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
             if loss < 1e-14 or abs(correction) < 1e-3:
                 converged, message = True, "alpha moved less than tol"
             else:
-                message = (f"alpha stopped moving at {alpha:.4f} while the derivative asks for a correction of "
-                           f"{correction:+.3g}: the seed-mean AD derivative dg/dalpha "
-                           f"{np.array2string(slope, precision=2)} is too small to move alpha; use method='surrogate'")
+                message = (
+                    f"alpha stopped moving at {alpha:.4f} while the derivative asks for a correction of "
+                    f"{correction:+.3g}: the seed-mean AD derivative dg/dalpha "
+                    f"{np.array2string(slope, precision=2)} is too small to move alpha; use method='surrogate'"
+                )
             break
         if not np.isfinite(dloss) or np.max(np.abs(slope)) < FLAT_SLOPE:
-            message = (f"the seed-mean AD derivative dg/dalpha is {np.array2string(slope, precision=2)} at "
-                       f"alpha = {alpha:.4f}: "
-                       "the relaxed model does not carry alpha into the final equilibrium, so gradient descent "
-                       "cannot move; use method='surrogate'")
+            message = (
+                f"the seed-mean AD derivative dg/dalpha is {np.array2string(slope, precision=2)} at "
+                f"alpha = {alpha:.4f}: "
+                "the relaxed model does not carry alpha into the final equilibrium, so gradient descent "
+                "cannot move; use method='surrogate'"
+            )
             break
         if step == steps:
             break
@@ -339,7 +422,19 @@ def _calibrate_relaxed(observed, d, delta, beta, seeds, settings: Settings, boun
     if groups > 1 and len(seeds) >= 2 * groups and np.max(np.abs(slope)) >= FLAT_SLOPE:
         for part in np.array_split(np.arange(len(seeds)), groups):
             group_alphas.append(alpha + _gauss_newton(finite_mean(per_seed[part])[0] - observed, slope))
-    alpha_std = float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
-    return Calibration(alpha=history["alpha"][-1], alpha_std=alpha_std, steps=step, loss=history["loss"][-1],
-                       method="relaxed", history=history, converged=converged, reachable=reach, surrogate=None,
-                       group_alphas=group_alphas, message=message)
+    alpha_std = (
+        float(np.std(group_alphas, ddof=1) / np.sqrt(len(group_alphas))) if len(group_alphas) > 1 else float("nan")
+    )
+    return Calibration(
+        alpha=history["alpha"][-1],
+        alpha_std=alpha_std,
+        steps=step,
+        loss=history["loss"][-1],
+        method="relaxed",
+        history=history,
+        converged=converged,
+        reachable=reach,
+        surrogate=None,
+        group_alphas=group_alphas,
+        message=message,
+    )

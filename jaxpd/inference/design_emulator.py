@@ -34,10 +34,17 @@ def _check_seeds(seeds) -> np.ndarray:
     if is_integer(seeds):
         check_integer("seeds", seeds, 2)
         return np.arange(int(seeds))
-    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, (list, tuple, np.ndarray)) \
-            or not all(is_integer(s) and s >= 0 for s in seeds) or len(seeds) < 2 or len(set(map(int, seeds))) != len(seeds):
-        raise ParameterError("seeds must be a count >= 2 or a list of at least 2 distinct integers >= 0 (the seed "
-                             f"spread needs two), got {seeds!r}")
+    if (
+        isinstance(seeds, (str, bytes))
+        or not isinstance(seeds, (list, tuple, np.ndarray))
+        or not all(is_integer(s) and s >= 0 for s in seeds)
+        or len(seeds) < 2
+        or len(set(map(int, seeds))) != len(seeds)
+    ):
+        raise ParameterError(
+            "seeds must be a count >= 2 or a list of at least 2 distinct integers >= 0 (the seed "
+            f"spread needs two), got {seeds!r}"
+        )
     return np.asarray(seeds, int)
 
 
@@ -62,8 +69,10 @@ def _check_fit_args(design, seeds, settings, train_N, d, sample_seed, kernel):
     if not is_power_of_two(train_N, 1):
         raise ParameterError(f"train_N must be a positive power of two (Sobol balance), got {train_N!r}")
     if train_N * (design.D + 2) < MIN_TRAIN:
-        raise ParameterError(f"train_N = {train_N} gives {train_N * (design.D + 2)} training points for "
-                             f"{design.D} columns; an emulator needs at least {MIN_TRAIN}")
+        raise ParameterError(
+            f"train_N = {train_N} gives {train_N * (design.D + 2)} training points for "
+            f"{design.D} columns; an emulator needs at least {MIN_TRAIN}"
+        )
     check_integer("sample_seed", sample_seed, 0)
     if kernel not in KERNELS:
         raise ParameterError(f"kernel must be one of {KERNELS}, got {kernel!r}")
@@ -115,13 +124,27 @@ def _output_table(outputs, data, samples, d, settings, design):
     return np.stack([values[o] for o in outputs], axis=-1)
 
 
-def fit_design_emulator(design: Design, outputs, seeds, settings: Settings = Settings(), out=None, *, train_N: int = 16,
-                        d: float | None = None, sample_seed: int = 0, kernel: str = "matern52", lanes=None,
-                        workers=None, progress: bool = False, executor=None) -> DesignEmulator:
+def fit_design_emulator(
+    design: Design,
+    outputs,
+    seeds,
+    settings: Settings = Settings(),
+    out=None,
+    *,
+    train_N: int = 16,
+    d: float | None = None,
+    sample_seed: int = 0,
+    kernel: str = "matern52",
+    lanes=None,
+    workers=None,
+    progress: bool = False,
+    executor=None,
+) -> DesignEmulator:
     """Simulate ``design.sample(train_N, sample_seed)`` × ``seeds`` (a count or a list) at the
     design's fixed values (``d``: the design's, else the argument, else 0.5) through
     :func:`jaxpd.studies.runner.run_study` (checkpoints under ``out/study``, resumable; ``None``
-    keeps nothing; on ``executor``, a Dask client, when given) and fit the GPs of the seed mean and seed spread of each of ``outputs``."""
+    keeps nothing; on ``executor``, a Dask client, when given) and fit the GPs of the seed mean and seed
+    spread of each of ``outputs``."""
     from ..studies.runner import chunk_size_for, run_study
 
     outputs = tuple(outputs)
@@ -131,8 +154,19 @@ def fit_design_emulator(design: Design, outputs, seeds, settings: Settings = Set
     samples = design.sample(int(train_N), seed=int(sample_seed))
     where = None if out is None else Path(out) / "study"
     chunk = {} if where is None else {"chunk_size": chunk_size_for(where)}
-    study = run_study(samples, seeds, d, settings, where, lanes=lanes, workers=workers, progress=progress,
-                      design=design, executor=executor, **chunk)
+    study = run_study(
+        samples,
+        seeds,
+        d,
+        settings,
+        where,
+        lanes=lanes,
+        workers=workers,
+        progress=progress,
+        design=design,
+        executor=executor,
+        **chunk,
+    )
     per_seed = _output_table(outputs, study.data, samples, d, settings, design)
     return emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kernel)
 
@@ -148,16 +182,32 @@ def emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kern
     for j, o in enumerate(outputs):
         ok, two = count[:, j] > 0, count[:, j] > 1
         if ok.sum() < MIN_TRAIN or two.sum() < 2:
-            raise ParameterError(f"{o}: only {int(ok.sum())} training points have a converged simulation "
-                                 f"({int(two.sum())} with two); an emulator needs {MIN_TRAIN}")
+            raise ParameterError(
+                f"{o}: only {int(ok.sum())} training points have a converged simulation "
+                f"({int(two.sum())} with two); an emulator needs {MIN_TRAIN}"
+            )
         gp = fit_gp(X[ok], mean[ok, j], box, kernel=kernel)
         means.append(gp)
         spreads.append(fit_gp(X[two], np.sqrt(var[two, j]), box, kernel=kernel))
         loo_m, loo_v = (np.asarray(a) for a in gp_loo(gp))
         err = loo_m - mean[ok, j]
-        errors[o] = {"loo_rmse": float(np.sqrt(np.mean(err ** 2))),
-                     "loo_z_rms": float(np.sqrt(np.mean(err ** 2 / loo_v))),
-                     "sd_seed_means": float(np.std(mean[ok, j])), "train_points": int(ok.sum()),
-                     "constant": bool(is_constant(per_seed[..., j]))}
-    return DesignEmulator(design, tuple(outputs), box, X, per_seed, tuple(means), tuple(spreads),
-                          pooled_correlation(per_seed), errors, float(d), np.asarray(seeds))
+        errors[o] = {
+            "loo_rmse": float(np.sqrt(np.mean(err**2))),
+            "loo_z_rms": float(np.sqrt(np.mean(err**2 / loo_v))),
+            "sd_seed_means": float(np.std(mean[ok, j])),
+            "train_points": int(ok.sum()),
+            "constant": bool(is_constant(per_seed[..., j])),
+        }
+    return DesignEmulator(
+        design,
+        tuple(outputs),
+        box,
+        X,
+        per_seed,
+        tuple(means),
+        tuple(spreads),
+        pooled_correlation(per_seed),
+        errors,
+        float(d),
+        np.asarray(seeds),
+    )

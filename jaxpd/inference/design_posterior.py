@@ -42,9 +42,13 @@ from .nuts import MIN_SAMPLES, MIN_WARMUP, NutsResult, _check_key, sample_nuts
 from .observations import REACH_MARGIN, _check_observed_n
 from .posterior import log_likelihood
 
-
-__all__ = ["DesignPosterior", "check_observations", "check_design_posterior", "posterior_from_emulator",
-           "design_posterior"]
+__all__ = [
+    "DesignPosterior",
+    "check_observations",
+    "check_design_posterior",
+    "posterior_from_emulator",
+    "design_posterior",
+]
 
 # --------------------------------------------------------------------------- checks
 
@@ -54,26 +58,33 @@ def check_observations(observations):
     output of :data:`jaxpd.studies.outputs.OUTPUTS` once, ``value`` finite, ``se`` (the
     measurement's standard error) ``None`` or positive finite. Returns ``(outputs, values,
     variances)``."""
-    if isinstance(observations, (str, bytes, dict)) or not isinstance(observations, (list, tuple)) \
-            or not observations:
-        raise ParameterError("observations must be a non-empty list of (output, value) or (output, value, se), "
-                             f"got {observations!r}")
+    if isinstance(observations, (str, bytes, dict)) or not isinstance(observations, (list, tuple)) or not observations:
+        raise ParameterError(
+            f"observations must be a non-empty list of (output, value) or (output, value, se), got {observations!r}"
+        )
     names, values, variances = [], [], []
     for obs in observations:
         if isinstance(obs, (str, bytes)) or not isinstance(obs, (list, tuple)) or len(obs) not in (2, 3):
-            raise ParameterError(f"observations: each entry must be (output, value) or (output, value, se), got {obs!r}")
+            raise ParameterError(
+                f"observations: each entry must be (output, value) or (output, value, se), got {obs!r}"
+            )
         name, value, se = (*obs, None)[:3]
         if name not in OUTPUTS:
             raise ParameterError(f"observations: unknown output {name!r}; the outputs are {', '.join(OUTPUTS)}")
         if name in names:
-            raise ParameterError(f"observations: {name} is observed twice; give each output once (the mean of "
-                                 "repeated measurements, with its standard error, or observed_n tissues)")
+            raise ParameterError(
+                f"observations: {name} is observed twice; give each output once (the mean of "
+                "repeated measurements, with its standard error, or observed_n tissues)"
+            )
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not np.isfinite(value):
             raise ParameterError(f"observations: the value of {name} must be a finite number, got {value!r}")
-        if se is not None and (isinstance(se, bool) or not isinstance(se, (int, float, np.number))
-                               or not np.isfinite(se) or se <= 0):
-            raise ParameterError(f"observations: the standard error of {name} must be a positive finite number "
-                                 f"(or left out: no measurement error), got {se!r}")
+        if se is not None and (
+            isinstance(se, bool) or not isinstance(se, (int, float, np.number)) or not np.isfinite(se) or se <= 0
+        ):
+            raise ParameterError(
+                f"observations: the standard error of {name} must be a positive finite number "
+                f"(or left out: no measurement error), got {se!r}"
+            )
         names.append(str(name))
         values.append(float(value))
         variances.append(0.0 if se is None else float(se) ** 2)
@@ -84,8 +95,11 @@ def _check_sampler_args(n_chains, n_warmup, n_samples, key, observed_n, target_a
     check_integer("n_chains", n_chains, 2)
     check_integer("n_warmup", n_warmup, MIN_WARMUP)
     check_integer("n_samples", n_samples, MIN_SAMPLES)
-    if isinstance(target_acceptance, bool) or not isinstance(target_acceptance, (int, float)) \
-            or not 0.0 < target_acceptance < 1.0:
+    if (
+        isinstance(target_acceptance, bool)
+        or not isinstance(target_acceptance, (int, float))
+        or not 0.0 < target_acceptance < 1.0
+    ):
         raise ParameterError(f"target_acceptance must be a number in (0, 1), got {target_acceptance!r}")
     n = _check_observed_n(observed_n)
     if is_integer(key):
@@ -105,8 +119,15 @@ def _prior_arrays(design: Design):
     for dist, b in zip(design.dists, design.bounds):
         gauss = (b[2], b[3]) if dist == "truncnorm" else (b[0], b[1]) if dist in ("norm", "lognorm") else (0.0, 1.0)
         tri = (b[0], b[0] + b[2] * (b[1] - b[0]), b[1]) if dist == "triang" else (0.0, 0.5, 1.0)
-        rows.append([float(dist in ("norm", "truncnorm", "lognorm")), float(dist == "lognorm"),
-                     float(dist == "triang"), *gauss, *tri])
+        rows.append(
+            [
+                float(dist in ("norm", "truncnorm", "lognorm")),
+                float(dist == "lognorm"),
+                float(dist == "triang"),
+                *gauss,
+                *tri,
+            ]
+        )
     return jnp.asarray(np.asarray(rows, float))
 
 
@@ -115,8 +136,11 @@ def _log_prior(x, prior):
     safe = jnp.where(w_log > 0, x, 1.0)
     t = jnp.where(w_log > 0, jnp.log(safe), x)
     tiny = jnp.finfo(x.dtype).tiny
-    tri = jnp.where(x < c, jnp.log(jnp.maximum(x - a, tiny)) - jnp.log(jnp.maximum(c - a, tiny)),
-                    jnp.log(jnp.maximum(b - x, tiny)) - jnp.log(jnp.maximum(b - c, tiny)))
+    tri = jnp.where(
+        x < c,
+        jnp.log(jnp.maximum(x - a, tiny)) - jnp.log(jnp.maximum(c - a, tiny)),
+        jnp.log(jnp.maximum(b - x, tiny)) - jnp.log(jnp.maximum(b - c, tiny)),
+    )
     return jnp.sum(w_gauss * (-0.5 * ((t - mu) / sd) ** 2) - w_log * jnp.log(safe) + w_tri * tri)
 
 
@@ -132,7 +156,7 @@ def _prior_moments(prior, box, points: int = 2001):
     out = []
     for i, (lo, hi) in enumerate(box):
         grid = np.linspace(lo, hi, points)[1:-1]
-        logp = np.asarray(jax.vmap(lambda v: _log_prior(v[None], prior[i:i + 1]))(jnp.asarray(grid)))
+        logp = np.asarray(jax.vmap(lambda v: _log_prior(v[None], prior[i : i + 1]))(jnp.asarray(grid)))
         p = np.exp(logp - logp.max())
         p /= np.trapezoid(p, grid)
         m = np.trapezoid(p * grid, grid)
@@ -170,15 +194,30 @@ class DesignPosterior(NamedTuple):
     def record(self) -> dict:
         """JSON-ready: ``<name>_mean``, ``_sd``, ``_ci95``, ``_r_hat``, ``_ess``, ``_sd_over_prior_sd``
         (near 1: the observations do not identify the name), and the rest."""
-        rec = {"names": list(self.names), "observations": self.observations, "likelihood": self.likelihood,
-               "diagnostics": {"sampler": "NUTS (blackjax, window adaptation)", "chains": int(self.samples.shape[0]),
-                               "draws_per_chain": int(self.samples.shape[1]), "divergences": self.divergences,
-                               "acceptance": self.acceptance},
-               "problems": list(self.problems)}
+        rec = {
+            "names": list(self.names),
+            "observations": self.observations,
+            "likelihood": self.likelihood,
+            "diagnostics": {
+                "sampler": "NUTS (blackjax, window adaptation)",
+                "chains": int(self.samples.shape[0]),
+                "draws_per_chain": int(self.samples.shape[1]),
+                "divergences": self.divergences,
+                "acceptance": self.acceptance,
+            },
+            "problems": list(self.problems),
+        }
         for n in self.names:
-            rec.update({f"{n}_mean": self.mean[n], f"{n}_sd": self.sd[n], f"{n}_ci95": self.ci95[n],
-                        f"{n}_r_hat": self.r_hat[n], f"{n}_ess": self.ess[n],
-                        f"{n}_sd_over_prior_sd": self.sd[n] / self.prior_sd[n]})
+            rec.update(
+                {
+                    f"{n}_mean": self.mean[n],
+                    f"{n}_sd": self.sd[n],
+                    f"{n}_ci95": self.ci95[n],
+                    f"{n}_r_hat": self.r_hat[n],
+                    f"{n}_ess": self.ess[n],
+                    f"{n}_sd_over_prior_sd": self.sd[n] / self.prior_sd[n],
+                }
+            )
         return rec
 
 
@@ -195,14 +234,32 @@ def _reach(emulator: DesignEmulator, outputs, values, variances, n):
         finite = mean[np.isfinite(emulator.per_seed[..., j]).any(axis=0), j]
         lo, hi = float(finite.min()), float(finite.max())
         margin = REACH_MARGIN * sd_total
-        records.append({"output": o, "observed": float(y), "se": float(np.sqrt(ov)), "simulated_range": [lo, hi],
-                        "likelihood_sd": sd_total, "margin": margin, "reachable": bool(lo - margin <= y <= hi + margin)})
+        records.append(
+            {
+                "output": o,
+                "observed": float(y),
+                "se": float(np.sqrt(ov)),
+                "simulated_range": [lo, hi],
+                "likelihood_sd": sd_total,
+                "margin": margin,
+                "reachable": bool(lo - margin <= y <= hi + margin),
+            }
+        )
     return records
 
 
-def posterior_from_emulator(emulator: DesignEmulator, observations, *, observed_n: int = 1, n_chains: int = 4,
-                            n_warmup: int = 500, n_samples: int = 1000, key=0, target_acceptance: float = 0.8,
-                            dense_mass: bool = False) -> DesignPosterior:
+def posterior_from_emulator(
+    emulator: DesignEmulator,
+    observations,
+    *,
+    observed_n: int = 1,
+    n_chains: int = 4,
+    n_warmup: int = 500,
+    n_samples: int = 1000,
+    key=0,
+    target_acceptance: float = 0.8,
+    dense_mass: bool = False,
+) -> DesignPosterior:
     """The posterior over the emulator's names given ``observations`` (:func:`check_observations`;
     every observed output must be emulated), each the mean of ``observed_n`` tissues, by
     ``n_chains`` NUTS chains of ``n_warmup`` adaptation and ``n_samples`` draws (``key``: an
@@ -211,8 +268,9 @@ def posterior_from_emulator(emulator: DesignEmulator, observations, *, observed_
     outputs, values, variances = check_observations(observations)
     missing = [o for o in outputs if o not in emulator.outputs]
     if missing:
-        raise ParameterError(f"observations: {', '.join(missing)} not emulated (the emulator has "
-                             f"{', '.join(emulator.outputs)})")
+        raise ParameterError(
+            f"observations: {', '.join(missing)} not emulated (the emulator has {', '.join(emulator.outputs)})"
+        )
     key, n = _check_sampler_args(n_chains, n_warmup, n_samples, key, observed_n, target_acceptance)
     reach = _reach(emulator, outputs, values, variances, n)
     for r in reach:
@@ -220,45 +278,97 @@ def posterior_from_emulator(emulator: DesignEmulator, observations, *, observed_
             raise ParameterError(
                 f"observed {r['output']} = {r['observed']:.4g} is outside what the model reaches: the simulated seed "
                 f"means span [{r['simulated_range'][0]:.4g}, {r['simulated_range'][1]:.4g}] (margin "
-                f"{r['margin']:.4g} = {REACH_MARGIN:g} likelihood sd)")
+                f"{r['margin']:.4g} = {REACH_MARGIN:g} likelihood sd)"
+            )
     cols = [emulator.outputs.index(o) for o in outputs]
     corr = emulator.corr[np.ix_(cols, cols)]
     prior = _prior_arrays(emulator.design)
-    data = (tuple(emulator.mean[j] for j in cols), tuple(emulator.spread[j] for j in cols), jnp.asarray(corr),
-            jnp.asarray(values), jnp.asarray(variances), float(n), prior)
+    data = (
+        tuple(emulator.mean[j] for j in cols),
+        tuple(emulator.spread[j] for j in cols),
+        jnp.asarray(corr),
+        jnp.asarray(values),
+        jnp.asarray(variances),
+        float(n),
+        prior,
+    )
     box = emulator.box
     k_start, k_run = jax.random.split(key)
     u = np.asarray(jax.random.uniform(k_start, (int(n_chains), len(box)), minval=0.25, maxval=0.75))
     starts = box[:, 0] + u * (box[:, 1] - box[:, 0])
-    result = sample_nuts(_log_posterior, starts, int(n_warmup), int(n_samples), k_run, box, data=data,
-                         target_acceptance=float(target_acceptance), dense_mass=bool(dense_mass))
+    result = sample_nuts(
+        _log_posterior,
+        starts,
+        int(n_warmup),
+        int(n_samples),
+        k_run,
+        box,
+        data=data,
+        target_acceptance=float(target_acceptance),
+        dense_mass=bool(dense_mass),
+    )
     names = emulator.names
     flat = result.samples.reshape(-1, len(names))
     prior_moments = _prior_moments(prior, box)
     problems = list(result.problems(names))
     for o in outputs:
         if emulator.fit_error[o]["constant"]:
-            problems.append(f"{o} does not vary over the design (beyond rounding): its observation says nothing "
-                            "about the names")
+            problems.append(
+                f"{o} does not vary over the design (beyond rounding): its observation says nothing about the names"
+            )
     named = lambda values: {nm: float(v) for nm, v in zip(names, values)}  # noqa: E731
     lo, hi = np.quantile(flat, [0.025, 0.975], axis=0)
-    likelihood = {"observed_n": n, "corr_across_outputs": corr.tolist(), "outputs": list(outputs),
-                  "emulator": {o: emulator.fit_error[o] for o in outputs},
-                  "prior": {nm: {"dist": dist, "params": list(b), "box": box[i].tolist()}
-                            for i, (nm, dist, b) in enumerate(zip(names, emulator.design.dists,
-                                                                 emulator.design.bounds))},
-                  "d": emulator.d, "fixed": emulator.design.fixed_values(), "seeds": emulator.seeds.tolist(),
-                  "train_points": int(len(emulator.samples))}
-    return DesignPosterior(names, named(flat.mean(axis=0)), named(flat.std(axis=0, ddof=1)),
-                           {nm: [float(a), float(b)] for nm, a, b in zip(names, lo, hi)}, named(result.r_hat),
-                           named(result.ess), named([m for m, _ in prior_moments]),
-                           named([s for _, s in prior_moments]), result.samples, result.divergences,
-                           result.acceptance, problems, reach, likelihood, result)
+    likelihood = {
+        "observed_n": n,
+        "corr_across_outputs": corr.tolist(),
+        "outputs": list(outputs),
+        "emulator": {o: emulator.fit_error[o] for o in outputs},
+        "prior": {
+            nm: {"dist": dist, "params": list(b), "box": box[i].tolist()}
+            for i, (nm, dist, b) in enumerate(zip(names, emulator.design.dists, emulator.design.bounds))
+        },
+        "d": emulator.d,
+        "fixed": emulator.design.fixed_values(),
+        "seeds": emulator.seeds.tolist(),
+        "train_points": int(len(emulator.samples)),
+    }
+    return DesignPosterior(
+        names,
+        named(flat.mean(axis=0)),
+        named(flat.std(axis=0, ddof=1)),
+        {nm: [float(a), float(b)] for nm, a, b in zip(names, lo, hi)},
+        named(result.r_hat),
+        named(result.ess),
+        named([m for m, _ in prior_moments]),
+        named([s for _, s in prior_moments]),
+        result.samples,
+        result.divergences,
+        result.acceptance,
+        problems,
+        reach,
+        likelihood,
+        result,
+    )
 
 
-def check_design_posterior(design, observations, seeds, settings=Settings(), out=None, *, train_N=16, n_chains=4,
-                           n_warmup=500, n_samples=1000, key=0, observed_n=1, d=None, sample_seed=0,
-                           kernel="matern52", target_acceptance=0.8) -> tuple:
+def check_design_posterior(
+    design,
+    observations,
+    seeds,
+    settings=Settings(),
+    out=None,
+    *,
+    train_N=16,
+    n_chains=4,
+    n_warmup=500,
+    n_samples=1000,
+    key=0,
+    observed_n=1,
+    d=None,
+    sample_seed=0,
+    kernel="matern52",
+    target_acceptance=0.8,
+) -> tuple:
     """Every argument of :func:`design_posterior` that can be checked before any simulation
     (:class:`jaxpd.checks.ParameterError` naming it); returns the observed outputs."""
     outputs, _, _ = check_observations(observations)
@@ -269,22 +379,74 @@ def check_design_posterior(design, observations, seeds, settings=Settings(), out
     return outputs
 
 
-def design_posterior(design: Design, observations, seeds, settings: Settings = Settings(), out=None, *,
-                     train_N: int = 16, n_chains: int = 4, n_warmup: int = 500, n_samples: int = 1000, key=0,
-                     observed_n: int = 1, d: float | None = None, sample_seed: int = 0, kernel: str = "matern52",
-                     target_acceptance: float = 0.8, dense_mass: bool = False, lanes=None, workers=None,
-                     progress: bool = False, executor=None) -> DesignPosterior:
+def design_posterior(
+    design: Design,
+    observations,
+    seeds,
+    settings: Settings = Settings(),
+    out=None,
+    *,
+    train_N: int = 16,
+    n_chains: int = 4,
+    n_warmup: int = 500,
+    n_samples: int = 1000,
+    key=0,
+    observed_n: int = 1,
+    d: float | None = None,
+    sample_seed: int = 0,
+    kernel: str = "matern52",
+    target_acceptance: float = 0.8,
+    dense_mass: bool = False,
+    lanes=None,
+    workers=None,
+    progress: bool = False,
+    executor=None,
+) -> DesignPosterior:
     """The posterior over ``design.names`` given ``observations`` (a list of ``(output, value[,
     se])``, all at the design's fixed values): every argument is checked first
     (:class:`jaxpd.checks.ParameterError` naming it), then :func:`fit_design_emulator` (the
     observed outputs, ``train_N``, ``seeds``, ``settings``, ``out``) and
     :func:`posterior_from_emulator`. See the module docstring."""
-    outputs = check_design_posterior(design, observations, seeds, settings, out, train_N=train_N, n_chains=n_chains,
-                                     n_warmup=n_warmup, n_samples=n_samples, key=key, observed_n=observed_n, d=d,
-                                     sample_seed=sample_seed, kernel=kernel, target_acceptance=target_acceptance)
-    emulator = fit_design_emulator(design, outputs, seeds, settings, out, train_N=train_N, d=d,
-                                   sample_seed=sample_seed, kernel=kernel, lanes=lanes, workers=workers,
-                                   progress=progress, executor=executor)
-    return posterior_from_emulator(emulator, observations, observed_n=observed_n, n_chains=n_chains,
-                                   n_warmup=n_warmup, n_samples=n_samples, key=key,
-                                   target_acceptance=target_acceptance, dense_mass=dense_mass)
+    outputs = check_design_posterior(
+        design,
+        observations,
+        seeds,
+        settings,
+        out,
+        train_N=train_N,
+        n_chains=n_chains,
+        n_warmup=n_warmup,
+        n_samples=n_samples,
+        key=key,
+        observed_n=observed_n,
+        d=d,
+        sample_seed=sample_seed,
+        kernel=kernel,
+        target_acceptance=target_acceptance,
+    )
+    emulator = fit_design_emulator(
+        design,
+        outputs,
+        seeds,
+        settings,
+        out,
+        train_N=train_N,
+        d=d,
+        sample_seed=sample_seed,
+        kernel=kernel,
+        lanes=lanes,
+        workers=workers,
+        progress=progress,
+        executor=executor,
+    )
+    return posterior_from_emulator(
+        emulator,
+        observations,
+        observed_n=observed_n,
+        n_chains=n_chains,
+        n_warmup=n_warmup,
+        n_samples=n_samples,
+        key=key,
+        target_acceptance=target_acceptance,
+        dense_mass=dense_mass,
+    )

@@ -1,7 +1,8 @@
 """Emulated Sobol indices and derivative-based sensitivity measures (DGSM).
 
 The simulated study (:mod:`jaxpd.studies.sobol`) needs ``R × 6 N`` simulations. Here a small training
-design (``sobol.sample(train_N)`` × ``R`` seeds, or any study design's own samples, itself a prefix of any larger Saltelli design of
+design (``sobol.sample(train_N)`` × ``R`` seeds, or any study design's own samples, itself a prefix of any
+larger Saltelli design of
 the same sample seed) is simulated once, Gaussian-process emulators (:mod:`jaxpd.inference.gp`) are
 fitted to it, one per seed ``x ↦ g_r(x)`` (Method 2) and one to the seed mean
 ``x ↦ ḡ(x) = mean_r g_r(x)`` (Method 1), and the indices are computed by :mod:`jaxpd.studies.sobol`'s own
@@ -53,8 +54,17 @@ from ..studies.design import TABLE1, Design
 from ..studies.seeds import seed_mean, t_half_width
 from .gp import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
 
-__all__ = ["Emulators", "fit_emulators", "emulated_indices", "with_seed_remainder", "unexplained_share",
-           "bounded_interval", "dgsm", "validate", "run"]
+__all__ = [
+    "Emulators",
+    "fit_emulators",
+    "emulated_indices",
+    "with_seed_remainder",
+    "unexplained_share",
+    "bounded_interval",
+    "dgsm",
+    "validate",
+    "run",
+]
 
 _KEYS = ("S1", "ST")
 
@@ -118,16 +128,21 @@ def validate(emulators: Emulators, samples=None, g=None) -> dict:
             ok = np.isfinite(y)
             mean, var = (np.asarray(a)[ok] for a in gp_predict(gp, samples, observed=True))
             y = y[ok]
-        return {"rmse": float(np.sqrt(np.mean((mean - y) ** 2))), "coverage95": _coverage(y, mean, var),
-                "sd_g": float(np.std(y))}
+        return {
+            "rmse": float(np.sqrt(np.mean((mean - y) ** 2))),
+            "coverage95": _coverage(y, mean, var),
+            "sd_g": float(np.std(y)),
+        }
 
     held = g is not None
     rows = [one(gp, np.asarray(g[r], float) if held else None) for r, gp in enumerate(emulators.per_seed)]
-    return {"kind": "held-out" if held else "leave-one-out",
-            "per_seed": rows,
-            "per_seed_rmse": float(np.mean([r["rmse"] for r in rows])),
-            "per_seed_coverage95": float(np.mean([r["coverage95"] for r in rows])),
-            "seed_mean": one(emulators.mean, seed_mean(g) if held else None)}
+    return {
+        "kind": "held-out" if held else "leave-one-out",
+        "per_seed": rows,
+        "per_seed_rmse": float(np.mean([r["rmse"] for r in rows])),
+        "per_seed_coverage95": float(np.mean([r["coverage95"] for r in rows])),
+        "seed_mean": one(emulators.mean, seed_mean(g) if held else None),
+    }
 
 
 def dgsm(gp: GP, n: int = 4096, seed: int = 0, design: Design = TABLE1) -> dict:
@@ -147,8 +162,8 @@ def dgsm(gp: GP, n: int = 4096, seed: int = 0, design: Design = TABLE1) -> dict:
         X = scale_samples(qmc.Sobol(design.D, seed=seed).random(n), design.problem())
     grads = np.asarray(jax.vmap(jax.grad(lambda x: gp_mean(gp, x[None])[0]))(jnp.asarray(X)))
     var = float(np.var(np.asarray(gp_mean(gp, X))))
-    nu = np.mean(grads ** 2, axis=0)
-    bound = np.where(design.uniform, (b[:, 1] - b[:, 0]) ** 2 * nu / (np.pi ** 2 * var), np.nan)
+    nu = np.mean(grads**2, axis=0)
+    bound = np.where(design.uniform, (b[:, 1] - b[:, 0]) ** 2 * nu / (np.pi**2 * var), np.nan)
     return {"nu": design.named(nu), "bound_ST": design.named(bound), "var": var}
 
 
@@ -238,9 +253,21 @@ def _summary(point: dict, draws: list[dict], z: float, design: Design = TABLE1) 
     return out
 
 
-def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, n_draws: int = 16,
-                     n_features: int = 1024, kernel: str = "matern52", sample_seed: int = 1, key: int = 0,
-                     conf_level: float = 0.95, emulators: Emulators | None = None, design: Design = TABLE1) -> dict:
+def emulated_indices(
+    train_g,
+    train_samples,
+    seeds=None,
+    N_eval: int = 4096,
+    *,
+    n_draws: int = 16,
+    n_features: int = 1024,
+    kernel: str = "matern52",
+    sample_seed: int = 1,
+    key: int = 0,
+    conf_level: float = 0.95,
+    emulators: Emulators | None = None,
+    design: Design = TABLE1,
+) -> dict:
     """Method 1 and Method 2 Sobol indices of the emulators of ``train_g (R, C)`` at
     ``train_samples (C, D)``, on ``design.sample(N_eval, sample_seed)`` (``N_eval (D + 2)`` points;
     Table 1's design by default), with intervals from both errors (see the module docstring), DGSM
@@ -258,20 +285,24 @@ def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, 
     problem = None if design.is_table1 else design.problem()
     em = fit_emulators(g, X, seeds, kernel, design) if emulators is None else emulators
     z = float(stats.norm.ppf(0.5 + conf_level / 2))
-    m2_point = sobol.analyze_method2(np.stack([np.asarray(gp_mean(gp, points)) for gp in em.per_seed]), conf_level,
-                                     problem=problem)
+    m2_point = sobol.analyze_method2(
+        np.stack([np.asarray(gp_mean(gp, points)) for gp in em.per_seed]), conf_level, problem=problem
+    )
     m1_mean = np.asarray(gp_mean(em.mean, points))
     m1_point = sobol.analyze_method1(m1_mean, conf_level, problem=problem)
     keys = jax.random.split(jax.random.key(key), len(em.per_seed) + 1)
     paths = [np.asarray(gp_sample_paths(gp, points, k, n_draws, n_features)) for gp, k in zip(em.per_seed, keys)]
     mean_paths = np.asarray(gp_sample_paths(em.mean, points, keys[-1], n_draws, n_features))
-    m2_draws = [sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level, problem=problem)
-                for s in range(n_draws)]
-    m1_draws = [sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2, problem=problem)
-                for s in range(n_draws)]
+    m2_draws = [
+        sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level, problem=problem) for s in range(n_draws)
+    ]
+    m1_draws = [
+        sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2, problem=problem) for s in range(n_draws)
+    ]
     remainder, var_smooth = em.mean.noise_variance, float(np.var(m1_mean))
     m1_rem = [with_seed_remainder(m1_point, var_smooth, remainder, design)] + [
-        with_seed_remainder(d, float(np.var(p)), remainder, design) for d, p in zip(m1_draws, mean_paths)]
+        with_seed_remainder(d, float(np.var(p)), remainder, design) for d, p in zip(m1_draws, mean_paths)
+    ]
     per_seed_dgsm = [dgsm(gp, design=design) for gp in em.per_seed]
     names = design.columns
     block = np.arange(len(X)) // (design.D + 2)  # the training design's Saltelli blocks
@@ -283,39 +314,78 @@ def emulated_indices(train_g, train_samples, seeds=None, N_eval: int = 4096, *, 
     return {
         "method1": _summary(m1_rem[0], m1_rem[1:], z, design) | m1_interval,
         "method1_smooth": smooth | m1_interval,
-        "seed_remainder": {"noise_variance": remainder, "var_smooth": var_smooth,
-                           "share": remainder / (remainder + var_smooth), "R": int(len(g))},
+        "seed_remainder": {
+            "noise_variance": remainder,
+            "var_smooth": var_smooth,
+            "share": remainder / (remainder + var_smooth),
+            "R": int(len(g)),
+        },
         "unexplained_share": {"method1": share1, "method2": float(np.mean(shares2)), "per_seed": shares2},
-        "method2": m2 | _intervals(m2, shares2, design, m2_point, conf_level)
+        "method2": m2
+        | _intervals(m2, shares2, design, m2_point, conf_level)
         | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist() for n in names}},
-        "dgsm": {"method1": dgsm(em.mean, design=design),
-                 "method2": {"bound_ST": design.named(np.mean([[d["bound_ST"][n] for n in names]
-                                                               for d in per_seed_dgsm], axis=0))},
-                 "per_seed": per_seed_dgsm},
+        "dgsm": {
+            "method1": dgsm(em.mean, design=design),
+            "method2": {
+                "bound_ST": design.named(np.mean([[d["bound_ST"][n] for n in names] for d in per_seed_dgsm], axis=0))
+            },
+            "per_seed": per_seed_dgsm,
+        },
         "validation": validate(em),
-        "hyperparameters": {"seed_mean": _hyper(em.mean, design), "per_seed": [_hyper(gp, design) for gp in em.per_seed]},
-        "settings": {"train_C": int(len(X)), "R": int(len(g)), "seeds": [int(s) for s in seeds],
-                     "N_eval": int(N_eval), "C_eval": int(len(points)), "n_draws": int(n_draws),
-                     "n_features": int(n_features), "kernel": kernel, "eval_sample_seed": int(sample_seed),
-                     "key": int(key), "conf_level": conf_level},
+        "hyperparameters": {
+            "seed_mean": _hyper(em.mean, design),
+            "per_seed": [_hyper(gp, design) for gp in em.per_seed],
+        },
+        "settings": {
+            "train_C": int(len(X)),
+            "R": int(len(g)),
+            "seeds": [int(s) for s in seeds],
+            "N_eval": int(N_eval),
+            "C_eval": int(len(points)),
+            "n_draws": int(n_draws),
+            "n_features": int(n_features),
+            "kernel": kernel,
+            "eval_sample_seed": int(sample_seed),
+            "key": int(key),
+            "conf_level": conf_level,
+        },
     }
 
 
 def _hyper(gp: GP, design: Design = TABLE1) -> dict:
-    return {"length_scales": design.named(gp.length_scales), "noise_variance": gp.noise_variance,
-            "signal_variance": float(jnp.exp(gp.log_sf2) * gp.y_scale ** 2)}
+    return {
+        "length_scales": design.named(gp.length_scales),
+        "noise_variance": gp.noise_variance,
+        "signal_variance": float(jnp.exp(gp.log_sf2) * gp.y_scale**2),
+    }
 
 
-def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol_emulated", *,
-        sample_seed: int = 0, N_eval: int = 4096, n_draws: int = 16, kernel: str = "matern52",
-        chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True, design: Design = TABLE1,
-        executor=None) -> dict:
+def run(
+    train_N: int,
+    R: int,
+    d: float,
+    settings: Settings = Settings(),
+    out="out/sobol_emulated",
+    *,
+    sample_seed: int = 0,
+    N_eval: int = 4096,
+    n_draws: int = 16,
+    kernel: str = "matern52",
+    chunk_size: int | None = None,
+    layout: str | None = None,
+    workers: int | None = None,
+    lanes: int | None = None,
+    repair: bool = False,
+    progress: bool = True,
+    design: Design = TABLE1,
+    executor=None,
+) -> dict:
     """Simulate the training design ``design.sample(train_N, sample_seed)`` (Table 1's by
     default) × seeds ``0 … R − 1`` through :func:`jaxpd.studies.runner.run_study` (checkpoints in
     ``out/study``, resumable; on ``executor``, a Dask client, when given), compute
     :func:`emulated_indices` of every output of the design (one set of emulators per output; an
-    output that does not vary is reported as constant) and write ``out/g.npz`` and ``out/emulated.json``: the first output's record at the top, as before, and
+    output that does not vary is reported as constant) and write ``out/g.npz`` and ``out/emulated.json``: the
+    first output's record at the top, as before, and
     every output's under ``outputs``. Returns the record."""
     from ..io import write_json, write_npz
     from ..model.scene import scene_cells
@@ -329,14 +399,27 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
     seeds = np.arange(R)
     d = design.fixed_values().get("d", d)
     chunk_size = chunk_size_for(out / "study", chunk_size)
-    study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress, design=design,
-                      executor=executor)
+    study = run_study(
+        samples,
+        seeds,
+        d,
+        settings,
+        out / "study",
+        chunk_size=chunk_size,
+        lanes=lanes,
+        layout=layout,
+        workers=workers,
+        repair=repair,
+        progress=progress,
+        design=design,
+        executor=executor,
+    )
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
     values = design.output_values(study.data, samples, d, scene_cells(settings))
     extra = {o: v for o, v in values.items() if o != "g"}
-    write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
-              **extra)
+    write_npz(
+        out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns), **extra
+    )
     per_output = {}
     for o, y in values.items():
         if is_constant(y):
@@ -344,8 +427,14 @@ def run(train_N: int, R: int, d: float, settings: Settings = Settings(), out="ou
         else:
             per_output[o] = emulated_indices(y, samples, seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design)
     record = dict(per_output[design.outputs[0]])
-    record |= {"train_N": int(train_N), "d": "varied" if "d" in design.names else d, **failure_record(status),
-               "simulation_seconds": study.seconds, "sample_seed": int(sample_seed), "design": design.record()}
+    record |= {
+        "train_N": int(train_N),
+        "d": "varied" if "d" in design.names else d,
+        **failure_record(status),
+        "simulation_seconds": study.seconds,
+        "sample_seed": int(sample_seed),
+        "design": design.record(),
+    }
     if len(per_output) > 1:
         record["outputs"] = per_output
     write_json(out / "emulated.json", record)

@@ -8,7 +8,8 @@ box, ``u = (x − a) / (b − a)``, with an ARD kernel
 
 ``ρ(r) = exp(−r²/2)`` (``"rbf"``) or ``(1 + √5 r + 5 r²/3) exp(−√5 r)`` (``"matern52"``), and
 Gaussian observation noise ``σ_n²`` (the nugget: what the smooth part cannot follow, such as the
-jumps of one seed's ``g``, goes there or into short length scales, as the likelihood decides). The hyperparameters ``ℓ, σ_f², σ_n²`` maximise the
+jumps of one seed's ``g``, goes there or into short length scales, as the likelihood decides). The
+hyperparameters ``ℓ, σ_f², σ_n²`` maximise the
 log marginal likelihood (Rasmussen & Williams 2006, Eq. 2.30)
 
     log p(y | X) = −½ yᵀ K_y⁻¹ y − ½ log |K_y| − n/2 log 2π,   K_y = K + σ_n² I,
@@ -33,7 +34,17 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 
-__all__ = ["GP", "KERNELS", "covariance", "fit_gp", "gp_mean", "gp_predict", "gp_loo", "gp_sample_paths", "log_marginal_likelihood"]
+__all__ = [
+    "GP",
+    "KERNELS",
+    "covariance",
+    "fit_gp",
+    "gp_mean",
+    "gp_predict",
+    "gp_loo",
+    "gp_sample_paths",
+    "log_marginal_likelihood",
+]
 
 KERNELS = ("rbf", "matern52")
 _JITTER = 1e-8  # added to the diagonal (standardised units) so that K_y stays positive definite
@@ -69,7 +80,7 @@ class GP(NamedTuple):
     @property
     def noise_variance(self) -> float:
         """σ_n² in the output's own units."""
-        return float(jnp.exp(self.log_sn2) * self.y_scale ** 2)
+        return float(jnp.exp(self.log_sn2) * self.y_scale**2)
 
 
 def _rho(r2, matern):
@@ -86,7 +97,7 @@ def covariance(A, B, log_ls, log_sf2, matern):
     and log signal variance ``log_sf2``."""
     ls = jnp.exp(log_ls)
     diff = A[:, None, :] / ls - B[None, :, :] / ls
-    return jnp.exp(log_sf2) * _rho(jnp.sum(diff ** 2, axis=-1), matern)
+    return jnp.exp(log_sf2) * _rho(jnp.sum(diff**2, axis=-1), matern)
 
 
 def _clip(theta):
@@ -137,7 +148,9 @@ def _check_fit_args(X, y, bounds, noise, kernel, steps, restarts):
         bounds = np.stack([X.min(axis=0), X.max(axis=0)], axis=1)
     bounds = np.asarray(bounds, dtype=float)
     if bounds.shape != (X.shape[1], 2) or not np.isfinite(bounds).all() or not (bounds[:, 1] > bounds[:, 0]).all():
-        raise ParameterError(f"bounds must be {X.shape[1]} finite pairs (a_i, b_i) with a_i < b_i, got {bounds.tolist()}")
+        raise ParameterError(
+            f"bounds must be {X.shape[1]} finite pairs (a_i, b_i) with a_i < b_i, got {bounds.tolist()}"
+        )
     if noise is not None and not (np.isfinite(noise) and 0 <= noise <= 1):
         raise ParameterError(f"noise must be None (fitted) or a variance in [0, 1] (standardised units), got {noise!r}")
     if kernel not in KERNELS:
@@ -148,8 +161,9 @@ def _check_fit_args(X, y, bounds, noise, kernel, steps, restarts):
     return X, y, bounds
 
 
-def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "matern52", steps: int = 200,
-           restarts: int = 3) -> GP:
+def fit_gp(
+    X, y, bounds=None, *, noise: float | None = None, kernel: str = "matern52", steps: int = 200, restarts: int = 3
+) -> GP:
     """Fit a GP to training inputs ``X (n, D)`` and outputs ``y (n,)``.
 
     ``bounds (D, 2)``: the input box ``[a_i, b_i]`` mapped to the unit box (default: the data's
@@ -167,7 +181,7 @@ def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "mate
     fixed = -1.0 if noise is None else float(noise)
     n, D = X.shape
     ls0 = np.log(np.linspace(0.2, 1.0, restarts)) if restarts > 1 else np.log([0.5])
-    starts = [np.r_[np.full(D, l), 0.0, np.log(1e-2)] for l in ls0]
+    starts = [np.r_[np.full(D, ell), 0.0, np.log(1e-2)] for ell in ls0]
     pad = (-n) % _PAD
     Up = jnp.pad(U, ((0, pad), (0, 0)), constant_values=0.5)
     mask = jnp.asarray(np.r_[np.ones(n), np.zeros(pad)])
@@ -178,8 +192,20 @@ def fit_gp(X, y, bounds=None, *, noise: float | None = None, kernel: str = "mate
     K = covariance(U, U, log_ls, log_sf2, matern) + (jnp.exp(log_sn2) + _JITTER) * jnp.eye(n)
     L = jnp.linalg.cholesky(K)
     w = jax.scipy.linalg.cho_solve((L, True), ys)
-    return GP(U, L, w, ys, log_ls, log_sf2, log_sn2, jnp.asarray(lo), jnp.asarray(width),
-              jnp.asarray(y_mean), jnp.asarray(y_scale), matern)
+    return GP(
+        U,
+        L,
+        w,
+        ys,
+        log_ls,
+        log_sf2,
+        log_sn2,
+        jnp.asarray(lo),
+        jnp.asarray(width),
+        jnp.asarray(y_mean),
+        jnp.asarray(y_scale),
+        matern,
+    )
 
 
 @jax.jit
@@ -202,8 +228,14 @@ def _optimise(starts, U, ys, mask, matern, fixed, steps):
     box = [_LOG_LS] * D + [(-6.0, 6.0), _LOG_SN2]
     best = None
     for x0 in starts:
-        res = minimize(lambda f: tuple(np.asarray(a, dtype=float) for a in _nll_and_grad(f, U, ys, mask, matern, fixed)),
-                       x0, jac=True, method="L-BFGS-B", bounds=box, options={"maxiter": steps})
+        res = minimize(
+            lambda f: tuple(np.asarray(a, dtype=float) for a in _nll_and_grad(f, U, ys, mask, matern, fixed)),
+            x0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=box,
+            options={"maxiter": steps},
+        )
         if best is None or res.fun < best.fun:
             best = res
     return jnp.asarray(best.x[:-2]), jnp.asarray(best.x[-2]), jnp.asarray(best.x[-1])
@@ -230,9 +262,9 @@ def gp_predict(gp: GP, X, observed: bool = False):
     U = _scaled(gp, X)
     Ks = covariance(U, gp.U, gp.log_ls, gp.log_sf2, gp.matern)
     v = jax.scipy.linalg.solve_triangular(gp.L, Ks.T, lower=True)
-    var = jnp.exp(gp.log_sf2) - jnp.sum(v ** 2, axis=0)
+    var = jnp.exp(gp.log_sf2) - jnp.sum(v**2, axis=0)
     var = jnp.maximum(var, 0.0) + jnp.where(observed, jnp.exp(gp.log_sn2) + _JITTER, 0.0)
-    return gp.y_mean + gp.y_scale * (Ks @ gp.w), gp.y_scale ** 2 * var
+    return gp.y_mean + gp.y_scale * (Ks @ gp.w), gp.y_scale**2 * var
 
 
 def gp_loo(gp: GP, groups=None):
@@ -247,7 +279,7 @@ def gp_loo(gp: GP, groups=None):
     Kinv = jax.scipy.linalg.cho_solve((gp.L, True), jnp.eye(len(gp.U)))
     if groups is None:
         d = jnp.diag(Kinv)
-        return gp.y_mean + gp.y_scale * (gp.y_std - gp.w / d), gp.y_scale ** 2 / d
+        return gp.y_mean + gp.y_scale * (gp.y_std - gp.w / d), gp.y_scale**2 / d
     groups = np.asarray(groups)
     if groups.shape != (len(gp.U),):
         raise ParameterError(f"groups must have one entry per training point ({len(gp.U)}), got shape {groups.shape}")
@@ -257,7 +289,7 @@ def gp_loo(gp: GP, groups=None):
         idx = np.flatnonzero(groups == b)
         cov = np.linalg.inv(Kinv[np.ix_(idx, idx)])
         mean[idx], var[idx] = y[idx] - cov @ w[idx], np.diag(cov)
-    return gp.y_mean + gp.y_scale * jnp.asarray(mean), gp.y_scale ** 2 * jnp.asarray(var)
+    return gp.y_mean + gp.y_scale * jnp.asarray(mean), gp.y_scale**2 * jnp.asarray(var)
 
 
 def gp_sample_paths(gp: GP, X, key, n_draws: int = 64, n_features: int = 2048) -> jnp.ndarray:

@@ -20,7 +20,7 @@ R_HAT_LIMIT = 1.1
 def r_hat(chains):
     """Split-chain Gelman–Rubin ``R̂`` per dimension of ``chains`` (C, S, k)."""
     half = chains.shape[1] // 2
-    x = np.concatenate([chains[:, :half], chains[:, half:2 * half]], axis=0)
+    x = np.concatenate([chains[:, :half], chains[:, half : 2 * half]], axis=0)
     n = x.shape[1]
     w = x.var(axis=1, ddof=1).mean(axis=0)
     b = n * x.mean(axis=1).var(axis=0, ddof=1)
@@ -33,8 +33,18 @@ def mixed(r_hat, limit: float = R_HAT_LIMIT) -> bool:
     return bool(np.all(np.isfinite(r)) and np.all(r <= limit))
 
 
-def metropolis(log_density: Callable, lo, hi, *, key, data=(), chains: int = 4, warmup: int = 1500,
-               samples: int = 3000, target: float = 0.3):
+def metropolis(
+    log_density: Callable,
+    lo,
+    hi,
+    *,
+    key,
+    data=(),
+    chains: int = 4,
+    warmup: int = 1500,
+    samples: int = 3000,
+    target: float = 0.3,
+):
     """Random-walk Metropolis in the unit cube ``u = (x − lo)/(hi − lo)`` for ``log_density(x, data)``
     with the uniform prior on the box (``-inf`` outside), ``chains`` chains started uniformly at
     random. ``log_density`` is static (one compilation per function and shapes: pass what changes
@@ -73,7 +83,7 @@ def _chains(log_density, data, lo, hi, keys, warmup, samples, target):
         u0 = jax.random.uniform(k0, (k,))
         carry = (u0, logp(u0), jnp.log(0.2), jnp.ones(k))
         carry, (us, _) = jax.lax.scan(lambda c, kk: step(c, kk, 1.0), carry, jax.random.split(k1, warmup // 2))
-        spread = jnp.maximum(jnp.std(us[us.shape[0] // 2:], axis=0), 1e-3)  # per dimension, unit cube
+        spread = jnp.maximum(jnp.std(us[us.shape[0] // 2 :], axis=0), 1e-3)  # per dimension, unit cube
         carry = (carry[0], carry[1], jnp.log(2.38 / np.sqrt(k)), spread)
         carry, _ = jax.lax.scan(lambda c, kk: step(c, kk, 1.0), carry, jax.random.split(k2, warmup - warmup // 2))
         _, (us, acc) = jax.lax.scan(lambda c, kk: step(c, kk, 0.0), carry, jax.random.split(k3, samples))

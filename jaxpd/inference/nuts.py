@@ -78,13 +78,17 @@ class NutsResult(NamedTuple):
         bad = [i for i, r in enumerate(self.r_hat) if not r <= R_HAT_LIMIT]
         if bad:
             worst = max(bad, key=lambda i: self.r_hat[i] if np.isfinite(self.r_hat[i]) else np.inf)
-            out.append(f"the chains did not mix: R-hat of {names[worst]} = {self.r_hat[worst]:.3f} > {R_HAT_LIMIT} "
-                       f"({len(bad)} of {len(names)} names above)")
+            out.append(
+                f"the chains did not mix: R-hat of {names[worst]} = {self.r_hat[worst]:.3f} > {R_HAT_LIMIT} "
+                f"({len(bad)} of {len(names)} names above)"
+            )
         low = [i for i, e in enumerate(self.ess) if not e >= MIN_ESS_PER_CHAIN * chains]
         if low:
             worst = min(low, key=lambda i: self.ess[i] if np.isfinite(self.ess[i]) else -np.inf)
-            out.append(f"too few effective draws: bulk ESS of {names[worst]} = {self.ess[worst]:.0f} < "
-                       f"{MIN_ESS_PER_CHAIN} per chain × {chains} chains")
+            out.append(
+                f"too few effective draws: bulk ESS of {names[worst]} = {self.ess[worst]:.0f} < "
+                f"{MIN_ESS_PER_CHAIN} per chain × {chains} chains"
+            )
         if self.divergences:
             out.append(f"{self.divergences} divergent transitions: the draws may miss part of the density")
         return out
@@ -106,14 +110,18 @@ def _check_args(logdensity, initial_positions, n_warmup, n_samples, bounds, targ
         raise ParameterError(f"logdensity must be a function of a position (dim,), got {logdensity!r}")
     x0 = check_real("initial_positions", initial_positions)
     if x0.ndim != 2 or x0.shape[0] < 2 or x0.shape[1] < 1:
-        raise ParameterError(f"initial_positions must be an array (chains, dim) with chains >= 2 and dim >= 1, "
-                             f"got shape {x0.shape}")
+        raise ParameterError(
+            f"initial_positions must be an array (chains, dim) with chains >= 2 and dim >= 1, got shape {x0.shape}"
+        )
     if not np.all(np.isfinite(x0)):
         raise ParameterError("initial_positions must be finite numbers")
     check_integer("n_warmup", n_warmup, MIN_WARMUP)
     check_integer("n_samples", n_samples, MIN_SAMPLES)
-    if isinstance(target_acceptance, bool) or not isinstance(target_acceptance, (int, float)) \
-            or not 0.0 < target_acceptance < 1.0:
+    if (
+        isinstance(target_acceptance, bool)
+        or not isinstance(target_acceptance, (int, float))
+        or not 0.0 < target_acceptance < 1.0
+    ):
         raise ParameterError(f"target_acceptance must be a number in (0, 1), got {target_acceptance!r}")
     dim = x0.shape[1]
     box = np.tile([-np.inf, np.inf], (dim, 1)) if bounds is None else check_real("bounds", bounds)
@@ -123,18 +131,31 @@ def _check_args(logdensity, initial_positions, n_warmup, n_samples, bounds, targ
     ok = free | (np.isfinite(box).all(axis=1) & (box[:, 0] < box[:, 1]))
     if not ok.all():
         row = int(np.flatnonzero(~ok)[0])
-        raise ParameterError(f"bounds[{row}] must be finite with lo < hi (or [-inf, inf]: unbounded), "
-                             f"got {box[row].tolist()}")
+        raise ParameterError(
+            f"bounds[{row}] must be finite with lo < hi (or [-inf, inf]: unbounded), got {box[row].tolist()}"
+        )
     outside = ~((x0 > box[:, 0]) & (x0 < box[:, 1]))
     if outside.any():
         c, i = map(int, np.argwhere(outside)[0])
-        raise ParameterError(f"initial_positions[{c}, {i}] = {x0[c, i]} must lie strictly inside bounds[{i}] = "
-                             f"({box[i, 0]}, {box[i, 1]})")
+        raise ParameterError(
+            f"initial_positions[{c}, {i}] = {x0[c, i]} must lie strictly inside bounds[{i}] = "
+            f"({box[i, 0]}, {box[i, 1]})"
+        )
     return x0, box
 
 
-def sample_nuts(logdensity: Callable, initial_positions, n_warmup: int, n_samples: int, key, bounds=None, *,
-                data=None, target_acceptance: float = 0.8, dense_mass: bool = False) -> NutsResult:
+def sample_nuts(
+    logdensity: Callable,
+    initial_positions,
+    n_warmup: int,
+    n_samples: int,
+    key,
+    bounds=None,
+    *,
+    data=None,
+    target_acceptance: float = 0.8,
+    dense_mass: bool = False,
+) -> NutsResult:
     """NUTS draws from the unnormalised ``logdensity(x)`` (``logdensity(x, data)`` when ``data``
     is given), ``x`` of shape (dim,), for one chain per row of ``initial_positions`` (chains, dim).
 
@@ -162,9 +183,19 @@ def sample_nuts(logdensity: Callable, initial_positions, n_warmup: int, n_sample
     boxed = np.isfinite(lo)
     u = (x0 - np.where(boxed, lo, 0.0)) / np.where(boxed, hi - lo, 1.0)
     z0 = np.where(boxed, np.log(np.where(boxed, u, 0.5)) - np.log1p(-np.where(boxed, u, 0.5)), x0)
-    xs, acc, div, step = _run(logdensity, data is not None, n_warmup, n_samples, float(target_acceptance),
-                              bool(dense_mass), data, jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(z0),
-                              jax.random.split(key, x0.shape[0]))
+    xs, acc, div, step = _run(
+        logdensity,
+        data is not None,
+        n_warmup,
+        n_samples,
+        float(target_acceptance),
+        bool(dense_mass),
+        data,
+        jnp.asarray(lo),
+        jnp.asarray(hi),
+        jnp.asarray(z0),
+        jax.random.split(key, x0.shape[0]),
+    )
     xs = np.asarray(xs)
     return NutsResult(xs, split_r_hat(xs), bulk_ess(xs), float(np.mean(acc)), int(np.sum(div)), np.asarray(step))
 
@@ -180,8 +211,9 @@ def _to_box(z, lo, hi):
     return x, jnp.sum(jnp.where(boxed, jnp.log(width) + jax.nn.log_sigmoid(z) + jax.nn.log_sigmoid(-z), 0.0))
 
 
-@functools.partial(jax.jit, static_argnames=("logdensity", "has_data", "n_warmup", "n_samples", "target_acceptance",
-                                             "dense_mass"))
+@functools.partial(
+    jax.jit, static_argnames=("logdensity", "has_data", "n_warmup", "n_samples", "target_acceptance", "dense_mass")
+)
 def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mass, data, lo, hi, z0, keys):
     blackjax, _ = _libraries()
 
@@ -193,8 +225,12 @@ def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mas
     def chain(key, z):
         k_warm, k_draw = jax.random.split(key)
         warmup = blackjax.window_adaptation(
-            blackjax.nuts, logp, is_mass_matrix_diagonal=not dense_mass, target_acceptance_rate=target_acceptance,
-            adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn())
+            blackjax.nuts,
+            logp,
+            is_mass_matrix_diagonal=not dense_mass,
+            target_acceptance_rate=target_acceptance,
+            adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn(),
+        )
         (state, parameters), _ = warmup.run(k_warm, z, num_steps=n_warmup)
         kernel = blackjax.nuts(logp, **parameters)
 

@@ -9,8 +9,7 @@ import numpy as np
 from ..checks import ParameterError, is_integer
 from ..studies.design import INPUTS, PARAM_RANGES
 
-__all__ = ["REACH_MARGIN", "MIN_DESIGN", "check_observed_se", "check_observed", "check_posterior_args",
-           "joint_design"]
+__all__ = ["REACH_MARGIN", "MIN_DESIGN", "check_observed_se", "check_observed", "check_posterior_args", "joint_design"]
 
 REACH_MARGIN = 3.0
 """An observation is refused when it lies further than this many likelihood standard deviations
@@ -29,12 +28,14 @@ def check_observed_se(observed_se, n_obs):
         raise ParameterError(f"observed-se: give one value or one per observation ({n_obs}), got {se.size}")
     if not np.all(np.isfinite(se)) or np.any(se <= 0):
         raise ParameterError(f"observed-se must be positive finite numbers (a standard error), got {se.tolist()}")
-    return se ** 2
+    return se**2
 
 
 def _check_observed_n(observed_n):
     if not is_integer(observed_n) or observed_n < 1:
-        raise ParameterError(f"observed-n (tissues the observation averages) must be an integer >= 1, got {observed_n!r}")
+        raise ParameterError(
+            f"observed-n (tissues the observation averages) must be an integer >= 1, got {observed_n!r}"
+        )
     return int(observed_n)
 
 
@@ -48,14 +49,17 @@ def check_observed(observed, d, seed_means_at_d, sd_total):
         if not (lo - margin <= y <= hi + margin):
             raise ParameterError(
                 f"observed g = {y:.4f} at d = {dd:.3f} is outside what the model reaches: the simulated seed means "
-                f"span [{lo:.4f}, {hi:.4f}] (margin {margin:.4f} = {REACH_MARGIN:g} likelihood sd)")
+                f"span [{lo:.4f}, {hi:.4f}] (margin {margin:.4f} = {REACH_MARGIN:g} likelihood sd)"
+            )
 
 
 def _check_distinct(d):
     d = np.atleast_1d(np.asarray(d, float))
     if len(np.unique(d)) != len(d):
-        raise ParameterError("d: the posterior takes one observation per death fraction (a curve g(d) of one set "
-                             f"of tissues); got repeated values {d.tolist()}")
+        raise ParameterError(
+            "d: the posterior takes one observation per death fraction (a curve g(d) of one set "
+            f"of tissues); got repeated values {d.tolist()}"
+        )
     return d
 
 
@@ -87,5 +91,6 @@ def check_posterior_args(observed, d, observed_se, observed_n, joint, design, me
     _check_observed_n(observed_n)
     _check_distinct(d)
     if joint and (not is_integer(design) or design < MIN_DESIGN):
-        raise ParameterError(f"design (simulated points of the joint model) must be an integer >= {MIN_DESIGN}, "
-                             f"got {design!r}")
+        raise ParameterError(
+            f"design (simulated points of the joint model) must be an integer >= {MIN_DESIGN}, got {design!r}"
+        )

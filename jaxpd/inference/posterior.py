@@ -15,7 +15,8 @@ correlated; pooled over the design), and ``e²`` the emulator's own error: the h
 surrogate of ``μ`` (it contains the standard error of the simulated seed means as well as the
 lack of fit). ``μ`` and ``s`` are fitted to simulations: Chebyshev surrogates
 (:mod:`jaxpd.inference.surrogate`) over ``α`` (and ``d``), or for the joint posterior Gaussian processes
-(:mod:`jaxpd.inference.gp`) over ``(δ, α, β, d)``, whose predictive variance is then ``e²``. The prior is uniform on the design box (Table 1, :data:`jaxpd.studies.design.PARAM_RANGES`).
+(:mod:`jaxpd.inference.gp`) over ``(δ, α, β, d)``, whose predictive variance is then ``e²``. The prior is
+uniform on the design box (Table 1, :data:`jaxpd.studies.design.PARAM_RANGES`).
 
 * :func:`alpha_posterior`: ``α`` alone (``δ``, ``β`` fixed) on a grid (:func:`grid_posterior`).
 * :func:`joint_posterior`: ``(δ, α, β)`` by random-walk Metropolis in JAX (:func:`jaxpd.inference.mcmc.metropolis`).
@@ -38,10 +39,22 @@ from .mcmc import R_HAT_LIMIT, metropolis, mixed
 from .observations import _check_observed_n, _columns, check_observed, check_observed_se
 from .surrogate import Surrogate, chebyshev_eval, chebyshev_lstsq, fit_surrogate
 
-__all__ = ["Posterior", "AlphaModel", "JointModel", "log_likelihood", "grid_posterior",
-           "alpha_model", "alpha_posterior", "joint_model", "joint_posterior", "NAMES"]
+__all__ = [
+    "Posterior",
+    "AlphaModel",
+    "JointModel",
+    "log_likelihood",
+    "grid_posterior",
+    "alpha_model",
+    "alpha_posterior",
+    "joint_model",
+    "joint_posterior",
+    "NAMES",
+]
 
 NAMES = INPUTS  # the posterior's parameters: Table 1's inputs
+
+
 class Posterior(NamedTuple):
     """``names`` the parameters; ``median``, ``ci90`` (equal-tailed 90% interval ``[lo, hi]``),
     ``sd`` per name; ``prior_sd`` (uniform prior); ``grid``/``density`` (1-D) or ``samples`` (S, k)
@@ -69,18 +82,30 @@ class Posterior(NamedTuple):
         if "r_hat" not in diag or diag.get("mixed", True):
             return None
         worst = max(diag["r_hat"], key=lambda n: diag["r_hat"][n])
-        return (f"the sampler's chains did not mix (R-hat of {worst} = {diag['r_hat'][worst]:.2f} > "
-                f"{diag.get('r_hat_limit', R_HAT_LIMIT)}): they sit in different modes, so the intervals may "
-                "miss one; look at posterior.png")
+        return (
+            f"the sampler's chains did not mix (R-hat of {worst} = {diag['r_hat'][worst]:.2f} > "
+            f"{diag.get('r_hat_limit', R_HAT_LIMIT)}): they sit in different modes, so the intervals may "
+            "miss one; look at posterior.png"
+        )
 
     def record(self) -> dict:
         """The JSON keys of ``posterior.json``: ``<name>_median``, ``<name>_ci90``, ``<name>_sd``,
         ``<name>_sd_over_prior_sd`` (near 1: the observation does not identify the parameter)."""
-        rec = {"parameters": list(self.names), "observed": {"d": self.d, "g": self.observed},
-               "likelihood": self.likelihood, "diagnostics": self.diagnostics}
+        rec = {
+            "parameters": list(self.names),
+            "observed": {"d": self.d, "g": self.observed},
+            "likelihood": self.likelihood,
+            "diagnostics": self.diagnostics,
+        }
         for n in self.names:
-            rec.update({f"{n}_median": self.median[n], f"{n}_ci90": self.ci90[n], f"{n}_sd": self.sd[n],
-                        f"{n}_sd_over_prior_sd": self.sd[n] / self.prior_sd[n]})
+            rec.update(
+                {
+                    f"{n}_median": self.median[n],
+                    f"{n}_ci90": self.ci90[n],
+                    f"{n}_sd": self.sd[n],
+                    f"{n}_sd_over_prior_sd": self.sd[n] / self.prior_sd[n],
+                }
+            )
         if self.grid is not None:
             rec.update(grid=self.grid, density=self.density)
         return rec
@@ -127,7 +152,10 @@ def grid_posterior(log_density, grid):
 
 def _summary(names, samples, box):
     med = {n: float(np.median(samples[:, i])) for i, n in enumerate(names)}
-    ci = {n: [float(np.quantile(samples[:, i], 0.05)), float(np.quantile(samples[:, i], 0.95))] for i, n in enumerate(names)}
+    ci = {
+        n: [float(np.quantile(samples[:, i], 0.05)), float(np.quantile(samples[:, i], 0.95))]
+        for i, n in enumerate(names)
+    }
     sd = {n: float(np.std(samples[:, i], ddof=1)) for i, n in enumerate(names)}
     return med, ci, sd, {n: prior_sd(*box[n]) for n in names}
 
@@ -169,8 +197,9 @@ def _alpha_log_density(alpha, data):
     return jax.vmap(lambda m, sd: log_likelihood(m, sd, corr, ev, y, ov, n))(mu, s)
 
 
-def alpha_posterior(model: AlphaModel, observed, d, *, observed_se=None, observed_n: int = 1, bounds=None,
-                    points: int = 801) -> Posterior:
+def alpha_posterior(
+    model: AlphaModel, observed, d, *, observed_se=None, observed_n: int = 1, bounds=None, points: int = 801
+) -> Posterior:
     """The grid posterior of ``α`` (uniform prior on ``bounds``, default the simulated α range)
     given ``observed`` g at death fractions ``d`` (the module docstring for the likelihood)."""
     observed, d = np.atleast_1d(np.asarray(observed, float)), np.atleast_1d(np.asarray(d, float))
@@ -179,8 +208,12 @@ def alpha_posterior(model: AlphaModel, observed, d, *, observed_se=None, observe
     cols = _columns(model.means.d, d)
     corr = jnp.asarray(model.corr[np.ix_(cols, cols)])
     lo, hi = model.mean.alpha_range if bounds is None else map(float, bounds)
-    fits = (model.mean.coef, model.spread.coef, jnp.asarray([model.mean.alpha_range[0], model.mean.d_range[0]]),
-            jnp.asarray([model.mean.alpha_range[1], model.mean.d_range[1]]))
+    fits = (
+        model.mean.coef,
+        model.spread.coef,
+        jnp.asarray([model.mean.alpha_range[0], model.mean.d_range[0]]),
+        jnp.asarray([model.mean.alpha_range[1], model.mean.d_range[1]]),
+    )
     data = (fits, jnp.asarray(d), jnp.asarray(observed), jnp.asarray(obs_var), corr, float(n), model.emulator_var)
     _, s_grid = _alpha_terms(jnp.asarray(model.means.alpha), fits, data[1])
     sd_total = np.sqrt(np.asarray(s_grid).max(axis=0) ** 2 / n + model.emulator_var + obs_var)
@@ -188,11 +221,28 @@ def alpha_posterior(model: AlphaModel, observed, d, *, observed_se=None, observe
     grid = np.linspace(lo, hi, points)
     density, median, ci, sd = grid_posterior(lambda a: _alpha_log_density(a, data), grid)
     _, s_med = _alpha_terms(jnp.asarray([median]), fits, data[1])
-    likelihood = {"observed_n": n, "observed_se": np.sqrt(obs_var), "emulator_sd": np.sqrt(model.emulator_var),
-                  "seed_sd_at_median": np.asarray(s_med)[0], "corr_across_d": model.corr[np.ix_(cols, cols)],
-                  "prior": {"alpha": [lo, hi]}}
-    return Posterior(("alpha",), {"alpha": median}, {"alpha": ci}, {"alpha": sd}, {"alpha": prior_sd(lo, hi)}, grid,
-                     density, None, observed, d, likelihood, {"grid_points": points})
+    likelihood = {
+        "observed_n": n,
+        "observed_se": np.sqrt(obs_var),
+        "emulator_sd": np.sqrt(model.emulator_var),
+        "seed_sd_at_median": np.asarray(s_med)[0],
+        "corr_across_d": model.corr[np.ix_(cols, cols)],
+        "prior": {"alpha": [lo, hi]},
+    }
+    return Posterior(
+        ("alpha",),
+        {"alpha": median},
+        {"alpha": ci},
+        {"alpha": sd},
+        {"alpha": prior_sd(lo, hi)},
+        grid,
+        density,
+        None,
+        observed,
+        d,
+        likelihood,
+        {"grid_points": points},
+    )
 
 
 # --------------------------------------------------------------------------- (δ, α, β) jointly
@@ -262,8 +312,9 @@ def _fit_pair(kind, x, y, s, w, lo, hi, degrees):
     return chebyshev_lstsq(x, y, lo, hi, degrees, w), chebyshev_lstsq(x, s, lo, hi, tuple(min(k, 2) for k in degrees))
 
 
-def joint_model(samples, d, per_seed, *, kind: str = "gp", degrees=(2, 3, 1, None), holdout: float = 0.2,
-                seed: int = 0) -> JointModel:
+def joint_model(
+    samples, d, per_seed, *, kind: str = "gp", degrees=(2, 3, 1, None), holdout: float = 0.2, seed: int = 0
+) -> JointModel:
     """Fit the joint model to simulations ``per_seed`` (R, C, D) at design ``samples`` (C, 3) ×
     death fractions ``d`` (D,): GPs of the seed means and seed spreads (``kind="gp"``), or weighted
     least squares (weights ``1/se``) of tensor Chebyshev polynomials of ``degrees`` in ``(δ, α, β,
@@ -282,26 +333,63 @@ def joint_model(samples, d, per_seed, *, kind: str = "gp", degrees=(2, 3, 1, Non
     while np.prod(np.add(degrees, 1)) >= 0.5 * ok.sum() and max(degrees) > 1:
         degrees = tuple(max(k - 1, 1) if k == max(degrees) else k for k in degrees)
     test_c = np.zeros(len(samples), bool)
-    test_c[np.random.default_rng(seed).permutation(len(samples))[:max(1, int(round(holdout * len(samples))))]] = True
+    test_c[np.random.default_rng(seed).permutation(len(samples))[: max(1, int(round(holdout * len(samples))))]] = True
     test, train, w = np.repeat(test_c, len(d)) & ok, ~np.repeat(test_c, len(d)) & ok, 1.0 / np.maximum(se, 1e-6)
-    probe = JointModel(kind, *_fit_pair(kind, x[train], y[train], s[train], w[train], lo, hi, degrees), lo, hi, 0.0,
-                       None, samples, d, per_seed, {})
+    probe = JointModel(
+        kind,
+        *_fit_pair(kind, x[train], y[train], s[train], w[train], lo, hi, degrees),
+        lo,
+        hi,
+        0.0,
+        None,
+        samples,
+        d,
+        per_seed,
+        {},
+    )
     m_test, v_test, _ = probe.predict(jnp.asarray(x[test]))
     err = np.asarray(m_test) - y[test]
-    rmse = float(np.sqrt(np.mean(err ** 2)))
-    fit_error = {"kind": kind, "holdout_rmse": rmse, "holdout_max_abs": float(np.max(np.abs(err))),
-                 **({"holdout_z_rms": float(np.sqrt(np.mean(err ** 2 / (np.asarray(v_test) + se[test] ** 2))))}
-                    if kind == "gp" else {}),
-                 "n_test_points": int(test.sum()), "seed_se_median": float(np.median(se[ok]))}
+    rmse = float(np.sqrt(np.mean(err**2)))
+    fit_error = {
+        "kind": kind,
+        "holdout_rmse": rmse,
+        "holdout_max_abs": float(np.max(np.abs(err))),
+        **(
+            {"holdout_z_rms": float(np.sqrt(np.mean(err**2 / (np.asarray(v_test) + se[test] ** 2))))}
+            if kind == "gp"
+            else {}
+        ),
+        "n_test_points": int(test.sum()),
+        "seed_se_median": float(np.median(se[ok])),
+    }
     if kind == "chebyshev":
         fit_error["degrees"] = list(degrees)
-    return JointModel(kind, *_fit_pair(kind, x[ok], y[ok], s[ok], w[ok], lo, hi, degrees), lo, hi,
-                      rmse ** 2 if kind == "chebyshev" else 0.0, pooled_correlation(per_seed), samples, d, per_seed,
-                      fit_error)
+    return JointModel(
+        kind,
+        *_fit_pair(kind, x[ok], y[ok], s[ok], w[ok], lo, hi, degrees),
+        lo,
+        hi,
+        rmse**2 if kind == "chebyshev" else 0.0,
+        pooled_correlation(per_seed),
+        samples,
+        d,
+        per_seed,
+        fit_error,
+    )
 
 
-def joint_posterior(model: JointModel, observed, d, *, observed_se=None, observed_n: int = 1, key=None,
-                    chains: int = 4, warmup: int = 1500, samples: int = 3000) -> Posterior:
+def joint_posterior(
+    model: JointModel,
+    observed,
+    d,
+    *,
+    observed_se=None,
+    observed_n: int = 1,
+    key=None,
+    chains: int = 4,
+    warmup: int = 1500,
+    samples: int = 3000,
+) -> Posterior:
     """The posterior of ``(δ, α, β)`` (uniform on Table 1's box) given ``observed`` g at death
     fractions ``d``, sampled by :func:`jaxpd.inference.mcmc.metropolis`."""
     observed, d = np.atleast_1d(np.asarray(observed, float)), np.atleast_1d(np.asarray(d, float))
@@ -310,20 +398,41 @@ def joint_posterior(model: JointModel, observed, d, *, observed_se=None, observe
     cols = _columns(model.d, d)
     corr = jnp.asarray(model.corr[np.ix_(cols, cols)])
     mean, _, _ = masked_moments(model.per_seed, np.isfinite(model.per_seed))
-    _, v_design, s_design = (np.asarray(t) for t in model.predict(jnp.asarray(
-        _design_points(model.samples, d).reshape(len(model.samples), len(d), 4))))
+    _, v_design, s_design = (
+        np.asarray(t)
+        for t in model.predict(jnp.asarray(_design_points(model.samples, d).reshape(len(model.samples), len(d), 4)))
+    )
     sd_total = np.sqrt(s_design.max(axis=0) ** 2 / n + v_design.max(axis=0) + obs_var)
     check_observed(observed, d, mean[:, cols].T, sd_total)
     data = (model._fits(), jnp.asarray(d), jnp.asarray(observed), jnp.asarray(obs_var), corr, float(n))
     box = {k: PARAM_RANGES[k] for k in NAMES}
     key = jax.random.PRNGKey(0) if key is None else key
-    draws, acc, r_hat = metropolis(_LOG_DENSITY[model.kind], model.lo[:3], model.hi[:3], key=key, data=data,
-                                   chains=chains, warmup=warmup, samples=samples)
+    draws, acc, r_hat = metropolis(
+        _LOG_DENSITY[model.kind],
+        model.lo[:3],
+        model.hi[:3],
+        key=key,
+        data=data,
+        chains=chains,
+        warmup=warmup,
+        samples=samples,
+    )
     med, ci, sd, psd = _summary(NAMES, draws, box)
-    likelihood = {"observed_n": n, "observed_se": np.sqrt(obs_var), "emulator": model.fit_error,
-                  "corr_across_d": model.corr[np.ix_(cols, cols)],
-                  "prior": {k: list(v) for k, v in box.items()}}
-    diagnostics = {"sampler": "random-walk Metropolis (jax.lax.scan)", "chains": chains, "warmup": warmup,
-                   "samples_per_chain": samples, "acceptance": acc, "r_hat": dict(zip(NAMES, map(float, r_hat))),
-                   "mixed": mixed(r_hat), "r_hat_limit": R_HAT_LIMIT}
+    likelihood = {
+        "observed_n": n,
+        "observed_se": np.sqrt(obs_var),
+        "emulator": model.fit_error,
+        "corr_across_d": model.corr[np.ix_(cols, cols)],
+        "prior": {k: list(v) for k, v in box.items()},
+    }
+    diagnostics = {
+        "sampler": "random-walk Metropolis (jax.lax.scan)",
+        "chains": chains,
+        "warmup": warmup,
+        "samples_per_chain": samples,
+        "acceptance": acc,
+        "r_hat": dict(zip(NAMES, map(float, r_hat))),
+        "mixed": mixed(r_hat),
+        "r_hat_limit": R_HAT_LIMIT,
+    }
     return Posterior(NAMES, med, ci, sd, psd, None, None, draws, observed, d, likelihood, diagnostics)

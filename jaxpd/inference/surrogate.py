@@ -31,7 +31,16 @@ from ..solve.batch import flatten_design, noises_for_seeds
 from ..solve.driver import run_jobs
 from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
 
-__all__ = ["Surrogate", "seed_means", "simulate_design", "fit_surrogate", "chebyshev_basis", "chebyshev_eval", "chebyshev_lstsq", "SMOOTHINGS"]
+__all__ = [
+    "Surrogate",
+    "seed_means",
+    "simulate_design",
+    "fit_surrogate",
+    "chebyshev_basis",
+    "chebyshev_eval",
+    "chebyshev_lstsq",
+    "SMOOTHINGS",
+]
 
 
 def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes=None, executor=None) -> np.ndarray:
@@ -49,8 +58,17 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes
         from ..studies.runner import CHUNK, run_study
 
         jobs = len(d) * len(seeds) * len(samples)
-        study = run_study(samples, seeds, d, settings, None, chunk_size=jobs if executor is None else min(jobs, CHUNK),
-                          lanes=lanes, progress=False, executor=executor)
+        study = run_study(
+            samples,
+            seeds,
+            d,
+            settings,
+            None,
+            chunk_size=jobs if executor is None else min(jobs, CHUNK),
+            lanes=lanes,
+            progress=False,
+            executor=executor,
+        )
         return np.asarray(study.data["g"]).transpose(1, 2, 0)  # (D, R, C) -> (R, C, D)
     n = scene_cells(settings)
     noises = [noises_for_seeds(seeds, n, dd, settings.packing, settings.material.r0) for dd in d]  # each (R, N)
@@ -64,8 +82,9 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes
     return g, np.where(np.isfinite(g), dg, np.nan)
 
 
-def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None,
-               executor=None) -> SeedMeans:
+def seed_means(
+    alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None, executor=None
+) -> SeedMeans:
     """Simulate every ``(α, d)`` of the grid with every seed (:func:`simulate_design`, on
     ``executor`` when given) and average."""
     alpha = np.atleast_1d(np.asarray(alpha, float))
@@ -76,9 +95,6 @@ def seed_means(alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Setti
     if np.any(np.isfinite(g).sum(axis=0) == 0):
         raise ParameterError("some grid point has no converged simulation; change the grid or the settings")
     return means if dg is None else means._replace(dg_dalpha=finite_mean(dg)[0])
-
-
-
 
 
 # --------------------------------------------------------------------------- Chebyshev (JAX)
@@ -160,8 +176,10 @@ class Surrogate(NamedTuple):
 
     def __call__(self, alpha, d=None):
         if self.kind == "rbf":
-            aa, dd = np.broadcast_arrays(np.asarray(alpha, float),
-                                         np.full(np.shape(alpha), self.d_range[0]) if d is None else np.asarray(d, float))
+            aa, dd = np.broadcast_arrays(
+                np.asarray(alpha, float),
+                np.full(np.shape(alpha), self.d_range[0]) if d is None else np.asarray(d, float),
+            )
             lo = np.array([self.d_range[0], self.alpha_range[0]])
             span = np.maximum(np.array([self.d_range[1], self.alpha_range[1]]) - lo, 1e-12)
             q = (np.stack([dd.reshape(-1), aa.reshape(-1)], axis=1) - lo) / span
@@ -169,8 +187,12 @@ class Surrogate(NamedTuple):
         alpha = jnp.asarray(alpha)
         d = jnp.full_like(alpha, self.d_range[0]) if d is None else jnp.asarray(d)
         alpha, d = jnp.broadcast_arrays(alpha, d)
-        return chebyshev_eval(self.coef, (self.alpha_range[0], self.d_range[0]), (self.alpha_range[1], self.d_range[1]),
-                              jnp.stack([alpha, d], axis=-1))
+        return chebyshev_eval(
+            self.coef,
+            (self.alpha_range[0], self.d_range[0]),
+            (self.alpha_range[1], self.d_range[1]),
+            jnp.stack([alpha, d], axis=-1),
+        )
 
 
 def fit_surrogate(means, kind: str | None = None, **options) -> Surrogate:
@@ -189,8 +211,14 @@ def fit_surrogate(means, kind: str | None = None, **options) -> Surrogate:
 
 def _grid_lstsq(alpha, d, g, se, lo, hi, degrees):
     aa, dd = np.meshgrid(alpha, d, indexing="ij")
-    return chebyshev_lstsq(np.stack([aa.ravel(), dd.ravel()], axis=1), np.asarray(g).ravel(), lo, hi, degrees,
-                           weights=1.0 / np.maximum(np.asarray(se).ravel(), 1e-6))
+    return chebyshev_lstsq(
+        np.stack([aa.ravel(), dd.ravel()], axis=1),
+        np.asarray(g).ravel(),
+        lo,
+        hi,
+        degrees,
+        weights=1.0 / np.maximum(np.asarray(se).ravel(), 1e-6),
+    )
 
 
 def fit_chebyshev(means: SeedMeans, degree_alpha: int = 4, degree_d: int | None = None) -> Surrogate:
@@ -207,17 +235,29 @@ def fit_chebyshev(means: SeedMeans, degree_alpha: int = 4, degree_d: int | None 
     train = np.arange(A) % 2 == 0
     train[-1] = True
     held = ~train
-    sub = _grid_lstsq(means.alpha[train], means.d, means.g[train], means.se[train], lo, hi,
-                      (min(degree_alpha, int(train.sum()) - 2), degree_d))
+    sub = _grid_lstsq(
+        means.alpha[train],
+        means.d,
+        means.g[train],
+        means.se[train],
+        lo,
+        hi,
+        (min(degree_alpha, int(train.sum()) - 2), degree_d),
+    )
     if held.any():
         aa, ddd = np.meshgrid(means.alpha[held], means.d, indexing="ij")
         err = np.asarray(chebyshev_eval(sub, lo, hi, np.stack([aa, ddd], axis=-1))) - means.g[held]
         rmse, worst = float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err)))
     else:
         rmse = worst = float("nan")
-    fit_error = {"holdout_rmse": rmse, "holdout_max_abs": worst, "degree_alpha": degree_alpha, "degree_d": degree_d,
-                 "what": "weighted least-squares Chebyshev fit of seed means g(alpha, d); every other alpha column "
-                         "held out of a second fit"}
+    fit_error = {
+        "holdout_rmse": rmse,
+        "holdout_max_abs": worst,
+        "degree_alpha": degree_alpha,
+        "degree_d": degree_d,
+        "what": "weighted least-squares Chebyshev fit of seed means g(alpha, d); every other alpha column "
+        "held out of a second fit",
+    }
     return Surrogate("chebyshev", coef, a_rng, d_rng, rmse, worst, fit_error)
 
 
@@ -237,15 +277,16 @@ def _loo_rmse(points, values, kernel, smoothing) -> float:
     for i in range(len(points)):
         keep = np.arange(len(points)) != i
         try:
-            pred = _rbf(points[keep], values[keep], kernel, smoothing)(points[i:i + 1])[0]
+            pred = _rbf(points[keep], values[keep], kernel, smoothing)(points[i : i + 1])[0]
         except (np.linalg.LinAlgError, ValueError):
             return np.inf
         errs.append(pred - values[i])
     return float(np.sqrt(np.mean(np.square(errs))))
 
 
-def fit_rbf(means: SeedMeans, *, kernel: str = "thin_plate_spline", holdout: float = 0.2, seed: int = 0,
-            smoothings=SMOOTHINGS) -> Surrogate:
+def fit_rbf(
+    means: SeedMeans, *, kernel: str = "thin_plate_spline", holdout: float = 0.2, seed: int = 0, smoothings=SMOOTHINGS
+) -> Surrogate:
     """Fit ``g(d, α)`` to the seed means (grid points with at least one converged seed), inputs
     scaled to the unit square. A random ``holdout`` fraction of the points (at least one;
     ``seed`` fixes which) is held out; the smoothing is the one of ``smoothings`` with the least
@@ -278,18 +319,29 @@ def fit_rbf(means: SeedMeans, *, kernel: str = "thin_plate_spline", holdout: flo
     err = pred - m[test]
     smoothing, loo = choose(pts, m)
     fit_error = {
-        "holdout_rmse": float(np.sqrt(np.mean(err ** 2))),
+        "holdout_rmse": float(np.sqrt(np.mean(err**2))),
         "holdout_max_abs": float(np.max(np.abs(err))),
         "holdout_standard_error": float(np.nanmean(se[test])) if np.any(np.isfinite(se[test])) else None,
-        "holdout_points": [{"d": float(x), "alpha": float(y), "mean": float(v), "predicted": float(p)}
-                           for x, y, v, p in zip(d[test], a[test], m[test], pred)],
+        "holdout_points": [
+            {"d": float(x), "alpha": float(y), "mean": float(v), "predicted": float(p)}
+            for x, y, v, p in zip(d[test], a[test], m[test], pred)
+        ],
         "holdout_smoothing": s_train,
         "n_train": int(train.sum()),
         "n_test": int(test.sum()),
         "loo_rmse_all_points": loo,
-        "kind": "scipy.interpolate.RBFInterpolator", "kernel": kernel, "smoothing": smoothing, "degree": 1,
+        "kind": "scipy.interpolate.RBFInterpolator",
+        "kernel": kernel,
+        "smoothing": smoothing,
+        "degree": 1,
         "what": "RBF fit of seed means g(d, alpha), inputs scaled to [0, 1]^2; held-out points were never fitted",
     }
-    return Surrogate("rbf", _rbf(pts, m, kernel, smoothing), (float(a.min()), float(a.max())),
-                     (float(d.min()), float(d.max())), fit_error["holdout_rmse"], fit_error["holdout_max_abs"],
-                     fit_error)
+    return Surrogate(
+        "rbf",
+        _rbf(pts, m, kernel, smoothing),
+        (float(a.min()), float(a.max())),
+        (float(d.min()), float(d.max())),
+        fit_error["holdout_rmse"],
+        fit_error["holdout_max_abs"],
+        fit_error,
+    )

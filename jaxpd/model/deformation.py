@@ -12,8 +12,19 @@ import numpy as np
 from ..checks import ParameterError
 from .status import Status
 
-__all__ = ["DEGENERATE_RATIO", "Deformation", "spread_ratio", "determinant", "deformation_gradient", "deformation_gradient_pairs", "population_growth", "principal_stretches",
-           "anisotropy", "a1", "a2"]
+__all__ = [
+    "DEGENERATE_RATIO",
+    "Deformation",
+    "spread_ratio",
+    "determinant",
+    "deformation_gradient",
+    "deformation_gradient_pairs",
+    "population_growth",
+    "principal_stretches",
+    "anisotropy",
+    "a1",
+    "a2",
+]
 
 
 DEGENERATE_RATIO = 1e-2
@@ -109,9 +120,15 @@ def population_growth(X0, X1, mask) -> Deformation:
     status = jnp.where(
         p < (3 if dim == 2 else dim + 1),
         Status.TOO_FEW_SURVIVORS,
-        jnp.where(singular, Status.SINGULAR_REFERENCE,
-                  jnp.where(spread_ratio(A) < DEGENERATE_RATIO, Status.DEGENERATE_REFERENCE,
-                            jnp.where(J > 0, Status.CONVERGED, Status.NONPOSITIVE_JACOBIAN))),
+        jnp.where(
+            singular,
+            Status.SINGULAR_REFERENCE,
+            jnp.where(
+                spread_ratio(A) < DEGENERATE_RATIO,
+                Status.DEGENERATE_REFERENCE,
+                jnp.where(J > 0, Status.CONVERGED, Status.NONPOSITIVE_JACOBIAN),
+            ),
+        ),
     ).astype(jnp.int32)
     ok = status == Status.CONVERGED
     nan = jnp.asarray(jnp.nan, X0.dtype)

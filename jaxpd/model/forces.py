@@ -154,8 +154,7 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     coef = (w_own * t_own + w_dual * t_dual) * inv_r
     L = jnp.stack([jnp.sum(coef * d, axis=-1) for d in ds], axis=-1)
     return ForceInfo(
-        L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own > 0, axis=-1).astype(jnp.int32),
-        t_own=t_own, t_dual=t_dual, r=r,
+        L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own > 0, axis=-1).astype(jnp.int32), t_own=t_own, t_dual=t_dual, r=r
     )
 
 
@@ -163,8 +162,12 @@ def _intact_bonds(info: ForceInfo, b: Bonds, material: Material):
     """What both stiffness bounds need: the distance (1 where it is 0), the owned and dual
     partner volumes of the intact bonds (A.5–A.7) and ``1/m`` (0 without bonds)."""
     intact = influence(info.r - b.xi, b.xi, material.s_max) & b.valid
-    return (jnp.where(info.r > 0, info.r, 1.0), jnp.where(intact, b.own, 0.0), jnp.where(intact, b.dual, 0.0),
-            _safe_inverse(info.m))
+    return (
+        jnp.where(info.r > 0, info.r, 1.0),
+        jnp.where(intact, b.own, 0.0),
+        jnp.where(intact, b.dual, 0.0),
+        _safe_inverse(info.m),
+    )
 
 
 def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
@@ -186,8 +189,9 @@ def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     c = n * (n + 2) * mu * inv_m
     s_own = jnp.sum(w_own * b.xi * l1, axis=-1)  # Σ_c ξ_c ΔV_c |û_c|₁ over the owner's bonds
     coupled = jnp.abs(n * kappa - (n + 2) * mu) * n * inv_m * inv_m * s_own
-    elastic = 2.0 * (w_own * (c[:, None] * l1 + coupled[:, None] * b.xi)
-                     + w_dual * (c[b.idx] * l1 + coupled[b.idx] * b.xi))
+    elastic = 2.0 * (
+        w_own * (c[:, None] * l1 + coupled[:, None] * b.xi) + w_dual * (c[b.idx] * l1 + coupled[b.idx] * b.xi)
+    )
     turning = 2.0 * (w_own * jnp.abs(info.t_own) + w_dual * jnp.abs(info.t_dual)) / r_safe
     if len(us) == 2:
         u1, u2 = us
@@ -196,8 +200,9 @@ def stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
         row2 = jnp.sum(jnp.abs(u2) * elastic + turning * (1.0 - u2 * u2 + cross), axis=-1)
         return jnp.maximum(row1, row2)
     # D = 3: row i of |I − û ûᵀ| sums to 1 − û_i² + |û_i| Σ_{l≠i} |û_l|
-    rows = [jnp.sum(jnp.abs(u) * elastic + turning * (1.0 - u * u + jnp.abs(u) * (l1 - jnp.abs(u))), axis=-1)
-            for u in us]
+    rows = [
+        jnp.sum(jnp.abs(u) * elastic + turning * (1.0 - u * u + jnp.abs(u) * (l1 - jnp.abs(u))), axis=-1) for u in us
+    ]
     return jnp.maximum(jnp.maximum(rows[0], rows[1]), rows[2])
 
 

@@ -120,8 +120,9 @@ def uses_cell_list(n_cells: int, capacity: int, run_capacity: int | None = None,
     return n_cells >= CELL_LIST_MIN_CELLS and capacity < n_cells - 1 and runs_per_cell(dim) * w < n_cells
 
 
-def measure_horizon(y, size, alive, delta, r0, capacity: int, *, method: str = "auto",
-                    run_capacity: int | None = None) -> Neighbours:
+def measure_horizon(
+    y, size, alive, delta, r0, capacity: int, *, method: str = "auto", run_capacity: int | None = None
+) -> Neighbours:
     """Measure ``H_j = {k : ‖y_j − y_k‖ < δ*_j}`` (Eq. 2) and its dual (Eq. 3) among alive cells
     in the configuration ``y`` with sizes ``size``, into padded lists of ``capacity`` slots.
 

@@ -35,7 +35,20 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 
-__all__ = ["PACKINGS", "PACKING_DIMS", "OWN_PACKINGS", "PACKING_STREAM", "n_cells_for_rings", "hex_lattice", "disc_radius", "packing_stream", "relaxed_packing", "disordered_packing", "hull_density", "packing_stats"]
+__all__ = [
+    "PACKINGS",
+    "PACKING_DIMS",
+    "OWN_PACKINGS",
+    "PACKING_STREAM",
+    "n_cells_for_rings",
+    "hex_lattice",
+    "disc_radius",
+    "packing_stream",
+    "relaxed_packing",
+    "disordered_packing",
+    "hull_density",
+    "packing_stats",
+]
 
 PACKINGS = ("hex", "disordered", "fcc", "disordered3d")
 """Every packing ``Settings.packing`` may name; the last two are 3-D (:mod:`jaxpd.model.packing3d`)."""
@@ -164,7 +177,6 @@ def hull_density(positions, r0: float = 5.0) -> float:
     rings (1 for the lattice itself; boundary cells count alike in both)."""
     from scipy.spatial import ConvexHull
 
-
     y = np.asarray(positions, float)
     rings = int(round((-3 + np.sqrt(9 + 12 * (len(y) - 1))) / 6))
     lattice = hex_lattice(max(rings, 1), r0)
@@ -182,14 +194,21 @@ def packing_stats(positions, r0: float = 5.0, reach: float | None = None) -> dic
     np.fill_diagonal(d, np.inf)
     contacts = np.sum(d < 2.05 * r0, axis=1)
     flat = y.shape[-1] == 2  # the density of a 3-D packing: jaxpd.model.packing3d.ball_density
-    out = {"n_cells": int(len(y)), "density_vs_lattice": hull_density(y, r0) if len(y) >= 7 and flat else float("nan"),
-           "min_distance_over_2r0": float(np.min(d) / (2 * r0)),
-           "max_overlap": float(max(0.0, 1.0 - np.min(d) / (2 * r0))),
-           "contacts_mean": float(np.mean(contacts)), "contacts_min": int(np.min(contacts)),
-           "contacts_max": int(np.max(contacts)),
-           "contacts_histogram": {int(k): int(v) for k, v in zip(*np.unique(contacts, return_counts=True))}}
+    out = {
+        "n_cells": int(len(y)),
+        "density_vs_lattice": hull_density(y, r0) if len(y) >= 7 and flat else float("nan"),
+        "min_distance_over_2r0": float(np.min(d) / (2 * r0)),
+        "max_overlap": float(max(0.0, 1.0 - np.min(d) / (2 * r0))),
+        "contacts_mean": float(np.mean(contacts)),
+        "contacts_min": int(np.min(contacts)),
+        "contacts_max": int(np.max(contacts)),
+        "contacts_histogram": {int(k): int(v) for k, v in zip(*np.unique(contacts, return_counts=True))},
+    }
     if reach is not None:
         partners = np.sum(d < reach, axis=1)
-        out.update(partners_mean=float(np.mean(partners)), partners_min=int(np.min(partners)),
-                   partners_max=int(np.max(partners)))
+        out.update(
+            partners_mean=float(np.mean(partners)),
+            partners_min=int(np.min(partners)),
+            partners_max=int(np.max(partners)),
+        )
     return out

@@ -129,8 +129,9 @@ def material_state(inputs: MaterialParams | None, material: "Material") -> "Mate
     if inputs is None:
         return material
     E, nu, s_max = inputs
-    return MaterialState(kappa=E / (3.0 * (1.0 - 2.0 * nu)), mu=E / (2.0 * (1.0 + nu)), s_max=s_max,
-                         r0=material.r0, n=material.n)
+    return MaterialState(
+        kappa=E / (3.0 * (1.0 - 2.0 * nu)), mu=E / (2.0 * (1.0 + nu)), s_max=s_max, r0=material.r0, n=material.n
+    )
 
 
 def validate_material(inputs: MaterialParams) -> MaterialParams:
@@ -327,5 +328,6 @@ def check_memory(n_cells: int, capacity: int, parallel: int = 1, *, what: str = 
         raise ParameterError(
             f"{what} needs about {need / 2**30:.3g} GiB ({n_cells} cells × {capacity} neighbour slots × "
             f"{max(int(parallel), 1)} simulations at a time) but {have / 2**30:.3g} GiB are available; "
-            "use fewer cells (--rings), a sparser scene or fewer parallel simulations")
+            "use fewer cells (--rings), a sparser scene or fewer parallel simulations"
+        )
     return need

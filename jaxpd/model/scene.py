@@ -14,8 +14,18 @@ from ..checks import ParameterError, check_fraction, check_real, is_integer, sho
 from .packing import OWN_PACKINGS, PACKING_DIMS, PACKINGS, disordered_packing, hex_lattice, n_cells_for_rings
 from .packing3d import disordered_ball, fcc_ball, n_cells_for_shells
 
-__all__ = ["Noise", "draw_noise", "death_rank", "dying_for", "load_scene", "save_scene", "scene_cells", "scene_dim",
-           "shared_positions", "DIMENSIONS"]
+__all__ = [
+    "Noise",
+    "draw_noise",
+    "death_rank",
+    "dying_for",
+    "load_scene",
+    "save_scene",
+    "scene_cells",
+    "scene_dim",
+    "shared_positions",
+    "DIMENSIONS",
+]
 
 DIMENSIONS = (2, 3)
 """The dimensions a scene may have: positions (N, 2) or (N, 3)."""
@@ -115,8 +125,10 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
     (:func:`jaxpd.solve.driver.prepare_scene` moves it into ``positions`` first)."""
     pos = check_real("positions", positions)
     if pos.ndim not in (2, 3) or pos.shape[-1] not in DIMENSIONS or pos.shape[-2] < 1:
-        raise ParameterError(f"positions must be an array of shape (N, 2) or (N, 3) with N >= 1 (or (J, N, 2) or "
-                             f"(J, N, 3), one packing per job), got {pos.shape}")
+        raise ParameterError(
+            f"positions must be an array of shape (N, 2) or (N, 3) with N >= 1 (or (J, N, 2) or "
+            f"(J, N, 3), one packing per job), got {pos.shape}"
+        )
     if not np.all(np.isfinite(pos)):
         raise ParameterError("positions must be finite numbers")
     n = pos.shape[-2]
@@ -158,8 +170,10 @@ def load_scene(path) -> tuple[np.ndarray, Noise]:
             positions, omega, dying = f["positions"], f["omega"], f["dying"]
         except ValueError as exc:
             if "allow_pickle" in str(exc):
-                raise ParameterError(f"scene file {path} holds pickled Python objects, which are never loaded; "
-                                     "save plain number arrays (jaxpd.save_scene)") from None
+                raise ParameterError(
+                    f"scene file {path} holds pickled Python objects, which are never loaded; "
+                    "save plain number arrays (jaxpd.save_scene)"
+                ) from None
             raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
         except Exception as exc:
             raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
@@ -167,8 +181,10 @@ def load_scene(path) -> tuple[np.ndarray, Noise]:
         n = len(positions) if np.ndim(positions) == 2 else None
         for name, a in (("omega", omega), ("dying", dying)):
             if np.ndim(a) != 1 or (n is not None and len(a) != n):
-                raise ParameterError(f"{name} must have shape ({n if n is not None else 'N'},), one value per cell "
-                                     f"of positions, got shape {np.shape(a)}")
+                raise ParameterError(
+                    f"{name} must have shape ({n if n is not None else 'N'},), one value per cell "
+                    f"of positions, got shape {np.shape(a)}"
+                )
         return check_scene(positions, Noise(omega=omega, dying=dying))
     except ParameterError as exc:
         raise ParameterError(f"scene file {path}: {exc}") from None

@@ -72,8 +72,7 @@ _MESSAGES = {
         "fewer than D + 1 cells survived (3 in 2-D, 4 in 3-D), so F (Eq. 11) and g are undefined"
     ),
     Status.SINGULAR_REFERENCE: (
-        "the survivors' reference positions are collinear (coplanar in 3-D): Λ0 Λ0ᵀ (Eq. 11) is singular, "
-        "g undefined"
+        "the survivors' reference positions are collinear (coplanar in 3-D): Λ0 Λ0ᵀ (Eq. 11) is singular, g undefined"
     ),
     Status.NONPOSITIVE_JACOBIAN: (
         "the survivors were scrambled so that J = det F <= 0 (Eq. 12): g = J^(1/D) - 1 is undefined"

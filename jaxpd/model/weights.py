@@ -2,7 +2,8 @@
 ``Settings``; configured by :mod:`jaxpd.experimental.relaxation`).
 
 Per seed the paper's model gives a ``g`` that is piecewise constant in ``α`` (docs/model.md,
-"Path dependence and multistability"): a dying cell is removed at one load step, and where that step falls jumps with ``α``. Two
+"Path dependence and multistability"): a dying cell is removed at one load step, and where that step falls
+jumps with ``α``. Two
 weights, both frozen with the bonds of each relaxation (so forces stay those of a fixed
 elastic network within a relaxation), make every discrete event continuous:
 
@@ -13,7 +14,7 @@ elastic network within a relaxation), make every discrete event continuous:
 - **horizon edge** (``Settings.horizon_edge = ε``): a bond of owner ``j`` at measured distance
   ``r`` is weighted by ``S((δ*_j − r) / (ε δ*_j))``: new bonds appear gradually.
 
-With ``w = ε = 0`` (the defaults) the model is the paper's and no weight is computed: 
+With ``w = ε = 0`` (the defaults) the model is the paper's and no weight is computed:
 :func:`relaxation_weights` returns 1 for both slots, so the paper's relaxations never run this
 module's arithmetic.
 """

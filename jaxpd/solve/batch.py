@@ -1,7 +1,8 @@
 """A whole study design in one jitted call: every parameter sample × every seed (Algorithm 1).
 
 ``simulate_batch(samples [C, P], noises [R, N])`` runs the ``R × C`` simulations as one list
-of jobs (:func:`jaxpd.solve.driver.run_jobs`, in the layout that suits the backend) and returns results with leading axes ``[R, C]``:
+of jobs (:func:`jaxpd.solve.driver.run_jobs`, in the layout that suits the backend) and returns results with
+leading axes ``[R, C]``:
 the same noise ω(r) for every sample of seed ``r``.
 """
 
@@ -19,8 +20,17 @@ from ..model.params import MaterialParams, Params, Settings, validate_material, 
 from ..model.scene import Noise, draw_noise, dying_for
 from .driver import BatchResult, run_jobs
 
-__all__ = ["BatchResult", "INPUT_NAMES", "TABLE1_NAMES", "Jobs", "design_jobs", "flatten_design", "noises_for_seeds",
-           "params_from_samples", "simulate_batch"]
+__all__ = [
+    "BatchResult",
+    "INPUT_NAMES",
+    "TABLE1_NAMES",
+    "Jobs",
+    "design_jobs",
+    "flatten_design",
+    "noises_for_seeds",
+    "params_from_samples",
+    "simulate_batch",
+]
 
 INPUT_NAMES = ("delta", "alpha", "beta", "d", "E", "nu", "s_max", "dummy")
 """The names a design's columns (and fixed values) may have: every model input that may vary per
@@ -42,8 +52,11 @@ class Jobs(NamedTuple):
     def select(self, index) -> "Jobs":
         """The jobs ``index`` (a slice, an index array): every array indexed."""
         pick = lambda v: None if v is None else np.asarray(v)[index]  # noqa: E731
-        return Jobs(Params(*(pick(v) for v in self.params)), self.noise.select(index),
-                    MaterialParams(*(pick(v) for v in self.material)))
+        return Jobs(
+            Params(*(pick(v) for v in self.params)),
+            self.noise.select(index),
+            MaterialParams(*(pick(v) for v in self.material)),
+        )
 
 
 def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
@@ -54,8 +67,12 @@ def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: fl
     death fraction (``flatten_design(..., d=...)``, nested across ``d``)."""
     noises = [draw_noise(int(s), n_cells, d, packing, r0) for s in seeds]
     positions = None if noises[0].positions is None else np.stack([z.positions for z in noises])
-    return Noise(np.stack([z.omega for z in noises]), np.stack([z.dying for z in noises]), positions,
-                 np.stack([z.rank for z in noises]))
+    return Noise(
+        np.stack([z.omega for z in noises]),
+        np.stack([z.dying for z in noises]),
+        positions,
+        np.stack([z.rank for z in noises]),
+    )
 
 
 def params_from_samples(samples) -> Params:
@@ -100,8 +117,10 @@ def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
         raise ParameterError(f"samples must have shape (C, P), one column per input; got {samples.shape}")
     if names is None:
         if samples.shape[1] not in (3, 4):
-            raise ParameterError(f"samples must have shape (C, 3) or (C, 4) with columns delta, alpha, beta[, dummy] "
-                                 f"(or give names); got {samples.shape}")
+            raise ParameterError(
+                f"samples must have shape (C, 3) or (C, 4) with columns delta, alpha, beta[, dummy] "
+                f"(or give names); got {samples.shape}"
+            )
         names = TABLE1_NAMES[: samples.shape[1]]
     values = design_values(samples, tuple(names), dict(fixed or {}))
     omega = np.asarray(noises.omega)
@@ -125,8 +144,10 @@ def design_values(samples, names: tuple, fixed: dict) -> dict:
     settings_names = {f.name for f in dataclasses.fields(Settings)} | {"r0", "n"}
     for name in list(names) + list(fixed):
         if name in settings_names:
-            raise ParameterError(f"{name!r} shapes the computation and stays fixed per study: set it in Settings, "
-                                 f"not as a design input (inputs: {', '.join(INPUT_NAMES)})")
+            raise ParameterError(
+                f"{name!r} shapes the computation and stays fixed per study: set it in Settings, "
+                f"not as a design input (inputs: {', '.join(INPUT_NAMES)})"
+            )
         if name not in INPUT_NAMES:
             raise ParameterError(f"unknown input {name!r}; the inputs are {', '.join(INPUT_NAMES)}")
     twice = sorted({n for n in names if list(names).count(n) > 1 and n != "dummy"} | (set(names) & set(fixed)))
@@ -153,18 +174,33 @@ def job_dying(noise: Noise, d) -> np.ndarray:
     """The dying set of every job of ``noise`` (fields (J, N)) at its death fraction ``d`` (J,),
     from the noise's death order: refused for a noise without one (built by hand)."""
     if noise.rank is None:
-        raise ParameterError("d can vary only with noises that carry their death order (Noise.rank, as "
-                             "draw_noise and noises_for_seeds give them); a noise built by hand has one dying set")
+        raise ParameterError(
+            "d can vary only with noises that carry their death order (Noise.rank, as "
+            "draw_noise and noises_for_seeds give them); a noise built by hand has one dying set"
+        )
     rank = np.asarray(noise.rank)
     if rank.shape != np.shape(noise.omega) or rank.dtype.kind not in "iu":
-        raise ParameterError(f"Noise.rank must be integers of shape {np.shape(noise.omega)} (one place in the death "
-                             f"order per cell), got {rank.dtype} of shape {rank.shape}")
+        raise ParameterError(
+            f"Noise.rank must be integers of shape {np.shape(noise.omega)} (one place in the death "
+            f"order per cell), got {rank.dtype} of shape {rank.shape}"
+        )
     return dying_for(rank, d)
 
 
-def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), positions=None, *,
-                   names=None, fixed=None, d=None, lanes: int | None = None, devices=None,
-                   layout: str | None = None, workers: int | None = None) -> BatchResult:
+def simulate_batch(
+    samples,
+    noises: Noise,
+    settings: Settings = Settings(),
+    positions=None,
+    *,
+    names=None,
+    fixed=None,
+    d=None,
+    lanes: int | None = None,
+    devices=None,
+    layout: str | None = None,
+    workers: int | None = None,
+) -> BatchResult:
     """Run every sample (rows of ``samples``) with every seed's noise (``noises`` fields of
     shape (R, N)) in one call; results have leading axes ``[R, C]``. ``names`` and ``fixed``:
     which input each column is and the values of inputs that do not vary, as for
@@ -178,7 +214,16 @@ def simulate_batch(samples, noises: Noise, settings: Settings = Settings(), posi
         fixed = {**(fixed or {}), "d": d}
     jobs = design_jobs(samples, noises, names, fixed)
     n_seeds, n_samples = np.shape(noises.omega)[0], np.shape(samples)[0]
-    batch = run_jobs(jobs.params, jobs.noise, settings, positions, material=jobs.material, lanes=lanes,
-                     devices=devices, layout=layout, workers=workers)
+    batch = run_jobs(
+        jobs.params,
+        jobs.noise,
+        settings,
+        positions,
+        material=jobs.material,
+        lanes=lanes,
+        devices=devices,
+        layout=layout,
+        workers=workers,
+    )
     shaped = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (n_seeds, n_samples) + a.shape[1:]), batch.result)
     return batch._replace(result=shaped)

@@ -25,12 +25,23 @@ from ..model.status import Status
 from ..model.weights import relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
-from .state import (DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames,
-                    zero_tangent)
+from .state import DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 
-__all__ = ["initial_growth", "job_consts", "job_material", "begin_relaxation", "lane_init", "size_increment", "record_frame",
-           "lane_transition", "take_transition", "relax", "advance", "results"]
+__all__ = [
+    "initial_growth",
+    "job_consts",
+    "job_material",
+    "begin_relaxation",
+    "lane_init",
+    "size_increment",
+    "record_frame",
+    "lane_transition",
+    "take_transition",
+    "relax",
+    "advance",
+    "results",
+]
 
 
 def initial_growth(omega, beta):
@@ -45,8 +56,14 @@ def job_consts(params: Params, omega, dying, dtype, material: MaterialParams | N
     delta, alpha, beta = (jnp.asarray(v, dtype) for v in params)
     omega = jnp.asarray(omega, dtype)
     g0, dg0 = jax.jvp(lambda b: initial_growth(omega, b[:, None]), (beta,), (jnp.ones_like(beta),))
-    return JobConst(g0=g0, dg0_dbeta=dg0, dying=jnp.asarray(dying, bool), delta=delta, alpha=alpha,
-                    material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)))
+    return JobConst(
+        g0=g0,
+        dg0_dbeta=dg0,
+        dying=jnp.asarray(dying, bool),
+        delta=delta,
+        alpha=alpha,
+        material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),
+    )
 
 
 def job_material(const: JobConst, settings: Settings) -> MaterialState | Material:
@@ -56,8 +73,9 @@ def job_material(const: JobConst, settings: Settings) -> MaterialState | Materia
     return material_state(const.material, settings.material)
 
 
-def begin_relaxation(y, size, size_measured, alive, nbrs: Neighbours, const: JobConst,
-                     settings: Settings) -> tuple[Bonds, ADRState]:
+def begin_relaxation(
+    y, size, size_measured, alive, nbrs: Neighbours, const: JobConst, settings: Settings
+) -> tuple[Bonds, ADRState]:
     """Freeze the bonds of the next relaxation (with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
     ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
@@ -79,15 +97,29 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
     i0 = jnp.zeros((), jnp.int32)
     b, adr = begin_relaxation(y0, size, size, alive, nbrs, const, settings)
     return Lane(
-        const=const, job=jnp.asarray(job, jnp.int32),
-        y=y0, size=size, alive=alive, bonds=b, adr=adr, y_ref=y0,
-        phase=jnp.where(nbrs.overflow, DONE, GROW).astype(jnp.int32), grow_k=i0, load_steps=i0,
-        relaxations=i0 + 1, iterations=i0, lane_iterations=i0, residual=jnp.asarray(jnp.inf, dtype),
+        const=const,
+        job=jnp.asarray(job, jnp.int32),
+        y=y0,
+        size=size,
+        alive=alive,
+        bonds=b,
+        adr=adr,
+        y_ref=y0,
+        phase=jnp.where(nbrs.overflow, DONE, GROW).astype(jnp.int32),
+        grow_k=i0,
+        load_steps=i0,
+        relaxations=i0 + 1,
+        iterations=i0,
+        lane_iterations=i0,
+        residual=jnp.asarray(jnp.inf, dtype),
         status=first_failure(jnp.int32(Status.CONVERGED), Status.NEIGHBOUR_OVERFLOW, nbrs.overflow),
         max_count=nbrs.max_count.astype(jnp.int32),
-        frames=no_frames(n, settings.frames, dtype, y0.shape[-1]), n_frames=i0, size_meas=size,
+        frames=no_frames(n, settings.frames, dtype, y0.shape[-1]),
+        n_frames=i0,
+        size_meas=size,
         tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, y0.shape[-1]),
-        floppy_modes=jnp.asarray(-1, jnp.int32), pending=jnp.asarray(False),
+        floppy_modes=jnp.asarray(-1, jnp.int32),
+        pending=jnp.asarray(False),
     )
 
 
@@ -156,14 +188,34 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     tangent = s.tangent
     if settings.derivatives:
         eye = jnp.eye(N_DIRECTIONS, dtype=size.dtype)
-        sdot = jnp.stack([jax.jvp(increment, (s.size, const.alpha, jnp.zeros((), size.dtype)),
-                                  (s.tangent.size[p], eye[p, 1], eye[p, 2]))[1] for p in range(N_DIRECTIONS)])
-        tangent = Tangent(size=sdot, size_meas=s.tangent.size, y_meas=ydot, y=ydot,
-                          y_ref=jnp.where(growing & ~more_growth, ydot, s.tangent.y_ref))
+        sdot = jnp.stack(
+            [
+                jax.jvp(
+                    increment,
+                    (s.size, const.alpha, jnp.zeros((), size.dtype)),
+                    (s.tangent.size[p], eye[p, 1], eye[p, 2]),
+                )[1]
+                for p in range(N_DIRECTIONS)
+            ]
+        )
+        tangent = Tangent(
+            size=sdot,
+            size_meas=s.tangent.size,
+            y_meas=ydot,
+            y=ydot,
+            y_ref=jnp.where(growing & ~more_growth, ydot, s.tangent.y_ref),
+        )
     overflow = nbrs.overflow & ~done
     lane = s._replace(
-        size=size, alive=alive, bonds=b, adr=adr, y_ref=y_ref, size_meas=s.size, tangent=tangent,
-        floppy_modes=floppy, phase=phase.astype(jnp.int32),
+        size=size,
+        alive=alive,
+        bonds=b,
+        adr=adr,
+        y_ref=y_ref,
+        size_meas=s.size,
+        tangent=tangent,
+        floppy_modes=floppy,
+        phase=phase.astype(jnp.int32),
         grow_k=s.grow_k + more_growth,
         load_steps=s.load_steps + start_death,
         relaxations=s.relaxations + ~done,
@@ -198,7 +250,11 @@ def relax(s: Lane, settings: Settings) -> Lane:
     steps = adr.it - s.adr.it
     end = relaxation_outcome(res, adr.it, settings)
     return s._replace(
-        y=y, adr=adr, iterations=s.iterations + steps, lane_iterations=s.lane_iterations + steps, residual=res,
+        y=y,
+        adr=adr,
+        iterations=s.iterations + steps,
+        lane_iterations=s.lane_iterations + steps,
+        residual=res,
         phase=jnp.where(end.converged, s.phase, DONE).astype(jnp.int32),
         status=first_failure(s.status, end.status, end.failed),
         pending=end.converged,
@@ -214,8 +270,10 @@ def take_transition(s: Lane, settings: Settings, capacity: int, resumable: bool)
     if resumable:
         stopped = s._replace(status=jnp.asarray(Status.NEIGHBOUR_OVERFLOW, jnp.int32), max_count=new.max_count)
         return jax.tree_util.tree_map(lambda a, b: jnp.where(overflow, a, b), stopped, new)
-    return new._replace(phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32),
-                        status=first_failure(new.status, Status.NEIGHBOUR_OVERFLOW, overflow))
+    return new._replace(
+        phase=jnp.where(overflow, DONE, new.phase).astype(jnp.int32),
+        status=first_failure(new.status, Status.NEIGHBOUR_OVERFLOW, overflow),
+    )
 
 
 def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane:
@@ -223,8 +281,9 @@ def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane
     lane is ``DONE`` or stopped for more slots."""
 
     def body(s):
-        return jax.lax.cond(s.pending, lambda s: take_transition(s, settings, capacity, resumable),
-                            lambda s: relax(s, settings), s)
+        return jax.lax.cond(
+            s.pending, lambda s: take_transition(s, settings, capacity, resumable), lambda s: relax(s, settings), s
+        )
 
     return jax.lax.while_loop(lambda s: (s.phase != DONE) & (s.status == Status.CONVERGED), body, s)
 
@@ -238,12 +297,24 @@ def results(done, g0, settings: Settings) -> Result:
     status = first_failure(done.status, deform.status)
     nan = jnp.asarray(jnp.nan, dtype)
     return Result(
-        g=jnp.where(status == Status.CONVERGED, deform.g, nan), F=deform.F, J=deform.J,
-        positions=done.y, reference_positions=done.y_ref, alive=done.alive, size=done.size,
-        initial_size=1.0 + g0, load_steps=done.load_steps, relaxations=done.relaxations,
-        dr_iterations=done.iterations, residual=done.residual, status=status.astype(jnp.int32),
-        max_neighbours=done.max_count, lane_iterations=done.lane_iterations, frames=done.frames,
-        dg=growth_derivative(done.y_ref, done.y, done.alive, done.tangent.y_ref, done.tangent.y, status,
-                             settings, dtype),
+        g=jnp.where(status == Status.CONVERGED, deform.g, nan),
+        F=deform.F,
+        J=deform.J,
+        positions=done.y,
+        reference_positions=done.y_ref,
+        alive=done.alive,
+        size=done.size,
+        initial_size=1.0 + g0,
+        load_steps=done.load_steps,
+        relaxations=done.relaxations,
+        dr_iterations=done.iterations,
+        residual=done.residual,
+        status=status.astype(jnp.int32),
+        max_neighbours=done.max_count,
+        lane_iterations=done.lane_iterations,
+        frames=done.frames,
+        dg=growth_derivative(
+            done.y_ref, done.y, done.alive, done.tangent.y_ref, done.tangent.y, status, settings, dtype
+        ),
         floppy_modes=done.floppy_modes,
     )

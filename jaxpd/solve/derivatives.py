@@ -31,8 +31,13 @@ def equilibrium_tangent(s: Lane, settings: Settings):
     minimum-norm answer. Returns ``(ẏ* (P, N, D), floppy modes)``."""
     const, (n, dim) = s.const, s.y.shape
     inputs = MaterialParams(*(const.material or MaterialParams().filled(settings.material)))
-    flags = Neighbours(idx=jnp.where(s.bonds.valid, s.bonds.idx, n), in_horizon=s.bonds.own > 0,
-                       in_dual=s.bonds.dual > 0, overflow=jnp.asarray(False), max_count=jnp.asarray(0))
+    flags = Neighbours(
+        idx=jnp.where(s.bonds.valid, s.bonds.idx, n),
+        in_horizon=s.bonds.own > 0,
+        in_dual=s.bonds.dual > 0,
+        overflow=jnp.asarray(False),
+        max_count=jnp.asarray(0),
+    )
 
     def forces(y, size, size_meas, y_meas, alpha, delta, nu):
         c = const._replace(alpha=alpha, delta=delta)

@@ -41,11 +41,28 @@ from ..model.params import MaterialParams, Params, Settings, shrink_steps, valid
 from ..model.scene import Noise, check_scene, shared_positions
 from ..model.status import Status
 from .death import advance, job_consts, lane_init, results
-from .state import DONE, DEATH, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
+from .state import DEATH, DONE, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
 from .wide_queue import run_queue_jit, sharded_queue
 
-__all__ = ["Result", "Frames", "BatchResult", "simulate", "run_jobs", "prepare_scene", "start_capacity",
-           "most_within", "grown_capacity", "default_layout", "choose_layout", "default_workers", "LAYOUTS", "GROW", "DEATH", "FINAL", "DONE"]
+__all__ = [
+    "Result",
+    "Frames",
+    "BatchResult",
+    "simulate",
+    "run_jobs",
+    "prepare_scene",
+    "start_capacity",
+    "most_within",
+    "grown_capacity",
+    "default_layout",
+    "choose_layout",
+    "default_workers",
+    "LAYOUTS",
+    "GROW",
+    "DEATH",
+    "FINAL",
+    "DONE",
+]
 
 LAYOUTS = ("cores", "queue")
 CAPACITY_MARGIN = 2  # slots beyond the partners measured, before rounding up to a multiple of 4
@@ -102,13 +119,17 @@ def prepare_scene(noise: Noise, settings: Settings, positions=None):
     settings.validate()
     if noise.positions is not None:
         if positions is not None:
-            raise ParameterError("positions are given twice, as positions and as the noise's own packing "
-                                 "(Noise.positions); give one of them")
+            raise ParameterError(
+                "positions are given twice, as positions and as the noise's own packing "
+                "(Noise.positions); give one of them"
+            )
         positions = noise.positions
     elif positions is None:
         if settings.packing in OWN_PACKINGS:
-            raise ParameterError(f"packing={settings.packing!r} gives every seed its own positions, drawn with its "
-                                 "noise: use draw_noise(..., packing=...) or noises_for_seeds(..., packing=...)")
+            raise ParameterError(
+                f"packing={settings.packing!r} gives every seed its own positions, drawn with its "
+                "noise: use draw_noise(..., packing=...) or noises_for_seeds(..., packing=...)"
+            )
         positions = shared_positions(settings)
     concrete = _is_concrete((noise, positions))
     positions = np.asarray(positions, dtype=np.float64) if concrete else jnp.asarray(positions)
@@ -156,13 +177,15 @@ def default_lanes(n_jobs: int) -> int:
 # --------------------------------------------------------------------------- the "cores" layout
 
 
-def _lean_lane(y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings: Settings, capacity: int,
-               resumable: bool) -> Lane:
+def _lean_lane(
+    y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings: Settings, capacity: int, resumable: bool
+) -> Lane:
     """One job from the packing to its end (or to a horizon that outgrows ``capacity``)."""
     dtype = jnp.dtype(settings.dtype)
     one = lambda *v: tuple(jnp.reshape(x, (1,)) for x in v)  # noqa: E731
-    const = job_consts(Params(*one(delta, alpha, beta)), omega[None], dying[None], dtype,
-                       MaterialParams(*one(E, nu, s_max)))
+    const = job_consts(
+        Params(*one(delta, alpha, beta)), omega[None], dying[None], dtype, MaterialParams(*one(E, nu, s_max))
+    )
     const = jax.tree_util.tree_map(lambda a: a[0], const)
     return advance(lane_init(jnp.asarray(y0, dtype), const, 0, settings, capacity), settings, capacity, resumable)
 
@@ -183,8 +206,9 @@ def _resume(lane: Lane, settings: Settings, capacity: int):
     """Continue a lane stopped before a transition that needed more slots, with ``capacity``."""
     pad = capacity - lane.bonds.idx.shape[1]
     widen = lambda a: jnp.pad(a, ((0, 0), (0, pad)))  # noqa: E731  (rebuilt by the transition)
-    lane = lane._replace(bonds=jax.tree_util.tree_map(widen, lane.bonds),
-                         status=jnp.asarray(Status.CONVERGED, jnp.int32))
+    lane = lane._replace(
+        bonds=jax.tree_util.tree_map(widen, lane.bonds), status=jnp.asarray(Status.CONVERGED, jnp.int32)
+    )
     lane = advance(lane, settings, capacity, True)
     return lane, _one_result(lane, settings)
 
@@ -202,13 +226,29 @@ def _run_job(job: tuple, settings: Settings, capacity: int, resumable: bool):
     return result, used
 
 
-def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capacity: int, resumable: bool,
-               order, workers: int, material: MaterialParams):
+def _run_cores(
+    params: Params,
+    noise: Noise,
+    positions,
+    settings: Settings,
+    capacity: int,
+    resumable: bool,
+    order,
+    workers: int,
+    material: MaterialParams,
+):
     """Every job on the lean loop, ``workers`` host threads taking them in ``order``."""
     y0 = np.asarray(positions)
-    jobs = [(y0 if y0.ndim == 2 else y0[j], *(np.float64(v[j]) for v in params),
-             np.asarray(noise.omega[j], np.float64), np.asarray(noise.dying[j], bool),
-             *(np.float64(v[j]) for v in material)) for j in range(len(params.delta))]
+    jobs = [
+        (
+            y0 if y0.ndim == 2 else y0[j],
+            *(np.float64(v[j]) for v in params),
+            np.asarray(noise.omega[j], np.float64),
+            np.asarray(noise.dying[j], bool),
+            *(np.float64(v[j]) for v in material),
+        )
+        for j in range(len(params.delta))
+    ]
     out: list = [None] * len(jobs)
     busy: dict = {}  # per thread: [seconds, relaxation iterations]
     caps: set = set()
@@ -237,18 +277,33 @@ def _run_cores(params: Params, noise: Noise, positions, settings: Settings, capa
     result = jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack([np.asarray(x) for x in a])), *out)
     used_workers = min(workers, len(jobs))
     seconds, iterations = (np.array([b[i] for b in busy.values()]) for i in (0, 1))
-    return BatchResult(result=result, loop_iterations=iterations, lanes=1, lane_utilisation=1.0,
-                       layout="cores", workers=used_workers,
-                       core_utilisation=float(np.sum(seconds) / max(used_workers * wall, 1e-12)),
-                       capacities=tuple(sorted(caps)))
+    return BatchResult(
+        result=result,
+        loop_iterations=iterations,
+        lanes=1,
+        lane_utilisation=1.0,
+        layout="cores",
+        workers=used_workers,
+        core_utilisation=float(np.sum(seconds) / max(used_workers * wall, 1e-12)),
+        capacities=tuple(sorted(caps)),
+    )
 
 
 # --------------------------------------------------------------------------- the host entry points
 
 
-def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), positions=None, *,
-             material: MaterialParams | None = None, lanes: int | None = None, devices=None,
-             layout: str | None = None, workers: int | None = None) -> BatchResult:
+def run_jobs(
+    params: Params,
+    noise: Noise,
+    settings: Settings = Settings(),
+    positions=None,
+    *,
+    material: MaterialParams | None = None,
+    lanes: int | None = None,
+    devices=None,
+    layout: str | None = None,
+    workers: int | None = None,
+) -> BatchResult:
     """Run a flat list of ``J`` simulations (``params`` fields of shape (J,), ``noise`` (J, N)).
 
     ``material``: the jobs' ``E``, ``nu``, ``s_max`` (a :class:`~jaxpd.model.params.MaterialParams`
@@ -266,8 +321,12 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
     Returns a :class:`BatchResult` (``result`` with leading axis J, in the order given)."""
     positions, capacity = prepare_scene(noise, settings, positions)
     params = Params(*(jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1]) for v in params))
-    material = MaterialParams(*(jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1])
-                                for v in MaterialParams(*(material or ())).filled(settings.material)))
+    material = MaterialParams(
+        *(
+            jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1])
+            for v in MaterialParams(*(material or ())).filled(settings.material)
+        )
+    )
     n_jobs = int(np.shape(noise.omega)[0])
     concrete = _is_concrete((params, noise, material))
     if layout is not None and layout not in LAYOUTS:
@@ -280,12 +339,15 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
         validate_material(material)
         if settings.removal_window and np.any(np.asarray(params.alpha) - settings.removal_window / 2 <= 0):
             raise ParameterError(
-                f"removal_window={settings.removal_window} must be below 2 alpha (dying cells shrink to alpha - w/2 > 0)"
+                f"removal_window={settings.removal_window} must be below 2 alpha "
+                "(dying cells shrink to alpha - w/2 > 0)"
             )
     layout = choose_layout(layout, lanes)
     if layout == "cores" and lanes is not None:
-        raise ParameterError("lanes sets the width of the queue layout; the cores layout runs one lane per job "
-                             "(use workers to set its threads)")
+        raise ParameterError(
+            "lanes sets the width of the queue layout; the cores layout runs one lane per job "
+            "(use workers to set its threads)"
+        )
     order = np.arange(n_jobs)
     if concrete and n_jobs > 1:
         cost = shrink_steps(params.alpha, settings.g_inc)
@@ -294,8 +356,17 @@ def run_jobs(params: Params, noise: Noise, settings: Settings = Settings(), posi
         params_np = Params(*(np.asarray(v, np.float64) for v in params))
         noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))
         start = start_capacity(positions, params_np, settings)
-        return _run_cores(params_np, noise_np, positions, settings, start, settings.capacity is None, order,
-                          int(workers or default_workers()), MaterialParams(*(np.asarray(v, np.float64) for v in material)))
+        return _run_cores(
+            params_np,
+            noise_np,
+            positions,
+            settings,
+            start,
+            settings.capacity is None,
+            order,
+            int(workers or default_workers()),
+            MaterialParams(*(np.asarray(v, np.float64) for v in material)),
+        )
     return _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices, material)
 
 
@@ -325,14 +396,16 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
         run = sharded_queue(settings, capacity, width, picks, devices[:n_dev], positions.ndim == 3)
         result, loops = run(params_o, noise_o.omega, noise_o.dying, jnp.asarray(positions), material_o)
     else:
-        result, loops = run_queue_jit(params_o, noise_o.omega, noise_o.dying, positions, settings, capacity,
-                                      width, picks, material_o)
+        result, loops = run_queue_jit(
+            params_o, noise_o.omega, noise_o.dying, positions, settings, capacity, width, picks, material_o
+        )
         loops = loops[None]
     executed = width * jnp.sum(loops)
     caps = (capacity,)
     if settings.capacity is None and concrete:
-        result, loops, executed, caps = _retry_overflow(result, loops, executed, params_o, noise_o, positions,
-                                                        settings, capacity, width, material_o)
+        result, loops, executed, caps = _retry_overflow(
+            result, loops, executed, params_o, noise_o, positions, settings, capacity, width, material_o
+        )
     if n_dev > 1 or n_jobs > width:
         first = np.zeros(n_jobs, dtype=np.int64)
         first[order[::-1]] = np.arange(len(order))[::-1]  # first slot of each job (padding repeats)
@@ -341,8 +414,15 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
     utilisation = useful / jnp.maximum(executed, 1)
     if concrete:
         loops, utilisation = np.asarray(loops), float(utilisation)
-    return BatchResult(result=result, loop_iterations=loops, lanes=width, lane_utilisation=utilisation,
-                       layout="queue", workers=1, capacities=caps)
+    return BatchResult(
+        result=result,
+        loop_iterations=loops,
+        lanes=width,
+        lane_utilisation=utilisation,
+        layout="queue",
+        workers=1,
+        capacities=caps,
+    )
 
 
 def _retry_overflow(result, loops, executed, params, noise, positions, settings, capacity, width, material):
@@ -358,17 +438,30 @@ def _retry_overflow(result, loops, executed, params, noise, positions, settings,
         caps.append(capacity)
         sub = Params(*(jnp.asarray(v)[over] for v in params))
         w = min(width, over.size)
-        again, more = run_queue_jit(sub, jnp.asarray(noise.omega)[over], jnp.asarray(noise.dying)[over],
-                                    positions if positions.ndim == 2 else jnp.asarray(positions)[over], settings, capacity, w, max(1, w // 8),
-                                    MaterialParams(*(jnp.asarray(v)[over] for v in material)))
+        again, more = run_queue_jit(
+            sub,
+            jnp.asarray(noise.omega)[over],
+            jnp.asarray(noise.dying)[over],
+            positions if positions.ndim == 2 else jnp.asarray(positions)[over],
+            settings,
+            capacity,
+            w,
+            max(1, w // 8),
+            MaterialParams(*(jnp.asarray(v)[over] for v in material)),
+        )
         result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
         loops = jnp.concatenate([loops, more[None]])
         executed = executed + w * more
     return result, loops, executed, tuple(caps)
 
 
-def simulate(params: Params, noise: Noise, settings: Settings = Settings(), positions=None,
-             material: MaterialParams | None = None) -> Result:
+def simulate(
+    params: Params,
+    noise: Noise,
+    settings: Settings = Settings(),
+    positions=None,
+    material: MaterialParams | None = None,
+) -> Result:
     """One simulation of the paper's model: ``(params, noise, settings) -> Result``.
 
     ``params`` a :class:`~jaxpd.model.params.Params` (δ, α, β; floats or traced scalars), ``noise``
@@ -385,11 +478,25 @@ def simulate(params: Params, noise: Noise, settings: Settings = Settings(), posi
     own = None if noise.positions is None else jnp.asarray(noise.positions)[None]
     batch_noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None], own)
     if _is_concrete((params, noise, material)):
-        batch = run_jobs(Params(*(jnp.asarray(v)[None] for v in params)), batch_noise, settings, positions,
-                         material=MaterialParams(*(jnp.asarray(v)[None] for v in material)), layout="cores", workers=1)
+        batch = run_jobs(
+            Params(*(jnp.asarray(v)[None] for v in params)),
+            batch_noise,
+            settings,
+            positions,
+            material=MaterialParams(*(jnp.asarray(v)[None] for v in material)),
+            layout="cores",
+            workers=1,
+        )
         return jax.tree_util.tree_map(lambda a: a[0], batch.result)
     positions, capacity = prepare_scene(batch_noise, settings, positions)
-    lane = _lean_lane(positions if own is None else positions[0], *(jnp.asarray(v) for v in params),
-                      jnp.asarray(noise.omega), jnp.asarray(noise.dying), *(jnp.asarray(v) for v in material),
-                      settings, capacity, False)
+    lane = _lean_lane(
+        positions if own is None else positions[0],
+        *(jnp.asarray(v) for v in params),
+        jnp.asarray(noise.omega),
+        jnp.asarray(noise.dying),
+        *(jnp.asarray(v) for v in material),
+        settings,
+        capacity,
+        False,
+    )
     return _one_result(lane, settings)

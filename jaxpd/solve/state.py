@@ -26,8 +26,23 @@ from ..model.forces import Bonds
 from ..model.params import MaterialParams
 from .adr import ADRState
 
-__all__ = ["GROW", "DEATH", "FINAL", "DONE", "N_DIRECTIONS", "Result", "Frames", "BatchResult", "JobConst",
-           "Tangent", "Lane", "FINISHED_FIELDS", "Finished", "no_frames", "zero_tangent"]
+__all__ = [
+    "GROW",
+    "DEATH",
+    "FINAL",
+    "DONE",
+    "N_DIRECTIONS",
+    "Result",
+    "Frames",
+    "BatchResult",
+    "JobConst",
+    "Tangent",
+    "Lane",
+    "FINISHED_FIELDS",
+    "Finished",
+    "no_frames",
+    "zero_tangent",
+]
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
 N_DIRECTIONS = 4  # δ, α, β, ν: the directions of Result.dg
@@ -161,8 +176,22 @@ class Lane(NamedTuple):
     pending: jax.Array
 
 
-FINISHED_FIELDS = ("y", "y_ref", "alive", "size", "load_steps", "relaxations", "iterations", "lane_iterations",
-                   "residual", "status", "max_count", "frames", "tangent", "floppy_modes")
+FINISHED_FIELDS = (
+    "y",
+    "y_ref",
+    "alive",
+    "size",
+    "load_steps",
+    "relaxations",
+    "iterations",
+    "lane_iterations",
+    "residual",
+    "status",
+    "max_count",
+    "frames",
+    "tangent",
+    "floppy_modes",
+)
 """The fields of :class:`Lane` that a finished job keeps (declared once, in :class:`Lane`)."""
 
 
@@ -181,13 +210,21 @@ class Finished(NamedTuple("FinishedFields", [(name, Lane.__annotations__[name]) 
 
 def no_frames(n, count, dtype, dim: int = 2) -> Frames:
     """``count`` empty frame slots for ``n`` cells in ``dim`` dimensions."""
-    return Frames(y=jnp.zeros((count, n, dim), dtype), size=jnp.zeros((count, n), dtype),
-                  alive=jnp.zeros((count, n), bool), load_step=jnp.full((count,), -1, jnp.int32))
+    return Frames(
+        y=jnp.zeros((count, n, dim), dtype),
+        size=jnp.zeros((count, n), dtype),
+        alive=jnp.zeros((count, n), bool),
+        load_step=jnp.full((count,), -1, jnp.int32),
+    )
 
 
 def zero_tangent(n, p, dtype, dim: int = 2) -> Tangent:
     """Tangents along ``p`` directions (0 when derivatives are off), all zero, for ``n`` cells in
     ``dim`` dimensions."""
-    return Tangent(size=jnp.zeros((p, n), dtype), size_meas=jnp.zeros((p, n), dtype),
-                   y_meas=jnp.zeros((p, n, dim), dtype), y_ref=jnp.zeros((p, n, dim), dtype),
-                   y=jnp.zeros((p, n, dim), dtype))
+    return Tangent(
+        size=jnp.zeros((p, n), dtype),
+        size_meas=jnp.zeros((p, n), dtype),
+        y_meas=jnp.zeros((p, n, dim), dtype),
+        y_ref=jnp.zeros((p, n, dim), dtype),
+        y=jnp.zeros((p, n, dim), dtype),
+    )

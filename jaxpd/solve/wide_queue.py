@@ -72,7 +72,9 @@ def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
         phase=jnp.where(failed, DONE, s.phase).astype(jnp.int32),
         status=first_failure(s.status, end.status, failed),
     )
-    move = jax.vmap(lambda lane: take_transition(lane, settings, capacity, resumable=False))  # the host reruns overflows
+    move = jax.vmap(
+        lambda lane: take_transition(lane, settings, capacity, resumable=False)
+    )  # the host reruns overflows
     return jax.lax.cond(
         jnp.any(converged), lambda s: _on_lanes(converged, lambda sub, _: move(sub), s, picks), lambda s: s, s
     )
@@ -84,8 +86,17 @@ def _harvest(s: Lane, out: Finished) -> Finished:
     return jax.tree_util.tree_map(lambda o, v: o.at[job].set(v, mode="drop"), out, Finished.of(s))
 
 
-def run_queue(params: Params, omega, dying, positions, settings: Settings, capacity: int, width: int, picks: int,
-              material: MaterialParams):
+def run_queue(
+    params: Params,
+    omega,
+    dying,
+    positions,
+    settings: Settings,
+    capacity: int,
+    width: int,
+    picks: int,
+    material: MaterialParams,
+):
     """Run ``J`` jobs (params and material fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
     while loop, from the packing ``positions`` (N, D), or each job from its own (J, N, D). A
     lane that finishes its job writes it out and takes the next job in the same iteration; jobs
@@ -96,17 +107,28 @@ def run_queue(params: Params, omega, dying, positions, settings: Settings, capac
     jobs = job_consts(params, omega, dying, dtype, material)
     packing = (lambda j: y0) if y0.ndim == 2 else (lambda j: y0[j])  # noqa: E731
     start = lambda consts, job: jax.vmap(  # noqa: E731
-        lambda c, j: lane_init(packing(j), c, j, settings, capacity))(consts, job)
+        lambda c, j: lane_init(packing(j), c, j, settings, capacity)
+    )(consts, job)
     lanes = start(jax.tree_util.tree_map(lambda a: a[:width], jobs), jnp.arange(width))
     n, dim = y0.shape[-2:]
     batched = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype), tree)  # noqa: E731
     zeros = lambda *shape, dt=jnp.int32: jnp.zeros((n_jobs, *shape), dt)  # noqa: E731
-    out = Finished(y=zeros(n, dim, dt=dtype), y_ref=zeros(n, dim, dt=dtype), alive=zeros(n, dt=bool),
-                   size=zeros(n, dt=dtype), load_steps=zeros(), relaxations=zeros(), iterations=zeros(),
-                   lane_iterations=zeros(), residual=zeros(dt=dtype), status=zeros(), max_count=zeros(),
-                   frames=batched(no_frames(n, settings.frames, dtype, dim)),
-                   tangent=batched(zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, dim)),
-                   floppy_modes=zeros())
+    out = Finished(
+        y=zeros(n, dim, dt=dtype),
+        y_ref=zeros(n, dim, dt=dtype),
+        alive=zeros(n, dt=bool),
+        size=zeros(n, dt=dtype),
+        load_steps=zeros(),
+        relaxations=zeros(),
+        iterations=zeros(),
+        lane_iterations=zeros(),
+        residual=zeros(dt=dtype),
+        status=zeros(),
+        max_count=zeros(),
+        frames=batched(no_frames(n, settings.frames, dtype, dim)),
+        tangent=batched(zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, dim)),
+        floppy_modes=zeros(),
+    )
 
     def refill(carry):
         s, out, next_job = carry
@@ -120,8 +142,10 @@ def run_queue(params: Params, omega, dying, positions, settings: Settings, capac
             has_job = new_job < n_jobs
             take = jnp.minimum(new_job, n_jobs - 1)
             fresh = start(jax.tree_util.tree_map(lambda a: a[take], jobs), take)
-            fresh = fresh._replace(job=jnp.where(has_job, new_job, n_jobs).astype(jnp.int32),
-                                   phase=jnp.where(has_job, fresh.phase, DONE).astype(jnp.int32))
+            fresh = fresh._replace(
+                job=jnp.where(has_job, new_job, n_jobs).astype(jnp.int32),
+                phase=jnp.where(has_job, fresh.phase, DONE).astype(jnp.int32),
+            )
             return _select(has_job, fresh, sub._replace(job=jnp.full_like(sub.job, n_jobs)))
 
         # harvest first (the gathered sub-batch of finished lanes), then renew those lanes
@@ -152,8 +176,9 @@ run_queue_jit = jax.jit(run_queue, static_argnames=("settings", "capacity", "wid
 
 
 @functools.lru_cache(maxsize=None)
-def sharded_queue(settings: Settings, capacity: int, width: int, picks: int, devices: tuple,
-                  per_job_positions: bool = False):
+def sharded_queue(
+    settings: Settings, capacity: int, width: int, picks: int, devices: tuple, per_job_positions: bool = False
+):
     """``run_queue`` on every device at once, each over its own share of the jobs (no
     communication: each device runs its own while loop until its queue is empty). The packing
     is replicated, or with ``per_job_positions`` shared out with the jobs."""
@@ -165,6 +190,7 @@ def sharded_queue(settings: Settings, capacity: int, width: int, picks: int, dev
         return result, loops[None]
 
     packing = spec if per_job_positions else jax.sharding.PartitionSpec()
-    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, packing, spec),
-                        out_specs=(spec, spec), check_vma=False)
+    run = jax.shard_map(
+        local, mesh=mesh, in_specs=(spec, spec, spec, packing, spec), out_specs=(spec, spec), check_vma=False
+    )
     return jax.jit(run)

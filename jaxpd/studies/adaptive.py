@@ -30,13 +30,39 @@ import numpy as np
 
 from ..checks import ParameterError, check_number, is_integer, is_power_of_two
 from ..model.params import Settings
-from .adaptive_rule import (BOOTSTRAP, TARGETS, analyse, analyse_outputs, choose, design_cost, plan, predict,
-                            worst_index, worst_ratio)
+from .adaptive_rule import (
+    BOOTSTRAP,
+    TARGETS,
+    analyse,
+    analyse_outputs,
+    choose,
+    design_cost,
+    plan,
+    predict,
+    worst_index,
+    worst_ratio,
+)
 from .design import SYMBOLS, TABLE1, Design
 
-__all__ = ["TARGETS", "PAPER_SIMULATIONS", "BOOTSTRAP", "AdaptiveStudy", "check_settings", "check_target",
-           "check_budget", "design_cost", "blocks", "analyse", "analyse_outputs", "predict", "worst_index",
-           "worst_ratio", "choose", "plan", "run"]
+__all__ = [
+    "TARGETS",
+    "PAPER_SIMULATIONS",
+    "BOOTSTRAP",
+    "AdaptiveStudy",
+    "check_settings",
+    "check_target",
+    "check_budget",
+    "design_cost",
+    "blocks",
+    "analyse",
+    "analyse_outputs",
+    "predict",
+    "worst_index",
+    "worst_ratio",
+    "choose",
+    "plan",
+    "run",
+]
 
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
 
@@ -57,13 +83,18 @@ def check_budget(budget, N0: int, R0: int, name: str = "budget", D: int = TABLE1
             budget = float(budget)
         except ValueError:
             pass
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer, float, np.floating)) or (
-            isinstance(budget, (float, np.floating)) and not (math.isfinite(budget) and float(budget).is_integer())):
+    if (
+        isinstance(budget, bool)
+        or not isinstance(budget, (int, np.integer, float, np.floating))
+        or (isinstance(budget, (float, np.floating)) and not (math.isfinite(budget) and float(budget).is_integer()))
+    ):
         raise ParameterError(f"{name} must be an integer number of simulations, got {budget!r}")
     smallest = design_cost(N0, R0, D)
     if int(budget) < smallest:
-        raise ParameterError(f"{name} {int(budget)} is smaller than the starting design N = {N0} × R = {R0} "
-                             f"({smallest} simulations); give at least {smallest}")
+        raise ParameterError(
+            f"{name} {int(budget)} is smaller than the starting design N = {N0} × R = {R0} "
+            f"({smallest} simulations); give at least {smallest}"
+        )
     return int(budget)
 
 
@@ -71,8 +102,9 @@ def _check_start(N0, R0, targets, names=("N0", "R0", "targets")) -> tuple[str, .
     if not is_power_of_two(N0, 2):
         raise ParameterError(f"{names[0]} (the starting N) must be a power of two >= 2, got {N0!r}")
     if not is_integer(R0) or R0 < 2:
-        raise ParameterError(f"{names[1]} (the starting R) must be an integer >= 2 (Method 2's interval needs two "
-                             f"seeds), got {R0!r}")
+        raise ParameterError(
+            f"{names[1]} (the starting R) must be an integer >= 2 (Method 2's interval needs two seeds), got {R0!r}"
+        )
     targets = tuple(targets)
     bad = [t for t in targets if t not in TARGETS]
     if bad or not targets:
@@ -94,8 +126,10 @@ def blocks(start: int, size: int) -> list[tuple[int, int]]:
 def _samples(design: Design, N: int, sample_seed: int, previous: np.ndarray | None) -> np.ndarray:
     samples = design.sample(N, seed=sample_seed)
     if previous is not None and not np.array_equal(samples[: len(previous)], previous):
-        raise RuntimeError(f"SALib's design for N = {N} does not start with the design for N = {N // 2}: "
-                           "the blocks on disk cannot be reused (SALib's sampler changed)")
+        raise RuntimeError(
+            f"SALib's design for N = {N} does not start with the design for N = {N // 2}: "
+            "the blocks on disk cannot be reused (SALib's sampler changed)"
+        )
     return samples
 
 
@@ -121,12 +155,24 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
     from .runner import chunk_size_for, run_study
 
     chunk = chunk_size_for(folder, opts["chunk_size"])
-    rows = samples[(design.D + 2) * base[0]: (design.D + 2) * base[1]]
+    rows = samples[(design.D + 2) * base[0] : (design.D + 2) * base[1]]
     n_jobs = len(rows) * (seeds[1] - seeds[0])
     before = _chunks_on_disk(folder)
-    res = run_study(rows, np.arange(*seeds), d, settings, folder, chunk_size=chunk, layout=opts["layout"],
-                    workers=opts["workers"], lanes=opts["lanes"], repair=opts["repair"], progress=opts["progress"],
-                    design=design, executor=opts["executor"])
+    res = run_study(
+        rows,
+        np.arange(*seeds),
+        d,
+        settings,
+        folder,
+        chunk_size=chunk,
+        layout=opts["layout"],
+        workers=opts["workers"],
+        lanes=opts["lanes"],
+        repair=opts["repair"],
+        progress=opts["progress"],
+        design=design,
+        executor=opts["executor"],
+    )
     computed = sum(min(chunk, n_jobs - k * chunk) for k in _chunks_on_disk(folder) - before)
     ledger = folder / "block.json"
     try:
@@ -135,8 +181,9 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict,
         seconds = 0.0
     if computed or not ledger.exists():
         seconds += res.seconds
-        write_json(ledger, {"compute_seconds": seconds, "simulations": n_jobs, "base_points": list(base),
-                            "seeds": list(seeds)})
+        write_json(
+            ledger, {"compute_seconds": seconds, "simulations": n_jobs, "base_points": list(base), "seeds": list(seeds)}
+        )
     values = design.output_values(res.data, rows, d, scene_cells(settings))
     return _Block(np.asarray(res.data["g"]), values, np.asarray(res.data["status"]), computed, seconds)
 
@@ -162,8 +209,11 @@ def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False
     """``(H, budget, targets)`` checked (:func:`check_target`, :func:`check_budget` for the
     design's ``D + 2`` rows per base point, the start design and the targets), or
     :class:`jaxpd.ParameterError` naming the argument (as the command line spells it when ``cli``)."""
-    names = ("--target-ci", "--budget", "--N", "--R", "--targets") if cli else (
-        "target_ci", "budget", "N0", "R0", "targets")
+    names = (
+        ("--target-ci", "--budget", "--N", "--R", "--targets")
+        if cli
+        else ("target_ci", "budget", "N0", "R0", "targets")
+    )
     targets = _check_start(N0, R0, targets, names[2:])
     return check_target(target_ci, names[0]), check_budget(budget, N0, R0, names[1], design.D), targets
 
@@ -192,11 +242,28 @@ def _drawn(record: dict) -> dict:
     return {**record, "steps": steps}
 
 
-def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Settings(), out="out/adaptive_sobol", *,
-        N0: int = 16, R0: int = 2, targets=TARGETS, sample_seed: int = 0, conf_level: float = 0.95,
-        chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True, log=print,
-        design: Design = TABLE1, executor=None) -> AdaptiveStudy:
+def run(
+    target_ci: float,
+    budget: int,
+    d: float = 0.5,
+    settings: Settings = Settings(),
+    out="out/adaptive_sobol",
+    *,
+    N0: int = 16,
+    R0: int = 2,
+    targets=TARGETS,
+    sample_seed: int = 0,
+    conf_level: float = 0.95,
+    chunk_size: int | None = None,
+    layout: str | None = None,
+    workers: int | None = None,
+    lanes: int | None = None,
+    repair: bool = False,
+    progress: bool = True,
+    log=print,
+    design: Design = TABLE1,
+    executor=None,
+) -> AdaptiveStudy:
     """Grow the design from ``(N0, R0)`` (seeds ``0 … R − 1``, samples ``design.sample(N,
     sample_seed)``, Table 1's by default; death fraction ``d`` unless the design varies or fixes
     it) until every index of ``targets`` of every output of the design that varies has a
@@ -221,14 +288,32 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
     check_fraction(d)
     settings = settings.validate()
     out, rows = Path(out), design.D + 2
-    opts = {"chunk_size": chunk_size, "layout": layout, "workers": workers, "lanes": lanes, "repair": repair,
-            "progress": progress, "executor": executor}
-    record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0,
-              "d": "varied" if "d" in design.names else d,
-              "sample_seed": sample_seed, "conf_level": conf_level, "n_cells": scene_cells(settings),
-              "settings": dataclasses.asdict(settings), "paper_simulations": PAPER_SIMULATIONS,
-              "first_order": "combined",
-              "reason": None, "steps": [], "design": design.record()}
+    opts = {
+        "chunk_size": chunk_size,
+        "layout": layout,
+        "workers": workers,
+        "lanes": lanes,
+        "repair": repair,
+        "progress": progress,
+        "executor": executor,
+    }
+    record = {
+        "target_ci": H,
+        "budget": budget,
+        "targets": list(targets),
+        "N0": N0,
+        "R0": R0,
+        "d": "varied" if "d" in design.names else d,
+        "sample_seed": sample_seed,
+        "conf_level": conf_level,
+        "n_cells": scene_cells(settings),
+        "settings": dataclasses.asdict(settings),
+        "paper_simulations": PAPER_SIMULATIONS,
+        "first_order": "combined",
+        "reason": None,
+        "steps": [],
+        "design": design.record(),
+    }
     t_start, N, R, samples = time.perf_counter(), N0, R0, None
     while True:
         samples = _samples(design, N, sample_seed, samples)
@@ -242,12 +327,19 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
                 blk = _simulate_block(samples, base, seeds, d, settings, folder, opts, design)
                 cols = slice(rows * base[0], rows * base[1])
                 for o, v in blk.values.items():
-                    values[o][seeds[0]:seeds[1], cols] = v
-                g[seeds[0]:seeds[1], cols], status[seeds[0]:seeds[1], cols] = blk.g, blk.status
+                    values[o][seeds[0] : seeds[1], cols] = v
+                g[seeds[0] : seeds[1], cols], status[seeds[0] : seeds[1], cols] = blk.g, blk.status
                 computed, seconds = computed + blk.computed, seconds + blk.seconds
-        step = {"N": N, "R": R, "C": len(samples), "simulations": g.size, "new_simulations": computed,
-                "compute_seconds": seconds, "wall_seconds": time.perf_counter() - t_start,
-                **failure_record(status)}
+        step = {
+            "N": N,
+            "R": R,
+            "C": len(samples),
+            "simulations": g.size,
+            "new_simulations": computed,
+            "compute_seconds": seconds,
+            "wall_seconds": time.perf_counter() - t_start,
+            **failure_record(status),
+        }
         step |= _step_outputs(values, H, targets, conf_level, design) | {"next": None}
         ratio, defined = step["worst_ratio"], step["undefined"] is None
         if ratio <= 1:
@@ -257,18 +349,24 @@ def run(target_ci: float, budget: int, d: float = 0.5, settings: Settings = Sett
         else:
             step["next"] = choose(_targeted_terms(step), N, R, H, targets, conf_level) if defined else "N"
         record["steps"].append(step)
-        record |= {"N": N, "R": R, "simulations": g.size, "compute_seconds": seconds,
-                   "wall_seconds": step["wall_seconds"]}
+        record |= {
+            "N": N,
+            "R": R,
+            "simulations": g.size,
+            "compute_seconds": seconds,
+            "wall_seconds": step["wall_seconds"],
+        }
         if defined and _targeted_terms(step):
-            record["predicted"] = plan(_targeted_terms(step), N, R, H, targets, conf_level=conf_level,
-                                       D=design.D)[-1]
+            record["predicted"] = plan(_targeted_terms(step), N, R, H, targets, conf_level=conf_level, D=design.D)[-1]
         write_json(out / "adaptive.json", record)
         plot_trajectory(_drawn(record), out / "adaptive.png", SYMBOLS)
         if log is not None:
             worst = step["worst_index"] or ("every output is constant" if defined else "undefined")
-            log(f"N = {N:5d}, R = {R:3d}: {g.size:7d} simulations ({computed} new), worst half-width / target "
+            log(
+                f"N = {N:5d}, R = {R:3d}: {g.size:7d} simulations ({computed} new), worst half-width / target "
                 f"{ratio:.2f} ({worst})"
-                + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})"))
+                + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})")
+            )
         if record["reason"]:
             return AdaptiveStudy(record, g, status, (out / "adaptive.json", out / "adaptive.png"), values)
         N, R = (2 * N, R) if step["next"] == "N" else (N, 2 * R)

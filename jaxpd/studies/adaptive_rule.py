@@ -47,11 +47,22 @@ import math
 
 import numpy as np
 
-from .design import D, NAMES
+from .design import NAMES, D
 from .sobol import analyze_method1, analyze_method2
 
-__all__ = ["TARGETS", "BOOTSTRAP", "KEYS", "design_cost", "analyse", "analyse_outputs", "predict", "worst_index",
-           "worst_ratio", "choose", "plan"]
+__all__ = [
+    "TARGETS",
+    "BOOTSTRAP",
+    "KEYS",
+    "design_cost",
+    "analyse",
+    "analyse_outputs",
+    "predict",
+    "worst_index",
+    "worst_ratio",
+    "choose",
+    "plan",
+]
 
 TARGETS = ("method1.S1", "method1.ST", "method2.S1", "method2.ST")
 """The index families a target may cover: method × ``S1`` (first order) or ``ST`` (total)."""
@@ -94,7 +105,8 @@ def analyse(g, conf_level: float = 0.95, problem: dict | None = None) -> dict:
             for k, v in (("u", u), ("m", m), ("s2", s2), ("a", max(m - b / R, 0.0)), ("b", b)):
                 terms[key][k][n] = float(v)
     return {
-        "N": N, "R": R,
+        "N": N,
+        "R": R,
         "indices": {"method1": {k: m1[k] for k in KEYS}, "method2": {k: m2[k] for k in KEYS}},
         "half_widths": {"method1": {k: m1[k + "_conf"] for k in KEYS}, "method2": {k: m2[k + "_conf"] for k in KEYS}},
         "terms": terms,
@@ -107,8 +119,9 @@ def _constant(y) -> dict:
     return constant_record(y, "not targeted, no indices")
 
 
-def analyse_outputs(values: dict, H: float, targets=TARGETS, conf_level: float = 0.95,
-                    problem: dict | None = None) -> tuple[dict, float, str | None, str | None]:
+def analyse_outputs(
+    values: dict, H: float, targets=TARGETS, conf_level: float = 0.95, problem: dict | None = None
+) -> tuple[dict, float, str | None, str | None]:
     """:func:`analyse` of every output ``{name: (R, C)}``: ``(entries, ratio, index, undefined)``.
     ``entries[name]`` holds ``indices``, ``half_widths``, ``terms``, the output's own
     ``worst_ratio``/``worst_index`` and ``undefined`` (``None``, or why its analysis is undefined),
@@ -128,14 +141,26 @@ def analyse_outputs(values: dict, H: float, targets=TARGETS, conf_level: float =
         try:
             res = analyse(y, conf_level, problem)
         except ValueError as exc:
-            entries[name] = {"indices": None, "half_widths": None, "terms": None, "worst_ratio": math.inf,
-                             "worst_index": None, "undefined": str(exc)}
+            entries[name] = {
+                "indices": None,
+                "half_widths": None,
+                "terms": None,
+                "worst_ratio": math.inf,
+                "worst_index": None,
+                "undefined": str(exc),
+            }
             undefined.append(f"{name}: {exc}" if several else str(exc))
             continue
         ratio, index = worst_index(res["half_widths"], H, targets)
         index = f"{name}.{index}" if several else index
-        entries[name] = {"indices": res["indices"], "half_widths": res["half_widths"], "terms": res["terms"],
-                         "worst_ratio": ratio, "worst_index": index, "undefined": None}
+        entries[name] = {
+            "indices": res["indices"],
+            "half_widths": res["half_widths"],
+            "terms": res["terms"],
+            "worst_ratio": ratio,
+            "worst_index": index,
+            "undefined": None,
+        }
         found.append((ratio, index))
     if undefined:
         return entries, math.inf, None, "; ".join(undefined)
@@ -180,8 +205,9 @@ def worst_ratio(half_widths: dict, H: float, targets=TARGETS) -> float:
 
 def _predicted_ratio(terms: dict, N: int, R: int, H: float, targets, conf_level: float) -> float:
     """The worst ratio the terms (one output's or ``{output: terms}``) predict for ``(N, R)``."""
-    return max((worst_ratio(predict(t, N, R, conf_level), H, targets) for t in _per_output(terms).values()),
-               default=0.0)
+    return max(
+        (worst_ratio(predict(t, N, R, conf_level), H, targets) for t in _per_output(terms).values()), default=0.0
+    )
 
 
 def choose(terms: dict, N: int, R: int, H: float, targets=TARGETS, conf_level: float = 0.95) -> str:
@@ -192,8 +218,9 @@ def choose(terms: dict, N: int, R: int, H: float, targets=TARGETS, conf_level: f
     return "N" if by_N <= by_R else "R"
 
 
-def plan(terms: dict, N: int, R: int, H: float, targets=TARGETS, budget: float = 1e9,
-         conf_level: float = 0.95, D: int = D) -> list[dict]:
+def plan(
+    terms: dict, N: int, R: int, H: float, targets=TARGETS, budget: float = 1e9, conf_level: float = 0.95, D: int = D
+) -> list[dict]:
     """The designs the rule would visit from ``(N, R)`` if the terms held (one output's, or
     ``{output: terms}``, as for :func:`choose`; ``D`` sampled columns): ``[{"N", "R",
     "simulations", "worst_ratio"}]`` up to the first predicted to meet ``H`` (or the budget)."""

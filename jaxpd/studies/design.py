@@ -14,26 +14,39 @@ from __future__ import annotations
 
 import dataclasses
 import math
+
 import numpy as np
 
 from ..checks import ParameterError, is_power_of_two
 from ..solve.batch import INPUT_NAMES
 
-__all__ = ["INPUTS", "NAMES", "D", "SYMBOLS", "PARAM_RANGES", "problem", "sample", "Design", "TABLE1",
-           "MODEL_INPUTS", "ALLOWED", "DISTS", "DEFAULT_VALUES", "DesignError", "check_outputs"]
+__all__ = [
+    "INPUTS",
+    "NAMES",
+    "D",
+    "SYMBOLS",
+    "PARAM_RANGES",
+    "problem",
+    "sample",
+    "Design",
+    "TABLE1",
+    "MODEL_INPUTS",
+    "ALLOWED",
+    "DISTS",
+    "DEFAULT_VALUES",
+    "DesignError",
+    "check_outputs",
+]
 
 # Table 1 of the paper: the ranges of the sensitivity analysis.
-PARAM_RANGES = {
-    "delta": (1.01, 1.15),
-    "alpha": (0.3, 1.0),
-    "beta": (0.0, 1.0),
-}
+PARAM_RANGES = {"delta": (1.01, 1.15), "alpha": (0.3, 1.0), "beta": (0.0, 1.0)}
 INPUTS = ("delta", "alpha", "beta")  # the model inputs of Table 1, in this order everywhere
 NAMES = (*INPUTS, "dummy")  # with the dummy γ on [0, 1] that enters nothing
 D = len(NAMES)
 
 MODEL_INPUTS = tuple(n for n in INPUT_NAMES if n != "dummy")
-"""Every model input a study may vary (the solver's :data:`jaxpd.solve.batch.INPUT_NAMES`): Table 1's three, the death fraction ``d`` and the
+"""Every model input a study may vary (the solver's :data:`jaxpd.solve.batch.INPUT_NAMES`): Table 1's three,
+the death fraction ``d`` and the
 material's Young's modulus ``E``, Poisson ratio ``nu`` and critical stretch ``s_max`` (Table A.1)."""
 
 SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "dummy": "γ", "d": "d", "E": "E", "nu": "ν", "s_max": "s_max"}
@@ -65,8 +78,24 @@ DISTS = {
 }
 """The distributions a design may give an input, with SALib's names and bound layouts."""
 
-SETTINGS_NAMES = ("rings", "shells", "packing", "tol", "dtype", "g_inc", "max_iterations", "growth_steps", "capacity",
-                  "r0", "n", "density_margin", "density_rule", "removal_window", "horizon_edge", "frames")
+SETTINGS_NAMES = (
+    "rings",
+    "shells",
+    "packing",
+    "tol",
+    "dtype",
+    "g_inc",
+    "max_iterations",
+    "growth_steps",
+    "capacity",
+    "r0",
+    "n",
+    "density_margin",
+    "density_rule",
+    "removal_window",
+    "horizon_edge",
+    "frames",
+)
 """Settings that fix the compiled computation's shape or path: fixed per study, never a design name."""
 
 
@@ -121,9 +150,13 @@ class Design:
             fail("names", f"must be a non-empty list of model inputs ({', '.join(MODEL_INPUTS)}), got {names!r}")
         for n in names:
             if n in SETTINGS_NAMES:
-                fail("names", f"{n!r} is a setting that fixes the compiled computation (its shape or its path), "
-                              "so it is fixed per study: set it on the command line (--" + n.replace("_", "-") +
-                              ") or in Settings, one study per value")
+                fail(
+                    "names",
+                    f"{n!r} is a setting that fixes the compiled computation (its shape or its path), "
+                    "so it is fixed per study: set it on the command line (--"
+                    + n.replace("_", "-")
+                    + ") or in Settings, one study per value",
+                )
             if n == "dummy":
                 fail("names", "the dummy γ is added by itself (dummy = true); leave it out of names")
             if n not in MODEL_INPUTS:
@@ -165,11 +198,18 @@ class Design:
             open_low = dist == "lognorm" and low == ALLOWED[n][0]  # an open support (0, inf) inside (0, inf)
             open_high = high == math.inf == ALLOWED[n][1]
             if not (_inside(n, low) or open_low) or not (_inside(n, high) or open_high):
-                hint = ("; norm has unbounded support, use truncnorm with bounds inside it"
-                        if dist == "norm" else "; lognorm is for inputs allowed all of (0, inf)" if dist == "lognorm"
-                        else "")
-                fail("bounds", f"{n} ({ALLOWED[n][4]}) must lie in {_interval(n)}, but {dist} {list(b)} reaches "
-                               f"[{low:g}, {high:g}]{hint}")
+                hint = (
+                    "; norm has unbounded support, use truncnorm with bounds inside it"
+                    if dist == "norm"
+                    else "; lognorm is for inputs allowed all of (0, inf)"
+                    if dist == "lognorm"
+                    else ""
+                )
+                fail(
+                    "bounds",
+                    f"{n} ({ALLOWED[n][4]}) must lie in {_interval(n)}, but {dist} {list(b)} reaches "
+                    f"[{low:g}, {high:g}]{hint}",
+                )
             clean.append(b)
         set_("bounds", tuple(clean))
         outputs = self.outputs
@@ -253,13 +293,23 @@ class Design:
 
     def key(self) -> dict:
         """What a study's fingerprint takes from the design (the outputs are analysis only)."""
-        return {"names": list(self.columns), "bounds": [list(b) for b in self.bounds], "dists": list(self.dists),
-                "fixed": dict(self.fixed)}
+        return {
+            "names": list(self.columns),
+            "bounds": [list(b) for b in self.bounds],
+            "dists": list(self.dists),
+            "fixed": dict(self.fixed),
+        }
 
     def record(self) -> dict:
         """The design as written into ``study.json`` and the studies' records."""
-        return {"names": list(self.names), "bounds": [list(b) for b in self.bounds], "dists": list(self.dists),
-                "outputs": list(self.outputs), "fixed": dict(self.fixed), "dummy": self.dummy}
+        return {
+            "names": list(self.names),
+            "bounds": [list(b) for b in self.bounds],
+            "dists": list(self.dists),
+            "outputs": list(self.outputs),
+            "fixed": dict(self.fixed),
+            "dummy": self.dummy,
+        }
 
     def dying_counts(self, samples, d: float, n_cells: int) -> np.ndarray:
         """The number of dying cells of each sample ``(C,)``, behind the surviving fraction:
@@ -286,14 +336,17 @@ class Design:
     def to_toml(self, comments: bool = True) -> str:
         """The design as a TOML file that :func:`jaxpd.studies.design_file.load_design` reads back
         to an equal design."""
+
         def num(v):
             return repr(float(v))
 
         lines = []
         if comments:
-            lines += ["# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(MODEL_INPUTS) + ".",
-                      "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in DISTS.items()) + ".",
-                      "# outputs: " + ", ".join(_output_names()) + "."]
+            lines += [
+                "# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(MODEL_INPUTS) + ".",
+                "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in DISTS.items()) + ".",
+                "# outputs: " + ", ".join(_output_names()) + ".",
+            ]
         lines.append("names = [" + ", ".join(f'"{n}"' for n in self.names) + "]")
         lines.append("bounds = [" + ", ".join("[" + ", ".join(num(v) for v in b) + "]" for b in self.bounds) + "]")
         lines.append("dists = [" + ", ".join(f'"{d}"' for d in self.dists) + "]")
@@ -303,8 +356,10 @@ class Design:
         lines.append("[fixed]")
         if comments:
             rest = [n for n in MODEL_INPUTS if n not in self.names and n not in dict(self.fixed)]
-            lines.append("# inputs that do not vary; one not named here takes its default (d from --d, the material "
-                         "from Table A.1):")
+            lines.append(
+                "# inputs that do not vary; one not named here takes its default (d from --d, the material "
+                "from Table A.1):"
+            )
             lines += [f"# {n} = {num(DEFAULT_VALUES[n])}" for n in rest]
         lines += [f"{n} = {num(v)}" for n, v in self.fixed]
         return "\n".join(lines) + "\n"
@@ -335,6 +390,7 @@ def check_outputs(outputs, fail=None) -> tuple:
 
 TABLE1 = Design()
 """The paper's design: δ, α, β uniform on Table 1's ranges, the dummy, the output g."""
+
 
 def problem() -> dict:
     """A fresh SALib problem dict: Table 1's ranges and the dummy ``γ ∈ [0, 1]``."""

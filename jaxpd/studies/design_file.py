@@ -31,9 +31,15 @@ def parse_design(text: str, source: str = "<text>") -> Design:
     fixed = raw.get("fixed", {})
     if not isinstance(fixed, dict):
         raise DesignError(f"design file {source}: fixed: must be a table of input = value, got {fixed!r}")
-    return Design(names=raw["names"], bounds=raw["bounds"], dists=raw.get("dists"),
-                  outputs=raw.get("outputs", ["g"]), fixed=tuple(fixed.items()), dummy=raw.get("dummy", True),
-                  source=source)
+    return Design(
+        names=raw["names"],
+        bounds=raw["bounds"],
+        dists=raw.get("dists"),
+        outputs=raw.get("outputs", ["g"]),
+        fixed=tuple(fixed.items()),
+        dummy=raw.get("dummy", True),
+        source=source,
+    )
 
 
 def load_design(path) -> Design:
@@ -64,6 +70,11 @@ def design_from_problem(problem: dict, fixed: dict | None = None, outputs=("g",)
         dists = None if dists is None else list(dists)[:-1]
     if "dummy" in names:
         raise DesignError("problem: names: the dummy may only be the last name (it is the last column)")
-    return Design(names=tuple(names), bounds=tuple(tuple(b) for b in bounds),
-                  dists=None if dists is None else tuple(dists), outputs=tuple(outputs),
-                  fixed=tuple((fixed or {}).items()), dummy=dummy)
+    return Design(
+        names=tuple(names),
+        bounds=tuple(tuple(b) for b in bounds),
+        dists=None if dists is None else tuple(dists),
+        outputs=tuple(outputs),
+        fixed=tuple((fixed or {}).items()),
+        dummy=dummy,
+    )

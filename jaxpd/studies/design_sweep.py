@@ -22,14 +22,14 @@ import numpy as np
 
 from ..checks import ParameterError
 from ..model.params import Settings
+from ..model.scene import scene_cells, scene_dim
 from ..model.status import status_counts
 from .design import ALLOWED, MODEL_INPUTS, Design, _inside, _interval, check_outputs
 from .fingerprint import fingerprint
 from .outputs import OUTPUTS
 from .runner import LARGE_CHUNK, run_study
 from .seeds import seed_stats
-from ..model.scene import scene_cells, scene_dim
-from .sweeps import _SweepRun, _seeds
+from .sweeps import _seeds, _SweepRun
 
 __all__ = ["LABELS", "SweepLine", "DesignSweep", "check_sweep", "sweep_design", "sweep_dir", "sweep", "record_sweep"]
 
@@ -91,8 +91,9 @@ def _points(label: str, name: str, values, least: int) -> np.ndarray:
     except (TypeError, ValueError):
         raise ParameterError(f"{label}: the values of {name} must be numbers, got {values!r}") from None
     if a.size < least or not np.all(np.isfinite(a)):
-        raise ParameterError(f"{label}: {name} needs at least {least} finite value{'s' if least > 1 else ''}, "
-                             f"got {values!r}")
+        raise ParameterError(
+            f"{label}: {name} needs at least {least} finite value{'s' if least > 1 else ''}, got {values!r}"
+        )
     if len(np.unique(a)) != len(a):
         raise ParameterError(f"{label}: each value of {name} may appear once, got {a.tolist()}")
     for v in a:
@@ -115,7 +116,9 @@ def _fixed(fixed, x: str, curves: str | None) -> dict:
     fixed = dict(fixed or {})
     for name in (x, curves):
         if name is not None and name in fixed:
-            raise ParameterError(f"fixed: {name} is swept, so it cannot also be fixed; leave it out of the fixed values")
+            raise ParameterError(
+                f"fixed: {name} is swept, so it cannot also be fixed; leave it out of the fixed values"
+            )
     return fixed
 
 
@@ -149,9 +152,10 @@ def sweep_design(x: str, x_values, curves, curve_values, outputs, fixed) -> tupl
         bounds.append((float(min(curve_values)), float(max(curve_values))))
     elif curves is not None:
         fixed[curves] = curve_values[0]
-    samples = np.asarray([row[:len(names)] for row in grid], dtype=float)
-    design = Design(names=tuple(names), bounds=tuple(bounds), outputs=tuple(outputs), fixed=tuple(fixed.items()),
-                    dummy=False)
+    samples = np.asarray([row[: len(names)] for row in grid], dtype=float)
+    design = Design(
+        names=tuple(names), bounds=tuple(bounds), outputs=tuple(outputs), fixed=tuple(fixed.items()), dummy=False
+    )
     return design, samples
 
 
@@ -160,9 +164,16 @@ def sweep_dir(cache, design: Design, samples, seeds, d: float, settings: Setting
     seeds, ``d``, settings, chunk size, lanes and the physics code; ``None`` without a cache."""
     if cache is None:
         return None
-    key = fingerprint("sweep", design.key(), np.round(np.asarray(samples, np.float64), 12),
-                      np.asarray(seeds, np.int64), float(d), settings, int(chunk_size),
-                      None if lanes is None else int(lanes))
+    key = fingerprint(
+        "sweep",
+        design.key(),
+        np.round(np.asarray(samples, np.float64), 12),
+        np.asarray(seeds, np.int64),
+        float(d),
+        settings,
+        int(chunk_size),
+        None if lanes is None else int(lanes),
+    )
     return Path(cache) / f"sweep-{'-'.join(design.names)}-{key[:12]}"
 
 
@@ -172,13 +183,26 @@ def sweep_dir(cache, design: Design, samples, seeds, d: float, settings: Setting
 def _line(x, values, status) -> SweepLine:
     mean, std, n_ok, n_failed = seed_stats(values, status)
     se = np.where(n_ok > 1, std / np.sqrt(np.maximum(n_ok, 1)), np.nan)
-    return SweepLine(np.asarray(x, float), mean, se, std, n_ok, n_failed, np.asarray(values, float),
-                     np.asarray(status))
+    return SweepLine(np.asarray(x, float), mean, se, std, n_ok, n_failed, np.asarray(values, float), np.asarray(status))
 
 
-def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, settings: Settings = Settings(),
-          cache=None, *, fixed=None, d: float = 0.5, chunk_size: int = LARGE_CHUNK, lanes: int | None = None,
-          progress: bool = False, **run_options) -> DesignSweep:
+def sweep(
+    x,
+    x_values,
+    curves=None,
+    curve_values=None,
+    output="g",
+    seeds=8,
+    settings: Settings = Settings(),
+    cache=None,
+    *,
+    fixed=None,
+    d: float = 0.5,
+    chunk_size: int = LARGE_CHUNK,
+    lanes: int | None = None,
+    progress: bool = False,
+    **run_options,
+) -> DesignSweep:
     """``output`` (a name of :data:`jaxpd.studies.outputs.OUTPUTS`, or several) against the model
     input ``x`` at ``x_values``, one curve per value of the input ``curves`` (``curve_values``;
     none: one curve), the other inputs at ``fixed`` (a dict, else their defaults; ``d`` the
@@ -197,22 +221,47 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
         raise ParameterError(f"d ({ALLOWED['d'][4]}) must lie in {_interval('d')}, got {d:g}")
     n = scene_cells(settings)
     t0 = time.perf_counter()
-    study = run_study(samples, seeds, d, settings, sweep_dir(cache, design, samples, seeds, d, settings, chunk_size,
-                                                             lanes),
-                      chunk_size=chunk_size, lanes=lanes, progress=progress, design=design, **run_options)
+    study = run_study(
+        samples,
+        seeds,
+        d,
+        settings,
+        sweep_dir(cache, design, samples, seeds, d, settings, chunk_size, lanes),
+        chunk_size=chunk_size,
+        lanes=lanes,
+        progress=progress,
+        design=design,
+        **run_options,
+    )
     values = design.output_values(study.data, samples, d, n, outputs)
     status = study.data["status"]
     shape = (len(seeds), len(curve_values), len(x_values))
     x_eff = np.round(x_values * n) / n if x == "d" else x_values
     lines = {}
     for o in outputs:
-        lines[o] = {cv: _line(x_eff, values[o].reshape(shape)[:, i], status.reshape(shape)[:, i])
-                    for i, cv in enumerate(curve_values)}
-    return DesignSweep(x=x, x_values=x_values, x_effective=x_eff, curves=curves, curve_values=curve_values,
-                       outputs=outputs, fixed=fixed, d=d, design=design, lines=lines, seeds=seeds, n_cells=n,
-                       failed_by_status=status_counts(status), n_chunks=study.n_chunks,
-                       computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0,
-                       dim=scene_dim(settings))
+        lines[o] = {
+            cv: _line(x_eff, values[o].reshape(shape)[:, i], status.reshape(shape)[:, i])
+            for i, cv in enumerate(curve_values)
+        }
+    return DesignSweep(
+        x=x,
+        x_values=x_values,
+        x_effective=x_eff,
+        curves=curves,
+        curve_values=curve_values,
+        outputs=outputs,
+        fixed=fixed,
+        d=d,
+        design=design,
+        lines=lines,
+        seeds=seeds,
+        n_cells=n,
+        failed_by_status=status_counts(status),
+        n_chunks=study.n_chunks,
+        computed_chunks=study.computed_chunks,
+        seconds=time.perf_counter() - t0,
+        dim=scene_dim(settings),
+    )
 
 
 # --------------------------------------------------------------------------- records
@@ -221,17 +270,37 @@ def sweep(x, x_values, curves=None, curve_values=None, output="g", seeds=8, sett
 def record_sweep(s: DesignSweep) -> dict:
     """JSON-able numbers of a sweep: per output, one entry per curve with the points' means,
     standard errors, counts and per-seed values."""
+
     def line(cv, ln: SweepLine) -> dict:
-        return {s.curves or "curve": cv, "mean": ln.mean, "se": ln.se, "std": ln.std, "n_ok": ln.n_ok,
-                "n_failed": ln.n_failed, "per_seed": ln.per_seed, "status_per_seed": ln.status}
+        return {
+            s.curves or "curve": cv,
+            "mean": ln.mean,
+            "se": ln.se,
+            "std": ln.std,
+            "n_ok": ln.n_ok,
+            "n_failed": ln.n_failed,
+            "per_seed": ln.per_seed,
+            "status_per_seed": ln.status,
+        }
 
     first = next(iter(s.lines.values()))
     return {
-        "x": s.x, "x_values": s.x_values, "x_effective": s.x_effective, "curves": s.curves,
-        "curve_values": list(s.curve_values), "outputs": list(s.outputs), "fixed": s.fixed, "d": s.d,
-        "design": s.design.record(), "seeds": s.seeds, "n_cells": s.n_cells, "dim": s.dim,
+        "x": s.x,
+        "x_values": s.x_values,
+        "x_effective": s.x_effective,
+        "curves": s.curves,
+        "curve_values": list(s.curve_values),
+        "outputs": list(s.outputs),
+        "fixed": s.fixed,
+        "d": s.d,
+        "design": s.design.record(),
+        "seeds": s.seeds,
+        "n_cells": s.n_cells,
+        "dim": s.dim,
         "lines": {o: [line(cv, ln) for cv, ln in per.items()] for o, per in s.lines.items()},
         "n_failed": int(sum(int(ln.n_failed.sum()) for ln in first.values())),
         "failed_by_status": s.failed_by_status,
-        "n_chunks": s.n_chunks, "computed_chunks": s.computed_chunks, "seconds": s.seconds,
+        "n_chunks": s.n_chunks,
+        "computed_chunks": s.computed_chunks,
+        "seconds": s.seconds,
     }

@@ -32,12 +32,33 @@ from ..io import write_npz
 from ..solve.driver import default_workers, run_jobs
 from .fingerprint import checksum
 
-__all__ = ["FIELDS", "KILLED_RETRIES", "ChunkLost", "ExecutorError", "compute_chunk", "is_dask", "describe",
-           "prepare", "run_chunks", "run_remote", "threads_per_task"]
+__all__ = [
+    "FIELDS",
+    "KILLED_RETRIES",
+    "ChunkLost",
+    "ExecutorError",
+    "compute_chunk",
+    "is_dask",
+    "describe",
+    "prepare",
+    "run_chunks",
+    "run_remote",
+    "threads_per_task",
+]
 
 # Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
-FIELDS = ("g", "J", "F", "status", "load_steps", "relaxations", "dr_iterations", "residual",
-          "max_neighbours", "lane_iterations")
+FIELDS = (
+    "g",
+    "J",
+    "F",
+    "status",
+    "load_steps",
+    "relaxations",
+    "dr_iterations",
+    "residual",
+    "max_neighbours",
+    "lane_iterations",
+)
 
 KILLED_RETRIES = 3
 """Resubmissions of a chunk that Dask reports as ``KilledWorker`` (each time after its own
@@ -58,25 +79,42 @@ class ExecutorError(RuntimeError):
 
 def compute_chunk(jobs, settings, positions, layout: str, lanes=None, workers=None, devices=None) -> dict:
     """The simulations of one chunk (:func:`jaxpd.solve.driver.run_jobs` on ``jobs``, a
-    :class:`jaxpd.solve.batch.Jobs` of J jobs: ``params`` (J,), ``noise`` (J, N), ``material``): ``{"arrays": {field: (J, …)}, "lane_utilisation", "seconds", "host", "pid"}``.
+    :class:`jaxpd.solve.batch.Jobs` of J jobs: ``params`` (J,), ``noise`` (J, N), ``material``):
+    ``{"arrays": {field: (J, …)}, "lane_utilisation", "seconds", "host", "pid"}``.
     Runs wherever the executor puts it; importing this module (jaxpd) turns on float64 first.
     The queue layout runs on ``devices``, default the first device of the process (one worker
     per device)."""
     import jax
 
     if not jax.config.jax_enable_x64:
-        raise ExecutorError(f"float64 (jax_enable_x64) is off in the worker process on {socket.gethostname()}; "
-                            "the model needs it (import jaxpd turns it on)")
+        raise ExecutorError(
+            f"float64 (jax_enable_x64) is off in the worker process on {socket.gethostname()}; "
+            "the model needs it (import jaxpd turns it on)"
+        )
     if workers is None and layout == "cores":
         workers = threads_per_task()
     if devices is None and layout == "queue":
         devices = jax.local_devices()[:1]
     t0 = time.perf_counter()
-    batch = run_jobs(jobs.params, jobs.noise, settings, positions, material=jobs.material, lanes=lanes,
-                     devices=devices, layout=layout, workers=workers)
+    batch = run_jobs(
+        jobs.params,
+        jobs.noise,
+        settings,
+        positions,
+        material=jobs.material,
+        lanes=lanes,
+        devices=devices,
+        layout=layout,
+        workers=workers,
+    )
     arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
-    return {"arrays": arrays, "lane_utilisation": float(batch.lane_utilisation),
-            "seconds": time.perf_counter() - t0, "host": socket.gethostname(), "pid": os.getpid()}
+    return {
+        "arrays": arrays,
+        "lane_utilisation": float(batch.lane_utilisation),
+        "seconds": time.perf_counter() - t0,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
 
 
 def threads_per_task() -> int:
@@ -108,8 +146,10 @@ def prepare(executor) -> dict:
     worker, checked); return what it is (:func:`describe`). Raises :class:`ExecutorError`."""
     if is_dask(executor):
         if getattr(executor, "status", "running") != "running":
-            raise ExecutorError(f"the Dask client is not connected to a scheduler (status {executor.status!r}); "
-                                "connect it (Client(address)) before the study")
+            raise ExecutorError(
+                f"the Dask client is not connected to a scheduler (status {executor.status!r}); "
+                "connect it (Client(address)) before the study"
+            )
         try:
             from .dask_worker import Float64
 
@@ -117,8 +157,10 @@ def prepare(executor) -> dict:
         except (OSError, TimeoutError) as exc:
             raise ExecutorError(f"the Dask scheduler {_address(executor)} cannot be reached ({exc})") from None
     elif not callable(getattr(executor, "submit", None)):
-        raise ExecutorError(f"executor must be a Dask distributed.Client or a concurrent.futures.Executor, "
-                            f"got {type(executor).__name__}")
+        raise ExecutorError(
+            f"executor must be a Dask distributed.Client or a concurrent.futures.Executor, "
+            f"got {type(executor).__name__}"
+        )
     return describe(executor)
 
 
@@ -139,10 +181,16 @@ def describe(executor) -> dict:
         info = executor.scheduler_info(n_workers=-1)
     except TypeError:  # older distributed
         info = executor.scheduler_info()
-    workers = {addr: {"host": w.get("host"), "nthreads": w.get("nthreads"), "name": str(w.get("name"))}
-               for addr, w in info.get("workers", {}).items()}
-    return {"kind": "dask", "scheduler": _address(executor), "workers": workers,
-            "hosts": sorted({w["host"] for w in workers.values() if w["host"]})}
+    workers = {
+        addr: {"host": w.get("host"), "nthreads": w.get("nthreads"), "name": str(w.get("name"))}
+        for addr, w in info.get("workers", {}).items()
+    }
+    return {
+        "kind": "dask",
+        "scheduler": _address(executor),
+        "workers": workers,
+        "hosts": sorted({w["host"] for w in workers.values() if w["host"]}),
+    }
 
 
 def _slots(executor) -> int:
@@ -156,8 +204,7 @@ def _slots(executor) -> int:
 
 def _submit(executor, k: int, args: tuple):
     if is_dask(executor):  # a fresh key each time, so a resubmission is a new task
-        return executor.submit(compute_chunk, *args, key=f"jaxpd-chunk-{k:05d}-{uuid.uuid4().hex[:12]}",
-                               pure=False)
+        return executor.submit(compute_chunk, *args, key=f"jaxpd-chunk-{k:05d}-{uuid.uuid4().hex[:12]}", pure=False)
     return executor.submit(compute_chunk, *args)
 
 
@@ -165,8 +212,7 @@ def _killed(exc) -> bool:
     return any(c.__name__ == "KilledWorker" for c in type(exc).__mro__)
 
 
-def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None,
-               retries: int = KILLED_RETRIES) -> None:
+def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None, retries: int = KILLED_RETRIES) -> None:
     """Compute ``chunks`` (indices) on ``executor``, at most ``window`` in flight (default twice
     the executor's threads, at least 2), and call ``commit(k, output)`` in this thread as each
     comes back (output of :func:`compute_chunk` on ``args_of(k)``). An error of a chunk's
@@ -203,9 +249,12 @@ def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None,
             elif _killed(exc):
                 killed[k] += 1
                 if killed[k] > retries:
-                    raise ChunkLost(k, f"chunk {k} was lost {killed[k]} times: the workers computing it died each time "
-                                       f"(Dask: {exc}); look at the workers' logs (memory, wall time) and rerun to resume "
-                                       "(finished chunks are kept)")
+                    raise ChunkLost(
+                        k,
+                        f"chunk {k} was lost {killed[k]} times: the workers computing it died each time "
+                        f"(Dask: {exc}); look at the workers' logs (memory, wall time) and rerun to resume "
+                        "(finished chunks are kept)",
+                    )
                 todo.appendleft(k)
             else:
                 raise exc
@@ -229,16 +278,33 @@ def _exception(f, k):
     try:
         exc = f.exception()
     except concurrent.futures.CancelledError:
-        return ChunkLost(k, f"chunk {k} was cancelled by the executor (its scheduler or pool shut down); finished "
-                            "chunks are kept: rerun to resume")
+        return ChunkLost(
+            k,
+            f"chunk {k} was cancelled by the executor (its scheduler or pool shut down); finished "
+            "chunks are kept: rerun to resume",
+        )
     if exc is not None and type(exc).__name__ in ("BrokenProcessPool", "BrokenExecutor", "BrokenThreadPool"):
-        return ChunkLost(k, f"the process pool broke while computing chunk {k} (a worker process died: {exc}); "
-                            "finished chunks are kept: rerun to resume")
+        return ChunkLost(
+            k,
+            f"the process pool broke while computing chunk {k} (a worker process died: {exc}); "
+            "finished chunks are kept: rerun to resume",
+        )
     return exc
 
 
-def run_remote(executor, described: dict, window, chunk_size: int, n_jobs: int, load, out, study_fp: str, bar,
-               pieces: dict, job: tuple) -> dict:
+def run_remote(
+    executor,
+    described: dict,
+    window,
+    chunk_size: int,
+    n_jobs: int,
+    load,
+    out,
+    study_fp: str,
+    bar,
+    pieces: dict,
+    job: tuple,
+) -> dict:
     """The executor's part of :func:`jaxpd.studies.runner.run_study`: every chunk on disk loaded
     (``load(k, path, size)``, into ``pieces``), the others computed by ``executor`` and written
     here as they come back, each once. ``job``: the design's jobs (:class:`jaxpd.solve.batch.Jobs`), settings,
@@ -291,7 +357,13 @@ def run_remote(executor, described: dict, window, chunk_size: int, n_jobs: int, 
 
     t0 = time.perf_counter()
     run_chunks(executor, todo, args_of, commit, window=window)
-    return {**described, "hosts": sorted(stats["hosts"]), "chunks_by_host": dict(stats["hosts"]),
-            "chunks_computed": len(stats["chunk_seconds"]), "chunk_seconds": stats["chunk_seconds"],
-            "wall_seconds": time.perf_counter() - t0 if todo else 0.0, "useful": stats["useful"],
-            "executed": stats["executed"]}
+    return {
+        **described,
+        "hosts": sorted(stats["hosts"]),
+        "chunks_by_host": dict(stats["hosts"]),
+        "chunks_computed": len(stats["chunk_seconds"]),
+        "chunk_seconds": stats["chunk_seconds"],
+        "wall_seconds": time.perf_counter() - t0 if todo else 0.0,
+        "useful": stats["useful"],
+        "executed": stats["executed"],
+    }

@@ -76,5 +76,8 @@ def constant_record(values, consequence: str = "no indices") -> dict:
     its mean and spread over the converged simulations, and a note ending in ``consequence``."""
     v = np.asarray(values, float)
     finite = v[np.isfinite(v)]
-    return {"constant": float(finite.mean()), "spread": float(finite.max() - finite.min()),
-            "note": f"does not vary over the design (beyond rounding); {consequence}"}
+    return {
+        "constant": float(finite.mean()),
+        "spread": float(finite.max() - finite.min()),
+        "note": f"does not vary over the design (beyond rounding); {consequence}",
+    }

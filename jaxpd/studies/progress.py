@@ -30,8 +30,14 @@ class Progress:
         if self.enabled and self.bar is None:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=max(self.total, sims), unit="sim", file=sys.stderr, dynamic_ncols=True,
-                            desc="study", smoothing=0.1)
+            self.bar = tqdm(
+                total=max(self.total, sims),
+                unit="sim",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                desc="study",
+                smoothing=0.1,
+            )
 
     def computed(self, sims: int, chunks_done: int) -> None:
         if not self.enabled:

@@ -21,22 +21,31 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..version import __version__
 from ..checks import ParameterError, is_integer
 from ..io import ChunkClaim, write_json, write_npz
-from ..model.scene import scene_cells
 from ..model.params import Settings
-from ..model.scene import Noise
+from ..model.scene import Noise, scene_cells
 from ..model.status import MISSING
 from ..solve.batch import design_jobs, noises_for_seeds, params_from_samples
 from ..solve.driver import choose_layout, prepare_scene, run_jobs
+from ..version import __version__
 from .design import TABLE1, Design
 from .executors import FIELDS
 from .fingerprint import checksum, fingerprint
 from .progress import Progress
 
-__all__ = ["StudyError", "DamagedCheckpoint", "StudyInterrupted", "StudyResult", "run_study", "stored_chunk_size", "chunk_size_for", "CHUNK", "LARGE_CHUNK",
-           "FIELDS"]
+__all__ = [
+    "StudyError",
+    "DamagedCheckpoint",
+    "StudyInterrupted",
+    "StudyResult",
+    "run_study",
+    "stored_chunk_size",
+    "chunk_size_for",
+    "CHUNK",
+    "LARGE_CHUNK",
+    "FIELDS",
+]
 
 CHUNK = 128
 """Default simulations per checkpoint of the Sobol studies (fixed, adaptive, emulated) and
@@ -66,7 +75,8 @@ class StudyResult(NamedTuple):
     (``status == -1`` and NaN ``g`` for jobs not computed); ``complete`` when every chunk is on
     disk; ``n_chunks`` the study's chunks, ``computed_chunks`` those computed (not loaded) in
     this call; ``seconds`` of computing in this call; ``lane_utilisation`` useful over executed
-    lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``, or ``"queue"`` with its
+    lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``, or
+    ``"queue"`` with its
     lanes and devices: part of the fingerprint, since the queue's numbers depend on its width
     by rounding, while the cores layout gives the same numbers for any number of workers);
     ``executor`` what computed the chunks (:func:`jaxpd.studies.executors.describe`, with the
@@ -82,15 +92,23 @@ class StudyResult(NamedTuple):
     executor: dict | None = None
 
 
-def study_key(samples, seeds, d: float, settings: Settings, positions, layout: str = "cores",
-              design: Design = TABLE1) -> str:
+def study_key(
+    samples, seeds, d: float, settings: Settings, positions, layout: str = "cores", design: Design = TABLE1
+) -> str:
     """The fingerprint of a study (:func:`jaxpd.studies.fingerprint.fingerprint`): its samples,
     seeds, packing, ``d``, settings and layout, with the physics code and jaxpd's version, and
     the design's names and fixed values where it is not Table 1's (so Table 1's studies keep
     their fingerprints)."""
     parts = () if design.is_table1 else (design.key(),)
-    return fingerprint(np.asarray(samples, np.float64), np.asarray(seeds, np.int64), np.asarray(positions, np.float64),
-                       float(d) if np.ndim(d) == 0 else np.asarray(d, np.float64), settings, layout, *parts)
+    return fingerprint(
+        np.asarray(samples, np.float64),
+        np.asarray(seeds, np.int64),
+        np.asarray(positions, np.float64),
+        float(d) if np.ndim(d) == 0 else np.asarray(d, np.float64),
+        settings,
+        layout,
+        *parts,
+    )
 
 
 _REPAIR = "rerun with --repair (run_study(..., repair=True)) to recompute it, or delete it"
@@ -137,14 +155,31 @@ def _read_chunk(path: Path, study_fp: str, k: int, size: int) -> dict:
     return arrays
 
 
-def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=None, *, positions=None,
-              chunk_size: int = LARGE_CHUNK, lanes: int | None = None, devices=None, layout: str | None = None,
-              workers: int | None = None, progress: bool = True, repair: bool = False,
-              process_index: int | None = None, process_count: int | None = None,
-              claim_timeout: float = 3600.0, executor=None, window: int | None = None,
-              design: Design = TABLE1) -> StudyResult:
+def run_study(
+    samples,
+    seeds,
+    d: float,
+    settings: Settings = Settings(),
+    out=None,
+    *,
+    positions=None,
+    chunk_size: int = LARGE_CHUNK,
+    lanes: int | None = None,
+    devices=None,
+    layout: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    repair: bool = False,
+    process_index: int | None = None,
+    process_count: int | None = None,
+    claim_timeout: float = 3600.0,
+    executor=None,
+    window: int | None = None,
+    design: Design = TABLE1,
+) -> StudyResult:
     """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
-    (death fraction ``d``; a list of them (D,) runs every one, leading axes ``[D, R, C]``), in chunks written under ``out`` (a folder; ``None`` keeps nothing on
+    (death fraction ``d``; a list of them (D,) runs every one, leading axes ``[D, R, C]``), in chunks written
+    under ``out`` (a folder; ``None`` keeps nothing on
     disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
     ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.solve.driver.run_jobs`.
 
@@ -200,11 +235,14 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         if window is not None and (not is_integer(window) or window < 1):
             raise ParameterError(f"window must be an integer >= 1 (chunks in flight), got {window!r}")
         if process_count > 1:
-            raise ParameterError("an executor spreads the chunks over its workers itself: run one driver process, "
-                                 f"not {process_count}")
+            raise ParameterError(
+                f"an executor spreads the chunks over its workers itself: run one driver process, not {process_count}"
+            )
         if devices is not None:
-            raise ParameterError("devices are the workers' own with an executor (each runs the queue layout on its "
-                                 "first device): start one worker per device and leave devices out")
+            raise ParameterError(
+                "devices are the workers' own with an executor (each runs the queue layout on its "
+                "first device): start one worker per device and leave devices out"
+            )
         try:
             described = prepare(executor)
         except ExecutorError as exc:
@@ -216,15 +254,25 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
     else:
         layout_key = layout
-    study_fp = study_key(samples, seeds, d, settings, noises.positions if positions is None else positions, layout_key,
-                         design)
+    study_fp = study_key(
+        samples, seeds, d, settings, noises.positions if positions is None else positions, layout_key, design
+    )
     n_chunks = -(-n_jobs // chunk_size)
     out = None if out is None else Path(out)
     if out is not None:
         manifest = out / "study.json"
-        record = {"fingerprint": study_fp, "n_jobs": n_jobs, "chunk_size": chunk_size, "n_chunks": n_chunks,
-                  "n_samples": n_samples, "n_seeds": len(seeds), "d": d, "jaxpd": __version__,
-                  "layout": layout_key, "design": design.record()}
+        record = {
+            "fingerprint": study_fp,
+            "n_jobs": n_jobs,
+            "chunk_size": chunk_size,
+            "n_chunks": n_chunks,
+            "n_samples": n_samples,
+            "n_seeds": len(seeds),
+            "d": d,
+            "jaxpd": __version__,
+            "layout": layout_key,
+            "design": design.record(),
+        }
         old = None
         if manifest.exists():
             try:
@@ -236,7 +284,8 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
                     raise DamagedCheckpoint(
                         f"{manifest} is damaged (not readable JSON); delete that file only, or rerun with --repair "
                         "(repair=True) to rewrite it: the chunks carry their own fingerprints and are checked one "
-                        "by one") from None
+                        "by one"
+                    ) from None
                 old = None
         if old is not None:
             if old.get("fingerprint") != study_fp or old.get("chunk_size") != chunk_size:
@@ -271,8 +320,17 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         bar.computing(hi - lo)
         try:
             chunk = jobs.select(slice(lo, hi))
-            batch = run_jobs(chunk.params, chunk.noise, settings, positions, material=chunk.material, lanes=lanes,
-                             devices=devices, layout=layout, workers=workers)
+            batch = run_jobs(
+                chunk.params,
+                chunk.noise,
+                settings,
+                positions,
+                material=chunk.material,
+                lanes=lanes,
+                devices=devices,
+                layout=layout,
+                workers=workers,
+            )
         except KeyboardInterrupt:
             bar.close()
             where = "" if out is None else f" in {out}"
@@ -324,15 +382,27 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
         from .executors import ChunkLost, run_remote
 
         try:
-            described = run_remote(executor, described, window, chunk_size, n_jobs, load, out, study_fp, bar, pieces,
-                                   (jobs, settings, positions, layout, lanes, workers))
+            described = run_remote(
+                executor,
+                described,
+                window,
+                chunk_size,
+                n_jobs,
+                load,
+                out,
+                study_fp,
+                bar,
+                pieces,
+                (jobs, settings, positions, layout, lanes, workers),
+            )
         except KeyboardInterrupt:
             bar.close()
             done = sum(len(a["g"]) for a in pieces.values())
             where = "" if out is None else f" in {out}"
             raise StudyInterrupted(
                 f"interrupted: {len(pieces)} of {n_chunks} chunks ({done} of {n_jobs} simulations) are done{where}; "
-                "run the same command again to resume (finished chunks are not recomputed)") from None
+                "run the same command again to resume (finished chunks are not recomputed)"
+            ) from None
         except ChunkLost as exc:
             bar.close()
             raise StudyError(str(exc)) from None
@@ -359,7 +429,8 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             bar.close()
             raise StudyInterrupted(
                 f"interrupted while waiting for {len(waiting)} chunks other processes compute in {out}; "
-                "run the same command again to resume") from None
+                "run the same command again to resume"
+            ) from None
         waiting = [k for k in waiting if not attempt(k)]
     bar.close()
     complete = len(pieces) == n_chunks
@@ -370,8 +441,15 @@ def run_study(samples, seeds, d: float, settings: Settings = Settings(), out=Non
             full = full.astype(float)
             full[...] = np.nan
         for k, arrays in pieces.items():
-            full[k * chunk_size: k * chunk_size + len(arrays[key])] = arrays[key]
+            full[k * chunk_size : k * chunk_size + len(arrays[key])] = arrays[key]
         data[key] = full.reshape(np.shape(d) + (len(seeds), n_samples) + template.shape[1:])
-    return StudyResult(data=data, complete=complete, n_chunks=n_chunks, computed_chunks=computed,
-                       seconds=seconds, lane_utilisation=useful / executed if executed else float("nan"),
-                       layout=layout_key, executor=described if executor is not None else None)
+    return StudyResult(
+        data=data,
+        complete=complete,
+        n_chunks=n_chunks,
+        computed_chunks=computed,
+        seconds=seconds,
+        lane_utilisation=useful / executed if executed else float("nan"),
+        layout=layout_key,
+        executor=described if executor is not None else None,
+    )

@@ -13,8 +13,17 @@ import numpy as np
 
 from ..model.status import Status
 
-__all__ = ["SeedMeans", "masked_moments", "finite_mean", "seed_mean", "seed_stats", "sweep_means", "seed_spread",
-           "t_half_width", "pooled_correlation"]
+__all__ = [
+    "SeedMeans",
+    "masked_moments",
+    "finite_mean",
+    "seed_mean",
+    "seed_stats",
+    "sweep_means",
+    "seed_spread",
+    "t_half_width",
+    "pooled_correlation",
+]
 
 
 class SeedMeans(NamedTuple):
@@ -37,8 +46,14 @@ class SeedMeans(NamedTuple):
         """The means of ``per_seed`` (R, A, D) (NaN: not converged) on the grid ``alpha`` × ``d``."""
         per_seed = np.asarray(per_seed, float)
         mean, se, _ = finite_mean(per_seed)
-        return cls(alpha=np.atleast_1d(np.asarray(alpha, float)), d=np.atleast_1d(np.asarray(d, float)), g=mean,
-                   se=se, per_seed=per_seed, n_failed=int((~np.isfinite(per_seed)).sum()))
+        return cls(
+            alpha=np.atleast_1d(np.asarray(alpha, float)),
+            d=np.atleast_1d(np.asarray(d, float)),
+            g=mean,
+            se=se,
+            per_seed=per_seed,
+            n_failed=int((~np.isfinite(per_seed)).sum()),
+        )
 
     def select(self, seeds=None, d=None) -> "SeedMeans":
         """The means over a subset of the seeds (row indices into ``per_seed``) and/or at the death
@@ -53,8 +68,9 @@ class SeedMeans(NamedTuple):
         if seeds is not None:
             per_seed, dg = per_seed[np.asarray(seeds)], None
         mean, se, _ = finite_mean(per_seed)
-        return self._replace(d=d_values, g=mean, se=se, per_seed=per_seed, dg_dalpha=dg,
-                             n_failed=int((~np.isfinite(per_seed)).sum()))
+        return self._replace(
+            d=d_values, g=mean, se=se, per_seed=per_seed, dg_dalpha=dg, n_failed=int((~np.isfinite(per_seed)).sum())
+        )
 
 
 def masked_moments(values, ok):
@@ -99,8 +115,9 @@ def seed_stats(g, status):
 def sweep_means(sweep) -> SeedMeans:
     """The seed means of a Fig. 6 :class:`jaxpd.studies.sweeps.DeathSweep` as a :class:`SeedMeans` grid
     ``alpha × d_effective`` (non-converged simulations NaN, left out)."""
-    per_seed = np.stack([np.where(np.asarray(c.status) == Status.CONVERGED, c.g, np.nan)
-                         for c in sweep.curves.values()], axis=1)  # (R, A, D)
+    per_seed = np.stack(
+        [np.where(np.asarray(c.status) == Status.CONVERGED, c.g, np.nan) for c in sweep.curves.values()], axis=1
+    )  # (R, A, D)
     return SeedMeans.of(list(sweep.curves), sweep.d_effective, per_seed)
 
 

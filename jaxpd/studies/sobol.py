@@ -20,12 +20,25 @@ from __future__ import annotations
 import numpy as np
 
 from ..checks import is_integer
-from .design import D, NAMES, SYMBOLS, problem, sample  # the design, re-exported for the analysis' users
+from .design import NAMES, SYMBOLS, D, problem, sample  # the design, re-exported for the analysis' users
 from .seeds import t_half_width
 
 __all__ = [
-    "NAMES", "D", "SYMBOLS", "problem", "sample", "PAPER", "FIRST_ORDER", "first_order_saltelli", "first_order_janon", "first_order_combined",
-    "analyze_method1", "analyze_method2", "convergence", "table", "salib_model",
+    "NAMES",
+    "D",
+    "SYMBOLS",
+    "problem",
+    "sample",
+    "PAPER",
+    "FIRST_ORDER",
+    "first_order_saltelli",
+    "first_order_janon",
+    "first_order_combined",
+    "analyze_method1",
+    "analyze_method2",
+    "convergence",
+    "table",
+    "salib_model",
 ]
 
 # Table B.1 (R = 70, C = 1500), in the layout of the analysis outputs.
@@ -61,8 +74,7 @@ def _salib(y, num_resamples, conf_level, seed, prob: dict | None = None):
     from SALib.analyze import sobol as sobol_analyze
 
     return sobol_analyze.analyze(
-        _problem(prob), y, calc_second_order=False, num_resamples=num_resamples,
-        conf_level=conf_level, seed=seed + 1,
+        _problem(prob), y, calc_second_order=False, num_resamples=num_resamples, conf_level=conf_level, seed=seed + 1
     )
 
 
@@ -91,7 +103,7 @@ def first_order_janon(A, AB, B):
     not, and is about ``1/N`` near ``S_i = 0``. Shapes as :func:`first_order_saltelli`."""
     Y, Yp = B[..., None], AB
     m = np.mean((Y + Yp) / 2, axis=-2)
-    return (np.mean(Y * Yp, axis=-2) - m ** 2) / (np.mean((Y ** 2 + Yp ** 2) / 2, axis=-2) - m ** 2)
+    return (np.mean(Y * Yp, axis=-2) - m**2) / (np.mean((Y**2 + Yp**2) / 2, axis=-2) - m**2)
 
 
 def _pick_freeze(y, D: int = D):
@@ -101,8 +113,7 @@ def _pick_freeze(y, D: int = D):
     return blocks[:, 0], blocks[:, 1:-1], blocks[:, -1]
 
 
-def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, seed: int = 0,
-                         D: int = D) -> dict:
+def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, seed: int = 0, D: int = D) -> dict:
     """First-order indices of one design ``y`` as ``w S_Saltelli + (1 − w) S_Janon`` per index,
     with the weight that minimises the bootstrap variance of the combination,
     ``w = (v_J − c) / (v_S + v_J − 2c)`` clipped to ``[0, 1]`` (``v`` the variances, ``c`` the
@@ -133,8 +144,14 @@ def _check_first_order(first_order: str) -> None:
         raise ValueError(f"first_order must be one of {', '.join(FIRST_ORDER)}, got {first_order!r}")
 
 
-def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 2,
-                    first_order: str = "saltelli", problem: dict | None = None) -> dict:
+def analyze_method2(
+    g,
+    conf_level: float = 0.95,
+    seed: int = 0,
+    num_resamples: int = 2,
+    first_order: str = "saltelli",
+    problem: dict | None = None,
+) -> dict:
     """Method 2: one SALib analysis per seed row of ``g``, then the mean over seeds.
 
     The design is made of blocks of ``D + 2`` columns, one per base sample (SALib's order: ``A``,
@@ -180,8 +197,14 @@ def analyze_method2(g, conf_level: float = 0.95, seed: int = 0, num_resamples: i
     return out
 
 
-def analyze_method1(g, conf_level: float = 0.95, seed: int = 0, num_resamples: int = 100,
-                    first_order: str = "saltelli", problem: dict | None = None) -> dict:
+def analyze_method1(
+    g,
+    conf_level: float = 0.95,
+    seed: int = 0,
+    num_resamples: int = 100,
+    first_order: str = "saltelli",
+    problem: dict | None = None,
+) -> dict:
     """Method 1: average ``g`` over seeds per sample, then one SALib analysis whose
     ``S1_conf``/``ST_conf`` are SALib's bootstrap half-widths (normal quantile).
     ``first_order="combined"`` takes ``S1``, ``S1_conf`` (and ``S1_weight``) from
@@ -217,7 +240,8 @@ def convergence(g, Ns, Rs, conf_level: float = 0.95, problem: dict | None = None
     against the number of seeds (first ``R'`` rows, all columns), for Fig. 4.
 
     Returns ``{"N", "C", "R": arrays, "by_N", "by_R": {"S1", "ST", "S1_conf", "ST_conf":
-    {name: array}}, "R_all", "C_all": the full sizes held fixed in each sweep}``. Powers of two ``N'`` make each prefix exactly ``sample(N')``.
+    {name: array}}, "R_all", "C_all": the full sizes held fixed in each
+    sweep}``. Powers of two ``N'`` make each prefix exactly ``sample(N')``.
     """
     g = _as_g(g, problem)
     names = _problem(problem)["names"]
@@ -236,8 +260,13 @@ def convergence(g, Ns, Rs, conf_level: float = 0.95, problem: dict | None = None
     by_N = [analyze_method2(g[:, : n * (D + 2)], conf_level, problem=problem) for n in Ns]
     by_R = [analyze_method2(g[:r], conf_level, problem=problem) for r in Rs]
     return {
-        "N": np.array(Ns), "C": np.array(Ns) * (D + 2), "R": np.array(Rs),
-        "by_N": collect(by_N), "by_R": collect(by_R), "R_all": len(g), "C_all": g.shape[1],
+        "N": np.array(Ns),
+        "C": np.array(Ns) * (D + 2),
+        "R": np.array(Rs),
+        "by_N": collect(by_N),
+        "by_R": collect(by_R),
+        "R_all": len(g),
+        "C_all": g.shape[1],
     }
 
 

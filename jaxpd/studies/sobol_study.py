@@ -51,8 +51,9 @@ def _analyse(y, problem, label: str, undefined: list) -> tuple[dict | None, dict
     """Both methods on one output ``y`` ``(R, C)``: the full analyses and the record's entry."""
     try:
         m2 = analyze_method2(y, problem=problem)
-        method2 = {k: m2[k] for k in _KEEP} | {k: m2[k] for k in ("S1_std", "ST_std", "n_seeds_used",
-                                                                   "n_blocks_dropped")}
+        method2 = {k: m2[k] for k in _KEEP} | {
+            k: m2[k] for k in ("S1_std", "ST_std", "n_seeds_used", "n_blocks_dropped")
+        }
     except ValueError as exc:
         m2, method2 = None, {"undefined": str(exc)}
         undefined.append(f"{label}Method 2: {exc}")
@@ -65,10 +66,23 @@ def _analyse(y, problem, label: str, undefined: list) -> tuple[dict | None, dict
     return m1, m2, {"method1": method1, "method2": method2}
 
 
-def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobol", *, sample_seed: int = 0,
-        chunk_size: int | None = None, layout: str | None = None, workers: int | None = None,
-        lanes: int | None = None, repair: bool = False, progress: bool = True,
-        design: Design = TABLE1, executor=None) -> SobolStudy:
+def run(
+    N: int,
+    R: int,
+    d: float,
+    settings: Settings = Settings(),
+    out="out/sobol",
+    *,
+    sample_seed: int = 0,
+    chunk_size: int | None = None,
+    layout: str | None = None,
+    workers: int | None = None,
+    lanes: int | None = None,
+    repair: bool = False,
+    progress: bool = True,
+    design: Design = TABLE1,
+    executor=None,
+) -> SobolStudy:
     """The stochastic Sobol study of the paper: ``design.sample(N, sample_seed)`` (``C = N (D + 2)``
     samples; Table 1 by default: :func:`jaxpd.studies.design.sample`) × seeds ``0 … R − 1`` at death fraction ``d``
     (unless the design varies or fixes it), simulated by
@@ -98,16 +112,29 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     seeds = np.arange(R)
     d = design.fixed_values().get("d", d)
     chunk_size = chunk_size_for(out / "study", chunk_size)
-    study = run_study(samples, seeds, d, settings, out / "study", chunk_size=chunk_size, lanes=lanes,
-                      layout=layout, workers=workers, repair=repair, progress=progress, design=design,
-                      executor=executor)
+    study = run_study(
+        samples,
+        seeds,
+        d,
+        settings,
+        out / "study",
+        chunk_size=chunk_size,
+        lanes=lanes,
+        layout=layout,
+        workers=workers,
+        repair=repair,
+        progress=progress,
+        design=design,
+        executor=executor,
+    )
     g = np.asarray(study.data["g"])
     status = np.asarray(study.data["status"])
     n_cells = scene_cells(settings)
     values = design.output_values(study.data, samples, d, n_cells)
     extra = {o: v for o, v in values.items() if o != "g"}
-    write_npz(out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns),
-              **extra)
+    write_npz(
+        out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns), **extra
+    )
     problem = None if design.is_table1 else design.problem()
     undefined, analyses, full = [], {}, {}
     for o, y in values.items():
@@ -124,7 +151,10 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     record = {
         **top,
         **failure_record(status),
-        "N": N, "C": int(len(samples)), "R": R, "d": "varied" if "d" in design.names else d,
+        "N": N,
+        "C": int(len(samples)),
+        "R": R,
+        "d": "varied" if "d" in design.names else d,
         "n_cells": n_cells,
         "packing": settings.packing,
         "paper": PAPER,
@@ -137,11 +167,12 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
     write_json(out / "indices.json", record)
     files, skipped = [out / "g.npz", out / "indices.json"], None
     if m1 is not None and m2 is not None:
-        Ns = [n for n in (2 ** k for k in range(2, 20)) if n <= N]
+        Ns = [n for n in (2**k for k in range(2, 20)) if n <= N]
         Rs = sorted(set(np.linspace(2, R, min(R - 1, 8)).astype(int))) if R > 1 else [1]
         try:
-            plot_convergence(convergence(values[first], Ns, Rs, problem=problem), out / "convergence.png",
-                             SYMBOLS)  # written atomically
+            plot_convergence(
+                convergence(values[first], Ns, Rs, problem=problem), out / "convergence.png", SYMBOLS
+            )  # written atomically
             files.append(out / "convergence.png")
         except ValueError as exc:  # too few converged seeds for a panel
             skipped = str(exc)
@@ -149,12 +180,21 @@ def run(N: int, R: int, d: float, settings: Settings = Settings(), out="out/sobo
         skipped = f"{first} does not vary over the design"
     else:
         skipped = "the indices are undefined"
-    return SobolStudy(record, g, status, samples, seeds, m1, m2, tuple(undefined), skipped, tuple(files),
-                      values, analyses)
+    return SobolStudy(
+        record, g, status, samples, seeds, m1, m2, tuple(undefined), skipped, tuple(files), values, analyses
+    )
 
 
-def salib_model(problem, seeds, settings: Settings | None = None, fixed: dict | None = None, output: str = "g", *,
-                d: float = 0.5, **runner):
+def salib_model(
+    problem,
+    seeds,
+    settings: Settings | None = None,
+    fixed: dict | None = None,
+    output: str = "g",
+    *,
+    d: float = 0.5,
+    **runner,
+):
     """The function ``SALib.ProblemSpec.evaluate`` takes, for a problem whose names are model
     inputs (:data:`jaxpd.studies.design.MODEL_INPUTS`, a last ``"dummy"`` allowed): ``f(X)``
     simulates every row of ``X`` with the noise of every seed of ``seeds`` (through

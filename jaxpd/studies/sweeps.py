@@ -44,10 +44,21 @@ from .runner import LARGE_CHUNK, run_study
 from .seeds import seed_stats
 
 __all__ = [
-    "FIG5_ALPHAS", "FIG5_DELTAS", "FIG5_BETAS", "FIG6_DS", "FIG6_ALPHAS",
-    "Curve", "AlphaSweep", "DeathSweep",
-    "sweep_alpha", "sweep_death", "below_a2", "cached_study", "study_dir",
-    "record_alpha", "record_death",
+    "FIG5_ALPHAS",
+    "FIG5_DELTAS",
+    "FIG5_BETAS",
+    "FIG6_DS",
+    "FIG6_ALPHAS",
+    "Curve",
+    "AlphaSweep",
+    "DeathSweep",
+    "sweep_alpha",
+    "sweep_death",
+    "below_a2",
+    "cached_study",
+    "study_dir",
+    "record_alpha",
+    "record_death",
 ]
 
 FIG5_ALPHAS = tuple(np.round(np.linspace(0.3, 1.0, 8), 4))
@@ -153,26 +164,46 @@ def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None):
     queue layout's numbers depend on its width); ``None`` without a cache."""
     if cache is None:
         return None
-    parts = (tag, np.round(np.asarray(samples, np.float64), 12), np.asarray(seeds, np.int64), float(d), settings,
-             int(chunk_size))
+    parts = (
+        tag,
+        np.round(np.asarray(samples, np.float64), 12),
+        np.asarray(seeds, np.int64),
+        float(d),
+        settings,
+        int(chunk_size),
+    )
     key = fingerprint(*parts) if lanes is None else fingerprint(*parts, int(lanes))
     return Path(cache) / f"{tag}-{key[:12]}"
 
 
-def cached_study(samples, seeds, d, settings, cache, tag, chunk_size=LARGE_CHUNK, lanes=None, progress=False,
-                 executor=None):
+def cached_study(
+    samples, seeds, d, settings, cache, tag, chunk_size=LARGE_CHUNK, lanes=None, progress=False, executor=None
+):
     """:func:`jaxpd.studies.runner.run_study` in a folder under ``cache`` named by ``tag`` and a hash of the
     arguments and of the physics code (``cache=None``: nothing on disk); ``executor`` (a Dask
     client) computes its chunks on a cluster (the folder is the same: the numbers are)."""
     out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes)
-    return run_study(samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress,
-                     executor=executor)
+    return run_study(
+        samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress, executor=executor
+    )
 
 
-def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=8, settings: Settings = Settings(),
-                cache=None, *, d: float = 0.5, delta_fixed: float = 1.08, beta_fixed: float = 0.5,
-                chunk_size: int = LARGE_CHUNK, lanes: int | None = None, progress: bool = False,
-                executor=None) -> AlphaSweep:
+def sweep_alpha(
+    alphas=FIG5_ALPHAS,
+    deltas=FIG5_DELTAS,
+    betas=FIG5_BETAS,
+    seeds=8,
+    settings: Settings = Settings(),
+    cache=None,
+    *,
+    d: float = 0.5,
+    delta_fixed: float = 1.08,
+    beta_fixed: float = 0.5,
+    chunk_size: int = LARGE_CHUNK,
+    lanes: int | None = None,
+    progress: bool = False,
+    executor=None,
+) -> AlphaSweep:
     """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``) and each of
     ``betas`` (at ``δ = delta_fixed``), with the noise of ``seeds`` (a count: seeds ``0 … R−1``, or
     a list) and dying fraction ``d``. ``cache`` (a folder, or ``None`` for nothing on disk) keeps
@@ -191,20 +222,48 @@ def sweep_alpha(alphas=FIG5_ALPHAS, deltas=FIG5_DELTAS, betas=FIG5_BETAS, seeds=
     study = cached_study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress, executor)
     g, status = study.data["g"][:, inverse], study.data["status"][:, inverse]
     n_a = len(alphas)
-    delta_curves = {float(dl): _curve(alphas, g[:, i * n_a:(i + 1) * n_a], status[:, i * n_a:(i + 1) * n_a])
-                    for i, dl in enumerate(deltas)}
+    delta_curves = {
+        float(dl): _curve(alphas, g[:, i * n_a : (i + 1) * n_a], status[:, i * n_a : (i + 1) * n_a])
+        for i, dl in enumerate(deltas)
+    }
     off = len(deltas) * n_a
-    beta_curves = {float(b): _curve(alphas, g[:, off + i * n_a: off + (i + 1) * n_a],
-                                    status[:, off + i * n_a: off + (i + 1) * n_a]) for i, b in enumerate(betas)}
-    return AlphaSweep(alphas=alphas, d=float(d), delta_fixed=float(delta_fixed), beta_fixed=float(beta_fixed),
-                      delta_curves=delta_curves, beta_curves=beta_curves, seeds=seeds, n_cells=scene_cells(settings),
-                      failed_by_status=status_counts(study.data["status"]), n_chunks=study.n_chunks,
-                      computed_chunks=study.computed_chunks, seconds=time.perf_counter() - t0, dim=scene_dim(settings))
+    beta_curves = {
+        float(b): _curve(
+            alphas, g[:, off + i * n_a : off + (i + 1) * n_a], status[:, off + i * n_a : off + (i + 1) * n_a]
+        )
+        for i, b in enumerate(betas)
+    }
+    return AlphaSweep(
+        alphas=alphas,
+        d=float(d),
+        delta_fixed=float(delta_fixed),
+        beta_fixed=float(beta_fixed),
+        delta_curves=delta_curves,
+        beta_curves=beta_curves,
+        seeds=seeds,
+        n_cells=scene_cells(settings),
+        failed_by_status=status_counts(study.data["status"]),
+        n_chunks=study.n_chunks,
+        computed_chunks=study.computed_chunks,
+        seconds=time.perf_counter() - t0,
+        dim=scene_dim(settings),
+    )
 
 
-def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Settings(), cache=None, *,
-                delta: float = 1.08, beta: float = 0.5, chunk_size: int = LARGE_CHUNK, lanes: int | None = None,
-                progress: bool = False, executor=None) -> DeathSweep:
+def sweep_death(
+    ds=FIG6_DS,
+    alphas=FIG6_ALPHAS,
+    seeds=8,
+    settings: Settings = Settings(),
+    cache=None,
+    *,
+    delta: float = 1.08,
+    beta: float = 0.5,
+    chunk_size: int = LARGE_CHUNK,
+    lanes: int | None = None,
+    progress: bool = False,
+    executor=None,
+) -> DeathSweep:
     """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
     at ``delta``, ``beta``; one ``run_study`` per ``d`` (the noise depends on ``d``)."""
     ds, alphas = _values("ds", ds), _values("alphas", alphas)
@@ -218,8 +277,9 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     t0 = time.perf_counter()
     g, status, n_chunks, computed = [], [], 0, 0
     for d in ds:
-        study = cached_study(samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes,
-                             progress, executor)
+        study = cached_study(
+            samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes, progress, executor
+        )
         g.append(study.data["g"])
         status.append(study.data["status"])
         n_chunks += study.n_chunks
@@ -227,10 +287,21 @@ def sweep_death(ds=FIG6_DS, alphas=FIG6_ALPHAS, seeds=8, settings: Settings = Se
     g, status = np.stack(g, axis=-1), np.stack(status, axis=-1)  # (R, n_alpha, n_d)
     d_eff = np.round(ds * n) / n
     curves = {float(a): _curve(d_eff, g[:, i], status[:, i]) for i, a in enumerate(alphas)}
-    return DeathSweep(ds=ds, d_effective=d_eff, alphas=alphas, delta=float(delta), beta=float(beta), curves=curves,
-                      seeds=seeds, n_cells=n, failed_by_status=status_counts(status), n_chunks=n_chunks,
-                      computed_chunks=computed, seconds=time.perf_counter() - t0,
-                      dim=scene_dim(settings))
+    return DeathSweep(
+        ds=ds,
+        d_effective=d_eff,
+        alphas=alphas,
+        delta=float(delta),
+        beta=float(beta),
+        curves=curves,
+        seeds=seeds,
+        n_cells=n,
+        failed_by_status=status_counts(status),
+        n_chunks=n_chunks,
+        computed_chunks=computed,
+        seconds=time.perf_counter() - t0,
+        dim=scene_dim(settings),
+    )
 
 
 def below_a2(sweep: DeathSweep) -> list:
@@ -244,8 +315,16 @@ def below_a2(sweep: DeathSweep) -> list:
             ref = float(a2(x, dim=sweep.dim))
             if np.isfinite(mean) and mean < ref:
                 se = std / np.sqrt(n) if n > 1 and np.isfinite(std) else np.nan
-                out.append({"alpha": alpha, "d": float(x), "mean": float(mean), "a2": ref,
-                            "margin": ref - float(mean), "z": float((ref - mean) / se) if se > 0 else None})
+                out.append(
+                    {
+                        "alpha": alpha,
+                        "d": float(x),
+                        "mean": float(mean),
+                        "a2": ref,
+                        "margin": ref - float(mean),
+                        "z": float((ref - mean) / se) if se > 0 else None,
+                    }
+                )
     return out
 
 
@@ -253,19 +332,33 @@ def below_a2(sweep: DeathSweep) -> list:
 
 
 def _curve_record(c: Curve, **labels) -> dict:
-    return {**labels, "x": c.x, "mean": c.mean, "std": c.std, "n_ok": c.n_ok, "n_failed": c.n_failed,
-            "g_per_seed": c.g, "status_per_seed": c.status}
+    return {
+        **labels,
+        "x": c.x,
+        "mean": c.mean,
+        "std": c.std,
+        "n_ok": c.n_ok,
+        "n_failed": c.n_failed,
+        "g_per_seed": c.g,
+        "status_per_seed": c.status,
+    }
 
 
 def record_alpha(s: AlphaSweep) -> dict:
     """JSON-able numbers of a Fig. 5 sweep."""
     return {
-        "alphas": s.alphas, "d": s.d, "seeds": s.seeds, "n_cells": s.n_cells, "dim": s.dim,
+        "alphas": s.alphas,
+        "d": s.d,
+        "seeds": s.seeds,
+        "n_cells": s.n_cells,
+        "dim": s.dim,
         "delta_curves": [_curve_record(c, delta=dl, beta=s.beta_fixed) for dl, c in s.delta_curves.items()],
         "beta_curves": [_curve_record(c, delta=s.delta_fixed, beta=b) for b, c in s.beta_curves.items()],
         "n_failed": int(sum(int(c.n_failed.sum()) for c in (*s.delta_curves.values(), *s.beta_curves.values()))),
         "failed_by_status_distinct_samples": s.failed_by_status,
-        "n_chunks": s.n_chunks, "computed_chunks": s.computed_chunks, "seconds": s.seconds,
+        "n_chunks": s.n_chunks,
+        "computed_chunks": s.computed_chunks,
+        "seconds": s.seconds,
     }
 
 
@@ -273,14 +366,23 @@ def record_death(s: DeathSweep, surrogate=None) -> dict:
     """JSON-able numbers of a Fig. 6 sweep (and the fit error of ``surrogate``, a fitted
     :class:`jaxpd.inference.surrogate.Surrogate`, when given)."""
     rec = {
-        "ds": s.ds, "d_effective": s.d_effective, "alphas": s.alphas, "delta": s.delta, "beta": s.beta,
-        "seeds": s.seeds, "n_cells": s.n_cells, "dim": s.dim,
+        "ds": s.ds,
+        "d_effective": s.d_effective,
+        "alphas": s.alphas,
+        "delta": s.delta,
+        "beta": s.beta,
+        "seeds": s.seeds,
+        "n_cells": s.n_cells,
+        "dim": s.dim,
         "curves": [_curve_record(c, alpha=a) for a, c in s.curves.items()],
-        "A1": a1(s.d_effective), "A2": a2(s.d_effective, dim=s.dim),
+        "A1": a1(s.d_effective),
+        "A2": a2(s.d_effective, dim=s.dim),
         "below_A2": below_a2(s),
         "n_failed": int(sum(int(c.n_failed.sum()) for c in s.curves.values())),
         "failed_by_status": s.failed_by_status,
-        "n_chunks": s.n_chunks, "computed_chunks": s.computed_chunks, "seconds": s.seconds,
+        "n_chunks": s.n_chunks,
+        "computed_chunks": s.computed_chunks,
+        "seconds": s.seconds,
     }
     if surrogate is not None:
         rec["surrogate"] = dict(surrogate.fit_error)
