@@ -28,6 +28,8 @@ LAYERS = {
 }
 TOP_LEVEL_MODULES = 6
 MAX_LINES = 400
+MAX_FUNCTION_LINES = 80  # a function a reader takes in at once: longer ones are cut along their steps
+MAX_PARAMETERS = 12  # beyond this a signature wants an options object (as RunOptions for the run knobs)
 
 
 def _name(path: Path) -> str:
@@ -148,3 +150,35 @@ def test_every_subpackage_is_a_layer():
 def test_no_module_over_400_lines(path):
     lines = len(path.read_text().splitlines())
     assert lines <= MAX_LINES, f"{path.name}: {lines} lines"
+
+
+def _function_sizes(source: str, module: str):
+    """``(module:line name, lines, parameters)`` of every function and method in ``source``."""
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            n_params = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + (a.vararg is not None)
+            n_params += a.kwarg is not None
+            yield f"{module}:{node.lineno} {node.name}", node.end_lineno - node.lineno + 1, n_params
+
+
+def _functions():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        yield from _function_sizes(path.read_text(), _name(path))
+
+
+def test_no_function_over_80_lines():
+    long = [(where, n) for where, n, _ in _functions() if n > MAX_FUNCTION_LINES]
+    assert long == []
+
+
+def test_no_function_over_12_parameters():
+    wide = [(where, n) for where, _, n in _functions() if n > MAX_PARAMETERS]
+    assert wide == []
+
+
+def test_the_function_rules_can_fail():
+    """A 90-line method with 13 parameters (one of them ``*rest``) is measured as such."""
+    params = ", ".join(f"a{i}" for i in range(11))
+    source = f"class C:\n    def f(self, {params}, *rest):\n" + "        x = 1\n" * 89
+    assert list(_function_sizes(source, "m")) == [("m:2 f", 90, 13)]
