@@ -19,25 +19,22 @@ next to it (``.png``); prints markdown tables.
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.adaptive_sobol")
+
 import argparse
 import json
 import shutil
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-sys.path.insert(0, str(HERE))
-
-from common import write_record  # noqa: E402
-
-from jaxpd import Settings  # noqa: E402
-from jaxpd.studies import adaptive as ad  # noqa: E402
-from jaxpd.studies.fingerprint import fingerprint  # noqa: E402
-from jaxpd.studies.sobol import NAMES  # noqa: E402
+from benchmarks.common import RESULTS, ROOT, write_record
+from jaxpd import Settings
+from jaxpd.studies import adaptive as ad
+from jaxpd.studies.fingerprint import fingerprint
+from jaxpd.studies.sobol import NAMES
 
 REQUIRED = ("method1.S1", "method1.ST", "method2.S1")  # every Method 1 index, Method 2's first order
 
@@ -128,11 +125,11 @@ def table(points, key) -> str:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, default=HERE / "results" / "adaptive_sobol.json")
+    p.add_argument("--out", type=Path, default=RESULTS / "adaptive_sobol.json")
     p.add_argument(
         "--cache",
         type=Path,
-        default=HERE.parent / "out" / "adaptive_sobol_bench",
+        default=ROOT / "out" / "adaptive_sobol_bench",
         help="cache of the adaptive study: a folder in it per N0, R0, d, settings and physics code (resumes if rerun)",
     )
     p.add_argument(

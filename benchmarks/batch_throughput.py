@@ -21,11 +21,14 @@ paper-size study (105,000 simulations) projected, the load average before and af
 per-seed agreement of (a) with g of the code before the fast path
 (``results/g_before_fast_path.json``: the same design, N = 16, seeds 0–3, when it applies).
 
-Run ``python benchmarks/batch_throughput.py`` (~5 min on 2 cores). Writes
+Run ``python -m benchmarks.batch_throughput`` (~5 min on 2 cores). Writes
 ``benchmarks/results/batch_throughput.json`` (or ``--out``).
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.batch_throughput")
 
 import argparse
 import dataclasses
@@ -36,11 +39,11 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-import tables
-from common import RESULTS, add_out, load_average, timings, write_record
-from numpy_baseline import simulate_numpy
 
 import jaxpd
+from benchmarks import tables
+from benchmarks.common import RESULTS, add_out, load_average, timings, write_record
+from benchmarks.numpy_baseline import simulate_numpy
 from jaxpd import Noise, Params, Settings, Status
 from jaxpd.model.forces import bonds, force_density, residual, stiffness_bound
 from jaxpd.model.neighbours import measure_horizon

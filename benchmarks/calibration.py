@@ -27,9 +27,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import tables
-from common import ROOT, add_out, write_record
 
+from benchmarks import tables
+from benchmarks.common import ROOT, add_out, write_record
 from jaxpd import Settings
 from jaxpd.inference.calibrate import calibrate
 from jaxpd.studies.seeds import SeedMeans, finite_mean

@@ -3,10 +3,11 @@ machine, load, versions, the command and the code that ran), the ``--out`` optio
 writing (every script writes its JSON through :func:`write_record`), markdown tables and the
 missing numbers of JSON (``null``) read back as NaN.
 
-A script runs as ``python benchmarks/NAME.py``, which puts this folder first on ``sys.path``
-(``from common import …``); importing this module puts the checkout's root before any installed
-jaxpd, so a script measures the code beside it. jax and jaxpd are imported only where used, so
-:mod:`tables` (the docs' tables from the JSON) starts without them.
+A script runs from the repository root as ``python -m benchmarks.NAME``, which puts the root
+first on ``sys.path``: the scripts import each other as the package ``benchmarks`` and jaxpd as
+the checkout's (before any installed copy), so a script measures the code beside it. jax and
+jaxpd are imported only where used, so :mod:`benchmarks.tables` (the docs' tables from the
+JSON) starts without them.
 """
 
 from __future__ import annotations
@@ -22,8 +23,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 __all__ = [
     "ROOT",
@@ -114,13 +113,17 @@ def load_average() -> list | None:
 
 
 def command(argv=None) -> str:
-    """The command line that ran this script (``argv``: its arguments, default ``sys.argv[1:]``)."""
+    """The command line that ran this script (``argv``: its arguments, default ``sys.argv[1:]``):
+    ``python -m benchmarks.NAME …`` for a module run so, else ``python PATH …``."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    args = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    if spec is not None and spec.name:
+        return " ".join(["python", "-m", spec.name, *args])
     script = Path(sys.argv[0]).resolve()
     try:
         script = script.relative_to(ROOT)
     except ValueError:
         pass
-    args = sys.argv[1:] if argv is None else [str(a) for a in argv]
     return " ".join(["python", script.as_posix(), *args])
 
 

@@ -7,11 +7,14 @@ A worker that joins a study compiles once for its first chunk; the cache would t
 read if the saving is worth it. The record says how many seconds the warm cache saves of the
 first chunk, beside the chunk's own time.
 
-Run ``python benchmarks/compile_cache.py`` (~3 min on 2 cores, quiet machine). Writes
+Run ``python -m benchmarks.compile_cache`` (~3 min on 2 cores, quiet machine). Writes
 ``benchmarks/results/compile_cache.json`` (or ``--out``).
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.compile_cache")
 
 import argparse
 import os
@@ -19,7 +22,7 @@ import subprocess
 import sys
 import tempfile
 
-from common import ROOT, add_out, load_average, write_record
+from benchmarks.common import ROOT, add_out, load_average, write_record
 
 CHILD = r"""
 import sys, time

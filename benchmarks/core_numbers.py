@@ -2,13 +2,16 @@
 simulation, load steps and relaxation iterations, and g (mean ± std over 10 seeds) at two
 points of Table 1. Prints them and writes benchmarks/results/core_numbers.json (or --out)."""
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.core_numbers")
+
 import argparse
 import dataclasses
 import time
 
 import numpy as np
-from common import add_out, timings, write_record
 
+from benchmarks.common import add_out, timings, write_record
 from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate, simulate_batch
 from jaxpd.model.packing import n_cells_for_rings
 

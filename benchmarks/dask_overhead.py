@@ -15,18 +15,22 @@ bit-identical, and the paper-size study (105,000 simulations) projected on 1, 4 
 32 cores, assuming the per-core rate measured here and the measured ratio (nodes of the same
 CPU; the driver and the network are not the bottleneck at these chunk sizes).
 
-Run ``python benchmarks/dask_overhead.py`` on a quiet machine (~4 min on 2 cores);
+Run ``python -m benchmarks.dask_overhead`` on a quiet machine (~4 min on 2 cores);
 ``--quick`` (19 cells, 24 simulations) only checks that it works. Writes
 ``benchmarks/results/dask_overhead.json`` (or ``--out``).
 """
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.dask_overhead")
+
 import argparse
 import time
 
 import numpy as np
-from common import add_out, load_average, write_record
+
+from benchmarks.common import add_out, load_average, write_record
 
 PAPER_SIMS = 70 * 1500  # R = 70 seeds × C = 1500 Saltelli samples (paper, Table B.1)
 NODES = (1, 4, 16)

@@ -7,19 +7,20 @@ seeds below each candidate threshold (the status ``degenerate_reference`` uses 0
 the relaxed state after the initial growth, a small move away from these positions. No
 simulation is run (seconds).
 
-    python benchmarks/degenerate_reference.py [--seeds 2000] [--out benchmarks/results/degenerate_reference.json]
+    python -m benchmarks.degenerate_reference [--seeds 2000] [--out benchmarks/results/degenerate_reference.json]
 """
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.degenerate_reference")
+
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import add_out, write_record  # noqa: E402
+from benchmarks.common import add_out, write_record
 
 RINGS = (1, 2, 3, 5)
 DS = (0.3, 0.5, 0.7, 0.9)
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
                 )
                 print(rows[-1], flush=True)
     write_record(args.out, {"threshold": DEGENERATE_RATIO, "rows": rows}, argv)
-    from tables import render
+    from benchmarks.tables import render
 
     print(render("degenerate_reference", {"threshold": DEGENERATE_RATIO, "rows": rows}))
     return 0

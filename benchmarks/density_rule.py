@@ -18,14 +18,17 @@ Writes ``benchmarks/results/density_rule.json`` (or ``--out``).
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.density_rule")
+
 import argparse
 import dataclasses
 import time
 
 import numpy as np
-from common import add_out, write_record
 
 import jaxpd
+from benchmarks.common import add_out, write_record
 from jaxpd import Settings, Status
 from jaxpd.model.packing import n_cells_for_rings
 from jaxpd.studies import sobol

@@ -8,11 +8,14 @@ times ``jaxpd.studies.runner.run_study(samples, seeds, d, settings)`` (nothing o
 Saltelli design ``sample(N)`` × ``R`` seeds, ``--repeats`` times; the record keeps every time and
 reports medians, sims/s and the ratio to the baseline. Compilation is excluded.
 
-Run ``python benchmarks/design_cost.py`` (~10 min on 2 cores, quiet machine). Writes
+Run ``python -m benchmarks.design_cost`` (~10 min on 2 cores, quiet machine). Writes
 ``benchmarks/results/design_cost.json`` (or ``--out``).
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.design_cost")
 
 import argparse
 import json
@@ -22,7 +25,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from common import ROOT, add_out, load_average, write_record
+from benchmarks.common import ROOT, add_out, load_average, write_record
 
 OWN = {
     "names": ["nu", "E", "s_max", "d", "alpha"],

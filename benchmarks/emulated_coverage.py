@@ -10,10 +10,13 @@ its first 96 and 192 samples (checked here), so each train-N sees exactly the si
 (:func:`jaxpd.inference.emulated_sobol.emulated_indices`, ``N_eval = 4096``, as the command) and
 their intervals ``<index>_interval``; an interval covers when the reference point lies in it.
 
-    python benchmarks/emulated_coverage.py [--study out/sobol_n64_r4] [--out benchmarks/results/emulated_coverage.json]
+    python -m benchmarks.emulated_coverage [--study out/sobol_n64_r4] [--out benchmarks/results/emulated_coverage.json]
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.emulated_coverage")
 
 import argparse
 import json
@@ -23,8 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, ROOT, add_out, write_record  # noqa: E402
+from benchmarks.common import RESULTS, ROOT, add_out, write_record
 
 TRAIN_NS = (16, 32, 64)
 METHODS = ("method1", "method2")
@@ -116,7 +118,7 @@ def main(argv=None) -> int:
         "indices": sum(r["indices"] for r in runs),
     }
     write_record(args.out, record, argv)
-    from tables import render
+    from benchmarks.tables import render
 
     print(render("emulated_coverage", record))
     return 0

@@ -20,12 +20,15 @@ simulation; the other 672 samples × 4 seeds are held out.
    difference is a jump (``> --jump``) and the rest; the per-seed GP's nugget share of ``Var g_r``.
 4. **DGSM** bounds ``(b_i − a_i)² ν_i / (π² V)`` beside the total indices.
 
-    PYTHONPATH=. python benchmarks/emulator.py [--study out/sobol_n128_r4] [--out benchmarks/results/emulator.json]
+    python -m benchmarks.emulator [--study out/sobol_n128_r4] [--out benchmarks/results/emulator.json]
 
 prints markdown tables, writes the JSON and ``emulator.png`` beside it.
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.emulator")
 
 import argparse
 import json
@@ -35,12 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import write_record  # noqa: E402
-
-from jaxpd.inference import emulated_sobol as es  # noqa: E402
-from jaxpd.inference.gp import fit_gp, gp_predict  # noqa: E402
-from jaxpd.studies import sobol  # noqa: E402
+from benchmarks.common import write_record
+from jaxpd.inference import emulated_sobol as es
+from jaxpd.inference.gp import fit_gp, gp_predict
+from jaxpd.studies import sobol
 
 
 def _unit(X):

@@ -11,7 +11,7 @@
    2°, 3°; density margin 1.6 instead of 1.5; the queue layout, which changes only the rounding
    order) and compares the spread of g over them with the spread over seeds at the same sample.
 
-    .venv/bin/python benchmarks/fidelity.py [--out benchmarks/results/fidelity.json]
+    .venv/bin/python -m benchmarks.fidelity [--out benchmarks/results/fidelity.json]
 
 prints markdown tables, writes the JSON (machine, JAX version, settings, seeds, every per-seed
 g and status) and the figure ``fidelity_a2.png`` beside it. Stages already in the JSON with the
@@ -22,26 +22,26 @@ figure and the tables can be redrawn without simulating.
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.fidelity")
+
 import argparse
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import tables  # noqa: E402
-from common import write_record  # noqa: E402
-
-import jaxpd  # noqa: E402
-import jaxpd.studies.sobol  # noqa: E402
-from jaxpd import Settings  # noqa: E402
-from jaxpd.model.packing import hex_lattice, n_cells_for_rings  # noqa: E402
-from jaxpd.studies.fingerprint import fingerprint  # noqa: E402
-from jaxpd.studies.seeds import finite_mean  # noqa: E402
-from jaxpd.studies.sweeps import a2, cached_study  # noqa: E402
+import jaxpd
+import jaxpd.studies.sobol
+from benchmarks import tables
+from benchmarks.common import write_record
+from jaxpd import Settings
+from jaxpd.model.packing import hex_lattice, n_cells_for_rings
+from jaxpd.studies.fingerprint import fingerprint
+from jaxpd.studies.seeds import finite_mean
+from jaxpd.studies.sweeps import a2, cached_study
 
 DELTA, BETA = 1.08, 0.5
 ALPHAS = (0.3, 0.5)

@@ -13,7 +13,7 @@
    same simulations; :func:`jaxpd.inference.emulated_sobol.emulated_indices`), beside the
    plane's N = 128, R = 4 study of ``benchmarks/results/fidelity.json`` (91 cells, hex).
 
-    .venv/bin/python benchmarks/fidelity3d.py [--out benchmarks/results/fidelity3d.json]
+    .venv/bin/python -m benchmarks.fidelity3d [--out benchmarks/results/fidelity3d.json]
 
 prints the tables, writes the JSON (every per-seed g and status) and ``fidelity3d_a2.png``
 beside it. About an hour on 2 cores when nothing is simulated yet.
@@ -21,18 +21,18 @@ beside it. About an hour on 2 cores when nothing is simulated yet.
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.fidelity3d")
+
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fidelity  # noqa: E402
-import tables  # noqa: E402
-from common import RESULTS, ROOT, add_out, write_record  # noqa: E402
+from benchmarks import fidelity, tables
+from benchmarks.common import RESULTS, ROOT, add_out, write_record
 
 PACKINGS_3D = ("fcc", "disordered3d")
 DS_3D = (0.3, 0.5, 0.7)

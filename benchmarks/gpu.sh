@@ -14,13 +14,12 @@ mkdir -p "$out"
 if ! python3 -c "import SALib" 2>/dev/null && [ -d wheels ]; then
   python3 -m pip install --quiet --no-index --find-links wheels SALib >/dev/null
 fi
-export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
 python3 -c "import jax; print('devices:', jax.devices())"
 start=$(date +%s)
 # throughput: the automatic layout on an accelerator is the wide queue (1,024 lanes); the loop
 # of single runs and the NumPy baseline on a few pairs give the ratios in the same run
-timeout 200 python3 benchmarks/batch_throughput.py --N 128 --R 4 --loop 4 --numpy 1 --repeats 2 \
+timeout 200 python3 -m benchmarks.batch_throughput --N 128 --R 4 --loop 4 --numpy 1 --repeats 2 \
   --out "$out/batch_throughput.json" || echo "batch_throughput: failed or timed out"
-timeout 90 python3 benchmarks/speed_vs_error.py --quick --out "$out" || echo "speed_vs_error: failed or timed out"
-timeout 90 python3 benchmarks/scaling.py --quick --out "$out/scaling.json" || echo "scaling: failed or timed out"
+timeout 90 python3 -m benchmarks.speed_vs_error --quick --out "$out" || echo "speed_vs_error: failed or timed out"
+timeout 90 python3 -m benchmarks.scaling --quick --out "$out/scaling.json" || echo "scaling: failed or timed out"
 echo "gpu.sh: $(( $(date +%s) - start )) s; results in $out"

@@ -39,10 +39,13 @@ rounding difference of one ulp grows to ~1e-4 μm within a relaxation, and each 
 ``tol = 1e-7`` (jaxpd differs from itself by as much under a rigid translation or a relabelling
 of the cells), iteration counts to a few per cent; load steps, removals and statuses agree.
 
-Run ``python benchmarks/numpy_baseline.py`` for three seeds at (δ, α, β) = (1.08, 0.5, 0.5).
+Run ``python -m benchmarks.numpy_baseline`` for three seeds at (δ, α, β) = (1.08, 0.5, 0.5).
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.numpy_baseline")
 
 import dataclasses
 import math

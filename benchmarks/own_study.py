@@ -10,19 +10,23 @@ points alone, a prefix of the same design (the training set ``jaxpd sobol --desi
 methods' indices of every output side by side, says where the emulated and simulated intervals
 overlap, and draws ``own_study.png``.
 
-    python benchmarks/own_study.py   # ~25 min on 2 cores for the default 91-cell study
+    python -m benchmarks.own_study   # ~25 min on 2 cores for the default 91-cell study
 
 writes ``benchmarks/results/own_study.json`` and ``own_study.png`` beside it, and prints the tables.
 """
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.own_study")
+
 import argparse
 import time
 from pathlib import Path
 
 import numpy as np
-from common import ROOT, add_out, write_record
+
+from benchmarks.common import ROOT, add_out, write_record
 
 
 def parse_args(argv=None):

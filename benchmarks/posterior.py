@@ -27,11 +27,10 @@ import sys
 import time
 from pathlib import Path
 
+import jax  # noqa: E402
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import jax  # noqa: E402
-from common import ROOT, write_record  # noqa: E402  (puts the checkout first on sys.path)
+from benchmarks.common import ROOT, write_record
 
 jax.config.update("jax_enable_x64", True)
 

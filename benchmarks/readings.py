@@ -11,10 +11,13 @@ Two readings change no simulation, only the estimator of the total index on jaxp
 simulations: Homma & Saltelli's (Sobol' 2007) ``E[f_A (f_A − f_ABi)] / V`` in place of Jansen's,
 and the variance over every seed's samples (the seeds' spread included) as the denominator.
 
-    python benchmarks/readings.py [--only NAME ...] [--recompute] [--out benchmarks/results/readings.json]
+    python -m benchmarks.readings [--only NAME ...] [--recompute] [--out benchmarks/results/readings.json]
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.readings")
 
 import argparse
 import dataclasses
@@ -24,8 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, add_out, write_record  # noqa: E402
+from benchmarks.common import ROOT, add_out, write_record
 
 R = 4
 BASE = "jaxpd"
@@ -157,7 +159,7 @@ def main(argv=None) -> int:
         rows.append(summarise(name, what, base, runs[BASE]["status"], READINGS[BASE][2], base, ST=ST))
     record = {"paper_T_delta": 0.31, "R": R, "d": 0.5, "rows": rows}
     write_record(args.out, record, argv)
-    from tables import render
+    from benchmarks.tables import render
 
     print(render("readings", record))
     return 0

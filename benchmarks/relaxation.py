@@ -19,14 +19,17 @@ here. ``--quick``: 2 settings, fewer points.
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.relaxation")
+
 import argparse
 import dataclasses
 import time
 
 import numpy as np
-import tables
-from common import add_out, write_record
 
+from benchmarks import tables
+from benchmarks.common import add_out, write_record
 from jaxpd import Settings
 from jaxpd.inference.surrogate import seed_means
 

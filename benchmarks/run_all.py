@@ -1,9 +1,9 @@
 """Regenerate every benchmark result of ``benchmarks/results`` with one command, then the
 docs' tables from them (:mod:`tables`).
 
-    python benchmarks/run_all.py --list                 # each script, its command and duration; runs nothing
-    python benchmarks/run_all.py                        # everything (~1 h 50 min on 2 idle cores), then the tables
-    python benchmarks/run_all.py --only core_numbers --only relaxation
+    python -m benchmarks.run_all --list                 # each script, its command and duration; runs nothing
+    python -m benchmarks.run_all                        # everything (~1 h 50 min on 2 idle cores), then the tables
+    python -m benchmarks.run_all --only core_numbers --only relaxation
 
 Each script runs in its own process, one after the other (they time themselves: run nothing
 else meanwhile), from the repository root; a failing script is reported and the others still
@@ -12,6 +12,9 @@ fidelity) resume where they stopped. Importing this module runs nothing.
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.run_all")
 
 import argparse
 import subprocess
@@ -33,8 +36,13 @@ class Benchmark(NamedTuple):
     writes: tuple
     minutes: float
 
+    @property
+    def module(self) -> str:
+        """The module that runs it: ``benchmarks.NAME`` (run as ``python -m benchmarks.NAME``)."""
+        return "benchmarks." + self.script.removesuffix(".py")
+
     def command(self) -> list[str]:
-        return [sys.executable, f"benchmarks/{self.script}", *self.args]
+        return [sys.executable, "-m", self.module, *self.args]
 
 
 R = "benchmarks/results"
@@ -90,7 +98,7 @@ the 91-cell Sobol study ``out/sobol_n128_r4`` that ``emulator`` and ``adaptive_s
 the plane's Table B.1 record that ``fidelity3d`` sets beside space;
 ``results/g_before_fast_path.json`` holds g of an older version of the code and is kept as it is."""
 
-NOT_BENCHMARKS = {"common.py", "tables.py", "run_all.py", "numpy_baseline.py"}
+NOT_BENCHMARKS = {"__init__.py", "common.py", "tables.py", "run_all.py", "numpy_baseline.py"}
 
 
 def unregistered() -> list[str]:
@@ -104,10 +112,10 @@ def listing(names) -> str:
     for name in names:
         b = BENCHMARKS[name]
         lines.append(
-            f"{name:<17} ~{b.minutes:g} min  python benchmarks/{b.script} {' '.join(b.args)}\n"
+            f"{name:<17} ~{b.minutes:g} min  python -m {b.module} {' '.join(b.args)}\n"
             f"{'':<17} writes {', '.join(b.writes)}"
         )
-    lines.append(f"{'tables':<17} seconds  python benchmarks/tables.py  (the docs' tables from the JSON)")
+    lines.append(f"{'tables':<17} seconds  python -m benchmarks.tables  (the docs' tables from the JSON)")
     lines.append(f"in all ~{sum(BENCHMARKS[n].minutes for n in names):g} min")
     missing = unregistered()
     if missing:
@@ -144,7 +152,7 @@ def main(argv=None) -> int:
             if rc:
                 failed.append(name)
         if not args.no_tables:
-            subprocess.run([sys.executable, "benchmarks/tables.py"], cwd=ROOT, check=False)
+            subprocess.run([sys.executable, "-m", "benchmarks.tables"], cwd=ROOT, check=False)
     except KeyboardInterrupt:
         print("run_all: interrupted", file=sys.stderr)
         return 130

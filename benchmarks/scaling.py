@@ -22,11 +22,14 @@ Settings are the defaults of :class:`jaxpd.Settings` except ``max_iterations`` (
 relaxation: from ~470 cells some relaxations need more than the default 100,000 at the default
 ``tol``, and a run stopped at the cap measures nothing; ``--tol`` and ``--max-iterations``
 change them). Compilation is excluded: every compiled shape is warmed up by a short job first
-(α = 1, β = 0: one load step). Run ``python benchmarks/scaling.py`` (about 10 minutes on 2
+(α = 1, β = 0: one load step). Run ``python -m benchmarks.scaling`` (about 10 minutes on 2
 idle CPU cores) or ``--quick`` (about a minute).
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.scaling")
 
 import argparse
 import dataclasses
@@ -35,9 +38,9 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from common import add_out, load_average, timings, write_record
 
 import jaxpd.solve.death
+from benchmarks.common import add_out, load_average, timings, write_record
 from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs
 from jaxpd.model.neighbours import CELL_LIST_MIN_CELLS, default_capacity, measure_horizon, uses_cell_list
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings

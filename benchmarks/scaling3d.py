@@ -18,21 +18,24 @@ beside the most horizon partners any cell had. ``fits``: exponents ``p`` of ``co
 iterations, per dimension; ``ratio_3d_over_2d`` pairs the sizes in order (about the same ``N``).
 
 Settings are :class:`jaxpd.Settings`'s defaults except ``max_iterations`` (200,000, as in
-``benchmarks/scaling.py``: a capped run measures nothing). Run ``python benchmarks/scaling3d.py``
+``benchmarks/scaling.py``: a capped run measures nothing). Run ``python -m benchmarks.scaling3d``
 (an estimate: about 40 minutes on 2 idle CPU cores, most of it the two largest scenes) or
 ``--quick`` (two small scenes per dimension, one timed run: a smoke test, not a timing).
 """
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.scaling3d")
+
 import argparse
 import dataclasses
 import time
 
 import numpy as np
-from common import add_out, load_average, timings, write_record
-from scaling import _fit
 
+from benchmarks.common import add_out, load_average, timings, write_record
+from benchmarks.scaling import _fit
 from jaxpd import Settings, noises_for_seeds, run_jobs
 from jaxpd.model.packing import hex_lattice
 from jaxpd.model.packing3d import fcc_ball

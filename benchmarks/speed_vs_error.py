@@ -29,7 +29,7 @@ load average before and after); on a shared machine compare them within one run,
 ``relaxation_iterations`` (machine independent) and ``cpu_seconds`` as the cost beside them.
 
 Both JSON files and the figure go to the folder ``--out`` (default ``benchmarks/results``); each
-part prints its table in docs/accuracy.md (:mod:`tables`). Run ``python benchmarks/speed_vs_error.py`` or
+part prints its table in docs/accuracy.md (:mod:`tables`). Run ``python -m benchmarks.speed_vs_error`` or
 ``--quick`` (a smoke run: rings = 2, tol 1e-6 only, ~2 minutes on 2 shared cores, of which ~1.5
 minutes compile). The defaults (part 1: rings = 3,
 37 cells, 5 points × 6 seeds, 4 lanes, 8 settings + reference + check; part 2: the same scene,
@@ -43,6 +43,9 @@ that budget: the table reports how many (``n_se.005``), pass ``--sens-seeds`` ac
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.speed_vs_error")
+
 import argparse
 import dataclasses
 import time
@@ -50,10 +53,10 @@ from pathlib import Path
 
 import jax
 import numpy as np
-import tables
-from common import RESULTS, code, load_average, write_record
 
 import jaxpd
+from benchmarks import tables
+from benchmarks.common import RESULTS, code, load_average, write_record
 from jaxpd import Settings, Status
 from jaxpd.io import save_figure
 from jaxpd.model.packing import n_cells_for_rings

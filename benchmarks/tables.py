@@ -7,10 +7,10 @@ between two markers::
     (the table, rendered here from the JSON of NAME; never edited by hand)
     <!-- /table -->
 
-    python benchmarks/tables.py            # rewrite every block of the pages from the JSON
-    python benchmarks/tables.py --check    # exit 1 (and show the difference) where a page differs
-    python benchmarks/tables.py --print NAME
-    python benchmarks/tables.py [--check] PAGE...   # only these pages
+    python -m benchmarks.tables            # rewrite every block of the pages from the JSON
+    python -m benchmarks.tables --check    # exit 1 (and show the difference) where a page differs
+    python -m benchmarks.tables --print NAME
+    python -m benchmarks.tables [--check] PAGE...   # only these pages
 
 ``--check`` also fails where a table of :data:`TABLES` is in none of the pages or in more than one.
 A benchmark script prints its table with :func:`render` after writing its JSON, so the table in
@@ -20,6 +20,9 @@ what NaN is written as) render as ``–``.
 
 from __future__ import annotations
 
+if __name__ == "__main__" and not __package__:  # run as a file: its imports name the package
+    raise SystemExit("run it from the repository root as: python -m benchmarks.tables")
+
 import argparse
 import difflib
 import json
@@ -27,8 +30,7 @@ import re
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, ROOT, fmt, markdown_table, number  # noqa: E402
+from benchmarks.common import RESULTS, ROOT, fmt, markdown_table, number
 
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
@@ -781,7 +783,7 @@ def main(argv=None) -> int:
             )
             print(
                 f"{_shown(p)}: tables differ from benchmarks/results: {', '.join(names)}; "
-                "run python benchmarks/tables.py",
+                "run python -m benchmarks.tables",
                 file=sys.stderr,
             )
         if changed or problems:

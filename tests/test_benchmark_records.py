@@ -16,9 +16,8 @@ SCRIPTS = sorted(p for p in BENCH.glob("*.py") if p.name != "common.py")
 
 
 @pytest.fixture
-def common(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCH))
-    return importlib.import_module("common")
+def common():
+    return importlib.import_module("benchmarks.common")
 
 
 def _tree(path: Path) -> ast.Module:
@@ -91,9 +90,8 @@ def test_no_script_writes_json_or_provenance_of_its_own(script):
     assert not keys & own, f"{script.name} records {sorted(keys & own)} itself: common.provenance does"
 
 
-def test_every_registered_benchmark_writes_through_write_record(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCH))
-    run_all = importlib.import_module("run_all")
+def test_every_registered_benchmark_writes_through_write_record():
+    run_all = importlib.import_module("benchmarks.run_all")
     for name, b in run_all.BENCHMARKS.items():
         assert "write_record" in _called(_tree(BENCH / b.script)), f"{b.script} does not call write_record"
 

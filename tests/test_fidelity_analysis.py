@@ -1,20 +1,14 @@
 """The analysis of benchmarks/fidelity.py on synthetic numbers (no simulation)."""
 
-import importlib.util
-from pathlib import Path
+import importlib
 
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "fidelity.py"
-
 
 @pytest.fixture(scope="module")
 def fidelity():
-    spec = importlib.util.spec_from_file_location("fidelity_benchmark", _PATH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module("benchmarks.fidelity")
 
 
 def test_a2_table_margin(fidelity):
@@ -244,10 +238,7 @@ def test_fig6_trends_finds_a_rise_and_a_crossing(fidelity, tmp_path):
 
 
 def test_space_table_marks_an_emulated_interval_that_misses_the_simulated_point():
-    import sys
-
-    sys.path.insert(0, str(_PATH.parent))
-    import tables
+    from benchmarks import tables
 
     names = ("delta", "alpha", "beta", "dummy")
     point = {n: {"S1": 0.1, "S1_conf": 0.01, "ST": 0.2, "ST_conf": 0.02} for n in names}

@@ -2,7 +2,7 @@
 of benchmarks/results/*.json (benchmarks/tables.py), never numbers typed by hand, and each
 stands exactly once across the pages."""
 
-import importlib.util
+import importlib
 import json
 import shutil
 import subprocess
@@ -12,13 +12,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "benchmarks" / "tables.py"
 
 
 @pytest.fixture
-def tables(monkeypatch):
-    monkeypatch.syspath_prepend(str(SCRIPT.parent))
-    return importlib.import_module("tables")
+def tables():
+    return importlib.import_module("benchmarks.tables")
 
 
 @pytest.fixture
@@ -35,7 +33,8 @@ def _page_with(texts, row):
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=120)
+    command = [sys.executable, "-m", "benchmarks.tables", *map(str, args)]
+    return subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=ROOT)
 
 
 def test_the_pages_are_the_readme_and_the_docs(tables):
@@ -53,7 +52,7 @@ def test_every_table_is_in_the_pages_once(tables, texts):
 
 def test_page_blocks_equal_their_rendering(tables, texts):
     for page, text in texts.items():
-        assert tables.differences(text) == [], f"{page}: run python benchmarks/tables.py"
+        assert tables.differences(text) == [], f"{page}: run python -m benchmarks.tables"
         assert tables.rewrite(text) == text
 
 

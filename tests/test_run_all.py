@@ -2,6 +2,7 @@
 
 import ast
 import importlib
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,9 +13,8 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @pytest.fixture
-def run_all(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCH))
-    return importlib.import_module("run_all")
+def run_all():
+    return importlib.import_module("benchmarks.run_all")
 
 
 def test_every_registered_script_exists_and_takes_out(run_all):
@@ -27,12 +27,37 @@ def test_every_registered_script_exists_and_takes_out(run_all):
 
 def test_list_runs_nothing_and_names_every_command(tmp_path):
     out = subprocess.run(
-        [sys.executable, str(BENCH / "run_all.py"), "--list"], capture_output=True, text=True, timeout=60, cwd=tmp_path
+        [sys.executable, "-m", "benchmarks.run_all", "--list"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+        env=_root_importable(),
     )
     assert out.returncode == 0, out.stderr
-    for script in ("core_numbers.py", "batch_throughput.py --queue-jobs 48", "fidelity.py", "tables.py"):
-        assert script in out.stdout
+    for command in (
+        "python -m benchmarks.core_numbers",
+        "python -m benchmarks.batch_throughput --queue-jobs 48",
+        "python -m benchmarks.fidelity",
+        "python -m benchmarks.tables",
+    ):
+        assert command in out.stdout
     assert not list(tmp_path.iterdir())
+
+
+def _root_importable():
+    """The environment with the checkout's root first on ``PYTHONPATH``, so that ``python -m
+    benchmarks.NAME`` runs from another folder (where a stray write would show)."""
+    path = os.environ.get("PYTHONPATH")
+    return dict(os.environ, PYTHONPATH=str(BENCH.parent) + (os.pathsep + path if path else ""))
+
+
+def test_running_a_script_as_a_file_is_refused_with_the_module_command():
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "run_all.py"), "--list"], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 1 and out.stdout == ""
+    assert out.stderr.strip() == "run it from the repository root as: python -m benchmarks.run_all"
 
 
 def test_importing_runs_nothing(run_all, monkeypatch):
@@ -50,10 +75,10 @@ def test_only_selects_and_a_failure_is_reported(run_all, monkeypatch, capsys):
             self.returncode = rc
 
     def fake(cmd, cwd=None, check=False):
-        ran.append(cmd[1])
-        return Done(1 if "relaxation" in cmd[1] else 0)
+        ran.append(" ".join(cmd[1:3]))
+        return Done(1 if "relaxation" in cmd[2] else 0)
 
     monkeypatch.setattr(run_all.subprocess, "run", fake)
     assert run_all.main(["--only", "relaxation", "--only", "core_numbers"]) == 1
-    assert ran == ["benchmarks/core_numbers.py", "benchmarks/relaxation.py", "benchmarks/tables.py"]
+    assert ran == ["-m benchmarks.core_numbers", "-m benchmarks.relaxation", "-m benchmarks.tables"]
     assert "failed: relaxation" in capsys.readouterr().err
