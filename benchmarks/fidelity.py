@@ -38,10 +38,11 @@ import jaxpd.studies.sobol
 from benchmarks import tables
 from benchmarks.common import write_record
 from jaxpd import Settings
+from jaxpd.model.deformation import a2
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
 from jaxpd.studies.fingerprint import fingerprint
-from jaxpd.studies.seeds import finite_mean
-from jaxpd.studies.sweeps import a2, cached_study
+from jaxpd.studies.seeds import finite_mean, masked_moments, seed_mean, seed_stats
+from jaxpd.studies.sweeps import cached_study
 
 DELTA, BETA = 1.08, 0.5
 ALPHAS = (0.3, 0.5)
@@ -194,6 +195,13 @@ def _paired_mean(values):
     return np.where(n > 0, mean, np.nan), np.where(n > 1, se, np.nan)
 
 
+def _seed_variance(g, at_least: int = 2):
+    """The variance (ddof 1) over the leading (seed) axis of the finite entries of ``g``
+    (:func:`jaxpd.studies.seeds.masked_moments`), NaN where fewer than ``at_least`` are finite."""
+    _, var, n = masked_moments(g, np.isfinite(g))
+    return np.where(n >= at_least, var, np.nan)
+
+
 def a2_table(stage: dict) -> list[dict]:
     """One row per (d, α) of an A2 stage: the seed mean of the converged seeds ± its standard error
     and its margin above A2 at the effective fraction ``round(d N) / N`` of dying cells (the
@@ -204,11 +212,8 @@ def a2_table(stage: dict) -> list[dict]:
         g = _none_to_nan(stage["g"][str(d)])
         status = np.asarray(stage["status"][str(d)])
         for k, a in enumerate(stage["alphas"]):
-            ok = (status[:, k] == 0) & np.isfinite(g[:, k])
-            x = g[ok, k]
-            n = int(ok.sum())
-            mean = float(np.mean(x)) if n else float("nan")
-            std = float(np.std(x, ddof=1)) if n > 1 else float("nan")
+            mean, std, n, _ = (float(v) for v in seed_stats(g[:, k], status[:, k]))
+            n = int(n)
             se = std / np.sqrt(n) if n > 1 else float("nan")
             ref = float(a2(round(d * n_cells) / n_cells, dim=dim))
             rows.append(
@@ -381,9 +386,7 @@ def path_analysis(stage: dict, n_boot: int = 4000, rng_seed: int = 0) -> dict:
     max_move = np.where(complete, np.max(np.abs(np.where(complete, delta, 0.0)), axis=0), np.nan)
     # seed variance per sample over the var seeds (converged ones)
     C = base_all.shape[1]
-    seed_var = np.array(
-        [np.nanvar(base_all[:, c], ddof=1) if np.isfinite(base_all[:, c]).sum() > 2 else np.nan for c in range(C)]
-    )
+    seed_var = _seed_variance(base_all, at_least=3)
     seed_n = np.isfinite(base_all).sum(axis=0)
     # per-sample mean path-noise variance (over its complete pairs)
     with np.errstate(invalid="ignore"):
@@ -589,9 +592,8 @@ def sobol_indices(stage: dict) -> dict:
             name: {k: float(r[k][name]) for k in ("S1", "S1_conf", "ST", "ST_conf")}
             for name in jaxpd.studies.sobol.NAMES
         }
-    seed_var = np.nanmean(np.nanvar(g, axis=0, ddof=1))  # at a sample, over seeds
-    out["mean_seed_variance"] = float(seed_var)
-    out["variance_of_seed_means"] = float(np.nanvar(np.nanmean(g, axis=0), ddof=1))
+    out["mean_seed_variance"] = float(np.nanmean(_seed_variance(g)))  # at a sample, over seeds
+    out["variance_of_seed_means"] = float(np.nanvar(seed_mean(g), ddof=1))
     out["variance_per_seed"] = float(np.nanmean(np.nanvar(g, axis=1, ddof=1)))
     return out
 
@@ -682,12 +684,9 @@ def fig5_trends(stage: dict) -> dict:
         paired = lo_g is not None
         if paired:
             d = hi_g - lo_g  # (R, len(alphas)); NaN where either run failed
-            n = np.sum(np.isfinite(d), axis=0)
-            diff = np.nanmean(d, axis=0)
-            se = np.nanstd(d, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))
-            avg = np.nanmean(d, axis=1)
-            avg = avg[np.isfinite(avg)]
-            effect = [float(avg.mean()), float(avg.std(ddof=1) / np.sqrt(len(avg)))]
+            diff, se = _paired_mean(d)
+            avg = _paired_mean(d.T)[0]  # per seed, the difference averaged over the α
+            effect = [float(v) for v in _paired_mean(avg[np.isfinite(avg)])]
         else:
             effect = [float(np.mean(diff)), float(np.sqrt(np.sum(se**2)) / len(se))]
         out[kind] = {
