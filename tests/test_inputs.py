@@ -169,7 +169,7 @@ def test_one_queue_compile_across_material():
         (("delta", "alpha", "beta", "gamma"), {}, "unknown input 'gamma'"),
         (("delta", "alpha", "beta", "rings"), {}, "stays fixed per study"),
         (("delta", "alpha", "beta"), {"alpha": 0.5}, "twice"),
-        (("delta", "alpha", "beta", "d"), {}, "d .fraction"),
+        (("delta", "alpha", "beta", "d"), {}, r"d must lie in \[0, 1\] \(the fraction of dying cells"),
     ],
 )
 def test_refusals_before_any_work(monkeypatch, names, fixed, match):

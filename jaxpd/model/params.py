@@ -14,7 +14,8 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from ..checks import ParameterError, check_finite, check_integer, show
+from ..checks import ParameterError, check_finite, check_integer
+from .inputs import TABLE, check_input
 from .packing import PACKINGS
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "Params",
     "Settings",
     "validate_params",
+    "setting_names",
     "shrink_steps",
 ]
 
@@ -35,10 +37,10 @@ class Material:
     """Table A.1: Young's modulus ``E`` (kPa), Poisson ratio ``nu``, cell radius ``r0`` (μm),
     critical stretch ``s_max``; ``n = 3`` is the dimension of the constitutive law."""
 
-    E: float = 1.0
-    nu: float = 0.45
+    E: float = TABLE["E"].default
+    nu: float = TABLE["nu"].default
     r0: float = 5.0
-    s_max: float = 1.15
+    s_max: float = TABLE["s_max"].default
     n: int = 3
 
     @property
@@ -57,18 +59,12 @@ class Material:
         return 4.0 / 3.0 * math.pi * self.r0**3
 
     def validate(self) -> "Material":
-        check_finite("E", self.E)
-        check_finite("nu", self.nu)
+        """Check the inputs of the model table (``E``, ``nu``, ``s_max``) on their rows, ``r0 > 0``
+        and ``n = 3``."""
+        validate_material(MaterialParams(self.E, self.nu, self.s_max))
         check_finite("r0", self.r0)
-        check_finite("s_max", self.s_max)
-        if self.E <= 0:
-            raise ParameterError(f"E must be > 0 (kPa), got {self.E}")
-        if not (-1.0 < self.nu < 0.5):
-            raise ParameterError(f"nu must lie in (-1, 0.5), got {self.nu}")
         if self.r0 <= 0:
             raise ParameterError(f"r0 must be > 0 (μm), got {self.r0}")
-        if self.s_max <= 0:
-            raise ParameterError(f"s_max must be > 0, got {self.s_max}")
         if self.n != 3:
             raise ParameterError(f"n must be 3 (cells are 3-D objects in (A.3)), got {self.n}")
         return self
@@ -80,9 +76,9 @@ class Params(NamedTuple):
 
     Fields may be Python floats or JAX arrays (traced, batched, differentiated)."""
 
-    delta: float = 1.08
-    alpha: float = 0.5
-    beta: float = 0.5
+    delta: float = TABLE["delta"].default
+    alpha: float = TABLE["alpha"].default
+    beta: float = TABLE["beta"].default
 
 
 class MaterialParams(NamedTuple):
@@ -135,20 +131,20 @@ def material_state(inputs: MaterialParams | None, material: "Material") -> "Mate
 
 
 def validate_material(inputs: MaterialParams) -> MaterialParams:
-    """Check ``E > 0``, ``-1 < nu < 0.5``, ``s_max > 0`` (all finite, any shape; ``None`` fields
-    are left as they are). Values must be concrete (call this outside jit)."""
+    """Check every field on its row of the input table (:mod:`jaxpd.model.inputs`: ``E > 0``,
+    ``-1 < nu < 0.5``, ``s_max > 0``, all finite, any shape; ``None`` fields are left as they
+    are). Values must be concrete (call this outside jit)."""
     m = MaterialParams(*inputs)
-    for name in m._fields:
-        if getattr(m, name) is not None:
-            check_finite(name, getattr(m, name))
-    E, nu, s_max = (None if v is None else np.asarray(v, dtype=float) for v in m)
-    if E is not None and np.any(E <= 0):
-        raise ParameterError(f"E must be > 0 (kPa), got {show(E)}")
-    if nu is not None and (np.any(nu <= -1.0) or np.any(nu >= 0.5)):
-        raise ParameterError(f"nu must lie in (-1, 0.5), got {show(nu)}")
-    if s_max is not None and np.any(s_max <= 0):
-        raise ParameterError(f"s_max must be > 0, got {show(s_max)}")
+    _check_fields(m)
     return m
+
+
+def _check_fields(tree) -> None:
+    """Check every field of ``tree`` (a NamedTuple whose fields are inputs of the table) that is
+    not ``None`` on its row, in field order."""
+    for name, value in zip(tree._fields, tree):
+        if value is not None:
+            check_input(name, value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,20 +246,23 @@ class Settings:
 
 
 def validate_params(params: Params) -> Params:
-    """Check ``delta > 1``, ``0 < alpha <= 1``, ``beta >= 0`` (all finite, any shape).
+    """Check every field on its row of the input table (:mod:`jaxpd.model.inputs`: ``delta > 1``,
+    ``0 < alpha <= 1``, ``beta >= 0``, all finite, any shape).
 
     Values must be concrete (call this outside jit); the studies' Table 1 box lies inside."""
     p = Params(*params)
-    for name in Params._fields:
-        check_finite(name, getattr(p, name))
-    delta, alpha, beta = (np.asarray(v, dtype=float) for v in p)
-    if np.any(delta <= 1.0):
-        raise ParameterError(f"delta must be > 1 (Eq. 1; Table 1 uses 1.01–1.15), got {show(delta)}")
-    if np.any(alpha <= 0.0) or np.any(alpha > 1.0):
-        raise ParameterError(f"alpha must lie in (0, 1] (Eq. 7; Table 1 uses 0.3–1.0), got {show(alpha)}")
-    if np.any(beta < 0.0):
-        raise ParameterError(f"beta must be >= 0 (Eq. 8; Table 1 uses 0–1), got {show(beta)}")
+    for name, value in zip(p._fields, p):
+        check_finite(name, value)
+    _check_fields(p)
     return p
+
+
+def setting_names() -> tuple[str, ...]:
+    """The names that fix the compiled computation, never a model input: the fields of
+    :class:`Settings` (its ``material`` aside) and those of :class:`Material` that are not rows of
+    the input table (``r0``, ``n``)."""
+    own = tuple(f.name for f in dataclasses.fields(Settings) if f.name != "material")
+    return own + tuple(f.name for f in dataclasses.fields(Material) if f.name not in TABLE)
 
 
 def shrink_steps(alpha, g_inc: float, size=1.0):

@@ -8,15 +8,16 @@ the same noise ω(r) for every sample of seed ``r``.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..checks import ParameterError, check_finite
-from ..model.params import MaterialParams, Params, Settings, validate_material, validate_params
+from ..checks import ParameterError
+from ..model import inputs
+from ..model.inputs import DUMMY, INPUT_NAMES, TABLE1_INPUTS
+from ..model.params import MaterialParams, Params, Settings, setting_names, validate_material, validate_params
 from ..model.scene import Noise, draw_noise, dying_for
 from .driver import BatchResult, run_jobs
 
@@ -32,11 +33,10 @@ __all__ = [
     "simulate_batch",
 ]
 
-INPUT_NAMES = ("delta", "alpha", "beta", "d", "E", "nu", "s_max", "dummy")
-"""The names a design's columns (and fixed values) may have: every model input that may vary per
-job, and the Sobol study's dummy (a column that no simulation reads)."""
+# INPUT_NAMES (from jaxpd.model.inputs): the names a design's columns (and fixed values) may have,
+# every model input of the input table and the Sobol study's dummy (a column no simulation reads).
 
-TABLE1_NAMES = ("delta", "alpha", "beta", "dummy")
+TABLE1_NAMES = (*TABLE1_INPUTS, DUMMY)
 """The columns of the Table 1 design, in order (a design of 3 columns has no dummy)."""
 
 
@@ -103,15 +103,15 @@ def flatten_design(samples, noises: Noise, d=None) -> tuple[Params, Noise]:
 def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
     """The ``R × C`` jobs of a design over any model inputs, seed-major as :func:`flatten_design`.
 
-    ``samples`` (C, P): column ``i`` is the input ``names[i]``, one of :data:`INPUT_NAMES`
-    (``dummy`` columns are read by no simulation); ``names=None`` is Table 1,
-    :data:`TABLE1_NAMES` for 4 columns or its first 3 for 3. ``fixed``: a dict of values (a
-    number, or one per sample) for inputs that do not vary. An input neither named nor fixed
-    keeps its default: δ, α, β of :class:`~jaxpd.model.params.Params`, ``d`` the noises' dying
-    sets, ``E``, ``nu``, ``s_max`` of ``Settings.material`` (``None`` in ``material``). The
-    default arguments give exactly the jobs of the Table 1 design. Values are checked here
-    (:func:`jaxpd.model.params.validate_params`, :func:`~jaxpd.model.params.validate_material`,
-    ``0 <= d <= 1``), before any work."""
+    ``samples`` (C, P): column ``i`` is the input ``names[i]``, a row of the input table
+    (:mod:`jaxpd.model.inputs`; ``dummy`` columns are read by no simulation); ``names=None`` is
+    Table 1, :data:`TABLE1_NAMES` for 4 columns or its first 3 for 3. ``fixed``: a dict of
+    values (a number, or one per sample) for inputs that do not vary. Each input enters the job
+    where its row says: the fields of :class:`~jaxpd.model.params.Params` (an input neither
+    named nor fixed takes its row's default), those of :class:`~jaxpd.model.params.MaterialParams`
+    (neither named nor fixed: ``None``, ``Settings.material``'s) and ``d`` the dying sets (not
+    given: the noises' own). The default arguments give exactly the jobs of the Table 1 design.
+    Every value is checked on its row here, before any work."""
     samples = np.asarray(samples, dtype=float)
     if samples.ndim != 2:
         raise ParameterError(f"samples must have shape (C, P), one column per input; got {samples.shape}")
@@ -121,44 +121,51 @@ def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
                 f"samples must have shape (C, 3) or (C, 4) with columns delta, alpha, beta[, dummy] "
                 f"(or give names); got {samples.shape}"
             )
-        names = TABLE1_NAMES[: samples.shape[1]]
+        names = (*inputs.table1_inputs(), DUMMY)[: samples.shape[1]]
     values = design_values(samples, tuple(names), dict(fixed or {}))
     omega = np.asarray(noises.omega)
     if omega.ndim != 2:
         raise ParameterError(f"noises must have fields of shape (R, N); got omega of shape {omega.shape}")
     n_seeds, n_samples = omega.shape[0], samples.shape[0]
     per_job = lambda name, default: np.tile(values[name], n_seeds) if name in values else default  # noqa: E731
-    params = Params(*(per_job(k, np.full(n_seeds * n_samples, v)) for k, v in zip(Params._fields, Params())))
+    params = Params(**{r.name: per_job(r.name, np.full(n_seeds * n_samples, r.default)) for r in _entering("Params")})
     noise = Noise(*(None if v is None else np.repeat(np.asarray(v), n_samples, axis=0) for v in noises))
-    if "d" in values:
-        noise = noise._replace(dying=job_dying(noise, per_job("d", None)))
-    material = MaterialParams(*(per_job(k, None) for k in MaterialParams._fields))
+    for r in _entering("Noise.dying"):
+        if r.name in values:
+            noise = noise._replace(dying=job_dying(noise, per_job(r.name, None)))
+    material = MaterialParams(**{r.name: per_job(r.name, None) for r in _entering("MaterialParams")})
     validate_params(params)
     validate_material(material)
     return Jobs(params, noise, material)
 
 
+def _entering(where: str) -> tuple:
+    """The rows of the input table that enter ``where`` of a job (:data:`jaxpd.model.inputs.ENTERS`)."""
+    return inputs.rows_entering(where)
+
+
 def design_values(samples, names: tuple, fixed: dict) -> dict:
     """Each input's value per sample (C,), from the columns ``names`` of ``samples`` and the
-    ``fixed`` values; refuses an unknown name, a name given twice, a wrong column count."""
-    settings_names = {f.name for f in dataclasses.fields(Settings)} | {"r0", "n"}
+    ``fixed`` values, each checked on its row of the input table; refuses an unknown name, a
+    name given twice, a wrong column count, a value outside its input's range."""
+    known = inputs.input_names()
     for name in list(names) + list(fixed):
-        if name in settings_names:
+        if name in setting_names():
             raise ParameterError(
                 f"{name!r} shapes the computation and stays fixed per study: set it in Settings, "
-                f"not as a design input (inputs: {', '.join(INPUT_NAMES)})"
+                f"not as a design input (inputs: {', '.join(known)})"
             )
-        if name not in INPUT_NAMES:
-            raise ParameterError(f"unknown input {name!r}; the inputs are {', '.join(INPUT_NAMES)}")
-    twice = sorted({n for n in names if list(names).count(n) > 1 and n != "dummy"} | (set(names) & set(fixed)))
+        if name not in known:
+            raise ParameterError(f"unknown input {name!r}; the inputs are {', '.join(known)}")
+    twice = sorted({n for n in names if list(names).count(n) > 1 and n != DUMMY} | (set(names) & set(fixed)))
     if twice:
         raise ParameterError(f"input(s) {', '.join(twice)} given twice (each is a column of samples or fixed, once)")
     if samples.shape[1] != len(names):
         raise ParameterError(f"samples have {samples.shape[1]} columns but names has {len(names)}: {', '.join(names)}")
-    values = {name: samples[:, i] for i, name in enumerate(names) if name != "dummy"}
-    values.update({name: per_sample(name, v, samples.shape[0]) for name, v in fixed.items() if name != "dummy"})
+    values = {name: samples[:, i] for i, name in enumerate(names) if name != DUMMY}
+    values.update({name: per_sample(name, v, samples.shape[0]) for name, v in fixed.items() if name != DUMMY})
     for name, v in values.items():
-        check_finite(name, v)
+        inputs.check_input(name, v)
     return values
 
 

@@ -18,7 +18,9 @@ import math
 import numpy as np
 
 from ..checks import ParameterError, is_power_of_two
-from ..solve.batch import INPUT_NAMES
+from ..model import inputs
+from ..model.inputs import ALLOWED, DEFAULT_VALUES, DUMMY, MODEL_INPUTS, PARAM_RANGES, SYMBOLS, TABLE1_INPUTS
+from ..model.params import setting_names
 
 __all__ = [
     "INPUTS",
@@ -38,35 +40,11 @@ __all__ = [
     "check_outputs",
 ]
 
-# Table 1 of the paper: the ranges of the sensitivity analysis.
-PARAM_RANGES = {"delta": (1.01, 1.15), "alpha": (0.3, 1.0), "beta": (0.0, 1.0)}
-INPUTS = ("delta", "alpha", "beta")  # the model inputs of Table 1, in this order everywhere
-NAMES = (*INPUTS, "dummy")  # with the dummy γ on [0, 1] that enters nothing
+# The names, ranges, defaults and symbols of the model inputs are rows of one table,
+# jaxpd.model.inputs; these are its derived lists, kept here for the studies that read them.
+INPUTS = TABLE1_INPUTS  # the model inputs of Table 1, in this order everywhere
+NAMES = (*INPUTS, DUMMY)  # with the dummy γ on [0, 1] that enters nothing
 D = len(NAMES)
-
-MODEL_INPUTS = tuple(n for n in INPUT_NAMES if n != "dummy")
-"""Every model input a study may vary (the solver's :data:`jaxpd.solve.batch.INPUT_NAMES`): Table 1's three,
-the death fraction ``d`` and the
-material's Young's modulus ``E``, Poisson ratio ``nu`` and critical stretch ``s_max`` (Table A.1)."""
-
-SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "dummy": "γ", "d": "d", "E": "E", "nu": "ν", "s_max": "s_max"}
-
-ALLOWED = {
-    # name: (low, high, low included, high included, what it is)
-    "delta": (1.0, math.inf, False, False, "the horizon factor δ of Eq. 1"),
-    "alpha": (0.0, 1.0, False, True, "the shrinkage α of Eq. 7"),
-    "beta": (0.0, math.inf, True, False, "the initial size spread β of Eq. 8"),
-    "d": (0.0, 1.0, True, True, "the fraction of dying cells"),
-    "E": (0.0, math.inf, False, False, "Young's modulus E (kPa)"),
-    "nu": (-1.0, 0.5, False, False, "the Poisson ratio ν"),
-    "s_max": (0.0, math.inf, False, False, "the critical stretch s_max"),
-}
-"""The range the model allows each input (:data:`MODEL_INPUTS`): a design's bounds must lie in it."""
-
-DEFAULT_VALUES = {"delta": 1.08, "alpha": 0.5, "beta": 0.5, "d": 0.5, "E": 1.0, "nu": 0.45, "s_max": 1.15}
-"""The value an input takes when a design neither varies nor fixes it: :class:`jaxpd.Params`'
-defaults, the paper's ``d = 0.5`` and the material of Table A.1 (the material of the study's
-settings, and ``d`` from ``--d``, where those are given)."""
 
 DISTS = {
     # SALib's name: (number of bound values, what they mean)
@@ -78,39 +56,19 @@ DISTS = {
 }
 """The distributions a design may give an input, with SALib's names and bound layouts."""
 
-SETTINGS_NAMES = (
-    "rings",
-    "shells",
-    "packing",
-    "tol",
-    "dtype",
-    "g_inc",
-    "max_iterations",
-    "growth_steps",
-    "capacity",
-    "r0",
-    "n",
-    "density_margin",
-    "density_rule",
-    "removal_window",
-    "horizon_edge",
-    "frames",
-)
-"""Settings that fix the compiled computation's shape or path: fixed per study, never a design name."""
-
 
 class DesignError(ParameterError):
     """A design that cannot be run; the message names the file (if any), the key and what is allowed."""
 
 
 def _interval(name: str) -> str:
-    low, high, low_in, high_in, what = ALLOWED[name]
-    return f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
+    """The range the model allows input ``name``, as an interval (its row of the input table)."""
+    return inputs.row(name).interval()
 
 
 def _inside(name: str, value: float) -> bool:
-    low, high, low_in, high_in, _ = ALLOWED[name]
-    return (value > low or (low_in and value == low)) and (value < high or (high_in and value == high))
+    """Whether ``value`` lies in the range the model allows input ``name``."""
+    return bool(inputs.row(name).inside(value))
 
 
 def _support(dist: str, b: tuple) -> tuple[float, float]:
@@ -122,13 +80,109 @@ def _support(dist: str, b: tuple) -> tuple[float, float]:
     return -math.inf, math.inf
 
 
+def _is_list(value, length=None) -> bool:
+    """A list or tuple (not a string), of ``length`` entries where that is given."""
+    return (
+        isinstance(value, (list, tuple))
+        and not isinstance(value, (str, bytes))
+        and (length is None or len(value) == length)
+    )
+
+
+def _check_names(names, fail) -> tuple:
+    """The varied inputs, each a model input of the table, once; a setting or the dummy refused."""
+    known = inputs.model_inputs()
+    if not _is_list(names) or not names:
+        fail("names", f"must be a non-empty list of model inputs ({', '.join(known)}), got {names!r}")
+    for n in names:
+        if n in setting_names():
+            fail(
+                "names",
+                f"{n!r} is a setting that fixes the compiled computation (its shape or its path), "
+                "so it is fixed per study: set it on the command line (--"
+                + n.replace("_", "-")
+                + ") or in Settings, one study per value",
+            )
+        if n == DUMMY:
+            fail("names", "the dummy γ is added by itself (dummy = true); leave it out of names")
+        if n not in known:
+            fail("names", f"unknown input {n!r}; the inputs are {', '.join(known)}")
+    if len(set(names)) != len(names):
+        fail("names", f"each input may appear once, got {list(names)}")
+    return tuple(str(n) for n in names)
+
+
+def _check_dists(names: tuple, dists, fail) -> tuple:
+    """One known distribution per varied input (``None``: all uniform)."""
+    dists = ("unif",) * len(names) if dists is None else dists
+    if not _is_list(dists, len(names)):
+        fail("dists", f"must be a list of {len(names)} distribution names, one per input of names, got {dists!r}")
+    for n, dist in zip(names, dists):
+        if dist not in DISTS:
+            fail("dists", f"unknown distribution {dist!r} for {n}; the distributions are {', '.join(DISTS)}")
+    return tuple(dists)
+
+
+def _check_bound(n: str, dist: str, b, fail) -> tuple:
+    """One input's bounds: the numbers its distribution needs, with a support inside the range
+    the model allows the input."""
+    count, layout = DISTS[dist]
+    if not _is_list(b, count):
+        fail("bounds", f"{n} ({dist}) needs {count} numbers {layout}, got {b!r}")
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in b):
+        fail("bounds", f"{n} needs numbers, got {list(b)!r}")
+    b = tuple(float(v) for v in b)
+    if not all(math.isfinite(v) for v in b):
+        fail("bounds", f"{n} needs finite numbers, got {list(b)!r}")
+    if dist in ("unif", "triang", "truncnorm") and not b[0] < b[1]:
+        fail("bounds", f"{n}: the low bound {b[0]:g} must be below the high bound {b[1]:g}")
+    if dist == "triang" and not 0.0 <= b[2] < 1.0:
+        fail("bounds", f"{n}: the triangle's peak {b[2]:g} must be a fraction of the width in [0, 1)")
+    if dist in ("norm", "lognorm") and not b[1] > 0:
+        fail("bounds", f"{n}: the standard deviation {b[1]:g} must be > 0")
+    if dist == "truncnorm" and not b[3] > 0:
+        fail("bounds", f"{n}: the standard deviation {b[3]:g} must be > 0")
+    row = inputs.row(n)
+    low, high = _support(dist, b)
+    open_low = dist == "lognorm" and low == row.low  # an open support (0, inf) inside (0, inf)
+    open_high = high == math.inf == row.high
+    if not (_inside(n, low) or open_low) or not (_inside(n, high) or open_high):
+        hint = {
+            "norm": "; norm has unbounded support, use truncnorm with bounds inside it",
+            "lognorm": "; lognorm is for inputs allowed all of (0, inf)",
+        }.get(dist, "")
+        fail(
+            "bounds",
+            f"{n} ({row.text}) must lie in {row.interval()}, but {dist} {list(b)} reaches [{low:g}, {high:g}]{hint}",
+        )
+    return b
+
+
+def _check_fixed(fixed: dict, names: tuple, fail) -> tuple:
+    """The fixed inputs as sorted ``(name, float)`` pairs: model inputs not varied, each a finite
+    number in its allowed range."""
+    for n, v in fixed.items():
+        if n in setting_names():
+            fail("fixed", f"{n!r} is a setting, not a model input: set it on the command line or in Settings")
+        if n not in inputs.model_inputs():
+            fail("fixed", f"unknown input {n!r}; the inputs are {', '.join(inputs.model_inputs())}")
+        if n in names:
+            fail("fixed", f"{n} is both varied (names) and fixed; keep one")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            fail("fixed", f"{n} must be a finite number, got {v!r}")
+        if not _inside(n, float(v)):
+            fail("fixed", f"{n} ({inputs.row(n).text}) must lie in {_interval(n)}, got {v!r}")
+    return tuple(sorted((n, float(v)) for n, v in fixed.items()))
+
+
 @dataclasses.dataclass(frozen=True)
 class Design:
     """A study design: ``names`` (model inputs, :data:`MODEL_INPUTS`) varied on ``bounds`` with
     ``dists`` (SALib's: ``unif`` by default, :data:`DISTS`), ``fixed`` values of inputs that do not
     vary (a mapping, stored as sorted pairs), ``outputs`` analysed (:data:`jaxpd.studies.outputs.OUTPUTS`),
     and a ``dummy`` γ on [0, 1] appended to the sampled columns. Validated on construction:
-    a bad design raises :class:`DesignError` (``source`` names its file in the message)."""
+    a bad design raises :class:`DesignError` (``source`` names its file in the message).
+    The inputs, their ranges and defaults are the rows of :mod:`jaxpd.model.inputs`."""
 
     names: tuple = INPUTS
     bounds: tuple = tuple(PARAM_RANGES[n] for n in INPUTS)
@@ -139,98 +193,25 @@ class Design:
     source: str | None = dataclasses.field(default=None, compare=False)
 
     def __post_init__(self):
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
         where = f"design file {self.source}: " if self.source else "design: "
 
         def fail(key, msg):
             raise DesignError(f"{where}{key}: {msg}")
 
-        names = self.names
-        if isinstance(names, str) or not isinstance(names, (list, tuple)) or not names:
-            fail("names", f"must be a non-empty list of model inputs ({', '.join(MODEL_INPUTS)}), got {names!r}")
-        for n in names:
-            if n in SETTINGS_NAMES:
-                fail(
-                    "names",
-                    f"{n!r} is a setting that fixes the compiled computation (its shape or its path), "
-                    "so it is fixed per study: set it on the command line (--"
-                    + n.replace("_", "-")
-                    + ") or in Settings, one study per value",
-                )
-            if n == "dummy":
-                fail("names", "the dummy γ is added by itself (dummy = true); leave it out of names")
-            if n not in MODEL_INPUTS:
-                fail("names", f"unknown input {n!r}; the inputs are {', '.join(MODEL_INPUTS)}")
-        if len(set(names)) != len(names):
-            fail("names", f"each input may appear once, got {list(names)}")
-        set_("names", tuple(str(n) for n in names))
-        dists = self.dists
-        if dists is None:
-            dists = ("unif",) * len(names)
-        if isinstance(dists, str) or not isinstance(dists, (list, tuple)) or len(dists) != len(names):
-            fail("dists", f"must be a list of {len(names)} distribution names, one per input of names, got {dists!r}")
-        for n, dist in zip(names, dists):
-            if dist not in DISTS:
-                fail("dists", f"unknown distribution {dist!r} for {n}; the distributions are {', '.join(DISTS)}")
-        set_("dists", tuple(dists))
-        bounds = self.bounds
-        if isinstance(bounds, (str, bytes)) or not isinstance(bounds, (list, tuple)) or len(bounds) != len(names):
-            fail("bounds", f"must be a list of {len(names)} entries, one per input of names, got {bounds!r}")
-        clean = []
-        for n, dist, b in zip(names, dists, bounds):
-            count, layout = DISTS[dist]
-            if isinstance(b, (str, bytes)) or not isinstance(b, (list, tuple)) or len(b) != count:
-                fail("bounds", f"{n} ({dist}) needs {count} numbers {layout}, got {b!r}")
-            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in b):
-                fail("bounds", f"{n} needs numbers, got {list(b)!r}")
-            b = tuple(float(v) for v in b)
-            if not all(math.isfinite(v) for v in b):
-                fail("bounds", f"{n} needs finite numbers, got {list(b)!r}")
-            if dist in ("unif", "triang", "truncnorm") and not b[0] < b[1]:
-                fail("bounds", f"{n}: the low bound {b[0]:g} must be below the high bound {b[1]:g}")
-            if dist == "triang" and not 0.0 <= b[2] < 1.0:
-                fail("bounds", f"{n}: the triangle's peak {b[2]:g} must be a fraction of the width in [0, 1)")
-            if dist in ("norm", "lognorm") and not b[1] > 0:
-                fail("bounds", f"{n}: the standard deviation {b[1]:g} must be > 0")
-            if dist == "truncnorm" and not b[3] > 0:
-                fail("bounds", f"{n}: the standard deviation {b[3]:g} must be > 0")
-            low, high = _support(dist, b)
-            open_low = dist == "lognorm" and low == ALLOWED[n][0]  # an open support (0, inf) inside (0, inf)
-            open_high = high == math.inf == ALLOWED[n][1]
-            if not (_inside(n, low) or open_low) or not (_inside(n, high) or open_high):
-                hint = (
-                    "; norm has unbounded support, use truncnorm with bounds inside it"
-                    if dist == "norm"
-                    else "; lognorm is for inputs allowed all of (0, inf)"
-                    if dist == "lognorm"
-                    else ""
-                )
-                fail(
-                    "bounds",
-                    f"{n} ({ALLOWED[n][4]}) must lie in {_interval(n)}, but {dist} {list(b)} reaches "
-                    f"[{low:g}, {high:g}]{hint}",
-                )
-            clean.append(b)
-        set_("bounds", tuple(clean))
-        outputs = self.outputs
-        if isinstance(outputs, str) or not isinstance(outputs, (list, tuple)) or not outputs:
-            fail("outputs", f"must be a non-empty list of outputs, got {outputs!r}")
-        set_("outputs", check_outputs(outputs, lambda msg: fail("outputs", msg)))
-        fixed = dict(self.fixed)
-        for n, v in fixed.items():
-            if n in SETTINGS_NAMES:
-                fail("fixed", f"{n!r} is a setting, not a model input: set it on the command line or in Settings")
-            if n not in MODEL_INPUTS:
-                fail("fixed", f"unknown input {n!r}; the inputs are {', '.join(MODEL_INPUTS)}")
-            if n in names:
-                fail("fixed", f"{n} is both varied (names) and fixed; keep one")
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                fail("fixed", f"{n} must be a finite number, got {v!r}")
-            if not _inside(n, float(v)):
-                fail("fixed", f"{n} ({ALLOWED[n][4]}) must lie in {_interval(n)}, got {v!r}")
-        set_("fixed", tuple(sorted((n, float(v)) for n, v in fixed.items())))
+        names = _check_names(self.names, fail)
+        dists = _check_dists(names, self.dists, fail)
+        if not _is_list(self.bounds, len(names)):
+            fail("bounds", f"must be a list of {len(names)} entries, one per input of names, got {self.bounds!r}")
+        bounds = tuple(_check_bound(n, dist, b, fail) for n, dist, b in zip(names, dists, self.bounds))
+        if not _is_list(self.outputs) or not self.outputs:
+            fail("outputs", f"must be a non-empty list of outputs, got {self.outputs!r}")
+        outputs = check_outputs(self.outputs, lambda msg: fail("outputs", msg))
+        fixed = _check_fixed(dict(self.fixed), names, fail)
         if not isinstance(self.dummy, bool):
             fail("dummy", f"must be true or false, got {self.dummy!r}")
+        for key, value in (("names", names), ("dists", dists), ("bounds", bounds), ("outputs", outputs)):
+            object.__setattr__(self, key, value)  # a frozen dataclass
+        object.__setattr__(self, "fixed", fixed)
 
     # -- what a study needs ------------------------------------------------------------------
     @property
@@ -250,7 +231,7 @@ class Design:
     def problem(self) -> dict:
         """A fresh SALib problem dict of the sampled columns (no ``dists`` key when every input is
         uniform, as SALib's own default, so Table 1 samples exactly as before)."""
-        bounds = [list(b) for b in self.bounds] + ([[0.0, 1.0]] if self.dummy else [])
+        bounds = [list(b) for b in self.bounds] + ([list(_dummy_range())] if self.dummy else [])
         out = {"num_vars": self.D, "names": list(self.columns), "bounds": bounds}
         if any(dist != "unif" for dist in self.dists):
             out["dists"] = list(self.dists) + (["unif"] if self.dummy else [])
@@ -275,7 +256,7 @@ class Design:
                 rows.append((math.exp(b[0] - 3.29 * b[1]), math.exp(b[0] + 3.29 * b[1])))
             else:
                 rows.append((b[0] - 3.29 * b[1], b[0] + 3.29 * b[1]))
-        return np.asarray(rows + ([(0.0, 1.0)] if self.dummy else []), dtype=float)
+        return np.asarray(rows + ([_dummy_range()] if self.dummy else []), dtype=float)
 
     @property
     def uniform(self) -> tuple:
@@ -343,7 +324,7 @@ class Design:
         lines = []
         if comments:
             lines += [
-                "# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(MODEL_INPUTS) + ".",
+                "# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(inputs.model_inputs()) + ".",
                 "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in DISTS.items()) + ".",
                 "# outputs: " + ", ".join(_output_names()) + ".",
             ]
@@ -355,14 +336,20 @@ class Design:
         lines.append("")
         lines.append("[fixed]")
         if comments:
-            rest = [n for n in MODEL_INPUTS if n not in self.names and n not in dict(self.fixed)]
+            rest = [n for n in inputs.model_inputs() if n not in self.names and n not in dict(self.fixed)]
             lines.append(
                 "# inputs that do not vary; one not named here takes its default (d from --d, the material "
                 "from Table A.1):"
             )
-            lines += [f"# {n} = {num(DEFAULT_VALUES[n])}" for n in rest]
+            lines += [f"# {n} = {num(inputs.row(n).default)}" for n in rest]
         lines += [f"{n} = {num(v)}" for n, v in self.fixed]
         return "\n".join(lines) + "\n"
+
+
+def _dummy_range() -> tuple[float, float]:
+    """The dummy γ's range, ``(0.0, 1.0)``, on which the Saltelli samples draw it."""
+    row = inputs.row(DUMMY)
+    return (row.low, row.high)
 
 
 def _output_names():
