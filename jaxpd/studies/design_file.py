@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..model.inputs import DUMMY
 from .design import Design, DesignError
 
 __all__ = ["load_design", "parse_design", "design_from_problem"]
@@ -57,18 +58,18 @@ def load_design(path) -> Design:
 
 def design_from_problem(problem: dict, fixed: dict | None = None, outputs=("g",)) -> Design:
     """The :class:`Design` of a SALib problem dict (or ``ProblemSpec``) whose names are model
-    inputs (:data:`MODEL_INPUTS`), a last name ``"dummy"`` being the dummy γ; ``fixed`` values
+    inputs (:data:`jaxpd.model.inputs.MODEL_INPUTS`), a last name ``"dummy"`` being the dummy γ; ``fixed`` values
     for inputs it does not vary. Refused (:class:`DesignError`) as a design file would be."""
     try:
         names, bounds = list(problem["names"]), [list(b) for b in problem["bounds"]]
     except (KeyError, TypeError):
         raise DesignError("problem: must be a SALib problem with names and bounds") from None
     dists = problem.get("dists") if hasattr(problem, "get") else None
-    dummy = bool(names) and names[-1] == "dummy"
+    dummy = bool(names) and names[-1] == DUMMY
     if dummy:
         names, bounds = names[:-1], bounds[:-1]
         dists = None if dists is None else list(dists)[:-1]
-    if "dummy" in names:
+    if DUMMY in names:
         raise DesignError("problem: names: the dummy may only be the last name (it is the last column)")
     return Design(
         names=tuple(names),
