@@ -42,8 +42,10 @@ from jaxpd import Settings, draw_noise, noises_for_seeds, run_jobs
 from jaxpd.model.neighbours import CELL_LIST_MIN_CELLS, default_capacity, measure_horizon, uses_cell_list
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
 from jaxpd.model.params import Params
+from jaxpd.model.scene import Noise
 from jaxpd.model.status import Status
 from jaxpd.solve.batch import flatten_design
+from jaxpd.solve.state import Jobs
 
 
 def _timeit(fn, *args, repeat=5):
@@ -136,9 +138,11 @@ def _transition_seconds(settings, n, delta, alpha, beta, d, seed, repeat):
         y0 = jnp.asarray(hex_lattice(settings.rings), settings.dtype)
         z = draw_noise(seed, n, d)
         const = jaxpd.solve.death.job_consts(
-            Params(np.array([delta]), np.array([alpha]), np.array([beta])),
-            np.asarray(z.omega)[None],
-            np.asarray(z.dying)[None],
+            Jobs(
+                Params(np.array([delta]), np.array([alpha]), np.array([beta])),
+                Noise(np.asarray(z.omega)[None], np.asarray(z.dying)[None]),
+                None,
+            ),
             settings.dtype,
         )
         capacity = settings.capacity or default_capacity(n)

@@ -124,7 +124,7 @@ def test_nu_and_s_max_change_g():
 
 
 def test_one_compile_across_material_and_d():
-    from jaxpd.solve.driver import _start
+    from jaxpd.solve.cores import _start
 
     noises = noises_for_seeds([4], N, 0.5)
     names = MATERIAL_NAMES + ("d",)

@@ -8,8 +8,6 @@ the same noise ω(r) for every sample of seed ``r``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,6 +18,7 @@ from ..model.inputs import DUMMY, INPUT_NAMES, TABLE1_INPUTS
 from ..model.params import MaterialParams, Params, Settings, setting_names, validate_material, validate_params
 from ..model.scene import Noise, draw_noise, dying_for
 from .driver import BatchResult, run_jobs
+from .state import Jobs
 
 __all__ = [
     "BatchResult",
@@ -38,25 +37,6 @@ __all__ = [
 
 TABLE1_NAMES = (*TABLE1_INPUTS, DUMMY)
 """The columns of the Table 1 design, in order (a design of 3 columns has no dummy)."""
-
-
-class Jobs(NamedTuple):
-    """A flat list of jobs: ``params`` (δ, α, β), ``noise`` and ``material`` (E, ν, s_max;
-    ``None`` fields take ``Settings.material``), every array with a leading job axis, as
-    :func:`jaxpd.solve.driver.run_jobs` takes them."""
-
-    params: Params
-    noise: Noise
-    material: MaterialParams
-
-    def select(self, index) -> "Jobs":
-        """The jobs ``index`` (a slice, an index array): every array indexed."""
-        pick = lambda v: None if v is None else np.asarray(v)[index]  # noqa: E731
-        return Jobs(
-            Params(*(pick(v) for v in self.params)),
-            self.noise.select(index),
-            MaterialParams(*(pick(v) for v in self.material)),
-        )
 
 
 def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:

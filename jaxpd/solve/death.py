@@ -20,12 +20,25 @@ import jax.numpy as jnp
 from ..model.deformation import population_growth
 from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
-from ..model.params import Material, MaterialParams, MaterialState, Params, Settings, material_state
+from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
 from ..model.weights import relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
-from .state import DEATH, DONE, FINAL, GROW, N_DIRECTIONS, JobConst, Lane, Result, Tangent, no_frames, zero_tangent
+from .state import (
+    DEATH,
+    DONE,
+    FINAL,
+    GROW,
+    N_DIRECTIONS,
+    JobConst,
+    Jobs,
+    Lane,
+    Result,
+    Tangent,
+    no_frames,
+    zero_tangent,
+)
 from .termination import first_failure, relaxation_outcome
 
 __all__ = [
@@ -49,17 +62,18 @@ def initial_growth(omega, beta):
     return jnp.cbrt(omega * beta + 1.0) - 1.0
 
 
-def job_consts(params: Params, omega, dying, dtype, material: MaterialParams | None = None) -> JobConst:
-    """The constants of jobs (params and material fields (J,), omega and dying (J, N)): ``g0``
-    of Eq. (8) and its derivative in β, the dying cells, δ, α and the material inputs (``None``:
-    ``Settings.material``'s)."""
-    delta, alpha, beta = (jnp.asarray(v, dtype) for v in params)
-    omega = jnp.asarray(omega, dtype)
+def job_consts(jobs: Jobs, dtype) -> JobConst:
+    """The constants of ``jobs`` (params and material fields (J,), the noise's omega and dying
+    (J, N)): ``g0`` of Eq. (8) and its derivative in β, the dying cells, δ, α and the material
+    inputs (``jobs.material=None``: ``Settings.material``'s)."""
+    delta, alpha, beta = (jnp.asarray(v, dtype) for v in jobs.params)
+    omega = jnp.asarray(jobs.noise.omega, dtype)
     g0, dg0 = jax.jvp(lambda b: initial_growth(omega, b[:, None]), (beta,), (jnp.ones_like(beta),))
+    material = jobs.material
     return JobConst(
         g0=g0,
         dg0_dbeta=dg0,
-        dying=jnp.asarray(dying, bool),
+        dying=jnp.asarray(jobs.noise.dying, bool),
         delta=delta,
         alpha=alpha,
         material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),

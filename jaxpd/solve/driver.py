@@ -1,7 +1,10 @@
 """The host driver: one simulation (:func:`simulate`) or a flat list of them (:func:`run_jobs`),
 validated at the boundary and run where the hardware is.
 
-Two layouts run the same physics (:mod:`jaxpd.solve.death`):
+Two layouts run the same physics (:mod:`jaxpd.solve.death`); :mod:`jaxpd.solve.layout` checks
+a run's arguments and picks its layout and neighbour slots, :mod:`jaxpd.solve.cores` runs the
+first, :mod:`jaxpd.solve.wide_queue` the loop of the second. Jobs travel as their pytrees
+(:class:`jaxpd.solve.state.Jobs`: params, noise, material), never as tuples of numbers.
 
 ``"cores"`` (the default on a CPU): every job runs the lean loop of :func:`jaxpd.solve.death.advance`
     alone, one lane wide, and a pool of host threads, one per CPU core, takes the jobs longest
@@ -24,24 +27,28 @@ then ends the job with ``Status.NEIGHBOUR_OVERFLOW``.
 
 from __future__ import annotations
 
-import concurrent.futures
-import functools
-import os
-import threading
-import time
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..checks import ParameterError, is_integer
-from ..model.neighbours import default_capacity, horizon
-from ..model.packing import OWN_PACKINGS
-from ..model.params import MaterialParams, Params, Settings, shrink_steps, validate_material, validate_params
-from ..model.scene import Noise, check_scene, shared_positions
+from ..model.params import MaterialParams, Params, Settings, shrink_steps
+from ..model.scene import Noise
 from ..model.status import Status
-from .death import advance, job_consts, lane_init, results
-from .state import DEATH, DONE, FINAL, GROW, BatchResult, Finished, Frames, Lane, Result
+from .cores import lean_lane, one_result, run_cores
+from .layout import (
+    LAYOUTS,
+    check_run,
+    choose_layout,
+    default_lanes,
+    default_layout,
+    default_workers,
+    grown_capacity,
+    is_concrete,
+    most_within,
+    prepare_scene,
+    start_capacity,
+)
+from .state import DEATH, DONE, FINAL, GROW, BatchResult, Frames, Jobs, Result
 from .wide_queue import run_queue_jit, sharded_queue
 
 __all__ = [
@@ -63,233 +70,6 @@ __all__ = [
     "FINAL",
     "DONE",
 ]
-
-LAYOUTS = ("cores", "queue")
-CAPACITY_MARGIN = 2  # slots beyond the partners measured, before rounding up to a multiple of 4
-
-
-def _round_up4(k: int) -> int:
-    return int(-(-int(k) // 4) * 4)
-
-
-def start_capacity(positions, params: Params, settings: Settings) -> int:
-    """Slots a job starts with: the most horizon partners (Eqs. 1–3) of any cell of the packing
-    (of any packing, for per-job positions (J, N, D)) with every cell at the largest initial
-    size ``(1 + max β)^(1/3)`` and the largest δ of the jobs, plus :data:`CAPACITY_MARGIN`,
-    rounded up to a multiple of 4 (at most ``N − 1``). A fixed ``Settings.capacity`` wins."""
-    y = np.asarray(positions, float)
-    n = y.shape[-2]
-    if settings.capacity is not None:
-        return int(settings.capacity)
-    delta = float(np.max(np.asarray(params.delta, float)))
-    size = float(np.cbrt(1.0 + np.max(np.asarray(params.beta, float))))
-    reach = float(horizon(size, delta, settings.material.r0))
-    dim = y.shape[-1]
-    packings = np.unique(y.reshape(-1, n * dim), axis=0).reshape(-1, n, dim) if y.ndim == 3 else y[None]
-    most = max(most_within(p, reach) for p in packings)
-    return int(max(1, min(n - 1, _round_up4(most + CAPACITY_MARGIN))))
-
-
-def most_within(y, reach: float) -> int:
-    """The most other points any point of ``y`` has closer than ``reach``: dense for small
-    scenes, a k-d tree (scipy, which SALib brings) from 2,048 points on, O(N log N)."""
-    if len(y) <= 2048:
-        d = y[:, None, :] - y[None, :, :]
-        return int(np.max(np.sum(np.sum(d * d, axis=-1) < reach * reach, axis=1))) - 1
-    from scipy.spatial import cKDTree
-
-    counts = cKDTree(y).query_ball_point(y, np.nextafter(reach, 0.0), return_length=True)
-    return int(np.max(counts)) - 1
-
-
-def grown_capacity(capacity: int, partners: int, n_cells: int) -> int:
-    """Slots for a job whose horizon needed ``partners``: that plus :data:`CAPACITY_MARGIN`,
-    rounded up to a multiple of 4, more than ``capacity``, at most ``N − 1``."""
-    return int(min(n_cells - 1, max(capacity + 1, _round_up4(partners + CAPACITY_MARGIN))))
-
-
-def prepare_scene(noise: Noise, settings: Settings, positions=None):
-    """Validate the scene at the boundary; return ``(positions, capacity)`` where ``positions``
-    is (N, D), or (B, N, D) when the noise carries every job's own packing (D = 2 or 3), and ``capacity``
-    is ``Settings.capacity`` or, when that is ``None``, the fixed capacity of traced calls
-    (:func:`jaxpd.model.neighbours.default_capacity`).
-
-    ``noise`` fields have shape (B, N) (positions (B, N, D)); concrete ones are checked lane by
-    lane."""
-    settings.validate()
-    if noise.positions is not None:
-        if positions is not None:
-            raise ParameterError(
-                "positions are given twice, as positions and as the noise's own packing "
-                "(Noise.positions); give one of them"
-            )
-        positions = noise.positions
-    elif positions is None:
-        if settings.packing in OWN_PACKINGS:
-            raise ParameterError(
-                f"packing={settings.packing!r} gives every seed its own positions, drawn with its "
-                "noise: use draw_noise(..., packing=...) or noises_for_seeds(..., packing=...)"
-            )
-        positions = shared_positions(settings)
-    concrete = _is_concrete((noise, positions))
-    positions = np.asarray(positions, dtype=np.float64) if concrete else jnp.asarray(positions)
-    n = positions.shape[-2] if positions.ndim in (2, 3) else -1
-    for name in ("omega", "dying"):
-        shape = np.shape(getattr(noise, name))
-        if len(shape) != 2 or shape[1] != n:
-            lattice = f"shells={settings.shells}" if settings.packing == "fcc" else f"rings={settings.rings}"
-            where = f"the lattice of {lattice}" if n > 0 else "the positions"
-            raise ParameterError(f"noise {name} is for {shape[-1] if shape else 0} cells but {where} has {n}")
-    if concrete:
-        positions, _ = check_scene(positions, noise)
-    capacity = settings.capacity or default_capacity(n)
-    return positions, capacity
-
-
-def _is_concrete(tree) -> bool:
-    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
-
-
-def default_layout() -> str:
-    """``"cores"`` on a CPU, ``"queue"`` on an accelerator (module docstring)."""
-    return "cores" if jax.default_backend() == "cpu" else "queue"
-
-
-def choose_layout(layout: str | None, lanes) -> str:
-    """The layout asked for, else ``"queue"`` when ``lanes`` is given, else :func:`default_layout`."""
-    return layout or ("queue" if lanes is not None else default_layout())
-
-
-def default_workers() -> int:
-    """Host threads of the ``"cores"`` layout: the CPU cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
-def default_lanes(n_jobs: int) -> int:
-    """Worker lanes of one queue loop: 16 on a CPU, 1024 on an accelerator."""
-    wide = jax.default_backend() != "cpu"
-    return int(min(n_jobs, 1024 if wide else 16))
-
-
-# --------------------------------------------------------------------------- the "cores" layout
-
-
-def _lean_lane(
-    y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings: Settings, capacity: int, resumable: bool
-) -> Lane:
-    """One job from the packing to its end (or to a horizon that outgrows ``capacity``)."""
-    dtype = jnp.dtype(settings.dtype)
-    one = lambda *v: tuple(jnp.reshape(x, (1,)) for x in v)  # noqa: E731
-    const = job_consts(
-        Params(*one(delta, alpha, beta)), omega[None], dying[None], dtype, MaterialParams(*one(E, nu, s_max))
-    )
-    const = jax.tree_util.tree_map(lambda a: a[0], const)
-    return advance(lane_init(jnp.asarray(y0, dtype), const, 0, settings, capacity), settings, capacity, resumable)
-
-
-def _one_result(lane: Lane, settings: Settings) -> Result:
-    done = jax.tree_util.tree_map(lambda a: a[None], Finished.of(lane))
-    return jax.tree_util.tree_map(lambda a: a[0], results(done, lane.const.g0[None], settings))
-
-
-@functools.partial(jax.jit, static_argnames=("settings", "capacity", "resumable"))
-def _start(y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings: Settings, capacity: int, resumable: bool):
-    lane = _lean_lane(y0, delta, alpha, beta, omega, dying, E, nu, s_max, settings, capacity, resumable)
-    return lane, _one_result(lane, settings)
-
-
-@functools.partial(jax.jit, static_argnames=("settings", "capacity"))
-def _resume(lane: Lane, settings: Settings, capacity: int):
-    """Continue a lane stopped before a transition that needed more slots, with ``capacity``."""
-    pad = capacity - lane.bonds.idx.shape[1]
-    widen = lambda a: jnp.pad(a, ((0, 0), (0, pad)))  # noqa: E731  (rebuilt by the transition)
-    lane = lane._replace(
-        bonds=jax.tree_util.tree_map(widen, lane.bonds), status=jnp.asarray(Status.CONVERGED, jnp.int32)
-    )
-    lane = advance(lane, settings, capacity, True)
-    return lane, _one_result(lane, settings)
-
-
-def _run_job(job: tuple, settings: Settings, capacity: int, resumable: bool):
-    """One job ``(y0, δ, α, β, ω, dying, E, ν, s_max)`` in the calling thread: ``(Result, capacities used)``."""
-    y0 = job[0]
-    lane, result = _start(*job, settings=settings, capacity=capacity, resumable=resumable)
-    used = [capacity]
-    n = y0.shape[0]
-    while resumable and int(lane.status) == Status.NEIGHBOUR_OVERFLOW and int(lane.phase) != DONE:
-        capacity = grown_capacity(capacity, int(lane.max_count), n)
-        used.append(capacity)
-        lane, result = _resume(lane, settings=settings, capacity=capacity)
-    return result, used
-
-
-def _run_cores(
-    params: Params,
-    noise: Noise,
-    positions,
-    settings: Settings,
-    capacity: int,
-    resumable: bool,
-    order,
-    workers: int,
-    material: MaterialParams,
-):
-    """Every job on the lean loop, ``workers`` host threads taking them in ``order``."""
-    y0 = np.asarray(positions)
-    jobs = [
-        (
-            y0 if y0.ndim == 2 else y0[j],
-            *(np.float64(v[j]) for v in params),
-            np.asarray(noise.omega[j], np.float64),
-            np.asarray(noise.dying[j], bool),
-            *(np.float64(v[j]) for v in material),
-        )
-        for j in range(len(params.delta))
-    ]
-    out: list = [None] * len(jobs)
-    busy: dict = {}  # per thread: [seconds, relaxation iterations]
-    caps: set = set()
-
-    def work(j):
-        t0 = time.perf_counter()
-        out[j], used = _run_job(jobs[j], settings, capacity, resumable)
-        mine = busy.setdefault(threading.get_ident(), [0.0, 0])
-        mine[0] += time.perf_counter() - t0
-        mine[1] += int(out[j].lane_iterations)
-        caps.update(used)
-
-    t_start = time.perf_counter()
-    if workers == 1 or len(jobs) == 1:
-        for j in order:
-            work(int(j))
-    else:
-        pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="jaxpd")
-        try:
-            futures = [pool.submit(work, int(j)) for j in order]
-            for f in futures:
-                f.result()
-        finally:  # on Ctrl-C or an error: no new job starts, running ones end on their own
-            pool.shutdown(wait=False, cancel_futures=True)
-    wall = time.perf_counter() - t_start
-    result = jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack([np.asarray(x) for x in a])), *out)
-    used_workers = min(workers, len(jobs))
-    seconds, iterations = (np.array([b[i] for b in busy.values()]) for i in (0, 1))
-    return BatchResult(
-        result=result,
-        loop_iterations=iterations,
-        lanes=1,
-        lane_utilisation=1.0,
-        layout="cores",
-        workers=used_workers,
-        core_utilisation=float(np.sum(seconds) / max(used_workers * wall, 1e-12)),
-        capacities=tuple(sorted(caps)),
-    )
-
-
-# --------------------------------------------------------------------------- the host entry points
 
 
 def run_jobs(
@@ -320,60 +100,37 @@ def run_jobs(
 
     Returns a :class:`BatchResult` (``result`` with leading axis J, in the order given)."""
     positions, capacity = prepare_scene(noise, settings, positions)
-    params = Params(*(jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1]) for v in params))
-    material = MaterialParams(
-        *(
-            jnp.broadcast_to(jnp.asarray(v), np.shape(noise.omega)[:1])
-            for v in MaterialParams(*(material or ())).filled(settings.material)
-        )
-    )
     n_jobs = int(np.shape(noise.omega)[0])
-    concrete = _is_concrete((params, noise, material))
-    if layout is not None and layout not in LAYOUTS:
-        raise ParameterError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
-    for name, value in (("lanes", lanes), ("workers", workers)):
-        if value is not None and (not is_integer(value) or value < 1):
-            raise ParameterError(f"{name} must be an integer >= 1, got {value!r}")
-    if concrete:
-        validate_params(params)
-        validate_material(material)
-        if settings.removal_window and np.any(np.asarray(params.alpha) - settings.removal_window / 2 <= 0):
-            raise ParameterError(
-                f"removal_window={settings.removal_window} must be below 2 alpha "
-                "(dying cells shrink to alpha - w/2 > 0)"
-            )
-    layout = choose_layout(layout, lanes)
-    if layout == "cores" and lanes is not None:
-        raise ParameterError(
-            "lanes sets the width of the queue layout; the cores layout runs one lane per job "
-            "(use workers to set its threads)"
-        )
+    per_job = lambda tree: type(tree)(*(jnp.broadcast_to(jnp.asarray(v), (n_jobs,)) for v in tree))  # noqa: E731
+    jobs = Jobs(
+        per_job(Params(*params)),
+        Noise(noise.omega, noise.dying),
+        per_job(MaterialParams(*(material or ())).filled(settings.material)),
+    )
+    concrete = is_concrete((jobs, noise))
+    layout = check_run(jobs, settings, layout, lanes, workers, concrete)
     order = np.arange(n_jobs)
     if concrete and n_jobs > 1:
-        cost = shrink_steps(params.alpha, settings.g_inc)
-        order = np.argsort(-cost, kind="stable")
+        order = np.argsort(-shrink_steps(jobs.params.alpha, settings.g_inc), kind="stable")
     if concrete and layout == "cores":
-        params_np = Params(*(np.asarray(v, np.float64) for v in params))
-        noise_np = Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))
-        start = start_capacity(positions, params_np, settings)
-        return _run_cores(
-            params_np,
-            noise_np,
-            positions,
-            settings,
-            start,
-            settings.capacity is None,
-            order,
-            int(workers or default_workers()),
-            MaterialParams(*(np.asarray(v, np.float64) for v in material)),
+        as_float = lambda tree: type(tree)(*(np.asarray(v, np.float64) for v in tree))  # noqa: E731
+        jobs = Jobs(
+            as_float(jobs.params),
+            Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool)),
+            as_float(jobs.material),
         )
-    return _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices, material)
+        start = start_capacity(positions, jobs.params, settings)
+        workers = int(workers or default_workers())
+        return run_cores(jobs, positions, settings, start, settings.capacity is None, order, workers)
+    return _run_queue_layout(jobs, positions, settings, capacity, concrete, order, lanes, devices)
 
 
-def _run_queue_layout(params, noise, positions, settings, capacity, concrete, order, lanes, devices, material):
-    n_jobs = int(np.shape(noise.omega)[0])
+def _run_queue_layout(jobs: Jobs, positions, settings, capacity, concrete, order, lanes, devices) -> BatchResult:
+    """Every job on the wide queue: one while loop of ``lanes`` lanes per device of ``devices``,
+    the jobs dealt out in ``order``; overflowing jobs rerun with more slots."""
+    n_jobs = int(np.shape(jobs.noise.omega)[0])
     if concrete and settings.capacity is None:
-        capacity = start_capacity(positions, Params(*(np.asarray(v, float) for v in params)), settings)
+        capacity = start_capacity(positions, Params(*(np.asarray(v, float) for v in jobs.params)), settings)
     devices = tuple(jax.local_devices() if devices is None else devices) if concrete else (None,)
     n_dev = max(1, min(len(devices), n_jobs))
     per_device = -(-n_jobs // n_dev)
@@ -386,25 +143,20 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
         # copies of the cheapest job (their results are dropped)
         padded = np.concatenate([order, np.full(n_dev * per_device - n_jobs, order[-1])])
         order = padded.reshape(per_device, n_dev).T.reshape(-1)
-    take = lambda a: jnp.asarray(a)[order]  # noqa: E731
-    params_o = Params(*(take(v) for v in params))
-    material_o = MaterialParams(*(take(v) for v in material))
-    noise_o = Noise(take(noise.omega), take(noise.dying))
+    jobs = _take(jobs, order)
     if positions.ndim == 3:
-        positions = take(positions)
+        positions = jnp.asarray(positions)[order]
     if n_dev > 1:
         run = sharded_queue(settings, capacity, width, picks, devices[:n_dev], positions.ndim == 3)
-        result, loops = run(params_o, noise_o.omega, noise_o.dying, jnp.asarray(positions), material_o)
+        result, loops = run(jobs, jnp.asarray(positions))
     else:
-        result, loops = run_queue_jit(
-            params_o, noise_o.omega, noise_o.dying, positions, settings, capacity, width, picks, material_o
-        )
+        result, loops = run_queue_jit(jobs, positions, settings, capacity, width, picks)
         loops = loops[None]
     executed = width * jnp.sum(loops)
     caps = (capacity,)
     if settings.capacity is None and concrete:
         result, loops, executed, caps = _retry_overflow(
-            result, loops, executed, params_o, noise_o, positions, settings, capacity, width, material_o
+            result, loops, executed, jobs, positions, settings, capacity, width
         )
     if n_dev > 1 or n_jobs > width:
         first = np.zeros(n_jobs, dtype=np.int64)
@@ -425,7 +177,12 @@ def _run_queue_layout(params, noise, positions, settings, capacity, concrete, or
     )
 
 
-def _retry_overflow(result, loops, executed, params, noise, positions, settings, capacity, width, material):
+def _take(jobs: Jobs, index) -> Jobs:
+    """The jobs ``index``, every array of ``jobs`` indexed (as JAX arrays)."""
+    return jax.tree_util.tree_map(lambda v: jnp.asarray(v)[index], jobs)
+
+
+def _retry_overflow(result, loops, executed, jobs: Jobs, positions, settings, capacity, width):
     """Rerun the jobs of the queue that overflowed with more slots (outside jit), so a crowded
     scene costs a recompile instead of a failed simulation."""
     n = positions.shape[-2]
@@ -436,19 +193,9 @@ def _retry_overflow(result, loops, executed, params, noise, positions, settings,
             break
         capacity = grown_capacity(capacity, int(np.max(np.asarray(result.max_neighbours)[over])), n)
         caps.append(capacity)
-        sub = Params(*(jnp.asarray(v)[over] for v in params))
         w = min(width, over.size)
-        again, more = run_queue_jit(
-            sub,
-            jnp.asarray(noise.omega)[over],
-            jnp.asarray(noise.dying)[over],
-            positions if positions.ndim == 2 else jnp.asarray(positions)[over],
-            settings,
-            capacity,
-            w,
-            max(1, w // 8),
-            MaterialParams(*(jnp.asarray(v)[over] for v in material)),
-        )
+        packing = positions if positions.ndim == 2 else jnp.asarray(positions)[over]
+        again, more = run_queue_jit(_take(jobs, over), packing, settings, capacity, w, max(1, w // 8))
         result = jax.tree_util.tree_map(lambda a, b: a.at[over].set(b), result, again)
         loops = jnp.concatenate([loops, more[None]])
         executed = executed + w * more
@@ -477,7 +224,7 @@ def simulate(
     material = MaterialParams(*(material or ())).filled(settings.material)
     own = None if noise.positions is None else jnp.asarray(noise.positions)[None]
     batch_noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None], own)
-    if _is_concrete((params, noise, material)):
+    if is_concrete((params, noise, material)):
         batch = run_jobs(
             Params(*(jnp.asarray(v)[None] for v in params)),
             batch_noise,
@@ -489,14 +236,6 @@ def simulate(
         )
         return jax.tree_util.tree_map(lambda a: a[0], batch.result)
     positions, capacity = prepare_scene(batch_noise, settings, positions)
-    lane = _lean_lane(
-        positions if own is None else positions[0],
-        *(jnp.asarray(v) for v in params),
-        jnp.asarray(noise.omega),
-        jnp.asarray(noise.dying),
-        *(jnp.asarray(v) for v in material),
-        settings,
-        capacity,
-        False,
-    )
-    return _one_result(lane, settings)
+    job = jax.tree_util.tree_map(jnp.asarray, Jobs(params, Noise(noise.omega, noise.dying), material))
+    lane = lean_lane(positions if own is None else positions[0], job, settings, capacity, False)
+    return one_result(lane, settings)

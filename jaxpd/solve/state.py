@@ -23,7 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.forces import Bonds
-from ..model.params import MaterialParams
+from ..model.params import MaterialParams, Params
+from ..model.scene import Noise
 from .adr import ADRState
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "FINAL",
     "DONE",
     "N_DIRECTIONS",
+    "Jobs",
     "Result",
     "Frames",
     "BatchResult",
@@ -46,6 +48,27 @@ __all__ = [
 
 GROW, DEATH, FINAL, DONE = 0, 1, 2, 3
 N_DIRECTIONS = 4  # δ, α, β, ν: the directions of Result.dg
+
+
+class Jobs(NamedTuple):
+    """What the jobs of a run are, grouped by role: ``params`` (δ, α, β), ``noise`` (ω, the dying
+    set; the packing and the death order where it has them) and ``material`` (E, ν, s_max;
+    ``None`` fields take ``Settings.material``). A list of jobs has a leading job axis on every
+    array (:func:`jaxpd.solve.driver.run_jobs` takes them so); one job, as the lean loop and the
+    queue's lanes take it, has scalars and noise fields (N,)."""
+
+    params: Params
+    noise: Noise
+    material: MaterialParams
+
+    def select(self, index) -> "Jobs":
+        """The jobs ``index`` (a slice, an index array): every array indexed."""
+        pick = lambda v: None if v is None else np.asarray(v)[index]  # noqa: E731
+        return Jobs(
+            Params(*(pick(v) for v in self.params)),
+            self.noise.select(index),
+            MaterialParams(*(pick(v) for v in self.material)),
+        )
 
 
 class Frames(NamedTuple):

@@ -18,10 +18,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.forces import force_density, residual
-from ..model.params import MaterialParams, Params, Settings
+from ..model.params import Settings
 from .adr import adr_step
 from .death import job_consts, job_material, lane_init, results, take_transition
-from .state import DONE, GROW, N_DIRECTIONS, Finished, Lane, no_frames, zero_tangent
+from .state import DONE, GROW, N_DIRECTIONS, Finished, JobConst, Jobs, Lane, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 
 __all__ = ["run_queue", "run_queue_jit", "sharded_queue"]
@@ -86,34 +86,20 @@ def _harvest(s: Lane, out: Finished) -> Finished:
     return jax.tree_util.tree_map(lambda o, v: o.at[job].set(v, mode="drop"), out, Finished.of(s))
 
 
-def run_queue(
-    params: Params,
-    omega,
-    dying,
-    positions,
-    settings: Settings,
-    capacity: int,
-    width: int,
-    picks: int,
-    material: MaterialParams,
-):
-    """Run ``J`` jobs (params and material fields (J,), omega/dying (J, N)) on ``width`` worker lanes of one
-    while loop, from the packing ``positions`` (N, D), or each job from its own (J, N, D). A
-    lane that finishes its job writes it out and takes the next job in the same iteration; jobs
-    are taken in order. Returns ``(Result (J, ...), loop iterations)``."""
-    dtype = jnp.dtype(settings.dtype)
-    y0 = jnp.asarray(positions, dtype)
-    n_jobs = omega.shape[0]
-    jobs = job_consts(params, omega, dying, dtype, material)
+def _lane_starter(y0, settings: Settings, capacity: int):
+    """``start(consts, job)``: lanes (batched) at the packing of each job, ``y0`` (N, D) shared by
+    every job or (J, N, D) one per job, ready to relax their first load step."""
     packing = (lambda j: y0) if y0.ndim == 2 else (lambda j: y0[j])  # noqa: E731
-    start = lambda consts, job: jax.vmap(  # noqa: E731
+    return lambda consts, job: jax.vmap(  # noqa: E731
         lambda c, j: lane_init(packing(j), c, j, settings, capacity)
     )(consts, job)
-    lanes = start(jax.tree_util.tree_map(lambda a: a[:width], jobs), jnp.arange(width))
-    n, dim = y0.shape[-2:]
+
+
+def _no_results(n_jobs: int, n: int, dim: int, settings: Settings, dtype) -> Finished:
+    """The queue's output before any job has finished: zeros for ``n_jobs`` jobs of ``n`` cells."""
     batched = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros((n_jobs,) + a.shape, a.dtype), tree)  # noqa: E731
     zeros = lambda *shape, dt=jnp.int32: jnp.zeros((n_jobs, *shape), dt)  # noqa: E731
-    out = Finished(
+    return Finished(
         y=zeros(n, dim, dt=dtype),
         y_ref=zeros(n, dim, dt=dtype),
         alive=zeros(n, dt=bool),
@@ -130,31 +116,51 @@ def run_queue(
         floppy_modes=zeros(),
     )
 
-    def refill(carry):
-        s, out, next_job = carry
-        finished = (s.phase == DONE) & (s.job < n_jobs)
-        rank = (jnp.cumsum(finished) - 1).astype(jnp.int32)
-        count = jnp.minimum(jnp.sum(finished), picks)
 
-        def renew(sub, lane_idx):
-            r = rank.at[lane_idx].get(mode="clip")
-            new_job = next_job + r
-            has_job = new_job < n_jobs
-            take = jnp.minimum(new_job, n_jobs - 1)
-            fresh = start(jax.tree_util.tree_map(lambda a: a[take], jobs), take)
-            fresh = fresh._replace(
-                job=jnp.where(has_job, new_job, n_jobs).astype(jnp.int32),
-                phase=jnp.where(has_job, fresh.phase, DONE).astype(jnp.int32),
-            )
-            return _select(has_job, fresh, sub._replace(job=jnp.full_like(sub.job, n_jobs)))
+def _refill(carry, start, consts: JobConst, n_jobs: int, width: int, picks: int):
+    """Write out the lanes of ``carry = (lanes, out, next job)`` that finished (at most
+    ``picks``) and give each the next job of ``consts`` (started by ``start``), in order; a lane
+    left without a job is marked done with job index ``n_jobs``."""
+    s, out, next_job = carry
+    finished = (s.phase == DONE) & (s.job < n_jobs)
+    rank = (jnp.cumsum(finished) - 1).astype(jnp.int32)
+    count = jnp.minimum(jnp.sum(finished), picks)
 
-        # harvest first (the gathered sub-batch of finished lanes), then renew those lanes
-        idx = jnp.nonzero(finished, size=min(picks, width), fill_value=width)[0]
-        sub = jax.tree_util.tree_map(lambda a: a.at[idx].get(mode="clip"), s)
-        sub = sub._replace(phase=jnp.where(idx < width, sub.phase, GROW))  # padding slots write nothing
-        out = _harvest(sub, out)
-        s = _on_lanes(finished, renew, s, picks)
-        return s, out, (next_job + count).astype(jnp.int32)
+    def renew(sub, lane_idx):
+        r = rank.at[lane_idx].get(mode="clip")
+        new_job = next_job + r
+        has_job = new_job < n_jobs
+        take = jnp.minimum(new_job, n_jobs - 1)
+        fresh = start(jax.tree_util.tree_map(lambda a: a[take], consts), take)
+        fresh = fresh._replace(
+            job=jnp.where(has_job, new_job, n_jobs).astype(jnp.int32),
+            phase=jnp.where(has_job, fresh.phase, DONE).astype(jnp.int32),
+        )
+        return _select(has_job, fresh, sub._replace(job=jnp.full_like(sub.job, n_jobs)))
+
+    # harvest first (the gathered sub-batch of finished lanes), then renew those lanes
+    idx = jnp.nonzero(finished, size=min(picks, width), fill_value=width)[0]
+    sub = jax.tree_util.tree_map(lambda a: a.at[idx].get(mode="clip"), s)
+    sub = sub._replace(phase=jnp.where(idx < width, sub.phase, GROW))  # padding slots write nothing
+    out = _harvest(sub, out)
+    s = _on_lanes(finished, renew, s, picks)
+    return s, out, (next_job + count).astype(jnp.int32)
+
+
+def run_queue(jobs: Jobs, positions, settings: Settings, capacity: int, width: int, picks: int):
+    """Run ``J`` jobs (``jobs``: params and material fields (J,), the noise's omega and dying
+    (J, N)) on ``width`` worker lanes of one while loop, from the packing ``positions`` (N, D),
+    or each job from its own (J, N, D). A lane that finishes its job writes it out and takes the
+    next job in the same iteration; jobs are taken in order. Returns ``(Result (J, ...), loop
+    iterations)``."""
+    dtype = jnp.dtype(settings.dtype)
+    y0 = jnp.asarray(positions, dtype)
+    n_jobs = jobs.noise.omega.shape[0]
+    consts = job_consts(jobs, dtype)
+    start = _lane_starter(y0, settings, capacity)
+    lanes = start(jax.tree_util.tree_map(lambda a: a[:width], consts), jnp.arange(width))
+    out = _no_results(n_jobs, *y0.shape[-2:], settings, dtype)
+    refill = functools.partial(_refill, start=start, consts=consts, n_jobs=n_jobs, width=width, picks=picks)
 
     def cond(carry):
         s, _, _, _ = carry
@@ -169,7 +175,7 @@ def run_queue(
 
     carry = (lanes, out, jnp.asarray(width, jnp.int32), jnp.zeros((), jnp.int32))
     _, out, _, loops = jax.lax.while_loop(cond, body, carry)
-    return results(out, jobs.g0, settings), loops
+    return results(out, consts.g0, settings), loops
 
 
 run_queue_jit = jax.jit(run_queue, static_argnames=("settings", "capacity", "width", "picks"))
@@ -185,12 +191,10 @@ def sharded_queue(
     mesh = jax.sharding.Mesh(np.asarray(devices), ("jobs",))
     spec = jax.sharding.PartitionSpec("jobs")
 
-    def local(params, omega, dying, positions, material):
-        result, loops = run_queue(params, omega, dying, positions, settings, capacity, width, picks, material)
+    def local(jobs, positions):
+        result, loops = run_queue(jobs, positions, settings, capacity, width, picks)
         return result, loops[None]
 
     packing = spec if per_job_positions else jax.sharding.PartitionSpec()
-    run = jax.shard_map(
-        local, mesh=mesh, in_specs=(spec, spec, spec, packing, spec), out_specs=(spec, spec), check_vma=False
-    )
+    run = jax.shard_map(local, mesh=mesh, in_specs=(spec, packing), out_specs=(spec, spec), check_vma=False)
     return jax.jit(run)
