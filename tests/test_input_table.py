@@ -1,9 +1,10 @@
 """The one table of model inputs (jaxpd.model.inputs): every list of names, default, range and
 symbol is derived from it, every check reads it, and a new row is seen by the design, the job
-builder and the checks with no other edit."""
+builder, the checks and the docs' table of inputs with no other edit."""
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,3 +196,36 @@ def test_the_checks_take_the_toy(toy):
     with pytest.raises(ParameterError, match=r"^toy must lie in \(1, 3\] \(a toy input\), got 1.0$"):
         inputs.check_input("toy", 1.0)
     assert "toy" in inputs.model_inputs() and "toy" in inputs.allowed() and inputs.defaults()["toy"] == 2.0
+
+
+# --------------------------------------------------------------------------- the docs' table
+
+
+DOCS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "own_study.md"
+
+
+def _docs_table() -> str:
+    """The table of inputs of the docs page, between its two markers."""
+    text = DOCS_PAGE.read_text()
+    begin = text.index("\n", text.index("<!-- the table of inputs:")) + 1
+    return text[begin : text.index("<!-- end of the table of inputs -->")].strip() + "\n"
+
+
+def test_the_docs_table_is_the_rendered_table():
+    assert _docs_table() == inputs.markdown_table(), (
+        f"the table of inputs in {DOCS_PAGE.name} differs from the input table; paste the output of "
+        'python -c "from jaxpd.model.inputs import markdown_table; print(markdown_table())" between its markers'
+    )
+
+
+def test_the_rendered_table_has_one_line_per_input():
+    lines = inputs.markdown_table().splitlines()
+    assert lines[0] == "| input | what | default | allowed | enters |"
+    assert [line.split(" | ")[0] for line in lines[2:]] == [f"| `{n}`" for n in MODEL]
+    assert "| `nu` | the Poisson ratio ν of Table A.1 | 0.45 | (−1, 0.5) | `MaterialParams.nu` |" in lines
+    assert "| `E` | Young's modulus E of Table A.1 | 1 kPa | (0, ∞) | `MaterialParams.E` |" in lines
+    assert "| `d` | the fraction of dying cells | 0.5 | [0, 1] | `Noise.dying` |" in lines
+
+
+def test_the_docs_table_takes_the_toy(toy):
+    assert inputs.markdown_table().splitlines()[-1] == "| `toy` | a toy input | 2 | (1, 3] | nothing |"

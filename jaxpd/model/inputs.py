@@ -1,5 +1,5 @@
 """The model's inputs, one row each: the one table that the parameter checks, the study
-design, the job builder and the docs' table of inputs read.
+design, the job builder and the docs' table of inputs (:func:`markdown_table`) read.
 
 A row (:class:`Input`) gives an input's name, its default, the range the model allows, its
 symbol and unit, its range in the paper's Table 1 where it has one, a short text, and where it
@@ -40,6 +40,7 @@ __all__ = [
     "symbols",
     "table1_ranges",
     "check_input",
+    "markdown_table",
     "INPUT_NAMES",
     "MODEL_INPUTS",
     "TABLE1_INPUTS",
@@ -185,6 +186,31 @@ def check_input(name: str, value) -> None:
     v = np.asarray(value, dtype=float)
     if not np.all(r.inside(v)):
         raise ParameterError(r.refusal(show(v)))
+
+
+def _math(text: str) -> str:
+    """``inf`` as ∞ and a minus sign as −, as the docs write them."""
+    return text.replace("inf", "∞").replace("-", "−")
+
+
+def _field(r: Input) -> str:
+    """Where row ``r`` enters a job, as the docs' table says it: ``Params.delta``, ``Noise.dying``."""
+    if r.enters is None:
+        return "nothing"
+    return f"`{r.enters}.{r.name}`" if "." not in r.enters else f"`{r.enters}`"
+
+
+def markdown_table() -> str:
+    """The docs' table of model inputs (``docs/own_study.md``), one line per row of
+    :data:`TABLE` but the dummy: name, what it is, default, allowed range, where it enters a job.
+    The page holds this text between two markers and a test keeps them equal, so a row added
+    here is a row there."""
+    lines = ["| input | what | default | allowed | enters |", "| --- | --- | --- | --- | --- |"]
+    for r in TABLE.values():
+        if r.name != DUMMY:
+            default = f"{r.default:g}" + (f" {r.unit}" if r.unit else "")
+            lines.append(f"| `{r.name}` | {r.text} | {_math(default)} | {_math(r.interval())} | {_field(r)} |")
+    return "\n".join(lines) + "\n"
 
 
 INPUT_NAMES = input_names()
