@@ -124,7 +124,7 @@ def test_nu_and_s_max_change_g():
 
 
 def test_one_compile_across_material_and_d():
-    from jaxpd.solve.driver import _start
+    from jaxpd.solve.cores import _start
 
     noises = noises_for_seeds([4], N, 0.5)
     names = MATERIAL_NAMES + ("d",)
@@ -169,7 +169,7 @@ def test_one_queue_compile_across_material():
         (("delta", "alpha", "beta", "gamma"), {}, "unknown input 'gamma'"),
         (("delta", "alpha", "beta", "rings"), {}, "stays fixed per study"),
         (("delta", "alpha", "beta"), {"alpha": 0.5}, "twice"),
-        (("delta", "alpha", "beta", "d"), {}, "d .fraction"),
+        (("delta", "alpha", "beta", "d"), {}, r"d must lie in \[0, 1\] \(the fraction of dying cells"),
     ],
 )
 def test_refusals_before_any_work(monkeypatch, names, fixed, match):
