@@ -184,7 +184,7 @@ def main(argv=None):
     if not args.skip_study:
         t0 = time.perf_counter()
         study = ad.run(
-            args.target_ci, args.budget, args.d, settings, cache, N0=args.N0, R0=args.R0, targets=args.targets
+            args.target_ci, args.budget, args.d, settings, cache, start=(args.N0, args.R0), targets=args.targets
         )
         rec = study.record
         record["adaptive"] = rec | {"wall_seconds_this_call": time.perf_counter() - t0}

@@ -53,6 +53,7 @@ def simulate(name: str, out: Path, recompute: bool = False) -> dict:
     bit-identical across code changes that keep ``tests/test_regression.py``)."""
     from jaxpd.model.params import Settings
     from jaxpd.studies import sobol_study
+    from jaxpd.studies.runner import RunOptions
 
     _, fields, N = READINGS[name]
     done = out / name / "g.npz"
@@ -63,7 +64,7 @@ def simulate(name: str, out: Path, recompute: bool = False) -> dict:
             return {"g": d["g"], "status": d["status"], "N": N, "n_cells": None, "seconds": None}
     settings = dataclasses.replace(Settings(), **fields)
     t0 = time.perf_counter()
-    study = sobol_study.run(N, R, 0.5, settings, out / name, progress=True)
+    study = sobol_study.run(N, R, 0.5, settings, out / name, options=RunOptions(progress=True))
     return {
         "g": np.asarray(study.g),
         "status": np.asarray(study.status),

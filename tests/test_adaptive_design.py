@@ -15,8 +15,10 @@ from jaxpd.studies import adaptive as ad
 from jaxpd.studies import runner as study_module
 from jaxpd.studies.design import TABLE1, Design
 from jaxpd.studies.design_file import parse_design
+from jaxpd.studies.runner import RunOptions
 
 TINY = Settings(rings=1)  # 7 cells
+QUIET = RunOptions(progress=False)
 OWN = Design(names=("alpha", "d"), bounds=((0.3, 1.0), (0.2, 0.5)), outputs=("g", "anisotropy"))
 TIMING = ("compute_seconds", "wall_seconds")
 
@@ -66,7 +68,7 @@ def test_rule_takes_the_worst_output():
 def test_own_design_runs_to_a_loose_target_and_resumes(tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
     kwargs = dict(
-        settings=TINY, out=tmp_path, N0=4, R0=2, targets=("method1.S1",), progress=False, log=None, design=OWN
+        settings=TINY, out=tmp_path, start=(4, 2), targets=("method1.S1",), options=QUIET, log=None, design=OWN
     )
     study = ad.run(0.5, 400, **kwargs)
     rec = study.record
@@ -107,7 +109,7 @@ def test_a_constant_output_is_reported_and_not_targeted(tmp_path):
     design = Design(
         names=("alpha", "beta"), bounds=((0.3, 1.0), (0.0, 1.0)), outputs=("survivors", "g"), fixed=(("d", 3 / 7),)
     )
-    study = ad.run(1.0, 40, settings=TINY, out=tmp_path, N0=2, R0=2, progress=False, log=None, design=design)
+    study = ad.run(1.0, 40, settings=TINY, out=tmp_path, start=(2, 2), options=QUIET, log=None, design=design)
     step = study.record["steps"][-1]
     survivors = step["outputs"]["survivors"]
     assert survivors["constant"] == pytest.approx(4 / 7) and survivors["spread"] == 0.0
@@ -153,7 +155,7 @@ def test_cli_runs_a_design_and_prints_every_output(tmp_path, capsys):
 def test_default_design_file_is_table1s_study(tmp_path, monkeypatch):
     """The default design read back from its file runs Table 1's study: its blocks are those on
     disk (nothing computed) and the record is the same, timing aside."""
-    kwargs = dict(settings=TINY, out=tmp_path, N0=2, R0=2, progress=False, log=None)
+    kwargs = dict(settings=TINY, out=tmp_path, start=(2, 2), options=QUIET, log=None)
     plain = ad.run(1e-3, 24, **kwargs)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     counted = _counting(monkeypatch)

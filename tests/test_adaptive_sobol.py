@@ -10,10 +10,12 @@ import pytest
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.studies import adaptive as ad
-from jaxpd.studies import runner as study_module
+from jaxpd.studies import chunks as study_module
+from jaxpd.studies.runner import RunOptions, run_study
 from jaxpd.studies.sobol import NAMES, sample
 
 TINY = Settings(rings=1)  # 7 cells
+QUIET = RunOptions(progress=False)
 
 
 @pytest.mark.parametrize("N", [2, 4, 16, 128, 1024])
@@ -96,28 +98,28 @@ def _counting(monkeypatch):
 
 def test_continuation_reuses_every_simulation_and_stops_on_budget(tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
-    first = ad.run(1e-3, 48, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
+    first = ad.run(1e-3, 48, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
     assert first.record["reason"] == "budget" and first.record["simulations"] == 48 == sum(counted)
     assert len(first.record["steps"]) == 1 and first.record["steps"][0]["next"] is None
-    longer = ad.run(1e-3, 100, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
+    longer = ad.run(1e-3, 100, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
     steps = longer.record["steps"]
     assert longer.record["reason"] == "budget" and [s["simulations"] for s in steps] == [48, 96]
     assert steps[0]["new_simulations"] == 0 and steps[1]["new_simulations"] == 48
     assert sum(counted) == 96  # every simulation once
-    again = ad.run(1e-3, 100, settings=TINY, out=tmp_path, N0=4, R0=2, progress=False, log=None)
+    again = ad.run(1e-3, 100, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
     assert sum(counted) == 96 and again.record["steps"][-1]["new_simulations"] == 0
     np.testing.assert_array_equal(again.g, longer.g)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     assert saved["reason"] == "budget" and len(saved["steps"]) == 2 and (tmp_path / "adaptive.png").stat().st_size
     # the last design's g equals one plain study of the same samples and seeds
     N, R = longer.record["N"], longer.record["R"]
-    full = study_module.run_study(sample(N), np.arange(R), 0.5, TINY, chunk_size=24, progress=False)
+    full = run_study(sample(N), np.arange(R), 0.5, TINY, options=RunOptions(chunk_size=24, progress=False))
     np.testing.assert_array_equal(np.asarray(full.data["g"]), longer.g)
 
 
 def test_loose_target_stops_at_once(tmp_path):
     res = ad.run(
-        1.0, 10_000, settings=TINY, out=tmp_path, N0=16, R0=2, targets=("method2.S1",), progress=False, log=None
+        1.0, 10_000, settings=TINY, out=tmp_path, start=(16, 2), targets=("method2.S1",), options=QUIET, log=None
     )
     steps = res.record["steps"]
     assert res.reached and res.record["reason"] == "target" and res.record["simulations"] < 10_000 // 2
@@ -136,17 +138,17 @@ def test_loose_target_stops_at_once(tmp_path):
         ({"budget": 100.5}, "budget must be an integer number of simulations"),
         ({"budget": "lots"}, "budget must be an integer number of simulations"),
         ({"budget": 47}, "budget 47 is smaller than the starting design N = 4 × R = 2 (48 simulations)"),
-        ({"N0": 3}, "N0 (the starting N) must be a power of two >= 2"),
-        ({"R0": 1}, "R0 (the starting R) must be an integer >= 2"),
+        ({"start": (3, 2)}, "N0 (the starting N) must be a power of two >= 2"),
+        ({"start": (4, 1)}, "R0 (the starting R) must be an integer >= 2"),
         ({"targets": ("method3.S1",)}, "targets must be a non-empty subset of"),
         ({"d": 1.5}, "d (fraction of dying cells) must lie in [0, 1]"),
     ],
 )
 def test_refusals_before_any_simulation(kwargs, message, tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
-    args = {"target_ci": 0.1, "budget": 1000, "settings": TINY, "out": tmp_path / "x", "N0": 4, "R0": 2} | kwargs
+    args = {"target_ci": 0.1, "budget": 1000, "settings": TINY, "out": tmp_path / "x", "start": (4, 2)} | kwargs
     with pytest.raises(ParameterError) as exc:
-        ad.run(**args, progress=False, log=None)
+        ad.run(**args, options=QUIET, log=None)
     assert message in str(exc.value)
     assert counted == [] and not (tmp_path / "x").exists()
 
@@ -206,7 +208,8 @@ def test_ctrl_c_keeps_every_finished_step_and_chunk(tmp_path, monkeypatch):
         return real(params, *args, **kwargs)
 
     monkeypatch.setattr(study_module, "run_jobs", interrupted_on_the_fourth_chunk)
-    kwargs = dict(settings=TINY, out=tmp_path, N0=4, R0=2, chunk_size=24, progress=False, log=None)
+    options = RunOptions(chunk_size=24, progress=False)
+    kwargs = dict(settings=TINY, out=tmp_path, start=(4, 2), options=options, log=None)
     with pytest.raises(study_module.StudyInterrupted, match="run the same command again to resume"):
         ad.run(1e-3, 200, **kwargs)
     saved = json.loads((tmp_path / "adaptive.json").read_text())

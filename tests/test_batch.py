@@ -134,10 +134,10 @@ def test_tampered_chunk_is_refused(tmp_path):
 
 def test_processes_share_the_chunks(tmp_path):
     out = tmp_path / "study"
-    part = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=1, process_count=2)
+    part = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process=(1, 2))
     assert not part.complete and part.computed_chunks == 2
     assert np.all(part.data["status"][0, :4] == -1)  # chunk 0 belongs to process 0
-    rest = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=2)
+    rest = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process=(0, 2))
     assert rest.complete and rest.computed_chunks == 2
 
 
@@ -196,8 +196,6 @@ def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
         assert p.returncode == 0, stderr[-3000:]
     # 15 jobs in chunks of 4: process 0 takes chunks 0 and 2, process 1 chunks 1 and 3
     assert [o[0].split()[1] for o in outputs] == ["2", "2"]
-    whole = run_study(
-        SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process_index=0, process_count=1, lanes=4
-    )
+    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process=(0, 1), lanes=4)
     assert whole.complete and whole.computed_chunks == 0
     np.testing.assert_allclose(whole.data["g"], np.asarray(batch.result.g), atol=1e-4, equal_nan=True)

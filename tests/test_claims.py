@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from jaxpd import Settings
-from jaxpd.studies.runner import run_study
+from jaxpd.studies.runner import RunOptions, run_study
 
 TINY = Settings(rings=1)  # 7 cells
 SAMPLES = np.array(
@@ -33,9 +33,9 @@ def test_two_processes_on_one_folder_compute_every_chunk_once(tmp_path):
     script = textwrap.dedent(f"""
         import json, sys, numpy as np
         from jaxpd import Settings
-        from jaxpd.studies.runner import run_study
-        r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}", chunk_size=2,
-                      progress=False, workers=1)
+        from jaxpd.studies.runner import RunOptions, run_study
+        r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}",
+                      options=RunOptions(chunk_size=2, progress=False, workers=1))
         print(json.dumps({{"computed": r.computed_chunks, "complete": r.complete}}))
         np.save(sys.argv[1], r.data["g"])
     """)
@@ -56,7 +56,7 @@ def test_two_processes_on_one_folder_compute_every_chunk_once(tmp_path):
     assert all(r["complete"] for r in reports)
     assert sum(r["computed"] for r in reports) == n_chunks  # every chunk computed once, by one of them
     assert not list((out / "chunks").glob("*.claim"))
-    alone = run_study(SAMPLES, SEEDS, 0.5, TINY, tmp_path / "alone", chunk_size=2, progress=False)
+    alone = run_study(SAMPLES, SEEDS, 0.5, TINY, tmp_path / "alone", options=RunOptions(chunk_size=2, progress=False))
     for i in range(2):
         np.testing.assert_array_equal(np.load(tmp_path / f"g{i}.npy"), alone.data["g"])
 
@@ -72,6 +72,6 @@ def test_a_crashed_claim_expires(tmp_path):
     (out / "chunks" / "chunk_00001.claim").write_text(
         json.dumps({"host": host + "-elsewhere", "pid": os.getpid(), "time": time.time() - 10.0})
     )
-    r = run_study(SAMPLES[:2], [0], 0.5, TINY, out, chunk_size=1, progress=False, claim_timeout=5.0)
+    r = run_study(SAMPLES[:2], [0], 0.5, TINY, out, options=RunOptions(chunk_size=1, progress=False), claim_timeout=5.0)
     assert r.complete and r.computed_chunks == 2
     assert not list((out / "chunks").glob("*.claim"))

@@ -16,8 +16,8 @@ distributed = pytest.importorskip(
 )
 
 from jaxpd import Settings  # noqa: E402
-from jaxpd.studies import executors, sobol  # noqa: E402
-from jaxpd.studies.runner import StudyError, StudyInterrupted, run_study  # noqa: E402
+from jaxpd.studies import chunks, executors, sobol  # noqa: E402
+from jaxpd.studies.runner import RunOptions, StudyError, StudyInterrupted, run_study  # noqa: E402
 
 SMALL = Settings(rings=2)  # 19 cells
 SAMPLES = sobol.sample(2)  # 12 Saltelli samples
@@ -25,9 +25,13 @@ SEEDS = [0, 1]
 CHUNK = 4  # 24 simulations in 6 chunks
 
 
+def _opts(**knobs) -> RunOptions:
+    return RunOptions(chunk_size=CHUNK, progress=False, **knobs)
+
+
 @pytest.fixture(scope="module")
 def reference():
-    return run_study(SAMPLES, SEEDS, 0.5, SMALL, None, chunk_size=CHUNK, progress=False)
+    return run_study(SAMPLES, SEEDS, 0.5, SMALL, None, options=_opts())
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +54,7 @@ def _same(result, reference):
 def _writes(monkeypatch, after=None):
     """Count the chunk files the driver writes (``after(n)`` runs once the n-th is on disk)."""
     written = []
-    real = executors.write_npz
+    real = chunks.write_npz
 
     def counting(path, **arrays):
         out = real(path, **arrays)
@@ -59,7 +63,7 @@ def _writes(monkeypatch, after=None):
             after(len(written))
         return out
 
-    monkeypatch.setattr(executors, "write_npz", counting)
+    monkeypatch.setattr(chunks, "write_npz", counting)
     return written
 
 
@@ -69,9 +73,7 @@ def _leftovers(out):
 
 def test_a_local_cluster_gives_the_local_numbers_and_records_its_workers(client, reference, tmp_path, monkeypatch):
     written = _writes(monkeypatch)
-    r = run_study(
-        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
-    )
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=client, workers=1))
     _same(r, reference)
     assert r.computed_chunks == 6 and sorted(written) == sorted(set(written)) and len(written) == 6
     import json
@@ -80,7 +82,7 @@ def test_a_local_cluster_gives_the_local_numbers_and_records_its_workers(client,
     assert record["executor"]["kind"] == "dask" and len(record["executor"]["workers"]) == 2
     assert record["executor"]["hosts"] and sum(record["executor"]["chunks_by_host"].values()) == 6
     assert r.executor["kind"] == "dask" and not _leftovers(tmp_path / "s")
-    again = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False)
+    again = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts())
     assert again.computed_chunks == 0  # the local runner accepts the cluster's chunks: the same study
     _same(again, reference)
 
@@ -96,9 +98,7 @@ def test_a_worker_killed_after_the_first_commit(client, reference, tmp_path, mon
             killed.append(victim)
 
     written = _writes(monkeypatch, kill)
-    r = run_study(
-        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
-    )
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=client, workers=1))
     assert killed
     _same(r, reference)
     assert len(written) == 6 and len(set(written)) == 6  # every chunk committed once
@@ -113,28 +113,24 @@ def test_the_driver_stopped_then_rerun_computes_only_the_missing_chunks(client, 
 
     _writes(monkeypatch, stop)
     with pytest.raises(StudyInterrupted, match="run the same command again to resume"):
-        run_study(
-            SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
-        )
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=client, workers=1))
     kept = sorted(p.name for p in (tmp_path / "s" / "chunks").glob("chunk_*.npz"))
     assert len(kept) == 2
     written = _writes(monkeypatch)
-    r = run_study(
-        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=client, workers=1
-    )
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=client, workers=1))
     assert r.computed_chunks == 4 and not set(written) & set(kept)
     _same(r, reference)
 
 
 def test_a_thread_pool_is_an_executor_too(reference, tmp_path):
     with concurrent.futures.ThreadPoolExecutor(2) as pool:
-        r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=pool)
+        r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=pool))
     _same(r, reference)
     assert r.executor["kind"] == "ThreadPoolExecutor"
     from jaxpd import ParameterError
 
     with pytest.raises(ParameterError, match="window"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, None, chunk_size=CHUNK, progress=False, executor=pool, window=0)
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, None, options=_opts(executor=pool), window=0)
 
 
 class _Killed(distributed.KilledWorker):
@@ -164,14 +160,12 @@ class _Dying(concurrent.futures.Executor):
 
 def test_killed_worker_is_resubmitted_then_named(reference, tmp_path):
     flaky = _Dying(fail=3)
-    r = run_study(
-        SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", chunk_size=CHUNK, progress=False, executor=flaky, window=2
-    )
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", options=_opts(executor=flaky), window=2)
     _same(r, reference)
     assert flaky.calls == 6 + 3
     dead = _Dying()
     with pytest.raises(StudyError, match=r"chunk 0 was lost 4 times"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", chunk_size=CHUNK, progress=False, executor=dead, window=1)
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", options=_opts(executor=dead), window=1)
     assert dead.calls == executors.KILLED_RETRIES + 1
     assert not list((tmp_path / "b" / "chunks").glob("*"))
 
@@ -181,7 +175,7 @@ def test_a_closed_client_is_refused_before_any_work(tmp_path):
     c.cluster.close()
     c.close()
     with pytest.raises(StudyError, match="not connected"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", chunk_size=CHUNK, progress=False, executor=c)
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=c))
     assert not (tmp_path / "s").exists()
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxpd import Settings
 from jaxpd.studies import sobol
-from jaxpd.studies.runner import run_study
+from jaxpd.studies.runner import RunOptions, run_study
 
 N, R, RINGS, CHUNK = 16, 4, 1, 8  # 384 simulations of 7 cells in 48 chunks: seconds, not minutes
 
@@ -91,7 +91,12 @@ def test_sigint_then_sigkill_then_resume_is_bit_identical(tmp_path):
         assert c.stat().st_mtime_ns == stamps[c.name]
 
     reference = run_study(
-        sobol.sample(N), np.arange(R), 0.5, Settings(rings=RINGS), None, chunk_size=CHUNK, progress=False
+        sobol.sample(N),
+        np.arange(R),
+        0.5,
+        Settings(rings=RINGS),
+        None,
+        options=RunOptions(chunk_size=CHUNK, progress=False),
     )
     with np.load(out / "g.npz") as f:
         assert f["g"].tobytes() == np.asarray(reference.data["g"]).tobytes()

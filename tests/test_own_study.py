@@ -13,7 +13,10 @@ from jaxpd import Settings
 from jaxpd.cli import main
 from jaxpd.studies.design import Design
 from jaxpd.studies.outputs import CONSTANT_RTOL
+from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.sobol_study import run, salib_model
+
+QUIET = RunOptions(progress=False)
 
 SMALL = Settings(rings=2)  # 19 cells
 TINY = Settings(rings=1)  # 7 cells
@@ -49,7 +52,7 @@ def test_young_modulus_alone_gives_constant_outputs(tmp_path):
     """The ADR is invariant under a scaling of E (forces and fictitious density scale alike), so g
     and J do not vary beyond rounding: the study says so instead of giving indices."""
     design = Design(names=("E",), bounds=((0.5, 2.0),), outputs=("g", "J", "iterations"))
-    study = run(4, 2, 0.5, TINY, tmp_path / "E", design=design, progress=False)
+    study = run(4, 2, 0.5, TINY, tmp_path / "E", design=design, options=QUIET)
     for output in ("g", "J"):
         analysis = study.analyses[output]
         assert "constant" in analysis, (output, analysis)
@@ -67,7 +70,7 @@ def test_one_input_alone_has_first_order_index_near_one(tmp_path, name, bounds):
     from jaxpd.studies.sobol import analyze_method1, analyze_method2
 
     design = Design(names=(name,), bounds=(bounds,), outputs=("g", "survivors"))
-    study = run(8, 2, 0.5, SMALL, tmp_path / name, design=design, progress=False)
+    study = run(8, 2, 0.5, SMALL, tmp_path / name, design=design, options=QUIET)
     assert study.ok, study.undefined
     g = study.outputs["g"]
     for analyse in (analyze_method1, analyze_method2):
@@ -106,7 +109,7 @@ def test_no_recompile_per_sample(tmp_path):
     design = Design(
         names=("nu", "s_max", "E", "d", "alpha"), bounds=((0.3, 0.49), (1.1, 1.3), (0.5, 2.0), (0.3, 0.6), (0.4, 1.0))
     )
-    run(2, 1, 0.5, TINY, tmp_path / "a", design=design, progress=False)
+    run(2, 1, 0.5, TINY, tmp_path / "a", design=design, options=QUIET)
     compiles = []
 
     def listen(event, duration, **kwargs):
@@ -115,7 +118,7 @@ def test_no_recompile_per_sample(tmp_path):
 
     jax.monitoring.register_event_duration_secs_listener(listen)
     try:
-        run(2, 1, 0.5, TINY, tmp_path / "b", design=design, progress=False, sample_seed=7)
+        run(2, 1, 0.5, TINY, tmp_path / "b", design=design, options=QUIET, sample_seed=7)
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
     assert compiles == []
@@ -126,7 +129,7 @@ def test_salib_problem_spec_calls_the_model():
 
     sp = ProblemSpec({"names": ["nu", "alpha", "dummy"], "bounds": [[0.3, 0.49], [0.4, 1.0], [0.0, 1.0]]})
     sp.sample_sobol(2, calc_second_order=False, seed=1)
-    f = salib_model(sp, seeds=[0, 1], settings=TINY, fixed={"delta": 1.05}, progress=False)
+    f = salib_model(sp, seeds=[0, 1], settings=TINY, fixed={"delta": 1.05}, options=QUIET)
     sp.evaluate(f)
     Y = np.asarray(sp.results)
     assert Y.shape == (len(sp.samples), 2)

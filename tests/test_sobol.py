@@ -11,6 +11,7 @@ from SALib import ProblemSpec
 from jaxpd import ParameterError
 from jaxpd.figures.sobol import plot_convergence
 from jaxpd.studies import sobol, sobol_study
+from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.sobol import NAMES, D
 
 LO = np.array([1.01, 0.3, 0.0, 0.0])
@@ -242,7 +243,7 @@ def test_run_is_the_study_the_command_line_prints(tmp_path):
 
     from jaxpd import Settings
 
-    study = sobol_study.run(4, 2, 0.5, Settings(rings=1), tmp_path, progress=False)
+    study = sobol_study.run(4, 2, 0.5, Settings(rings=1), tmp_path, options=RunOptions(progress=False))
     assert study.ok and study.g.shape == study.status.shape == (2, 24) and study.samples.shape == (24, 4)
     assert study.files == (tmp_path / "g.npz", tmp_path / "indices.json", tmp_path / "convergence.png")
     assert all(f.exists() for f in study.files)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..checks import is_power_of_two
+from ..studies.runner import RunOptions
 from .checks import _check_memory, _design, _integer, _layout_check, _out, _scene_size, _settings
 from .cluster import check as check_cluster
 from .cluster import chunk_threads, connect
@@ -17,8 +18,6 @@ __all__ = ["cmd_sobol"]
 def cmd_sobol(args) -> int:
     from ..checks import ParameterError, check_fraction
     from ..model.scene import scene_cells
-    from ..studies import sobol, sobol_study
-    from ..studies.runner import chunk_size_for, stored_chunk_size
 
     check_cluster(args)
     adaptive = args.target_ci is not None or args.budget is not None or args.targets is not None
@@ -43,6 +42,19 @@ def cmd_sobol(args) -> int:
         args.N = args.train_N
     n_samples = len(design.sample(args.N, seed=args.sample_seed))  # refuses an N that is no power of two
     _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
+    _chunk_size_check(args)
+    options = _run_options(args, connect(args))
+    _out(args.out)
+    if args.emulator:
+        return _sobol_emulated(args, settings, n_samples, design, options)
+    return _sobol_fixed(args, settings, n_samples, design, options)
+
+
+def _chunk_size_check(args) -> None:
+    """``--chunk-size``: given, else the begun study's own, else the default; a resume keeps its own."""
+    from ..checks import ParameterError
+    from ..studies.runner import chunk_size_for, stored_chunk_size
+
     stored = stored_chunk_size(args.out / "study")
     if args.chunk_size is None:
         args.chunk_size = chunk_size_for(args.out / "study")
@@ -52,29 +64,18 @@ def cmd_sobol(args) -> int:
             f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
             f"{stored}; leave --chunk-size out to resume it, or use a new --out"
         )
-    executor = connect(args)
-    _out(args.out)
-    if args.emulator:
-        return _sobol_emulated(args, settings, n_samples, design, executor)
-    inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
+
+
+def _sobol_fixed(args, settings, n_samples, design, options: RunOptions) -> int:
+    """``jaxpd sobol``: :func:`jaxpd.studies.sobol_study.run` of the design, its tables printed."""
+    from ..studies import sobol, sobol_study
+
     print(
-        f"Sobol study{inputs}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
+        f"Sobol study{_over(design)}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
         f"{n_samples * args.R} simulations of {_scene_size(settings)}; checkpoints in {args.out}"
     )
     study = sobol_study.run(
-        args.N,
-        args.R,
-        args.d,
-        settings,
-        args.out,
-        sample_seed=args.sample_seed,
-        chunk_size=args.chunk_size,
-        layout=args.layout,
-        workers=chunk_threads(args),
-        lanes=args.lanes,
-        repair=args.repair,
-        design=design,
-        executor=executor,
+        args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, options=options, design=design
     )
     n_failed = study.record["n_failed"]
     by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
@@ -100,6 +101,23 @@ def cmd_sobol(args) -> int:
     print(f"{failed_text} (left out, not averaged in)")
     print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
     return 0
+
+
+def _over(design) -> str:
+    """What the study varies and analyses, for its first line."""
+    return f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
+
+
+def _run_options(args, executor) -> RunOptions:
+    """The run knobs of the flags (each flag checked where it is parsed), in one object."""
+    return RunOptions(
+        chunk_size=args.chunk_size,
+        lanes=args.lanes,
+        layout=args.layout,
+        workers=chunk_threads(args),
+        repair=args.repair,
+        executor=executor,
+    )
 
 
 def _constant_line(output: str, entry: dict) -> str:
@@ -129,12 +147,11 @@ def _cmd_adaptive_sobol(args, design) -> int:
     if args.chunk_size is not None:
         _integer(args, "chunk-size", 1)
     _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
-    executor = connect(args)
+    options = _run_options(args, connect(args))
     _out(args.out)
-    inputs = "" if design.is_table1 else f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
     print(
-        f"adaptive Sobol study{inputs}: half-widths <= {H:g} for {', '.join(targets)} within {budget} simulations "
-        f"of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
+        f"adaptive Sobol study{_over(design)}: half-widths <= {H:g} for {', '.join(targets)} within {budget} "
+        f"simulations of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
     )
     study = ad.run(
         H,
@@ -142,17 +159,11 @@ def _cmd_adaptive_sobol(args, design) -> int:
         args.d,
         settings,
         args.out,
-        N0=N0,
-        R0=R0,
+        start=(N0, R0),
         targets=targets,
         sample_seed=args.sample_seed,
-        chunk_size=args.chunk_size,
-        layout=args.layout,
-        workers=chunk_threads(args),
-        lanes=args.lanes,
-        repair=args.repair,
+        options=options,
         design=design,
-        executor=executor,
     )
     rec, last = study.record, study.record["steps"][-1]
     if last["undefined"]:
@@ -188,7 +199,7 @@ def _cmd_adaptive_sobol(args, design) -> int:
     return 0
 
 
-def _sobol_emulated(args, settings, n_samples, design, executor) -> int:
+def _sobol_emulated(args, settings, n_samples, design, options: RunOptions) -> int:
     from ..checks import ParameterError
     from ..inference import emulated_sobol as es
     from ..studies import sobol
@@ -206,13 +217,8 @@ def _sobol_emulated(args, settings, n_samples, design, executor) -> int:
             args.out,
             sample_seed=args.sample_seed,
             N_eval=args.N_eval,
-            chunk_size=args.chunk_size,
-            layout=args.layout,
-            workers=chunk_threads(args),
-            lanes=args.lanes,
-            repair=args.repair,
+            options=options,
             design=design,
-            executor=executor,
         )
     except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
         print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Emulated Sobol indices and derivative-based sensitivity measures (DGSM).
+"""Emulated Sobol indices, with derivative-based sensitivity measures (:mod:`jaxpd.inference.dgsm`).
 
 The simulated study (:mod:`jaxpd.studies.sobol`) needs ``R × 6 N`` simulations. Here a small training
 design (``sobol.sample(train_N)`` × ``R`` seeds, or any study design's own samples, itself a prefix of any
@@ -32,10 +32,6 @@ and with the seed-mean emulator's ``u`` for Method 1. The dummy moves no jump: i
 gets no ``u``. Method 1's interval holds at every number of seeds from the training ``R`` on
 (the remainder only shrinks with more seeds), so it bounds ``method1`` and ``method1_smooth``
 alike.
-
-DGSM (Sobol' & Kucherenko 2009): ``ν_i = E[(∂g/∂x_i)²]`` over the uniform input box, from
-``jax.grad`` of the emulator mean, and for uniform ``x_i ∈ [a_i, b_i]`` the bound
-``S_Ti ≤ (b_i − a_i)² ν_i / (π² V)``, ``V = Var(g)``.
 """
 
 from __future__ import annotations
@@ -51,7 +47,10 @@ from ..checks import ParameterError, is_integer, is_power_of_two
 from ..model.params import Settings
 from ..studies import sobol
 from ..studies.design import TABLE1, Design
+from ..studies.runner import RunOptions
 from ..studies.seeds import seed_mean, t_half_width
+from ..studies.sobol_study import simulate
+from .dgsm import dgsm
 from .gp import GP, fit_gp, gp_loo, gp_mean, gp_sample_paths
 
 __all__ = [
@@ -61,7 +60,6 @@ __all__ = [
     "with_seed_remainder",
     "unexplained_share",
     "bounded_interval",
-    "dgsm",
     "validate",
     "run",
 ]
@@ -143,28 +141,6 @@ def validate(emulators: Emulators, samples=None, g=None) -> dict:
         "per_seed_coverage95": float(np.mean([r["coverage95"] for r in rows])),
         "seed_mean": one(emulators.mean, seed_mean(g) if held else None),
     }
-
-
-def dgsm(gp: GP, n: int = 4096, seed: int = 0, design: Design = TABLE1) -> dict:
-    """DGSM of one emulator over the design's inputs: ``ν_i = E[(∂m/∂x_i)²]`` by ``jax.grad`` of
-    the GP mean at ``n`` points drawn from the design's distributions (Table 1's box by default),
-    ``V = Var(m)`` there, and for a uniform input the upper bound of its total index,
-    ``(b_i − a_i)² ν_i / (π² V)`` (Sobol' & Kucherenko 2009; NaN for an input of another
-    distribution, whose Poincaré constant is not that of the uniform)."""
-    from scipy.stats import qmc
-
-    b = design.box()
-    if design.is_table1:
-        X = b[:, 0] + (b[:, 1] - b[:, 0]) * np.random.default_rng(seed).uniform(size=(n, design.D))
-    else:  # the design's own distributions, through SALib's scaling of uniform draws
-        from SALib.util import scale_samples
-
-        X = scale_samples(qmc.Sobol(design.D, seed=seed).random(n), design.problem())
-    grads = np.asarray(jax.vmap(jax.grad(lambda x: gp_mean(gp, x[None])[0]))(jnp.asarray(X)))
-    var = float(np.var(np.asarray(gp_mean(gp, X))))
-    nu = np.mean(grads**2, axis=0)
-    bound = np.where(design.uniform, (b[:, 1] - b[:, 0]) ** 2 * nu / (np.pi**2 * var), np.nan)
-    return {"nu": design.named(nu), "bound_ST": design.named(bound), "var": var}
 
 
 def with_seed_remainder(indices: dict, var_smooth: float, remainder_var: float, design: Design = TABLE1) -> dict:
@@ -282,53 +258,30 @@ def emulated_indices(
     if not 0 < conf_level < 1:
         raise ParameterError(f"conf_level must lie in (0, 1), got {conf_level!r}")
     points = design.sample(_power_of_two("N_eval", N_eval), seed=sample_seed)
-    problem = None if design.is_table1 else design.problem()
     em = fit_emulators(g, X, seeds, kernel, design) if emulators is None else emulators
     z = float(stats.norm.ppf(0.5 + conf_level / 2))
-    m2_point = sobol.analyze_method2(
-        np.stack([np.asarray(gp_mean(gp, points)) for gp in em.per_seed]), conf_level, problem=problem
-    )
-    m1_mean = np.asarray(gp_mean(em.mean, points))
-    m1_point = sobol.analyze_method1(m1_mean, conf_level, problem=problem)
-    keys = jax.random.split(jax.random.key(key), len(em.per_seed) + 1)
-    paths = [np.asarray(gp_sample_paths(gp, points, k, n_draws, n_features)) for gp, k in zip(em.per_seed, keys)]
-    mean_paths = np.asarray(gp_sample_paths(em.mean, points, keys[-1], n_draws, n_features))
-    m2_draws = [
-        sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level, problem=problem) for s in range(n_draws)
-    ]
-    m1_draws = [
-        sobol.analyze_method1(mean_paths[s], conf_level, num_resamples=2, problem=problem) for s in range(n_draws)
-    ]
-    remainder, var_smooth = em.mean.noise_variance, float(np.var(m1_mean))
-    m1_rem = [with_seed_remainder(m1_point, var_smooth, remainder, design)] + [
-        with_seed_remainder(d, float(np.var(p)), remainder, design) for d, p in zip(m1_draws, mean_paths)
-    ]
-    per_seed_dgsm = [dgsm(gp, design=design) for gp in em.per_seed]
+    keys = jax.random.split(jax.random.key(key), len(em.per_seed) + 1)  # per seed, then the seed mean
+    draws = (n_draws, n_features)
+    m1, smooth, remainder = _method1(em.mean, points, keys[-1], draws, z, conf_level, design)
+    m2, m2_point = _method2(em.per_seed, points, keys[:-1], draws, z, conf_level, design)
     names = design.columns
     block = np.arange(len(X)) // (design.D + 2)  # the training design's Saltelli blocks
     share1 = unexplained_share(em.mean, block[np.isfinite(seed_mean(g))])
     shares2 = [unexplained_share(gp, block[np.isfinite(row)]) for gp, row in zip(em.per_seed, g)]
-    smooth = _summary(m1_point, m1_draws, z, design)
     m1_interval = _intervals(smooth, share1, design)
-    m2 = _summary(m2_point, m2_draws, z, design)
+    per_seed_dgsm = [dgsm(gp, design=design) for gp in em.per_seed]
+    bound2 = np.mean([[d["bound_ST"][n] for n in names] for d in per_seed_dgsm], axis=0)
     return {
-        "method1": _summary(m1_rem[0], m1_rem[1:], z, design) | m1_interval,
+        "method1": m1 | m1_interval,
         "method1_smooth": smooth | m1_interval,
-        "seed_remainder": {
-            "noise_variance": remainder,
-            "var_smooth": var_smooth,
-            "share": remainder / (remainder + var_smooth),
-            "R": int(len(g)),
-        },
+        "seed_remainder": remainder | {"R": int(len(g))},
         "unexplained_share": {"method1": share1, "method2": float(np.mean(shares2)), "per_seed": shares2},
         "method2": m2
         | _intervals(m2, shares2, design, m2_point, conf_level)
         | {"ST_seeds": {n: m2_point["ST_seeds"][n].tolist() for n in names}},
         "dgsm": {
             "method1": dgsm(em.mean, design=design),
-            "method2": {
-                "bound_ST": design.named(np.mean([[d["bound_ST"][n] for n in names] for d in per_seed_dgsm], axis=0))
-            },
+            "method2": {"bound_ST": design.named(bound2)},
             "per_seed": per_seed_dgsm,
         },
         "validation": validate(em),
@@ -352,6 +305,37 @@ def emulated_indices(
     }
 
 
+def _method1(gp: GP, points, key, draws: tuple, z: float, conf_level: float, design: Design):
+    """Method 1 of the seed-mean emulator on ``points``: the indices of ``ḡ_R`` (the seed
+    remainder added, :func:`with_seed_remainder`), those of the smooth part alone, and the
+    remainder's terms."""
+    problem, (n_draws, n_features) = design.problem(), draws
+    mean = np.asarray(gp_mean(gp, points))
+    point = sobol.analyze_method1(mean, conf_level, problem=problem)
+    paths = np.asarray(gp_sample_paths(gp, points, key, n_draws, n_features))
+    on_paths = [sobol.analyze_method1(p, conf_level, num_resamples=2, problem=problem) for p in paths]
+    remainder, var_smooth = gp.noise_variance, float(np.var(mean))
+    with_rem = [with_seed_remainder(point, var_smooth, remainder, design)] + [
+        with_seed_remainder(d, float(np.var(p)), remainder, design) for d, p in zip(on_paths, paths)
+    ]
+    terms = {"noise_variance": remainder, "var_smooth": var_smooth, "share": remainder / (remainder + var_smooth)}
+    return _summary(with_rem[0], with_rem[1:], z, design), _summary(point, on_paths, z, design), terms
+
+
+def _method2(gps, points, keys, draws: tuple, z: float, conf_level: float, design: Design):
+    """Method 2 of the per-seed emulators on ``points``: the summary (sampling and emulator
+    half-widths) and the point analysis, whose per-seed indices the intervals use."""
+    problem, (n_draws, n_features) = design.problem(), draws
+    point = sobol.analyze_method2(
+        np.stack([np.asarray(gp_mean(gp, points)) for gp in gps]), conf_level, problem=problem
+    )
+    paths = [np.asarray(gp_sample_paths(gp, points, k, n_draws, n_features)) for gp, k in zip(gps, keys)]
+    on_paths = [
+        sobol.analyze_method2(np.stack([p[s] for p in paths]), conf_level, problem=problem) for s in range(n_draws)
+    ]
+    return _summary(point, on_paths, z, design), point
+
+
 def _hyper(gp: GP, design: Design = TABLE1) -> dict:
     return {
         "length_scales": design.named(gp.length_scales),
@@ -371,71 +355,40 @@ def run(
     N_eval: int = 4096,
     n_draws: int = 16,
     kernel: str = "matern52",
-    chunk_size: int | None = None,
-    layout: str | None = None,
-    workers: int | None = None,
-    lanes: int | None = None,
-    repair: bool = False,
-    progress: bool = True,
+    options: RunOptions = RunOptions(),
     design: Design = TABLE1,
-    executor=None,
 ) -> dict:
     """Simulate the training design ``design.sample(train_N, sample_seed)`` (Table 1's by
-    default) × seeds ``0 … R − 1`` through :func:`jaxpd.studies.runner.run_study` (checkpoints in
-    ``out/study``, resumable; on ``executor``, a Dask client, when given), compute
+    default) × seeds ``0 … R − 1`` (:func:`jaxpd.studies.sobol_study.simulate`: checkpoints in
+    ``out/study``, resumable, run as ``options`` says; ``out/g.npz``), compute
     :func:`emulated_indices` of every output of the design (one set of emulators per output; an
-    output that does not vary is reported as constant) and write ``out/g.npz`` and ``out/emulated.json``: the
-    first output's record at the top, as before, and
-    every output's under ``outputs``. Returns the record."""
-    from ..io import write_json, write_npz
-    from ..model.scene import scene_cells
+    output that does not vary is reported as constant) and write ``out/emulated.json``: the
+    first output's record at the top, every output's under ``outputs``. Returns the record."""
+    from ..io import write_json
     from ..model.status import failure_record
     from ..studies.outputs import constant_record, is_constant
-    from ..studies.runner import chunk_size_for, run_study
 
-    out = Path(out)
-    samples = design.sample(_power_of_two("train_N", train_N), seed=sample_seed)
+    _power_of_two("train_N", train_N)
     _power_of_two("N_eval", N_eval)  # refused before any simulation
-    seeds = np.arange(R)
-    d = design.fixed_values().get("d", d)
-    chunk_size = chunk_size_for(out / "study", chunk_size)
-    study = run_study(
-        samples,
-        seeds,
-        d,
-        settings,
-        out / "study",
-        chunk_size=chunk_size,
-        lanes=lanes,
-        layout=layout,
-        workers=workers,
-        repair=repair,
-        progress=progress,
-        design=design,
-        executor=executor,
-    )
-    g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
-    values = design.output_values(study.data, samples, d, scene_cells(settings))
-    extra = {o: v for o, v in values.items() if o != "g"}
-    write_npz(
-        out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns), **extra
-    )
+    sim = simulate(design, train_N, R, d, settings, out, sample_seed, options)
     per_output = {}
-    for o, y in values.items():
+    for o, y in sim.values.items():
         if is_constant(y):
             per_output[o] = constant_record(y, "no emulator, no indices")
         else:
-            per_output[o] = emulated_indices(y, samples, seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design)
+            per_output[o] = emulated_indices(
+                y, sim.samples, sim.seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design
+            )
     record = dict(per_output[design.outputs[0]])
     record |= {
         "train_N": int(train_N),
-        "d": "varied" if "d" in design.names else d,
-        **failure_record(status),
-        "simulation_seconds": study.seconds,
+        "d": "varied" if "d" in design.names else sim.d,
+        **failure_record(np.asarray(sim.study.data["status"])),
+        "simulation_seconds": sim.study.seconds,
         "sample_seed": int(sample_seed),
         "design": design.record(),
     }
     if len(per_output) > 1:
         record["outputs"] = per_output
-    write_json(out / "emulated.json", record)
+    write_json(Path(out) / "emulated.json", record)
     return record

@@ -43,6 +43,7 @@ from .adaptive_rule import (
     worst_ratio,
 )
 from .design import SYMBOLS, TABLE1, Design
+from .runner import RunOptions, run_study
 
 __all__ = [
     "TARGETS",
@@ -134,11 +135,13 @@ def _samples(design: Design, N: int, sample_seed: int, previous: np.ndarray | No
 
 
 class _Block(NamedTuple):
+    """Simulations of a block (or of a step's whole design, every block)."""
+
     g: np.ndarray
     values: dict  # every output of the design, (seeds, rows)
     status: np.ndarray
     computed: int  # simulations computed in this call
-    seconds: float  # compute seconds of the block over all calls (block.json)
+    seconds: float  # compute seconds over all calls (block.json)
 
 
 def _chunks_on_disk(folder: Path) -> set[int]:
@@ -146,33 +149,19 @@ def _chunks_on_disk(folder: Path) -> set[int]:
     return {int(p.stem[6:]) for p in (folder / "chunks").glob("chunk_*.npz")}
 
 
-def _simulate_block(samples, base, seeds, d, settings, folder: Path, opts: dict, design: Design) -> _Block:
+def _simulate_block(samples, base, seeds, d, settings, folder: Path, options: RunOptions, design: Design) -> _Block:
     """One block of base points ``base = (n0, n1)`` × seeds ``[r0, r1)`` through ``run_study``."""
     import json
 
     from ..io import write_json
     from ..model.scene import scene_cells
-    from .runner import chunk_size_for, run_study
 
-    chunk = chunk_size_for(folder, opts["chunk_size"])
+    options = options.resuming(folder)
+    chunk = options.chunk_size
     rows = samples[(design.D + 2) * base[0] : (design.D + 2) * base[1]]
     n_jobs = len(rows) * (seeds[1] - seeds[0])
     before = _chunks_on_disk(folder)
-    res = run_study(
-        rows,
-        np.arange(*seeds),
-        d,
-        settings,
-        folder,
-        chunk_size=chunk,
-        layout=opts["layout"],
-        workers=opts["workers"],
-        lanes=opts["lanes"],
-        repair=opts["repair"],
-        progress=opts["progress"],
-        design=design,
-        executor=opts["executor"],
-    )
+    res = run_study(rows, np.arange(*seeds), d, settings, folder, options=options, design=design)
     computed = sum(min(chunk, n_jobs - k * chunk) for k in _chunks_on_disk(folder) - before)
     ledger = folder / "block.json"
     try:
@@ -221,7 +210,7 @@ def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False
 def _step_outputs(values: dict, H: float, targets, conf_level: float, design: Design) -> dict:
     """One step's analysis: the first output's indices, half-widths and terms and the worst ratio
     over the targeted outputs at the top, every output's entry under ``outputs``."""
-    problem = None if design.is_table1 else design.problem()
+    problem = design.problem()
     entries, ratio, worst, undefined = analyse_outputs(values, H, targets, conf_level, problem)
     first = entries[design.outputs[0]]
     top = {k: first.get(k) for k in ("indices", "half_widths", "terms")}
@@ -242,6 +231,36 @@ def _drawn(record: dict) -> dict:
     return {**record, "steps": steps}
 
 
+def _simulate(samples, N0: int, R0: int, N: int, R: int, d, settings, out: Path, options, design) -> _Block:
+    """The design of ``samples`` × ``R`` seeds, block by block (:func:`blocks`), from ``out/blocks``."""
+    rows = design.D + 2
+    g = np.full((R, len(samples)), np.nan)
+    values = {o: np.full((R, len(samples)), np.nan) for o in design.outputs}
+    status = np.zeros((R, len(samples)), np.int64)
+    computed, seconds = 0, 0.0
+    for base in blocks(N0, N):
+        for seeds in blocks(R0, R):
+            folder = out / "blocks" / f"N{base[0]}-{base[1]}_R{seeds[0]}-{seeds[1]}"
+            blk = _simulate_block(samples, base, seeds, d, settings, folder, options, design)
+            cols, at = slice(rows * base[0], rows * base[1]), slice(*seeds)
+            for o, v in blk.values.items():
+                values[o][at, cols] = v
+            g[at, cols], status[at, cols] = blk.g, blk.status
+            computed, seconds = computed + blk.computed, seconds + blk.seconds
+    return _Block(g, values, status, computed, seconds)
+
+
+def _log_line(step: dict, record: dict) -> str:
+    """The line a step logs: its size, what was new, the worst ratio, and what comes next."""
+    defined = step["undefined"] is None
+    worst = step["worst_index"] or ("every output is constant" if defined else "undefined")
+    return (
+        f"N = {step['N']:5d}, R = {step['R']:3d}: {step['simulations']:7d} simulations "
+        f"({step['new_simulations']} new), worst half-width / target {step['worst_ratio']:.2f} ({worst})"
+        + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})")
+    )
+
+
 def run(
     target_ci: float,
     budget: int,
@@ -249,124 +268,66 @@ def run(
     settings: Settings = Settings(),
     out="out/adaptive_sobol",
     *,
-    N0: int = 16,
-    R0: int = 2,
+    start: tuple[int, int] = (16, 2),
     targets=TARGETS,
     sample_seed: int = 0,
     conf_level: float = 0.95,
-    chunk_size: int | None = None,
-    layout: str | None = None,
-    workers: int | None = None,
-    lanes: int | None = None,
-    repair: bool = False,
-    progress: bool = True,
+    options: RunOptions = RunOptions(),
     log=print,
     design: Design = TABLE1,
-    executor=None,
 ) -> AdaptiveStudy:
-    """Grow the design from ``(N0, R0)`` (seeds ``0 … R − 1``, samples ``design.sample(N,
+    """Grow the design from ``start = (N0, R0)`` (seeds ``0 … R − 1``, samples ``design.sample(N,
     sample_seed)``, Table 1's by default; death fraction ``d`` unless the design varies or fixes
     it) until every index of ``targets`` of every output of the design that varies has a
     ``conf_level`` half-width ``<= target_ci`` (``reason = "target"``) or the next doubling
     would make the design larger than ``budget`` simulations (``reason = "budget"``). An output
     that does not vary over the design is reported as constant and not targeted. Simulations are
-    cached in ``out/blocks`` (module docstring); ``out/adaptive.json`` (the trajectory: each
+    cached in ``out/blocks`` (module docstring), run as ``options`` says
+    (:class:`jaxpd.studies.runner.RunOptions`); ``out/adaptive.json`` (the trajectory: each
     step's first output at the step's top, every output's under ``outputs``; the design under
     ``design``) is rewritten atomically after every step and ``out/adaptive.png`` drawn from it.
     Every argument is checked before anything is simulated (:class:`jaxpd.ParameterError`);
     Ctrl-C raises :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on
-    disk. ``log`` receives one line per step (``None``: silent). ``executor`` (a Dask client)
-    computes the blocks' chunks (:func:`jaxpd.studies.runner.run_study`)."""
+    disk. ``log`` receives one line per step (``None``: silent)."""
     from ..checks import check_fraction
     from ..figures.sobol import plot_trajectory
     from ..io import write_json
     from ..model.scene import scene_cells
     from ..model.status import failure_record
 
+    (N0, R0), out = start, Path(out)
     H, budget, targets = check_settings(target_ci, budget, N0, R0, targets, design=design)
-    d = design.fixed_values().get("d", d)
+    d = design.death_fraction(d)
     check_fraction(d)
     settings = settings.validate()
-    out, rows = Path(out), design.D + 2
-    opts = {
-        "chunk_size": chunk_size,
-        "layout": layout,
-        "workers": workers,
-        "lanes": lanes,
-        "repair": repair,
-        "progress": progress,
-        "executor": executor,
-    }
-    record = {
-        "target_ci": H,
-        "budget": budget,
-        "targets": list(targets),
-        "N0": N0,
-        "R0": R0,
-        "d": "varied" if "d" in design.names else d,
-        "sample_seed": sample_seed,
-        "conf_level": conf_level,
-        "n_cells": scene_cells(settings),
-        "settings": dataclasses.asdict(settings),
-        "paper_simulations": PAPER_SIMULATIONS,
-        "first_order": "combined",
-        "reason": None,
-        "steps": [],
-        "design": design.record(),
-    }
+    record = {"target_ci": H, "budget": budget, "targets": list(targets), "N0": N0, "R0": R0}
+    record |= {"d": "varied" if "d" in design.names else d, "sample_seed": sample_seed, "conf_level": conf_level}
+    record |= {"n_cells": scene_cells(settings), "settings": dataclasses.asdict(settings)}
+    record |= {"paper_simulations": PAPER_SIMULATIONS, "first_order": "combined", "reason": None, "steps": []}
+    record["design"] = design.record()
     t_start, N, R, samples = time.perf_counter(), N0, R0, None
     while True:
         samples = _samples(design, N, sample_seed, samples)
-        g = np.full((R, len(samples)), np.nan)
-        values = {o: np.full((R, len(samples)), np.nan) for o in design.outputs}
-        status = np.zeros((R, len(samples)), np.int64)
-        computed, seconds = 0, 0.0
-        for base in blocks(N0, N):
-            for seeds in blocks(R0, R):
-                folder = out / "blocks" / f"N{base[0]}-{base[1]}_R{seeds[0]}-{seeds[1]}"
-                blk = _simulate_block(samples, base, seeds, d, settings, folder, opts, design)
-                cols = slice(rows * base[0], rows * base[1])
-                for o, v in blk.values.items():
-                    values[o][seeds[0] : seeds[1], cols] = v
-                g[seeds[0] : seeds[1], cols], status[seeds[0] : seeds[1], cols] = blk.g, blk.status
-                computed, seconds = computed + blk.computed, seconds + blk.seconds
-        step = {
-            "N": N,
-            "R": R,
-            "C": len(samples),
-            "simulations": g.size,
-            "new_simulations": computed,
-            "compute_seconds": seconds,
-            "wall_seconds": time.perf_counter() - t_start,
-            **failure_record(status),
-        }
-        step |= _step_outputs(values, H, targets, conf_level, design) | {"next": None}
+        sim = _simulate(samples, N0, R0, N, R, d, settings, out, options, design)
+        step = {"N": N, "R": R, "C": len(samples), "simulations": sim.g.size, "new_simulations": sim.computed}
+        step |= {"compute_seconds": sim.seconds, "wall_seconds": time.perf_counter() - t_start}
+        step |= failure_record(sim.status) | _step_outputs(sim.values, H, targets, conf_level, design) | {"next": None}
         ratio, defined = step["worst_ratio"], step["undefined"] is None
         if ratio <= 1:
             record["reason"] = "target"
-        elif 2 * g.size > budget:
+        elif 2 * sim.g.size > budget:
             record["reason"] = "budget"
         else:
             step["next"] = choose(_targeted_terms(step), N, R, H, targets, conf_level) if defined else "N"
         record["steps"].append(step)
-        record |= {
-            "N": N,
-            "R": R,
-            "simulations": g.size,
-            "compute_seconds": seconds,
-            "wall_seconds": step["wall_seconds"],
-        }
+        record |= {"N": N, "R": R, "simulations": sim.g.size, "compute_seconds": sim.seconds}
+        record["wall_seconds"] = step["wall_seconds"]
         if defined and _targeted_terms(step):
             record["predicted"] = plan(_targeted_terms(step), N, R, H, targets, conf_level=conf_level, D=design.D)[-1]
         write_json(out / "adaptive.json", record)
         plot_trajectory(_drawn(record), out / "adaptive.png", SYMBOLS)
         if log is not None:
-            worst = step["worst_index"] or ("every output is constant" if defined else "undefined")
-            log(
-                f"N = {N:5d}, R = {R:3d}: {g.size:7d} simulations ({computed} new), worst half-width / target "
-                f"{ratio:.2f} ({worst})"
-                + (f", next: double {step['next']}" if step["next"] else f"; stop ({record['reason']})")
-            )
+            log(_log_line(step, record))
         if record["reason"]:
-            return AdaptiveStudy(record, g, status, (out / "adaptive.json", out / "adaptive.png"), values)
+            return AdaptiveStudy(record, sim.g, sim.status, (out / "adaptive.json", out / "adaptive.png"), sim.values)
         N, R = (2 * N, R) if step["next"] == "N" else (N, 2 * R)

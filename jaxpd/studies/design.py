@@ -364,6 +364,10 @@ class Design:
         lines += [f"{n} = {num(v)}" for n, v in self.fixed]
         return "\n".join(lines) + "\n"
 
+    def death_fraction(self, d: float) -> float:
+        """The death fraction of this design's studies: the one it fixes, else the study's ``d``."""
+        return self.fixed_values().get("d", d)
+
 
 def _output_names():
     from .outputs import OUTPUTS

@@ -2,14 +2,14 @@
 ``dask worker`` processes, a ``LocalCluster``, dask-jobqueue's ``SLURMCluster``) or any
 ``concurrent.futures.Executor``.
 
-One task is one chunk: :func:`compute_chunk`, a pure top-level function of picklable arguments
-(the chunk's δ, α, β, its noise ω and dying subset, the packing, the settings and the layout),
-which returns the arrays of :data:`FIELDS` of its simulations. The driver
-(:func:`jaxpd.studies.runner.run_study`) is the only process that writes: it checks, checksums
-and writes each chunk as it comes back, so the workers need no shared filesystem. The local
-run makes the same :func:`jaxpd.solve.driver.run_jobs` call on the same jobs in-process, so a
-chunk's numbers do not depend on where it ran (the cores layout gives the same numbers for any
-number of threads; the queue layout runs on the worker's first device, as one device locally).
+One task is one chunk: :func:`jaxpd.studies.chunks.compute_chunk` (the same function a local
+run calls) on picklable arguments (the chunk's jobs, the packing, the settings and the layout),
+wrapped by :func:`_chunk_task`, which sets the worker's defaults first (float64 checked, the
+worker's threads, its first device). The driver (:func:`jaxpd.studies.runner.run_study`) is the
+only process that writes: its :class:`jaxpd.studies.chunks.ChunkStore` checks, checksums and
+writes each chunk as it comes back, so the workers need no shared filesystem and a chunk's
+numbers do not depend on where it ran (the cores layout gives the same numbers for any number
+of threads; the queue layout runs on the worker's first device, as one device locally).
 
 :func:`run_chunks` keeps a bounded window of chunks in flight. A worker that is lost or killed
 is the scheduler's to handle (Dask recomputes its tasks elsewhere); a chunk Dask gives up on
@@ -20,7 +20,6 @@ is the scheduler's to handle (Dask recomputes its tasks elsewhere); a chunk Dask
 from __future__ import annotations
 
 import collections
-import os
 import queue
 import socket
 import time
@@ -28,16 +27,13 @@ import uuid
 
 import numpy as np
 
-from ..io import write_npz
-from ..solve.driver import default_workers, run_jobs
-from .fingerprint import checksum
+from ..solve.driver import default_workers
+from .chunks import FIELDS, compute_chunk
 
 __all__ = [
-    "FIELDS",
     "KILLED_RETRIES",
     "ChunkLost",
     "ExecutorError",
-    "compute_chunk",
     "is_dask",
     "describe",
     "prepare",
@@ -45,20 +41,6 @@ __all__ = [
     "run_remote",
     "threads_per_task",
 ]
-
-# Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses).
-FIELDS = (
-    "g",
-    "J",
-    "F",
-    "status",
-    "load_steps",
-    "relaxations",
-    "dr_iterations",
-    "residual",
-    "max_neighbours",
-    "lane_iterations",
-)
 
 KILLED_RETRIES = 3
 """Resubmissions of a chunk that Dask reports as ``KilledWorker`` (each time after its own
@@ -77,13 +59,11 @@ class ExecutorError(RuntimeError):
     """An executor that cannot take work (a Dask client not connected to its scheduler)."""
 
 
-def compute_chunk(jobs, settings, positions, layout: str, lanes=None, workers=None, devices=None) -> dict:
-    """The simulations of one chunk (:func:`jaxpd.solve.driver.run_jobs` on ``jobs``, a
-    :class:`jaxpd.solve.batch.Jobs` of J jobs: ``params`` (J,), ``noise`` (J, N), ``material``):
-    ``{"arrays": {field: (J, …)}, "lane_utilisation", "seconds", "host", "pid"}``.
-    Runs wherever the executor puts it; importing this module (jaxpd) turns on float64 first.
-    The queue layout runs on ``devices``, default the first device of the process (one worker
-    per device)."""
+def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None) -> dict:
+    """One chunk on the executor's worker: :func:`jaxpd.studies.chunks.compute_chunk` with the
+    worker's own defaults, its threads (:func:`threads_per_task`) for the cores layout and its
+    first device for the queue layout (one worker per device). Importing this module (jaxpd)
+    turns float64 on in the worker; checked here, since the model needs it."""
     import jax
 
     if not jax.config.jax_enable_x64:
@@ -93,28 +73,8 @@ def compute_chunk(jobs, settings, positions, layout: str, lanes=None, workers=No
         )
     if workers is None and layout == "cores":
         workers = threads_per_task()
-    if devices is None and layout == "queue":
-        devices = jax.local_devices()[:1]
-    t0 = time.perf_counter()
-    batch = run_jobs(
-        jobs.params,
-        jobs.noise,
-        settings,
-        positions,
-        material=jobs.material,
-        lanes=lanes,
-        devices=devices,
-        layout=layout,
-        workers=workers,
-    )
-    arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
-    return {
-        "arrays": arrays,
-        "lane_utilisation": float(batch.lane_utilisation),
-        "seconds": time.perf_counter() - t0,
-        "host": socket.gethostname(),
-        "pid": os.getpid(),
-    }
+    devices = jax.local_devices()[:1] if layout == "queue" else None
+    return compute_chunk(jobs, settings, positions, layout, lanes, workers, devices)
 
 
 def threads_per_task() -> int:
@@ -204,8 +164,8 @@ def _slots(executor) -> int:
 
 def _submit(executor, k: int, args: tuple):
     if is_dask(executor):  # a fresh key each time, so a resubmission is a new task
-        return executor.submit(compute_chunk, *args, key=f"jaxpd-chunk-{k:05d}-{uuid.uuid4().hex[:12]}", pure=False)
-    return executor.submit(compute_chunk, *args)
+        return executor.submit(_chunk_task, *args, key=f"jaxpd-chunk-{k:05d}-{uuid.uuid4().hex[:12]}", pure=False)
+    return executor.submit(_chunk_task, *args)
 
 
 def _killed(exc) -> bool:
@@ -215,7 +175,7 @@ def _killed(exc) -> bool:
 def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None, retries: int = KILLED_RETRIES) -> None:
     """Compute ``chunks`` (indices) on ``executor``, at most ``window`` in flight (default twice
     the executor's threads, at least 2), and call ``commit(k, output)`` in this thread as each
-    comes back (output of :func:`compute_chunk` on ``args_of(k)``). An error of a chunk's
+    comes back (output of :func:`jaxpd.studies.chunks.compute_chunk` on ``args_of(k)``). An error of a chunk's
     computation is raised here; Ctrl-C (``KeyboardInterrupt``) and any error cancel the chunks in
     flight."""
     todo = collections.deque(chunks)
@@ -292,78 +252,33 @@ def _exception(f, k):
     return exc
 
 
-def run_remote(
-    executor,
-    described: dict,
-    window,
-    chunk_size: int,
-    n_jobs: int,
-    load,
-    out,
-    study_fp: str,
-    bar,
-    pieces: dict,
-    job: tuple,
-) -> dict:
-    """The executor's part of :func:`jaxpd.studies.runner.run_study`: every chunk on disk loaded
-    (``load(k, path, size)``, into ``pieces``), the others computed by ``executor`` and written
-    here as they come back, each once. ``job``: the design's jobs (:class:`jaxpd.solve.batch.Jobs`), settings,
-    positions and layout arguments. Returns ``described`` with ``hosts`` (of the workers that
-    computed chunks in this call), ``chunks_computed``, ``chunk_seconds`` (on the workers),
-    ``wall_seconds`` and the lane-iterations ``useful`` and ``executed``."""
-    jobs, settings, positions, layout, lanes, workers = job
-    import json
-
-    def bounds(k):
-        return k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
-
-    def path_of(k):
-        return None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
-
+def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -> float:
+    """The executor's part of :func:`jaxpd.studies.runner.run_study`: every chunk of ``store`` (a
+    :class:`jaxpd.studies.chunks.ChunkStore`) on disk loaded into ``pieces``, the others computed
+    by ``executor`` (``run``: the study's jobs, settings, positions, layout, lanes and workers)
+    and handed to ``commit(k, output)`` here as they come back, each once. Returns the wall
+    seconds of the computing (0 when everything was on disk)."""
+    jobs, settings, positions, layout, lanes, workers = run
     todo = []
-    for k in range(-(-n_jobs // chunk_size)):
-        lo, hi = bounds(k)
-        stored = load(k, path_of(k), hi - lo)
+    for k in range(store.n_chunks):
+        stored = store.read(k)
         if stored is None:
             todo.append(k)
         else:
             pieces[k] = stored
-            bar.skip(hi - lo)
+            bar.skip(store.size(k))
     if workers is None and layout == "cores" and not is_dask(executor):  # pools on this machine share its cores
         workers = max(1, default_workers() // _slots(executor))
 
     def args_of(k):
-        lo, hi = bounds(k)
-        return (jobs.select(slice(lo, hi)), settings, positions, layout, lanes, workers)
+        return (jobs.select(slice(*store.bounds(k))), settings, positions, layout, lanes, workers)
 
-    stats = {"hosts": collections.Counter(), "chunk_seconds": [], "useful": 0.0, "executed": 0.0}
-
-    def commit(k, output):
-        lo, hi = bounds(k)
+    def checked(k, output):
         arrays = {key: np.asarray(output["arrays"][key]) for key in FIELDS}
-        if any(len(a) != hi - lo for a in arrays.values()):
+        if any(len(a) != store.size(k) for a in arrays.values()):
             raise ChunkLost(k, f"chunk {k} came back with the wrong number of simulations")
-        path = path_of(k)
-        if path is not None:
-            meta = {"fingerprint": study_fp, "chunk": k, "checksum": checksum(arrays)}
-            write_npz(path, _meta=np.asarray(json.dumps(meta)), **arrays)
-        pieces[k] = arrays
-        chunk_useful = float(np.sum(arrays["lane_iterations"]))
-        stats["useful"] += chunk_useful
-        stats["executed"] += chunk_useful / max(output["lane_utilisation"], 1e-12)
-        stats["hosts"][output["host"]] += 1
-        stats["chunk_seconds"].append(output["seconds"])
-        bar.computed(hi - lo, len(pieces))
+        commit(k, {**output, "arrays": arrays})
 
     t0 = time.perf_counter()
-    run_chunks(executor, todo, args_of, commit, window=window)
-    return {
-        **described,
-        "hosts": sorted(stats["hosts"]),
-        "chunks_by_host": dict(stats["hosts"]),
-        "chunks_computed": len(stats["chunk_seconds"]),
-        "chunk_seconds": stats["chunk_seconds"],
-        "wall_seconds": time.perf_counter() - t0 if todo else 0.0,
-        "useful": stats["useful"],
-        "executed": stats["executed"],
-    }
+    run_chunks(executor, todo, args_of, checked, window=window)
+    return time.perf_counter() - t0 if todo else 0.0

@@ -2,36 +2,45 @@
 spread over processes (multi-controller JAX) with no new machinery.
 
 The ``R × C`` simulations of a design (seed-major: job ``r C + c`` is sample ``c`` with the noise
-of seed ``r``) are cut into chunks of ``chunk_size`` jobs. Each finished chunk is written
-atomically to ``out/chunks/chunk_XXXXX.npz`` with the study's fingerprint and a checksum of its
-arrays. Rerunning the same study skips finished chunks (so it resumes, and gives results
-bit-identical to an uninterrupted run: each chunk is the same computation either way).
-Process ``i`` of ``n`` (``jax.process_index()`` / ``jax.process_count()`` after
-``jax.distributed.initialize``) computes chunks ``k ≡ i (mod n)`` into the same folder. With an
-``executor`` (a Dask cluster, :mod:`jaxpd.studies.executors`) the chunks are computed by its
-workers and written here, by this process alone.
+of seed ``r``) are cut into chunks of ``chunk_size`` jobs, kept by a
+:class:`jaxpd.studies.chunks.ChunkStore` under ``out/chunks/chunk_XXXXX.npz`` with the study's
+fingerprint and a checksum of their arrays. Rerunning the same study skips finished chunks (so
+it resumes, and gives results bit-identical to an uninterrupted run: each chunk is the same
+computation, :func:`jaxpd.studies.chunks.compute_chunk`, either way). Process ``i`` of ``n``
+(``jax.process_index()`` / ``jax.process_count()`` after ``jax.distributed.initialize``)
+computes chunks ``k ≡ i (mod n)`` into the same folder. With an ``executor`` (a Dask cluster,
+:mod:`jaxpd.studies.executors`) the chunks are computed by its workers and written here, by
+this process alone. The run knobs travel together as one :class:`RunOptions`.
 """
 
 from __future__ import annotations
 
-import json
+import collections
+import dataclasses
 import time
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from ..checks import ParameterError, is_integer
-from ..io import ChunkClaim, write_json, write_npz
 from ..model.params import Settings
 from ..model.scene import Noise, scene_cells
-from ..model.status import MISSING
-from ..solve.batch import design_jobs, noises_for_seeds, params_from_samples
-from ..solve.driver import choose_layout, prepare_scene, run_jobs
+from ..solve.batch import design_jobs, noises_for_seeds
+from ..solve.driver import LAYOUTS, choose_layout, prepare_scene
 from ..version import __version__
+from .chunks import (
+    CHUNK,
+    FIELDS,
+    LARGE_CHUNK,
+    ChunkStore,
+    DamagedCheckpoint,
+    StudyError,
+    chunk_size_for,
+    compute_chunk,
+    stored_chunk_size,
+)
 from .design import TABLE1, Design
-from .executors import FIELDS
-from .fingerprint import checksum, fingerprint
+from .fingerprint import fingerprint
 from .progress import Progress
 
 __all__ = [
@@ -39,6 +48,7 @@ __all__ = [
     "DamagedCheckpoint",
     "StudyInterrupted",
     "StudyResult",
+    "RunOptions",
     "run_study",
     "stored_chunk_size",
     "chunk_size_for",
@@ -46,23 +56,6 @@ __all__ = [
     "LARGE_CHUNK",
     "FIELDS",
 ]
-
-CHUNK = 128
-"""Default simulations per checkpoint of the Sobol studies (fixed, adaptive, emulated) and
-``jaxpd sobol``: about a minute of 91-cell simulations on two cores, so Ctrl-C or a crash loses
-at most that (the partial chunk is dropped)."""
-
-LARGE_CHUNK = 1024
-"""Default chunk of :func:`run_study` itself and of the sweeps: many short simulations, few files."""
-
-
-class StudyError(RuntimeError):
-    """A checkpoint that does not belong to this study, or that is damaged."""
-
-
-class DamagedCheckpoint(StudyError):
-    """A checkpoint of this study that cannot be trusted (unreadable, wrong chunk, bad checksum):
-    ``run_study(..., repair=True)`` recomputes it."""
 
 
 class StudyInterrupted(KeyboardInterrupt):
@@ -75,12 +68,11 @@ class StudyResult(NamedTuple):
     (``status == -1`` and NaN ``g`` for jobs not computed); ``complete`` when every chunk is on
     disk; ``n_chunks`` the study's chunks, ``computed_chunks`` those computed (not loaded) in
     this call; ``seconds`` of computing in this call; ``lane_utilisation`` useful over executed
-    lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``, or
-    ``"queue"`` with its
-    lanes and devices: part of the fingerprint, since the queue's numbers depend on its width
-    by rounding, while the cores layout gives the same numbers for any number of workers);
-    ``executor`` what computed the chunks (:func:`jaxpd.studies.executors.describe`, with the
-    ``hosts`` and ``chunk_seconds`` of the chunks computed in this call), ``None`` locally."""
+    lane-iterations of the chunks computed in this call; ``layout`` how the chunks run (``"cores"``,
+    or ``"queue"`` with its lanes and devices: part of the fingerprint, since the queue's numbers
+    depend on its width by rounding, while the cores layout gives the same numbers for any number
+    of workers); ``executor`` what computed the chunks (:func:`jaxpd.studies.executors.describe`,
+    with the ``hosts`` and ``chunk_seconds`` of the chunks computed in this call), ``None`` locally."""
 
     data: dict
     complete: bool
@@ -92,127 +84,93 @@ class StudyResult(NamedTuple):
     executor: dict | None = None
 
 
-def study_key(
-    samples, seeds, d: float, settings: Settings, positions, layout: str = "cores", design: Design = TABLE1
-) -> str:
+def _optional_count(name: str, value) -> None:
+    if value is not None and (not is_integer(value) or value < 1):
+        raise ParameterError(f"{name} must be an integer >= 1 or None (the default), got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """How a study's simulations run, the same knobs for every study: ``chunk_size`` simulations
+    per checkpoint (``None``: a begun study's own, else the study's default, :data:`CHUNK` for the
+    Sobol studies, :data:`LARGE_CHUNK` for :func:`run_study`), ``lanes``, ``layout`` and ``workers``
+    as for :func:`jaxpd.solve.driver.run_jobs`, ``repair`` (recompute damaged checkpoints),
+    ``progress`` (the bar on stderr) and ``executor`` (a Dask ``distributed.Client`` or a
+    ``concurrent.futures.Executor`` that computes the chunks; ``None``: this process). Checked
+    on construction (:class:`jaxpd.ParameterError` naming the field)."""
+
+    chunk_size: int | None = None
+    lanes: int | None = None
+    layout: str | None = None
+    workers: int | None = None
+    repair: bool = False
+    progress: bool = True
+    executor: object = None
+
+    def __post_init__(self):
+        for name in ("chunk_size", "lanes", "workers"):
+            _optional_count(name, getattr(self, name))
+        if self.layout is not None and self.layout not in LAYOUTS:
+            allowed = ", ".join(LAYOUTS)
+            raise ParameterError(f"layout must be one of {allowed} or None (the default), got {self.layout!r}")
+        if self.layout == "cores" and self.lanes is not None:
+            raise ParameterError("lanes sets the width of the queue layout: give layout 'queue' or None, or no lanes")
+        for name in ("repair", "progress"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.executor is not None and not callable(getattr(self.executor, "submit", None)):
+            raise ParameterError(
+                "executor must be None, a Dask distributed.Client or a concurrent.futures.Executor, "
+                f"got {type(self.executor).__name__}"
+            )
+
+    def resuming(self, folder, default: int = CHUNK) -> RunOptions:
+        """These options with ``chunk_size`` fixed: the one asked for, else the one the study in
+        ``folder`` was begun with, else ``default`` (:func:`chunk_size_for`)."""
+        return dataclasses.replace(self, chunk_size=chunk_size_for(folder, self.chunk_size, default))
+
+
+def _with_knobs(options: RunOptions, knobs: dict) -> RunOptions:
+    """``options`` with the fields named in ``knobs`` replaced (checked again)."""
+    fields = {f.name for f in dataclasses.fields(RunOptions)}
+    if unknown := sorted(set(knobs) - fields):
+        raise TypeError(f"run_study() got unexpected keyword arguments {unknown}; the run options are {sorted(fields)}")
+    return dataclasses.replace(options, **knobs) if knobs else options
+
+
+def _study_key(samples, seeds, d, settings: Settings, packing, layout: str, design: Design) -> str:
     """The fingerprint of a study (:func:`jaxpd.studies.fingerprint.fingerprint`): its samples,
-    seeds, packing, ``d``, settings and layout, with the physics code and jaxpd's version, and
-    the design's names and fixed values where it is not Table 1's (so Table 1's studies keep
-    their fingerprints)."""
-    parts = () if design.is_table1 else (design.key(),)
+    seeds, packing, ``d``, settings, layout and design (names, bounds, fixed values), with the
+    physics code and jaxpd's version."""
     return fingerprint(
         np.asarray(samples, np.float64),
         np.asarray(seeds, np.int64),
-        np.asarray(positions, np.float64),
+        np.asarray(packing, np.float64),
         float(d) if np.ndim(d) == 0 else np.asarray(d, np.float64),
         settings,
         layout,
-        *parts,
+        design.key(),
     )
 
 
-_REPAIR = "rerun with --repair (run_study(..., repair=True)) to recompute it, or delete it"
-
-
-def stored_chunk_size(out) -> int | None:
-    """The chunk size of the study in folder ``out`` (its ``study.json``), or ``None`` when there
-    is none (or it cannot be read): a resume must use the chunk size the study began with."""
-    try:
-        value = json.loads((Path(out) / "study.json").read_text()).get("chunk_size")
-    except Exception:
-        return None
-    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 1 else None
-
-
-def chunk_size_for(out, chunk_size: int | None = None) -> int:
-    """The chunk size of the study in folder ``out``: the one asked for, else the one it was begun
-    with (:func:`stored_chunk_size`), else :data:`CHUNK`."""
-    return chunk_size or stored_chunk_size(out) or CHUNK
-
-
-def _read_chunk(path: Path, study_fp: str, k: int, size: int) -> dict:
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {key: f[key] for key in f.files}
-    except Exception as exc:
-        raise DamagedCheckpoint(
-            f"checkpoint {path} is damaged (not a readable .npz: {type(exc).__name__}); {_REPAIR}"
-        ) from None
-    meta = arrays.pop("_meta", None)
-    try:
-        meta = json.loads(str(meta))
-    except Exception:
-        raise DamagedCheckpoint(f"checkpoint {path} is damaged (no readable metadata); {_REPAIR}") from None
-    if meta.get("fingerprint") != study_fp:
-        raise StudyError(
-            f"checkpoint {path} belongs to a study with different arguments; use a new output folder "
-            "or delete the old one (checkpoints are never mixed)"
-        )
-    if meta.get("chunk") != k or any(np.shape(arrays.get(key, ()))[:1] != (size,) for key in FIELDS):
-        raise DamagedCheckpoint(f"checkpoint {path} does not hold chunk {k} of this study; {_REPAIR}")
-    if meta.get("checksum") != checksum(arrays):
-        raise DamagedCheckpoint(f"checkpoint {path} is damaged (checksum mismatch); {_REPAIR}")
-    return arrays
-
-
-def run_study(
-    samples,
-    seeds,
-    d: float,
-    settings: Settings = Settings(),
-    out=None,
-    *,
-    positions=None,
-    chunk_size: int = LARGE_CHUNK,
-    lanes: int | None = None,
-    devices=None,
-    layout: str | None = None,
-    workers: int | None = None,
-    progress: bool = True,
-    repair: bool = False,
-    process_index: int | None = None,
-    process_count: int | None = None,
-    claim_timeout: float = 3600.0,
-    executor=None,
-    window: int | None = None,
-    design: Design = TABLE1,
-) -> StudyResult:
-    """Simulate every sample of ``samples`` (C, 3 or 4) with the noise of every seed in ``seeds``
-    (death fraction ``d``; a list of them (D,) runs every one, leading axes ``[D, R, C]``), in chunks written
-    under ``out`` (a folder; ``None`` keeps nothing on
-    disk). Returns the numbers of :data:`FIELDS` with leading axes ``[R, C]``. ``layout``,
-    ``workers``, ``lanes``, ``devices``: as for :func:`jaxpd.solve.driver.run_jobs`.
-
-    A damaged checkpoint (or ``study.json``) raises :class:`DamagedCheckpoint` unless ``repair``,
-    which recomputes (rewrites) it; a checkpoint of another study is always refused. Ctrl-C
-    raises :class:`StudyInterrupted` at once, keeping every chunk already written.
-
-    Several processes may run the same study into one folder: each claims a chunk before it
-    computes it (:class:`jaxpd.io.ChunkClaim`), skips chunks another live process holds, and at the end waits
-    for those to appear (taking over any whose claim expired: its process is gone, or the claim is
-    older than ``claim_timeout`` seconds), so together they compute every chunk once and each
-    returns the whole study.
-
-    ``executor`` (a Dask ``distributed.Client`` or any ``concurrent.futures.Executor``) computes
-    the chunks instead, one task per chunk, at most ``window`` in flight
-    (:func:`jaxpd.studies.executors.run_chunks`); this process alone writes the chunks and
-    ``study.json`` (with the executor, its workers and hosts). The cores layout's numbers are the
-    local run's, bit for bit, so a study may be resumed locally or on an executor; ``devices`` are
-    then the workers' own (each runs the queue layout on its first device). ``design``
-    (:class:`jaxpd.studies.design.Design`, default Table 1's) names the columns of ``samples``
-    (the other inputs take their fixed or default values, ``d`` the death fraction); one other
-    than Table 1's enters the fingerprint."""
-    samples = np.asarray(samples, dtype=float)
-    if design.is_table1:
-        params_from_samples(samples)  # validates the shape
-        names, fixed = None, None
-    else:
-        names, fixed = design.columns, design.fixed_values()
+def _seeds(seeds) -> np.ndarray:
     seeds = np.asarray(seeds, dtype=np.int64)
     if seeds.ndim != 1 or seeds.size < 1:
         raise ParameterError(f"seeds must be a non-empty list of integers, got shape {seeds.shape}")
-    if not is_integer(chunk_size) or chunk_size < 1:
-        raise ParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    return seeds
+
+
+def _columns(design: Design, samples: np.ndarray) -> tuple:
+    """The inputs of the columns of ``samples``: the design's columns, or its names alone where the
+    samples leave out the dummy (which enters no simulation)."""
+    if design.dummy and np.ndim(samples) == 2 and samples.shape[1] == len(design.names):
+        return design.names
+    return design.columns
+
+
+def _study_jobs(samples, seeds, d, settings: Settings, positions, design: Design):
+    """The study's jobs (every value checked), the positions its jobs share (``None`` where each
+    seed has its own packing) and the packing(s) that enter its fingerprint."""
     n_cells = scene_cells(settings) if positions is None else len(positions)
     if np.ndim(d) == 0:
         noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
@@ -222,234 +180,208 @@ def run_study(
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
         positions = None
-    jobs = design_jobs(samples, noises, names, fixed)  # every value checked here, before any work
-    n_samples, n_jobs = samples.shape[0], samples.shape[0] * len(noises.omega)
-    if process_index is None or process_count is None:
-        import jax
+    jobs = design_jobs(samples, noises, _columns(design, samples), design.fixed_values())
+    return jobs, positions, noises.positions if positions is None else positions
 
-        process_index, process_count = jax.process_index(), jax.process_count()
-    layout = choose_layout(layout, lanes)
-    if executor is not None:
-        from .executors import ExecutorError, prepare
 
-        if window is not None and (not is_integer(window) or window < 1):
-            raise ParameterError(f"window must be an integer >= 1 (chunks in flight), got {window!r}")
-        if process_count > 1:
-            raise ParameterError(
-                f"an executor spreads the chunks over its workers itself: run one driver process, not {process_count}"
-            )
-        if devices is not None:
-            raise ParameterError(
-                "devices are the workers' own with an executor (each runs the queue layout on its "
-                "first device): start one worker per device and leave devices out"
-            )
-        try:
-            described = prepare(executor)
-        except ExecutorError as exc:
-            raise StudyError(str(exc)) from None
-    if layout == "queue":
-        import jax
+def _layout_key(layout: str, lanes, devices, executor) -> str:
+    """The layout as the fingerprint takes it: the queue's numbers depend on its width."""
+    if layout != "queue":
+        return layout
+    import jax
 
-        n_dev = 1 if executor is not None else len(jax.local_devices() if devices is None else devices)
-        layout_key = f"queue(lanes={lanes or 'default'}, devices={n_dev})"
-    else:
-        layout_key = layout
-    study_fp = study_key(
-        samples, seeds, d, settings, noises.positions if positions is None else positions, layout_key, design
+    n_dev = 1 if executor is not None else len(jax.local_devices() if devices is None else devices)
+    return f"queue(lanes={lanes or 'default'}, devices={n_dev})"
+
+
+def _this_process(process) -> tuple[int, int]:
+    if process is not None:
+        return process
+    import jax
+
+    return jax.process_index(), jax.process_count()
+
+
+class _Tally:
+    """What the chunks computed in this call cost: their count, seconds, lane-iterations (useful
+    and executed) and, on an executor, their hosts and each chunk's seconds."""
+
+    def __init__(self):
+        self.computed, self.seconds, self.useful, self.executed = 0, 0.0, 0.0, 0.0
+        self.hosts, self.chunk_seconds = collections.Counter(), []
+
+    def add(self, output: dict) -> None:
+        useful = float(np.sum(output["arrays"]["lane_iterations"]))
+        self.computed += 1
+        self.seconds += output["seconds"]
+        self.useful += useful
+        self.executed += useful / max(output["lane_utilisation"], 1e-12)
+        self.hosts[output["host"]] += 1
+        self.chunk_seconds.append(output["seconds"])
+
+    @property
+    def lane_utilisation(self) -> float:
+        return self.useful / self.executed if self.executed else float("nan")
+
+
+def _interrupted(store: ChunkStore, pieces: dict) -> StudyInterrupted:
+    """The one message of a study stopped by Ctrl-C: what is done, where, and how to resume."""
+    sims = sum(store.size(k) for k in pieces)
+    where = "" if store.folder is None else f" in {store.folder}"
+    return StudyInterrupted(
+        f"interrupted: {len(pieces)} of {store.n_chunks} chunks ({sims} of {store.n_jobs} simulations) are "
+        f"done{where}; run the same command again to resume (finished chunks are not recomputed)"
     )
-    n_chunks = -(-n_jobs // chunk_size)
-    out = None if out is None else Path(out)
-    if out is not None:
-        manifest = out / "study.json"
-        record = {
-            "fingerprint": study_fp,
-            "n_jobs": n_jobs,
-            "chunk_size": chunk_size,
-            "n_chunks": n_chunks,
-            "n_samples": n_samples,
-            "n_seeds": len(seeds),
-            "d": d,
-            "jaxpd": __version__,
-            "layout": layout_key,
-            "design": design.record(),
-        }
-        old = None
-        if manifest.exists():
-            try:
-                old = json.loads(manifest.read_text())
-                if not isinstance(old, dict):
-                    raise ValueError
-            except Exception:
-                if not repair:
-                    raise DamagedCheckpoint(
-                        f"{manifest} is damaged (not readable JSON); delete that file only, or rerun with --repair "
-                        "(repair=True) to rewrite it: the chunks carry their own fingerprints and are checked one "
-                        "by one"
-                    ) from None
-                old = None
-        if old is not None:
-            if old.get("fingerprint") != study_fp or old.get("chunk_size") != chunk_size:
-                raise StudyError(
-                    f"{out} holds a study with different arguments (samples, seeds, d, settings, layout "
-                    f"{old.get('layout', 'unknown')!s} against {layout_key} now, or chunk size); use a new output "
-                    "folder or delete the old one (checkpoints are never mixed)"
-                )
-        elif process_index == 0:
-            write_json(manifest, record)
-    data = {key: None for key in FIELDS}
-    bar = Progress(n_jobs, n_chunks, progress)
-    computed, seconds, executed, useful, done_sims, done_chunks = 0, 0.0, 0.0, 0.0, 0, 0
-    pieces = {}
-    if out is not None:
-        (out / "chunks").mkdir(parents=True, exist_ok=True)
 
-    def load(k, path, size):
-        """The chunk on disk, or None (absent; damaged and ``repair``)."""
-        if path is None or not path.exists():
-            return None
-        try:
-            return _read_chunk(path, study_fp, k, size)
-        except DamagedCheckpoint:
-            if not repair:
-                raise
-            return None
 
-    def compute(k, lo, hi, path):
-        nonlocal computed, seconds, executed, useful
-        t0 = time.perf_counter()
-        bar.computing(hi - lo)
-        try:
-            chunk = jobs.select(slice(lo, hi))
-            batch = run_jobs(
-                chunk.params,
-                chunk.noise,
-                settings,
-                positions,
-                material=chunk.material,
-                lanes=lanes,
-                devices=devices,
-                layout=layout,
-                workers=workers,
-            )
-        except KeyboardInterrupt:
-            bar.close()
-            where = "" if out is None else f" in {out}"
-            raise StudyInterrupted(
-                f"interrupted: {done_chunks} of {n_chunks} chunks ({done_sims} of {n_jobs} simulations) are "
-                f"done{where}; run the same command again to resume (finished chunks are not recomputed)"
-            ) from None
-        arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
-        seconds += time.perf_counter() - t0
-        chunk_useful = float(np.sum(arrays["lane_iterations"]))
-        useful += chunk_useful
-        executed += chunk_useful / max(batch.lane_utilisation, 1e-12)
-        if path is not None:
-            meta = {"fingerprint": study_fp, "chunk": k, "checksum": checksum(arrays)}
-            write_npz(path, _meta=np.asarray(json.dumps(meta)), **arrays)
-        computed += 1
-        return arrays
+def _run_here(store: ChunkStore, compute, commit, bar: Progress, pieces: dict, process: tuple[int, int]) -> None:
+    """This process's part of the study: its chunks (``k ≡ index mod count``) loaded or claimed
+    and computed, the others loaded where on disk; then the chunks other processes hold, waited
+    for (or taken over when their claim expires)."""
+    index, count = process
 
-    def attempt(k) -> bool:
-        """Load or (if this process may) compute chunk k; False if another process holds it."""
-        nonlocal done_chunks, done_sims
-        lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
-        path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
-        arrays = load(k, path, hi - lo)
-        fresh = arrays is None
-        if fresh:
-            claim = None if path is None else ChunkClaim(path.with_suffix(".claim"), claim_timeout)
+    def attempt(k) -> bool:  # False while another process holds chunk k
+        arrays = store.read(k)
+        if arrays is None:
+            claim = store.claim(k)
             if claim is not None and not claim.take():
                 return False
             try:
-                arrays = load(k, path, hi - lo)  # written meanwhile by the process that held it
+                arrays = store.read(k)  # written meanwhile by the process that held it
                 if arrays is None:
-                    arrays = compute(k, lo, hi, path)
-                else:
-                    fresh = False
+                    bar.computing(store.size(k))
+                    commit(k, compute(k))
+                    return True
             finally:
                 if claim is not None:
                     claim.release()
         pieces[k] = arrays
-        done_chunks += 1
-        done_sims += hi - lo
-        if fresh:
-            bar.computed(hi - lo, done_chunks)
-        else:
-            bar.skip(hi - lo)
+        bar.skip(store.size(k))
         return True
 
-    if executor is not None:
-        from .executors import ChunkLost, run_remote
-
-        try:
-            described = run_remote(
-                executor,
-                described,
-                window,
-                chunk_size,
-                n_jobs,
-                load,
-                out,
-                study_fp,
-                bar,
-                pieces,
-                (jobs, settings, positions, layout, lanes, workers),
-            )
-        except KeyboardInterrupt:
-            bar.close()
-            done = sum(len(a["g"]) for a in pieces.values())
-            where = "" if out is None else f" in {out}"
-            raise StudyInterrupted(
-                f"interrupted: {len(pieces)} of {n_chunks} chunks ({done} of {n_jobs} simulations) are done{where}; "
-                "run the same command again to resume (finished chunks are not recomputed)"
-            ) from None
-        except ChunkLost as exc:
-            bar.close()
-            raise StudyError(str(exc)) from None
-        computed, seconds = described["chunks_computed"], described["wall_seconds"]
-        executed, useful = described.pop("executed"), described.pop("useful")
-        if out is not None and computed:
-            write_json(out / "study.json", {**(old or record), "executor": described})
-    mine = [] if executor is not None else [k for k in range(n_chunks) if k % process_count == process_index]
-    for k in range(n_chunks if executor is None else 0):
-        if k not in mine:
-            lo, hi = k * chunk_size, min(n_jobs, (k + 1) * chunk_size)
-            path = None if out is None else out / "chunks" / f"chunk_{k:05d}.npz"
-            stored = load(k, path, hi - lo)
-            bar.skip(hi - lo)
-            if stored is not None:
-                pieces[k] = stored
-                done_chunks += 1
-                done_sims += hi - lo
-    waiting = [k for k in mine if not attempt(k)]
-    while waiting:  # chunks other processes hold: wait for them, or take them over when their claim expires
-        try:
-            time.sleep(0.2)
-        except KeyboardInterrupt:
-            bar.close()
-            raise StudyInterrupted(
-                f"interrupted while waiting for {len(waiting)} chunks other processes compute in {out}; "
-                "run the same command again to resume"
-            ) from None
+    for k in range(store.n_chunks):
+        if k % count != index:
+            bar.skip(store.size(k))
+            if (arrays := store.read(k)) is not None:
+                pieces[k] = arrays
+    waiting = [k for k in range(index, store.n_chunks, count) if not attempt(k)]
+    while waiting:
+        time.sleep(0.2)
         waiting = [k for k in waiting if not attempt(k)]
-    bar.close()
-    complete = len(pieces) == n_chunks
-    for key in FIELDS:
-        template = next(iter(pieces.values()))[key] if pieces else np.zeros((1,))
-        full = np.full((n_jobs,) + template.shape[1:], MISSING if key == "status" else 0, template.dtype)
-        if key in ("g", "J", "F", "residual"):
-            full = full.astype(float)
-            full[...] = np.nan
-        for k, arrays in pieces.items():
-            full[k * chunk_size : k * chunk_size + len(arrays[key])] = arrays[key]
-        data[key] = full.reshape(np.shape(d) + (len(seeds), n_samples) + template.shape[1:])
+
+
+def run_study(
+    samples,
+    seeds,
+    d: float,
+    settings: Settings = Settings(),
+    out=None,
+    *,
+    options: RunOptions = RunOptions(),
+    design: Design = TABLE1,
+    positions=None,
+    devices=None,
+    window: int | None = None,
+    process: tuple[int, int] | None = None,
+    claim_timeout: float = 3600.0,
+    **knobs,
+) -> StudyResult:
+    """Simulate every sample of ``samples`` (C, D: the columns of ``design``, Table 1's by default,
+    its dummy optional) with the noise of every seed of ``seeds`` at death fraction ``d`` (a list
+    of them (D,) runs every one, leading axes ``[D, R, C]``), the inputs the design does not vary
+    at its fixed or default values, in chunks under ``out`` (``None``: nothing on disk), run as
+    ``options`` says (:class:`RunOptions`; chunk size default :data:`LARGE_CHUNK`). Returns the
+    numbers of :data:`FIELDS` with leading axes ``[R, C]``.
+
+    A damaged checkpoint raises :class:`DamagedCheckpoint` unless ``options.repair``; one of
+    another study is always refused; Ctrl-C raises :class:`StudyInterrupted`, keeping every chunk
+    written. ``process`` ``(index, count)`` (default JAX's): processes running the same study
+    into one folder claim each chunk before computing it (:class:`jaxpd.io.ChunkClaim`; a claim
+    expires with its process or after ``claim_timeout`` s) and each returns the whole study.
+    ``options.executor`` computes the chunks instead, at most ``window`` in flight
+    (:func:`jaxpd.studies.executors.run_remote`), on ``devices`` its own; this process writes.
+    ``knobs``: fields of :class:`RunOptions` by name, overriding ``options``'s."""
+    samples, seeds = np.asarray(samples, dtype=float), _seeds(seeds)
+    options = _with_knobs(options, knobs).resuming(out, LARGE_CHUNK)
+    executor = options.executor
+    jobs, positions, packing = _study_jobs(samples, seeds, d, settings, positions, design)
+    process = _this_process(process)
+    described = None if executor is None else _prepare_executor(executor, window, process, devices)
+    layout = choose_layout(options.layout, options.lanes)
+    layout_key = _layout_key(layout, options.lanes, devices, executor)
+    key = _study_key(samples, seeds, d, settings, packing, layout_key, design)
+    store = ChunkStore(out, key, len(jobs.noise.omega), options.chunk_size, options.repair, claim_timeout)
+    record = {"fingerprint": key, "n_jobs": store.n_jobs, "chunk_size": store.chunk_size, "n_chunks": store.n_chunks}
+    record |= {"n_samples": len(samples), "n_seeds": len(seeds), "d": d, "jaxpd": __version__}
+    store.begin(record | {"layout": layout_key, "design": design.record()}, write=process[0] == 0)
+    bar, pieces, tally = Progress(store.n_jobs, store.n_chunks, options.progress), {}, _Tally()
+    run = (settings, positions, layout, options.lanes, options.workers)  # a chunk's arguments beside its jobs
+
+    def commit(k, output):  # a computed chunk: on disk, in the study, counted
+        store.write(k, output["arrays"])
+        pieces[k] = output["arrays"]
+        tally.add(output)
+        bar.computed(store.size(k), len(pieces))
+
+    try:
+        if executor is None:
+            compute = lambda k: compute_chunk(jobs.select(slice(*store.bounds(k))), *run, devices)  # noqa: E731
+            _run_here(store, compute, commit, bar, pieces, process)
+        else:
+            described = _run_remote(executor, described, window, store, (jobs, *run), commit, bar, pieces, tally)
+    except KeyboardInterrupt:
+        raise _interrupted(store, pieces) from None
+    finally:
+        bar.close()
+    lead = np.shape(d) + (len(seeds), len(samples))
     return StudyResult(
-        data=data,
-        complete=complete,
-        n_chunks=n_chunks,
-        computed_chunks=computed,
-        seconds=seconds,
-        lane_utilisation=useful / executed if executed else float("nan"),
-        layout=layout_key,
-        executor=described if executor is not None else None,
+        store.assemble(pieces, lead),
+        len(pieces) == store.n_chunks,
+        store.n_chunks,
+        tally.computed,
+        tally.seconds,
+        tally.lane_utilisation,
+        layout_key,
+        described,
     )
+
+
+def _prepare_executor(executor, window, process: tuple[int, int], devices) -> dict:
+    """Refuse what an executor cannot do, set its workers up and say what it is."""
+    from .executors import ExecutorError, prepare
+
+    _optional_count("window", window)
+    if process[1] > 1:
+        raise ParameterError(
+            f"an executor spreads the chunks over its workers itself: run one driver process, not {process[1]}"
+        )
+    if devices is not None:
+        raise ParameterError(
+            "devices are the workers' own with an executor (each runs the queue layout on its "
+            "first device): start one worker per device and leave devices out"
+        )
+    try:
+        return prepare(executor)
+    except ExecutorError as exc:
+        raise StudyError(str(exc)) from None
+
+
+def _run_remote(executor, described, window, store, run, commit, bar, pieces, tally: _Tally) -> dict:
+    """The executor's part: the chunks not on disk computed there; ``described`` with what did it."""
+    from .executors import ChunkLost, run_remote
+
+    try:
+        wall = run_remote(executor, window, store, run, commit, bar, pieces)
+    except ChunkLost as exc:
+        raise StudyError(str(exc)) from None
+    tally.seconds = wall
+    described = described | {
+        "hosts": sorted(tally.hosts),
+        "chunks_by_host": dict(tally.hosts),
+        "chunks_computed": tally.computed,
+        "chunk_seconds": tally.chunk_seconds,
+        "wall_seconds": wall,
+    }
+    if tally.computed:
+        store.note(executor=described)
+    return described

@@ -11,9 +11,10 @@ import numpy as np
 
 from ..model.params import Settings
 from .design import SYMBOLS, TABLE1, Design
+from .runner import RunOptions, StudyResult, run_study
 from .sobol import PAPER, analyze_method1, analyze_method2, convergence
 
-__all__ = ["SobolStudy", "run", "salib_model"]
+__all__ = ["SobolStudy", "Simulated", "simulate", "run", "salib_model"]
 
 
 _KEEP = ("S1", "S1_conf", "ST", "ST_conf")
@@ -66,6 +67,69 @@ def _analyse(y, problem, label: str, undefined: list) -> tuple[dict | None, dict
     return m1, m2, {"method1": method1, "method2": method2}
 
 
+class Simulated(NamedTuple):
+    """The simulations of a study design as :func:`simulate` ran them: the ``samples`` ``(C, D)``,
+    ``seeds`` ``(R,)``, the death fraction ``d`` they ran at, the ``study``
+    (:class:`jaxpd.studies.runner.StudyResult`) and every output of the design, ``values``
+    ``{output: (R, C)}``."""
+
+    samples: np.ndarray
+    seeds: np.ndarray
+    d: float
+    study: StudyResult
+    values: dict
+
+
+def simulate(
+    design: Design, N: int, R: int, d: float, settings: Settings, out, sample_seed: int, options: RunOptions
+) -> Simulated:
+    """``design.sample(N, sample_seed)`` × seeds ``0 … R − 1`` at death fraction ``d`` (unless the
+    design fixes it) through :func:`jaxpd.studies.runner.run_study`, checkpointed in
+    ``out/study`` (rerunning resumes; ``options.chunk_size`` ``None`` keeps a begun study's own,
+    else :data:`jaxpd.studies.runner.CHUNK`), and ``out/g.npz`` written: g and status of every
+    simulation, every other output of the design, the samples, seeds and column names."""
+    from ..io import write_npz
+    from ..model.scene import scene_cells
+
+    folder = Path(out) / "study"
+    samples, seeds, d = design.sample(N, seed=sample_seed), np.arange(R), design.death_fraction(d)
+    study = run_study(samples, seeds, d, settings, folder, options=options.resuming(folder), design=design)
+    values = design.output_values(study.data, samples, d, scene_cells(settings))
+    extra = {o: v for o, v in values.items() if o != "g"}
+    g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
+    names = np.asarray(design.columns)
+    write_npz(Path(out) / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=names, **extra)
+    return Simulated(samples, seeds, d, study, values)
+
+
+def _analyse_outputs(values: dict, problem: dict) -> tuple[dict, dict, list]:
+    """Both methods on every output (``constant`` for one that does not vary): the records'
+    entries, the full analyses ``(method1, method2)`` and why any index is undefined."""
+    from .outputs import constant_record, is_constant
+
+    undefined, analyses, full = [], {}, {}
+    for o, y in values.items():
+        if is_constant(y):
+            analyses[o], full[o] = constant_record(y), (None, None)
+        else:
+            m1, m2, analyses[o] = _analyse(y, problem, "" if len(values) == 1 else f"{o}: ", undefined)
+            full[o] = (m1, m2)
+    return analyses, full, undefined
+
+
+def _convergence_figure(y, N: int, R: int, problem: dict, path: Path) -> str | None:
+    """Fig. 4 (Method 2 of ``y`` against ``C`` and ``R``) written to ``path``; why not, if it cannot be."""
+    from ..figures.sobol import plot_convergence
+
+    Ns = [n for n in (2**k for k in range(2, 20)) if n <= N]
+    Rs = sorted(set(np.linspace(2, R, min(R - 1, 8)).astype(int))) if R > 1 else [1]
+    try:
+        plot_convergence(convergence(y, Ns, Rs, problem=problem), path, SYMBOLS)  # written atomically
+    except ValueError as exc:  # too few converged seeds for a panel
+        return str(exc)
+    return None
+
+
 def run(
     N: int,
     R: int,
@@ -74,115 +138,46 @@ def run(
     out="out/sobol",
     *,
     sample_seed: int = 0,
-    chunk_size: int | None = None,
-    layout: str | None = None,
-    workers: int | None = None,
-    lanes: int | None = None,
-    repair: bool = False,
-    progress: bool = True,
+    options: RunOptions = RunOptions(),
     design: Design = TABLE1,
-    executor=None,
 ) -> SobolStudy:
-    """The stochastic Sobol study of the paper: ``design.sample(N, sample_seed)`` (``C = N (D + 2)``
-    samples; Table 1 by default: :func:`jaxpd.studies.design.sample`) × seeds ``0 … R − 1`` at death fraction ``d``
-    (unless the design varies or fixes it), simulated by
-    :func:`jaxpd.studies.runner.run_study` with checkpoints in ``out/study`` (rerunning resumes;
-    ``chunk_size`` ``None`` keeps a begun study's own, else :data:`jaxpd.studies.runner.CHUNK`; ``layout``,
-    ``workers``, ``lanes``, ``repair``, ``progress``, ``executor`` (a Dask client: the chunks on a
-    cluster) as there), then Method 2 and Method 1 of every
-    output of the design (:mod:`jaxpd.studies.outputs`; one that does not vary is reported as
-    constant instead).
+    """The stochastic Sobol study of the paper: :func:`simulate` (``C = N (D + 2)`` samples of
+    ``design``, Table 1's by default, × ``R`` seeds, run as ``options`` says, writing
+    ``out/g.npz``), then Method 2 and Method 1 of every output of the design
+    (:mod:`jaxpd.studies.outputs`; one that does not vary is reported as constant instead).
 
-    Writes ``out/g.npz`` (g and status of every simulation, every other output, samples, seeds,
-    names) and ``out/indices.json`` (both methods for every output under ``outputs``, the first
-    output's also at the top as before, failures by status, sizes, the paper's numbers, timing,
-    layout, the design) always, and ``out/convergence.png`` (Fig. 4, Method 2 of the first output
-    against ``C`` and ``R``) when both methods are defined and the seeds allow it. Indices that
-    cannot be computed (too many failed simulations) are not an exception:
-    ``SobolStudy.undefined`` says why."""
-    from ..figures.sobol import plot_convergence
-    from ..io import write_json, write_npz
+    Writes ``out/indices.json`` (both methods for every output under ``outputs``, the first
+    output's also at the top, failures by status, sizes, the paper's numbers, timing, layout,
+    the design) and ``out/convergence.png`` (Fig. 4, Method 2 of the first output against ``C``
+    and ``R``) when both methods are defined and the seeds allow it. Indices that cannot be
+    computed (too many failed simulations) are not an exception: ``SobolStudy.undefined`` says why."""
+    from ..io import write_json
     from ..model.scene import scene_cells
     from ..model.status import failure_record
-    from .outputs import constant_record, is_constant
-    from .runner import chunk_size_for, run_study
 
     out = Path(out)
-    samples = design.sample(N, seed=sample_seed)
-    seeds = np.arange(R)
-    d = design.fixed_values().get("d", d)
-    chunk_size = chunk_size_for(out / "study", chunk_size)
-    study = run_study(
-        samples,
-        seeds,
-        d,
-        settings,
-        out / "study",
-        chunk_size=chunk_size,
-        lanes=lanes,
-        layout=layout,
-        workers=workers,
-        repair=repair,
-        progress=progress,
-        design=design,
-        executor=executor,
-    )
-    g = np.asarray(study.data["g"])
-    status = np.asarray(study.data["status"])
-    n_cells = scene_cells(settings)
-    values = design.output_values(study.data, samples, d, n_cells)
-    extra = {o: v for o, v in values.items() if o != "g"}
-    write_npz(
-        out / "g.npz", g=g, status=status, samples=samples, seeds=seeds, names=np.asarray(design.columns), **extra
-    )
-    problem = None if design.is_table1 else design.problem()
-    undefined, analyses, full = [], {}, {}
-    for o, y in values.items():
-        label = "" if len(values) == 1 else f"{o}: "
-        if is_constant(y):
-            analyses[o] = constant_record(y)
-            full[o] = (None, None)
-            continue
-        m1, m2, analyses[o] = _analyse(y, problem, label, undefined)
-        full[o] = (m1, m2)
-    first = design.outputs[0]
+    sim = simulate(design, N, R, d, settings, out, sample_seed, options)
+    g, status = np.asarray(sim.study.data["g"]), np.asarray(sim.study.data["status"])
+    problem, first = design.problem(), design.outputs[0]
+    analyses, full, undefined = _analyse_outputs(sim.values, problem)
     m1, m2 = full[first]
     top = analyses[first] if "constant" not in analyses[first] else {"method1": None, "method2": None}
-    record = {
-        **top,
-        **failure_record(status),
-        "N": N,
-        "C": int(len(samples)),
-        "R": R,
-        "d": "varied" if "d" in design.names else d,
-        "n_cells": n_cells,
-        "packing": settings.packing,
-        "paper": PAPER,
-        "simulation_seconds": study.seconds,
-        "lane_utilisation": study.lane_utilisation,
-        "layout": study.layout,
-        "outputs": analyses,
-        "design": design.record(),
-    }
+    record = {**top, **failure_record(status), "N": N, "C": int(len(sim.samples)), "R": R}
+    record |= {"d": "varied" if "d" in design.names else sim.d, "n_cells": scene_cells(settings)}
+    record |= {"packing": settings.packing, "paper": PAPER, "simulation_seconds": sim.study.seconds}
+    record |= {"lane_utilisation": sim.study.lane_utilisation, "layout": sim.study.layout, "outputs": analyses}
+    record["design"] = design.record()
     write_json(out / "indices.json", record)
-    files, skipped = [out / "g.npz", out / "indices.json"], None
+    files = [out / "g.npz", out / "indices.json"]
     if m1 is not None and m2 is not None:
-        Ns = [n for n in (2**k for k in range(2, 20)) if n <= N]
-        Rs = sorted(set(np.linspace(2, R, min(R - 1, 8)).astype(int))) if R > 1 else [1]
-        try:
-            plot_convergence(
-                convergence(values[first], Ns, Rs, problem=problem), out / "convergence.png", SYMBOLS
-            )  # written atomically
-            files.append(out / "convergence.png")
-        except ValueError as exc:  # too few converged seeds for a panel
-            skipped = str(exc)
+        skipped = _convergence_figure(sim.values[first], N, R, problem, out / "convergence.png")
+        files += [out / "convergence.png"] if skipped is None else []
     elif "constant" in analyses[first]:
         skipped = f"{first} does not vary over the design"
     else:
         skipped = "the indices are undefined"
-    return SobolStudy(
-        record, g, status, samples, seeds, m1, m2, tuple(undefined), skipped, tuple(files), values, analyses
-    )
+    fields = (record, g, status, sim.samples, sim.seeds, m1, m2, tuple(undefined), skipped, tuple(files))
+    return SobolStudy(*fields, sim.values, analyses)
 
 
 def salib_model(
@@ -198,19 +193,18 @@ def salib_model(
     """The function ``SALib.ProblemSpec.evaluate`` takes, for a problem whose names are model
     inputs (:data:`jaxpd.studies.design.MODEL_INPUTS`, a last ``"dummy"`` allowed): ``f(X)``
     simulates every row of ``X`` with the noise of every seed of ``seeds`` (through
-    :func:`jaxpd.studies.runner.run_study`; ``runner`` keywords such as ``out``, ``layout`` go
+    :func:`jaxpd.studies.runner.run_study`; ``runner`` keywords such as ``out``, ``options`` go
     there) and returns ``output`` (:data:`jaxpd.studies.outputs.OUTPUTS`) as ``(C, R)``, one
     column per seed, NaN where a simulation did not converge. ``fixed``: values of the inputs
     the problem does not vary; ``d`` the death fraction unless the problem varies or fixes it.
     The problem is checked at once, as a design file would be."""
     from ..model.scene import scene_cells
     from .design_file import design_from_problem
-    from .runner import run_study
     from .sobol import salib_model as seed_columns
 
     design = design_from_problem(problem, fixed, (output,))
     settings = Settings() if settings is None else settings.validate()
-    d = design.fixed_values().get("d", d)
+    d = design.death_fraction(d)
     seeds = np.asarray(seeds, dtype=np.int64)
 
     def run(X):
