@@ -345,6 +345,10 @@ class Design:
         lines += [f"{n} = {num(v)}" for n, v in self.fixed]
         return "\n".join(lines) + "\n"
 
+    def death_fraction(self, d: float) -> float:
+        """The death fraction of this design's studies: the one it fixes, else the study's ``d``."""
+        return self.fixed_values().get("d", d)
+
 
 def _dummy_range() -> tuple[float, float]:
     """The dummy γ's range, ``(0.0, 1.0)``, on which the Saltelli samples draw it."""
