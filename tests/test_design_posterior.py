@@ -225,8 +225,9 @@ def test_observe_needs_a_study_design(tmp_path, capsys):
 
 
 def test_design_file_as_design_of_calibrate(tmp_path, capsys, monkeypatch):
-    """``calibrate --design FILE`` is ``--study-design FILE`` (an integer ``--design`` stays the joint
-    design's size): the same refusals, before any work, and the two together are refused."""
+    """``calibrate --design FILE`` is ``--study-design FILE``: the same refusals, before any work,
+    and the two together are refused; a number there is refused, naming ``--design-points`` (the
+    joint model's point count)."""
     file = tmp_path / "design.toml"
     file.write_text(DESIGN.to_toml())
     out = tmp_path / "o"
@@ -239,8 +240,11 @@ def test_design_file_as_design_of_calibrate(tmp_path, capsys, monkeypatch):
         == 2
     )
     assert "name the same thing" in capsys.readouterr().err and not out.exists()
+    assert main(["calibrate", "--design", "64", "--observed-g", "-0.2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--design-points 64" in err and not out.exists()
     seen = {}
-    import jaxpd.cli.design_posterior as dp
+    import jaxpd.cli.calibrate as dp
 
     def stop(args):
         seen["design"] = args.study_design

@@ -67,7 +67,7 @@ def test_importing_jaxpd_leaves_the_matplotlib_backend_alone(tmp_path):
     code = (
         "import matplotlib; matplotlib.use('svg'); "
         "import jaxpd, jaxpd.figures.plots, jaxpd.figures.animation, jaxpd.figures.sobol, jaxpd.studies.sweeps, "
-        "jaxpd.studies.sobol_study, jaxpd.cli, jaxpd.cli.commands, jaxpd.cli.sobol, jax; "
+        "jaxpd.studies.sobol_study, jaxpd.cli, jaxpd.cli.simulate, jaxpd.cli.sobol, jaxpd.cli.calibrate, jax; "
         "print(matplotlib.get_backend(), jax.config.jax_enable_x64)"
     )
     out = subprocess.run(

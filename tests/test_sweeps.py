@@ -1,7 +1,9 @@
-"""Sweeps of Section 4.2 (Figs. 5–6) and the animation, on numbers (not pixels), at tiny size.
+"""Sweeps (:mod:`jaxpd.studies.sweeps`, ``jaxpd sweep``): Figs. 5–6 of Section 4.2, a sweep of any
+input, and the animation, on numbers (not pixels), at tiny size.
 
-Every run_study call here has 12 jobs per chunk on the 19-cell scene, so the whole module
-compiles the simulation once (plus once for the recorded frames of the animation)."""
+The figures' studies have 12 jobs per chunk on the 19-cell scene and the sweeps of any input 6
+(3 points × 2 seeds), so the module compiles the simulation twice (plus once for the recorded
+frames of the animation)."""
 
 import json
 
@@ -16,7 +18,10 @@ from jaxpd.inference.surrogate import fit_surrogate
 from jaxpd.io import to_jsonable
 from jaxpd.model.deformation import a1, a2
 from jaxpd.studies import sweeps
+from jaxpd.studies.runner import run_study
 from jaxpd.studies.seeds import seed_stats
+from jaxpd.studies.sweep_study import check_sweep, study_dir
+from jaxpd.studies.sweeps import sweep
 
 SETTINGS = Settings(rings=2)  # 19 cells
 SEEDS = 6
@@ -40,48 +45,64 @@ def fig6(cache):
 
 
 def test_g_decreases_as_alpha_decreases(fig5):
-    for curve in (fig5.delta_curves[1.08], fig5.beta_curves[0.0]):
+    upper, lower = fig5
+    assert (upper.curves, lower.curves) == ("delta", "beta")
+    # one study: the 6 distinct (δ, α, β) points (β = 0.5 is in both panels) × 6 seeds, 12 a chunk
+    assert upper.design == lower.design and upper.n_chunks == lower.n_chunks == 3
+    for curve in (upper.lines["g"][1.08], lower.lines["g"][0.0]):
         assert np.all(curve.n_ok == SEEDS)
         assert np.all(np.diff(curve.mean) > 0), curve.mean  # seed means fall as alpha falls
         # every step is clear of the seed noise: the seeds are common random numbers (the same
         # noise at every alpha), so compare paired differences with their standard error
-        diff = np.diff(curve.g, axis=1)
+        diff = np.diff(curve.per_seed, axis=1)
         se = diff.std(axis=0, ddof=1) / np.sqrt(SEEDS)
         assert np.all(diff.mean(axis=0) > 3 * se), (diff.mean(axis=0), se)
 
 
 def test_beta_zero_alpha_one_gives_zero(fig5):
-    c = fig5.beta_curves[0.0]
+    c = fig5[1].lines["g"][0.0]
     assert c.x[-1] == 1.0
-    np.testing.assert_allclose(c.g[:, -1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(c.per_seed[:, -1], 0.0, atol=1e-12)
     assert c.n_failed[-1] == 0
 
 
 def test_alpha_one_stays_near_a1(fig6):
-    c = fig6.curves[1.0]
+    c = fig6.lines["g"][1.0]
     d = c.x
     assert np.all(c.n_ok == SEEDS)
     assert np.all(np.abs(c.mean - a1(d)) < 0.05)
     # much nearer A1 than A2 at every d, and below alpha = 0.5's curve
     assert np.all(np.abs(c.mean - a1(d)) < 0.25 * np.abs(a2(d)))
-    assert np.all(fig6.curves[0.5].mean < c.mean)
+    assert np.all(fig6.lines["g"][0.5].mean < c.mean)
+
+
+def test_fig6_is_one_study_with_the_numbers_of_one_study_per_d(fig6):
+    assert fig6.design.names == ("d", "alpha") and fig6.n_chunks == 3  # 36 jobs in chunks of 12
+    samples = np.array([[1.08, 0.5, 0.5], [1.08, 1.0, 0.5]])
+    for j, d in enumerate((0.3, 0.5, 0.7)):
+        alone = run_study(samples, np.arange(SEEDS), d, SETTINGS, None, chunk_size=CHUNK, progress=False)
+        for i, alpha in enumerate((0.5, 1.0)):  # bit for bit: the dying sets are each seed's, nested along d
+            np.testing.assert_array_equal(fig6.lines["g"][alpha].per_seed[:, j], alone.data["g"][:, i])
+            np.testing.assert_array_equal(fig6.lines["g"][alpha].status[:, j], alone.data["status"][:, i])
 
 
 def test_fig6_effective_fraction_surrogate_and_record(fig6):
-    np.testing.assert_allclose(fig6.d_effective, np.round(np.array([0.3, 0.5, 0.7]) * 19) / 19)
+    np.testing.assert_allclose(fig6.x_effective, np.round(np.array([0.3, 0.5, 0.7]) * 19) / 19)
     sur = fit_surrogate(fig6, holdout=0.2)
     e = sur.fit_error
     assert e["n_test"] >= 1 and e["n_train"] + e["n_test"] == 6
     assert np.isfinite(e["holdout_rmse"]) and e["holdout_rmse"] < 0.2
     # better than the constant that knows the training means: the surrogate resolves g(d, alpha)
     held = {(h["d"], h["alpha"]) for h in e["holdout_points"]}
-    points = [(x, a, m) for a, c in fig6.curves.items() for x, m in zip(c.x, c.mean)]
+    points = [(x, a, m) for a, c in fig6.lines["g"].items() for x, m in zip(c.x, c.mean)]
     constant = np.mean([m for x, a, m in points if (float(x), float(a)) not in held])
     constant_rmse = np.sqrt(np.mean([(h["mean"] - constant) ** 2 for h in e["holdout_points"]]))
     assert e["holdout_rmse"] < 0.75 * constant_rmse, (e["holdout_rmse"], constant_rmse)
-    rec = json.loads(json.dumps(to_jsonable(sweeps.record_death(fig6, sur))))
+    rec = json.loads(json.dumps(to_jsonable(sweeps.record_sweep(fig6, sur))))
     assert rec["surrogate"]["holdout_rmse"] == pytest.approx(e["holdout_rmse"])
-    assert np.shape(rec["curves"][0]["g_per_seed"]) == (SEEDS, 3)
+    assert np.shape(rec["lines"]["g"][0]["per_seed"]) == (SEEDS, 3)
+    np.testing.assert_array_equal(rec["A2"], a2(fig6.x_effective))
+    assert rec["below_A2"] == sweeps.below_a2(fig6)
 
 
 def test_non_converged_are_counted_not_averaged():
@@ -98,10 +119,11 @@ def test_rerun_computes_nothing(fig5, fig6, cache):
     again5 = sweeps.sweep_alpha(ALPHAS, (1.08,), (0.0, 0.5), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
     again6 = sweeps.sweep_death((0.3, 0.5, 0.7), (0.5, 1.0), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
     # the fixtures ran first on an empty cache: they computed every chunk, the reruns none
-    assert fig5.computed_chunks == fig5.n_chunks > 0 and fig6.computed_chunks == fig6.n_chunks > 0
-    assert again5.computed_chunks == 0 and again6.computed_chunks == 0
-    np.testing.assert_array_equal(again5.delta_curves[1.08].g, fig5.delta_curves[1.08].g)
-    np.testing.assert_array_equal(again6.curves[0.5].g, fig6.curves[0.5].g)
+    assert fig6.computed_chunks == fig6.n_chunks > 0
+    assert fig5[0].computed_chunks == fig5[0].n_chunks > 0
+    assert again5[0].computed_chunks == 0 and again5[1].computed_chunks == 0 and again6.computed_chunks == 0
+    np.testing.assert_array_equal(again5[0].lines["g"][1.08].per_seed, fig5[0].lines["g"][1.08].per_seed)
+    np.testing.assert_array_equal(again6.lines["g"][0.5].per_seed, fig6.lines["g"][0.5].per_seed)
 
 
 def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
@@ -119,10 +141,10 @@ def test_physics_code_is_in_the_cache_key(monkeypatch, tmp_path):
     } <= paths
     assert {p.split("/")[0] for p in paths} == {"model", "solve"}  # studies, inference, figures, cli are not physics
     samples = np.array([[1.08, 0.5, 0.5]])
-    before = sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
-    assert sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) == before
+    before = study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK)
+    assert study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) == before
     monkeypatch.setattr(fingerprint, "code_hash", lambda: "an edited physics module")
-    assert sweeps.study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) != before  # recomputes, not refused
+    assert study_dir(tmp_path, "t", samples, [0], 0.5, SETTINGS, CHUNK) != before  # recomputes, not refused
 
 
 def test_sweep_cli_writes_json_and_pictures(tmp_path, fig5, fig6, cache, capsys):
@@ -151,14 +173,20 @@ def test_sweep_cli_writes_json_and_pictures(tmp_path, fig5, fig6, cache, capsys)
     ]
     assert main(args) == 0
     rec = json.loads((tmp_path / "sweep.json").read_text())
-    assert rec["fig5"]["computed_chunks"] == 0 and rec["fig6"]["computed_chunks"] == 0  # the fixtures' cache
+    assert rec["fig5"]["delta"]["computed_chunks"] == 0 and rec["fig6"]["computed_chunks"] == 0  # the fixtures' cache
     assert rec["fig6"]["surrogate"]["holdout_rmse"] is not None
-    assert rec["fig5"]["delta_curves"][0]["mean"] == pytest.approx(list(fig5.delta_curves[1.08].mean))
+    assert rec["fig5"]["delta"]["lines"]["g"][0]["mean"] == list(fig5[0].lines["g"][1.08].mean)  # bit for bit
+    assert rec["fig5"]["beta"]["lines"]["g"][1]["per_seed"] == fig5[1].lines["g"][0.5].per_seed.tolist()
+    out = capsys.readouterr().out
+    assert "Fig. 5: 3 alphas × (1 deltas + 2 betas)" in out and "points with the seed mean below A2" in out
     for name in ("sweep_fig5.png", "sweep_fig6.png"):
         assert (tmp_path / name).stat().st_size > 10_000
     refused = tmp_path / "refused"
     assert main(["sweep", "--rings", "2", "--ds", "0.5,1.5", "--out", str(refused)]) == 2
     assert not refused.exists()  # refused before Fig. 5 ran: nothing computed, nothing written
+    assert "--ds: d (the fraction of dying cells) must lie in [0, 1], got 1.5" in capsys.readouterr().err
+    assert main(["sweep", "--rings", "2", "--fig6-beta", "-1", "--out", str(refused)]) == 2
+    assert "--fig6-delta, --fig6-beta: beta" in capsys.readouterr().err and not refused.exists()
 
 
 def test_animation_writes_gif_with_requested_frames(tmp_path):
@@ -190,3 +218,166 @@ def test_animation_writes_gif_with_requested_frames(tmp_path):
     with pytest.raises(ParameterError, match=f"still must index one of the {recorded} GIF frames"):
         animate(Params(1.08, 0.5, 0.5), noise, SETTINGS, again, n_frames=200, still=recorded)
     assert not any(again.glob("*.gif")) and not any(again.glob("*.png"))
+
+
+# --------------------------------------------------------------------------- a sweep of any input
+
+ANY_SEEDS = 2
+ANY_CHUNK = 6  # = 3 points × 2 seeds: every chunk of these studies has the same shape
+ANY_DS = (0.2, 0.5, 0.8)
+DELTAS = (1.01, 1.08)
+N = 19
+
+
+@pytest.fixture(scope="module")
+def any_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("any_sweep_cache")
+
+
+@pytest.fixture(scope="module")
+def death(any_cache):
+    outputs = ("survivors", "g")
+    return sweep("d", ANY_DS, output=outputs, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, chunk_size=ANY_CHUNK)
+
+
+@pytest.fixture(scope="module")
+def alpha(any_cache):
+    return sweep(
+        "alpha", ALPHAS, "delta", DELTAS, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, chunk_size=ANY_CHUNK
+    )
+
+
+def test_survivors_along_d_is_one_minus_the_dying_fraction(death):
+    line = death.lines["survivors"][None]
+    expected = 1.0 - np.round(np.array(ANY_DS) * N) / N
+    ok = line.n_ok == ANY_SEEDS
+    assert ok.any()
+    np.testing.assert_array_equal(line.mean[ok], expected[ok])
+    np.testing.assert_array_equal(death.x_effective, np.round(np.array(ANY_DS) * N) / N)
+    assert death.design.names == ("d",) and not death.design.dummy
+
+
+def test_alpha_with_delta_curves_equals_the_fig5_sweep(alpha, any_cache):
+    # Fig. 5 runs its two panels as one study over (alpha, delta, beta): the same numbers
+    upper, lower = sweeps.sweep_alpha(ALPHAS, DELTAS, (0.0, 0.5), ANY_SEEDS, SETTINGS, any_cache, chunk_size=ANY_CHUNK)
+    assert upper.design.names == ("alpha", "delta", "beta")
+    for delta in DELTAS:
+        mine, paper = alpha.lines["g"][delta], upper.lines["g"][delta]
+        np.testing.assert_array_equal(mine.per_seed, paper.per_seed)  # bit for bit: same samples, same noise
+        np.testing.assert_array_equal(mine.status, paper.status)
+        np.testing.assert_array_equal(mine.mean, paper.mean)
+        ok = mine.n_ok > 1
+        np.testing.assert_array_equal(mine.se[ok], paper.std[ok] / np.sqrt(mine.n_ok[ok]))
+    np.testing.assert_array_equal(lower.lines["g"][0.5].per_seed, alpha.lines["g"][1.08].per_seed)  # the shared point
+    assert alpha.design.names == ("alpha", "delta") and alpha.design.bounds == ((0.3, 1.0), (1.01, 1.08))
+
+
+def test_any_rerun_computes_nothing(death, alpha, any_cache):
+    again = sweep(
+        "alpha", ALPHAS, "delta", DELTAS, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, chunk_size=ANY_CHUNK
+    )
+    assert again.computed_chunks == 0 and again.n_chunks == alpha.n_chunks > 0
+    np.testing.assert_array_equal(again.lines["g"][1.08].per_seed, alpha.lines["g"][1.08].per_seed)
+    other = sweep(
+        "alpha",
+        ALPHAS,
+        "delta",
+        DELTAS,
+        seeds=ANY_SEEDS,
+        settings=SETTINGS,
+        cache=any_cache,
+        chunk_size=ANY_CHUNK,
+        fixed={"beta": 0.0},
+    )  # another design: its own folder, never the old one's chunks
+    assert other.computed_chunks == other.n_chunks
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(x="foo", x_values=(1, 2)), ("x: unknown input 'foo'", "delta, alpha")),
+        (dict(x="alpha", x_values=(0.3, 1.2)), ("x_values: alpha", "(0, 1]", "1.2")),
+        (dict(x="alpha", x_values=(0.3,)), ("x_values: alpha needs at least 2",)),
+        (dict(x="alpha", x_values=(0.3, 0.3)), ("once",)),
+        (dict(x="d", x_values=(0.2, 0.5), curves="d", curve_values=(0.1,)), ("curves: d is already on the x-axis",)),
+        (dict(x="d", x_values=(0.2, 0.5), curves="nu", curve_values=(0.5,)), ("curve_values: nu", "(-1, 0.5)")),
+        (dict(x="d", x_values=(0.2, 0.5), curves="beta"), ("curves: give the values of beta",)),
+        (dict(x="d", x_values=(0.2, 0.5), output="h"), ("output: unknown output 'h'", "survivors")),
+        (dict(x="d", x_values=(0.2, 0.5), fixed={"d": 0.3}), ("fixed: d is swept",)),
+        (dict(x="d", x_values=(0.2, 0.5), fixed={"nu": 0.7}), ("fixed: nu", "(-1, 0.5)", "0.7")),
+        (dict(x="d", x_values=(0.2, 0.5), fixed={"h": 0.7}), ("fixed: unknown input 'h'",)),
+    ],
+)
+def test_bad_any_sweeps_are_refused_before_any_work(kwargs, words, tmp_path):
+    with pytest.raises(ParameterError) as exc:
+        check_sweep(**kwargs)
+    for w in words:
+        assert w in str(exc.value)
+    with pytest.raises(ParameterError):
+        sweep(**kwargs, seeds=ANY_SEEDS, settings=SETTINGS, cache=tmp_path / "cache")
+    assert not (tmp_path / "cache").exists()
+
+
+def test_any_sweep_command_line_writes_json_and_picture(tmp_path, alpha, any_cache, capsys):
+    design = tmp_path / "fixed.toml"
+    design.write_text('names = ["alpha"]\nbounds = [[0.3, 1.0]]\noutputs = ["g", "J"]\n[fixed]\nbeta = 0.5\n')
+    out = tmp_path / "out"
+    args = [
+        "sweep",
+        "--x",
+        "alpha",
+        "--values",
+        "0.3,0.65,1",
+        "--curves",
+        "delta",
+        "--curve-values",
+        "1.01,1.08",
+        "--design",
+        str(design),
+        "--rings",
+        "2",
+        "--seeds",
+        str(ANY_SEEDS),
+        "--chunk-size",
+        str(ANY_CHUNK),
+        "--cache",
+        str(any_cache),
+        "--out",
+        str(out),
+    ]
+    assert main(args) == 0
+    record = json.loads((out / "sweep.json").read_text())["sweep"]
+    assert (out / "sweep.png").stat().st_size > 0
+    assert record["x"] == "alpha" and record["curves"] == "delta" and record["outputs"] == ["g", "J"]
+    g = [line["per_seed"] for line in record["lines"]["g"]]
+    assert "g against alpha (delta = 1.08)" in capsys.readouterr().out
+    # the design file fixes β at its default: the same numbers as the API's sweep
+    np.testing.assert_array_equal(np.asarray(g[1], float), alpha.lines["g"][1.08].per_seed)
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--x", "alpha", "--values", "0.3,0.5", "--figure", "5"], "--x and --figure are two kinds of sweep"),
+        (["--x", "alpha", "--values", "0.3,0.5", "--ds", "0.1,0.2"], "--x and --ds"),
+        (["--curves", "delta", "--curve-values", "1.01"], "--curves, --curve-values: only for a sweep of any input"),
+        (["--x", "alpha"], "--x alpha needs --values"),
+        (["--x", "alpha", "--values", "0.3,1.5"], "--values: alpha"),
+        (["--x", "nu", "--values", "0.3,0.4", "--output", "h"], "--output: unknown output 'h'"),
+        (["--x", "alpha", "--values", "0.3,0.5", "--design", "missing.toml"], "missing.toml"),
+    ],
+)
+def test_any_sweep_command_line_refusals_make_no_folder(extra, words, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", *extra, "--rings", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_design_file_varying_another_input_is_refused(tmp_path, capsys):
+    design = tmp_path / "d.toml"
+    design.write_text('names = ["nu"]\nbounds = [[0.3, 0.45]]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", "--x", "alpha", "--values", "0.3,0.5", "--design", str(design), "--out", str(out)]) == 2
+    assert "varies nu" in capsys.readouterr().err and not out.exists()

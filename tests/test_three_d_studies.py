@@ -15,7 +15,7 @@ from jaxpd.figures.plots import _a2_curve, plot_fig6
 from jaxpd.io import to_jsonable
 from jaxpd.model.scene import scene_cells, scene_dim
 from jaxpd.studies import sweeps
-from jaxpd.studies.design_sweep import record_sweep, sweep
+from jaxpd.studies.sweeps import record_sweep, sweep
 
 BALL = Settings(packing="fcc", shells=1)  # 13 cells
 DS = (0.2, 0.4)
@@ -38,8 +38,8 @@ def fig6():
 
 def test_fig6_sweep_on_the_ball_records_the_cube_root_a2(fig6, tmp_path):
     assert fig6.n_cells == 13 and fig6.dim == 3
-    np.testing.assert_allclose(fig6.d_effective, D_EFF, rtol=0, atol=1e-15)
-    rec = json.loads(json.dumps(to_jsonable(sweeps.record_death(fig6))))
+    np.testing.assert_allclose(fig6.x_effective, D_EFF, rtol=0, atol=1e-15)
+    rec = json.loads(json.dumps(to_jsonable(sweeps.record_sweep(fig6))))
     assert rec["dim"] == 3 and rec["n_cells"] == 13
     np.testing.assert_allclose(rec["A2"], np.cbrt(1.0 - D_EFF) - 1.0, rtol=1e-14)
     assert np.all(np.asarray(rec["A2"]) > np.sqrt(1.0 - D_EFF) - 1.0 + 0.03)  # not the 2-D curve
@@ -49,12 +49,11 @@ def test_fig6_sweep_on_the_ball_records_the_cube_root_a2(fig6, tmp_path):
 def test_below_a2_compares_with_the_curve_of_the_scenes_dimension(fig6):
     """A seed mean between the two curves (below the cube root's, above the square root's) lies
     below A2 in 3-D and not in 2-D."""
-    x = fig6.d_effective
+    x = fig6.x_effective
     between = 0.5 * ((np.cbrt(1 - x) - 1) + (np.sqrt(1 - x) - 1))
-    curve = sweeps.Curve(
-        x, between, np.full(2, 0.01), np.full(2, 2), np.zeros(2, int), np.stack([between] * 2), np.zeros((2, 2), int)
-    )
-    ball = dataclasses.replace(fig6, curves={0.5: curve})
+    se, std, n_ok, n_failed = np.full(2, 0.01 / np.sqrt(2)), np.full(2, 0.01), np.full(2, 2), np.zeros(2, int)
+    curve = sweeps.Curve(x, between, se, std, n_ok, n_failed, np.stack([between] * 2), np.zeros((2, 2), int))
+    ball = dataclasses.replace(fig6, lines={"g": {0.5: curve}})
     below = sweeps.below_a2(ball)
     assert [b["d"] for b in below] == pytest.approx(list(x))
     assert [b["a2"] for b in below] == pytest.approx(list(np.cbrt(1 - x) - 1), rel=1e-14)
@@ -107,8 +106,8 @@ def test_sweep_command_runs_fig5_on_the_ball(tmp_path):
     )
     rec = json.loads((out / "sweep.json").read_text())
     assert rec["size"] == {"shells": 1, "seeds": [0, 1]}
-    assert rec["fig5"]["n_cells"] == 13 and rec["fig5"]["dim"] == 3
-    assert np.shape(rec["fig5"]["delta_curves"][0]["g_per_seed"]) == (2, 2)
+    assert rec["fig5"]["delta"]["n_cells"] == 13 and rec["fig5"]["beta"]["dim"] == 3
+    assert np.shape(rec["fig5"]["delta"]["lines"]["g"][0]["per_seed"]) == (2, 2)
     assert (out / "sweep_fig5.png").exists()
 
 

@@ -1,6 +1,6 @@
-"""The argument checks and shared steps of the ``jaxpd`` commands (:mod:`jaxpd.cli.commands`,
-:mod:`jaxpd.cli.sobol`): settings from the options, integer and finite checks, the memory
-estimate, output folders, value lists and CSV observations. Each refusal raises
+"""The argument checks and shared steps of the ``jaxpd`` commands (one module each, e.g.
+:mod:`jaxpd.cli.simulate`): settings from the options, integer and finite checks, the memory
+estimate, output folders and CSV observations. Each refusal raises
 :class:`jaxpd.ParameterError` with one line naming the option."""
 
 from __future__ import annotations
@@ -52,6 +52,17 @@ def _size_record(settings) -> dict:
     from ..model.scene import scene_dim
 
     return {"shells": settings.shells} if scene_dim(settings) == 3 else {"rings": settings.rings}
+
+
+def _settings_record(settings) -> dict:
+    """The settings that shape the numbers, as ``result.json`` and ``sweep.json`` record them."""
+    return {
+        "g_inc": settings.g_inc,
+        "tol": settings.tol,
+        "max_iterations": settings.max_iterations,
+        "dtype": settings.dtype,
+        "capacity": settings.capacity,
+    }
 
 
 def _integer(args, name: str, minimum: int):
@@ -106,23 +117,6 @@ def _out(path, name="out"):
     return check_output_dir(path, name)
 
 
-def _values_arg(text: str, name: str):
-    """A list of numbers: ``"0.3,0.5,1"`` or ``"lo:hi:n"`` (``n`` evenly spaced, ends included)."""
-    import numpy as np
-
-    try:
-        if ":" in text:
-            lo, hi, n = text.split(":")
-            if int(n) < 1:
-                raise ValueError
-            return [float(v) for v in np.round(np.linspace(float(lo), float(hi), int(n)), 6)]
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise ParameterError(
-            f"--{name} must be a comma list like 0.3,0.5,1 or lo:hi:n like 0.3:1:8, got {text!r}"
-        ) from None
-
-
 def _read_csv(path):
     """Observations from a CSV file with a header line ``d,g`` and at least one row of numbers."""
     import warnings
@@ -161,13 +155,3 @@ def _design(args):
         raise ParameterError(f"--d {args.d}: the design file {args.design} {how} d; leave --d out")
     d = design.fixed_values().get("d", 0.5 if args.d is None else args.d)
     return design, check_fraction(d)
-
-
-def _sweep_folders(args):
-    """A sweep's seeds and folders, each checked writable: ``(seeds, out, cache, figures)``, the
-    cache ``OUT/cache`` and the figures ``OUT`` unless given."""
-    seeds = list(range(args.seed_start, args.seed_start + args.seeds))
-    figures = _out(args.figures, "figures") if args.figures else None
-    cache = _out(args.cache, "cache") if args.cache else None
-    out = _out(args.out)
-    return seeds, out, cache or out / "cache", figures or out

@@ -9,9 +9,91 @@ from pathlib import Path
 from ..checks import is_power_of_two
 from .checks import _check_memory, _design, _integer, _layout_check, _out, _scene_size, _settings
 from .cluster import check as check_cluster
-from .cluster import chunk_threads, connect
+from .cluster import chunk_threads, cluster_args, connect
+from .options import layout_args, settings_args
 
-__all__ = ["cmd_sobol"]
+__all__ = ["HELP", "add_arguments", "cmd_sobol"]
+
+HELP = "the stochastic Sobol study (Method 2 and Method 1) of the paper's design, or of your own (--design FILE)"
+
+
+def add_arguments(p) -> None:
+    """The options of ``jaxpd sobol``: the design and its size, the adaptive and emulated modes,
+    the chunks and layout, the folder, the settings and the cluster."""
+    from ..studies.runner import CHUNK
+
+    p.add_argument(
+        "--N",
+        type=int,
+        default=None,
+        help="Saltelli base samples, a power of two (C = N (D + 2), 6 N for "
+        "Table 1; default 64, adaptive: the start, default 16)",
+    )
+    p.add_argument(
+        "--R",
+        type=int,
+        default=None,
+        help="seeds (repeated stochastic runs; default 8, adaptive: the start, default 2)",
+    )
+    p.add_argument(
+        "--target-ci",
+        default=None,
+        help="adaptive: grow N and R until every targeted index has a 95%% "
+        "interval half-width <= this (needs --budget)",
+    )
+    p.add_argument("--budget", default=None, help="adaptive: the most simulations the design may hold")
+    p.add_argument(
+        "--targets",
+        nargs="+",
+        default=None,
+        metavar="METHOD.KEY",
+        help="adaptive: the indices the target covers (default all: method1.S1 method1.ST method2.S1 method2.ST)",
+    )
+    p.add_argument(
+        "--d",
+        type=float,
+        default=None,
+        help="fraction of dying cells (default 0.5, the paper's; a design file may fix or vary it instead)",
+    )
+    p.add_argument(
+        "--design",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the study design, a TOML file (inputs varied and their ranges, inputs fixed, outputs; "
+        "'jaxpd design' prints the default, Table 1)",
+    )
+    p.add_argument("--sample-seed", type=int, default=0, help="seed of the Sobol sequence scrambling (default 0)")
+    p.add_argument(
+        "--chunk-size",
+        type=int,
+        default=None,
+        help=f"simulations per checkpoint chunk (default {CHUNK}; a resumed study keeps its own)",
+    )
+    p.add_argument("--repair", action="store_true", help="recompute damaged checkpoints instead of refusing them")
+    layout_args(p)
+    p.add_argument(
+        "--emulator",
+        action="store_true",
+        help="emulated indices: simulate only the Saltelli design of --train-N base points x R seeds, "
+        "fit Gaussian-process emulators (per seed and of the seed mean), analyse them on a "
+        "design of --N-eval base points, with DGSM",
+    )
+    p.add_argument(
+        "--train-N", type=int, default=16, help="--emulator: simulated base samples, a power of two (default 16)"
+    )
+    p.add_argument(
+        "--N-eval", type=int, default=4096, help="--emulator: emulated base samples, a power of two (default 4096)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (resumes if rerun; default out/sobol, with --emulator out/sobol_emulated, "
+        "adaptive out/sobol_adaptive)",
+    )
+    settings_args(p)
+    cluster_args(p, workers=False)
 
 
 def cmd_sobol(args) -> int:

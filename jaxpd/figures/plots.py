@@ -1,5 +1,5 @@
 """Pictures: a population (cells drawn as circles of their radii), a calibration, and the sweeps
-of Figs. 5 and 6 (drawn from the records of :mod:`jaxpd.studies.sweeps`), and a posterior.
+of :mod:`jaxpd.studies.sweeps` (Figs. 5 and 6, and a sweep of any input), and a posterior.
 
 Every picture is a :class:`matplotlib.figure.Figure` written straight to a file: no pyplot, no
 window, and matplotlib's backend is left as the user set it (nothing here needs a display)."""
@@ -90,8 +90,9 @@ def plot_calibration(fit, observed, d, path):
 # --------------------------------------------------------------------------- sweeps (Figs. 5 and 6)
 
 
-def _sweep_errorbars(ax, curves: dict, label, fmt):
-    for i, (v, c) in enumerate(curves.items()):
+def _sweep_errorbars(ax, s, label, fmt):
+    """The ``g`` curves of sweep ``s``, mean ± std over the converged seeds, as Figs. 5 and 6 draw them."""
+    for v, c in s.lines["g"].items():
         failed = int(c.n_failed.sum())
         text = label.format(v) + (f" ({failed} failed)" if failed else "")
         ax.errorbar(c.x, c.mean, yerr=np.nan_to_num(c.std), fmt=fmt, ms=4, capsize=3, lw=1.2, label=text)
@@ -157,22 +158,24 @@ def plot_posterior(post, path, *, implied=None):
     return path
 
 
-def plot_fig5(s, path):
-    """Fig. 5 of a :class:`jaxpd.studies.sweeps.AlphaSweep` ``s``: upper, ``g`` against ``α`` for
-    each ``δ``; lower, for each ``β``; mean ± std."""
+def plot_fig5(panels, path):
+    """Fig. 5 of the two sweeps (:class:`jaxpd.studies.sweeps.Sweep`) that
+    :func:`jaxpd.studies.sweeps.sweep_alpha` returns: upper, ``g`` against ``α`` for each ``δ``;
+    lower, for each ``β``; mean ± std."""
+    upper, lower = panels
     fig = Figure(figsize=(6.4, 7.2), constrained_layout=True)
     axes = fig.subplots(2, 1, sharex=True)
-    _sweep_errorbars(axes[0], s.delta_curves, "δ = {:g}", "-o")
-    _sweep_errorbars(axes[1], s.beta_curves, "β = {:g}", "-s")
-    axes[0].set_title(f"β = {s.beta_fixed:g}, d = {s.d:g}: δ varied")
-    axes[1].set_title(f"δ = {s.delta_fixed:g}, d = {s.d:g}: β varied")
+    _sweep_errorbars(axes[0], upper, "δ = {:g}", "-o")
+    _sweep_errorbars(axes[1], lower, "β = {:g}", "-s")
+    axes[0].set_title(f"β = {upper.fixed['beta']:g}, d = {upper.d:g}: δ varied")
+    axes[1].set_title(f"δ = {lower.fixed['delta']:g}, d = {lower.d:g}: β varied")
     for ax in axes:
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel("population growth g")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     axes[1].set_xlabel("cell shrinkage α")
-    fig.suptitle(f"{s.n_cells} cells, mean ± std over {len(s.seeds)} seeds", fontsize=10)
+    fig.suptitle(f"{upper.n_cells} cells, mean ± std over {len(upper.seeds)} seeds", fontsize=10)
     save_figure(fig, path, dpi=100)
     return path
 
@@ -184,28 +187,30 @@ def _a2_curve(ax, dd, dim, style):
 
 
 def plot_fig6(s, surrogate, path):
-    """Fig. 6 of a :class:`jaxpd.studies.sweeps.DeathSweep` ``s``: upper, ``g`` against the dying
+    """Fig. 6 of a sweep of ``g`` along ``d`` with ``α`` curves (:class:`jaxpd.studies.sweeps.Sweep`
+    ``s``, as :func:`jaxpd.studies.sweeps.sweep_death` returns): upper, ``g`` against the dying
     fraction for each ``α`` with A1 (dashed) and A2 (solid, of the sweep's dimension); lower, the
     ``surrogate`` ``g(d, α)``
     (a :class:`jaxpd.inference.surrogate.Surrogate`, or ``None``) as a contour with the sweep points."""
     fig = Figure(figsize=(6.4, 8.0), constrained_layout=True)
     axes = fig.subplots(2, 1)
     ax = axes[0]
-    _sweep_errorbars(ax, s.curves, "α = {:g}", "-o")
-    dd = np.linspace(0.0, max(0.95, float(s.d_effective.max())), 100)
+    _sweep_errorbars(ax, s, "α = {:g}", "-o")
+    dd = np.linspace(0.0, max(0.95, float(s.x_effective.max())), 100)
     ax.plot(dd, a1(dd), "k--", lw=1, label="A1: g = 0")
     _a2_curve(ax, dd, s.dim, "k-")
     ax.set_xlabel("fraction of dying cells d = round(dN)/N")
     ax.set_ylabel("population growth g")
     ax.set_title(
-        f"δ = {s.delta:g}, β = {s.beta:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds", fontsize=10
+        f"δ = {s.fixed['delta']:g}, β = {s.fixed['beta']:g}; {s.n_cells} cells, mean ± std over {len(s.seeds)} seeds",
+        fontsize=10,
     )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax = axes[1]
     if surrogate is not None:
-        gd = np.linspace(s.d_effective.min(), s.d_effective.max(), 80)
-        ga = np.linspace(s.alphas.min(), s.alphas.max(), 80)
+        gd = np.linspace(s.x_effective.min(), s.x_effective.max(), 80)
+        ga = np.linspace(min(s.curve_values), max(s.curve_values), 80)
         D, A = np.meshgrid(gd, ga)
         G = surrogate(A, D)
         cs = ax.contourf(D, A, G, levels=14, cmap="viridis")
@@ -219,7 +224,7 @@ def plot_fig6(s, surrogate, path):
         )
     else:
         ax.set_title("surrogate skipped (too few points)", fontsize=9)
-    for i, (a, c) in enumerate(s.curves.items()):
+    for i, (a, c) in enumerate(s.lines["g"].items()):
         ax.plot(
             c.x,
             np.full_like(c.x, a),
@@ -291,7 +296,7 @@ def _sweep_panel(ax, s, output: str):
 
 
 def plot_sweep(s, path, outputs=None):
-    """A sweep of any input (:class:`jaxpd.studies.design_sweep.DesignSweep` ``s``): each of
+    """A sweep of any input (:class:`jaxpd.studies.sweeps.Sweep` ``s``): each of
     ``outputs`` (default all of the sweep's) against ``x``, one panel each, a line per curve
     value with its mean ± standard error band over the converged seeds; A2 of Eq. 16 dashed
     where ``x`` is ``d`` and the output ``g``."""

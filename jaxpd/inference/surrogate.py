@@ -4,7 +4,7 @@ seed-mean grids they are fitted to.
 Per seed the paper's model is piecewise constant in ``α`` (docs/model.md, "Path dependence and
 multistability"), but its mean over seeds rises smoothly. :func:`fit_surrogate` fits one
 :class:`Surrogate` to seed means (a :class:`SeedMeans` grid, or a Fig. 6
-:class:`jaxpd.studies.sweeps.DeathSweep`), of one of two kinds, each with its error on points it never saw:
+:class:`jaxpd.studies.sweeps.Sweep`), of one of two kinds, each with its error on points it never saw:
 
 * ``kind="chebyshev"`` (calibration, posterior): a tensor-product Chebyshev polynomial in ``α``
   (and ``d`` when several death fractions are simulated), fitted in JAX by weighted least
@@ -198,7 +198,7 @@ class Surrogate(NamedTuple):
 def fit_surrogate(means, kind: str | None = None, **options) -> Surrogate:
     """Fit a :class:`Surrogate` of ``kind`` ``"chebyshev"`` (:func:`fit_chebyshev`; the default for a
     :class:`SeedMeans`) or ``"rbf"`` (:func:`fit_rbf`; the default for a Fig. 6
-    :class:`jaxpd.studies.sweeps.DeathSweep`) to the seed means ``means``; ``options`` go to that fit."""
+    :class:`jaxpd.studies.sweeps.Sweep`) to the seed means ``means``; ``options`` go to that fit."""
     is_sweep = not isinstance(means, SeedMeans)
     kind = ("rbf" if is_sweep else "chebyshev") if kind is None else kind
     means = sweep_means(means) if is_sweep else means

@@ -113,12 +113,14 @@ def seed_stats(g, status):
 
 
 def sweep_means(sweep) -> SeedMeans:
-    """The seed means of a Fig. 6 :class:`jaxpd.studies.sweeps.DeathSweep` as a :class:`SeedMeans` grid
-    ``alpha × d_effective`` (non-converged simulations NaN, left out)."""
+    """The seed means of a Fig. 6 sweep (:class:`jaxpd.studies.sweeps.Sweep` of ``g`` along ``d``,
+    one curve per ``α``) as a :class:`SeedMeans` grid ``alpha × d`` (effective; non-converged
+    simulations NaN, left out)."""
+    curves = sweep.lines["g"]
     per_seed = np.stack(
-        [np.where(np.asarray(c.status) == Status.CONVERGED, c.g, np.nan) for c in sweep.curves.values()], axis=1
+        [np.where(np.asarray(c.status) == Status.CONVERGED, c.per_seed, np.nan) for c in curves.values()], axis=1
     )  # (R, A, D)
-    return SeedMeans.of(list(sweep.curves), sweep.d_effective, per_seed)
+    return SeedMeans.of(list(curves), sweep.x_effective, per_seed)
 
 
 def seed_spread(means: SeedMeans) -> SeedMeans:

@@ -1,47 +1,48 @@
-"""Parameter sweeps of Section 4.2 (Figs. 5 and 6), batched through :func:`jaxpd.studies.runner.run_study`.
+"""Sweeps: any output against any model input, one curve per value of another input, the rest
+fixed, batched through :func:`jaxpd.studies.runner.run_study`; Figs. 5 and 6 of Section 4.2 are
+two presets of it.
 
+* :func:`sweep`: ``output`` (one name of :data:`jaxpd.studies.outputs.OUTPUTS`, or several) against
+  ``x`` at ``x_values``, one curve per value of ``curves``.
 * :func:`sweep_alpha` (Fig. 5): ``g`` against ``α`` for several ``δ`` at a fixed ``β`` and for
-  several ``β`` at a fixed ``δ``, ``d = 0.5``; every distinct ``(δ, α, β)`` runs once, all in
-  one study (one ``run_study`` call, cached on disk).
+  several ``β`` at a fixed ``δ``, ``d = 0.5``: two sweeps (two panels) run as one study.
 * :func:`sweep_death` (Fig. 6 upper): ``g`` against the dying fraction ``d`` for several ``α``
-  at ``δ = 1.08``, ``β = 0.5``. ``d`` changes the noise (the dying subset), so every ``d`` is
-  its own ``run_study`` call. The dying subsets of one seed are nested across ``d`` (the noise
-  draws one permutation per seed and takes its first ``round(d N)`` cells), so the sweep uses
-  common random numbers along ``d``. The fraction that actually dies is ``round(d N) / N``
-  (``d_effective``); the curves and ``A1``/``A2`` are drawn against it.
+  at ``δ = 1.08``, ``β = 0.5``, one study over all ``d``. The fraction that actually dies is
+  ``round(d N) / N`` (``x_effective``); the curves and ``A1``/``A2`` are drawn against it.
 * Fig. 6 lower: ``jaxpd.inference.surrogate.fit_surrogate(sweep)`` (``kind="rbf"``, the default for a
   sweep), a smoothing radial-basis-function fit of the seed means ``g(d, α)`` in place of the
   paper's MARS model, with its error on held-out sweep points it never saw.
 
-Seeds use :func:`jaxpd.solve.batch.noises_for_seeds` (inside ``run_study``): seed ``r`` gives the same
-ω(r) to every sample. A simulation that did not converge (any status but ``CONVERGED``) is
-counted per point (``n_failed``, and by status) and left out of the means and standard
-deviations (:func:`jaxpd.studies.seeds.seed_stats`), never averaged in.
-
-Each study lives in its own folder under ``cache`` named by a hash of its arguments and of the
-physics code (:func:`jaxpd.studies.fingerprint.fingerprint`), so a rerun with the same arguments reads every
-chunk from disk (``computed_chunks == 0``), and a run with different arguments, or after an edit
-of the physics, computes afresh in a new folder instead of colliding with (or being refused by)
-an old one. :func:`jaxpd.figures.plots.plot_fig5` and :func:`jaxpd.figures.plots.plot_fig6` draw the figures.
+Every sweep returns :class:`Sweep` (one per panel) and is written by :func:`record_sweep`.
+Seeds use :func:`jaxpd.solve.batch.noises_for_seeds` (inside ``run_study``): seed ``r`` gives
+every point the same noise, and a sweep of ``d`` takes each seed's dying cells from its one
+death order, so the dying sets are nested along ``d`` (common random numbers). A simulation that
+did not converge (any status but ``CONVERGED``) is counted per point (``n_failed``, and by
+status) and left out of the means and standard deviations
+(:func:`jaxpd.studies.seeds.seed_stats`), never averaged in. The study lives in a folder under
+``cache`` named by a hash of its arguments and of the physics code
+(:func:`jaxpd.studies.sweep_study.study_dir`): a rerun reads every chunk from disk
+(``computed_chunks == 0``). :func:`jaxpd.figures.plots.plot_fig5`,
+:func:`jaxpd.figures.plots.plot_fig6` and :func:`jaxpd.figures.plots.plot_sweep` draw them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from ..checks import ParameterError, check_fraction
+from ..checks import ParameterError
 from ..model.deformation import a1, a2
-from ..model.params import Params, Settings, validate_params
+from ..model.params import Settings
 from ..model.scene import scene_cells, scene_dim
 from ..model.status import status_counts
-from .fingerprint import fingerprint
-from .runner import LARGE_CHUNK, run_study
+from .design import Design
+from .runner import LARGE_CHUNK
 from .seeds import seed_stats
+from .sweep_study import SweepArgs, cached_study, check_panel, check_seeds, check_sweep, check_value, study_design
 
 __all__ = [
     "FIG5_ALPHAS",
@@ -50,15 +51,15 @@ __all__ = [
     "FIG6_DS",
     "FIG6_ALPHAS",
     "Curve",
-    "AlphaSweep",
-    "DeathSweep",
+    "Sweep",
+    "sweep",
     "sweep_alpha",
     "sweep_death",
+    "fig5_panels",
+    "fig6_panel",
     "below_a2",
+    "record_sweep",
     "cached_study",
-    "study_dir",
-    "record_alpha",
-    "record_death",
 ]
 
 FIG5_ALPHAS = tuple(np.round(np.linspace(0.3, 1.0, 8), 4))
@@ -69,123 +70,132 @@ FIG6_ALPHAS = (0.3, 0.5, 0.7, 1.0)
 
 
 class Curve(NamedTuple):
-    """One curve of a sweep: ``x`` the swept values, ``mean``/``std`` (ddof 1) of ``g`` over the
-    seeds that converged at each point (NaN where none / fewer than two did), ``n_ok`` and
-    ``n_failed`` seeds per point, and the per-seed ``g`` and ``status`` of shape (R, len(x))."""
+    """One output along ``x`` at one curve value: ``mean``, ``se`` (standard error, NaN where
+    fewer than two seeds converged) and ``std`` (ddof 1) over the converged seeds, ``n_ok`` and
+    ``n_failed`` seeds per point, and the per-seed values and statuses (R, len(x))."""
 
     x: np.ndarray
     mean: np.ndarray
+    se: np.ndarray
     std: np.ndarray
     n_ok: np.ndarray
     n_failed: np.ndarray
-    g: np.ndarray
+    per_seed: np.ndarray
     status: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
-class _SweepRun:
-    """What every sweep records about its run: the seeds, the scene size, the non-converged
-    simulations by status, and the study's chunks (``computed_chunks`` of ``n_chunks`` computed
-    in this call, the rest read from the cache) and seconds."""
+class Sweep:
+    """A sweep of ``x`` over ``x_values`` (``x_effective``: the dying fraction ``round(d N) / N``
+    when ``x`` is ``d``, else the values), one curve per ``curve_values`` of ``curves`` (``None``:
+    one curve, key ``None``), the other inputs at ``fixed`` (and ``d``). ``lines[output][value]``
+    is a :class:`Curve`; ``design`` the design of the study it ran in; ``seeds``, ``n_cells`` and
+    ``dim`` (2 or 3, which A2 takes) the scene's; ``failed_by_status`` its non-converged
+    simulations; ``n_chunks``, ``computed_chunks`` (in this call, the rest read from the cache)
+    and ``seconds`` those of its study."""
 
+    x: str
+    x_values: np.ndarray
+    x_effective: np.ndarray
+    curves: str | None
+    curve_values: tuple
+    outputs: tuple
+    fixed: dict
+    d: float
+    design: Design
+    lines: dict
     seeds: np.ndarray
     n_cells: int
     failed_by_status: dict
     n_chunks: int
     computed_chunks: int
     seconds: float
-
-
-@dataclasses.dataclass(frozen=True)
-class AlphaSweep(_SweepRun):
-    """Fig. 5: ``delta_curves[δ]`` (β = ``beta_fixed``) and ``beta_curves[β]`` (δ = ``delta_fixed``),
-    each a :class:`Curve` over ``alphas``; ``dim`` the scene's dimension (2 or 3)."""
-
-    alphas: np.ndarray
-    d: float
-    delta_fixed: float
-    beta_fixed: float
-    delta_curves: dict
-    beta_curves: dict
     dim: int = 2
 
-
-@dataclasses.dataclass(frozen=True)
-class DeathSweep(_SweepRun):
-    """Fig. 6 upper: ``curves[α]`` a :class:`Curve` over ``d_effective`` (``ds`` as asked),
-    at ``delta``, ``beta``; ``dim`` the scene's dimension (2 or 3), which A2 takes."""
-
-    ds: np.ndarray
-    d_effective: np.ndarray
-    alphas: np.ndarray
-    delta: float
-    beta: float
-    curves: dict
-    dim: int = 2
-
-
-# --------------------------------------------------------------------------- statistics
-
-
-def _curve(x, g, status) -> Curve:
-    mean, std, n_ok, n_failed = seed_stats(g, status)
-    return Curve(np.asarray(x, float), mean, std, n_ok, n_failed, np.asarray(g, float), np.asarray(status))
+    @property
+    def n_failed(self) -> int:
+        """Simulations that did not converge (counted once, whatever the number of outputs)."""
+        first = next(iter(self.lines.values()))
+        return int(sum(int(c.n_failed.sum()) for c in first.values()))
 
 
 # --------------------------------------------------------------------------- running
 
 
-def _values(name, values) -> np.ndarray:
-    try:
-        a = np.asarray(values, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a list of numbers, got {values!r}") from None
-    if a.size == 0 or not np.all(np.isfinite(a)):
-        raise ParameterError(f"{name} must be a non-empty list of finite numbers, got {values!r}")
-    return a
+def _curve(x, values, status) -> Curve:
+    mean, std, n_ok, n_failed = seed_stats(values, status)
+    se = np.where(n_ok > 1, std / np.sqrt(np.maximum(n_ok, 1)), np.nan)
+    return Curve(np.asarray(x, float), mean, se, std, n_ok, n_failed, np.asarray(values, float), np.asarray(status))
 
 
-def _seeds(seeds) -> np.ndarray:
-    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-        if seeds < 1:
-            raise ParameterError(f"seeds must be >= 1 (a count) or a list of seeds, got {seeds}")
-        return np.arange(int(seeds))
-    s = np.asarray(seeds)
-    if s.ndim != 1 or s.size == 0 or not np.issubdtype(s.dtype, np.integer) or np.any(s < 0):
-        raise ParameterError(f"seeds must be a count >= 1 or a non-empty list of integers >= 0, got {seeds!r}")
-    if len(np.unique(s)) != len(s):
-        raise ParameterError(f"seeds must be distinct, got {seeds!r}")
-    return s.astype(np.int64)
+def _panel(p: SweepArgs, rows, values, status, n: int) -> dict:
+    """The fields of the :class:`Sweep` of panel ``p`` whose points are the study's ``rows``."""
+    shape = (status.shape[0], len(p.curve_values), len(p.x_values))
+    mine = status[:, rows].reshape(shape)
+    x_eff = np.round(p.x_values * n) / n if p.x == "d" else p.x_values
+    lines = {
+        o: {cv: _curve(x_eff, v[:, rows].reshape(shape)[:, i], mine[:, i]) for i, cv in enumerate(p.curve_values)}
+        for o, v in values.items()
+    }
+    return dict(p._asdict(), x_effective=x_eff, lines=lines, failed_by_status=status_counts(mine))
 
 
-def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None):
-    """The folder under ``cache`` of a sweep's study: ``tag`` and the first 12 hex digits of its
-    fingerprint (:func:`jaxpd.studies.fingerprint.fingerprint`; ``lanes`` is part of it, since the
-    queue layout's numbers depend on its width); ``None`` without a cache."""
-    if cache is None:
-        return None
-    parts = (
-        tag,
-        np.round(np.asarray(samples, np.float64), 12),
-        np.asarray(seeds, np.int64),
-        float(d),
-        settings,
-        int(chunk_size),
+def _run(panels, outputs, seeds, settings: Settings, cache, d, run_options: dict) -> tuple:
+    """The sweeps of ``panels`` (:class:`SweepArgs`), all in one study: one :class:`Sweep` each;
+    ``run_options`` go to :func:`jaxpd.studies.sweep_study.cached_study` (``chunk_size`` default
+    :data:`jaxpd.studies.runner.LARGE_CHUNK`, ``progress`` default off)."""
+    run_options = {"chunk_size": LARGE_CHUNK, "progress": False, **run_options}
+    seeds = check_seeds(seeds)
+    settings.validate()
+    design, samples, rows = study_design(panels, outputs, d)
+    d = float(design.fixed_values().get("d", d))
+    check_value("d", "d", d)  # the death fraction where no panel sets it
+    n = scene_cells(settings)
+    t0 = time.perf_counter()
+    tag = "sweep-" + "-".join(design.names)
+    study = cached_study(samples, seeds, d, settings, cache, tag, design=design, **run_options)
+    values = design.output_values(study.data, samples, d, n, outputs)
+    common = dict(
+        outputs=tuple(outputs),
+        d=d,
+        design=design,
+        seeds=seeds,
+        n_cells=n,
+        n_chunks=study.n_chunks,
+        computed_chunks=study.computed_chunks,
+        seconds=time.perf_counter() - t0,
+        dim=scene_dim(settings),
     )
-    key = fingerprint(*parts) if lanes is None else fingerprint(*parts, int(lanes))
-    return Path(cache) / f"{tag}-{key[:12]}"
+    return tuple(Sweep(**_panel(p, r, values, study.data["status"], n), **common) for p, r in zip(panels, rows))
 
 
-def cached_study(
-    samples, seeds, d, settings, cache, tag, chunk_size=LARGE_CHUNK, lanes=None, progress=False, executor=None
-):
-    """:func:`jaxpd.studies.runner.run_study` in a folder under ``cache`` named by ``tag`` and a hash of the
-    arguments and of the physics code (``cache=None``: nothing on disk); ``executor`` (a Dask
-    client) computes its chunks on a cluster (the folder is the same: the numbers are)."""
-    out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes)
-    return run_study(
-        samples, seeds, d, settings, out, chunk_size=chunk_size, lanes=lanes, progress=progress, executor=executor
-    )
+def sweep(
+    x,
+    x_values,
+    curves=None,
+    curve_values=None,
+    output="g",
+    seeds=8,
+    settings: Settings = Settings(),
+    cache=None,
+    *,
+    fixed=None,
+    d: float = 0.5,
+    **run_options,
+) -> Sweep:
+    """``output`` (a name of :data:`jaxpd.studies.outputs.OUTPUTS`, or several) against the model
+    input ``x`` at ``x_values``, one curve per value of the input ``curves`` (``curve_values``;
+    none: one curve), the other inputs at ``fixed`` (a dict, else their defaults; ``d`` the
+    death fraction unless swept or fixed), with the noise of ``seeds`` (a count: seeds
+    ``0 … R−1``, or a list). Every point × every seed runs in one study, in a folder under
+    ``cache`` (``None``: nothing on disk) that a rerun reads instead of computing;
+    ``run_options`` (``chunk_size``, default :data:`jaxpd.studies.runner.LARGE_CHUNK`; ``lanes``,
+    ``progress``, ``layout``, ``workers``, ``repair``, ``executor``, ...) go to
+    :func:`jaxpd.studies.runner.run_study`. Everything is checked before any work
+    (:func:`jaxpd.studies.sweep_study.check_sweep`)."""
+    panel, outputs = check_sweep(x, x_values, curves, curve_values, output, fixed)
+    (s,) = _run((panel,), outputs, seeds, settings, cache, d, run_options)
+    return s
 
 
 def sweep_alpha(
@@ -199,55 +209,14 @@ def sweep_alpha(
     d: float = 0.5,
     delta_fixed: float = 1.08,
     beta_fixed: float = 0.5,
-    chunk_size: int = LARGE_CHUNK,
-    lanes: int | None = None,
-    progress: bool = False,
-    executor=None,
-) -> AlphaSweep:
-    """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``) and each of
-    ``betas`` (at ``δ = delta_fixed``), with the noise of ``seeds`` (a count: seeds ``0 … R−1``, or
-    a list) and dying fraction ``d``. ``cache`` (a folder, or ``None`` for nothing on disk) keeps
-    the study's chunks; rerunning with the same arguments recomputes nothing. ``executor`` (a Dask
-    client) computes them on a cluster."""
-    alphas, deltas, betas = _values("alphas", alphas), _values("deltas", deltas), _values("betas", betas)
-    seeds = _seeds(seeds)
-    check_fraction(d)
-    settings.validate()
-    rows = [(dl, a, beta_fixed) for dl in deltas for a in alphas] + [(delta_fixed, a, b) for b in betas for a in alphas]
-    rows = np.asarray(rows, dtype=float)
-    validate_params(Params(rows[:, 0], rows[:, 1], rows[:, 2]))
-    samples, inverse = np.unique(rows, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    t0 = time.perf_counter()
-    study = cached_study(samples, seeds, d, settings, cache, "fig5", chunk_size, lanes, progress, executor)
-    g, status = study.data["g"][:, inverse], study.data["status"][:, inverse]
-    n_a = len(alphas)
-    delta_curves = {
-        float(dl): _curve(alphas, g[:, i * n_a : (i + 1) * n_a], status[:, i * n_a : (i + 1) * n_a])
-        for i, dl in enumerate(deltas)
-    }
-    off = len(deltas) * n_a
-    beta_curves = {
-        float(b): _curve(
-            alphas, g[:, off + i * n_a : off + (i + 1) * n_a], status[:, off + i * n_a : off + (i + 1) * n_a]
-        )
-        for i, b in enumerate(betas)
-    }
-    return AlphaSweep(
-        alphas=alphas,
-        d=float(d),
-        delta_fixed=float(delta_fixed),
-        beta_fixed=float(beta_fixed),
-        delta_curves=delta_curves,
-        beta_curves=beta_curves,
-        seeds=seeds,
-        n_cells=scene_cells(settings),
-        failed_by_status=status_counts(study.data["status"]),
-        n_chunks=study.n_chunks,
-        computed_chunks=study.computed_chunks,
-        seconds=time.perf_counter() - t0,
-        dim=scene_dim(settings),
-    )
+    **run_options,
+) -> tuple[Sweep, Sweep]:
+    """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``; the upper
+    panel) and each of ``betas`` (at ``δ = delta_fixed``; the lower), with the noise of ``seeds``
+    (a count: seeds ``0 … R−1``, or a list) and dying fraction ``d``: the two :class:`Sweep`\\ s,
+    one study (every distinct ``(δ, α, β)`` once). ``cache``, ``run_options``: as :func:`sweep`."""
+    panels = fig5_panels(alphas, deltas, betas, delta_fixed, beta_fixed)
+    return _run(panels, ("g",), seeds, settings, cache, d, run_options)
 
 
 def sweep_death(
@@ -259,131 +228,99 @@ def sweep_death(
     *,
     delta: float = 1.08,
     beta: float = 0.5,
-    chunk_size: int = LARGE_CHUNK,
-    lanes: int | None = None,
-    progress: bool = False,
-    executor=None,
-) -> DeathSweep:
+    **run_options,
+) -> Sweep:
     """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
-    at ``delta``, ``beta``; one ``run_study`` per ``d`` (the noise depends on ``d``)."""
-    ds, alphas = _values("ds", ds), _values("alphas", alphas)
-    for d in ds:
-        check_fraction(d)
-    seeds = _seeds(seeds)
-    settings.validate()
-    samples = np.asarray([(delta, a, beta) for a in alphas], dtype=float)
-    validate_params(Params(samples[:, 0], samples[:, 1], samples[:, 2]))
-    n = scene_cells(settings)
-    t0 = time.perf_counter()
-    g, status, n_chunks, computed = [], [], 0, 0
-    for d in ds:
-        study = cached_study(
-            samples, seeds, float(d), settings, cache, f"fig6-d{float(d):.4f}", chunk_size, lanes, progress, executor
-        )
-        g.append(study.data["g"])
-        status.append(study.data["status"])
-        n_chunks += study.n_chunks
-        computed += study.computed_chunks
-    g, status = np.stack(g, axis=-1), np.stack(status, axis=-1)  # (R, n_alpha, n_d)
-    d_eff = np.round(ds * n) / n
-    curves = {float(a): _curve(d_eff, g[:, i], status[:, i]) for i, a in enumerate(alphas)}
-    return DeathSweep(
-        ds=ds,
-        d_effective=d_eff,
-        alphas=alphas,
-        delta=float(delta),
-        beta=float(beta),
-        curves=curves,
-        seeds=seeds,
-        n_cells=n,
-        failed_by_status=status_counts(status),
-        n_chunks=n_chunks,
-        computed_chunks=computed,
-        seconds=time.perf_counter() - t0,
-        dim=scene_dim(settings),
-    )
+    at ``delta``, ``beta``, one study over all ``d`` (:func:`sweep` with ``x="d"``,
+    ``curves="alpha"``)."""
+    panel = fig6_panel(ds, alphas, delta, beta)
+    (s,) = _run((panel,), ("g",), seeds, settings, cache, 0.5, run_options)
+    return s
 
 
-def below_a2(sweep: DeathSweep) -> list:
-    """The points whose seed mean lies below A2 (``g < sqrt(1 − d) − 1``; in 3-D
-    ``cbrt(1 − d) − 1``, :func:`jaxpd.model.deformation.a2` of the sweep's ``dim``): each with ``alpha``,
-    ``d`` (effective), ``mean``, ``a2``, ``margin = a2 − mean`` and ``z`` = margin / standard error
+def fig5_panels(alphas, deltas, betas, delta_fixed, beta_fixed, labels=None) -> tuple[SweepArgs, SweepArgs]:
+    """The two panels of Fig. 5 checked (:func:`jaxpd.studies.sweep_study.check_panel`): ``g``
+    against ``alphas`` per ``deltas`` at ``beta_fixed``, and per ``betas`` at ``delta_fixed``;
+    ``labels`` name the arguments in the refusals (``alphas``, ``deltas``, ``betas``,
+    ``delta_fixed, beta_fixed`` unless given, as a dict with those keys)."""
+    labels = {**{k: k for k in ("alphas", "deltas", "betas")}, "fixed": "delta_fixed, beta_fixed", **(labels or {})}
+    a, dl, b, f = labels["alphas"], labels["deltas"], labels["betas"], labels["fixed"]
+    upper = check_panel("alpha", alphas, "delta", deltas, {"beta": beta_fixed}, (a, a, dl, dl, "", f))
+    lower = check_panel("alpha", alphas, "beta", betas, {"delta": delta_fixed}, (a, a, b, b, "", f))
+    return upper, lower
+
+
+def fig6_panel(ds, alphas, delta, beta, labels=None) -> SweepArgs:
+    """The panel of Fig. 6 checked: ``g`` against ``ds`` per ``alphas`` at ``delta``, ``beta``;
+    ``labels`` as for :func:`fig5_panels` (keys ``ds``, ``alphas``, ``fixed``)."""
+    labels = {"ds": "ds", "alphas": "alphas", "fixed": "delta, beta", **(labels or {})}
+    d, a = labels["ds"], labels["alphas"]
+    return check_panel("d", ds, "alpha", alphas, {"delta": delta, "beta": beta}, (d, d, a, a, "", labels["fixed"]))
+
+
+# --------------------------------------------------------------------------- A2 and records
+
+
+def below_a2(s: Sweep) -> list:
+    """The points of a sweep of ``g`` along ``d`` whose seed mean lies below A2 (``g < sqrt(1 −
+    d) − 1``; in 3-D ``cbrt(1 − d) − 1``, :func:`jaxpd.model.deformation.a2` of the sweep's
+    ``dim``): each with the curve value (keyed by the curves' input, e.g. ``alpha``), ``d``
+    (effective), ``mean``, ``a2``, ``margin = a2 − mean`` and ``z`` = margin / standard error
     (the crossing is clear of seed noise when ``z > 2``)."""
+    if s.x != "d" or "g" not in s.lines:
+        raise ParameterError(f"below_a2 needs a sweep of g along d, got {', '.join(s.outputs)} along {s.x}")
     out = []
-    for alpha, c in sweep.curves.items():
-        for x, mean, std, n in zip(c.x, c.mean, c.std, c.n_ok):
-            ref = float(a2(x, dim=sweep.dim))
+    for cv, c in s.lines["g"].items():
+        for x, mean, se in zip(c.x, c.mean, c.se):
+            ref = float(a2(x, dim=s.dim))
             if np.isfinite(mean) and mean < ref:
-                se = std / np.sqrt(n) if n > 1 and np.isfinite(std) else np.nan
-                out.append(
-                    {
-                        "alpha": alpha,
-                        "d": float(x),
-                        "mean": float(mean),
-                        "a2": ref,
-                        "margin": ref - float(mean),
-                        "z": float((ref - mean) / se) if se > 0 else None,
-                    }
-                )
+                point = {"d": float(x), "mean": float(mean), "a2": ref, "margin": ref - float(mean)}
+                point["z"] = float((ref - mean) / se) if se > 0 else None
+                out.append({s.curves or "curve": cv, **point})
     return out
 
 
-# --------------------------------------------------------------------------- records
-
-
-def _curve_record(c: Curve, **labels) -> dict:
+def _curve_record(key: str, cv, c: Curve) -> dict:
     return {
-        **labels,
-        "x": c.x,
+        key: cv,
         "mean": c.mean,
+        "se": c.se,
         "std": c.std,
         "n_ok": c.n_ok,
         "n_failed": c.n_failed,
-        "g_per_seed": c.g,
+        "per_seed": c.per_seed,
         "status_per_seed": c.status,
     }
 
 
-def record_alpha(s: AlphaSweep) -> dict:
-    """JSON-able numbers of a Fig. 5 sweep."""
-    return {
-        "alphas": s.alphas,
-        "d": s.d,
-        "seeds": s.seeds,
-        "n_cells": s.n_cells,
-        "dim": s.dim,
-        "delta_curves": [_curve_record(c, delta=dl, beta=s.beta_fixed) for dl, c in s.delta_curves.items()],
-        "beta_curves": [_curve_record(c, delta=s.delta_fixed, beta=b) for b, c in s.beta_curves.items()],
-        "n_failed": int(sum(int(c.n_failed.sum()) for c in (*s.delta_curves.values(), *s.beta_curves.values()))),
-        "failed_by_status_distinct_samples": s.failed_by_status,
-        "n_chunks": s.n_chunks,
-        "computed_chunks": s.computed_chunks,
-        "seconds": s.seconds,
-    }
-
-
-def record_death(s: DeathSweep, surrogate=None) -> dict:
-    """JSON-able numbers of a Fig. 6 sweep (and the fit error of ``surrogate``, a fitted
-    :class:`jaxpd.inference.surrogate.Surrogate`, when given)."""
+def record_sweep(s: Sweep, surrogate=None) -> dict:
+    """JSON-able numbers of a sweep: per output, one entry per curve with the points' means,
+    standard errors, counts and per-seed values; for ``g`` along ``d`` also ``A1``, ``A2`` and
+    the points below A2 (:func:`below_a2`), and the fit error of ``surrogate`` (a fitted
+    :class:`jaxpd.inference.surrogate.Surrogate`) when given."""
+    key = s.curves or "curve"
     rec = {
-        "ds": s.ds,
-        "d_effective": s.d_effective,
-        "alphas": s.alphas,
-        "delta": s.delta,
-        "beta": s.beta,
+        "x": s.x,
+        "x_values": s.x_values,
+        "x_effective": s.x_effective,
+        "curves": s.curves,
+        "curve_values": list(s.curve_values),
+        "outputs": list(s.outputs),
+        "fixed": s.fixed,
+        "d": s.d,
+        "design": s.design.record(),
         "seeds": s.seeds,
         "n_cells": s.n_cells,
         "dim": s.dim,
-        "curves": [_curve_record(c, alpha=a) for a, c in s.curves.items()],
-        "A1": a1(s.d_effective),
-        "A2": a2(s.d_effective, dim=s.dim),
-        "below_A2": below_a2(s),
-        "n_failed": int(sum(int(c.n_failed.sum()) for c in s.curves.values())),
+        "lines": {o: [_curve_record(key, cv, c) for cv, c in per.items()] for o, per in s.lines.items()},
+        "n_failed": s.n_failed,
         "failed_by_status": s.failed_by_status,
         "n_chunks": s.n_chunks,
         "computed_chunks": s.computed_chunks,
         "seconds": s.seconds,
     }
+    if s.x == "d" and "g" in s.lines:
+        rec.update(A1=a1(s.x_effective), A2=a2(s.x_effective, dim=s.dim), below_A2=below_a2(s))
     if surrogate is not None:
         rec["surrogate"] = dict(surrogate.fit_error)
     return rec

@@ -1,0 +1,329 @@
+"""``jaxpd calibrate``: fit ``α`` to observed population shrinkage ``g`` (one value or a ``g(d)``
+curve) through a surrogate of the seed-mean ``g`` (:func:`jaxpd.inference.calibrate.calibrate`),
+with ``--posterior`` its posterior; or (``--study-design FILE``, or ``--design FILE``) the posterior
+over the names a design file varies given observed outputs ``--observe OUTPUT=VALUE[:SE] ...``
+(:func:`jaxpd.inference.design_posterior.design_posterior`; the output folder gets
+``posterior.json`` and the study's checkpoints, ``study/``). Every option is checked before any
+work. ``--design`` is always a design file; the joint model's point count is ``--design-points``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..checks import ParameterError
+from .checks import _check_memory, _integer, _layout_check, _out, _read_csv, _scene_size, _settings
+from .cluster import check as check_cluster
+from .cluster import cluster_args, connect
+from .options import settings_args
+
+__all__ = ["HELP", "add_arguments", "cmd_calibrate", "cmd_design_posterior", "parse_observe"]
+
+HELP = (
+    "fit alpha to observed population shrinkage g (one value or a g(d) curve) "
+    "through a surrogate of the seed-mean g, or (--study-design FILE) the "
+    "posterior of a design file's inputs given observed outputs"
+)
+
+
+def add_arguments(p) -> None:
+    """The options of ``jaxpd calibrate``: the observations, the fixed parameters, the surrogate,
+    the posteriors (``--posterior``, ``--joint``, ``--study-design``), the folder, the settings and
+    the cluster."""
+    from ..model.params import Params
+
+    p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
+    p.add_argument(
+        "--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations (default 0.5)"
+    )
+    p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
+    p.add_argument(
+        "--delta", type=float, default=Params().delta, help=f"horizon factor δ (held fixed; default {Params().delta:g})"
+    )
+    p.add_argument(
+        "--beta",
+        type=float,
+        default=Params().beta,
+        help=f"initial size spread β (held fixed; default {Params().beta:g})",
+    )
+    p.add_argument("--seeds", type=int, default=64, help="seeds R averaged in the model (default 64)")
+    p.add_argument("--grid", type=int, default=15, help="α values simulated for the surrogate (default 15)")
+    p.add_argument("--steps", type=int, default=50, help="most optimiser steps (default 50)")
+    p.add_argument("--lanes", type=int, default=None, help="worker lanes per device")
+    p.add_argument("--posterior", action="store_true", help="also the posterior of α (posterior.json, posterior.png)")
+    p.add_argument(
+        "--observed-se",
+        type=float,
+        nargs="+",
+        default=None,
+        help="measurement standard error of the observed g (one, or one per --d; default none)",
+    )
+    p.add_argument("--observed-n", type=int, default=1, help="tissues the observed g averages (default 1)")
+    p.add_argument("--joint", action="store_true", help="with --posterior: the joint posterior of (δ, α, β)")
+    p.add_argument(
+        "--design-points",
+        type=int,
+        default=64,
+        metavar="N",
+        help="with --joint: simulated (δ, α, β) points of the joint model (default 64)",
+    )
+    p.add_argument(
+        "--design",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a design file, as --study-design FILE (a point count is --design-points N)",
+    )
+    p.add_argument(
+        "--study-design",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="instead, the posterior over the names the design file FILE varies (as 'jaxpd design' "
+        "prints it), given --observe, by NUTS on emulators of its training design",
+    )
+    p.add_argument(
+        "--observe",
+        nargs="+",
+        default=None,
+        metavar="OUTPUT=VALUE[:SE]",
+        help="with --study-design: observed outputs at the design's fixed values, e.g. g=-0.21:0.01 "
+        "anisotropy=1.12:0.02 (SE: the measurement's standard error; default none)",
+    )
+    p.add_argument(
+        "--train-N",
+        type=int,
+        default=16,
+        help="with --study-design: simulated base samples, a power of two (default 16)",
+    )
+    p.add_argument("--chains", type=int, default=4, help="with --study-design: NUTS chains (default 4)")
+    p.add_argument(
+        "--warmup", type=int, default=500, help="with --study-design: adaptation steps per chain (default 500)"
+    )
+    p.add_argument("--draws", type=int, default=1000, help="with --study-design: draws per chain (default 1000)")
+    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder (default out/calibrate)")
+    settings_args(p)
+    cluster_args(p)
+
+
+def _design_option(args) -> None:
+    """``--design FILE``: the design posterior, as ``--study-design FILE``; a number there is refused,
+    naming ``--design-points`` (the joint model's point count)."""
+    if args.design is None:
+        return
+    try:
+        n = int(str(args.design))
+    except ValueError:
+        n = None
+    if n is not None:
+        raise ParameterError(
+            f"--design {args.design}: --design names a design file; give the joint model's point count "
+            f"as --design-points {n}"
+        )
+    if args.study_design is not None:
+        raise ParameterError("--design FILE and --study-design FILE name the same thing; give one")
+    args.study_design = args.design
+
+
+def cmd_calibrate(args) -> int:
+    from ..checks import ParameterError
+
+    check_cluster(args)
+    _design_option(args)
+    if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
+        return cmd_design_posterior(args)
+    import numpy as np
+
+    from ..figures.plots import plot_calibration
+    from ..inference.calibrate import _observations, calibrate
+    from ..io import write_json
+    from ..model.params import Params, validate_params
+    from ..model.scene import scene_cells
+
+    settings = _settings(args)
+    if args.csv is not None:
+        observed, d = _read_csv(args.csv)
+    elif args.observed_g is None:
+        raise ParameterError("give --observed-g (with --d) or --csv")
+    else:
+        observed, d = np.asarray(args.observed_g), np.asarray(args.d)
+    observed, d = _observations(observed, d)
+    _integer(args, "seeds", 2)
+    _integer(args, "steps", 1)
+    _integer(args, "grid", 6)  # the surrogate's degree 4 in alpha needs 6 values (one held out to test)
+    _layout_check(args)
+    validate_params(Params(args.delta, 0.5, args.beta))
+    if args.joint and not args.posterior:
+        raise ParameterError("--joint needs --posterior")
+    if args.posterior:
+        from ..inference.observations import check_posterior_args
+
+        try:
+            check_posterior_args(observed, d, args.observed_se, args.observed_n, args.joint, args.design_points)
+        except ParameterError as exc:
+            text = str(exc).replace("design", "design-points", 1) if str(exc).startswith("design") else str(exc)
+            raise ParameterError(f"--{text}" if text.startswith(("observed-", "design")) else text) from None
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+    executor = connect(args)
+    _out(args.out)
+    print(
+        f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
+        f"of {_scene_size(settings)} (surrogate)"
+    )
+    fit = calibrate(
+        observed,
+        d,
+        delta=args.delta,
+        beta=args.beta,
+        method="surrogate",
+        seeds=args.seeds,
+        settings=settings,
+        grid=args.grid,
+        steps=args.steps,
+        lanes=args.lanes,
+        posterior=args.posterior,
+        observed_se=args.observed_se,
+        observed_n=args.observed_n,
+        joint=args.joint,
+        design=args.design_points,
+        executor=executor,
+    )
+    record = {
+        "alpha": fit.alpha,
+        "alpha_std": fit.alpha_std,
+        "steps": fit.steps,
+        "loss": fit.loss,
+        "method": fit.method,
+        "converged": fit.converged,
+        "message": fit.message,
+        "delta": args.delta,
+        "beta": args.beta,
+        "observed": {"d": np.asarray(d), "g": np.asarray(observed)},
+        "seeds": args.seeds,
+        "reachable": fit.reachable,
+        "group_alphas": fit.group_alphas,
+        "history": fit.history,
+        "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None,
+    }
+    write_json(args.out / "fit.json", record)
+    plot_calibration(fit, observed, d, args.out / "fit.png")
+    if fit.posterior is not None:
+        from ..figures.plots import plot_posterior
+
+        write_json(args.out / "posterior.json", {**fit.posterior.record(), "alpha_point_estimate": fit.alpha})
+        plot_posterior(fit.posterior, args.out / "posterior.png", implied={"alpha": fit.alpha})
+        p = fit.posterior
+        print(
+            "posterior: "
+            + "; ".join(
+                f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
+                f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}"
+                for n in p.names
+            )
+        )
+        print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
+        warning = p.mixing_warning()
+        if warning:
+            print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
+    print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
+    print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
+    if not fit.converged:
+        print(f"jaxpd calibrate: error: the fit did not converge, alpha is undefined: {fit.message}", file=sys.stderr)
+        return 3
+    return 0
+
+
+_OTHER = (("observed_g", "--observed-g"), ("csv", "--csv"), ("posterior", "--posterior"), ("joint", "--joint"))
+
+
+def parse_observe(items) -> list:
+    """``OUTPUT=VALUE[:SE]`` per item → ``[(output, value[, se])]`` (a malformed item refused, naming
+    ``--observe``)."""
+    out = []
+    for item in items:
+        name, eq, rest = item.partition("=")
+        value, colon, se = rest.partition(":")
+        try:
+            numbers = [float(value)] + ([float(se)] if colon else [])
+        except ValueError:
+            numbers = None
+        if not eq or not name or numbers is None:
+            raise ParameterError(f"--observe {item!r}: give OUTPUT=VALUE or OUTPUT=VALUE:SE, e.g. g=-0.21:0.01")
+        out.append((name, *numbers))
+    return out
+
+
+def cmd_design_posterior(args) -> int:
+    from ..inference.design_posterior import check_design_posterior, design_posterior
+    from ..io import write_json
+    from ..model.scene import scene_cells
+    from ..studies.design_file import load_design
+
+    if args.study_design is None:
+        raise ParameterError("--observe needs --study-design FILE (the design whose names the posterior is over)")
+    given = [flag for attr, flag in _OTHER if getattr(args, attr)]
+    if given:
+        raise ParameterError(f"--study-design takes its observations from --observe; leave out {', '.join(given)}")
+    if not args.observe:
+        raise ParameterError("--study-design needs --observe OUTPUT=VALUE[:SE] (one or more)")
+    if list(args.d) != [0.5]:
+        raise ParameterError(
+            "--d: with --study-design the observations are at the design's fixed values; fix d in "
+            "the design file's [fixed] table"
+        )
+    observations = parse_observe(args.observe)
+    design = load_design(args.study_design)
+    settings = _settings(args)
+    sampler = dict(
+        train_N=args.train_N,
+        n_chains=args.chains,
+        n_warmup=args.warmup,
+        n_samples=args.draws,
+        observed_n=args.observed_n,
+    )
+    try:
+        check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler)
+    except ParameterError as exc:
+        text = str(exc)
+        for api, flag in (
+            ("n_chains", "--chains"),
+            ("n_warmup", "--warmup"),
+            ("n_samples", "--draws"),
+            ("train_N", "--train-N"),
+            ("observed-n", "--observed-n"),
+            ("seeds", "--seeds"),
+            ("observations", "--observe"),
+        ):
+            if text.startswith(api):
+                text = flag + text[len(api) :]
+                break
+        raise ParameterError(text) from None
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+    executor = connect(args)
+    _out(args.out)
+    print(
+        f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
+        f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
+    )
+    post = design_posterior(
+        design,
+        observations,
+        args.seeds,
+        settings,
+        args.out,
+        lanes=args.lanes,
+        progress=True,
+        executor=executor,
+        **sampler,
+    )
+    write_json(args.out / "posterior.json", post.record())
+    for n in post.names:
+        lo, hi = post.ci95[n]
+        print(
+            f"{n} = {post.mean[n]:.4g} ± {post.sd[n]:.2g}, 95% [{lo:.4g}, {hi:.4g}], sd/prior sd "
+            f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.r_hat[n]:.3f}, ESS {post.ess[n]:.0f}"
+        )
+    print(f"wrote {args.out / 'posterior.json'}")
+    for problem in post.problems:
+        print(f"jaxpd calibrate: warning: {problem}", file=sys.stderr)
+    return 0

@@ -1,0 +1,121 @@
+"""``jaxpd simulate``: one simulation; prints ``g`` and writes ``result.json`` and ``population.png``.
+Every option is checked before any work (:func:`jaxpd.simulate` does the simulation)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .checks import _check_memory, _out, _scene_size, _settings, _settings_record
+from .options import point_args, settings_args
+
+__all__ = ["HELP", "add_arguments", "cmd_simulate"]
+
+HELP = "one simulation: prints g and writes result.json, population.png"
+
+
+def add_arguments(p) -> None:
+    """The options of ``jaxpd simulate``: the parameters and seed, a scene file, the folder, the settings."""
+    point_args(p)
+    p.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
+    )
+    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    settings_args(p)
+
+
+def _scene(args):
+    """The checked settings, parameters, positions (``None``: the packing's), noise and death
+    fraction of the simulation: from ``--scene FILE``, or drawn from the packing with ``--seed``
+    and ``--d``."""
+    import numpy as np
+
+    from ..checks import ParameterError
+    from ..model.params import Params, validate_params
+    from ..model.scene import draw_noise, load_scene, scene_cells
+
+    if args.scene is None:
+        settings = _settings(args)
+        params = validate_params(Params(args.delta, args.alpha, args.beta))
+        _check_memory(scene_cells(settings), settings)
+        noise = draw_noise(args.seed, scene_cells(settings), args.d, settings.packing, settings.material.r0)
+        return settings, params, None, noise, args.d
+    if args.packing != "hex":
+        raise ParameterError("--scene gives the positions itself; leave out --packing with it")
+    if args.shells is not None:
+        raise ParameterError("--scene gives the positions itself; leave out --shells with it")
+    positions, noise = load_scene(args.scene)
+    settings = _settings(args, positions.shape[-1])
+    params = validate_params(Params(args.delta, args.alpha, args.beta))
+    return settings, params, positions, noise, float(np.mean(noise.dying))
+
+
+def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
+    """``result.json``: ``g``, its status, the inputs, the scene, the solver's counts, the settings."""
+    import numpy as np
+
+    from ..model.status import Status
+
+    status = Status.of(result.status)
+    if args.scene:
+        scene = str(args.scene)
+    elif settings.packing == "hex":
+        scene = f"hexagonal lattice, rings={settings.rings}"
+    else:
+        scene = f"{settings.packing} packing, {_scene_size(settings)}"
+    return {
+        "g": float(result.g),
+        "status": status.name.lower(),
+        "message": status.message,
+        "params": {"delta": args.delta, "alpha": args.alpha, "beta": args.beta, "d": d},
+        "seed": None if args.scene else args.seed,
+        "scene": scene,
+        "dimension": int(np.shape(result.positions)[-1]),
+        "n_cells": len(noise.omega),
+        "n_dying": int(np.sum(noise.dying)),
+        "n_survivors": int(np.sum(result.alive)),
+        "load_steps": int(result.load_steps),
+        "relaxations": int(result.relaxations),
+        "dr_iterations": int(result.dr_iterations),
+        "residual": float(result.residual),
+        "F": np.asarray(result.F),
+        "J": float(result.J),
+        "max_neighbours": int(result.max_neighbours),
+        "settings": _settings_record(settings),
+        "seconds": seconds,
+    }
+
+
+def cmd_simulate(args) -> int:
+    """``jaxpd simulate``: 0 when the simulation converged, 3 when its ``g`` is undefined."""
+    import numpy as np
+
+    from ..figures.plots import plot_population
+    from ..io import write_json
+    from ..model.status import Status
+    from ..solve.driver import simulate
+
+    settings, params, positions, noise, d = _scene(args)
+    n_cells = len(noise.omega)
+    if positions is not None:
+        _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")
+    _out(args.out)
+    out = args.out
+    t0 = time.perf_counter()
+    result = simulate(params, noise, settings, positions)
+    record = _record(args, result, noise, settings, d, time.perf_counter() - t0)
+    write_json(out / "result.json", record)
+    title = f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}"
+    plot_population(result, noise.dying, out / "population.png", title=title)
+    status, g = Status.of(result.status), record["g"]
+    g_text = f"{g:.6f}" if np.isfinite(g) else "undefined (NaN)"
+    print(f"g = {g_text}   status: {status.name.lower()} ({status.message})")
+    print(
+        f"{n_cells} cells, {record['n_survivors']} survivors, {record['load_steps']} load steps, "
+        f"{record['dr_iterations']} relaxation iterations, {record['seconds']:.2f} s"
+    )
+    print(f"wrote {out / 'result.json'} and {out / 'population.png'}")
+    return 0 if status.ok else 3
