@@ -11,7 +11,7 @@ from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.studies import adaptive as ad
 from jaxpd.studies import chunks as study_module
-from jaxpd.studies.runner import RunOptions, run_study
+from jaxpd.studies.runner import RunOptions, StudyInterrupted, run_study
 from jaxpd.studies.sobol import NAMES, sample
 
 TINY = Settings(rings=1)  # 7 cells
@@ -210,7 +210,7 @@ def test_ctrl_c_keeps_every_finished_step_and_chunk(tmp_path, monkeypatch):
     monkeypatch.setattr(study_module, "run_jobs", interrupted_on_the_fourth_chunk)
     options = RunOptions(chunk_size=24, progress=False)
     kwargs = dict(settings=TINY, out=tmp_path, start=(4, 2), options=options, log=None)
-    with pytest.raises(study_module.StudyInterrupted, match="run the same command again to resume"):
+    with pytest.raises(StudyInterrupted, match="run the same command again to resume"):
         ad.run(1e-3, 200, **kwargs)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     assert [s["simulations"] for s in saved["steps"]] == [48] and saved["reason"] is None  # step 1 kept
