@@ -59,7 +59,7 @@ CASES = [
     # sweep
     (["sweep", "--rings", "1", "--ds", "0.5,1.5"], ("--ds", "1.5")),
     (["sweep", "--rings", "1", "--alphas", "0.3,x"], ("--alphas",)),
-    (["sweep", "--rings", "1", "--deltas", "0.9"], ("--deltas", "delta must be > 1")),
+    (["sweep", "--rings", "1", "--deltas", "0.9"], ("--deltas", "delta", "(1, inf)", "0.9")),
     (["sweep", "--rings", "1", "--seeds", "0"], ("--seeds",)),
     (["sweep", "--rings", "1", "--holdout", "1"], ("--holdout",)),
     (["sweep", "--rings", "1", "--figures", "{t}/a_file"], ("--figures", "is a file")),
