@@ -148,3 +148,25 @@ def test_every_subpackage_is_a_layer():
 def test_no_module_over_400_lines(path):
     lines = len(path.read_text().splitlines())
     assert lines <= MAX_LINES, f"{path.name}: {lines} lines"
+
+
+MAX_FUNCTION_LINES = 80  # the docstring included
+MAX_PARAMETERS = 12
+# The modules held to the function rules so far; the rest of the package joins as it is cut.
+SIZED = sorted([*(PACKAGE / "model").rglob("*.py"), *(PACKAGE / "solve").rglob("*.py")]) + [
+    PACKAGE / "studies" / "design.py",
+    PACKAGE / "studies" / "design_file.py",
+]
+
+
+@pytest.mark.parametrize("path", SIZED, ids=_name)
+def test_no_function_over_80_lines_or_12_parameters(path):
+    too_big = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            parameters = len(a.posonlyargs + a.args + a.kwonlyargs) + (a.vararg is not None) + (a.kwarg is not None)
+            lines = node.end_lineno - node.lineno + 1
+            if lines > MAX_FUNCTION_LINES or parameters > MAX_PARAMETERS:
+                too_big.append(f"{node.name}: {lines} lines, {parameters} parameters")
+    assert too_big == [], f"{path.name}: {too_big}"
