@@ -117,6 +117,8 @@ def prepare_scene(noise: Noise, settings: Settings, positions=None):
 
 
 def is_concrete(tree) -> bool:
+    """Whether every leaf of ``tree`` is a value, not a tracer of an outer jit or vmap: only
+    concrete jobs are checked value by value and run on the host's layouts."""
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
