@@ -8,7 +8,7 @@ Two parts:
    prefix, the half-widths those terms predict for the smaller prefixes (the check of the
    scaling law), and the design the adaptive rule is predicted to need for ``--predict-ci``
    (0.05) on every Method 1 index and the first-order Method 2 indices, and on every index.
-2. **Adaptive study** (simulates, resumable: cache ``--cache``): :func:`jaxpd.studies.adaptive.run`
+2. **Adaptive study** (simulates, resumable: cache ``--cache``): :func:`jaxpd.studies.adaptive.run_adaptive_study`
    with ``--target-ci`` and ``--budget`` (set them to what the machine's time allows, from part 1);
    the designs the rule predicts for ``--predict-ci`` from its last step; and its ``g`` against
    the full study of part 1 where they overlap (the blocks must give the same numbers).
@@ -183,7 +183,7 @@ def main(argv=None):
         write_record(args.out, record, argv)
     if not args.skip_study:
         t0 = time.perf_counter()
-        study = ad.run(
+        study = ad.run_adaptive_study(
             args.target_ci, args.budget, args.d, settings, cache, start=(args.N0, args.R0), targets=args.targets
         )
         rec = study.record

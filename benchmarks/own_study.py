@@ -2,7 +2,7 @@
 of the anisotropy of the shrinkage over (δ, α, β, d, ν), simulated and emulated.
 
 The design (``docs/designs/own_question.toml``, Table 1's ranges plus ``d ∈ [0.3, 0.7]`` and
-``ν ∈ [0.3, 0.49]``) is simulated as a fixed study (``jaxpd.studies.sobol_study.run``: ``--N``
+``ν ∈ [0.3, 0.49]``) is simulated as a fixed study (``jaxpd.studies.sobol_study.run_sobol_study``: ``--N``
 base points × ``--R`` seeds, resumable in ``--study``); the emulators
 (``jaxpd.inference.emulated_sobol.emulated_indices``) are trained on its first ``--train-N`` base
 points alone, a prefix of the same design (the training set ``jaxpd sobol --design … --emulator
@@ -58,13 +58,13 @@ def main(argv=None):
     from jaxpd.inference.emulated_sobol import emulated_indices
     from jaxpd.studies.design import SYMBOLS
     from jaxpd.studies.design_file import load_design
-    from jaxpd.studies.sobol_study import run
+    from jaxpd.studies.sobol_study import run_sobol_study
 
     args = parse_args(argv)
     design = load_design(args.design)
     settings = Settings(rings=args.rings)
     t0 = time.perf_counter()
-    study = run(args.N, args.R, 0.5, settings, args.study, design=design)
+    study = run_sobol_study(args.N, args.R, 0.5, settings, args.study, design=design)
     simulated_seconds = time.perf_counter() - t0
     train_C = args.train_N * (design.D + 2)
     seeds = np.arange(args.R)

@@ -3,7 +3,7 @@ alternative reading of what the paper leaves open (``docs/model.md``), beside ja
 
 Every reading is Table 1's Saltelli design at ``N = 128`` (331 cells at ``N = 16``, whose
 simulations cost about eight times as much) × seeds 0–3, d = 0.5, simulated through
-:func:`jaxpd.studies.sobol_study.run` into ``out/readings/<reading>`` (resumable: a rerun computes
+:func:`jaxpd.studies.sobol_study.run_sobol_study` into ``out/readings/<reading>`` (resumable: a rerun computes
 only what is missing). The same samples and seeds are used by every reading, so the change of
 each seed's T_δ against jaxpd's reading is paired (its mean ± the t half-width over the seeds;
 the 331-cell reading is paired with the first 16 base samples of jaxpd's, which are its design).
@@ -64,7 +64,7 @@ def simulate(name: str, out: Path, recompute: bool = False) -> dict:
             return {"g": d["g"], "status": d["status"], "N": N, "n_cells": None, "seconds": None}
     settings = dataclasses.replace(Settings(), **fields)
     t0 = time.perf_counter()
-    study = sobol_study.run(N, R, 0.5, settings, out / name, options=RunOptions(progress=True))
+    study = sobol_study.run_sobol_study(N, R, 0.5, settings, out / name, options=RunOptions(progress=True))
     return {
         "g": np.asarray(study.g),
         "status": np.asarray(study.status),

@@ -70,7 +70,7 @@ def test_own_design_runs_to_a_loose_target_and_resumes(tmp_path, monkeypatch):
     kwargs = dict(
         settings=TINY, out=tmp_path, start=(4, 2), targets=("method1.S1",), options=QUIET, log=None, design=OWN
     )
-    study = ad.run(0.5, 400, **kwargs)
+    study = ad.run_adaptive_study(0.5, 400, **kwargs)
     rec = study.record
     assert rec["reason"] == "target" and study.reached, [s["worst_ratio"] for s in rec["steps"]]
     assert rec["design"] == OWN.record() and rec["d"] == "varied"
@@ -91,7 +91,7 @@ def test_own_design_runs_to_a_loose_target_and_resumes(tmp_path, monkeypatch):
 
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     counted.clear()
-    again = ad.run(0.5, 400, **kwargs)
+    again = ad.run_adaptive_study(0.5, 400, **kwargs)
     assert counted == [] and all(s["new_simulations"] == 0 for s in again.record["steps"])
     assert _untimed(json.loads((tmp_path / "adaptive.json").read_text())) == _untimed(saved)
     for o in OWN.outputs:
@@ -99,7 +99,7 @@ def test_own_design_runs_to_a_loose_target_and_resumes(tmp_path, monkeypatch):
 
     other = Design(names=("alpha", "d"), bounds=((0.3, 1.0), (0.2, 0.45)), outputs=OWN.outputs)
     with pytest.raises(study_module.StudyError, match="holds a study with different arguments"):
-        ad.run(0.5, 400, **(kwargs | {"design": other}))  # blocks of another design are never mixed in
+        ad.run_adaptive_study(0.5, 400, **(kwargs | {"design": other}))  # blocks of another design are never mixed in
     assert counted == []
 
 
@@ -109,7 +109,9 @@ def test_a_constant_output_is_reported_and_not_targeted(tmp_path):
     design = Design(
         names=("alpha", "beta"), bounds=((0.3, 1.0), (0.0, 1.0)), outputs=("survivors", "g"), fixed=(("d", 3 / 7),)
     )
-    study = ad.run(1.0, 40, settings=TINY, out=tmp_path, start=(2, 2), options=QUIET, log=None, design=design)
+    study = ad.run_adaptive_study(
+        1.0, 40, settings=TINY, out=tmp_path, start=(2, 2), options=QUIET, log=None, design=design
+    )
     step = study.record["steps"][-1]
     survivors = step["outputs"]["survivors"]
     assert survivors["constant"] == pytest.approx(4 / 7) and survivors["spread"] == 0.0
@@ -156,9 +158,9 @@ def test_default_design_file_is_table1s_study(tmp_path, monkeypatch):
     """The default design read back from its file runs Table 1's study: its blocks are those on
     disk (nothing computed) and the record is the same, timing aside."""
     kwargs = dict(settings=TINY, out=tmp_path, start=(2, 2), options=QUIET, log=None)
-    plain = ad.run(1e-3, 24, **kwargs)
+    plain = ad.run_adaptive_study(1e-3, 24, **kwargs)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     counted = _counting(monkeypatch)
-    ad.run(1e-3, 24, **kwargs, design=parse_design(TABLE1.to_toml()))
+    ad.run_adaptive_study(1e-3, 24, **kwargs, design=parse_design(TABLE1.to_toml()))
     assert counted == [] and _untimed(json.loads((tmp_path / "adaptive.json").read_text())) == _untimed(saved)
     assert plain.record["design"] == TABLE1.record() and list(plain.record["steps"][0]["outputs"]) == ["g"]

@@ -98,15 +98,15 @@ def _counting(monkeypatch):
 
 def test_continuation_reuses_every_simulation_and_stops_on_budget(tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
-    first = ad.run(1e-3, 48, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
+    first = ad.run_adaptive_study(1e-3, 48, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
     assert first.record["reason"] == "budget" and first.record["simulations"] == 48 == sum(counted)
     assert len(first.record["steps"]) == 1 and first.record["steps"][0]["next"] is None
-    longer = ad.run(1e-3, 100, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
+    longer = ad.run_adaptive_study(1e-3, 100, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
     steps = longer.record["steps"]
     assert longer.record["reason"] == "budget" and [s["simulations"] for s in steps] == [48, 96]
     assert steps[0]["new_simulations"] == 0 and steps[1]["new_simulations"] == 48
     assert sum(counted) == 96  # every simulation once
-    again = ad.run(1e-3, 100, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
+    again = ad.run_adaptive_study(1e-3, 100, settings=TINY, out=tmp_path, start=(4, 2), options=QUIET, log=None)
     assert sum(counted) == 96 and again.record["steps"][-1]["new_simulations"] == 0
     np.testing.assert_array_equal(again.g, longer.g)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
@@ -118,7 +118,7 @@ def test_continuation_reuses_every_simulation_and_stops_on_budget(tmp_path, monk
 
 
 def test_loose_target_stops_at_once(tmp_path):
-    res = ad.run(
+    res = ad.run_adaptive_study(
         1.0, 10_000, settings=TINY, out=tmp_path, start=(16, 2), targets=("method2.S1",), options=QUIET, log=None
     )
     steps = res.record["steps"]
@@ -148,7 +148,7 @@ def test_refusals_before_any_simulation(kwargs, message, tmp_path, monkeypatch):
     counted = _counting(monkeypatch)
     args = {"target_ci": 0.1, "budget": 1000, "settings": TINY, "out": tmp_path / "x", "start": (4, 2)} | kwargs
     with pytest.raises(ParameterError) as exc:
-        ad.run(**args, options=QUIET, log=None)
+        ad.run_adaptive_study(**args, options=QUIET, log=None)
     assert message in str(exc.value)
     assert counted == [] and not (tmp_path / "x").exists()
 
@@ -211,10 +211,10 @@ def test_ctrl_c_keeps_every_finished_step_and_chunk(tmp_path, monkeypatch):
     options = RunOptions(chunk_size=24, progress=False)
     kwargs = dict(settings=TINY, out=tmp_path, start=(4, 2), options=options, log=None)
     with pytest.raises(StudyInterrupted, match="run the same command again to resume"):
-        ad.run(1e-3, 200, **kwargs)
+        ad.run_adaptive_study(1e-3, 200, **kwargs)
     saved = json.loads((tmp_path / "adaptive.json").read_text())
     assert [s["simulations"] for s in saved["steps"]] == [48] and saved["reason"] is None  # step 1 kept
     counted = _counting(monkeypatch)
-    resumed = ad.run(1e-3, 200, **kwargs)
+    resumed = ad.run_adaptive_study(1e-3, 200, **kwargs)
     assert sum(counted) == 192 - 48 - 24  # neither step 1 nor the chunk of step 2 finished before Ctrl-C
     assert resumed.record["reason"] == "budget" and resumed.record["simulations"] == 192

@@ -14,7 +14,7 @@ from jaxpd.cli import main
 from jaxpd.studies.design import Design
 from jaxpd.studies.outputs import CONSTANT_RTOL
 from jaxpd.studies.runner import RunOptions
-from jaxpd.studies.sobol_study import run, salib_model
+from jaxpd.studies.sobol_study import run_sobol_study, salib_model
 
 QUIET = RunOptions(progress=False)
 
@@ -52,7 +52,7 @@ def test_young_modulus_alone_gives_constant_outputs(tmp_path):
     """The ADR is invariant under a scaling of E (forces and fictitious density scale alike), so g
     and J do not vary beyond rounding: the study says so instead of giving indices."""
     design = Design(names=("E",), bounds=((0.5, 2.0),), outputs=("g", "J", "iterations"))
-    study = run(4, 2, 0.5, TINY, tmp_path / "E", design=design, options=QUIET)
+    study = run_sobol_study(4, 2, 0.5, TINY, tmp_path / "E", design=design, options=QUIET)
     for output in ("g", "J"):
         analysis = study.analyses[output]
         assert "constant" in analysis, (output, analysis)
@@ -70,7 +70,7 @@ def test_one_input_alone_has_first_order_index_near_one(tmp_path, name, bounds):
     from jaxpd.studies.sobol import analyze_method1, analyze_method2
 
     design = Design(names=(name,), bounds=(bounds,), outputs=("g", "survivors"))
-    study = run(8, 2, 0.5, SMALL, tmp_path / name, design=design, options=QUIET)
+    study = run_sobol_study(8, 2, 0.5, SMALL, tmp_path / name, design=design, options=QUIET)
     assert study.ok, study.undefined
     g = study.outputs["g"]
     for analyse in (analyze_method1, analyze_method2):
@@ -109,7 +109,7 @@ def test_no_recompile_per_sample(tmp_path):
     design = Design(
         names=("nu", "s_max", "E", "d", "alpha"), bounds=((0.3, 0.49), (1.1, 1.3), (0.5, 2.0), (0.3, 0.6), (0.4, 1.0))
     )
-    run(2, 1, 0.5, TINY, tmp_path / "a", design=design, options=QUIET)
+    run_sobol_study(2, 1, 0.5, TINY, tmp_path / "a", design=design, options=QUIET)
     compiles = []
 
     def listen(event, duration, **kwargs):
@@ -118,7 +118,7 @@ def test_no_recompile_per_sample(tmp_path):
 
     jax.monitoring.register_event_duration_secs_listener(listen)
     try:
-        run(2, 1, 0.5, TINY, tmp_path / "b", design=design, options=QUIET, sample_seed=7)
+        run_sobol_study(2, 1, 0.5, TINY, tmp_path / "b", design=design, options=QUIET, sample_seed=7)
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
     assert compiles == []

@@ -238,12 +238,12 @@ def test_table_has_paper_numbers(ishigami, design):
 
 
 def test_run_is_the_study_the_command_line_prints(tmp_path):
-    """sobol_study.run: the simulations, both methods and the files, returned as written."""
+    """sobol_study.run_sobol_study: the simulations, both methods and the files, returned as written."""
     import json
 
     from jaxpd import Settings
 
-    study = sobol_study.run(4, 2, 0.5, Settings(rings=1), tmp_path, options=RunOptions(progress=False))
+    study = sobol_study.run_sobol_study(4, 2, 0.5, Settings(rings=1), tmp_path, options=RunOptions(progress=False))
     assert study.ok and study.g.shape == study.status.shape == (2, 24) and study.samples.shape == (24, 4)
     assert study.files == (tmp_path / "g.npz", tmp_path / "indices.json", tmp_path / "convergence.png")
     assert all(f.exists() for f in study.files)

@@ -1,5 +1,6 @@
-"""``jaxpd sobol``: the fixed study (:func:`jaxpd.studies.sobol_study.run`), the adaptive one
-(:func:`jaxpd.studies.adaptive.run`) and the emulated one (:func:`jaxpd.inference.emulated_sobol.run`)."""
+"""``jaxpd sobol``: the fixed study (:func:`jaxpd.studies.sobol_study.run_sobol_study`), the
+adaptive one (:func:`jaxpd.studies.adaptive.run_adaptive_study`) and the emulated one
+(:func:`jaxpd.inference.emulated_sobol.run_emulated_sobol`)."""
 
 from __future__ import annotations
 
@@ -67,14 +68,14 @@ def _chunk_size_check(args) -> None:
 
 
 def _sobol_fixed(args, settings, n_samples, design, options: RunOptions) -> int:
-    """``jaxpd sobol``: :func:`jaxpd.studies.sobol_study.run` of the design, its tables printed."""
+    """``jaxpd sobol``: :func:`jaxpd.studies.sobol_study.run_sobol_study` of the design, its tables printed."""
     from ..studies import sobol, sobol_study
 
     print(
         f"Sobol study{_over(design)}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
         f"{n_samples * args.R} simulations of {_scene_size(settings)}; checkpoints in {args.out}"
     )
-    study = sobol_study.run(
+    study = sobol_study.run_sobol_study(
         args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, options=options, design=design
     )
     n_failed = study.record["n_failed"]
@@ -128,7 +129,7 @@ def _constant_line(output: str, entry: dict) -> str:
 
 
 def _cmd_adaptive_sobol(args, design) -> int:
-    """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run` of the design."""
+    """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run_adaptive_study` of the design."""
     from ..checks import ParameterError, check_fraction
     from ..model.scene import scene_cells
     from ..studies import adaptive as ad
@@ -153,7 +154,7 @@ def _cmd_adaptive_sobol(args, design) -> int:
         f"adaptive Sobol study{_over(design)}: half-widths <= {H:g} for {', '.join(targets)} within {budget} "
         f"simulations of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
     )
-    study = ad.run(
+    study = ad.run_adaptive_study(
         H,
         budget,
         args.d,
@@ -209,7 +210,7 @@ def _sobol_emulated(args, settings, n_samples, design, options: RunOptions) -> i
         f"simulations of {_scene_size(settings)}, emulated on N = {args.N_eval}; checkpoints in {args.out}"
     )
     try:
-        rec = es.run(
+        rec = es.run_emulated_sobol(
             args.N,
             args.R,
             args.d,

@@ -61,7 +61,7 @@ __all__ = [
     "unexplained_share",
     "bounded_interval",
     "validate",
-    "run",
+    "run_emulated_sobol",
 ]
 
 _KEYS = ("S1", "ST")
@@ -344,7 +344,7 @@ def _hyper(gp: GP, design: Design = TABLE1) -> dict:
     }
 
 
-def run(
+def run_emulated_sobol(
     train_N: int,
     R: int,
     d: float,

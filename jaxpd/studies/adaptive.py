@@ -62,7 +62,7 @@ __all__ = [
     "worst_ratio",
     "choose",
     "plan",
-    "run",
+    "run_adaptive_study",
 ]
 
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
@@ -178,7 +178,7 @@ def _simulate_block(samples, base, seeds, d, settings, folder: Path, options: Ru
 
 
 class AdaptiveStudy(NamedTuple):
-    """What :func:`run` computed: ``record`` (the content of ``adaptive.json``: settings, the
+    """What :func:`run_adaptive_study` computed: ``record`` (the content of ``adaptive.json``: settings, the
     design, every step's design, cost, indices and half-widths, the reason it stopped, the
     variance terms and the predicted cost of the target), the last design's ``g``/``status``
     ``(R, C)``, ``files``, and ``outputs``: every output of the design ``(R, C)`` there."""
@@ -261,7 +261,7 @@ def _log_line(step: dict, record: dict) -> str:
     )
 
 
-def run(
+def run_adaptive_study(
     target_ci: float,
     budget: int,
     d: float = 0.5,

@@ -11,7 +11,7 @@ not converge.
 ``D = 4``: ``δ, α, β`` of Table 1 and a dummy ``γ`` on ``[0, 1]`` that enters nothing, whose
 indices are the significance threshold of Marino et al. The design and its sampling are in
 :mod:`jaxpd.studies.design`; the analysis here is pure NumPy/SALib;
-:func:`jaxpd.studies.sobol_study.run` is the whole study (simulations through
+:func:`jaxpd.studies.sobol_study.run_sobol_study` is the whole study (simulations through
 :func:`jaxpd.studies.runner.run_study`, both analyses, the files), as ``jaxpd sobol`` runs it.
 """
 

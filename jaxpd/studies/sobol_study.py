@@ -14,14 +14,14 @@ from .design import SYMBOLS, TABLE1, Design
 from .runner import RunOptions, StudyResult, run_study
 from .sobol import PAPER, analyze_method1, analyze_method2, convergence
 
-__all__ = ["SobolStudy", "Simulated", "simulate", "run", "salib_model"]
+__all__ = ["SobolStudy", "Simulated", "simulate", "run_sobol_study", "salib_model"]
 
 
 _KEEP = ("S1", "S1_conf", "ST", "ST_conf")
 
 
 class SobolStudy(NamedTuple):
-    """What :func:`run` computed and wrote. ``record`` is the content of ``indices.json``;
+    """What :func:`run_sobol_study` computed and wrote. ``record`` is the content of ``indices.json``;
     ``g``, ``status`` ``(R, C)``, ``samples`` ``(C, D)`` and ``seeds`` ``(R,)`` that of ``g.npz``;
     ``method1``/``method2`` the full analyses of the first output (g by default; ``None`` where
     undefined, the reason in ``undefined``); ``outputs`` every output's values ``(R, C)`` and
@@ -130,7 +130,7 @@ def _convergence_figure(y, N: int, R: int, problem: dict, path: Path) -> str | N
     return None
 
 
-def run(
+def run_sobol_study(
     N: int,
     R: int,
     d: float,
