@@ -39,7 +39,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from jaxpd import ParameterError, Settings, Status  # noqa: E402
 from jaxpd.inference.observations import joint_design  # noqa: E402
-from jaxpd.inference.posterior import NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
+from jaxpd.inference.posterior import JOINT_SAMPLER, NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
 from jaxpd.io import save_figure  # noqa: E402
 from jaxpd.studies.seeds import SeedMeans  # noqa: E402
 from jaxpd.studies.sweeps import cached_study  # noqa: E402
@@ -181,7 +181,9 @@ def joint_study(args, settings, cache):
                 refused.append("observation did not converge")
                 continue
             post, why = _posterior_or_refusal(
-                lambda: joint_posterior(model, y, DS, observed_n=n, key=jax.random.PRNGKey(j))
+                lambda: joint_posterior(
+                    model, y, DS, observed_n=n, sampler=JOINT_SAMPLER._replace(key=jax.random.PRNGKey(j))
+                )
             )
             if post is None:
                 refused.append(why)

@@ -14,7 +14,7 @@ from scipy import stats
 
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
-from jaxpd.inference.design_emulator import fit_design_emulator
+from jaxpd.inference.design_emulator import Training, fit_design_emulator
 from jaxpd.inference.design_posterior import (
     _log_prior,
     _prior_arrays,
@@ -22,6 +22,7 @@ from jaxpd.inference.design_posterior import (
     design_posterior,
     posterior_from_emulator,
 )
+from jaxpd.inference.sampling import Sampler
 from jaxpd.studies.design import Design
 
 TINY = Settings(rings=1)  # 7 cells
@@ -32,19 +33,20 @@ DESIGN = Design(
     dummy=False,
 )
 TRUTH = np.array([1.08, 0.6, 0.4, 0.5])
-SAMPLER = dict(observed_n=16, n_chains=4, n_warmup=150, n_samples=150, key=0)  # the command line's key
+SAMPLER = dict(sampler=Sampler(n_chains=4, n_warmup=150, n_samples=150, key=0))  # the command line's key
+N_TISSUES = 16
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("design_posterior")
-    return out, fit_design_emulator(DESIGN, ("g", "anisotropy"), 2, TINY, out, train_N=4)
+    return out, fit_design_emulator(DESIGN, ("g", "anisotropy"), 2, TINY, out, training=Training(train_N=4))
 
 
 def _observed(emulator, x):
-    """The emulator's own prediction of both outputs at ``x``, as observations."""
+    """The emulator's own prediction of both outputs at ``x``, as observations of 16 tissues."""
     m = np.asarray(emulator.predict(x)[0])[0]
-    return [("g", float(m[0]), 0.002), ("anisotropy", float(m[1]), 0.01)]
+    return check_observations([("g", float(m[0]), 0.002), ("anisotropy", float(m[1]), 0.01)], N_TISSUES)
 
 
 @pytest.fixture(scope="module")
@@ -54,22 +56,32 @@ def posterior(study):
 
 def test_posterior_over_four_names_covers_the_point_the_observations_come_from(posterior):
     post = posterior
-    assert post.names == DESIGN.names and post.samples.shape == (4, 150, 4)
+    assert post.names == DESIGN.names
     for i, n in enumerate(post.names):
-        lo, hi = post.ci95[n]
-        assert lo <= TRUTH[i] <= hi, (n, post.ci95[n])
-        assert DESIGN.bounds[i][0] < lo < post.mean[n] < hi < DESIGN.bounds[i][1]
+        lo, hi = post.ci90[n]
+        assert lo <= TRUTH[i] <= hi, (n, post.ci90[n])
+        assert DESIGN.bounds[i][0] < lo < post.median[n] < hi < DESIGN.bounds[i][1]
         assert 0 < post.sd[n] and post.prior_sd[n] == pytest.approx(
             np.diff(DESIGN.bounds[i])[0] / np.sqrt(12), rel=1e-3
         )
-        assert np.isfinite(post.r_hat[n]) and post.ess[n] > 0
-    assert isinstance(post.divergences, int) and 0 < post.acceptance <= 1
-    assert post.problems == post.nuts.problems(post.names)  # the sampler's sentences (short chains may have some)
-    assert [r["output"] for r in post.observations] == ["g", "anisotropy"]
-    assert all(r["reachable"] and r["simulated_range"][0] < r["simulated_range"][1] for r in post.observations)
+        assert np.isfinite(post.diagnostics["r_hat"][n]) and post.diagnostics["ess"][n] > 0
+    assert post.samples.shape == (4 * 150, 4) and post.draws.samples.shape == (4, 150, 4)
+    assert isinstance(post.diagnostics["divergences"], int) and 0 < post.diagnostics["acceptance"] <= 1
+    assert post.diagnostics["sampler"].startswith("NUTS")  # the extra is installed: NUTS, not the random walk
+    assert post.problems == post.draws.problems(post.names)  # the sampler's sentences (short chains may have some)
+    assert [r["output"] for r in post.reach] == ["g", "anisotropy"] and post.observations.n == N_TISSUES
+    assert all(r["reachable"] and r["simulated_range"][0] < r["simulated_range"][1] for r in post.reach)
     assert np.asarray(post.likelihood["corr_across_outputs"]).shape == (2, 2)
     rec = json.loads(json.dumps(post.record()))
-    assert {"alpha_mean", "alpha_ci95", "d_r_hat", "d_ess", "delta_sd_over_prior_sd", "problems"} <= set(rec)
+    assert {
+        "alpha_median",
+        "alpha_ci90",
+        "alpha_mean",
+        "d_r_hat",
+        "d_ess",
+        "delta_sd_over_prior_sd",
+        "problems",
+    } <= set(rec)
 
 
 def test_an_unreachable_observation_is_refused(study):
@@ -117,6 +129,17 @@ def test_bad_observations_are_refused(observations, message):
         check_observations(observations)
 
 
+def test_observations_are_keyed_by_output_and_d():
+    """A curve ``g(d)`` and several outputs are one list: each ``(output, d)`` once, the tissues counted."""
+    obs = check_observations([(("g", 0.3), -0.1), (("g", 0.6), -0.2, 0.01), ("anisotropy", 1.2)], 4)
+    assert obs.keys() == [("g", 0.3), ("g", 0.6), ("anisotropy", None)] and obs.n == 4
+    assert obs.variances.tolist() == [0.0, 0.01**2, 0.0]
+    with pytest.raises(ParameterError, match="g is observed twice at d = 0.3"):
+        check_observations([(("g", 0.3), -0.1), (("g", 0.3), -0.2)])
+    with pytest.raises(ParameterError, match="observed-n"):
+        check_observations([("g", -0.1)], 0)
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -125,21 +148,28 @@ def test_bad_observations_are_refused(observations, message):
         (dict(seeds=1), "seeds must be an integer >= 2"),
         (dict(seeds=[3, 3]), "seeds must be a count >= 2 or a list"),
         (dict(settings={"rings": 1}), "settings must be a jaxpd.Settings"),
-        (dict(train_N=3), "train_N must be a positive power of two"),
-        (dict(train_N=1), "an emulator needs at least 8"),
+        (dict(training=Training(train_N=3)), "train_N must be a positive power of two"),
+        (dict(training=Training(train_N=1)), "an emulator needs at least 8"),
         (dict(d=0.3), "the design varies d; leave d out"),
-        (dict(n_chains=1), "n_chains must be an integer >= 2"),
-        (dict(n_warmup=5), "n_warmup must be an integer >= 20"),
-        (dict(n_samples=2), "n_samples must be an integer >= 10"),
-        (dict(key="seed"), "key must be one JAX random key"),
-        (dict(observed_n=0), "observed-n"),
-        (dict(kernel="cubic"), "kernel must be one of"),
+        (dict(sampler=Sampler(n_chains=1)), "n_chains must be an integer >= 2"),
+        (dict(sampler=Sampler(n_warmup=5)), "n_warmup must be an integer >= 20"),
+        (dict(sampler=Sampler(n_samples=2)), "n_samples must be an integer >= 10"),
+        (dict(sampler=Sampler(key="seed")), "key must be one JAX random key"),
+        (dict(sampler=Sampler(method="gibbs")), "method \\(the sampler\\) must be one of"),
+        (dict(training=Training(kernel="cubic")), "kernel must be one of"),
         (dict(out=3), "out must be a folder"),
     ],
 )
 def test_bad_arguments_are_refused_before_any_simulation(tmp_path, kwargs, message):
     args = (
-        dict(design=DESIGN, observations=[("g", -0.1, 0.01)], seeds=2, settings=TINY, out=tmp_path / "x", train_N=4)
+        dict(
+            design=DESIGN,
+            observations=[("g", -0.1, 0.01)],
+            seeds=2,
+            settings=TINY,
+            out=tmp_path / "x",
+            training=Training(train_N=4),
+        )
         | kwargs
     )
     with pytest.raises(ParameterError, match=message):
@@ -159,7 +189,8 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(
     monkeypatch.setattr(runner, "run_jobs", no_simulation)
     file = tmp_path / "design.toml"
     file.write_text(DESIGN.to_toml())
-    (_, g, gse), (_, a, ase) = _observed(emulator, TRUTH)
+    obs = _observed(emulator, TRUTH)
+    (g, a), (gse, ase) = obs.values.tolist(), np.sqrt(obs.variances).tolist()
     code = main(
         [
             "calibrate",
@@ -191,8 +222,8 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(
     rec = json.loads((out / "posterior.json").read_text())
     assert rec["names"] == list(DESIGN.names) and [o["output"] for o in rec["observations"]] == ["g", "anisotropy"]
     for n in DESIGN.names:  # design_posterior from the file: the same simulations, emulators and draws
-        assert rec[f"{n}_mean"] == pytest.approx(posterior.mean[n], rel=1e-9)
-        assert rec[f"{n}_ci95"] == pytest.approx(posterior.ci95[n], rel=1e-9)
+        assert rec[f"{n}_median"] == pytest.approx(posterior.median[n], rel=1e-9)
+        assert rec[f"{n}_ci90"] == pytest.approx(posterior.ci90[n], rel=1e-9)
     assert rec["likelihood"]["seeds"] == [0, 1] and rec["likelihood"]["fixed"] == {}
 
 

@@ -18,7 +18,8 @@ from scipy.stats import truncnorm
 
 from jaxpd import ParameterError
 from jaxpd.inference import nuts
-from jaxpd.inference.nuts import MIN_ESS_PER_CHAIN, R_HAT_LIMIT, bulk_ess, sample_nuts, split_r_hat
+from jaxpd.inference.diagnostics import MIN_ESS_PER_CHAIN, R_HAT_LIMIT, bulk_ess, split_r_hat
+from jaxpd.inference.nuts import sample_nuts
 
 MEAN = np.array([1.0, -1.0, 0.0, 2.0])
 COV = np.array([[1.0, 0.8, 0.0, 0.0], [0.8, 1.0, 0.3, 0.0], [0.0, 0.3, 2.0, -0.5], [0.0, 0.0, -0.5, 0.5]])
@@ -90,7 +91,8 @@ def test_chains_in_separate_modes_fail_the_diagnostics(compiled_before):
     assert np.all(chain_means[:2] > 2) and np.all(chain_means[2:] < -2)
     assert np.all(result.r_hat > 1.5)
     assert re.fullmatch(
-        r"the chains did not mix: R-hat of (alpha|beta|d|nu) = \d\.\d{3} > 1\.01 \(4 of 4 names above\)",
+        r"the chains did not mix: R-hat of (alpha|beta|d|nu) = \d\.\d{3} > 1\.01 \(4 of 4 names above\): they may "
+        r"sit in different modes, so the intervals may miss one",
         result.problems(names=["alpha", "beta", "d", "nu"])[0],
     )
 
@@ -98,6 +100,17 @@ def test_chains_in_separate_modes_fail_the_diagnostics(compiled_before):
 def test_the_three_runs_compiled_once(compiled_before):
     """Other observations, a box or none: all are ``data`` and traced bounds, no recompile."""
     assert nuts._run._cache_size() == compiled_before + 1
+
+
+def test_the_one_r_hat_is_arviz_stats_rank_normalised_split_r_hat():
+    """The package's own R̂ (numpy and scipy, so the random walk needs no extra) is arviz-stats'."""
+    from arviz_stats.base import array_stats
+
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal((4, 500, 3))
+    x[:, :, 2] += 0.3 * np.arange(4)[:, None]  # one dimension's chains apart
+    want = array_stats.rhat(x, chain_axis=0, draw_axis=1, method="rank")
+    np.testing.assert_allclose(split_r_hat(x), want, rtol=1e-10)
 
 
 def test_the_diagnostics_on_independent_and_on_shifted_draws():

@@ -13,10 +13,10 @@ from scipy.stats import multivariate_normal, norm
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.inference.calibrate import calibrate
-from jaxpd.inference.mcmc import R_HAT_LIMIT, metropolis, mixed
+from jaxpd.inference.diagnostics import mixed
+from jaxpd.inference.mcmc import metropolis
 from jaxpd.inference.observations import check_posterior_args
 from jaxpd.inference.posterior import (
-    Posterior,
     alpha_model,
     alpha_posterior,
     grid_posterior,
@@ -24,6 +24,7 @@ from jaxpd.inference.posterior import (
     joint_posterior,
     log_likelihood,
 )
+from jaxpd.inference.sampling import Sampler
 from jaxpd.inference.surrogate import seed_means
 from jaxpd.studies.seeds import SeedMeans, seed_spread
 
@@ -50,18 +51,18 @@ def test_grid_posterior_of_a_linear_gaussian_model_is_the_analytic_normal():
         )
 
     grid = np.linspace(0.0, 1.2, 4001)
-    density, median, ci, sd = grid_posterior(logp, grid)
+    density, median, ci, mean, sd = grid_posterior(logp, grid)
     mu, sigma = (y - a) / b, s / b
     np.testing.assert_allclose(density, norm(mu, sigma).pdf(grid), atol=1e-6 * norm(mu, sigma).pdf(mu))
     assert median == pytest.approx(mu, abs=1e-6)
     np.testing.assert_allclose(ci, norm(mu, sigma).ppf([0.05, 0.95]), atol=1e-5)
-    assert sd == pytest.approx(sigma, rel=1e-4)
+    assert sd == pytest.approx(sigma, rel=1e-4) and mean == pytest.approx(mu, abs=1e-6)
 
 
 def test_metropolis_recovers_a_known_gaussian():
     """A 2-D Gaussian well inside the box: mean within 0.15 sd, sd within 10% (4 × 4000 draws)."""
     m, s = np.array([0.3, 0.6]), np.array([0.05, 0.1])
-    draws, acc, r_hat = metropolis(
+    result = metropolis(
         lambda x, data: -0.5 * jnp.sum(((x - data[0]) / data[1]) ** 2),
         np.zeros(2),
         np.ones(2),
@@ -71,6 +72,7 @@ def test_metropolis_recovers_a_known_gaussian():
         warmup=1000,
         samples=4000,
     )
+    draws, acc, r_hat = result.samples.reshape(-1, 2), result.acceptance, result.r_hat
     assert draws.shape == (16000, 2) and 0.15 < acc < 0.6 and np.all(r_hat < 1.05)
     np.testing.assert_array_less(np.abs(draws.mean(axis=0) - m), 0.15 * s)
     np.testing.assert_allclose(draws.std(axis=0), s, rtol=0.1)
@@ -78,22 +80,19 @@ def test_metropolis_recovers_a_known_gaussian():
 
 def test_metropolis_flags_chains_stuck_in_separate_modes():
     """Two narrow modes far apart (sd 0.01 at 0.2 and 0.8): random-walk chains started at random
-    stay in the mode they find, R̂ says so, and the posterior's warning names it."""
+    stay in the mode they find, R̂ says so, and the draws' problems name it."""
 
     def two_modes(x, data):
         return jnp.logaddexp(-0.5 * ((x[0] - 0.2) / 0.01) ** 2, -0.5 * ((x[0] - 0.8) / 0.01) ** 2)
 
-    draws, _, r_hat = metropolis(
+    result = metropolis(
         two_modes, np.zeros(1), np.ones(1), key=jax.random.PRNGKey(0), chains=8, warmup=600, samples=1000
     )
-    chain_means = draws.reshape(8, 1000).mean(axis=1)
+    chain_means = result.samples[:, :, 0].mean(axis=1)
     assert (chain_means < 0.5).any() and (chain_means > 0.5).any()  # both modes found, by different chains
-    assert r_hat[0] > 2 and not mixed(r_hat)
-    diag = {"r_hat": {"delta": 1.0, "alpha": float(r_hat[0]), "beta": 1.0}, "mixed": False, "r_hat_limit": R_HAT_LIMIT}
-    post = Posterior(("delta", "alpha", "beta"), {}, {}, {}, {}, None, None, draws, np.zeros(1), np.zeros(1), {}, diag)
-    assert "R-hat of alpha" in post.mixing_warning()
-    assert post._replace(diagnostics=diag | {"mixed": True}).mixing_warning() is None
-    assert mixed([1.0, 1.05]) and not mixed([1.0, float("nan")])
+    assert result.r_hat[0] > 1.5 and not mixed(result.r_hat)  # rank-normalised: bounded for two modes
+    assert "R-hat of alpha" in result.problems(["alpha"])[0]
+    assert mixed([1.0, 1.005]) and not mixed([1.0, 1.05]) and not mixed([1.0, float("nan")])
 
 
 def _toy_means(R=40, seed=0):
@@ -139,7 +138,7 @@ def test_bad_noise_arguments_are_refused(kwargs, message):
 
 def test_unreachable_and_unsimulated_observations_are_refused():
     model = alpha_model(_toy_means())
-    with pytest.raises(ParameterError, match=r"observed g = 0.2000 at d = 0.600 is outside what the model reaches"):
+    with pytest.raises(ParameterError, match=r"observed g = 0.2 at d = 0.600 is outside what the model reaches"):
         alpha_posterior(model, 0.2, 0.6)
     with pytest.raises(ParameterError, match="must be among the simulated death fractions"):
         alpha_posterior(model, -0.3, 0.5)
@@ -164,12 +163,13 @@ def test_joint_posterior_of_a_toy_model_identifies_alpha_not_beta():
     model = joint_model(samples, d, per_seed, kind=kind)
     assert model.fit_error["holdout_rmse"] < 0.02  # the seed means' own error is 0.02 / 4 = 0.005
     y = 0.5 * (0.6 - 1) - 0.3 * d
-    post = joint_posterior(model, y, d, warmup=800, samples=1500)
+    post = joint_posterior(model, y, d, sampler=Sampler("auto", 4, 300, 500, 0))  # NUTS: the extra is installed
     assert post.ci90["alpha"][0] < 0.6 < post.ci90["alpha"][1]
     assert post.sd["alpha"] / post.prior_sd["alpha"] < 0.3
     assert post.sd["beta"] / post.prior_sd["beta"] > 0.8
     assert set(post.record()) >= {"delta_median", "delta_ci90", "beta_median", "beta_ci90", "alpha_median"}
-    assert post.diagnostics["mixed"] and post.mixing_warning() is None
+    assert post.diagnostics["mixed"] and post.problems == []
+    assert post.diagnostics["sampler"].startswith("NUTS") and post.samples.shape == (4 * 500, 3)
 
 
 @pytest.fixture(scope="module")

@@ -410,8 +410,7 @@ def cmd_calibrate(args) -> int:
             )
         )
         print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
-        warning = p.mixing_warning()
-        if warning:
+        for warning in p.problems:
             print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
     print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
     print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")

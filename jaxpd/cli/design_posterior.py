@@ -34,7 +34,10 @@ def parse_observe(items) -> list:
 
 
 def cmd_design_posterior(args) -> int:
+    from ..inference.design_emulator import Training
     from ..inference.design_posterior import check_design_posterior, design_posterior
+    from ..inference.observations import check_observations
+    from ..inference.sampling import Sampler
     from ..io import write_json
     from ..model.scene import scene_cells
     from ..studies.design_file import load_design
@@ -55,13 +58,11 @@ def cmd_design_posterior(args) -> int:
     design = load_design(args.study_design)
     settings = _settings(args)
     sampler = dict(
-        train_N=args.train_N,
-        n_chains=args.chains,
-        n_warmup=args.warmup,
-        n_samples=args.draws,
-        observed_n=args.observed_n,
+        training=Training(train_N=args.train_N),
+        sampler=Sampler(n_chains=args.chains, n_warmup=args.warmup, n_samples=args.draws),
     )
     try:
+        observations = check_observations(observations, args.observed_n)
         check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler)
     except ParameterError as exc:
         text = str(exc)
@@ -82,7 +83,7 @@ def cmd_design_posterior(args) -> int:
     executor = connect(args)
     _out(args.out)
     print(
-        f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
+        f"posterior over {', '.join(design.names)} given {', '.join(observations.outputs)}: "
         f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
     )
     post = design_posterior(
@@ -98,10 +99,11 @@ def cmd_design_posterior(args) -> int:
     )
     write_json(args.out / "posterior.json", post.record())
     for n in post.names:
-        lo, hi = post.ci95[n]
+        lo, hi = post.ci90[n]
         print(
-            f"{n} = {post.mean[n]:.4g} ± {post.sd[n]:.2g}, 95% [{lo:.4g}, {hi:.4g}], sd/prior sd "
-            f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.r_hat[n]:.3f}, ESS {post.ess[n]:.0f}"
+            f"{n} = {post.median[n]:.4g} (median), 90% [{lo:.4g}, {hi:.4g}], sd/prior sd "
+            f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.diagnostics['r_hat'][n]:.3f}, "
+            f"ESS {post.diagnostics['ess'][n]:.0f}"
         )
     print(f"wrote {args.out / 'posterior.json'}")
     for problem in post.problems:

@@ -24,10 +24,19 @@ from ..studies.outputs import OUTPUTS, is_constant
 from ..studies.seeds import masked_moments, pooled_correlation
 from .gp import KERNELS, fit_gp, gp_loo, gp_mean, gp_predict
 
-__all__ = ["DesignEmulator", "fit_design_emulator", "emulator_from_simulations", "MIN_TRAIN"]
+__all__ = ["DesignEmulator", "Training", "fit_design_emulator", "emulator_from_simulations", "MIN_TRAIN"]
 
 MIN_TRAIN = 8
 """The fewest training points (``train_N (D + 2)`` rows) an emulator is fitted to."""
+
+
+class Training(NamedTuple):
+    """The emulator's training design: ``design.sample(train_N, seed=sample_seed)`` (``train_N`` a
+    power of two, Sobol balance), its GPs of ``kernel`` (:data:`jaxpd.inference.gp.KERNELS`)."""
+
+    train_N: int = 16
+    sample_seed: int = 0
+    kernel: str = "matern52"
 
 
 def _check_seeds(seeds) -> np.ndarray:
@@ -59,7 +68,8 @@ def _check_d(design: Design, d):
     return float(d)
 
 
-def _check_fit_args(design, seeds, settings, train_N, d, sample_seed, kernel):
+def _check_fit_args(design, seeds, settings, training: Training, d):
+    train_N, sample_seed, kernel = training
     if not isinstance(design, Design):
         raise ParameterError(f"design must be a jaxpd.studies.design.Design, got {design!r}")
     seeds = _check_seeds(seeds)
@@ -111,6 +121,8 @@ class DesignEmulator(NamedTuple):
 
 
 def _predict(means, spreads, X):
+    """Seed mean, predictive variance and seed spread (floored at 1e-6) of the GPs ``means`` and
+    ``spreads`` at ``X`` (m, k), each (m, K): the one prediction of every GP emulator."""
     mv = [gp_predict(gp, X) for gp in means]
     s = jnp.stack([gp_mean(gp, X) for gp in spreads], axis=-1)
     return (jnp.stack([m for m, _ in mv], axis=-1), jnp.stack([v for _, v in mv], axis=-1), jnp.maximum(s, 1e-6))
@@ -131,27 +143,25 @@ def fit_design_emulator(
     settings: Settings = Settings(),
     out=None,
     *,
-    train_N: int = 16,
+    training: Training = Training(),
     d: float | None = None,
-    sample_seed: int = 0,
-    kernel: str = "matern52",
     lanes=None,
     workers=None,
     progress: bool = False,
     executor=None,
 ) -> DesignEmulator:
-    """Simulate ``design.sample(train_N, sample_seed)`` × ``seeds`` (a count or a list) at the
-    design's fixed values (``d``: the design's, else the argument, else 0.5) through
+    """Simulate ``design.sample(train_N, sample_seed)`` (``training``) × ``seeds`` (a count or a
+    list) at the design's fixed values (``d``: the design's, else the argument, else 0.5) through
     :func:`jaxpd.studies.runner.run_study` (checkpoints under ``out/study``, resumable; ``None``
-    keeps nothing; on ``executor``, a Dask client, when given) and fit the GPs of the seed mean and seed
-    spread of each of ``outputs``."""
+    keeps nothing; on ``executor``, a Dask client, when given) and fit the GPs of the seed mean and
+    seed spread of each of ``outputs``."""
     from ..studies.runner import chunk_size_for, run_study
 
     outputs = tuple(outputs)
     if not outputs or any(o not in OUTPUTS for o in outputs) or len(set(outputs)) != len(outputs):
         raise ParameterError(f"outputs must be distinct outputs among {', '.join(OUTPUTS)}, got {list(outputs)}")
-    seeds, d = _check_fit_args(design, seeds, settings, train_N, d, sample_seed, kernel)
-    samples = design.sample(int(train_N), seed=int(sample_seed))
+    seeds, d = _check_fit_args(design, seeds, settings, training, d)
+    samples = design.sample(int(training.train_N), seed=int(training.sample_seed))
     where = None if out is None else Path(out) / "study"
     chunk = {} if where is None else {"chunk_size": chunk_size_for(where)}
     study = run_study(
@@ -168,7 +178,7 @@ def fit_design_emulator(
         **chunk,
     )
     per_seed = _output_table(outputs, study.data, samples, d, settings, design)
-    return emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kernel)
+    return emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, training.kernel)
 
 
 def emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kernel="matern52") -> DesignEmulator:

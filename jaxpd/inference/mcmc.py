@@ -1,6 +1,6 @@
 """Random-walk Metropolis in JAX (``jax.lax.scan`` over steps, ``jax.vmap`` over chains) for a
-density on a box, with the split-chain Gelman–Rubin diagnostic: the sampler of
-:func:`jaxpd.inference.posterior.joint_posterior` (a few dozen lines, no dependency)."""
+density on a box: the sampler of :func:`jaxpd.inference.sampling.sample` where the ``nuts`` extra
+is missing or the random walk is asked for (a few dozen lines, no dependency)."""
 
 from __future__ import annotations
 
@@ -11,26 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["metropolis", "r_hat", "R_HAT_LIMIT", "mixed"]
+from .diagnostics import Draws, bulk_ess, split_r_hat
 
-R_HAT_LIMIT = 1.1
-"""Chains whose split ``R̂`` exceeds this in any dimension did not mix (Gelman et al.'s rule)."""
-
-
-def r_hat(chains):
-    """Split-chain Gelman–Rubin ``R̂`` per dimension of ``chains`` (C, S, k)."""
-    half = chains.shape[1] // 2
-    x = np.concatenate([chains[:, :half], chains[:, half : 2 * half]], axis=0)
-    n = x.shape[1]
-    w = x.var(axis=1, ddof=1).mean(axis=0)
-    b = n * x.mean(axis=1).var(axis=0, ddof=1)
-    return np.sqrt(((n - 1) / n * w + b / n) / np.maximum(w, 1e-300))
-
-
-def mixed(r_hat, limit: float = R_HAT_LIMIT) -> bool:
-    """Whether every dimension's ``R̂`` is at most ``limit`` (finite)."""
-    r = np.asarray(r_hat, float)
-    return bool(np.all(np.isfinite(r)) and np.all(r <= limit))
+__all__ = ["metropolis"]
 
 
 def metropolis(
@@ -51,11 +34,12 @@ def metropolis(
     from call to call, e.g. the observation, in the pytree ``data``). Warm-up, in two halves: the
     proposal's scale (isotropic, then per dimension from the first half's spread) adapts towards
     acceptance ``target``; then ``samples`` steps per chain at a fixed proposal. Returns
-    ``(samples (chains·samples, k) in x, acceptance, r_hat per dimension)``."""
+    the :class:`jaxpd.inference.diagnostics.Draws` (samples (chains, samples, k) in x)."""
     lo, hi = jnp.asarray(lo, float), jnp.asarray(hi, float)
     us, acc = _chains(log_density, data, lo, hi, jax.random.split(key, chains), warmup, samples, target)
     x = np.asarray(lo + us * (hi - lo))  # (chains, samples, k)
-    return x.reshape(-1, lo.shape[0]), float(np.mean(acc)), r_hat(x)
+    step = np.full(x.shape[0], np.nan)  # the proposal's scale is per dimension, not one step size
+    return Draws(x, split_r_hat(x), bulk_ess(x), float(np.mean(acc)), 0, step, "random-walk Metropolis (jax.lax.scan)")
 
 
 @functools.partial(jax.jit, static_argnames=("log_density", "warmup", "samples", "target"))

@@ -1,8 +1,9 @@
 """The No-U-Turn sampler (blackjax's NUTS after its Stan-style window adaptation) for a density
 on a box (some or all of its sides infinite), several chains vmapped in one compiled call, with the standard
-convergence diagnostics of Vehtari et al. (2021) from arviz-stats: the rank-normalised split
-``R̂`` and the bulk effective sample size. The sampler for joint posteriors over more than three
-names, where the random walk of :mod:`jaxpd.inference.mcmc` mixes ever more slowly.
+convergence diagnostics of :mod:`jaxpd.inference.diagnostics` (the rank-normalised split ``R̂``
+and the bulk effective sample size): the sampler of :func:`jaxpd.inference.sampling.sample` where
+the ``nuts`` extra is installed (the random walk of :mod:`jaxpd.inference.mcmc` mixes ever more
+slowly as the names grow).
 
 A box ``lo < x < hi`` is sampled in ``z = logit((x − lo)/(hi − lo))`` with the log-Jacobian
 ``Σ log(hi − lo) + log σ(z) + log σ(−z)`` added, so every draw lies inside the box and the
@@ -12,86 +13,36 @@ nothing). blackjax and arviz-stats are the ``nuts`` extra (``pip install 'jaxpd[
 from __future__ import annotations
 
 import functools
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..checks import ParameterError, check_integer, check_real
+from .diagnostics import Draws, bulk_ess, split_r_hat
 
-__all__ = ["NutsResult", "sample_nuts", "split_r_hat", "bulk_ess", "R_HAT_LIMIT", "MIN_ESS_PER_CHAIN"]
-
-R_HAT_LIMIT = 1.01
-"""Chains whose rank-normalised split ``R̂`` exceeds this in any dimension have not mixed
-(Vehtari et al. 2021)."""
-
-MIN_ESS_PER_CHAIN = 100
-"""The bulk effective sample size below which ``R̂`` and the Monte Carlo error are themselves
-unreliable: 100 per chain (Vehtari et al. 2021)."""
+__all__ = ["sample_nuts", "MIN_WARMUP", "MIN_SAMPLES"]
 
 MIN_WARMUP, MIN_SAMPLES = 20, 10  # below 20 steps blackjax's window adaptation tunes no mass matrix
 
 
-def _libraries():
+def _blackjax():
     try:
         import blackjax
-        from arviz_stats.base import array_stats
     except ImportError as error:
         raise ImportError("jaxpd.inference.nuts needs blackjax and arviz-stats: pip install 'jaxpd[nuts]'") from error
-    return blackjax, array_stats
+    return blackjax
 
 
-def split_r_hat(samples) -> np.ndarray:
-    """Rank-normalised split ``R̂`` (the larger of the bulk and the folded one) per dimension of
-    ``samples`` (chains, draws, dim), by arviz-stats."""
-    _, array_stats = _libraries()
-    return np.asarray(array_stats.rhat(np.asarray(samples, float), chain_axis=0, draw_axis=1, method="rank"), float)
-
-
-def bulk_ess(samples) -> np.ndarray:
-    """Bulk effective sample size (of the rank-normalised split chains) per dimension of
-    ``samples`` (chains, draws, dim), by arviz-stats."""
-    _, array_stats = _libraries()
-    return np.asarray(array_stats.ess(np.asarray(samples, float), chain_axis=0, draw_axis=1, method="bulk"), float)
-
-
-class NutsResult(NamedTuple):
-    """``samples`` (chains, draws, dim) in the original space (inside the box); ``r_hat`` and
-    ``ess`` (bulk) per dimension; ``acceptance`` the mean acceptance rate of the draws;
-    ``divergences`` the number of divergent transitions among the draws (warm-up excluded);
-    ``step_size`` (chains,) each chain's adapted step size (in the unconstrained space)."""
-
-    samples: np.ndarray
-    r_hat: np.ndarray
-    ess: np.ndarray
-    acceptance: float
-    divergences: int
-    step_size: np.ndarray
-
-    def problems(self, names=None) -> list[str]:
-        """One sentence per reason not to trust the draws: ``R̂`` above :data:`R_HAT_LIMIT`
-        (or not finite), bulk ESS below :data:`MIN_ESS_PER_CHAIN` per chain, divergences. Empty
-        when none; ``names`` label the dimensions (default ``x0``, ``x1``, ...)."""
-        names = list(names) if names is not None else [f"x{i}" for i in range(self.samples.shape[2])]
-        chains, out = self.samples.shape[0], []
-        bad = [i for i, r in enumerate(self.r_hat) if not r <= R_HAT_LIMIT]
-        if bad:
-            worst = max(bad, key=lambda i: self.r_hat[i] if np.isfinite(self.r_hat[i]) else np.inf)
-            out.append(
-                f"the chains did not mix: R-hat of {names[worst]} = {self.r_hat[worst]:.3f} > {R_HAT_LIMIT} "
-                f"({len(bad)} of {len(names)} names above)"
-            )
-        low = [i for i, e in enumerate(self.ess) if not e >= MIN_ESS_PER_CHAIN * chains]
-        if low:
-            worst = min(low, key=lambda i: self.ess[i] if np.isfinite(self.ess[i]) else -np.inf)
-            out.append(
-                f"too few effective draws: bulk ESS of {names[worst]} = {self.ess[worst]:.0f} < "
-                f"{MIN_ESS_PER_CHAIN} per chain × {chains} chains"
-            )
-        if self.divergences:
-            out.append(f"{self.divergences} divergent transitions: the draws may miss part of the density")
-        return out
+def available() -> bool:
+    """Whether the ``nuts`` extra (blackjax, arviz-stats) is installed."""
+    try:
+        import arviz_stats  # noqa: F401
+        import blackjax  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _check_key(key):
@@ -155,7 +106,7 @@ def sample_nuts(
     data=None,
     target_acceptance: float = 0.8,
     dense_mass: bool = False,
-) -> NutsResult:
+) -> Draws:
     """NUTS draws from the unnormalised ``logdensity(x)`` (``logdensity(x, data)`` when ``data``
     is given), ``x`` of shape (dim,), for one chain per row of ``initial_positions`` (chains, dim).
 
@@ -171,7 +122,7 @@ def sample_nuts(
     and the values allowed)."""
     x0, box = _check_args(logdensity, initial_positions, n_warmup, n_samples, bounds, target_acceptance)
     key = _check_key(key)
-    _libraries()
+    _blackjax()
     data_args = () if data is None else (data,)
     start = np.asarray(jax.vmap(lambda x: logdensity(x, *data_args))(jnp.asarray(x0)), float)
     if start.shape != (x0.shape[0],):
@@ -197,7 +148,7 @@ def sample_nuts(
         jax.random.split(key, x0.shape[0]),
     )
     xs = np.asarray(xs)
-    return NutsResult(xs, split_r_hat(xs), bulk_ess(xs), float(np.mean(acc)), int(np.sum(div)), np.asarray(step))
+    return Draws(xs, split_r_hat(xs), bulk_ess(xs), float(np.mean(acc)), int(np.sum(div)), np.asarray(step))
 
 
 def _to_box(z, lo, hi):
@@ -215,7 +166,7 @@ def _to_box(z, lo, hi):
     jax.jit, static_argnames=("logdensity", "has_data", "n_warmup", "n_samples", "target_acceptance", "dense_mass")
 )
 def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mass, data, lo, hi, z0, keys):
-    blackjax, _ = _libraries()
+    blackjax = _blackjax()
 
     def logp(z):
         x, log_jacobian = _to_box(z, lo, hi)
