@@ -31,7 +31,7 @@ import tables
 from common import ROOT, add_out, write_record
 
 from jaxpd import Settings
-from jaxpd.inference.calibrate import calibrate
+from jaxpd.inference.calibrate import AlphaFit, calibrate
 from jaxpd.studies.seeds import SeedMeans, finite_mean
 from jaxpd.studies.sweeps import cached_study
 
@@ -130,7 +130,7 @@ def main(argv=None) -> int:
                             seeds=fit_seeds,
                             settings=settings,
                             means=fit_means.select(d=d),
-                            steps=50,
+                            fit=AlphaFit(steps=50),
                         )
                     else:
                         fit = calibrate(
@@ -138,10 +138,9 @@ def main(argv=None) -> int:
                             d,
                             delta=DELTA,
                             beta=BETA,
-                            method="relaxed",
                             seeds=fit_seeds,
                             settings=relaxed,
-                            steps=50,
+                            fit=AlphaFit(method="relaxed", steps=50),
                             lanes=args.lanes,
                         )
                     row = {

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxpd import ParameterError, Settings
-from jaxpd.inference.calibrate import calibrate
+from jaxpd.inference.calibrate import AlphaFit, calibrate
 from jaxpd.inference.surrogate import fit_surrogate, seed_means
 
 S = Settings(rings=2)
@@ -76,7 +76,9 @@ def test_unreachable_observation_names_the_range(means):
     with pytest.raises(ParameterError, match="pair up"):
         calibrate([0.1, 0.2, 0.3], [0.3, 0.6], means=means, settings=S, seeds=SEEDS)
     with pytest.raises(ParameterError, match="method"):
-        calibrate(-0.1, 0.6, method="grid", means=means, settings=S, seeds=SEEDS)
+        AlphaFit(method="grid")
+    with pytest.raises(ParameterError, match="alpha_bounds"):
+        AlphaFit(alpha_bounds=(0.5, 0.4))
 
 
 RELAXED = Settings(rings=2, removal_window=0.2, horizon_edge=0.1)
@@ -86,7 +88,7 @@ def test_relaxed_calibration_reports_that_its_gradient_vanishes():
     """Method "relaxed": AD through the relaxation, averaged over the seeds. Its seed-mean
     ∂g/∂α is ~0 (the relaxation does not carry α into the final equilibrium), although the seed
     mean rises with α (test above); the fit must say so instead of claiming convergence."""
-    fit = calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=RELAXED, steps=5)
+    fit = calibrate(-0.2, 0.5, seeds=8, settings=RELAXED, fit=AlphaFit(method="relaxed", steps=5))
     assert fit.method == "relaxed" and fit.surrogate is None and not fit.converged
     assert "does not carry alpha" in fit.message and fit.steps == 0
     assert abs(fit.history["dloss_dalpha"][0]) < 1e-6 and fit.reachable == []
@@ -132,6 +134,6 @@ def test_command_line_calibrates_through_the_surrogate_only(tmp_path, capsys):
 
 def test_relaxed_calibration_needs_a_relaxation():
     with pytest.raises(ParameterError, match="removal_window"):
-        calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=S)
+        calibrate(-0.2, 0.5, seeds=8, settings=S, fit=AlphaFit(method="relaxed"))
     with pytest.raises(ParameterError, match="below 2 x"):
-        calibrate(-0.2, 0.5, method="relaxed", seeds=8, settings=Settings(rings=2, removal_window=0.7))
+        calibrate(-0.2, 0.5, seeds=8, settings=Settings(rings=2, removal_window=0.7), fit=AlphaFit(method="relaxed"))

@@ -12,7 +12,7 @@ from scipy.stats import multivariate_normal, norm
 
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
-from jaxpd.inference.calibrate import calibrate
+from jaxpd.inference.calibrate import AlphaFit, PosteriorRequest, calibrate
 from jaxpd.inference.diagnostics import mixed
 from jaxpd.inference.mcmc import metropolis
 from jaxpd.inference.observations import check_posterior_args
@@ -147,7 +147,7 @@ def test_unreachable_and_unsimulated_observations_are_refused():
     with pytest.raises(ParameterError, match="design .* must be an integer >= 16"):
         check_posterior_args([-0.3], [0.6], None, 1, True, 8)
     with pytest.raises(ParameterError, match="posterior: needs method 'surrogate'"):
-        calibrate(-0.3, 0.6, method="relaxed", posterior=True)
+        calibrate(-0.3, 0.6, fit=AlphaFit(method="relaxed"), posterior=PosteriorRequest())
 
 
 def test_joint_posterior_of_a_toy_model_identifies_alpha_not_beta():
@@ -179,7 +179,9 @@ def means():
 
 def test_calibrate_with_a_posterior_on_the_paper_model(means):
     observed = seed_means([0.6], [0.3, 0.6], np.arange(500, 504), settings=S, lanes=8).g[0]
-    fit = calibrate(observed, [0.3, 0.6], means=means, settings=S, seeds=np.arange(12), posterior=True, observed_n=4)
+    fit = calibrate(
+        observed, [0.3, 0.6], means=means, settings=S, seeds=np.arange(12), posterior=PosteriorRequest(observed_n=4)
+    )
     lo, hi = fit.posterior.ci90["alpha"]
     assert lo < 0.6 < hi and lo < fit.alpha < hi and hi - lo < 0.6
 

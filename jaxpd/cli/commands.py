@@ -324,7 +324,7 @@ def cmd_calibrate(args) -> int:
     import numpy as np
 
     from ..figures.plots import plot_calibration
-    from ..inference.calibrate import _observations, calibrate
+    from ..inference.calibrate import AlphaFit, PosteriorRequest, _observations, calibrate
     from ..io import write_json
     from ..model.params import Params, validate_params
     from ..model.scene import scene_cells
@@ -358,22 +358,17 @@ def cmd_calibrate(args) -> int:
         f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
         f"of {_scene_size(settings)} (surrogate)"
     )
+    request = PosteriorRequest(args.observed_se, args.observed_n, args.joint, args.design) if args.posterior else None
     fit = calibrate(
         observed,
         d,
         delta=args.delta,
         beta=args.beta,
-        method="surrogate",
         seeds=args.seeds,
         settings=settings,
-        grid=args.grid,
-        steps=args.steps,
+        fit=AlphaFit(method="surrogate", grid=args.grid, steps=args.steps),
+        posterior=request,
         lanes=args.lanes,
-        posterior=args.posterior,
-        observed_se=args.observed_se,
-        observed_n=args.observed_n,
-        joint=args.joint,
-        design=args.design,
         executor=executor,
     )
     record = {
