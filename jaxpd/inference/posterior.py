@@ -56,6 +56,7 @@ __all__ = [
     "JointModel",
     "Posterior",
     "NAMES",
+    "JOINT_SAMPLER",
 ]
 
 JOINT_SAMPLER = Sampler("metropolis", 4, 1500, 3000, None)
