@@ -125,22 +125,14 @@ def _design_option(args) -> None:
     args.study_design = args.design
 
 
-def cmd_calibrate(args) -> int:
-    from ..checks import ParameterError
-
-    check_cluster(args)
-    _design_option(args)
-    if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
-        return cmd_design_posterior(args)
+def _calibrate_inputs(args):
+    """The observations ``(observed g, d)`` of ``jaxpd calibrate`` and every check of its flags,
+    before any simulation."""
     import numpy as np
 
-    from ..figures.plots import plot_calibration
-    from ..inference.calibrate import _observations, calibrate
-    from ..io import write_json
+    from ..inference.calibrate import _observations
     from ..model.params import Params, validate_params
-    from ..model.scene import scene_cells
 
-    settings = _settings(args)
     if args.csv is not None:
         observed, d = _read_csv(args.csv)
     elif args.observed_g is None:
@@ -163,32 +155,14 @@ def cmd_calibrate(args) -> int:
         except ParameterError as exc:
             text = str(exc).replace("design", "design-points", 1) if str(exc).startswith("design") else str(exc)
             raise ParameterError(f"--{text}" if text.startswith(("observed-", "design")) else text) from None
-    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
-    executor = connect(args)
-    _out(args.out)
-    print(
-        f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
-        f"of {_scene_size(settings)} (surrogate)"
-    )
-    fit = calibrate(
-        observed,
-        d,
-        delta=args.delta,
-        beta=args.beta,
-        method="surrogate",
-        seeds=args.seeds,
-        settings=settings,
-        grid=args.grid,
-        steps=args.steps,
-        lanes=args.lanes,
-        posterior=args.posterior,
-        observed_se=args.observed_se,
-        observed_n=args.observed_n,
-        joint=args.joint,
-        design=args.design_points,
-        executor=executor,
-    )
-    record = {
+    return observed, d
+
+
+def _fit_record(args, fit, observed, d) -> dict:
+    """What ``fit.json`` holds: the fitted α, how it was reached, and the observations it fits."""
+    import numpy as np
+
+    return {
         "alpha": fit.alpha,
         "alpha_std": fit.alpha_std,
         "steps": fit.steps,
@@ -205,26 +179,67 @@ def cmd_calibrate(args) -> int:
         "history": fit.history,
         "surrogate_holdout_rmse": fit.surrogate.holdout_rmse if fit.surrogate else None,
     }
-    write_json(args.out / "fit.json", record)
+
+
+def _report_posterior(args, fit) -> None:
+    """Write ``posterior.json`` and ``posterior.png`` and print the posterior and its problems."""
+    from ..figures.plots import plot_posterior
+    from ..io import write_json
+
+    p = fit.posterior
+    write_json(args.out / "posterior.json", {**p.record(), "alpha_point_estimate": fit.alpha})
+    plot_posterior(p, args.out / "posterior.png", implied={"alpha": fit.alpha})
+    print(
+        "posterior: "
+        + "; ".join(
+            f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
+            f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}"
+            for n in p.names
+        )
+    )
+    print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
+    for warning in p.problems:
+        print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
+
+
+def cmd_calibrate(args) -> int:
+    check_cluster(args)
+    _design_option(args)
+    if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
+        return cmd_design_posterior(args)
+    from ..figures.plots import plot_calibration
+    from ..inference.calibrate import AlphaFit, PosteriorRequest, calibrate
+    from ..io import write_json
+    from ..model.scene import scene_cells
+
+    settings = _settings(args)
+    observed, d = _calibrate_inputs(args)
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+    executor = connect(args)
+    _out(args.out)
+    print(
+        f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
+        f"of {_scene_size(settings)} (surrogate)"
+    )
+    request = (
+        PosteriorRequest(args.observed_se, args.observed_n, args.joint, args.design_points) if args.posterior else None
+    )
+    fit = calibrate(
+        observed,
+        d,
+        delta=args.delta,
+        beta=args.beta,
+        seeds=args.seeds,
+        settings=settings,
+        fit=AlphaFit(method="surrogate", grid=args.grid, steps=args.steps),
+        posterior=request,
+        lanes=args.lanes,
+        executor=executor,
+    )
+    write_json(args.out / "fit.json", _fit_record(args, fit, observed, d))
     plot_calibration(fit, observed, d, args.out / "fit.png")
     if fit.posterior is not None:
-        from ..figures.plots import plot_posterior
-
-        write_json(args.out / "posterior.json", {**fit.posterior.record(), "alpha_point_estimate": fit.alpha})
-        plot_posterior(fit.posterior, args.out / "posterior.png", implied={"alpha": fit.alpha})
-        p = fit.posterior
-        print(
-            "posterior: "
-            + "; ".join(
-                f"{n} = {p.median[n]:.4f}, 90% [{p.ci90[n][0]:.4f}, {p.ci90[n][1]:.4f}], "
-                f"sd/prior sd {p.sd[n] / p.prior_sd[n]:.2f}"
-                for n in p.names
-            )
-        )
-        print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
-        warning = p.mixing_warning()
-        if warning:
-            print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
+        _report_posterior(args, fit)
     print(f"alpha = {fit.alpha:.4f} ± {fit.alpha_std:.4f} after {fit.steps} steps (loss {fit.loss:.2e}): {fit.message}")
     print(f"wrote {args.out / 'fit.json'} and {args.out / 'fit.png'}")
     if not fit.converged:
@@ -254,7 +269,10 @@ def parse_observe(items) -> list:
 
 
 def cmd_design_posterior(args) -> int:
+    from ..inference.design_emulator import Training
     from ..inference.design_posterior import check_design_posterior, design_posterior
+    from ..inference.observations import check_observations
+    from ..inference.sampling import Sampler
     from ..io import write_json
     from ..model.scene import scene_cells
     from ..studies.design_file import load_design
@@ -275,13 +293,11 @@ def cmd_design_posterior(args) -> int:
     design = load_design(args.study_design)
     settings = _settings(args)
     sampler = dict(
-        train_N=args.train_N,
-        n_chains=args.chains,
-        n_warmup=args.warmup,
-        n_samples=args.draws,
-        observed_n=args.observed_n,
+        training=Training(train_N=args.train_N),
+        sampler=Sampler(n_chains=args.chains, n_warmup=args.warmup, n_samples=args.draws),
     )
     try:
+        observations = check_observations(observations, args.observed_n)
         check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler)
     except ParameterError as exc:
         text = str(exc)
@@ -302,7 +318,7 @@ def cmd_design_posterior(args) -> int:
     executor = connect(args)
     _out(args.out)
     print(
-        f"posterior over {', '.join(design.names)} given {', '.join(o for o, *_ in observations)}: "
+        f"posterior over {', '.join(design.names)} given {', '.join(observations.outputs)}: "
         f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
     )
     post = design_posterior(
@@ -318,10 +334,11 @@ def cmd_design_posterior(args) -> int:
     )
     write_json(args.out / "posterior.json", post.record())
     for n in post.names:
-        lo, hi = post.ci95[n]
+        lo, hi = post.ci90[n]
         print(
-            f"{n} = {post.mean[n]:.4g} ± {post.sd[n]:.2g}, 95% [{lo:.4g}, {hi:.4g}], sd/prior sd "
-            f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.r_hat[n]:.3f}, ESS {post.ess[n]:.0f}"
+            f"{n} = {post.median[n]:.4g} (median), 90% [{lo:.4g}, {hi:.4g}], sd/prior sd "
+            f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.diagnostics['r_hat'][n]:.3f}, "
+            f"ESS {post.diagnostics['ess'][n]:.0f}"
         )
     print(f"wrote {args.out / 'posterior.json'}")
     for problem in post.problems:
