@@ -1,6 +1,6 @@
 """The study design: which model inputs vary, on which ranges and distributions, which stay
-fixed, and which outputs are analysed (Section 3, Appendix B). The one home of the names,
-ranges and symbols that the Sobol studies, the emulators, calibration and the posterior share.
+fixed, and which outputs are analysed (Section 3, Appendix B); the names, ranges and symbols
+come from the one table of model inputs (:mod:`jaxpd.model.inputs`).
 
 :class:`Design` is modelled on SALib's ``ProblemSpec``: ``names``, ``bounds``, ``dists``
 (SALib's names), plus ``outputs`` and ``fixed``; a dummy ``γ ∈ [0, 1]`` that enters nothing is
@@ -40,8 +40,7 @@ __all__ = [
     "check_outputs",
 ]
 
-# The names, ranges, defaults and symbols of the model inputs are rows of one table,
-# jaxpd.model.inputs; these are its derived lists, kept here for the studies that read them.
+# Derived lists of the one table of model inputs (jaxpd.model.inputs), for the studies that read them.
 INPUTS = TABLE1_INPUTS  # the model inputs of Table 1, in this order everywhere
 NAMES = (*INPUTS, DUMMY)  # with the dummy γ on [0, 1] that enters nothing
 D = len(NAMES)
