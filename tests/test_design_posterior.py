@@ -181,12 +181,12 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(
     study, posterior, tmp_path, capsys, monkeypatch
 ):
     out, emulator = study
-    import jaxpd.studies.runner as runner
+    import jaxpd.studies.chunks as chunks
 
     def no_simulation(*args, **kwargs):
         raise AssertionError("the study should resume from its checkpoints")
 
-    monkeypatch.setattr(runner, "run_jobs", no_simulation)
+    monkeypatch.setattr(chunks, "run_jobs", no_simulation)
     file = tmp_path / "design.toml"
     file.write_text(DESIGN.to_toml())
     obs = _observed(emulator, TRUTH)

@@ -96,7 +96,9 @@ class RunOptions:
     Sobol studies, :data:`LARGE_CHUNK` for :func:`run_study`), ``lanes``, ``layout`` and ``workers``
     as for :func:`jaxpd.solve.driver.run_jobs`, ``repair`` (recompute damaged checkpoints),
     ``progress`` (the bar on stderr) and ``executor`` (a Dask ``distributed.Client`` or a
-    ``concurrent.futures.Executor`` that computes the chunks; ``None``: this process). Checked
+    ``concurrent.futures.Executor`` that computes the chunks; ``None``: this process), at most
+    ``window`` chunks in flight on it (default twice its worker threads); ``claim_timeout``
+    seconds after which a chunk claimed by another process that stopped is taken over. Checked
     on construction (:class:`jaxpd.ParameterError` naming the field)."""
 
     chunk_size: int | None = None
@@ -106,15 +108,19 @@ class RunOptions:
     repair: bool = False
     progress: bool = True
     executor: object = None
+    window: int | None = None
+    claim_timeout: float = 3600.0
 
     def __post_init__(self):
-        for name in ("chunk_size", "lanes", "workers"):
+        for name in ("chunk_size", "lanes", "workers", "window"):
             _optional_count(name, getattr(self, name))
         if self.layout is not None and self.layout not in LAYOUTS:
             allowed = ", ".join(LAYOUTS)
             raise ParameterError(f"layout must be one of {allowed} or None (the default), got {self.layout!r}")
         if self.layout == "cores" and self.lanes is not None:
             raise ParameterError("lanes sets the width of the queue layout: give layout 'queue' or None, or no lanes")
+        if not (isinstance(self.claim_timeout, (int, float)) and self.claim_timeout > 0):
+            raise ParameterError(f"claim_timeout must be a number of seconds > 0, got {self.claim_timeout!r}")
         for name in ("repair", "progress"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
@@ -281,9 +287,7 @@ def run_study(
     design: Design = TABLE1,
     positions=None,
     devices=None,
-    window: int | None = None,
     process: tuple[int, int] | None = None,
-    claim_timeout: float = 3600.0,
     **knobs,
 ) -> StudyResult:
     """Simulate every sample of ``samples`` (C, D: the columns of ``design``, Table 1's by default,
@@ -297,8 +301,8 @@ def run_study(
     another study is always refused; Ctrl-C raises :class:`StudyInterrupted`, keeping every chunk
     written. ``process`` ``(index, count)`` (default JAX's): processes running the same study
     into one folder claim each chunk before computing it (:class:`jaxpd.io.ChunkClaim`; a claim
-    expires with its process or after ``claim_timeout`` s) and each returns the whole study.
-    ``options.executor`` computes the chunks instead, at most ``window`` in flight
+    expires with its process or after ``options.claim_timeout`` s) and each returns the whole study.
+    ``options.executor`` computes the chunks instead, at most ``options.window`` in flight
     (:func:`jaxpd.studies.executors.run_remote`), on ``devices`` its own; this process writes.
     ``knobs``: fields of :class:`RunOptions` by name, overriding ``options``'s."""
     samples, seeds = np.asarray(samples, dtype=float), _seeds(seeds)
@@ -306,11 +310,11 @@ def run_study(
     executor = options.executor
     jobs, positions, packing = _study_jobs(samples, seeds, d, settings, positions, design)
     process = _this_process(process)
-    described = None if executor is None else _prepare_executor(executor, window, process, devices)
+    described = None if executor is None else _prepare_executor(executor, options.window, process, devices)
     layout = choose_layout(options.layout, options.lanes)
     layout_key = _layout_key(layout, options.lanes, devices, executor)
     key = _study_key(samples, seeds, d, settings, packing, layout_key, design)
-    store = ChunkStore(out, key, len(jobs.noise.omega), options.chunk_size, options.repair, claim_timeout)
+    store = ChunkStore(out, key, len(jobs.noise.omega), options.chunk_size, options.repair, options.claim_timeout)
     record = {"fingerprint": key, "n_jobs": store.n_jobs, "chunk_size": store.chunk_size, "n_chunks": store.n_chunks}
     record |= {"n_samples": len(samples), "n_seeds": len(seeds), "d": d, "jaxpd": __version__}
     store.begin(record | {"layout": layout_key, "design": design.record()}, write=process[0] == 0)
@@ -328,7 +332,9 @@ def run_study(
             compute = lambda k: compute_chunk(jobs.select(slice(*store.bounds(k))), *run, devices)  # noqa: E731
             _run_here(store, compute, commit, bar, pieces, process)
         else:
-            described = _run_remote(executor, described, window, store, (jobs, *run), commit, bar, pieces, tally)
+            described = _run_remote(
+                executor, described, options.window, store, (jobs, *run), commit, bar, pieces, tally
+            )
     except KeyboardInterrupt:
         raise _interrupted(store, pieces) from None
     finally:
@@ -350,7 +356,6 @@ def _prepare_executor(executor, window, process: tuple[int, int], devices) -> di
     """Refuse what an executor cannot do, set its workers up and say what it is."""
     from .executors import ExecutorError, prepare
 
-    _optional_count("window", window)
     if process[1] > 1:
         raise ParameterError(
             f"an executor spreads the chunks over its workers itself: run one driver process, not {process[1]}"
