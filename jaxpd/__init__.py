@@ -24,7 +24,12 @@ from .model.scene import Noise, draw_noise, load_scene, save_scene  # noqa: E402
 from .model.status import Status  # noqa: E402
 from .solve.batch import design_jobs, noises_for_seeds, simulate_batch  # noqa: E402
 from .solve.driver import BatchResult, Result, run_jobs, simulate  # noqa: E402
-from .studies.sobol_study import salib_model  # noqa: E402
+from .studies.adaptive import AdaptiveStudy, run_adaptive_study  # noqa: E402
+from .studies.design import TABLE1, Design  # noqa: E402
+from .studies.design_file import load_design  # noqa: E402
+from .studies.runner import RunOptions, StudyResult, run_study  # noqa: E402
+from .studies.sobol_study import SobolStudy, run_sobol_study, salib_model  # noqa: E402
+from .studies.sweeps import Sweep, sweep  # noqa: E402
 
 __all__ = [
     "Material",
@@ -47,4 +52,17 @@ __all__ = [
     "design_jobs",
     "Status",
     "salib_model",
+    # studies: the design, the run knobs and the entry points, each named after what it returns
+    "Design",
+    "TABLE1",
+    "load_design",
+    "RunOptions",
+    "run_study",
+    "StudyResult",
+    "run_sobol_study",
+    "SobolStudy",
+    "run_adaptive_study",
+    "AdaptiveStudy",
+    "sweep",
+    "Sweep",
 ]
