@@ -276,6 +276,7 @@ def cmd_design_posterior(args) -> int:
     from ..io import write_json
     from ..model.scene import scene_cells
     from ..studies.design_file import load_design
+    from ..studies.runner import RunOptions
 
     if args.study_design is None:
         raise ParameterError("--observe needs --study-design FILE (the design whose names the posterior is over)")
@@ -327,9 +328,7 @@ def cmd_design_posterior(args) -> int:
         args.seeds,
         settings,
         args.out,
-        lanes=args.lanes,
-        progress=True,
-        executor=executor,
+        options=RunOptions(lanes=args.lanes, progress=True, executor=executor),
         **sampler,
     )
     write_json(args.out / "posterior.json", post.record())

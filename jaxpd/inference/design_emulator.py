@@ -21,6 +21,7 @@ from ..checks import ParameterError, check_integer, is_integer, is_power_of_two
 from ..model.params import Settings
 from ..studies.design import DEFAULT_VALUES, Design
 from ..studies.outputs import OUTPUTS, is_constant
+from ..studies.runner import RunOptions
 from ..studies.seeds import masked_moments, pooled_correlation
 from .gp import KERNELS, fit_gp, gp_loo, gp_mean, gp_predict
 
@@ -145,17 +146,15 @@ def fit_design_emulator(
     *,
     training: Training = Training(),
     d: float | None = None,
-    lanes=None,
-    workers=None,
-    progress: bool = False,
-    executor=None,
+    options: RunOptions = RunOptions(progress=False),
 ) -> DesignEmulator:
     """Simulate ``design.sample(train_N, sample_seed)`` (``training``) × ``seeds`` (a count or a
     list) at the design's fixed values (``d``: the design's, else the argument, else 0.5) through
     :func:`jaxpd.studies.runner.run_study` (checkpoints under ``out/study``, resumable; ``None``
-    keeps nothing; on ``executor``, a Dask client, when given) and fit the GPs of the seed mean and
+    keeps nothing; run as ``options`` says, :class:`jaxpd.studies.runner.RunOptions`, e.g. on
+    its ``executor``, a Dask client) and fit the GPs of the seed mean and
     seed spread of each of ``outputs``."""
-    from ..studies.runner import chunk_size_for, run_study
+    from ..studies.runner import run_study
 
     outputs = tuple(outputs)
     if not outputs or any(o not in OUTPUTS for o in outputs) or len(set(outputs)) != len(outputs):
@@ -163,20 +162,8 @@ def fit_design_emulator(
     seeds, d = _check_fit_args(design, seeds, settings, training, d)
     samples = design.sample(int(training.train_N), seed=int(training.sample_seed))
     where = None if out is None else Path(out) / "study"
-    chunk = {} if where is None else {"chunk_size": chunk_size_for(where)}
-    study = run_study(
-        samples,
-        seeds,
-        d,
-        settings,
-        where,
-        lanes=lanes,
-        workers=workers,
-        progress=progress,
-        design=design,
-        executor=executor,
-        **chunk,
-    )
+    options = options if where is None else options.resuming(where)  # a begun study's chunks, else CHUNK
+    study = run_study(samples, seeds, d, settings, where, options=options, design=design)
     per_seed = _output_table(outputs, study.data, samples, d, settings, design)
     return emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, training.kernel)
 

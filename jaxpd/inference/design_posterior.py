@@ -37,6 +37,7 @@ import numpy as np
 from ..checks import ParameterError
 from ..model.params import Settings
 from ..studies.design import Design
+from ..studies.runner import RunOptions
 from ..studies.seeds import masked_moments
 from .design_emulator import DesignEmulator, Training, _check_fit_args, _predict, fit_design_emulator
 from .observations import Observations, check_observations, reach
@@ -211,19 +212,15 @@ def design_posterior(
     training: Training = Training(),
     d: float | None = None,
     sampler: Sampler = Sampler(),
-    lanes=None,
-    workers=None,
-    progress: bool = False,
-    executor=None,
+    options: RunOptions = RunOptions(progress=False),
 ) -> Posterior:
     """The posterior over ``design.names`` given ``observations`` (a list of ``(output, value[,
     se])``, all at the design's fixed values, or :class:`jaxpd.inference.observations.Observations`):
     every argument is checked first (:class:`jaxpd.checks.ParameterError` naming it), then
     :func:`jaxpd.inference.design_emulator.fit_design_emulator` (the observed outputs,
-    ``training``, ``seeds``, ``settings``, ``out``) and :func:`posterior_from_emulator` by
+    ``training``, ``seeds``, ``settings``, ``out``, run as ``options`` says) and :func:`posterior_from_emulator` by
     ``sampler``. See the module docstring."""
     obs = check_design_posterior(design, observations, seeds, settings, out, training=training, d=d, sampler=sampler)
     outputs = tuple(dict.fromkeys(obs.outputs))
-    run = dict(lanes=lanes, workers=workers, progress=progress, executor=executor)
-    emulator = fit_design_emulator(design, outputs, seeds, settings, out, training=training, d=d, **run)
+    emulator = fit_design_emulator(design, outputs, seeds, settings, out, training=training, d=d, options=options)
     return posterior_from_emulator(emulator, obs, sampler=sampler)
