@@ -5,15 +5,24 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 __all__ = ["settings_args", "point_args", "layout_args", "folder_args"]
 
 
+@functools.cache
+def _ball_cells(shells: int) -> int:
+    """Cells of the default 3-D ball, for the help text: counted once per process, not once per
+    command (counting builds the ball)."""
+    from ..model.packing3d import n_cells_for_shells
+
+    return n_cells_for_shells(shells)
+
+
 def settings_args(p, rings: int | None = None):
     """The options of :class:`jaxpd.Settings`, with its defaults (``rings`` overrides the lattice's)."""
     from ..model.packing import PACKINGS, n_cells_for_rings
-    from ..model.packing3d import n_cells_for_shells
     from ..model.params import Settings
 
     s = Settings()
@@ -31,7 +40,7 @@ def settings_args(p, rings: int | None = None):
         type=int,
         default=None,
         help=f"3-D packings (fcc, disordered3d): lattice spacings of the ball's radius (default {s.shells}: "
-        f"{n_cells_for_shells(s.shells)} cells)",
+        f"{_ball_cells(s.shells)} cells)",
     )
     p.add_argument(
         "--packing",
