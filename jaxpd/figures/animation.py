@@ -28,18 +28,7 @@ from ..solve.driver import Result, simulate
 from .plots import COLOURS, draw_cells, legend_handles
 from .population3d import mid_plane_slice
 
-__all__ = [
-    "Animation",
-    "max_load_steps",
-    "record",
-    "frame_indices",
-    "pick_frames",
-    "draw_frame",
-    "write_gif",
-    "write_snapshot",
-    "write_frame",
-    "animate",
-]
+__all__ = ["Animation", "record", "write_gif", "write_snapshot", "animate"]
 
 
 class Animation(NamedTuple):
@@ -54,7 +43,7 @@ class Animation(NamedTuple):
     result: Result
 
 
-def max_load_steps(alpha: float, noise: Noise, beta: float, g_inc: float) -> int:
+def _max_load_steps(alpha: float, noise: Noise, beta: float, g_inc: float) -> int:
     """An upper bound on the death load steps: the largest dying cell, of size
     ``(1 + β ω)^(1/3)``, shrinks by ``1 + g_inc`` per step until it reaches ``α``."""
     dying = np.asarray(noise.dying, bool)
@@ -69,11 +58,11 @@ def record(
 ) -> Result:
     """One simulation whose ``Result.frames`` holds the reference state after growth, every
     ``frame_every``-th death load step and the end: enough slots for the whole process
-    (:func:`max_load_steps`)."""
+    (:func:`_max_load_steps`)."""
     params = validate_params(Params(*(float(v) for v in params)))
     if not is_integer(frame_every) or frame_every < 1:
         raise ParameterError(f"frame_every must be an integer >= 1, got {frame_every!r}")
-    steps = max_load_steps(params.alpha, noise, params.beta, settings.g_inc)
+    steps = _max_load_steps(params.alpha, noise, params.beta, settings.g_inc)
     slots = steps // frame_every + 3
     import dataclasses
 
@@ -81,12 +70,12 @@ def record(
     return simulate(params, noise, settings, positions)
 
 
-def frame_indices(frames) -> np.ndarray:
+def _frame_indices(frames) -> np.ndarray:
     """Slots of ``frames`` that hold a recorded state, in order (unused slots have load step −1)."""
     return np.flatnonzero(np.asarray(frames.load_step) >= 0)
 
 
-def pick_frames(available: np.ndarray, n: int) -> np.ndarray:
+def _pick_frames(available: np.ndarray, n: int) -> np.ndarray:
     """``n`` of ``available`` evenly spaced, always the first and the last (all if fewer)."""
     if not is_integer(n) or n < 2:
         raise ParameterError(f"frames must be an integer >= 2 (the first and the last state), got {n!r}")
@@ -96,14 +85,14 @@ def pick_frames(available: np.ndarray, n: int) -> np.ndarray:
 
 
 def _limits(frames, r0):
-    idx = frame_indices(frames)
+    idx = _frame_indices(frames)
     y = np.asarray(frames.y)[idx]
     size = np.asarray(frames.size)[idx]
     reach = r0 * np.max(size) + r0 * 0.5
     return (y[..., 0].min() - reach, y[..., 0].max() + reach), (y[..., 1].min() - reach, y[..., 1].max() + reach)
 
 
-def draw_frame(ax, frames, k: int, dying, *, r0: float = 5.0, limits=None, title: str | None = None):
+def _draw_frame(ax, frames, k: int, dying, *, r0: float = 5.0, limits=None, title: str | None = None):
     """Draw recorded state ``k`` of ``frames`` on ``ax`` (a 3-D scene: its mid-plane slice)."""
     dying = np.asarray(dying, bool)
     alive = np.asarray(frames.alive)[k]
@@ -112,7 +101,7 @@ def draw_frame(ax, frames, k: int, dying, *, r0: float = 5.0, limits=None, title
     ]
     y, radii = np.asarray(frames.y)[k], r0 * np.asarray(frames.size)[k]
     if y.shape[-1] == 3:
-        z0 = float(np.mean(np.asarray(frames.y)[frame_indices(frames)[0], :, 2]))
+        z0 = float(np.mean(np.asarray(frames.y)[_frame_indices(frames)[0], :, 2]))
         shown, y, radii = mid_plane_slice(y, radii, z0)
         y, radii, colours, alive_drawn = y[shown], radii[shown], [c for c, s in zip(colours, shown) if s], alive[shown]
         draw_cells(ax, y, radii, colours, dashed=~alive_drawn)
@@ -158,7 +147,7 @@ def write_gif(
     from matplotlib.animation import PillowWriter
 
     frames = result.frames
-    chosen = pick_frames(frame_indices(frames), n_frames)
+    chosen = _pick_frames(_frame_indices(frames), n_frames)
     limits = _limits(frames, r0)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -168,7 +157,7 @@ def write_gif(
     with atomic_path(path) as tmp, writer.saving(fig, tmp, dpi):
         for k, text in zip(chosen, _titles(frames, chosen)):
             ax.cla()
-            draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits, title=f"{title}\n{text}" if title else text)
+            _draw_frame(ax, frames, int(k), dying, r0=r0, limits=limits, title=f"{title}\n{text}" if title else text)
             _legend(ax)
             writer.grab_frame()
     return path, [int(k) for k in chosen]
@@ -177,13 +166,13 @@ def write_gif(
 def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str | None = None):
     """Before/after PNG: the first recorded state (after growth) and the last (the end)."""
     frames = result.frames
-    idx = frame_indices(frames)
+    idx = _frame_indices(frames)
     limits = _limits(frames, r0)
     fig = Figure(figsize=(10, 5), constrained_layout=True)
     axes = fig.subplots(1, 2)
     g = float(result.g)
     n_dying = int(np.sum(np.asarray(dying, bool)))
-    draw_frame(
+    _draw_frame(
         axes[0],
         frames,
         int(idx[0]),
@@ -195,7 +184,7 @@ def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str |
     end = f"after: {int(np.asarray(frames.alive)[idx[-1]].sum())} survivors, " + (
         f"g = {g:.4f}" if np.isfinite(g) else "g undefined"
     )
-    draw_frame(axes[1], frames, int(idx[-1]), dying, r0=r0, limits=limits, title=end)
+    _draw_frame(axes[1], frames, int(idx[-1]), dying, r0=r0, limits=limits, title=end)
     _legend(axes[1])
     if title:
         fig.suptitle(title)
@@ -203,7 +192,7 @@ def write_snapshot(result: Result, dying, path, *, r0: float = 5.0, title: str |
     return Path(path)
 
 
-def write_frame(result: Result, dying, k: int, path, *, r0: float = 5.0, title: str | None = None):
+def _write_frame(result: Result, dying, k: int, path, *, r0: float = 5.0, title: str | None = None):
     """One recorded state (slot ``k`` of ``result.frames``) as a PNG."""
     frames = result.frames
     fig = Figure(figsize=(5, 5.2), constrained_layout=True)
@@ -211,7 +200,7 @@ def write_frame(result: Result, dying, k: int, path, *, r0: float = 5.0, title: 
     step = int(np.asarray(frames.load_step)[k])
     alive = np.asarray(frames.alive)[k]
     text = f"load step {step}: {int(alive.sum())} alive, {int(np.sum(alive & np.asarray(dying, bool)))} dying"
-    draw_frame(ax, frames, k, dying, r0=r0, limits=_limits(frames, r0), title=f"{title}\n{text}" if title else text)
+    _draw_frame(ax, frames, k, dying, r0=r0, limits=_limits(frames, r0), title=f"{title}\n{text}" if title else text)
     _legend(ax)
     save_figure(fig, path, dpi=90)
     return Path(path)
@@ -233,7 +222,7 @@ def animate(
     """Simulate once, recording frames, and write ``{prefix}.gif`` (``n_frames`` states),
     ``{prefix}_before_after.png`` and ``{prefix}_frame.png`` (GIF frame ``still``, default the
     middle one) into ``out``."""
-    pick_frames(np.arange(2), n_frames)  # validate before simulating
+    _pick_frames(np.arange(2), n_frames)  # validate before simulating
     if not (isinstance(fps, (int, float, np.integer, np.floating)) and np.isfinite(fps) and fps > 0):
         raise ParameterError(f"fps must be a number > 0, got {fps!r}")
     if still is not None and (not is_integer(still)):
@@ -248,7 +237,7 @@ def animate(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     title = f"δ={params.delta:g}, α={params.alpha:g}, β={params.beta:g}"
-    n_chosen = len(pick_frames(frame_indices(result.frames), n_frames))
+    n_chosen = len(_pick_frames(_frame_indices(result.frames), n_frames))
     k = n_chosen // 2 if still is None else int(still)
     if not -n_chosen <= k < n_chosen:  # checked before anything is written
         raise ParameterError(
@@ -256,6 +245,6 @@ def animate(
         )
     gif, chosen = write_gif(result, noise.dying, out / f"{prefix}.gif", n_frames=n_frames, fps=fps, r0=r0, title=title)
     snapshot = write_snapshot(result, noise.dying, out / f"{prefix}_before_after.png", r0=r0, title=title)
-    frame = write_frame(result, noise.dying, chosen[k], out / f"{prefix}_frame.png", r0=r0, title=title)
+    frame = _write_frame(result, noise.dying, chosen[k], out / f"{prefix}_frame.png", r0=r0, title=title)
     steps = [int(np.asarray(result.frames.load_step)[c]) for c in chosen]
     return Animation(gif=gif, snapshot=snapshot, frame=frame, n_frames=len(chosen), load_steps=steps, result=result)

@@ -25,9 +25,9 @@ from ..studies.runner import RunOptions
 from ..studies.seeds import masked_moments, pooled_correlation
 from .gp import KERNELS, fit_gp, gp_loo, gp_mean, gp_predict
 
-__all__ = ["DesignEmulator", "Training", "fit_design_emulator", "emulator_from_simulations", "MIN_TRAIN"]
+__all__ = ["DesignEmulator", "Training", "fit_design_emulator"]
 
-MIN_TRAIN = 8
+_MIN_TRAIN = 8
 """The fewest training points (``train_N (D + 2)`` rows) an emulator is fitted to."""
 
 
@@ -79,10 +79,10 @@ def _check_fit_args(design, seeds, settings, training: Training, d):
     settings.validate()
     if not is_power_of_two(train_N, 1):
         raise ParameterError(f"train_N must be a positive power of two (Sobol balance), got {train_N!r}")
-    if train_N * (design.D + 2) < MIN_TRAIN:
+    if train_N * (design.D + 2) < _MIN_TRAIN:
         raise ParameterError(
             f"train_N = {train_N} gives {train_N * (design.D + 2)} training points for "
-            f"{design.D} columns; an emulator needs at least {MIN_TRAIN}"
+            f"{design.D} columns; an emulator needs at least {_MIN_TRAIN}"
         )
     check_integer("sample_seed", sample_seed, 0)
     if kernel not in KERNELS:
@@ -165,10 +165,10 @@ def fit_design_emulator(
     options = options if where is None else options.resuming(where)  # a begun study's chunks, else CHUNK
     study = run_study(samples, seeds, d, settings, where, options=options, design=design)
     per_seed = _output_table(outputs, study.data, samples, d, settings, design)
-    return emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, training.kernel)
+    return _emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, training.kernel)
 
 
-def emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kernel="matern52") -> DesignEmulator:
+def _emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kernel="matern52") -> DesignEmulator:
     """The GPs of :class:`DesignEmulator` fitted to ``per_seed`` (R, C, K) simulated at the design's
     ``samples`` (C, D)."""
     k = len(design.names)
@@ -178,10 +178,10 @@ def emulator_from_simulations(design, outputs, samples, per_seed, d, seeds, kern
     means, spreads, errors = [], [], {}
     for j, o in enumerate(outputs):
         ok, two = count[:, j] > 0, count[:, j] > 1
-        if ok.sum() < MIN_TRAIN or two.sum() < 2:
+        if ok.sum() < _MIN_TRAIN or two.sum() < 2:
             raise ParameterError(
                 f"{o}: only {int(ok.sum())} training points have a converged simulation "
-                f"({int(two.sum())} with two); an emulator needs {MIN_TRAIN}"
+                f"({int(two.sum())} with two); an emulator needs {_MIN_TRAIN}"
             )
         gp = fit_gp(X[ok], mean[ok, j], box, kernel=kernel)
         means.append(gp)

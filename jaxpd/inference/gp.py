@@ -34,17 +34,7 @@ import numpy as np
 
 from ..checks import ParameterError, is_integer
 
-__all__ = [
-    "GP",
-    "KERNELS",
-    "covariance",
-    "fit_gp",
-    "gp_mean",
-    "gp_predict",
-    "gp_loo",
-    "gp_sample_paths",
-    "log_marginal_likelihood",
-]
+__all__ = ["GP", "KERNELS", "covariance", "fit_gp", "gp_mean", "gp_predict", "gp_loo", "gp_sample_paths"]
 
 KERNELS = ("rbf", "matern52")
 _JITTER = 1e-8  # added to the diagonal (standardised units) so that K_y stays positive definite
@@ -105,7 +95,7 @@ def _clip(theta):
     return jnp.clip(log_ls, *_LOG_LS), jnp.clip(log_sf2, -6.0, 6.0), jnp.clip(log_sn2, *_LOG_SN2)
 
 
-def log_marginal_likelihood(theta, U, y, matern, fixed_sn2=-1.0, mask=None):
+def _log_marginal_likelihood(theta, U, y, matern, fixed_sn2=-1.0, mask=None):
     """Eq. 2.30 of Rasmussen & Williams for ``theta = (log_ls, log_sf2, log_sn2)`` (clipped to
     their ranges), unit-box inputs ``U`` and standardised outputs ``y``; ``fixed_sn2 >= 0``
     replaces the noise variance. ``mask`` (1 for a point, 0 for padding) makes padded rows an
@@ -212,7 +202,7 @@ def fit_gp(
 def _nll_and_grad(flat, U, ys, mask, matern, fixed):
     def nll(flat):
         theta = (flat[:-2], flat[-2], flat[-1])
-        return -log_marginal_likelihood(theta, U, ys, matern, fixed, mask)
+        return -_log_marginal_likelihood(theta, U, ys, matern, fixed, mask)
 
     value, grad = jax.value_and_grad(nll)(flat)
     ok = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))

@@ -16,23 +16,13 @@ from ..checks import ParameterError, is_integer
 from ..studies.design import INPUTS, PARAM_RANGES
 from ..studies.outputs import OUTPUTS
 
-__all__ = [
-    "REACH_MARGIN",
-    "MIN_DESIGN",
-    "Observations",
-    "g_curve",
-    "check_observations",
-    "check_observed_se",
-    "reach",
-    "check_posterior_args",
-    "joint_design",
-]
+__all__ = ["Observations", "g_curve", "check_observations", "reach", "check_posterior_args", "joint_design"]
 
-REACH_MARGIN = 3.0
+_REACH_MARGIN = 3.0
 """An observation is refused when it lies further than this many likelihood standard deviations
 (at the nearest end) outside the range of the simulated seed means at its ``(output, d)``."""
 
-MIN_DESIGN = 16
+_MIN_DESIGN = 16
 """The fewest simulated points of the joint (δ, α, β) model."""
 
 
@@ -60,7 +50,7 @@ class Observations(NamedTuple):
         ]
 
 
-def check_observed_se(observed_se, n_obs):
+def _check_observed_se(observed_se, n_obs):
     """``observed_se``: ``None`` (no measurement error) or one positive finite number, or one per
     observation; returned as an array of variances (zeros for ``None``)."""
     if observed_se is None:
@@ -98,7 +88,7 @@ def g_curve(observed, d, observed_se=None, observed_n: int = 1) -> Observations:
     with standard error ``observed_se`` (one, or one per value; ``None``: none) of ``observed_n``
     tissues averaged."""
     observed = np.atleast_1d(np.asarray(observed, float))
-    variances = check_observed_se(observed_se, len(observed))
+    variances = _check_observed_se(observed_se, len(observed))
     n = _check_observed_n(observed_n)
     d = _check_distinct(d)
     return Observations(("g",) * len(observed), d, observed, variances, n)
@@ -169,14 +159,14 @@ def check_observations(observations, observed_n: int = 1) -> Observations:
 def reach(observations: Observations, simulated, sd_total) -> list:
     """Whether the model can reach each observation: per observation, the range of the simulated
     seed means ``simulated[i]`` at its ``(output, d)``, the likelihood sd ``sd_total[i]`` at its
-    widest and whether the value lies within :data:`REACH_MARGIN` of them of that range. One
+    widest and whether the value lies within :data:`_REACH_MARGIN` of them of that range. One
     record each; refused (:class:`jaxpd.checks.ParameterError`) when one is out of reach."""
     records = []
     for (o, d), y, v, m, s in zip(
         observations.keys(), observations.values, observations.variances, simulated, sd_total
     ):
         lo, hi = float(np.min(m)), float(np.max(m))
-        margin = REACH_MARGIN * float(s)
+        margin = _REACH_MARGIN * float(s)
         records.append(
             {
                 "output": o,
@@ -195,7 +185,7 @@ def reach(observations: Observations, simulated, sd_total) -> list:
             raise ParameterError(
                 f"observed {r['output']} = {r['observed']:.4g}{at} is outside what the model reaches: the simulated "
                 f"seed means span [{r['simulated_range'][0]:.4g}, {r['simulated_range'][1]:.4g}] (margin "
-                f"{r['margin']:.4g} = {REACH_MARGIN:g} likelihood sd)"
+                f"{r['margin']:.4g} = {_REACH_MARGIN:g} likelihood sd)"
             )
     return records
 
@@ -222,7 +212,7 @@ def check_posterior_args(observed, d, observed_se, observed_n, joint, design, me
     if method != "surrogate":
         raise ParameterError(f"posterior: needs method 'surrogate', got {method!r}")
     g_curve(observed, d, observed_se, observed_n)
-    if joint and (not is_integer(design) or design < MIN_DESIGN):
+    if joint and (not is_integer(design) or design < _MIN_DESIGN):
         raise ParameterError(
-            f"design (simulated points of the joint model) must be an integer >= {MIN_DESIGN}, got {design!r}"
+            f"design (simulated points of the joint model) must be an integer >= {_MIN_DESIGN}, got {design!r}"
         )

@@ -23,9 +23,9 @@ from ..model.params import Settings
 from ..studies.seeds import finite_mean
 from .surrogate import seed_means
 
-__all__ = ["FLAT_SLOPE", "fit_relaxed", "to_alpha", "check_reachable"]
+__all__ = ["fit_relaxed", "to_alpha", "check_reachable"]
 
-FLAT_SLOPE = 1e-4
+_FLAT_SLOPE = 1e-4
 """Method "relaxed" stops when every seed-mean ``|∂g/∂α|`` is below this (the seed mean of the
 paper's model rises by ~0.3–0.4 per unit α): gradient steps could not move α."""
 
@@ -84,7 +84,7 @@ def _stop(history, step, loss, residual, slope, dloss, tol):
             f"{correction:+.3g}: the seed-mean AD derivative dg/dalpha "
             f"{np.array2string(slope, precision=2)} is too small to move alpha; use method='surrogate'"
         )
-    if not np.isfinite(dloss) or np.max(np.abs(slope)) < FLAT_SLOPE:
+    if not np.isfinite(dloss) or np.max(np.abs(slope)) < _FLAT_SLOPE:
         return False, (
             f"the seed-mean AD derivative dg/dalpha is {np.array2string(slope, precision=2)} at "
             f"alpha = {alpha:.4f}: the relaxed model does not carry alpha into the final equilibrium, so "
@@ -116,7 +116,7 @@ def fit_relaxed(observed, d, delta, beta, seeds, settings: Settings, fit, lanes)
     for step in range(fit.steps + 1):
         alpha = float(to_alpha(theta, bounds))
         gbar, slope, per_seed, _ = evaluate(alpha)
-        if step == 0 and np.isfinite(slope).all() and np.max(np.abs(slope)) >= FLAT_SLOPE:
+        if step == 0 and np.isfinite(slope).all() and np.max(np.abs(slope)) >= _FLAT_SLOPE:
             reach = _reach(evaluate, bounds, ds)  # a usable derivative: are the observations reachable?
             check_reachable(observed, d, reach, margin=1e-3)
         residual = gbar - observed
@@ -133,7 +133,7 @@ def fit_relaxed(observed, d, delta, beta, seeds, settings: Settings, fit, lanes)
         updates, state = solver.update(grad, state, theta)
         theta = optax.apply_updates(theta, updates)
     group_alphas = []
-    if fit.groups > 1 and len(seeds) >= 2 * fit.groups and np.max(np.abs(slope)) >= FLAT_SLOPE:
+    if fit.groups > 1 and len(seeds) >= 2 * fit.groups and np.max(np.abs(slope)) >= _FLAT_SLOPE:
         for part in np.array_split(np.arange(len(seeds)), fit.groups):
             group_alphas.append(alpha + _gauss_newton(finite_mean(per_seed[part])[0] - observed, slope))
     alpha_std = (

@@ -20,7 +20,6 @@ __all__ = [
     "deformation_gradient",
     "deformation_gradient_pairs",
     "population_growth",
-    "principal_stretches",
     "anisotropy",
     "a1",
     "a2",
@@ -139,7 +138,7 @@ def population_growth(X0, X1, mask) -> Deformation:
     return Deformation(F=F, J=jnp.where(enough, J, nan), g=g, status=status)
 
 
-def principal_stretches(F):
+def _principal_stretches(F):
     """The principal stretches of ``F`` (..., D, D): its singular values, largest first (the
     square roots of the eigenvalues of ``Fᵀ F``; NaN where ``F`` is)."""
     F = np.asarray(F, dtype=float)
@@ -151,7 +150,7 @@ def principal_stretches(F):
 def anisotropy(F):
     """The anisotropy of the shrinkage: the largest over the smallest principal stretch of ``F``
     (1 for a uniform shrinkage; NaN where ``F`` is NaN or singular)."""
-    s = principal_stretches(F)
+    s = _principal_stretches(F)
     small = s[..., -1]
     return np.where(small > 0, s[..., 0] / np.where(small > 0, small, 1.0), np.nan)
 

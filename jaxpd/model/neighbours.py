@@ -44,7 +44,6 @@ __all__ = [
     "default_capacity",
     "default_run_capacity",
     "grid_bins",
-    "runs_per_cell",
     "uses_cell_list",
     "max_run_length",
     "CELL_LIST_MIN_CELLS",
@@ -106,7 +105,7 @@ def grid_bins(n_cells: int, dim: int = 2) -> int:
     return int(math.ceil(2.0 * max(n_cells, 1) ** (1.0 / 3.0))) + 2
 
 
-def runs_per_cell(dim: int) -> int:
+def _runs_per_cell(dim: int) -> int:
     """Runs of three consecutive bins the cell list reads per cell: the ``3^(D−1)`` rows of the
     ``3^D`` block of bins around it (3 in 2-D, 9 in 3-D)."""
     return 3 ** (int(dim) - 1)
@@ -117,7 +116,7 @@ def uses_cell_list(n_cells: int, capacity: int, run_capacity: int | None = None,
     on, unless the candidates per cell (three runs) would reach ``N`` anyway (then the dense
     method is both exact without any occupancy limit and no more expensive)."""
     w = default_run_capacity(capacity) if run_capacity is None else int(run_capacity)
-    return n_cells >= CELL_LIST_MIN_CELLS and capacity < n_cells - 1 and runs_per_cell(dim) * w < n_cells
+    return n_cells >= CELL_LIST_MIN_CELLS and capacity < n_cells - 1 and _runs_per_cell(dim) * w < n_cells
 
 
 def measure_horizon(
@@ -236,7 +235,7 @@ def _measure_cells(y, size, alive, delta, r0, capacity: int, run_capacity: int) 
     """Cell list (module docstring): the same lists as :func:`_measure_dense` in O(N log N)."""
     n = y.shape[0]
     w = int(run_capacity)
-    n_runs = runs_per_cell(y.shape[-1])
+    n_runs = _runs_per_cell(y.shape[-1])
     reach = horizon(size, delta, r0)
     reach2 = reach * reach
     order, start, end, length = _runs(y, size, alive, delta, r0)

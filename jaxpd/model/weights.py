@@ -25,10 +25,10 @@ import jax.numpy as jnp
 
 from ..model.neighbours import Neighbours, horizon
 
-__all__ = ["smoothstep", "removal_floor", "fade", "bond_weights", "is_relaxed", "relaxation_weights"]
+__all__ = ["removal_floor", "fade", "is_relaxed", "relaxation_weights"]
 
 
-def smoothstep(x):
+def _smoothstep(x):
     """``S(x) = 3x² − 2x³`` on ``[0, 1]``, 0 below, 1 above (C¹)."""
     t = jnp.clip(x, 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
@@ -43,10 +43,10 @@ def fade(size, dying, alpha, window):
     """``φ`` per cell: 1 for survivors (and everywhere when ``window == 0``)."""
     if window == 0:
         return jnp.ones_like(size)
-    return jnp.where(dying, smoothstep((size - removal_floor(alpha, window)) / window), 1.0)
+    return jnp.where(dying, _smoothstep((size - removal_floor(alpha, window)) / window), 1.0)
 
 
-def bond_weights(y, size_measured, nbrs: Neighbours, phi, delta, r0, edge):
+def _bond_weights(y, size_measured, nbrs: Neighbours, phi, delta, r0, edge):
     """Weights of the owned and dual slots: ``φ_j φ_k`` times the horizon-edge weight of the
     bond's owner (``j`` for owned slots, the partner for dual ones), measured at ``y`` with the
     sizes of the horizon measurement."""
@@ -58,8 +58,8 @@ def bond_weights(y, size_measured, nbrs: Neighbours, phi, delta, r0, edge):
     diff = y[idx] - y[:, None, :]
     r = jnp.sqrt(jnp.sum(diff * diff, axis=-1))
     reach = horizon(size_measured, delta, r0)
-    own = smoothstep((reach[:, None] - r) / (edge * reach[:, None]))
-    dual = smoothstep((reach[idx] - r) / (edge * reach[idx]))
+    own = _smoothstep((reach[:, None] - r) / (edge * reach[:, None]))
+    dual = _smoothstep((reach[idx] - r) / (edge * reach[idx]))
     return pair * own, pair * dual
 
 
@@ -72,8 +72,8 @@ def is_relaxed(settings) -> bool:
 def relaxation_weights(y_meas, size, size_meas, nbrs: Neighbours, dying, alpha, delta, settings):
     """The weights of the owned and dual slots of the bonds frozen at sizes ``size`` from the
     horizon measured at ``y_meas`` with ``size_meas``: ``(1.0, 1.0)`` in the paper's model (no
-    arithmetic: a static choice on ``settings``), else :func:`fade` times :func:`bond_weights`."""
+    arithmetic: a static choice on ``settings``), else :func:`fade` times :func:`_bond_weights`."""
     if not is_relaxed(settings):
         return 1.0, 1.0
     phi = fade(size, dying, alpha, settings.removal_window)
-    return bond_weights(y_meas, size_meas, nbrs, phi, delta, settings.material.r0, settings.horizon_edge)
+    return _bond_weights(y_meas, size_meas, nbrs, phi, delta, settings.material.r0, settings.horizon_edge)

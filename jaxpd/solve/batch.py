@@ -28,7 +28,6 @@ __all__ = [
     "design_jobs",
     "flatten_design",
     "noises_for_seeds",
-    "params_from_samples",
     "simulate_batch",
 ]
 
@@ -55,7 +54,7 @@ def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: fl
     )
 
 
-def params_from_samples(samples) -> Params:
+def _params_from_samples(samples) -> Params:
     """Columns ``delta, alpha, beta`` (a fourth, the dummy γ of the Sobol study, is ignored)."""
     samples = np.asarray(samples, dtype=float)
     if samples.ndim != 2 or samples.shape[1] not in (3, 4):
@@ -67,7 +66,7 @@ def params_from_samples(samples) -> Params:
 
 def flatten_design(samples, noises: Noise, d=None) -> tuple[Params, Noise]:
     """The ``R × C`` jobs of a design as one flat list, seed-major: job ``r C + c`` is sample ``c``
-    (row of ``samples``, as for :func:`params_from_samples`) with the noise of seed ``r``
+    (row of ``samples``, as for :func:`_params_from_samples`) with the noise of seed ``r``
     (``noises`` fields of shape (R, N), and (R, N, D) for per-seed packings), so every sample of
     a seed sees the same ω(r).
 
@@ -75,7 +74,7 @@ def flatten_design(samples, noises: Noise, d=None) -> tuple[Params, Noise]:
     (C,), gives each job the dying set of its ``d`` from its seed's death order (``noises.rank``,
     :func:`jaxpd.model.scene.dying_for`; nested across ``d``, and equal to the noise's own set
     at the ``d`` it was drawn with). :func:`design_jobs` is the same for any inputs."""
-    params_from_samples(samples)
+    _params_from_samples(samples)
     jobs = design_jobs(samples, noises, fixed=None if d is None else {"d": d})
     return jobs.params, jobs.noise
 

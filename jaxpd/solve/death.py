@@ -45,10 +45,7 @@ __all__ = [
     "initial_growth",
     "job_consts",
     "job_material",
-    "begin_relaxation",
     "lane_init",
-    "size_increment",
-    "record_frame",
     "lane_transition",
     "take_transition",
     "relax",
@@ -87,7 +84,7 @@ def job_material(const: JobConst, settings: Settings) -> MaterialState | Materia
     return material_state(const.material, settings.material)
 
 
-def begin_relaxation(
+def _begin_relaxation(
     y, size, size_measured, alive, nbrs: Neighbours, const: JobConst, settings: Settings
 ) -> tuple[Bonds, ADRState]:
     """Freeze the bonds of the next relaxation (with the weights of the differentiable
@@ -109,7 +106,7 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
     alive = jnp.ones(n, bool)
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
-    b, adr = begin_relaxation(y0, size, size, alive, nbrs, const, settings)
+    b, adr = _begin_relaxation(y0, size, size, alive, nbrs, const, settings)
     return Lane(
         const=const,
         job=jnp.asarray(job, jnp.int32),
@@ -137,7 +134,7 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
     )
 
 
-def size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, more_growth, start_death, alive, k):
+def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, more_growth, start_death, alive, k):
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
     ``1 + g ← max((1 + g)(1 + g_inc), α)`` for every alive dying cell, or nothing."""
@@ -148,7 +145,7 @@ def size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, m
     return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
 
 
-def record_frame(s: Lane, settings: Settings) -> Lane:
+def _record_frame(s: Lane, settings: Settings) -> Lane:
     """Store the just-relaxed state in the next frame slot (the end always in the last)."""
     if not settings.frames:
         return s
@@ -174,7 +171,7 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     Returns ``(lane, overflow)``: ``overflow`` says that the horizon just measured had more
     partners than ``capacity`` slots (the caller decides: stop the lane, or keep it pending for
     more slots); the returned lane's ``max_count`` includes that measurement."""
-    s = record_frame(s, settings)
+    s = _record_frame(s, settings)
     if settings.derivatives:
         ydot, floppy = equilibrium_tangent(s, settings)
     else:
@@ -196,9 +193,9 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     nbrs = measure_horizon(s.y, s.size, alive, const.delta, settings.material.r0, capacity)
     # (ii) the increment: growth (Eq. 8 in equal parts) or shrink (Eq. 6), never below α
     k = (s.grow_k + 1).astype(s.size.dtype)
-    increment = lambda sz, a, bd: size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
+    increment = lambda sz, a, bd: _size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
     size = increment(s.size, const.alpha, jnp.zeros((), s.size.dtype))
-    b, adr = begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
+    b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
     tangent = s.tangent
     if settings.derivatives:
         eye = jnp.eye(N_DIRECTIONS, dtype=size.dtype)

@@ -40,7 +40,6 @@ __all__ = [
     "JobConst",
     "Tangent",
     "Lane",
-    "FINISHED_FIELDS",
     "Finished",
     "no_frames",
     "zero_tangent",
@@ -199,7 +198,7 @@ class Lane(NamedTuple):
     pending: jax.Array
 
 
-FINISHED_FIELDS = (
+_FINISHED_FIELDS = (
     "y",
     "y_ref",
     "alive",
@@ -218,9 +217,9 @@ FINISHED_FIELDS = (
 """The fields of :class:`Lane` that a finished job keeps (declared once, in :class:`Lane`)."""
 
 
-class Finished(NamedTuple("FinishedFields", [(name, Lane.__annotations__[name]) for name in FINISHED_FIELDS])):
+class Finished(NamedTuple("FinishedFields", [(name, Lane.__annotations__[name]) for name in _FINISHED_FIELDS])):
     """What a finished job keeps of its lane (leading job axis in a batch): the fields
-    :data:`FINISHED_FIELDS` of :class:`Lane`, with their types there, from which
+    :data:`_FINISHED_FIELDS` of :class:`Lane`, with their types there, from which
     :func:`jaxpd.solve.death.results` makes the :class:`Result`."""
 
     __slots__ = ()

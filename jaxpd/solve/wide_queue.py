@@ -24,7 +24,7 @@ from .death import job_consts, job_material, lane_init, results, take_transition
 from .state import DONE, GROW, N_DIRECTIONS, Finished, JobConst, Jobs, Lane, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 
-__all__ = ["run_queue", "run_queue_jit", "sharded_queue"]
+__all__ = ["run_queue_jit", "sharded_queue"]
 
 
 def _select(mask, new, old):
@@ -147,7 +147,7 @@ def _refill(carry, start, consts: JobConst, n_jobs: int, width: int, picks: int)
     return s, out, (next_job + count).astype(jnp.int32)
 
 
-def run_queue(jobs: Jobs, positions, settings: Settings, capacity: int, width: int, picks: int):
+def _run_queue(jobs: Jobs, positions, settings: Settings, capacity: int, width: int, picks: int):
     """Run ``J`` jobs (``jobs``: params and material fields (J,), the noise's omega and dying
     (J, N)) on ``width`` worker lanes of one while loop, from the packing ``positions`` (N, D),
     or each job from its own (J, N, D). A lane that finishes its job writes it out and takes the
@@ -178,21 +178,21 @@ def run_queue(jobs: Jobs, positions, settings: Settings, capacity: int, width: i
     return results(out, consts.g0, settings), loops
 
 
-run_queue_jit = jax.jit(run_queue, static_argnames=("settings", "capacity", "width", "picks"))
+run_queue_jit = jax.jit(_run_queue, static_argnames=("settings", "capacity", "width", "picks"))
 
 
 @functools.lru_cache(maxsize=None)
 def sharded_queue(
     settings: Settings, capacity: int, width: int, picks: int, devices: tuple, per_job_positions: bool = False
 ):
-    """``run_queue`` on every device at once, each over its own share of the jobs (no
+    """``_run_queue`` on every device at once, each over its own share of the jobs (no
     communication: each device runs its own while loop until its queue is empty). The packing
     is replicated, or with ``per_job_positions`` shared out with the jobs."""
     mesh = jax.sharding.Mesh(np.asarray(devices), ("jobs",))
     spec = jax.sharding.PartitionSpec("jobs")
 
     def local(jobs, positions):
-        result, loops = run_queue(jobs, positions, settings, capacity, width, picks)
+        result, loops = _run_queue(jobs, positions, settings, capacity, width, picks)
         return result, loops[None]
 
     packing = spec if per_job_positions else jax.sharding.PartitionSpec()

@@ -11,7 +11,7 @@ writes each chunk as it comes back, so the workers need no shared filesystem and
 numbers do not depend on where it ran (the cores layout gives the same numbers for any number
 of threads; the queue layout runs on the worker's first device, as one device locally).
 
-:func:`run_chunks` keeps a bounded window of chunks in flight. A worker that is lost or killed
+:func:`_run_chunks` keeps a bounded window of chunks in flight. A worker that is lost or killed
 is the scheduler's to handle (Dask recomputes its tasks elsewhere); a chunk Dask gives up on
 (``KilledWorker``: its workers died while computing it) is resubmitted up to
 :data:`KILLED_RETRIES` times, then :class:`ChunkLost` names it.
@@ -30,17 +30,7 @@ import numpy as np
 from ..solve.driver import default_workers
 from .chunks import FIELDS, compute_chunk
 
-__all__ = [
-    "KILLED_RETRIES",
-    "ChunkLost",
-    "ExecutorError",
-    "is_dask",
-    "describe",
-    "prepare",
-    "run_chunks",
-    "run_remote",
-    "threads_per_task",
-]
+__all__ = ["KILLED_RETRIES", "ChunkLost", "ExecutorError", "describe", "prepare", "run_remote"]
 
 KILLED_RETRIES = 3
 """Resubmissions of a chunk that Dask reports as ``KilledWorker`` (each time after its own
@@ -61,7 +51,7 @@ class ExecutorError(RuntimeError):
 
 def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None) -> dict:
     """One chunk on the executor's worker: :func:`jaxpd.studies.chunks.compute_chunk` with the
-    worker's own defaults, its threads (:func:`threads_per_task`) for the cores layout and its
+    worker's own defaults, its threads (:func:`_threads_per_task`) for the cores layout and its
     first device for the queue layout (one worker per device). Importing this module (jaxpd)
     turns float64 on in the worker; checked here, since the model needs it."""
     import jax
@@ -72,12 +62,12 @@ def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None
             "the model needs it (import jaxpd turns it on)"
         )
     if workers is None and layout == "cores":
-        workers = threads_per_task()
+        workers = _threads_per_task()
     devices = jax.local_devices()[:1] if layout == "queue" else None
     return compute_chunk(jobs, settings, positions, layout, lanes, workers, devices)
 
 
-def threads_per_task() -> int:
+def _threads_per_task() -> int:
     """Host threads of one chunk: this process's cores (or the worker's resource ``cores``, as
     ``dask worker --resources cores=C`` declares it), shared among the tasks a Dask worker runs at
     once (its ``--nthreads``); all of them outside a Dask worker."""
@@ -96,7 +86,7 @@ def threads_per_task() -> int:
     return cores
 
 
-def is_dask(executor) -> bool:
+def _is_dask(executor) -> bool:
     """Whether ``executor`` is a Dask ``distributed.Client``."""
     return type(executor).__module__.split(".")[0] == "distributed" and hasattr(executor, "scheduler_info")
 
@@ -104,7 +94,7 @@ def is_dask(executor) -> bool:
 def prepare(executor) -> dict:
     """Check that ``executor`` can take work and set its workers up (Dask: float64 on every
     worker, checked); return what it is (:func:`describe`). Raises :class:`ExecutorError`."""
-    if is_dask(executor):
+    if _is_dask(executor):
         if getattr(executor, "status", "running") != "running":
             raise ExecutorError(
                 f"the Dask client is not connected to a scheduler (status {executor.status!r}); "
@@ -135,7 +125,7 @@ def describe(executor) -> dict:
     """The executor's kind, and for Dask its scheduler and its workers with their hosts and threads."""
     if executor is None:
         return {"kind": "local"}
-    if not is_dask(executor):
+    if not _is_dask(executor):
         return {"kind": type(executor).__name__, "max_workers": getattr(executor, "_max_workers", None)}
     try:
         info = executor.scheduler_info(n_workers=-1)
@@ -154,7 +144,7 @@ def describe(executor) -> dict:
 
 
 def _slots(executor) -> int:
-    if is_dask(executor):
+    if _is_dask(executor):
         try:
             return max(1, sum(executor.nthreads().values()))
         except Exception:
@@ -163,7 +153,7 @@ def _slots(executor) -> int:
 
 
 def _submit(executor, k: int, args: tuple):
-    if is_dask(executor):  # a fresh key each time, so a resubmission is a new task
+    if _is_dask(executor):  # a fresh key each time, so a resubmission is a new task
         return executor.submit(_chunk_task, *args, key=f"jaxpd-chunk-{k:05d}-{uuid.uuid4().hex[:12]}", pure=False)
     return executor.submit(_chunk_task, *args)
 
@@ -172,7 +162,7 @@ def _killed(exc) -> bool:
     return any(c.__name__ == "KilledWorker" for c in type(exc).__mro__)
 
 
-def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None, retries: int = KILLED_RETRIES) -> None:
+def _run_chunks(executor, chunks, args_of, commit, *, window: int | None = None, retries: int = KILLED_RETRIES) -> None:
     """Compute ``chunks`` (indices) on ``executor``, at most ``window`` in flight (default twice
     the executor's threads, at least 2), and call ``commit(k, output)`` in this thread as each
     comes back (output of :func:`jaxpd.studies.chunks.compute_chunk` on ``args_of(k)``). An error of a chunk's
@@ -221,7 +211,7 @@ def run_chunks(executor, chunks, args_of, commit, *, window: int | None = None, 
     finally:
         futures = [f for f, _ in pending.values()]
         if futures:
-            if is_dask(executor):
+            if _is_dask(executor):
                 try:
                     executor.cancel(futures)
                 except Exception:
@@ -267,7 +257,7 @@ def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -
         else:
             pieces[k] = stored
             bar.skip(store.size(k))
-    if workers is None and layout == "cores" and not is_dask(executor):  # pools on this machine share its cores
+    if workers is None and layout == "cores" and not _is_dask(executor):  # pools on this machine share its cores
         workers = max(1, default_workers() // _slots(executor))
 
     def args_of(k):
@@ -280,5 +270,5 @@ def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -
         commit(k, {**output, "arrays": arrays})
 
     t0 = time.perf_counter()
-    run_chunks(executor, todo, args_of, checked, window=window)
+    _run_chunks(executor, todo, args_of, checked, window=window)
     return time.perf_counter() - t0 if todo else 0.0

@@ -19,16 +19,16 @@ import numpy as np
 
 from ..version import __version__
 
-__all__ = ["PHYSICS_PACKAGES", "physics_modules", "code_hash", "fingerprint", "checksum"]
+__all__ = ["physics_modules", "code_hash", "fingerprint", "checksum"]
 
-PHYSICS_PACKAGES = ("model", "solve")
+_PHYSICS_PACKAGES = ("model", "solve")
 _ROOT = Path(__file__).resolve().parent.parent
 
 
 def physics_modules() -> list[Path]:
     """The package's source files that decide a simulation's numbers (sorted): every ``*.py`` of
-    the folders :data:`PHYSICS_PACKAGES`."""
-    return sorted(p for name in PHYSICS_PACKAGES for p in (_ROOT / name).rglob("*.py"))
+    the folders :data:`_PHYSICS_PACKAGES`."""
+    return sorted(p for name in _PHYSICS_PACKAGES for p in (_ROOT / name).rglob("*.py"))
 
 
 @functools.lru_cache(maxsize=None)

@@ -30,9 +30,6 @@ __all__ = [
     "problem",
     "sample",
     "PAPER",
-    "FIRST_ORDER",
-    "first_order_saltelli",
-    "first_order_janon",
     "first_order_combined",
     "analyze_method1",
     "analyze_method2",
@@ -82,11 +79,11 @@ def _named(values, prob: dict | None = None) -> dict:
     return {n: float(v) for n, v in zip(_problem(prob)["names"], values)}
 
 
-FIRST_ORDER = ("saltelli", "combined")
+_FIRST_ORDER = ("saltelli", "combined")
 """First-order estimators: SALib's (Saltelli et al. 2010, the paper's) or :func:`first_order_combined`."""
 
 
-def first_order_saltelli(A, AB, B):
+def _first_order_saltelli(A, AB, B):
     """``S_i = mean(f_B (f_ABi − f_A)) / V`` (Saltelli et al. 2010, Table 2 (b); SALib's
     estimator), ``V`` the variance of ``f_A, f_B``. ``A, B`` ``(..., N)``, ``AB`` ``(..., N, D)``
     (base points on the last axis but one); the output should be centred, as SALib centres it:
@@ -95,12 +92,12 @@ def first_order_saltelli(A, AB, B):
     return np.mean(B[..., None] * (AB - A[..., None]), axis=-2) / V[..., None]
 
 
-def first_order_janon(A, AB, B):
+def _first_order_janon(A, AB, B):
     """``S_i = (mean(Y Y') − m²) / (mean((Y² + Y'²) / 2) − m²)``, ``m = mean((Y + Y') / 2)``, on
     the pick-freeze pair ``Y = f_B``, ``Y' = f_ABi`` that shares ``x_i`` alone (Janon et al. 2014,
     ESAIM: P&S 18, the estimator ``T_N``; Monod et al. 2006, §4.2.4.2). Asymptotically efficient
     among estimators from that pair; its variance vanishes as ``S_i → 1``, where Saltelli's does
-    not, and is about ``1/N`` near ``S_i = 0``. Shapes as :func:`first_order_saltelli`."""
+    not, and is about ``1/N`` near ``S_i = 0``. Shapes as :func:`_first_order_saltelli`."""
     Y, Yp = B[..., None], AB
     m = np.mean((Y + Yp) / 2, axis=-2)
     return (np.mean(Y * Yp, axis=-2) - m**2) / (np.mean((Y**2 + Yp**2) / 2, axis=-2) - m**2)
@@ -128,20 +125,20 @@ def first_order_combined(y, num_resamples: int = 200, conf_level: float = 0.95, 
         raise ValueError(f"the combined estimator needs num_resamples >= 50 for its weights, got {num_resamples!r}")
     A, AB, B = _pick_freeze(y, D)
     k = np.random.default_rng(seed).integers(0, len(A), (num_resamples, len(A)))
-    boot = np.stack([first_order_saltelli(A[k], AB[k], B[k]), first_order_janon(A[k], AB[k], B[k])])  # (2, n, D)
+    boot = np.stack([_first_order_saltelli(A[k], AB[k], B[k]), _first_order_janon(A[k], AB[k], B[k])])  # (2, n, D)
     dev = boot - boot.mean(axis=1, keepdims=True)
     vs, vj, c = (dev[0] ** 2).mean(0), (dev[1] ** 2).mean(0), (dev[0] * dev[1]).mean(0)
     den, w = vs + vj - 2 * c, np.ones(D)
     varies = den > 1e-300
     w[varies] = np.clip((vj - c)[varies] / den[varies], 0.0, 1.0)
-    point = w * first_order_saltelli(A, AB, B) + (1 - w) * first_order_janon(A, AB, B)
+    point = w * _first_order_saltelli(A, AB, B) + (1 - w) * _first_order_janon(A, AB, B)
     q = stats.norm.ppf(0.5 + conf_level / 2)
     return {"S1": point, "S1_conf": q * np.std(w * boot[0] + (1 - w) * boot[1], axis=0, ddof=1), "S1_weight": w}
 
 
 def _check_first_order(first_order: str) -> None:
-    if first_order not in FIRST_ORDER:
-        raise ValueError(f"first_order must be one of {', '.join(FIRST_ORDER)}, got {first_order!r}")
+    if first_order not in _FIRST_ORDER:
+        raise ValueError(f"first_order must be one of {', '.join(_FIRST_ORDER)}, got {first_order!r}")
 
 
 def analyze_method2(
