@@ -41,8 +41,8 @@ from jaxpd import Settings
 from jaxpd.model.deformation import a2
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
 from jaxpd.studies.fingerprint import fingerprint
-from jaxpd.studies.seeds import finite_mean, masked_moments, seed_mean, seed_stats
-from jaxpd.studies.sweeps import cached_study
+from jaxpd.studies.seeds import finite_mean, masked_moments, seed_mean, seed_stats, standard_error
+from jaxpd.studies.sweeps import a2_margin, cached_study
 
 DELTA, BETA = 1.08, 0.5
 ALPHAS = (0.3, 0.5)
@@ -154,7 +154,8 @@ def a2_from_fig6(stage: dict, rings: int | None = None) -> dict:
 def fig6_trends(stage: dict) -> dict:
     """Fig. 6's statements, measured on every curve: g falls as d grows (each step down or within
     2 se, paired seed by seed), α = 1 (removal without shrinkage) against A1 (g = 0), and every
-    point's margin above A2 (``(1 − d)^(1/D) − 1`` at the effective fraction) in standard errors."""
+    point's margin above A2 at the effective fraction in standard errors
+    (:func:`jaxpd.studies.sweeps.a2_margin`)."""
     dim = stage["dim"]
     x = np.asarray(stage["d_effective"], float)
     out = {
@@ -170,9 +171,9 @@ def fig6_trends(stage: dict) -> dict:
         g = np.where(np.asarray(c["status_per_seed"]) == 0, g, np.nan)
         step, step_se = _paired_mean(np.diff(g, axis=1))  # the same seed at neighbouring d
         mean, se = _paired_mean(g)
-        margin = mean - a2(x, dim=dim)
+        _, margin, z = a2_margin(x, mean, se, dim)
         seen = np.isfinite(step) & np.isfinite(step_se)
-        z = np.where(np.isfinite(margin) & (se > 0), margin / np.where(se > 0, se, 1.0), np.inf)
+        z = np.where(np.isfinite(z), z, np.inf)  # the point nearest A2 is the smallest z that is defined
         near, far = int(np.argmin(z)), int(np.nanargmax(np.where(np.isfinite(mean), np.abs(mean), -np.inf)))
         out["curves"][str(c["alpha"])] = {
             "mean": mean.tolist(),
@@ -205,7 +206,8 @@ def _seed_variance(g, at_least: int = 2):
 def a2_table(stage: dict) -> list[dict]:
     """One row per (d, α) of an A2 stage: the seed mean of the converged seeds ± its standard error
     and its margin above A2 at the effective fraction ``round(d N) / N`` of dying cells (the
-    fraction the simulations use, :func:`jaxpd.model.scene.dying_for`) in ``dim`` dimensions."""
+    fraction the simulations use, :func:`jaxpd.model.scene.dying_for`) in ``dim`` dimensions
+    (:func:`jaxpd.studies.seeds.seed_stats`, :func:`jaxpd.studies.sweeps.a2_margin`)."""
     rows = []
     n_cells, dim = stage["n_cells"], stage.get("dim", 2)
     for d in stage["ds"]:
@@ -214,8 +216,8 @@ def a2_table(stage: dict) -> list[dict]:
         for k, a in enumerate(stage["alphas"]):
             mean, std, n, _ = (float(v) for v in seed_stats(g[:, k], status[:, k]))
             n = int(n)
-            se = std / np.sqrt(n) if n > 1 else float("nan")
-            ref = float(a2(round(d * n_cells) / n_cells, dim=dim))
+            se = float(standard_error(std, n))
+            ref, margin, z = (float(v) for v in a2_margin(round(d * n_cells) / n_cells, mean, se, dim))
             rows.append(
                 {
                     "packing": stage.get("packing", "hex"),
@@ -230,8 +232,8 @@ def a2_table(stage: dict) -> list[dict]:
                     "n_ok": n,
                     "n_seeds": int(len(status)),
                     "a2": ref,
-                    "margin": mean - ref,
-                    "margin_se": (mean - ref) / se if se > 0 else float("nan"),
+                    "margin": margin,
+                    "margin_se": z,
                 }
             )
     return rows
@@ -661,7 +663,7 @@ def fig5_trends(stage: dict) -> dict:
     def curve(kind, value):
         c = next(c for c in stage[f"{kind}_curves"] if c[kind] == value)
         m, s, n = (np.asarray(c[k], float) for k in ("mean", "std", "n_ok"))
-        return m, s / np.sqrt(np.maximum(n, 1))
+        return m, standard_error(s, n)
 
     def per_seed(kind, value):
         c = next(c for c in stage[f"{kind}_curves"] if c[kind] == value)

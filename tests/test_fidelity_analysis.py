@@ -1,6 +1,8 @@
 """The analysis of benchmarks/fidelity.py on synthetic numbers (no simulation)."""
 
 import importlib
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -260,3 +262,32 @@ def test_space_table_marks_an_emulated_interval_that_misses_the_simulated_point(
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines()[2:]}
     assert "[0.40, 0.60] ✗" in rows["S_α"] and "✗" not in rows["T_α"] and "✗" not in rows["S_δ"]
     assert text.count("✗") == 2  # S_α of both methods
+
+
+_OWN_A2 = re.compile(
+    r"\b(?:sqrt|cbrt)\(\s*1(?:\.0*)?\s*-"  # sqrt(1 - d), cbrt(1.0 - d)
+    r"|\(\s*1(?:\.0*)?\s*-\s*\w+\s*\)\s*\*\*"  # (1 - d) ** p
+    r"|\bdef\s+_?a2\s*\("  # def a2(
+    r"|-\s*(?:\w+\.)*a2\("  # mean - a2(d): a margin by hand
+)
+"""A benchmark's own curve A2 (``sqrt(1 − d)``, ``cbrt(1 − d)``, ``(1 − d) ** p``, a function
+``a2`` of its own) or a margin ``mean − a2(d)`` taken by hand: :func:`jaxpd.model.deformation.a2`
+and :func:`jaxpd.studies.sweeps.a2_margin` are the one home of the curve and of the margins."""
+
+
+def _own_a2(text: str) -> list[str]:
+    return [line.strip() for line in text.splitlines() if _OWN_A2.search(line)]
+
+
+def test_the_own_a2_check_finds_a_planted_curve():
+    planted = "ref = np.sqrt(1 - d) - 1\nx = np.cbrt(1.0 -d)\ny = (1 - d_eff) ** 0.5\ndef a2(d, dim=2):\n"
+    planted += "margin = mean - deformation.a2(x, dim=dim)\n"
+    assert len(_own_a2(planted)) == 5
+    assert not _own_a2("reach = horizon(np.cbrt(1.0 + BETA))\nrows = a2_table(stage)\ndef a2_stage(rings):\n")
+
+
+def test_no_benchmark_computes_its_own_a2():
+    """Every A2 of the benchmarks comes from the library (the curve, the margin above it and its z)."""
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    found = {p.name: hits for p in sorted(root.glob("*.py")) if (hits := _own_a2(p.read_text()))}
+    assert not found, f"benchmarks compute A2 themselves instead of calling jaxpd.studies.sweeps.a2_margin: {found}"

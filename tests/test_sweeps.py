@@ -19,7 +19,7 @@ from jaxpd.io import to_jsonable
 from jaxpd.model.deformation import a1, a2
 from jaxpd.studies import sweeps
 from jaxpd.studies.runner import run_study
-from jaxpd.studies.seeds import seed_stats
+from jaxpd.studies.seeds import seed_stats, standard_error
 from jaxpd.studies.sweep_study import check_sweep, study_dir
 from jaxpd.studies.sweeps import sweep
 
@@ -103,6 +103,43 @@ def test_fig6_effective_fraction_surrogate_and_record(fig6):
     assert np.shape(rec["lines"]["g"][0]["per_seed"]) == (SEEDS, 3)
     np.testing.assert_array_equal(rec["A2"], a2(fig6.x_effective))
     assert rec["below_A2"] == sweeps.below_a2(fig6)
+
+
+def test_a2_margin_is_the_mean_above_a2_in_standard_errors():
+    d = np.array([0.3, 0.5, 0.5, 0.7])
+    mean, se = np.array([-0.1, -0.4, np.nan, -0.2]), np.array([0.01, 0.02, 0.01, 0.0])
+    ref, margin, z = sweeps.a2_margin(d, mean, se)
+    np.testing.assert_array_equal(ref, np.sqrt(1 - d) - 1)
+    np.testing.assert_array_equal(margin, mean - ref)
+    np.testing.assert_allclose(z[:2], margin[:2] / se[:2])
+    assert np.isnan(z[2]) and np.isnan(z[3])  # no mean; no standard error
+    ref3, margin3, z3 = (float(v) for v in sweeps.a2_margin(0.5, -0.1, 0.05, dim=3))  # scalars, in 3-D
+    assert ref3 == pytest.approx(np.cbrt(0.5) - 1) and margin3 == pytest.approx(-0.1 - ref3)
+    assert z3 == pytest.approx(margin3 / 0.05)
+
+
+def test_below_a2_lists_the_points_of_a_negative_margin():
+    from types import SimpleNamespace
+
+    x = np.array([0.3, 0.5, 0.7])
+    mean, se = np.sqrt(1 - x) - 1 + np.array([0.01, -0.03, -0.01]), np.array([0.01, 0.01, 0.0])
+    curve = sweeps.Curve(x, mean, se, se * 2, np.full(3, 4), np.zeros(3, int), np.zeros((4, 3)), np.zeros((4, 3)))
+    s = SimpleNamespace(x="d", lines={"g": {0.3: curve}}, outputs=("g",), dim=2, curves="alpha")
+    below = sweeps.below_a2(s)
+    _, margin, z = sweeps.a2_margin(x, mean, se)
+    assert [p["d"] for p in below] == [0.5, 0.7] and [p["alpha"] for p in below] == [0.3, 0.3]
+    assert [p["margin"] for p in below] == [-margin[1], -margin[2]]  # a2 − mean: positive below the curve
+    assert below[0]["z"] == -z[1] and below[1]["z"] is None  # no standard error: no z
+
+
+def test_standard_error_of_the_converged_seeds():
+    g = np.array([[1.0, 2.0, 5.0], [3.0, np.nan, 6.0], [100.0, 4.0, 7.0]])
+    status = np.array([[0, 0, 0], [0, 1, 1], [1, 0, 1]])
+    _, std, n_ok, _ = seed_stats(g, status)
+    se = standard_error(std, n_ok)
+    np.testing.assert_array_equal(se[:2], std[:2] / np.sqrt(2))
+    assert np.isnan(se[2])  # one seed converged: no spread, no standard error
+    assert float(standard_error(0.3, 9)) == pytest.approx(0.1)
 
 
 def test_non_converged_are_counted_not_averaged():

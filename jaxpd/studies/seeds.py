@@ -2,7 +2,8 @@
 
 :func:`masked_moments` is the one computation behind every seed mean and spread: the mean and
 variance over the leading (seed) axis of the entries that count (:func:`finite_mean`,
-:func:`seed_mean`, :func:`seed_stats`, :class:`SeedMeans`, :func:`seed_spread`).
+:func:`seed_mean`, :func:`seed_stats`, :class:`SeedMeans`, :func:`seed_spread`);
+:func:`standard_error` turns a spread and a count into the standard error of the mean.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ __all__ = [
     "finite_mean",
     "seed_mean",
     "seed_stats",
+    "standard_error",
     "sweep_means",
     "seed_spread",
     "t_half_width",
@@ -110,6 +112,13 @@ def seed_stats(g, status):
     mean = np.where(n_ok > 0, mean, np.nan)
     std = np.where(n_ok > 1, np.sqrt(var), np.nan)
     return mean, std, n_ok.astype(int), n_failed.astype(int)
+
+
+def standard_error(std, n_ok):
+    """The standard error ``std / sqrt(n_ok)`` of a seed mean from the spread (ddof 1) and the
+    count of the seeds that converged (:func:`seed_stats`), NaN where fewer than two did."""
+    n_ok = np.asarray(n_ok)
+    return np.where(n_ok > 1, np.asarray(std, dtype=float) / np.sqrt(np.maximum(n_ok, 1)), np.nan)
 
 
 def sweep_means(sweep) -> SeedMeans:

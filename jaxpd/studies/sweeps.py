@@ -57,6 +57,7 @@ __all__ = [
     "sweep_death",
     "fig5_panels",
     "fig6_panel",
+    "a2_margin",
     "below_a2",
     "record_sweep",
     "cached_study",
@@ -261,6 +262,20 @@ def fig6_panel(ds, alphas, delta, beta, labels=None) -> SweepArgs:
 # --------------------------------------------------------------------------- A2 and records
 
 
+def a2_margin(d, mean, se, dim: int = 2):
+    """How far seed means ``mean`` lie above curve A2 at the death fractions ``d`` (the effective
+    ones, ``round(d N) / N``), in ``dim`` dimensions: ``(a2, margin, z)`` with ``a2`` the curve
+    (:func:`jaxpd.model.deformation.a2`, Eq. 16), ``margin = mean − a2`` (below 0: the population
+    shrinks more than the volume it lost) and ``z = margin / se``, the margin in standard errors
+    (NaN where ``se`` is not positive). The one computation behind :func:`below_a2` and every
+    benchmark's A2 table, elementwise over arrays or on scalars."""
+    ref = a2(d, dim=dim)
+    margin = mean - ref
+    se = np.asarray(se, dtype=float)
+    z = np.where(se > 0, margin / np.where(se > 0, se, 1.0), np.nan)
+    return ref, margin, z
+
+
 def below_a2(s: Sweep) -> list:
     """The points of a sweep of ``g`` along ``d`` whose seed mean lies below A2 (``g < sqrt(1 −
     d) − 1``; in 3-D ``cbrt(1 − d) − 1``, :func:`jaxpd.model.deformation.a2` of the sweep's
@@ -271,11 +286,10 @@ def below_a2(s: Sweep) -> list:
         raise ParameterError(f"below_a2 needs a sweep of g along d, got {', '.join(s.outputs)} along {s.x}")
     out = []
     for cv, c in s.lines["g"].items():
-        for x, mean, se in zip(c.x, c.mean, c.se):
-            ref = float(a2(x, dim=s.dim))
-            if np.isfinite(mean) and mean < ref:
-                point = {"d": float(x), "mean": float(mean), "a2": ref, "margin": ref - float(mean)}
-                point["z"] = float((ref - mean) / se) if se > 0 else None
+        for x, mean, ref, margin, z in zip(c.x, c.mean, *a2_margin(c.x, c.mean, c.se, s.dim)):
+            if np.isfinite(mean) and margin < 0:
+                point = {"d": float(x), "mean": float(mean), "a2": float(ref), "margin": -float(margin)}
+                point["z"] = None if np.isnan(z) else -float(z)
                 out.append({s.curves or "curve": cv, **point})
     return out
 
