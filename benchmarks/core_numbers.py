@@ -14,6 +14,7 @@ import numpy as np
 from benchmarks.common import add_out, timings, write_record
 from jaxpd import Params, Settings, Status, draw_noise, noises_for_seeds, simulate, simulate_batch
 from jaxpd.model.packing import n_cells_for_rings
+from jaxpd.studies.seeds import seed_stats
 
 POINTS = ((1.08, 0.5, 0.5), (1.15, 0.3, 1.0))
 
@@ -58,12 +59,12 @@ def main(argv=None):
     for point in POINTS:
         b = simulate_batch(np.array([point]), noises, settings)
         g = np.asarray(b.result.g)[:, 0]
-        ok = np.isfinite(g)
+        mean, std, n_ok, n_failed = seed_stats(g, np.asarray(b.result.status)[:, 0])  # the converged seeds
         record["seed_means"][str(point)] = {
-            "mean": float(g[ok].mean()),
-            "std": float(g[ok].std(ddof=1)),
-            "n": int(ok.sum()),
-            "n_failed": int((~ok).sum()),
+            "mean": float(mean),
+            "std": float(std),
+            "n": int(n_ok),
+            "n_failed": int(n_failed),
             "g": g.tolist(),
         }
     print(f"{n} cells; compile {record['compile_s']:.1f} s; one simulation {run_s:.2f} s (median of {args.repeats})")

@@ -32,8 +32,18 @@ from benchmarks import tables
 from benchmarks.common import add_out, write_record
 from jaxpd import Settings
 from jaxpd.inference.surrogate import seed_means
+from jaxpd.studies.seeds import masked_moments, standard_error
 
 DELTA, BETA, D = 1.08, 0.5, 0.5
+
+
+def _mean_se(values) -> tuple[float, float, int]:
+    """The mean over seeds of ``values`` (one per seed, every one counted), its standard error
+    (:func:`jaxpd.studies.seeds.masked_moments`, :func:`jaxpd.studies.seeds.standard_error`;
+    NaN below two seeds) and the count."""
+    values = np.asarray(values, dtype=float)
+    mean, var, n = masked_moments(values, np.ones(values.shape, bool))
+    return float(mean) if n else float("nan"), float(standard_error(np.sqrt(var), n)), int(n)
 
 
 def roughness(curve) -> tuple[float, float, float]:
@@ -84,6 +94,8 @@ def main(argv=None) -> int:
             paper_mid = per_seed[:, mid]
         shift = per_seed[:, mid] - paper_mid if paper_mid is not None else np.full(len(slope_seeds), np.nan)
         fine = np.isfinite(shift)
+        slope, slope_se, _ = _mean_se(slopes)
+        shift_mean, shift_se, n_shift = _mean_se(shift[fine])
         row = {
             "removal_window": w,
             "horizon_edge": eps,
@@ -92,11 +104,11 @@ def main(argv=None) -> int:
             "net_change": [r[2] for r in rough],
             "jump_criterion_met": bool(all(r[1] <= 0.1 * r[2] for r in rough)),
             "ad_mean_dg_dalpha": dv.dg_dalpha[:, 0].tolist(),
-            "slope_of_mean": float(slopes.mean()),
-            "slope_se": float(slopes.std(ddof=1) / np.sqrt(len(slopes))),
+            "slope_of_mean": slope,
+            "slope_se": slope_se,
             "mean_g": dv.g[:, 0].tolist(),
-            "shift_vs_paper": float(shift[fine].mean()) if fine.any() else None,
-            "shift_se": float(shift[fine].std(ddof=1) / np.sqrt(fine.sum())) if fine.sum() > 1 else None,
+            "shift_vs_paper": shift_mean if n_shift else None,
+            "shift_se": shift_se if n_shift > 1 else None,
             "n_failed": int(sc.n_failed + dv.n_failed),
             "seconds": time.perf_counter() - t,
         }

@@ -61,6 +61,7 @@ from jaxpd import Settings, Status
 from jaxpd.io import save_figure
 from jaxpd.model.packing import n_cells_for_rings
 from jaxpd.model.status import status_counts
+from jaxpd.studies.seeds import masked_moments, seed_stats, standard_error
 
 # Table 1's box: the centre, the hard corner (strong shrinkage, long horizon, wide sizes), and
 # points towards the other faces and corners.
@@ -241,10 +242,8 @@ def part1(args) -> dict:
             }
         )
 
-    ref_ok = np.isfinite(ref["g"])
-    seed_means_ref = [
-        float(np.mean(ref["g"][ref_ok[:, c], c])) if ref_ok[:, c].any() else float("nan") for c in range(len(points))
-    ]
+    ref_stats = [seed_stats(ref["g"][:, c], ref["status"][:, c]) for c in range(len(points))]  # per point
+    seed_means_ref = [float(st[0]) for st in ref_stats]
     reference = {
         "tol": args.ref_tol,
         "dtype": "float64",
@@ -265,10 +264,7 @@ def part1(args) -> dict:
         "n_changes_above_1e-4": ref_change["n_errors_above_1e-4"],
         "worst_change": ref_change["worst"],
         "seed_mean_g_per_point": seed_means_ref,
-        "seed_std_g_per_point": [
-            float(np.std(ref["g"][ref_ok[:, c], c], ddof=1)) if ref_ok[:, c].sum() > 1 else float("nan")
-            for c in range(len(points))
-        ],
+        "seed_std_g_per_point": [float(st[1]) for st in ref_stats],
         "g": ref["g"],
         "status": ref["status"],
         "check_g": check["g"],
@@ -400,6 +396,30 @@ def pareto_plot(p1: dict, path: Path):
 # --------------------------------------------------------------------------- part 2
 
 
+def paired_stats(g, status, g0, status0) -> dict:
+    """The seed statistics of one point at one ``g_inc``: the mean of ``g`` (R,) over the seeds
+    that converged, its spread and standard error (:func:`jaxpd.studies.seeds.seed_stats`), and
+    the mean, spread and standard error of its difference from ``g0`` (the default ``g_inc``)
+    over the seeds where both converged (paired: the same noise)."""
+    mean, std, n_ok, _ = seed_stats(g, status)
+    both = (np.asarray(status) == Status.CONVERGED) & (np.asarray(status0) == Status.CONVERGED)
+    both &= np.isfinite(g) & np.isfinite(g0)
+    d_mean, d_var, n = (v[()] for v in masked_moments(np.asarray(g) - g0, both))
+    d_std = float(np.sqrt(d_var)) if n > 1 else float("nan")
+    d = (np.asarray(g) - g0)[both]
+    return {
+        "mean_g": float(mean),
+        "std_g": float(std),
+        "se_mean_g": float(standard_error(std, n_ok)),
+        "paired_diff_vs_default": float(d_mean) if n else float("nan"),
+        "paired_diff_se": float(standard_error(d_std, n)),
+        "paired_diff_std": d_std,
+        "paired_diff_max_abs": float(np.max(np.abs(d))) if n else float("nan"),
+        "seeds_needed_for_se_0.005": int(np.ceil((d_std / 0.005) ** 2)) if n > 1 and d_std > 0 else None,
+        "n_paired": int(n),
+    }
+
+
 def part2(args) -> dict:
     points = np.asarray(args.sens_points, float)
     seeds = list(range(args.sens_seeds))
@@ -421,26 +441,12 @@ def part2(args) -> dict:
         run = runs[gi]
         share = run["lane_iterations_per_point"] / max(1, np.sum(run["lane_iterations_per_point"]))
         for c, p in enumerate(points):
-            g, g0 = run["g"][:, c], default["g"][:, c]
-            ok = np.isfinite(g)
-            both = ok & np.isfinite(g0)
-            d = g[both] - g0[both]
-            n = int(both.sum())
+            col = (run["g"][:, c], run["status"][:, c], default["g"][:, c], default["status"][:, c])
             records.append(
                 {
                     "g_inc": gi,
                     "point": p,
-                    "mean_g": float(np.mean(g[ok])) if ok.any() else float("nan"),
-                    "std_g": float(np.std(g[ok], ddof=1)) if ok.sum() > 1 else float("nan"),
-                    "se_mean_g": float(np.std(g[ok], ddof=1) / np.sqrt(ok.sum())) if ok.sum() > 1 else float("nan"),
-                    "paired_diff_vs_default": float(np.mean(d)) if n else float("nan"),
-                    "paired_diff_se": float(np.std(d, ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
-                    "paired_diff_std": float(np.std(d, ddof=1)) if n > 1 else float("nan"),
-                    "paired_diff_max_abs": float(np.max(np.abs(d))) if n else float("nan"),
-                    "seeds_needed_for_se_0.005": (
-                        int(np.ceil((np.std(d, ddof=1) / 0.005) ** 2)) if n > 1 and np.std(d, ddof=1) > 0 else None
-                    ),
-                    "n_paired": n,
+                    **paired_stats(*col),
                     "n_failed": int(np.sum(run["status"][:, c] != Status.CONVERGED)),
                     "seconds": float(run["seconds"] * share[c]),
                     "seconds_batch": run["seconds"],

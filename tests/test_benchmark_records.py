@@ -101,3 +101,22 @@ def test_the_recorded_code_is_the_cache_key_code_hash(common):
 
     assert common.code()["physics_sha256"] == fingerprint.code_hash()
     assert common.provenance([])["code"] == common.code()
+
+
+def test_paired_seed_statistics_leave_out_the_seeds_that_did_not_converge():
+    """speed_vs_error's per-point numbers are the library's seed statistics (seed_stats,
+    masked_moments, standard_error), paired over the seeds where both runs converged."""
+    sve = importlib.import_module("benchmarks.speed_vs_error")
+    g0 = np.array([-0.30, -0.32, -0.31, np.nan, -0.29])
+    g = np.array([-0.29, -0.30, -0.31, -0.28, np.nan])  # not converged: g is NaN, as the solver reports it
+    status, status0 = np.array([0, 0, 0, 0, 1]), np.array([0, 0, 0, 1, 0])
+    st = sve.paired_stats(g, status, g0, status0)
+    ok = g[:4]
+    assert st["mean_g"] == pytest.approx(ok.mean()) and st["std_g"] == pytest.approx(ok.std(ddof=1))
+    assert st["se_mean_g"] == pytest.approx(ok.std(ddof=1) / 2)
+    d = (g - g0)[:3]  # 0.01, 0.02, 0.00
+    assert st["n_paired"] == 3 and st["paired_diff_vs_default"] == pytest.approx(d.mean())
+    assert st["paired_diff_std"] == pytest.approx(d.std(ddof=1))
+    assert st["paired_diff_se"] == pytest.approx(d.std(ddof=1) / np.sqrt(3))
+    assert st["paired_diff_max_abs"] == pytest.approx(0.02)
+    assert st["seeds_needed_for_se_0.005"] == int(np.ceil((d.std(ddof=1) / 0.005) ** 2))
