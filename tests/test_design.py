@@ -127,3 +127,21 @@ def test_design_command_prints_the_default(capsys, tmp_path):
 
 def test_allowed_ranges_cover_every_input():
     assert set(ALLOWED) == set(MODEL_INPUTS)
+
+
+def test_sample_count_without_drawing():
+    """``Design.n_samples`` is the row count of ``Design.sample`` and refuses what it refuses."""
+    design = Design(names=("delta", "nu"), bounds=((1.01, 1.1), (0.3, 0.45)), dummy=False)
+    assert design.n_samples(4) == len(design.sample(4)) == 16 and TABLE1.n_samples(2) == 12
+    with pytest.raises(ValueError, match="power of two"):
+        design.n_samples(3)
+
+
+def test_a_support_is_covered_by_its_row():
+    """``Input.covers``: both ends of a support inside the range, an open end touching an end
+    the range leaves out only where the support's end is open (lognorm's (0, inf))."""
+    from jaxpd.model.inputs import row
+
+    assert row("E").covers(0.0, float("inf"), open_low=True)
+    assert not row("E").covers(0.0, 2.0) and row("E").covers(0.5, 2.0)
+    assert not row("nu").covers(0.3, 0.5) and not row("alpha").covers(0.5, 1.1)

@@ -1,5 +1,7 @@
 """Bad input is refused at the boundary with a message naming the parameter and its range."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -84,3 +86,43 @@ def test_shrink_steps():
     # (1 − 0.02)^n = α: n load steps from size 1, fewer from a smaller start
     np.testing.assert_allclose(shrink_steps(0.98**7, -0.02), 7.0)
     np.testing.assert_allclose(shrink_steps([0.98**3, 1.0], -0.02, 0.98), [2.0, -1.0])
+
+
+def test_settings_are_checked_once():
+    """A ``Settings`` that passed its checks is not checked again downstream (the driver's check
+    of the command line's settings is free), while a changed copy is checked anew and equality,
+    hashing and the record ignore that it was checked."""
+    import dataclasses
+
+    from jaxpd.model import params as params_module
+
+    settings = Settings(rings=1).validate()
+    calls = []
+    original = params_module.check_integer
+    params_module.check_integer = lambda *a: calls.append(a) or original(*a)
+    try:
+        assert settings.validate() is settings and calls == []
+        with pytest.raises(ParameterError, match="rings"):
+            dataclasses.replace(settings, rings=0).validate()
+    finally:
+        params_module.check_integer = original
+    assert settings == Settings(rings=1) and hash(settings) == hash(Settings(rings=1))
+    assert repr(settings) == repr(Settings(rings=1)) and "_checked" not in dataclasses.asdict(settings)
+
+
+@pytest.mark.parametrize(
+    "name,value,message",
+    [
+        ("E", float("nan"), "E must be a finite number"),
+        ("E", "soft", "E must be a finite number"),
+        ("nu", 0.5, "nu must lie in (-1, 0.5)"),
+        ("s_max", [1.0, 0.0], "s_max must be > 0"),
+    ],
+)
+def test_an_input_is_refused_on_its_row(name, value, message):
+    """:func:`jaxpd.model.inputs.check_input`: no finite number is refused as that first, then a
+    value outside the row's range with the row's rule."""
+    from jaxpd.model.inputs import check_input
+
+    with pytest.raises(ParameterError, match=re.escape(message)):
+        check_input(name, value)

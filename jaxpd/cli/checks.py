@@ -105,10 +105,18 @@ def _size_option(settings) -> str:
     return f"--rings {settings.rings}"
 
 
+def _counts(args, **minimums) -> None:
+    """Each option named (``sample_seed`` for ``--sample-seed``) that is given must be an integer
+    >= its minimum, checked in one pass; one left out (``None``) takes its default downstream."""
+    for attr, minimum in minimums.items():
+        value = getattr(args, attr, None)
+        if value is not None:
+            check_integer("--" + attr.replace("_", "-"), value, minimum)
+
+
 def _layout_check(args):
-    for name in ("workers", "lanes"):
-        if getattr(args, name, None) is not None:
-            _integer(args, name, 1)
+    """``--workers`` and ``--lanes``, where given, integers >= 1."""
+    _counts(args, workers=1, lanes=1)
 
 
 def _out(path, name="out"):
@@ -150,8 +158,8 @@ def _design(args):
     from ..studies.design_file import load_design
 
     design = TABLE1 if getattr(args, "design", None) is None else load_design(args.design)
-    if args.d is not None and ("d" in design.names or "d" in design.fixed_values()):
+    fixed = design.fixed_values()
+    if args.d is not None and ("d" in design.names or "d" in fixed):
         how = "varies" if "d" in design.names else "fixes"
         raise ParameterError(f"--d {args.d}: the design file {args.design} {how} d; leave --d out")
-    d = design.fixed_values().get("d", 0.5 if args.d is None else args.d)
-    return design, check_fraction(d)
+    return design, check_fraction(fixed.get("d", 0.5 if args.d is None else args.d))

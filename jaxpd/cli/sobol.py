@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..checks import is_power_of_two
 from ..studies.runner import RunOptions
-from .checks import _check_memory, _design, _integer, _layout_check, _out, _scene_size, _settings
+from .checks import _check_memory, _counts, _design, _out, _scene_size, _settings
 from .cluster import check as check_cluster
 from .cluster import chunk_threads, cluster_args, connect
 from .options import layout_args, settings_args
@@ -99,7 +99,9 @@ def add_arguments(p) -> None:
 
 
 def cmd_sobol(args) -> int:
-    from ..checks import ParameterError, check_fraction
+    """Check every option once, before any work (the design, ``d`` and the settings where they
+    are made), then run the study the options ask for and report it."""
+    from ..checks import ParameterError
     from ..model.scene import scene_cells
 
     check_cluster(args)
@@ -113,17 +115,14 @@ def cmd_sobol(args) -> int:
         return _cmd_adaptive_sobol(args, design)
     args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
     settings = _settings(args)
-    _integer(args, "R", 1)
-    _integer(args, "sample-seed", 0)
-    check_fraction(args.d)
-    _layout_check(args)
+    _counts(args, R=1, sample_seed=0, workers=1, lanes=1)
     if args.emulator:
         for name in ("train-N", "N-eval"):
             value = getattr(args, name.replace("-", "_"))
             if not is_power_of_two(value, 2):
                 raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
         args.N = args.train_N
-    n_samples = len(design.sample(args.N, seed=args.sample_seed))  # refuses an N that is no power of two
+    n_samples = design.n_samples(args.N)  # refuses an N that is no power of two
     _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
     _chunk_size_check(args)
     options = _run_options(args, connect(args))
@@ -141,7 +140,7 @@ def _chunk_size_check(args) -> None:
     stored = stored_chunk_size(args.out / "study")
     if args.chunk_size is None:
         args.chunk_size = chunk_size_for(args.out / "study")
-    _integer(args, "chunk-size", 1)
+    _counts(args, chunk_size=1)
     if stored is not None and stored != args.chunk_size:
         raise ParameterError(
             f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
@@ -212,7 +211,7 @@ def _constant_line(output: str, entry: dict) -> str:
 
 def _cmd_adaptive_sobol(args, design) -> int:
     """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run_adaptive_study` of the design."""
-    from ..checks import ParameterError, check_fraction
+    from ..checks import ParameterError
     from ..model.scene import scene_cells
     from ..studies import adaptive as ad
     from ..studies.sobol import table
@@ -224,11 +223,7 @@ def _cmd_adaptive_sobol(args, design) -> int:
     targets = ad.TARGETS if args.targets is None else tuple(args.targets)
     settings = _settings(args)
     H, budget, targets = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True, design=design)
-    _integer(args, "sample-seed", 0)
-    check_fraction(args.d)
-    _layout_check(args)
-    if args.chunk_size is not None:
-        _integer(args, "chunk-size", 1)
+    _counts(args, sample_seed=0, workers=1, lanes=1, chunk_size=1)  # d was checked with the design
     _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
     options = _run_options(args, connect(args))
     _out(args.out)

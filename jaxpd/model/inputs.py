@@ -97,6 +97,13 @@ class Input:
         below = (v <= self.high) if self.high_in else (v < self.high)
         return above & below
 
+    def covers(self, low: float, high: float, open_low: bool = False) -> bool:
+        """Whether a distribution's support from ``low`` to ``high`` lies in the allowed range; an
+        open end of the support (``open_low``, or an infinite ``high``) may touch an end the range
+        leaves out (lognorm's (0, inf) inside (0, inf))."""
+        low_ok = self.inside(low) or (open_low and low == self.low)
+        return bool(low_ok and (self.inside(high) or high == math.inf == self.high))
+
     def refusal(self, value) -> str:
         """The message that refuses ``value``: the name, the rule, what the input is, the value."""
         where = f"; Table 1 uses {self.table1[0]:g}–{self.table1[1]:g}" if self.table1 and self.name != DUMMY else ""
@@ -182,9 +189,13 @@ def check_input(name: str, value) -> None:
     """Refuse ``value`` (a number or an array, concrete) unless every entry is finite and in the
     allowed range of input ``name``: a :class:`ParameterError` naming the input and its range."""
     r = row(name)
-    check_finite(name, value)
-    v = np.asarray(value, dtype=float)
-    if not np.all(r.inside(v)):
+    try:
+        v = np.asarray(value, dtype=float)
+        ok = bool(np.all(np.isfinite(v) & r.inside(v)))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        check_finite(name, value)  # what is no finite number is refused as that, first
         raise ParameterError(r.refusal(show(v)))
 
 

@@ -209,6 +209,11 @@ class Settings:
     material: Material = Material()
 
     def validate(self) -> "Settings":
+        """Check every field, once: a frozen ``Settings`` that passed remembers it, so the driver's
+        check of settings the command line or a study already checked is free (a changed copy,
+        ``dataclasses.replace``, is a new object and is checked anew). Returns ``self``."""
+        if self.__dict__.get("_checked"):
+            return self
         check_finite("g_inc", self.g_inc)
         check_finite("tol", self.tol)
         if not (-1.0 < self.g_inc < 0.0):
@@ -242,6 +247,7 @@ class Settings:
         if self.dtype not in ("float64", "float32"):
             raise ParameterError(f"dtype must be 'float64' or 'float32', got {self.dtype!r}")
         self.material.validate()
+        object.__setattr__(self, "_checked", True)  # not a field: equality, hash and repr ignore it
         return self
 
 

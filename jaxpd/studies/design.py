@@ -60,16 +60,6 @@ class DesignError(ParameterError):
     """A design that cannot be run; the message names the file (if any), the key and what is allowed."""
 
 
-def _interval(name: str) -> str:
-    """The range the model allows input ``name``, as an interval (its row of the input table)."""
-    return inputs.row(name).interval()
-
-
-def _inside(name: str, value: float) -> bool:
-    """Whether ``value`` lies in the range the model allows input ``name``."""
-    return bool(inputs.row(name).inside(value))
-
-
 def _support(dist: str, b: tuple) -> tuple[float, float]:
     """The interval a distribution's samples can take."""
     if dist in ("unif", "triang", "truncnorm"):
@@ -90,11 +80,11 @@ def _is_list(value, length=None) -> bool:
 
 def _check_names(names, fail) -> tuple:
     """The varied inputs, each a model input of the table, once; a setting or the dummy refused."""
-    known = inputs.model_inputs()
+    known, settings = inputs.model_inputs(), setting_names()
     if not _is_list(names) or not names:
         fail("names", f"must be a non-empty list of model inputs ({', '.join(known)}), got {names!r}")
     for n in names:
-        if n in setting_names():
+        if n in settings:
             fail(
                 "names",
                 f"{n!r} is a setting that fixes the compiled computation (its shape or its path), "
@@ -141,11 +131,9 @@ def _check_bound(n: str, dist: str, b, fail) -> tuple:
         fail("bounds", f"{n}: the standard deviation {b[1]:g} must be > 0")
     if dist == "truncnorm" and not b[3] > 0:
         fail("bounds", f"{n}: the standard deviation {b[3]:g} must be > 0")
-    row = inputs.row(n)
     low, high = _support(dist, b)
-    open_low = dist == "lognorm" and low == row.low  # an open support (0, inf) inside (0, inf)
-    open_high = high == math.inf == row.high
-    if not (_inside(n, low) or open_low) or not (_inside(n, high) or open_high):
+    row = inputs.row(n)
+    if not row.covers(low, high, open_low=dist == "lognorm"):  # lognorm's support is (0, inf), open
         hint = {
             "norm": "; norm has unbounded support, use truncnorm with bounds inside it",
             "lognorm": "; lognorm is for inputs allowed all of (0, inf)",
@@ -160,17 +148,19 @@ def _check_bound(n: str, dist: str, b, fail) -> tuple:
 def _check_fixed(fixed: dict, names: tuple, fail) -> tuple:
     """The fixed inputs as sorted ``(name, float)`` pairs: model inputs not varied, each a finite
     number in its allowed range."""
+    known, settings = inputs.model_inputs(), setting_names()
     for n, v in fixed.items():
-        if n in setting_names():
+        if n in settings:
             fail("fixed", f"{n!r} is a setting, not a model input: set it on the command line or in Settings")
-        if n not in inputs.model_inputs():
-            fail("fixed", f"unknown input {n!r}; the inputs are {', '.join(inputs.model_inputs())}")
+        if n not in known:
+            fail("fixed", f"unknown input {n!r}; the inputs are {', '.join(known)}")
         if n in names:
             fail("fixed", f"{n} is both varied (names) and fixed; keep one")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             fail("fixed", f"{n} must be a finite number, got {v!r}")
-        if not _inside(n, float(v)):
-            fail("fixed", f"{n} ({inputs.row(n).text}) must lie in {_interval(n)}, got {v!r}")
+        row = inputs.row(n)
+        if not row.inside(float(v)):
+            fail("fixed", f"{n} ({row.text}) must lie in {row.interval()}, got {v!r}")
     return tuple(sorted((n, float(v)) for n, v in fixed.items()))
 
 
@@ -236,10 +226,16 @@ class Design:
             out["dists"] = list(self.dists) + (["unif"] if self.dummy else [])
         return out
 
-    def sample(self, N: int, seed: int = 0) -> np.ndarray:
-        """Saltelli samples ``(N (D + 2), D)`` of the sampled columns (:func:`sample` for Table 1)."""
+    def n_samples(self, N: int) -> int:
+        """Rows of :meth:`sample` of ``N`` base points, ``N (D + 2)``, without drawing them; an
+        ``N`` that is no power of two is refused as :meth:`sample` refuses it."""
         if not is_power_of_two(N, 1):
             raise ParameterError(f"N must be a positive power of two (Sobol balance), got N={N!r}")
+        return int(N) * (self.D + 2)
+
+    def sample(self, N: int, seed: int = 0) -> np.ndarray:
+        """Saltelli samples ``(N (D + 2), D)`` of the sampled columns (:func:`sample` for Table 1)."""
+        self.n_samples(N)  # refuses an N that is no power of two
         from SALib.sample import sobol as sobol_sample  # SALib, scipy and matplotlib load when first used
 
         return sobol_sample.sample(self.problem(), int(N), calc_second_order=False, seed=seed)
