@@ -135,11 +135,11 @@ def cmd_sobol(args) -> int:
 def _chunk_size_check(args) -> None:
     """``--chunk-size``: given, else the begun study's own, else the default; a resume keeps its own."""
     from ..checks import ParameterError
-    from ..studies.runner import chunk_size_for, stored_chunk_size
+    from ..studies.runner import CHUNK, stored_chunk_size
 
-    stored = stored_chunk_size(args.out / "study")
+    stored = stored_chunk_size(args.out / "study")  # read once: the default and the resume check
     if args.chunk_size is None:
-        args.chunk_size = chunk_size_for(args.out / "study")
+        args.chunk_size = stored or CHUNK
     _counts(args, chunk_size=1)
     if stored is not None and stored != args.chunk_size:
         raise ParameterError(

@@ -133,7 +133,7 @@ class RunOptions:
     def resuming(self, folder, default: int = CHUNK) -> RunOptions:
         """These options with ``chunk_size`` fixed: the one asked for, else the one the study in
         ``folder`` was begun with, else ``default`` (:func:`chunk_size_for`)."""
-        return dataclasses.replace(self, chunk_size=chunk_size_for(folder, self.chunk_size, default))
+        return self if self.chunk_size else dataclasses.replace(self, chunk_size=chunk_size_for(folder, None, default))
 
 
 def _with_knobs(options: RunOptions, knobs: dict) -> RunOptions:
