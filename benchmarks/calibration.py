@@ -32,6 +32,7 @@ from benchmarks import tables
 from benchmarks.common import ROOT, add_out, write_record
 from jaxpd import Settings
 from jaxpd.inference.calibrate import AlphaFit, calibrate
+from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.seeds import SeedMeans, finite_mean
 from jaxpd.studies.sweeps import cached_study
 
@@ -54,8 +55,7 @@ def study_means(cache: Path, tag: str, alpha, d, seeds, settings, lanes) -> tupl
             settings,
             cache,
             f"{tag}-lanes{lanes or 'auto'}-d{x:g}",
-            lanes=lanes,
-            progress=True,
+            RunOptions(lanes=lanes, progress=True),
         )
         for x in d
     ]
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
                             seeds=fit_seeds,
                             settings=relaxed,
                             fit=AlphaFit(method="relaxed", steps=50),
-                            lanes=args.lanes,
+                            options=RunOptions(lanes=args.lanes, progress=False),
                         )
                     row = {
                         "alpha_hat": fit.alpha,

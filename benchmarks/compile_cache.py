@@ -30,15 +30,16 @@ t0 = time.perf_counter()
 import numpy as np
 import jaxpd
 from jaxpd import Settings
-from jaxpd.studies.runner import run_study
+from jaxpd.studies.runner import RunOptions, run_study
 from jaxpd.studies.sobol import sample
 imported = time.perf_counter() - t0
 jobs, rings = int(sys.argv[1]), int(sys.argv[2])
 t1 = time.perf_counter()
-study = run_study(sample(2)[:jobs], [0], 0.5, Settings(rings=rings), None, progress=False, workers=1)
+options = RunOptions(progress=False, workers=1)
+study = run_study(sample(2)[:jobs], [0], 0.5, Settings(rings=rings), None, options=options)
 first = time.perf_counter() - t1
 t2 = time.perf_counter()
-run_study(sample(2)[:jobs], [0], 0.5, Settings(rings=rings), None, progress=False, workers=1)
+run_study(sample(2)[:jobs], [0], 0.5, Settings(rings=rings), None, options=options)
 again = time.perf_counter() - t2
 print(imported, first, again)
 """

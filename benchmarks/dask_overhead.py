@@ -74,7 +74,7 @@ def main(argv=None):
     from jaxpd.model.packing import n_cells_for_rings
     from jaxpd.solve.driver import default_workers
     from jaxpd.studies import sobol
-    from jaxpd.studies.runner import run_study
+    from jaxpd.studies.runner import RunOptions, run_study
 
     t_start = time.perf_counter()
     settings = Settings(rings=args.rings)
@@ -89,7 +89,9 @@ def main(argv=None):
     )
 
     def local():
-        return run_study(samples, seeds, 0.5, settings, None, chunk_size=args.chunk_size, progress=False)
+        return run_study(
+            samples, seeds, 0.5, settings, None, options=RunOptions(chunk_size=args.chunk_size, progress=False)
+        )
 
     print("local cores layout", flush=True)
     local_cold, local_times, ref = timed(local, args.repeats)
@@ -110,9 +112,8 @@ def main(argv=None):
         startup = time.perf_counter() - t0
 
         def on_cluster():
-            return run_study(
-                samples, seeds, 0.5, settings, None, chunk_size=args.chunk_size, progress=False, executor=client
-            )
+            options = RunOptions(chunk_size=args.chunk_size, progress=False, executor=client)
+            return run_study(samples, seeds, 0.5, settings, None, options=options)
 
         print(f"LocalCluster of {args.workers} workers", flush=True)
         dask_cold, dask_times, got = timed(on_cluster, args.repeats)

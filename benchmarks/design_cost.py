@@ -48,7 +48,7 @@ if own == "own":
 else:
     samples = sample(N)
 seeds = np.arange(R)
-study = lambda: runner.run_study(samples, seeds, 0.5, settings, None, progress=False, chunk_size=10**6, **kwargs)
+study = lambda: runner.run_study(samples, seeds, 0.5, settings, None, options=runner.RunOptions(chunk_size=10**6, progress=False), **kwargs)
 first = study()  # compiles
 times = []
 for _ in range(repeats):

@@ -40,6 +40,7 @@ from jaxpd import ParameterError, Settings, Status  # noqa: E402
 from jaxpd.inference.observations import joint_design  # noqa: E402
 from jaxpd.inference.posterior import JOINT_SAMPLER, NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
 from jaxpd.io import save_figure  # noqa: E402
+from jaxpd.studies.runner import RunOptions  # noqa: E402
 from jaxpd.studies.seeds import SeedMeans  # noqa: E402
 from jaxpd.studies.sweeps import cached_study  # noqa: E402
 
@@ -52,7 +53,9 @@ def simulate(samples, seeds, settings, cache, tag, lanes, progress=True):
     """``g`` (R, C, D) of ``samples`` × ``seeds`` at every d of :data:`DS` (NaN: not converged)."""
     out = []
     for d in DS:
-        s = cached_study(samples, seeds, d, settings, cache, f"{tag}-d{d:.2f}", lanes=lanes, progress=progress)
+        s = cached_study(
+            samples, seeds, d, settings, cache, f"{tag}-d{d:.2f}", RunOptions(lanes=lanes, progress=progress)
+        )
         out.append(np.where(s.data["status"] == Status.CONVERGED, s.data["g"], np.nan))
     return np.stack(out, axis=-1)
 

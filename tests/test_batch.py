@@ -11,13 +11,14 @@ import pytest
 
 from jaxpd import Noise, Params, Settings, Status, noises_for_seeds, simulate, simulate_batch
 from jaxpd.model.params import ParameterError
-from jaxpd.studies.runner import StudyError, run_study
+from jaxpd.studies.runner import RunOptions, StudyError, run_study
 
 TINY = Settings(rings=1)  # 7 cells
 SAMPLES = np.array(
     [[1.08, 0.5, 0.5, 0.1], [1.15, 0.3, 1.0, 0.9], [1.01, 0.9, 0.0, 0.5], [1.08, 0.5, 0.5, 0.7], [1.12, 0.7, 0.3, 0.2]]
 )
 SEEDS = [0, 1, 2]
+Q4 = RunOptions(chunk_size=4, lanes=4, progress=False)  # chunks of 4 on a queue of 4 lanes
 
 
 @pytest.fixture(scope="module")
@@ -102,42 +103,42 @@ def test_bad_samples_are_refused():
 
 def test_study_resumes_bit_identically_and_refuses_foreign_checkpoints(tmp_path, batch):
     out = tmp_path / "study"
-    first = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+    first = run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=Q4)
     assert first.complete and first.computed_chunks == 4
     (out / "chunks" / "chunk_00002.npz").unlink()  # as if interrupted before that chunk
-    again = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+    again = run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=Q4)
     assert again.computed_chunks == 1
     for key in first.data:
         np.testing.assert_array_equal(first.data[key], again.data[key])
     np.testing.assert_allclose(first.data["g"], np.asarray(batch.result.g), atol=1e-4)
     with pytest.raises(StudyError, match="different arguments"):
-        run_study(SAMPLES, [0, 1, 5], 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+        run_study(SAMPLES, [0, 1, 5], 0.5, TINY, out, options=Q4)
     # resuming in another layout would mix numbers that differ by rounding: refused, and said
     with pytest.raises(StudyError, match=r"layout queue\(lanes=4, devices=1\) against cores"):
-        run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False)
+        run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=RunOptions(chunk_size=4, progress=False))
     (out / "chunks" / "chunk_00001.npz").write_bytes(b"not an npz")
     with pytest.raises(StudyError, match="damaged"):
-        run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, lanes=4, progress=False)
+        run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=Q4)
 
 
 def test_tampered_chunk_is_refused(tmp_path):
     out = tmp_path / "study"
-    run_study(SAMPLES[:2], [0], 0.5, TINY, out, chunk_size=2, progress=False)
+    run_study(SAMPLES[:2], [0], 0.5, TINY, out, options=RunOptions(chunk_size=2, progress=False))
     path = out / "chunks" / "chunk_00000.npz"
     with np.load(path) as f:
         arrays = {k: f[k] for k in f.files}
     arrays["g"] = arrays["g"] + 1.0
     np.savez(path, **arrays)
     with pytest.raises(StudyError, match="checksum"):
-        run_study(SAMPLES[:2], [0], 0.5, TINY, out, chunk_size=2, progress=False)
+        run_study(SAMPLES[:2], [0], 0.5, TINY, out, options=RunOptions(chunk_size=2, progress=False))
 
 
 def test_processes_share_the_chunks(tmp_path):
     out = tmp_path / "study"
-    part = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process=(1, 2))
+    part = run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=RunOptions(chunk_size=4, progress=False), process=(1, 2))
     assert not part.complete and part.computed_chunks == 2
     assert np.all(part.data["status"][0, :4] == -1)  # chunk 0 belongs to process 0
-    rest = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process=(0, 2))
+    rest = run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=RunOptions(chunk_size=4, progress=False), process=(0, 2))
     assert rest.complete and rest.computed_chunks == 2
 
 
@@ -173,9 +174,9 @@ def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
         assert jax.process_count() == 2 and jax.process_index() == int(sys.argv[1])
         import numpy as np
         from jaxpd import Settings
-        from jaxpd.studies.runner import run_study
-        r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}", chunk_size=4,
-                      progress=False, lanes=4)
+        from jaxpd.studies.runner import RunOptions, run_study
+        r = run_study(np.array({SAMPLES.tolist()}), {SEEDS}, 0.5, Settings(rings=1), r"{out}",
+                      options=RunOptions(chunk_size=4, progress=False, lanes=4))
         print("computed", r.computed_chunks, "of", r.n_chunks)
         jax.distributed.shutdown()
     """)
@@ -196,6 +197,6 @@ def test_two_processes_with_jax_distributed_share_a_study(batch, tmp_path):
         assert p.returncode == 0, stderr[-3000:]
     # 15 jobs in chunks of 4: process 0 takes chunks 0 and 2, process 1 chunks 1 and 3
     assert [o[0].split()[1] for o in outputs] == ["2", "2"]
-    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, chunk_size=4, progress=False, process=(0, 1), lanes=4)
+    whole = run_study(SAMPLES, SEEDS, 0.5, TINY, out, options=Q4, process=(0, 1))
     assert whole.complete and whole.computed_chunks == 0
     np.testing.assert_allclose(whole.data["g"], np.asarray(batch.result.g), atol=1e-4, equal_nan=True)

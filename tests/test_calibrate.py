@@ -9,6 +9,7 @@ import pytest
 from jaxpd import ParameterError, Settings
 from jaxpd.inference.calibrate import AlphaFit, calibrate
 from jaxpd.inference.surrogate import fit_surrogate, seed_means
+from jaxpd.studies.runner import RunOptions
 
 S = Settings(rings=2)
 SEEDS = np.arange(12)
@@ -16,7 +17,9 @@ SEEDS = np.arange(12)
 
 @pytest.fixture(scope="module")
 def means():
-    return seed_means(np.linspace(0.3, 1.0, 8), [0.3, 0.6], SEEDS, settings=S, lanes=64)
+    return seed_means(
+        np.linspace(0.3, 1.0, 8), [0.3, 0.6], SEEDS, settings=S, options=RunOptions(lanes=64, progress=False)
+    )
 
 
 def test_seed_means_fall_with_alpha_and_the_surrogate_fits(means):
@@ -43,7 +46,9 @@ def test_calibration_recovers_alpha_from_the_surrogate_curve(means, alpha_true):
 
 def test_calibration_from_held_out_seeds_of_the_paper_model(means):
     """A single g at d = 0.6 from 12 other seeds at α = 0.6; tiny scene, so a loose tolerance."""
-    observed = seed_means([0.6], [0.6], np.arange(500, 512), settings=S, lanes=12).g[0, 0]
+    observed = seed_means(
+        [0.6], [0.6], np.arange(500, 512), settings=S, options=RunOptions(lanes=12, progress=False)
+    ).g[0, 0]
     fit = calibrate(observed, 0.6, means=means, settings=S, seeds=SEEDS)
     assert abs(fit.alpha - 0.6) < 0.12
     # the optimiser moved from its start (0.65, itself within 0.12) to where the surrogate meets

@@ -72,6 +72,6 @@ def test_a_crashed_claim_expires(tmp_path):
     (out / "chunks" / "chunk_00001.claim").write_text(
         json.dumps({"host": host + "-elsewhere", "pid": os.getpid(), "time": time.time() - 10.0})
     )
-    r = run_study(SAMPLES[:2], [0], 0.5, TINY, out, options=RunOptions(chunk_size=1, progress=False), claim_timeout=5.0)
+    r = run_study(SAMPLES[:2], [0], 0.5, TINY, out, options=RunOptions(chunk_size=1, progress=False, claim_timeout=5.0))
     assert r.complete and r.computed_chunks == 2
     assert not list((out / "chunks").glob("*.claim"))

@@ -130,7 +130,7 @@ def test_a_thread_pool_is_an_executor_too(reference, tmp_path):
     from jaxpd import ParameterError
 
     with pytest.raises(ParameterError, match="window"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, None, options=_opts(executor=pool), window=0)
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, None, options=_opts(executor=pool, window=0))
 
 
 class _Killed(distributed.KilledWorker):
@@ -160,12 +160,12 @@ class _Dying(concurrent.futures.Executor):
 
 def test_killed_worker_is_resubmitted_then_named(reference, tmp_path):
     flaky = _Dying(fail=3)
-    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", options=_opts(executor=flaky), window=2)
+    r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "a", options=_opts(executor=flaky, window=2))
     _same(r, reference)
     assert flaky.calls == 6 + 3
     dead = _Dying()
     with pytest.raises(StudyError, match=r"chunk 0 was lost 4 times"):
-        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", options=_opts(executor=dead), window=1)
+        run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "b", options=_opts(executor=dead, window=1))
     assert dead.calls == executors.KILLED_RETRIES + 1
     assert not list((tmp_path / "b" / "chunks").glob("*"))
 

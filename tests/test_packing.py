@@ -11,7 +11,7 @@ import jaxpd
 from jaxpd import ParameterError, Params, Settings
 from jaxpd.model.packing import disc_radius, disordered_packing, hex_lattice, n_cells_for_rings, packing_stats
 from jaxpd.model.scene import draw_noise
-from jaxpd.studies.runner import run_study
+from jaxpd.studies.runner import RunOptions, run_study
 
 R0 = 5.0
 
@@ -102,9 +102,11 @@ def test_a_disordered_seed_runs_on_its_own_packing_in_every_layout():
 def test_a_study_of_disordered_seeds_is_resumable(tmp_path):
     settings = Settings(rings=1, packing="disordered")
     samples = np.array([[1.08, 0.7, 0.5], [1.1, 0.9, 0.3]])
-    first = run_study(samples, [0, 1], 0.5, settings, tmp_path / "s", chunk_size=2, progress=False)
-    again = run_study(samples, [0, 1], 0.5, settings, tmp_path / "s", chunk_size=2, progress=False)
+    first = run_study(samples, [0, 1], 0.5, settings, tmp_path / "s", options=RunOptions(chunk_size=2, progress=False))
+    again = run_study(samples, [0, 1], 0.5, settings, tmp_path / "s", options=RunOptions(chunk_size=2, progress=False))
     assert again.computed_chunks == 0
     np.testing.assert_array_equal(first.data["g"], again.data["g"])
-    hexed = run_study(samples, [0, 1], 0.5, dataclasses.replace(settings, packing="hex"), progress=False)
+    hexed = run_study(
+        samples, [0, 1], 0.5, dataclasses.replace(settings, packing="hex"), options=RunOptions(progress=False)
+    )
     assert not np.allclose(hexed.data["g"], first.data["g"])

@@ -26,6 +26,7 @@ from jaxpd.inference.posterior import (
 )
 from jaxpd.inference.sampling import Sampler
 from jaxpd.inference.surrogate import seed_means
+from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.seeds import SeedMeans, seed_spread
 
 S = Settings(rings=2)
@@ -174,11 +175,15 @@ def test_joint_posterior_of_a_toy_model_identifies_alpha_not_beta():
 
 @pytest.fixture(scope="module")
 def means():
-    return seed_means(np.linspace(0.3, 1.0, 8), [0.3, 0.6], np.arange(12), settings=S, lanes=64)
+    return seed_means(
+        np.linspace(0.3, 1.0, 8), [0.3, 0.6], np.arange(12), settings=S, options=RunOptions(lanes=64, progress=False)
+    )
 
 
 def test_calibrate_with_a_posterior_on_the_paper_model(means):
-    observed = seed_means([0.6], [0.3, 0.6], np.arange(500, 504), settings=S, lanes=8).g[0]
+    observed = seed_means(
+        [0.6], [0.3, 0.6], np.arange(500, 504), settings=S, options=RunOptions(lanes=8, progress=False)
+    ).g[0]
     fit = calibrate(
         observed, [0.3, 0.6], means=means, settings=S, seeds=np.arange(12), posterior=PosteriorRequest(observed_n=4)
     )

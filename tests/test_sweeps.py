@@ -18,7 +18,7 @@ from jaxpd.inference.surrogate import fit_surrogate
 from jaxpd.io import to_jsonable
 from jaxpd.model.deformation import a1, a2
 from jaxpd.studies import sweeps
-from jaxpd.studies.runner import run_study
+from jaxpd.studies.runner import RunOptions, run_study
 from jaxpd.studies.seeds import seed_stats
 from jaxpd.studies.sweep_study import check_sweep, study_dir
 from jaxpd.studies.sweeps import sweep
@@ -27,6 +27,7 @@ SETTINGS = Settings(rings=2)  # 19 cells
 SEEDS = 6
 ALPHAS = (0.3, 0.65, 1.0)
 CHUNK = 12  # = 2 alphas × 6 seeds: every chunk of every study has the same shape
+RUN = RunOptions(chunk_size=CHUNK, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +37,12 @@ def cache(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fig5(cache):
-    return sweeps.sweep_alpha(ALPHAS, (1.08,), (0.0, 0.5), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
+    return sweeps.sweep_alpha(ALPHAS, (1.08,), (0.0, 0.5), SEEDS, SETTINGS, cache, options=RUN)
 
 
 @pytest.fixture(scope="module")
 def fig6(cache):
-    return sweeps.sweep_death((0.3, 0.5, 0.7), (0.5, 1.0), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
+    return sweeps.sweep_death((0.3, 0.5, 0.7), (0.5, 1.0), SEEDS, SETTINGS, cache, options=RUN)
 
 
 def test_g_decreases_as_alpha_decreases(fig5):
@@ -80,7 +81,7 @@ def test_fig6_is_one_study_with_the_numbers_of_one_study_per_d(fig6):
     assert fig6.design.names == ("d", "alpha") and fig6.n_chunks == 3  # 36 jobs in chunks of 12
     samples = np.array([[1.08, 0.5, 0.5], [1.08, 1.0, 0.5]])
     for j, d in enumerate((0.3, 0.5, 0.7)):
-        alone = run_study(samples, np.arange(SEEDS), d, SETTINGS, None, chunk_size=CHUNK, progress=False)
+        alone = run_study(samples, np.arange(SEEDS), d, SETTINGS, None, options=RUN)
         for i, alpha in enumerate((0.5, 1.0)):  # bit for bit: the dying sets are each seed's, nested along d
             np.testing.assert_array_equal(fig6.lines["g"][alpha].per_seed[:, j], alone.data["g"][:, i])
             np.testing.assert_array_equal(fig6.lines["g"][alpha].status[:, j], alone.data["status"][:, i])
@@ -116,8 +117,8 @@ def test_non_converged_are_counted_not_averaged():
 
 
 def test_rerun_computes_nothing(fig5, fig6, cache):
-    again5 = sweeps.sweep_alpha(ALPHAS, (1.08,), (0.0, 0.5), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
-    again6 = sweeps.sweep_death((0.3, 0.5, 0.7), (0.5, 1.0), SEEDS, SETTINGS, cache, chunk_size=CHUNK)
+    again5 = sweeps.sweep_alpha(ALPHAS, (1.08,), (0.0, 0.5), SEEDS, SETTINGS, cache, options=RUN)
+    again6 = sweeps.sweep_death((0.3, 0.5, 0.7), (0.5, 1.0), SEEDS, SETTINGS, cache, options=RUN)
     # the fixtures ran first on an empty cache: they computed every chunk, the reruns none
     assert fig6.computed_chunks == fig6.n_chunks > 0
     assert fig5[0].computed_chunks == fig5[0].n_chunks > 0
@@ -224,6 +225,7 @@ def test_animation_writes_gif_with_requested_frames(tmp_path):
 
 ANY_SEEDS = 2
 ANY_CHUNK = 6  # = 3 points × 2 seeds: every chunk of these studies has the same shape
+ANY_RUN = RunOptions(chunk_size=ANY_CHUNK, progress=False)
 ANY_DS = (0.2, 0.5, 0.8)
 DELTAS = (1.01, 1.08)
 N = 19
@@ -237,14 +239,12 @@ def any_cache(tmp_path_factory):
 @pytest.fixture(scope="module")
 def death(any_cache):
     outputs = ("survivors", "g")
-    return sweep("d", ANY_DS, output=outputs, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, chunk_size=ANY_CHUNK)
+    return sweep("d", ANY_DS, output=outputs, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, options=ANY_RUN)
 
 
 @pytest.fixture(scope="module")
 def alpha(any_cache):
-    return sweep(
-        "alpha", ALPHAS, "delta", DELTAS, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, chunk_size=ANY_CHUNK
-    )
+    return sweep("alpha", ALPHAS, "delta", DELTAS, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, options=ANY_RUN)
 
 
 def test_survivors_along_d_is_one_minus_the_dying_fraction(death):
@@ -259,7 +259,7 @@ def test_survivors_along_d_is_one_minus_the_dying_fraction(death):
 
 def test_alpha_with_delta_curves_equals_the_fig5_sweep(alpha, any_cache):
     # Fig. 5 runs its two panels as one study over (alpha, delta, beta): the same numbers
-    upper, lower = sweeps.sweep_alpha(ALPHAS, DELTAS, (0.0, 0.5), ANY_SEEDS, SETTINGS, any_cache, chunk_size=ANY_CHUNK)
+    upper, lower = sweeps.sweep_alpha(ALPHAS, DELTAS, (0.0, 0.5), ANY_SEEDS, SETTINGS, any_cache, options=ANY_RUN)
     assert upper.design.names == ("alpha", "delta", "beta")
     for delta in DELTAS:
         mine, paper = alpha.lines["g"][delta], upper.lines["g"][delta]
@@ -274,7 +274,7 @@ def test_alpha_with_delta_curves_equals_the_fig5_sweep(alpha, any_cache):
 
 def test_any_rerun_computes_nothing(death, alpha, any_cache):
     again = sweep(
-        "alpha", ALPHAS, "delta", DELTAS, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, chunk_size=ANY_CHUNK
+        "alpha", ALPHAS, "delta", DELTAS, seeds=ANY_SEEDS, settings=SETTINGS, cache=any_cache, options=ANY_RUN
     )
     assert again.computed_chunks == 0 and again.n_chunks == alpha.n_chunks > 0
     np.testing.assert_array_equal(again.lines["g"][1.08].per_seed, alpha.lines["g"][1.08].per_seed)
@@ -286,7 +286,7 @@ def test_any_rerun_computes_nothing(death, alpha, any_cache):
         seeds=ANY_SEEDS,
         settings=SETTINGS,
         cache=any_cache,
-        chunk_size=ANY_CHUNK,
+        options=ANY_RUN,
         fixed={"beta": 0.0},
     )  # another design: its own folder, never the old one's chunks
     assert other.computed_chunks == other.n_chunks

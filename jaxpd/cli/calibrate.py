@@ -211,6 +211,7 @@ def cmd_calibrate(args) -> int:
     from ..inference.calibrate import AlphaFit, PosteriorRequest, calibrate
     from ..io import write_json
     from ..model.scene import scene_cells
+    from ..studies.runner import RunOptions
 
     settings = _settings(args)
     observed, d = _calibrate_inputs(args)
@@ -233,8 +234,7 @@ def cmd_calibrate(args) -> int:
         settings=settings,
         fit=AlphaFit(method="surrogate", grid=args.grid, steps=args.steps),
         posterior=request,
-        lanes=args.lanes,
-        executor=executor,
+        options=RunOptions(lanes=args.lanes, progress=False, executor=executor),
     )
     write_json(args.out / "fit.json", _fit_record(args, fit, observed, d))
     plot_calibration(fit, observed, d, args.out / "fit.png")

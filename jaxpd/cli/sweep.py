@@ -235,14 +235,15 @@ def _figure_panels(args) -> dict:
 
 def _start(args):
     """The settings, seeds, folders and executor of a sweep whose options are checked:
-    ``(settings, seeds, out, cache, figures, run)``, ``run`` the keywords of the sweep's study."""
+    ``(settings, seeds, out, cache, figures, run)``, ``run`` the run options of the sweep's study."""
     from ..model.scene import scene_cells
+    from ..studies.runner import RunOptions
 
     settings = _settings(args)
     _check_memory(scene_cells(settings), settings, lanes=args.lanes)
     executor = connect(args)
     seeds, out, cache, figures = _folders(args)
-    run = dict(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
+    run = RunOptions(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
     return settings, seeds, out, cache, figures, run
 
 
@@ -276,7 +277,7 @@ def _run_any(args) -> int:
     settings, seeds, out, cache, figures, run = _start(args)
     x, x_values, curves, curve_values, fixed = panel
     curve_values = None if curves is None else curve_values
-    s = sweep(x, x_values, curves, curve_values, outputs, seeds, settings, cache, fixed=fixed, **run)
+    s = sweep(x, x_values, curves, curve_values, outputs, seeds, settings, cache, fixed=fixed, options=run)
     record = {**_record(settings, seeds, cache), "sweep": record_sweep(s)}
     write_json(out / "sweep.json", record)
     picture = plot_sweep(s, figures / "sweep.png")
@@ -297,7 +298,9 @@ def _fig5(panels, seeds, settings, cache, run, figures):
 
     (upper, lower), n = panels, len(seeds)
     fixed = dict(delta_fixed=lower.fixed["delta"], beta_fixed=upper.fixed["beta"])
-    fig5 = sweep_alpha(upper.x_values, upper.curve_values, lower.curve_values, seeds, settings, cache, **fixed, **run)
+    fig5 = sweep_alpha(
+        upper.x_values, upper.curve_values, lower.curve_values, seeds, settings, cache, **fixed, options=run
+    )
     record = {s.curves: record_sweep(s) for s in fig5}
     picture = plot_fig5(fig5, figures / "sweep_fig5.png")
     s = fig5[0]
@@ -316,7 +319,7 @@ def _fig6(panel, args, seeds, settings, cache, run, figures):
     from ..studies.sweeps import record_sweep, sweep_death
 
     delta, beta = panel.fixed["delta"], panel.fixed["beta"]
-    s = sweep_death(panel.x_values, panel.curve_values, seeds, settings, cache, delta=delta, beta=beta, **run)
+    s = sweep_death(panel.x_values, panel.curve_values, seeds, settings, cache, delta=delta, beta=beta, options=run)
     try:
         sur = fit_surrogate(s, kind="rbf", holdout=args.holdout)
     except ValueError as exc:

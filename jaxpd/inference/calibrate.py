@@ -28,9 +28,10 @@ import optax
 from ..checks import ParameterError
 from ..model.params import Settings
 from ..studies.design import PARAM_RANGES
+from ..studies.runner import RunOptions
 from ..studies.seeds import SeedMeans
 from .relaxed import check_reachable, fit_relaxed, to_alpha
-from .surrogate import Surrogate, chebyshev_eval, fit_surrogate, seed_means, simulate_design
+from .surrogate import QUIET, Surrogate, chebyshev_eval, fit_surrogate, seed_means, simulate_design
 
 __all__ = [
     "Calibration",
@@ -251,8 +252,7 @@ def calibrate(
     fit: AlphaFit = AlphaFit(),
     posterior: PosteriorRequest | None = None,
     means: SeedMeans | None = None,
-    lanes: int | None = None,
-    executor=None,
+    options: RunOptions = QUIET,
 ) -> Calibration:
     """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` as ``fit`` says (see the
     module docstring). ``fit.method="relaxed"`` is experimental (:mod:`jaxpd.inference.relaxed`):
@@ -263,9 +263,10 @@ def calibrate(
     ``seeds``: a count (seeds ``0 … R−1``) or the list of seeds to simulate with; ``means``:
     precomputed :func:`jaxpd.inference.surrogate.seed_means` on the α grid (skips the simulations).
     ``posterior`` (a :class:`PosteriorRequest`) adds the posterior; its reachability test (with
-    its likelihood's margin) then replaces the point estimate's. ``executor`` (a Dask client)
-    computes the surrogate's and the joint design's simulations on a cluster
-    (:func:`jaxpd.inference.surrogate.simulate_design`)."""
+    its likelihood's margin) then replaces the point estimate's. ``options``
+    (:class:`jaxpd.studies.runner.RunOptions`) run the surrogate's and the joint design's
+    simulations (:func:`jaxpd.inference.surrogate.simulate_design`), e.g. on a cluster with an
+    ``executor`` (a Dask client)."""
     observed, d = _observations(observed, d)
     if posterior is not None:
         from .observations import check_posterior_args
@@ -275,17 +276,17 @@ def calibrate(
     settings.validate()
     seeds = np.arange(int(seeds)) if np.ndim(seeds) == 0 else np.asarray(seeds, int)
     if fit.method == "relaxed":
-        fields = fit_relaxed(observed, d, delta, beta, seeds, settings, fit, lanes)
+        fields = fit_relaxed(observed, d, delta, beta, seeds, settings, fit, options)
         return Calibration(method="relaxed", surrogate=None, **fields)
     if means is None:
         grid = np.linspace(*fit.alpha_bounds, fit.grid)
-        means = seed_means(grid, np.unique(d), seeds, delta, beta, settings, lanes=lanes, executor=executor)
+        means = seed_means(grid, np.unique(d), seeds, delta, beta, settings, options=options)
     sur = fit_surrogate(means)
     reach = _simulated_range(means, d)
     _check_surrogate(sur, reach)
     post = None
     if posterior is not None:
-        post = _posterior(means, observed, d, fit.alpha_bounds, posterior, (seeds, settings, lanes, executor))
+        post = _posterior(means, observed, d, fit.alpha_bounds, posterior, (seeds, settings, options))
     else:
         check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
     alpha, n_steps, loss, history, converged = fit_alpha(
@@ -311,14 +312,14 @@ def calibrate(
 def _posterior(means: SeedMeans, observed, d, bounds, request: PosteriorRequest, run):
     """The posterior that :func:`calibrate` asks for: of ``α`` from the grid simulations
     ``means``, or (``request.joint``) of ``(δ, α, β)`` from ``request.design`` new simulated
-    points at the observed ``d`` (``run``: seeds, settings, lanes, executor)."""
+    points at the observed ``d`` (``run``: seeds, settings, run options)."""
     from .observations import joint_design
     from .posterior import alpha_model, alpha_posterior, joint_model, joint_posterior
 
     noise = dict(observed_se=request.observed_se, observed_n=request.observed_n)
     if not request.joint:
         return alpha_posterior(alpha_model(means), observed, d, bounds=bounds, **noise)
-    seeds, settings, lanes, executor = run
+    seeds, settings, options = run
     samples, ds = joint_design(request.design), np.unique(d)
-    per_seed = simulate_design(samples, ds, seeds, settings, lanes=lanes, executor=executor)
+    per_seed = simulate_design(samples, ds, seeds, settings, options=options)
     return joint_posterior(joint_model(samples, ds, per_seed), observed, d, **noise)

@@ -93,11 +93,12 @@ def _stop(history, step, loss, residual, slope, dloss, tol):
     return None
 
 
-def fit_relaxed(observed, d, delta, beta, seeds, settings: Settings, fit, lanes) -> dict:
+def fit_relaxed(observed, d, delta, beta, seeds, settings: Settings, fit, options) -> dict:
     """Method "relaxed" (module docstring) with ``fit``'s ``alpha_bounds``, ``steps``, ``tol`` and ``groups``: the
-    fields of a :class:`jaxpd.inference.calibrate.Calibration` but ``method`` and ``surrogate``.
-    The reachable range (the model at both bounds) is simulated only when the derivative at the
-    start is usable; else ``reachable`` is empty."""
+    fields of a :class:`jaxpd.inference.calibrate.Calibration` but ``method`` and ``surrogate``;
+    ``options`` (:class:`jaxpd.studies.runner.RunOptions`) run its seed means. The reachable
+    range (the model at both bounds) is simulated only when the derivative at the start is
+    usable; else ``reachable`` is empty."""
     bounds = fit.alpha_bounds
     lo, hi = bounds
     settings = _check_settings(settings, lo)
@@ -105,7 +106,7 @@ def fit_relaxed(observed, d, delta, beta, seeds, settings: Settings, fit, lanes)
     col = np.searchsorted(ds, d)
 
     def evaluate(alpha):
-        m = seed_means([alpha], ds, seeds, delta, beta, settings, lanes=lanes)
+        m = seed_means([alpha], ds, seeds, delta, beta, settings, options=options)
         return m.g[0][col], m.dg_dalpha[0][col], m.per_seed[:, 0, :][:, col], m
 
     solver = optax.chain(optax.scale_by_lbfgs(), optax.scale(-1.0), optax.clip(1.0))

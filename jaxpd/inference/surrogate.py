@@ -19,6 +19,7 @@ The seed statistics they are fitted to live in :mod:`jaxpd.studies.seeds`.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -29,6 +30,7 @@ from ..model.params import Params, Settings
 from ..model.scene import Noise, scene_cells
 from ..solve.batch import flatten_design, noises_for_seeds
 from ..solve.driver import run_jobs
+from ..studies.runner import CHUNK, RunOptions, run_study
 from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
 
 __all__ = [
@@ -42,33 +44,26 @@ __all__ = [
     "SMOOTHINGS",
 ]
 
+QUIET = RunOptions(progress=False)
+"""The run options of the seed-mean grids by default: no progress bar, the chunking of :func:`simulate_design`."""
 
-def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes=None, executor=None) -> np.ndarray:
+
+def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, options: RunOptions = QUIET) -> np.ndarray:
     """``g`` of every sample ``(δ, α, β)`` of ``samples`` (C, 3) at every death fraction of ``d``
     (D,) with every seed: (R, C, D), NaN where a simulation did not converge.
 
-    One study of :func:`jaxpd.studies.runner.run_study` over every death fraction (nothing on disk;
-    one chunk of ``D × R × C`` jobs, one job queue, or chunks of :data:`jaxpd.studies.runner.CHUNK`
-    on ``executor``, a Dask client, so the cluster shares them out). With ``Settings(derivatives=True)`` (the
-    experimental relaxed calibration) it also returns ``∂g/∂α`` (R, C, D), from one job queue."""
+    One study of :func:`jaxpd.studies.runner.run_study` over every death fraction, run as
+    ``options`` says (nothing on disk; by default one chunk of ``D × R × C`` jobs, one job queue,
+    or chunks of :data:`jaxpd.studies.runner.CHUNK` on ``options.executor``, a Dask client, so the
+    cluster shares them out). With ``Settings(derivatives=True)`` (the experimental relaxed
+    calibration) it also returns ``∂g/∂α`` (R, C, D), from one job queue of ``options.lanes``."""
     samples = np.atleast_2d(np.asarray(samples, float))
     d = np.atleast_1d(np.asarray(d, float))
     seeds = np.asarray(seeds, int)
     if not settings.derivatives:
-        from ..studies.runner import CHUNK, run_study
-
         jobs = len(d) * len(seeds) * len(samples)
-        study = run_study(
-            samples,
-            seeds,
-            d,
-            settings,
-            None,
-            chunk_size=jobs if executor is None else min(jobs, CHUNK),
-            lanes=lanes,
-            progress=False,
-            executor=executor,
-        )
+        chunk = options.chunk_size or (jobs if options.executor is None else min(jobs, CHUNK))
+        study = run_study(samples, seeds, d, settings, None, options=dataclasses.replace(options, chunk_size=chunk))
         return np.asarray(study.data["g"]).transpose(1, 2, 0)  # (D, R, C) -> (R, C, D)
     n = scene_cells(settings)
     noises = [noises_for_seeds(seeds, n, dd, settings.packing, settings.material.r0) for dd in d]  # each (R, N)
@@ -76,20 +71,20 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, lanes
     jobs = [flatten_design(samples, z) for z in noises]  # per d: (R C) jobs, seed-major
     params = Params(*(np.concatenate(v) for v in zip(*(p for p, _ in jobs))))  # (D R C)
     noise = Noise(*(None if v[0] is None else np.concatenate(v) for v in zip(*(z for _, z in jobs))))
-    batch = run_jobs(params, noise, settings, lanes=lanes)
+    batch = run_jobs(params, noise, settings, lanes=options.lanes)
     g = np.asarray(batch.result.g).reshape(D, R, C).transpose(1, 2, 0)
     dg = np.asarray(batch.result.dg)[:, 1].reshape(D, R, C).transpose(1, 2, 0)
     return g, np.where(np.isfinite(g), dg, np.nan)
 
 
 def seed_means(
-    alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, lanes=None, executor=None
+    alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, options: RunOptions = QUIET
 ) -> SeedMeans:
-    """Simulate every ``(α, d)`` of the grid with every seed (:func:`simulate_design`, on
-    ``executor`` when given) and average."""
+    """Simulate every ``(α, d)`` of the grid with every seed (:func:`simulate_design`, run as
+    ``options`` says) and average."""
     alpha = np.atleast_1d(np.asarray(alpha, float))
     samples = np.stack([np.full_like(alpha, delta), alpha, np.full_like(alpha, beta)], axis=1)
-    out = simulate_design(samples, d, seeds, settings, lanes=lanes, executor=executor)
+    out = simulate_design(samples, d, seeds, settings, options=options)
     g, dg = out if settings.derivatives else (out, None)
     means = SeedMeans.of(alpha, d, g)
     if np.any(np.isfinite(g).sum(axis=0) == 0):

@@ -136,14 +136,6 @@ class RunOptions:
         return dataclasses.replace(self, chunk_size=chunk_size_for(folder, self.chunk_size, default))
 
 
-def _with_knobs(options: RunOptions, knobs: dict) -> RunOptions:
-    """``options`` with the fields named in ``knobs`` replaced (checked again)."""
-    fields = {f.name for f in dataclasses.fields(RunOptions)}
-    if unknown := sorted(set(knobs) - fields):
-        raise TypeError(f"run_study() got unexpected keyword arguments {unknown}; the run options are {sorted(fields)}")
-    return dataclasses.replace(options, **knobs) if knobs else options
-
-
 def _study_key(samples, seeds, d, settings: Settings, packing, layout: str, design: Design) -> str:
     """The fingerprint of a study (:func:`jaxpd.studies.fingerprint.fingerprint`): its samples,
     seeds, packing, ``d``, settings, layout and design (names, bounds, fixed values), with the
@@ -288,7 +280,6 @@ def run_study(
     positions=None,
     devices=None,
     process: tuple[int, int] | None = None,
-    **knobs,
 ) -> StudyResult:
     """Simulate every sample of ``samples`` (C, D: the columns of ``design``, Table 1's by default,
     its dummy optional) with the noise of every seed of ``seeds`` at death fraction ``d`` (a list
@@ -303,10 +294,9 @@ def run_study(
     into one folder claim each chunk before computing it (:class:`jaxpd.io.ChunkClaim`; a claim
     expires with its process or after ``options.claim_timeout`` s) and each returns the whole study.
     ``options.executor`` computes the chunks instead, at most ``options.window`` in flight
-    (:func:`jaxpd.studies.executors.run_remote`), on ``devices`` its own; this process writes.
-    ``knobs``: fields of :class:`RunOptions` by name, overriding ``options``'s."""
+    (:func:`jaxpd.studies.executors.run_remote`), on ``devices`` its own; this process writes."""
     samples, seeds = np.asarray(samples, dtype=float), _seeds(seeds)
-    options = _with_knobs(options, knobs).resuming(out, LARGE_CHUNK)
+    options = options.resuming(out, LARGE_CHUNK)
     executor = options.executor
     jobs, positions, packing = _study_jobs(samples, seeds, d, settings, positions, design)
     process = _this_process(process)

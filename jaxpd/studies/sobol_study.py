@@ -188,13 +188,14 @@ def salib_model(
     output: str = "g",
     *,
     d: float = 0.5,
-    **runner,
+    out=None,
+    options: RunOptions = RunOptions(),
 ):
     """The function ``SALib.ProblemSpec.evaluate`` takes, for a problem whose names are model
     inputs (:data:`jaxpd.studies.design.MODEL_INPUTS`, a last ``"dummy"`` allowed): ``f(X)``
     simulates every row of ``X`` with the noise of every seed of ``seeds`` (through
-    :func:`jaxpd.studies.runner.run_study`; ``runner`` keywords such as ``out``, ``options`` go
-    there) and returns ``output`` (:data:`jaxpd.studies.outputs.OUTPUTS`) as ``(C, R)``, one
+    :func:`jaxpd.studies.runner.run_study`, checkpointed under ``out`` if given, run as
+    ``options`` says) and returns ``output`` (:data:`jaxpd.studies.outputs.OUTPUTS`) as ``(C, R)``, one
     column per seed, NaN where a simulation did not converge. ``fixed``: values of the inputs
     the problem does not vary; ``d`` the death fraction unless the problem varies or fixes it.
     The problem is checked at once, as a design file would be."""
@@ -208,7 +209,7 @@ def salib_model(
     seeds = np.asarray(seeds, dtype=np.int64)
 
     def run(X):
-        study = run_study(X, seeds, d, settings, design=design, **runner)
+        study = run_study(X, seeds, d, settings, out, options=options, design=design)
         return design.output_values(study.data, X, d, scene_cells(settings))[output]
 
     return seed_columns(run)

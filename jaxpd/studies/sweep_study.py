@@ -14,16 +14,17 @@ afresh in a new folder.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from ..checks import ParameterError
-from .design import ALLOWED, DEFAULT_VALUES, MODEL_INPUTS, Design, check_outputs
+from .design import ALLOWED, DEFAULT_VALUES, MODEL_INPUTS, TABLE1, Design, check_outputs
 from .fingerprint import fingerprint
 from .outputs import OUTPUTS
-from .runner import LARGE_CHUNK, run_study
+from .runner import LARGE_CHUNK, RunOptions, run_study
 
 __all__ = [
     "LABELS",
@@ -214,36 +215,13 @@ def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None, d
 
 
 def cached_study(
-    samples,
-    seeds,
-    d,
-    settings,
-    cache,
-    tag,
-    chunk_size=LARGE_CHUNK,
-    lanes=None,
-    progress=False,
-    executor=None,
-    *,
-    design=None,
-    **run_options,
+    samples, seeds, d, settings, cache, tag, options: RunOptions = RunOptions(progress=False), *, design=None
 ):
     """:func:`jaxpd.studies.runner.run_study` in the folder :func:`study_dir` names under ``cache``
-    (``cache=None``: nothing on disk); ``design`` names the columns of ``samples`` (default Table
-    1's); ``executor`` (a Dask client) computes its chunks on a cluster (the folder is the same: the
-    numbers are); ``run_options`` (``layout``, ``workers``, ``repair``, ...) go to ``run_study``."""
-    out = study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes, design)
-    if design is not None:
-        run_options["design"] = design
-    return run_study(
-        samples,
-        seeds,
-        d,
-        settings,
-        out,
-        chunk_size=chunk_size,
-        lanes=lanes,
-        progress=progress,
-        executor=executor,
-        **run_options,
-    )
+    (``cache=None``: nothing on disk), run as ``options`` says (chunk size default
+    :data:`jaxpd.studies.runner.LARGE_CHUNK`; the folder's name holds the chunk size and the
+    lanes); ``design`` names the columns of ``samples`` (default Table 1's); an executor (a Dask
+    client) computes its chunks on a cluster (the folder is the same: the numbers are)."""
+    options = dataclasses.replace(options, chunk_size=options.chunk_size or LARGE_CHUNK)
+    out = study_dir(cache, tag, samples, seeds, d, settings, options.chunk_size, options.lanes, design)
+    return run_study(samples, seeds, d, settings, out, options=options, design=TABLE1 if design is None else design)

@@ -40,7 +40,7 @@ from ..model.params import Settings
 from ..model.scene import scene_cells, scene_dim
 from ..model.status import status_counts
 from .design import Design
-from .runner import LARGE_CHUNK
+from .runner import RunOptions
 from .seeds import seed_stats
 from .sweep_study import SweepArgs, cached_study, check_panel, check_seeds, check_sweep, check_value, study_design
 
@@ -140,11 +140,9 @@ def _panel(p: SweepArgs, rows, values, status, n: int) -> dict:
     return dict(p._asdict(), x_effective=x_eff, lines=lines, failed_by_status=status_counts(mine))
 
 
-def _run(panels, outputs, seeds, settings: Settings, cache, d, run_options: dict) -> tuple:
-    """The sweeps of ``panels`` (:class:`SweepArgs`), all in one study: one :class:`Sweep` each;
-    ``run_options`` go to :func:`jaxpd.studies.sweep_study.cached_study` (``chunk_size`` default
-    :data:`jaxpd.studies.runner.LARGE_CHUNK`, ``progress`` default off)."""
-    run_options = {"chunk_size": LARGE_CHUNK, "progress": False, **run_options}
+def _run(panels, outputs, seeds, settings: Settings, cache, d, options: RunOptions) -> tuple:
+    """The sweeps of ``panels`` (:class:`SweepArgs`), all in one study run as ``options`` says
+    (:func:`jaxpd.studies.sweep_study.cached_study`): one :class:`Sweep` each."""
     seeds = check_seeds(seeds)
     settings.validate()
     design, samples, rows = study_design(panels, outputs, d)
@@ -153,7 +151,7 @@ def _run(panels, outputs, seeds, settings: Settings, cache, d, run_options: dict
     n = scene_cells(settings)
     t0 = time.perf_counter()
     tag = "sweep-" + "-".join(design.names)
-    study = cached_study(samples, seeds, d, settings, cache, tag, design=design, **run_options)
+    study = cached_study(samples, seeds, d, settings, cache, tag, options, design=design)
     values = design.output_values(study.data, samples, d, n, outputs)
     common = dict(
         outputs=tuple(outputs),
@@ -181,20 +179,19 @@ def sweep(
     *,
     fixed=None,
     d: float = 0.5,
-    **run_options,
+    options: RunOptions = RunOptions(progress=False),
 ) -> Sweep:
     """``output`` (a name of :data:`jaxpd.studies.outputs.OUTPUTS`, or several) against the model
     input ``x`` at ``x_values``, one curve per value of the input ``curves`` (``curve_values``;
     none: one curve), the other inputs at ``fixed`` (a dict, else their defaults; ``d`` the
     death fraction unless swept or fixed), with the noise of ``seeds`` (a count: seeds
     ``0 … R−1``, or a list). Every point × every seed runs in one study, in a folder under
-    ``cache`` (``None``: nothing on disk) that a rerun reads instead of computing;
-    ``run_options`` (``chunk_size``, default :data:`jaxpd.studies.runner.LARGE_CHUNK`; ``lanes``,
-    ``progress``, ``layout``, ``workers``, ``repair``, ``executor``, ...) go to
-    :func:`jaxpd.studies.runner.run_study`. Everything is checked before any work
+    ``cache`` (``None``: nothing on disk) that a rerun reads instead of computing, run as
+    ``options`` says (:class:`jaxpd.studies.runner.RunOptions`; chunk size default
+    :data:`jaxpd.studies.runner.LARGE_CHUNK`, no progress bar). Everything is checked before any work
     (:func:`jaxpd.studies.sweep_study.check_sweep`)."""
     panel, outputs = check_sweep(x, x_values, curves, curve_values, output, fixed)
-    (s,) = _run((panel,), outputs, seeds, settings, cache, d, run_options)
+    (s,) = _run((panel,), outputs, seeds, settings, cache, d, options)
     return s
 
 
@@ -209,14 +206,14 @@ def sweep_alpha(
     d: float = 0.5,
     delta_fixed: float = 1.08,
     beta_fixed: float = 0.5,
-    **run_options,
+    options: RunOptions = RunOptions(progress=False),
 ) -> tuple[Sweep, Sweep]:
     """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``; the upper
     panel) and each of ``betas`` (at ``δ = delta_fixed``; the lower), with the noise of ``seeds``
     (a count: seeds ``0 … R−1``, or a list) and dying fraction ``d``: the two :class:`Sweep`\\ s,
-    one study (every distinct ``(δ, α, β)`` once). ``cache``, ``run_options``: as :func:`sweep`."""
+    one study (every distinct ``(δ, α, β)`` once). ``cache``, ``options``: as :func:`sweep`."""
     panels = fig5_panels(alphas, deltas, betas, delta_fixed, beta_fixed)
-    return _run(panels, ("g",), seeds, settings, cache, d, run_options)
+    return _run(panels, ("g",), seeds, settings, cache, d, options)
 
 
 def sweep_death(
@@ -228,13 +225,13 @@ def sweep_death(
     *,
     delta: float = 1.08,
     beta: float = 0.5,
-    **run_options,
+    options: RunOptions = RunOptions(progress=False),
 ) -> Sweep:
     """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
     at ``delta``, ``beta``, one study over all ``d`` (:func:`sweep` with ``x="d"``,
-    ``curves="alpha"``)."""
+    ``curves="alpha"``); ``cache``, ``options``: as :func:`sweep`."""
     panel = fig6_panel(ds, alphas, delta, beta)
-    (s,) = _run((panel,), ("g",), seeds, settings, cache, 0.5, run_options)
+    (s,) = _run((panel,), ("g",), seeds, settings, cache, 0.5, options)
     return s
 
 
