@@ -48,7 +48,11 @@ if own == "own":
 else:
     samples = sample(N)
 seeds = np.arange(R)
-study = lambda: runner.run_study(samples, seeds, 0.5, settings, None, options=runner.RunOptions(chunk_size=10**6, progress=False), **kwargs)
+if hasattr(runner, "RunOptions"):
+    kwargs["options"] = runner.RunOptions(chunk_size=10**6, progress=False)
+else:  # the baseline's runner takes the run knobs as keywords
+    kwargs |= {"chunk_size": 10**6, "progress": False}
+study = lambda: runner.run_study(samples, seeds, 0.5, settings, None, **kwargs)
 first = study()  # compiles
 times = []
 for _ in range(repeats):
