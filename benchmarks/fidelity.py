@@ -41,6 +41,7 @@ from jaxpd import Settings
 from jaxpd.model.deformation import a2
 from jaxpd.model.packing import hex_lattice, n_cells_for_rings
 from jaxpd.studies.fingerprint import fingerprint
+from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.seeds import finite_mean, masked_moments, seed_mean, seed_stats, standard_error
 from jaxpd.studies.sweeps import a2_margin, cached_study
 
@@ -75,7 +76,8 @@ def a2_stage(rings: int, n_seeds: int, packing: str = "hex", seed0: int = 0, cac
     }
     for d in DS:
         t = time.perf_counter()
-        study = cached_study(samples, seeds, d, settings, cache, f"a2_{packing}_r{rings}_d{d}", chunk_size=32)
+        run = RunOptions(chunk_size=32, progress=False)
+        study = cached_study(samples, seeds, d, settings, cache, f"a2_{packing}_r{rings}_d{d}", run)
         g = np.asarray(study.data["g"], dtype=float)
         status = np.asarray(study.data["status"], dtype=int)
         out["g"][str(d)] = nan_to_none(g)
