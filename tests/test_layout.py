@@ -7,6 +7,7 @@ lazy import that climbs a layer or closes a circle fails here as well."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -182,3 +183,43 @@ def test_the_function_rules_can_fail():
     params = ", ".join(f"a{i}" for i in range(11))
     source = f"class C:\n    def f(self, {params}, *rest):\n" + "        x = 1\n" * 89
     assert list(_function_sizes(source, "m")) == [("m:2 f", 90, 13)]
+
+
+ROOT = PACKAGE.parent
+READERS = ("jaxpd/**/*.py", "tests/*.py", "benchmarks/*.py", "docs/**/*.md", "notebooks/*.ipynb", "README.md")
+
+
+def _exported(source: str) -> list[str]:
+    """The names of a module's ``__all__`` (empty without one)."""
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "__all__" for t in node.targets):
+            return [e.value for e in node.value.elts]
+    return []
+
+
+def _classes(source: str) -> set[str]:
+    return {n.name for n in ast.parse(source).body if isinstance(n, ast.ClassDef)}
+
+
+def _unused_exports(module_sources: dict, reader_words: dict) -> list[str]:
+    """Names in a module's ``__all__`` that no other file (module, test, benchmark, docs page,
+    notebook, README) names: internals, which belong behind a leading underscore. Classes are
+    exempt: a caller receives them as results without naming them."""
+    out = []
+    for path, source in module_sources.items():
+        elsewhere = set().union(*(words for p, words in reader_words.items() if p != path))
+        classes = _classes(source)
+        out += [f"{path}:{n}" for n in _exported(source) if n not in elsewhere and n not in classes]
+    return out
+
+
+def test_every_public_name_is_used_outside_its_module():
+    readers = {p: set(re.findall(r"\w+", p.read_text())) for pattern in READERS for p in ROOT.glob(pattern)}
+    modules = {p: p.read_text() for p in sorted(PACKAGE.rglob("*.py"))}
+    assert _unused_exports(modules, readers) == []
+
+
+def test_the_surface_rule_can_fail():
+    source = '__all__ = ["used", "internal", "Kind"]\nclass Kind: ...\ndef used(): ...\ndef internal(): ...\n'
+    readers = {"m": {"used", "internal", "Kind"}, "other": {"used"}}
+    assert _unused_exports({"m": source}, readers) == ["m:internal"]

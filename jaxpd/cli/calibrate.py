@@ -17,7 +17,7 @@ from .cluster import check as check_cluster
 from .cluster import cluster_args, connect
 from .options import settings_args
 
-__all__ = ["HELP", "add_arguments", "cmd_calibrate", "cmd_design_posterior", "parse_observe"]
+__all__ = ["HELP", "add_arguments", "cmd_calibrate", "cmd_design_posterior"]
 
 HELP = (
     "fit alpha to observed population shrinkage g (one value or a g(d) curve) "
@@ -251,7 +251,7 @@ def cmd_calibrate(args) -> int:
 _OTHER = (("observed_g", "--observed-g"), ("csv", "--csv"), ("posterior", "--posterior"), ("joint", "--joint"))
 
 
-def parse_observe(items) -> list:
+def _parse_observe(items) -> list:
     """``OUTPUT=VALUE[:SE]`` per item → ``[(output, value[, se])]`` (a malformed item refused, naming
     ``--observe``)."""
     out = []
@@ -290,7 +290,7 @@ def cmd_design_posterior(args) -> int:
             "--d: with --study-design the observations are at the design's fixed values; fix d in "
             "the design file's [fixed] table"
         )
-    observations = parse_observe(args.observe)
+    observations = _parse_observe(args.observe)
     design = load_design(args.study_design)
     settings = _settings(args)
     sampler = dict(

@@ -16,9 +16,9 @@ from .cluster import check as check_cluster
 from .cluster import cluster_args, connect
 from .options import folder_args
 
-__all__ = ["FIGURE_ONLY", "ANY_ONLY", "HELP", "add_arguments", "figure_mode", "sweep_arguments", "cmd_sweep"]
+__all__ = ["HELP", "add_arguments", "cmd_sweep"]
 
-FIGURE_ONLY = (
+_FIGURE_ONLY = (
     "figure",
     "alphas",
     "deltas",
@@ -33,7 +33,7 @@ FIGURE_ONLY = (
 )
 """The options of the Figs. 5–6 mode (``--figure``)."""
 
-ANY_ONLY = ("values", "curves", "curve_values", "output", "design")
+_ANY_ONLY = ("values", "curves", "curve_values", "output", "design")
 """The options of a sweep of any input (``--x``)."""
 
 HELP = (
@@ -107,7 +107,7 @@ def _any_sweep_args(p) -> None:
         metavar="FILE",
         help="--x: a design file whose [fixed] values hold the other inputs (default: their defaults)",
     )
-    p.set_defaults(figure_defaults={k: p.get_default(k) for k in FIGURE_ONLY[1:]})
+    p.set_defaults(figure_defaults={k: p.get_default(k) for k in _FIGURE_ONLY[1:]})
     p.set_defaults(figure=None)
     p.description += (
         " With --x NAME --values LIST: any output (--output) against any model input, one curve per "
@@ -147,19 +147,19 @@ def _folders(args):
     return seeds, out, cache or out / "cache", figures or out
 
 
-def figure_mode(args) -> bool:
+def _figure_mode(args) -> bool:
     """Whether ``jaxpd sweep`` runs the Figs. 5–6 sweeps (no ``--x``; ``--figure`` then defaults to
     all) rather than a sweep of any input; refuses options of both modes together."""
     defaults = {"figure": None, **getattr(args, "figure_defaults", {})}
     if args.x is None:
-        given = [_flag(k) for k in ANY_ONLY if getattr(args, k, None) is not None]
+        given = [_flag(k) for k in _ANY_ONLY if getattr(args, k, None) is not None]
         if given:
             them = "it" if len(given) == 1 else "them"
             raise ParameterError(f"{', '.join(given)}: only for a sweep of any input; give --x NAME with {them}")
         if args.figure is None:
             args.figure = "all"
         return True
-    given = [_flag(k) for k in FIGURE_ONLY if k in defaults and getattr(args, k) != defaults[k]]
+    given = [_flag(k) for k in _FIGURE_ONLY if k in defaults and getattr(args, k) != defaults[k]]
     if given:
         raise ParameterError(
             f"--x and {', '.join(given)} are two kinds of sweep: --figure 5|6 (and its options) "
@@ -190,7 +190,7 @@ def _design_file(args):
     return fixed, design.outputs
 
 
-def sweep_arguments(args):
+def _sweep_arguments(args):
     """The checked arguments of :func:`jaxpd.studies.sweeps.sweep` from the options: ``(panel,
     outputs)``, as :func:`jaxpd.studies.sweep_study.check_sweep` returns them."""
     from ..studies.sweep_study import check_sweep
@@ -273,7 +273,7 @@ def _run_any(args) -> int:
     from ..io import write_json
     from ..studies.sweeps import record_sweep, sweep
 
-    panel, outputs = sweep_arguments(args)
+    panel, outputs = _sweep_arguments(args)
     settings, seeds, out, cache, figures, run = _start(args)
     x, x_values, curves, curve_values, fixed = panel
     curve_values = None if curves is None else curve_values
@@ -352,7 +352,7 @@ def cmd_sweep(args) -> int:
     _integer(args, "seed-start", 0)
     _integer(args, "chunk-size", 1)
     _layout_check(args)
-    if not figure_mode(args):
+    if not _figure_mode(args):
         return _run_any(args)
     panels = _figure_panels(args)  # every list and every point is checked before the first simulation
     settings, seeds, out, cache, figures, run = _start(args)

@@ -33,15 +33,7 @@ from ..studies.seeds import SeedMeans
 from .relaxed import check_reachable, fit_relaxed, to_alpha
 from .surrogate import QUIET, Surrogate, chebyshev_eval, fit_surrogate, seed_means, simulate_design
 
-__all__ = [
-    "Calibration",
-    "CalibrationError",
-    "AlphaFit",
-    "PosteriorRequest",
-    "calibrate",
-    "fit_alpha",
-    "POOR_SURROGATE",
-]
+__all__ = ["Calibration", "CalibrationError", "AlphaFit", "PosteriorRequest", "calibrate"]
 
 
 class CalibrationError(RuntimeError):
@@ -49,7 +41,7 @@ class CalibrationError(RuntimeError):
     poor (its held-out error is a large part of the range of ``g`` it should resolve)."""
 
 
-POOR_SURROGATE = 0.25
+_POOR_SURROGATE = 0.25
 """The surrogate is refused when its held-out RMSE exceeds this fraction of the range of the
 simulated seed means over the α grid."""
 
@@ -110,7 +102,7 @@ def _loss(theta, coef, observed, d, model, bounds):
     return jnp.mean((model(coef, to_alpha(theta, bounds), d) - observed) ** 2)
 
 
-def fit_alpha(model, coef, observed, d, bounds, *, steps: int = 50, tol: float = 1e-5, start: float | None = None):
+def _fit_alpha(model, coef, observed, d, bounds, *, steps: int = 50, tol: float = 1e-5, start: float | None = None):
     """Minimise ``mean((model(coef, α, d_i) − observed_i)²)`` over ``α ∈ bounds`` with optax
     L-BFGS on ``θ``, ``α = lo + (hi − lo) sigmoid(θ)``, one jitted step per iteration.
 
@@ -210,12 +202,12 @@ class PosteriorRequest:
 
 
 def _check_surrogate(sur: Surrogate, reach) -> None:
-    """Refuse a surrogate too poor to calibrate with (:data:`POOR_SURROGATE`, :data:`NOISY_MEANS`)."""
+    """Refuse a surrogate too poor to calibrate with (:data:`_POOR_SURROGATE`, :data:`NOISY_MEANS`)."""
     span = max(r["g_max"] - r["g_min"] for r in reach)
-    if not np.isfinite(sur.holdout_rmse) or sur.holdout_rmse > POOR_SURROGATE * span:
+    if not np.isfinite(sur.holdout_rmse) or sur.holdout_rmse > _POOR_SURROGATE * span:
         raise CalibrationError(
             f"the surrogate of the seed mean is too poor to calibrate with: its held-out RMSE "
-            f"{sur.holdout_rmse:.3g} exceeds {POOR_SURROGATE:g} × the range {span:.3g} of the simulated seed means "
+            f"{sur.holdout_rmse:.3g} exceeds {_POOR_SURROGATE:g} × the range {span:.3g} of the simulated seed means "
             "over alpha; simulate more seeds, a larger scene or a finer alpha grid"
         )
     for r in reach:
@@ -234,7 +226,7 @@ def _group_alphas(means: SeedMeans, seeds, observed, d, fit: AlphaFit, alpha: fl
     if fit.groups > 1 and len(seeds) >= 2 * fit.groups:
         for part in np.array_split(np.arange(len(seeds)), fit.groups):
             coef = surrogate_coef(fit_surrogate(means.select(seeds=part)))
-            a, *_ = fit_alpha(
+            a, *_ = _fit_alpha(
                 surrogate_model, coef, observed, d, fit.alpha_bounds, steps=fit.steps, tol=fit.tol, start=alpha
             )
             out.append(a)
@@ -289,7 +281,7 @@ def calibrate(
         post = _posterior(means, observed, d, fit.alpha_bounds, posterior, (seeds, settings, options))
     else:
         check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
-    alpha, n_steps, loss, history, converged = fit_alpha(
+    alpha, n_steps, loss, history, converged = _fit_alpha(
         surrogate_model, surrogate_coef(sur), observed, d, fit.alpha_bounds, steps=fit.steps, tol=fit.tol
     )
     groups = _group_alphas(means, seeds, observed, d, fit, alpha)

@@ -33,16 +33,7 @@ from ..solve.driver import run_jobs
 from ..studies.runner import CHUNK, RunOptions, run_study
 from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
 
-__all__ = [
-    "Surrogate",
-    "seed_means",
-    "simulate_design",
-    "fit_surrogate",
-    "chebyshev_basis",
-    "chebyshev_eval",
-    "chebyshev_lstsq",
-    "SMOOTHINGS",
-]
+__all__ = ["Surrogate", "seed_means", "simulate_design", "fit_surrogate", "chebyshev_eval", "chebyshev_lstsq"]
 
 QUIET = RunOptions(progress=False)
 """The run options of the seed-mean grids by default: no progress bar, the chunking of :func:`simulate_design`."""
@@ -95,7 +86,7 @@ def seed_means(
 # --------------------------------------------------------------------------- Chebyshev (JAX)
 
 
-def chebyshev_basis(x, lo, hi, degree):
+def _chebyshev_basis(x, lo, hi, degree):
     """Chebyshev polynomials ``T_0 … T_degree`` of ``x`` mapped from ``[lo, hi]`` to ``[-1, 1]``
     (a trailing axis of ``degree + 1``)."""
     t = 2.0 * (x - lo) / (hi - lo) - 1.0
@@ -110,7 +101,7 @@ def _tensor_design(x, lo, hi, degrees):
     x = jnp.atleast_2d(jnp.asarray(x))
     design = jnp.ones((x.shape[0], 1))
     for k, deg in enumerate(degrees):
-        b = chebyshev_basis(x[:, k], lo[k], hi[k], deg)
+        b = _chebyshev_basis(x[:, k], lo[k], hi[k], deg)
         design = (design[:, :, None] * b[:, None, :]).reshape(x.shape[0], -1)
     return design
 
@@ -258,7 +249,7 @@ def fit_chebyshev(means: SeedMeans, degree_alpha: int = 4, degree_d: int | None 
 
 # --------------------------------------------------------------------------- RBF (SciPy)
 
-SMOOTHINGS = (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+_SMOOTHINGS = (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
 
 def _rbf(points, values, kernel, smoothing):
@@ -280,7 +271,7 @@ def _loo_rmse(points, values, kernel, smoothing) -> float:
 
 
 def fit_rbf(
-    means: SeedMeans, *, kernel: str = "thin_plate_spline", holdout: float = 0.2, seed: int = 0, smoothings=SMOOTHINGS
+    means: SeedMeans, *, kernel: str = "thin_plate_spline", holdout: float = 0.2, seed: int = 0, smoothings=_SMOOTHINGS
 ) -> Surrogate:
     """Fit ``g(d, α)`` to the seed means (grid points with at least one converged seed), inputs
     scaled to the unit square. A random ``holdout`` fraction of the points (at least one;

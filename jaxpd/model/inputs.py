@@ -38,7 +38,6 @@ __all__ = [
     "allowed",
     "defaults",
     "symbols",
-    "table1_ranges",
     "check_input",
     "markdown_table",
     "INPUT_NAMES",
@@ -180,7 +179,7 @@ def symbols() -> dict:
     return {n: r.symbol for n, r in TABLE.items()}
 
 
-def table1_ranges() -> dict:
+def _table1_ranges() -> dict:
     """``{input: (low, high)}`` of the paper's Table 1."""
     return {n: TABLE[n].table1 for n in table1_inputs()}
 
@@ -230,4 +229,4 @@ TABLE1_INPUTS = table1_inputs()
 ALLOWED = allowed()
 DEFAULT_VALUES = defaults()
 SYMBOLS = symbols()
-PARAM_RANGES = table1_ranges()
+PARAM_RANGES = _table1_ranges()

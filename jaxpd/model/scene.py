@@ -17,17 +17,15 @@ from .packing3d import disordered_ball, fcc_ball, n_cells_for_shells
 __all__ = [
     "Noise",
     "draw_noise",
-    "death_rank",
     "dying_for",
     "load_scene",
     "save_scene",
     "scene_cells",
     "scene_dim",
     "shared_positions",
-    "DIMENSIONS",
 ]
 
-DIMENSIONS = (2, 3)
+_DIMENSIONS = (2, 3)
 """The dimensions a scene may have: positions (N, 2) or (N, 3)."""
 
 
@@ -58,7 +56,7 @@ class Noise(NamedTuple):
     (N,) bool, the cells that undergo cell death, and ``positions`` (N, D) in μm, the seed's own
     initial packing (:mod:`jaxpd.model.packing`), or ``None`` for the scene's shared one (the
     hexagonal lattice, or the positions given to the simulation). ``rank`` (N,) int, each
-    cell's place in the seed's death order (:func:`death_rank`): the cells that die at death
+    cell's place in the seed's death order (:func:`_death_rank`): the cells that die at death
     fraction ``d`` are those of rank below ``round(d N)`` (:func:`dying_for`), so the dying sets
     of one seed are nested across ``d``; ``None`` for a noise built by hand, whose ``dying`` is
     then the only death fraction it has. Batched noises carry a leading axis on every field."""
@@ -87,13 +85,13 @@ def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: floa
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     omega = rng.uniform(0.0, 1.0, size=n_cells)
-    rank = death_rank(rng.permutation(n_cells))
+    rank = _death_rank(rng.permutation(n_cells))
     own = {"disordered": disordered_packing, "disordered3d": disordered_ball}
     positions = own[packing](int(seed), int(n_cells), r0) if packing in OWN_PACKINGS else None
     return Noise(omega=omega, dying=dying_for(rank, d), positions=positions, rank=rank)
 
 
-def death_rank(order) -> np.ndarray:
+def _death_rank(order) -> np.ndarray:
     """Each cell's place in a death order: ``rank[order[i]] = i`` for the permutation ``order``
     of the cells (the first ``k`` cells of ``order`` are those of rank below ``k``)."""
     order = np.asarray(order)
@@ -105,7 +103,7 @@ def death_rank(order) -> np.ndarray:
 def dying_for(rank, d) -> np.ndarray:
     """The cells that undergo cell death at death fraction ``d``: ``rank < round(d N)``.
 
-    ``rank`` (N,) or (J, N) (:func:`death_rank`); ``d`` a number or one per job (J,), each in
+    ``rank`` (N,) or (J, N) (:func:`_death_rank`); ``d`` a number or one per job (J,), each in
     ``[0, 1]``. Returns bool (N,) or (J, N). The sets of one rank are nested: a cell dying at
     ``d`` dies at every larger ``d``."""
     rank = np.asarray(rank)
@@ -124,7 +122,7 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
     ``(positions, noise)``; the noise's own ``positions`` field is not checked here
     (:func:`jaxpd.solve.driver.prepare_scene` moves it into ``positions`` first)."""
     pos = check_real("positions", positions)
-    if pos.ndim not in (2, 3) or pos.shape[-1] not in DIMENSIONS or pos.shape[-2] < 1:
+    if pos.ndim not in (2, 3) or pos.shape[-1] not in _DIMENSIONS or pos.shape[-2] < 1:
         raise ParameterError(
             f"positions must be an array of shape (N, 2) or (N, 3) with N >= 1 (or (J, N, 2) or "
             f"(J, N, 3), one packing per job), got {pos.shape}"

@@ -21,7 +21,6 @@ from .state import Jobs
 
 __all__ = [
     "LAYOUTS",
-    "CAPACITY_MARGIN",
     "start_capacity",
     "most_within",
     "grown_capacity",
@@ -35,7 +34,7 @@ __all__ = [
 ]
 
 LAYOUTS = ("cores", "queue")
-CAPACITY_MARGIN = 2  # slots beyond the partners measured, before rounding up to a multiple of 4
+_CAPACITY_MARGIN = 2  # slots beyond the partners measured, before rounding up to a multiple of 4
 
 
 def _round_up4(k: int) -> int:
@@ -45,7 +44,7 @@ def _round_up4(k: int) -> int:
 def start_capacity(positions, params: Params, settings: Settings) -> int:
     """Slots a job starts with: the most horizon partners (Eqs. 1–3) of any cell of the packing
     (of any packing, for per-job positions (J, N, D)) with every cell at the largest initial
-    size ``(1 + max β)^(1/3)`` and the largest δ of the jobs, plus :data:`CAPACITY_MARGIN`,
+    size ``(1 + max β)^(1/3)`` and the largest δ of the jobs, plus :data:`_CAPACITY_MARGIN`,
     rounded up to a multiple of 4 (at most ``N − 1``). A fixed ``Settings.capacity`` wins."""
     y = np.asarray(positions, float)
     n = y.shape[-2]
@@ -57,7 +56,7 @@ def start_capacity(positions, params: Params, settings: Settings) -> int:
     dim = y.shape[-1]
     packings = np.unique(y.reshape(-1, n * dim), axis=0).reshape(-1, n, dim) if y.ndim == 3 else y[None]
     most = max(most_within(p, reach) for p in packings)
-    return int(max(1, min(n - 1, _round_up4(most + CAPACITY_MARGIN))))
+    return int(max(1, min(n - 1, _round_up4(most + _CAPACITY_MARGIN))))
 
 
 def most_within(y, reach: float) -> int:
@@ -73,9 +72,9 @@ def most_within(y, reach: float) -> int:
 
 
 def grown_capacity(capacity: int, partners: int, n_cells: int) -> int:
-    """Slots for a job whose horizon needed ``partners``: that plus :data:`CAPACITY_MARGIN`,
+    """Slots for a job whose horizon needed ``partners``: that plus :data:`_CAPACITY_MARGIN`,
     rounded up to a multiple of 4, more than ``capacity``, at most ``N − 1``."""
-    return int(min(n_cells - 1, max(capacity + 1, _round_up4(partners + CAPACITY_MARGIN))))
+    return int(min(n_cells - 1, max(capacity + 1, _round_up4(partners + _CAPACITY_MARGIN))))
 
 
 def prepare_scene(noise: Noise, settings: Settings, positions=None):

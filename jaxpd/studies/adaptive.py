@@ -51,8 +51,6 @@ __all__ = [
     "BOOTSTRAP",
     "AdaptiveStudy",
     "check_settings",
-    "check_target",
-    "check_budget",
     "design_cost",
     "blocks",
     "analyse",
@@ -68,7 +66,7 @@ __all__ = [
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
 
 
-def check_target(target_ci, name: str = "target_ci") -> float:
+def _check_target(target_ci, name: str = "target_ci") -> float:
     """The target half-width ``H``: a finite number in ``(0, 1]`` (indices lie in ``[0, 1]``)."""
     H = check_number(name, target_ci)
     if not (math.isfinite(H) and 0 < H <= 1):
@@ -76,7 +74,7 @@ def check_target(target_ci, name: str = "target_ci") -> float:
     return H
 
 
-def check_budget(budget, N0: int, R0: int, name: str = "budget", D: int = TABLE1.D) -> int:
+def _check_budget(budget, N0: int, R0: int, name: str = "budget", D: int = TABLE1.D) -> int:
     """The most simulations the design may hold: an integer (an integral float such as ``1e5``
     is accepted) of at least one starting design, ``(D + 2) N0 R0`` (``6 N0 R0`` for Table 1)."""
     if isinstance(budget, str):
@@ -195,7 +193,7 @@ class AdaptiveStudy(NamedTuple):
 
 
 def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False, design: Design = TABLE1):
-    """``(H, budget, targets)`` checked (:func:`check_target`, :func:`check_budget` for the
+    """``(H, budget, targets)`` checked (:func:`_check_target`, :func:`_check_budget` for the
     design's ``D + 2`` rows per base point, the start design and the targets), or
     :class:`jaxpd.ParameterError` naming the argument (as the command line spells it when ``cli``)."""
     names = (
@@ -204,7 +202,7 @@ def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False
         else ("target_ci", "budget", "N0", "R0", "targets")
     )
     targets = _check_start(N0, R0, targets, names[2:])
-    return check_target(target_ci, names[0]), check_budget(budget, N0, R0, names[1], design.D), targets
+    return _check_target(target_ci, names[0]), _check_budget(budget, N0, R0, names[1], design.D), targets
 
 
 def _step_outputs(values: dict, H: float, targets, conf_level: float, design: Design) -> dict:

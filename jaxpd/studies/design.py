@@ -34,7 +34,6 @@ __all__ = [
     "TABLE1",
     "MODEL_INPUTS",
     "ALLOWED",
-    "DISTS",
     "DEFAULT_VALUES",
     "DesignError",
     "check_outputs",
@@ -45,7 +44,7 @@ INPUTS = TABLE1_INPUTS  # the model inputs of Table 1, in this order everywhere
 NAMES = (*INPUTS, DUMMY)  # with the dummy γ on [0, 1] that enters nothing
 D = len(NAMES)
 
-DISTS = {
+_DISTS = {
     # SALib's name: (number of bound values, what they mean)
     "unif": (2, "[low, high]"),
     "triang": (3, "[low, high, peak as a fraction of the width in [0, 1)]"),
@@ -107,15 +106,15 @@ def _check_dists(names: tuple, dists, fail) -> tuple:
     if not _is_list(dists, len(names)):
         fail("dists", f"must be a list of {len(names)} distribution names, one per input of names, got {dists!r}")
     for n, dist in zip(names, dists):
-        if dist not in DISTS:
-            fail("dists", f"unknown distribution {dist!r} for {n}; the distributions are {', '.join(DISTS)}")
+        if dist not in _DISTS:
+            fail("dists", f"unknown distribution {dist!r} for {n}; the distributions are {', '.join(_DISTS)}")
     return tuple(dists)
 
 
 def _check_bound(n: str, dist: str, b, fail) -> tuple:
     """One input's bounds: the numbers its distribution needs, with a support inside the range
     the model allows the input."""
-    count, layout = DISTS[dist]
+    count, layout = _DISTS[dist]
     if not _is_list(b, count):
         fail("bounds", f"{n} ({dist}) needs {count} numbers {layout}, got {b!r}")
     if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in b):
@@ -167,7 +166,7 @@ def _check_fixed(fixed: dict, names: tuple, fail) -> tuple:
 @dataclasses.dataclass(frozen=True)
 class Design:
     """A study design: ``names`` (model inputs, :data:`MODEL_INPUTS`) varied on ``bounds`` with
-    ``dists`` (SALib's: ``unif`` by default, :data:`DISTS`), ``fixed`` values of inputs that do not
+    ``dists`` (SALib's: ``unif`` by default, :data:`_DISTS`), ``fixed`` values of inputs that do not
     vary (a mapping, stored as sorted pairs), ``outputs`` analysed (:data:`jaxpd.studies.outputs.OUTPUTS`),
     and a ``dummy`` γ on [0, 1] appended to the sampled columns. Validated on construction:
     a bad design raises :class:`DesignError` (``source`` names its file in the message).
@@ -320,7 +319,7 @@ class Design:
         if comments:
             lines += [
                 "# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(inputs.model_inputs()) + ".",
-                "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in DISTS.items()) + ".",
+                "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in _DISTS.items()) + ".",
                 "# outputs: " + ", ".join(_output_names()) + ".",
             ]
         lines.append("names = [" + ", ".join(f'"{n}"' for n in self.names) + "]")

@@ -27,7 +27,6 @@ from .outputs import OUTPUTS
 from .runner import LARGE_CHUNK, RunOptions, run_study
 
 __all__ = [
-    "LABELS",
     "SweepArgs",
     "check_value",
     "check_panel",
@@ -38,7 +37,7 @@ __all__ = [
     "cached_study",
 ]
 
-LABELS = ("x", "x_values", "curves", "curve_values", "output", "fixed")
+_LABELS = ("x", "x_values", "curves", "curve_values", "output", "fixed")
 """How the refusals name the arguments of a sweep (the command line passes its options')."""
 
 
@@ -120,7 +119,7 @@ def check_value(label: str, name: str, value) -> float:
     return value
 
 
-def check_panel(x, x_values, curves=None, curve_values=None, fixed=None, labels=LABELS) -> SweepArgs:
+def check_panel(x, x_values, curves=None, curve_values=None, fixed=None, labels=_LABELS) -> SweepArgs:
     """One panel's arguments checked before any work, or :class:`jaxpd.ParameterError` naming
     the argument (as ``labels`` call them) and the allowed range or names."""
     lx, lxv, lc, lcv, _, lf = labels
@@ -138,7 +137,7 @@ def check_panel(x, x_values, curves=None, curve_values=None, fixed=None, labels=
     return SweepArgs(x, x_values, curves, curve_values, _fixed(lf, fixed, x, curves))
 
 
-def check_sweep(x, x_values, curves=None, curve_values=None, output="g", fixed=None, labels=LABELS):
+def check_sweep(x, x_values, curves=None, curve_values=None, output="g", fixed=None, labels=_LABELS):
     """Every argument of a sweep checked before any work: its panel (:class:`SweepArgs`) and its
     outputs, or :class:`jaxpd.ParameterError` naming the argument (as ``labels`` call them)."""
     return check_panel(x, x_values, curves, curve_values, fixed, labels), _outputs(labels[4], output)
