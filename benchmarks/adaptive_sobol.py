@@ -33,6 +33,7 @@ import numpy as np
 from benchmarks.common import RESULTS, ROOT, write_record
 from jaxpd import Settings
 from jaxpd.studies import adaptive as ad
+from jaxpd.studies import adaptive_rule as rule
 from jaxpd.studies.fingerprint import fingerprint
 from jaxpd.studies.sobol import NAMES
 
@@ -64,7 +65,7 @@ def scaling(g, predict_ci: float) -> dict:
     points = []
     for R in Rs:
         for N in Ns:
-            res = ad.analyse(g[:R, : 6 * N])
+            res = rule.analyse(g[:R, : 6 * N])
             points.append(
                 {
                     "N": N,
@@ -77,7 +78,7 @@ def scaling(g, predict_ci: float) -> dict:
             )
     last = points[-1]
     for p in points:
-        p["predicted_from_largest"] = ad.predict(last["terms"], p["N"], p["R"])
+        p["predicted_from_largest"] = rule.predict(last["terms"], p["N"], p["R"])
     check = {}
     for m in ("method1", "method2"):
         ratios = [
@@ -94,8 +95,8 @@ def scaling(g, predict_ci: float) -> dict:
             "n": len(ratios),
         }
     plans = {
-        name: ad.plan(last["terms"], last["N"], last["R"], predict_ci, targets)
-        for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))
+        name: rule.plan(last["terms"], last["N"], last["R"], predict_ci, targets)
+        for name, targets in (("required", REQUIRED), ("all", rule.TARGETS))
     }
     return {
         "points": points,
@@ -141,7 +142,7 @@ def main(argv=None):
     p.add_argument("--predict-ci", type=float, default=0.05)
     p.add_argument("--target-ci", type=float, default=0.05)
     p.add_argument("--budget", type=int, default=100000)
-    p.add_argument("--targets", nargs="+", default=list(REQUIRED), choices=ad.TARGETS)
+    p.add_argument("--targets", nargs="+", default=list(REQUIRED), choices=rule.TARGETS)
     p.add_argument("--N0", type=int, default=16)
     p.add_argument("--R0", type=int, default=2)
     p.add_argument("--rings", type=int, default=Settings().rings)
@@ -199,8 +200,8 @@ def main(argv=None):
         )
         terms = rec["steps"][-1]["terms"]
         record["adaptive"]["plans"] = {
-            name: ad.plan(terms, rec["N"], rec["R"], args.predict_ci, targets)
-            for name, targets in (("required", REQUIRED), ("all", ad.TARGETS))
+            name: rule.plan(terms, rec["N"], rec["R"], args.predict_ci, targets)
+            for name, targets in (("required", REQUIRED), ("all", rule.TARGETS))
         }
         for name, path in record["adaptive"]["plans"].items():
             end = path[-1]

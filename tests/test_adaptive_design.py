@@ -12,6 +12,7 @@ from test_adaptive_sobol import _counting  # the study's run_jobs calls, counted
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.studies import adaptive as ad
+from jaxpd.studies import adaptive_rule as rule
 from jaxpd.studies import runner as study_module
 from jaxpd.studies.design import TABLE1, Design
 from jaxpd.studies.design_file import parse_design
@@ -31,7 +32,7 @@ def _untimed(record: dict) -> str:
 
 
 def test_costs_and_checks_count_the_designs_columns():
-    assert OWN.D == 3 and ad.design_cost(4, 2, OWN.D) == 40 and ad.design_cost(4, 2) == 48
+    assert OWN.D == 3 and rule.design_cost(4, 2, OWN.D) == 40 and rule.design_cost(4, 2) == 48
     with pytest.raises(ParameterError, match=r"budget 39 is smaller than the starting design N = 4 × R = 2 \(40 "):
         ad.check_settings(0.1, 39, 4, 2, design=OWN)
     assert ad.check_settings(0.1, 40, 4, 2, design=OWN)[1] == 40
@@ -53,15 +54,15 @@ def test_rule_takes_the_worst_output():
         }
 
     design_bound, seed_bound = terms(4.0, 0.0, 0.0), terms(0.0, 0.0, 0.5)
-    assert set(ad.predict(design_bound, 8, 2)["method1"]["S1"]) == {"alpha", "dummy"}
-    assert ad.choose(design_bound, 8, 2, 0.1) == "N" and ad.choose(seed_bound, 8, 2, 0.1) == "R"
+    assert set(rule.predict(design_bound, 8, 2)["method1"]["S1"]) == {"alpha", "dummy"}
+    assert rule.choose(design_bound, 8, 2, 0.1) == "N" and rule.choose(seed_bound, 8, 2, 0.1) == "R"
     both = {"g": design_bound, "J": seed_bound}
-    path = ad.plan(both, 8, 2, 0.1, D=2)
+    path = rule.plan(both, 8, 2, 0.1, D=2)
     assert path[-1]["worst_ratio"] <= 1 and path[-1]["N"] > 8 and path[-1]["R"] > 2
     assert path[0]["simulations"] == 4 * 8 * 2
     for p in path:
         assert p["worst_ratio"] == max(
-            ad.plan(t, p["N"], p["R"], 0.1, budget=0, D=2)[0]["worst_ratio"] for t in both.values()
+            rule.plan(t, p["N"], p["R"], 0.1, budget=0, D=2)[0]["worst_ratio"] for t in both.values()
         )
 
 

@@ -10,6 +10,7 @@ import pytest
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.studies import adaptive as ad
+from jaxpd.studies import adaptive_rule as rule
 from jaxpd.studies import chunks as study_module
 from jaxpd.studies.runner import RunOptions, StudyInterrupted, run_study
 from jaxpd.studies.sobol import NAMES, sample
@@ -45,8 +46,8 @@ def _model(N, R, seed_spread, seed=0):
 
 
 def test_terms_reproduce_the_measured_half_widths():
-    res = ad.analyse(_model(64, 4, 0.3))
-    pred = ad.predict(res["terms"], 64, 4)
+    res = rule.analyse(_model(64, 4, 0.3))
+    pred = rule.predict(res["terms"], 64, 4)
     for m in ("method1", "method2"):
         for k in ("S1", "ST"):
             for n in NAMES:
@@ -65,8 +66,8 @@ def test_first_order_indices_come_from_the_combined_estimator():
     from jaxpd.studies import sobol
 
     g = _model(256, 4, 0.0)
-    res = ad.analyse(g)
-    salib = sobol.analyze_method1(g, num_resamples=ad.BOOTSTRAP)
+    res = rule.analyse(g)
+    salib = sobol.analyze_method1(g, num_resamples=rule.BOOTSTRAP)
     for m in ("method1", "method2"):
         assert res["indices"][m]["S1"]["alpha"] == pytest.approx(0.8, abs=0.02)
     assert res["half_widths"]["method1"]["S1"]["alpha"] < salib["S1_conf"]["alpha"] / 3
@@ -74,12 +75,12 @@ def test_first_order_indices_come_from_the_combined_estimator():
 
 
 def test_rule_doubles_N_without_seed_spread_and_R_with_a_large_one():
-    calm = ad.analyse(_model(32, 4, 0.0))
+    calm = rule.analyse(_model(32, 4, 0.0))
     assert max(calm["half_widths"]["method2"]["ST"].values()) == 0  # all seeds agree exactly
-    assert ad.choose(calm["terms"], 32, 4, 0.01) == "N"
-    wild = ad.analyse(_model(512, 4, 0.8))
-    assert ad.choose(wild["terms"], 512, 4, 0.01, targets=("method2.S1", "method2.ST")) == "R"
-    path = ad.plan(wild["terms"], 512, 4, 0.05, targets=("method2.S1",))
+    assert rule.choose(calm["terms"], 32, 4, 0.01) == "N"
+    wild = rule.analyse(_model(512, 4, 0.8))
+    assert rule.choose(wild["terms"], 512, 4, 0.01, targets=("method2.S1", "method2.ST")) == "R"
+    path = rule.plan(wild["terms"], 512, 4, 0.05, targets=("method2.S1",))
     assert path[-1]["worst_ratio"] <= 1 and all(p["worst_ratio"] > 1 for p in path[:-1])
     assert path[-1]["R"] > 4
 

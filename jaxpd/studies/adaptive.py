@@ -30,38 +30,11 @@ import numpy as np
 
 from ..checks import ParameterError, check_number, is_integer, is_power_of_two
 from ..model.params import Settings
-from .adaptive_rule import (
-    BOOTSTRAP,
-    TARGETS,
-    analyse,
-    analyse_outputs,
-    choose,
-    design_cost,
-    plan,
-    predict,
-    worst_index,
-    worst_ratio,
-)
+from .adaptive_rule import TARGETS, analyse_outputs, choose, design_cost, plan
 from .design import SYMBOLS, TABLE1, Design
 from .runner import RunOptions, run_study
 
-__all__ = [
-    "TARGETS",
-    "PAPER_SIMULATIONS",
-    "BOOTSTRAP",
-    "AdaptiveStudy",
-    "check_settings",
-    "design_cost",
-    "blocks",
-    "analyse",
-    "analyse_outputs",
-    "predict",
-    "worst_index",
-    "worst_ratio",
-    "choose",
-    "plan",
-    "run_adaptive_study",
-]
+__all__ = ["PAPER_SIMULATIONS", "AdaptiveStudy", "check_settings", "blocks", "run_adaptive_study"]
 
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
 
