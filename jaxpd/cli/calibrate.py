@@ -202,6 +202,17 @@ def _report_posterior(args, fit) -> None:
         print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
 
 
+def _begin(args, settings):
+    """After every check and before any simulation: the memory the run needs (refused when the
+    machine lacks it), the cluster client (``None`` locally) and the output folder, made."""
+    from ..model.scene import scene_cells
+
+    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+    executor = connect(args)
+    _out(args.out)
+    return executor
+
+
 def cmd_calibrate(args) -> int:
     check_cluster(args)
     _design_option(args)
@@ -210,14 +221,11 @@ def cmd_calibrate(args) -> int:
     from ..figures.plots import plot_calibration
     from ..inference.calibrate import AlphaFit, PosteriorRequest, calibrate
     from ..io import write_json
-    from ..model.scene import scene_cells
     from ..studies.runner import RunOptions
 
     settings = _settings(args)
     observed, d = _calibrate_inputs(args)
-    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
-    executor = connect(args)
-    _out(args.out)
+    executor = _begin(args, settings)
     print(
         f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
         f"of {_scene_size(settings)} (surrogate)"
@@ -274,7 +282,6 @@ def cmd_design_posterior(args) -> int:
     from ..inference.observations import check_observations
     from ..inference.sampling import Sampler
     from ..io import write_json
-    from ..model.scene import scene_cells
     from ..studies.design_file import load_design
     from ..studies.runner import RunOptions
 
@@ -315,9 +322,7 @@ def cmd_design_posterior(args) -> int:
                 text = flag + text[len(api) :]
                 break
         raise ParameterError(text) from None
-    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
-    executor = connect(args)
-    _out(args.out)
+    executor = _begin(args, settings)
     print(
         f"posterior over {', '.join(design.names)} given {', '.join(observations.outputs)}: "
         f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
