@@ -2,11 +2,15 @@
 on the 19-cell scene gives the local run's numbers bit for bit, survives a worker killed without
 warning, resumes after the driver stops, and refuses a scheduler it cannot reach; a
 concurrent.futures pool does the same work; a chunk whose workers keep dying stops the study
-with an error naming it."""
+with an error naming it; fewer chunks than workers is said, and the bar's rate counts the wait;
+a cluster that speaks TLS runs a study and refuses a client without its certificate."""
 
 import concurrent.futures
+import dataclasses
 import os
+import re
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -193,3 +197,111 @@ def test_jaxpd_sobol_with_scheduler_gives_the_local_numbers(client, reference, t
     record = json.loads((tmp_path / "dask" / "study" / "study.json").read_text())
     assert record["executor"]["kind"] == "dask" and record["executor"]["scheduler"] == client.scheduler.address
     assert client.status == "running"  # the command closed its own client, not the cluster
+
+
+class _Slow(concurrent.futures.ThreadPoolExecutor):
+    """Two threads, each chunk held back ``delay`` seconds before it is computed (a worker far away)."""
+
+    delay = 1.0
+
+    def submit(self, fn, *args):
+        def late(*a):
+            time.sleep(self.delay)
+            return fn(*a)
+
+        return super().submit(late, *args)
+
+
+def test_one_chunk_for_two_workers_warns_and_its_rate_counts_the_wait(reference, tmp_path, capsys):
+    options = RunOptions(chunk_size=24, progress=True)  # the whole study in one chunk
+    with (
+        _Slow(2) as pool,
+        pytest.warns(executors.IdleWorkers, match=r"1 will idle; a chunk size of 12 \(--chunk-size 12"),
+    ):
+        r = run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=dataclasses.replace(options, executor=pool))
+    assert r.complete and r.computed_chunks == 1
+    err = capsys.readouterr().err
+    assert "chunks=0/1, running=1" in err  # drawn while the chunk is out, before it comes back
+    final = err.replace("\r", "\n").strip().splitlines()[-1]
+    rate = re.search(r"([\d.]+)(s/sim|sim/s)", final)
+    assert rate and "chunks=1/1, running=0" in final, final
+    sims_per_s = 1 / float(rate.group(1)) if rate.group(2) == "s/sim" else float(rate.group(1))
+    assert sims_per_s <= 24 / _Slow.delay  # the bar's clock ran while the chunk was out
+
+
+def test_the_idle_warning_says_what_gives_every_worker_work():
+    assert executors.idle_workers(6, 2, 24, 4, begun=False) is None  # enough chunks
+    assert executors.idle_workers(0, 8, 24, 4, begun=True) is None  # nothing left to do
+    text = executors.idle_workers(1, 8, 96, 96, begun=False)
+    assert "7 will idle" in text and "--chunk-size 12" in text  # 96 // 8: eight chunks
+    assert "any chunk size" in executors.idle_workers(1, 8, 5, 5, begun=False)
+    assert "keeps its chunk size, 32" in executors.idle_workers(1, 4, 96, 32, begun=True)
+
+
+@pytest.fixture(scope="module")
+def tls():
+    """A LocalCluster that speaks TLS only (a throwaway certificate: Security.temporary), on the
+    loopback address, one in-process worker; and the certificate's files."""
+    pytest.importorskip("cryptography", reason="Security.temporary needs cryptography")
+    from distributed.security import Security
+
+    security = Security.temporary()
+    cluster = distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        host="127.0.0.1",
+        security=security,
+        dashboard_address=None,
+        silence_logs=40,
+    )
+    yield cluster, security
+    cluster.close()
+
+
+def _pem_files(security, folder):
+    """The client's CA, certificate and key of ``security`` (PEM text) as files, as their flags."""
+    folder.mkdir()
+    flags = []
+    for flag, text in (
+        ("--tls-ca-file", security.tls_ca_file),
+        ("--tls-cert", security.tls_client_cert),
+        ("--tls-key", security.tls_client_key),
+    ):
+        path = folder / f"{flag[2:]}.pem"
+        path.write_text(text)
+        flags += [flag, str(path)]
+    return flags
+
+
+def test_a_study_on_a_tls_cluster_gives_the_local_numbers(tls, reference, tmp_path):
+    cluster, security = tls
+    assert cluster.scheduler_address.startswith("tls://127.0.0.1:")
+    with distributed.Client(cluster.scheduler_address, security=security) as c:
+        _same(run_study(SAMPLES, SEEDS, 0.5, SMALL, tmp_path / "s", options=_opts(executor=c)), reference)
+    from jaxpd.cli import main
+
+    args = ["sobol", "--N", "2", "--R", "2", "--rings", "2", "--chunk-size", str(CHUNK), "--out", str(tmp_path / "o")]
+    assert main([*args, "--scheduler", cluster.scheduler_address, *_pem_files(security, tmp_path / "pem")]) == 0
+    with np.load(tmp_path / "o" / "g.npz") as a:
+        assert a["g"].tobytes() == np.asarray(reference.data["g"]).tobytes()
+
+
+@pytest.mark.parametrize("client", ["no certificate", "another certificate"])
+def test_a_client_without_the_clusters_certificate_is_refused(tls, client, tmp_path, capsys):
+    from distributed.security import Security
+
+    from jaxpd.cli import main
+
+    cluster, _ = tls
+    address, flags = cluster.scheduler_address, []
+    if client == "another certificate":  # signed by no CA the cluster trusts
+        flags = _pem_files(Security.temporary(), tmp_path / "pem")
+    out = tmp_path / "out"
+    assert (
+        main(["sobol", "--N", "2", "--R", "2", "--rings", "2", "--scheduler", address, *flags, "--out", str(out)]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and address in err, err
+    word = {"no certificate": "--tls-ca-file", "another certificate": "refused"}[client]
+    assert word in err and not out.exists(), err

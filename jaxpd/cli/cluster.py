@@ -10,6 +10,10 @@ simulations: this machine's cores (the default), or a Dask cluster
   dask-jobqueue's ``SLURMCluster``, one worker process of ``C`` threads each, which retires a
   little before its wall time (``--lifetime``) and is replaced by a new job.
 
+``--tls-ca-file``/``--tls-cert``/``--tls-key`` close any of them with TLS (Dask's ``Security``,
+``tls://`` addresses); without them a ``tls://`` scheduler takes Dask's own configuration
+(``distributed.comm.tls.*``). The local cluster listens on the loopback address only.
+
 :func:`check` refuses bad or incomplete flags, and flags without Dask installed, before any
 work; :func:`connect` connects (refusing a scheduler it cannot reach) just before the command's
 first output, and the command closes what it started when it ends (:func:`closing`)."""
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import re
+import sys
 from pathlib import Path
 
 from ..checks import ParameterError
@@ -31,6 +36,7 @@ __all__ = [
     "walltime_seconds",
     "lifetime",
     "slurm_cluster",
+    "security",
     "CONNECT_TIMEOUT",
 ]
 
@@ -38,6 +44,11 @@ CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler before the command refuses it."""
 
 INSTALL = "pip install 'jaxpd[dask]'"
+
+LOOPBACK = "127.0.0.1"
+"""Where ``--cluster local`` listens: this machine only, never its network."""
+
+TLS_FLAGS = (("tls_ca_file", "--tls-ca-file"), ("tls_cert", "--tls-cert"), ("tls_key", "--tls-key"))
 
 
 def cluster_args(p, workers: bool = True) -> None:
@@ -76,6 +87,15 @@ def cluster_args(p, workers: bool = True) -> None:
     g.add_argument("--memory", default=None, help="--cluster slurm: memory per job, e.g. 64GB")
     g.add_argument("--walltime", default=None, help="--cluster slurm: wall time per job, [D-]HH:MM:SS")
     g.add_argument("--queue", default=None, help="--cluster slurm: partition (default the site's)")
+    tls = (
+        "; with --tls-ca-file and --tls-cert the cluster speaks TLS (a tls:// scheduler; default: "
+        "Dask's config distributed.comm.tls.*)"
+    )
+    g.add_argument("--tls-ca-file", type=Path, metavar="FILE", default=None, help="the cluster's CA certificate (PEM)")
+    g.add_argument("--tls-cert", type=Path, metavar="FILE", default=None, help="this client's certificate (PEM)" + tls)
+    g.add_argument(
+        "--tls-key", type=Path, metavar="FILE", default=None, help="its private key (PEM; default: in --tls-cert)"
+    )
 
 
 def walltime_seconds(text: str) -> int:
@@ -112,6 +132,10 @@ def check(args) -> None:
     slurm = _slurm_only(args)
     workers = getattr(args, "workers", None)
     if not given:
+        if _tls_given(args):
+            raise ParameterError(
+                f"{', '.join(_tls_given(args))} secure a cluster: add --scheduler tls://... or --cluster"
+            )
         if slurm:
             raise ParameterError(f"{', '.join(slurm)} belong to --cluster slurm; add it or leave them out")
         if workers is not None and getattr(args, "command", None) != "sobol":
@@ -158,6 +182,38 @@ def check(args) -> None:
         raise ParameterError(f"--workers belongs to --cluster local; with {given[0]} each worker sizes its own threads")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise ParameterError(f"--workers must be an integer >= 1, got {workers}")
+    _check_tls(args, given[0])
+
+
+def _tls_given(args) -> list[str]:
+    return [flag for attr, flag in TLS_FLAGS if getattr(args, attr, None) is not None]
+
+
+def _check_tls(args, where: str) -> None:
+    """The TLS flags: the CA and the certificate together, each an existing file, and only with an
+    encrypted scheduler address; a ``tls://`` scheduler without them needs Dask's TLS config."""
+    tls = _tls_given(args)
+    address = getattr(args, "scheduler", None)
+    if not tls:
+        if address is not None and address.startswith("tls://") and not _tls_configured():
+            raise ParameterError(
+                f"--scheduler {address} speaks TLS: give the cluster's certificates (--tls-ca-file FILE "
+                "--tls-cert FILE [--tls-key FILE]) or set Dask's config distributed.comm.tls.ca-file and "
+                "distributed.comm.tls.client.cert"
+            )
+        return
+    missing = [flag for attr, flag in TLS_FLAGS[:2] if getattr(args, attr, None) is None]
+    if missing:
+        raise ParameterError(f"{', '.join(tls)} need{'s' * (len(tls) == 1)} {' and '.join(missing)} too")
+    for attr, flag in TLS_FLAGS:
+        path = getattr(args, attr, None)
+        if path is not None and not Path(path).is_file():
+            raise ParameterError(f"{flag} {path} is not a file (a PEM certificate or key)")
+    if address is not None and not address.startswith("tls://"):
+        raise ParameterError(
+            f"--scheduler {address} is not encrypted: with {', '.join(tls)} give its tls:// address "
+            "(dask scheduler --protocol tls ...)"
+        )
 
 
 @contextlib.contextmanager
@@ -176,7 +232,9 @@ def chunk_threads(args):
 
 def connect(args):
     """The Dask client of the cluster the flags ask for (``None``: this machine), connected and
-    with workers on their way; a scheduler that cannot be reached is refused here."""
+    with workers on their way; a scheduler that cannot be reached, or refuses this client's
+    certificate, is refused here. Inside the command a study's :class:`IdleWorkers` warning is
+    one line."""
     if not _given(args):
         return None
     import distributed
@@ -188,27 +246,83 @@ def connect(args):
         elif args.cluster == "slurm":
             client = _slurm(args, stack)
         else:
-            where = (
-                f"--scheduler {args.scheduler}"
-                if args.scheduler is not None
-                else f"--scheduler-file {args.scheduler_file}"
-            )
-            try:
-                if args.scheduler is not None:
-                    client = distributed.Client(args.scheduler, timeout=CONNECT_TIMEOUT)
-                else:
-                    client = distributed.Client(scheduler_file=str(args.scheduler_file), timeout=CONNECT_TIMEOUT)
-            except (OSError, TimeoutError, ValueError) as exc:
-                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                raise ParameterError(
-                    f"{where}: cannot reach the Dask scheduler within {CONNECT_TIMEOUT:g} s ({reason}); "
-                    "check the address, or start one with 'dask scheduler'"
-                ) from None
+            client = _remote(distributed, args)
             stack.callback(client.close)
+        stack.enter_context(_warning_lines(args.command))
     except ParameterError:
         stack.close()
         raise
     return client
+
+
+def _remote(distributed, args):
+    """A client of the running scheduler of ``--scheduler`` or ``--scheduler-file``, refused in
+    one line when it cannot be reached or refuses the certificate."""
+    where = f"--scheduler {args.scheduler}" if args.scheduler is not None else f"--scheduler-file {args.scheduler_file}"
+    found = {"address": args.scheduler} if args.scheduler is not None else {"scheduler_file": str(args.scheduler_file)}
+    try:
+        return distributed.Client(**found, security=security(args), timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError, AssertionError) as exc:
+        # TypeError, AssertionError: what distributed raises for a tls:// address without usable certificates
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if "certificate" in reason.lower() or "ssl" in reason.lower() or "tls" in reason.lower():
+            raise ParameterError(
+                f"{where}: the Dask scheduler refused this client's TLS ({reason}); give the cluster's "
+                "--tls-ca-file and a --tls-cert it signed"
+            ) from None
+        raise ParameterError(
+            f"{where}: cannot reach the Dask scheduler within {CONNECT_TIMEOUT:g} s ({reason}); "
+            "check the address (tls:// for a cluster that speaks TLS), or start one with 'dask scheduler'"
+        ) from None
+
+
+def security(args):
+    """Dask's ``Security`` of the TLS flags (encryption required; the one certificate for this
+    client, the scheduler and the workers a command starts), or ``None`` without them: Dask's
+    own config (``distributed.comm.tls.*``) then applies."""
+    if not _tls_given(args):
+        return None
+    from distributed.security import Security
+
+    ca, cert = str(args.tls_ca_file), str(args.tls_cert)
+    key = None if args.tls_key is None else str(args.tls_key)
+    roles = {
+        f"tls_{role}_{part}": value
+        for role in ("client", "scheduler", "worker")
+        for part, value in (("cert", cert), ("key", key))
+    }
+    return Security(require_encryption=True, tls_ca_file=ca, **roles)
+
+
+def _tls_configured() -> bool:
+    """Whether Dask's config names a CA and a client certificate (``distributed.comm.tls.*``)."""
+    import dask
+
+    return bool(dask.config.get("distributed.comm.tls.ca-file", None)) and bool(
+        dask.config.get("distributed.comm.tls.client.cert", None)
+    )
+
+
+@contextlib.contextmanager
+def _warning_lines(command: str):
+    """While the command runs: the study's :class:`jaxpd.studies.executors.IdleWorkers` printed as
+    one line ``jaxpd COMMAND: warning: ...`` (a user's line, not Python's file:line form); every
+    other warning as before."""
+    import warnings
+
+    from ..studies.executors import IdleWorkers
+
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, IdleWorkers):
+                print(f"jaxpd {command}: warning: {message}", file=sys.stderr)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 def _local(distributed, args, stack):
@@ -220,8 +334,10 @@ def _local(distributed, args, stack):
         n_workers=n,
         threads_per_worker=1,
         processes=True,
+        host=LOOPBACK,  # the scheduler runs what it is sent: no one on the network reaches it
         dashboard_address=None,
         resources={"cores": max(1, cores // n)},
+        security=security(args),
     )
     stack.callback(cluster.close)
     client = distributed.Client(cluster)
@@ -241,6 +357,7 @@ def slurm_cluster(args):
         memory=args.memory,
         walltime=args.walltime,
         queue=args.queue,
+        security=security(args),
         worker_extra_args=["--lifetime", f"{lifetime(wall)}s", "--lifetime-stagger", "60s"],
     )
 

@@ -14,7 +14,9 @@ of threads; the queue layout runs on the worker's first device, as one device lo
 :func:`_run_chunks` keeps a bounded window of chunks in flight. A worker that is lost or killed
 is the scheduler's to handle (Dask recomputes its tasks elsewhere); a chunk Dask gives up on
 (``KilledWorker``: its workers died while computing it) is resubmitted up to
-:data:`KILLED_RETRIES` times, then :class:`ChunkLost` names it.
+:data:`KILLED_RETRIES` times, then :class:`ChunkLost` names it. Fewer chunks than the
+executor's worker threads leave some idle: :class:`IdleWorkers` says so, with a chunk size that
+gives each one work.
 """
 
 from __future__ import annotations
@@ -24,13 +26,23 @@ import queue
 import socket
 import time
 import uuid
+import warnings
 
 import numpy as np
 
 from ..solve.driver import default_workers
 from .chunks import FIELDS, compute_chunk
 
-__all__ = ["KILLED_RETRIES", "ChunkLost", "ExecutorError", "describe", "prepare", "run_remote"]
+__all__ = [
+    "KILLED_RETRIES",
+    "ChunkLost",
+    "ExecutorError",
+    "IdleWorkers",
+    "describe",
+    "idle_workers",
+    "prepare",
+    "run_remote",
+]
 
 KILLED_RETRIES = 3
 """Resubmissions of a chunk that Dask reports as ``KilledWorker`` (each time after its own
@@ -47,6 +59,25 @@ class ChunkLost(RuntimeError):
 
 class ExecutorError(RuntimeError):
     """An executor that cannot take work (a Dask client not connected to its scheduler)."""
+
+
+class IdleWorkers(UserWarning):
+    """A study with fewer chunks to compute than the executor has worker threads: some idle."""
+
+
+def idle_workers(todo: int, slots: int, n_jobs: int, chunk_size: int, begun: bool) -> str | None:
+    """What to say when ``todo`` chunks (of ``chunk_size`` of the study's ``n_jobs`` simulations;
+    ``begun``: some are on disk already) go to ``slots`` worker threads; ``None`` when each gets
+    one. The suggested chunk size, ``n_jobs // slots``, cuts the study into at least ``slots``."""
+    if todo == 0 or todo >= slots:
+        return None
+    idle = f"{todo} chunk{'s' * (todo > 1)} to compute for {slots} worker threads: {slots - todo} will idle"
+    if n_jobs < slots:
+        return f"{idle}, at any chunk size (the study has {n_jobs} simulations)"
+    if begun:
+        return f"{idle} (a begun study keeps its chunk size, {chunk_size}; a new one could take a smaller one)"
+    size = n_jobs // slots
+    return f"{idle}; a chunk size of {size} (--chunk-size {size}, RunOptions(chunk_size={size})) gives every one work"
 
 
 def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None) -> dict:
@@ -162,12 +193,13 @@ def _killed(exc) -> bool:
     return any(c.__name__ == "KilledWorker" for c in type(exc).__mro__)
 
 
-def _run_chunks(executor, chunks, args_of, commit, *, window: int | None = None, retries: int = KILLED_RETRIES) -> None:
+def _run_chunks(executor, chunks, args_of, commit, *, window=None, retries=KILLED_RETRIES, on_wait=None) -> None:
     """Compute ``chunks`` (indices) on ``executor``, at most ``window`` in flight (default twice
     the executor's threads, at least 2), and call ``commit(k, output)`` in this thread as each
-    comes back (output of :func:`jaxpd.studies.chunks.compute_chunk` on ``args_of(k)``). An error of a chunk's
-    computation is raised here; Ctrl-C (``KeyboardInterrupt``) and any error cancel the chunks in
-    flight."""
+    comes back (output of :func:`jaxpd.studies.chunks.compute_chunk` on ``args_of(k)``);
+    ``on_wait(n)`` (if given) with the ``n`` out before each wait for one to come back. An error of a
+    chunk's computation is raised here; Ctrl-C (``KeyboardInterrupt``) and any error cancel the
+    chunks in flight."""
     todo = collections.deque(chunks)
     done = queue.SimpleQueue()
     pending: dict = {}  # id(future) -> (future, chunk)
@@ -186,6 +218,8 @@ def _run_chunks(executor, chunks, args_of, commit, *, window: int | None = None,
             limit = window or max(2, 2 * slots)
             while todo and len(pending) < limit:
                 submit(todo.popleft())
+            if on_wait is not None:
+                on_wait(len(pending))
             try:
                 f = done.get(timeout=0.2)
             except queue.Empty:
@@ -257,8 +291,12 @@ def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -
         else:
             pieces[k] = stored
             bar.skip(store.size(k))
+    slots = _slots(executor)
     if workers is None and layout == "cores" and not _is_dask(executor):  # pools on this machine share its cores
-        workers = max(1, default_workers() // _slots(executor))
+        workers = max(1, default_workers() // slots)
+    idle = idle_workers(len(todo), slots, store.n_jobs, store.chunk_size, len(todo) < store.n_chunks)
+    if idle is not None:
+        warnings.warn(idle, IdleWorkers, stacklevel=2)
 
     def args_of(k):
         return (jobs.select(slice(*store.bounds(k))), settings, positions, layout, lanes, workers)
@@ -270,5 +308,7 @@ def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -
         commit(k, {**output, "arrays": arrays})
 
     t0 = time.perf_counter()
-    _run_chunks(executor, todo, args_of, checked, window=window)
+    if todo:  # the bar's clock starts with the first chunk sent, so its rate counts the workers' time
+        bar.computing()
+    _run_chunks(executor, todo, args_of, checked, window=window, on_wait=lambda out: bar.waiting(out, len(pieces)))
     return time.perf_counter() - t0 if todo else 0.0
