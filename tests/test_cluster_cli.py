@@ -1,12 +1,16 @@
 """The cluster flags of the study commands (jaxpd.cli.cluster) refuse, before any work and
 without creating the output folder, what cannot run: Dask not installed, flags that conflict or
-are incomplete, a wall time SLURM would not take, a scheduler that cannot be reached."""
+are incomplete, a wall time SLURM would not take, a scheduler that cannot be reached, TLS flags
+without their partner, their file or an encrypted address. The local cluster listens on the
+loopback address; the SLURM workers get the TLS flags."""
 
 import sys
 
 import pytest
 
 from jaxpd.cli import cluster, main
+
+PEM = __file__  # a file that exists, for the checks that come before any certificate is read
 
 STUDIES = {
     "sobol": ["sobol", "--N", "2", "--R", "2", "--rings", "1"],
@@ -54,6 +58,13 @@ def test_without_dask_the_flags_say_how_to_install_it(command, flags, tmp_path, 
             ["--memory"],
         ),
         (["--scheduler-file", "no-such-file.json"], ["--scheduler-file", "not a file"]),
+        (["--tls-ca-file", PEM], ["--tls-ca-file", "secure a cluster"]),
+        (["--scheduler", "tls://a:1", "--tls-cert", PEM], ["--tls-cert", "needs --tls-ca-file"]),
+        (
+            ["--scheduler", "tls://a:1", "--tls-ca-file", "no.pem", "--tls-cert", PEM],
+            ["--tls-ca-file no.pem", "not a file"],
+        ),
+        (["--scheduler", "tcp://a:1", "--tls-ca-file", PEM, "--tls-cert", PEM], ["not encrypted", "tls://"]),
     ],
 )
 def test_conflicting_or_incomplete_flags_are_refused(flags, words, tmp_path, capsys):
@@ -96,3 +107,46 @@ def test_the_slurm_job_script_asks_for_what_the_flags_say(capsys):
         script = slurm.job_script()
     assert "#SBATCH -t 01:00:00" in script and "#SBATCH -p short" in script and "--nthreads 8" in script
     assert f"--lifetime {cluster.lifetime(3600)}s" in script
+
+
+def test_the_local_cluster_listens_on_the_loopback_address_only(monkeypatch):
+    distributed = pytest.importorskip("distributed", reason="Dask (distributed) is not installed")
+    import argparse
+
+    asked = {}
+
+    class Fake:
+        def __init__(self, *args, **kwargs):
+            asked.update(kwargs)
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(distributed, "LocalCluster", Fake)
+    monkeypatch.setattr(distributed, "Client", Fake)
+    args = argparse.Namespace(command="sobol", cluster="local", workers=2, scheduler=None, scheduler_file=None)
+    with cluster.closing(args):
+        cluster.connect(args)
+    assert asked["host"] == "127.0.0.1" and asked["security"] is None
+
+
+def test_the_slurm_workers_speak_tls_with_the_flags_certificates(tmp_path):
+    pytest.importorskip("dask_jobqueue", reason="dask-jobqueue is not installed")
+    pytest.importorskip("cryptography", reason="Security.temporary needs cryptography")
+    import argparse
+
+    from distributed.security import Security
+
+    made = Security.temporary()
+    files = {}
+    for name, text in (("ca", made.tls_ca_file), ("cert", made.tls_client_cert), ("key", made.tls_client_key)):
+        files[name] = tmp_path / f"{name}.pem"
+        files[name].write_text(text)
+    args = argparse.Namespace(cores=2, memory="4GB", walltime="01:00:00", queue=None)
+    args.tls_ca_file, args.tls_cert, args.tls_key = files["ca"], files["cert"], files["key"]
+    assert cluster.security(args).require_encryption
+    with cluster.slurm_cluster(args) as slurm:  # no job is submitted
+        script = slurm.job_script()
+        assert slurm.scheduler_address.startswith("tls://")
+    assert "--protocol tls://" in script and f"--tls-ca-file {files['ca']}" in script
+    assert f"--tls-cert {files['cert']}" in script and f"--tls-key {files['key']}" in script
