@@ -2,7 +2,8 @@
 without creating the output folder, what cannot run: Dask not installed, flags that conflict or
 are incomplete, a wall time SLURM would not take, a scheduler that cannot be reached, TLS flags
 without their partner, their file or an encrypted address. The local cluster listens on the
-loopback address; the SLURM workers get the TLS flags."""
+loopback address, and a study's idle-worker warning is one line; the SLURM workers get the TLS
+flags."""
 
 import sys
 
@@ -109,7 +110,7 @@ def test_the_slurm_job_script_asks_for_what_the_flags_say(capsys):
     assert f"--lifetime {cluster.lifetime(3600)}s" in script
 
 
-def test_the_local_cluster_listens_on_the_loopback_address_only(monkeypatch):
+def test_the_local_cluster_listens_on_the_loopback_address_only(monkeypatch, capsys):
     distributed = pytest.importorskip("distributed", reason="Dask (distributed) is not installed")
     import argparse
 
@@ -127,7 +128,13 @@ def test_the_local_cluster_listens_on_the_loopback_address_only(monkeypatch):
     args = argparse.Namespace(command="sobol", cluster="local", workers=2, scheduler=None, scheduler_file=None)
     with cluster.closing(args):
         cluster.connect(args)
+        import warnings
+
+        from jaxpd.studies.executors import IdleWorkers
+
+        warnings.warn("1 chunk to compute for 2 worker threads", IdleWorkers)
     assert asked["host"] == "127.0.0.1" and asked["security"] is None
+    assert capsys.readouterr().err == "jaxpd sobol: warning: 1 chunk to compute for 2 worker threads\n"  # one line
 
 
 def test_the_slurm_workers_speak_tls_with_the_flags_certificates(tmp_path):
