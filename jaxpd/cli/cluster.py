@@ -265,7 +265,7 @@ def _remote(distributed, args):
     except (OSError, TimeoutError, ValueError, TypeError, AssertionError) as exc:
         # TypeError, AssertionError: what distributed raises for a tls:// address without usable certificates
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        if "certificate" in reason.lower() or "ssl" in reason.lower() or "tls" in reason.lower():
+        if "certificate" in reason.lower() or "ssl" in reason.lower():  # not "tls": the address has it
             raise ParameterError(
                 f"{where}: the Dask scheduler refused this client's TLS ({reason}); give the cluster's "
                 "--tls-ca-file and a --tls-cert it signed"
