@@ -49,6 +49,7 @@ LOOPBACK = "127.0.0.1"
 """Where ``--cluster local`` listens: this machine only, never its network."""
 
 TLS_FLAGS = (("tls_ca_file", "--tls-ca-file"), ("tls_cert", "--tls-cert"), ("tls_key", "--tls-key"))
+"""The TLS flags (attribute, flag), named as ``dask scheduler`` and ``dask worker`` name theirs."""
 
 
 def cluster_args(p, workers: bool = True) -> None:
@@ -182,14 +183,15 @@ def check(args) -> None:
         raise ParameterError(f"--workers belongs to --cluster local; with {given[0]} each worker sizes its own threads")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise ParameterError(f"--workers must be an integer >= 1, got {workers}")
-    _check_tls(args, given[0])
+    _check_tls(args)
 
 
 def _tls_given(args) -> list[str]:
+    """The TLS flags given, by their names."""
     return [flag for attr, flag in TLS_FLAGS if getattr(args, attr, None) is not None]
 
 
-def _check_tls(args, where: str) -> None:
+def _check_tls(args) -> None:
     """The TLS flags: the CA and the certificate together, each an existing file, and only with an
     encrypted scheduler address; a ``tls://`` scheduler without them needs Dask's TLS config."""
     tls = _tls_given(args)
