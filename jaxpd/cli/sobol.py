@@ -171,18 +171,32 @@ def _sobol_fixed(args, settings, n_samples, design, options: RunOptions) -> int:
         )
         print(f"jaxpd sobol: error: the Sobol indices are undefined: {'; '.join(study.undefined)}", file=sys.stderr)
         return 3
-    if study.convergence_skipped is not None:
-        print(f"convergence plot skipped: {study.convergence_skipped}")
     for output, analysis in study.analyses.items():
         if len(study.analyses) > 1:
             print(f"\noutput {output}:")
         if "constant" in analysis:
             print(_constant_line(output, analysis))
         else:
-            print(sobol.table(study.analyses[output]["method1"], study.analyses[output]["method2"], design.columns))
+            print(sobol.table(analysis["method1"], analysis["method2"], design.columns, _paper(design, output)))
     print(f"{failed_text} (left out, not averaged in)")
-    print(f"wrote {args.out / 'indices.json'}, {args.out / 'g.npz'}, {args.out / 'convergence.png'}")
+    _print_warnings(study.warnings)
+    if study.convergence_skipped is not None:
+        print(f"skipped {args.out / 'convergence.png'}: {study.convergence_skipped}")
+    print("wrote " + ", ".join(str(f) for f in study.files))
     return 0
+
+
+def _paper(design, output: str) -> bool:
+    """Whether the paper's columns belong beside a table: its Table B.1 is of g under Table 1's design only."""
+    from ..studies.design import TABLE1
+
+    return output == "g" and design.key() == TABLE1.key()
+
+
+def _print_warnings(warnings) -> None:
+    """Each warning of an analysis on its own line, the hint last."""
+    for w in warnings:
+        print(f"{'hint' if w['kind'] == 'hint' else 'warning'}: {w['message']}")
 
 
 def _over(design) -> str:
@@ -257,7 +271,8 @@ def _cmd_adaptive_sobol(args, design) -> int:
             {**entry["indices"][m], **{k + "_conf": v for k, v in entry["half_widths"][m].items()}}
             for m in ("method1", "method2")
         )
-        print(table(m1, m2, design.columns))
+        print(table(m1, m2, design.columns, _paper(design, output)))
+    _print_warnings(rec.get("warnings", ()))
     print(
         "first-order indices: the minimum-variance mix of SALib's and Janon's estimators "
         "(jaxpd.studies.sobol.first_order_combined); totals: SALib's"
@@ -308,7 +323,7 @@ def _sobol_emulated(args, settings, n_samples, design, options: RunOptions) -> i
         if "constant" in r:
             print(_constant_line(output, r))
             continue
-        print(sobol.table(r["method1"], r["method2"], design.columns))
+        print(sobol.table(r["method1"], r["method2"], design.columns, _paper(design, output)))
         rem, smooth = r["seed_remainder"], r["method1_smooth"]["ST"]
         print(
             f"Method 1 is that of the mean of these {rem['R']} seeds: its remainder (the seed-mean GP's noise) is "
@@ -338,6 +353,7 @@ def _sobol_emulated(args, settings, n_samples, design, options: RunOptions) -> i
             "DGSM bound on T (seed-mean emulator): "
             + ", ".join(f"{sobol.SYMBOLS.get(n, n)} {b:.3f}" for n, b in r["dgsm"]["method1"]["bound_ST"].items())
         )
+    _print_warnings(rec.get("warnings", ()))
     print(
         f"{rec['n_failed']} simulations did not converge (left out); wrote {args.out / 'emulated.json'}, "
         f"{args.out / 'g.npz'}"

@@ -2,16 +2,20 @@
 indices of several outputs side by side.
 
 Both draw whatever inputs their record names (in its order), so they serve any design; the
-studies pass the symbols for the legend."""
+legends name each input by its symbol in the table of inputs (:mod:`jaxpd.model.inputs`),
+written as math text that matplotlib can always parse (:func:`math_symbol`)."""
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from ..io import save_figure
+from ..model.inputs import symbols as table_symbols
 
-__all__ = ["plot_convergence", "plot_trajectory", "plot_indices"]
+__all__ = ["math_symbol", "plot_convergence", "plot_trajectory", "plot_indices"]
 
 COLOURS = {"delta": "tab:blue", "alpha": "tab:red", "beta": "tab:green", "dummy": "tab:grey"}
 
@@ -21,7 +25,26 @@ def _names(per_name: dict) -> list[str]:
 
 
 def _symbol(name: str, symbols: dict | None) -> str:
-    return (symbols or {}).get(name, name)
+    """The symbol of input ``name``: from ``symbols`` if given, else from the table of inputs."""
+    return (table_symbols() if symbols is None else symbols).get(name, name)
+
+
+def _escape(match) -> str:
+    """One character that math text reads as markup, escaped (a backslash has its own name)."""
+    return r"\backslash{}" if match.group(0) == "\\" else "\\" + match.group(0)
+
+
+def math_symbol(symbol: str) -> str:
+    """``symbol`` as the inside of a math-text subscript: a raw name such as ``s_max`` would be a
+    double subscript (``S_s_max``, which matplotlib refuses), so its first ``_`` becomes a braced
+    subscript (``s_{max}``) and every character math text treats specially is escaped."""
+    escaped = [re.sub(r"[_$%#{}^\\]", _escape, part) for part in symbol.split("_", 1)]
+    return escaped[0] if len(escaped) == 1 else f"{escaped[0]}_{{{escaped[1]}}}"
+
+
+def _index_label(letter: str, name: str, symbols: dict | None) -> str:
+    """``$S_{α}$``: an index of input ``name`` as math text that always parses."""
+    return f"${letter}_{{{math_symbol(_symbol(name, symbols))}}}$"
 
 
 def _colour(name: str, i: int) -> str:
@@ -29,19 +52,66 @@ def _colour(name: str, i: int) -> str:
     return COLOURS.get(name, f"C{i % 10}")
 
 
+def _limits(panel: dict) -> tuple[float, float]:
+    """The y-range of a convergence panel: [−0.05, 1.05] widened to hold every estimate and interval."""
+    values = [np.asarray(panel[k][n], float) for k in ("S1", "ST") for n in panel[k]]
+    values += [
+        np.asarray(panel[k][n], float) + s * np.asarray(panel[k + "_conf"][n], float)
+        for k in ("S1", "ST")
+        for n in panel[k]
+        for s in (-1, 1)
+    ]
+    finite = np.concatenate([v.ravel() for v in values])
+    finite = finite[np.isfinite(finite)]
+    low, high = (min(-0.05, finite.min()), max(1.05, finite.max())) if finite.size else (-0.05, 1.05)
+    pad = 0.03 * (high - low) if (low, high) != (-0.05, 1.05) else 0.0
+    return low - pad, high + pad
+
+
+def _lines(ax, x, panel: dict, symbols: dict | None) -> None:
+    """A panel of several sizes: each index against the size, ``S`` solid, ``T`` dashed."""
+    for i, n in enumerate(_names(panel["S1"])):
+        ax.plot(x, panel["S1"][n], "-o", ms=3, color=_colour(n, i), label=_index_label("S", n, symbols))
+        ax.plot(x, panel["ST"][n], "--s", ms=3, color=_colour(n, i), label=_index_label("T", n, symbols))
+
+
+def _points(ax, x, label: str, panel: dict, symbols: dict | None) -> None:
+    """A panel of one size: each index a point with its 95% interval, side by side (one column of
+    dots at one x would hide them behind each other)."""
+    names = _names(panel["S1"])
+    for i, n in enumerate(names):
+        for k, (key, marker) in enumerate((("S1", "o"), ("ST", "s"))):
+            value, conf = float(panel[key][n][0]), float(panel[key + "_conf"][n][0])
+            ax.errorbar(
+                2 * i + k,
+                value,
+                yerr=np.nan_to_num(conf),
+                fmt=marker,
+                ms=4,
+                capsize=3,
+                color=_colour(n, i),
+                label=_index_label("S" if key == "S1" else "T", n, symbols),
+            )
+    ax.set_xticks(np.arange(2 * len(names)), [_index_label(t, n, symbols) for n in names for t in "ST"])
+    ax.set_xlim(-0.8, 2 * len(names) - 0.2)
+    ax.text(0.99, 0.02, f"{label} = {x[0]} only", ha="right", va="bottom", transform=ax.transAxes, fontsize=8)
+
+
 def plot_convergence(conv: dict, path, symbols: dict | None = None) -> None:
     """Two panels like Fig. 4: indices against ``C`` (upper) and against ``R`` (lower); ``S``
-    solid, ``T`` dashed, one colour per parameter (``symbols`` names them in the legend)."""
+    solid, ``T`` dashed, one colour per parameter (``symbols`` names them in the legend, default
+    the table of inputs'). A panel of one size shows each index as a point with its interval;
+    the y-axis holds every estimate, however far outside [0, 1]."""
     fig = Figure(figsize=(7, 7), constrained_layout=True)
     axes = fig.subplots(2, 1)
     for ax, x, key, label in ((axes[0], conv["C"], "by_N", "C"), (axes[1], conv["R"], "by_R", "R")):
-        for i, n in enumerate(_names(conv[key]["S1"])):
-            s = _symbol(n, symbols)
-            ax.plot(x, conv[key]["S1"][n], "-o", ms=3, color=_colour(n, i), label=f"$S_{s}$")
-            ax.plot(x, conv[key]["ST"][n], "--s", ms=3, color=_colour(n, i), label=f"$T_{s}$")
-        ax.set_xlabel(label)
+        if len(x) == 1:
+            _points(ax, x, label, conv[key], symbols)
+        else:
+            _lines(ax, x, conv[key], symbols)
+            ax.set_xlabel(label)
         ax.set_ylabel("Sobol index")
-        ax.set_ylim(-0.05, 1.05)
+        ax.set_ylim(*_limits(conv[key]))
         ax.grid(alpha=0.3)
     axes[0].set_title(f"convergence in C (R = {conv['R_all']})")
     axes[1].set_title(f"convergence in R (C = {conv['C_all']})")
@@ -65,7 +135,7 @@ def plot_trajectory(record: dict, path, symbols: dict | None = None) -> None:
                 hw = np.array([s["half_widths"][method][key][n] if s["half_widths"] else np.nan for s in steps], float)
                 keep = np.isfinite(hw) & (hw > 0)
                 if keep.any():
-                    label = f"{'S' if key == 'S1' else 'T'}$_{_symbol(n, symbols)}$ M{method[-1]}"
+                    label = f"{_index_label('S' if key == 'S1' else 'T', n, symbols)} M{method[-1]}"
                     ax.plot(sims[keep], hw[keep], style, marker=marker, ms=4, color=_colour(n, i), label=label)
     ax.axhline(record["target_ci"], color="k", ls=":", label=f"target {record['target_ci']:g}")
     if len(sims) > 1 and steps[0]["half_widths"]:  # the slope of 1/√(simulations) through the first step's worst

@@ -363,9 +363,11 @@ def run_emulated_sobol(
     ``out/study``, resumable, run as ``options`` says; ``out/g.npz``), compute
     :func:`emulated_indices` of every output of the design (one set of emulators per output; an
     output that does not vary is reported as constant) and write ``out/emulated.json``: the
-    first output's record at the top, every output's under ``outputs``. Returns the record."""
+    first output's record at the top, every output's under ``outputs``, and the ``warnings`` of
+    :mod:`jaxpd.studies.index_warnings` (the emulated indices, the simulated outputs). Returns the record."""
     from ..io import write_json
     from ..model.status import failure_record
+    from ..studies.index_warnings import study_warnings
     from ..studies.outputs import constant_record, is_constant
 
     _power_of_two("train_N", train_N)
@@ -379,8 +381,10 @@ def run_emulated_sobol(
             per_output[o] = emulated_indices(
                 y, sim.samples, sim.seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design
             )
+    warnings = study_warnings(per_output, sim.values, sim.samples, sim.seeds, design, sim.d, settings)
     record = dict(per_output[design.outputs[0]])
     record |= {
+        "warnings": warnings,
         "train_N": int(train_N),
         "d": "varied" if "d" in design.names else sim.d,
         **failure_record(np.asarray(sim.study.data["status"])),

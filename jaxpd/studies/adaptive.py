@@ -31,7 +31,7 @@ import numpy as np
 from ..checks import ParameterError, check_number, is_integer, is_power_of_two
 from ..model.params import Settings
 from .adaptive_rule import TARGETS, analyse_outputs, choose, design_cost, plan
-from .design import SYMBOLS, TABLE1, Design
+from .design import TABLE1, Design
 from .runner import RunOptions, run_study
 
 __all__ = ["PAPER_SIMULATIONS", "AdaptiveStudy", "check_settings", "blocks", "run_adaptive_study"]
@@ -221,6 +221,23 @@ def _simulate(samples, N0: int, R0: int, N: int, R: int, d, settings, out: Path,
     return _Block(g, values, status, computed, seconds)
 
 
+def _warnings(step: dict, values: dict, samples, design: Design, d: float, settings: Settings) -> list:
+    """The warnings of a step's analyses (:func:`jaxpd.studies.index_warnings.study_warnings`): each
+    method's indices with their half-widths, and the outputs of the step's simulations."""
+    from .index_warnings import study_warnings
+
+    entries = {}
+    for o, e in step["outputs"].items():
+        if "constant" in e:
+            entries[o] = e
+            continue
+        indices, half = e.get("indices") or {}, e.get("half_widths") or {}
+        conf = {m: {k + "_conf": v for k, v in half.get(m, {}).items()} for m in indices}
+        entries[o] = {m: {**indices[m], **conf[m]} for m in indices}
+    seeds = np.arange(len(next(iter(values.values()))))
+    return study_warnings(entries, values, samples, seeds, design, d, settings)
+
+
 def _log_line(step: dict, record: dict) -> str:
     """The line a step logs: its size, what was new, the worst ratio, and what comes next."""
     defined = step["undefined"] is None
@@ -256,7 +273,8 @@ def run_adaptive_study(
     cached in ``out/blocks`` (module docstring), run as ``options`` says
     (:class:`jaxpd.studies.runner.RunOptions`); ``out/adaptive.json`` (the trajectory: each
     step's first output at the step's top, every output's under ``outputs``; the design under
-    ``design``) is rewritten atomically after every step and ``out/adaptive.png`` drawn from it.
+    ``design``, the last step's ``warnings`` of :mod:`jaxpd.studies.index_warnings`) is
+    rewritten atomically after every step and ``out/adaptive.png`` drawn from it.
     Every argument is checked before anything is simulated (:class:`jaxpd.ParameterError`);
     Ctrl-C raises :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on
     disk. ``log`` receives one line per step (``None``: silent)."""
@@ -291,12 +309,13 @@ def run_adaptive_study(
         else:
             step["next"] = choose(_targeted_terms(step), N, R, H, targets, conf_level) if defined else "N"
         record["steps"].append(step)
+        record["warnings"] = _warnings(step, sim.values, samples, design, d, settings)  # of the last step
         record |= {"N": N, "R": R, "simulations": sim.g.size, "compute_seconds": sim.seconds}
         record["wall_seconds"] = step["wall_seconds"]
         if defined and _targeted_terms(step):
             record["predicted"] = plan(_targeted_terms(step), N, R, H, targets, conf_level=conf_level, D=design.D)[-1]
         write_json(out / "adaptive.json", record)
-        plot_trajectory(_drawn(record), out / "adaptive.png", SYMBOLS)
+        plot_trajectory(_drawn(record), out / "adaptive.png")
         if log is not None:
             log(_log_line(step, record))
         if record["reason"]:

@@ -267,24 +267,28 @@ def convergence(g, Ns, Rs, conf_level: float = 0.95, problem: dict | None = None
     }
 
 
-def table(method1: dict, method2: dict, names=None) -> str:
-    """Table B.1's layout, ours (± confidence half-width) beside the paper's numbers (the paper's
-    columns only for Table 1's names; ``names`` default :data:`NAMES`)."""
+def _plus_minus(value: float, half_width: float) -> str:
+    """``0.31 ± 0.05``; a half-width of 100 or more without decimals (``115.87 ± 177``)."""
+    return f"{value:.2f} ± {half_width:.2f}" if abs(half_width) < 100 else f"{value:.2f} ± {half_width:.0f}"
+
+
+def table(method1: dict, method2: dict, names=None, paper: bool | None = None) -> str:
+    """Table B.1's layout, ours (± confidence half-width), with the paper's numbers beside them
+    when ``paper`` (default: when ``names`` are Table 1's, :data:`NAMES`; the paper's numbers
+    are those of its output g only). Each column is as wide as its widest entry, so large
+    numbers keep it aligned."""
     names = NAMES if names is None else tuple(names)
-    if names == NAMES:
-        head = f"{'':6}{'ours M1':>16}{'ours M2':>16}{'paper M1':>10}{'paper M2':>10}"
-    else:
-        head = f"{'':8}{'ours M1':>16}{'ours M2':>16}"
-    lines = [head, "-" * len(head)]
+    paper = names == NAMES if paper is None else paper
+    rows = [["", "ours M1", "ours M2"] + (["paper M1", "paper M2"] if paper else [])]
     for n in names:
         for letter, key in (("T", "ST"), ("S", "S1")):
-            ours = [f"{m[key][n]:.2f} ± {m[key + '_conf'][n]:.2f}" for m in (method1, method2)]
-            if names == NAMES:
-                paper = [f"{PAPER[m][key][n]:.2f}" for m in ("method1", "method2")]
-                lines.append(f"{letter}_{SYMBOLS[n]:<4}{ours[0]:>16}{ours[1]:>16}{paper[0]:>10}{paper[1]:>10}")
-            else:
-                lines.append(f"{letter}_{SYMBOLS.get(n, n):<6}{ours[0]:>16}{ours[1]:>16}")
-    return "\n".join(lines)
+            row = [f"{letter}_{SYMBOLS.get(n, n)}"]
+            row += [_plus_minus(m[key][n], m[key + "_conf"][n]) for m in (method1, method2)]
+            row += [f"{PAPER[m][key][n]:.2f}" for m in ("method1", "method2")] if paper else []
+            rows.append(row)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = [r[0].ljust(widths[0] + 2) + "".join(v.rjust(w + 2) for v, w in zip(r[1:], widths[1:])) for r in rows]
+    return "\n".join([lines[0], "-" * len(lines[0]), *lines[1:]])
 
 
 def salib_model(run):

@@ -10,7 +10,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.params import Settings
-from .design import SYMBOLS, TABLE1, Design
+from .design import TABLE1, Design
+from .index_warnings import study_warnings
 from .runner import RunOptions, StudyResult, run_study
 from .sobol import PAPER, analyze_method1, analyze_method2, convergence
 
@@ -27,7 +28,8 @@ class SobolStudy(NamedTuple):
     undefined, the reason in ``undefined``); ``outputs`` every output's values ``(R, C)`` and
     ``analyses`` every output's ``{"method1", "method2"}`` (or ``{"constant": value}``);
     ``convergence_skipped`` why ``convergence.png`` was not drawn (``None`` when it was); ``files``
-    the files written, in order."""
+    the files written, in order; ``warnings`` those of every output's analysis
+    (:mod:`jaxpd.studies.index_warnings`, the hint last), as ``indices.json`` holds them."""
 
     record: dict
     g: np.ndarray
@@ -41,6 +43,7 @@ class SobolStudy(NamedTuple):
     files: tuple[Path, ...]
     outputs: dict = {}
     analyses: dict = {}
+    warnings: tuple = ()
 
     @property
     def ok(self) -> bool:
@@ -124,9 +127,10 @@ def _convergence_figure(y, N: int, R: int, problem: dict, path: Path) -> str | N
     Ns = [n for n in (2**k for k in range(2, 20)) if n <= N]
     Rs = sorted(set(np.linspace(2, R, min(R - 1, 8)).astype(int))) if R > 1 else [1]
     try:
-        plot_convergence(convergence(y, Ns, Rs, problem=problem), path, SYMBOLS)  # written atomically
-    except ValueError as exc:  # too few converged seeds for a panel
+        conv = convergence(y, Ns, Rs, problem=problem)
+    except ValueError as exc:  # too few converged seeds for a panel; a drawing error is a bug, not a skip
         return str(exc)
+    plot_convergence(conv, path)  # written atomically
     return None
 
 
@@ -148,9 +152,10 @@ def run_sobol_study(
 
     Writes ``out/indices.json`` (both methods for every output under ``outputs``, the first
     output's also at the top, failures by status, sizes, the paper's numbers, timing, layout,
-    the design) and ``out/convergence.png`` (Fig. 4, Method 2 of the first output against ``C``
-    and ``R``) when both methods are defined and the seeds allow it. Indices that cannot be
-    computed (too many failed simulations) are not an exception: ``SobolStudy.undefined`` says why."""
+    the design, the ``warnings`` of :mod:`jaxpd.studies.index_warnings`) and
+    ``out/convergence.png`` (Fig. 4, Method 2 of the first output against ``C`` and ``R``) when
+    both methods are defined and the seeds allow it. Indices that cannot be computed (too many
+    failed simulations) are not an exception: ``SobolStudy.undefined`` says why."""
     from ..io import write_json
     from ..model.scene import scene_cells
     from ..model.status import failure_record
@@ -165,8 +170,9 @@ def run_sobol_study(
     record = {**top, **failure_record(status), "N": N, "C": int(len(sim.samples)), "R": R}
     record |= {"d": "varied" if "d" in design.names else sim.d, "n_cells": scene_cells(settings)}
     record |= {"packing": settings.packing, "paper": PAPER, "simulation_seconds": sim.study.seconds}
+    warnings = study_warnings(analyses, sim.values, sim.samples, sim.seeds, design, sim.d, settings)
     record |= {"lane_utilisation": sim.study.lane_utilisation, "layout": sim.study.layout, "outputs": analyses}
-    record["design"] = design.record()
+    record |= {"design": design.record(), "warnings": warnings}
     write_json(out / "indices.json", record)
     files = [out / "g.npz", out / "indices.json"]
     if m1 is not None and m2 is not None:
@@ -177,7 +183,7 @@ def run_sobol_study(
     else:
         skipped = "the indices are undefined"
     fields = (record, g, status, sim.samples, sim.seeds, m1, m2, tuple(undefined), skipped, tuple(files))
-    return SobolStudy(*fields, sim.values, analyses)
+    return SobolStudy(*fields, sim.values, analyses, tuple(warnings))
 
 
 def salib_model(
