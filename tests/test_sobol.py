@@ -4,13 +4,18 @@ Each model is g_r(X) = f(X, ω_r): seed r's noise ω_r is drawn once and is the 
 sample, as in Algorithm 1, and the dummy γ enters nothing.
 """
 
+import shlex
+
 import numpy as np
 import pytest
 from SALib import ProblemSpec
 
 from jaxpd import ParameterError
+from jaxpd.cli import main
 from jaxpd.figures.sobol import plot_convergence
 from jaxpd.studies import sobol, sobol_study
+from jaxpd.studies.design import TABLE1
+from jaxpd.studies.index_warnings import outlier_warnings
 from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.sobol import NAMES, D
 
@@ -237,7 +242,7 @@ def test_table_has_paper_numbers(ishigami, design):
     assert f"{m1['S1']['alpha']:.2f} ± {m1['S1_conf']['alpha']:.2f}" in rows["S_α"]
 
 
-def test_run_is_the_study_the_command_line_prints(tmp_path):
+def test_run_is_the_study_the_command_line_prints(tmp_path, monkeypatch):
     """sobol_study.run_sobol_study: the simulations, both methods and the files, returned as written."""
     import json
 
@@ -252,6 +257,14 @@ def test_run_is_the_study_the_command_line_prints(tmp_path):
     assert record["n_failed"] == int(np.sum(study.status != 0)) and record["C"] == 24
     with np.load(tmp_path / "g.npz") as f:
         np.testing.assert_array_equal(f["g"], study.g)
+    assert record["warnings"] == list(study.warnings)
+    # the rerun command of a warning gives that simulation again (every simulation an "outlier" here)
+    found = outlier_warnings(study.g, "g", study.samples, study.seeds, TABLE1, 0.5, Settings(rings=1), limit=0.0)
+    monkeypatch.chdir(tmp_path)
+    for w in found[:2]:
+        assert main(shlex.split(w["command"])[1:]) in (0, 3)
+        rerun = json.loads((tmp_path / f"out/rerun_{w['sample']}_{w['seed']}" / "result.json").read_text())
+        assert rerun["g"] == w["value"] == study.g[list(study.seeds).index(w["seed"]), w["sample"]]
 
 
 def dominant_run(X):

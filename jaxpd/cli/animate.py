@@ -14,7 +14,7 @@ DESCRIPTION = "One simulation recording its relaxed states (Result.frames); noth
 
 def add_arguments(p) -> None:
     """The options of ``jaxpd animate``: the parameters and seed, the GIF's frames, the folders, the settings."""
-    point_args(p)
+    point_args(p, material=False)  # the animation runs the default material
     p.add_argument(
         "--frames", type=int, default=24, help="frames of the GIF (default 24; fewer if fewer were recorded)"
     )

@@ -20,15 +20,14 @@ def _ball_cells(shells: int) -> int:
     return n_cells_for_shells(shells)
 
 
-def settings_args(p, rings: int | None = None):
-    """The options of :class:`jaxpd.Settings`, with its defaults (``rings`` overrides the lattice's)."""
+def settings_args(p):
+    """The options of :class:`jaxpd.Settings`, with its defaults (one lattice size for every command)."""
     from ..model.packing import PACKINGS, n_cells_for_rings
     from ..model.params import Settings
 
     s = Settings()
-    rings = s.rings if rings is None else rings
+    rings = s.rings
     # the sizes default to None so that a 3-D scene can refuse the 2-D one (and the reverse)
-    p.set_defaults(rings_default=rings)
     p.add_argument(
         "--rings",
         type=int,
@@ -65,28 +64,34 @@ def settings_args(p, rings: int | None = None):
     )
     p.add_argument("--capacity", type=int, default=s.capacity, help="neighbour slots per cell (default: automatic)")
     p.add_argument(
-        "--dtype", choices=("float64", "float32"), default=s.dtype, help=f"floating-point precision (default {s.dtype})"
+        "--dtype",
+        choices=("float64", "float32"),
+        default=s.dtype,
+        help=f"floating-point precision of the simulation (default {s.dtype}; float32 stalls at the default "
+        "--tol and is never faster, see the accuracy page)",
     )
 
 
-def point_args(p):
-    """One simulation's parameters (defaults those of :class:`jaxpd.Params`) and seed (``simulate``, ``animate``)."""
-    from ..model.params import Params
+def point_args(p, material: bool = True):
+    """One simulation's inputs, one flag per row of the table of inputs (:mod:`jaxpd.model.inputs`:
+    ``--delta``, ``--alpha``, ``--beta``, ``--d``, with ``material`` also ``--E``, ``--nu``,
+    ``--s-max``), each with its allowed range and default in its help, and the seed (``simulate``,
+    ``animate``). An input added to the table gets its flag here."""
+    from ..model.inputs import rows_entering
+    from ..studies.index_warnings import input_flag
 
-    p.add_argument(
-        "--delta", type=float, default=Params().delta, help=f"horizon factor δ > 1 (Eq. 1; default {Params().delta:g})"
-    )
-    p.add_argument(
-        "--alpha", type=float, default=Params().alpha, help=f"shrinkage α in (0, 1] (Eq. 7; default {Params().alpha:g})"
-    )
-    p.add_argument(
-        "--beta",
-        type=float,
-        default=Params().beta,
-        help=f"initial size spread β >= 0 (Eq. 8; default {Params().beta:g})",
-    )
-    p.add_argument("--d", type=float, default=0.5, help="fraction of dying cells in [0, 1] (default 0.5)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r) (default 0)")
+    where = ("Params", "Noise.dying") + (("MaterialParams",) if material else ())
+    for r in (r for w in where for r in rows_entering(w)):
+        unit = f", in {r.unit}" if r.unit else ""
+        p.add_argument(
+            input_flag(r.name),
+            dest=r.name,
+            type=float,
+            default=r.default,
+            metavar=r.name.upper(),
+            help=f"{r.text}{unit}: must {r.rule()} (default {r.default:g})",
+        )
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise ω(r) and of the dying cells (default 0)")
 
 
 def layout_args(p):
@@ -108,8 +113,8 @@ def layout_args(p):
 
 def folder_args(p, out: str, holds: str, figures: str):
     """``--out`` (default ``out``, getting ``holds``), ``--figures`` (getting ``figures``) and the
-    settings with a 3-ring lattice (``sweep``, ``animate``)."""
+    settings (``sweep``, ``animate``)."""
     holds = f": {holds}" if holds else ""
     p.add_argument("--out", type=Path, default=Path(out), help=f"output folder{holds} (default {out})")
     p.add_argument("--figures", type=Path, default=None, help=f"folder for {figures} (default OUT)")
-    settings_args(p, rings=3)
+    settings_args(p)

@@ -27,36 +27,44 @@ def add_arguments(p) -> None:
     settings_args(p)
 
 
+def _inputs(args):
+    """The checked :class:`jaxpd.Params` and :class:`jaxpd.MaterialParams` of the flags, each field
+    the flag of its row in the table of inputs (a value outside its range refused, naming it)."""
+    from ..model.inputs import rows_entering
+    from ..model.params import MaterialParams, Params, validate_material, validate_params
+
+    params = validate_params(Params(**{r.name: getattr(args, r.name) for r in rows_entering("Params")}))
+    material = MaterialParams(**{r.name: getattr(args, r.name) for r in rows_entering("MaterialParams")})
+    return params, validate_material(material)
+
+
 def _scene(args):
-    """The checked settings, parameters, positions (``None``: the packing's), noise and death
-    fraction of the simulation: from ``--scene FILE``, or drawn from the packing with ``--seed``
-    and ``--d``."""
+    """The checked settings, positions (``None``: the packing's), noise and death fraction of the
+    simulation: from ``--scene FILE``, or drawn from the packing with ``--seed`` and ``--d``."""
     import numpy as np
 
     from ..checks import ParameterError
-    from ..model.params import Params, validate_params
     from ..model.scene import draw_noise, load_scene, scene_cells
 
     if args.scene is None:
         settings = _settings(args)
-        params = validate_params(Params(args.delta, args.alpha, args.beta))
         _check_memory(scene_cells(settings), settings)
         noise = draw_noise(args.seed, scene_cells(settings), args.d, settings.packing, settings.material.r0)
-        return settings, params, None, noise, args.d
+        return settings, None, noise, args.d
     if args.packing != "hex":
         raise ParameterError("--scene gives the positions itself; leave out --packing with it")
     if args.shells is not None:
         raise ParameterError("--scene gives the positions itself; leave out --shells with it")
     positions, noise = load_scene(args.scene)
     settings = _settings(args, positions.shape[-1])
-    params = validate_params(Params(args.delta, args.alpha, args.beta))
-    return settings, params, positions, noise, float(np.mean(noise.dying))
+    return settings, positions, noise, float(np.mean(noise.dying))
 
 
 def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
     """``result.json``: ``g``, its status, the inputs, the scene, the solver's counts, the settings."""
     import numpy as np
 
+    from ..model.inputs import model_inputs
     from ..model.status import Status
 
     status = Status.of(result.status)
@@ -70,7 +78,7 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
         "g": float(result.g),
         "status": status.name.lower(),
         "message": status.message,
-        "params": {"delta": args.delta, "alpha": args.alpha, "beta": args.beta, "d": d},
+        "params": {**{n: getattr(args, n) for n in model_inputs()}, "d": d},
         "seed": None if args.scene else args.seed,
         "scene": scene,
         "dimension": int(np.shape(result.positions)[-1]),
@@ -98,14 +106,15 @@ def cmd_simulate(args) -> int:
     from ..model.status import Status
     from ..solve.driver import simulate
 
-    settings, params, positions, noise, d = _scene(args)
+    params, material = _inputs(args)  # refused before the scene is drawn or read
+    settings, positions, noise, d = _scene(args)
     n_cells = len(noise.omega)
     if positions is not None:
         _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")
     _out(args.out)
     out = args.out
     t0 = time.perf_counter()
-    result = simulate(params, noise, settings, positions)
+    result = simulate(params, noise, settings, positions, material)
     record = _record(args, result, noise, settings, d, time.perf_counter() - t0)
     write_json(out / "result.json", record)
     title = f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}"

@@ -256,13 +256,27 @@ def _record(settings, seeds, cache) -> dict:
     }
 
 
+def _short(values) -> list[str]:
+    """``values`` for printing: 3 significant digits (0.363333 as 0.363), more only where 3 would
+    print two different values alike. The values themselves are not changed."""
+    values = [float(v) for v in values]
+    for digits in range(3, 17):
+        texts = [f"{v:.{digits}g}" for v in values]
+        if len(set(texts)) == len(set(values)):
+            return texts
+    return [repr(v) for v in values]
+
+
 def _summary(s) -> list[str]:
-    """One line per output and curve: the mean ± standard error at every point."""
-    lines = []
+    """One line per output and curve: the mean ± standard error at every point (the points and
+    curve values rounded for printing only, :func:`_short`)."""
+    lines, xs = [], _short(s.x_values)
+    curves = [cv for cv in next(iter(s.lines.values())) if cv is not None]
+    curve_texts = dict(zip(curves, _short(curves)))
     for o, per in s.lines.items():
         for cv, ln in per.items():
-            where = "" if cv is None else f" ({s.curves} = {cv:g})"
-            points = ", ".join(f"{x:g}: {m:.4g} ± {e:.2g}" for x, m, e in zip(s.x_values, ln.mean, ln.se))
+            where = "" if cv is None else f" ({s.curves} = {curve_texts[cv]})"
+            points = ", ".join(f"{x}: {m:.4g} ± {e:.2g}" for x, m, e in zip(xs, ln.mean, ln.se))
             lines.append(f"{o} against {s.x}{where}: {points}")
     return lines
 

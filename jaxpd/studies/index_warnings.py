@@ -8,9 +8,11 @@ Three rules, each a list of warnings (a dict with ``kind``, ``message`` and the 
   the estimators' noise may leave it by a little, not by more than 0.1);
 * :func:`order_warnings`: a first-order index above its total beyond both intervals
   (``S − S_conf > T + T_conf``), which no model allows;
-* :func:`outlier_warnings`: simulations whose output lies more than :data:`OUTLIER_MADS` robust
-  standard deviations (1.4826 × the median absolute deviation) from the output's median, each
-  with its sample, seed and the ``jaxpd simulate`` command that reruns it (:func:`rerun_command`).
+* :func:`outlier_warnings`: simulations whose output lies more than :data:`OUTLIER_MADS` median
+  absolute deviations (MAD) from the output's median, each with its sample, seed and the
+  ``jaxpd simulate`` command that reruns it (:func:`rerun_command`). The median and the MAD are
+  those of every converged simulation of the study, so one run far from all others stands out
+  even where the design spreads the output widely (a uniform spread lies within 2 MAD).
 
 :func:`hint` turns the warnings into one line saying what to do next.
 """
@@ -45,11 +47,8 @@ INDEX_RANGE = (-0.1, 1.1)
 """Where an estimated index may lie without a warning: [0, 1] widened by the estimators' noise."""
 
 OUTLIER_MADS = 5.0
-"""How many robust standard deviations from the median make a simulation an outlier."""
-
-_MAD_TO_SD = 1.4826
-"""The median absolute deviation times this is the standard deviation of a normal sample, so the
-rule reads as "5 σ" on well-behaved outputs."""
+"""How many median absolute deviations from the median make a simulation an outlier (on a normal
+sample, 5 MAD is 3.4 standard deviations)."""
 
 _LISTED = 10
 """The most outliers listed one by one per output (the worst first; the count is always given)."""
@@ -115,22 +114,22 @@ def order_warnings(indices: dict, method: str, output: str):
 
 
 def outliers(y, limit: float = OUTLIER_MADS) -> tuple[np.ndarray, float, float]:
-    """The simulations of ``y`` ``(R, C)`` (NaN: failed, left out) farther than ``limit`` robust
-    standard deviations from the median: ``(cells, median, sd)``, ``cells`` ``(K, 2)`` of
+    """The simulations of ``y`` ``(R, C)`` (NaN: failed, left out) farther than ``limit`` median
+    absolute deviations from the median: ``(cells, median, mad)``, ``cells`` ``(K, 2)`` of
     ``(seed row, sample)`` ordered worst first. An output whose deviations are mostly zero (a
-    robust spread of 0) has no outliers by this rule."""
+    MAD of 0) has no outliers by this rule."""
     y = np.asarray(y, dtype=float)
     finite = y[np.isfinite(y)]
     if finite.size == 0:
         return np.zeros((0, 2), int), float("nan"), float("nan")
     median = float(np.median(finite))
-    sd = _MAD_TO_SD * float(np.median(np.abs(finite - median)))
-    if sd == 0.0:
-        return np.zeros((0, 2), int), median, sd
+    mad = float(np.median(np.abs(finite - median)))
+    if mad == 0.0:
+        return np.zeros((0, 2), int), median, mad
     distance = np.where(np.isfinite(y), np.abs(y - median), 0.0)
-    rows, cols = np.nonzero(distance > limit * sd)
+    rows, cols = np.nonzero(distance > limit * mad)
     order = np.argsort(-distance[rows, cols], kind="stable")
-    return np.stack([rows[order], cols[order]], axis=1), median, sd
+    return np.stack([rows[order], cols[order]], axis=1), median, mad
 
 
 def point_values(design, sample, d: float) -> dict:
@@ -169,7 +168,7 @@ def outlier_warnings(y, output: str, samples, seeds, design, d: float, settings:
     """The outliers of output ``y`` ``(R, C)`` (:func:`outliers`; ``samples`` ``(C, D)`` and
     ``seeds`` ``(R,)`` the study's) as warnings of kind ``outlier``, the worst :data:`_LISTED`
     one by one with the command that reruns each, then one line counting the rest."""
-    cells, median, sd = outliers(y, limit)
+    cells, median, mad = outliers(y, limit)
     found = []
     for r, c in cells[:_LISTED]:
         seed, value = int(np.asarray(seeds)[r]), float(np.asarray(y)[r, c])
@@ -182,8 +181,8 @@ def outlier_warnings(y, output: str, samples, seeds, design, d: float, settings:
                 "seed": seed,
                 "value": value,
                 "command": command,
-                "message": f"{output} = {value:.4g} at sample {c}, seed {seed} is {abs(value - median) / sd:.1f} "
-                f"robust standard deviations from the median {median:.4g}; rerun it: {command}",
+                "message": f"{output} = {value:.4g} at sample {c}, seed {seed} is {abs(value - median) / mad:.1f} "
+                f"median absolute deviations (MAD) from the median {median:.4g}; rerun it: {command}",
             }
         )
     if len(cells) > _LISTED:
