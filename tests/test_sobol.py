@@ -322,3 +322,44 @@ def test_first_order_estimator_arguments_are_checked():
         sobol.analyze_method1(y, first_order="janon")
     with pytest.raises(ValueError, match="num_resamples >= 50"):
         sobol.analyze_method2(np.repeat(y, 2, axis=0), first_order="combined")
+
+
+def _convergence_record(names, R_values, scale=1.0):
+    """A convergence record (:func:`jaxpd.studies.sobol.convergence`'s layout) of made-up indices."""
+    x = {"C": np.array([24, 48]), "R": np.array(R_values)}
+    panel = lambda n: {  # noqa: E731
+        k: {name: np.full(n, scale * (i + 1) / len(names)) for i, name in enumerate(names)}
+        for k in ("S1", "ST", "S1_conf", "ST_conf")
+    }
+    return {**x, "N": x["C"] // 6, "by_N": panel(2), "by_R": panel(len(R_values)), "R_all": R_values[-1], "C_all": 48}
+
+
+def test_convergence_figure_draws_any_input_by_its_table_symbol(tmp_path, monkeypatch):
+    """s_max in a design: math text of the table's symbol, no raw name (it was "S_s_max", which
+    matplotlib refused); a panel of one R is points with intervals; the axis holds every estimate."""
+    from matplotlib.mathtext import MathTextParser
+
+    from jaxpd.figures import sobol as figures
+    from jaxpd.model.inputs import symbols
+
+    parser = MathTextParser("agg")
+    for name, symbol in symbols().items():
+        parser.parse(figures._index_label("T", name, None))  # raises on a label math text refuses
+        assert figures.math_symbol(symbol) == symbol.replace("_", "_{", 1) + ("}" if "_" in symbol else "")
+    conv = _convergence_record(["s_max", "nu", "dummy"], [1], scale=6.0)  # estimates up to 6 ± 6
+    drawn = {}
+    original = figures.Figure
+
+    def capture(*args, **kwargs):
+        drawn["fig"] = original(*args, **kwargs)
+        return drawn["fig"]
+
+    monkeypatch.setattr(figures, "Figure", capture)
+    figures.plot_convergence(conv, tmp_path / "c.png")
+    upper, lower = drawn["fig"].axes
+    assert upper.get_ylim()[1] >= 6.0 and lower.get_ylim()[1] >= 12.0  # the estimates, and 6 + 6 where drawn
+    labels = [t.get_text() for t in upper.get_legend().get_texts()]
+    assert "$S_{s_{max}}$" in labels and "$T_{ν}$" in labels
+    assert len(lower.containers) == 6  # one R: each index a point with its interval (errorbar)
+    assert len({round(float(c.lines[0].get_xdata()[0]), 6) for c in lower.containers}) == 6  # side by side
+    assert (tmp_path / "c.png").stat().st_size > 10_000

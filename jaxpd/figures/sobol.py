@@ -52,14 +52,15 @@ def _colour(name: str, i: int) -> str:
     return COLOURS.get(name, f"C{i % 10}")
 
 
-def _limits(panel: dict) -> tuple[float, float]:
-    """The y-range of a convergence panel: [−0.05, 1.05] widened to hold every estimate and interval."""
-    values = [np.asarray(panel[k][n], float) for k in ("S1", "ST") for n in panel[k]]
-    values += [
+def _limits(panel: dict, intervals: bool) -> tuple[float, float]:
+    """The y-range of a convergence panel: [−0.05, 1.05] widened to hold every estimate (and, with
+    ``intervals``, every end of the drawn intervals)."""
+    signs = (-1, 0, 1) if intervals else (0,)
+    values = [
         np.asarray(panel[k][n], float) + s * np.asarray(panel[k + "_conf"][n], float)
         for k in ("S1", "ST")
         for n in panel[k]
-        for s in (-1, 1)
+        for s in signs
     ]
     finite = np.concatenate([v.ravel() for v in values])
     finite = finite[np.isfinite(finite)]
@@ -94,7 +95,7 @@ def _points(ax, x, label: str, panel: dict, symbols: dict | None) -> None:
             )
     ax.set_xticks(np.arange(2 * len(names)), [_index_label(t, n, symbols) for n in names for t in "ST"])
     ax.set_xlim(-0.8, 2 * len(names) - 0.2)
-    ax.text(0.99, 0.02, f"{label} = {x[0]} only", ha="right", va="bottom", transform=ax.transAxes, fontsize=8)
+    ax.set_xlabel(f"{label} = {x[0]} only: each index with its 95% interval")
 
 
 def plot_convergence(conv: dict, path, symbols: dict | None = None) -> None:
@@ -111,7 +112,7 @@ def plot_convergence(conv: dict, path, symbols: dict | None = None) -> None:
             _lines(ax, x, conv[key], symbols)
             ax.set_xlabel(label)
         ax.set_ylabel("Sobol index")
-        ax.set_ylim(*_limits(conv[key]))
+        ax.set_ylim(*_limits(conv[key], intervals=len(x) == 1))
         ax.grid(alpha=0.3)
     axes[0].set_title(f"convergence in C (R = {conv['R_all']})")
     axes[1].set_title(f"convergence in R (C = {conv['C_all']})")
