@@ -10,6 +10,7 @@ import pytest
 from jaxpd import draw_noise, save_scene
 from jaxpd.cli import main
 from jaxpd.model.packing import hex_lattice
+from jaxpd.studies import sobol_study
 
 
 def test_simulate_writes_result_and_picture(tmp_path, capsys):
@@ -62,7 +63,7 @@ def test_bad_input_exits_nonzero_without_traceback(tmp_path):
         assert word in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_sobol_writes_indices_g_and_convergence(tmp_path):
+def test_sobol_writes_indices_g_and_convergence(tmp_path, capsys, monkeypatch):
     out = tmp_path / "sobol"
     assert main(["sobol", "--N", "4", "--R", "2", "--rings", "1", "--out", str(out)]) == 0
     record = json.loads((out / "indices.json").read_text())
@@ -80,9 +81,19 @@ def test_sobol_writes_indices_g_and_convergence(tmp_path):
     chunks = sorted((out / "study" / "chunks").glob("chunk_*.npz"))
     assert len(chunks) == 1
     stamps = [(c.stat().st_ino, c.stat().st_mtime_ns) for c in chunks]
+    capsys.readouterr()
+    # the rerun, with a convergence figure that cannot be drawn and a warning: both said, neither hidden
+    warning = {"kind": "outlier", "message": "g = -0.76 at sample 3, seed 1 ...; rerun it: jaxpd simulate"}
+    monkeypatch.setattr(sobol_study, "study_warnings", lambda *a: [warning, {"kind": "hint", "message": "look"}])
+    monkeypatch.setattr(sobol_study, "convergence", lambda *a, **k: (_ for _ in ()).throw(ValueError("too few")))
     assert main(["sobol", "--N", "4", "--R", "2", "--rings", "1", "--out", str(out)]) == 0
     assert [(c.stat().st_ino, c.stat().st_mtime_ns) for c in chunks] == stamps
-    assert json.loads((out / "indices.json").read_text())["method2"] == record["method2"]
+    rerun = json.loads((out / "indices.json").read_text())
+    assert rerun["method2"] == record["method2"] and rerun["warnings"][0] == warning
+    printed = capsys.readouterr().out.splitlines()
+    assert f"warning: {warning['message']}" in printed and "hint: look" in printed
+    assert f"skipped {out / 'convergence.png'}: too few" in printed
+    assert printed[-1] == f"wrote {out / 'g.npz'}, {out / 'indices.json'}"  # the figure is not claimed
 
 
 def test_calibrate_writes_fit_and_refuses_unreachable_observations(tmp_path, capsys):
@@ -122,3 +133,35 @@ def test_help_speaks_to_users(command, capsys):
     assert text.startswith("usage: jaxpd")
     for markup in (":func:", ":mod:", ":class:", ":data:", "``", "jaxpd.studies", "jaxpd.solve", "benchmarks/"):
         assert markup not in text, markup
+
+
+def test_simulate_has_a_flag_for_every_design_input_with_its_range_and_default(capsys):
+    from jaxpd.model.inputs import model_inputs, row
+
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for name in model_inputs():
+        r = row(name)
+        assert f"--{name.replace('_', '-')} " in text, name
+        assert f"must {r.rule()} (default {r.default:g})" in text, name
+    assert "seed of the noise ω(r) and of the dying cells (default 0)" in text
+
+
+def test_every_command_has_one_lattice_size(capsys):
+    defaults = []
+    for command in ("simulate", "sobol", "sweep", "animate", "calibrate"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        defaults.append(text.split("hexagonal rings of the lattice (default ")[1].split(")")[0])
+    assert set(defaults) == {"5: 91 cells"}, defaults
+
+
+def test_the_paper_columns_are_for_g_under_table_1_only():
+    from jaxpd.cli.sobol import _paper
+    from jaxpd.studies.design import TABLE1, Design
+
+    assert _paper(TABLE1, "g") and _paper(TABLE1.with_outputs(("g", "J")), "g")
+    assert not _paper(TABLE1.with_outputs(("g", "anisotropy")), "anisotropy")
+    assert not _paper(Design(names=("alpha", "nu"), bounds=((0.3, 1.0), (0.2, 0.45))), "g")

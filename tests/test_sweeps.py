@@ -418,3 +418,13 @@ def test_design_file_varying_another_input_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", "--x", "alpha", "--values", "0.3,0.5", "--design", str(design), "--out", str(out)]) == 2
     assert "varies nu" in capsys.readouterr().err and not out.exists()
+
+
+def test_sweep_points_print_rounded_and_stay_apart():
+    """0.363333 (of 0.3:0.4:4) prints as 0.363; two values alike at 3 digits get more; the values
+    themselves are not rounded."""
+    from jaxpd.cli.sweep import _short
+
+    assert _short([0.3, 0.333333, 0.366667, 0.4]) == ["0.3", "0.333", "0.367", "0.4"]
+    assert _short([0.5, 0.5004]) == ["0.5", "0.5004"]
+    assert _short([1.0, 2.0]) == ["1", "2"]
