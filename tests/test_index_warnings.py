@@ -88,3 +88,20 @@ def test_the_rerun_command_runs_the_material_it_names(tmp_path):
     assert record["params"]["nu"] == 0.3 and record["params"]["s_max"] == 1.1
     assert record["g"] == (float(direct.g) if np.isfinite(direct.g) else None)
     assert record["dr_iterations"] == int(direct.dr_iterations)
+
+
+def test_the_adaptive_study_reports_the_same_warnings():
+    """An adaptive step's indices and half-widths (its own layout) go through the same rules."""
+    from jaxpd.studies.adaptive import _warnings
+
+    bad = indices((0.03, -5.02, 0.02, 0.0), (0.08, 0.9, 0.2, 0.0))
+    per = {"indices": {m: {k: bad[k] for k in ("S1", "ST")} for m in ("method1", "method2")}}
+    per["half_widths"] = {m: {k: bad[k + "_conf"] for k in ("S1", "ST")} for m in ("method1", "method2")}
+    step = {"outputs": {"g": per, "E_only": {"constant": 1.0, "spread": 0.0}}}
+    y = np.linspace(-0.3, 0.0, 24).reshape(2, 12)
+    found = _warnings(step, {"g": y, "E_only": np.ones((2, 12))}, TABLE1.sample(2), TABLE1, 0.5, Settings(rings=2))
+    assert [(w["kind"], w.get("method")) for w in found] == [
+        ("index_range", "method1"),
+        ("index_range", "method2"),
+        ("hint", None),
+    ]

@@ -37,7 +37,6 @@ __all__ = [
     "point_values",
     "rerun_command",
     "outlier_warnings",
-    "analysis_warnings",
     "hint",
     "with_hint",
     "study_warnings",
@@ -197,7 +196,7 @@ def outlier_warnings(y, output: str, samples, seeds, design, d: float, settings:
     return found
 
 
-def analysis_warnings(methods: dict, y, output: str, samples, seeds, design, d: float, settings: Settings) -> list:
+def _analysis_warnings(methods: dict, y, output: str, samples, seeds, design, d: float, settings: Settings) -> list:
     """Every warning of one output's analysis: :func:`range_warnings` and :func:`order_warnings`
     of each method of ``methods`` (``{"method1": indices, ...}``; ``None`` entries skipped), then
     :func:`outlier_warnings` of its values ``y`` ``(R, C)``."""
@@ -228,7 +227,7 @@ def with_hint(warnings: list) -> list:
 
 
 def study_warnings(entries: dict, values: dict, samples, seeds, design, d: float, settings: Settings) -> list:
-    """Every output's warnings (:func:`analysis_warnings`) of a study whose record holds
+    """Every output's warnings (:func:`_analysis_warnings`) of a study whose record holds
     ``entries`` (``{output: {"method1", "method2": indices}}``, or ``{"constant": …}`` for an
     output that does not vary, skipped) and ``values`` (``{output: (R, C)}``): each output's
     also under its entry's ``warnings``; all of them returned, the hint last."""
@@ -236,6 +235,6 @@ def study_warnings(entries: dict, values: dict, samples, seeds, design, d: float
     for output, entry in entries.items():
         if "constant" not in entry:
             methods = {m: entry.get(m) for m in ("method1", "method2")}
-            entry["warnings"] = analysis_warnings(methods, values[output], output, samples, seeds, design, d, settings)
+            entry["warnings"] = _analysis_warnings(methods, values[output], output, samples, seeds, design, d, settings)
             found += entry["warnings"]
     return with_hint(found)
