@@ -57,7 +57,8 @@ def test_an_outlier_warning_names_sample_seed_and_rerun_command():
     y = np.full((2, 12), -0.2) + np.linspace(0, 0.01, 24).reshape(2, 12)
     y[1, 7] = -0.9
     samples = TABLE1.sample(2)
-    found = iw.outlier_warnings(y, "g", samples, np.array([5, 9]), TABLE1, 0.5, Settings(rings=2))
+    point = lambda c: iw.point_values(TABLE1, samples[c], 0.5)  # noqa: E731
+    found = iw.outlier_warnings(y, "g", np.array([5, 9]), point, Settings(rings=2))
     assert len(found) == 1 and (found[0]["sample"], found[0]["seed"]) == (7, 9)
     words = shlex.split(found[0]["command"])
     assert words[:2] == ["jaxpd", "simulate"] and words[words.index("--seed") + 1] == "9"

@@ -15,7 +15,7 @@ from jaxpd.cli import main
 from jaxpd.figures.sobol import plot_convergence
 from jaxpd.studies import sobol, sobol_study
 from jaxpd.studies.design import TABLE1
-from jaxpd.studies.index_warnings import outlier_warnings
+from jaxpd.studies.index_warnings import outlier_warnings, point_values
 from jaxpd.studies.runner import RunOptions
 from jaxpd.studies.sobol import NAMES, D
 
@@ -259,7 +259,8 @@ def test_run_is_the_study_the_command_line_prints(tmp_path, monkeypatch):
         np.testing.assert_array_equal(f["g"], study.g)
     assert record["warnings"] == list(study.warnings)
     # the rerun command of a warning gives that simulation again (every simulation an "outlier" here)
-    found = outlier_warnings(study.g, "g", study.samples, study.seeds, TABLE1, 0.5, Settings(rings=1), limit=0.0)
+    point = lambda c: point_values(TABLE1, study.samples[c], 0.5)  # noqa: E731
+    found = outlier_warnings(study.g, "g", study.seeds, point, Settings(rings=1), limit=0.0)
     monkeypatch.chdir(tmp_path)
     for w in found[:2]:
         assert main(shlex.split(w["command"])[1:]) in (0, 3)

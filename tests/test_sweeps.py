@@ -428,3 +428,26 @@ def test_sweep_points_print_rounded_and_stay_apart():
     assert _short([0.3, 0.333333, 0.366667, 0.4]) == ["0.3", "0.333", "0.367", "0.4"]
     assert _short([0.5, 0.5004]) == ["0.5", "0.5004"]
     assert _short([1.0, 2.0]) == ["1", "2"]
+
+
+def test_a_sweep_warns_of_its_outliers_with_the_command_of_each_point(alpha):
+    """An outlier of a sweep of any input (one planted here) is named by its point and seed, and
+    its command sets that point's x and curve values."""
+    import dataclasses
+    import shlex
+
+    from jaxpd.studies.index_warnings import sweep_warnings
+
+    lines = {o: dict(per) for o, per in alpha.lines.items()}
+    planted = lines["g"][DELTAS[1]].per_seed.copy()
+    planted[1, 2] = 5.0  # seed row 1 at α = 1.0 on the δ = 1.08 curve
+    lines["g"][DELTAS[1]] = lines["g"][DELTAS[1]]._replace(per_seed=planted)
+    found = sweep_warnings([dataclasses.replace(alpha, lines=lines)], SETTINGS)
+    outliers = [w for w in found if w["kind"] == "outlier" and w["value"] == 5.0]
+    assert len(outliers) == 1 and found[-1]["kind"] == "hint"
+    w = outliers[0]
+    assert (w["sample"], w["seed"]) == (len(ALPHAS) + 2, int(alpha.seeds[1]))
+    words = shlex.split(w["command"])
+    assert float(words[words.index("--alpha") + 1]) == ALPHAS[2]
+    assert float(words[words.index("--delta") + 1]) == DELTAS[1]
+    assert words[words.index("--seed") + 1] == str(int(alpha.seeds[1]))

@@ -195,8 +195,10 @@ def _paper(design, output: str) -> bool:
 
 def _print_warnings(warnings) -> None:
     """Each warning of an analysis on its own line, the hint last."""
-    for w in warnings:
-        print(f"{'hint' if w['kind'] == 'hint' else 'warning'}: {w['message']}")
+    from ..studies.index_warnings import warning_lines
+
+    for line in warning_lines(warnings):
+        print(line)
 
 
 def _over(design) -> str:

@@ -285,6 +285,7 @@ def _run_any(args) -> int:
     """``jaxpd sweep --x NAME --values LIST``: writes sweep.json and sweep.png in ``--out``."""
     from ..figures.plots import plot_sweep
     from ..io import write_json
+    from ..studies.index_warnings import sweep_warnings, warning_lines
     from ..studies.sweeps import record_sweep, sweep
 
     panel, outputs = _sweep_arguments(args)
@@ -292,7 +293,7 @@ def _run_any(args) -> int:
     x, x_values, curves, curve_values, fixed = panel
     curve_values = None if curves is None else curve_values
     s = sweep(x, x_values, curves, curve_values, outputs, seeds, settings, cache, fixed=fixed, options=run)
-    record = {**_record(settings, seeds, cache), "sweep": record_sweep(s)}
+    record = {**_record(settings, seeds, cache), "sweep": record_sweep(s), "warnings": sweep_warnings([s], settings)}
     write_json(out / "sweep.json", record)
     picture = plot_sweep(s, figures / "sweep.png")
     print(
@@ -301,12 +302,14 @@ def _run_any(args) -> int:
         "(left out of the means)"
     )
     print("\n".join(_summary(s)))
+    print("".join(line + "\n" for line in warning_lines(record["warnings"])), end="")
     print(f"wrote {out / 'sweep.json'}, {picture}")
     return 0
 
 
 def _fig5(panels, seeds, settings, cache, run, figures):
-    """Fig. 5's two sweeps, their records and picture, and its line of the printout."""
+    """Fig. 5's two sweeps, their records and picture, and its line of the printout: ``(record,
+    picture, sweeps)``."""
     from ..figures.plots import plot_fig5
     from ..studies.sweeps import record_sweep, sweep_alpha
 
@@ -323,11 +326,12 @@ def _fig5(panels, seeds, settings, cache, run, figures):
         f"{n} seeds on {s.n_cells} cells; {s.computed_chunks} of {s.n_chunks} chunks computed, "
         f"{sum(p.n_failed for p in fig5)} simulations did not converge (left out of the means)"
     )
-    return record, picture
+    return record, picture, fig5
 
 
 def _fig6(panel, args, seeds, settings, cache, run, figures):
-    """Fig. 6's sweep, its surrogate, record and picture, and its lines of the printout."""
+    """Fig. 6's sweep, its surrogate, record and picture, and its lines of the printout: ``(record,
+    picture, sweeps)``."""
     from ..figures.plots import plot_fig6
     from ..inference.surrogate import fit_surrogate
     from ..studies.sweeps import record_sweep, sweep_death
@@ -353,13 +357,14 @@ def _fig6(panel, args, seeds, settings, cache, run, figures):
         )
     below = ", ".join(f"α={b['alpha']:g} d={b['d']:.3f} (by {b['margin']:.3f})" for b in record["below_A2"])
     print(f"{len(record['below_A2'])} points with the seed mean below A2" + (f": {below}" if below else ""))
-    return record, picture
+    return record, picture, (s,)
 
 
 def cmd_sweep(args) -> int:
     """``jaxpd sweep``: the figures (``--figure``; sweep.json and sweep_fig5/6.png in ``--out``) or
     a sweep of any input (``--x``; sweep.json and sweep.png)."""
     from ..io import write_json
+    from ..studies.index_warnings import sweep_warnings, warning_lines
 
     check_cluster(args)
     _integer(args, "seeds", 1)
@@ -370,13 +375,15 @@ def cmd_sweep(args) -> int:
         return _run_any(args)
     panels = _figure_panels(args)  # every list and every point is checked before the first simulation
     settings, seeds, out, cache, figures, run = _start(args)
-    record, written = _record(settings, seeds, cache), []
+    record, written, sweeps = _record(settings, seeds, cache), [], []
     if "5" in panels:
-        record["fig5"], picture = _fig5(panels["5"], seeds, settings, cache, run, figures)
-        written.append(picture)
+        record["fig5"], picture, drawn = _fig5(panels["5"], seeds, settings, cache, run, figures)
+        written, sweeps = [*written, picture], [*sweeps, *drawn]
     if "6" in panels:
-        record["fig6"], picture = _fig6(panels["6"], args, seeds, settings, cache, run, figures)
-        written.append(picture)
+        record["fig6"], picture, drawn = _fig6(panels["6"], args, seeds, settings, cache, run, figures)
+        written, sweeps = [*written, picture], [*sweeps, *drawn]
+    record["warnings"] = sweep_warnings(sweeps, settings)
+    print("".join(line + "\n" for line in warning_lines(record["warnings"])), end="")
     write_json(out / "sweep.json", record)
     print("wrote " + ", ".join(str(p) for p in [out / "sweep.json", *written]))
     return 0

@@ -23,7 +23,7 @@ import shlex
 
 import numpy as np
 
-from ..model.inputs import TABLE, model_inputs, symbols
+from ..model.inputs import TABLE, defaults, model_inputs, symbols
 from ..model.packing import PACKING_DIMS
 from ..model.params import Settings
 
@@ -40,6 +40,8 @@ __all__ = [
     "hint",
     "with_hint",
     "study_warnings",
+    "sweep_warnings",
+    "warning_lines",
 ]
 
 INDEX_RANGE = (-0.1, 1.1)
@@ -163,15 +165,16 @@ def rerun_command(values: dict, seed: int, settings: Settings, out: str = "out/r
     return shlex.join(words)
 
 
-def outlier_warnings(y, output: str, samples, seeds, design, d: float, settings: Settings, limit=OUTLIER_MADS):
-    """The outliers of output ``y`` ``(R, C)`` (:func:`outliers`; ``samples`` ``(C, D)`` and
-    ``seeds`` ``(R,)`` the study's) as warnings of kind ``outlier``, the worst :data:`_LISTED`
-    one by one with the command that reruns each, then one line counting the rest."""
+def outlier_warnings(y, output: str, seeds, point, settings: Settings, limit=OUTLIER_MADS):
+    """The outliers of output ``y`` ``(R, C)`` (:func:`outliers`; ``seeds`` ``(R,)`` the study's,
+    ``point(c)`` every model input of column ``c``, as :func:`point_values` gives them) as
+    warnings of kind ``outlier``, the worst :data:`_LISTED` one by one with the command that
+    reruns each, then one line counting the rest."""
     cells, median, mad = outliers(y, limit)
     found = []
     for r, c in cells[:_LISTED]:
         seed, value = int(np.asarray(seeds)[r]), float(np.asarray(y)[r, c])
-        command = rerun_command(point_values(design, samples[c], d), seed, settings, f"out/rerun_{c}_{seed}")
+        command = rerun_command(point(int(c)), seed, settings, f"out/rerun_{c}_{seed}")
         found.append(
             {
                 "kind": "outlier",
@@ -204,7 +207,8 @@ def _analysis_warnings(methods: dict, y, output: str, samples, seeds, design, d:
     for method, indices in methods.items():
         if indices is not None and "S1" in indices:
             found += range_warnings(indices, method, output) + order_warnings(indices, method, output)
-    return found + outlier_warnings(y, output, samples, seeds, design, d, settings)
+    point = lambda c: point_values(design, samples[c], d)  # noqa: E731
+    return found + outlier_warnings(y, output, seeds, point, settings)
 
 
 def hint(warnings: list) -> str | None:
@@ -237,4 +241,29 @@ def study_warnings(entries: dict, values: dict, samples, seeds, design, d: float
             methods = {m: entry.get(m) for m in ("method1", "method2")}
             entry["warnings"] = _analysis_warnings(methods, values[output], output, samples, seeds, design, d, settings)
             found += entry["warnings"]
+    return with_hint(found)
+
+
+def warning_lines(warnings) -> list[str]:
+    """Each warning as the command line prints it, ``warning: …``, the hint as ``hint: …``."""
+    return [f"{'hint' if w['kind'] == 'hint' else 'warning'}: {w['message']}" for w in warnings]
+
+
+def sweep_warnings(sweeps, settings: Settings) -> list:
+    """The outliers of every output of each of ``sweeps`` (:class:`jaxpd.studies.sweeps.Sweep`;
+    :func:`outlier_warnings` over all its points and seeds, ``sample`` numbering the points curve
+    by curve), each with the command that reruns it; the hint last. A sweep has no indices, so
+    these are its only warnings."""
+    found = []
+    for s in sweeps:
+        keys, n = list(next(iter(s.lines.values()))), len(s.x_values)
+        base = {**defaults(), "d": s.d, **s.fixed}
+
+        def point(c, s=s, keys=keys, n=n, base=base):
+            curve = {} if keys[c // n] is None else {s.curves: float(keys[c // n])}
+            return {**base, s.x: float(s.x_values[c % n]), **curve}
+
+        for o, per in s.lines.items():
+            y = np.concatenate([per[k].per_seed for k in keys], axis=1)  # (R, curves × points)
+            found += outlier_warnings(y, o, s.seeds, point, settings)
     return with_hint(found)
