@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from ..io import save_figure
 from ..model.deformation import a1, a2
+from ..model.inputs import symbols
 from .cells import COLOURS, draw_cells, legend_handles
 from .population3d import plot_population_3d
 
@@ -273,7 +274,7 @@ AXIS_LABELS = {
     "load_steps": "death load steps",
     "iterations": "relaxation iterations",
 }
-SYMBOLS = {"delta": "δ", "alpha": "α", "beta": "β", "nu": "ν"}
+SYMBOLS = symbols()  # the table of inputs' (plain text here, no math text to parse)
 
 
 def _sweep_panel(ax, s, output: str):
