@@ -35,7 +35,7 @@ def test_the_issue_indices_are_named_and_sound_ones_pass():
     sound = indices((0.03, 0.67, 0.30, -0.05), (0.31, 0.90, 0.24, 0.0), S1_conf=0.05, ST_conf=0.02)
     assert iw.range_warnings(sound, "method2", "g") == iw.order_warnings(sound, "method2", "g") == []
     hint = iw.hint(ranges)
-    assert "--N" in hint and "--R" in hint and iw.hint([]) is None
+    assert iw.MORE in hint and "--N" in hint and "--R" in hint and iw.hint([]) is None
     assert iw.with_hint(ranges)[-1] == {"kind": "hint", "message": hint}
 
 
@@ -106,3 +106,4 @@ def test_the_adaptive_study_reports_the_same_warnings():
         ("index_range", "method2"),
         ("hint", None),
     ]
+    assert "--budget" in found[-1]["message"]  # what the adaptive study runs more of

@@ -381,7 +381,8 @@ def run_emulated_sobol(
             per_output[o] = emulated_indices(
                 y, sim.samples, sim.seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design
             )
-    warnings = study_warnings(per_output, sim.values, sim.samples, sim.seeds, design, sim.d, settings)
+    more = "more training samples (--train-N) or seeds (--R)"
+    warnings = study_warnings(per_output, sim.values, sim.samples, sim.seeds, design, sim.d, settings, more)
     record = dict(per_output[design.outputs[0]])
     record |= {
         "warnings": warnings,

@@ -235,7 +235,8 @@ def _warnings(step: dict, values: dict, samples, design: Design, d: float, setti
         conf = {m: {k + "_conf": v for k, v in half.get(m, {}).items()} for m in indices}
         entries[o] = {m: {**indices[m], **conf[m]} for m in indices}
     seeds = np.arange(len(next(iter(values.values()))))
-    return study_warnings(entries, values, samples, seeds, design, d, settings)
+    more = "a larger --budget, so that the design can grow"
+    return study_warnings(entries, values, samples, seeds, design, d, settings, more)
 
 
 def _log_line(step: dict, record: dict) -> str:

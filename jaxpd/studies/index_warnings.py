@@ -37,6 +37,7 @@ __all__ = [
     "point_values",
     "rerun_command",
     "outlier_warnings",
+    "MORE",
     "hint",
     "with_hint",
     "study_warnings",
@@ -211,37 +212,45 @@ def _analysis_warnings(methods: dict, y, output: str, samples, seeds, design, d:
     return found + outlier_warnings(y, output, seeds, point, settings)
 
 
-def hint(warnings: list) -> str | None:
-    """What to do about ``warnings``, in one line (``None`` when there are none)."""
+MORE = "more base samples (--N) or seeds (--R)"
+"""What a fixed study runs more of to sharpen its indices (the adaptive and emulated studies say their own)."""
+
+
+def hint(warnings: list, more: str = MORE) -> str | None:
+    """What to do about ``warnings``, in one line (``None`` when there are none); ``more`` says
+    what the study runs more of."""
     kinds = {w["kind"] for w in warnings}
     if not kinds:
         return None
     parts = []
     if kinds & {"index_range", "first_above_total"}:
-        parts.append("impossible indices come from too few simulations: run more base samples (--N) or seeds (--R)")
+        parts.append(f"impossible indices come from too few simulations: run {more}")
     if "outlier" in kinds:
         parts.append("a few simulations may drive the indices: look at each outlier with the command printed beside it")
     return "; ".join(parts)
 
 
-def with_hint(warnings: list) -> list:
+def with_hint(warnings: list, more: str = MORE) -> list:
     """``warnings`` and, when there are any, a last entry of kind ``hint`` holding :func:`hint`'s line."""
-    line = hint(warnings)
+    line = hint(warnings, more)
     return list(warnings) + ([{"kind": "hint", "message": line}] if line else [])
 
 
-def study_warnings(entries: dict, values: dict, samples, seeds, design, d: float, settings: Settings) -> list:
+def study_warnings(
+    entries: dict, values: dict, samples, seeds, design, d: float, settings: Settings, more: str = MORE
+) -> list:
     """Every output's warnings (:func:`_analysis_warnings`) of a study whose record holds
     ``entries`` (``{output: {"method1", "method2": indices}}``, or ``{"constant": …}`` for an
     output that does not vary, skipped) and ``values`` (``{output: (R, C)}``): each output's
-    also under its entry's ``warnings``; all of them returned, the hint last."""
+    also under its entry's ``warnings``; all of them returned, the hint last (``more``: what the
+    study runs more of, :func:`hint`)."""
     found = []
     for output, entry in entries.items():
         if "constant" not in entry:
             methods = {m: entry.get(m) for m in ("method1", "method2")}
             entry["warnings"] = _analysis_warnings(methods, values[output], output, samples, seeds, design, d, settings)
             found += entry["warnings"]
-    return with_hint(found)
+    return with_hint(found, more)
 
 
 def warning_lines(warnings) -> list[str]:
