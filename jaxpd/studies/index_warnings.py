@@ -2,7 +2,7 @@
 functions of the indices and the outputs, which the studies write into their records under
 ``warnings`` and the command line prints.
 
-Three rules, each a list of warnings (a dict with ``kind``, ``message`` and the numbers behind it):
+Three rules, each giving a list of warnings (a dict with ``kind``, ``message`` and the numbers behind it):
 
 * :func:`range_warnings`: an index outside :data:`INDEX_RANGE` (a Sobol index lies in [0, 1];
   the estimators' noise may leave it by a little, not by more than 0.1);
@@ -14,7 +14,9 @@ Three rules, each a list of warnings (a dict with ``kind``, ``message`` and the 
   those of every converged simulation of the study, so one run far from all others stands out
   even where the design spreads the output widely (a uniform spread lies within 2 MAD).
 
-:func:`hint` turns the warnings into one line saying what to do next.
+:func:`hint` turns the warnings into one line saying what to do next; :func:`study_warnings`
+applies the rules to a Sobol study's record, :func:`sweep_warnings` (outliers only: a sweep has no
+indices) to sweeps.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import shlex
 
 import numpy as np
 
-from ..model.inputs import TABLE, defaults, model_inputs, symbols
+from ..model.inputs import defaults, model_inputs, symbols
 from ..model.packing import PACKING_DIMS
 from ..model.params import Settings
 
@@ -137,7 +139,7 @@ def outliers(y, limit: float = OUTLIER_MADS) -> tuple[np.ndarray, float, float]:
 def point_values(design, sample, d: float) -> dict:
     """Every model input at one sample (a row of ``design.sample``): the sampled values, the
     design's fixed ones, ``d`` the study's death fraction, the rest their defaults."""
-    values = {n: TABLE[n].default for n in model_inputs()} | {"d": float(d)} | design.fixed_values()
+    values = defaults() | {"d": float(d)} | design.fixed_values()
     return values | {n: v for n, v in design.named(sample).items() if n in values}
 
 
