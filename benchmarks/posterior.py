@@ -10,7 +10,8 @@ Synthetic observations from the paper's model on 37 cells (``--rings 3``) at ``d
   seed) as a single ``g`` at d = 0.5 and as the curve at the three ``d``, and the curve of the
   mean of the 4 tissues (``observed_n = 4``).
 * **joint** (uniform prior on Table 1's box): the model is a ``--design``-point Sobol design ×
-  ``--design-seeds`` seeds (0 …) with a GP emulator (``--joint-kind``); ``--joint-n-obs`` true
+  ``--design-seeds`` seeds (0 …) with the one emulator (:mod:`jaxpd.inference.emulator`: GPs over
+  ``(δ, α, β, d)``, Table 1's design) and the random walk; ``--joint-n-obs`` true
   (δ, α, β) drawn uniformly in the box, each with 4 seeds of its own (``20 000 + 4j …``): the
   curve of one tissue and of the mean of the 4. Per parameter: the coverage of its 90% interval
   and the posterior sd over the prior sd (near 1: not identified).
@@ -37,9 +38,12 @@ jax.config.update("jax_enable_x64", True)
 from matplotlib.figure import Figure  # noqa: E402
 
 from jaxpd import ParameterError, Settings, Status  # noqa: E402
-from jaxpd.inference.observations import joint_design  # noqa: E402
-from jaxpd.inference.posterior import JOINT_SAMPLER, NAMES, alpha_model, alpha_posterior, joint_model, joint_posterior  # noqa: E402
+from jaxpd.inference.design_posterior import JOINT_SAMPLER, posterior_from_emulator  # noqa: E402
+from jaxpd.inference.emulator import emulator_from_simulations  # noqa: E402
+from jaxpd.inference.observations import g_curve, joint_design  # noqa: E402
+from jaxpd.inference.posterior import alpha_model, alpha_posterior  # noqa: E402
 from jaxpd.io import save_figure  # noqa: E402
+from jaxpd.studies.design import INPUTS as NAMES  # noqa: E402
 from jaxpd.studies.runner import RunOptions  # noqa: E402
 from jaxpd.studies.seeds import SeedMeans  # noqa: E402
 from jaxpd.studies.sweeps import cached_study  # noqa: E402
@@ -159,14 +163,11 @@ def alpha_study(args, settings, cache):
 
 def joint_study(args, settings, cache):
     samples = joint_design(args.design)
-    model = joint_model(
-        samples,
-        np.asarray(DS),
-        simulate(samples, np.arange(args.design_seeds), settings, cache, "joint-design", args.lanes),
-        kind=args.joint_kind,
-    )
+    seeds = np.arange(args.design_seeds)
+    per_seed = simulate(samples, seeds, settings, cache, "joint-design", args.lanes)
+    model = emulator_from_simulations(samples, DS, per_seed, seeds=seeds)
     rng = np.random.default_rng(2027)
-    lo, hi = model.lo[:3], model.hi[:3]
+    lo, hi = model.box[:3, 0], model.box[:3, 1]
     truth = lo + rng.uniform(size=(args.joint_n_obs, 3)) * (hi - lo)
     obs = simulate_each(truth, OBS_SEED_JOINT, K, settings, cache, "joint-obs", args.lanes)  # (K, n, 3)
     variants = {
@@ -183,8 +184,8 @@ def joint_study(args, settings, cache):
                 refused.append("observation did not converge")
                 continue
             post, why = _posterior_or_refusal(
-                lambda: joint_posterior(
-                    model, y, DS, observed_n=n, sampler=JOINT_SAMPLER._replace(key=jax.random.PRNGKey(j))
+                lambda: posterior_from_emulator(
+                    model, g_curve(y, DS, observed_n=n), sampler=JOINT_SAMPLER._replace(key=jax.random.PRNGKey(j))
                 )
             )
             if post is None:
@@ -267,7 +268,6 @@ def main(argv=None):
     ap.add_argument("--design-seeds", type=int, default=12, help="seeds per joint design point (default 12)")
     ap.add_argument("--joint-n-obs", type=int, default=40, help="true (δ, α, β) values (default 40)")
     ap.add_argument("--no-joint", action="store_true", help="skip the joint study")
-    ap.add_argument("--joint-kind", choices=("gp", "chebyshev"), default="gp", help="emulator of the joint model")
     ap.add_argument("--lanes", type=int, default=None)
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "benchmarks" / "posterior")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "posterior.json")
@@ -282,7 +282,7 @@ def main(argv=None):
             "ds": DS,
             "delta": DELTA,
             "beta": BETA,
-            "joint_kind": args.joint_kind,
+            "joint_emulator": "gp over (delta, alpha, beta, d)",
             "design": args.design,
         },
         "seeds": {

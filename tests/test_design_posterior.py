@@ -14,14 +14,9 @@ from scipy import stats
 
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
-from jaxpd.inference.design_emulator import Training, fit_design_emulator
-from jaxpd.inference.design_posterior import (
-    _log_prior,
-    _prior_arrays,
-    check_observations,
-    design_posterior,
-    posterior_from_emulator,
-)
+from jaxpd.inference.design_posterior import check_observations, design_posterior, posterior_from_emulator
+from jaxpd.inference.emulator import Training, fit_emulator
+from jaxpd.inference.prior import log_prior, prior_arrays
 from jaxpd.inference.sampling import Sampler
 from jaxpd.studies.design import Design
 
@@ -40,7 +35,7 @@ N_TISSUES = 16
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("design_posterior")
-    return out, fit_design_emulator(DESIGN, ("g", "anisotropy"), 2, TINY, out, training=Training(train_N=4))
+    return out, fit_emulator(DESIGN, ("g", "anisotropy"), 2, TINY, out, training=Training(train_N=4))
 
 
 def _observed(emulator, x):
@@ -68,10 +63,11 @@ def test_posterior_over_four_names_covers_the_point_the_observations_come_from(p
     assert post.samples.shape == (4 * 150, 4) and post.draws.samples.shape == (4, 150, 4)
     assert isinstance(post.diagnostics["divergences"], int) and 0 < post.diagnostics["acceptance"] <= 1
     assert post.diagnostics["sampler"].startswith("NUTS")  # the extra is installed: NUTS, not the random walk
-    assert post.problems == post.draws.problems(post.names)  # the sampler's sentences (short chains may have some)
+    sampler_problems = post.draws.problems(post.names)  # the sampler's sentences (short chains may have some)
+    assert post.problems[: len(sampler_problems)] == sampler_problems
     assert [r["output"] for r in post.reach] == ["g", "anisotropy"] and post.observations.n == N_TISSUES
     assert all(r["reachable"] and r["simulated_range"][0] < r["simulated_range"][1] for r in post.reach)
-    assert np.asarray(post.likelihood["corr_across_outputs"]).shape == (2, 2)
+    assert np.asarray(post.likelihood["corr_across_observations"]).shape == (2, 2)
     rec = json.loads(json.dumps(post.record()))
     assert {
         "alpha_median",
@@ -98,7 +94,7 @@ def test_the_prior_is_the_designs_distributions():
         dists=("triang", "truncnorm", "lognorm", "unif"),
         bounds=((0.3, 1.0, 0.25), (0.0, 1.0, 0.4, 0.2), (0.0, 0.3), (1.1, 1.2)),
     )
-    prior = _prior_arrays(design)
+    prior = prior_arrays(design)
     dists = [
         stats.triang(0.25, 0.3, 0.7),
         stats.truncnorm(-2, 3, 0.4, 0.2),
@@ -107,7 +103,7 @@ def test_the_prior_is_the_designs_distributions():
     ]
     rng = np.random.default_rng(0)
     x, y = (np.array([dist.rvs(random_state=rng) for dist in dists]) for _ in range(2))
-    got = float(_log_prior(jnp.asarray(x), prior) - _log_prior(jnp.asarray(y), prior))
+    got = float(log_prior(jnp.asarray(x), prior) - log_prior(jnp.asarray(y), prior))
     want = sum(dist.logpdf(a) - dist.logpdf(b) for dist, a, b in zip(dists, x, y))
     assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
 
@@ -284,3 +280,120 @@ def test_design_file_as_design_of_calibrate(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(dp, "cmd_design_posterior", stop)
     assert main(["calibrate", "--design", str(file), "--observe", "g=-0.1", "--out", str(out)]) == 0
     assert seen["design"] == file
+
+
+def _fake_posterior(ratios, observations):
+    """What :func:`identification` reads of a posterior: names, sd over prior sd, observations."""
+    from types import SimpleNamespace
+
+    names = tuple(ratios)
+    return SimpleNamespace(names=names, sd=dict(ratios), prior_sd={n: 1.0 for n in names}, observations=observations)
+
+
+def test_a_name_the_observation_cannot_inform_is_said_so_with_the_reason():
+    """The rule: posterior sd / prior sd above 0.9 is "not identified"; the reason is the tissues'
+    scatter where the seed spread (over sqrt n) is above 3 times the observation's se."""
+    from jaxpd.inference.identification import identification
+
+    obs = check_observations([("g", -0.2, 0.02), ("anisotropy", 1.1, 0.5)])
+    record, sentences = identification(_fake_posterior({"alpha": 0.97, "beta": 0.4}, obs), [0.28, 0.1])
+    assert len(sentences) == 1 and sentences[0].startswith(
+        "the model's seed spread 0.28 is 14x the observation's se 0.02 (g)"
+    )
+    assert "alpha is not identified" in sentences[0] and "observe more tissues" in sentences[0]
+    assert record["names"]["alpha"] == {"sd_over_prior_sd": 0.97, "identified": False}
+    assert record["names"]["beta"]["identified"] and record["seed_spread_over_se"] == pytest.approx([14.0, 0.2])
+    sixteen = check_observations([("g", -0.2, 0.02)], 16)  # the mean of 16 tissues scatters 4x less
+    _, sentences = identification(_fake_posterior({"alpha": 0.95}, sixteen), [0.28])
+    assert sentences[0].startswith("the model's seed spread 0.07 is 4x")
+    _, sentences = identification(_fake_posterior({"alpha": 0.95}, check_observations([("g", -0.2)])), [0.28])
+    assert "vary little with alpha" in sentences[0] and "seed spread" not in sentences[0]
+    _, sentences = identification(_fake_posterior({"alpha": 0.9}, obs), [0.28, 0.1])
+    assert sentences == []
+
+
+def test_the_marginals_figure_draws_prior_beside_posterior_and_marks_a_name_not_identified(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    import jaxpd.figures.marginals as marginals
+    from jaxpd.inference.prior import prior_summary
+
+    design = Design(names=("alpha", "s_max"), bounds=((0.3, 1.0), (1.1, 1.2)), dummy=False)
+    priors = prior_summary(design, design.box())
+    rng = np.random.default_rng(0)
+    samples = np.column_stack([rng.normal(0.6, 0.03, 400), rng.uniform(1.1, 1.2, 400)])
+    post = SimpleNamespace(
+        names=design.names,
+        samples=samples,
+        median={"alpha": 0.6, "s_max": 1.15},
+        ci90={"alpha": [0.55, 0.65], "s_max": [1.105, 1.195]},
+        sd={"alpha": 0.03, "s_max": 0.029},
+        prior_sd={n: p["sd"] for n, p in zip(design.names, priors)},
+        likelihood={
+            "prior": dict(zip(design.names, priors)),
+            "identification": {"names": {"alpha": {"identified": True}, "s_max": {"identified": False}}},
+        },
+    )
+    seen = {}
+    monkeypatch.setattr(marginals, "save_figure", lambda fig, path, **kw: seen.update(fig=fig, path=path))
+    marginals.plot_marginals(post, tmp_path / "posterior.png")
+    axes = seen["fig"].axes
+    titles = [ax.get_title() for ax in axes]
+    assert titles[0].startswith("α 0.6") and "not identified" not in titles[0]
+    assert titles[1].startswith("s_max") and titles[1].endswith("not identified")
+    for ax, prior in zip(axes, priors):  # the prior's density drawn beside the posterior's histogram
+        (line,) = ax.get_lines()[:1]
+        assert (
+            np.allclose(line.get_ydata(), prior["density"]["p"]) and len(ax.patches) == 40 + 1
+        )  # 40 bins, the interval's span
+    assert priors[0]["sd"] == pytest.approx(0.7 / np.sqrt(12)) and priors[0]["density"]["p"][0] == pytest.approx(
+        1 / 0.7
+    )
+    real = tmp_path / "real.png"
+    monkeypatch.undo()
+    assert marginals.plot_marginals(post, real) == real and real.stat().st_size > 0
+
+
+def test_observe_takes_a_death_fraction_per_observation(tmp_path, capsys):
+    """``--observe g@0.3=…`` is ``(("g", 0.3), …)``; a design that fixes d takes no other."""
+    from jaxpd.cli.calibrate import _parse_observe
+
+    assert _parse_observe(["g@0.3=-0.1:0.01", "g=-0.2", "anisotropy@0.7=1.2"]) == [
+        (("g", 0.3), -0.1, 0.01),
+        ("g", -0.2),
+        (("anisotropy", 0.7), 1.2),
+    ]
+    with pytest.raises(ParameterError, match="OUTPUT@D=VALUE"):
+        _parse_observe(["g@x=-0.1"])
+    fixed = Design(names=("alpha", "beta"), bounds=((0.3, 1.0), (0.0, 1.0)), fixed={"d": 0.5}, dummy=False)
+    with pytest.raises(ParameterError, match="the design fixes d = 0.5; leave d out"):
+        design_posterior(fixed, [(("g", 0.3), -0.1), (("g", 0.5), -0.2)], 2, TINY, training=Training(train_N=4))
+    with pytest.raises(ParameterError, match="the design varies d; leave d out"):
+        design_posterior(DESIGN, [(("g", 0.3), -0.1)], 2, TINY, training=Training(train_N=4))
+
+
+@pytest.mark.slow  # two GP fits over (α, β, d) and a NUTS compilation: about a minute
+def test_a_curve_and_another_output_on_one_emulator():
+    """One output at several d (a curve g(d)) beside another output at one of them, on the one
+    emulator (d one more input of its GPs): the columns and correlations follow (output, d)."""
+    from jaxpd.inference.emulator import emulator_from_simulations
+
+    design = Design(names=("alpha", "beta"), bounds=((0.3, 1.0), (0.0, 1.0)), outputs=("g", "anisotropy"), dummy=False)
+    rng = np.random.default_rng(1)
+    x = design.sample(8)  # 32 points
+    d = np.array([0.3, 0.7])
+    g = 0.5 * (x[:, :1] - 1) - 0.3 * d
+    aniso = 1.0 + 0.2 * x[:, 1:2] * d / d
+    per_seed = np.stack([g, aniso], axis=-1) + 0.01 * rng.standard_normal((8, 32, 2, 2))
+    em = emulator_from_simulations(x, d, per_seed, design=design, outputs=("g", "anisotropy"))
+    assert em.box.shape == (3, 2) and em.corr.shape == (4, 4) and em.column("anisotropy", 0.3) == 1
+    truth = np.array([0.6, 0.5])
+    obs = [(("g", 0.3), 0.5 * (0.6 - 1) - 0.09, 0.005), (("g", 0.7), 0.5 * (0.6 - 1) - 0.21, 0.005)]
+    obs.append((("anisotropy", 0.3), 1.1, 0.005))
+    post = posterior_from_emulator(em, check_observations(obs, 8), **SAMPLER)
+    assert [(r["output"], r["d"]) for r in post.reach] == [("g", 0.3), ("g", 0.7), ("anisotropy", 0.3)]
+    assert np.asarray(post.likelihood["corr_across_observations"]).shape == (3, 3)
+    for i, n in enumerate(post.names):
+        assert post.ci90[n][0] <= truth[i] <= post.ci90[n][1], (n, post.ci90[n])
+    with pytest.raises(ParameterError, match="the simulations are at d = 0.3, 0.7"):
+        posterior_from_emulator(em, [(("g", 0.5), -0.3)], **SAMPLER)

@@ -13,17 +13,12 @@ from scipy.stats import multivariate_normal, norm
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
 from jaxpd.inference.calibrate import AlphaFit, PosteriorRequest, calibrate
+from jaxpd.inference.design_posterior import posterior_from_emulator
 from jaxpd.inference.diagnostics import mixed
+from jaxpd.inference.emulator import emulator_from_simulations
 from jaxpd.inference.mcmc import metropolis
-from jaxpd.inference.observations import check_posterior_args
-from jaxpd.inference.posterior import (
-    alpha_model,
-    alpha_posterior,
-    grid_posterior,
-    joint_model,
-    joint_posterior,
-    log_likelihood,
-)
+from jaxpd.inference.observations import check_posterior_args, g_curve
+from jaxpd.inference.posterior import alpha_model, alpha_posterior, grid_posterior, log_likelihood
 from jaxpd.inference.sampling import Sampler
 from jaxpd.inference.surrogate import seed_means
 from jaxpd.studies.runner import RunOptions
@@ -151,26 +146,33 @@ def test_unreachable_and_unsimulated_observations_are_refused():
         calibrate(-0.3, 0.6, fit=AlphaFit(method="relaxed"), posterior=PosteriorRequest())
 
 
+@pytest.mark.slow  # the GP fits and NUTS compile: minutes on a loaded CPU
 def test_joint_posterior_of_a_toy_model_identifies_alpha_not_beta():
-    """Toy g = 0.5 (α − 1) − 0.3 d + 0.2 (δ − 1.08) (β has no effect): α is identified, β not.
-    The tensor-Chebyshev emulator (the GP one is exercised by benchmarks/posterior.py: its fit
-    takes minutes on a loaded CPU)."""
-    kind = "chebyshev"
+    """Toy g = 0.5 (α − 1) − 0.3 d + 0.2 (δ − 1.08) (β has no effect), a curve at three d on the
+    one emulator of Table 1's design (GPs over δ, α, β, d): α is identified, β not, and the
+    posterior says so, naming the tissues' scatter (seed sd 0.02 against an se of 0.002) as the reason."""
     rng = np.random.default_rng(3)
-    samples = np.column_stack([rng.uniform(1.01, 1.15, 60), rng.uniform(0.3, 1.0, 60), rng.uniform(0, 1, 60)])
+    samples = np.column_stack([rng.uniform(1.01, 1.15, 32), rng.uniform(0.3, 1.0, 32), rng.uniform(0, 1, 32)])
     d = np.array([0.3, 0.5, 0.7])
     mean = 0.5 * (samples[:, 1:2] - 1) - 0.3 * d + 0.2 * (samples[:, :1] - 1.08)
-    per_seed = mean + 0.02 * rng.standard_normal((16, 60, 3))
-    model = joint_model(samples, d, per_seed, kind=kind)
-    assert model.fit_error["holdout_rmse"] < 0.02  # the seed means' own error is 0.02 / 4 = 0.005
+    per_seed = mean + 0.02 * rng.standard_normal((16, 32, 3))
+    model = emulator_from_simulations(samples, d, per_seed)
+    assert model.names == ("delta", "alpha", "beta") and model.box.shape == (4, 2)
+    assert model.fit_error["g"]["loo_rmse"] < 0.02  # the seed means' own error is 0.02 / 4 = 0.005
     y = 0.5 * (0.6 - 1) - 0.3 * d
-    post = joint_posterior(model, y, d, sampler=Sampler("auto", 4, 300, 500, 0))  # NUTS: the extra is installed
+    obs = g_curve(y, d, observed_se=0.002)
+    post = posterior_from_emulator(model, obs, sampler=Sampler("auto", 4, 300, 500, 0))  # NUTS: the extra is installed
     assert post.ci90["alpha"][0] < 0.6 < post.ci90["alpha"][1]
     assert post.sd["alpha"] / post.prior_sd["alpha"] < 0.3
     assert post.sd["beta"] / post.prior_sd["beta"] > 0.8
     assert set(post.record()) >= {"delta_median", "delta_ci90", "beta_median", "beta_ci90", "alpha_median"}
-    assert post.diagnostics["mixed"] and post.problems == []
+    assert post.diagnostics["mixed"] and post.draws.problems(post.names) == []
     assert post.diagnostics["sampler"].startswith("NUTS") and post.samples.shape == (4 * 500, 3)
+    verdict = post.likelihood["identification"]
+    assert verdict["names"]["alpha"]["identified"] and not verdict["names"]["beta"]["identified"]
+    beta = [p for p in post.problems if "beta is not identified" in p]
+    assert len(beta) == 1 and "is 10x the observation's se 0.002 (g at d = 0." in beta[0], post.problems
+    assert "observe more tissues" in beta[0] and not any("alpha is not" in p for p in post.problems)
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,11 @@
 """``jaxpd calibrate``: fit ``α`` to observed population shrinkage ``g`` (one value or a ``g(d)``
 curve) through a surrogate of the seed-mean ``g`` (:func:`jaxpd.inference.calibrate.calibrate`),
 with ``--posterior`` its posterior; or (``--study-design FILE``, or ``--design FILE``) the posterior
-over the names a design file varies given observed outputs ``--observe OUTPUT=VALUE[:SE] ...``
+over the names a design file varies given observed outputs ``--observe OUTPUT[@D]=VALUE[:SE] ...``
 (:func:`jaxpd.inference.design_posterior.design_posterior`; the output folder gets
-``posterior.json`` and the study's checkpoints, ``study/``). Every option is checked before any
-work. ``--design`` is always a design file; the joint model's point count is ``--design-points``."""
+``posterior.json``, the marginals ``posterior.png`` and the study's checkpoints, ``study/``).
+Every option is checked before any work. ``--design`` is always a design file; the joint model's
+point count is ``--design-points``."""
 
 from __future__ import annotations
 
@@ -86,9 +87,10 @@ def add_arguments(p) -> None:
         "--observe",
         nargs="+",
         default=None,
-        metavar="OUTPUT=VALUE[:SE]",
-        help="with --study-design: observed outputs at the design's fixed values, e.g. g=-0.21:0.01 "
-        "anisotropy=1.12:0.02 (SE: the measurement's standard error; default none)",
+        metavar="OUTPUT[@D]=VALUE[:SE]",
+        help="with --study-design: observed outputs, at the design's fixed values or at death fraction "
+        "D, e.g. g=-0.21:0.01 anisotropy=1.12:0.02, or a curve g@0.3=-0.1 g@0.5=-0.2 g@0.7=-0.3 "
+        "(SE: the measurement's standard error; default none)",
     )
     p.add_argument(
         "--train-N",
@@ -260,25 +262,31 @@ _OTHER = (("observed_g", "--observed-g"), ("csv", "--csv"), ("posterior", "--pos
 
 
 def _parse_observe(items) -> list:
-    """``OUTPUT=VALUE[:SE]`` per item → ``[(output, value[, se])]`` (a malformed item refused, naming
-    ``--observe``)."""
+    """``OUTPUT[@D]=VALUE[:SE]`` per item → ``[(output or (output, d), value[, se])]`` (a malformed
+    item refused, naming ``--observe``)."""
     out = []
     for item in items:
-        name, eq, rest = item.partition("=")
+        key, eq, rest = item.partition("=")
+        name, at, d = key.partition("@")
         value, colon, se = rest.partition(":")
         try:
             numbers = [float(value)] + ([float(se)] if colon else [])
+            key = (name, float(d)) if at else name
         except ValueError:
             numbers = None
         if not eq or not name or numbers is None:
-            raise ParameterError(f"--observe {item!r}: give OUTPUT=VALUE or OUTPUT=VALUE:SE, e.g. g=-0.21:0.01")
-        out.append((name, *numbers))
+            raise ParameterError(
+                f"--observe {item!r}: give OUTPUT=VALUE or OUTPUT=VALUE:SE, at a death fraction "
+                "OUTPUT@D=VALUE[:SE], e.g. g=-0.21:0.01 or g@0.3=-0.1"
+            )
+        out.append((key, *numbers))
     return out
 
 
 def cmd_design_posterior(args) -> int:
-    from ..inference.design_emulator import Training
+    from ..figures.marginals import plot_marginals
     from ..inference.design_posterior import check_design_posterior, design_posterior
+    from ..inference.emulator import Training
     from ..inference.observations import check_observations
     from ..inference.sampling import Sampler
     from ..io import write_json
@@ -294,8 +302,8 @@ def cmd_design_posterior(args) -> int:
         raise ParameterError("--study-design needs --observe OUTPUT=VALUE[:SE] (one or more)")
     if list(args.d) != [0.5]:
         raise ParameterError(
-            "--d: with --study-design the observations are at the design's fixed values; fix d in "
-            "the design file's [fixed] table"
+            "--d: with --study-design each observation carries its death fraction (--observe "
+            "OUTPUT@D=VALUE), or fix d in the design file's [fixed] table"
         )
     observations = _parse_observe(args.observe)
     design = load_design(args.study_design)
@@ -324,7 +332,8 @@ def cmd_design_posterior(args) -> int:
         raise ParameterError(text) from None
     executor = _begin(args, settings)
     print(
-        f"posterior over {', '.join(design.names)} given {', '.join(observations.outputs)}: "
+        f"posterior over {', '.join(design.names)} given "
+        f"{', '.join(o if d is None else f'{o}@{d:g}' for o, d in observations.keys())}: "
         f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
     )
     post = design_posterior(
@@ -337,6 +346,7 @@ def cmd_design_posterior(args) -> int:
         **sampler,
     )
     write_json(args.out / "posterior.json", post.record())
+    plot_marginals(post, args.out / "posterior.png")
     for n in post.names:
         lo, hi = post.ci90[n]
         print(
@@ -344,7 +354,7 @@ def cmd_design_posterior(args) -> int:
             f"{post.sd[n] / post.prior_sd[n]:.2f}, R-hat {post.diagnostics['r_hat'][n]:.3f}, "
             f"ESS {post.diagnostics['ess'][n]:.0f}"
         )
-    print(f"wrote {args.out / 'posterior.json'}")
+    print(f"wrote {args.out / 'posterior.json'} and {args.out / 'posterior.png'}")
     for problem in post.problems:
         print(f"jaxpd calibrate: warning: {problem}", file=sys.stderr)
     return 0

@@ -193,7 +193,7 @@ class PosteriorRequest:
     ``observed_n`` tissues averaged with standard error ``observed_se`` (``None``: none); of α
     alone (:func:`jaxpd.inference.posterior.alpha_posterior`), or with ``joint`` of ``(δ, α, β)``
     from ``design`` simulated points of Table 1's box
-    (:func:`jaxpd.inference.posterior.joint_posterior`)."""
+    (the one emulator of Table 1's design, :func:`jaxpd.inference.design_posterior.posterior_from_emulator`)."""
 
     observed_se: object = None
     observed_n: int = 1
@@ -305,8 +305,10 @@ def _posterior(means: SeedMeans, observed, d, bounds, request: PosteriorRequest,
     """The posterior that :func:`calibrate` asks for: of ``α`` from the grid simulations
     ``means``, or (``request.joint``) of ``(δ, α, β)`` from ``request.design`` new simulated
     points at the observed ``d`` (``run``: seeds, settings, run options)."""
-    from .observations import joint_design
-    from .posterior import alpha_model, alpha_posterior, joint_model, joint_posterior
+    from .design_posterior import JOINT_SAMPLER, posterior_from_emulator
+    from .emulator import emulator_from_simulations
+    from .observations import g_curve, joint_design
+    from .posterior import alpha_model, alpha_posterior
 
     noise = dict(observed_se=request.observed_se, observed_n=request.observed_n)
     if not request.joint:
@@ -314,4 +316,6 @@ def _posterior(means: SeedMeans, observed, d, bounds, request: PosteriorRequest,
     seeds, settings, options = run
     samples, ds = joint_design(request.design), np.unique(d)
     per_seed = simulate_design(samples, ds, seeds, settings, options=options)
-    return joint_posterior(joint_model(samples, ds, per_seed), observed, d, **noise)
+    emulator = emulator_from_simulations(samples, ds, per_seed, seeds=seeds)  # Table 1's design, g(d)
+    obs = g_curve(observed, d, request.observed_se, request.observed_n)
+    return posterior_from_emulator(emulator, obs, sampler=JOINT_SAMPLER)

@@ -13,6 +13,7 @@ nothing). blackjax and arviz-stats are the ``nuts`` extra (``pip install 'jaxpd[
 from __future__ import annotations
 
 import functools
+import sys
 from typing import Callable
 
 import jax
@@ -106,6 +107,7 @@ def sample_nuts(
     data=None,
     target_acceptance: float = 0.8,
     dense_mass: bool = False,
+    progress: bool = False,
 ) -> Draws:
     """NUTS draws from the unnormalised ``logdensity(x)`` (``logdensity(x, data)`` when ``data``
     is given), ``x`` of shape (dim,), for one chain per row of ``initial_positions`` (chains, dim).
@@ -119,7 +121,8 @@ def sample_nuts(
     dimension unbounded; ``None``: all of R^dim. A box and no box share one compilation.
     ``logdensity`` must be differentiable by JAX and finite at every start. The arguments are
     checked before anything compiles (:class:`jaxpd.checks.ParameterError`, naming the argument
-    and the values allowed)."""
+    and the values allowed). ``progress``: a bar on stderr (tqdm) of the warm-up and then the
+    sampling steps of all chains (:class:`_Progress`)."""
     x0, box = _check_args(logdensity, initial_positions, n_warmup, n_samples, bounds, target_acceptance)
     key = _check_key(key)
     _blackjax()
@@ -134,20 +137,22 @@ def sample_nuts(
     boxed = np.isfinite(lo)
     u = (x0 - np.where(boxed, lo, 0.0)) / np.where(boxed, hi - lo, 1.0)
     z0 = np.where(boxed, np.log(np.where(boxed, u, 0.5)) - np.log1p(-np.where(boxed, u, 0.5)), x0)
-    xs, acc, div, step = _run(
-        logdensity,
-        data is not None,
-        n_warmup,
-        n_samples,
-        float(target_acceptance),
-        bool(dense_mass),
-        data,
-        jnp.asarray(lo),
-        jnp.asarray(hi),
-        jnp.asarray(z0),
-        jax.random.split(key, x0.shape[0]),
-    )
-    xs = np.asarray(xs)
+    with _Progress(x0.shape[0], n_warmup, n_samples, bool(progress)):
+        xs, acc, div, step = _run(
+            logdensity,
+            data is not None,
+            n_warmup,
+            n_samples,
+            float(target_acceptance),
+            bool(dense_mass),
+            bool(progress),
+            data,
+            jnp.asarray(lo),
+            jnp.asarray(hi),
+            jnp.asarray(z0),
+            jax.random.split(key, x0.shape[0]),
+        )
+        xs = np.asarray(xs)
     return Draws(xs, split_r_hat(xs), bulk_ess(xs), float(np.mean(acc)), int(np.sum(div)), np.asarray(step))
 
 
@@ -162,10 +167,76 @@ def _to_box(z, lo, hi):
     return x, jnp.sum(jnp.where(boxed, jnp.log(width) + jax.nn.log_sigmoid(z) + jax.nn.log_sigmoid(-z), 0.0))
 
 
+class _Progress:
+    """The bar of one NUTS run on stderr (tqdm): every chain's steps, warm-up first, then sampling.
+    The compiled run calls :func:`_tick` once per chain and step (a host callback compiled in only
+    with ``progress``, so the numbers are the same either way); :func:`_tick` reaches the bar of
+    the run in progress through :data:`_ACTIVE`, since a cached compilation keeps the callback it
+    was traced with."""
+
+    def __init__(self, chains: int, n_warmup: int, n_samples: int, enabled: bool):
+        self.totals, self.enabled, self.bar, self.phase = (chains * n_warmup, chains * n_samples), enabled, None, -1
+
+    def __enter__(self):
+        global _ACTIVE
+        _ACTIVE = self if self.enabled else None
+        return self
+
+    def tick(self, phase: int) -> None:
+        if self.bar is None or phase != self.phase:
+            from tqdm.auto import tqdm
+
+            if self.bar is not None:
+                self.bar.close()
+            self.phase = phase
+            desc = ("NUTS warm-up", "NUTS sampling")[phase]
+            self.bar = tqdm(total=self.totals[phase], unit="step", file=sys.stderr, dynamic_ncols=True, desc=desc)
+        self.bar.update(1)
+
+    def __exit__(self, *exc):
+        global _ACTIVE
+        _ACTIVE = None
+        if self.bar is not None:
+            self.bar.close()
+
+
+_ACTIVE: _Progress | None = None
+
+
+def _tick(phase, _position) -> None:
+    """The host side of the progress callback: one step of one chain in ``phase`` (0 warm-up, 1 sampling)."""
+    if _ACTIVE is not None:
+        _ACTIVE.tick(int(phase))
+
+
+def _counted(algorithm, phase: int, progress: bool):
+    """``algorithm`` (blackjax's) whose kernel reports each step to :func:`_tick` when ``progress``."""
+    if not progress:
+        return algorithm
+
+    class Counted:
+        init = staticmethod(algorithm.init)
+
+        @staticmethod
+        @functools.wraps(algorithm.build_kernel)
+        def build_kernel(*args, **kwargs):
+            kernel = algorithm.build_kernel(*args, **kwargs)
+
+            def step(*a, **k):
+                state, info = kernel(*a, **k)
+                jax.debug.callback(_tick, phase, state.position)
+                return state, info
+
+            return step
+
+    return Counted
+
+
 @functools.partial(
-    jax.jit, static_argnames=("logdensity", "has_data", "n_warmup", "n_samples", "target_acceptance", "dense_mass")
+    jax.jit,
+    static_argnames=("logdensity", "has_data", "n_warmup", "n_samples", "target_acceptance", "dense_mass", "progress"),
 )
-def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mass, data, lo, hi, z0, keys):
+def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mass, progress, data, lo, hi, z0, keys):
     blackjax = _blackjax()
 
     def logp(z):
@@ -176,7 +247,7 @@ def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mas
     def chain(key, z):
         k_warm, k_draw = jax.random.split(key)
         warmup = blackjax.window_adaptation(
-            blackjax.nuts,
+            _counted(blackjax.nuts, 0, progress),
             logp,
             is_mass_matrix_diagonal=not dense_mass,
             target_acceptance_rate=target_acceptance,
@@ -187,6 +258,8 @@ def _run(logdensity, has_data, n_warmup, n_samples, target_acceptance, dense_mas
 
         def step(state, k):
             state, info = kernel.step(k, state)
+            if progress:
+                jax.debug.callback(_tick, 1, state.position)
             return state, (_to_box(state.position, lo, hi)[0], info.acceptance_rate, info.is_divergent)
 
         _, (xs, acc, div) = jax.lax.scan(step, state, jax.random.split(k_draw, n_samples))

@@ -13,23 +13,21 @@ model is stochastic, and one tissue is one seed), ``ρ`` the correlation of ``g`
 ``d_i`` over seeds (the dying subsets of one seed are nested across ``d``, so a curve's errors are
 correlated; pooled over the design), and ``e²`` the emulator's own error: the held-out error of the
 surrogate of ``μ`` (it contains the standard error of the simulated seed means as well as the
-lack of fit). ``μ`` and ``s`` are fitted to simulations: Chebyshev surrogates
-(:mod:`jaxpd.inference.surrogate`) over ``α`` (and ``d``), or for the joint posterior Gaussian processes
-(:mod:`jaxpd.inference.gp`) over ``(δ, α, β, d)``, whose predictive variance is then ``e²``. The prior is
-uniform on the design box (Table 1, :data:`jaxpd.studies.design.PARAM_RANGES`).
+lack of fit). ``μ`` and ``s`` are fitted to simulations: here Chebyshev surrogates
+(:mod:`jaxpd.inference.surrogate`) over ``α`` and ``d``; for ``(δ, α, β)`` jointly, or any design's
+names, the Gaussian processes of the one emulator (:mod:`jaxpd.inference.emulator`, whose predictive
+variance is then ``e²``) and :func:`jaxpd.inference.design_posterior.posterior_from_emulator`, with the
+same :func:`log_likelihood`. The prior is uniform on the α bounds.
 
 * :func:`alpha_posterior`: ``α`` alone (``δ``, ``β`` fixed) on a grid (:func:`grid_posterior`).
-* :func:`joint_posterior`: ``(δ, α, β)`` on the emulator of :mod:`jaxpd.inference.joint_model`,
-  sampled through :func:`jaxpd.inference.sampling.sample` (the random walk by default).
 
-Both return the one result type :class:`jaxpd.inference.result.Posterior`, with the intervals of
+It returns the one result type :class:`jaxpd.inference.result.Posterior`, with the intervals of
 :data:`jaxpd.inference.result.INTERVAL`; the observations are
 :class:`jaxpd.inference.observations.Observations` of ``g`` at each ``d``.
 """
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
@@ -37,31 +35,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..checks import ParameterError
-from ..studies.design import PARAM_RANGES
-from ..studies.seeds import SeedMeans, masked_moments, pooled_correlation, seed_spread
-from .joint_model import NAMES, JointModel, _design_points, _predict, joint_model
+from ..studies.seeds import SeedMeans, pooled_correlation, seed_spread
 from .observations import _columns, g_curve, reach
-from .result import INTERVAL, Posterior, from_draws, prior_sd
-from .sampling import Sampler, sample
+from .result import INTERVAL, Posterior, prior_sd
 from .surrogate import Surrogate, chebyshev_eval, fit_surrogate
 
-__all__ = [
-    "AlphaModel",
-    "log_likelihood",
-    "grid_posterior",
-    "alpha_model",
-    "alpha_posterior",
-    "joint_model",
-    "joint_posterior",
-    "JointModel",
-    "Posterior",
-    "NAMES",
-    "JOINT_SAMPLER",
-]
-
-JOINT_SAMPLER = Sampler("metropolis", 4, 1500, 3000, None)
-"""The joint posterior's sampler: the random walk (its benchmark's), 4 chains of 1500 warm-up
-steps and 3000 draws; key ``None``: ``jax.random.PRNGKey(0)``."""
+__all__ = ["AlphaModel", "log_likelihood", "grid_posterior", "alpha_model", "alpha_posterior", "Posterior"]
 
 
 # --------------------------------------------------------------------------- likelihood and grid
@@ -179,46 +158,3 @@ def alpha_posterior(
         grid=grid,
         density=density,
     )
-
-
-# --------------------------------------------------------------------------- (δ, α, β) jointly
-
-
-def _joint_log_density(kind, theta, data):
-    """``log_likelihood`` at ``theta = (δ, α, β)``; ``data = (fits, d, observed, observed_var, corr, n)``."""
-    fits, dd, y, ov, corr, n = data
-    m, v, sd = _predict(kind, fits, jnp.concatenate([jnp.broadcast_to(theta, (dd.shape[0], 3)), dd[:, None]], axis=1))
-    return log_likelihood(m, sd, corr, v, y, ov, n)
-
-
-_LOG_DENSITY = {kind: functools.partial(_joint_log_density, kind) for kind in ("gp", "chebyshev")}
-
-
-def joint_posterior(
-    model: JointModel, observed, d, *, observed_se=None, observed_n: int = 1, sampler: Sampler = JOINT_SAMPLER
-) -> Posterior:
-    """The posterior of ``(δ, α, β)`` (uniform on Table 1's box) given ``observed`` g at death
-    fractions ``d``, sampled by ``sampler`` (:func:`jaxpd.inference.sampling.sample`; default
-    :data:`JOINT_SAMPLER`)."""
-    obs = g_curve(observed, d, observed_se, observed_n)
-    n, cols = obs.n, _columns(model.d, obs.d)
-    corr = jnp.asarray(model.corr[np.ix_(cols, cols)])
-    mean, _, _ = masked_moments(model.per_seed, np.isfinite(model.per_seed))
-    points = _design_points(model.samples, obs.d).reshape(len(model.samples), len(obs.d), 4)
-    _, v_design, s_design = (np.asarray(t) for t in model.predict(jnp.asarray(points)))
-    sd_total = np.sqrt(s_design.max(axis=0) ** 2 / n + v_design.max(axis=0) + obs.variances)
-    records = reach(obs, mean[:, cols].T, sd_total)
-    data = (model._fits(), jnp.asarray(obs.d), jnp.asarray(obs.values), jnp.asarray(obs.variances), corr, float(n))
-    box = {k: PARAM_RANGES[k] for k in NAMES}
-    if sampler.key is None:
-        sampler = sampler._replace(key=jax.random.PRNGKey(0))
-    draws = sample(_LOG_DENSITY[model.kind], np.stack([model.lo[:3], model.hi[:3]], axis=1), sampler, data)
-    likelihood = {
-        "observed_n": n,
-        "observed_se": np.sqrt(obs.variances),
-        "emulator": model.fit_error,
-        "corr_across_d": model.corr[np.ix_(cols, cols)],
-        "prior": {k: list(v) for k, v in box.items()},
-    }
-    psd = [prior_sd(*box[k]) for k in NAMES]
-    return from_draws(NAMES, draws, psd, obs, likelihood, warmup=sampler.n_warmup, reach=records)

@@ -6,8 +6,9 @@ warm-up steps and draws, the random key) and :func:`sample`, a density on a box 
 wherever the ``nuts`` extra is installed (``method="auto"``). ``method="metropolis"``: the
 random walk of :mod:`jaxpd.inference.mcmc`, the documented fallback without the extra (it needs
 no dependency, and mixes ever more slowly as the names grow). The Table-1 posterior of
-``(δ, α, β)`` (:func:`jaxpd.inference.posterior.joint_posterior`) asks for the random walk by
-name: its coverage benchmark (docs/posterior.md) was measured with it."""
+``(δ, α, β)`` beside :func:`jaxpd.inference.calibrate.calibrate`'s fit asks for the random walk by
+name (:data:`jaxpd.inference.design_posterior.JOINT_SAMPLER`): its coverage benchmark
+(docs/posterior.md) was measured with it."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ METHODS = ("auto", "nuts", "metropolis")
 class Sampler(NamedTuple):
     """How a posterior is sampled: ``method`` (:data:`METHODS`; ``"auto"``: NUTS where the extra is
     installed, else the random walk), ``n_chains`` chains of ``n_warmup`` adaptation steps and
-    ``n_samples`` draws each, ``key`` (an integer >= 0 or a JAX random key), and NUTS's
+    ``n_samples`` draws each, ``key`` (an integer >= 0, a JAX random key, or ``None``: ``PRNGKey(0)``), and NUTS's
     ``target_acceptance`` and ``dense_mass`` (the random walk tunes towards acceptance 0.3)."""
 
     method: str = "auto"
@@ -56,7 +57,10 @@ class Sampler(NamedTuple):
 
 
 def _key(key):
-    """An integer → ``jax.random.key(key)``; a JAX key is kept as it is (checked)."""
+    """An integer → ``jax.random.key(key)``; ``None`` → ``jax.random.PRNGKey(0)``; a JAX key is kept
+    as it is (checked)."""
+    if key is None:
+        return nuts._check_key(jax.random.PRNGKey(0))
     if is_integer(key):
         if key < 0:
             raise ParameterError(f"key must be an integer >= 0 or a JAX random key, got {key!r}")
@@ -65,12 +69,13 @@ def _key(key):
     return key
 
 
-def sample(log_density: Callable, box, sampler: Sampler, data=()) -> Draws:
+def sample(log_density: Callable, box, sampler: Sampler, data=(), *, progress: bool = False) -> Draws:
     """Draws from ``log_density(x, data)`` on ``box`` (k, 2) rows ``[lo, hi]`` by ``sampler``
     (checked here). NUTS starts each chain at a random point of the box's middle half (the first
     half of the split key) and runs on the second half; the random walk starts uniformly in the
     box from ``key``. ``log_density`` is static (one compilation per function and shapes): pass
-    what changes from call to call in the pytree ``data``."""
+    what changes from call to call in the pytree ``data``. ``progress``: NUTS shows its warm-up and
+    sampling on a bar (the random walk, one short compiled call, none)."""
     s = sampler.checked()
     box = np.asarray(box, float)
     if s.method == "metropolis":
@@ -97,4 +102,5 @@ def sample(log_density: Callable, box, sampler: Sampler, data=()) -> Draws:
         data=data,
         target_acceptance=float(s.target_acceptance),
         dense_mass=s.dense_mass,
+        progress=bool(progress),
     )
