@@ -130,7 +130,7 @@ def plot_posterior(post, path, *, implied=None):
         k = len(post.names)
         fig = Figure(figsize=(2.6 * k, 2.6 * k), constrained_layout=True)
         axes = fig.subplots(k, k, squeeze=False)
-        box = post.likelihood["prior"]
+        box = {n: p["box"] for n, p in post.likelihood["prior"].items()}
         for i, ni in enumerate(post.names):
             for j, nj in enumerate(post.names):
                 ax = axes[i, j]

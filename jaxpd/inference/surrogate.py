@@ -8,7 +8,7 @@ multistability"), but its mean over seeds rises smoothly. :func:`fit_surrogate` 
 
 * ``kind="chebyshev"`` (calibration, posterior): a tensor-product Chebyshev polynomial in ``α``
   (and ``d`` when several death fractions are simulated), fitted in JAX by weighted least
-  squares; JAX-differentiable. :func:`chebyshev_lstsq` / :func:`chebyshev_eval` are the same fit
+  squares; JAX-differentiable. :func:`_chebyshev_lstsq` / :func:`chebyshev_eval` are the same fit
   in any number of inputs (the joint posterior's ``(δ, α, β, d)``).
 * ``kind="rbf"`` (Fig. 6 lower): a smoothing radial-basis-function fit (SciPy's
   ``RBFInterpolator``, thin-plate spline) in place of the paper's MARS model (py-earth does not
@@ -33,7 +33,7 @@ from ..solve.driver import run_jobs
 from ..studies.runner import CHUNK, RunOptions, run_study
 from ..studies.seeds import SeedMeans, finite_mean, masked_moments, sweep_means
 
-__all__ = ["Surrogate", "seed_means", "simulate_design", "fit_surrogate", "chebyshev_eval", "chebyshev_lstsq"]
+__all__ = ["Surrogate", "seed_means", "simulate_design", "fit_surrogate", "chebyshev_eval"]
 
 QUIET = RunOptions(progress=False)
 """The run options of the seed-mean grids by default: no progress bar, the chunking of :func:`simulate_design`."""
@@ -114,7 +114,7 @@ def chebyshev_eval(coef, lo, hi, x):
     return flat.reshape(x.shape[:-1])
 
 
-def chebyshev_lstsq(x, y, lo, hi, degrees, weights=None):
+def _chebyshev_lstsq(x, y, lo, hi, degrees, weights=None):
     """Coefficients (``degrees + 1``) of the tensor-product Chebyshev polynomial of
     :func:`chebyshev_eval` fitted to ``y`` at ``x`` (P, K) by (weighted) least squares."""
     design = _tensor_design(x, lo, hi, degrees)
@@ -197,7 +197,7 @@ def fit_surrogate(means, kind: str | None = None, **options) -> Surrogate:
 
 def _grid_lstsq(alpha, d, g, se, lo, hi, degrees):
     aa, dd = np.meshgrid(alpha, d, indexing="ij")
-    return chebyshev_lstsq(
+    return _chebyshev_lstsq(
         np.stack([aa.ravel(), dd.ravel()], axis=1),
         np.asarray(g).ravel(),
         lo,
