@@ -213,8 +213,10 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(
             str(out),
         ]
     )
-    printed = capsys.readouterr().out
-    assert code == 0 and "alpha = " in printed and "R-hat" in printed
+    captured = capsys.readouterr()
+    printed = captured.out
+    assert code == 0 and "alpha = " in printed and "R-hat" in printed and (out / "posterior.png").exists()
+    assert "NUTS warm-up" in captured.err and "NUTS sampling" in captured.err  # the command line shows NUTS's progress
     rec = json.loads((out / "posterior.json").read_text())
     assert rec["names"] == list(DESIGN.names) and [o["output"] for o in rec["observations"]] == ["g", "anisotropy"]
     for n in DESIGN.names:  # design_posterior from the file: the same simulations, emulators and draws

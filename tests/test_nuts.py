@@ -161,3 +161,18 @@ def test_bad_arguments_are_refused_before_anything_compiles(change, message):
     with pytest.raises(ParameterError, match=message):
         sample_nuts(**(GOOD | change))
     assert nuts._run._cache_size() == compiled
+
+
+def test_progress_shows_warm_up_then_sampling_and_changes_no_number(capsys):
+    """``progress=True``: a bar of every chain's warm-up steps, then one of its draws, on stderr;
+    the draws are those of the run without it (the callback only counts). Off: no bar."""
+    starts, data = MEAN + np.zeros((CHAINS, 4)), one_gaussian(MEAN, COV)
+    quiet = _sample(starts, 3, data)  # the file's compilation
+    assert "NUTS" not in capsys.readouterr().err
+    shown = sample_nuts(two_gaussians, starts, WARMUP, DRAWS, jax.random.key(3), data=data, progress=True)
+    err = capsys.readouterr().err
+    warm, draws = f"{CHAINS * WARMUP}/{CHAINS * WARMUP}", f"{CHAINS * DRAWS}/{CHAINS * DRAWS}"
+    assert re.search(f"NUTS warm-up: 100%.*{warm}", err) and re.search(f"NUTS sampling: 100%.*{draws}", err), err
+    assert err.index("NUTS warm-up") < err.index("NUTS sampling")
+    np.testing.assert_array_equal(shown.samples, quiet.samples)
+    assert nuts._ACTIVE is None  # the bar is closed and detached after the run
