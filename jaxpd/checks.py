@@ -20,6 +20,7 @@ __all__ = [
     "check_fraction",
     "check_real",
     "show",
+    "non_finite",
 ]
 
 
@@ -44,14 +45,30 @@ def check_integer(name: str, value, minimum: int) -> int:
     return value
 
 
+def non_finite(a, what: str = "index") -> str | None:
+    """The first entry of the float array ``a`` that is no finite number, named as what it is
+    (``NaN``, ``inf``, ``-inf``), with its place (``NaN at index 3``, ``what`` naming the axis:
+    ``cell``) when ``a`` holds more than one value; ``None`` when every entry is finite."""
+    a = np.asarray(a, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size == 0:
+        return None
+    value = a.flat[bad[0]]
+    text = "NaN" if np.isnan(value) else ("inf" if value > 0 else "-inf")
+    if a.size == 1:
+        return text
+    place = np.unravel_index(bad[0], a.shape)
+    return f"{text} at {what} {place[0] if len(place) == 1 else tuple(int(i) for i in place)}"
+
+
 def check_finite(name: str, value) -> None:
-    """Every entry of ``value`` must be a finite number."""
+    """Every entry of ``value`` must be a finite number; a NaN or an infinity is named as such."""
     try:
-        ok = bool(np.all(np.isfinite(np.asarray(value, dtype=float))))
+        bad = non_finite(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} must be a finite number, got {value!r}") from None
-    if not ok:
-        raise ParameterError(f"{name} must be a finite number, got {value!r}")
+    if bad is not None:
+        raise ParameterError(f"{name} must be a finite number, got {bad}")
 
 
 def check_number(name: str, value) -> float:
@@ -71,7 +88,7 @@ def check_fraction(d, name: str = "d") -> float:
     except (TypeError, ValueError):
         raise ParameterError(f"{name} must be a number in [0, 1], got {d!r}") from None
     if not math.isfinite(d) or not (0.0 <= d <= 1.0):
-        raise ParameterError(f"{name} (fraction of dying cells) must lie in [0, 1], got {d}")
+        raise ParameterError(f"{name} (fraction of dying cells) must lie in [0, 1], got {non_finite(d) or d}")
     return d
 
 
@@ -84,5 +101,9 @@ def check_real(name: str, values) -> np.ndarray:
 
 
 def show(a: np.ndarray):
-    """An array in a message: its value when it has one, else its range."""
+    """An array in a message: its value when it has one, else its range; a NaN or an infinity is
+    named as such, with its place (:func:`non_finite`)."""
+    bad = non_finite(a) if np.asarray(a).dtype.kind in "iufb" else None
+    if bad is not None:
+        return bad
     return a.item() if a.size == 1 else f"values in [{a.min()}, {a.max()}]"

@@ -145,3 +145,37 @@ def test_a_support_is_covered_by_its_row():
     assert row("E").covers(0.0, float("inf"), open_low=True)
     assert not row("E").covers(0.0, 2.0) and row("E").covers(0.5, 2.0)
     assert not row("nu").covers(0.3, 0.5) and not row("alpha").covers(0.5, 1.1)
+
+
+def test_design_check_ends_with_a_verdict(capsys, tmp_path):
+    f = tmp_path / "d.toml"
+    f.write_text('names = ["nu"]\nbounds = [[0.3, 0.49]]\n[fixed]\nd = 0.3\n')
+    assert main(["design", "--check", str(f)]) == 0
+    text = capsys.readouterr().out
+    last = text.strip().splitlines()[-1]
+    assert last.startswith(f"# {f}: a valid design: varies nu and the dummy, fixes d = 0.3"), last
+    assert parse_design(text).fixed_values() == {"d": 0.3}  # the verdict is a comment: still a design file
+
+
+def test_the_template_offers_only_distributions_some_input_takes(capsys):
+    assert main(["design"]) == 0
+    dists = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("# dists: "))
+    offered = [part.split()[0] for part in dists[len("# dists: ") :].split("; ")]
+    assert offered == ["unif", "triang", "truncnorm", "lognorm"], dists  # no input takes norm's whole line
+    for dist, bounds in (("truncnorm", [1.01, 1.15, 1.08, 0.02]), ("lognorm", [0.0, 0.1])):
+        name = "delta" if dist == "truncnorm" else "E"
+        Design(names=(name,), bounds=(bounds,), dists=(dist,))  # each one offered is accepted by some input
+
+
+@pytest.mark.parametrize(
+    "text,line",
+    [
+        ('names = ["alpha"\nbounds = [[0.3, 1]]\n', "Unclosed array at line 1 (names"),
+        ('names = ["alpha"]\nbounds = [[0.3, 1]\n\n[fixed]\nd = 0.3\n', "Unclosed array at line 2 (bounds"),
+        ('names = ["alpha"]\nbounds = [[0.3, 1]]\ndists = [unif]\n', "(at line 3, column 10)"),
+    ],
+)
+def test_a_toml_error_names_the_line_at_fault(text, line):
+    with pytest.raises(DesignError, match="not valid TOML") as err:
+        parse_design(text, "x.toml")
+    assert line in str(err.value), str(err.value)

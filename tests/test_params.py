@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxpd import ParameterError, Params, Settings, draw_noise, hex_lattice, load_scene, simulate
+from jaxpd.model.params import validate_params
 from jaxpd.model.scene import Noise
 
 
@@ -126,3 +127,25 @@ def test_an_input_is_refused_on_its_row(name, value, message):
 
     with pytest.raises(ParameterError, match=re.escape(message)):
         check_input(name, value)
+
+
+def test_coincident_and_overlapping_cells_are_refused_by_simulate():
+    p = hex_lattice(1)
+    noise = Noise(np.full(8, 0.5), np.zeros(8, bool))
+    for extra, words in ((p[3], "cells 3 and 7 coincide"), (p[3] + [0.0, 2.0], "cells 3 and 7 overlap")):
+        with pytest.raises(ParameterError, match=words):
+            simulate(Params(), noise, Settings(rings=1), positions=np.vstack([p, extra]))
+
+
+@pytest.mark.parametrize(
+    "call,words",
+    [
+        (lambda: validate_params(Params(float("nan"), 0.5, 0.5)), "delta must be a finite number, got NaN"),
+        (lambda: draw_noise(0, 7, float("nan")), r"d \(fraction of dying cells\) must lie in \[0, 1\], got NaN"),
+        (lambda: Settings(tol=float("nan")).validate(), "tol must be a finite number, got NaN"),
+        (lambda: validate_params(Params(np.array([1.1, np.nan]), 0.5, 0.5)), "got NaN at index 1"),
+    ],
+)
+def test_a_nan_is_named_as_nan(call, words):
+    with pytest.raises(ParameterError, match=words):
+        call()

@@ -105,18 +105,23 @@ def test_scene_files_are_checked(tmp_path, capsys):
         "dying_short": (dict(dying=DYING[:5]), "dying must have shape (7,)"),
         "omega_range": (dict(omega=OMEGA + 1), "omega"),
         "nan": (dict(positions=np.where(p == p.max(), np.nan, p)), "finite"),
+        "nan_named": (dict(positions=np.where(p == p.max(), np.nan, p)), "got NaN at (cell, coordinate)"),
+        "omega_nan": (dict(omega=np.where(np.arange(7) == 4, np.nan, OMEGA)), "got NaN at cell 4"),
+        "coincident": (dict(positions=np.vstack([p[:6], p[2:3]])), "cells 2 and 6 coincide"),
+        "overlapping": (dict(positions=np.vstack([p[:6], p[2:3] + [3.0, 0.0]])), "cells 2 and 6 overlap"),
         "crowded": (
-            dict(
-                positions=np.zeros((3_000_000, 2), np.float32),
-                omega=np.zeros(3_000_000, np.float16),
-                dying=np.zeros(3_000_000, bool),
+            dict(  # 300,000 cells 10 μm apart (none overlap), with more slots per cell than memory holds
+                positions=(10.0 * np.mgrid[0:600, 0:500].reshape(2, -1).T).astype(np.float32),
+                omega=np.zeros(300_000, np.float16),
+                dying=np.zeros(300_000, bool),
             ),
             "GiB",
         ),
     }
     for name, (arrays, word) in cases.items():
         path = _scene(tmp_path / f"{name}.npz", **arrays)
-        line = _refused(capsys, ["simulate", "--scene", path, "--out", str(tmp_path / "out")], path, word)
+        slots = ["--capacity", "100000"] if name == "crowded" else []
+        line = _refused(capsys, ["simulate", "--scene", path, *slots, "--out", str(tmp_path / "out")], path, word)
         assert "lacks" not in line
     pickled = tmp_path / "pickled.npz"
     np.savez(pickled, positions=np.array([object()] * 7, dtype=object), omega=OMEGA, dying=DYING)
@@ -192,3 +197,13 @@ def test_a_refusal_from_a_fresh_process_has_no_traceback(tmp_path):
     assert proc.stderr.strip().splitlines() == [
         f"jaxpd simulate: error: scene file {bad}: positions must hold real numbers, got values of type complex128"
     ]
+
+
+def test_the_readme_states_what_a_scene_file_may_hold():
+    from pathlib import Path
+
+    from jaxpd.model.scene import OVERLAP
+
+    row = next(line for line in (Path(__file__).parents[1] / "README.md").read_text().splitlines() if "--scene" in line)
+    assert "`omega` N, each in [0, 1]" in row, row
+    assert f"closer than r0 = {2 * (1 - OVERLAP) * 5:g} μm" in row, row  # the spacing check_scene refuses

@@ -23,7 +23,8 @@ def add_arguments(p) -> None:
         type=Path,
         default=None,
         metavar="FILE",
-        help="instead, read the design file FILE and print it as the studies will read it (or say what is wrong)",
+        help="instead, read the design file FILE and print it as the studies will read it, then a last line "
+        "'# FILE: a valid design: ...' (or refuse it with one line saying what is wrong, exit 2)",
     )
 
 
@@ -34,4 +35,15 @@ def cmd_design(args) -> int:
 
     design = TABLE1 if args.check is None else load_design(args.check)
     sys.stdout.write(design.to_toml())
+    if args.check is not None:  # a comment, so that the printed design stays a design file
+        sys.stdout.write(f"# {_verdict(design, args.check)}\n")
     return 0
+
+
+def _verdict(design, path) -> str:
+    """The verdict on a design file that passed every check: what its studies vary, fix and analyse."""
+    fixed = ", ".join(f"{n} = {v:g}" for n, v in design.fixed) or "nothing"
+    return (
+        f"{path}: a valid design: varies {', '.join(design.names)}{' and the dummy' if design.dummy else ''}, "
+        f"fixes {fixed}, analyses {', '.join(design.outputs)}; N base points make N × {design.D + 2} samples"
+    )

@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..checks import ParameterError, check_fraction, check_real, is_integer, show
+from ..checks import ParameterError, check_fraction, check_real, is_integer, non_finite, show
 from .packing import OWN_PACKINGS, PACKING_DIMS, PACKINGS, disordered_packing, hex_lattice, n_cells_for_rings
 from .packing3d import disordered_ball, fcc_ball, n_cells_for_shells
 
@@ -27,6 +27,13 @@ __all__ = [
 
 _DIMENSIONS = (2, 3)
 """The dimensions a scene may have: positions (N, 2) or (N, 3)."""
+
+OVERLAP = 0.5
+"""The most two cells of a scene may overlap, as a fraction of a cell's diameter ``2 r0``: centres
+closer than ``(1 - OVERLAP) 2 r0 = r0`` (one cell's centre inside the other) are refused. Every
+generated packing keeps its cells at least ``2 r0`` apart (to 1e-9 relative: the hexagonal and fcc
+lattices, and the disordered packings of 7 to 331 cells in 2-D and 7 to 309 in 3-D, many seeds), so
+none comes near it; a scene beyond it is a mistake in the file (cells given twice, a wrong unit)."""
 
 
 def scene_cells(settings) -> int:
@@ -116,9 +123,55 @@ def dying_for(rank, d) -> np.ndarray:
     return rank < (count[..., None] if d.ndim == 1 else count)
 
 
-def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
+def _close_pair(pos: np.ndarray, limit: float) -> tuple[int, int, float] | None:
+    """The closest pair ``(i, j, distance)`` of the cells ``pos`` (N, D) if one is closer than
+    ``limit``, else ``None``. Linear-logarithmic even when many cells coincide: a bin of side
+    ``limit`` holding more than ``2^D`` cells must hold such a pair (its ``2^D`` half-size sub-bins
+    are narrower than ``limit``), which is searched among ``2^D + 1`` of them; otherwise no region
+    is dense and a k-d tree finds each cell's nearest neighbour."""
+    from scipy.spatial import cKDTree
+
+    cap = 2 ** pos.shape[1]
+    bins = np.floor((pos - pos.min(axis=0)) / limit).astype(np.int64)
+    _, inverse, counts = np.unique(bins, axis=0, return_inverse=True, return_counts=True)
+    full = np.flatnonzero(counts > cap)
+    if full.size:
+        members = np.flatnonzero(inverse.ravel() == full[0])[: cap + 1]
+        gaps = np.linalg.norm(pos[members, None] - pos[None, members], axis=-1) + np.diag(np.full(cap + 1, np.inf))
+        a, b = np.unravel_index(np.argmin(gaps), gaps.shape)
+        i, j, gap = members[a], members[b], gaps[a, b]
+    else:
+        distance, index = cKDTree(pos).query(pos, k=2)
+        i = int(np.argmin(distance[:, 1]))
+        j, gap = index[i, 1] if index[i, 1] != i else index[i, 0], distance[i, 1]  # a twin may come first
+    return (int(min(i, j)), int(max(i, j)), float(gap)) if gap < limit else None
+
+
+def _check_spacing(pos: np.ndarray, r0: float) -> None:
+    """Refuse a scene whose cells coincide or overlap beyond :data:`OVERLAP`, naming the cells;
+    every distinct packing of a batched ``pos`` (J, N, D) is checked once."""
+    packings = pos.reshape(-1, *pos.shape[-2:])
+    new = np.ones(len(packings), bool)
+    new[1:] = np.any(packings[1:] != packings[:-1], axis=(1, 2))  # jobs of one seed share a packing
+    limit = (1.0 - OVERLAP) * 2.0 * r0
+    for job in np.flatnonzero(new):
+        pair = _close_pair(packings[job], limit)
+        if pair is None:
+            continue
+        i, j, gap = pair
+        where = f" of job {job}" if pos.ndim == 3 else ""
+        if gap == 0.0:
+            raise ParameterError(f"positions: cells {i} and {j}{where} coincide, at {packings[job][i].tolist()} μm")
+        raise ParameterError(
+            f"positions: cells {i} and {j}{where} overlap: their centres are {gap:.3g} μm apart, closer than "
+            f"{limit:g} μm (cells of radius r0 = {r0:g} μm may overlap by at most {OVERLAP:g} of a diameter)"
+        )
+
+
+def check_scene(positions, noise: Noise, r0: float = 5.0) -> tuple[np.ndarray, Noise]:
     """Validate a scene: positions (N, D) finite, D = 2 or 3 (or (J, N, D), one packing per job
-    of a batched noise), omega (..., N) in [0, 1], dying (..., N) bool. Returns
+    of a batched noise), no two cells of radius ``r0`` coinciding or overlapping beyond
+    :data:`OVERLAP`, omega (..., N) in [0, 1], dying (..., N) bool; a NaN is named as NaN. Returns
     ``(positions, noise)``; the noise's own ``positions`` field is not checked here
     (:func:`jaxpd.solve.driver.prepare_scene` moves it into ``positions`` first)."""
     pos = check_real("positions", positions)
@@ -127,8 +180,9 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
             f"positions must be an array of shape (N, 2) or (N, 3) with N >= 1 (or (J, N, 2) or "
             f"(J, N, 3), one packing per job), got {pos.shape}"
         )
-    if not np.all(np.isfinite(pos)):
-        raise ParameterError("positions must be finite numbers")
+    bad = non_finite(pos, "(job, cell, coordinate)" if pos.ndim == 3 else "(cell, coordinate)")
+    if bad is not None:
+        raise ParameterError(f"positions must be finite numbers, got {bad}")
     n = pos.shape[-2]
     omega = check_real("omega", noise.omega)
     dying = np.asarray(noise.dying)
@@ -138,7 +192,10 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
         raise ParameterError(f"omega must have shape ({n},) to match positions, got {omega.shape}")
     if pos.ndim == 3 and omega.shape[:-1] != pos.shape[:1]:
         raise ParameterError(f"positions of shape {pos.shape} need one packing per job of omega {omega.shape}")
-    if not np.all(np.isfinite(omega)) or np.any(omega < 0) or np.any(omega > 1):
+    bad = non_finite(omega, "cell" if omega.ndim == 1 else "(job, cell)")
+    if bad is not None:
+        raise ParameterError(f"omega (the Eq. 8 draws) must be finite numbers in [0, 1], got {bad}")
+    if np.any(omega < 0) or np.any(omega > 1):
         raise ParameterError("omega (the Eq. 8 draws) must lie in [0, 1]")
     if dying.shape != omega.shape:
         raise ParameterError(f"dying must have shape {omega.shape} to match omega, got {dying.shape}")
@@ -146,6 +203,7 @@ def check_scene(positions, noise: Noise) -> tuple[np.ndarray, Noise]:
         if not np.all(np.isin(dying, (0, 1))):
             raise ParameterError("dying must be a boolean array (or 0/1)")
         dying = dying.astype(bool)
+    _check_spacing(pos, r0)  # last: the dearest check, after the cheap ones have named their arrays
     return pos, Noise(omega=omega, dying=dying)
 
 

@@ -110,7 +110,7 @@ def prepare_scene(noise: Noise, settings: Settings, positions=None):
             where = f"the lattice of {lattice}" if n > 0 else "the positions"
             raise ParameterError(f"noise {name} is for {shape[-1] if shape else 0} cells but {where} has {n}")
     if concrete:
-        positions, _ = check_scene(positions, noise)
+        positions, _ = check_scene(positions, noise, settings.material.r0)
     capacity = settings.capacity or default_capacity(n)
     return positions, capacity
 

@@ -70,11 +70,7 @@ def _support(dist: str, b: tuple) -> tuple[float, float]:
 
 def _is_list(value, length=None) -> bool:
     """A list or tuple (not a string), of ``length`` entries where that is given."""
-    return (
-        isinstance(value, (list, tuple))
-        and not isinstance(value, (str, bytes))
-        and (length is None or len(value) == length)
-    )
+    return isinstance(value, (list, tuple)) and (length is None or len(value) == length)
 
 
 def _check_names(names, fail) -> tuple:
@@ -319,7 +315,7 @@ class Design:
         if comments:
             lines += [
                 "# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(inputs.model_inputs()) + ".",
-                "# dists: " + "; ".join(f"{k} {v[1]}" for k, v in _DISTS.items()) + ".",
+                "# dists: " + "; ".join(f"{k} {_DISTS[k][1]}" for k in _offered_dists()) + ".",
                 "# outputs: " + ", ".join(_output_names()) + ".",
             ]
         lines.append("names = [" + ", ".join(f'"{n}"' for n in self.names) + "]")
@@ -342,6 +338,14 @@ class Design:
     def death_fraction(self, d: float) -> float:
         """The death fraction of this design's studies: the one it fixes, else the study's ``d``."""
         return self.fixed_values().get("d", d)
+
+
+def _offered_dists() -> tuple[str, ...]:
+    """The distributions some model input can take: each bounded one, ``lognorm`` where an input
+    is allowed all of ``(0, inf)``, ``norm`` where one is allowed the whole line (none is today)."""
+    rows = [inputs.row(n) for n in inputs.model_inputs()]
+    fixed_support = ("norm", "lognorm")  # the others' support is their bounds
+    return tuple(k for k in _DISTS if k not in fixed_support or any(r.covers(*_support(k, ()), True) for r in rows))
 
 
 def _dummy_range() -> tuple[float, float]:

@@ -5,6 +5,7 @@ that names the file and the key."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from ..model.inputs import DUMMY
@@ -22,7 +23,7 @@ def parse_design(text: str, source: str = "<text>") -> Design:
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise DesignError(f"design file {source}: not valid TOML: {exc}") from None
+        raise DesignError(f"design file {source}: not valid TOML: {_toml_error(str(exc), text)}") from None
     unknown = [k for k in raw if k not in _KEYS]
     if unknown:
         raise DesignError(f"design file {source}: {unknown[0]}: unknown key; the keys are {', '.join(_KEYS)}")
@@ -41,6 +42,29 @@ def parse_design(text: str, source: str = "<text>") -> Design:
         dummy=raw.get("dummy", True),
         source=source,
     )
+
+
+_WHERE = re.compile(r"\(at (?:line (\d+), column (\d+)|end of document)\)$")
+_STATEMENT = re.compile(r"\s*(\[|[A-Za-z0-9_\"'.-]+\s*=)")
+
+
+def _toml_error(message: str, text: str) -> str:
+    """``tomllib``'s message, placed on the line at fault: a value left open (an unclosed array, a
+    missing bracket) is noticed where the next statement or the end of the file begins, a line or
+    more after the mistake, so such an error names the line where the open value began."""
+    found = _WHERE.search(message)
+    if found is None:
+        return message
+    lines = text.splitlines()
+    noticed = int(found.group(1)) if found.group(1) else len(lines) + 1
+    if found.group(2) not in (None, "1") or (noticed <= len(lines) and not _STATEMENT.match(lines[noticed - 1])):
+        return message  # noticed inside a line, or at a line that begins no statement: that line is at fault
+    before = [i for i in range(min(noticed - 1, len(lines))) if _STATEMENT.match(lines[i])]
+    if not before:
+        return message
+    begun = before[-1]
+    what = message[: found.start()].rstrip()
+    return f"{what} at line {begun + 1} ({lines[begun].strip()[:60]}), noticed at {found.group(0)[4:-1]}"
 
 
 def load_design(path) -> Design:
