@@ -15,7 +15,9 @@ __all__ = [
     "is_integer",
     "is_power_of_two",
     "check_integer",
+    "check_integers",
     "check_finite",
+    "check_all_finite",
     "check_number",
     "check_fraction",
     "check_real",
@@ -45,6 +47,13 @@ def check_integer(name: str, value, minimum: int) -> int:
     return value
 
 
+def check_integers(values: dict) -> None:
+    """Each ``name: (value, minimum)`` of ``values`` must be an integer ``>= minimum``
+    (:func:`check_integer`), checked in order, in one call."""
+    for name, (value, minimum) in values.items():
+        check_integer(name, value, minimum)
+
+
 def non_finite(a, what: str = "index") -> str | None:
     """The first entry of the float array ``a`` that is no finite number, named as what it is
     (``NaN``, ``inf``, ``-inf``), with its place (``NaN at index 3``, ``what`` naming the axis:
@@ -69,6 +78,13 @@ def check_finite(name: str, value) -> None:
         raise ParameterError(f"{name} must be a finite number, got {value!r}") from None
     if bad is not None:
         raise ParameterError(f"{name} must be a finite number, got {bad}")
+
+
+def check_all_finite(values: dict) -> None:
+    """Every entry of each ``name: value`` of ``values`` must be a finite number
+    (:func:`check_finite`), checked in order, in one call."""
+    for name, value in values.items():
+        check_finite(name, value)
 
 
 def check_number(name: str, value) -> float:

@@ -99,8 +99,8 @@ def test_settings_are_checked_once():
 
     settings = Settings(rings=1).validate()
     calls = []
-    original = params_module.check_integer
-    params_module.check_integer = lambda *a: calls.append(a) or original(*a)
+    original = params_module.check_integers
+    params_module.check_integers = lambda *a: calls.append(a) or original(*a)
     try:
         assert settings.validate() is settings and calls == []
         with pytest.raises(ParameterError, match="rings"):

@@ -39,6 +39,8 @@ __all__ = [
     "defaults",
     "symbols",
     "check_input",
+    "check_inputs",
+    "covered",
     "markdown_table",
     "INPUT_NAMES",
     "MODEL_INPUTS",
@@ -91,23 +93,40 @@ class Input:
 
     def inside(self, value) -> np.ndarray:
         """Whether each entry of ``value`` lies in the allowed range (NaN does not)."""
-        v = np.asarray(value, dtype=float)
-        above = (v >= self.low) if self.low_in else (v > self.low)
-        below = (v <= self.high) if self.high_in else (v < self.high)
-        return above & below
+        return _inside(self.low, self.high, self.low_in, self.high_in, value)
 
     def covers(self, low: float, high: float, open_low: bool = False) -> bool:
         """Whether a distribution's support from ``low`` to ``high`` lies in the allowed range; an
         open end of the support (``open_low``, or an infinite ``high``) may touch an end the range
         leaves out (lognorm's (0, inf) inside (0, inf))."""
-        low_ok = self.inside(low) or (open_low and low == self.low)
-        return bool(low_ok and (self.inside(high) or high == math.inf == self.high))
+        return bool(covered((self,), [low], [high], [open_low])[0])
 
     def refusal(self, value) -> str:
         """The message that refuses ``value``: the name, the rule, what the input is, the value."""
         where = f"; Table 1 uses {self.table1[0]:g}–{self.table1[1]:g}" if self.table1 and self.name != DUMMY else ""
         unit = f", in {self.unit}" if self.unit else ""
         return f"{self.name} must {self.rule()} ({self.text}{unit}{where}), got {value}"
+
+
+def _inside(low, high, low_in, high_in, value) -> np.ndarray:
+    """Whether each entry of ``value`` lies between ``low`` and ``high`` (each end included where
+    ``low_in``/``high_in``); the ends may be arrays, one per entry (NaN lies nowhere)."""
+    v = np.asarray(value, dtype=float)
+    above = np.where(low_in, v >= low, v > low)
+    below = np.where(high_in, v <= high, v < high)
+    return above & below
+
+
+def covered(rows, lows, highs, open_lows) -> np.ndarray:
+    """Whether each support from ``lows[i]`` to ``highs[i]`` lies in the allowed range of
+    ``rows[i]`` (:meth:`Input.covers`, one bool per row, in one vectorised pass over the rows):
+    an open end of a support (``open_lows[i]``, or an infinite high) may touch an end the range
+    leaves out."""
+    low, high = (np.array([getattr(r, k) for r in rows], float) for k in ("low", "high"))
+    low_in, high_in = (np.array([getattr(r, k) for r in rows], bool) for k in ("low_in", "high_in"))
+    lows, highs = np.asarray(lows, float), np.asarray(highs, float)
+    low_ok = _inside(low, high, low_in, high_in, lows) | (np.asarray(open_lows, bool) & (lows == low))
+    return low_ok & (_inside(low, high, low_in, high_in, highs) | ((highs == math.inf) & (high == math.inf)))
 
 
 DUMMY = "dummy"
@@ -187,15 +206,26 @@ def _table1_ranges() -> dict:
 def check_input(name: str, value) -> None:
     """Refuse ``value`` (a number or an array, concrete) unless every entry is finite and in the
     allowed range of input ``name``: a :class:`ParameterError` naming the input and its range."""
-    r = row(name)
-    try:
-        v = np.asarray(value, dtype=float)
-        ok = bool(np.all(np.isfinite(v) & r.inside(v)))
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        check_finite(name, value)  # what is no finite number is refused as that, first
-        raise ParameterError(r.refusal(show(v)))
+    check_inputs({name: value})
+
+
+def check_inputs(values: dict) -> None:
+    """:func:`check_input` of every ``name: value`` of ``values``, in one call: the first value that
+    is no finite number is refused as that, before any value outside its range."""
+    refused = []
+    for name, value in values.items():
+        r = row(name)
+        try:
+            v = np.asarray(value, dtype=float)
+            ok = bool(np.all(np.isfinite(v) & r.inside(v)))
+        except (TypeError, ValueError):
+            v, ok = value, False
+        if not ok:
+            refused.append((r, value, v))
+    for r, value, _ in refused:
+        check_finite(r.name, value)  # what is no finite number is refused as that, first
+    if refused:
+        raise ParameterError(refused[0][0].refusal(show(refused[0][2])))
 
 
 def _math(text: str) -> str:

@@ -14,8 +14,8 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from ..checks import ParameterError, check_finite, check_integer
-from .inputs import TABLE, check_input
+from ..checks import ParameterError, check_all_finite, check_finite, check_integers
+from .inputs import TABLE, check_inputs
 from .packing import PACKINGS
 
 __all__ = [
@@ -141,10 +141,9 @@ def validate_material(inputs: MaterialParams) -> MaterialParams:
 
 def _check_fields(tree) -> None:
     """Check every field of ``tree`` (a NamedTuple whose fields are inputs of the table) that is
-    not ``None`` on its row, in field order."""
-    for name, value in zip(tree._fields, tree):
-        if value is not None:
-            check_input(name, value)
+    not ``None`` on its row, in one call (:func:`jaxpd.model.inputs.check_inputs`: a value that is
+    no finite number first, then the first outside its range, in field order)."""
+    check_inputs({name: value for name, value in zip(tree._fields, tree) if value is not None})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,32 +213,24 @@ class Settings:
         ``dataclasses.replace``, is a new object and is checked anew). Returns ``self``."""
         if self.__dict__.get("_checked"):
             return self
-        check_finite("g_inc", self.g_inc)
-        check_finite("tol", self.tol)
+        numbers = ("g_inc", "tol", "density_margin", "removal_window", "horizon_edge")
+        check_all_finite({name: getattr(self, name) for name in numbers})
         if not (-1.0 < self.g_inc < 0.0):
             raise ParameterError(f"g_inc must lie in (-1, 0) (a shrink), got {self.g_inc}")
         if self.tol <= 0:
             raise ParameterError(f"tol must be > 0, got {self.tol}")
-        check_integer("max_iterations", self.max_iterations, 1)
-        check_integer("growth_steps", self.growth_steps, 1)
-        check_integer("rings", self.rings, 1)
+        whole = ("max_iterations", "growth_steps", "rings", "shells", "frame_every")
+        counts = {n: (getattr(self, n), 1) for n in whole}
+        counts |= {"frames": (self.frames, 2)} if self.frames != 0 else {}
+        check_integers(counts | ({"capacity": (self.capacity, 1)} if self.capacity is not None else {}))
         if self.packing not in PACKINGS:
             raise ParameterError(f"packing must be one of {', '.join(PACKINGS)}, got {self.packing!r}")
-        check_integer("shells", self.shells, 1)
-        check_integer("frame_every", self.frame_every, 1)
-        check_finite("density_margin", self.density_margin)
         if self.density_margin < 1.0:
             raise ParameterError(f"density_margin must be >= 1 (ADR stability), got {self.density_margin}")
         if self.density_rule not in ("gershgorin", "pairwise"):
             raise ParameterError(f"density_rule must be 'gershgorin' or 'pairwise', got {self.density_rule!r}")
         if not isinstance(self.derivatives, bool):
             raise ParameterError(f"derivatives must be True or False, got {self.derivatives!r}")
-        if self.frames != 0:
-            check_integer("frames", self.frames, 2)
-        if self.capacity is not None:
-            check_integer("capacity", self.capacity, 1)
-        check_finite("removal_window", self.removal_window)
-        check_finite("horizon_edge", self.horizon_edge)
         if not (0.0 <= self.removal_window < 2.0):
             raise ParameterError(f"removal_window must lie in [0, 2) (and below 2 alpha), got {self.removal_window}")
         if not (0.0 <= self.horizon_edge < 1.0):
@@ -257,9 +248,7 @@ def validate_params(params: Params) -> Params:
 
     Values must be concrete (call this outside jit); the studies' Table 1 box lies inside."""
     p = Params(*params)
-    for name, value in zip(p._fields, p):
-        check_finite(name, value)
-    _check_fields(p)
+    _check_fields(p)  # every field's finiteness first, then its range
     return p
 
 

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ..checks import ParameterError, is_power_of_two
+from ..checks import ParameterError, is_power_of_two, non_finite
 from ..model import inputs
 from ..model.inputs import ALLOWED, DEFAULT_VALUES, DUMMY, MODEL_INPUTS, PARAM_RANGES, SYMBOLS, TABLE1_INPUTS
 from ..model.params import setting_names
@@ -54,6 +54,11 @@ _DISTS = {
 }
 """The distributions a design may give an input, with SALib's names and bound layouts."""
 
+_HINTS = {  # what to use instead, for a distribution whose support reaches outside an input's range
+    "norm": "; norm has unbounded support, use truncnorm with bounds inside it",
+    "lognorm": "; lognorm is for inputs allowed all of (0, inf)",
+}
+
 
 class DesignError(ParameterError):
     """A design that cannot be run; the message names the file (if any), the key and what is allowed."""
@@ -73,9 +78,8 @@ def _is_list(value, length=None) -> bool:
     return isinstance(value, (list, tuple)) and (length is None or len(value) == length)
 
 
-def _check_names(names, fail) -> tuple:
-    """The varied inputs, each a model input of the table, once; a setting or the dummy refused."""
-    known, settings = inputs.model_inputs(), setting_names()
+def _check_names(names, known: tuple, settings: tuple, fail) -> tuple:
+    """The varied inputs, each a model input of the table (``known``), once; a setting or the dummy refused."""
     if not _is_list(names) or not names:
         fail("names", f"must be a non-empty list of model inputs ({', '.join(known)}), got {names!r}")
     for n in names:
@@ -108,8 +112,8 @@ def _check_dists(names: tuple, dists, fail) -> tuple:
 
 
 def _check_bound(n: str, dist: str, b, fail) -> tuple:
-    """One input's bounds: the numbers its distribution needs, with a support inside the range
-    the model allows the input."""
+    """One input's bounds: the numbers its distribution needs (their support is checked against
+    the input's allowed range with the others', :func:`_check_supports`)."""
     count, layout = _DISTS[dist]
     if not _is_list(b, count):
         fail("bounds", f"{n} ({dist}) needs {count} numbers {layout}, got {b!r}")
@@ -117,7 +121,7 @@ def _check_bound(n: str, dist: str, b, fail) -> tuple:
         fail("bounds", f"{n} needs numbers, got {list(b)!r}")
     b = tuple(float(v) for v in b)
     if not all(math.isfinite(v) for v in b):
-        fail("bounds", f"{n} needs finite numbers, got {list(b)!r}")
+        fail("bounds", f"{n} needs finite numbers, got {non_finite(b)} in {list(b)!r}")
     if dist in ("unif", "triang", "truncnorm") and not b[0] < b[1]:
         fail("bounds", f"{n}: the low bound {b[0]:g} must be below the high bound {b[1]:g}")
     if dist == "triang" and not 0.0 <= b[2] < 1.0:
@@ -126,24 +130,26 @@ def _check_bound(n: str, dist: str, b, fail) -> tuple:
         fail("bounds", f"{n}: the standard deviation {b[1]:g} must be > 0")
     if dist == "truncnorm" and not b[3] > 0:
         fail("bounds", f"{n}: the standard deviation {b[3]:g} must be > 0")
-    low, high = _support(dist, b)
-    row = inputs.row(n)
-    if not row.covers(low, high, open_low=dist == "lognorm"):  # lognorm's support is (0, inf), open
-        hint = {
-            "norm": "; norm has unbounded support, use truncnorm with bounds inside it",
-            "lognorm": "; lognorm is for inputs allowed all of (0, inf)",
-        }.get(dist, "")
-        fail(
-            "bounds",
-            f"{n} ({row.text}) must lie in {row.interval()}, but {dist} {list(b)} reaches [{low:g}, {high:g}]{hint}",
-        )
     return b
 
 
-def _check_fixed(fixed: dict, names: tuple, fail) -> tuple:
-    """The fixed inputs as sorted ``(name, float)`` pairs: model inputs not varied, each a finite
-    number in its allowed range."""
-    known, settings = inputs.model_inputs(), setting_names()
+def _check_supports(names: tuple, dists: tuple, bounds: tuple, fail) -> None:
+    """Every varied input's support inside the range the model allows it, checked against the
+    input table in one vectorised pass (:func:`jaxpd.model.inputs.covered`); the first that
+    reaches outside is refused."""
+    rows = [inputs.TABLE[n] for n in names]
+    lows, highs = zip(*(_support(dist, b) for dist, b in zip(dists, bounds)))
+    ok = inputs.covered(rows, lows, highs, [dist == "lognorm" for dist in dists])  # lognorm's (0, inf) is open
+    if not ok.all():
+        i = int(np.argmin(ok))
+        row, dist, b = rows[i], dists[i], bounds[i]
+        reach = f"{dist} {list(b)} reaches [{lows[i]:g}, {highs[i]:g}]{_HINTS.get(dist, '')}"
+        fail("bounds", f"{row.name} ({row.text}) must lie in {row.interval()}, but {reach}")
+
+
+def _check_fixed(fixed: dict, names: tuple, known: tuple, settings: tuple, fail) -> tuple:
+    """The fixed inputs as sorted ``(name, float)`` pairs: model inputs (``known``) not varied, each
+    a finite number in its allowed range (checked in one vectorised pass)."""
     for n, v in fixed.items():
         if n in settings:
             fail("fixed", f"{n!r} is a setting, not a model input: set it on the command line or in Settings")
@@ -152,10 +158,12 @@ def _check_fixed(fixed: dict, names: tuple, fail) -> tuple:
         if n in names:
             fail("fixed", f"{n} is both varied (names) and fixed; keep one")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            fail("fixed", f"{n} must be a finite number, got {v!r}")
-        row = inputs.row(n)
-        if not row.inside(float(v)):
-            fail("fixed", f"{n} ({row.text}) must lie in {row.interval()}, got {v!r}")
+            got = repr(v) if isinstance(v, bool) or not isinstance(v, (int, float)) else non_finite(v)
+            fail("fixed", f"{n} must be a finite number, got {got}")
+    rows, values = [inputs.TABLE[n] for n in fixed], list(fixed.values())
+    for row, v, good in zip(rows, values, inputs.covered(rows, values, values, [False] * len(rows))):
+        if not good:
+            fail("fixed", f"{row.name} ({row.text}) must lie in {row.interval()}, got {v!r}")
     return tuple(sorted((n, float(v)) for n, v in fixed.items()))
 
 
@@ -182,15 +190,17 @@ class Design:
         def fail(key, msg):
             raise DesignError(f"{where}{key}: {msg}")
 
-        names = _check_names(self.names, fail)
+        known, settings = inputs.model_inputs(), setting_names()  # once, for the names and the fixed values
+        names = _check_names(self.names, known, settings, fail)
         dists = _check_dists(names, self.dists, fail)
         if not _is_list(self.bounds, len(names)):
             fail("bounds", f"must be a list of {len(names)} entries, one per input of names, got {self.bounds!r}")
         bounds = tuple(_check_bound(n, dist, b, fail) for n, dist, b in zip(names, dists, self.bounds))
+        _check_supports(names, dists, bounds, fail)
         if not _is_list(self.outputs) or not self.outputs:
             fail("outputs", f"must be a non-empty list of outputs, got {self.outputs!r}")
         outputs = check_outputs(self.outputs, lambda msg: fail("outputs", msg))
-        fixed = _check_fixed(dict(self.fixed), names, fail)
+        fixed = _check_fixed(dict(self.fixed), names, known, settings, fail)
         if not isinstance(self.dummy, bool):
             fail("dummy", f"must be true or false, got {self.dummy!r}")
         for key, value in (("names", names), ("dists", dists), ("bounds", bounds), ("outputs", outputs)):
@@ -318,13 +328,10 @@ class Design:
                 "# dists: " + "; ".join(f"{k} {_DISTS[k][1]}" for k in _offered_dists()) + ".",
                 "# outputs: " + ", ".join(_output_names()) + ".",
             ]
-        lines.append("names = [" + ", ".join(f'"{n}"' for n in self.names) + "]")
-        lines.append("bounds = [" + ", ".join("[" + ", ".join(num(v) for v in b) + "]" for b in self.bounds) + "]")
-        lines.append("dists = [" + ", ".join(f'"{d}"' for d in self.dists) + "]")
-        lines.append("outputs = [" + ", ".join(f'"{o}"' for o in self.outputs) + "]")
-        lines.append(f"dummy = {'true' if self.dummy else 'false'}")
-        lines.append("")
-        lines.append("[fixed]")
+        for key in ("names", "dists", "outputs"):
+            lines.append(f"{key} = [" + ", ".join(f'"{n}"' for n in getattr(self, key)) + "]")
+        lines.insert(-2, "bounds = [" + ", ".join("[" + ", ".join(num(v) for v in b) + "]" for b in self.bounds) + "]")
+        lines += [f"dummy = {'true' if self.dummy else 'false'}", "", "[fixed]"]
         if comments:
             rest = [n for n in inputs.model_inputs() if n not in self.names and n not in dict(self.fixed)]
             lines.append(
@@ -350,8 +357,7 @@ def _offered_dists() -> tuple[str, ...]:
 
 def _dummy_range() -> tuple[float, float]:
     """The dummy γ's range, ``(0.0, 1.0)``, on which the Saltelli samples draw it."""
-    row = inputs.row(DUMMY)
-    return (row.low, row.high)
+    return (inputs.TABLE[DUMMY].low, inputs.TABLE[DUMMY].high)
 
 
 def _output_names():
@@ -363,17 +369,12 @@ def _output_names():
 def check_outputs(outputs, fail=None) -> tuple:
     """``outputs`` as a tuple of known output names, each once (else :class:`DesignError`)."""
     known = _output_names()
-
-    def refuse(msg):
-        if fail is not None:
-            fail(msg)
+    unknown = [o for o in outputs if o not in known]
+    if unknown or len(set(outputs)) != len(outputs):
+        msg = f"unknown output {unknown[0]!r}; the outputs are {', '.join(known)}" if unknown else None
+        msg = msg or f"each output may appear once, got {list(outputs)}"
+        (fail or (lambda m: None))(msg)
         raise DesignError(f"outputs: {msg}")
-
-    for o in outputs:
-        if o not in known:
-            refuse(f"unknown output {o!r}; the outputs are {', '.join(known)}")
-    if len(set(outputs)) != len(outputs):
-        refuse(f"each output may appear once, got {list(outputs)}")
     return tuple(outputs)
 
 
