@@ -115,7 +115,7 @@ def cmd_sobol(args) -> int:
         return _cmd_adaptive_sobol(args, design)
     args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
     settings = _settings(args)
-    _counts(args, R=1, sample_seed=0, workers=1, lanes=1)
+    _counts(args, R=1, sample_seed=0)  # the run knobs are checked by RunOptions, as it is made
     if args.emulator:
         for name in ("train-N", "N-eval"):
             value = getattr(args, name.replace("-", "_"))
@@ -125,7 +125,7 @@ def cmd_sobol(args) -> int:
     n_samples = design.n_samples(args.N)  # refuses an N that is no power of two
     _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
     _chunk_size_check(args)
-    options = _run_options(args, connect(args))
+    options = _on_cluster(_run_options(args), args)
     _out(args.out)
     if args.emulator:
         return _sobol_emulated(args, settings, n_samples, design, options)
@@ -140,7 +140,6 @@ def _chunk_size_check(args) -> None:
     stored = stored_chunk_size(args.out / "study")  # read once: the default and the resume check
     if args.chunk_size is None:
         args.chunk_size = stored or CHUNK
-    _counts(args, chunk_size=1)
     if stored is not None and stored != args.chunk_size:
         raise ParameterError(
             f"--chunk-size {args.chunk_size}: the study in {args.out} was begun with chunk size "
@@ -190,16 +189,28 @@ def _over(design) -> str:
     return f" over {', '.join(design.names)} ({', '.join(design.outputs)})"
 
 
-def _run_options(args, executor) -> RunOptions:
-    """The run knobs of the flags (each flag checked where it is parsed), in one object."""
-    return RunOptions(
-        chunk_size=args.chunk_size,
-        lanes=args.lanes,
-        layout=args.layout,
-        workers=chunk_threads(args),
-        repair=args.repair,
-        executor=executor,
-    )
+def _run_options(args) -> RunOptions:
+    """The run knobs of the flags in one object, which checks them once, as it is made; a refusal
+    names the flag (``--workers``, not ``workers``). The executor is added by :func:`_on_cluster`,
+    once every option has passed."""
+    from ..checks import ParameterError
+
+    try:
+        return RunOptions(
+            chunk_size=args.chunk_size, lanes=args.lanes, layout=args.layout, workers=args.workers, repair=args.repair
+        )
+    except ParameterError:
+        _counts(args, chunk_size=1, lanes=1, workers=1)  # the same refusal, worded with the flags
+        raise
+
+
+def _on_cluster(options: RunOptions, args) -> RunOptions:
+    """``options`` as they are on this machine; where the flags name a cluster, with its client
+    (connected here) and the host threads it leaves to each worker (:func:`jaxpd.cli.cluster.chunk_threads`)."""
+    import dataclasses
+
+    client = connect(args)
+    return options if client is None else dataclasses.replace(options, workers=chunk_threads(args), executor=client)
 
 
 def _constant_line(output: str, entry: dict) -> str:
@@ -222,23 +233,23 @@ def _cmd_adaptive_sobol(args, design) -> int:
     N0, R0 = 16 if args.N is None else args.N, 2 if args.R is None else args.R
     targets = ad.TARGETS if args.targets is None else tuple(args.targets)
     settings = _settings(args)
-    H, budget, targets = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True, design=design)
-    _counts(args, sample_seed=0, workers=1, lanes=1, chunk_size=1)  # d was checked with the design
+    goal = ad.check_settings(args.target_ci, args.budget, N0, R0, targets, cli=True, design=design)
+    H, budget, targets = goal.target_ci, goal.budget, goal.targets
+    _counts(args, sample_seed=0)  # d was checked with the design, the run knobs are by RunOptions
+    options = _run_options(args)
     _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
-    options = _run_options(args, connect(args))
+    options = _on_cluster(options, args)
     _out(args.out)
     print(
         f"adaptive Sobol study{_over(design)}: half-widths <= {H:g} for {', '.join(targets)} within {budget} "
         f"simulations of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
     )
     study = ad.run_adaptive_study(
-        H,
+        goal,  # checked above, with its start and targets: not again
         budget,
         args.d,
         settings,
         args.out,
-        start=(N0, R0),
-        targets=targets,
         sample_seed=args.sample_seed,
         options=options,
         design=design,

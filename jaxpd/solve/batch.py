@@ -127,9 +127,9 @@ def design_values(samples, names: tuple, fixed: dict) -> dict:
     """Each input's value per sample (C,), from the columns ``names`` of ``samples`` and the
     ``fixed`` values, each checked on its row of the input table; refuses an unknown name, a
     name given twice, a wrong column count, a value outside its input's range."""
-    known = inputs.input_names()
+    known, settings = inputs.input_names(), setting_names()
     for name in list(names) + list(fixed):
-        if name in setting_names():
+        if name in settings:
             raise ParameterError(
                 f"{name!r} shapes the computation and stays fixed per study: set it in Settings, "
                 f"not as a design input (inputs: {', '.join(known)})"
@@ -143,8 +143,7 @@ def design_values(samples, names: tuple, fixed: dict) -> dict:
         raise ParameterError(f"samples have {samples.shape[1]} columns but names has {len(names)}: {', '.join(names)}")
     values = {name: samples[:, i] for i, name in enumerate(names) if name != DUMMY}
     values.update({name: per_sample(name, v, samples.shape[0]) for name, v in fixed.items() if name != DUMMY})
-    for name, v in values.items():
-        inputs.check_input(name, v)
+    inputs.check_inputs(values)
     return values
 
 

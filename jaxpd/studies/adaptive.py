@@ -34,7 +34,7 @@ from .adaptive_rule import TARGETS, analyse_outputs, choose, design_cost, plan
 from .design import SYMBOLS, TABLE1, Design
 from .runner import RunOptions, run_study
 
-__all__ = ["PAPER_SIMULATIONS", "AdaptiveStudy", "check_settings", "blocks", "run_adaptive_study"]
+__all__ = ["PAPER_SIMULATIONS", "AdaptiveGoal", "AdaptiveStudy", "check_settings", "blocks", "run_adaptive_study"]
 
 PAPER_SIMULATIONS = 105_000  # Table B.1: R = 70 seeds × C = 1500 samples
 
@@ -165,17 +165,30 @@ class AdaptiveStudy(NamedTuple):
         return self.record["reason"] == "target"
 
 
+class AdaptiveGoal(NamedTuple):
+    """An adaptive study's goal, checked (:func:`check_settings` makes it): the half-width
+    ``target_ci``, the ``budget`` of simulations, the ``targets`` and the ``start`` ``(N0, R0)``."""
+
+    target_ci: float
+    budget: int
+    targets: tuple
+    start: tuple
+
+
 def check_settings(target_ci, budget, N0, R0, targets=TARGETS, cli: bool = False, design: Design = TABLE1):
-    """``(H, budget, targets)`` checked (:func:`_check_target`, :func:`_check_budget` for the
-    design's ``D + 2`` rows per base point, the start design and the targets), or
-    :class:`jaxpd.ParameterError` naming the argument (as the command line spells it when ``cli``)."""
+    """The :class:`AdaptiveGoal` of these arguments, checked once (:func:`_check_target`,
+    :func:`_check_budget` for the design's ``D + 2`` rows per base point, the start design and the
+    targets), or :class:`jaxpd.ParameterError` naming the argument (as the command line spells it
+    when ``cli``). :func:`run_adaptive_study` takes the goal in place of ``target_ci`` and does not
+    check it again."""
     names = (
         ("--target-ci", "--budget", "--N", "--R", "--targets")
         if cli
         else ("target_ci", "budget", "N0", "R0", "targets")
     )
     targets = _check_start(N0, R0, targets, names[2:])
-    return _check_target(target_ci, names[0]), _check_budget(budget, N0, R0, names[1], design.D), targets
+    H, budget = _check_target(target_ci, names[0]), _check_budget(budget, N0, R0, names[1], design.D)
+    return AdaptiveGoal(H, budget, targets, (N0, R0))
 
 
 def _step_outputs(values: dict, H: float, targets, conf_level: float, design: Design) -> dict:
@@ -233,7 +246,7 @@ def _log_line(step: dict, record: dict) -> str:
 
 
 def run_adaptive_study(
-    target_ci: float,
+    target_ci: float | AdaptiveGoal,
     budget: int,
     d: float = 0.5,
     settings: Settings = Settings(),
@@ -257,6 +270,8 @@ def run_adaptive_study(
     (:class:`jaxpd.studies.runner.RunOptions`); ``out/adaptive.json`` (the trajectory: each
     step's first output at the step's top, every output's under ``outputs``; the design under
     ``design``) is rewritten atomically after every step and ``out/adaptive.png`` drawn from it.
+    ``target_ci`` may be the :class:`AdaptiveGoal` of :func:`check_settings` instead, whose
+    budget, targets and start are then the study's (``budget``, ``start``, ``targets`` unused).
     Every argument is checked before anything is simulated (:class:`jaxpd.ParameterError`);
     Ctrl-C raises :class:`jaxpd.studies.runner.StudyInterrupted` with every finished chunk on
     disk. ``log`` receives one line per step (``None``: silent)."""
@@ -266,8 +281,9 @@ def run_adaptive_study(
     from ..model.scene import scene_cells
     from ..model.status import failure_record
 
-    (N0, R0), out = start, Path(out)
-    H, budget, targets = check_settings(target_ci, budget, N0, R0, targets, design=design)
+    checked = isinstance(target_ci, AdaptiveGoal)  # checked where it was made: not again
+    goal = target_ci if checked else check_settings(target_ci, budget, *start, targets, design=design)
+    (H, budget, targets, (N0, R0)), out = goal, Path(out)
     d = design.death_fraction(d)
     check_fraction(d)
     settings = settings.validate()
