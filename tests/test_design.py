@@ -179,3 +179,18 @@ def test_a_toml_error_names_the_line_at_fault(text, line):
     with pytest.raises(DesignError, match="not valid TOML") as err:
         parse_design(text, "x.toml")
     assert line in str(err.value), str(err.value)
+
+
+def test_a_designs_supports_are_checked_in_one_pass(monkeypatch):
+    """Every varied input's support and every fixed value meet the input table in one vectorised
+    call each, not one call per value; the refusal still names the first input that reaches out."""
+    from jaxpd.model import inputs
+
+    calls = []
+    original = inputs.covered
+    monkeypatch.setattr(inputs, "covered", lambda rows, *a: calls.append(len(rows)) or original(rows, *a))
+    names, bounds = ("delta", "alpha", "beta", "d", "nu"), ((1.01, 1.15), (0.3, 1.0), (0, 1), (0.3, 0.7), (0.3, 0.49))
+    Design(names=names, bounds=bounds, fixed=(("E", 2.0), ("s_max", 1.1)))
+    assert calls == [5, 2]
+    with pytest.raises(DesignError, match=r"nu \(the Poisson ratio .*\) must lie in \(-1, 0.5\)"):
+        Design(names=names, bounds=bounds[:4] + ((0.3, 0.6),))

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from jaxpd.checks import ParameterError
 from jaxpd.cli import main
 from jaxpd.model.packing import hex_lattice
 
@@ -207,3 +208,19 @@ def test_the_readme_states_what_a_scene_file_may_hold():
     row = next(line for line in (Path(__file__).parents[1] / "README.md").read_text().splitlines() if "--scene" in line)
     assert "`omega` N, each in [0, 1]" in row, row
     assert f"closer than r0 = {2 * (1 - OVERLAP) * 5:g} μm" in row, row  # the spacing check_scene refuses
+
+
+def test_the_adaptive_goal_is_checked_once(monkeypatch):
+    """``check_settings`` makes the checked goal; ``run_adaptive_study`` takes it without checking
+    it again (and checks the numbers it is given otherwise)."""
+    from jaxpd.studies import adaptive
+
+    calls = []
+    original = adaptive._check_start
+    monkeypatch.setattr(adaptive, "_check_start", lambda *a: calls.append(a) or original(*a))
+    goal = adaptive.check_settings(0.1, 96, 4, 2)
+    assert goal == adaptive.AdaptiveGoal(0.1, 96, adaptive.TARGETS, (4, 2)) and len(calls) == 1
+    for given, checks in ((goal, 1), (0.1, 2)):  # d = 2 is refused right after the goal
+        with pytest.raises(ParameterError, match=r"d \(fraction"):
+            adaptive.run_adaptive_study(given, 96, 2.0, start=(4, 2))
+        assert len(calls) == checks

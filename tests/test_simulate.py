@@ -158,13 +158,15 @@ def test_tolerance_below_float32_resolution_is_reported():
 
 
 def test_two_cells_at_the_same_point():
+    """Two cells at one point are a mistake in the scene, refused before any work (they used to
+    be pushed apart and the run reported as converged, with a g of another scene); the force
+    density itself stays finite on them (tests/test_forces.py)."""
+    from jaxpd import ParameterError
+
     y = hex_lattice(2)
     y[1] = y[0]
-    r = simulate(Params(1.08, 0.5, 0.5), draw_noise(0, N, 0.5), SMALL, positions=y)
-    # the coincident pair is pushed apart and the run converges (residual below tol, checked)
-    assert check_status_consistent(r) is Status.CONVERGED
-    assert np.all(np.isfinite(np.asarray(r.positions)))
-    assert np.linalg.norm(np.asarray(r.positions)[1] - np.asarray(r.positions)[0]) > 1.0
+    with pytest.raises(ParameterError, match="cells 0 and 1 coincide"):
+        simulate(Params(1.08, 0.5, 0.5), draw_noise(0, N, 0.5), SMALL, positions=y)
 
 
 # Different batch shapes compile to differently fused kernels, whose rounding the model's path

@@ -5,7 +5,7 @@ estimate, output folders and CSV observations. Each refusal raises
 
 from __future__ import annotations
 
-from ..checks import ParameterError, check_finite, check_integer
+from ..checks import ParameterError, check_finite, check_integer, check_integers
 
 
 def _settings(args, dim: int | None = None):
@@ -107,11 +107,9 @@ def _size_option(settings) -> str:
 
 def _counts(args, **minimums) -> None:
     """Each option named (``sample_seed`` for ``--sample-seed``) that is given must be an integer
-    >= its minimum, checked in one pass; one left out (``None``) takes its default downstream."""
-    for attr, minimum in minimums.items():
-        value = getattr(args, attr, None)
-        if value is not None:
-            check_integer("--" + attr.replace("_", "-"), value, minimum)
+    >= its minimum, checked in one call; one left out (``None``) takes its default downstream."""
+    given = {attr: getattr(args, attr, None) for attr in minimums}
+    check_integers({"--" + a.replace("_", "-"): (v, minimums[a]) for a, v in given.items() if v is not None})
 
 
 def _layout_check(args):
