@@ -224,3 +224,25 @@ def test_the_adaptive_goal_is_checked_once(monkeypatch):
         with pytest.raises(ParameterError, match=r"d \(fraction"):
             adaptive.run_adaptive_study(given, 96, 2.0, start=(4, 2))
         assert len(calls) == checks
+
+
+def test_the_run_knobs_are_checked_once_by_run_options(tmp_path, capsys, monkeypatch):
+    """``jaxpd sobol`` leaves ``--workers`` and ``--chunk-size`` to RunOptions, which checks them as
+    it is made (the command line checks them itself only to word a refusal with the flags)."""
+    from jaxpd import checks
+    from jaxpd.cli import checks as cli_checks
+    from jaxpd.studies import runner
+
+    seen = []
+    for module in (checks, cli_checks):
+        original = module.check_integer
+        monkeypatch.setattr(module, "check_integer", lambda n, v, m, o=original: seen.append((n, v)) or o(n, v, m))
+    original_count = runner._optional_count
+    monkeypatch.setattr(runner, "_optional_count", lambda n, v: seen.append((n, v)) or original_count(n, v))
+    (tmp_path / "a_file").write_text("")
+    argv = ["sobol", "--N", "2", "--R", "2", "--rings", "1", "--workers", "3", "--chunk-size", "5"]
+    _refused(capsys, [*argv, "--out", str(tmp_path / "a_file")], "--out", "is a file")  # after the options
+    knobs = sorted(
+        (n, v) for n, v in seen if (n.lstrip("-"), v) in (("workers", 3), ("chunk-size", 5), ("chunk_size", 5))
+    )
+    assert knobs == [("chunk_size", 5), ("workers", 3)], knobs  # once each, by RunOptions
