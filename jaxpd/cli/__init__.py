@@ -65,7 +65,16 @@ def main(argv=None) -> int:
         return 130
 
 
+_WITHOUT_JAX = ("design",)
+"""The commands that compile nothing (they read and write design files): no compile cache, no JAX."""
+
+
 def _run(args) -> int:
+    if args.command not in _WITHOUT_JAX:
+        from ..solve.compiled import use_compile_cache
+
+        # before the first compile: a second run reads its programs from the disk instead of compiling them
+        use_compile_cache()
     from ..checks import ParameterError
     from ..inference.calibrate import CalibrationError
     from ..studies.runner import StudyError

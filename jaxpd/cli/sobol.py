@@ -6,13 +6,16 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..checks import is_power_of_two
-from ..studies.runner import RunOptions
 from .checks import _check_memory, _counts, _design, _out, _scene_size, _settings
 from .cluster import check as check_cluster
 from .cluster import chunk_threads, cluster_args, connect
 from .options import layout_args, settings_args
+
+if TYPE_CHECKING:  # the runner imports JAX: the parser is built without it, so `jaxpd --help` is quick
+    from ..studies.runner import RunOptions
 
 __all__ = ["HELP", "add_arguments", "cmd_sobol"]
 
@@ -22,7 +25,7 @@ HELP = "the stochastic Sobol study (Method 2 and Method 1) of the paper's design
 def add_arguments(p) -> None:
     """The options of ``jaxpd sobol``: the design and its size, the adaptive and emulated modes,
     the chunks and layout, the folder, the settings and the cluster."""
-    from ..studies.runner import CHUNK
+    from ..studies.chunks import CHUNK
 
     p.add_argument(
         "--N",
@@ -192,6 +195,8 @@ def _over(design) -> str:
 
 def _run_options(args, executor) -> RunOptions:
     """The run knobs of the flags (each flag checked where it is parsed), in one object."""
+    from ..studies.runner import RunOptions
+
     return RunOptions(
         chunk_size=args.chunk_size,
         lanes=args.lanes,

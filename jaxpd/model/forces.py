@@ -13,10 +13,13 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from .neighbours import Neighbours, gather
-from .params import Material
+from .params import Material, MaterialState
+
+jax.tree_util.register_dataclass(MaterialState)  # its leaves are traced; r0 and n are static (its fields say)
 
 __all__ = [
     "cell_volume",

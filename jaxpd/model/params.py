@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import jax
 import numpy as np
 
 from ..checks import ParameterError, check_finite, check_integer
 from .inputs import TABLE, check_input
 from .packing import PACKINGS
+
+if TYPE_CHECKING:  # the annotations only: importing JAX is left to the modules that compute
+    import jax
 
 __all__ = [
     "Material",
@@ -97,7 +99,8 @@ class MaterialParams(NamedTuple):
         return MaterialParams(*(getattr(material, k) if v is None else v for k, v in zip(self._fields, self)))
 
 
-@jax.tree_util.register_dataclass
+# a pytree registered in jaxpd.model.forces, where JAX is imported: this module (whose Settings the
+# command line's parser reads) imports without JAX
 @dataclasses.dataclass(frozen=True)
 class MaterialState:
     """The constants of (A.5)–(A.14) that the force density reads, as a pytree: ``kappa``,

@@ -115,7 +115,8 @@ def run_cores(
         finally:  # on Ctrl-C or an error: no new job starts, running ones end on their own
             pool.shutdown(wait=False, cancel_futures=True)
     wall = time.perf_counter() - t_start
-    result = jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack([np.asarray(x) for x in a])), *out)
+    # device_put, not jnp.asarray: a transfer, where jnp.asarray would compile a program per field
+    result = jax.tree_util.tree_map(lambda *a: jax.device_put(np.stack([np.asarray(x) for x in a])), *out)
     used_workers = min(workers, n_jobs)
     seconds, iterations = (np.array([b[i] for b in busy.values()]) for i in (0, 1))
     return BatchResult(

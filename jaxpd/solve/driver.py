@@ -34,6 +34,7 @@ import numpy as np
 from ..model.params import MaterialParams, Params, Settings, shrink_steps
 from ..model.scene import Noise
 from ..model.status import Status
+from .compiled import bound_compiled
 from .cores import lean_lane, one_result, run_cores
 from .layout import (
     LAYOUTS,
@@ -98,16 +99,21 @@ def run_jobs(
     vmap) the queue runs, with the fixed capacity of :func:`prepare_scene`, and the statistics
     are traced arrays.
 
-    Returns a :class:`BatchResult` (``result`` with leading axis J, in the order given)."""
+    Returns a :class:`BatchResult` (``result`` with leading axis J, in the order given).
+
+    Before a concrete run, the process's compiled programs are dropped when its memory maps are
+    past the bound of :mod:`jaxpd.solve.compiled`, so a process that meets many scene shapes
+    does not run out of them."""
     positions, capacity = prepare_scene(noise, settings, positions)
     n_jobs = int(np.shape(noise.omega)[0])
-    per_job = lambda tree: type(tree)(*(jnp.broadcast_to(jnp.asarray(v), (n_jobs,)) for v in tree))  # noqa: E731
-    jobs = Jobs(
-        per_job(Params(*params)),
-        Noise(noise.omega, noise.dying),
-        per_job(MaterialParams(*(material or ())).filled(settings.material)),
+    given = Jobs(
+        Params(*params), Noise(noise.omega, noise.dying), MaterialParams(*(material or ())).filled(settings.material)
     )
-    concrete = is_concrete((jobs, noise))
+    concrete = is_concrete((given, noise))
+    if concrete:
+        bound_compiled()
+    # concrete jobs are checked and run from host arrays: jnp here would compile a program per shape
+    jobs = _per_job(given, n_jobs, np if concrete else jnp)
     layout = check_run(jobs, settings, layout, lanes, workers, concrete)
     order = np.arange(n_jobs)
     if concrete and n_jobs > 1:
@@ -122,7 +128,15 @@ def run_jobs(
         start = start_capacity(positions, jobs.params, settings)
         workers = int(workers or default_workers())
         return run_cores(jobs, positions, settings, start, settings.capacity is None, order, workers)
+    jobs = _per_job(given, n_jobs, jnp)  # the queue takes JAX arrays, as it always has
     return _run_queue_layout(jobs, positions, settings, capacity, concrete, order, lanes, devices)
+
+
+def _per_job(jobs: Jobs, n_jobs: int, xp) -> Jobs:
+    """``jobs`` with every parameter and material field broadcast to ``(n_jobs,)`` by ``xp``
+    (``np`` for concrete jobs, ``jnp`` for the queue and traced ones); the noise as given."""
+    per_job = lambda tree: type(tree)(*(xp.broadcast_to(xp.asarray(v), (n_jobs,)) for v in tree))  # noqa: E731
+    return Jobs(per_job(jobs.params), jobs.noise, per_job(jobs.material))
 
 
 def _run_queue_layout(jobs: Jobs, positions, settings, capacity, concrete, order, lanes, devices) -> BatchResult:
@@ -222,19 +236,16 @@ def simulate(
     in the calling thread."""
     params = Params(*params)
     material = MaterialParams(*(material or ())).filled(settings.material)
-    own = None if noise.positions is None else jnp.asarray(noise.positions)[None]
-    batch_noise = Noise(jnp.asarray(noise.omega)[None], jnp.asarray(noise.dying)[None], own)
-    if is_concrete((params, noise, material)):
+    concrete = is_concrete((params, noise, material))
+    xp = np if concrete else jnp  # host arrays for a concrete run: jnp would compile a program per field
+    one = lambda tree: type(tree)(*(xp.asarray(v)[None] for v in tree))  # noqa: E731  (a job axis of 1)
+    own = None if noise.positions is None else xp.asarray(noise.positions)[None]
+    batch_noise = Noise(xp.asarray(noise.omega)[None], xp.asarray(noise.dying)[None], own)
+    if concrete:
         batch = run_jobs(
-            Params(*(jnp.asarray(v)[None] for v in params)),
-            batch_noise,
-            settings,
-            positions,
-            material=MaterialParams(*(jnp.asarray(v)[None] for v in material)),
-            layout="cores",
-            workers=1,
+            one(params), batch_noise, settings, positions, material=one(material), layout="cores", workers=1
         )
-        return jax.tree_util.tree_map(lambda a: a[0], batch.result)
+        return jax.tree_util.tree_map(lambda a: jax.device_put(np.asarray(a)[0]), batch.result)
     positions, capacity = prepare_scene(batch_noise, settings, positions)
     job = jax.tree_util.tree_map(jnp.asarray, Jobs(params, Noise(noise.omega, noise.dying), material))
     lane = lean_lane(positions if own is None else positions[0], job, settings, capacity, False)

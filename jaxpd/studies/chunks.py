@@ -22,7 +22,6 @@ import numpy as np
 
 from ..io import ChunkClaim, write_json, write_npz
 from ..model.status import MISSING
-from ..solve.driver import run_jobs
 from .fingerprint import checksum
 
 __all__ = [
@@ -221,6 +220,8 @@ def compute_chunk(jobs, settings, positions, layout: str, lanes=None, workers=No
     """The simulations of one chunk: :func:`jaxpd.solve.driver.run_jobs` on ``jobs`` (a
     :class:`jaxpd.solve.batch.Jobs` of J jobs), as ``{"arrays": {field: (J, …)},
     "lane_utilisation", "seconds", "host", "pid"}``, wherever it runs."""
+    from ..solve.driver import run_jobs  # JAX on first use: the command line's parser reads CHUNK without it
+
     t0 = time.perf_counter()
     knobs = {"lanes": lanes, "devices": devices, "layout": layout, "workers": workers}
     batch = run_jobs(jobs.params, jobs.noise, settings, positions, material=jobs.material, **knobs)

@@ -24,6 +24,7 @@ class Float64(WorkerPlugin):
 
         # the package itself, in this fresh process: its __init__ is the one place that turns float64 on
         importlib.import_module("jaxpd")
+        importlib.import_module("jaxpd.solve.compiled").use_compile_cache()  # a joining worker reads, not compiles
 
         if not jax.config.jax_enable_x64:
             raise RuntimeError("float64 (jax_enable_x64) could not be turned on in this Dask worker")

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.deformation import anisotropy
 from ..model.status import Status
 
 __all__ = ["OUTPUTS", "output_values", "is_constant", "constant_record", "CONSTANT_RTOL"]
@@ -46,6 +45,8 @@ def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None 
     if name == "J":
         value = np.asarray(data["J"], float)
     elif name == "anisotropy":
+        from ..model.deformation import anisotropy  # JAX on first use: the command line's parser reads OUTPUTS
+
         value = anisotropy(np.asarray(data["F"], float))
     elif name == "survivors":
         if dying_counts is None or n_cells is None:
