@@ -52,14 +52,14 @@ def memory_maps() -> int | None:
 
 def maps_limit() -> int | None:
     """The maps count past which :func:`bound_compiled` drops the compiled programs: ``JAXPD_MAX_MAPS``
-    (an integer >= 1000, or ``off``: ``None``, no bound), by default the smaller of
+    (an integer >= 0, where 0 drops them before every run; or ``off``: ``None``, no bound), by default the smaller of
     :data:`DEFAULT_MAPS` and half of the kernel's ``vm.max_map_count``."""
     text = os.environ.get(MAPS_ENV, "").strip()
     if text.lower() == "off":
         return None
     if text:
-        if not text.isdigit() or int(text) < 1000:
-            raise ParameterError(f"{MAPS_ENV} must be an integer >= 1000 or 'off', got {text!r}")
+        if not text.isdigit():
+            raise ParameterError(f"{MAPS_ENV} must be an integer >= 0 or 'off', got {text!r}")
         return int(text)
     try:
         kernel = int(Path("/proc/sys/vm/max_map_count").read_text())
