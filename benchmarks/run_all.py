@@ -86,6 +86,7 @@ BENCHMARKS = {
     ),
     "own_study": Benchmark("own_study.py", ("--out", f"{R}/own_study.json"), ("own_study.json", "own_study.png"), 25),
     "compile_cache": Benchmark("compile_cache.py", ("--out", f"{R}/compile_cache.json"), ("compile_cache.json",), 3),
+    "compiled_code": Benchmark("compiled_code.py", ("--out", f"{R}/compiled_code.json"), ("compiled_code.json",), 15),
     "dask_overhead": Benchmark("dask_overhead.py", ("--out", f"{R}/dask_overhead.json"), ("dask_overhead.json",), 4),
     "posterior": Benchmark(
         "posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"), 15

@@ -655,6 +655,37 @@ def scaling3d(d: dict) -> str:
     )
 
 
+def compiled_maps(d: dict) -> str:
+    """Maps and RSS after every tenth scene size (and the last) of one process, bound off and on."""
+    off, on = d["maps"]["bound off"], d["maps"]["bound on"]
+    picks = sorted({*range(0, len(off), 10), len(off) - 1})
+    rows = [
+        [
+            f"{i + 1} ({off[i]['cells']} cells)",
+            off[i]["maps"],
+            on[i]["maps"],
+            fmt(off[i]["rss_mb"], ".0f"),
+            fmt(on[i]["rss_mb"], ".0f"),
+        ]
+        for i in picks
+    ]
+    rows.append(["most", max(r["maps"] for r in off), max(r["maps"] for r in on), "", ""])
+    return markdown_table(["sizes met", "maps, bound off", "maps, bound on", "RSS MB, off", "RSS MB, on"], rows)
+
+
+def compiled_start(d: dict) -> str:
+    """Walls of fresh processes (median of the rounds) and the compiles of one simulation."""
+    med = d["command_line_median"]
+    rows = [
+        ["`jaxpd --help`", fmt(med["help"])],
+        ["`jaxpd simulate`, cache off", fmt(med["cache off"])],
+        ["`jaxpd simulate`, first (cold cache)", fmt(med["cold cache"])],
+        ["`jaxpd simulate`, second (warm cache)", fmt(med["warm cache"])],
+        ["programs one `jaxpd simulate` compiles", d["compiles"]["compiles"]],
+    ]
+    return markdown_table(["fresh process (default scene, 91 cells)", f"s wall (median of {d['rounds']})"], rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
@@ -675,6 +706,8 @@ TABLES = {
     "emulated_coverage": ("emulated_coverage.json", emulated_coverage),
     "readings": ("readings.json", readings),
     "degenerate_reference": ("degenerate_reference.json", degenerate_reference),
+    "compiled_maps": ("compiled_code.json", compiled_maps),
+    "compiled_start": ("compiled_code.json", compiled_start),
 }
 """Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 

@@ -17,8 +17,25 @@ starts inherit it); when JAX is already imported, its config is updated at once.
 import importlib
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from .version import __version__  # noqa: F401 (the package's version)
+
+if TYPE_CHECKING:  # the same names as _HOMES, for readers of the source (type checkers, the API reference)
+    from .checks import ParameterError
+    from .model.packing import hex_lattice
+    from .model.packing3d import fcc_ball
+    from .model.params import Material, MaterialParams, Params, Settings
+    from .model.scene import Noise, draw_noise, load_scene, save_scene
+    from .model.status import Status
+    from .solve.batch import design_jobs, noises_for_seeds, simulate_batch
+    from .solve.driver import BatchResult, Result, run_jobs, simulate
+    from .studies.adaptive import AdaptiveStudy, run_adaptive_study
+    from .studies.design import TABLE1, Design
+    from .studies.design_file import load_design
+    from .studies.runner import RunOptions, StudyResult, run_study
+    from .studies.sobol_study import SobolStudy, run_sobol_study, salib_model
+    from .studies.sweeps import Sweep, sweep
 
 if sys.modules.get("jax") is not None:
     sys.modules["jax"].config.update("jax_enable_x64", True)

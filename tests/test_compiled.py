@@ -132,3 +132,23 @@ def test_the_parser_is_built_without_jax_and_float64_is_still_on(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["False", "float64"]
+
+
+def test_every_public_name_loads_from_its_home():
+    """``jaxpd.NAME`` is the object of the module ``_HOMES`` names, for every name of ``__all__``,
+    and the type checkers' imports of ``jaxpd/__init__.py`` name the same homes."""
+    import ast
+    import importlib
+
+    import jaxpd
+
+    assert set(jaxpd.__all__) == set(jaxpd._HOMES)
+    for name, home in jaxpd._HOMES.items():
+        assert getattr(jaxpd, name) is getattr(importlib.import_module(home, "jaxpd"), name), name
+    tree = ast.parse((ROOT / "jaxpd" / "__init__.py").read_text())
+    declared = {
+        a.name: "." + n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level for a in n.names
+    }
+    assert {k: v for k, v in declared.items() if k != "__version__"} == jaxpd._HOMES
+    with pytest.raises(AttributeError, match="no attribute 'simulatee'"):
+        jaxpd.simulatee
