@@ -76,7 +76,6 @@ def _run(args) -> int:
         # before the first compile: a second run reads its programs from the disk instead of compiling them
         use_compile_cache()
     from ..checks import ParameterError
-    from ..inference.calibrate import CalibrationError
     from ..studies.runner import StudyError
     from .cluster import closing
 
@@ -86,9 +85,6 @@ def _run(args) -> int:
     except (ParameterError, StudyError) as exc:
         print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except CalibrationError as exc:
-        print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
-        return 3
     except OSError as exc:  # disk full, permissions, a path that became a file, ...
         where = f" {exc.filename}" if exc.filename else ""
         print(f"jaxpd {args.command}: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
@@ -99,6 +95,19 @@ def _run(args) -> int:
             file=sys.stderr,
         )
         return 2
+    except Exception as exc:
+        if not _calibration_failed(exc):
+            raise
+        print(f"jaxpd {args.command}: error: {exc}", file=sys.stderr)
+        return 3
+
+
+def _calibration_failed(exc: Exception) -> bool:
+    """Whether ``exc`` is a :class:`jaxpd.inference.calibrate.CalibrationError`: looked up where it
+    was raised from, so that a command that calibrates nothing does not import the inference
+    layer (optax, scipy) to catch it."""
+    calibrate = sys.modules.get("jaxpd.inference.calibrate")
+    return calibrate is not None and isinstance(exc, calibrate.CalibrationError)
 
 
 if __name__ == "__main__":
