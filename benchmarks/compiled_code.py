@@ -44,7 +44,7 @@ def rss_mb():
 
 points = np.asarray(hex_lattice(5))
 rows = []
-for n in json.loads(sys.argv[1]):
+for n in map(int, sys.argv[1].split(",")):
     t0 = time.perf_counter()
     noise = draw_noise(seed=0, n_cells=n, d=0.3)
     simulate(Params(delta=1.08, alpha=0.9, beta=0.5), noise, Settings(max_iterations=2000), positions=points[:n])
@@ -93,7 +93,7 @@ def _child(args: list, env: dict, cwd: str) -> tuple[str, float]:
 
 def maps_over_sizes(n_sizes: int, tmp: str) -> dict:
     """Part 1: per mode (bound off, bound on), the rows of :data:`SIZES` over ``n_sizes`` counts."""
-    sizes = json.dumps(list(range(7, 7 + n_sizes)))
+    sizes = ",".join(str(n) for n in range(7, 7 + n_sizes))
     modes = {"bound off": "off", "bound on": None}
     out = {}
     for mode, limit in modes.items():

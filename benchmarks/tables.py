@@ -682,6 +682,10 @@ def compiled_start(d: dict) -> str:
         ["`jaxpd simulate`, first (cold cache)", fmt(med["cold cache"])],
         ["`jaxpd simulate`, second (warm cache)", fmt(med["warm cache"])],
         ["programs one `jaxpd simulate` compiles", d["compiles"]["compiles"]],
+        [
+            "load average before the run (1 min; the walls are only comparable on an idle machine)",
+            fmt((d["load_before"] or [None])[0]),
+        ],
     ]
     return markdown_table(["fresh process (default scene, 91 cells)", f"s wall (median of {d['rounds']})"], rows)
 
