@@ -3,9 +3,11 @@ its first simulation (almost all of it compilation), without the cache, with an 
 fills it) and with the cache it filled, each in a new process, alternating, one 91-cell job of
 the cores layout (what a Dask worker runs for its first chunk) and one chunk of 8 jobs.
 
-A worker that joins a study compiles once for its first chunk; the cache would turn that into a
-read if the saving is worth it. The record says how many seconds the warm cache saves of the
-first chunk, beside the chunk's own time.
+A worker that joins a study compiles once for its first chunk; the cache turns that into a
+read. The record says how many seconds the warm cache saves of the first chunk, beside the
+chunk's own time. The command line and the studies' Dask workers now start with the cache on
+(:func:`jaxpd.solve.compiled.use_compile_cache`); the child here runs the study in its own
+process without it, so each mode is what its variables say.
 
 Run ``python -m benchmarks.compile_cache`` (~3 min on 2 cores, quiet machine). Writes
 ``benchmarks/results/compile_cache.json`` (or ``--out``).
