@@ -152,3 +152,16 @@ def test_every_public_name_loads_from_its_home():
     assert {k: v for k, v in declared.items() if k != "__version__"} == jaxpd._HOMES
     with pytest.raises(AttributeError, match="no attribute 'simulatee'"):
         jaxpd.simulatee
+
+
+def test_maps_the_drop_cannot_free_do_not_make_every_run_recompile(monkeypatch):
+    """A process whose maps stay past the limit after a drop (other libraries' code) drops its
+    programs again only once they have grown by min(limit, 5000) maps, not before every run."""
+    counts = iter([21_000, 20_500, 21_000, 25_400, 25_600, 20_700])  # before a run, or just after a drop
+    monkeypatch.setattr(compiled, "memory_maps", lambda: next(counts))
+    monkeypatch.setitem(compiled._LEFT, "maps", 0)
+    dropped = []
+    monkeypatch.setattr(compiled.jax, "clear_caches", lambda: dropped.append(1))
+    monkeypatch.setenv(compiled.MAPS_ENV, "20000")
+    assert [compiled.bound_compiled() for _ in range(4)] == [True, False, False, True]
+    assert len(dropped) == 2

@@ -68,15 +68,22 @@ def maps_limit() -> int | None:
     return min(DEFAULT_MAPS, kernel // 2)
 
 
+_LEFT = {"maps": 0}
+"""The maps count just after the last drop: what dropping could not free (other libraries' code,
+programs still in use)."""
+
+
 def bound_compiled() -> bool:
     """Drop every compiled program (``jax.clear_caches()``) when this process's memory maps
-    are past :func:`maps_limit`; call it between runs, outside any trace. Returns whether it
-    dropped them."""
+    are past :func:`maps_limit` and have grown by more than ``min(limit, 5000)`` since the last
+    drop (so that a process whose other maps alone pass the limit does not recompile every
+    run); call it between runs, outside any trace. Returns whether it dropped them."""
     limit = maps_limit()
     count = memory_maps() if limit is not None else None
-    if count is None or count <= limit:
+    if count is None or count <= max(limit, _LEFT["maps"] + min(limit, 5000)):
         return False
     jax.clear_caches()
+    _LEFT["maps"] = memory_maps() or 0
     return True
 
 
