@@ -121,11 +121,18 @@ def test_a_dask_worker_turns_the_cache_on(monkeypatch):
 
 
 def test_the_parser_is_built_without_jax_and_float64_is_still_on(tmp_path):
-    """``import jaxpd.cli`` and its parser import no JAX (``jaxpd --help`` does not pay for it);
-    a JAX array made afterwards is float64, as importing jaxpd promises."""
+    """``import jaxpd.cli``, its parser and ``jaxpd design`` (which compiles nothing) import no JAX
+    (``jaxpd --help`` does not pay for it); a JAX array made afterwards is float64, as importing
+    jaxpd promises."""
     code = (
-        "import sys, jaxpd.cli; jaxpd.cli._parser(); print('jax' in sys.modules); "
-        "import jax.numpy as jnp; from jaxpd import Settings, simulate; print(jnp.ones(1).dtype)"
+        "import contextlib, io, sys, jaxpd.cli\n"
+        "jaxpd.cli._parser()\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    jaxpd.cli.main(['design'])\n"
+        "print('jax' in sys.modules)\n"
+        "import jax.numpy as jnp\n"
+        "from jaxpd import Settings, simulate\n"
+        "print(jnp.ones(1).dtype)"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
     env.pop("JAX_ENABLE_X64", None)

@@ -76,7 +76,7 @@ def _run(args) -> int:
         # before the first compile: a second run reads its programs from the disk instead of compiling them
         use_compile_cache()
     from ..checks import ParameterError
-    from ..studies.runner import StudyError
+    from ..studies.chunks import StudyError
     from .cluster import closing
 
     try:
