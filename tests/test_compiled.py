@@ -172,3 +172,31 @@ def test_maps_the_drop_cannot_free_do_not_make_every_run_recompile(monkeypatch):
     monkeypatch.setenv(compiled.MAPS_ENV, "20000")
     assert [compiled.bound_compiled() for _ in range(4)] == [True, False, False, True]
     assert len(dropped) == 2
+
+
+@pytest.mark.parametrize(
+    "error, code",
+    [("jaxpd.inference.calibrate.CalibrationError", 3), ("jaxpd.studies.chunks.StudyError", 2), ("ValueError", None)],
+)
+def test_the_command_line_still_maps_each_error_to_its_exit_code(monkeypatch, capsys, error, code):
+    """The errors the command line catches without importing their modules up front still give
+    their exit codes (3: the computation's result is undefined; 2: refused), and others propagate."""
+    import importlib
+
+    import jaxpd.cli as cli
+
+    module, _, name = error.rpartition(".")
+    kind = getattr(importlib.import_module(module), name) if module else ValueError
+
+    def fail(args):
+        raise kind("what went wrong")
+
+    monkeypatch.setattr(compiled, "use_compile_cache", lambda: None)
+    monkeypatch.setitem(cli._COMMANDS, "design", (cli._COMMANDS["design"][0], fail))
+    monkeypatch.setattr(cli, "_WITHOUT_JAX", ())
+    if code is None:
+        with pytest.raises(ValueError):
+            cli.main(["design"])
+    else:
+        assert cli.main(["design"]) == code
+        assert capsys.readouterr().err == "jaxpd design: error: what went wrong\n"
