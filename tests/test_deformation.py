@@ -8,6 +8,7 @@ import pytest
 
 from jaxpd.model.deformation import (
     DEGENERATE_RATIO,
+    NON_AFFINE_RESIDUAL,
     deformation_gradient,
     deformation_gradient_pairs,
     population_growth,
@@ -72,3 +73,40 @@ def test_an_isotropic_spread_has_ratio_one():
     X0 = np.array([[np.cos(t), np.sin(t)] for t in np.linspace(0, 2 * np.pi, 6, endpoint=False)])
     _, A = deformation_gradient(jnp.asarray(X0), jnp.asarray(X0), jnp.ones(6, bool))
     np.testing.assert_allclose(spread_ratio(A), 1.0, rtol=1e-12)
+
+
+def test_fit_residual_is_zero_for_an_affine_map_and_scale_free():
+    r = np.random.default_rng(3)
+    X0 = r.normal(size=(20, 2)) * 10
+    mask = jnp.asarray(r.uniform(size=20) < 0.7)
+    A = np.array([[0.8, 0.2], [-0.1, 0.6]])
+    affine = population_growth(jnp.asarray(X0), jnp.asarray(X0 @ A.T + 5.0), mask)
+    assert float(affine.fit_residual) < 1e-12 and Status.of(affine.status) is Status.CONVERGED
+    X1 = X0 @ A.T + r.normal(size=(20, 2))
+    one = population_growth(jnp.asarray(X0), jnp.asarray(X1), mask)
+    scaled = population_growth(jnp.asarray(3 * X0), jnp.asarray(7 * X1 + 1.0), mask)
+    assert 0 < float(one.fit_residual) < 0.5
+    assert float(scaled.fit_residual) == pytest.approx(float(one.fit_residual), rel=1e-10)
+
+
+def test_a_rearrangement_is_not_a_shrinkage():
+    # a 4 x 4 block whose cells trade places: F fits little of it, so g is not reported
+    X0 = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), axis=-1).reshape(-1, 2)
+    X1 = 0.7 * X0[np.random.default_rng(0).permutation(16)]
+    out = population_growth(jnp.asarray(X0), jnp.asarray(X1), jnp.ones(16, bool))
+    assert float(out.fit_residual) > NON_AFFINE_RESIDUAL
+    assert Status.of(out.status) is Status.NON_AFFINE and np.isnan(out.g)
+    assert "rearranged" in Status.NON_AFFINE.message and f"{NON_AFFINE_RESIDUAL:g}" in Status.NON_AFFINE.message
+
+
+def test_the_survivors_that_moved_into_a_strip_are_not_converged():
+    # issue 33: 8 survivors of 19 cells end in a two-column strip; the old rule reported g = -0.7616
+    from jaxpd import Params, Settings, draw_noise, simulate
+    from jaxpd.model.params import MaterialParams
+
+    noise = draw_noise(seed=1, n_cells=19, d=0.58514548)
+    material = MaterialParams(nu=0.33622969, s_max=1.10403223)
+    res = simulate(Params(1.08, 0.44783474, 0.5), noise, Settings(rings=2), material=material)
+    assert Status.of(res.status) is Status.NON_AFFINE and np.isnan(res.g)
+    assert float(res.fit_residual) > NON_AFFINE_RESIDUAL
+    assert np.sqrt(float(res.J)) - 1 == pytest.approx(-0.7616, abs=1e-3)  # F is still reported

@@ -9,7 +9,15 @@ import pytest
 
 import jaxpd
 from jaxpd import ParameterError, Params, Settings
-from jaxpd.model.packing import disc_radius, disordered_packing, hex_lattice, n_cells_for_rings, packing_stats
+from jaxpd.model.packing import (
+    VACANCY,
+    disc_radius,
+    disordered_packing,
+    hex_lattice,
+    largest_void,
+    n_cells_for_rings,
+    packing_stats,
+)
 from jaxpd.model.scene import draw_noise
 from jaxpd.studies.runner import RunOptions, run_study
 
@@ -110,3 +118,31 @@ def test_a_study_of_disordered_seeds_is_resumable(tmp_path):
         samples, [0, 1], 0.5, dataclasses.replace(settings, packing="hex"), options=RunOptions(progress=False)
     )
     assert not np.allclose(hexed.data["g"], first.data["g"])
+
+
+def _vacancy_free(y, dim):
+    gap, _ = largest_void(y, R0)
+    return not gap > VACANCY[dim]
+
+
+def test_a_missing_cell_is_a_vacancy():
+    lattice = hex_lattice(4, R0)
+    assert largest_void(lattice, R0)[0] == pytest.approx(2 / np.sqrt(3))  # the lattice's own gap
+    gap, where = largest_void(lattice[1:], R0)  # the centre cell removed
+    assert gap == pytest.approx(2.0) and np.allclose(where, 0.0, atol=1e-9)
+
+
+# the rule: no point deeper than 2 r0 inside the centres' hull is farther than VACANCY (1.5 r0 in the
+# plane; the lattice's own gap is 1.155) from every centre. Before the fill, seed 0 of 91 cells had a
+# missing cell (a gap of 2.0) and seed 5 of 37 cells a gap of 1.61.
+@pytest.mark.parametrize("n", [19, 37, 91])
+def test_disordered_packings_have_no_vacancy(n):
+    assert all(_vacancy_free(disordered_packing(seed, n, R0), 2) for seed in range(6))
+
+
+@pytest.mark.slow
+def test_large_and_3d_disordered_packings_have_no_vacancy():
+    from jaxpd.model.packing3d import disordered_ball
+
+    assert all(_vacancy_free(disordered_packing(seed, 331, R0), 2) for seed in range(4))
+    assert all(_vacancy_free(disordered_ball(seed, 55, R0), 3) for seed in range(4))

@@ -83,6 +83,7 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
         "residual": float(result.residual),
         "F": np.asarray(result.F),
         "J": float(result.J),
+        "fit_residual": float(result.fit_residual),
         "max_neighbours": int(result.max_neighbours),
         "settings": _settings_record(settings),
         "seconds": seconds,

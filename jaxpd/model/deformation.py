@@ -14,7 +14,9 @@ from .status import Status
 
 __all__ = [
     "DEGENERATE_RATIO",
+    "NON_AFFINE_RESIDUAL",
     "Deformation",
+    "fit_residual",
     "spread_ratio",
     "determinant",
     "deformation_gradient",
@@ -34,14 +36,24 @@ scene's ratio is never below 0.07 at any d ≤ 0.9, and three survivors of 7 cel
 triangle (ratio ≥ 1/3) or a line (ratio near 0)."""
 
 
+NON_AFFINE_RESIDUAL = 0.5
+"""The survivors' motion is not a shrinkage (status ``NON_AFFINE``) when :func:`fit_residual`
+of the final state passes this: F's affine map then explains less than ``1 - 0.5² = 75%`` of
+the spread of the survivors' final positions about their centroid. Chosen from the residual's
+distribution over the 19-, 91- and 331-cell scenes of both packings and the 3-D balls
+(``python -m benchmarks.fit_residual``, docs/accuracy.md)."""
+
+
 class Deformation(NamedTuple):
     """``F`` (D×D, Eq. 11), ``J = det F`` and ``g = J^(1/D) − 1`` (Eq. 12; ``sqrt(J) − 1`` in
-    2-D), and a status code (``Status.CONVERGED`` or why ``g`` is NaN)."""
+    2-D), the relative residual of that affine fit (:func:`fit_residual`) and a status code
+    (``Status.CONVERGED`` or why ``g`` is NaN)."""
 
     F: jnp.ndarray
     J: jnp.ndarray
     g: jnp.ndarray
     status: jnp.ndarray
+    fit_residual: jnp.ndarray
 
 
 def determinant(A):
@@ -66,16 +78,41 @@ def _safe_inverse(A, det):
     return _cofactors(A).T / safe
 
 
+def _centred(X0, X1, mask):
+    """The weights (1 where ``mask`` holds, else 0) and both configurations about the masked
+    cells' centroids."""
+    w = mask.astype(X0.dtype)
+    p = jnp.maximum(jnp.sum(w), 1.0)
+    c0 = X0 - jnp.sum(w[:, None] * X0, axis=0) / p
+    c1 = X1 - jnp.sum(w[:, None] * X1, axis=0) / p
+    return w, c0, c1
+
+
+def fit_residual(X0, X1, mask, F):
+    """How far the masked cells' motion from ``X0`` to ``X1`` is from the affine map of Eq. (11):
+    with ``F`` the least-squares fit (:func:`deformation_gradient`) and ``c`` the translation
+    that the centroids fix,
+
+        fit_residual = sqrt( Σ_a |x_a − F X_a − c|² / Σ_a |x_a − x̄|² )
+
+    over the masked cells ``a``: the RMS of what F leaves unexplained over the RMS spread of the
+    final positions about their centroid. Scale-free (a change of unit, a rotation or a
+    translation of either configuration leaves it), 0 exactly when the motion is affine, and at
+    most 1 (the fit's residual is orthogonal to its part, so both sum to the spread). NaN where
+    the final positions have no spread."""
+    w, c0, c1 = _centred(X0, X1, mask)
+    r = c1 - c0 @ F.T
+    spread = jnp.sum(w[:, None] * c1 * c1)
+    return jnp.sqrt(jnp.sum(w[:, None] * r * r) / jnp.where(spread > 0, spread, jnp.nan))
+
+
 def deformation_gradient(X0, X1, mask):
     """Eq. (11) ``F = Λ Λ0ᵀ (Λ0 Λ0ᵀ)⁻¹`` over the ``p(p − 1)`` pair vectors of the cells where
     ``mask`` holds, in O(p): ``Σ_{a≠b} (x_a − x_b)(X_a − X_b)ᵀ = 2p Σ_a (x_a − x̄)(X_a − X̄)ᵀ``.
     Positions (N, D), D = 2 or 3 (a static shape), so ``F`` is D × D.
 
     Returns ``(F, A)`` with ``A = Λ0 Λ0ᵀ / (2p)`` (to judge singularity)."""
-    w = mask.astype(X0.dtype)
-    p = jnp.maximum(jnp.sum(w), 1.0)
-    c0 = X0 - jnp.sum(w[:, None] * X0, axis=0) / p
-    c1 = X1 - jnp.sum(w[:, None] * X1, axis=0) / p
+    w, c0, c1 = _centred(X0, X1, mask)
     A = jnp.einsum("a,ai,aj->ij", w, c0, c0)
     B = jnp.einsum("a,ai,aj->ij", w, c1, c0)
     return B @ _safe_inverse(A, determinant(A)), A
@@ -101,8 +138,9 @@ def population_growth(X0, X1, mask) -> Deformation:
     """Eqs. (11)–(12) over the cells where ``mask`` holds, with the degenerate cases reported:
     fewer than 3 cells (in 3-D also fewer than 4), a singular ``Λ0 Λ0ᵀ`` (a collinear reference;
     in 3-D a coplanar one), a nearly degenerate reference (:func:`spread_ratio` below
-    :data:`DEGENERATE_RATIO`: nearly a line, or in 3-D nearly a plane) or ``J <= 0`` give NaN
-    ``g``. In D dimensions ``g = J^(1/D) − 1`` (D = 2: ``sqrt``, D = 3: ``cbrt``)."""
+    :data:`DEGENERATE_RATIO`: nearly a line, or in 3-D nearly a plane), ``J <= 0`` or a motion
+    that F does not describe (:func:`fit_residual` above :data:`NON_AFFINE_RESIDUAL`: the
+    survivors rearranged) give NaN ``g``. In D dimensions ``g = J^(1/D) − 1`` (D = 2: ``sqrt``, D = 3: ``cbrt``)."""
     F, A = deformation_gradient(X0, X1, mask)
     dim = X0.shape[-1]
     p = jnp.sum(mask)
@@ -116,6 +154,7 @@ def population_growth(X0, X1, mask) -> Deformation:
     eps = jnp.finfo(X0.dtype).eps
     singular = det_a <= 1e3 * eps * scale
     J = determinant(F)
+    residual = fit_residual(X0, X1, mask, F)
     status = jnp.where(
         p < (3 if dim == 2 else dim + 1),
         Status.TOO_FEW_SURVIVORS,
@@ -125,7 +164,11 @@ def population_growth(X0, X1, mask) -> Deformation:
             jnp.where(
                 spread_ratio(A) < DEGENERATE_RATIO,
                 Status.DEGENERATE_REFERENCE,
-                jnp.where(J > 0, Status.CONVERGED, Status.NONPOSITIVE_JACOBIAN),
+                jnp.where(
+                    J <= 0,
+                    Status.NONPOSITIVE_JACOBIAN,
+                    jnp.where(residual > NON_AFFINE_RESIDUAL, Status.NON_AFFINE, Status.CONVERGED),
+                ),
             ),
         ),
     ).astype(jnp.int32)
@@ -135,7 +178,9 @@ def population_growth(X0, X1, mask) -> Deformation:
     g = jnp.where(ok, root(jnp.where(ok, J, 1.0)) - 1.0, nan)
     enough = p >= (3 if dim == 2 else dim + 1)
     F = jnp.where(enough, F, nan)
-    return Deformation(F=F, J=jnp.where(enough, J, nan), g=g, status=status)
+    return Deformation(
+        F=F, J=jnp.where(enough, J, nan), g=g, status=status, fit_residual=jnp.where(enough, residual, nan)
+    )
 
 
 def _principal_stretches(F):

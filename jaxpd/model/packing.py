@@ -14,8 +14,11 @@ packings (``Settings.packing``):
     mechanical equilibrium (FIRE minimisation) under a contact repulsion that pushes apart
     cells closer than ``2 r0`` (harmonic in the overlap) and a weak trap that gathers them into
     one cluster, so that every cell is held by its neighbours; the last overlaps (< 0.5 %) are
-    then relaxed away without the trap. Its randomness is part of the seed's noise ω(r): seed ``r``
-    gives the same packing for every parameter sample (Algorithm 1) and for every ``d``.
+    then relaxed away without the trap. A vacancy the relaxation jammed in (an interior point
+    farther than :data:`VACANCY` from every centre, :func:`largest_void`) is filled with the
+    outermost cell and the packing relaxed again, until none is left. Its randomness is part of
+    the seed's noise ω(r): seed ``r`` gives the same packing for every parameter sample
+    (Algorithm 1) and for every ``d``.
 
 The relaxation uses a contact law and not the peridynamic forces of :mod:`jaxpd.model.forces`: the
 packing *is* the reference configuration of the peridynamic bonds, so every packing is at rest
@@ -47,6 +50,8 @@ __all__ = [
     "relaxed_packing",
     "disordered_packing",
     "hull_density",
+    "VACANCY",
+    "largest_void",
     "packing_stats",
 ]
 
@@ -60,6 +65,13 @@ PACKING_STREAM = 1  # spawn key of the packing's random stream, apart from ω an
 TRAP = 1e-4  # stiffness of the gathering trap against the contact's 1: overlaps below 0.5 %
 CONTACT_TOL = 1e-9  # FIRE stops when the largest contact force is below this (units of r0)
 MAX_STEPS = 20_000
+VACANCY = {2: 1.5, 3: 1.75}
+"""A packing has a vacancy where an interior point (:func:`largest_void`) is farther than this
+(units of ``r0``, per dimension) from every cell centre. The lattices' own largest gaps are
+``2/√3 = 1.155`` (hexagonal) and ``√2 = 1.414`` (face-centred cubic, its octahedral hole); a
+missing cell of either leaves 2. The disordered balls' own gaps reach ~1.6 (random close
+packing), hence the larger bound in 3-D."""
+MAX_FILLS = 20  # vacancies filled per packing before giving up (a few are seen at 331 cells)
 
 
 def n_cells_for_rings(rings: int) -> int:
@@ -150,15 +162,57 @@ def packing_stream(seed, n_cells, r0) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(PACKING_STREAM,)))
 
 
-def relaxed_packing(x, seed) -> np.ndarray:
-    """Soft contacts of random centres ``x`` (N, D) relaxed by FIRE, first gathered by the trap,
-    then without it (the last overlaps, < 0.5 %, open: touching at most), centred at 0."""
+def _relaxed(x, seed) -> np.ndarray:
+    """FIRE first with the gathering trap, then without it (the last overlaps open)."""
     x, steps = _fire(x, TRAP)
     if steps >= MAX_STEPS:  # pragma: no cover - never seen up to 1,000 cells
         raise RuntimeError(f"the disordered packing of seed {seed} did not relax in {MAX_STEPS} steps")
     x, _ = _fire(x, 0.0)
+    return x
+
+
+def relaxed_packing(x, seed) -> np.ndarray:
+    """Soft contacts of random centres ``x`` (N, D), units of ``r0``, relaxed by FIRE, first
+    gathered by the trap, then without it (the last overlaps, < 0.5 %, open: touching at most),
+    centred at 0. A vacancy left inside (:func:`largest_void` beyond :data:`VACANCY`) takes the
+    cell farthest from the centre, and the packing is relaxed again (a packing without one is
+    returned as relaxed)."""
+    x = _relaxed(x, seed)
+    bound = VACANCY[x.shape[-1]]
+    for _ in range(MAX_FILLS):
+        gap, where = largest_void(x, 1.0)
+        if not gap > bound:
+            break
+        x = x.copy()
+        x[np.argmax(np.sum((x - np.mean(x, axis=0)) ** 2, axis=1))] = where
+        x = _relaxed(x, seed)
     x = x - np.mean(x, axis=0)
     return x - np.mean(x, axis=0)
+
+
+def largest_void(positions, r0: float = 5.0, margin: float = 2.0):
+    """The largest gap inside a packing (N, 2) or (N, 3): the greatest distance from a point
+    inside it to its nearest cell centre, in units of ``r0``, and that point (in the positions'
+    units). The candidates are the centres of the circles (spheres) through each Delaunay
+    triangle's (tetrahedron's) corners, each empty of centres, kept where they lie deeper than
+    ``margin`` r0 inside the centres' convex hull (the ragged rim is not a vacancy); ``(nan,
+    None)`` if none does."""
+    from scipy.spatial import ConvexHull, Delaunay
+
+    x = np.asarray(positions, float) / r0
+    corners = x[Delaunay(x).simplices]  # (T, D + 1, D)
+    A = 2.0 * (corners[:, 1:] - corners[:, :1])
+    b = np.sum(corners[:, 1:] ** 2 - corners[:, :1] ** 2, axis=2)
+    flat = np.abs(np.linalg.det(A)) <= 1e-9  # a lattice's flat simplices: no circle through them
+    centre = np.linalg.solve(np.where(flat[:, None, None], np.eye(x.shape[-1]), A), b[..., None])[..., 0]
+    hull = ConvexHull(x).equations
+    depth = -np.max(centre @ hull[:, :-1].T + hull[:, -1], axis=1)
+    radius = np.sqrt(np.sum((centre - corners[:, 0]) ** 2, axis=1))
+    inner = (depth > margin) & ~flat
+    if not inner.any():
+        return float("nan"), None
+    k = np.flatnonzero(inner)[np.argmax(radius[inner])]
+    return float(radius[k]), centre[k] * r0
 
 
 @functools.lru_cache(maxsize=1024)

@@ -25,6 +25,7 @@ class Status(enum.IntEnum):
     SINGULAR_REFERENCE = 5
     NONPOSITIVE_JACOBIAN = 6
     DEGENERATE_REFERENCE = 7
+    NON_AFFINE = 8
 
     @property
     def message(self) -> str:
@@ -81,5 +82,10 @@ _MESSAGES = {
         "the survivors' reference positions are nearly collinear (nearly coplanar in 3-D): the smallest "
         "over the largest eigenvalue of their second-moment matrix is below 0.01, so F (Eq. 11) is "
         "fitted to a line (in 3-D a plane or a line) and g is undefined"
+    ),
+    Status.NON_AFFINE: (
+        "the survivors rearranged instead of shrinking together: the affine map F of Eq. (11) leaves more "
+        "than half of the RMS spread of their final positions unexplained (fit_residual > 0.5), so g does "
+        "not describe a shrinkage and is undefined"
     ),
 }

@@ -328,4 +328,5 @@ def results(done, g0, settings: Settings) -> Result:
             done.y_ref, done.y, done.alive, done.tangent.y_ref, done.tangent.y, status, settings, dtype
         ),
         floppy_modes=done.floppy_modes,
+        fit_residual=deform.fit_residual,
     )

@@ -85,7 +85,9 @@ class Result(NamedTuple):
     """Outcome of one simulation (or, batched, of many, with leading axes).
 
     ``g`` population growth (Eq. 12; NaN unless ``status == Status.CONVERGED``), ``F`` and
-    ``J``; ``positions`` final and ``reference_positions`` (``Y0``, after initial growth);
+    ``J``; ``fit_residual`` how far the survivors' motion is from F's affine map
+    (:func:`jaxpd.model.deformation.fit_residual`; 0: a pure shrinkage); ``positions`` final
+    and ``reference_positions`` (``Y0``, after initial growth);
     ``alive`` survivors; ``size`` final ``1 + g`` of each cell; ``initial_size`` ``1 + g0``;
     ``load_steps`` death load steps taken; ``relaxations`` relaxations solved (growth, death,
     final); ``dr_iterations`` relaxation iterations in all; ``residual`` the last residual
@@ -116,6 +118,7 @@ class Result(NamedTuple):
     frames: Frames
     dg: jax.Array
     floppy_modes: jax.Array
+    fit_residual: jax.Array
 
 
 class BatchResult(NamedTuple):

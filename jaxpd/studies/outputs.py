@@ -1,7 +1,8 @@
 """The outputs a study can analyse, each computed from the numbers the study runner keeps per
 simulation (:data:`jaxpd.studies.runner.FIELDS`): the population growth g (Eq. 12, the
-default), the area ratio J, the anisotropy of the shrinkage, the surviving fraction and the
-cost (load steps, relaxation iterations).
+default), the area ratio J, the anisotropy of the shrinkage, how far the survivors' motion is
+from an affine map (the fit residual), the surviving fraction and the cost (load steps,
+relaxation iterations).
 
 Every output is NaN where the simulation did not converge (its status says why), so the
 analyses leave out the same simulations for every output. An output that does not vary over
@@ -22,6 +23,10 @@ OUTPUTS = {
     "g": "population growth g = sqrt(det F) - 1 of the survivors (Eq. 12; cbrt in 3-D scenes)",
     "J": "area ratio J = det F of the survivors (Eq. 11; the volume ratio in 3-D scenes)",
     "anisotropy": "ratio of F's principal stretches, largest over smallest (1: the shrinkage is isotropic)",
+    "fit_residual": (
+        "relative residual of F's affine fit to the survivors' motion, 0 to 1 (0: they shrank together; "
+        "above 0.5 the status is non_affine)"
+    ),
     "survivors": "surviving fraction of the cells (every dying cell is removed in a converged run)",
     "load_steps": "death load steps the simulation took",
     "iterations": "relaxation iterations in all (the cost)",
@@ -47,6 +52,8 @@ def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None 
         value = np.asarray(data["J"], float)
     elif name == "anisotropy":
         value = anisotropy(np.asarray(data["F"], float))
+    elif name == "fit_residual":
+        value = np.asarray(data["fit_residual"], float)
     elif name == "survivors":
         if dying_counts is None or n_cells is None:
             raise ValueError("the surviving fraction needs the dying cells' counts and the number of cells")
