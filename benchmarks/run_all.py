@@ -77,6 +77,7 @@ BENCHMARKS = {
     "degenerate_reference": Benchmark(
         "degenerate_reference.py", ("--out", f"{R}/degenerate_reference.json"), ("degenerate_reference.json",), 2
     ),
+    "fit_residual": Benchmark("fit_residual.py", ("--out", f"{R}/fit_residual.json"), ("fit_residual.json",), 25),
     "emulated_coverage": Benchmark(
         "emulated_coverage.py", ("--out", f"{R}/emulated_coverage.json"), ("emulated_coverage.json",), 8
     ),

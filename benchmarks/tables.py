@@ -491,6 +491,30 @@ def degenerate_reference(d: dict) -> str:
     return markdown_table(head, rows)
 
 
+def fit_residual(d: dict) -> str:
+    """Per packing, size and d: the runs whose relaxations converged (of all), the fit residual's
+    median, 99% quantile and largest value, and how many pass each threshold (bold: the one used)."""
+    thresholds = list(d["rows"][0]["above"])
+    rows = [
+        [
+            r["packing"],
+            r["dim"],
+            r["n_cells"],
+            f"{r['d']:g}",
+            f"{r['relaxed']} of {r['runs']}",
+            f"{r['median']:.3f}",
+            f"{r['q99']:.3f}",
+            f"{r['max']:.3f}",
+            *(r["above"][t] for t in thresholds),
+        ]
+        for r in d["rows"]
+    ]
+    head = ["packing", "D", "cells", "d", "runs", "median", "99% quantile", "largest"] + [
+        (f"**above {t}**" if float(t) == d["threshold"] else f"above {t}") for t in thresholds
+    ]
+    return markdown_table(head, rows)
+
+
 def fidelity_fig5(d: dict) -> str:
     """Fig. 5 per packing: the scene, the simulations per point, whether g rises with α, g at α = 1,
     β = 0, and the δ (1.15 − 1.01) and β (1 − 0) effects: the difference of the extreme curves
@@ -675,6 +699,7 @@ TABLES = {
     "emulated_coverage": ("emulated_coverage.json", emulated_coverage),
     "readings": ("readings.json", readings),
     "degenerate_reference": ("degenerate_reference.json", degenerate_reference),
+    "fit_residual": ("fit_residual.json", fit_residual),
 }
 """Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 
