@@ -110,3 +110,11 @@ def test_the_survivors_that_moved_into_a_strip_are_not_converged():
     assert Status.of(res.status) is Status.NON_AFFINE and np.isnan(res.g)
     assert float(res.fit_residual) > NON_AFFINE_RESIDUAL
     assert np.sqrt(float(res.J)) - 1 == pytest.approx(-0.7616, abs=1e-3)  # F is still reported
+
+
+def test_fit_residual_is_a_study_output_nan_where_not_converged():
+    from jaxpd.studies.outputs import OUTPUTS, output_values
+
+    data = {"fit_residual": np.array([[0.1, 0.7, 0.2]]), "status": np.array([[0, Status.NON_AFFINE, 1]])}
+    assert "fit_residual" in OUTPUTS
+    np.testing.assert_array_equal(output_values("fit_residual", data), [[0.1, np.nan, np.nan]])
