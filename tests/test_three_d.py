@@ -253,7 +253,10 @@ def test_both_layouts_run_3d_batches():
 
 def test_sobol_and_animate_run_on_the_fcc_ball_and_the_studies_refuse_rings_for_it(tmp_path, capsys):
     out = tmp_path / "sobol"
-    assert main(["sobol", "--packing", "fcc", "--shells", "1", "--N", "2", "--R", "1", "--out", str(out)]) == 0
+    # d = 0.3: at the default 0.5 one sample's survivors rearrange on this 13-cell ball (non_affine, both
+    # seeds), and with R = 1 Method 1 needs every sample converged
+    args = ["--packing", "fcc", "--shells", "1", "--N", "2", "--R", "1", "--d", "0.3", "--out", str(out)]
+    assert main(["sobol", *args]) == 0
     assert (out / "indices.json").exists()
     movie = tmp_path / "movie"
     assert main(["animate", "--packing", "fcc", "--shells", "1", "--frames", "3", "--out", str(movie)]) in (0, 3)

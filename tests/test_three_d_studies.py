@@ -154,7 +154,7 @@ def test_calibrate_command_fits_alpha_on_the_ball(tmp_path):
                 "--observed-g",
                 "-0.05",
                 "--d",
-                "0.3",
+                "0.5",  # at 0.3 g's range over alpha on this ball came from runs now non_affine
                 "--seeds",
                 "4",
                 "--grid",
