@@ -9,9 +9,9 @@ import pytest
 
 from jaxpd import ParameterError, Settings
 from jaxpd.cli import main
+from jaxpd.solve import driver  # a chunk looks run_jobs up there when it runs
 from jaxpd.studies import adaptive as ad
 from jaxpd.studies import adaptive_rule as rule
-from jaxpd.studies import chunks as study_module
 from jaxpd.studies.runner import RunOptions, StudyInterrupted, run_study
 from jaxpd.studies.sobol import NAMES, sample
 
@@ -87,13 +87,13 @@ def test_rule_doubles_N_without_seed_spread_and_R_with_a_large_one():
 
 def _counting(monkeypatch):
     counted = []
-    real = study_module.run_jobs
+    real = driver.run_jobs
 
     def run_jobs(params, *args, **kwargs):
         counted.append(len(np.asarray(params.delta)))
         return real(params, *args, **kwargs)
 
-    monkeypatch.setattr(study_module, "run_jobs", run_jobs)
+    monkeypatch.setattr(driver, "run_jobs", run_jobs)
     return counted
 
 
@@ -200,7 +200,7 @@ def test_cli_runs_and_accepts_an_integral_float_budget(tmp_path, capsys):
 
 
 def test_ctrl_c_keeps_every_finished_step_and_chunk(tmp_path, monkeypatch):
-    real, calls = study_module.run_jobs, []
+    real, calls = driver.run_jobs, []
 
     def interrupted_on_the_fourth_chunk(params, *args, **kwargs):
         calls.append(len(np.asarray(params.delta)))
@@ -208,7 +208,7 @@ def test_ctrl_c_keeps_every_finished_step_and_chunk(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(params, *args, **kwargs)
 
-    monkeypatch.setattr(study_module, "run_jobs", interrupted_on_the_fourth_chunk)
+    monkeypatch.setattr(driver, "run_jobs", interrupted_on_the_fourth_chunk)
     options = RunOptions(chunk_size=24, progress=False)
     kwargs = dict(settings=TINY, out=tmp_path, start=(4, 2), options=options, log=None)
     with pytest.raises(StudyInterrupted, match="run the same command again to resume"):

@@ -177,12 +177,12 @@ def test_the_command_line_resumes_the_study_and_gives_the_same_posterior(
     study, posterior, tmp_path, capsys, monkeypatch
 ):
     out, emulator = study
-    import jaxpd.studies.chunks as chunks
+    import jaxpd.solve.driver as driver  # a chunk looks run_jobs up there when it runs
 
     def no_simulation(*args, **kwargs):
         raise AssertionError("the study should resume from its checkpoints")
 
-    monkeypatch.setattr(chunks, "run_jobs", no_simulation)
+    monkeypatch.setattr(driver, "run_jobs", no_simulation)
     file = tmp_path / "design.toml"
     file.write_text(DESIGN.to_toml())
     obs = _observed(emulator, TRUTH)
