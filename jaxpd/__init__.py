@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # the same names as _HOMES, for readers of the source (type c
     from .studies.runner import RunOptions, StudyResult, run_study
     from .studies.sobol_study import SobolStudy, run_sobol_study, salib_model
     from .studies.sweeps import Sweep, sweep
+    from .tissue import scene_from_labels
 
 if sys.modules.get("jax") is not None:
     sys.modules["jax"].config.update("jax_enable_x64", True)
@@ -75,6 +76,7 @@ _HOMES = {
     "salib_model": ".studies.sobol_study",
     "Sweep": ".studies.sweeps",
     "sweep": ".studies.sweeps",
+    "scene_from_labels": ".tissue",
 }
 """Each public name and the module it lives in."""
 
