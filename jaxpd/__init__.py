@@ -23,6 +23,7 @@ from .version import __version__  # noqa: F401 (the package's version)
 
 if TYPE_CHECKING:  # the same names as _HOMES, for readers of the source (type checkers, the API reference)
     from .checks import ParameterError
+    from .model.labels import scene_from_labels
     from .model.packing import hex_lattice
     from .model.packing3d import fcc_ball
     from .model.params import Material, MaterialParams, Params, Settings
@@ -36,7 +37,6 @@ if TYPE_CHECKING:  # the same names as _HOMES, for readers of the source (type c
     from .studies.runner import RunOptions, StudyResult, run_study
     from .studies.sobol_study import SobolStudy, run_sobol_study, salib_model
     from .studies.sweeps import Sweep, sweep
-    from .tissue import scene_from_labels
 
 if sys.modules.get("jax") is not None:
     sys.modules["jax"].config.update("jax_enable_x64", True)
@@ -76,7 +76,7 @@ _HOMES = {
     "salib_model": ".studies.sobol_study",
     "Sweep": ".studies.sweeps",
     "sweep": ".studies.sweeps",
-    "scene_from_labels": ".tissue",
+    "scene_from_labels": ".model.labels",
 }
 """Each public name and the module it lives in."""
 
@@ -114,6 +114,7 @@ __all__ = [
     "AdaptiveStudy",
     "sweep",
     "Sweep",
+    "scene_from_labels",
 ]
 
 

@@ -1,4 +1,4 @@
-"""Scenes from label images (jaxpd.tissue, jaxpd scene): discs and balls drawn at known centres and
+"""Scenes from label images (jaxpd.model.labels, jaxpd scene): discs and balls drawn at known centres and
 radii give back their centroids within half a pixel and their radii within 5 %, nuclei their
 Voronoi cells as computed by hand, and bad images are refused naming what is wrong."""
 
@@ -8,7 +8,7 @@ import pytest
 from jaxpd.checks import ParameterError
 
 draw = pytest.importorskip("skimage.draw")
-tissue = pytest.importorskip("jaxpd.tissue")
+tissue = pytest.importorskip("jaxpd.model.labels")
 
 PIXEL = 0.5  # μm
 
@@ -84,3 +84,59 @@ def _split():
 def test_bad_images_are_refused_naming_what_is_wrong(labels, size, kwargs, message):
     with pytest.raises(ParameterError, match=message.replace("[", r"\[").replace("]", r"\]")):
         tissue.scene_from_labels(labels, size, **kwargs)
+
+
+def test_scene_command_writes_a_scene_simulate_reads(tmp_path, capsys):
+    """``jaxpd scene`` on a TIFF: the scene at the model's r0 (load_scene reads it), its record and
+    picture; the dying labels as asked."""
+    import json
+
+    tifffile = pytest.importorskip("tifffile")
+    from jaxpd import load_scene
+    from jaxpd.cli import main
+
+    tifffile.imwrite(tmp_path / "labels.tif", _discs((80, 100), CENTRES[:3], 9.0).astype(np.uint16))
+    out = tmp_path / "scene.npz"
+    args = ["scene", "--labels", str(tmp_path / "labels.tif"), "--pixel-size", "0.5", "--dying", "3", "--out", str(out)]
+    assert main(args) == 0
+    positions, noise = load_scene(out)
+    record = json.loads(out.with_suffix(".json").read_text())
+    assert noise.dying.tolist() == [False, False, True] and record["labels"] == [1, 2, 3]
+    gap = np.linalg.norm(positions[0] - positions[1])
+    assert gap == pytest.approx(18 * 0.5 * record["scale_to_model"]) and out.with_suffix(".png").stat().st_size > 0
+    assert "jaxpd simulate --scene" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--pixel-size", "-1"], "pixel size must be a positive number"),
+        (["--voxel-size", "1,1,1"], "--voxel-size is for 3-D stacks"),
+        (["--pixel-size", "0.5", "--dying", "9"], "dying labels [9] are not cells"),
+        (["--pixel-size", "0.5", "--dying", "2", "--d", "0.5"], "not both"),
+    ],
+)
+def test_scene_command_refuses_before_writing(tmp_path, capsys, extra, message):
+    from jaxpd.cli import main
+
+    np.save(tmp_path / "labels.npy", _discs((80, 100), CENTRES[:3], 9.0))
+    out = tmp_path / "scene.npz"
+    assert main(["scene", "--labels", str(tmp_path / "labels.npy"), *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_file_that_is_not_an_image_is_refused(tmp_path, capsys):
+    from jaxpd.cli import main
+
+    (tmp_path / "labels.png").write_text("not an image")
+    assert main(["scene", "--labels", str(tmp_path / "labels.png"), "--pixel-size", "1"]) == 2
+    assert "is not a readable image" in capsys.readouterr().err
+
+
+def test_without_the_extra_the_refusal_names_the_install_line(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "skimage", None)  # import skimage fails
+    with pytest.raises(ParameterError, match=r"pip install 'jaxpd\[images\]'"):
+        tissue.scene_from_labels(_discs((40, 40), [(20, 15), (20, 25)], 5), PIXEL)

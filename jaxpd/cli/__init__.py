@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import animate, calibrate, design, simulate, sobol, sweep
+from . import animate, calibrate, design, scene, simulate, sobol, sweep
 
 __all__ = ["main"]
 
@@ -32,6 +32,7 @@ _COMMANDS = {
     "animate": (animate, animate.cmd_animate),
     "design": (design, design.cmd_design),
     "calibrate": (calibrate, calibrate.cmd_calibrate),
+    "scene": (scene, scene.cmd_scene),
 }
 """Each command's module (its ``HELP``, ``add_arguments`` and ``DESCRIPTION`` where it has one)
 and the function that runs it, in the order ``jaxpd --help`` lists them."""
@@ -65,8 +66,9 @@ def main(argv=None) -> int:
         return 130
 
 
-_WITHOUT_JAX = ("design",)
-"""The commands that compile nothing (they read and write design files): no compile cache, no JAX."""
+_WITHOUT_JAX = ("design", "scene")
+"""The commands that compile nothing (they read and write design files, or read label images): no
+compile cache, no JAX."""
 
 
 def _run(args) -> int:

@@ -21,8 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .checks import ParameterError, check_fraction, is_integer
-from .model.scene import Noise, check_scene, draw_noise
+from ..checks import ParameterError, check_fraction, is_integer
+from .scene import Noise, check_scene, draw_noise
 
 __all__ = ["TissueScene", "in_model_units", "read_labels", "scene_from_labels"]
 
@@ -188,7 +188,7 @@ def _pieces(positions: np.ndarray, r0: float) -> tuple[np.ndarray, np.ndarray]:
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    from .model.params import Params
+    from .params import Params
 
     pairs = cKDTree(positions).query_pairs(2.0 * Params().delta * r0, output_type="ndarray")
     n = len(positions)
