@@ -57,6 +57,7 @@ nav:
       - Speed: speed.md
       - Batched studies and Sobol: studies.md
       - Your own study: own_study.md
+      - Your own tissue: own_tissue.md
       - Adaptive Sobol: adaptive_sobol.md
       - Emulated Sobol and DGSM: emulation.md
       - Fidelity to the paper: fidelity.md

@@ -140,3 +140,61 @@ def test_without_the_extra_the_refusal_names_the_install_line(monkeypatch):
     monkeypatch.setitem(sys.modules, "skimage", None)  # import skimage fails
     with pytest.raises(ParameterError, match=r"pip install 'jaxpd\[images\]'"):
         tissue.scene_from_labels(_discs((40, 40), [(20, 15), (20, 25)], 5), PIXEL)
+
+
+def _render(positions, radius, shape, pixel, keep):
+    """A label image of the cells ``keep`` (labels: index + 1) drawn as discs of ``radius`` μm at
+    ``positions`` (x, y in μm)."""
+    a = np.zeros(shape, np.int32)
+    for k in np.flatnonzero(keep):
+        rr, cc = draw.disk((positions[k, 1] / pixel, positions[k, 0] / pixel), radius / pixel, shape=shape)
+        a[rr, cc] = k + 1
+    return a
+
+
+def test_a_simulated_pair_gives_back_its_g_and_its_dying_cells(tmp_path, capsys):
+    """A simulation's reference and final positions drawn as discs: ``jaxpd observe`` finds its g
+    within 0.01 and exactly the cells that died, matched by label."""
+    import json
+
+    from jaxpd import Params, Settings, draw_noise, simulate
+    from jaxpd.cli import main
+
+    settings = Settings(rings=2)
+    result = simulate(Params(), draw_noise(4, 19, 0.3), settings)
+    assert np.isfinite(result.g)
+    y0, y1 = np.asarray(result.reference_positions), np.asarray(result.positions)
+    lo = np.minimum(y0.min(0), y1.min(0)) - 8.0  # μm: every disc inside the image
+    y0, y1, pixel = y0 - lo, y1 - lo, 0.2
+    shape = tuple((np.ceil(np.maximum(y0.max(0), y1.max(0)) / pixel) + 40).astype(int)[::-1])
+    np.save(tmp_path / "before.npy", _render(y0, 3.0, shape, pixel, np.ones(19, bool)))
+    np.save(tmp_path / "after.npy", _render(y1, 3.0, shape, pixel, np.asarray(result.alive)))
+    died = (np.flatnonzero(~np.asarray(result.alive)) + 1).tolist()
+    argv = ["observe", "--before", str(tmp_path / "before.npy"), "--after", str(tmp_path / "after.npy")]
+    assert main([*argv, "--pixel-size", str(pixel), "--out", str(tmp_path / "o")]) == 0
+    seen = json.loads((tmp_path / "o" / "observed.json").read_text())
+    assert abs(seen["g"] - float(result.g)) < 0.01 and seen["died"] == died and seen["se"] > 0
+    assert "jaxpd calibrate --d" in capsys.readouterr().out
+
+
+def test_nearest_matching_undoes_the_translation():
+    """Cells of a lattice shrunk by 5 % about a point and moved 4 μm, four of them gone: matched by
+    nearest centroid, the labels of the after-image ignored, g is -0.05 and the gone ones died."""
+    from jaxpd import hex_lattice
+    from jaxpd.model.pairs import observe_pair
+
+    before = hex_lattice(2, 5.0)
+    keep = np.ones(19, bool)
+    keep[[3, 8, 11, 16]] = False
+    after = 0.95 * before[keep] + np.array([4.0, -3.0])
+    seen = observe_pair(before, after, np.arange(1, 20), np.arange(100, 115), "nearest", reach=5.0)
+    assert seen.g == pytest.approx(-0.05, abs=1e-9) and seen.died.tolist() == [4, 9, 12, 17]
+
+
+def test_a_pair_with_too_few_common_cells_is_refused(tmp_path, capsys):
+    from jaxpd.cli import main
+
+    np.save(tmp_path / "before.npy", _discs((80, 100), CENTRES[:3], 9.0))
+    argv = ["observe", "--before", str(tmp_path / "before.npy"), "--after", str(tmp_path / "before.npy")]
+    assert main([*argv, "--pixel-size", "0.5", "--out", str(tmp_path / "o")]) == 2
+    assert "3 cells in both images; at least 6 are needed" in capsys.readouterr().err

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import animate, calibrate, design, scene, simulate, sobol, sweep
+from . import animate, calibrate, design, observe, scene, simulate, sobol, sweep
 
 __all__ = ["main"]
 
@@ -33,6 +33,7 @@ _COMMANDS = {
     "design": (design, design.cmd_design),
     "calibrate": (calibrate, calibrate.cmd_calibrate),
     "scene": (scene, scene.cmd_scene),
+    "observe": (observe, observe.cmd_observe),
 }
 """Each command's module (its ``HELP``, ``add_arguments`` and ``DESCRIPTION`` where it has one)
 and the function that runs it, in the order ``jaxpd --help`` lists them."""
