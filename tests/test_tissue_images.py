@@ -114,13 +114,16 @@ def test_scene_command_writes_a_scene_simulate_reads(tmp_path, capsys):
         (["--voxel-size", "1,1,1"], "--voxel-size is for 3-D stacks"),
         (["--pixel-size", "0.5", "--dying", "9"], "dying labels [9] are not cells"),
         (["--pixel-size", "0.5", "--dying", "2", "--d", "0.5"], "not both"),
+        (["--pixel-size", "0.5", "--dying", "small.npy"], "a dying image must have the labels' shape (80, 100)"),
     ],
 )
 def test_scene_command_refuses_before_writing(tmp_path, capsys, extra, message):
     from jaxpd.cli import main
 
     np.save(tmp_path / "labels.npy", _discs((80, 100), CENTRES[:3], 9.0))
+    np.save(tmp_path / "small.npy", np.ones((8, 8), np.int32))
     out = tmp_path / "scene.npz"
+    extra = [str(tmp_path / e) if e.endswith(".npy") else e for e in extra]
     assert main(["scene", "--labels", str(tmp_path / "labels.npy"), *extra, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1 and not out.exists()
@@ -198,3 +201,4 @@ def test_a_pair_with_too_few_common_cells_is_refused(tmp_path, capsys):
     argv = ["observe", "--before", str(tmp_path / "before.npy"), "--after", str(tmp_path / "before.npy")]
     assert main([*argv, "--pixel-size", "0.5", "--out", str(tmp_path / "o")]) == 2
     assert "3 cells in both images; at least 6 are needed" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -55,8 +55,8 @@ def cmd_observe(args) -> int:
 
     before, labels_before, r0 = _cells(args.before, args)
     after, labels_after, _ = _cells(args.after, args)
-    _out(args.out)
     seen = observe_pair(before, after, labels_before, labels_after, args.match, reach=r0, seed=args.seed)
+    _out(args.out)  # after the pair's refusals: a refused pair leaves no folder behind
     write_json(args.out / "observed.json", {"before": str(args.before), "after": str(args.after), **seen._asdict()})
     print(
         f"g = {seen.g:.6f} ± {seen.se:.2g} (bootstrap over {len(seen.common)} cells in both)   status: {seen.status}"

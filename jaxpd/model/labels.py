@@ -172,7 +172,8 @@ def _dying(labels: np.ndarray, dying, a: np.ndarray, d, seed) -> np.ndarray:
         inside = np.bincount(a.ravel(), weights=(marks.ravel() > 0), minlength=labels.max() + 1)
         total = np.bincount(a.ravel(), minlength=labels.max() + 1)
         return inside[labels] > 0.5 * total[labels]
-    marks = marks.ravel()
+    if marks.ndim > 1:
+        raise ParameterError(f"a dying image must have the labels' shape {a.shape}, got {marks.shape}")
     if marks.dtype.kind not in "iu" and not all(is_integer(m) for m in marks):
         raise ParameterError(f"dying must be labels (integers) or an image of the labels' shape {a.shape}")
     unknown = sorted(set(marks.astype(np.int64).tolist()) - set(labels.tolist()))
