@@ -202,3 +202,21 @@ def test_a_pair_with_too_few_common_cells_is_refused(tmp_path, capsys):
     assert main([*argv, "--pixel-size", "0.5", "--out", str(tmp_path / "o")]) == 2
     assert "3 cells in both images; at least 6 are needed" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_scene_command_reads_a_3d_stack_with_its_voxel_size(tmp_path):
+    """A TIFF stack of nuclei: refused without --voxel-size, an (N, 3) scene with it."""
+    tifffile = pytest.importorskip("tifffile")
+    from jaxpd import load_scene
+    from jaxpd.cli import main
+
+    a = np.zeros((12, 40, 60), np.uint16)
+    z, y, x = np.indices(a.shape)
+    for i, cx in enumerate((18, 30)):  # voxels 2 × 0.5 × 0.5 μm: nuclei 6 μm apart, radius 2 μm
+        a[(2.0 * (z - 6)) ** 2 + (0.5 * (y - 20)) ** 2 + (0.5 * (x - cx)) ** 2 <= 4.0] = i + 1
+    tifffile.imwrite(tmp_path / "stack.tif", a)
+    argv = ["scene", "--labels", str(tmp_path / "stack.tif"), "--kind", "nuclei", "--out", str(tmp_path / "s.npz")]
+    assert main([*argv, "--pixel-size", "0.5"]) == 2
+    assert main([*argv, "--voxel-size", "2,0.5,0.5"]) == 0
+    positions, _ = load_scene(tmp_path / "s.npz")
+    assert positions.shape == (2, 3) and (tmp_path / "s.png").exists()

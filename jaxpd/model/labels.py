@@ -148,14 +148,18 @@ def equivalent_radius(size, dim: int):
 
 def voronoi_sizes(shape, spacing, centres, max_radius: float) -> np.ndarray:
     """The area (volume) of each centre's Voronoi region within ``max_radius`` of it and inside the
-    image of ``shape`` (pixels of ``spacing`` μm, centres in μm as x, y(, z)), counted on the pixels."""
+    image of ``shape`` (pixels of ``spacing`` μm, centres in μm as x, y(, z)), counted on the pixels,
+    one row (plane) at a time so that a large stack needs no grid of all its voxels."""
     from scipy.spatial import cKDTree
 
-    grid = np.stack(np.meshgrid(*[np.arange(n) * s for n, s in zip(shape, spacing)], indexing="ij"), -1)
-    points = grid.reshape(-1, len(shape))[:, ::-1]
-    distance, owner = cKDTree(centres).query(points, distance_upper_bound=max_radius)
-    inside = np.isfinite(distance)
-    counts = np.bincount(owner[inside], minlength=len(centres))
+    tree = cKDTree(centres)
+    axes = [np.arange(n) * s for n, s in zip(shape[1:], spacing[1:])]
+    rest = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(shape) - 1)
+    counts = np.zeros(len(centres), dtype=np.int64)
+    for i in range(shape[0]):
+        points = np.column_stack([np.full(len(rest), i * spacing[0]), rest])[:, ::-1]
+        distance, owner = tree.query(points, distance_upper_bound=max_radius)
+        counts += np.bincount(owner[np.isfinite(distance)], minlength=len(centres))
     return counts * float(np.prod(spacing))
 
 
