@@ -220,3 +220,15 @@ def test_scene_command_reads_a_3d_stack_with_its_voxel_size(tmp_path):
     assert main([*argv, "--voxel-size", "2,0.5,0.5"]) == 0
     positions, _ = load_scene(tmp_path / "s.npz")
     assert positions.shape == (2, 3) and (tmp_path / "s.png").exists()
+
+
+@pytest.mark.parametrize("command", ["scene", "observe"])
+def test_help_of_the_image_commands_speaks_to_users(command, capsys):
+    from jaxpd.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    assert exit_.value.code == 0 and "pip install 'jaxpd[images]'" in " ".join(text.split())
+    for markup in (":func:", ":mod:", ":class:", ":data:", "``"):
+        assert markup not in text, markup
