@@ -120,12 +120,12 @@ def _picture(path, labels, scene, spacing) -> None:
     import numpy as np
     from matplotlib.figure import Figure
 
-    step = np.atleast_1d(spacing)[-1]
+    step = np.broadcast_to(np.atleast_1d(spacing), (labels.ndim,))[::-1][:2]  # μm per pixel along x, y
     image = labels if labels.ndim == 2 else labels.max(axis=0)
     fig = Figure(figsize=(6, 6 * image.shape[0] / image.shape[1]), constrained_layout=True)
     ax = fig.add_subplot()
     ax.imshow(image > 0, cmap="Greys", alpha=0.4, extent=(-0.5, image.shape[1] - 0.5, image.shape[0] - 0.5, -0.5))
-    for (x, y), r, dies in zip(scene.positions[:, :2] / step, scene.radii / step, scene.noise.dying):
+    for (x, y), r, dies in zip(scene.positions[:, :2] / step, scene.radii / step[0], scene.noise.dying):
         ax.add_patch(_circle((x, y), r, "tab:red" if dies else "tab:blue"))
     ax.set_title(
         f"{len(scene.labels)} cells, {int(scene.noise.dying.sum())} dying (red), median radius {scene.r0:.3g} μm"
