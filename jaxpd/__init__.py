@@ -23,6 +23,7 @@ from .version import __version__  # noqa: F401 (the package's version)
 
 if TYPE_CHECKING:  # the same names as _HOMES, for readers of the source (type checkers, the API reference)
     from .checks import ParameterError
+    from .model.labels import scene_from_labels
     from .model.packing import hex_lattice
     from .model.packing3d import fcc_ball
     from .model.params import Material, MaterialParams, Params, Settings
@@ -75,6 +76,7 @@ _HOMES = {
     "salib_model": ".studies.sobol_study",
     "Sweep": ".studies.sweeps",
     "sweep": ".studies.sweeps",
+    "scene_from_labels": ".model.labels",
 }
 """Each public name and the module it lives in."""
 
@@ -112,6 +114,7 @@ __all__ = [
     "AdaptiveStudy",
     "sweep",
     "Sweep",
+    "scene_from_labels",
 ]
 
 
