@@ -93,6 +93,9 @@ BENCHMARKS = {
         "posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"), 15
     ),
     "scaling3d": Benchmark("scaling3d.py", ("--out", f"{R}/scaling3d.json"), ("scaling3d.json",), 40),
+    "tissue_equilibrium": Benchmark(
+        "tissue_equilibrium.py", ("--out", f"{R}/tissue_equilibrium.json"), ("tissue_equilibrium.json",), 2
+    ),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
 is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes

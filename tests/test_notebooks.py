@@ -40,6 +40,7 @@ def test_there_are_notebooks():
         "emulated_sobol.ipynb",
         "posterior.ipynb",
         "own_study.ipynb",
+        "own_tissue.ipynb",
     }
     assert expected <= {p.name for p in NOTEBOOKS}
 
