@@ -75,12 +75,13 @@ def settings_args(p):
 def point_args(p, material: bool = True):
     """One simulation's inputs, one flag per row of the table of inputs (:mod:`jaxpd.model.inputs`:
     ``--delta``, ``--alpha``, ``--beta``, ``--d``, with ``material`` also ``--E``, ``--nu``,
-    ``--s-max``), each with its allowed range and default in its help, and the seed (``simulate``,
-    ``animate``). An input added to the table gets its flag here."""
+    ``--s-max`` and the mechanisms beyond the paper), each with its allowed range and default in
+    its help, and the seed (``simulate``, ``animate``). An input added to the table gets its flag here."""
     from ..model.inputs import rows_entering
     from ..studies.index_warnings import input_flag
 
-    where = ("Params", "Noise.dying") + (("MaterialParams",) if material else ())
+    mechanisms = ("Noise.rank", "Noise.necrotic", "Noise.shrink")  # the mechanisms beyond the paper
+    where = ("Params", "Noise.dying") + (("MaterialParams", *mechanisms) if material else ())
     for r in (r for w in where for r in rows_entering(w)):
         unit = f", in {r.unit}" if r.unit else ""
         p.add_argument(

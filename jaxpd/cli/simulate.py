@@ -30,12 +30,29 @@ def add_arguments(p) -> None:
 def _inputs(args):
     """The checked :class:`jaxpd.Params` and :class:`jaxpd.MaterialParams` of the flags, each field
     the flag of its row in the table of inputs (a value outside its range refused, naming it)."""
-    from ..model.inputs import rows_entering
+    from ..model.inputs import check_inputs, rows_entering
+    from ..model.mechanisms import MECHANISMS
     from ..model.params import MaterialParams, Params, validate_material, validate_params
 
     params = validate_params(Params(**{r.name: getattr(args, r.name) for r in rows_entering("Params")}))
     material = MaterialParams(**{r.name: getattr(args, r.name) for r in rows_entering("MaterialParams")})
+    check_inputs({name: getattr(args, name) for name in MECHANISMS})
     return params, validate_material(material)
+
+
+def _mechanisms(args, noise, settings, positions):
+    """The seed's ``noise`` with the mechanisms of the flags (``--alpha-spread``, ...) applied
+    (:func:`jaxpd.model.mechanisms.with_mechanisms`; all 0: the noise as drawn)."""
+    import numpy as np
+
+    from ..model.mechanisms import MECHANISMS, with_mechanisms
+    from ..model.scene import shared_positions
+
+    values = {name: np.array([getattr(args, name)]) for name in MECHANISMS}
+    if not any(values.values()):
+        return noise
+    where = positions if positions is not None or noise.positions is not None else shared_positions(settings)
+    return with_mechanisms(noise.select(np.newaxis), values, where, settings.material.r0).select(0)
 
 
 def _scene(args):
@@ -109,6 +126,7 @@ def cmd_simulate(args) -> int:
 
     params, material = _inputs(args)  # refused before the scene is drawn or read
     settings, positions, noise, d = _scene(args)
+    noise = _mechanisms(args, noise, settings, positions)
     n_cells = len(noise.omega)
     if positions is not None:
         _check_memory(n_cells, settings, positions, what=f"scene file {args.scene}")

@@ -55,6 +55,9 @@ ENTERS = {
     "Params": "the epistemic parameters (jaxpd.model.params.Params)",
     "MaterialParams": "the per-job material (jaxpd.model.params.MaterialParams)",
     "Noise.dying": "the dying set, from each seed's death order (jaxpd.model.scene.dying_for)",
+    "Noise.rank": "the death order, from the seed's stream z (jaxpd.model.mechanisms.correlated_rank)",
+    "Noise.necrotic": "the dying cells that die by necrosis (jaxpd.model.mechanisms.necrotic_cells)",
+    "Noise.shrink": "each dying cell's factor on α, from the seed's stream u (jaxpd.model.mechanisms)",
     None: "nothing (a column no simulation reads)",
 }
 """Where an input may enter the physics: a field of one of a job's pytrees (its name is the
@@ -149,6 +152,17 @@ TABLE: dict[str, Input] = {
         _row("E", 1.0, "(0, inf)", "E", "kPa", "Young's modulus E of Table A.1", "MaterialParams"),
         _row("nu", 0.45, "(-1, 0.5)", "ν", "", "the Poisson ratio ν of Table A.1", "MaterialParams"),
         _row("s_max", 1.15, "(0, inf)", "s_max", "", "the critical stretch s_max of (A.7)", "MaterialParams"),
+        _row("alpha_spread", 0.0, "[0, 1)", "s", "", "the spread s of each dying cell's α", "Noise.shrink"),
+        _row(
+            "necrotic_fraction",
+            0.0,
+            "[0, 1]",
+            "q",
+            "",
+            "the share q of dying cells that die by necrosis",
+            "Noise.necrotic",
+        ),
+        _row("death_length", 0.0, "[0, inf)", "ℓ", "r0", "the correlation length ℓ of the death order", "Noise.rank"),
         _row(DUMMY, 0.5, "[0, 1]", "γ", "", "the Sobol studies' dummy, read by no simulation", None, (0.0, 1.0)),
     )
 }

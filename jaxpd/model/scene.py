@@ -66,16 +66,30 @@ class Noise(NamedTuple):
     cell's place in the seed's death order (:func:`_death_rank`): the cells that die at death
     fraction ``d`` are those of rank below ``round(d N)`` (:func:`dying_for`), so the dying sets
     of one seed are nested across ``d``; ``None`` for a noise built by hand, whose ``dying`` is
-    then the only death fraction it has. Batched noises carry a leading axis on every field."""
+    then the only death fraction it has. ``u`` (N,) U(0, 1) and ``z`` (N,) N(0, 1): the seed's
+    streams of the mechanisms beyond the paper (:mod:`jaxpd.model.mechanisms`), drawn after ω and
+    the death order; ``shrink`` (N,) each cell's factor on α and ``necrotic`` (N,) bool the dying
+    cells that die by necrosis, set on a job's noise only where its mechanism is on (``None``:
+    the paper's death). Batched noises carry a leading axis on every field."""
 
     omega: np.ndarray
     dying: np.ndarray
     positions: np.ndarray | None = None
     rank: np.ndarray | None = None
+    u: np.ndarray | None = None
+    z: np.ndarray | None = None
+    shrink: np.ndarray | None = None
+    necrotic: np.ndarray | None = None
 
     def select(self, index) -> "Noise":
         """The noise of the jobs (or seeds) ``index`` of a batched noise: every field indexed."""
         return Noise(*(None if v is None else v[index] for v in self))
+
+    def of_job(self, omega=None, dying=None) -> "Noise":
+        """What a running job reads of its noise: ``omega``, ``dying`` (given: these instead, as
+        a caller casts them) and the mechanisms' ``shrink`` and ``necrotic``."""
+        omega = self.omega if omega is None else omega
+        return Noise(omega, self.dying if dying is None else dying, shrink=self.shrink, necrotic=self.necrotic)
 
 
 def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
@@ -83,7 +97,9 @@ def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: floa
     (``rank``, one random permutation) and the dying subset of ``d`` (the ``round(d N)`` cells
     first in that order, so nested across ``d``), and for ``packing="disordered"`` the seed's own
     packing of ``n_cells`` cells of radius ``r0`` (:func:`jaxpd.model.packing.disordered_packing`;
-    ``"disordered3d"``: :func:`jaxpd.model.packing3d.disordered_ball`).
+    ``"disordered3d"``: :func:`jaxpd.model.packing3d.disordered_ball`), then the streams of the
+    mechanisms beyond the paper, ``u`` U(0, 1) and ``z`` N(0, 1) per cell, drawn last so that ω,
+    the death order and the packing of every seed are those drawn before they existed.
     The same seed always gives the same noise (NumPy's PCG64)."""
     check_fraction(d)
     if packing not in PACKINGS:
@@ -95,7 +111,9 @@ def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: floa
     rank = _death_rank(rng.permutation(n_cells))
     own = {"disordered": disordered_packing, "disordered3d": disordered_ball}
     positions = own[packing](int(seed), int(n_cells), r0) if packing in OWN_PACKINGS else None
-    return Noise(omega=omega, dying=dying_for(rank, d), positions=positions, rank=rank)
+    u = rng.uniform(0.0, 1.0, size=n_cells)
+    z = rng.standard_normal(n_cells)
+    return Noise(omega=omega, dying=dying_for(rank, d), positions=positions, rank=rank, u=u, z=z)
 
 
 def _death_rank(order) -> np.ndarray:

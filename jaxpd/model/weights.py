@@ -25,13 +25,26 @@ import jax.numpy as jnp
 
 from ..model.neighbours import Neighbours, horizon
 
-__all__ = ["removal_floor", "fade", "is_relaxed", "relaxation_weights"]
+__all__ = ["cell_alpha", "removal_floor", "fade", "is_relaxed", "relaxation_weights"]
 
 
 def _smoothstep(x):
     """``S(x) = 3x² − 2x³`` on ``[0, 1]``, 0 below, 1 above (C¹)."""
     t = jnp.clip(x, 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
+
+
+MIN_CELL_ALPHA = 0.05
+"""The smallest α a dying cell's spread may give it (``alpha_spread``)."""
+
+
+def cell_alpha(alpha, shrink):
+    """Each dying cell's α: ``α`` itself without a spread (``shrink=None``, no arithmetic), else
+    ``clip(α shrink, min(0.05, α), 1)``: the clip of ``alpha_spread`` whose lower end never lies
+    above α, so a factor of exactly 1 gives α exactly."""
+    if shrink is None:
+        return alpha
+    return jnp.clip(alpha * shrink, jnp.minimum(MIN_CELL_ALPHA, alpha), 1.0)
 
 
 def removal_floor(alpha, window):

@@ -15,8 +15,9 @@ import numpy as np
 from ..checks import ParameterError
 from ..model import inputs
 from ..model.inputs import DUMMY, INPUT_NAMES, TABLE1_INPUTS
+from ..model.mechanisms import MECHANISMS, with_mechanisms
 from ..model.params import MaterialParams, Params, Settings, setting_names, validate_material, validate_params
-from ..model.scene import Noise, draw_noise, dying_for
+from ..model.scene import Noise, draw_noise, dying_for, shared_positions
 from .driver import BatchResult, run_jobs
 from .state import Jobs
 
@@ -45,13 +46,7 @@ def noises_for_seeds(seeds, n_cells: int, d: float, packing: str = "hex", r0: fl
     the dying set of ``d``; ``rank`` (R, N), each seed's death order, gives that of any other
     death fraction (``flatten_design(..., d=...)``, nested across ``d``)."""
     noises = [draw_noise(int(s), n_cells, d, packing, r0) for s in seeds]
-    positions = None if noises[0].positions is None else np.stack([z.positions for z in noises])
-    return Noise(
-        np.stack([z.omega for z in noises]),
-        np.stack([z.dying for z in noises]),
-        positions,
-        np.stack([z.rank for z in noises]),
-    )
+    return Noise(*(None if v[0] is None else np.stack(v) for v in zip(*noises)))
 
 
 def _params_from_samples(samples) -> Params:
@@ -79,7 +74,7 @@ def flatten_design(samples, noises: Noise, d=None) -> tuple[Params, Noise]:
     return jobs.params, jobs.noise
 
 
-def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
+def design_jobs(samples, noises: Noise, names=None, fixed=None, positions=None, r0: float = 5.0) -> Jobs:
     """The ``R × C`` jobs of a design over any model inputs, seed-major as :func:`flatten_design`.
 
     ``samples`` (C, P): column ``i`` is the input ``names[i]``, a row of the input table
@@ -89,7 +84,10 @@ def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
     where its row says: the fields of :class:`~jaxpd.model.params.Params` (an input neither
     named nor fixed takes its row's default), those of :class:`~jaxpd.model.params.MaterialParams`
     (neither named nor fixed: ``None``, ``Settings.material``'s) and ``d`` the dying sets (not
-    given: the noises' own). The default arguments give exactly the jobs of the Table 1 design.
+    given: the noises' own); the mechanisms beyond the paper the noise's death order, necrotic
+    cells and shrink factors (:func:`jaxpd.model.mechanisms.with_mechanisms`, over the initial
+    ``positions`` (N, D) of cells of radius ``r0`` where the noises carry none). The default
+    arguments give exactly the jobs of the Table 1 design.
     Every value is checked on its row here, before any work."""
     samples = np.asarray(samples, dtype=float)
     if samples.ndim != 2:
@@ -112,6 +110,7 @@ def design_jobs(samples, noises: Noise, names=None, fixed=None) -> Jobs:
     for r in _entering("Noise.dying"):
         if r.name in values:
             noise = noise._replace(dying=job_dying(noise, per_job(r.name, None)))
+    noise = with_mechanisms(noise, {n: per_job(n, None) for n in MECHANISMS if n in values}, positions, r0)
     material = MaterialParams(**{r.name: per_job(r.name, None) for r in _entering("MaterialParams")})
     validate_params(params)
     validate_material(material)
@@ -197,7 +196,8 @@ def simulate_batch(
         if "d" in (fixed or {}):
             raise ParameterError("d is given twice, as d and in fixed; give one of them")
         fixed = {**(fixed or {}), "d": d}
-    jobs = design_jobs(samples, noises, names, fixed)
+    scene = positions if positions is not None or noises.positions is not None else shared_positions(settings)
+    jobs = design_jobs(samples, noises, names, fixed, scene, settings.material.r0)
     n_seeds, n_samples = np.shape(noises.omega)[0], np.shape(samples)[0]
     batch = run_jobs(
         jobs.params,

@@ -18,7 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.params import Settings
-from ..model.scene import Noise
 from ..model.status import Status
 from .death import advance, job_consts, lane_init, results
 from .layout import grown_capacity
@@ -32,7 +31,7 @@ def lean_lane(y0, job: Jobs, settings: Settings, capacity: int, resumable: bool)
     horizon that outgrows ``capacity``)."""
     dtype = jnp.dtype(settings.dtype)
     one = lambda tree: type(tree)(*(jnp.reshape(x, (1,)) for x in tree))  # noqa: E731  (a job axis of 1)
-    noise = Noise(job.noise.omega[None], job.noise.dying[None])
+    noise = jax.tree_util.tree_map(lambda v: v[None], job.noise.of_job())
     const = job_consts(Jobs(one(job.params), noise, one(job.material)), dtype)
     const = jax.tree_util.tree_map(lambda a: a[0], const)
     return advance(lane_init(jnp.asarray(y0, dtype), const, 0, settings, capacity), settings, capacity, resumable)
@@ -78,7 +77,8 @@ def _job(jobs: Jobs, j: int) -> Jobs:
     """Job ``j`` of ``jobs`` (float64 params and material, noise float64 and bool) as the lean loop
     takes it: numbers, and the noise's ω and dying set (N,)."""
     number = lambda tree: type(tree)(*(np.float64(v[j]) for v in tree))  # noqa: E731
-    noise = Noise(np.asarray(jobs.noise.omega[j], np.float64), np.asarray(jobs.noise.dying[j], bool))
+    noise = jobs.noise.select(j).of_job()
+    noise = noise.of_job(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool))
     return Jobs(number(jobs.params), noise, number(jobs.material))
 
 

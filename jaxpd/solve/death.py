@@ -22,7 +22,7 @@ from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
-from ..model.weights import relaxation_weights, removal_floor
+from ..model.weights import cell_alpha, relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
 from .state import (
@@ -74,6 +74,8 @@ def job_consts(jobs: Jobs, dtype) -> JobConst:
         delta=delta,
         alpha=alpha,
         material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),
+        shrink=None if jobs.noise.shrink is None else jnp.asarray(jobs.noise.shrink, dtype),
+        necrotic=None if jobs.noise.necrotic is None else jnp.asarray(jobs.noise.necrotic, bool),
     )
 
 
@@ -90,7 +92,8 @@ def _begin_relaxation(
     """Freeze the bonds of the next relaxation (with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
     ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
-    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, const.alpha, const.delta, settings)
+    alpha = cell_alpha(const.alpha, const.shrink)
+    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings)
     mat = job_material(const, settings)
     b = bonds(size, alive, nbrs, mat, w_own, w_dual)
     info = force_density(y, b, mat)
@@ -137,12 +140,25 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
 def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, more_growth, start_death, alive, k):
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
-    ``1 + g ← max((1 + g)(1 + g_inc), α)`` for every alive dying cell, or nothing."""
+    ``1 + g ← max((1 + g)(1 + g_inc), αᵢ)`` for every alive dying cell that dies by apoptosis
+    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing."""
     g_inc = jnp.asarray(settings.g_inc, size.dtype)
-    floor = removal_floor(alpha, settings.removal_window)
+    floor = removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window)
     grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
-    shrunk = jnp.where(alive & const.dying, jnp.maximum(size * (1.0 + g_inc), floor), size)
+    shrunk = jnp.where(alive & _apoptotic(const), jnp.maximum(size * (1.0 + g_inc), floor), size)
     return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
+
+
+def _apoptotic(const: JobConst):
+    """The dying cells that shrink (apoptosis): every dying cell, or those not ``necrotic``."""
+    return const.dying if const.necrotic is None else const.dying & ~const.necrotic
+
+
+def _removable(size, floor, const: JobConst):
+    """The dying cells a load step's end removes: those shrunk to their floor (Eq. 7) and, with
+    death types, the necrotic ones, unshrunk at the end of the first load step."""
+    shrunk = size <= floor
+    return shrunk if const.necrotic is None else shrunk | const.necrotic
 
 
 def _record_frame(s: Lane, settings: Settings) -> Lane:
@@ -180,8 +196,8 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
     y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
-    floor = removal_floor(const.alpha, settings.removal_window)
-    removed = (s.phase == DEATH) & const.dying & s.alive & (s.size <= floor)
+    floor = removal_floor(cell_alpha(const.alpha, const.shrink), settings.removal_window)
+    removed = (s.phase == DEATH) & const.dying & s.alive & _removable(s.size, floor, const)
     alive = s.alive & ~removed
     dying_left = jnp.any(alive & const.dying)
     leaving = ~more_growth & (s.phase != FINAL)

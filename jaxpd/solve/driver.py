@@ -106,9 +106,7 @@ def run_jobs(
     does not run out of them."""
     positions, capacity = prepare_scene(noise, settings, positions)
     n_jobs = int(np.shape(noise.omega)[0])
-    given = Jobs(
-        Params(*params), Noise(noise.omega, noise.dying), MaterialParams(*(material or ())).filled(settings.material)
-    )
+    given = Jobs(Params(*params), noise.of_job(), MaterialParams(*(material or ())).filled(settings.material))
     concrete = is_concrete((given, noise))
     if concrete:
         bound_compiled()
@@ -122,7 +120,7 @@ def run_jobs(
         as_float = lambda tree: type(tree)(*(np.asarray(v, np.float64) for v in tree))  # noqa: E731
         jobs = Jobs(
             as_float(jobs.params),
-            Noise(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool)),
+            noise.of_job(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool)),
             as_float(jobs.material),
         )
         start = start_capacity(positions, jobs.params, settings)
@@ -240,13 +238,13 @@ def simulate(
     xp = np if concrete else jnp  # host arrays for a concrete run: jnp would compile a program per field
     one = lambda tree: type(tree)(*(xp.asarray(v)[None] for v in tree))  # noqa: E731  (a job axis of 1)
     own = None if noise.positions is None else xp.asarray(noise.positions)[None]
-    batch_noise = Noise(xp.asarray(noise.omega)[None], xp.asarray(noise.dying)[None], own)
+    batch_noise = jax.tree_util.tree_map(lambda v: xp.asarray(v)[None], noise.of_job())._replace(positions=own)
     if concrete:
         batch = run_jobs(
             one(params), batch_noise, settings, positions, material=one(material), layout="cores", workers=1
         )
         return jax.tree_util.tree_map(lambda a: jax.device_put(np.asarray(a)[0]), batch.result)
     positions, capacity = prepare_scene(batch_noise, settings, positions)
-    job = jax.tree_util.tree_map(jnp.asarray, Jobs(params, Noise(noise.omega, noise.dying), material))
+    job = jax.tree_util.tree_map(jnp.asarray, Jobs(params, noise.of_job(), material))
     lane = lean_lane(positions if own is None else positions[0], job, settings, capacity, False)
     return one_result(lane, settings)

@@ -147,7 +147,10 @@ class JobConst(NamedTuple):
     derivative in β, the dying cells (N,), the parameters δ and α and the job's material
     inputs ``E``, ``ν``, ``s_max`` (a :class:`~jaxpd.model.params.MaterialParams` of traced
     scalars, from which :func:`jaxpd.solve.death.job_material` makes the force density's
-    constants; ``None``: those of ``Settings.material``)."""
+    constants; ``None``: those of ``Settings.material``). The mechanisms beyond the paper
+    (:mod:`jaxpd.model.mechanisms`): ``shrink`` (N,) each cell's factor on α and ``necrotic``
+    (N,) the dying cells removed unshrunk at the first load step; ``None`` (the paper's death)
+    compiles neither in, so a study that leaves them neutral runs the paper's program."""
 
     g0: jax.Array
     dg0_dbeta: jax.Array
@@ -155,6 +158,8 @@ class JobConst(NamedTuple):
     delta: jax.Array
     alpha: jax.Array
     material: MaterialParams | None = None
+    shrink: jax.Array | None = None
+    necrotic: jax.Array | None = None
 
 
 class Tangent(NamedTuple):

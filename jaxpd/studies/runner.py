@@ -178,7 +178,9 @@ def _study_jobs(samples, seeds, d, settings: Settings, positions, design: Design
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
         positions = None
-    jobs = design_jobs(samples, noises, _columns(design, samples), design.fixed_values())
+    jobs = design_jobs(
+        samples, noises, _columns(design, samples), design.fixed_values(), positions, settings.material.r0
+    )
     return jobs, positions, noises.positions if positions is None else positions
 
 
