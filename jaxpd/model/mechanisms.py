@@ -63,7 +63,7 @@ def correlated_rank(rank, z, positions, length, r0: float) -> np.ndarray:
     for j in np.flatnonzero(length > 0):
         gap = np.sum((pos[j][:, None] - pos[j][None]) ** 2, axis=-1)
         kernel = np.exp(-gap / (2.0 * (length[j] * r0) ** 2))
-        out[j] = _order_rank((kernel @ z[j] / kernel.sum(axis=1))[None])[0]
+        out[j] = _order_rank((kernel @ z[j] / np.sqrt(np.sum(kernel * kernel, axis=1)))[None])[0]
     return out
 
 

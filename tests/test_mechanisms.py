@@ -1,0 +1,123 @@
+"""The death mechanisms beyond the paper (jaxpd.model.mechanisms): neutral values are today's
+jobs and numbers, the new streams never move the old draws, and each mechanism does what its
+row says, on the 19-cell scene (rings 2) and the 13-cell fcc ball."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from jaxpd import ParameterError, Settings, draw_noise, noises_for_seeds, simulate_batch
+from jaxpd.cli import main
+from jaxpd.model.mechanisms import MECHANISMS
+from jaxpd.model.packing import disordered_packing, hex_lattice
+from jaxpd.model.scene import scene_cells
+from jaxpd.solve.batch import design_jobs
+
+S2 = Settings(rings=2)
+NEUTRAL = {name: 0.0 for name in MECHANISMS}
+
+
+def _noises(settings=S2, seeds=(0, 1), d=0.5):
+    return noises_for_seeds(list(seeds), scene_cells(settings), d, settings.packing, settings.material.r0)
+
+
+def test_new_streams_come_after_the_old_draws():
+    for seed, packing in ((3, "hex"), (4, "disordered")):
+        noise = draw_noise(seed, 19, 0.4, packing)
+        rng = np.random.default_rng(np.random.SeedSequence(seed))
+        assert np.array_equal(noise.omega, rng.uniform(0.0, 1.0, size=19))
+        order = rng.permutation(19)
+        assert np.array_equal(noise.rank[order], np.arange(19))
+        assert np.array_equal(noise.u, rng.uniform(0.0, 1.0, size=19))
+        assert np.array_equal(noise.z, rng.standard_normal(19))
+    assert np.array_equal(noise.positions, disordered_packing(4, 19))
+
+
+def test_neutral_mechanisms_are_todays_jobs_and_numbers():
+    noises = _noises()
+    samples = np.array([[1.08, 0.5, 0.5], [1.1, 0.7, 0.2]])
+    jobs = design_jobs(samples, noises, fixed=NEUTRAL, positions=hex_lattice(2, 5.0))
+    today = design_jobs(samples, noises)
+    assert jobs.noise.shrink is None and jobs.noise.necrotic is None
+    assert np.array_equal(jobs.noise.rank, today.noise.rank) and np.array_equal(jobs.noise.dying, today.noise.dying)
+    a = simulate_batch(samples, noises, S2).result
+    b = simulate_batch(samples, noises, S2, fixed=NEUTRAL).result
+    assert np.array_equal(a.g, b.g) and np.array_equal(a.positions, b.positions)
+
+
+def test_each_dying_cell_shrinks_to_its_own_alpha():
+    noises = _noises(seeds=(2,))
+    s, alpha = 0.6, 0.5
+    r = simulate_batch(np.array([[1.08, alpha, 0.5]]), noises, S2, fixed={"alpha_spread": s}).result
+    dying = noises.dying[0]
+    assert int(r.status[0, 0]) == 0 and not np.any(np.asarray(r.alive)[0, 0][dying])
+    expect = np.clip(alpha * (1.0 + s * (2.0 * noises.u[0] - 1.0)), 0.05, 1.0)
+    np.testing.assert_allclose(np.asarray(r.size)[0, 0][dying], expect[dying], rtol=0, atol=1e-15)
+    assert np.ptp(expect[dying]) > 0.2  # the sizes do differ
+
+
+@pytest.mark.parametrize("alpha", [0.3, 0.8])
+def test_necrosis_only_at_beta_0_is_alpha_1(alpha):
+    noises = _noises(seeds=(1,))
+    necrotic = simulate_batch(np.array([[1.08, alpha, 0.0]]), noises, S2, fixed={"necrotic_fraction": 1.0}).result
+    unshrunk = simulate_batch(np.array([[1.08, 1.0, 0.0]]), noises, S2).result
+    assert int(necrotic.status[0, 0]) == 0 and int(necrotic.load_steps[0, 0]) == 1
+    assert np.array_equal(necrotic.g, unshrunk.g) and np.array_equal(necrotic.positions, unshrunk.positions)
+
+
+def test_necrotic_cells_are_the_first_of_the_death_order():
+    noises = _noises(seeds=(0, 1, 2), d=0.6)
+    jobs = design_jobs(np.array([[1.08, 0.5, 0.5]] * 3), noises, fixed={"necrotic_fraction": [0.0, 0.5, 1.0]})
+    necrotic = jobs.noise.necrotic.reshape(3, 3, -1)
+    dying = jobs.noise.dying.reshape(3, 3, -1)
+    assert not necrotic[:, 0].any() and np.array_equal(necrotic[:, 2], dying[:, 2])
+    assert np.all(necrotic[:, 1] <= dying[:, 1]) and np.all(necrotic[:, 1] <= necrotic[:, 2])
+    assert np.array_equal(necrotic[:, 1].sum(-1), np.round(0.5 * dying[:, 1].sum(-1)))
+
+
+def _mean_gap(pos, cells):
+    p = pos[cells]
+    gaps = np.linalg.norm(p[:, None] - p[None], axis=-1)
+    return gaps.sum() / (len(p) * (len(p) - 1))
+
+
+def test_a_long_death_length_makes_one_compact_cluster():
+    settings = Settings(rings=5)
+    pos = hex_lattice(5, 5.0)
+    noises = _noises(settings, seeds=range(8), d=0.2)
+    samples = np.array([[1.08, 0.5, 0.5]])
+    clustered = design_jobs(samples, noises, fixed={"death_length": 8.0}, positions=pos).noise.dying
+    scattered = noises.dying
+    assert np.array_equal(clustered.sum(-1), scattered.sum(-1))
+    ratio = np.mean([_mean_gap(pos, c) for c in clustered]) / np.mean([_mean_gap(pos, c) for c in scattered])
+    assert ratio < 0.7  # 0.60 here; the most compact set, the 18 cells nearest the centre, 0.44
+    # nested across d: the dying set at 0.2 lies inside that at 0.4
+    wider = design_jobs(samples, noises, fixed={"death_length": 8.0, "d": 0.4}, positions=pos).noise.dying
+    assert np.all(clustered <= wider)
+
+
+def test_mechanisms_in_three_dimensions():
+    settings = Settings(packing="fcc", shells=1)
+    noises = _noises(settings, seeds=(0,), d=0.4)
+    fixed = {"alpha_spread": 0.4, "necrotic_fraction": 0.5, "death_length": 1.0}
+    r = simulate_batch(np.array([[1.08, 0.5, 0.5]]), noises, settings, fixed=fixed).result
+    assert int(r.status[0, 0]) == 0 and np.isfinite(r.g[0, 0])
+
+
+def test_bad_values_are_refused_with_their_range():
+    noises = _noises(seeds=(0,))
+    for name, bad, rule in (("alpha_spread", 1.0, "[0, 1)"), ("necrotic_fraction", 1.5, "[0, 1]")):
+        with pytest.raises(ParameterError, match=re.escape(f"{name} must lie in {rule}")):
+            design_jobs(np.array([[1.08, 0.5, 0.5]]), noises, fixed={name: bad})
+    with pytest.raises(ParameterError, match="death_length must be >= 0"):
+        design_jobs(np.array([[1.08, 0.5, 0.5]]), noises, fixed={"death_length": -1.0})
+
+
+def test_simulate_has_a_flag_for_each_mechanism(tmp_path):
+    assert main(["simulate", "--rings", "2", "--alpha-spread", "1", "--out", str(tmp_path / "x")]) == 2
+    argv = ["simulate", "--rings", "2", "--necrotic-fraction", "1", "--beta", "0", "--death-length", "2"]
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0
+    record = json.loads((tmp_path / "a" / "result.json").read_text())
+    assert record["params"]["necrotic_fraction"] == 1.0 and record["load_steps"] == 1
