@@ -29,7 +29,19 @@ def test_the_names_lists_are_the_table():
         batch.INPUT_NAMES
         == inputs.INPUT_NAMES
         == tuple(TABLE)
-        == ("delta", "alpha", "beta", "d", "E", "nu", "s_max", DUMMY)
+        == (
+            "delta",
+            "alpha",
+            "beta",
+            "d",
+            "E",
+            "nu",
+            "s_max",
+            "alpha_spread",
+            "necrotic_fraction",
+            "death_length",
+            DUMMY,
+        )
     )
     assert design.MODEL_INPUTS == inputs.MODEL_INPUTS == tuple(MODEL)
     assert design.INPUTS == inputs.TABLE1_INPUTS == ("delta", "alpha", "beta")
@@ -54,6 +66,11 @@ def test_the_job_pytrees_carry_the_rows_that_enter_them():
     assert entering("Params") == Params._fields
     assert entering("MaterialParams") == MaterialParams._fields
     assert entering("Noise.dying") == ("d",)
+    assert [entering(f"Noise.{f}") for f in ("shrink", "necrotic", "rank")] == [
+        ("alpha_spread",),
+        ("necrotic_fraction",),
+        ("death_length",),
+    ]
     assert {r.enters for r in TABLE.values()} <= set(inputs.ENTERS)
     assert Params() == tuple(TABLE[n].default for n in Params._fields)
     material = Material()
@@ -69,6 +86,9 @@ def test_the_table_s_intervals():
         "(0, inf)",
         "(-1, 0.5)",
         "(0, inf)",
+        "[0, 1)",
+        "[0, 1]",
+        "[0, inf)",
     ]
     assert [TABLE[n].rule() for n in ("delta", "alpha", "beta")] == ["be > 1", "lie in (0, 1]", "be >= 0"]
 

@@ -12,7 +12,7 @@ order, so those never move):
 - ``necrotic_fraction`` q: the first ``round(q n_dying)`` cells of the death order die by
   necrosis (:func:`necrotic_cells`), removed at the first load step without shrinking;
 - ``alpha_spread`` s: dying cell i shrinks to ``αᵢ = clip(α (1 + s (2uᵢ − 1)), 0.05, 1)``; the job
-  carries the factor ``1 + s (2uᵢ − 1)`` (:func:`shrink_factors`) and the run multiplies its
+  carries the factor ``1 + s (2uᵢ − 1)`` (:func:`_shrink_factors`) and the run multiplies its
   traced α by it (:func:`jaxpd.model.weights.cell_alpha`).
 """
 
@@ -22,14 +22,14 @@ import numpy as np
 
 from ..checks import ParameterError
 
-__all__ = ["MECHANISMS", "shrink_factors", "necrotic_cells", "correlated_rank", "with_mechanisms"]
+__all__ = ["MECHANISMS", "necrotic_cells", "correlated_rank", "with_mechanisms"]
 
 MECHANISMS = ("death_length", "necrotic_fraction", "alpha_spread")
 """The mechanism inputs, in the order :func:`with_mechanisms` applies them (the order first, then
 who of the dying dies by necrosis, then how far the rest shrink)."""
 
 
-def shrink_factors(u, s) -> np.ndarray:
+def _shrink_factors(u, s) -> np.ndarray:
     """``1 + s (2u − 1)`` per cell: ``u`` (J, N) the seed's U(0, 1) stream, ``s`` (J,) the spread
     of each job (exactly 1 where ``s = 0``)."""
     return 1.0 + np.asarray(s, float)[:, None] * (2.0 * np.asarray(u, float) - 1.0)
@@ -96,5 +96,5 @@ def with_mechanisms(noise, values: dict, positions=None, r0: float = 5.0):
             raise ParameterError("necrotic_fraction needs the seed's death order (Noise.rank, as draw_noise gives it)")
         noise = noise._replace(necrotic=necrotic_cells(noise.rank, noise.dying, on["necrotic_fraction"]))
     if "alpha_spread" in on:
-        noise = noise._replace(shrink=shrink_factors(_stream(noise, "u", "alpha_spread"), on["alpha_spread"]))
+        noise = noise._replace(shrink=_shrink_factors(_stream(noise, "u", "alpha_spread"), on["alpha_spread"]))
     return noise
