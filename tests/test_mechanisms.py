@@ -121,3 +121,37 @@ def test_simulate_has_a_flag_for_each_mechanism(tmp_path):
     assert main([*argv, "--out", str(tmp_path / "a")]) == 0
     record = json.loads((tmp_path / "a" / "result.json").read_text())
     assert record["params"]["necrotic_fraction"] == 1.0 and record["load_steps"] == 1
+
+
+def _direct_bonds(y, size, alive, delta=1.08, r0=5.0, s_max=1.15):
+    """Mean over the alive cells of their alive partners within the horizon 2 (1 + g_j) δ r0 whose
+    stretch is below s_max, counted from the positions."""
+    gap = np.linalg.norm(y[:, None] - y[None], axis=-1)
+    xi = (size[:, None] + size[None]) * r0
+    bond = (gap < 2.0 * size[:, None] * delta * r0) & (gap - xi < s_max * xi) & alive[:, None] & alive[None]
+    np.fill_diagonal(bond, False)
+    return bond.sum() / alive.sum()
+
+
+@pytest.mark.parametrize("settings", [S2, Settings(packing="fcc", shells=1)], ids=["2-D", "3-D"])
+def test_connectivity_is_the_count_of_bonds_from_positions(settings):
+    noises = _noises(settings, seeds=(0,), d=0.4)
+    r = simulate_batch(np.array([[1.08, 0.5, 0.5], [1.08, 0.5, 0.0]]), noises, settings, d=[0.4, 0.0]).result
+    y, y0, alive, size, size0 = (
+        np.asarray(v)[0] for v in (r.positions, r.reference_positions, r.alive, r.size, r.initial_size)
+    )
+    for c in range(2):
+        assert float(r.connectivity[0, c]) == pytest.approx(_direct_bonds(y[c], size[c], alive[c]), abs=1e-12)
+        ref = _direct_bonds(y0[c], size0[c], np.ones_like(alive[c]))
+        assert float(r.reference_connectivity[0, c]) == pytest.approx(ref, abs=1e-12)
+    assert float(r.connectivity[0, 0]) < float(r.reference_connectivity[0, 0])  # death costs bonds
+
+
+def test_connectivity_change_is_the_end_over_the_reference():
+    from jaxpd.studies.outputs import output_values
+
+    data = {"connectivity": np.array([[3.0, 4.0]]), "reference_connectivity": np.array([[6.0, 5.0]])}
+    data["status"] = np.array([[0, 1]])
+    change = output_values("connectivity_change", data)
+    assert change[0, 0] == 0.5 and np.isnan(change[0, 1])
+    assert np.array_equal(output_values("connectivity", data), [[3.0, np.nan]], equal_nan=True)

@@ -109,6 +109,8 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
         "F": np.asarray(result.F),
         "J": float(result.J),
         "fit_residual": float(result.fit_residual),
+        "connectivity": float(result.connectivity),
+        "reference_connectivity": float(result.reference_connectivity),
         "max_neighbours": int(result.max_neighbours),
         "settings": _settings_record(settings),
         "seconds": seconds,

@@ -51,6 +51,7 @@ __all__ = [
     "relax",
     "advance",
     "results",
+    "mean_bonds",
 ]
 
 
@@ -134,6 +135,8 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
         tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, y0.shape[-1]),
         floppy_modes=jnp.asarray(-1, jnp.int32),
         pending=jnp.asarray(False),
+        connectivity=jnp.asarray(jnp.nan, dtype),
+        ref_connectivity=jnp.asarray(jnp.nan, dtype),
     )
 
 
@@ -159,6 +162,16 @@ def _removable(size, floor, const: JobConst):
     death types, the necrotic ones, unshrunk at the end of the first load step."""
     shrunk = size <= floor
     return shrunk if const.necrotic is None else shrunk | const.necrotic
+
+
+def mean_bonds(y, size, alive, nbrs: Neighbours, mat):
+    """The mean intact bonds per alive cell of the configuration ``y`` with sizes ``size``: each
+    cell's partners ``k ∈ H_j`` of the horizon ``nbrs`` measured there (Eq. 2), alive, whose
+    stretch is below ``s_max`` (A.7); a bond ``j–k`` counts once for each cell whose horizon holds
+    the other, as ``ForceInfo.n_bonds``."""
+    b = bonds(size, alive, nbrs, mat)
+    per_cell = jnp.where(alive, force_density(y, b, mat).n_bonds, 0)
+    return jnp.sum(per_cell) / jnp.maximum(jnp.sum(alive), 1)
 
 
 def _record_frame(s: Lane, settings: Settings) -> Lane:
@@ -207,6 +220,8 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     done = phase == DONE
     # (i) the horizon, in the relaxed configuration, with the sizes before the increment
     nbrs = measure_horizon(s.y, s.size, alive, const.delta, settings.material.r0, capacity)
+    # the bonds of the reference (growth just ended) and of the end (the final relaxation done)
+    bonds_now = mean_bonds(s.y, s.size, alive, nbrs, job_material(const, settings))
     # (ii) the increment: growth (Eq. 8 in equal parts) or shrink (Eq. 6), never below α
     k = (s.grow_k + 1).astype(s.size.dtype)
     increment = lambda sz, a, bd: _size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
@@ -249,6 +264,8 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
         lane_iterations=s.lane_iterations + 1,
         max_count=jnp.maximum(s.max_count, jnp.where(done, 0, nbrs.max_count)).astype(jnp.int32),
         pending=jnp.asarray(False),
+        connectivity=jnp.where(s.phase == FINAL, bonds_now, s.connectivity),
+        ref_connectivity=jnp.where(growing & ~more_growth, bonds_now, s.ref_connectivity),
     )
     return lane, overflow
 
@@ -345,4 +362,6 @@ def results(done, g0, settings: Settings) -> Result:
         ),
         floppy_modes=done.floppy_modes,
         fit_residual=deform.fit_residual,
+        connectivity=done.connectivity,
+        reference_connectivity=done.ref_connectivity,
     )

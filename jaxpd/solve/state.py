@@ -98,7 +98,9 @@ class Result(NamedTuple):
     ``(∂g/∂δ, ∂g/∂α, ∂g/∂β, ∂g/∂ν)`` and ``floppy_modes`` the zero modes of the final equilibrium
     beyond rigid motions (``Settings.derivatives``; else NaN and −1): where it is > 0 the
     equilibrium is not isolated and ``dg`` is the minimum-norm implicit derivative, not the
-    derivative of the solver's path."""
+    derivative of the solver's path. ``connectivity``: the survivors' mean intact bonds per cell
+    at the end, ``reference_connectivity`` the cells' in the reference configuration ``Y0``
+    (:func:`jaxpd.solve.death.mean_bonds`)."""
 
     g: jax.Array
     F: jax.Array
@@ -119,6 +121,8 @@ class Result(NamedTuple):
     dg: jax.Array
     floppy_modes: jax.Array
     fit_residual: jax.Array
+    connectivity: jax.Array
+    reference_connectivity: jax.Array
 
 
 class BatchResult(NamedTuple):
@@ -204,6 +208,8 @@ class Lane(NamedTuple):
     tangent: Tangent
     floppy_modes: jax.Array
     pending: jax.Array
+    connectivity: jax.Array
+    ref_connectivity: jax.Array
 
 
 _FINISHED_FIELDS = (
@@ -221,6 +227,8 @@ _FINISHED_FIELDS = (
     "frames",
     "tangent",
     "floppy_modes",
+    "connectivity",
+    "ref_connectivity",
 )
 """The fields of :class:`Lane` that a finished job keeps (declared once, in :class:`Lane`)."""
 

@@ -114,6 +114,8 @@ def _no_results(n_jobs: int, n: int, dim: int, settings: Settings, dtype) -> Fin
         frames=batched(no_frames(n, settings.frames, dtype, dim)),
         tangent=batched(zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, dim)),
         floppy_modes=zeros(),
+        connectivity=zeros(dt=dtype),
+        ref_connectivity=zeros(dt=dtype),
     )
 
 

@@ -48,7 +48,7 @@ simulations, few files."""
 
 # Per-simulation numbers kept on disk (positions are not: a study keeps what it analyses): what
 # the simulation gave, then what it cost.
-FIELDS = ("g", "J", "F", "fit_residual", "status") + (
+FIELDS = ("g", "J", "F", "fit_residual", "connectivity", "reference_connectivity", "status") + (
     "load_steps",
     "relaxations",
     "dr_iterations",
@@ -56,7 +56,15 @@ FIELDS = ("g", "J", "F", "fit_residual", "status") + (
     "max_neighbours",
     "lane_iterations",
 )
-_FLOATS = ("g", "J", "F", "fit_residual", "residual")  # NaN where a job was not computed
+_FLOATS = (
+    "g",
+    "J",
+    "F",
+    "fit_residual",
+    "connectivity",
+    "reference_connectivity",
+    "residual",
+)  # NaN where a job was not computed
 
 _REPAIR = "rerun with --repair (RunOptions(repair=True)) to recompute it, or delete it"
 

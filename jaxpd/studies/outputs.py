@@ -1,8 +1,8 @@
 """The outputs a study can analyse, each computed from the numbers the study runner keeps per
 simulation (:data:`jaxpd.studies.runner.FIELDS`): the population growth g (Eq. 12, the
 default), the area ratio J, the anisotropy of the shrinkage, how far the survivors' motion is
-from an affine map (the fit residual), the surviving fraction and the cost (load steps,
-relaxation iterations).
+from an affine map (the fit residual), the survivors' mean bonds and their change (the
+connectivity), the surviving fraction and the cost (load steps, relaxation iterations).
 
 Every output is NaN where the simulation did not converge (its status says why), so the
 analyses leave out the same simulations for every output. An output that does not vary over
@@ -26,6 +26,8 @@ OUTPUTS = {
         "relative residual of F's affine fit to the survivors' motion, 0 to 1 (0: they shrank together; "
         "above 0.5 the status is non_affine)"
     ),
+    "connectivity": "mean intact bonds per survivor at the end (its alive partners within its horizon)",
+    "connectivity_change": "connectivity over its value in the reference configuration, after initial growth",
     "survivors": "surviving fraction of the cells (every dying cell is removed in a converged run)",
     "load_steps": "death load steps the simulation took",
     "iterations": "relaxation iterations in all (the cost)",
@@ -55,6 +57,10 @@ def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None 
         value = anisotropy(np.asarray(data["F"], float))
     elif name == "fit_residual":
         value = np.asarray(data["fit_residual"], float)
+    elif name == "connectivity":
+        value = np.asarray(data["connectivity"], float)
+    elif name == "connectivity_change":
+        value = np.asarray(data["connectivity"], float) / np.asarray(data["reference_connectivity"], float)
     elif name == "survivors":
         if dying_counts is None or n_cells is None:
             raise ValueError("the surviving fraction needs the dying cells' counts and the number of cells")
