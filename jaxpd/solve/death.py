@@ -171,7 +171,7 @@ def mean_bonds(y, size, alive, nbrs: Neighbours, mat):
     the other, as ``ForceInfo.n_bonds``."""
     b = bonds(size, alive, nbrs, mat)
     per_cell = jnp.where(alive, force_density(y, b, mat).n_bonds, 0)
-    return jnp.sum(per_cell) / jnp.maximum(jnp.sum(alive), 1)
+    return (jnp.sum(per_cell) / jnp.maximum(jnp.sum(alive), 1)).astype(y.dtype)
 
 
 def _record_frame(s: Lane, settings: Settings) -> Lane:
