@@ -155,3 +155,18 @@ def test_connectivity_change_is_the_end_over_the_reference():
     change = output_values("connectivity_change", data)
     assert change[0, 0] == 0.5 and np.isnan(change[0, 1])
     assert np.array_equal(output_values("connectivity", data), [[3.0, np.nan]], equal_nan=True)
+
+
+def test_a_neutral_study_runs_today_s_program_and_a_mechanism_compiles_once():
+    from jaxpd.solve import cores
+
+    noises = _noises(seeds=(3,))
+    samples = np.array([[1.08, 0.55, 0.3], [1.08, 0.65, 0.3]])
+    simulate_batch(samples, noises, S2)
+    programs = cores._start._cache_size()
+    simulate_batch(samples, noises, S2, fixed=NEUTRAL)
+    assert cores._start._cache_size() == programs  # neutral: the very program of today's study
+    simulate_batch(samples, noises, S2, fixed={"alpha_spread": 0.3, "necrotic_fraction": 0.5})
+    assert cores._start._cache_size() == programs + 1
+    simulate_batch(samples, noises, S2, fixed={"alpha_spread": [0.1, 0.5], "necrotic_fraction": [0.2, 0.9]})
+    assert cores._start._cache_size() == programs + 1  # other values, no new compile
