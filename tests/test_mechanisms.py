@@ -170,3 +170,10 @@ def test_a_neutral_study_runs_today_s_program_and_a_mechanism_compiles_once():
     assert cores._start._cache_size() == programs + 1
     simulate_batch(samples, noises, S2, fixed={"alpha_spread": [0.1, 0.5], "necrotic_fraction": [0.2, 0.9]})
     assert cores._start._cache_size() == programs + 1  # other values, no new compile
+
+
+def test_the_removal_window_is_checked_on_the_smallest_alpha_of_a_dying_cell():
+    noises = _noises(seeds=(0,))
+    relaxed = Settings(rings=2, removal_window=0.3)
+    with pytest.raises(ParameterError, match="smallest alpha of a dying cell"):
+        simulate_batch(np.array([[1.08, 0.2, 0.5]]), noises, relaxed, fixed={"alpha_spread": 0.5})

@@ -38,13 +38,14 @@ MIN_CELL_ALPHA = 0.05
 """The smallest α a dying cell's spread may give it (``alpha_spread``)."""
 
 
-def cell_alpha(alpha, shrink):
+def cell_alpha(alpha, shrink, xp=jnp):
     """Each dying cell's α: ``α`` itself without a spread (``shrink=None``, no arithmetic), else
     ``clip(α shrink, min(0.05, α), 1)``: the clip of ``alpha_spread`` whose lower end never lies
-    above α, so a factor of exactly 1 gives α exactly."""
+    above α, so a factor of exactly 1 gives α exactly. ``xp``: ``jnp`` in a run, ``np`` for the
+    host's checks."""
     if shrink is None:
         return alpha
-    return jnp.clip(alpha * shrink, jnp.minimum(MIN_CELL_ALPHA, alpha), 1.0)
+    return xp.clip(alpha * shrink, xp.minimum(MIN_CELL_ALPHA, alpha), 1.0)
 
 
 def removal_floor(alpha, window):

@@ -17,6 +17,7 @@ from ..model.neighbours import default_capacity, horizon
 from ..model.packing import OWN_PACKINGS
 from ..model.params import Params, Settings, validate_material, validate_params
 from ..model.scene import Noise, check_scene, shared_positions
+from ..model.weights import cell_alpha
 from .state import Jobs
 
 __all__ = [
@@ -158,10 +159,15 @@ def check_run(jobs: Jobs, settings: Settings, layout: str | None, lanes, workers
     if concrete:
         validate_params(jobs.params)
         validate_material(jobs.material)
-        if settings.removal_window and np.any(np.asarray(jobs.params.alpha) - settings.removal_window / 2 <= 0):
+        alpha = np.asarray(jobs.params.alpha, float)
+        shrink = None if jobs.noise.shrink is None else np.asarray(jobs.noise.shrink, float)
+        dying = np.asarray(jobs.noise.dying, bool)
+        each = None if shrink is None else np.where(dying, cell_alpha(alpha[:, None], shrink, np), np.inf)
+        lowest = alpha if shrink is None else np.min(each, axis=-1)
+        if settings.removal_window and np.any(lowest - settings.removal_window / 2 <= 0):
             raise ParameterError(
-                f"removal_window={settings.removal_window} must be below 2 alpha "
-                "(dying cells shrink to alpha - w/2 > 0)"
+                f"removal_window={settings.removal_window} must be below 2 alpha, and below twice the "
+                "smallest alpha of a dying cell with alpha_spread (dying cells shrink to alpha - w/2 > 0)"
             )
     layout = choose_layout(layout, lanes)
     if layout == "cores" and lanes is not None:
