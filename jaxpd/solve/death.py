@@ -22,7 +22,7 @@ from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
-from ..model.weights import relaxation_weights, removal_floor
+from ..model.weights import cell_alpha, relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
 from .state import (
@@ -51,6 +51,7 @@ __all__ = [
     "relax",
     "advance",
     "results",
+    "mean_bonds",
 ]
 
 
@@ -74,6 +75,8 @@ def job_consts(jobs: Jobs, dtype) -> JobConst:
         delta=delta,
         alpha=alpha,
         material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),
+        shrink=None if jobs.noise.shrink is None else jnp.asarray(jobs.noise.shrink, dtype),
+        necrotic=None if jobs.noise.necrotic is None else jnp.asarray(jobs.noise.necrotic, bool),
     )
 
 
@@ -90,7 +93,8 @@ def _begin_relaxation(
     """Freeze the bonds of the next relaxation (with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
     ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
-    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, const.alpha, const.delta, settings)
+    alpha = cell_alpha(const.alpha, const.shrink)
+    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings)
     mat = job_material(const, settings)
     b = bonds(size, alive, nbrs, mat, w_own, w_dual)
     info = force_density(y, b, mat)
@@ -131,18 +135,43 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
         tangent=zero_tangent(n, N_DIRECTIONS if settings.derivatives else 0, dtype, y0.shape[-1]),
         floppy_modes=jnp.asarray(-1, jnp.int32),
         pending=jnp.asarray(False),
+        connectivity=jnp.asarray(jnp.nan, dtype),
+        ref_connectivity=jnp.asarray(jnp.nan, dtype),
     )
 
 
 def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, more_growth, start_death, alive, k):
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
-    ``1 + g ← max((1 + g)(1 + g_inc), α)`` for every alive dying cell, or nothing."""
+    ``1 + g ← max((1 + g)(1 + g_inc), αᵢ)`` for every alive dying cell that dies by apoptosis
+    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing."""
     g_inc = jnp.asarray(settings.g_inc, size.dtype)
-    floor = removal_floor(alpha, settings.removal_window)
+    floor = removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window)
     grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
-    shrunk = jnp.where(alive & const.dying, jnp.maximum(size * (1.0 + g_inc), floor), size)
+    shrunk = jnp.where(alive & _apoptotic(const), jnp.maximum(size * (1.0 + g_inc), floor), size)
     return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
+
+
+def _apoptotic(const: JobConst):
+    """The dying cells that shrink (apoptosis): every dying cell, or those not ``necrotic``."""
+    return const.dying if const.necrotic is None else const.dying & ~const.necrotic
+
+
+def _removable(size, floor, const: JobConst):
+    """The dying cells a load step's end removes: those shrunk to their floor (Eq. 7) and, with
+    death types, the necrotic ones, unshrunk at the end of the first load step."""
+    shrunk = size <= floor
+    return shrunk if const.necrotic is None else shrunk | const.necrotic
+
+
+def mean_bonds(y, size, alive, nbrs: Neighbours, mat):
+    """The mean intact bonds per alive cell of the configuration ``y`` with sizes ``size``: each
+    cell's partners ``k ∈ H_j`` of the horizon ``nbrs`` measured there (Eq. 2), alive, whose
+    stretch is below ``s_max`` (A.7); a bond ``j–k`` counts once for each cell whose horizon holds
+    the other, as ``ForceInfo.n_bonds``."""
+    b = bonds(size, alive, nbrs, mat)
+    per_cell = jnp.where(alive, force_density(y, b, mat).n_bonds, 0)
+    return (jnp.sum(per_cell) / jnp.maximum(jnp.sum(alive), 1)).astype(y.dtype)
 
 
 def _record_frame(s: Lane, settings: Settings) -> Lane:
@@ -180,8 +209,8 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
     y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
-    floor = removal_floor(const.alpha, settings.removal_window)
-    removed = (s.phase == DEATH) & const.dying & s.alive & (s.size <= floor)
+    floor = removal_floor(cell_alpha(const.alpha, const.shrink), settings.removal_window)
+    removed = (s.phase == DEATH) & const.dying & s.alive & _removable(s.size, floor, const)
     alive = s.alive & ~removed
     dying_left = jnp.any(alive & const.dying)
     leaving = ~more_growth & (s.phase != FINAL)
@@ -191,6 +220,8 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     done = phase == DONE
     # (i) the horizon, in the relaxed configuration, with the sizes before the increment
     nbrs = measure_horizon(s.y, s.size, alive, const.delta, settings.material.r0, capacity)
+    # the bonds of the reference (growth just ended) and of the end (the final relaxation done)
+    bonds_now = mean_bonds(s.y, s.size, alive, nbrs, job_material(const, settings))
     # (ii) the increment: growth (Eq. 8 in equal parts) or shrink (Eq. 6), never below α
     k = (s.grow_k + 1).astype(s.size.dtype)
     increment = lambda sz, a, bd: _size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
@@ -233,6 +264,8 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
         lane_iterations=s.lane_iterations + 1,
         max_count=jnp.maximum(s.max_count, jnp.where(done, 0, nbrs.max_count)).astype(jnp.int32),
         pending=jnp.asarray(False),
+        connectivity=jnp.where(s.phase == FINAL, bonds_now, s.connectivity),
+        ref_connectivity=jnp.where(growing & ~more_growth, bonds_now, s.ref_connectivity),
     )
     return lane, overflow
 
@@ -329,4 +362,6 @@ def results(done, g0, settings: Settings) -> Result:
         ),
         floppy_modes=done.floppy_modes,
         fit_residual=deform.fit_residual,
+        connectivity=done.connectivity,
+        reference_connectivity=done.ref_connectivity,
     )
