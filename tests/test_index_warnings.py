@@ -7,6 +7,7 @@ import numpy as np
 
 from jaxpd import MaterialParams, Params, Settings, draw_noise, simulate
 from jaxpd.cli import main
+from jaxpd.model.inputs import defaults
 from jaxpd.studies import index_warnings as iw
 from jaxpd.studies.design import TABLE1, Design
 
@@ -72,13 +73,15 @@ def test_an_outlier_warning_names_sample_seed_and_rerun_command():
 def test_point_values_hold_every_input_of_the_design():
     design = Design(names=("alpha", "s_max"), bounds=((0.3, 1.0), (1.05, 1.2)), fixed={"nu": 0.3, "d": 0.4})
     values = iw.point_values(design, [0.6, 1.1, 0.25], d=0.5)
-    assert values == {"delta": 1.08, "alpha": 0.6, "beta": 0.5, "d": 0.4, "E": 1.0, "nu": 0.3, "s_max": 1.1}
+    given = {"delta": 1.08, "alpha": 0.6, "beta": 0.5, "d": 0.4, "E": 1.0, "nu": 0.3, "s_max": 1.1}
+    assert values == defaults() | given  # every other input (the mechanisms) at its default
+    assert set(values) == set(defaults())
 
 
 def test_the_rerun_command_runs_the_material_it_names(tmp_path):
     """Every design input is a flag of jaxpd simulate: the command of a point with its own ν and
     s_max gives the g of that point."""
-    values = {"delta": 1.05, "alpha": 0.6, "beta": 0.3, "d": 0.5, "E": 2.0, "nu": 0.3, "s_max": 1.1}
+    values = defaults() | {"delta": 1.05, "alpha": 0.6, "beta": 0.3, "d": 0.5, "E": 2.0, "nu": 0.3, "s_max": 1.1}
     command = iw.rerun_command(values, 2, Settings(rings=1), str(tmp_path))
     assert main(shlex.split(command)[1:]) in (0, 3)
     import json
