@@ -60,10 +60,18 @@ def correlated_rank(rank, z, positions, length, r0: float) -> np.ndarray:
     rank, z, length = np.asarray(rank), np.asarray(z, float), np.asarray(length, float)
     pos = np.broadcast_to(np.asarray(positions, float), (*z.shape, np.shape(positions)[-1]))
     out = rank.copy()
+    kernels, ranks = {}, {}  # a study's jobs share a packing, ℓ and a seed's z: each (N, N) kernel once
     for j in np.flatnonzero(length > 0):
-        gap = np.sum((pos[j][:, None] - pos[j][None]) ** 2, axis=-1)
-        kernel = np.exp(-gap / (2.0 * (length[j] * r0) ** 2))
-        out[j] = _order_rank((kernel @ z[j] / np.sqrt(np.sum(kernel * kernel, axis=1)))[None])[0]
+        where = (float(length[j]), pos[j].tobytes())
+        if where not in kernels:
+            gap = np.sum((pos[j][:, None] - pos[j][None]) ** 2, axis=-1)
+            kernel = np.exp(-gap / (2.0 * (length[j] * r0) ** 2))
+            kernels[where] = (kernel, np.sqrt(np.sum(kernel * kernel, axis=1)))
+        key = (*where, z[j].tobytes())
+        if key not in ranks:
+            kernel, norm = kernels[where]
+            ranks[key] = _order_rank((kernel @ z[j] / norm)[None])[0]
+        out[j] = ranks[key]
     return out
 
 
