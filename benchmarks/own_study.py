@@ -13,6 +13,11 @@ overlap, and draws ``own_study.png``.
     python -m benchmarks.own_study   # ~25 min on 2 cores for the default 91-cell study
 
 writes ``benchmarks/results/own_study.json`` and ``own_study.png`` beside it, and prints the tables.
+The worked study of the mechanisms beyond the paper (docs/mechanisms_study.md) is the same script
+on another design:
+
+    python -m benchmarks.own_study --design docs/designs/mechanisms.toml --study out/mechanisms \
+        --N 16 --train-N 8 --out benchmarks/results/mechanisms_study.json
 """
 
 from __future__ import annotations
@@ -114,7 +119,7 @@ def main(argv=None):
             )
             if "ST" in m
         }
-    figure = Path(args.out).with_name("own_study.png")
+    figure = Path(args.out).with_suffix(".png")  # beside its record: one script serves several designs
     plot_indices(
         panels,
         figure,
