@@ -80,7 +80,8 @@ def point_args(p, material: bool = True):
     from ..model.inputs import rows_entering
     from ..studies.index_warnings import input_flag
 
-    mechanisms = ("Noise.rank", "Noise.necrotic", "Noise.shrink")  # the mechanisms beyond the paper
+    # the mechanisms beyond the paper
+    mechanisms = ("Noise.rank", "Noise.necrotic", "Noise.shrink", "Noise.stiffness", "Noise.adhesion")
     where = ("Params", "Noise.dying") + (("MaterialParams", *mechanisms) if material else ())
     for r in (r for w in where for r in rows_entering(w)):
         unit = f", in {r.unit}" if r.unit else ""

@@ -42,14 +42,14 @@ def _inputs(args):
 
 def _mechanisms(args, noise, settings, positions):
     """The seed's ``noise`` with the mechanisms of the flags (``--alpha-spread``, ...) applied
-    (:func:`jaxpd.model.mechanisms.with_mechanisms`; all 0: the noise as drawn)."""
+    (:func:`jaxpd.model.mechanisms.with_mechanisms`; all neutral: the noise as drawn)."""
     import numpy as np
 
-    from ..model.mechanisms import MECHANISMS, with_mechanisms
+    from ..model.mechanisms import MECHANISMS, active, with_mechanisms
     from ..model.scene import shared_positions
 
     values = {name: np.array([getattr(args, name)]) for name in MECHANISMS}
-    if not any(values.values()):
+    if not active(values):
         return noise
     where = positions if positions is not None or noise.positions is not None else shared_positions(settings)
     return with_mechanisms(noise.select(np.newaxis), values, where, settings.material.r0).select(0)

@@ -34,6 +34,9 @@ __all__ = [
     "stiffness_bound",
     "pairwise_stiffness_bound",
     "residual",
+    "cell_moduli",
+    "substrate_stiffness",
+    "substrate_force",
 ]
 
 
@@ -234,3 +237,26 @@ def residual(L, size, alive, material: Material):
     norm = jnp.sqrt(jnp.sum(force * force, axis=-1))
     scale = material.r0 / (material.kappa * material.volume0)
     return jnp.max(jnp.where(alive, norm, 0.0)) * scale
+
+
+def cell_moduli(material, factor) -> MaterialState:
+    """The constants of (A.12) with each cell's own moduli: κ and μ of ``material`` times
+    ``factor`` (N,), the cell's factor on E (both are proportional to E, at the job's ν);
+    ``s_max``, ``r0`` and ``n`` the job's. :func:`force_density` and both stiffness bounds are
+    elementwise in κ and μ (a partner's are gathered with its coefficients), so they take it."""
+    return MaterialState(
+        kappa=material.kappa * factor, mu=material.mu * factor, s_max=material.s_max, r0=material.r0, n=material.n
+    )
+
+
+def substrate_stiffness(adhesion, material):
+    """Each cell's spring to the substrate, ``a_j κ / r0²`` (``adhesion`` a (N,), in units of
+    κ/r0² of the job's ``material``): the diagonal it adds to the stiffness, which the
+    fictitious density's bound must include."""
+    return adhesion * (material.kappa / (material.r0 * material.r0))
+
+
+def substrate_force(y, anchor, adhesion, material):
+    """The force density of the springs that tie each cell to its ``anchor`` (N, D), the
+    reference positions X: ``−a_j (κ / r0²) (y_j − X_j)`` (:func:`substrate_stiffness`)."""
+    return -substrate_stiffness(adhesion, material)[:, None] * (y - anchor)

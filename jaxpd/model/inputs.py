@@ -58,6 +58,8 @@ ENTERS = {
     "Noise.rank": "the death order, from the seed's stream z (jaxpd.model.mechanisms.correlated_rank)",
     "Noise.necrotic": "the dying cells that die by necrosis (jaxpd.model.mechanisms.necrotic_cells)",
     "Noise.shrink": "each dying cell's factor on α, from the seed's stream u (jaxpd.model.mechanisms)",
+    "Noise.stiffness": "each dying cell's factor on E from its death on (jaxpd.model.mechanisms)",
+    "Noise.adhesion": "each cell's spring to the substrate after growth (jaxpd.model.mechanisms)",
     None: "nothing (a column no simulation reads)",
 }
 """Where an input may enter the physics: a field of one of a job's pytrees (its name is the
@@ -163,6 +165,8 @@ TABLE: dict[str, Input] = {
             "Noise.necrotic",
         ),
         _row("death_length", 0.0, "[0, inf)", "ℓ", "r0", "the correlation length ℓ of the death order", "Noise.rank"),
+        _row("dying_stiffness", 1.0, "(0, 100]", "k", "", "the factor k on a dying cell's E", "Noise.stiffness"),
+        _row("adhesion", 0.0, "[0, 1000]", "a", "κ/r0²", "the substrate spring a of every cell", "Noise.adhesion"),
         _row(DUMMY, 0.5, "[0, 1]", "γ", "", "the Sobol studies' dummy, read by no simulation", None, (0.0, 1.0)),
     )
 }

@@ -13,7 +13,14 @@ order, so those never move):
   necrosis (:func:`necrotic_cells`), removed at the first load step without shrinking;
 - ``alpha_spread`` s: dying cell i shrinks to ``αᵢ = clip(α (1 + s (2uᵢ − 1)), 0.05, 1)``; the job
   carries the factor ``1 + s (2uᵢ − 1)`` (:func:`_shrink_factors`) and the run multiplies its
-  traced α by it (:func:`jaxpd.model.weights.cell_alpha`).
+  traced α by it (:func:`jaxpd.model.weights.cell_alpha`);
+- ``dying_stiffness`` k: a dying cell's E is k E from its first death load step on; the job
+  carries the factor per cell (k where the cell dies, 1 elsewhere: :func:`stiffness_factors`);
+- ``adhesion`` a: every cell tied to its reference position by a spring of stiffness
+  a κ/r0² after growth; the job carries a per cell.
+
+The run reads the last two through :func:`jaxpd.model.forces.cell_moduli` and
+:func:`jaxpd.model.forces.substrate_force`.
 """
 
 from __future__ import annotations
@@ -21,12 +28,28 @@ from __future__ import annotations
 import numpy as np
 
 from ..checks import ParameterError
+from .inputs import TABLE
 
-__all__ = ["MECHANISMS", "necrotic_cells", "correlated_rank", "with_mechanisms"]
+__all__ = ["MECHANISMS", "necrotic_cells", "correlated_rank", "stiffness_factors", "active", "with_mechanisms"]
 
-MECHANISMS = ("death_length", "necrotic_fraction", "alpha_spread")
+MECHANISMS = ("death_length", "necrotic_fraction", "alpha_spread", "dying_stiffness", "adhesion")
 """The mechanism inputs, in the order :func:`with_mechanisms` applies them (the order first, then
-who of the dying dies by necrosis, then how far the rest shrink)."""
+who of the dying dies by necrosis, then how far the rest shrink, then their stiffness, then the
+substrate)."""
+
+
+def active(values: dict) -> dict:
+    """The mechanisms of ``values`` (``{input: (J,)}``) that some job sets away from its neutral
+    value (the row's default: 0, and 1 for ``dying_stiffness``), as float arrays; the rest are
+    left out, so they compile nothing in."""
+    on = {name: np.asarray(values[name], float) for name in MECHANISMS if name in values}
+    return {name: v for name, v in on.items() if np.any(v != TABLE[name].default)}
+
+
+def stiffness_factors(dying, k) -> np.ndarray:
+    """Each cell's factor on E once death has begun: ``k`` (J,) where the cell dies (``dying``
+    (J, N)), 1 elsewhere."""
+    return np.where(np.asarray(dying, bool), np.asarray(k, float)[:, None], 1.0)
 
 
 def _shrink_factors(u, s) -> np.ndarray:
@@ -88,10 +111,11 @@ def _stream(noise, name: str, needs: str) -> np.ndarray:
 
 def with_mechanisms(noise, values: dict, positions=None, r0: float = 5.0):
     """The jobs' ``noise`` (fields (J, N)) with the mechanisms of ``values`` (``{input: (J,)}``,
-    any of :data:`MECHANISMS`) applied: a mechanism absent or 0 for every job changes nothing
-    (the noise's fields stay as they are, ``shrink`` and ``necrotic`` ``None``). ``positions``:
-    the initial positions the death order is smoothed over where ``noise.positions`` is ``None``."""
-    on = {name: np.asarray(values[name], float) for name in MECHANISMS if name in values and np.any(values[name])}
+    any of :data:`MECHANISMS`) applied: a mechanism absent or neutral for every job changes nothing
+    (the noise's fields stay as they are; ``shrink``, ``necrotic``, ``stiffness``, ``adhesion``
+    ``None``). ``positions``: the initial positions the death order is smoothed over where
+    ``noise.positions`` is ``None``."""
+    on = active(values)
     if "death_length" in on:
         where = noise.positions if noise.positions is not None else positions
         if where is None or noise.rank is None:
@@ -105,4 +129,8 @@ def with_mechanisms(noise, values: dict, positions=None, r0: float = 5.0):
         noise = noise._replace(necrotic=necrotic_cells(noise.rank, noise.dying, on["necrotic_fraction"]))
     if "alpha_spread" in on:
         noise = noise._replace(shrink=_shrink_factors(_stream(noise, "u", "alpha_spread"), on["alpha_spread"]))
+    if "dying_stiffness" in on:
+        noise = noise._replace(stiffness=stiffness_factors(noise.dying, on["dying_stiffness"]))
+    if "adhesion" in on:
+        noise = noise._replace(adhesion=np.broadcast_to(on["adhesion"][:, None], np.shape(noise.dying)).copy())
     return noise

@@ -70,7 +70,9 @@ class Noise(NamedTuple):
     streams of the mechanisms beyond the paper (:mod:`jaxpd.model.mechanisms`), drawn after ω and
     the death order; ``shrink`` (N,) each cell's factor on α and ``necrotic`` (N,) bool the dying
     cells that die by necrosis, set on a job's noise only where its mechanism is on (``None``:
-    the paper's death). Batched noises carry a leading axis on every field."""
+    the paper's death); likewise ``stiffness`` (N,) each cell's factor on E from its death on and
+    ``adhesion`` (N,) each cell's substrate spring after growth (``None``: none). Batched noises
+    carry a leading axis on every field."""
 
     omega: np.ndarray
     dying: np.ndarray
@@ -80,6 +82,8 @@ class Noise(NamedTuple):
     z: np.ndarray | None = None
     shrink: np.ndarray | None = None
     necrotic: np.ndarray | None = None
+    stiffness: np.ndarray | None = None
+    adhesion: np.ndarray | None = None
 
     def select(self, index) -> "Noise":
         """The noise of the jobs (or seeds) ``index`` of a batched noise: every field indexed."""
@@ -87,9 +91,11 @@ class Noise(NamedTuple):
 
     def of_job(self, omega=None, dying=None) -> "Noise":
         """What a running job reads of its noise: ``omega``, ``dying`` (given: these instead, as
-        a caller casts them) and the mechanisms' ``shrink`` and ``necrotic``."""
+        a caller casts them) and the mechanisms' ``shrink``, ``necrotic``, ``stiffness``, ``adhesion``."""
         omega = self.omega if omega is None else omega
-        return Noise(omega, self.dying if dying is None else dying, shrink=self.shrink, necrotic=self.necrotic)
+        dying = self.dying if dying is None else dying
+        mechanisms = dict(shrink=self.shrink, necrotic=self.necrotic, stiffness=self.stiffness, adhesion=self.adhesion)
+        return Noise(omega, dying, **mechanisms)
 
 
 def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:

@@ -25,6 +25,7 @@ from ..model.status import Status
 from ..model.weights import cell_alpha, relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
+from .mechanics import cell_material, substrate_density, with_substrate
 from .state import (
     DEATH,
     DONE,
@@ -77,6 +78,8 @@ def job_consts(jobs: Jobs, dtype) -> JobConst:
         material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),
         shrink=None if jobs.noise.shrink is None else jnp.asarray(jobs.noise.shrink, dtype),
         necrotic=None if jobs.noise.necrotic is None else jnp.asarray(jobs.noise.necrotic, bool),
+        stiffness=None if jobs.noise.stiffness is None else jnp.asarray(jobs.noise.stiffness, dtype),
+        adhesion=None if jobs.noise.adhesion is None else jnp.asarray(jobs.noise.adhesion, dtype),
     )
 
 
@@ -88,18 +91,21 @@ def job_material(const: JobConst, settings: Settings) -> MaterialState | Materia
 
 
 def _begin_relaxation(
-    y, size, size_measured, alive, nbrs: Neighbours, const: JobConst, settings: Settings
+    y, size, size_measured, alive, nbrs: Neighbours, const: JobConst, settings: Settings, phase
 ) -> tuple[Bonds, ADRState]:
-    """Freeze the bonds of the next relaxation (with the weights of the differentiable
+    """Freeze the bonds of the next relaxation (in ``phase``; with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
-    ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
+    ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``; with the
+    mechanisms, each cell's own moduli and its substrate spring)."""
     alpha = cell_alpha(const.alpha, const.shrink)
     w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings)
-    mat = job_material(const, settings)
+    job = job_material(const, settings)
+    mat = cell_material(job, const, phase)
     b = bonds(size, alive, nbrs, mat, w_own, w_dual)
     info = force_density(y, b, mat)
     bound = pairwise_stiffness_bound if settings.density_rule == "pairwise" else stiffness_bound
-    return b, adr_init(y, 0.25 * settings.density_margin * bound(y, info, b, mat))
+    bound = substrate_density(bound(y, info, b, mat), const, phase, alive, job)
+    return b, adr_init(y, 0.25 * settings.density_margin * bound)
 
 
 def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> Lane:
@@ -110,7 +116,7 @@ def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> La
     alive = jnp.ones(n, bool)
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
-    b, adr = _begin_relaxation(y0, size, size, alive, nbrs, const, settings)
+    b, adr = _begin_relaxation(y0, size, size, alive, nbrs, const, settings, GROW)
     return Lane(
         const=const,
         job=jnp.asarray(job, jnp.int32),
@@ -226,7 +232,7 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     k = (s.grow_k + 1).astype(s.size.dtype)
     increment = lambda sz, a, bd: _size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
     size = increment(s.size, const.alpha, jnp.zeros((), s.size.dtype))
-    b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
+    b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings, phase)
     tangent = s.tangent
     if settings.derivatives:
         eye = jnp.eye(N_DIRECTIONS, dtype=size.dtype)
@@ -276,9 +282,10 @@ def relax(s: Lane, settings: Settings) -> Lane:
     a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
     The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
     mat = job_material(s.const, settings)
+    cells = cell_material(mat, s.const, s.phase)  # the job's own moduli without dying_stiffness
 
     def measure(y):
-        L = force_density(y, s.bonds, mat).L
+        L = with_substrate(force_density(y, s.bonds, cells).L, y, s.y_ref, s.const, s.phase, s.alive, mat)
         return L, residual(L, s.size, s.alive, mat)
 
     def cond(c):

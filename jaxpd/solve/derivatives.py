@@ -17,6 +17,7 @@ from ..model.neighbours import Neighbours
 from ..model.params import MaterialParams, Settings, material_state
 from ..model.status import Status
 from ..model.weights import cell_alpha, relaxation_weights
+from .mechanics import cell_material, with_substrate
 from .state import N_DIRECTIONS, Lane
 
 __all__ = ["equilibrium_tangent", "growth_derivative"]
@@ -26,8 +27,8 @@ def equilibrium_tangent(s: Lane, settings: Settings):
     """``ẏ* = −J⁻¹ L̇`` at the converged equilibrium ``y*`` of the running relaxation: ``J = ∂L/∂y``
     with the bonds frozen, ``L̇`` the change of the force density when the relaxation's inputs
     (sizes, the configuration and sizes its horizon was measured in, α, δ, and ν through κ and
-    μ of (A.12)) move along each
-    direction. Least squares, so rigid-body modes (which leave ``det F`` unchanged) get the
+    μ of (A.12), and the reference the substrate's springs pull to, with ``adhesion``) move along
+    each direction. Least squares, so rigid-body modes (which leave ``det F`` unchanged) get the
     minimum-norm answer. Returns ``(ẏ* (P, N, D), floppy modes)``."""
     const, (n, dim) = s.const, s.y.shape
     inputs = MaterialParams(*(const.material or MaterialParams().filled(settings.material)))
@@ -39,19 +40,23 @@ def equilibrium_tangent(s: Lane, settings: Settings):
         max_count=jnp.asarray(0),
     )
 
-    def forces(y, size, size_meas, y_meas, alpha, delta, nu):
+    def forces(y, size, size_meas, y_meas, alpha, delta, nu, *y_ref):
         c = const._replace(alpha=alpha, delta=delta)
         mat = material_state(inputs._replace(nu=nu), settings.material)
         a = cell_alpha(c.alpha, c.shrink)
         w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, a, c.delta, settings)
-        return force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), mat).L
+        L = force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), cell_material(mat, c, s.phase)).L
+        return L if not y_ref else with_substrate(L, y, y_ref[0], c, s.phase, s.alive, mat)
 
+    anchored = const.adhesion is not None  # the springs' reference: an input only with adhesion
     args = (s.y, s.size, s.size_meas, s.adr.y_start, const.alpha, const.delta, jnp.asarray(inputs.nu, s.y.dtype))
+    args = (*args, s.y_ref) if anchored else args
     t = s.tangent
     eye = jnp.eye(N_DIRECTIONS, dtype=s.y.dtype)
 
     def rhs(p):
         tangents = (jnp.zeros_like(s.y), t.size[p], t.size_meas[p], t.y_meas[p], eye[p, 1], eye[p, 0], eye[p, 3])
+        tangents = (*tangents, t.y_ref[p]) if anchored else tangents
         return jax.jvp(forces, args, tangents)[1].reshape(-1)
 
     b = jnp.stack([rhs(p) for p in range(N_DIRECTIONS)], axis=1)  # (D N, P)

@@ -154,7 +154,9 @@ class JobConst(NamedTuple):
     constants; ``None``: those of ``Settings.material``). The mechanisms beyond the paper
     (:mod:`jaxpd.model.mechanisms`): ``shrink`` (N,) each cell's factor on α and ``necrotic``
     (N,) the dying cells removed unshrunk at the first load step; ``None`` (the paper's death)
-    compiles neither in, so a study that leaves them neutral runs the paper's program."""
+    compiles neither in, so a study that leaves them neutral runs the paper's program. Likewise
+    ``stiffness`` (N,) each cell's factor on E once death has begun and ``adhesion`` (N,) each
+    cell's substrate spring after growth (:mod:`jaxpd.solve.mechanics`; ``None``: neither)."""
 
     g0: jax.Array
     dg0_dbeta: jax.Array
@@ -164,6 +166,8 @@ class JobConst(NamedTuple):
     material: MaterialParams | None = None
     shrink: jax.Array | None = None
     necrotic: jax.Array | None = None
+    stiffness: jax.Array | None = None
+    adhesion: jax.Array | None = None
 
 
 class Tangent(NamedTuple):

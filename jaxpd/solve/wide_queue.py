@@ -21,6 +21,7 @@ from ..model.forces import force_density, residual
 from ..model.params import Settings
 from .adr import adr_step
 from .death import job_consts, job_material, lane_init, results, take_transition
+from .mechanics import cell_material, with_substrate
 from .state import DONE, GROW, N_DIRECTIONS, Finished, JobConst, Jobs, Lane, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 
@@ -55,7 +56,9 @@ def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
     """One loop iteration for all lanes: force density, convergence test, an ADR step for the
     lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
     mat = jax.vmap(lambda c: job_material(c, settings))(s.const)
-    L = jax.vmap(lambda y, b, m: force_density(y, b, m).L)(s.y, s.bonds, mat)
+    cells = jax.vmap(cell_material)(mat, s.const, s.phase)  # mat itself without dying_stiffness
+    L = jax.vmap(lambda y, b, m: force_density(y, b, m).L)(s.y, s.bonds, cells)
+    L = jax.vmap(with_substrate)(L, s.y, s.y_ref, s.const, s.phase, s.alive, mat)  # L itself without adhesion
     res = jax.vmap(lambda L, size, alive, m: residual(L, size, alive, m))(L, s.size, s.alive, mat)
     active = s.phase != DONE
     end = relaxation_outcome(res, s.adr.it, settings)
