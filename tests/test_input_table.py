@@ -40,6 +40,8 @@ def test_the_names_lists_are_the_table():
             "alpha_spread",
             "necrotic_fraction",
             "death_length",
+            "dying_stiffness",
+            "adhesion",
             DUMMY,
         )
     )
@@ -66,10 +68,12 @@ def test_the_job_pytrees_carry_the_rows_that_enter_them():
     assert entering("Params") == Params._fields
     assert entering("MaterialParams") == MaterialParams._fields
     assert entering("Noise.dying") == ("d",)
-    assert [entering(f"Noise.{f}") for f in ("shrink", "necrotic", "rank")] == [
+    assert [entering(f"Noise.{f}") for f in ("shrink", "necrotic", "rank", "stiffness", "adhesion")] == [
         ("alpha_spread",),
         ("necrotic_fraction",),
         ("death_length",),
+        ("dying_stiffness",),
+        ("adhesion",),
     ]
     assert {r.enters for r in TABLE.values()} <= set(inputs.ENTERS)
     assert Params() == tuple(TABLE[n].default for n in Params._fields)
@@ -89,6 +93,8 @@ def test_the_table_s_intervals():
         "[0, 1)",
         "[0, 1]",
         "[0, inf)",
+        "(0, 100]",
+        "[0, 1000]",
     ]
     assert [TABLE[n].rule() for n in ("delta", "alpha", "beta")] == ["be > 1", "lie in (0, 1]", "be >= 0"]
 

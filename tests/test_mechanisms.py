@@ -1,4 +1,4 @@
-"""The death mechanisms beyond the paper (jaxpd.model.mechanisms): neutral values are today's
+"""The mechanisms beyond the paper (jaxpd.model.mechanisms): neutral values are today's
 jobs and numbers, the new streams never move the old draws, and each mechanism does what its
 row says, on the 19-cell scene (rings 2) and the 13-cell fcc ball."""
 
@@ -10,13 +10,14 @@ import pytest
 
 from jaxpd import ParameterError, Settings, draw_noise, noises_for_seeds, simulate_batch
 from jaxpd.cli import main
+from jaxpd.model.inputs import TABLE
 from jaxpd.model.mechanisms import MECHANISMS
 from jaxpd.model.packing import disordered_packing, hex_lattice
 from jaxpd.model.scene import scene_cells
 from jaxpd.solve.batch import design_jobs
 
 S2 = Settings(rings=2)
-NEUTRAL = {name: 0.0 for name in MECHANISMS}
+NEUTRAL = {name: TABLE[name].default for name in MECHANISMS}
 
 
 def _noises(settings=S2, seeds=(0, 1), d=0.5):
@@ -40,7 +41,7 @@ def test_neutral_mechanisms_are_todays_jobs_and_numbers():
     samples = np.array([[1.08, 0.5, 0.5], [1.1, 0.7, 0.2]])
     jobs = design_jobs(samples, noises, fixed=NEUTRAL, positions=hex_lattice(2, 5.0))
     today = design_jobs(samples, noises)
-    assert jobs.noise.shrink is None and jobs.noise.necrotic is None
+    assert all(getattr(jobs.noise, f) is None for f in ("shrink", "necrotic", "stiffness", "adhesion"))
     assert np.array_equal(jobs.noise.rank, today.noise.rank) and np.array_equal(jobs.noise.dying, today.noise.dying)
     a = simulate_batch(samples, noises, S2).result
     b = simulate_batch(samples, noises, S2, fixed=NEUTRAL).result
@@ -101,7 +102,13 @@ def test_a_long_death_length_makes_one_compact_cluster():
 def test_mechanisms_in_three_dimensions():
     settings = Settings(packing="fcc", shells=1)
     noises = _noises(settings, seeds=(0,), d=0.4)
-    fixed = {"alpha_spread": 0.4, "necrotic_fraction": 0.5, "death_length": 1.0}
+    fixed = {
+        "alpha_spread": 0.4,
+        "necrotic_fraction": 0.5,
+        "death_length": 1.0,
+        "dying_stiffness": 0.5,
+        "adhesion": 0.5,
+    }
     r = simulate_batch(np.array([[1.08, 0.5, 0.5]]), noises, settings, fixed=fixed).result
     assert int(r.status[0, 0]) == 0 and np.isfinite(r.g[0, 0])
 
@@ -113,10 +120,25 @@ def test_bad_values_are_refused_with_their_range():
             design_jobs(np.array([[1.08, 0.5, 0.5]]), noises, fixed={name: bad})
     with pytest.raises(ParameterError, match="death_length must be >= 0"):
         design_jobs(np.array([[1.08, 0.5, 0.5]]), noises, fixed={"death_length": -1.0})
+    for name, bad, rule in (("dying_stiffness", 0.0, "(0, 100]"), ("dying_stiffness", 101.0, "(0, 100]")):
+        with pytest.raises(ParameterError, match=re.escape(f"{name} must lie in {rule}")):
+            design_jobs(np.array([[1.08, 0.5, 0.5]]), noises, fixed={name: bad})
+    for bad in (-0.1, 1001.0):
+        with pytest.raises(ParameterError, match=re.escape("adhesion must lie in [0, 1000]")):
+            design_jobs(np.array([[1.08, 0.5, 0.5]]), noises, fixed={"adhesion": bad})
 
 
 def test_simulate_has_a_flag_for_each_mechanism(tmp_path):
     assert main(["simulate", "--rings", "2", "--alpha-spread", "1", "--out", str(tmp_path / "x")]) == 2
+    assert main(["simulate", "--rings", "2", "--dying-stiffness", "0", "--out", str(tmp_path / "x")]) == 2
+    assert main(["simulate", "--rings", "2", "--adhesion", "-1", "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()  # refused before any work
+    from jaxpd.cli import _parser
+    from jaxpd.cli.simulate import _mechanisms
+
+    flags = _parser().parse_args(["simulate", "--rings", "2", "--dying-stiffness", "0.5", "--adhesion", "2"])
+    noise = _mechanisms(flags, draw_noise(0, 19, 0.5), S2, None)
+    assert np.array_equal(noise.stiffness, np.where(noise.dying, 0.5, 1.0)) and np.all(noise.adhesion == 2.0)
     argv = ["simulate", "--rings", "2", "--necrotic-fraction", "1", "--beta", "0", "--death-length", "2"]
     assert main([*argv, "--out", str(tmp_path / "a")]) == 0
     record = json.loads((tmp_path / "a" / "result.json").read_text())
@@ -177,3 +199,68 @@ def test_the_removal_window_is_checked_on_the_smallest_alpha_of_a_dying_cell():
     relaxed = Settings(rings=2, removal_window=0.3)
     with pytest.raises(ParameterError, match="smallest alpha of a dying cell"):
         simulate_batch(np.array([[1.08, 0.2, 0.5]]), noises, relaxed, fixed={"alpha_spread": 0.5})
+
+
+def test_soft_dying_cells_and_a_substrate_on_the_mechanisms_program():
+    """In one program with both mechanisms on: k = 1 with a = 0 is today's run bit for bit,
+    k = 0.5 moves g, and a stiff substrate (a = 100) holds the survivors in place (g → 0)."""
+    noises = _noises(seeds=(0,))
+    samples = np.array([[1.08, 0.5, 0.5]] * 3)
+    today = simulate_batch(samples[:1], noises, S2).result
+    fixed = {"dying_stiffness": [1.0, 0.5, 1.0], "adhesion": [0.0, 0.0, 100.0]}
+    r = simulate_batch(samples, noises, S2, fixed=fixed).result
+    assert np.all(np.asarray(r.status) == 0)
+    assert np.array_equal(r.g[:, 0], today.g[:, 0]) and np.array_equal(r.positions[:, 0], today.positions[:, 0])
+    assert np.all(np.abs(np.asarray(r.g[:, 1] - today.g[:, 0])) > 1e-3)
+    assert np.all(np.abs(np.asarray(r.g[:, 2])) < 0.1 * np.abs(np.asarray(today.g[:, 0])))
+
+
+def _equilibrium_derivative(name: str):
+    """One relaxed equilibrium of the 19-cell scene with its dying cells shrunk to 0.95 (death has
+    begun; they still own bonds), relaxed by Newton to rounding, and its implicit derivative ``−K⁻¹ ∂L/∂p`` (jax) in
+    ``p`` = ``dying_stiffness`` k or ``adhesion`` a at k = 0.5, a = 0.05, beside the central finite
+    difference of the relaxed positions."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxpd.model.forces import bonds, force_density
+    from jaxpd.model.neighbours import measure_horizon
+    from jaxpd.solve.mechanics import cell_material, with_substrate
+    from jaxpd.solve.state import DEATH, JobConst
+
+    material = Settings().material
+    y0 = jnp.asarray(hex_lattice(2, material.r0))
+    dying = jnp.asarray(draw_noise(0, 19, 0.3).dying)
+    size, alive = jnp.where(dying, 0.95, 1.0), jnp.ones(19, bool)
+    b = bonds(size, alive, measure_horizon(y0, size, alive, 1.08, material.r0, 18), material)
+    zero = jnp.zeros(19)
+
+    def forces(y, p):
+        k, a = (p, 0.05) if name == "dying_stiffness" else (0.5, p)
+        c = JobConst(zero, zero, dying, 1.08, 0.5, stiffness=jnp.where(dying, k, 1.0), adhesion=jnp.full(19, a))
+        L = force_density(y, b, cell_material(material, c, DEATH)).L
+        return with_substrate(L, y, y0, c, DEATH, alive, material).reshape(-1)
+
+    def newton(_, y, p):
+        return y - jnp.linalg.solve(jax.jacfwd(lambda v: forces(v.reshape(19, 2), p))(y), forces(y.reshape(19, 2), p))
+
+    relaxed = jax.jit(lambda p: jax.lax.fori_loop(0, 30, lambda i, y: newton(i, y, p), y0.reshape(-1)))
+
+    @jax.jit
+    def derivative(p):
+        y = relaxed(p)
+        K = jax.jacfwd(lambda v: forces(v.reshape(19, 2), p))(y)
+        return -jnp.linalg.solve(K, jax.jacfwd(lambda q: forces(y.reshape(19, 2), q))(p)), forces(y.reshape(19, 2), p)
+
+    p0 = 0.5 if name == "dying_stiffness" else 0.05
+    implicit, left = derivative(p0)
+    assert float(jnp.max(jnp.abs(left))) < 1e-15  # relaxed to rounding
+    h = 1e-5 * p0
+    return np.asarray(implicit), np.asarray((relaxed(p0 + h) - relaxed(p0 - h)) / (2 * h))
+
+
+@pytest.mark.parametrize("name", ["dying_stiffness", "adhesion"])
+def test_the_equilibrium_s_derivative_in_stiffness_and_adhesion(name):
+    implicit, central = _equilibrium_derivative(name)
+    assert np.max(np.abs(implicit)) > 1e-3  # the equilibrium does move with it
+    np.testing.assert_allclose(implicit, central, rtol=0, atol=1e-7 * np.max(np.abs(implicit)))

@@ -165,8 +165,24 @@ TABLE: dict[str, Input] = {
             "Noise.necrotic",
         ),
         _row("death_length", 0.0, "[0, inf)", "ℓ", "r0", "the correlation length ℓ of the death order", "Noise.rank"),
-        _row("dying_stiffness", 1.0, "(0, 100]", "k", "", "the factor k on a dying cell's E", "Noise.stiffness"),
-        _row("adhesion", 0.0, "[0, 1000]", "a", "κ/r0²", "the substrate spring a of every cell", "Noise.adhesion"),
+        _row(
+            "dying_stiffness",
+            1.0,
+            "(0, 100]",
+            "k",
+            "",
+            "the factor k on a dying cell's E from its death on",
+            "Noise.stiffness",
+        ),
+        _row(
+            "adhesion",
+            0.0,
+            "[0, 1000]",
+            "a",
+            "κ/r0²",
+            "the spring a tying each cell to its place after growth",
+            "Noise.adhesion",
+        ),
         _row(DUMMY, 0.5, "[0, 1]", "γ", "", "the Sobol studies' dummy, read by no simulation", None, (0.0, 1.0)),
     )
 }
