@@ -96,6 +96,9 @@ BENCHMARKS = {
     "tissue_equilibrium": Benchmark(
         "tissue_equilibrium.py", ("--out", f"{R}/tissue_equilibrium.json"), ("tissue_equilibrium.json",), 2
     ),
+    "mechanism_cost": Benchmark(
+        "mechanism_cost.py", ("--out", f"{R}/mechanism_cost.json"), ("mechanism_cost.json",), 10
+    ),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
 is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes

@@ -15,7 +15,7 @@ order, so those never move):
   carries the factor ``1 + s (2uᵢ − 1)`` (:func:`_shrink_factors`) and the run multiplies its
   traced α by it (:func:`jaxpd.model.weights.cell_alpha`);
 - ``dying_stiffness`` k: a dying cell's E is k E from its first death load step on; the job
-  carries the factor per cell (k where the cell dies, 1 elsewhere: :func:`stiffness_factors`);
+  carries the factor per cell (k where the cell dies, 1 elsewhere: :func:`_stiffness_factors`);
 - ``adhesion`` a: every cell tied to its reference position by a spring of stiffness
   a κ/r0² after growth; the job carries a per cell.
 
@@ -30,7 +30,7 @@ import numpy as np
 from ..checks import ParameterError
 from .inputs import TABLE
 
-__all__ = ["MECHANISMS", "necrotic_cells", "correlated_rank", "stiffness_factors", "active", "with_mechanisms"]
+__all__ = ["MECHANISMS", "necrotic_cells", "correlated_rank", "active", "with_mechanisms"]
 
 MECHANISMS = ("death_length", "necrotic_fraction", "alpha_spread", "dying_stiffness", "adhesion")
 """The mechanism inputs, in the order :func:`with_mechanisms` applies them (the order first, then
@@ -46,7 +46,7 @@ def active(values: dict) -> dict:
     return {name: v for name, v in on.items() if np.any(v != TABLE[name].default)}
 
 
-def stiffness_factors(dying, k) -> np.ndarray:
+def _stiffness_factors(dying, k) -> np.ndarray:
     """Each cell's factor on E once death has begun: ``k`` (J,) where the cell dies (``dying``
     (J, N)), 1 elsewhere."""
     return np.where(np.asarray(dying, bool), np.asarray(k, float)[:, None], 1.0)
@@ -130,7 +130,7 @@ def with_mechanisms(noise, values: dict, positions=None, r0: float = 5.0):
     if "alpha_spread" in on:
         noise = noise._replace(shrink=_shrink_factors(_stream(noise, "u", "alpha_spread"), on["alpha_spread"]))
     if "dying_stiffness" in on:
-        noise = noise._replace(stiffness=stiffness_factors(noise.dying, on["dying_stiffness"]))
+        noise = noise._replace(stiffness=_stiffness_factors(noise.dying, on["dying_stiffness"]))
     if "adhesion" in on:
         noise = noise._replace(adhesion=np.broadcast_to(on["adhesion"][:, None], np.shape(noise.dying)).copy())
     return noise
