@@ -1,7 +1,7 @@
 """What each mechanism beyond the paper costs a simulation: the 91-cell scene at d = 0.5 and the
 default point (δ, α, β) = (1.08, 0.5, 0.5), the neutral study beside each mechanism on
 (``alpha_spread`` 0.3, ``necrotic_fraction`` 0.5, ``death_length`` 2, ``dying_stiffness`` 0.5,
-``adhesion`` 0.1), in the same run: the wall time per simulation (the median over ``--repeats``
+``adhesion`` 0.001), in the same run: the wall time per simulation (the median over ``--repeats``
 timed repeats, after one run that compiles; the repeats take the cases in turn, so drift in the
 machine's load falls on all alike) and the relaxation iterations per simulation. Then the check
 that a study fixing every mechanism at its neutral value runs the program of a study that names
@@ -37,7 +37,7 @@ CASES = {
     "necrotic_fraction": {"necrotic_fraction": 0.5},
     "death_length": {"death_length": 2.0},
     "dying_stiffness": {"dying_stiffness": 0.5},
-    "adhesion": {"adhesion": 0.1},
+    "adhesion": {"adhesion": 0.001},
 }
 """Each case's fixed inputs (the neutral study fixes none)."""
 

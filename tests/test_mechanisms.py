@@ -264,3 +264,24 @@ def test_the_equilibrium_s_derivative_in_stiffness_and_adhesion(name):
     implicit, central = _equilibrium_derivative(name)
     assert np.max(np.abs(implicit)) > 1e-3  # the equilibrium does move with it
     np.testing.assert_allclose(implicit, central, rtol=0, atol=1e-7 * np.max(np.abs(implicit)))
+
+
+@pytest.mark.slow
+def test_the_derivatives_of_g_see_soft_dying_cells_and_the_substrate():
+    """``Result.dg`` with both mechanisms on (k = 0.5, a = 0.01) against central differences of
+    g in β and ν (d = 0.2: no floppy modes, so the equilibria are isolated): the equilibrium
+    tangent carries each cell's own moduli, the springs and the reference they pull to."""
+    from jaxpd import MaterialParams, Params, simulate
+    from jaxpd.model.mechanisms import with_mechanisms
+
+    tight, point, h = Settings(rings=2, tol=1e-10), np.array([1.08, 0.6, 0.5]), 1e-6
+    on = {"dying_stiffness": np.array([0.5]), "adhesion": np.array([0.01])}
+    noise = with_mechanisms(draw_noise(0, 19, 0.2).select(np.newaxis), on, hex_lattice(2, 5.0)).select(0)
+    r = simulate(Params(*point), noise, Settings(rings=2, tol=1e-10, derivatives=True))
+    assert int(r.status) == 0 and int(r.floppy_modes) == 0
+    g = lambda beta=point[2], nu=0.45: float(  # noqa: E731
+        simulate(Params(point[0], point[1], beta), noise, tight, material=MaterialParams(nu=nu)).g
+    )
+    assert abs(float(r.dg[2]) - (g(beta=point[2] + h) - g(beta=point[2] - h)) / (2 * h)) < 1e-4
+    assert abs(float(r.dg[3]) - (g(nu=0.45 + h) - g(nu=0.45 - h)) / (2 * h)) < 1e-4
+    assert abs(float(r.dg[3])) > 1e-2  # the ν direction does move g here
