@@ -20,7 +20,6 @@ if __name__ == "__main__" and not __package__:  # run as a file: its imports nam
     raise SystemExit("run it from the repository root as: python -m benchmarks.mechanism_cost")
 
 import argparse
-import hashlib
 import statistics
 import sys
 import time
@@ -88,15 +87,14 @@ def _lowered(settings, fixed) -> tuple[str, str]:
 
 def _same_program(settings) -> dict:
     """Whether a study fixing every mechanism at its neutral value lowers to the program of one
-    that names none (both layouts), with the programs' SHA-256."""
+    that names none (both layouts), with the programs' lengths in characters."""
     from jaxpd.model.inputs import TABLE
     from jaxpd.model.mechanisms import MECHANISMS
 
     plain = _lowered(settings, None)
     neutral = _lowered(settings, {name: TABLE[name].default for name in MECHANISMS})
-    digest = lambda text: hashlib.sha256(text.encode()).hexdigest()  # noqa: E731
     return {
-        layout: {"equal": a == b, "sha256_without": digest(a), "sha256_neutral": digest(b)}
+        layout: {"equal": a == b, "chars_without": len(a), "chars_neutral": len(b)}
         for layout, a, b in zip(("cores", "queue"), plain, neutral)
     }
 
