@@ -285,3 +285,21 @@ def test_the_derivatives_of_g_see_soft_dying_cells_and_the_substrate():
     assert abs(float(r.dg[2]) - (g(beta=point[2] + h) - g(beta=point[2] - h)) / (2 * h)) < 1e-4
     assert abs(float(r.dg[3]) - (g(nu=0.45 + h) - g(nu=0.45 - h)) / (2 * h)) < 1e-4
     assert abs(float(r.dg[3])) > 1e-2  # the ν direction does move g here
+
+
+@pytest.mark.slow
+def test_a_sobol_study_fixing_every_mechanism_at_neutral_is_today_s(tmp_path, capsys):
+    """``jaxpd sobol --N 8 --R 2 --rings 2`` with and without the design of ``jaxpd design``
+    whose every mechanism line is fixed at its neutral value: the same g and statuses, bit for bit."""
+    assert main(["design"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    fixed = [f"# {name} = " for name in MECHANISMS]
+    design = "\n".join(line[2:] if any(line.startswith(f) for f in fixed) else line for line in lines)
+    assert all(f"\n{name} = {TABLE[name].default}" in design for name in MECHANISMS)
+    (tmp_path / "neutral.toml").write_text(design + "\n")
+    argv = ["sobol", "--N", "8", "--R", "2", "--rings", "2"]
+    assert main([*argv, "--out", str(tmp_path / "plain")]) == 0
+    assert main([*argv, "--design", str(tmp_path / "neutral.toml"), "--out", str(tmp_path / "neutral")]) == 0
+    plain, neutral = (np.load(tmp_path / name / "g.npz") for name in ("plain", "neutral"))
+    for key in ("g", "status", "samples"):
+        assert np.array_equal(plain[key], neutral[key], equal_nan=True), key
