@@ -282,7 +282,7 @@ def relax(s: Lane, settings: Settings) -> Lane:
     a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
     The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
     mat = job_material(s.const, settings)
-    cells = cell_material(mat, s.const, s.phase)  # the job's own moduli without dying_stiffness
+    cells = cell_material(mat, s.const, s.phase)  # mat itself without dying_stiffness
 
     def measure(y):
         L = with_substrate(force_density(y, s.bonds, cells).L, y, s.y_ref, s.const, s.phase, s.alive, mat)
