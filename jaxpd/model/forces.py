@@ -227,10 +227,15 @@ def pairwise_stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     return jnp.sum(w_own * own + w_dual * dual, axis=-1)
 
 
-def residual(L, size, alive, material: Material):
+def residual(L, size, alive, material: Material, radius=None):
     """Convergence measure of a relaxation: ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0)`` over alive cells
-    (force on a cell, made dimensionless with the bulk modulus and the reference cell)."""
+    (force on a cell, made dimensionless with the bulk modulus and the reference cell). With the
+    cells' own radii ``radius`` (ρ, over ``r0``) each cell's force is made dimensionless with its
+    own reference cell, ``/ ρ_j²`` (a force scales with an area), so the tolerance means the same
+    for a tissue of any cell size; ``None``: no arithmetic, the paper's measure."""
     force = cell_volume(size, material.volume0)[:, None] * L
     norm = jnp.sqrt(jnp.sum(force * force, axis=-1))
+    if radius is not None:
+        norm = norm / (radius * radius)
     scale = material.r0 / (material.kappa * material.volume0)
     return jnp.max(jnp.where(alive, norm, 0.0)) * scale

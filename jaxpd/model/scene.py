@@ -70,7 +70,10 @@ class Noise(NamedTuple):
     streams of the mechanisms beyond the paper (:mod:`jaxpd.model.mechanisms`), drawn after ω and
     the death order; ``shrink`` (N,) each cell's factor on α and ``necrotic`` (N,) bool the dying
     cells that die by necrosis, set on a job's noise only where its mechanism is on (``None``:
-    the paper's death). Batched noises carry a leading axis on every field."""
+    the paper's death). ``radius`` (N,) each cell's own radius over ``r0`` (ρᵢ: cell ``i`` starts
+    at radius ``ρᵢ r0``, grows to ``ρᵢ (1 + g0ᵢ) r0`` and a dying one shrinks to ``α ρᵢ r0``), part
+    of the scene's geometry like ``positions``; ``None``: every cell of radius ``r0``, the paper's.
+    Batched noises carry a leading axis on every field."""
 
     omega: np.ndarray
     dying: np.ndarray
@@ -80,6 +83,7 @@ class Noise(NamedTuple):
     z: np.ndarray | None = None
     shrink: np.ndarray | None = None
     necrotic: np.ndarray | None = None
+    radius: np.ndarray | None = None
 
     def select(self, index) -> "Noise":
         """The noise of the jobs (or seeds) ``index`` of a batched noise: every field indexed."""
@@ -87,9 +91,10 @@ class Noise(NamedTuple):
 
     def of_job(self, omega=None, dying=None) -> "Noise":
         """What a running job reads of its noise: ``omega``, ``dying`` (given: these instead, as
-        a caller casts them) and the mechanisms' ``shrink`` and ``necrotic``."""
+        a caller casts them), the mechanisms' ``shrink`` and ``necrotic`` and the cells' ``radius``."""
         omega = self.omega if omega is None else omega
-        return Noise(omega, self.dying if dying is None else dying, shrink=self.shrink, necrotic=self.necrotic)
+        dying = self.dying if dying is None else dying
+        return Noise(omega, dying, shrink=self.shrink, necrotic=self.necrotic, radius=self.radius)
 
 
 def draw_noise(seed: int, n_cells: int, d: float, packing: str = "hex", r0: float = 5.0) -> Noise:
@@ -165,31 +170,66 @@ def _close_pair(pos: np.ndarray, limit: float) -> tuple[int, int, float] | None:
     return (int(min(i, j)), int(max(i, j)), float(gap)) if gap < limit else None
 
 
-def _check_spacing(pos: np.ndarray, r0: float) -> None:
-    """Refuse a scene whose cells coincide or overlap beyond :data:`OVERLAP`, naming the cells;
-    every distinct packing of a batched ``pos`` (J, N, D) is checked once."""
+def _overlapping_pair(pos: np.ndarray, r0: float, radius) -> tuple[int, int, float, float] | None:
+    """The pair ``(i, j, distance, limit)`` of the cells ``pos`` (N, D) whose centres are closest
+    to each other relative to ``limit = (1 − OVERLAP) (ρᵢ + ρⱼ) r0`` among those closer than it,
+    else ``None``; ``radius`` (N,) the cells' ρ, or ``None`` (every ρ 1: one limit, ``r0``). Any
+    pair closer than the smallest cells' limit is one (:func:`_close_pair`, fast where cells
+    coincide); past it no region is dense, so the pairs within the largest cells' limit are few."""
+    from scipy.spatial import cKDTree
+
+    scale = (1.0 - OVERLAP) * r0
+    smallest = 2.0 * scale * (1.0 if radius is None else float(np.min(radius)))
+    pair = _close_pair(pos, smallest)
+    if pair is not None:
+        return (*pair, smallest if radius is None else scale * (radius[pair[0]] + radius[pair[1]]))
+    if radius is None:
+        return None
+    pairs = cKDTree(pos).query_pairs(2.0 * scale * float(np.max(radius)), output_type="ndarray")
+    gaps = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=-1)
+    limits = scale * (radius[pairs[:, 0]] + radius[pairs[:, 1]])
+    if not np.any(gaps < limits):
+        return None
+    worst = int(np.argmin(gaps / limits))
+    return int(pairs[worst, 0]), int(pairs[worst, 1]), float(gaps[worst]), float(limits[worst])
+
+
+def _check_spacing(pos: np.ndarray, r0: float, radius=None) -> None:
+    """Refuse a scene whose cells coincide or overlap beyond :data:`OVERLAP` (of radii ``ρ r0``,
+    ``radius`` the cells' ρ or ``None`` for all 1), naming the cells; every distinct packing of a
+    batched ``pos`` (J, N, D) (with its radii) is checked once."""
     packings = pos.reshape(-1, *pos.shape[-2:])
+    radii = None if radius is None else np.reshape(radius, (-1, pos.shape[-2]))
+    if radii is not None:  # a shared packing with radii per job, or one set of radii for every packing
+        jobs = max(len(packings), len(radii))
+        packings, radii = (
+            np.broadcast_to(packings, (jobs, *packings.shape[1:])),
+            np.broadcast_to(radii, (jobs, radii.shape[1])),
+        )
     new = np.ones(len(packings), bool)
     new[1:] = np.any(packings[1:] != packings[:-1], axis=(1, 2))  # jobs of one seed share a packing
-    limit = (1.0 - OVERLAP) * 2.0 * r0
+    if radii is not None:
+        new[1:] |= np.any(radii[1:] != radii[:-1], axis=1)
     for job in np.flatnonzero(new):
-        pair = _close_pair(packings[job], limit)
+        pair = _overlapping_pair(packings[job], r0, None if radii is None else radii[job])
         if pair is None:
             continue
-        i, j, gap = pair
-        where = f" of job {job}" if pos.ndim == 3 else ""
+        i, j, gap, limit = pair
+        where = f" of job {job}" if pos.ndim == 3 or np.ndim(radius) == 2 else ""
         if gap == 0.0:
             raise ParameterError(f"positions: cells {i} and {j}{where} coincide, at {packings[job][i].tolist()} μm")
+        sizes = f"radius r0 = {r0:g} μm" if radii is None else f"radii {radii[job][[i, j]] * r0} μm"
         raise ParameterError(
             f"positions: cells {i} and {j}{where} overlap: their centres are {gap:.3g} μm apart, closer than "
-            f"{limit:g} μm (cells of radius r0 = {r0:g} μm may overlap by at most {OVERLAP:g} of a diameter)"
+            f"{limit:g} μm (cells of {sizes} may overlap by at most {OVERLAP:g} of a diameter)"
         )
 
 
 def check_scene(positions, noise: Noise, r0: float = 5.0) -> tuple[np.ndarray, Noise]:
     """Validate a scene: positions (N, D) finite, D = 2 or 3 (or (J, N, D), one packing per job
     of a batched noise), no two cells of radius ``r0`` coinciding or overlapping beyond
-    :data:`OVERLAP`, omega (..., N) in [0, 1], dying (..., N) bool; a NaN is named as NaN. Returns
+    :data:`OVERLAP`, omega (..., N) in [0, 1], dying (..., N) bool, and the cells' ``radius`` over
+    ``r0`` where the noise has one (:func:`_check_radius`); a NaN is named as NaN. Returns
     ``(positions, noise)``; the noise's own ``positions`` field is not checked here
     (:func:`jaxpd.solve.driver.prepare_scene` moves it into ``positions`` first)."""
     pos = check_real("positions", positions)
@@ -221,12 +261,29 @@ def check_scene(positions, noise: Noise, r0: float = 5.0) -> tuple[np.ndarray, N
         if not np.all(np.isin(dying, (0, 1))):
             raise ParameterError("dying must be a boolean array (or 0/1)")
         dying = dying.astype(bool)
-    _check_spacing(pos, r0)  # last: the dearest check, after the cheap ones have named their arrays
-    return pos, Noise(omega=omega, dying=dying)
+    radius = None if noise.radius is None else _check_radius(noise.radius, omega.shape)
+    _check_spacing(pos, r0, radius)  # last: the dearest check, after the cheap ones have named their arrays
+    return pos, Noise(omega=omega, dying=dying, radius=radius)
+
+
+def _check_radius(radius, shape) -> np.ndarray:
+    """The cells' radii over ``r0`` (``Noise.radius``) as floats, refused unless of ``shape`` (that
+    of omega), finite and positive."""
+    rho = check_real("radius", radius)
+    if rho.shape != shape:
+        raise ParameterError(
+            f"radius (each cell's radius over r0) must have shape {shape} to match omega, got {rho.shape}"
+        )
+    bad = non_finite(rho, "cell" if rho.ndim == 1 else "(job, cell)")
+    if bad is not None or np.any(rho <= 0):
+        raise ParameterError(f"radius (each cell's radius over r0) must be finite numbers > 0, got {bad or show(rho)}")
+    return rho
 
 
 def load_scene(path) -> tuple[np.ndarray, Noise]:
-    """Read a scene file (``.npz`` with ``positions`` (N×2 or N×3, μm), ``omega`` (N), ``dying`` (N))."""
+    """Read a scene file (``.npz`` with ``positions`` (N×2 or N×3, μm), ``omega`` (N), ``dying`` (N),
+    and optionally ``radius`` (N), each cell's radius over ``r0``: ``Noise.radius``, ``None`` where
+    the file has none, so every cell has radius ``r0``)."""
     try:
         f = np.load(path, allow_pickle=False)
         if not isinstance(f, np.lib.npyio.NpzFile):
@@ -242,6 +299,7 @@ def load_scene(path) -> tuple[np.ndarray, Noise]:
             )
         try:
             positions, omega, dying = f["positions"], f["omega"], f["dying"]
+            radius = f["radius"] if "radius" in f.files else None
         except ValueError as exc:
             if "allow_pickle" in str(exc):
                 raise ParameterError(
@@ -253,18 +311,20 @@ def load_scene(path) -> tuple[np.ndarray, Noise]:
             raise ParameterError(f"scene file {path} is not a readable .npz file: {exc}") from None
     try:
         n = len(positions) if np.ndim(positions) == 2 else None
-        for name, a in (("omega", omega), ("dying", dying)):
-            if np.ndim(a) != 1 or (n is not None and len(a) != n):
+        for name, a in (("omega", omega), ("dying", dying), ("radius", radius)):
+            if a is not None and (np.ndim(a) != 1 or (n is not None and len(a) != n)):
                 raise ParameterError(
                     f"{name} must have shape ({n if n is not None else 'N'},), one value per cell "
                     f"of positions, got shape {np.shape(a)}"
                 )
-        return check_scene(positions, Noise(omega=omega, dying=dying))
+        return check_scene(positions, Noise(omega=omega, dying=dying, radius=radius))
     except ParameterError as exc:
         raise ParameterError(f"scene file {path}: {exc}") from None
 
 
 def save_scene(path, positions, noise: Noise) -> None:
-    """Write a scene file that :func:`load_scene` (and ``jaxpd simulate --scene``) reads."""
+    """Write a scene file that :func:`load_scene` (and ``jaxpd simulate --scene``) reads: the noise's
+    ``radius`` too where it has one."""
     pos, noise = check_scene(positions, noise)
-    np.savez(path, positions=pos, omega=noise.omega, dying=noise.dying)
+    radius = {} if noise.radius is None else {"radius": noise.radius}
+    np.savez(path, positions=pos, omega=noise.omega, dying=noise.dying, **radius)

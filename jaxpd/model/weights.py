@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 from ..model.neighbours import Neighbours, horizon
 
-__all__ = ["cell_alpha", "removal_floor", "fade", "is_relaxed", "relaxation_weights"]
+__all__ = ["cell_alpha", "removal_floor", "own_size", "fade", "is_relaxed", "relaxation_weights"]
 
 
 def _smoothstep(x):
@@ -51,6 +51,13 @@ def cell_alpha(alpha, shrink, xp=jnp):
 def removal_floor(alpha, window):
     """Size at which a dying cell is removed: ``α`` (paper), ``α − w/2`` (relaxed)."""
     return alpha - 0.5 * window
+
+
+def own_size(value, radius):
+    """A size relative to a cell's own radius (``1 + g``, a floor ``α``) as the size the bonds and
+    horizons read, radius over ``r0``: ``value`` itself without radii (``radius=None``, no
+    arithmetic: the paper's cells, all of radius ``r0``), else ``ρᵢ value``."""
+    return value if radius is None else radius * value
 
 
 def fade(size, dying, alpha, window):
@@ -83,11 +90,12 @@ def is_relaxed(settings) -> bool:
     return settings.removal_window > 0 or settings.horizon_edge > 0
 
 
-def relaxation_weights(y_meas, size, size_meas, nbrs: Neighbours, dying, alpha, delta, settings):
+def relaxation_weights(y_meas, size, size_meas, nbrs: Neighbours, dying, alpha, delta, settings, radius=None):
     """The weights of the owned and dual slots of the bonds frozen at sizes ``size`` from the
     horizon measured at ``y_meas`` with ``size_meas``: ``(1.0, 1.0)`` in the paper's model (no
-    arithmetic: a static choice on ``settings``), else :func:`fade` times :func:`_bond_weights`."""
+    arithmetic: a static choice on ``settings``), else :func:`fade` (of the size relative to the
+    cell's own radius ``radius``, :func:`own_size`) times :func:`_bond_weights`."""
     if not is_relaxed(settings):
         return 1.0, 1.0
-    phi = fade(size, dying, alpha, settings.removal_window)
+    phi = fade(size if radius is None else size / radius, dying, alpha, settings.removal_window)
     return _bond_weights(y_meas, size_meas, nbrs, phi, delta, settings.material.r0, settings.horizon_edge)

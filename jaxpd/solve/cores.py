@@ -39,8 +39,8 @@ def lean_lane(y0, job: Jobs, settings: Settings, capacity: int, resumable: bool)
 
 def one_result(lane: Lane, settings: Settings) -> Result:
     """The :class:`Result` of one finished lane."""
-    done = jax.tree_util.tree_map(lambda a: a[None], Finished.of(lane))
-    return jax.tree_util.tree_map(lambda a: a[0], results(done, lane.const.g0[None], settings))
+    done, const = jax.tree_util.tree_map(lambda a: a[None], (Finished.of(lane), lane.const))
+    return jax.tree_util.tree_map(lambda a: a[0], results(done, const, settings))
 
 
 @functools.partial(jax.jit, static_argnames=("settings", "capacity", "resumable"))

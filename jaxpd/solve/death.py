@@ -22,7 +22,7 @@ from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
-from ..model.weights import cell_alpha, relaxation_weights, removal_floor
+from ..model.weights import cell_alpha, own_size, relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
 from .state import (
@@ -62,8 +62,9 @@ def initial_growth(omega, beta):
 
 def job_consts(jobs: Jobs, dtype) -> JobConst:
     """The constants of ``jobs`` (params and material fields (J,), the noise's omega and dying
-    (J, N)): ``g0`` of Eq. (8) and its derivative in β, the dying cells, δ, α and the material
-    inputs (``jobs.material=None``: ``Settings.material``'s)."""
+    (J, N)): ``g0`` of Eq. (8) and its derivative in β, the dying cells, δ, α, the material
+    inputs (``jobs.material=None``: ``Settings.material``'s) and the noise's mechanisms and cell
+    radii where it has them."""
     delta, alpha, beta = (jnp.asarray(v, dtype) for v in jobs.params)
     omega = jnp.asarray(jobs.noise.omega, dtype)
     g0, dg0 = jax.jvp(lambda b: initial_growth(omega, b[:, None]), (beta,), (jnp.ones_like(beta),))
@@ -77,6 +78,7 @@ def job_consts(jobs: Jobs, dtype) -> JobConst:
         material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),
         shrink=None if jobs.noise.shrink is None else jnp.asarray(jobs.noise.shrink, dtype),
         necrotic=None if jobs.noise.necrotic is None else jnp.asarray(jobs.noise.necrotic, bool),
+        radius=None if jobs.noise.radius is None else jnp.asarray(jobs.noise.radius, dtype),
     )
 
 
@@ -94,7 +96,9 @@ def _begin_relaxation(
     relaxation, all 1 in the paper's model) and set its fictitious density
     ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
     alpha = cell_alpha(const.alpha, const.shrink)
-    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings)
+    w_own, w_dual = relaxation_weights(
+        y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings, const.radius
+    )
     mat = job_material(const, settings)
     b = bonds(size, alive, nbrs, mat, w_own, w_dual)
     info = force_density(y, b, mat)
@@ -103,10 +107,11 @@ def _begin_relaxation(
 
 
 def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> Lane:
-    """A lane at the start of job ``job``: the packing at ``g = 0``, its first relaxation begun."""
+    """A lane at the start of job ``job``: the packing at ``g = 0`` (every cell at its own radius),
+    its first relaxation begun."""
     n = y0.shape[0]
     dtype = y0.dtype
-    size = jnp.ones(n, dtype)
+    size = own_size(jnp.ones(n, dtype), const.radius)
     alive = jnp.ones(n, bool)
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
@@ -144,12 +149,19 @@ def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, 
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
     ``1 + g ← max((1 + g)(1 + g_inc), αᵢ)`` for every alive dying cell that dies by apoptosis
-    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing."""
+    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing;
+    with the cells' own radii ρ, ``ρ (1 + g)`` and ``ρ αᵢ`` (:func:`_floor`)."""
     g_inc = jnp.asarray(settings.g_inc, size.dtype)
-    floor = removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window)
-    grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
+    floor = _floor(alpha, const, settings)
+    grown = own_size(1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps), const.radius)
     shrunk = jnp.where(alive & _apoptotic(const), jnp.maximum(size * (1.0 + g_inc), floor), size)
     return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
+
+
+def _floor(alpha, const: JobConst, settings: Settings):
+    """The size at which each dying cell is removed: its own α (:func:`jaxpd.model.weights.cell_alpha`)
+    less half the removal window, times its radius ρ where the scene has radii."""
+    return own_size(removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window), const.radius)
 
 
 def _apoptotic(const: JobConst):
@@ -209,7 +221,7 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
     y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
-    floor = removal_floor(cell_alpha(const.alpha, const.shrink), settings.removal_window)
+    floor = _floor(const.alpha, const, settings)
     removed = (s.phase == DEATH) & const.dying & s.alive & _removable(s.size, floor, const)
     alive = s.alive & ~removed
     dying_left = jnp.any(alive & const.dying)
@@ -279,7 +291,7 @@ def relax(s: Lane, settings: Settings) -> Lane:
 
     def measure(y):
         L = force_density(y, s.bonds, mat).L
-        return L, residual(L, s.size, s.alive, mat)
+        return L, residual(L, s.size, s.alive, mat, s.const.radius)
 
     def cond(c):
         _, adr, _, res = c
@@ -332,10 +344,11 @@ def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane
     return jax.lax.while_loop(lambda s: (s.phase != DONE) & (s.status == Status.CONVERGED), body, s)
 
 
-def results(done, g0, settings: Settings) -> Result:
+def results(done, consts: JobConst, settings: Settings) -> Result:
     """The :class:`Result` of finished jobs (``done``: per-job fields of :class:`Lane` with a
-    leading job axis: y, y_ref, alive, size, counters, status, frames, tangent): Eqs. (11)–(12)
-    over the survivors, with the status of the run or of the deformation."""
+    leading job axis: y, y_ref, alive, size, counters, status, frames, tangent; ``consts`` their
+    constants, leading job axis): Eqs. (11)–(12) over the survivors, with the status of the run
+    or of the deformation."""
     dtype = done.y.dtype
     deform = jax.vmap(population_growth)(done.y_ref, done.y, done.alive)
     status = first_failure(done.status, deform.status)
@@ -348,7 +361,7 @@ def results(done, g0, settings: Settings) -> Result:
         reference_positions=done.y_ref,
         alive=done.alive,
         size=done.size,
-        initial_size=1.0 + g0,
+        initial_size=own_size(1.0 + consts.g0, consts.radius),
         load_steps=done.load_steps,
         relaxations=done.relaxations,
         dr_iterations=done.iterations,

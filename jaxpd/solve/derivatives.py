@@ -43,7 +43,7 @@ def equilibrium_tangent(s: Lane, settings: Settings):
         c = const._replace(alpha=alpha, delta=delta)
         mat = material_state(inputs._replace(nu=nu), settings.material)
         a = cell_alpha(c.alpha, c.shrink)
-        w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, a, c.delta, settings)
+        w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, a, c.delta, settings, c.radius)
         return force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), mat).L
 
     args = (s.y, s.size, s.size_meas, s.adr.y_start, const.alpha, const.delta, jnp.asarray(inputs.nu, s.y.dtype))

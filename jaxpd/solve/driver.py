@@ -123,7 +123,7 @@ def run_jobs(
             noise.of_job(np.asarray(noise.omega, np.float64), np.asarray(noise.dying, bool)),
             as_float(jobs.material),
         )
-        start = start_capacity(positions, jobs.params, settings)
+        start = start_capacity(positions, jobs.params, settings, noise.radius)
         workers = int(workers or default_workers())
         return run_cores(jobs, positions, settings, start, settings.capacity is None, order, workers)
     jobs = _per_job(given, n_jobs, jnp)  # the queue takes JAX arrays, as it always has
@@ -142,7 +142,8 @@ def _run_queue_layout(jobs: Jobs, positions, settings, capacity, concrete, order
     the jobs dealt out in ``order``; overflowing jobs rerun with more slots."""
     n_jobs = int(np.shape(jobs.noise.omega)[0])
     if concrete and settings.capacity is None:
-        capacity = start_capacity(positions, Params(*(np.asarray(v, float) for v in jobs.params)), settings)
+        params = Params(*(np.asarray(v, float) for v in jobs.params))
+        capacity = start_capacity(positions, params, settings, jobs.noise.radius)
     devices = tuple(jax.local_devices() if devices is None else devices) if concrete else (None,)
     n_dev = max(1, min(len(devices), n_jobs))
     per_device = -(-n_jobs // n_dev)

@@ -42,17 +42,19 @@ def _round_up4(k: int) -> int:
     return int(-(-int(k) // 4) * 4)
 
 
-def start_capacity(positions, params: Params, settings: Settings) -> int:
+def start_capacity(positions, params: Params, settings: Settings, radius=None) -> int:
     """Slots a job starts with: the most horizon partners (Eqs. 1–3) of any cell of the packing
     (of any packing, for per-job positions (J, N, D)) with every cell at the largest initial
-    size ``(1 + max β)^(1/3)`` and the largest δ of the jobs, plus :data:`_CAPACITY_MARGIN`,
-    rounded up to a multiple of 4 (at most ``N − 1``). A fixed ``Settings.capacity`` wins."""
+    size ``(1 + max β)^(1/3)`` (times the largest radius ``max ρ`` of a scene with radii,
+    ``radius``) and the largest δ of the jobs, plus :data:`_CAPACITY_MARGIN`, rounded up to a
+    multiple of 4 (at most ``N − 1``). A fixed ``Settings.capacity`` wins."""
     y = np.asarray(positions, float)
     n = y.shape[-2]
     if settings.capacity is not None:
         return int(settings.capacity)
     delta = float(np.max(np.asarray(params.delta, float)))
     size = float(np.cbrt(1.0 + np.max(np.asarray(params.beta, float))))
+    size = size if radius is None else size * float(np.max(radius))
     reach = float(horizon(size, delta, settings.material.r0))
     dim = y.shape[-1]
     packings = np.unique(y.reshape(-1, n * dim), axis=0).reshape(-1, n, dim) if y.ndim == 3 else y[None]
@@ -104,7 +106,7 @@ def prepare_scene(noise: Noise, settings: Settings, positions=None):
     concrete = is_concrete((noise, positions))
     positions = np.asarray(positions, dtype=np.float64) if concrete else jnp.asarray(positions)
     n = positions.shape[-2] if positions.ndim in (2, 3) else -1
-    for name in ("omega", "dying"):
+    for name in ("omega", "dying") if noise.radius is None else ("omega", "dying", "radius"):
         shape = np.shape(getattr(noise, name))
         if len(shape) != 2 or shape[1] != n:
             lattice = f"shells={settings.shells}" if settings.packing == "fcc" else f"rings={settings.rings}"

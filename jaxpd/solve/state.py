@@ -88,7 +88,8 @@ class Result(NamedTuple):
     ``J``; ``fit_residual`` how far the survivors' motion is from F's affine map
     (:func:`jaxpd.model.deformation.fit_residual`; 0: a pure shrinkage); ``positions`` final
     and ``reference_positions`` (``Y0``, after initial growth);
-    ``alive`` survivors; ``size`` final ``1 + g`` of each cell; ``initial_size`` ``1 + g0``;
+    ``alive`` survivors; ``size`` final ``1 + g`` of each cell (its radius over ``r0``: ``ρ (1 + g)``
+    for a scene with radii, ``Noise.radius``); ``initial_size`` ``1 + g0`` (``ρ (1 + g0)``);
     ``load_steps`` death load steps taken; ``relaxations`` relaxations solved (growth, death,
     final); ``dr_iterations`` relaxation iterations in all; ``residual`` the last residual
     reached; ``status`` a :class:`~jaxpd.model.status.Status` code; ``max_neighbours`` the most
@@ -154,7 +155,9 @@ class JobConst(NamedTuple):
     constants; ``None``: those of ``Settings.material``). The mechanisms beyond the paper
     (:mod:`jaxpd.model.mechanisms`): ``shrink`` (N,) each cell's factor on α and ``necrotic``
     (N,) the dying cells removed unshrunk at the first load step; ``None`` (the paper's death)
-    compiles neither in, so a study that leaves them neutral runs the paper's program."""
+    compiles neither in, so a study that leaves them neutral runs the paper's program. ``radius``
+    (N,) each cell's own radius over ``r0`` (``Noise.radius``; ``None``: all ``r0``, compiled out
+    likewise)."""
 
     g0: jax.Array
     dg0_dbeta: jax.Array
@@ -164,6 +167,7 @@ class JobConst(NamedTuple):
     material: MaterialParams | None = None
     shrink: jax.Array | None = None
     necrotic: jax.Array | None = None
+    radius: jax.Array | None = None
 
 
 class Tangent(NamedTuple):

@@ -56,7 +56,7 @@ def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
     lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
     mat = jax.vmap(lambda c: job_material(c, settings))(s.const)
     L = jax.vmap(lambda y, b, m: force_density(y, b, m).L)(s.y, s.bonds, mat)
-    res = jax.vmap(lambda L, size, alive, m: residual(L, size, alive, m))(L, s.size, s.alive, mat)
+    res = jax.vmap(residual)(L, s.size, s.alive, mat, s.const.radius)
     active = s.phase != DONE
     end = relaxation_outcome(res, s.adr.it, settings)
     converged = active & end.converged
@@ -177,7 +177,7 @@ def _run_queue(jobs: Jobs, positions, settings: Settings, capacity: int, width: 
 
     carry = (lanes, out, jnp.asarray(width, jnp.int32), jnp.zeros((), jnp.int32))
     _, out, _, loops = jax.lax.while_loop(cond, body, carry)
-    return results(out, consts.g0, settings), loops
+    return results(out, consts, settings), loops
 
 
 run_queue_jit = jax.jit(_run_queue, static_argnames=("settings", "capacity", "width", "picks"))
