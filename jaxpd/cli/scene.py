@@ -12,10 +12,11 @@ HELP = "a scene from a segmented image (label image): writes scene.npz, its pict
 DESCRIPTION = """\
 Read a label image (TIFF, PNG or .npy: one positive integer per cell or nucleus, 0 for
 background; a 2-D image or a 3-D stack) and write the scene 'jaxpd simulate --scene' and the
-studies' --scene read: the labels' centroids, and the dying cells. The model has one cell radius
-r0 for every cell: the scene is scaled so that its median measured radius is the model's r0
-(the model has no other length, so g is unchanged), and the measured radii are recorded beside
-it (OUT.json), not used. Needs the images extra: pip install 'jaxpd[images]'."""
+studies' --scene read: the labels' centroids in μm, each cell's measured radius (over the model's
+r0 = 5 μm, the scene's radius array) and the dying cells. Simulate a tissue with --beta 0: its cells
+start at their measured sizes, and the first relaxation takes the measured positions to the model's
+equilibrium. --one-radius gives every cell the radius r0 instead, the scene scaled so that its
+median measured radius is r0. Needs the images extra: pip install 'jaxpd[images]'."""
 
 
 def add_arguments(p) -> None:
@@ -57,6 +58,12 @@ def add_arguments(p) -> None:
         help="accept a scene the horizon splits into separate clusters (default: refused, naming the isolated labels)",
     )
     p.add_argument(
+        "--one-radius",
+        action="store_true",
+        help="give every cell the model's radius r0 = 5 μm, the positions scaled so that the median measured "
+        "radius is r0 (default: each cell its own measured radius, the positions in μm as measured)",
+    )
+    p.add_argument(
         "--out", type=Path, default=Path("scene.npz"), help="scene file (default scene.npz; also .json, .png)"
     )
 
@@ -95,7 +102,10 @@ def _dying(text):
 
 
 def _record(args, scene, model, labels_shape) -> dict:
-    """``OUT.json``: what was read and measured, in μm, and the scaling to the model's r0."""
+    """``OUT.json``: what was read and measured, in μm, the model's r0 and the scaling to it
+    (1 unless ``--one-radius``)."""
+    from ..model.params import Material
+
     return {
         "labels_file": str(args.labels),
         "image_shape": list(labels_shape),
@@ -105,8 +115,9 @@ def _record(args, scene, model, labels_shape) -> dict:
         "labels": scene.labels,
         "radii_um": scene.radii,
         "median_radius_um": scene.r0,
-        "scale_to_model": model.r0 / scene.r0,
-        "model_r0_um": model.r0,
+        "radii": "one (r0)" if args.one_radius else "own",
+        "scale_to_model": model.r0 / scene.r0 if args.one_radius else 1.0,
+        "model_r0_um": Material().r0,
         "border_labels": scene.border,
         "border_dropped": bool(args.drop_border),
         "isolated_labels": scene.isolated,
@@ -164,19 +175,24 @@ def cmd_scene(args) -> int:
         max_radius=args.max_radius,
         allow_pieces=args.allow_pieces,
     )
-    model = in_model_units(scene, Material().r0)
+    model = in_model_units(scene, Material().r0) if args.one_radius else scene
     save_scene(args.out, model.positions, model.noise)
     write_json(args.out.with_suffix(".json"), _record(args, scene, model, np.shape(labels)))
     _picture(args.out.with_suffix(".png"), np.asarray(labels), scene, spacing)
-    print(
-        f"{len(scene.labels)} cells ({int(scene.noise.dying.sum())} dying) in {np.ndim(labels)}-D, median radius "
-        f"{scene.r0:.3g} μm; written scaled by {model.r0 / scene.r0:.4g} so that radius is the model's r0 = "
-        f"{model.r0:g} μm (every cell has r0: the measured radii are in {args.out.with_suffix('.json')}, not used)"
-    )
+    cells = f"{len(scene.labels)} cells ({int(scene.noise.dying.sum())} dying) in {np.ndim(labels)}-D"
+    if args.one_radius:
+        print(
+            f"{cells}, median radius {scene.r0:.3g} μm; written scaled by {model.r0 / scene.r0:.4g} so that radius "
+            f"is the model's r0 = {model.r0:g} μm (every cell has r0: the measured radii are in "
+            f"{args.out.with_suffix('.json')}, not used)"
+        )
+    else:
+        radii = f"radii {scene.radii.min():.3g} to {scene.radii.max():.3g} μm (median {scene.r0:.3g})"
+        print(f"{cells}, each at its measured radius: {radii}, over the model's r0 = {Material().r0:g} μm")
     print(
         f"border labels: {len(scene.border)} ({'dropped' if args.drop_border else 'kept'}); cells with no horizon "
         f"partner: {len(scene.isolated)}; pieces: {len(scene.pieces)}"
     )
     print(f"wrote {args.out}, {args.out.with_suffix('.json')}, {args.out.with_suffix('.png')}")
-    print(f"next: jaxpd simulate --scene {args.out}")
+    print(f"next: jaxpd simulate --scene {args.out}" + ("" if args.one_radius else " --beta 0"))
     return 0

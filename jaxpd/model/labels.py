@@ -6,10 +6,11 @@ Positions are the labels' centroids in μm, ``(x, y)`` = (column, row) times the
 2-D and ``(x, y, z)`` = (column, row, plane) times the voxel size in 3-D; a pixel's centre is at
 its index. Sizes are equivalent radii: ``kind="cells"`` the radius of the disc (ball) of the
 label's area (volume), ``kind="nuclei"`` that of the cell around each nucleus, its Voronoi region
-among the centroids clipped to ``max_radius`` and to the image. The model has one cell radius
-``r0`` for every cell, so the scene is written at the median measured radius: :func:`in_model_units`
-scales the positions so that radius is the model's ``r0`` (the model has no other length, so the
-scaling leaves ``g`` as it is); the measured radii are kept beside the scene, not used by it.
+among the centroids clipped to ``max_radius`` and to the image. Each cell enters the model at
+its own measured radius: the scene's ``Noise.radius`` is each radius over the model's ``r0``
+(``ρᵢ = rᵢ / r0``), the positions are left in μm as measured. :func:`in_model_units` gives the
+older reading instead, every cell of radius ``r0`` and the positions scaled so that the median
+measured radius is ``r0``.
 
 Needs the ``images`` extra (``pip install 'jaxpd[images]'``): scikit-image for the labels'
 regions, tifffile for TIFF stacks."""
@@ -22,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..checks import ParameterError, check_fraction, is_integer
+from .params import Material
 from .scene import Noise, check_scene, draw_noise
 
 __all__ = ["TissueScene", "in_model_units", "read_labels", "scene_from_labels"]
@@ -40,10 +42,10 @@ radius, so an isolated nucleus's cell is no larger than that and a packed one is
 class TissueScene(NamedTuple):
     """A scene read from a label image: ``positions`` (N, D) μm, ``noise`` (:class:`jaxpd.Noise`,
     ``omega`` drawn from the seed, ``dying`` as asked), ``radii`` (N,) the measured equivalent radii in
-    μm, ``labels`` (N,) each cell's label, ``r0`` the median radius (the one the model uses),
-    ``border`` the labels touching the image's edge (dropped or kept), ``isolated`` the labels with no
-    horizon partner and ``pieces`` the separate clusters' sizes (largest first), both at the
-    default horizon factor δ and radius ``r0``."""
+    μm (the noise's ``radius`` is them over the model's ``r0``), ``labels`` (N,) each cell's label,
+    ``r0`` the median measured radius (μm), ``border`` the labels touching the image's edge (dropped
+    or kept), ``isolated`` the labels with no horizon partner and ``pieces`` the separate clusters'
+    sizes (largest first), both at the default horizon factor δ and the cells' measured radii."""
 
     positions: np.ndarray
     noise: Noise
@@ -186,16 +188,20 @@ def _dying(labels: np.ndarray, dying, a: np.ndarray, d, seed) -> np.ndarray:
     return np.isin(labels, marks)
 
 
-def _pieces(positions: np.ndarray, r0: float) -> tuple[np.ndarray, np.ndarray]:
-    """The cells with no partner within the horizon ``2 δ r0`` (δ its default) and the sizes of the
-    connected clusters that horizon links, largest first."""
+def _pieces(positions: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cells with no partner (a cell within the larger of the two horizons ``2 δ rᵢ``, δ its
+    default, ``rᵢ`` each cell's radius: Eqs. 1–3) and the sizes of the connected clusters that the
+    horizons link, largest first."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     from .params import Params
 
-    pairs = cKDTree(positions).query_pairs(2.0 * Params().delta * r0, output_type="ndarray")
+    reach = 2.0 * Params().delta * np.asarray(radii, float)
+    pairs = cKDTree(positions).query_pairs(float(np.max(reach)), output_type="ndarray")
+    gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=-1)
+    pairs = pairs[gaps < np.maximum(reach[pairs[:, 0]], reach[pairs[:, 1]])]
     n = len(positions)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, piece = connected_components(graph, directed=False)
@@ -214,6 +220,7 @@ def scene_from_labels(
     drop_border: bool = False,
     max_radius: float | None = None,
     allow_pieces: bool = False,
+    r0: float | None = None,
 ) -> TissueScene:
     """The scene of a label image (module docstring): every input checked before any work, labels
     that are not one connected region refused naming them, border labels kept unless
@@ -221,11 +228,14 @@ def scene_from_labels(
     ``allow_pieces``. ``pixel_size`` μm (2-D) or ``(Z, Y, X)`` μm (3-D); ``dying`` labels, or a
     second image whose positive pixels cover the dying cells, or ``None`` and a fraction ``d``
     (default 0) of seed ``seed``'s death order; ``max_radius`` (μm, ``kind="nuclei"`` only) the
-    largest reach of a nucleus's cell (default :data:`NUCLEUS_REACH` times the median nucleus radius)."""
+    largest reach of a nucleus's cell (default :data:`NUCLEUS_REACH` times the median nucleus radius);
+    ``r0`` (μm) the model's radius unit the cells' radii are given in (``Noise.radius = radii / r0``;
+    default ``Material().r0``, that of the default settings)."""
     if kind not in KINDS:
         raise ParameterError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
-    if max_radius is not None and not (np.isfinite(max_radius) and max_radius > 0):
-        raise ParameterError(f"max_radius must be a positive number of μm, got {max_radius}")
+    for name, value in (("max_radius", max_radius), ("r0", r0)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise ParameterError(f"{name} must be a positive number of μm, got {value}")
     a, spacing = check_labels(labels, pixel_size)
     measure = _imports()
     split = _split_labels(a, measure)
@@ -241,20 +251,22 @@ def scene_from_labels(
         reach = NUCLEUS_REACH * float(np.median(radii)) if max_radius is None else float(max_radius)
         radii = equivalent_radius(voronoi_sizes(a.shape, spacing, positions, reach), a.ndim)
     dead = _dying(ids, dying, a, 0.0 if dying is None and d is None else d, seed)
-    r0 = float(np.median(radii))
+    r0 = Material().r0 if r0 is None else float(r0)
     noise = draw_noise(seed, len(ids), 0.0)
-    positions, noise = check_scene(positions, Noise(omega=noise.omega, dying=dead), r0)
-    isolated, pieces = _pieces(positions, r0)
+    positions, noise = check_scene(positions, Noise(omega=noise.omega, dying=dead, radius=radii / r0), r0)
+    isolated, pieces = _pieces(positions, radii)
     if len(pieces) > 1 and not allow_pieces:
         raise ParameterError(
-            f"the scene falls apart into {len(pieces)} pieces of {pieces[:10].tolist()} cells at the horizon "
-            f"2 δ r0 (labels with no partner: {ids[isolated][:10].tolist()}); allow it with --allow-pieces"
+            f"the scene falls apart into {len(pieces)} pieces of {pieces[:10].tolist()} cells at the horizons "
+            f"2 δ r (labels with no partner: {ids[isolated][:10].tolist()}); allow it with --allow-pieces"
         )
-    return TissueScene(positions, noise, radii, ids, r0, border, ids[isolated], pieces)
+    return TissueScene(positions, noise, radii, ids, float(np.median(radii)), border, ids[isolated], pieces)
 
 
 def in_model_units(scene: TissueScene, r0: float) -> TissueScene:
-    """``scene`` with its lengths (positions, radii, ``r0``) scaled by ``r0 / scene.r0``, so that its
-    median cell has the model's radius ``r0`` (the model's only length: ``g`` is unchanged)."""
+    """``scene`` read with one radius for every cell, the reading before each cell had its own: its
+    lengths (positions, radii, ``r0``) scaled by ``r0 / scene.r0`` so that its median cell has the
+    model's radius ``r0``, and no radii in its noise (every cell of radius ``r0``)."""
     scale = r0 / scene.r0
-    return scene._replace(positions=scene.positions * scale, radii=scene.radii * scale, r0=float(r0))
+    noise = scene.noise._replace(radius=None)
+    return scene._replace(positions=scene.positions * scale, noise=noise, radii=scene.radii * scale, r0=float(r0))
