@@ -21,7 +21,8 @@ def add_arguments(p) -> None:
         "--scene",
         type=Path,
         default=None,
-        help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
+        help=".npz with positions (N×2 or N×3, μm), omega, dying and optionally radius (each cell's radius "
+        "over r0 = 5 μm; without it every cell has r0), as jaxpd scene writes it (replaces packing and seed)",
     )
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     settings_args(p)

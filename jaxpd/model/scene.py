@@ -30,7 +30,8 @@ _DIMENSIONS = (2, 3)
 
 OVERLAP = 0.5
 """The most two cells of a scene may overlap, as a fraction of a cell's diameter ``2 r0``: centres
-closer than ``(1 - OVERLAP) 2 r0 = r0`` (one cell's centre inside the other) are refused. Every
+closer than ``(1 - OVERLAP) 2 r0 = r0`` (one cell's centre inside the other) are refused; cells of
+their own radii ``ρ r0`` (``Noise.radius``), closer than ``(1 - OVERLAP) (ρᵢ + ρⱼ) r0``. Every
 generated packing keeps its cells at least ``2 r0`` apart (to 1e-9 relative: the hexagonal and fcc
 lattices, and the disordered packings of 7 to 331 cells in 2-D and 7 to 309 in 3-D, many seeds), so
 none comes near it; a scene beyond it is a mistake in the file (cells given twice, a wrong unit)."""
