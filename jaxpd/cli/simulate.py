@@ -101,6 +101,7 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
         "scene": scene,
         "dimension": int(np.shape(result.positions)[-1]),
         "n_cells": len(noise.omega),
+        "cell_radii": "r0" if noise.radius is None else "the scene's own (its radius array, over r0)",
         "n_dying": int(np.sum(noise.dying)),
         "n_survivors": int(np.sum(result.alive)),
         "load_steps": int(result.load_steps),
