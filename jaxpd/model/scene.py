@@ -219,7 +219,11 @@ def _check_spacing(pos: np.ndarray, r0: float, radius=None) -> None:
         where = f" of job {job}" if pos.ndim == 3 or np.ndim(radius) == 2 else ""
         if gap == 0.0:
             raise ParameterError(f"positions: cells {i} and {j}{where} coincide, at {packings[job][i].tolist()} μm")
-        sizes = f"radius r0 = {r0:g} μm" if radii is None else f"radii {radii[job][[i, j]] * r0} μm"
+        sizes = (
+            f"radius r0 = {r0:g} μm"
+            if radii is None
+            else f"radii {radii[job][i] * r0:.3g} and {radii[job][j] * r0:.3g} μm"
+        )
         raise ParameterError(
             f"positions: cells {i} and {j}{where} overlap: their centres are {gap:.3g} μm apart, closer than "
             f"{limit:g} μm (cells of {sizes} may overlap by at most {OVERLAP:g} of a diameter)"
