@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import SMALL
 
-from jaxpd import Noise, ParameterError, Params, Status, draw_noise, hex_lattice, load_scene, save_scene, simulate
+from jaxpd import Noise, ParameterError, Params, Status, draw_noise, load_scene, save_scene, simulate
 
 R0 = SMALL.material.r0
 
@@ -62,7 +62,7 @@ def test_dying_cells_shrink_to_alpha_rho_and_are_removed():
     noise = draw_noise(3, 19, 0.5)
     rho = np.where(np.arange(19) % 2 == 0, 1.2, 0.9)
     params = Params(1.08, 0.5, 0.5)
-    r = simulate(params, noise._replace(radius=rho), SMALL, hex_lattice(2, 2.4 * R0))
+    r = simulate(params, noise._replace(radius=rho), SMALL)
     assert Status.of(r.status) is Status.CONVERGED
     g0 = np.cbrt(noise.omega * params.beta + 1.0) - 1.0
     dying = noise.dying
