@@ -21,7 +21,8 @@ def add_arguments(p) -> None:
         "--scene",
         type=Path,
         default=None,
-        help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
+        help=".npz with positions (N×2 or N×3, μm), omega, dying and optionally radius (each cell's radius "
+        "over r0 = 5 μm; without it every cell has r0), as jaxpd scene writes it (replaces packing and seed)",
     )
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     settings_args(p)
@@ -100,6 +101,7 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
         "scene": scene,
         "dimension": int(np.shape(result.positions)[-1]),
         "n_cells": len(noise.omega),
+        "cell_radii": "r0" if noise.radius is None else "the scene's own (its radius array, over r0)",
         "n_dying": int(np.sum(noise.dying)),
         "n_survivors": int(np.sum(result.alive)),
         "load_steps": int(result.load_steps),

@@ -44,7 +44,7 @@ def equilibrium_tangent(s: Lane, settings: Settings):
         c = const._replace(alpha=alpha, delta=delta)
         mat = material_state(inputs._replace(nu=nu), settings.material)
         a = cell_alpha(c.alpha, c.shrink)
-        w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, a, c.delta, settings)
+        w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, a, c.delta, settings, c.radius)
         L = force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), cell_material(mat, c, s.phase)).L
         return L if not y_ref else with_substrate(L, y, y_ref[0], c, s.phase, s.alive, mat)
 
