@@ -13,10 +13,21 @@ import sys
 from pathlib import Path
 
 from ..checks import ParameterError
-from .checks import _check_memory, _integer, _layout_check, _out, _read_csv, _scene_size, _settings
+from .checks import (
+    _check_study_memory,
+    _integer,
+    _layout_check,
+    _out,
+    _read_csv,
+    _scene_d,
+    _scene_size,
+    _settings,
+    _study_scene,
+    _study_size,
+)
 from .cluster import check as check_cluster
 from .cluster import cluster_args, connect
-from .options import settings_args
+from .options import scene_args, settings_args
 
 __all__ = ["HELP", "add_arguments", "cmd_calibrate", "cmd_design_posterior"]
 
@@ -35,7 +46,11 @@ def add_arguments(p) -> None:
 
     p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
     p.add_argument(
-        "--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations (default 0.5)"
+        "--d",
+        type=float,
+        nargs="+",
+        default=None,
+        help="death fraction(s) of the observations (default 0.5; with --scene-dying the scene file's own)",
     )
     p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
     p.add_argument(
@@ -105,6 +120,7 @@ def add_arguments(p) -> None:
     p.add_argument("--draws", type=int, default=1000, help="with --study-design: draws per chain (default 1000)")
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder (default out/calibrate)")
     settings_args(p)
+    scene_args(p)
     cluster_args(p)
 
 
@@ -140,7 +156,7 @@ def _calibrate_inputs(args):
     elif args.observed_g is None:
         raise ParameterError("give --observed-g (with --d) or --csv")
     else:
-        observed, d = np.asarray(args.observed_g), np.asarray(args.d)
+        observed, d = np.asarray(args.observed_g), np.asarray([0.5] if args.d is None else args.d)
     observed, d = _observations(observed, d)
     _integer(args, "seeds", 2)
     _integer(args, "steps", 1)
@@ -176,6 +192,7 @@ def _fit_record(args, fit, observed, d) -> dict:
         "beta": args.beta,
         "observed": {"d": np.asarray(d), "g": np.asarray(observed)},
         "seeds": args.seeds,
+        "scene": None if args.scene is None else str(args.scene),
         "reachable": fit.reachable,
         "group_alphas": fit.group_alphas,
         "history": fit.history,
@@ -204,12 +221,11 @@ def _report_posterior(args, fit) -> None:
         print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
 
 
-def _begin(args, settings):
-    """After every check and before any simulation: the memory the run needs (refused when the
-    machine lacks it), the cluster client (``None`` locally) and the output folder, made."""
-    from ..model.scene import scene_cells
-
-    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+def _begin(args, settings, scene=None):
+    """After every check and before any simulation: the memory the run needs on the packing or on
+    ``scene`` (refused when the machine lacks it), the cluster client (``None`` locally) and the
+    output folder, made."""
+    _check_study_memory(settings, scene, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
     return executor
@@ -219,18 +235,23 @@ def cmd_calibrate(args) -> int:
     check_cluster(args)
     _design_option(args)
     if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
+        if args.scene is not None:
+            raise ParameterError(
+                "--scene runs the fit of α (--observed-g); the --study-design posterior runs on a packing"
+            )
         return cmd_design_posterior(args)
     from ..figures.plots import plot_calibration
     from ..inference.calibrate import AlphaFit, PosteriorRequest, calibrate
     from ..io import write_json
     from ..studies.runner import RunOptions
 
-    settings = _settings(args)
+    settings, scene = _study_scene(args)
+    args.d = args.d if scene is None or not scene.keep_dying else [_scene_d(scene, args.d, args.d)]
     observed, d = _calibrate_inputs(args)
-    executor = _begin(args, settings)
+    executor = _begin(args, settings, scene)
     print(
         f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
-        f"of {_scene_size(settings)} (surrogate)"
+        f"of {_study_size(settings, scene)} (surrogate)"
     )
     request = (
         PosteriorRequest(args.observed_se, args.observed_n, args.joint, args.design_points) if args.posterior else None
@@ -245,6 +266,7 @@ def cmd_calibrate(args) -> int:
         fit=AlphaFit(method="surrogate", grid=args.grid, steps=args.steps),
         posterior=request,
         options=RunOptions(lanes=args.lanes, progress=False, executor=executor),
+        scene=scene,
     )
     write_json(args.out / "fit.json", _fit_record(args, fit, observed, d))
     plot_calibration(fit, observed, d, args.out / "fit.png")
@@ -300,7 +322,7 @@ def cmd_design_posterior(args) -> int:
         raise ParameterError(f"--study-design takes its observations from --observe; leave out {', '.join(given)}")
     if not args.observe:
         raise ParameterError("--study-design needs --observe OUTPUT=VALUE[:SE] (one or more)")
-    if list(args.d) != [0.5]:
+    if args.d is not None:
         raise ParameterError(
             "--d: with --study-design each observation carries its death fraction (--observe "
             "OUTPUT@D=VALUE), or fix d in the design file's [fixed] table"

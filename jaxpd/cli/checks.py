@@ -161,3 +161,48 @@ def _design(args):
         how = "varies" if "d" in design.names else "fixes"
         raise ParameterError(f"--d {args.d}: the design file {args.design} {how} d; leave --d out")
     return design, check_fraction(fixed.get("d", 0.5 if args.d is None else args.d))
+
+
+def _study_scene(args):
+    """The settings and the scene file of a study's options: ``(settings, scene)``, the scene a
+    :class:`jaxpd.studies.study_scene.StudyScene` of ``--scene FILE`` (``None`` without it). A scene
+    gives the positions itself, so ``--packing``, ``--rings`` and ``--shells`` are refused beside it."""
+    from ..studies.study_scene import load_study_scene
+
+    if args.scene is None:
+        if args.scene_dying:
+            raise ParameterError("--scene-dying keeps the dying cells of a scene file: give --scene FILE with it")
+        return _settings(args), None
+    given = {"--packing": args.packing != "hex", "--rings": args.rings is not None, "--shells": args.shells is not None}
+    for flag in (flag for flag, on in given.items() if on):
+        raise ParameterError(f"--scene gives the positions itself; leave out {flag} with it")
+    scene = load_study_scene(args.scene, args.scene_dying)
+    return _settings(args, scene.dim), scene
+
+
+def _scene_d(scene, given, d, design=None):
+    """The death fraction of a study: ``d`` (from ``--d`` or the design), or with ``--scene-dying``
+    the scene file's own fraction, where ``given`` (the ``--d`` given, ``None`` if left out) must be
+    that fraction and the design (``--design FILE``) must neither vary nor fix ``d``."""
+    if scene is None or not scene.keep_dying:
+        return d
+    if design is not None and ("d" in design.names or "d" in design.fixed_values()):
+        raise ParameterError(
+            f"--scene-dying keeps the dying cells of {scene.name} (d = {scene.d:.6g}) for every seed, but the "
+            "design file sets d; leave d out of the design, or --scene-dying out"
+        )
+    return scene.check_d(given, "--d")
+
+
+def _study_size(settings, scene=None) -> str:
+    """The scene of a study in words: ``5 rings``, ``2 shells`` or ``the scene FILE (N cells)``."""
+    return _scene_size(settings) if scene is None else f"the scene {scene.name} ({scene.n_cells} cells)"
+
+
+def _check_study_memory(settings, scene=None, **layout) -> None:
+    """:func:`_check_memory` of a study's every job: on the packing ``settings`` describe or on the scene."""
+    from ..model.scene import scene_cells
+
+    if scene is None:
+        return _check_memory(scene_cells(settings), settings, **layout)
+    _check_memory(scene.n_cells, settings, scene.positions, what=f"scene file {scene.name}", **layout)

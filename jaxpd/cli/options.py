@@ -8,7 +8,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-__all__ = ["settings_args", "point_args", "layout_args", "folder_args"]
+__all__ = ["settings_args", "point_args", "layout_args", "folder_args", "scene_args"]
 
 
 @functools.cache
@@ -119,3 +119,22 @@ def folder_args(p, out: str, holds: str, figures: str):
     p.add_argument("--out", type=Path, default=Path(out), help=f"output folder{holds} (default {out})")
     p.add_argument("--figures", type=Path, default=None, help=f"folder for {figures} (default OUT)")
     settings_args(p)
+
+
+def scene_args(p):
+    """``--scene FILE`` and ``--scene-dying`` of the study commands (``sobol``, ``sweep``, ``calibrate``)."""
+    p.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a scene file (.npz of positions N×2 or N×3 in μm, as 'jaxpd scene' or jaxpd.save_scene writes) "
+        "as every seed's packing: each seed draws its own ω and death order over its cells and its dying "
+        "cells from d, as on the lattice (replaces --packing, --rings, --shells; default: the packing)",
+    )
+    p.add_argument(
+        "--scene-dying",
+        action="store_true",
+        help="with --scene: every seed keeps the file's own dying cells, so d is the file's fraction "
+        "(a --d other than it, and a study over d, are refused; default: drawn from d per seed)",
+    )

@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..checks import is_power_of_two
-from .checks import _check_memory, _counts, _design, _out, _scene_size, _settings
+from .checks import _check_study_memory, _counts, _design, _out, _scene_d, _settings, _study_scene, _study_size
 from .cluster import check as check_cluster
 from .cluster import chunk_threads, cluster_args, connect
-from .options import layout_args, settings_args
+from .options import layout_args, scene_args, settings_args
 
 if TYPE_CHECKING:  # the runner imports JAX: the parser is built without it, so `jaxpd --help` is quick
     from ..studies.runner import RunOptions
@@ -98,6 +98,7 @@ def add_arguments(p) -> None:
         "adaptive out/sobol_adaptive)",
     )
     settings_args(p)
+    scene_args(p)
     cluster_args(p, workers=False)
 
 
@@ -105,19 +106,24 @@ def cmd_sobol(args) -> int:
     """Check every option once, before any work (the design, ``d`` and the settings where they
     are made), then run the study the options ask for and report it."""
     from ..checks import ParameterError
-    from ..model.scene import scene_cells
 
     check_cluster(args)
     adaptive = args.target_ci is not None or args.budget is not None or args.targets is not None
     if adaptive and args.emulator:
         raise ParameterError("--emulator and --target-ci/--budget are two kinds of study; choose one")
+    if adaptive and args.scene is not None:
+        raise ParameterError(
+            "--scene runs the fixed and the emulated study; the adaptive one (--target-ci) runs on a packing"
+        )
+    given = args.d
     design, args.d = _design(args)  # refused here, before any folder is made
     if args.out is None:
         args.out = Path("out/sobol_adaptive" if adaptive else "out/sobol_emulated" if args.emulator else "out/sobol")
     if adaptive:
         return _cmd_adaptive_sobol(args, design)
     args.N, args.R = 64 if args.N is None else args.N, 8 if args.R is None else args.R
-    settings = _settings(args)
+    settings, scene = _study_scene(args)
+    args.d = _scene_d(scene, given, args.d, design)
     _counts(args, R=1, sample_seed=0)  # the run knobs are checked by RunOptions, as it is made
     if args.emulator:
         for name in ("train-N", "N-eval"):
@@ -126,13 +132,13 @@ def cmd_sobol(args) -> int:
                 raise ParameterError(f"--{name} must be a power of two >= 2 (Sobol balance), got {value}")
         args.N = args.train_N
     n_samples = design.n_samples(args.N)  # refuses an N that is no power of two
-    _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
+    _check_study_memory(settings, scene, workers=args.workers, lanes=args.lanes)
     _chunk_size_check(args)
     options = _on_cluster(_run_options(args), args)
     _out(args.out)
     if args.emulator:
-        return _sobol_emulated(args, settings, n_samples, design, options)
-    return _sobol_fixed(args, settings, n_samples, design, options)
+        return _sobol_emulated(args, (settings, scene), n_samples, design, options)
+    return _sobol_fixed(args, (settings, scene), n_samples, design, options)
 
 
 def _chunk_size_check(args) -> None:
@@ -150,17 +156,17 @@ def _chunk_size_check(args) -> None:
         )
 
 
-def _sobol_fixed(args, settings, n_samples, design, options: RunOptions) -> int:
-    """``jaxpd sobol``: :func:`jaxpd.studies.sobol_study.run_sobol_study` of the design, its tables printed."""
+def _sobol_fixed(args, scene, n_samples, design, options: RunOptions) -> int:
+    """``jaxpd sobol``: :func:`jaxpd.studies.sobol_study.run_sobol_study` of the design on ``scene``
+    (the settings and the scene file, ``None`` for the packing), its tables printed."""
     from ..studies import sobol, sobol_study
 
+    (settings, scene), run = scene, dict(sample_seed=args.sample_seed, options=options, design=design)
     print(
         f"Sobol study{_over(design)}: N = {args.N} (C = {n_samples} samples) × R = {args.R} seeds = "
-        f"{n_samples * args.R} simulations of {_scene_size(settings)}; checkpoints in {args.out}"
+        f"{n_samples * args.R} simulations of {_study_size(settings, scene)}; checkpoints in {args.out}"
     )
-    study = sobol_study.run_sobol_study(
-        args.N, args.R, args.d, settings, args.out, sample_seed=args.sample_seed, options=options, design=design
-    )
+    study = sobol_study.run_sobol_study(args.N, args.R, args.d, settings, args.out, **run, scene=scene)
     n_failed = study.record["n_failed"]
     by_status = ", ".join(f"{k} {v}" for k, v in study.record["failed_by_status"].items() if v)
     failed_text = f"{n_failed} of {study.g.size} simulations did not converge" + (
@@ -243,7 +249,6 @@ def _constant_line(output: str, entry: dict) -> str:
 def _cmd_adaptive_sobol(args, design) -> int:
     """``jaxpd sobol --target-ci H --budget SIMS``: :func:`jaxpd.studies.adaptive.run_adaptive_study` of the design."""
     from ..checks import ParameterError
-    from ..model.scene import scene_cells
     from ..studies import adaptive as ad
     from ..studies.sobol import table
 
@@ -257,12 +262,12 @@ def _cmd_adaptive_sobol(args, design) -> int:
     H, budget, targets = goal.target_ci, goal.budget, goal.targets
     _counts(args, sample_seed=0)  # d was checked with the design, the run knobs are by RunOptions
     options = _run_options(args)
-    _check_memory(scene_cells(settings), settings, None, workers=args.workers, lanes=args.lanes)
+    _check_study_memory(settings, workers=args.workers, lanes=args.lanes)
     options = _on_cluster(options, args)
     _out(args.out)
     print(
         f"adaptive Sobol study{_over(design)}: half-widths <= {H:g} for {', '.join(targets)} within {budget} "
-        f"simulations of {_scene_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
+        f"simulations of {_study_size(settings)}, from N = {N0}, R = {R0}; cached in {args.out / 'blocks'}"
     )
     study = ad.run_adaptive_study(
         goal,  # checked above, with its start and targets: not again
@@ -309,14 +314,17 @@ def _cmd_adaptive_sobol(args, design) -> int:
     return 0
 
 
-def _sobol_emulated(args, settings, n_samples, design, options: RunOptions) -> int:
+def _sobol_emulated(args, scene, n_samples, design, options: RunOptions) -> int:
+    """``jaxpd sobol --emulator``: :func:`jaxpd.inference.emulated_sobol.run_emulated_sobol` on
+    ``scene`` (the settings and the scene file, ``None`` for the packing), its tables printed."""
     from ..checks import ParameterError
     from ..inference import emulated_sobol as es
     from ..studies import sobol
 
+    settings, scene = scene
     print(
         f"Emulated Sobol study: train N = {args.N} (C = {n_samples}) × R = {args.R} = {n_samples * args.R} "
-        f"simulations of {_scene_size(settings)}, emulated on N = {args.N_eval}; checkpoints in {args.out}"
+        f"simulations of {_study_size(settings, scene)}, emulated on N = {args.N_eval}; checkpoints in {args.out}"
     )
     try:
         rec = es.run_emulated_sobol(
@@ -329,6 +337,7 @@ def _sobol_emulated(args, settings, n_samples, design, options: RunOptions) -> i
             N_eval=args.N_eval,
             options=options,
             design=design,
+            scene=scene,
         )
     except ParameterError as exc:  # every argument was checked: the simulations do not support an emulator
         print(f"jaxpd sobol: error: the emulated indices are undefined: {exc}", file=sys.stderr)

@@ -11,26 +11,15 @@ from pathlib import Path
 import numpy as np
 
 from ..checks import ParameterError
-from .checks import _check_memory, _finite, _integer, _layout_check, _out, _settings, _settings_record, _size_record
+from .checks import _check_study_memory, _finite, _integer, _layout_check, _out, _scene_d, _settings_record
 from .cluster import check as check_cluster
 from .cluster import cluster_args, connect
-from .options import folder_args
+from .options import folder_args, scene_args
 
 __all__ = ["HELP", "add_arguments", "cmd_sweep"]
 
-_FIGURE_ONLY = (
-    "figure",
-    "alphas",
-    "deltas",
-    "betas",
-    "delta_fixed",
-    "beta_fixed",
-    "ds",
-    "fig6_alphas",
-    "fig6_delta",
-    "fig6_beta",
-    "holdout",
-)
+_FIGURE_ONLY = ("figure", "alphas", "deltas", "betas", "delta_fixed", "beta_fixed", "ds", "fig6_alphas")
+_FIGURE_ONLY += ("fig6_delta", "fig6_beta", "holdout")
 """The options of the Figs. 5–6 mode (``--figure``)."""
 
 _ANY_ONLY = ("values", "curves", "curve_values", "output", "design")
@@ -72,6 +61,7 @@ def add_arguments(p) -> None:
     p.add_argument("--lanes", type=int, default=None, help="worker lanes per device (default 16 on a CPU)")
     p.add_argument("--cache", type=Path, default=None, help="folder of the cached studies (default OUT/cache)")
     folder_args(p, "out/sweep", "sweep.json, PNGs", "the PNGs")
+    scene_args(p)
     cluster_args(p)
     p.description = "Fig. 5 and Fig. 6 sweeps, cached on disk (a rerun recomputes nothing)."
     _any_sweep_args(p)
@@ -235,25 +225,31 @@ def _figure_panels(args) -> dict:
 
 def _start(args):
     """The settings, seeds, folders and executor of a sweep whose options are checked:
-    ``(settings, seeds, out, cache, figures, run)``, ``run`` the run options of the sweep's study."""
-    from ..model.scene import scene_cells
+    ``(settings, seeds, out, cache, figures, run, scene)``, ``run`` the run options of the sweep's
+    study, ``scene`` that of ``--scene`` (``None`` without it)."""
     from ..studies.runner import RunOptions
+    from .checks import _study_scene
 
-    settings = _settings(args)
-    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+    settings, scene = _study_scene(args)
+    over_d = args.figure in ("6", "all") if args.x is None else "d" in (args.x, args.curves)
+    if over_d and scene is not None and scene.keep_dying:
+        raise ParameterError(
+            f"--scene-dying keeps the dying cells of {scene.name} (d = {scene.d:.6g}) for every seed, so a sweep "
+            "over d has one point: give --figure 5, or --x and --curves other than d, or leave --scene-dying out"
+        )
+    _check_study_memory(settings, scene, lanes=args.lanes)
     executor = connect(args)
     seeds, out, cache, figures = _folders(args)
     run = RunOptions(chunk_size=args.chunk_size, lanes=args.lanes, progress=True, executor=executor)
-    return settings, seeds, out, cache, figures, run
+    return settings, seeds, out, cache, figures, run, scene
 
 
-def _record(settings, seeds, cache) -> dict:
-    """The head of sweep.json: the scene's size, the settings that shape the numbers, the cache."""
-    return {
-        "size": {**_size_record(settings), "seeds": seeds},
-        "settings": _settings_record(settings),
-        "cache": str(cache),
-    }
+def _record(settings, seeds, cache, scene=None) -> dict:
+    """The head of sweep.json: the scene's size (or its file), the settings that shape the numbers, the cache."""
+    from .checks import _size_record
+
+    size = _size_record(settings) if scene is None else {"scene": scene.name, "n_cells": scene.n_cells}
+    return {"size": {**size, "seeds": seeds}, "settings": _settings_record(settings), "cache": str(cache)}
 
 
 def _short(values) -> list[str]:
@@ -289,11 +285,16 @@ def _run_any(args) -> int:
     from ..studies.sweeps import record_sweep, sweep
 
     panel, outputs = _sweep_arguments(args)
-    settings, seeds, out, cache, figures, run = _start(args)
+    settings, seeds, out, cache, figures, run, scene = _start(args)
     x, x_values, curves, curve_values, fixed = panel
     curve_values = None if curves is None else curve_values
-    s = sweep(x, x_values, curves, curve_values, outputs, seeds, settings, cache, fixed=fixed, options=run)
-    record = {**_record(settings, seeds, cache), "sweep": record_sweep(s), "warnings": sweep_warnings([s], settings)}
+    on = dict(fixed=fixed, d=_scene_d(scene, None, 0.5), options=run, scene=scene)
+    s = sweep(x, x_values, curves, curve_values, outputs, seeds, settings, cache, **on)
+    record = {
+        **_record(settings, seeds, cache, scene),
+        "sweep": record_sweep(s),
+        "warnings": sweep_warnings([s], settings),
+    }
     write_json(out / "sweep.json", record)
     picture = plot_sweep(s, figures / "sweep.png")
     print(
@@ -307,16 +308,24 @@ def _run_any(args) -> int:
     return 0
 
 
-def _fig5(panels, seeds, settings, cache, run, figures):
-    """Fig. 5's two sweeps, their records and picture, and its line of the printout: ``(record,
-    picture, sweeps)``."""
+def _fig5(panels, seeds, settings, cache, run, figures, scene=None):
+    """Fig. 5's two sweeps (on ``scene``'s cells where given), their records and picture, and its
+    line of the printout: ``(record, picture, sweeps)``."""
     from ..figures.plots import plot_fig5
     from ..studies.sweeps import record_sweep, sweep_alpha
 
     (upper, lower), n = panels, len(seeds)
-    fixed = dict(delta_fixed=lower.fixed["delta"], beta_fixed=upper.fixed["beta"])
+    fixed = dict(delta_fixed=lower.fixed["delta"], beta_fixed=upper.fixed["beta"], d=_scene_d(scene, None, 0.5))
     fig5 = sweep_alpha(
-        upper.x_values, upper.curve_values, lower.curve_values, seeds, settings, cache, **fixed, options=run
+        upper.x_values,
+        upper.curve_values,
+        lower.curve_values,
+        seeds,
+        settings,
+        cache,
+        **fixed,
+        options=run,
+        scene=scene,
     )
     record = {s.curves: record_sweep(s) for s in fig5}
     picture = plot_fig5(fig5, figures / "sweep_fig5.png")
@@ -329,15 +338,16 @@ def _fig5(panels, seeds, settings, cache, run, figures):
     return record, picture, fig5
 
 
-def _fig6(panel, args, seeds, settings, cache, run, figures):
-    """Fig. 6's sweep, its surrogate, record and picture, and its lines of the printout: ``(record,
-    picture, sweeps)``."""
+def _fig6(panel, args, seeds, settings, cache, run, figures, scene=None):
+    """Fig. 6's sweep (on ``scene``'s cells where given), its surrogate, record and picture, and its
+    lines of the printout: ``(record, picture, sweeps)``."""
     from ..figures.plots import plot_fig6
     from ..inference.surrogate import fit_surrogate
     from ..studies.sweeps import record_sweep, sweep_death
 
     delta, beta = panel.fixed["delta"], panel.fixed["beta"]
-    s = sweep_death(panel.x_values, panel.curve_values, seeds, settings, cache, delta=delta, beta=beta, options=run)
+    on = dict(delta=delta, beta=beta, options=run, scene=scene)
+    s = sweep_death(panel.x_values, panel.curve_values, seeds, settings, cache, **on)
     try:
         sur = fit_surrogate(s, kind="rbf", holdout=args.holdout)
     except ValueError as exc:
@@ -374,13 +384,13 @@ def cmd_sweep(args) -> int:
     if not _figure_mode(args):
         return _run_any(args)
     panels = _figure_panels(args)  # every list and every point is checked before the first simulation
-    settings, seeds, out, cache, figures, run = _start(args)
-    record, written, sweeps = _record(settings, seeds, cache), [], []
+    settings, seeds, out, cache, figures, run, scene = _start(args)
+    record, written, sweeps = _record(settings, seeds, cache, scene), [], []
     if "5" in panels:
-        record["fig5"], picture, drawn = _fig5(panels["5"], seeds, settings, cache, run, figures)
+        record["fig5"], picture, drawn = _fig5(panels["5"], seeds, settings, cache, run, figures, scene)
         written, sweeps = [*written, picture], [*sweeps, *drawn]
     if "6" in panels:
-        record["fig6"], picture, drawn = _fig6(panels["6"], args, seeds, settings, cache, run, figures)
+        record["fig6"], picture, drawn = _fig6(panels["6"], args, seeds, settings, cache, run, figures, scene)
         written, sweeps = [*written, picture], [*sweeps, *drawn]
     record["warnings"] = sweep_warnings(sweeps, settings)
     print("".join(line + "\n" for line in warning_lines(record["warnings"])), end="")

@@ -245,6 +245,7 @@ def calibrate(
     posterior: PosteriorRequest | None = None,
     means: SeedMeans | None = None,
     options: RunOptions = QUIET,
+    scene=None,
 ) -> Calibration:
     """Estimate ``α`` from observed ``g`` at death fraction(s) ``d`` as ``fit`` says (see the
     module docstring). ``fit.method="relaxed"`` is experimental (:mod:`jaxpd.inference.relaxed`):
@@ -258,7 +259,9 @@ def calibrate(
     its likelihood's margin) then replaces the point estimate's. ``options``
     (:class:`jaxpd.studies.runner.RunOptions`) run the surrogate's and the joint design's
     simulations (:func:`jaxpd.inference.surrogate.simulate_design`), e.g. on a cluster with an
-    ``executor`` (a Dask client)."""
+    ``executor`` (a Dask client); ``scene`` (a :class:`jaxpd.studies.study_scene.StudyScene`) puts
+    every seed on a scene file's cells, so that a tissue's α is fitted on its own scene (one that
+    keeps its dying set: at its own ``d`` only)."""
     observed, d = _observations(observed, d)
     if posterior is not None:
         from .observations import check_posterior_args
@@ -266,19 +269,23 @@ def calibrate(
         p = posterior
         check_posterior_args(observed, d, p.observed_se, p.observed_n, p.joint, p.design, fit.method)
     settings.validate()
+    if scene is not None and fit.method == "relaxed":
+        raise ParameterError("fit method 'relaxed' runs on the packing only, not on a scene")
+    if scene is not None:
+        scene.check_d(d)
     seeds = np.arange(int(seeds)) if np.ndim(seeds) == 0 else np.asarray(seeds, int)
     if fit.method == "relaxed":
         fields = fit_relaxed(observed, d, delta, beta, seeds, settings, fit, options)
         return Calibration(method="relaxed", surrogate=None, **fields)
     if means is None:
         grid = np.linspace(*fit.alpha_bounds, fit.grid)
-        means = seed_means(grid, np.unique(d), seeds, delta, beta, settings, options=options)
+        means = seed_means(grid, np.unique(d), seeds, delta, beta, settings, options=options, scene=scene)
     sur = fit_surrogate(means)
     reach = _simulated_range(means, d)
     _check_surrogate(sur, reach)
     post = None
     if posterior is not None:
-        post = _posterior(means, observed, d, fit.alpha_bounds, posterior, (seeds, settings, options))
+        post = _posterior(means, observed, d, fit.alpha_bounds, posterior, (seeds, settings, options, scene))
     else:
         check_reachable(observed, d, reach, margin=max(2 * max(r["se_ends"] for r in reach), 1e-3))
     alpha, n_steps, loss, history, converged = _fit_alpha(
@@ -304,7 +311,7 @@ def calibrate(
 def _posterior(means: SeedMeans, observed, d, bounds, request: PosteriorRequest, run):
     """The posterior that :func:`calibrate` asks for: of ``α`` from the grid simulations
     ``means``, or (``request.joint``) of ``(δ, α, β)`` from ``request.design`` new simulated
-    points at the observed ``d`` (``run``: seeds, settings, run options)."""
+    points at the observed ``d`` (``run``: seeds, settings, run options, scene)."""
     from .design_posterior import JOINT_SAMPLER, posterior_from_emulator
     from .emulator import emulator_from_simulations
     from .observations import g_curve, joint_design
@@ -313,9 +320,9 @@ def _posterior(means: SeedMeans, observed, d, bounds, request: PosteriorRequest,
     noise = dict(observed_se=request.observed_se, observed_n=request.observed_n)
     if not request.joint:
         return alpha_posterior(alpha_model(means), observed, d, bounds=bounds, **noise)
-    seeds, settings, options = run
+    seeds, settings, options, scene = run
     samples, ds = joint_design(request.design), np.unique(d)
-    per_seed = simulate_design(samples, ds, seeds, settings, options=options)
+    per_seed = simulate_design(samples, ds, seeds, settings, options=options, scene=scene)
     emulator = emulator_from_simulations(samples, ds, per_seed, seeds=seeds)  # Table 1's design, g(d)
     obs = g_curve(observed, d, request.observed_se, request.observed_n)
     return posterior_from_emulator(emulator, obs, sampler=JOINT_SAMPLER)

@@ -357,6 +357,7 @@ def run_emulated_sobol(
     kernel: str = "matern52",
     options: RunOptions = RunOptions(),
     design: Design = TABLE1,
+    scene=None,
 ) -> dict:
     """Simulate the training design ``design.sample(train_N, sample_seed)`` (Table 1's by
     default) × seeds ``0 … R − 1`` (:func:`jaxpd.studies.sobol_study.simulate`: checkpoints in
@@ -364,7 +365,7 @@ def run_emulated_sobol(
     :func:`emulated_indices` of every output of the design (one set of emulators per output; an
     output that does not vary is reported as constant) and write ``out/emulated.json``: the
     first output's record at the top, every output's under ``outputs``, and the ``warnings`` of
-    :mod:`jaxpd.studies.index_warnings` (the emulated indices, the simulated outputs). Returns the record."""
+    :mod:`jaxpd.studies.index_warnings` (the indices, the outputs); ``scene``: on a file's cells. Returns the record."""
     from ..io import write_json
     from ..model.status import failure_record
     from ..studies.index_warnings import study_warnings
@@ -372,7 +373,7 @@ def run_emulated_sobol(
 
     _power_of_two("train_N", train_N)
     _power_of_two("N_eval", N_eval)  # refused before any simulation
-    sim = simulate(design, train_N, R, d, settings, out, sample_seed, options)
+    sim = simulate(design, train_N, R, d, settings, out, sample_seed, options, scene)
     per_output = {}
     for o, y in sim.values.items():
         if is_constant(y):

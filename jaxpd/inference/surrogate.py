@@ -39,7 +39,9 @@ QUIET = RunOptions(progress=False)
 """The run options of the seed-mean grids by default: no progress bar, the chunking of :func:`simulate_design`."""
 
 
-def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, options: RunOptions = QUIET) -> np.ndarray:
+def simulate_design(
+    samples, d, seeds, settings: Settings = Settings(), *, options: RunOptions = QUIET, scene=None
+) -> np.ndarray:
     """``g`` of every sample ``(δ, α, β)`` of ``samples`` (C, 3) at every death fraction of ``d``
     (D,) with every seed: (R, C, D), NaN where a simulation did not converge.
 
@@ -47,15 +49,19 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, optio
     ``options`` says (nothing on disk; by default one chunk of ``D × R × C`` jobs, one job queue,
     or chunks of :data:`jaxpd.studies.runner.CHUNK` on ``options.executor``, a Dask client, so the
     cluster shares them out). With ``Settings(derivatives=True)`` (the experimental relaxed
-    calibration) it also returns ``∂g/∂α`` (R, C, D), from one job queue of ``options.lanes``."""
+    calibration) it also returns ``∂g/∂α`` (R, C, D), from one job queue of ``options.lanes``.
+    ``scene`` (a :class:`jaxpd.studies.study_scene.StudyScene`): every seed on a scene file's cells."""
     samples = np.atleast_2d(np.asarray(samples, float))
     d = np.atleast_1d(np.asarray(d, float))
     seeds = np.asarray(seeds, int)
     if not settings.derivatives:
         jobs = len(d) * len(seeds) * len(samples)
         chunk = options.chunk_size or (jobs if options.executor is None else min(jobs, CHUNK))
-        study = run_study(samples, seeds, d, settings, None, options=dataclasses.replace(options, chunk_size=chunk))
+        options = dataclasses.replace(options, chunk_size=chunk)
+        study = run_study(samples, seeds, d, settings, None, options=options, scene=scene)
         return np.asarray(study.data["g"]).transpose(1, 2, 0)  # (D, R, C) -> (R, C, D)
+    if scene is not None:
+        raise ParameterError("the derivatives (Settings(derivatives=True)) run on the packing only, not on a scene")
     n = scene_cells(settings)
     noises = [noises_for_seeds(seeds, n, dd, settings.packing, settings.material.r0) for dd in d]  # each (R, N)
     R, C, D = len(seeds), len(samples), len(d)
@@ -69,13 +75,13 @@ def simulate_design(samples, d, seeds, settings: Settings = Settings(), *, optio
 
 
 def seed_means(
-    alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, options: RunOptions = QUIET
+    alpha, d, seeds, delta=1.08, beta=0.5, settings: Settings = Settings(), *, options: RunOptions = QUIET, scene=None
 ) -> SeedMeans:
     """Simulate every ``(α, d)`` of the grid with every seed (:func:`simulate_design`, run as
-    ``options`` says) and average."""
+    ``options`` says, on ``scene``'s cells where one is given) and average."""
     alpha = np.atleast_1d(np.asarray(alpha, float))
     samples = np.stack([np.full_like(alpha, delta), alpha, np.full_like(alpha, beta)], axis=1)
-    out = simulate_design(samples, d, seeds, settings, options=options)
+    out = simulate_design(samples, d, seeds, settings, options=options, scene=scene)
     g, dg = out if settings.derivatives else (out, None)
     means = SeedMeans.of(alpha, d, g)
     if np.any(np.isfinite(g).sum(axis=0) == 0):

@@ -42,6 +42,7 @@ from .chunks import (
 from .design import TABLE1, Design
 from .fingerprint import fingerprint
 from .progress import Progress
+from .study_scene import check_study_scene, scene_seed_noise
 
 __all__ = [
     "StudyError",
@@ -136,10 +137,12 @@ class RunOptions:
         return self if self.chunk_size else dataclasses.replace(self, chunk_size=chunk_size_for(folder, None, default))
 
 
-def _study_key(samples, seeds, d, settings: Settings, packing, layout: str, design: Design) -> str:
+def _study_key(samples, seeds, d, settings: Settings, packing, layout: str, design: Design, scene=None) -> str:
     """The fingerprint of a study (:func:`jaxpd.studies.fingerprint.fingerprint`): its samples,
     seeds, packing, ``d``, settings, layout and design (names, bounds, fixed values), with the
-    physics code and jaxpd's version."""
+    physics code and jaxpd's version, and a scene file's key where one is given (none: the key
+    of every study without one, unchanged)."""
+    scene_part = () if scene is None else (scene.key(),)
     return fingerprint(
         np.asarray(samples, np.float64),
         np.asarray(seeds, np.int64),
@@ -148,6 +151,7 @@ def _study_key(samples, seeds, d, settings: Settings, packing, layout: str, desi
         settings,
         layout,
         design.key(),
+        *scene_part,
     )
 
 
@@ -166,14 +170,23 @@ def _columns(design: Design, samples: np.ndarray) -> tuple:
     return design.columns
 
 
-def _study_jobs(samples, seeds, d, settings: Settings, positions, design: Design):
+def _study_jobs(samples, seeds, d, settings: Settings, positions, design: Design, scene=None):
     """The study's jobs (every value checked), the positions its jobs share (``None`` where each
-    seed has its own packing) and the packing(s) that enter its fingerprint."""
+    seed has its own packing) and the packing(s) that enter its fingerprint; ``scene`` (a
+    :class:`jaxpd.studies.study_scene.StudyScene`) gives the positions and every seed's noise
+    over its cells (:func:`jaxpd.studies.study_scene.scene_seed_noise`)."""
+    check_study_scene(scene, settings, positions, d, design)
+    positions = positions if scene is None else scene.positions
     n_cells = scene_cells(settings) if positions is None else len(positions)
+
+    def drawn(d_one):  # every seed's noise at one death fraction
+        noises = noises_for_seeds(seeds, n_cells, d_one, settings.packing, settings.material.r0)
+        return noises if scene is None else scene_seed_noise(scene.noise, noises, scene.keep_dying)
+
     if np.ndim(d) == 0:
-        noises = noises_for_seeds(seeds, n_cells, d, settings.packing, settings.material.r0)
+        noises = drawn(d)
     else:  # every death fraction with every seed: the noise rows d-major
-        each = [noises_for_seeds(seeds, n_cells, float(x), settings.packing, settings.material.r0) for x in d]
+        each = [drawn(float(x)) for x in d]
         noises = Noise(*(None if v[0] is None else np.concatenate(v) for v in zip(*each)))
     positions, _ = prepare_scene(noises, settings, positions)
     if noises.positions is not None:  # every seed its own packing: the jobs carry theirs
@@ -280,6 +293,7 @@ def run_study(
     options: RunOptions = RunOptions(),
     design: Design = TABLE1,
     positions=None,
+    scene=None,
     devices=None,
     process: tuple[int, int] | None = None,
 ) -> StudyResult:
@@ -296,16 +310,18 @@ def run_study(
     into one folder claim each chunk before computing it (:class:`jaxpd.io.ChunkClaim`; a claim
     expires with its process or after ``options.claim_timeout`` s) and each returns the whole study.
     ``options.executor`` computes the chunks instead, at most ``options.window`` in flight
-    (:func:`jaxpd.studies.executors.run_remote`), on ``devices`` its own; this process writes."""
+    (:func:`jaxpd.studies.executors.run_remote`), on ``devices`` its own; this process writes.
+    ``scene`` (a :class:`jaxpd.studies.study_scene.StudyScene`, instead of ``positions``): every
+    seed on a scene file's cells, its key part of the fingerprint."""
     samples, seeds = np.asarray(samples, dtype=float), _seeds(seeds)
     options = options.resuming(out, LARGE_CHUNK)
     executor = options.executor
-    jobs, positions, packing = _study_jobs(samples, seeds, d, settings, positions, design)
+    jobs, positions, packing = _study_jobs(samples, seeds, d, settings, positions, design, scene)
     process = _this_process(process)
     described = None if executor is None else _prepare_executor(executor, options.window, process, devices)
     layout = choose_layout(options.layout, options.lanes)
     layout_key = _layout_key(layout, options.lanes, devices, executor)
-    key = _study_key(samples, seeds, d, settings, packing, layout_key, design)
+    key = _study_key(samples, seeds, d, settings, packing, layout_key, design, scene)
     store = ChunkStore(out, key, len(jobs.noise.omega), options.chunk_size, options.repair, options.claim_timeout)
     record = {"fingerprint": key, "n_jobs": store.n_jobs, "chunk_size": store.chunk_size, "n_chunks": store.n_chunks}
     record |= {"n_samples": len(samples), "n_seeds": len(seeds), "d": d, "jaxpd": __version__}

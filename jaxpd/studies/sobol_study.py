@@ -84,20 +84,22 @@ class Simulated(NamedTuple):
 
 
 def simulate(
-    design: Design, N: int, R: int, d: float, settings: Settings, out, sample_seed: int, options: RunOptions
+    design: Design, N: int, R: int, d: float, settings: Settings, out, sample_seed: int, options: RunOptions, scene=None
 ) -> Simulated:
     """``design.sample(N, sample_seed)`` × seeds ``0 … R − 1`` at death fraction ``d`` (unless the
     design fixes it) through :func:`jaxpd.studies.runner.run_study`, checkpointed in
     ``out/study`` (rerunning resumes; ``options.chunk_size`` ``None`` keeps a begun study's own,
     else :data:`jaxpd.studies.runner.CHUNK`), and ``out/g.npz`` written: g and status of every
-    simulation, every other output of the design, the samples, seeds and column names."""
+    simulation, every other output of the design, the samples, seeds and column names. ``scene``
+    (:class:`jaxpd.studies.study_scene.StudyScene`): every seed on a scene file's cells."""
     from ..io import write_npz
-    from ..model.scene import scene_cells
+    from .study_scene import study_cells
 
     folder = Path(out) / "study"
     samples, seeds, d = design.sample(N, seed=sample_seed), np.arange(R), design.death_fraction(d)
-    study = run_study(samples, seeds, d, settings, folder, options=options.resuming(folder), design=design)
-    values = design.output_values(study.data, samples, d, scene_cells(settings))
+    options = options.resuming(folder)
+    study = run_study(samples, seeds, d, settings, folder, options=options, design=design, scene=scene)
+    values = design.output_values(study.data, samples, d, study_cells(settings, scene))
     extra = {o: v for o, v in values.items() if o != "g"}
     g, status = np.asarray(study.data["g"]), np.asarray(study.data["status"])
     names = np.asarray(design.columns)
@@ -144,6 +146,7 @@ def run_sobol_study(
     sample_seed: int = 0,
     options: RunOptions = RunOptions(),
     design: Design = TABLE1,
+    scene=None,
 ) -> SobolStudy:
     """The stochastic Sobol study of the paper: :func:`simulate` (``C = N (D + 2)`` samples of
     ``design``, Table 1's by default, × ``R`` seeds, run as ``options`` says, writing
@@ -155,21 +158,26 @@ def run_sobol_study(
     the design, the ``warnings`` of :mod:`jaxpd.studies.index_warnings`) and
     ``out/convergence.png`` (Fig. 4, Method 2 of the first output against ``C`` and ``R``) when
     both methods are defined and the seeds allow it. Indices that cannot be computed (too many
-    failed simulations) are not an exception: ``SobolStudy.undefined`` says why."""
+    failed simulations) are not an exception: ``SobolStudy.undefined`` says why. ``scene``
+    (:class:`jaxpd.studies.study_scene.StudyScene`): every seed on a scene file's cells."""
     from ..io import write_json
-    from ..model.scene import scene_cells
     from ..model.status import failure_record
+    from .study_scene import study_cells
 
     out = Path(out)
-    sim = simulate(design, N, R, d, settings, out, sample_seed, options)
+    sim = simulate(design, N, R, d, settings, out, sample_seed, options, scene)
     g, status = np.asarray(sim.study.data["g"]), np.asarray(sim.study.data["status"])
     problem, first = design.problem(), design.outputs[0]
     analyses, full, undefined = _analyse_outputs(sim.values, problem)
     m1, m2 = full[first]
     top = analyses[first] if "constant" not in analyses[first] else {"method1": None, "method2": None}
     record = {**top, **failure_record(status), "N": N, "C": int(len(sim.samples)), "R": R}
-    record |= {"d": "varied" if "d" in design.names else sim.d, "n_cells": scene_cells(settings)}
-    record |= {"packing": settings.packing, "paper": PAPER, "simulation_seconds": sim.study.seconds}
+    record |= {"d": "varied" if "d" in design.names else sim.d, "n_cells": study_cells(settings, scene)}
+    record |= {
+        "packing": settings.packing if scene is None else f"scene {scene.name}",
+        "paper": PAPER,
+        "simulation_seconds": sim.study.seconds,
+    }
     warnings = study_warnings(analyses, sim.values, sim.samples, sim.seeds, design, sim.d, settings)
     record |= {"lane_utilisation": sim.study.lane_utilisation, "layout": sim.study.layout, "outputs": analyses}
     record |= {"design": design.record(), "warnings": warnings}

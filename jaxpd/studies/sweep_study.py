@@ -193,11 +193,11 @@ def study_design(panels, outputs, d: float) -> tuple[Design, np.ndarray, list]:
 # --------------------------------------------------------------------------- the cache
 
 
-def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None, design=None):
+def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None, design=None, scene=None):
     """The folder under ``cache`` of a sweep's study: ``tag`` and the first 12 hex digits of its
     fingerprint (:func:`jaxpd.studies.fingerprint.fingerprint`: the samples, seeds, ``d``,
-    settings, chunk size, ``lanes``, since the queue layout's numbers depend on its width, and
-    ``design`` where one is given); ``None`` without a cache."""
+    settings, chunk size, ``lanes``, since the queue layout's numbers depend on its width,
+    ``design`` and the key of a scene file where one is given); ``None`` without a cache."""
     if cache is None:
         return None
     parts = (
@@ -210,17 +210,29 @@ def study_dir(cache, tag, samples, seeds, d, settings, chunk_size, lanes=None, d
     )
     parts += () if lanes is None else (int(lanes),)
     parts += () if design is None else (design.key(),)
+    parts += () if scene is None else (scene.key(),)
     return Path(cache) / f"{tag}-{fingerprint(*parts)[:12]}"
 
 
 def cached_study(
-    samples, seeds, d, settings, cache, tag, options: RunOptions = RunOptions(progress=False), *, design=None
+    samples,
+    seeds,
+    d,
+    settings,
+    cache,
+    tag,
+    options: RunOptions = RunOptions(progress=False),
+    *,
+    design=None,
+    scene=None,
 ):
     """:func:`jaxpd.studies.runner.run_study` in the folder :func:`study_dir` names under ``cache``
     (``cache=None``: nothing on disk), run as ``options`` says (chunk size default
     :data:`jaxpd.studies.runner.LARGE_CHUNK`; the folder's name holds the chunk size and the
     lanes); ``design`` names the columns of ``samples`` (default Table 1's); an executor (a Dask
-    client) computes its chunks on a cluster (the folder is the same: the numbers are)."""
+    client) computes its chunks on a cluster (the folder is the same: the numbers are); ``scene``
+    (a :class:`jaxpd.studies.study_scene.StudyScene`): every seed on a scene file's cells."""
     options = dataclasses.replace(options, chunk_size=options.chunk_size or LARGE_CHUNK)
-    out = study_dir(cache, tag, samples, seeds, d, settings, options.chunk_size, options.lanes, design)
-    return run_study(samples, seeds, d, settings, out, options=options, design=TABLE1 if design is None else design)
+    out = study_dir(cache, tag, samples, seeds, d, settings, options.chunk_size, options.lanes, design, scene)
+    design = TABLE1 if design is None else design
+    return run_study(samples, seeds, d, settings, out, options=options, design=design, scene=scene)

@@ -37,11 +37,11 @@ import numpy as np
 from ..checks import ParameterError
 from ..model.deformation import a1, a2
 from ..model.params import Settings
-from ..model.scene import scene_cells, scene_dim
 from ..model.status import status_counts
 from .design import Design
 from .runner import RunOptions
 from .seeds import seed_stats
+from .study_scene import study_cells, study_dim
 from .sweep_study import SweepArgs, cached_study, check_panel, check_seeds, check_sweep, check_value, study_design
 
 __all__ = [
@@ -141,18 +141,19 @@ def _panel(p: SweepArgs, rows, values, status, n: int) -> dict:
     return dict(p._asdict(), x_effective=x_eff, lines=lines, failed_by_status=status_counts(mine))
 
 
-def _run(panels, outputs, seeds, settings: Settings, cache, d, options: RunOptions) -> tuple:
+def _run(panels, outputs, seeds, settings: Settings, cache, d, options: RunOptions, scene=None) -> tuple:
     """The sweeps of ``panels`` (:class:`SweepArgs`), all in one study run as ``options`` says
-    (:func:`jaxpd.studies.sweep_study.cached_study`): one :class:`Sweep` each."""
+    (:func:`jaxpd.studies.sweep_study.cached_study`; ``scene``: on a scene file's cells): one
+    :class:`Sweep` each."""
     seeds = check_seeds(seeds)
     settings.validate()
     design, samples, rows = study_design(panels, outputs, d)
     d = float(design.fixed_values().get("d", d))
     check_value("d", "d", d)  # the death fraction where no panel sets it
-    n = scene_cells(settings)
+    n = study_cells(settings, scene)
     t0 = time.perf_counter()
     tag = "sweep-" + "-".join(design.names)
-    study = cached_study(samples, seeds, d, settings, cache, tag, options, design=design)
+    study = cached_study(samples, seeds, d, settings, cache, tag, options, design=design, scene=scene)
     values = design.output_values(study.data, samples, d, n, outputs)
     common = dict(
         outputs=tuple(outputs),
@@ -163,7 +164,7 @@ def _run(panels, outputs, seeds, settings: Settings, cache, d, options: RunOptio
         n_chunks=study.n_chunks,
         computed_chunks=study.computed_chunks,
         seconds=time.perf_counter() - t0,
-        dim=scene_dim(settings),
+        dim=study_dim(settings, scene),
     )
     return tuple(Sweep(**_panel(p, r, values, study.data["status"], n), **common) for p, r in zip(panels, rows))
 
@@ -181,6 +182,7 @@ def sweep(
     fixed=None,
     d: float = 0.5,
     options: RunOptions = RunOptions(progress=False),
+    scene=None,
 ) -> Sweep:
     """``output`` (a name of :data:`jaxpd.studies.outputs.OUTPUTS`, or several) against the model
     input ``x`` at ``x_values``, one curve per value of the input ``curves`` (``curve_values``;
@@ -189,10 +191,11 @@ def sweep(
     ``0 … R−1``, or a list). Every point × every seed runs in one study, in a folder under
     ``cache`` (``None``: nothing on disk) that a rerun reads instead of computing, run as
     ``options`` says (:class:`jaxpd.studies.runner.RunOptions`; chunk size default
-    :data:`jaxpd.studies.runner.LARGE_CHUNK`, no progress bar). Everything is checked before any work
-    (:func:`jaxpd.studies.sweep_study.check_sweep`)."""
+    :data:`jaxpd.studies.runner.LARGE_CHUNK`, no progress bar); ``scene`` (a
+    :class:`jaxpd.studies.study_scene.StudyScene`) puts every seed on a scene file's cells.
+    Everything is checked before any work (:func:`jaxpd.studies.sweep_study.check_sweep`)."""
     panel, outputs = check_sweep(x, x_values, curves, curve_values, output, fixed)
-    (s,) = _run((panel,), outputs, seeds, settings, cache, d, options)
+    (s,) = _run((panel,), outputs, seeds, settings, cache, d, options, scene)
     return s
 
 
@@ -208,13 +211,14 @@ def sweep_alpha(
     delta_fixed: float = 1.08,
     beta_fixed: float = 0.5,
     options: RunOptions = RunOptions(progress=False),
+    scene=None,
 ) -> tuple[Sweep, Sweep]:
     """Fig. 5: ``g`` against ``alphas`` for each of ``deltas`` (at ``β = beta_fixed``; the upper
     panel) and each of ``betas`` (at ``δ = delta_fixed``; the lower), with the noise of ``seeds``
     (a count: seeds ``0 … R−1``, or a list) and dying fraction ``d``: the two :class:`Sweep`\\ s,
-    one study (every distinct ``(δ, α, β)`` once). ``cache``, ``options``: as :func:`sweep`."""
+    one study (every distinct ``(δ, α, β)`` once). ``cache``, ``options``, ``scene``: as :func:`sweep`."""
     panels = fig5_panels(alphas, deltas, betas, delta_fixed, beta_fixed)
-    return _run(panels, ("g",), seeds, settings, cache, d, options)
+    return _run(panels, ("g",), seeds, settings, cache, d, options, scene)
 
 
 def sweep_death(
@@ -227,12 +231,14 @@ def sweep_death(
     delta: float = 1.08,
     beta: float = 0.5,
     options: RunOptions = RunOptions(progress=False),
+    scene=None,
 ) -> Sweep:
     """Fig. 6 upper: ``g`` against the dying fraction for each of ``ds`` and each of ``alphas``
     at ``delta``, ``beta``, one study over all ``d`` (:func:`sweep` with ``x="d"``,
-    ``curves="alpha"``); ``cache``, ``options``: as :func:`sweep`."""
+    ``curves="alpha"``); ``cache``, ``options``, ``scene``: as :func:`sweep` (a scene that keeps
+    its own dying set is refused: it has one ``d``)."""
     panel = fig6_panel(ds, alphas, delta, beta)
-    (s,) = _run((panel,), ("g",), seeds, settings, cache, 0.5, options)
+    (s,) = _run((panel,), ("g",), seeds, settings, cache, 0.5, options, scene)
     return s
 
 
