@@ -83,6 +83,15 @@ def add_arguments(p) -> None:
         metavar="N",
         help="with --joint: simulated (δ, α, β) points of the joint model (default 64)",
     )
+    _design_posterior_args(p)
+    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder (default out/calibrate)")
+    settings_args(p)
+    scene_args(p)
+    cluster_args(p)
+
+
+def _design_posterior_args(p) -> None:
+    """The options of the posterior over a design file's names (``--study-design FILE``)."""
     p.add_argument(
         "--design",
         type=Path,
@@ -118,10 +127,6 @@ def add_arguments(p) -> None:
         "--warmup", type=int, default=500, help="with --study-design: adaptation steps per chain (default 500)"
     )
     p.add_argument("--draws", type=int, default=1000, help="with --study-design: draws per chain (default 1000)")
-    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder (default out/calibrate)")
-    settings_args(p)
-    scene_args(p)
-    cluster_args(p)
 
 
 def _design_option(args) -> None:

@@ -71,8 +71,9 @@ class StudyScene(NamedTuple):
             return d
         values = None if d is None else np.unique(np.atleast_1d(np.asarray(d, float)))
         if values is not None and (len(values) > 1 or abs(values[0] - self.d) > 1e-12):
+            shown = " ".join(f"{v:g}" for v in np.atleast_1d(np.asarray(d, float)))
             raise ParameterError(
-                f"{what} {d}: the scene {self.name} keeps its own dying set (d = {self.d:.6g}, "
+                f"{what} {shown}: the scene {self.name} keeps its own dying set (d = {self.d:.6g}, "
                 f"{int(np.sum(self.noise.dying))} of {self.n_cells} cells); leave {what} out, or draw the "
                 "dying cells from d per seed (without keeping the file's)"
             )
