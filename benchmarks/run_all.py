@@ -96,6 +96,7 @@ BENCHMARKS = {
     "tissue_equilibrium": Benchmark(
         "tissue_equilibrium.py", ("--out", f"{R}/tissue_equilibrium.json"), ("tissue_equilibrium.json",), 2
     ),
+    "label_scene": Benchmark("label_scene.py", ("--out", f"{R}/label_scene.json"), ("label_scene.json",), 1),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
 is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes

@@ -714,6 +714,13 @@ def compiled_start(d: dict) -> str:
     return markdown_table(["fresh process (default scene, 91 cells)", f"s wall (median of {d['rounds']})"], rows)
 
 
+def label_scene(d: dict) -> str:
+    """Per label image: its shape, cells, and the median wall seconds of the API and of ``jaxpd scene``."""
+    rows = [[r["image"], r["shape"], r["cells"], fmt(r["api_s"], ".2f"), fmt(r["command_s"], ".2f")] for r in d["rows"]]
+    header = ["label image", "pixels (voxels)", "cells", "scene_from_labels, s", "jaxpd scene, s"]
+    return markdown_table(header, rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
@@ -737,6 +744,7 @@ TABLES = {
     "compiled_maps": ("compiled_code.json", compiled_maps),
     "compiled_start": ("compiled_code.json", compiled_start),
     "fit_residual": ("fit_residual.json", fit_residual),
+    "label_scene": ("label_scene.json", label_scene),
 }
 """Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 

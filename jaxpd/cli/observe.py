@@ -66,5 +66,12 @@ def cmd_observe(args) -> int:
     print(f"wrote {args.out / 'observed.json'}")
     if seen.status != "converged":
         return 3
-    print(f"next: jaxpd calibrate --d {seen.d:.4g} --observed-g {seen.g:.6g} --observed-se {seen.se:.3g} --posterior")
+    size = f"--pixel-size {args.pixel_size:g}" if args.voxel_size is None else f"--voxel-size {args.voxel_size}"
+    scene = args.out / "scene.npz"
+    print("next, the posterior of α for this tissue, on its own scene:")
+    print(f"  jaxpd scene --labels {args.before} {size} --out {scene}")
+    print(
+        f"  jaxpd calibrate --d {seen.d:.4g} --observed-g {seen.g:.6g} --observed-se {seen.se:.3g} --posterior "
+        f"--scene {scene}"
+    )
     return 0
