@@ -3,6 +3,7 @@ scene of the lattice's own positions gives the lattice's numbers, a kept dying s
 seed's, two scenes never share a cache, and the refusals come before any work."""
 
 import json
+import shlex
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from jaxpd.model.packing3d import fcc_ball
 from jaxpd.model.scene import dying_for
 from jaxpd.solve.batch import noises_for_seeds
 from jaxpd.studies.design import TABLE1
+from jaxpd.studies.index_warnings import point_values, rerun_command
 from jaxpd.studies.runner import RunOptions, _study_jobs, run_study
 from jaxpd.studies.study_scene import StudyScene, load_study_scene, scene_seed_noise
 from jaxpd.studies.sweep_study import study_dir
@@ -82,6 +84,16 @@ def test_a_scene_of_the_lattice_runs_as_the_lattice_and_keeps_its_dying_set(scen
     )
 
 
+def test_a_scene_studys_rerun_command_reproduces_its_simulation(scenes, tmp_path):
+    scene = load_study_scene(scenes["2d"][0], keep_dying=True)
+    samples = np.array([[1.08, 0.6, 0.5]])
+    study = run_study(samples, [0, 3], scene.d, Settings(), options=QUIET, scene=scene)
+    command = rerun_command(point_values(TABLE1, samples[0], scene.d), 3, Settings(), str(tmp_path / "rerun"), scene)
+    assert "--scene-seed 3 --scene " in command and "--scene-dying" in command and "--rings" not in command
+    assert main(shlex.split(command)[1:]) == 0
+    assert json.loads((tmp_path / "rerun" / "result.json").read_text())["g"] == study.data["g"][1, 0]
+
+
 @pytest.mark.parametrize("dim", ["2d", "3d"])
 def test_sweep_on_a_scene_file_of_the_lattice_gives_the_lattices_numbers(scenes, dim, tmp_path):
     path, packing = scenes[dim]
@@ -138,6 +150,8 @@ def test_calibrate_fits_alpha_on_a_scene_file(scenes, dim, d, tmp_path):
         (["sobol", "--target-ci", "0.1", "--budget", "1000"], ["adaptive"]),
         (["calibrate", "--scene-dying", "--observed-g", "-0.1", "--d", "0.5"], ["--d 0.5", "own dying set"]),
         (["calibrate", "--study-design", "x.toml", "--observe", "g=-0.1"], ["--study-design posterior"]),
+        (["simulate", "--scene-dying"], ["give --scene-seed S"]),
+        (["simulate", "--scene-seed", "1", "--scene-dying"], ["--d 0.5", "own dying set"]),
     ],
 )
 def test_scene_refusals_are_one_line_before_any_work(scenes, argv, words, tmp_path, capsys):

@@ -23,6 +23,20 @@ def add_arguments(p) -> None:
         default=None,
         help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
     )
+    p.add_argument(
+        "--scene-seed",
+        type=int,
+        default=None,
+        metavar="S",
+        help="with --scene: draw ω and the death order of seed S over the scene's cells, the dying cells from "
+        "--d, as a study on this scene (--scene) does for its seed S (default: the file's own ω and dying cells)",
+    )
+    p.add_argument(
+        "--scene-dying",
+        action="store_true",
+        help="with --scene-seed: keep the file's dying cells, as a study's --scene-dying does (--d must then be "
+        "the file's fraction; default: drawn from --d)",
+    )
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
     settings_args(p)
 
@@ -64,6 +78,8 @@ def _scene(args):
     from ..model.scene import draw_noise, load_scene, scene_cells
 
     if args.scene is None:
+        if args.scene_seed is not None or args.scene_dying:
+            raise ParameterError("--scene-seed and --scene-dying draw over a scene file's cells: give --scene FILE")
         settings = _settings(args)
         _check_memory(scene_cells(settings), settings)
         noise = draw_noise(args.seed, scene_cells(settings), args.d, settings.packing, settings.material.r0)
@@ -74,7 +90,26 @@ def _scene(args):
         raise ParameterError("--scene gives the positions itself; leave out --shells with it")
     positions, noise = load_scene(args.scene)
     settings = _settings(args, positions.shape[-1])
+    if args.scene_seed is not None:
+        return settings, positions, *_scene_seed(args, positions, noise)
+    if args.scene_dying:
+        raise ParameterError(
+            "--scene-dying keeps the file's dying cells for the seed of --scene-seed; give --scene-seed S"
+        )
     return settings, positions, noise, float(np.mean(noise.dying))
+
+
+def _scene_seed(args, positions, noise):
+    """The noise of seed ``--scene-seed`` over the scene file's cells and its death fraction, as a
+    study on the scene draws it (:func:`jaxpd.studies.study_scene.scene_seed_noise`)."""
+    from ..checks import check_integer
+    from ..solve.batch import noises_for_seeds
+    from ..studies.study_scene import StudyScene, scene_seed_noise
+
+    check_integer("--scene-seed", args.scene_seed, 0)
+    d = StudyScene(positions, noise, args.scene_dying, str(args.scene)).check_d(args.d, "--d")
+    drawn = noises_for_seeds([args.scene_seed], len(positions), d)
+    return scene_seed_noise(noise, drawn, args.scene_dying).select(0), d
 
 
 def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
@@ -96,7 +131,7 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
         "status": status.name.lower(),
         "message": status.message,
         "params": {**{n: getattr(args, n) for n in model_inputs()}, "d": d},
-        "seed": None if args.scene else args.seed,
+        "seed": args.scene_seed if args.scene else args.seed,
         "scene": scene,
         "dimension": int(np.shape(result.positions)[-1]),
         "n_cells": len(noise.omega),

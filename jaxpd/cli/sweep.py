@@ -293,7 +293,7 @@ def _run_any(args) -> int:
     record = {
         **_record(settings, seeds, cache, scene),
         "sweep": record_sweep(s),
-        "warnings": sweep_warnings([s], settings),
+        "warnings": sweep_warnings([s], settings, scene),
     }
     write_json(out / "sweep.json", record)
     picture = plot_sweep(s, figures / "sweep.png")
@@ -392,7 +392,7 @@ def cmd_sweep(args) -> int:
     if "6" in panels:
         record["fig6"], picture, drawn = _fig6(panels["6"], args, seeds, settings, cache, run, figures, scene)
         written, sweeps = [*written, picture], [*sweeps, *drawn]
-    record["warnings"] = sweep_warnings(sweeps, settings)
+    record["warnings"] = sweep_warnings(sweeps, settings, scene)
     print("".join(line + "\n" for line in warning_lines(record["warnings"])), end="")
     write_json(out / "sweep.json", record)
     print("wrote " + ", ".join(str(p) for p in [out / "sweep.json", *written]))

@@ -383,7 +383,7 @@ def run_emulated_sobol(
                 y, sim.samples, sim.seeds, N_eval, n_draws=n_draws, kernel=kernel, design=design
             )
     more = "more training samples (--train-N) or seeds (--R)"
-    warnings = study_warnings(per_output, sim.values, sim.samples, sim.seeds, design, sim.d, settings, more)
+    warnings = study_warnings(per_output, sim.values, sim.samples, sim.seeds, design, sim.d, settings, more, scene)
     record = dict(per_output[design.outputs[0]])
     record |= {
         "warnings": warnings,

@@ -143,14 +143,16 @@ def point_values(design, sample, d: float) -> dict:
     return values | {n: v for n, v in design.named(sample).items() if n in values}
 
 
-def _settings_flags(settings: Settings) -> list[str]:
-    """The command-line flags that give ``settings`` (the size of its packing always, the others
-    where they differ from the defaults)."""
+def _settings_flags(settings: Settings, scene=None) -> list[str]:
+    """The command-line flags that give ``settings`` (the size of its packing always, or the scene
+    file of ``scene``, a :class:`jaxpd.studies.study_scene.StudyScene`; the others where they
+    differ from the defaults)."""
     default = Settings()
-    flags = ["--packing", settings.packing]
-    flags += (
-        ["--shells", str(settings.shells)] if PACKING_DIMS[settings.packing] == 3 else ["--rings", str(settings.rings)]
-    )
+    if scene is not None:
+        flags = ["--scene", scene.name] + (["--scene-dying"] if scene.keep_dying else [])
+    else:
+        size = ["--shells", str(settings.shells)] if PACKING_DIMS[settings.packing] == 3 else None
+        flags = ["--packing", settings.packing, *(size or ["--rings", str(settings.rings)])]
     for field in ("g_inc", "tol", "max_iterations", "capacity", "dtype"):
         value = getattr(settings, field)
         if value != getattr(default, field):
@@ -158,26 +160,28 @@ def _settings_flags(settings: Settings) -> list[str]:
     return flags
 
 
-def rerun_command(values: dict, seed: int, settings: Settings, out: str = "out/rerun") -> str:
+def rerun_command(values: dict, seed: int, settings: Settings, out: str = "out/rerun", scene=None) -> str:
     """The ``jaxpd simulate`` command that reruns one simulation: every model input of ``values``
-    (:func:`point_values`) as its flag, written to round-trip exactly, the seed and the settings."""
+    (:func:`point_values`) as its flag, written to round-trip exactly, the seed and the settings;
+    on a ``scene`` its file and the seed drawn over its cells (``--scene-seed``)."""
     words = ["jaxpd", "simulate"]
     for name in model_inputs():
         words += [input_flag(name), repr(float(values[name]))]
-    words += ["--seed", str(int(seed)), *_settings_flags(settings), "--out", out]
+    seed_flag = "--seed" if scene is None else "--scene-seed"
+    words += [seed_flag, str(int(seed)), *_settings_flags(settings, scene), "--out", out]
     return shlex.join(words)
 
 
-def outlier_warnings(y, output: str, seeds, point, settings: Settings, limit=OUTLIER_MADS):
+def outlier_warnings(y, output: str, seeds, point, settings: Settings, limit=OUTLIER_MADS, scene=None):
     """The outliers of output ``y`` ``(R, C)`` (:func:`outliers`; ``seeds`` ``(R,)`` the study's,
     ``point(c)`` every model input of column ``c``, as :func:`point_values` gives them) as
     warnings of kind ``outlier``, the worst :data:`_LISTED` one by one with the command that
-    reruns each, then one line counting the rest."""
+    reruns each (on ``scene`` where the study ran on one), then one line counting the rest."""
     cells, median, mad = outliers(y, limit)
     found = []
     for r, c in cells[:_LISTED]:
         seed, value = int(np.asarray(seeds)[r]), float(np.asarray(y)[r, c])
-        command = rerun_command(point(int(c)), seed, settings, f"out/rerun_{c}_{seed}")
+        command = rerun_command(point(int(c)), seed, settings, f"out/rerun_{c}_{seed}", scene)
         found.append(
             {
                 "kind": "outlier",
@@ -202,16 +206,16 @@ def outlier_warnings(y, output: str, seeds, point, settings: Settings, limit=OUT
     return found
 
 
-def _analysis_warnings(methods: dict, y, output: str, samples, seeds, design, d: float, settings: Settings) -> list:
+def _analysis_warnings(methods: dict, y, output: str, samples, seeds, design, d: float, settings, scene=None) -> list:
     """Every warning of one output's analysis: :func:`range_warnings` and :func:`order_warnings`
     of each method of ``methods`` (``{"method1": indices, ...}``; ``None`` entries skipped), then
-    :func:`outlier_warnings` of its values ``y`` ``(R, C)``."""
+    :func:`outlier_warnings` of its values ``y`` ``(R, C)`` (on ``scene``, where given)."""
     found = []
     for method, indices in methods.items():
         if indices is not None and "S1" in indices:
             found += range_warnings(indices, method, output) + order_warnings(indices, method, output)
     point = lambda c: point_values(design, samples[c], d)  # noqa: E731
-    return found + outlier_warnings(y, output, seeds, point, settings)
+    return found + outlier_warnings(y, output, seeds, point, settings, scene=scene)
 
 
 MORE = "more base samples (--N) or seeds (--R)"
@@ -239,18 +243,19 @@ def with_hint(warnings: list, more: str = MORE) -> list:
 
 
 def study_warnings(
-    entries: dict, values: dict, samples, seeds, design, d: float, settings: Settings, more: str = MORE
+    entries: dict, values: dict, samples, seeds, design, d: float, settings: Settings, more: str = MORE, scene=None
 ) -> list:
     """Every output's warnings (:func:`_analysis_warnings`) of a study whose record holds
     ``entries`` (``{output: {"method1", "method2": indices}}``, or ``{"constant": …}`` for an
     output that does not vary, skipped) and ``values`` (``{output: (R, C)}``): each output's
     also under its entry's ``warnings``; all of them returned, the hint last (``more``: what the
-    study runs more of, :func:`hint`)."""
+    study runs more of, :func:`hint`; ``scene`` the scene file the study ran on, for the rerun commands)."""
     found = []
     for output, entry in entries.items():
         if "constant" not in entry:
             methods = {m: entry.get(m) for m in ("method1", "method2")}
-            entry["warnings"] = _analysis_warnings(methods, values[output], output, samples, seeds, design, d, settings)
+            run = (samples, seeds, design, d, settings, scene)
+            entry["warnings"] = _analysis_warnings(methods, values[output], output, *run)
             found += entry["warnings"]
     return with_hint(found, more)
 
@@ -260,11 +265,11 @@ def warning_lines(warnings) -> list[str]:
     return [f"{'hint' if w['kind'] == 'hint' else 'warning'}: {w['message']}" for w in warnings]
 
 
-def sweep_warnings(sweeps, settings: Settings) -> list:
+def sweep_warnings(sweeps, settings: Settings, scene=None) -> list:
     """The outliers of every output of each of ``sweeps`` (:class:`jaxpd.studies.sweeps.Sweep`;
     :func:`outlier_warnings` over all its points and seeds, ``sample`` numbering the points curve
-    by curve), each with the command that reruns it; the hint last. A sweep has no indices, so
-    these are its only warnings."""
+    by curve), each with the command that reruns it (on ``scene``, the sweeps' scene file, where
+    given); the hint last. A sweep has no indices, so these are its only warnings."""
     found = []
     for s in sweeps:
         keys, n = list(next(iter(s.lines.values()))), len(s.x_values)
@@ -276,5 +281,5 @@ def sweep_warnings(sweeps, settings: Settings) -> list:
 
         for o, per in s.lines.items():
             y = np.concatenate([per[k].per_seed for k in keys], axis=1)  # (R, curves × points)
-            found += outlier_warnings(y, o, s.seeds, point, settings)
+            found += outlier_warnings(y, o, s.seeds, point, settings, scene=scene)
     return with_hint(found)

@@ -178,7 +178,7 @@ def run_sobol_study(
         "paper": PAPER,
         "simulation_seconds": sim.study.seconds,
     }
-    warnings = study_warnings(analyses, sim.values, sim.samples, sim.seeds, design, sim.d, settings)
+    warnings = study_warnings(analyses, sim.values, sim.samples, sim.seeds, design, sim.d, settings, scene=scene)
     record |= {"lane_utilisation": sim.study.lane_utilisation, "layout": sim.study.layout, "outputs": analyses}
     record |= {"design": design.record(), "warnings": warnings}
     write_json(out / "indices.json", record)
