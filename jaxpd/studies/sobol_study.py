@@ -11,7 +11,7 @@ import numpy as np
 
 from ..model.params import Settings
 from .design import TABLE1, Design
-from .index_warnings import study_warnings
+from .index_warnings import MORE, study_warnings
 from .runner import RunOptions, StudyResult, run_study
 from .sobol import PAPER, analyze_method1, analyze_method2, convergence
 
@@ -178,7 +178,7 @@ def run_sobol_study(
         "paper": PAPER,
         "simulation_seconds": sim.study.seconds,
     }
-    warnings = study_warnings(analyses, sim.values, sim.samples, sim.seeds, design, sim.d, settings, scene=scene)
+    warnings = study_warnings(analyses, sim.values, sim.samples, sim.seeds, design, sim.d, settings, MORE, scene)
     record |= {"lane_utilisation": sim.study.lane_utilisation, "layout": sim.study.layout, "outputs": analyses}
     record |= {"design": design.record(), "warnings": warnings}
     write_json(out / "indices.json", record)
