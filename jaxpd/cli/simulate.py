@@ -21,7 +21,7 @@ def add_arguments(p) -> None:
         "--scene",
         type=Path,
         default=None,
-        help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
+        help=".npz with positions (N×2 or N×3), omega, dying (replaces the packing, and the seed unless --scene-seed)",
     )
     p.add_argument(
         "--scene-seed",
