@@ -77,6 +77,7 @@ BENCHMARKS = {
     "degenerate_reference": Benchmark(
         "degenerate_reference.py", ("--out", f"{R}/degenerate_reference.json"), ("degenerate_reference.json",), 2
     ),
+    "label_scene": Benchmark("label_scene.py", ("--out", f"{R}/label_scene.json"), ("label_scene.json",), 1),
     "fit_residual": Benchmark("fit_residual.py", ("--out", f"{R}/fit_residual.json"), ("fit_residual.json",), 25),
     "emulated_coverage": Benchmark(
         "emulated_coverage.py", ("--out", f"{R}/emulated_coverage.json"), ("emulated_coverage.json",), 8
@@ -96,7 +97,6 @@ BENCHMARKS = {
     "tissue_equilibrium": Benchmark(
         "tissue_equilibrium.py", ("--out", f"{R}/tissue_equilibrium.json"), ("tissue_equilibrium.json",), 2
     ),
-    "label_scene": Benchmark("label_scene.py", ("--out", f"{R}/label_scene.json"), ("label_scene.json",), 1),
 }
 """Every benchmark that writes a result, in the order they run. ``benchmarks/numpy_baseline.py``
 is not one (batch_throughput times it; run alone it prints a demonstration). ``fidelity`` makes

@@ -21,7 +21,7 @@ def add_arguments(p) -> None:
         "--scene",
         type=Path,
         default=None,
-        help=".npz with positions (N×2 or N×3), omega, dying (replaces the packing, and the seed unless --scene-seed)",
+        help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
     )
     p.add_argument(
         "--scene-seed",
@@ -29,7 +29,8 @@ def add_arguments(p) -> None:
         default=None,
         metavar="S",
         help="with --scene: draw ω and the death order of seed S over the scene's cells, the dying cells from "
-        "--d, as a study on this scene (--scene) does for its seed S (default: the file's own ω and dying cells)",
+        "--d, as a study on this scene (--scene) does for its seed S (default: the file's own ω and dying cells, "
+        "--seed unused)",
     )
     p.add_argument(
         "--scene-dying",
