@@ -14,7 +14,7 @@ from jaxpd.model.packing import hex_lattice
 from jaxpd.model.packing3d import fcc_ball
 from jaxpd.model.scene import dying_for
 from jaxpd.solve.batch import noises_for_seeds
-from jaxpd.studies.design import TABLE1
+from jaxpd.studies.design import TABLE1, Design
 from jaxpd.studies.index_warnings import point_values, rerun_command
 from jaxpd.studies.runner import RunOptions, _study_jobs, run_study
 from jaxpd.studies.study_scene import StudyScene, load_study_scene, scene_seed_noise
@@ -124,6 +124,23 @@ def test_calibrate_fits_alpha_on_a_scene_file(scenes, dim, d, tmp_path):
     assert fit["scene"] == path and 0 < fit["alpha"] <= 1
 
 
+ALPHA_BETA = Design(("alpha", "beta"), ((0.3, 1.0), (0.0, 1.0)), outputs=("g",), dummy=False)
+
+
+@pytest.mark.slow  # the training design's simulations, two GP fits and a NUTS compilation
+def test_the_design_posterior_runs_on_a_scene_file_that_keeps_its_dying_set(scenes, tmp_path, capsys):
+    (tmp_path / "a.toml").write_text(ALPHA_BETA.to_toml())
+    argv = ["calibrate", "--study-design", str(tmp_path / "a.toml"), "--observe", "g=-0.1:0.05"]
+    argv += ["--scene", scenes["2d"][0], "--scene-dying", "--seeds", "2", "--train-N", "4"]
+    argv += ["--chains", "2", "--warmup", "50", "--draws", "50", "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    assert f"seeds of the scene {scenes['2d'][0]} (19 cells)" in capsys.readouterr().out
+    record = json.loads((tmp_path / "out" / "posterior.json").read_text())
+    assert record["names"] == ["alpha", "beta"]
+    manifest = json.loads(next((tmp_path / "out" / "study").glob("*.json")).read_text())
+    assert manifest["d"] == pytest.approx(4 / 19)  # the scene's own fraction, simulated
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [
@@ -149,13 +166,20 @@ def test_calibrate_fits_alpha_on_a_scene_file(scenes, dim, d, tmp_path):
         ),
         (["sobol", "--target-ci", "0.1", "--budget", "1000"], ["adaptive"]),
         (["calibrate", "--scene-dying", "--observed-g", "-0.1", "--d", "0.5"], ["--d 0.5", "own dying set"]),
-        (["calibrate", "--study-design", "x.toml", "--observe", "g=-0.1"], ["--study-design posterior"]),
+        (["calibrate", "--scene-dying", "--study-design", "{t}/d.toml", "--observe", "g=-0.1"], ["design file sets d"]),
+        (
+            ["calibrate", "--scene-dying", "--study-design", "{t}/a.toml", "--observe", "g@0.3=-0.1"],
+            ["d 0.3", "own dying"],
+        ),
         (["simulate", "--scene-dying"], ["give --scene-seed S"]),
         (["simulate", "--scene-seed", "1", "--scene-dying"], ["--d 0.5", "own dying set"]),
     ],
 )
 def test_scene_refusals_are_one_line_before_any_work(scenes, argv, words, tmp_path, capsys):
     out = tmp_path / "out"
+    (tmp_path / "d.toml").write_text(Design(("alpha", "d"), ((0.3, 1.0), (0.2, 0.6)), dummy=False).to_toml())
+    (tmp_path / "a.toml").write_text(ALPHA_BETA.to_toml())
+    argv = [word.replace("{t}", str(tmp_path)) for word in argv]
     assert main([argv[0], "--scene", scenes["2d"][0], *argv[1:], "--out", str(out)]) == 2
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith(f"jaxpd {argv[0]}: error: ")

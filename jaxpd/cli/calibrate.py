@@ -13,18 +13,7 @@ import sys
 from pathlib import Path
 
 from ..checks import ParameterError
-from .checks import (
-    _check_study_memory,
-    _integer,
-    _layout_check,
-    _out,
-    _read_csv,
-    _scene_d,
-    _scene_size,
-    _settings,
-    _study_scene,
-    _study_size,
-)
+from .checks import _check_study_memory, _integer, _layout_check, _out, _read_csv, _scene_d, _study_scene, _study_size
 from .cluster import check as check_cluster
 from .cluster import cluster_args, connect
 from .options import scene_args, settings_args
@@ -240,10 +229,6 @@ def cmd_calibrate(args) -> int:
     check_cluster(args)
     _design_option(args)
     if getattr(args, "study_design", None) is not None or getattr(args, "observe", None) is not None:
-        if args.scene is not None:
-            raise ParameterError(
-                "--scene runs the fit of α (--observed-g); the --study-design posterior runs on a packing"
-            )
         return cmd_design_posterior(args)
     from ..figures.plots import plot_calibration
     from ..inference.calibrate import AlphaFit, PosteriorRequest, calibrate
@@ -334,14 +319,15 @@ def cmd_design_posterior(args) -> int:
         )
     observations = _parse_observe(args.observe)
     design = load_design(args.study_design)
-    settings = _settings(args)
+    settings, scene = _study_scene(args)
+    _scene_d(scene, None, None, design)  # a kept dying set and a design that sets d: refused, naming --scene-dying
     sampler = dict(
         training=Training(train_N=args.train_N),
         sampler=Sampler(n_chains=args.chains, n_warmup=args.warmup, n_samples=args.draws),
     )
     try:
         observations = check_observations(observations, args.observed_n)
-        check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler)
+        check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler, scene=scene)
     except ParameterError as exc:
         text = str(exc)
         for api, flag in (
@@ -357,11 +343,11 @@ def cmd_design_posterior(args) -> int:
                 text = flag + text[len(api) :]
                 break
         raise ParameterError(text) from None
-    executor = _begin(args, settings)
+    executor = _begin(args, settings, scene)
     print(
         f"posterior over {', '.join(design.names)} given "
         f"{', '.join(o if d is None else f'{o}@{d:g}' for o, d in observations.keys())}: "
-        f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
+        f"{args.train_N} base samples × {args.seeds} seeds of {_study_size(settings, scene)}, then NUTS"
     )
     post = design_posterior(
         design,
@@ -371,6 +357,7 @@ def cmd_design_posterior(args) -> int:
         args.out,
         options=RunOptions(lanes=args.lanes, progress=True, executor=executor),
         **sampler,
+        scene=scene,
     )
     write_json(args.out / "posterior.json", post.record())
     plot_marginals(post, args.out / "posterior.png")

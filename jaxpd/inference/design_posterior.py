@@ -191,15 +191,33 @@ def _simulated_d(design: Design, obs: Observations, d):
     return named
 
 
+def _scene_d(scene, d):
+    """``d``, or where it is not given and ``scene`` keeps its dying set, the scene's own fraction."""
+    return scene.d if d is None and scene is not None and scene.keep_dying else d
+
+
 def check_design_posterior(
-    design, observations, seeds, settings=Settings(), out=None, *, training=Training(), d=None, sampler=Sampler()
+    design,
+    observations,
+    seeds,
+    settings=Settings(),
+    out=None,
+    *,
+    training=Training(),
+    d=None,
+    sampler=Sampler(),
+    scene=None,
 ) -> Observations:
     """Every argument of :func:`design_posterior` that can be checked before any simulation
-    (:class:`jaxpd.checks.ParameterError` naming it); returns the observations."""
+    (:class:`jaxpd.checks.ParameterError` naming it; a ``scene`` that keeps its dying set takes
+    observations at its own death fraction only); returns the observations."""
+    from ..studies.study_scene import check_study_scene
+
     obs = check_observations(observations)
     if not isinstance(design, Design):
         raise ParameterError(f"design must be a jaxpd.studies.design.Design, got {design!r}")
     check_fit_args(design, seeds, settings, training, _simulated_d(design, obs, d))
+    check_study_scene(scene, settings, None, _simulated_d(design, obs, _scene_d(scene, d)), design)
     sampler.checked()
     if out is not None and not isinstance(out, (str, Path)):
         raise ParameterError(f"out must be a folder (a path) or None, got {out!r}")
@@ -217,6 +235,7 @@ def design_posterior(
     d: float | None = None,
     sampler: Sampler = Sampler(),
     options: RunOptions = RunOptions(progress=False),
+    scene=None,
 ) -> Posterior:
     """The posterior over ``design.names`` given ``observations`` (a list of ``(output, value[,
     se])`` or ``((output, d), value[, se])``, or :class:`jaxpd.inference.observations.Observations`;
@@ -225,11 +244,14 @@ def design_posterior(
     :func:`jaxpd.inference.emulator.fit_emulator` (the observed outputs at the observed death
     fractions, ``training``, ``seeds``, ``settings``, ``out``, run as ``options`` says) and
     :func:`posterior_from_emulator` by ``sampler`` (its progress shown as ``options.progress``
-    says). See the module docstring."""
-    obs = check_design_posterior(design, observations, seeds, settings, out, training=training, d=d, sampler=sampler)
-    outputs = tuple(dict.fromkeys(obs.outputs))
+    says); ``scene`` (a :class:`jaxpd.studies.study_scene.StudyScene`) puts every simulation on a
+    scene file's cells. See the module docstring."""
+    checks = dict(training=training, d=d, sampler=sampler, scene=scene)
+    obs = check_design_posterior(design, observations, seeds, settings, out, **checks)
+    outputs, d = tuple(dict.fromkeys(obs.outputs)), _scene_d(scene, d)
     ds = _simulated_d(design, obs, d)
-    emulator = fit_emulator(design, outputs, seeds, settings, out, training=training, d=ds, options=options)
+    run = dict(training=training, d=ds, options=options, scene=scene)
+    emulator = fit_emulator(design, outputs, seeds, settings, out, **run)
     if len(emulator.d) > 1:  # beside a curve, an observation without a d is at the default one
         obs = obs._replace(d=np.where(np.isnan(obs.d), float(_default_d(design, d)), obs.d))
     return posterior_from_emulator(emulator, obs, sampler=sampler, progress=options.progress)

@@ -172,14 +172,15 @@ def check_fit_args(design, seeds, settings, training: Training, d):
 # --------------------------------------------------------------------------- fitting
 
 
-def _output_table(outputs, data, samples, ds, settings, design):
-    """Every output of ``outputs`` of the study's simulations at each of ``ds``, (R, C, D, K)."""
-    from ..model.scene import scene_cells
+def _output_table(outputs, data, samples, ds, settings, design, scene=None):
+    """Every output of ``outputs`` of the study's simulations at each of ``ds`` (on ``scene``'s
+    cells where given), (R, C, D, K)."""
+    from ..studies.study_scene import study_cells
 
     per_d = []
     for i, d in enumerate(ds):
         at_d = data if len(ds) == 1 else {k: v[i] for k, v in data.items()}
-        values = design.output_values(at_d, samples, d, scene_cells(settings), outputs)
+        values = design.output_values(at_d, samples, d, study_cells(settings, scene), outputs)
         per_d.append(np.stack([values[o] for o in outputs], axis=-1))
     return np.stack(per_d, axis=2)
 
@@ -194,12 +195,14 @@ def fit_emulator(
     training: Training = Training(),
     d=None,
     options: RunOptions = RunOptions(progress=False),
+    scene=None,
 ) -> Emulator:
     """Simulate ``design.sample(train_N, sample_seed)`` (``training``) × ``seeds`` (a count or a
     list) at the death fractions ``d`` (one, or a list: a curve; default the design's fixed ``d``,
     else 0.5) through :func:`jaxpd.studies.runner.run_study` (checkpoints under ``out/study``,
     resumable; ``None`` keeps nothing; run as ``options`` says, e.g. on its ``executor``, a Dask
-    client) and fit the GPs of the seed mean and seed spread of each of ``outputs``."""
+    client; ``scene``, a :class:`jaxpd.studies.study_scene.StudyScene`: on a scene file's cells) and
+    fit the GPs of the seed mean and seed spread of each of ``outputs``."""
     from ..studies.runner import run_study
 
     outputs = tuple(outputs)
@@ -210,9 +213,16 @@ def fit_emulator(
     where = None if out is None else Path(out) / "study"
     options = options if where is None else options.resuming(where)  # a begun study's chunks, else CHUNK
     study = run_study(
-        samples, seeds, ds[0] if len(ds) == 1 else list(ds), settings, where, options=options, design=design
+        samples,
+        seeds,
+        ds[0] if len(ds) == 1 else list(ds),
+        settings,
+        where,
+        options=options,
+        design=design,
+        scene=scene,
     )
-    per_seed = _output_table(outputs, study.data, samples, ds, settings, design)
+    per_seed = _output_table(outputs, study.data, samples, ds, settings, design, scene)
     return emulator_from_simulations(
         samples, ds, per_seed, design=design, outputs=outputs, seeds=seeds, kernel=training.kernel
     )
