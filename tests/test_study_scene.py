@@ -72,6 +72,17 @@ def test_two_scenes_never_share_a_cache():
     assert len({folder(None), folder(StudyScene(p, noise)), folder(moved)}) == 3
 
 
+def test_a_scenes_own_radii_reach_every_seeds_jobs_and_its_cache_key(tmp_path):
+    p = hex_lattice(2)
+    radius = np.where(np.arange(19) % 2 == 0, 1.0, 0.8)
+    save_scene(tmp_path / "radii.npz", p, Noise(np.full(19, 0.5), np.zeros(19, bool), radius=radius))
+    scene = load_study_scene(tmp_path / "radii.npz")
+    assert np.array_equal(scene.noise.radius, radius)
+    assert scene.key() != scene._replace(noise=scene.noise._replace(radius=None)).key()
+    jobs, _, _ = _study_jobs(np.array([[1.08, 0.5, 0.5]]), [0, 1, 2], 0.3, Settings(), None, TABLE1, scene)
+    assert np.array_equal(jobs.noise.radius, np.tile(radius, (3, 1)))  # every seed's job, the file's radii
+
+
 def test_a_scene_of_the_lattice_runs_as_the_lattice_and_keeps_its_dying_set(scenes):
     samples = np.array([[1.08, 0.5, 0.5], [1.1, 0.8, 0.2]])
     lattice = run_study(samples, [0, 1], 0.3, Settings(rings=2), options=QUIET)

@@ -21,9 +21,9 @@ from ..model.scene import Noise, load_scene, scene_cells, scene_dim
 
 __all__ = ["StudyScene", "load_study_scene", "scene_seed_noise", "check_study_scene", "study_cells", "study_dim"]
 
-GEOMETRY: tuple[str, ...] = ()
+GEOMETRY: tuple[str, ...] = ("radius",)
 """The fields of a scene file's :class:`~jaxpd.model.scene.Noise` that are its geometry, not a
-seed's draw: copied from the file onto every seed's noise (a per-cell radius joins here). The
+seed's draw: copied from the file onto every seed's noise (each cell's own radius). The
 positions travel apart, as the ``positions`` every job shares."""
 
 
