@@ -69,7 +69,7 @@ BAD = [
     ('names = ["rings"]\nbounds = [[1, 3]]', "'rings' is a setting"),
     ('names = ["alpha"]\nbounds = [[0.3, 1]]\n[fixed]\nalpha = 0.5', "alpha is both varied (names) and fixed"),
     ('names = ["alpha"]\nbounds = [[1.0, 0.3]]', "the low bound 1 must be below the high bound 0.3"),
-    ('names = ["alpha"]\nbounds = [[0.3, 1.2]]', "must lie in (0, 1]"),
+    ('names = ["alpha"]\nbounds = [[0.3, 1.6]]', "must lie in (0, 1.5]"),
     ('names = ["nu"]\nbounds = [[0.3, 0.6]]', "must lie in (-1, 0.5)"),
     ('names = ["alpha"]\nbounds = [[0.3, 1]]\ndists = ["gamma"]', "unknown distribution 'gamma'"),
     ('names = ["nu"]\nbounds = [[0.4, 0.02]]\ndists = ["norm"]', "norm has unbounded support"),
@@ -144,7 +144,7 @@ def test_a_support_is_covered_by_its_row():
 
     assert row("E").covers(0.0, float("inf"), open_low=True)
     assert not row("E").covers(0.0, 2.0) and row("E").covers(0.5, 2.0)
-    assert not row("nu").covers(0.3, 0.5) and not row("alpha").covers(0.5, 1.1)
+    assert not row("nu").covers(0.3, 0.5) and not row("alpha").covers(0.5, 1.6)
 
 
 def test_design_check_ends_with_a_verdict(capsys, tmp_path):

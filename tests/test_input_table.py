@@ -80,7 +80,7 @@ def test_the_job_pytrees_carry_the_rows_that_enter_them():
 def test_the_table_s_intervals():
     assert [TABLE[n].interval() for n in MODEL] == [
         "(1, inf)",
-        "(0, 1]",
+        "(0, 1.5]",
         "[0, inf)",
         "[0, 1]",
         "(0, inf)",
@@ -90,7 +90,7 @@ def test_the_table_s_intervals():
         "[0, 1]",
         "[0, inf)",
     ]
-    assert [TABLE[n].rule() for n in ("delta", "alpha", "beta")] == ["be > 1", "lie in (0, 1]", "be >= 0"]
+    assert [TABLE[n].rule() for n in ("delta", "alpha", "beta")] == ["be > 1", "lie in (0, 1.5]", "be >= 0"]
 
 
 # --------------------------------------------------------------------------- refused outside the range
@@ -124,7 +124,11 @@ def test_a_value_outside_its_range_is_refused_naming_input_and_range(name):
     "params, message",
     [
         (Params(1.0, 0.5, 0.5), "delta must be > 1 (the horizon factor δ of Eq. 1; Table 1 uses 1.01–1.15), got 1.0"),
-        (Params(1.08, 1.2, 0.5), "alpha must lie in (0, 1] (the shrinkage α of Eq. 7; Table 1 uses 0.3–1), got 1.2"),
+        (
+            Params(1.08, 1.6, 0.5),
+            "alpha must lie in (0, 1.5] (the shrinkage α of Eq. 7, or above 1 the swelling of oncosis; Table 1 uses "
+            "0.3–1), got 1.6",
+        ),
         (Params(1.08, 0.5, -0.1), "beta must be >= 0 (the initial size spread β of Eq. 8; Table 1 uses 0–1), got -0.1"),
     ],
 )

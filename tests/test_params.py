@@ -16,7 +16,7 @@ from jaxpd.model.scene import Noise
         (Params(1.0, 0.5, 0.5), "delta"),
         (Params(0.9, 0.5, 0.5), "delta"),
         (Params(1.08, 0.0, 0.5), "alpha"),
-        (Params(1.08, 1.2, 0.5), "alpha"),
+        (Params(1.08, 1.6, 0.5), "alpha"),
         (Params(1.08, 0.5, -0.1), "beta"),
         (Params(float("nan"), 0.5, 0.5), "delta"),
         (Params(1.08, float("inf"), 0.5), "alpha"),

@@ -333,7 +333,7 @@ def test_any_rerun_computes_nothing(death, alpha, any_cache):
     "kwargs, words",
     [
         (dict(x="foo", x_values=(1, 2)), ("x: unknown input 'foo'", "delta, alpha")),
-        (dict(x="alpha", x_values=(0.3, 1.2)), ("x_values: alpha", "(0, 1]", "1.2")),
+        (dict(x="alpha", x_values=(0.3, 1.6)), ("x_values: alpha", "(0, 1.5]", "1.6")),
         (dict(x="alpha", x_values=(0.3,)), ("x_values: alpha needs at least 2",)),
         (dict(x="alpha", x_values=(0.3, 0.3)), ("once",)),
         (dict(x="d", x_values=(0.2, 0.5), curves="d", curve_values=(0.1,)), ("curves: d is already on the x-axis",)),
@@ -399,7 +399,7 @@ def test_any_sweep_command_line_writes_json_and_picture(tmp_path, alpha, any_cac
         (["--x", "alpha", "--values", "0.3,0.5", "--ds", "0.1,0.2"], "--x and --ds"),
         (["--curves", "delta", "--curve-values", "1.01"], "--curves, --curve-values: only for a sweep of any input"),
         (["--x", "alpha"], "--x alpha needs --values"),
-        (["--x", "alpha", "--values", "0.3,1.5"], "--values: alpha"),
+        (["--x", "alpha", "--values", "0.3,1.6"], "--values: alpha"),
         (["--x", "nu", "--values", "0.3,0.4", "--output", "h"], "--output: unknown output 'h'"),
         (["--x", "alpha", "--values", "0.3,0.5", "--design", "missing.toml"], "missing.toml"),
     ],

@@ -45,12 +45,14 @@ class Animation(NamedTuple):
 
 def _max_load_steps(alpha: float, noise: Noise, beta: float, g_inc: float) -> int:
     """An upper bound on the death load steps: the largest dying cell, of size
-    ``(1 + β ω)^(1/3)``, shrinks by ``1 + g_inc`` per step until it reaches ``α``."""
+    ``(1 + β ω)^(1/3)``, shrinks by ``1 + g_inc`` per step until it reaches ``α``; with oncosis
+    (α > 1) the smallest swells by ``1 − g_inc`` per step until it does."""
     dying = np.asarray(noise.dying, bool)
     if not dying.any():
         return 0
-    biggest = float(np.cbrt(1.0 + beta * np.max(np.asarray(noise.omega)[dying])))
-    return max(1, math.ceil(float(shrink_steps(alpha, g_inc, biggest))) + 1)
+    omega = np.asarray(noise.omega)[dying]
+    slowest = float(np.cbrt(1.0 + beta * (np.min(omega) if alpha > 1.0 else np.max(omega))))
+    return max(1, math.ceil(float(shrink_steps(alpha, g_inc, slowest))) + 1)
 
 
 def record(

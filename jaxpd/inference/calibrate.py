@@ -27,7 +27,7 @@ import optax
 
 from ..checks import ParameterError
 from ..model.params import Settings
-from ..studies.design import PARAM_RANGES
+from ..studies.design import ALLOWED, PARAM_RANGES
 from ..studies.runner import RunOptions
 from ..studies.seeds import SeedMeans
 from .relaxed import check_reachable, fit_relaxed, to_alpha
@@ -167,9 +167,10 @@ def surrogate_coef(sur: Surrogate):
 class AlphaFit:
     """How :func:`calibrate` fits ``α``: ``method`` ``"surrogate"`` (the default, what ``jaxpd
     calibrate`` runs) or ``"relaxed"`` (experimental); ``alpha_bounds`` ``(lo, hi)``, ``0 < lo <
-    hi <= 1``; ``grid`` α values simulated for the surrogate; at most ``steps`` optimiser steps,
-    stopping when α moves less than ``tol``; ``groups`` disjoint seed groups for the standard
-    error. Checked when made (:class:`jaxpd.checks.ParameterError` naming the field)."""
+    hi <= 1.5`` (the ``alpha`` row's cap, above 1 oncosis; default Table 1's); ``grid`` α values
+    simulated for the surrogate; at most ``steps`` optimiser steps, stopping when α moves less
+    than ``tol``; ``groups`` disjoint seed groups for the standard error. Checked
+    when made (:class:`jaxpd.checks.ParameterError` naming the field)."""
 
     method: str = "surrogate"
     alpha_bounds: tuple = PARAM_RANGES["alpha"]
@@ -182,8 +183,9 @@ class AlphaFit:
         if self.method not in ("surrogate", "relaxed"):
             raise ParameterError(f"method must be 'surrogate' or 'relaxed', got {self.method!r}")
         lo, hi = map(float, self.alpha_bounds)
-        if not (0 < lo < hi <= 1):
-            raise ParameterError(f"alpha_bounds must satisfy 0 < lo < hi <= 1, got {self.alpha_bounds}")
+        cap = ALLOWED["alpha"][1]
+        if not (0 < lo < hi <= cap):
+            raise ParameterError(f"alpha_bounds must satisfy 0 < lo < hi <= {cap:g}, got {self.alpha_bounds}")
         object.__setattr__(self, "alpha_bounds", (lo, hi))
 
 

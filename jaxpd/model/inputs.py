@@ -146,7 +146,16 @@ TABLE: dict[str, Input] = {
     r.name: r
     for r in (
         _row("delta", 1.08, "(1, inf)", "δ", "", "the horizon factor δ of Eq. 1", "Params", (1.01, 1.15)),
-        _row("alpha", 0.5, "(0, 1]", "α", "", "the shrinkage α of Eq. 7", "Params", (0.3, 1.0)),
+        _row(
+            "alpha",
+            0.5,
+            "(0, 1.5]",
+            "α",
+            "",
+            "the shrinkage α of Eq. 7, or above 1 the swelling of oncosis",
+            "Params",
+            (0.3, 1.0),
+        ),
         _row("beta", 0.5, "[0, inf)", "β", "", "the initial size spread β of Eq. 8", "Params", (0.0, 1.0)),
         _row("d", 0.5, "[0, 1]", "d", "", "the fraction of dying cells", "Noise.dying"),
         _row("E", 1.0, "(0, inf)", "E", "kPa", "Young's modulus E of Table A.1", "MaterialParams"),

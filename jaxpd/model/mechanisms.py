@@ -11,9 +11,10 @@ order, so those never move):
   width ℓ r0 over the initial positions (:func:`correlated_rank`);
 - ``necrotic_fraction`` q: the first ``round(q n_dying)`` cells of the death order die by
   necrosis (:func:`necrotic_cells`), removed at the first load step without shrinking;
-- ``alpha_spread`` s: dying cell i shrinks to ``αᵢ = clip(α (1 + s (2uᵢ − 1)), 0.05, 1)``; the job
-  carries the factor ``1 + s (2uᵢ − 1)`` (:func:`_shrink_factors`) and the run multiplies its
-  traced α by it (:func:`jaxpd.model.weights.cell_alpha`).
+- ``alpha_spread`` s: dying cell i shrinks to ``αᵢ = clip(α (1 + s (2uᵢ − 1)), 0.05, 1)`` (with
+  oncosis, α > 1, it swells to ``clip(α (1 + s (2uᵢ − 1)), 1, 1.5)``); the job carries the
+  factor ``1 + s (2uᵢ − 1)`` (:func:`_shrink_factors`) and the run multiplies its traced α by it
+  (:func:`jaxpd.model.weights.cell_alpha`).
 """
 
 from __future__ import annotations

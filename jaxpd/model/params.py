@@ -247,7 +247,7 @@ class Settings:
 
 def validate_params(params: Params) -> Params:
     """Check every field on its row of the input table (:mod:`jaxpd.model.inputs`: ``delta > 1``,
-    ``0 < alpha <= 1``, ``beta >= 0``, all finite, any shape).
+    ``0 < alpha <= 1.5`` (above 1 oncosis), ``beta >= 0``, all finite, any shape).
 
     Values must be concrete (call this outside jit); the studies' Table 1 box lies inside."""
     p = Params(*params)
@@ -265,9 +265,13 @@ def setting_names() -> tuple[str, ...]:
 
 def shrink_steps(alpha, g_inc: float, size=1.0):
     """How many load steps a dying cell of size ``size`` (``1 + g``) takes to shrink to ``α`` at
-    ``1 + g_inc`` per step (Eq. 6), as a real number: ``log(α / size) / log(1 + g_inc)``. The
-    host driver orders jobs longest first by it; the animation bounds its frames with it."""
-    return np.log(np.asarray(alpha, float) / size) / np.log1p(g_inc)
+    ``1 + g_inc`` per step (Eq. 6), as a real number: ``log(α / size) / log(1 + g_inc)``; with
+    oncosis (α > 1) to swell to it at ``1 − g_inc`` per step, ``log(α / size) / log(1 − g_inc)``
+    (negative for a cell already bigger: it is removed at the first load step). The host driver
+    orders jobs longest first by it; the animation bounds its frames with it."""
+    alpha = np.asarray(alpha, float)
+    ratio = np.log(alpha / size)
+    return np.where(alpha > 1.0, ratio / np.log1p(-g_inc), ratio / np.log1p(g_inc))
 
 
 def available_memory() -> int:

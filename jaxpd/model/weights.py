@@ -10,7 +10,8 @@ elastic network within a relaxation), make every discrete event continuous:
 - **removal fade** (``Settings.removal_window = w``): a dying cell of size ``s = 1 + g`` carries
   ``φ = S((s − α + w/2) / w)``, ``S`` the C¹ smoothstep; it shrinks down to ``α − w/2``, where
   ``φ = 0`` and its removal changes nothing. A bond ``(j, k)`` is weighted by ``φ_j φ_k``
-  (symmetric, so ``Σ ΔV_j L_j = 0`` still holds).
+  (symmetric, so ``Σ ΔV_j L_j = 0`` still holds). With oncosis (α > 1, :func:`swells`) the
+  mirror image: the cell swells up to ``α + w/2`` and ``φ = S((α + w/2 − s) / w)``.
 - **horizon edge** (``Settings.horizon_edge = ε``): a bond of owner ``j`` at measured distance
   ``r`` is weighted by ``S((δ*_j − r) / (ε δ*_j))``: new bonds appear gradually.
 
@@ -23,9 +24,10 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..model.inputs import TABLE
 from ..model.neighbours import Neighbours, horizon
 
-__all__ = ["cell_alpha", "removal_floor", "fade", "is_relaxed", "relaxation_weights"]
+__all__ = ["swells", "cell_alpha", "removal_floor", "fade", "is_relaxed", "relaxation_weights"]
 
 
 def _smoothstep(x):
@@ -37,27 +39,49 @@ def _smoothstep(x):
 MIN_CELL_ALPHA = 0.05
 """The smallest α a dying cell's spread may give it (``alpha_spread``)."""
 
+MAX_CELL_ALPHA = TABLE["alpha"].high
+"""The largest α of a swelling cell (oncosis), the cap of the ``alpha`` row: 1.5."""
+
+
+def swells(alpha):
+    """Whether a job of shrinkage ``alpha`` dies by oncosis: ``α > 1``, its dying cells swell
+    until ``r = α r0`` instead of shrinking (``α = 1`` is the paper's rule). Decided by the job's
+    α, not a cell's own (:func:`cell_alpha`), so a spread never turns a swelling cell into a
+    shrinking one."""
+    return alpha > 1.0
+
 
 def cell_alpha(alpha, shrink, xp=jnp):
     """Each dying cell's α: ``α`` itself without a spread (``shrink=None``, no arithmetic), else
     ``clip(α shrink, min(0.05, α), 1)``: the clip of ``alpha_spread`` whose lower end never lies
-    above α, so a factor of exactly 1 gives α exactly. ``xp``: ``jnp`` in a run, ``np`` for the
-    host's checks."""
+    above α, so a factor of exactly 1 gives α exactly; in a swelling job (:func:`swells`)
+    ``clip(α shrink, 1, 1.5)``, so the cell still swells (or, at 1, is removed at its own size).
+    ``xp``: ``jnp`` in a run, ``np`` for the host's checks."""
     if shrink is None:
         return alpha
-    return xp.clip(alpha * shrink, xp.minimum(MIN_CELL_ALPHA, alpha), 1.0)
+    shrinking = xp.clip(alpha * shrink, xp.minimum(MIN_CELL_ALPHA, alpha), 1.0)
+    return xp.where(swells(alpha), xp.clip(alpha * shrink, 1.0, MAX_CELL_ALPHA), shrinking)
 
 
-def removal_floor(alpha, window):
-    """Size at which a dying cell is removed: ``α`` (paper), ``α − w/2`` (relaxed)."""
-    return alpha - 0.5 * window
+def removal_floor(alpha, window, swelling=None):
+    """Size at which a dying cell is removed: ``α`` (paper), ``α − w/2`` (relaxed); where
+    ``swelling`` (a job's :func:`swells`; ``None``: nowhere, no arithmetic) the size it swells
+    up to, ``α + w/2``."""
+    floor = alpha - 0.5 * window
+    if swelling is None:
+        return floor
+    return jnp.where(swelling, alpha + 0.5 * window, floor)
 
 
-def fade(size, dying, alpha, window):
-    """``φ`` per cell: 1 for survivors (and everywhere when ``window == 0``)."""
+def fade(size, dying, alpha, window, swelling=None):
+    """``φ`` per cell: 1 for survivors (and everywhere when ``window == 0``); a dying cell's
+    falls to 0 at its :func:`removal_floor` (from above, or from below where ``swelling``)."""
     if window == 0:
         return jnp.ones_like(size)
-    return jnp.where(dying, _smoothstep((size - removal_floor(alpha, window)) / window), 1.0)
+    to_go = size - removal_floor(alpha, window)
+    if swelling is not None:
+        to_go = jnp.where(swelling, removal_floor(alpha, window, True) - size, to_go)
+    return jnp.where(dying, _smoothstep(to_go / window), 1.0)
 
 
 def _bond_weights(y, size_measured, nbrs: Neighbours, phi, delta, r0, edge):
@@ -83,11 +107,12 @@ def is_relaxed(settings) -> bool:
     return settings.removal_window > 0 or settings.horizon_edge > 0
 
 
-def relaxation_weights(y_meas, size, size_meas, nbrs: Neighbours, dying, alpha, delta, settings):
+def relaxation_weights(y_meas, size, size_meas, nbrs: Neighbours, dying, alpha, delta, settings, swelling=None):
     """The weights of the owned and dual slots of the bonds frozen at sizes ``size`` from the
     horizon measured at ``y_meas`` with ``size_meas``: ``(1.0, 1.0)`` in the paper's model (no
-    arithmetic: a static choice on ``settings``), else :func:`fade` times :func:`_bond_weights`."""
+    arithmetic: a static choice on ``settings``), else :func:`fade` (``swelling``: oncosis,
+    :func:`swells`) times :func:`_bond_weights`."""
     if not is_relaxed(settings):
         return 1.0, 1.0
-    phi = fade(size, dying, alpha, settings.removal_window)
+    phi = fade(size, dying, alpha, settings.removal_window, swelling)
     return _bond_weights(y_meas, size_meas, nbrs, phi, delta, settings.material.r0, settings.horizon_edge)

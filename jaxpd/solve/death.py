@@ -22,7 +22,7 @@ from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
-from ..model.weights import cell_alpha, relaxation_weights, removal_floor
+from ..model.weights import cell_alpha, relaxation_weights, removal_floor, swells
 from .adr import ADRState, adr_init, adr_step
 from .derivatives import equilibrium_tangent, growth_derivative
 from .state import (
@@ -93,8 +93,10 @@ def _begin_relaxation(
     """Freeze the bonds of the next relaxation (with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
     ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
-    alpha = cell_alpha(const.alpha, const.shrink)
-    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings)
+    alpha, swelling = cell_alpha(const.alpha, const.shrink), swells(const.alpha)
+    w_own, w_dual = relaxation_weights(
+        y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings, swelling
+    )
     mat = job_material(const, settings)
     b = bonds(size, alive, nbrs, mat, w_own, w_dual)
     info = force_density(y, b, mat)
@@ -144,11 +146,19 @@ def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, 
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
     ``1 + g ← max((1 + g)(1 + g_inc), αᵢ)`` for every alive dying cell that dies by apoptosis
-    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing."""
+    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing.
+    With oncosis (α > 1, :func:`jaxpd.model.weights.swells`) the same cells swell by the same
+    step instead, ``1 + g ← min((1 + g)(1 − g_inc), max(αᵢ, 1 + g))``: never past αᵢ, and a
+    cell already as big as αᵢ keeps its size (and is removed at the step's end)."""
     g_inc = jnp.asarray(settings.g_inc, size.dtype)
-    floor = removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window)
+    swelling = swells(alpha)
+    floor = removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window, swelling)
     grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
-    shrunk = jnp.where(alive & _apoptotic(const), jnp.maximum(size * (1.0 + g_inc), floor), size)
+    # where() leaves the shrink's own ops, so α <= 1 gives the paper's sizes bit for bit
+    step = jnp.where(
+        swelling, jnp.minimum(size * (1.0 - g_inc), jnp.maximum(floor, size)), jnp.maximum(size * (1.0 + g_inc), floor)
+    )
+    shrunk = jnp.where(alive & _apoptotic(const), step, size)
     return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
 
 
@@ -157,10 +167,11 @@ def _apoptotic(const: JobConst):
     return const.dying if const.necrotic is None else const.dying & ~const.necrotic
 
 
-def _removable(size, floor, const: JobConst):
-    """The dying cells a load step's end removes: those shrunk to their floor (Eq. 7) and, with
-    death types, the necrotic ones, unshrunk at the end of the first load step."""
-    shrunk = size <= floor
+def _removable(size, floor, swelling, const: JobConst):
+    """The dying cells a load step's end removes: those shrunk to their floor (Eq. 7), or with
+    oncosis (``swelling``) swollen to it, and, with death types, the necrotic ones, unshrunk at
+    the end of the first load step."""
+    shrunk = jnp.where(swelling, size >= floor, size <= floor)
     return shrunk if const.necrotic is None else shrunk | const.necrotic
 
 
@@ -209,8 +220,9 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
     y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
-    floor = removal_floor(cell_alpha(const.alpha, const.shrink), settings.removal_window)
-    removed = (s.phase == DEATH) & const.dying & s.alive & _removable(s.size, floor, const)
+    swelling = swells(const.alpha)
+    floor = removal_floor(cell_alpha(const.alpha, const.shrink), settings.removal_window, swelling)
+    removed = (s.phase == DEATH) & const.dying & s.alive & _removable(s.size, floor, swelling, const)
     alive = s.alive & ~removed
     dying_left = jnp.any(alive & const.dying)
     leaving = ~more_growth & (s.phase != FINAL)

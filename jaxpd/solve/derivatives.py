@@ -16,7 +16,7 @@ from ..model.forces import bonds, force_density
 from ..model.neighbours import Neighbours
 from ..model.params import MaterialParams, Settings, material_state
 from ..model.status import Status
-from ..model.weights import cell_alpha, relaxation_weights
+from ..model.weights import cell_alpha, relaxation_weights, swells
 from .state import N_DIRECTIONS, Lane
 
 __all__ = ["equilibrium_tangent", "growth_derivative"]
@@ -43,7 +43,9 @@ def equilibrium_tangent(s: Lane, settings: Settings):
         c = const._replace(alpha=alpha, delta=delta)
         mat = material_state(inputs._replace(nu=nu), settings.material)
         a = cell_alpha(c.alpha, c.shrink)
-        w_own, w_dual = relaxation_weights(y_meas, size, size_meas, flags, c.dying, a, c.delta, settings)
+        w_own, w_dual = relaxation_weights(
+            y_meas, size, size_meas, flags, c.dying, a, c.delta, settings, swells(c.alpha)
+        )
         return force_density(y, bonds(size, s.alive, flags, mat, w_own, w_dual), mat).L
 
     args = (s.y, s.size, s.size_meas, s.adr.y_start, const.alpha, const.delta, jnp.asarray(inputs.nu, s.y.dtype))
