@@ -112,6 +112,38 @@ def test_the_command_line_turns_the_cache_on_before_it_runs(monkeypatch):
     assert calls == [1]
 
 
+def test_a_small_simulate_compiles_only_the_simulation(monkeypatch, tmp_path):
+    """``jaxpd simulate`` of the 1-ring scene, from no compiled program, compiles one program:
+    the simulation's ``_start`` (its slots suffice, so no ``_resume``); the summary and the
+    picture read host copies, so no NumPy reduction of a JAX array compiles a program of its own."""
+    import logging
+    import re
+
+    import jax
+
+    from jaxpd.cli import main
+
+    names = []
+
+    class Count(logging.Handler):
+        def emit(self, record):
+            found = re.search(r"Finished XLA compilation of (\S+)", record.getMessage())
+            names.extend([found.group(1)] if found else [])
+
+    monkeypatch.setattr(compiled, "use_compile_cache", lambda: None)
+    handler, logger = Count(level=logging.WARNING), logging.getLogger("jax")
+    jax.clear_caches()  # what earlier tests compiled would hide this run's compiles
+    logger.addHandler(handler)
+    before = jax.config.jax_log_compiles
+    jax.config.update("jax_log_compiles", True)
+    try:
+        assert main(["simulate", "--rings", "1", "--out", str(tmp_path / "out")]) == 0
+    finally:
+        jax.config.update("jax_log_compiles", before)
+        logger.removeHandler(handler)
+    assert names == ["jit(_start)"]
+
+
 def test_a_dask_worker_turns_the_cache_on(monkeypatch):
     dask_worker = pytest.importorskip("jaxpd.studies.dask_worker")
     calls = []

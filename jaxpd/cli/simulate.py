@@ -119,6 +119,7 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
 
 def cmd_simulate(args) -> int:
     """``jaxpd simulate``: 0 when the simulation converged, 3 when its ``g`` is undefined."""
+    import jax
     import numpy as np
 
     from ..figures.plots import plot_population
@@ -135,7 +136,8 @@ def cmd_simulate(args) -> int:
     _out(args.out)
     out = args.out
     t0 = time.perf_counter()
-    result = simulate(params, noise, settings, positions, material)
+    # one copy to the host: a NumPy reduction of a JAX array (np.sum) compiles a program of its own
+    result = jax.device_get(simulate(params, noise, settings, positions, material))
     record = _record(args, result, noise, settings, d, time.perf_counter() - t0)
     write_json(out / "result.json", record)
     title = f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}"

@@ -35,17 +35,19 @@ def plot_population(result, dying, path, *, r0=5.0, title=None):
         return plot_population_3d(result, dying, path, r0=r0, title=title)
     dying = np.asarray(dying, bool)
     alive = np.asarray(result.alive, bool)
+    # host copies: np.min of a JAX array would compile a reduction
+    ref, fin = np.asarray(result.reference_positions, float), np.asarray(result.positions, float)
     fig = Figure(figsize=(10, 5), constrained_layout=True)
     axes = fig.subplots(1, 2)
     initial_colours = [COLOURS["dying"] if d else COLOURS["survivor"] for d in dying]
-    draw_cells(axes[0], result.reference_positions, r0 * np.asarray(result.initial_size), initial_colours)
+    draw_cells(axes[0], ref, r0 * np.asarray(result.initial_size), initial_colours)
     axes[0].set_title(f"initial: {len(dying)} cells, {int(dying.sum())} will die")
     final_colours = [COLOURS["survivor"] if a else COLOURS["removed"] for a in alive]
-    draw_cells(axes[1], result.positions, r0 * np.asarray(result.size), final_colours, dashed=~alive)
+    draw_cells(axes[1], fin, r0 * np.asarray(result.size), final_colours, dashed=~alive)
     g = float(result.g)
     axes[1].set_title(f"final: {int(alive.sum())} survivors, g = {g:.4f}" if np.isfinite(g) else "final: g undefined")
-    lo = np.minimum(np.min(result.reference_positions, 0), np.min(result.positions, 0)) - 2 * r0
-    hi = np.maximum(np.max(result.reference_positions, 0), np.max(result.positions, 0)) + 2 * r0
+    lo = np.minimum(ref.min(0), fin.min(0)) - 2 * r0
+    hi = np.maximum(ref.max(0), fin.max(0)) + 2 * r0
     for ax in axes:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
