@@ -34,7 +34,7 @@ def test_the_dying_cells_swell_to_alpha_before_removal():
 
 def test_a_spread_keeps_every_swelling_cell_in_1_to_1_5_and_a_big_cell_is_removed_unswollen():
     noises = noises_for_seeds([2], 19, 0.5)
-    alpha, s = 1.3, 0.5
+    alpha, s = 1.3, 0.5  # one job of seed 2, as tests/test_mechanisms.py's spread: the same program
     r = simulate_batch(np.array([[1.08, alpha, 1.0]]), noises, S2, fixed={"alpha_spread": s}).result
     dying = noises.dying[0]
     assert int(r.status[0, 0]) == 0 and not np.asarray(r.alive)[0, 0][dying].any()
@@ -56,3 +56,19 @@ def test_alpha_above_1_5_is_refused_and_up_to_it_allowed(tmp_path, capsys):
     assert AlphaFit(alpha_bounds=(0.3, 1.5)).alpha_bounds == (0.3, 1.5)
     assert Design(names=("alpha",), bounds=((0.3, 1.5),)).bounds == ((0.3, 1.5),)
     assert AlphaFit().alpha_bounds == (0.3, 1.0)  # the default stays Table 1's
+
+
+def test_the_derivatives_run_through_the_swelling():
+    """At α = 1.2, d = 0.2 (a survivor network without floppy modes): ∂g/∂δ and ∂g/∂β against
+    central finite differences, and g flat in α, as in the paper's model (the jvp of the swelling)."""
+    point, noise = np.array([1.08, 1.2, 0.5]), draw_noise(0, 19, 0.2)
+    tight = Settings(rings=2, tol=1e-10)  # tests/test_gradients.py's settings: its compiled programs serve here too
+    r = simulate(Params(*point), noise, Settings(rings=2, tol=1e-10, derivatives=True))
+    assert int(r.status) == 0 and int(r.floppy_modes) == 0 and float(r.dg[1]) == 0.0
+    h = 1e-6
+    for i in (0, 2):
+        e = np.zeros(3)
+        e[i] = h
+        up, down = (float(simulate(Params(*(point + s * e)), noise, tight).g) for s in (1, -1))
+        assert abs(float(r.dg[i]) - (up - down) / (2 * h)) < 1e-4, i
+    assert float(r.dg[2]) != 0.0
