@@ -49,7 +49,13 @@ def settings_args(p):
         f"cells; in 3-D the face-centred-cubic ball (fcc) or every seed its own disordered ball "
         f"(disordered3d) (default {s.packing})",
     )
-    p.add_argument("--g-inc", type=float, default=s.g_inc, help=f"shrink increment of Eq. (6) (default {s.g_inc})")
+    p.add_argument(
+        "--g-inc",
+        type=float,
+        default=s.g_inc,
+        help=f"shrink increment of Eq. (6) per load step, in (-1, 0); with alpha above 1 (oncosis) the dying "
+        f"cells swell by as much (default {s.g_inc})",
+    )
     p.add_argument(
         "--tol",
         type=float,

@@ -153,7 +153,8 @@ def _check_fields(tree) -> None:
 class Settings:
     """Everything that fixes the compiled computation (hashable: a static jit argument).
 
-    - ``g_inc``: shrink increment of Eq. (6) per load step (< 0). Part of the model, see docs/accuracy.md.
+    - ``g_inc``: shrink increment of Eq. (6) per load step (< 0; oncosis, α > 1, swells by ``−g_inc``).
+      Part of the model, see docs/accuracy.md.
     - ``tol``: relaxation converges when ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0) < tol``.
     - ``max_iterations``: cap on the iterations of one relaxation; hitting it is reported.
     - ``growth_steps``: equal increments in which the initial growth of Eq. (8) is applied.
