@@ -112,36 +112,41 @@ def test_the_command_line_turns_the_cache_on_before_it_runs(monkeypatch):
     assert calls == [1]
 
 
-def test_a_small_simulate_compiles_only_the_simulation(monkeypatch, tmp_path):
-    """``jaxpd simulate`` of the 1-ring scene, from no compiled program, compiles one program:
-    the simulation's ``_start`` (its slots suffice, so no ``_resume``); the summary and the
-    picture read host copies, so no NumPy reduction of a JAX array compiles a program of its own."""
-    import logging
-    import re
+COMPILES = r"""
+import json, logging, re, sys
+import jax
+names = []
 
-    import jax
+class Count(logging.Handler):
+    def emit(self, record):
+        found = re.search(r"Finished XLA compilation of (\S+)", record.getMessage())
+        names.extend([found.group(1)] if found else [])
 
-    from jaxpd.cli import main
+logging.getLogger("jax").addHandler(Count(level=logging.WARNING))
+jax.config.update("jax_log_compiles", True)
+from jaxpd.cli import main
+rc = main(["simulate", "--rings", "1", "--out", sys.argv[1]])
+print(json.dumps({"rc": rc, "programs": names}))
+"""
 
-    names = []
 
-    class Count(logging.Handler):
-        def emit(self, record):
-            found = re.search(r"Finished XLA compilation of (\S+)", record.getMessage())
-            names.extend([found.group(1)] if found else [])
-
-    monkeypatch.setattr(compiled, "use_compile_cache", lambda: None)
-    handler, logger = Count(level=logging.WARNING), logging.getLogger("jax")
-    jax.clear_caches()  # what earlier tests compiled would hide this run's compiles
-    logger.addHandler(handler)
-    before = jax.config.jax_log_compiles
-    jax.config.update("jax_log_compiles", True)
-    try:
-        assert main(["simulate", "--rings", "1", "--out", str(tmp_path / "out")]) == 0
-    finally:
-        jax.config.update("jax_log_compiles", before)
-        logger.removeHandler(handler)
-    assert names == ["jit(_start)"]
+def test_a_small_simulate_compiles_only_the_simulation(tmp_path):
+    """``jaxpd simulate`` of the 1-ring scene, in a fresh process (what other tests compiled
+    would hide this run's compiles), compiles one program: the simulation's ``_start`` (its
+    slots suffice, so no ``_resume``); the summary and the picture read host copies, so no NumPy
+    reduction of a JAX array compiles a program of its own."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", compiled.CACHE_ENV: "off"}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    out = subprocess.run(
+        [sys.executable, "-c", COMPILES, str(tmp_path / "out")],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout.splitlines()[-1]) == {"rc": 0, "programs": ["jit(_start)"]}
 
 
 def test_a_dask_worker_turns_the_cache_on(monkeypatch):
