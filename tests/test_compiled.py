@@ -112,6 +112,43 @@ def test_the_command_line_turns_the_cache_on_before_it_runs(monkeypatch):
     assert calls == [1]
 
 
+COMPILES = r"""
+import json, logging, re, sys
+import jax
+names = []
+
+class Count(logging.Handler):
+    def emit(self, record):
+        found = re.search(r"Finished XLA compilation of (\S+)", record.getMessage())
+        names.extend([found.group(1)] if found else [])
+
+logging.getLogger("jax").addHandler(Count(level=logging.WARNING))
+jax.config.update("jax_log_compiles", True)
+from jaxpd.cli import main
+rc = main(["simulate", "--rings", "1", "--out", sys.argv[1]])
+print(json.dumps({"rc": rc, "programs": names}))
+"""
+
+
+def test_a_small_simulate_compiles_only_the_simulation(tmp_path):
+    """``jaxpd simulate`` of the 1-ring scene, in a fresh process (what other tests compiled
+    would hide this run's compiles), compiles one program: the simulation's ``_start`` (its
+    slots suffice, so no ``_resume``); the summary and the picture read host copies, so no NumPy
+    reduction of a JAX array compiles a program of its own."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", compiled.CACHE_ENV: "off"}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    out = subprocess.run(
+        [sys.executable, "-c", COMPILES, str(tmp_path / "out")],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout.splitlines()[-1]) == {"rc": 0, "programs": ["jit(_start)"]}
+
+
 def test_a_dask_worker_turns_the_cache_on(monkeypatch):
     dask_worker = pytest.importorskip("jaxpd.studies.dask_worker")
     calls = []
