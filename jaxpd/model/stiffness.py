@@ -1,0 +1,231 @@
+"""The population's stiffness: its relaxed bulk modulus, and the affine (Born) one beside it.
+
+A configuration (positions ``y``, sizes, alive cells, the job's δ and material) is held at its
+outer boundary (:func:`outer_boundary`) on a uniform isotropic stretch ``u_b = ε (y_b − c)``
+about the alive cells' centroid ``c``, and every other alive cell relaxes. The bonds are those
+of the configuration's own horizon (:func:`jaxpd.model.neighbours.measure_horizon` at δ),
+frozen, and the stiffness is the Hessian of the elastic energy, ``K̃ = −∂(ΔV L)/∂y``
+(:func:`stiffness_matrix`): the force on a cell is its volume times the force density of
+Eq. (4), and that force is the gradient of ``Σ_j ΔV_j W_j`` (each owner's LPS energy over its
+frozen horizon), so ``K̃`` is symmetric. To second order in ε the relaxed cells move by
+``u_f = −K̃_ff⁻¹ K̃_fb u_b`` and the energy is ``½ uᵀ K̃ u``; the bulk modulus is its second
+derivative per unit of the population's volume ``V`` (the alive cells' ``Σ ΔV_j``, each
+configuration its own), over ``D²`` (the trace of the stretch is ``D ε``):
+
+    M = uᵀ K̃ u / (D² ε² V).
+
+The Born modulus moves every alive cell on the stretch (no relaxation). ``stiffness`` is the
+relaxed modulus after death (final positions, survivors, final sizes) over before (the reference
+after initial growth, every cell alive, the initial sizes); ``stiffness_born`` the same of the
+Born moduli. Both are NaN where the relaxed cells have an unstable mode (a negative eigenvalue of
+``K̃_ff`` beyond rounding) or too few cells are held. The relaxed cells' zero modes (a cell or
+cluster without bonds to the held ones) carry no energy and are left out (a pseudo-inverse).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .forces import bonds, cell_volume, force_density
+from .neighbours import default_capacity, measure_horizon
+from .params import Material, MaterialParams, material_state
+
+__all__ = [
+    "BOUNDARY_HALF_ANGLE",
+    "Moduli",
+    "cone_directions",
+    "outer_boundary",
+    "stiffness_matrix",
+    "population_moduli",
+    "boundary_virial",
+    "stiffness_ratios",
+]
+
+BOUNDARY_HALF_ANGLE = 60.0
+"""A cell is on the population's outer boundary when a cone of this half-angle (degrees) around
+one of :func:`cone_directions` holds no other alive cell at any distance: it sees the outside
+over a third of its surroundings (2-D). Every vertex of the convex hull has an empty half-space,
+so is boundary; an interior cell of a packed layer has its neighbours every 60°, so no empty cone
+wider than 30°; a cell beside a hole left by death sees the cells across the hole. (A straight
+edge of the hexagonal lattice: its cells' edge partners sit at 90° to the outward normal.)"""
+
+_NEGATIVE_TOL = 1e-8  # an eigenvalue of K̃_ff below −this × the largest is an instability, not rounding
+_ZERO_TOL = 1e-10  # one below +this × the largest is a zero mode (no energy), left out of the solve
+
+
+class Moduli(NamedTuple):
+    """A configuration's relaxed and Born bulk moduli (kPa: the force law's units) and its held
+    cells ``boundary`` (N,)."""
+
+    relaxed: jax.Array
+    born: jax.Array
+    boundary: jax.Array
+
+
+def cone_directions(dim: int) -> np.ndarray:
+    """The unit directions (M, D) the boundary rule looks along: 72 angles 5° apart in 2-D, 400
+    near-uniform points of the sphere (a Fibonacci lattice, at most ~6° apart) in 3-D."""
+    if dim == 2:
+        a = np.arange(72) * (2.0 * math.pi / 72)
+        return np.stack([np.cos(a), np.sin(a)], axis=1)
+    m = 400
+    z = 1.0 - (2.0 * np.arange(m) + 1.0) / m
+    phi = np.arange(m) * math.pi * (3.0 - math.sqrt(5.0))
+    rho = np.sqrt(1.0 - z * z)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
+def outer_boundary(y, alive, half_angle: float = BOUNDARY_HALF_ANGLE):
+    """The alive cells (N,) with an empty cone (:data:`BOUNDARY_HALF_ANGLE`): for some direction
+    ``n`` of :func:`cone_directions`, no other alive cell ``k`` has ``(y_k − y_j)·n > cos φ
+    ‖y_k − y_j‖``. One direction at a time, so memory stays O(N²)."""
+    n, dim = y.shape
+    diff = y[None, :, :] - y[:, None, :]  # (j, k): y_k − y_j
+    dist = jnp.sqrt(jnp.sum(diff * diff, axis=-1))
+    other = alive[None, :] & alive[:, None] & ~jnp.eye(n, dtype=bool)
+    cos_phi = math.cos(math.radians(half_angle))
+
+    def empty(direction):
+        inside = other & (diff @ direction > cos_phi * dist)
+        return ~jnp.any(inside, axis=1)
+
+    free = jax.lax.map(empty, jnp.asarray(cone_directions(dim), y.dtype))  # (M, N)
+    return alive & jnp.any(free, axis=0)
+
+
+def _cell_forces(y, size, alive, delta, material, capacity: int):
+    """The forces on the cells, ``flat ↦ ΔV L`` (N D,) of Eq. (4) over the bonds of the horizon
+    measured in ``y`` at ``delta`` (frozen), and the most partners of a cell (above ``capacity``:
+    the slots overflowed and bonds are missing)."""
+    nbrs = measure_horizon(y, size, alive, delta, material.r0, capacity)
+    b = bonds(size, alive, nbrs, material)
+    dv = jnp.where(alive, cell_volume(size, material.volume0), 0.0)
+
+    def force(flat):
+        return (dv[:, None] * force_density(flat.reshape(y.shape), b, material).L).reshape(-1)
+
+    return force, nbrs.max_count
+
+
+def stiffness_matrix(y, size, alive, delta, material, capacity: int):
+    """``K̃ = −∂(ΔV L)/∂y`` (N D × N D, row-major over cells then components) of the force density
+    of Eq. (4) over the bonds of the horizon measured in ``y`` at ``delta`` (frozen), by forward
+    differentiation; and the most partners of a cell (above ``capacity``: ``K̃`` misses bonds)."""
+    force, max_count = _cell_forces(y, size, alive, delta, material, capacity)
+    return -jax.jacfwd(force)(y.reshape(-1)), max_count
+
+
+def _stretch(y, alive):
+    """The uniform isotropic stretch (ε = 1) about the alive cells' centroid: ``u_j = y_j − c``
+    on alive cells, 0 elsewhere (N, D)."""
+    w = alive.astype(y.dtype)
+    c = jnp.sum(w[:, None] * y, axis=0) / jnp.maximum(jnp.sum(w), 1.0)
+    return w[:, None] * (y - c)
+
+
+def _masked_solve(K, rhs, free):
+    """``K_ff⁺ rhs`` on the ``free`` degrees of freedom (0 elsewhere; the pseudo-inverse leaves
+    ``K_ff``'s zero modes out), and whether ``K_ff`` is stable (no eigenvalue below −rounding)."""
+    f = free.astype(K.dtype)
+    lam, vec = jnp.linalg.eigh(K * f[:, None] * f[None, :])
+    top = jnp.max(jnp.abs(lam))
+    keep = lam > _ZERO_TOL * top
+    inv = jnp.where(keep, 1.0 / jnp.where(keep, lam, 1.0), 0.0)
+    return f * (vec @ (inv * (vec.T @ (f * rhs)))), jnp.min(lam) >= -_NEGATIVE_TOL * top
+
+
+def _relaxed_motion(K, u, held, free):
+    """``u`` with its free degrees of freedom relaxed, ``u_f = −K_ff⁺ K_fb u_b``, and whether
+    ``K_ff`` is stable (:func:`_masked_solve`)."""
+    u_b = jnp.where(held, u, 0.0)
+    u_f, stable = _masked_solve(K, -(K @ u_b), free)
+    return u_b + u_f, stable
+
+
+def population_moduli(y, size, alive, delta, material, capacity: int):
+    """The relaxed and Born bulk moduli of one configuration (module docstring: ``M = uᵀ K̃ u /
+    (D² V)`` at ε = 1, exact for the quadratic energy) with its held cells; NaN where the relaxed
+    cells are unstable or fewer than ``D`` cells are held. Returns ``(Moduli, max_count)``, the
+    latter the most partners of a cell (:func:`stiffness_matrix`)."""
+    dim = y.shape[-1]
+    boundary = outer_boundary(y, alive)
+    K, max_count = stiffness_matrix(y, size, alive, delta, material, capacity)
+    u = _stretch(y, alive).reshape(-1)
+    held = jnp.repeat(boundary, dim)
+    free = jnp.repeat(alive & ~boundary, dim)
+    u_relaxed, stable = _relaxed_motion(K, u, held, free)
+    volume = jnp.sum(jnp.where(alive, cell_volume(size, material.volume0), 0.0))
+    scale = 1.0 / (dim * dim * volume)
+    ok = stable & (jnp.sum(boundary) >= dim)
+    relaxed = jnp.where(ok, u_relaxed @ (K @ u_relaxed) * scale, jnp.nan)
+    return Moduli(relaxed=relaxed, born=u @ (K @ u) * scale, boundary=boundary), max_count
+
+
+def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_steps: int = 6):
+    """The work rate of the holding forces at a finite stretch ``eps``: the held cells placed at
+    ``y_b + ε (y_b − c)``, the others relaxed by ``newton_steps`` Newton steps of the frozen bonds'
+    force (not the quadratic model), and ``Σ_b f_b · (y_b − c)`` with ``f_b = −ΔV_b L_b`` the force
+    that holds cell ``b``. Its derivative in ε at 0 is the relaxed energy's second derivative
+    ``uᵀ K̃ u`` (what :func:`population_moduli` differentiates), which a finite difference checks."""
+    dim = y.shape[-1]
+    force, _ = _cell_forces(y, size, alive, delta, material, capacity)
+    u = _stretch(y, alive)
+    boundary = outer_boundary(y, alive)
+    free = jnp.repeat(alive & ~boundary, dim)
+    x = (y + eps * jnp.where(boundary[:, None], u, 0.0)).reshape(-1)
+    for _ in range(newton_steps):  # force_f(x + Δ) ≈ force_f(x) − K_ff Δ = 0
+        x = x + _masked_solve(-jax.jacfwd(force)(x), force(x), free)[0]
+    held_force = -force(x).reshape(y.shape)
+    return jnp.sum(jnp.where(boundary[:, None], held_force * u, 0.0))
+
+
+def _job_moduli(y, size, alive, delta, inputs, material: Material, capacity: int):
+    return population_moduli(y, size, alive, delta, material_state(inputs, material), capacity)
+
+
+_job_moduli_jit = jax.jit(_job_moduli, static_argnames=("material", "capacity"))
+
+
+def _per_job(value, default, n_jobs: int) -> np.ndarray:
+    """A material field per job: the job's values, or ``default`` where the field is ``None``."""
+    return np.broadcast_to(np.asarray(default if value is None else value, float), (n_jobs,))
+
+
+def stiffness_ratios(result, delta, inputs: MaterialParams, material: Material) -> dict:
+    """``stiffness`` and ``stiffness_born`` (J,) of J finished simulations: after death over before
+    (module docstring), from ``result``'s ``positions``, ``reference_positions``, ``alive``,
+    ``size`` and ``initial_size`` (leading job axis), each job's ``delta``
+    (J,) and material ``inputs`` (``None`` fields: ``material``'s). A post-processing pass: the
+    simulation's compiled program is untouched. The horizon's slots are the default's
+    (:func:`jaxpd.model.neighbours.default_capacity`), grown where they overflow."""
+    y = np.asarray(result.positions)
+    n_jobs, n = y.shape[:2]
+    deltas = _per_job(delta, np.nan, n_jobs)
+    fields = [_per_job(getattr(inputs, k, None), getattr(material, k), n_jobs) for k in ("E", "nu", "s_max")]
+    start = default_capacity(n)
+    out = {"stiffness": np.full(n_jobs, np.nan), "stiffness_born": np.full(n_jobs, np.nan)}
+    for j in range(n_jobs):
+        job = MaterialParams(*(jnp.asarray(f[j]) for f in fields))
+        states = (
+            (result.reference_positions[j], result.initial_size[j], np.ones(n, bool)),
+            (y[j], result.size[j], result.alive[j]),
+        )
+        moduli = [_moduli_grown(*s, deltas[j], job, material, start) for s in states]
+        out["stiffness"][j] = float(moduli[1].relaxed / moduli[0].relaxed)
+        out["stiffness_born"][j] = float(moduli[1].born / moduli[0].born)
+    return out
+
+
+def _moduli_grown(y, size, alive, delta, inputs, material: Material, capacity: int) -> Moduli:
+    """:func:`population_moduli` of one configuration, rerun with the slots its horizon needs
+    (rounded up to a multiple of 8, so few sizes compile) where they overflow."""
+    args = (jnp.asarray(y), jnp.asarray(size), jnp.asarray(alive, bool), delta, inputs)
+    moduli, max_count = _job_moduli_jit(*args, material, capacity)
+    if int(max_count) > capacity:
+        moduli, _ = _job_moduli_jit(*args, material, min(np.shape(y)[0] - 1, -(-int(max_count) // 8) * 8))
+    return moduli
