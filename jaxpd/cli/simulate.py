@@ -24,6 +24,13 @@ def add_arguments(p) -> None:
         help=".npz with positions (N×2 or N×3), omega, dying (replaces packing and seed)",
     )
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    p.add_argument(
+        "--stiffness",
+        action="store_true",
+        help="also compute the population's stiffness after death over before (result.json's stiffness: the "
+        "relaxed bulk modulus, its outer boundary held on a stretch; stiffness_born: the affine one), a linear "
+        "solve after the run (default: off)",
+    )
     settings_args(p)
 
 
@@ -117,6 +124,20 @@ def _record(args, result, noise, settings, d: float, seconds: float) -> dict:
     }
 
 
+def _stiffness(result, params, material, settings) -> dict:
+    """``stiffness`` and ``stiffness_born`` of the simulation (:func:`jaxpd.model.stiffness.stiffness_ratios`)."""
+    import types
+
+    import numpy as np
+
+    from ..model.stiffness import stiffness_ratios
+
+    keys = ("positions", "reference_positions", "alive", "size", "initial_size")
+    one = types.SimpleNamespace(**{k: np.asarray(getattr(result, k))[None] for k in keys})
+    ratios = stiffness_ratios(one, np.array([params.delta]), material, settings.material)
+    return {k: float(v[0]) for k, v in ratios.items()}
+
+
 def cmd_simulate(args) -> int:
     """``jaxpd simulate``: 0 when the simulation converged, 3 when its ``g`` is undefined."""
     import numpy as np
@@ -137,6 +158,8 @@ def cmd_simulate(args) -> int:
     t0 = time.perf_counter()
     result = simulate(params, noise, settings, positions, material)
     record = _record(args, result, noise, settings, d, time.perf_counter() - t0)
+    if args.stiffness:
+        record |= _stiffness(result, params, material, settings)
     write_json(out / "result.json", record)
     title = f"δ={args.delta}, α={args.alpha}, β={args.beta}, d={d:.2f}"
     plot_population(result, noise.dying, out / "population.png", title=title)
@@ -147,5 +170,8 @@ def cmd_simulate(args) -> int:
         f"{n_cells} cells, {record['n_survivors']} survivors, {record['load_steps']} load steps, "
         f"{record['dr_iterations']} relaxation iterations, {record['seconds']:.2f} s"
     )
+    if args.stiffness:
+        born = record["stiffness_born"]
+        print(f"stiffness = {record['stiffness']:.6f} (after death over before; affine: {born:.6f})")
     print(f"wrote {out / 'result.json'} and {out / 'population.png'}")
     return 0 if status.ok else 3

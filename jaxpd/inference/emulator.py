@@ -209,9 +209,8 @@ def fit_emulator(
     samples = design.sample(int(training.train_N), seed=int(training.sample_seed))
     where = None if out is None else Path(out) / "study"
     options = options if where is None else options.resuming(where)  # a begun study's chunks, else CHUNK
-    study = run_study(
-        samples, seeds, ds[0] if len(ds) == 1 else list(ds), settings, where, options=options, design=design
-    )
+    at = ds[0] if len(ds) == 1 else list(ds)
+    study = run_study(samples, seeds, at, settings, where, options=options, design=design.with_outputs(outputs))
     per_seed = _output_table(outputs, study.data, samples, ds, settings, design)
     return emulator_from_simulations(
         samples, ds, per_seed, design=design, outputs=outputs, seeds=seeds, kernel=training.kernel

@@ -19,7 +19,7 @@ relaxed modulus after death (final positions, survivors, final sizes) over befor
 after initial growth, every cell alive, the initial sizes); ``stiffness_born`` the same of the
 Born moduli. Both are NaN where the relaxed cells have an unstable mode (a negative eigenvalue of
 ``K̃_ff`` beyond rounding) or too few cells are held. The relaxed cells' zero modes (a cell or
-cluster without bonds to the held ones) carry no energy and are left out (a pseudo-inverse).
+cluster without bonds to the held ones) carry no energy (:func:`_masked_solve`).
 """
 
 from __future__ import annotations
@@ -34,9 +34,11 @@ import numpy as np
 from .forces import bonds, cell_volume, force_density
 from .neighbours import default_capacity, measure_horizon
 from .params import Material, MaterialParams, material_state
+from .status import Status
 
 __all__ = [
     "BOUNDARY_HALF_ANGLE",
+    "NEWTON_STEPS",
     "Moduli",
     "cone_directions",
     "outer_boundary",
@@ -54,8 +56,11 @@ so is boundary; an interior cell of a packed layer has its neighbours every 60°
 wider than 30°; a cell beside a hole left by death sees the cells across the hole. (A straight
 edge of the hexagonal lattice: its cells' edge partners sit at 90° to the outward normal.)"""
 
-_NEGATIVE_TOL = 1e-8  # an eigenvalue of K̃_ff below −this × the largest is an instability, not rounding
-_ZERO_TOL = 1e-10  # one below +this × the largest is a zero mode (no energy), left out of the solve
+NEWTON_STEPS = 3
+"""Newton steps that bring the cells not held to the equilibrium of the frozen bonds before the
+moduli are taken (the simulation's tolerance leaves a residual; two steps reach rounding)."""
+
+_SHIFT = 1e-10  # × K̃_ff's largest diagonal entry: far above rounding, far below any bond's stiffness
 
 
 class Moduli(NamedTuple):
@@ -129,14 +134,17 @@ def _stretch(y, alive):
 
 
 def _masked_solve(K, rhs, free):
-    """``K_ff⁺ rhs`` on the ``free`` degrees of freedom (0 elsewhere; the pseudo-inverse leaves
-    ``K_ff``'s zero modes out), and whether ``K_ff`` is stable (no eigenvalue below −rounding)."""
+    """``K_ff⁻¹ rhs`` on the ``free`` degrees of freedom (0 elsewhere) by a Cholesky factor of
+    ``K_ff`` shifted by :data:`_SHIFT` times its largest diagonal entry, and whether ``K_ff`` is
+    stable: the factor exists (no eigenvalue below minus the shift). The shift keeps the zero
+    modes of a cell or cluster without bonds to the held cells finite; they carry no energy."""
     f = free.astype(K.dtype)
-    lam, vec = jnp.linalg.eigh(K * f[:, None] * f[None, :])
-    top = jnp.max(jnp.abs(lam))
-    keep = lam > _ZERO_TOL * top
-    inv = jnp.where(keep, 1.0 / jnp.where(keep, lam, 1.0), 0.0)
-    return f * (vec @ (inv * (vec.T @ (f * rhs)))), jnp.min(lam) >= -_NEGATIVE_TOL * top
+    shift = _SHIFT * jnp.max(jnp.abs(jnp.diagonal(K)) * f)
+    a = K * f[:, None] * f[None, :] + jnp.diag(1.0 - f + shift * f)
+    chol = jnp.linalg.cholesky(a)
+    stable = jnp.all(jnp.isfinite(chol))
+    x = jax.scipy.linalg.cho_solve((jnp.where(stable, chol, jnp.eye(len(f), dtype=K.dtype)), True), f * rhs)
+    return f * x, stable
 
 
 def _relaxed_motion(K, u, held, free):
@@ -147,41 +155,59 @@ def _relaxed_motion(K, u, held, free):
     return u_b + u_f, stable
 
 
-def population_moduli(y, size, alive, delta, material, capacity: int):
-    """The relaxed and Born bulk moduli of one configuration (module docstring: ``M = uᵀ K̃ u /
-    (D² V)`` at ε = 1, exact for the quadratic energy) with its held cells; NaN where the relaxed
-    cells are unstable or fewer than ``D`` cells are held. Returns ``(Moduli, max_count)``, the
-    latter the most partners of a cell (:func:`stiffness_matrix`)."""
+def _newton(force, x, free, steps: int):
+    """``x`` (N D,) with its ``free`` degrees of freedom moved to the equilibrium of ``force`` by
+    ``steps`` Newton steps, the others held: ``force_f(x + Δ) ≈ force_f(x) − K̃_ff Δ = 0``."""
+
+    def step(_, x):
+        return x + _masked_solve(-jax.jacfwd(force)(x), force(x), free)[0]
+
+    return jax.lax.fori_loop(0, steps, step, x)
+
+
+def _held(y, size, alive, delta, material, capacity: int, newton_steps: int):
+    """What both the moduli and the virial start from: the cells' forces (:func:`_cell_forces`),
+    the outer boundary, the free degrees of freedom (the other alive cells'), the configuration
+    with them at the frozen bonds' equilibrium (:func:`_newton`: the simulation stops at its
+    tolerance, and a soft mode turns a residual force into a finite displacement), the stretch
+    about its centroid (N D,) and the most partners of a cell."""
     dim = y.shape[-1]
+    force, max_count = _cell_forces(y, size, alive, delta, material, capacity)
     boundary = outer_boundary(y, alive)
-    K, max_count = stiffness_matrix(y, size, alive, delta, material, capacity)
-    u = _stretch(y, alive).reshape(-1)
-    held = jnp.repeat(boundary, dim)
     free = jnp.repeat(alive & ~boundary, dim)
-    u_relaxed, stable = _relaxed_motion(K, u, held, free)
+    x = _newton(force, y.reshape(-1), free, newton_steps)
+    u = _stretch(x.reshape(y.shape), alive).reshape(-1)
+    return force, boundary, free, x, u, max_count
+
+
+def population_moduli(y, size, alive, delta, material, capacity: int, newton_steps: int = NEWTON_STEPS):
+    """The relaxed and Born bulk moduli of one configuration (module docstring: ``M = uᵀ K̃ u /
+    (D² V)`` at ε = 1, exact for the quadratic energy) with its held cells, at the equilibrium of
+    its frozen bonds (``newton_steps`` Newton steps of the cells not held, :func:`_held`); NaN
+    where the relaxed cells are unstable or fewer than ``D`` cells are held. Returns
+    ``(Moduli, max_count)``, the latter the most partners of a cell (:func:`stiffness_matrix`)."""
+    dim = y.shape[-1]
+    force, boundary, free, x, u, max_count = _held(y, size, alive, delta, material, capacity, newton_steps)
+    K = -jax.jacfwd(force)(x)
+    u_relaxed, stable = _relaxed_motion(K, u, jnp.repeat(boundary, dim), free)
     volume = jnp.sum(jnp.where(alive, cell_volume(size, material.volume0), 0.0))
     scale = 1.0 / (dim * dim * volume)
-    ok = stable & (jnp.sum(boundary) >= dim)
+    ok = stable & (jnp.sum(boundary) >= dim) & jnp.all(jnp.isfinite(x))
     relaxed = jnp.where(ok, u_relaxed @ (K @ u_relaxed) * scale, jnp.nan)
     return Moduli(relaxed=relaxed, born=u @ (K @ u) * scale, boundary=boundary), max_count
 
 
-def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_steps: int = 6):
-    """The work rate of the holding forces at a finite stretch ``eps``: the held cells placed at
-    ``y_b + ε (y_b − c)``, the others relaxed by ``newton_steps`` Newton steps of the frozen bonds'
-    force (not the quadratic model), and ``Σ_b f_b · (y_b − c)`` with ``f_b = −ΔV_b L_b`` the force
+def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_steps: int = NEWTON_STEPS):
+    """The work rate of the holding forces at a finite stretch ``eps``: from the configuration of
+    :func:`population_moduli` (its free cells at equilibrium), the held cells placed at
+    ``x_b + ε (x_b − c)``, the others relaxed by ``2 newton_steps`` Newton steps of the frozen bonds'
+    force (not the quadratic model), and ``Σ_b f_b · (x_b − c)`` with ``f_b = −ΔV_b L_b`` the force
     that holds cell ``b``. Its derivative in ε at 0 is the relaxed energy's second derivative
-    ``uᵀ K̃ u`` (what :func:`population_moduli` differentiates), which a finite difference checks."""
-    dim = y.shape[-1]
-    force, _ = _cell_forces(y, size, alive, delta, material, capacity)
-    u = _stretch(y, alive)
-    boundary = outer_boundary(y, alive)
-    free = jnp.repeat(alive & ~boundary, dim)
-    x = (y + eps * jnp.where(boundary[:, None], u, 0.0)).reshape(-1)
-    for _ in range(newton_steps):  # force_f(x + Δ) ≈ force_f(x) − K_ff Δ = 0
-        x = x + _masked_solve(-jax.jacfwd(force)(x), force(x), free)[0]
-    held_force = -force(x).reshape(y.shape)
-    return jnp.sum(jnp.where(boundary[:, None], held_force * u, 0.0))
+    ``uᵀ K̃ u`` (what :func:`population_moduli` takes), which a finite difference checks."""
+    force, boundary, free, x, u, _ = _held(y, size, alive, delta, material, capacity, newton_steps)
+    u_b = jnp.where(jnp.repeat(boundary, y.shape[-1]), u, 0.0)
+    x = _newton(force, x + eps * u_b, free, 2 * newton_steps)
+    return -force(x) @ u_b
 
 
 def _job_moduli(y, size, alive, delta, inputs, material: Material, capacity: int):
@@ -191,25 +217,23 @@ def _job_moduli(y, size, alive, delta, inputs, material: Material, capacity: int
 _job_moduli_jit = jax.jit(_job_moduli, static_argnames=("material", "capacity"))
 
 
-def _per_job(value, default, n_jobs: int) -> np.ndarray:
-    """A material field per job: the job's values, or ``default`` where the field is ``None``."""
-    return np.broadcast_to(np.asarray(default if value is None else value, float), (n_jobs,))
-
-
 def stiffness_ratios(result, delta, inputs: MaterialParams, material: Material) -> dict:
     """``stiffness`` and ``stiffness_born`` (J,) of J finished simulations: after death over before
     (module docstring), from ``result``'s ``positions``, ``reference_positions``, ``alive``,
-    ``size`` and ``initial_size`` (leading job axis), each job's ``delta``
-    (J,) and material ``inputs`` (``None`` fields: ``material``'s). A post-processing pass: the
+    ``size``, ``initial_size`` and ``status`` where it has one (leading job axis; NaN where a job
+    did not converge), each job's ``delta`` (J,) and material ``inputs`` (``None`` fields:
+    ``material``'s). A post-processing pass: the
     simulation's compiled program is untouched. The horizon's slots are the default's
     (:func:`jaxpd.model.neighbours.default_capacity`), grown where they overflow."""
     y = np.asarray(result.positions)
     n_jobs, n = y.shape[:2]
-    deltas = _per_job(delta, np.nan, n_jobs)
-    fields = [_per_job(getattr(inputs, k, None), getattr(material, k), n_jobs) for k in ("E", "nu", "s_max")]
+    per_job = lambda v: np.broadcast_to(np.asarray(v, float), (n_jobs,))  # noqa: E731
+    deltas = per_job(delta)
+    fields = [per_job(v) for v in MaterialParams(*inputs).filled(material)]
     start = default_capacity(n)
     out = {"stiffness": np.full(n_jobs, np.nan), "stiffness_born": np.full(n_jobs, np.nan)}
-    for j in range(n_jobs):
+    done = np.broadcast_to(np.asarray(getattr(result, "status", Status.CONVERGED)) == Status.CONVERGED, (n_jobs,))
+    for j in np.flatnonzero(done):  # a simulation without a g has no stiffness either
         job = MaterialParams(*(jnp.asarray(f[j]) for f in fields))
         states = (
             (result.reference_positions[j], result.initial_size[j], np.ones(n, bool)),

@@ -28,6 +28,8 @@ __all__ = [
     "CHUNK",
     "LARGE_CHUNK",
     "FIELDS",
+    "OPTIONAL_FIELDS",
+    "optional_fields",
     "StudyError",
     "DamagedCheckpoint",
     "ChunkStore",
@@ -66,6 +68,19 @@ _FLOATS = (
     "residual",
 )  # NaN where a job was not computed
 
+OPTIONAL_FIELDS = {"stiffness": ("stiffness", "stiffness_born"), "stiffness_born": ("stiffness", "stiffness_born")}
+"""Output → the numbers a chunk holds beside :data:`FIELDS` only when its study asks for that
+output: a post-processing pass over each finished simulation
+(:func:`jaxpd.model.stiffness.stiffness_ratios`), which a study that does not ask never pays. They
+are not part of the fingerprint (the simulations are the same): a chunk on disk without a field
+its study now asks for is computed again, with every field."""
+
+
+def optional_fields(outputs) -> tuple:
+    """The optional fields (:data:`OPTIONAL_FIELDS`) that the outputs ``outputs`` read, each once."""
+    return tuple(dict.fromkeys(f for o in outputs for f in OPTIONAL_FIELDS.get(o, ())))
+
+
 _REPAIR = "rerun with --repair (RunOptions(repair=True)) to recompute it, or delete it"
 
 
@@ -81,10 +96,15 @@ class DamagedCheckpoint(StudyError):
 class ChunkStore:
     """The chunks of one study (``fingerprint``, ``n_jobs`` jobs in chunks of ``chunk_size``) in
     ``folder`` (``None``: nothing on disk). A damaged chunk is refused unless ``repair``, which
-    treats it as absent (to be recomputed); a claim expires after ``claim_timeout`` seconds."""
+    treats it as absent (to be recomputed); a claim expires after ``claim_timeout`` seconds.
+    ``extra``: the optional fields (:data:`OPTIONAL_FIELDS`) every chunk must hold; one on disk
+    without them is absent (to be recomputed)."""
 
-    def __init__(self, folder, fingerprint: str, n_jobs: int, chunk_size: int, repair=False, claim_timeout=3600.0):
+    def __init__(
+        self, folder, fingerprint: str, n_jobs: int, chunk_size: int, repair=False, claim_timeout=3600.0, extra=()
+    ):
         self.folder = None if folder is None else Path(folder)
+        self.fields = FIELDS + tuple(extra)
         self.fingerprint, self.n_jobs, self.chunk_size = fingerprint, int(n_jobs), int(chunk_size)
         self.repair, self.claim_timeout = bool(repair), float(claim_timeout)
         self.manifest: dict | None = None
@@ -142,17 +162,19 @@ class ChunkStore:
             write_json(self.folder / "study.json", self.manifest)
 
     def read(self, k: int) -> dict | None:
-        """Chunk ``k``'s arrays from disk; ``None`` when it is absent (or damaged and ``repair``).
-        A chunk of another study is always refused (:class:`StudyError`)."""
+        """Chunk ``k``'s arrays from disk; ``None`` when it is absent (or damaged and ``repair``, or
+        without an optional field this study asks for). A chunk of another study is always
+        refused (:class:`StudyError`)."""
         path = self.path(k)
         if path is None or not path.exists():
             return None
         try:
-            return self._checked(path, k)
+            arrays = self._checked(path, k)
         except DamagedCheckpoint:
             if not self.repair:
                 raise
             return None
+        return arrays if all(key in arrays for key in self.fields) else None
 
     def _checked(self, path: Path, k: int) -> dict:
         try:
@@ -171,7 +193,8 @@ class ChunkStore:
                 f"checkpoint {path} belongs to a study with different arguments; use a new output folder "
                 "or delete the old one (checkpoints are never mixed)"
             )
-        if meta.get("chunk") != k or any(np.shape(arrays.get(key, ()))[:1] != (self.size(k),) for key in FIELDS):
+        held = FIELDS + tuple(key for key in self.fields if key in arrays)
+        if meta.get("chunk") != k or any(np.shape(arrays.get(key, ()))[:1] != (self.size(k),) for key in held):
             raise DamagedCheckpoint(f"checkpoint {path} does not hold chunk {k} of this study; {_REPAIR}")
         if meta.get("checksum") != checksum(arrays):
             raise DamagedCheckpoint(f"checkpoint {path} is damaged (checksum mismatch); {_REPAIR}")
@@ -194,10 +217,10 @@ class ChunkStore:
         ``lead`` (their product ``n_jobs``): status :data:`jaxpd.model.status.MISSING` and NaN
         numbers for jobs of chunks not in ``pieces``."""
         data = {}
-        for key in FIELDS:
+        for key in self.fields:
             template = next(iter(pieces.values()))[key] if pieces else np.zeros((1,))
             full = np.full((self.n_jobs,) + template.shape[1:], MISSING if key == "status" else 0, template.dtype)
-            if key in _FLOATS:
+            if key in _FLOATS or key not in FIELDS:  # the optional fields are numbers too
                 full = full.astype(float)
                 full[...] = np.nan
             for k, arrays in pieces.items():
@@ -224,17 +247,24 @@ def chunk_size_for(out, chunk_size: int | None = None, default: int = CHUNK) -> 
     return chunk_size or stored_chunk_size(out) or default
 
 
-def compute_chunk(jobs, settings, positions, layout: str, lanes=None, workers=None, devices=None) -> dict:
+def compute_chunk(jobs, settings, positions, layout: str, lanes=None, workers=None, devices=None, extra=()) -> dict:
     """The simulations of one chunk: :func:`jaxpd.solve.driver.run_jobs` on ``jobs`` (a
     :class:`jaxpd.solve.batch.Jobs` of J jobs), as ``{"arrays": {field: (J, …)},
-    "lane_utilisation", "seconds", "host", "pid"}``, wherever it runs."""
+    "lane_utilisation", "seconds", "host", "pid"}``, wherever it runs; the optional fields
+    ``extra`` (:data:`OPTIONAL_FIELDS`) computed from the finished simulations."""
     from ..solve.driver import run_jobs  # JAX on first use: the command line's parser reads CHUNK without it
 
     t0 = time.perf_counter()
     knobs = {"lanes": lanes, "devices": devices, "layout": layout, "workers": workers}
     batch = run_jobs(jobs.params, jobs.noise, settings, positions, material=jobs.material, **knobs)
+    arrays = {key: np.asarray(getattr(batch.result, key)) for key in FIELDS}
+    if extra:
+        from ..model.stiffness import stiffness_ratios
+
+        ratios = stiffness_ratios(batch.result, jobs.params.delta, jobs.material, settings.material)
+        arrays |= {key: ratios[key] for key in extra}
     return {
-        "arrays": {key: np.asarray(getattr(batch.result, key)) for key in FIELDS},
+        "arrays": arrays,
         "lane_utilisation": float(batch.lane_utilisation),
         "seconds": time.perf_counter() - t0,
         "host": socket.gethostname(),

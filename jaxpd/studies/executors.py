@@ -31,7 +31,7 @@ import warnings
 import numpy as np
 
 from ..solve.driver import default_workers
-from .chunks import FIELDS, compute_chunk
+from .chunks import compute_chunk
 
 __all__ = [
     "KILLED_RETRIES",
@@ -80,7 +80,7 @@ def idle_workers(todo: int, slots: int, n_jobs: int, chunk_size: int, begun: boo
     return f"{idle}; a chunk size of {size} (--chunk-size {size}, RunOptions(chunk_size={size})) gives every one work"
 
 
-def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None) -> dict:
+def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None, extra=()) -> dict:
     """One chunk on the executor's worker: :func:`jaxpd.studies.chunks.compute_chunk` with the
     worker's own defaults, its threads (:func:`_threads_per_task`) for the cores layout and its
     first device for the queue layout (one worker per device). Importing this module (jaxpd)
@@ -95,7 +95,7 @@ def _chunk_task(jobs, settings, positions, layout: str, lanes=None, workers=None
     if workers is None and layout == "cores":
         workers = _threads_per_task()
     devices = jax.local_devices()[:1] if layout == "queue" else None
-    return compute_chunk(jobs, settings, positions, layout, lanes, workers, devices)
+    return compute_chunk(jobs, settings, positions, layout, lanes, workers, devices, extra)
 
 
 def _threads_per_task() -> int:
@@ -279,10 +279,11 @@ def _exception(f, k):
 def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -> float:
     """The executor's part of :func:`jaxpd.studies.runner.run_study`: every chunk of ``store`` (a
     :class:`jaxpd.studies.chunks.ChunkStore`) on disk loaded into ``pieces``, the others computed
-    by ``executor`` (``run``: the study's jobs, settings, positions, layout, lanes and workers)
+    by ``executor`` (``run``: the study's jobs, settings, positions, layout, lanes, workers and
+    the optional fields its chunks hold)
     and handed to ``commit(k, output)`` here as they come back, each once. Returns the wall
     seconds of the computing (0 when everything was on disk)."""
-    jobs, settings, positions, layout, lanes, workers = run
+    jobs, settings, positions, layout, lanes, workers, extra = run
     todo = []
     for k in range(store.n_chunks):
         stored = store.read(k)
@@ -299,10 +300,10 @@ def run_remote(executor, window, store, run: tuple, commit, bar, pieces: dict) -
         warnings.warn(idle, IdleWorkers, stacklevel=2)
 
     def args_of(k):
-        return (jobs.select(slice(*store.bounds(k))), settings, positions, layout, lanes, workers)
+        return (jobs.select(slice(*store.bounds(k))), settings, positions, layout, lanes, workers, extra)
 
     def checked(k, output):
-        arrays = {key: np.asarray(output["arrays"][key]) for key in FIELDS}
+        arrays = {key: np.asarray(output["arrays"][key]) for key in store.fields}
         if any(len(a) != store.size(k) for a in arrays.values()):
             raise ChunkLost(k, f"chunk {k} came back with the wrong number of simulations")
         commit(k, {**output, "arrays": arrays})

@@ -2,7 +2,9 @@
 simulation (:data:`jaxpd.studies.runner.FIELDS`): the population growth g (Eq. 12, the
 default), the area ratio J, the anisotropy of the shrinkage, how far the survivors' motion is
 from an affine map (the fit residual), the survivors' mean bonds and their change (the
-connectivity), the surviving fraction and the cost (load steps, relaxation iterations).
+connectivity), the population's stiffness after death over before (relaxed, and affine beside it:
+:mod:`jaxpd.model.stiffness`, computed only for a study that asks for it), the surviving fraction
+and the cost (load steps, relaxation iterations).
 
 Every output is NaN where the simulation did not converge (its status says why), so the
 analyses leave out the same simulations for every output. An output that does not vary over
@@ -28,6 +30,11 @@ OUTPUTS = {
     ),
     "connectivity": "mean intact bonds per survivor at the end (its alive partners within its horizon)",
     "connectivity_change": "connectivity over its value in the reference configuration, after initial growth",
+    "stiffness": (
+        "relaxed bulk modulus of the population after death over before: its outer boundary cells held on an "
+        "isotropic stretch, the others relaxed (computed only when asked for)"
+    ),
+    "stiffness_born": "affine (Born) bulk modulus after death over before: every cell on the stretch, none relaxed",
     "survivors": "surviving fraction of the cells (every dying cell is removed in a converged run)",
     "load_steps": "death load steps the simulation took",
     "iterations": "relaxation iterations in all (the cost)",
@@ -61,6 +68,10 @@ def output_values(name: str, data: dict, dying_counts=None, n_cells: int | None 
         value = np.asarray(data["connectivity"], float)
     elif name == "connectivity_change":
         value = np.asarray(data["connectivity"], float) / np.asarray(data["reference_connectivity"], float)
+    elif name in ("stiffness", "stiffness_born"):
+        if name not in data:
+            raise ValueError(f"the study kept no {name}: run it with {name!r} among its outputs")
+        value = np.asarray(data[name], float)
     elif name == "survivors":
         if dying_counts is None or n_cells is None:
             raise ValueError("the surviving fraction needs the dying cells' counts and the number of cells")
