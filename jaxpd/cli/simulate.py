@@ -132,7 +132,7 @@ def _stiffness(result, params, material, settings) -> dict:
 
     from ..model.stiffness import stiffness_ratios
 
-    keys = ("positions", "reference_positions", "alive", "size", "initial_size")
+    keys = ("positions", "reference_positions", "alive", "size", "initial_size", "status")
     one = types.SimpleNamespace(**{k: np.asarray(getattr(result, k))[None] for k in keys})
     ratios = stiffness_ratios(one, np.array([params.delta]), material, settings.material)
     return {k: float(v[0]) for k, v in ratios.items()}

@@ -44,6 +44,7 @@ __all__ = [
     "outer_boundary",
     "stiffness_matrix",
     "population_moduli",
+    "job_moduli",
     "boundary_virial",
     "stiffness_ratios",
 ]
@@ -210,11 +211,14 @@ def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_
     return -force(x) @ u_b
 
 
-def _job_moduli(y, size, alive, delta, inputs, material: Material, capacity: int):
+def _job_moduli(y, size, alive, delta, inputs: MaterialParams, material: Material, capacity: int):
+    """:func:`population_moduli` with the job's force-law constants made from its inputs."""
     return population_moduli(y, size, alive, delta, material_state(inputs, material), capacity)
 
 
-_job_moduli_jit = jax.jit(_job_moduli, static_argnames=("material", "capacity"))
+job_moduli = jax.jit(_job_moduli, static_argnames=("material", "capacity"))
+""":func:`population_moduli` compiled, of a job's material ``inputs`` (``E``, ``nu``, ``s_max``,
+traced) beside the static ``material`` (``r0``, ``n``): one program per scene shape and slots."""
 
 
 def stiffness_ratios(result, delta, inputs: MaterialParams, material: Material) -> dict:
@@ -249,7 +253,7 @@ def _moduli_grown(y, size, alive, delta, inputs, material: Material, capacity: i
     """:func:`population_moduli` of one configuration, rerun with the slots its horizon needs
     (rounded up to a multiple of 8, so few sizes compile) where they overflow."""
     args = (jnp.asarray(y), jnp.asarray(size), jnp.asarray(alive, bool), delta, inputs)
-    moduli, max_count = _job_moduli_jit(*args, material, capacity)
+    moduli, max_count = job_moduli(*args, material, capacity)
     if int(max_count) > capacity:
-        moduli, _ = _job_moduli_jit(*args, material, min(np.shape(y)[0] - 1, -(-int(max_count) // 8) * 8))
+        moduli, _ = job_moduli(*args, material, min(np.shape(y)[0] - 1, -(-int(max_count) // 8) * 8))
     return moduli
