@@ -96,8 +96,7 @@ def test_the_outer_boundary_is_the_outer_shell():
 def test_ad_of_the_relaxed_energy_matches_the_virial(scenes, dim):
     y, size, alive = scenes[dim]
     moduli = _moduli(y, size, alive)
-    volume = float(jnp.sum(jnp.where(alive, size**3 * M.volume0, 0.0)))
-    per_volume = y.shape[-1] ** 2 * volume
+    per_volume = y.shape[-1] ** 2 * float(moduli.volume)
     ad = float(moduli.relaxed) * per_volume  # uᵀ K̃ u
     eps = 1e-5
     virial = [VIRIAL(y, size, alive, 1.08, M, _slots(y), e) for e in (eps, -eps)]

@@ -9,8 +9,9 @@ frozen, and the stiffness is the Hessian of the elastic energy, ``K̃ = −∂(�
 Eq. (4), and that force is the gradient of ``Σ_j ΔV_j W_j`` (each owner's LPS energy over its
 frozen horizon), so ``K̃`` is symmetric. To second order in ε the relaxed cells move by
 ``u_f = −K̃_ff⁻¹ K̃_fb u_b`` and the energy is ``½ uᵀ K̃ u``; the bulk modulus is its second
-derivative per unit of the population's volume ``V`` (the alive cells' ``Σ ΔV_j``, each
-configuration its own), over ``D²`` (the trace of the stretch is ``D ε``):
+derivative per unit of the population's volume ``V`` (``Σ ΔV_j`` over the alive cells that hold
+an intact bond, each configuration its own: a survivor left without bonds is no part of the
+material), over ``D²`` (the trace of the stretch is ``D ε``):
 
     M = uᵀ K̃ u / (D² ε² V).
 
@@ -39,6 +40,7 @@ from .status import Status
 __all__ = [
     "BOUNDARY_HALF_ANGLE",
     "NEWTON_STEPS",
+    "SETTLED_RESIDUAL",
     "Moduli",
     "cone_directions",
     "outer_boundary",
@@ -61,16 +63,21 @@ NEWTON_STEPS = 3
 """Newton steps that bring the cells not held to the equilibrium of the frozen bonds before the
 moduli are taken (the simulation's tolerance leaves a residual; two steps reach rounding)."""
 
+SETTLED_RESIDUAL = 1e-8
+"""The largest force on a cell not held, in ``κ ΔV0 / r0``, at which the Newton steps count as
+settled (the simulation's tolerance is far above it; two Newton steps reach rounding)."""
+
 _SHIFT = 1e-10  # × K̃_ff's largest diagonal entry: far above rounding, far below any bond's stiffness
 
 
 class Moduli(NamedTuple):
-    """A configuration's relaxed and Born bulk moduli (kPa: the force law's units) and its held
-    cells ``boundary`` (N,)."""
+    """A configuration's relaxed and Born bulk moduli (kPa: the force law's units), its held cells
+    ``boundary`` (N,) and the ``volume`` ``V`` they are taken per (μm³)."""
 
     relaxed: jax.Array
     born: jax.Array
     boundary: jax.Array
+    volume: jax.Array
 
 
 def cone_directions(dim: int) -> np.ndarray:
@@ -171,31 +178,47 @@ def _held(y, size, alive, delta, material, capacity: int, newton_steps: int):
     the outer boundary, the free degrees of freedom (the other alive cells'), the configuration
     with them at the frozen bonds' equilibrium (:func:`_newton`: the simulation stops at its
     tolerance, and a soft mode turns a residual force into a finite displacement), the stretch
-    about its centroid (N D,) and the most partners of a cell."""
+    about its centroid (N D,), whether that equilibrium is settled (:func:`_settled`) and the
+    most partners of a cell."""
     dim = y.shape[-1]
     force, max_count = _cell_forces(y, size, alive, delta, material, capacity)
     boundary = outer_boundary(y, alive)
     free = jnp.repeat(alive & ~boundary, dim)
     x = _newton(force, y.reshape(-1), free, newton_steps)
     u = _stretch(x.reshape(y.shape), alive).reshape(-1)
-    return force, boundary, free, x, u, max_count
+    settled = _settled(force(x), x - y.reshape(-1), free, material)
+    return force, boundary, free, x, u, settled, max_count
+
+
+def _settled(force, moved, free, material):
+    """Whether the Newton steps reached an equilibrium near the configuration: the free forces
+    below :data:`SETTLED_RESIDUAL` (in ``κ ΔV0 / r0``, as the relaxation's residual) and no cell
+    moved by ``r0`` or more. Neither holds when the configuration's own horizon has bonds the
+    simulation's last relaxation did not (a cell that entered a horizon during it, pulled at its
+    horizon's length): the frozen bonds then have no equilibrium near it."""
+    scale = material.r0 / (material.kappa * material.volume0)
+    small = jnp.max(jnp.abs(jnp.where(free, force, 0.0))) * scale < SETTLED_RESIDUAL
+    return small & (jnp.max(jnp.abs(jnp.where(free, moved, 0.0))) < material.r0)
 
 
 def population_moduli(y, size, alive, delta, material, capacity: int, newton_steps: int = NEWTON_STEPS):
     """The relaxed and Born bulk moduli of one configuration (module docstring: ``M = uᵀ K̃ u /
     (D² V)`` at ε = 1, exact for the quadratic energy) with its held cells, at the equilibrium of
     its frozen bonds (``newton_steps`` Newton steps of the cells not held, :func:`_held`); NaN
-    where the relaxed cells are unstable or fewer than ``D`` cells are held. Returns
+    where the relaxed cells are unstable or fewer than ``D`` cells are held, and both NaN where the
+    Newton steps do not settle (:func:`_settled`). Returns
     ``(Moduli, max_count)``, the latter the most partners of a cell (:func:`stiffness_matrix`)."""
     dim = y.shape[-1]
-    force, boundary, free, x, u, max_count = _held(y, size, alive, delta, material, capacity, newton_steps)
+    force, boundary, free, x, u, settled, max_count = _held(y, size, alive, delta, material, capacity, newton_steps)
     K = -jax.jacfwd(force)(x)
     u_relaxed, stable = _relaxed_motion(K, u, jnp.repeat(boundary, dim), free)
-    volume = jnp.sum(jnp.where(alive, cell_volume(size, material.volume0), 0.0))
+    bonded = alive & jnp.any(K != 0, axis=1).reshape(y.shape).any(axis=1)  # a cell with no intact bond: a zero row
+    volume = jnp.sum(jnp.where(bonded, cell_volume(size, material.volume0), 0.0))
     scale = 1.0 / (dim * dim * volume)
-    ok = stable & (jnp.sum(boundary) >= dim) & jnp.all(jnp.isfinite(x))
+    ok = stable & (jnp.sum(boundary) >= dim) & settled
     relaxed = jnp.where(ok, u_relaxed @ (K @ u_relaxed) * scale, jnp.nan)
-    return Moduli(relaxed=relaxed, born=u @ (K @ u) * scale, boundary=boundary), max_count
+    born = jnp.where(settled, u @ (K @ u) * scale, jnp.nan)
+    return Moduli(relaxed=relaxed, born=born, boundary=boundary, volume=volume), max_count
 
 
 def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_steps: int = NEWTON_STEPS):
@@ -205,7 +228,7 @@ def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_
     force (not the quadratic model), and ``Σ_b f_b · (x_b − c)`` with ``f_b = −ΔV_b L_b`` the force
     that holds cell ``b``. Its derivative in ε at 0 is the relaxed energy's second derivative
     ``uᵀ K̃ u`` (what :func:`population_moduli` takes), which a finite difference checks."""
-    force, boundary, free, x, u, _ = _held(y, size, alive, delta, material, capacity, newton_steps)
+    force, boundary, free, x, u, _, _ = _held(y, size, alive, delta, material, capacity, newton_steps)
     u_b = jnp.where(jnp.repeat(boundary, y.shape[-1]), u, 0.0)
     x = _newton(force, x + eps * u_b, free, 2 * newton_steps)
     return -force(x) @ u_b
