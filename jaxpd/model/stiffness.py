@@ -39,7 +39,7 @@ from .status import Status
 
 __all__ = [
     "BOUNDARY_HALF_ANGLE",
-    "NEWTON_STEPS",
+    "MAX_NEWTON_STEPS",
     "SETTLED_RESIDUAL",
     "Moduli",
     "cone_directions",
@@ -59,9 +59,11 @@ so is boundary; an interior cell of a packed layer has its neighbours every 60°
 wider than 30°; a cell beside a hole left by death sees the cells across the hole. (A straight
 edge of the hexagonal lattice: its cells' edge partners sit at 90° to the outward normal.)"""
 
-NEWTON_STEPS = 3
-"""Newton steps that bring the cells not held to the equilibrium of the frozen bonds before the
-moduli are taken (the simulation's tolerance leaves a residual; two steps reach rounding)."""
+MAX_NEWTON_STEPS = 30
+"""The most Newton steps that bring the cells not held to the equilibrium of the frozen bonds
+before the moduli are taken: the simulation stops at its tolerance, and the configuration's own
+horizon may hold a bond its last relaxation did not (a cell that entered a horizon during it);
+two or three steps settle most configurations, a cut step more."""
 
 SETTLED_RESIDUAL = 1e-8
 """The largest force on a cell not held, in ``κ ΔV0 / r0``, at which the Newton steps count as
@@ -163,53 +165,57 @@ def _relaxed_motion(K, u, held, free):
     return u_b + u_f, stable
 
 
-def _newton(force, x, free, steps: int):
-    """``x`` (N D,) with its ``free`` degrees of freedom moved to the equilibrium of ``force`` by
-    ``steps`` Newton steps, the others held: ``force_f(x + Δ) ≈ force_f(x) − K̃_ff Δ = 0``."""
-
-    def step(_, x):
-        return x + _masked_solve(-jax.jacfwd(force)(x), force(x), free)[0]
-
-    return jax.lax.fori_loop(0, steps, step, x)
+def _free_residual(force, free, material):
+    """The largest force on a cell not held, in ``κ ΔV0 / r0`` (as the relaxation's residual)."""
+    return jnp.max(jnp.abs(jnp.where(free, force, 0.0))) * material.r0 / (material.kappa * material.volume0)
 
 
-def _held(y, size, alive, delta, material, capacity: int, newton_steps: int):
+def _newton(force, x, free, material, tol: float = SETTLED_RESIDUAL, max_steps: int = MAX_NEWTON_STEPS):
+    """``x`` (N D,) with its ``free`` degrees of freedom moved towards the equilibrium of ``force``,
+    the others held: Newton steps ``force_f(x + Δ) ≈ force_f(x) − K̃_ff Δ = 0``, each cut to move
+    no cell by more than ``r0 / 4`` (a step of the linearisation far from its point overshoots),
+    until the free forces are below ``tol`` (:func:`_free_residual`) or after ``max_steps``."""
+    limit = 0.25 * material.r0
+
+    def unsettled(state):
+        i, x = state
+        return (i < max_steps) & (_free_residual(force(x), free, material) >= tol)
+
+    def step(state):
+        i, x = state
+        dx = _masked_solve(-jax.jacfwd(force)(x), force(x), free)[0]
+        big = jnp.max(jnp.abs(dx))
+        return i + 1, x + dx * jnp.minimum(1.0, limit / jnp.where(big > 0, big, 1.0))
+
+    return jax.lax.while_loop(unsettled, step, (0, x))[1]
+
+
+def _held(y, size, alive, delta, material, capacity: int):
     """What both the moduli and the virial start from: the cells' forces (:func:`_cell_forces`),
     the outer boundary, the free degrees of freedom (the other alive cells'), the configuration
     with them at the frozen bonds' equilibrium (:func:`_newton`: the simulation stops at its
     tolerance, and a soft mode turns a residual force into a finite displacement), the stretch
-    about its centroid (N D,), whether that equilibrium is settled (:func:`_settled`) and the
-    most partners of a cell."""
+    about its centroid (N D,), whether that equilibrium is settled (its free forces below
+    :data:`SETTLED_RESIDUAL`) and the most partners of a cell."""
     dim = y.shape[-1]
     force, max_count = _cell_forces(y, size, alive, delta, material, capacity)
     boundary = outer_boundary(y, alive)
     free = jnp.repeat(alive & ~boundary, dim)
-    x = _newton(force, y.reshape(-1), free, newton_steps)
+    x = _newton(force, y.reshape(-1), free, material)
     u = _stretch(x.reshape(y.shape), alive).reshape(-1)
-    settled = _settled(force(x), x - y.reshape(-1), free, material)
+    settled = _free_residual(force(x), free, material) < SETTLED_RESIDUAL
     return force, boundary, free, x, u, settled, max_count
 
 
-def _settled(force, moved, free, material):
-    """Whether the Newton steps reached an equilibrium near the configuration: the free forces
-    below :data:`SETTLED_RESIDUAL` (in ``κ ΔV0 / r0``, as the relaxation's residual) and no cell
-    moved by ``r0`` or more. Neither holds when the configuration's own horizon has bonds the
-    simulation's last relaxation did not (a cell that entered a horizon during it, pulled at its
-    horizon's length): the frozen bonds then have no equilibrium near it."""
-    scale = material.r0 / (material.kappa * material.volume0)
-    small = jnp.max(jnp.abs(jnp.where(free, force, 0.0))) * scale < SETTLED_RESIDUAL
-    return small & (jnp.max(jnp.abs(jnp.where(free, moved, 0.0))) < material.r0)
-
-
-def population_moduli(y, size, alive, delta, material, capacity: int, newton_steps: int = NEWTON_STEPS):
+def population_moduli(y, size, alive, delta, material, capacity: int):
     """The relaxed and Born bulk moduli of one configuration (module docstring: ``M = uᵀ K̃ u /
     (D² V)`` at ε = 1, exact for the quadratic energy) with its held cells, at the equilibrium of
-    its frozen bonds (``newton_steps`` Newton steps of the cells not held, :func:`_held`); NaN
+    its frozen bonds (the cells not held brought there by Newton steps, :func:`_held`); NaN
     where the relaxed cells are unstable or fewer than ``D`` cells are held, and both NaN where the
-    Newton steps do not settle (:func:`_settled`). Returns
+    Newton steps do not settle (below :data:`SETTLED_RESIDUAL` within :data:`MAX_NEWTON_STEPS`). Returns
     ``(Moduli, max_count)``, the latter the most partners of a cell (:func:`stiffness_matrix`)."""
     dim = y.shape[-1]
-    force, boundary, free, x, u, settled, max_count = _held(y, size, alive, delta, material, capacity, newton_steps)
+    force, boundary, free, x, u, settled, max_count = _held(y, size, alive, delta, material, capacity)
     K = -jax.jacfwd(force)(x)
     u_relaxed, stable = _relaxed_motion(K, u, jnp.repeat(boundary, dim), free)
     bonded = alive & jnp.any(K != 0, axis=1).reshape(y.shape).any(axis=1)  # a cell with no intact bond: a zero row
@@ -221,16 +227,17 @@ def population_moduli(y, size, alive, delta, material, capacity: int, newton_ste
     return Moduli(relaxed=relaxed, born=born, boundary=boundary, volume=volume), max_count
 
 
-def boundary_virial(y, size, alive, delta, material, capacity: int, eps, newton_steps: int = NEWTON_STEPS):
+def boundary_virial(y, size, alive, delta, material, capacity: int, eps):
     """The work rate of the holding forces at a finite stretch ``eps``: from the configuration of
     :func:`population_moduli` (its free cells at equilibrium), the held cells placed at
-    ``x_b + ε (x_b − c)``, the others relaxed by ``2 newton_steps`` Newton steps of the frozen bonds'
-    force (not the quadratic model), and ``Σ_b f_b · (x_b − c)`` with ``f_b = −ΔV_b L_b`` the force
-    that holds cell ``b``. Its derivative in ε at 0 is the relaxed energy's second derivative
-    ``uᵀ K̃ u`` (what :func:`population_moduli` takes), which a finite difference checks."""
-    force, boundary, free, x, u, _, _ = _held(y, size, alive, delta, material, capacity, newton_steps)
+    ``x_b + ε (x_b − c)``, the others relaxed by :data:`MAX_NEWTON_STEPS` Newton steps of the
+    frozen bonds' force (to rounding; not the quadratic model), and ``Σ_b f_b · (x_b − c)`` with
+    ``f_b = −ΔV_b L_b`` the force that holds cell ``b``. Its derivative in ε at 0 is the relaxed
+    energy's second derivative ``uᵀ K̃ u`` (what :func:`population_moduli` takes), which a finite
+    difference checks."""
+    force, boundary, free, x, u, _, _ = _held(y, size, alive, delta, material, capacity)
     u_b = jnp.where(jnp.repeat(boundary, y.shape[-1]), u, 0.0)
-    x = _newton(force, x + eps * u_b, free, 2 * newton_steps)
+    x = _newton(force, x + eps * u_b, free, material, tol=0.0)
     return -force(x) @ u_b
 
 
