@@ -26,7 +26,7 @@ INPUTS = MaterialParams(M.E, M.nu, M.s_max)
 S2 = Settings(rings=2)
 BALL = Settings(packing="fcc", shells=1)  # 13 cells
 K_OF = jax.jit(stiffness_matrix, static_argnames=("material", "capacity"))
-VIRIAL = jax.jit(boundary_virial, static_argnames=("material", "capacity", "newton_steps"))
+VIRIAL = jax.jit(boundary_virial, static_argnames=("material", "capacity"))
 
 
 def _moduli(y, size, alive):
