@@ -3,6 +3,7 @@ affine modulus of a touching lattice is the model's bulk modulus, the outer boun
 packing's outer shell, AD of the relaxed energy matches a finite difference of the holding
 forces' virial, the ratio is 1 without death, and a study keeps it only when asked."""
 
+import concurrent.futures
 import json
 
 import jax
@@ -136,12 +137,18 @@ def test_a_study_keeps_the_stiffness_only_when_asked(tmp_path):
     assert "stiffness" not in plain.data and plain.computed_chunks == 1
     with pytest.raises(ValueError, match="stiffness"):
         output_values("stiffness", plain.data)
-    asked = run_study(samples, seeds, 0.0, S2, tmp_path, options=quiet, design=TABLE1.with_outputs(["g", "stiffness"]))
+    asked_design = TABLE1.with_outputs(["g", "stiffness"])
+    asked = run_study(samples, seeds, 0.0, S2, tmp_path, options=quiet, design=asked_design)
     assert asked.computed_chunks == 1  # the chunk on disk had no stiffness: computed again, with it
     assert np.array_equal(asked.data["g"], plain.data["g"])
     assert float(output_values("stiffness", asked.data)[0, 0]) == pytest.approx(1.0, abs=1e-9)
     again = run_study(samples, seeds, 0.0, S2, tmp_path, options=quiet)
     assert again.computed_chunks == 0 and "stiffness" not in again.data  # a study that does not ask reads it
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:  # an executor's chunks carry it back too
+        remote = run_study(
+            samples, seeds, 0.0, S2, None, options=RunOptions(progress=False, executor=pool), design=asked_design
+        )
+    assert np.array_equal(remote.data["stiffness"], asked.data["stiffness"])
 
 
 def test_simulate_writes_the_stiffness_when_asked(tmp_path):
