@@ -4,23 +4,25 @@ A configuration (positions ``y``, sizes, alive cells, the job's δ and material)
 outer boundary (:func:`outer_boundary`) on a uniform isotropic stretch ``u_b = ε (y_b − c)``
 about the alive cells' centroid ``c``, and every other alive cell relaxes. The bonds are those
 of the configuration's own horizon (:func:`jaxpd.model.neighbours.measure_horizon` at δ),
-frozen, and the stiffness is the Hessian of the elastic energy, ``K̃ = −∂(ΔV L)/∂y``
-(:func:`stiffness_matrix`): the force on a cell is its volume times the force density of
-Eq. (4), and that force is the gradient of ``Σ_j ΔV_j W_j`` (each owner's LPS energy over its
-frozen horizon), so ``K̃`` is symmetric. To second order in ε the relaxed cells move by
-``u_f = −K̃_ff⁻¹ K̃_fb u_b`` and the energy is ``½ uᵀ K̃ u``; the bulk modulus is its second
-derivative per unit of the population's volume ``V`` (``Σ ΔV_j`` over the alive cells that hold
-an intact bond, each configuration its own: a survivor left without bonds is no part of the
-material), over ``D²`` (the trace of the stretch is ``D ε``):
+frozen; the cells not held are first brought to those bonds' equilibrium (cut Newton steps,
+:data:`MAX_NEWTON_STEPS`, :data:`SETTLED_RESIDUAL`), and there the stiffness is the Hessian of
+the elastic energy, ``K̃ = −∂(ΔV L)/∂y`` (:func:`stiffness_matrix`): the force on a cell is its
+volume times the force density of Eq. (4), and that force is the gradient of ``Σ_j ΔV_j W_j``
+(each owner's LPS energy over its frozen horizon), so ``K̃`` is symmetric. To second order in ε
+the relaxed cells move by ``u_f = −K̃_ff⁻¹ K̃_fb u_b`` and the energy is ``½ uᵀ K̃ u``; the bulk
+modulus is its second derivative per unit of the population's volume ``V`` (``Σ ΔV_j`` over the
+alive cells that hold an intact bond, each configuration its own: a survivor left without bonds
+is no part of the material), over ``D²`` (the trace of the stretch is ``D ε``):
 
     M = uᵀ K̃ u / (D² ε² V).
 
 The Born modulus moves every alive cell on the stretch (no relaxation). ``stiffness`` is the
 relaxed modulus after death (final positions, survivors, final sizes) over before (the reference
 after initial growth, every cell alive, the initial sizes); ``stiffness_born`` the same of the
-Born moduli. Both are NaN where the relaxed cells have an unstable mode (a negative eigenvalue of
-``K̃_ff`` beyond rounding) or too few cells are held. The relaxed cells' zero modes (a cell or
-cluster without bonds to the held ones) carry no energy (:func:`_masked_solve`).
+Born moduli. Both are NaN where the Newton steps do not settle; the relaxed one also where the
+relaxed cells have an unstable mode (``K̃_ff`` has no Cholesky factor) or fewer than ``D`` cells
+are held. The relaxed cells' zero modes (a cell or cluster without bonds to the held ones) carry
+no energy (:func:`_masked_solve`).
 """
 
 from __future__ import annotations
