@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 from ..checks import ParameterError
-from .checks import _check_memory, _integer, _layout_check, _out, _read_csv, _scene_size, _settings
+from .checks import _check_study_memory, _integer, _layout_check, _out, _read_csv, _scene_d, _study_scene, _study_size
 from .cluster import check as check_cluster
 from .cluster import cluster_args, connect
-from .options import settings_args
+from .options import scene_args, settings_args
 
 __all__ = ["HELP", "add_arguments", "cmd_calibrate", "cmd_design_posterior"]
 
@@ -35,7 +35,11 @@ def add_arguments(p) -> None:
 
     p.add_argument("--observed-g", type=float, nargs="+", default=None, help="observed g, one per --d")
     p.add_argument(
-        "--d", type=float, nargs="+", default=[0.5], help="death fraction(s) of the observations (default 0.5)"
+        "--d",
+        type=float,
+        nargs="+",
+        default=None,
+        help="death fraction(s) of the observations (default 0.5; with --scene-dying the scene file's own)",
     )
     p.add_argument("--csv", type=Path, default=None, help="CSV file with columns d,g (replaces --d/--observed-g)")
     p.add_argument(
@@ -68,6 +72,15 @@ def add_arguments(p) -> None:
         metavar="N",
         help="with --joint: simulated (δ, α, β) points of the joint model (default 64)",
     )
+    _design_posterior_args(p)
+    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder (default out/calibrate)")
+    settings_args(p)
+    scene_args(p)
+    cluster_args(p)
+
+
+def _design_posterior_args(p) -> None:
+    """The options of the posterior over a design file's names (``--study-design FILE``)."""
     p.add_argument(
         "--design",
         type=Path,
@@ -103,9 +116,6 @@ def add_arguments(p) -> None:
         "--warmup", type=int, default=500, help="with --study-design: adaptation steps per chain (default 500)"
     )
     p.add_argument("--draws", type=int, default=1000, help="with --study-design: draws per chain (default 1000)")
-    p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output folder (default out/calibrate)")
-    settings_args(p)
-    cluster_args(p)
 
 
 def _design_option(args) -> None:
@@ -140,7 +150,7 @@ def _calibrate_inputs(args):
     elif args.observed_g is None:
         raise ParameterError("give --observed-g (with --d) or --csv")
     else:
-        observed, d = np.asarray(args.observed_g), np.asarray(args.d)
+        observed, d = np.asarray(args.observed_g), np.asarray([0.5] if args.d is None else args.d)
     observed, d = _observations(observed, d)
     _integer(args, "seeds", 2)
     _integer(args, "steps", 1)
@@ -176,6 +186,7 @@ def _fit_record(args, fit, observed, d) -> dict:
         "beta": args.beta,
         "observed": {"d": np.asarray(d), "g": np.asarray(observed)},
         "seeds": args.seeds,
+        "scene": None if args.scene is None else str(args.scene),
         "reachable": fit.reachable,
         "group_alphas": fit.group_alphas,
         "history": fit.history,
@@ -204,12 +215,11 @@ def _report_posterior(args, fit) -> None:
         print(f"jaxpd calibrate: warning: {warning}", file=sys.stderr)
 
 
-def _begin(args, settings):
-    """After every check and before any simulation: the memory the run needs (refused when the
-    machine lacks it), the cluster client (``None`` locally) and the output folder, made."""
-    from ..model.scene import scene_cells
-
-    _check_memory(scene_cells(settings), settings, lanes=args.lanes)
+def _begin(args, settings, scene=None):
+    """After every check and before any simulation: the memory the run needs on the packing or on
+    ``scene`` (refused when the machine lacks it), the cluster client (``None`` locally) and the
+    output folder, made."""
+    _check_study_memory(settings, scene, lanes=args.lanes)
     executor = connect(args)
     _out(args.out)
     return executor
@@ -225,12 +235,13 @@ def cmd_calibrate(args) -> int:
     from ..io import write_json
     from ..studies.runner import RunOptions
 
-    settings = _settings(args)
+    settings, scene = _study_scene(args)
+    args.d = args.d if scene is None or not scene.keep_dying else [_scene_d(scene, args.d, args.d)]
     observed, d = _calibrate_inputs(args)
-    executor = _begin(args, settings)
+    executor = _begin(args, settings, scene)
     print(
         f"calibrating α to {len(observed)} observation(s) with {args.seeds} seeds × {args.grid} α values "
-        f"of {_scene_size(settings)} (surrogate)"
+        f"of {_study_size(settings, scene)} (surrogate)"
     )
     request = (
         PosteriorRequest(args.observed_se, args.observed_n, args.joint, args.design_points) if args.posterior else None
@@ -245,6 +256,7 @@ def cmd_calibrate(args) -> int:
         fit=AlphaFit(method="surrogate", grid=args.grid, steps=args.steps),
         posterior=request,
         options=RunOptions(lanes=args.lanes, progress=False, executor=executor),
+        scene=scene,
     )
     write_json(args.out / "fit.json", _fit_record(args, fit, observed, d))
     plot_calibration(fit, observed, d, args.out / "fit.png")
@@ -300,21 +312,22 @@ def cmd_design_posterior(args) -> int:
         raise ParameterError(f"--study-design takes its observations from --observe; leave out {', '.join(given)}")
     if not args.observe:
         raise ParameterError("--study-design needs --observe OUTPUT=VALUE[:SE] (one or more)")
-    if list(args.d) != [0.5]:
+    if args.d is not None:
         raise ParameterError(
             "--d: with --study-design each observation carries its death fraction (--observe "
             "OUTPUT@D=VALUE), or fix d in the design file's [fixed] table"
         )
     observations = _parse_observe(args.observe)
     design = load_design(args.study_design)
-    settings = _settings(args)
+    settings, scene = _study_scene(args)
+    _scene_d(scene, None, None, design)  # a kept dying set and a design that sets d: refused, naming --scene-dying
     sampler = dict(
         training=Training(train_N=args.train_N),
         sampler=Sampler(n_chains=args.chains, n_warmup=args.warmup, n_samples=args.draws),
     )
     try:
         observations = check_observations(observations, args.observed_n)
-        check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler)
+        check_design_posterior(design, observations, args.seeds, settings, args.out, **sampler, scene=scene)
     except ParameterError as exc:
         text = str(exc)
         for api, flag in (
@@ -330,11 +343,11 @@ def cmd_design_posterior(args) -> int:
                 text = flag + text[len(api) :]
                 break
         raise ParameterError(text) from None
-    executor = _begin(args, settings)
+    executor = _begin(args, settings, scene)
     print(
         f"posterior over {', '.join(design.names)} given "
         f"{', '.join(o if d is None else f'{o}@{d:g}' for o, d in observations.keys())}: "
-        f"{args.train_N} base samples × {args.seeds} seeds of {_scene_size(settings)}, then NUTS"
+        f"{args.train_N} base samples × {args.seeds} seeds of {_study_size(settings, scene)}, then NUTS"
     )
     post = design_posterior(
         design,
@@ -344,6 +357,7 @@ def cmd_design_posterior(args) -> int:
         args.out,
         options=RunOptions(lanes=args.lanes, progress=True, executor=executor),
         **sampler,
+        scene=scene,
     )
     write_json(args.out / "posterior.json", post.record())
     plot_marginals(post, args.out / "posterior.png")

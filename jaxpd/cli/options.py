@@ -8,7 +8,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-__all__ = ["settings_args", "point_args", "layout_args", "folder_args"]
+__all__ = ["settings_args", "point_args", "layout_args", "folder_args", "scene_args"]
 
 
 @functools.cache
@@ -80,7 +80,8 @@ def point_args(p, material: bool = True):
     from ..model.inputs import rows_entering
     from ..studies.index_warnings import input_flag
 
-    mechanisms = ("Noise.rank", "Noise.necrotic", "Noise.shrink")  # the mechanisms beyond the paper
+    # the mechanisms beyond the paper
+    mechanisms = ("Noise.rank", "Noise.necrotic", "Noise.shrink", "Noise.stiffness", "Noise.adhesion")
     where = ("Params", "Noise.dying") + (("MaterialParams", *mechanisms) if material else ())
     for r in (r for w in where for r in rows_entering(w)):
         unit = f", in {r.unit}" if r.unit else ""
@@ -119,3 +120,22 @@ def folder_args(p, out: str, holds: str, figures: str):
     p.add_argument("--out", type=Path, default=Path(out), help=f"output folder{holds} (default {out})")
     p.add_argument("--figures", type=Path, default=None, help=f"folder for {figures} (default OUT)")
     settings_args(p)
+
+
+def scene_args(p):
+    """``--scene FILE`` and ``--scene-dying`` of the study commands (``sobol``, ``sweep``, ``calibrate``)."""
+    p.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a scene file (.npz of positions N×2 or N×3 in μm, as 'jaxpd scene' or jaxpd.save_scene writes) "
+        "as every seed's packing: each seed draws its own ω and death order over its cells and its dying "
+        "cells from d, as on the lattice (replaces --packing, --rings, --shells; default: the packing)",
+    )
+    p.add_argument(
+        "--scene-dying",
+        action="store_true",
+        help="with --scene: every seed keeps the file's own dying cells, so d is the file's fraction "
+        "(a --d other than it, and a study over d, are refused; default: drawn from d per seed)",
+    )

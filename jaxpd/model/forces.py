@@ -34,6 +34,9 @@ __all__ = [
     "stiffness_bound",
     "pairwise_stiffness_bound",
     "residual",
+    "cell_moduli",
+    "substrate_stiffness",
+    "substrate_force",
 ]
 
 
@@ -227,10 +230,38 @@ def pairwise_stiffness_bound(y, info: ForceInfo, b: Bonds, material: Material):
     return jnp.sum(w_own * own + w_dual * dual, axis=-1)
 
 
-def residual(L, size, alive, material: Material):
+def residual(L, size, alive, material: Material, radius=None):
     """Convergence measure of a relaxation: ``max_j ‖ΔV_j L_j‖ r0 / (κ ΔV0)`` over alive cells
-    (force on a cell, made dimensionless with the bulk modulus and the reference cell)."""
+    (force on a cell, made dimensionless with the bulk modulus and the reference cell). With the
+    cells' own radii ``radius`` (ρ, over ``r0``) each cell's force is made dimensionless with its
+    own reference cell, ``/ ρ_j²`` (a force scales with an area), so the tolerance means the same
+    for a tissue of any cell size; ``None``: no arithmetic, the paper's measure."""
     force = cell_volume(size, material.volume0)[:, None] * L
     norm = jnp.sqrt(jnp.sum(force * force, axis=-1))
+    if radius is not None:
+        norm = norm / (radius * radius)
     scale = material.r0 / (material.kappa * material.volume0)
     return jnp.max(jnp.where(alive, norm, 0.0)) * scale
+
+
+def cell_moduli(material, factor) -> MaterialState:
+    """The constants of (A.12) with each cell's own moduli: κ and μ of ``material`` times
+    ``factor`` (N,), the cell's factor on E (both are proportional to E, at the job's ν);
+    ``s_max``, ``r0`` and ``n`` the job's. :func:`force_density` and both stiffness bounds are
+    elementwise in κ and μ (a partner's are gathered with its coefficients), so they take it."""
+    return MaterialState(
+        kappa=material.kappa * factor, mu=material.mu * factor, s_max=material.s_max, r0=material.r0, n=material.n
+    )
+
+
+def substrate_stiffness(adhesion, material):
+    """Each cell's spring to the substrate, ``a_j κ / r0²`` (``adhesion`` a (N,), in units of
+    κ/r0² of the job's ``material``): the diagonal it adds to the stiffness, which the
+    fictitious density's bound must include."""
+    return adhesion * (material.kappa / (material.r0 * material.r0))
+
+
+def substrate_force(y, anchor, adhesion, material):
+    """The force density of the springs that tie each cell to its ``anchor`` (N, D), the
+    reference positions X: ``−a_j (κ / r0²) (y_j − X_j)`` (:func:`substrate_stiffness`)."""
+    return -substrate_stiffness(adhesion, material)[:, None] * (y - anchor)

@@ -21,6 +21,7 @@ from ..model.forces import force_density, residual
 from ..model.params import Settings
 from .adr import adr_step
 from .death import job_consts, job_material, lane_init, results, take_transition
+from .mechanics import cell_material, with_substrate
 from .state import DONE, GROW, N_DIRECTIONS, Finished, JobConst, Jobs, Lane, no_frames, zero_tangent
 from .termination import first_failure, relaxation_outcome
 
@@ -55,8 +56,10 @@ def _step_lanes(s: Lane, settings: Settings, capacity: int, picks: int) -> Lane:
     """One loop iteration for all lanes: force density, convergence test, an ADR step for the
     lanes still relaxing, and the next load step for (up to ``picks``) lanes that converged."""
     mat = jax.vmap(lambda c: job_material(c, settings))(s.const)
-    L = jax.vmap(lambda y, b, m: force_density(y, b, m).L)(s.y, s.bonds, mat)
-    res = jax.vmap(lambda L, size, alive, m: residual(L, size, alive, m))(L, s.size, s.alive, mat)
+    cells = jax.vmap(cell_material)(mat, s.const, s.phase)  # mat itself without dying_stiffness
+    L = jax.vmap(lambda y, b, m: force_density(y, b, m).L)(s.y, s.bonds, cells)
+    L = jax.vmap(with_substrate)(L, s.y, s.y_ref, s.const, s.phase, s.alive, mat)  # L itself without adhesion
+    res = jax.vmap(residual)(L, s.size, s.alive, mat, s.const.radius)
     active = s.phase != DONE
     end = relaxation_outcome(res, s.adr.it, settings)
     converged = active & end.converged
@@ -177,7 +180,7 @@ def _run_queue(jobs: Jobs, positions, settings: Settings, capacity: int, width: 
 
     carry = (lanes, out, jnp.asarray(width, jnp.int32), jnp.zeros((), jnp.int32))
     _, out, _, loops = jax.lax.while_loop(cond, body, carry)
-    return results(out, consts.g0, settings), loops
+    return results(out, consts, settings), loops
 
 
 run_queue_jit = jax.jit(_run_queue, static_argnames=("settings", "capacity", "width", "picks"))
