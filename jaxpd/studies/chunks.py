@@ -29,7 +29,6 @@ __all__ = [
     "LARGE_CHUNK",
     "FIELDS",
     "OPTIONAL_FIELDS",
-    "optional_fields",
     "StudyError",
     "DamagedCheckpoint",
     "ChunkStore",
@@ -76,7 +75,7 @@ are not part of the fingerprint (the simulations are the same): a chunk on disk 
 its study now asks for is computed again, with every field."""
 
 
-def optional_fields(outputs) -> tuple:
+def _optional_fields(outputs) -> tuple:
     """The optional fields (:data:`OPTIONAL_FIELDS`) that the outputs ``outputs`` read, each once."""
     return tuple(dict.fromkeys(f for o in outputs for f in OPTIONAL_FIELDS.get(o, ())))
 
@@ -97,17 +96,24 @@ class ChunkStore:
     """The chunks of one study (``fingerprint``, ``n_jobs`` jobs in chunks of ``chunk_size``) in
     ``folder`` (``None``: nothing on disk). A damaged chunk is refused unless ``repair``, which
     treats it as absent (to be recomputed); a claim expires after ``claim_timeout`` seconds.
-    ``extra``: the optional fields (:data:`OPTIONAL_FIELDS`) every chunk must hold; one on disk
-    without them is absent (to be recomputed)."""
+    ``fields``: what every chunk holds, :data:`FIELDS` and the optional fields asked for (:meth:`ask`)."""
 
-    def __init__(
-        self, folder, fingerprint: str, n_jobs: int, chunk_size: int, repair=False, claim_timeout=3600.0, extra=()
-    ):
+    def __init__(self, folder, fingerprint: str, n_jobs: int, chunk_size: int, repair=False, claim_timeout=3600.0):
         self.folder = None if folder is None else Path(folder)
-        self.fields = FIELDS + tuple(extra)
+        self.fields = FIELDS
         self.fingerprint, self.n_jobs, self.chunk_size = fingerprint, int(n_jobs), int(chunk_size)
         self.repair, self.claim_timeout = bool(repair), float(claim_timeout)
         self.manifest: dict | None = None
+
+    def ask(self, outputs) -> None:
+        """Every chunk holds the optional fields (:data:`OPTIONAL_FIELDS`) that ``outputs`` read;
+        one on disk without them is absent (to be recomputed)."""
+        self.fields = FIELDS + _optional_fields(outputs)
+
+    @property
+    def extra(self) -> tuple:
+        """The optional fields asked for (:meth:`ask`), computed with each chunk."""
+        return self.fields[len(FIELDS) :]
 
     @property
     def n_chunks(self) -> int:

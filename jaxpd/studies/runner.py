@@ -37,7 +37,6 @@ from .chunks import (
     StudyError,
     chunk_size_for,
     compute_chunk,
-    optional_fields,
     stored_chunk_size,
 )
 from .design import TABLE1, Design
@@ -303,9 +302,7 @@ def run_study(
     of them (D,) runs every one, leading axes ``[D, R, C]``), the inputs the design does not vary
     at its fixed or default values, in chunks under ``out`` (``None``: nothing on disk), run as
     ``options`` says (:class:`RunOptions`; chunk size default :data:`LARGE_CHUNK`). Returns the
-    numbers of :data:`FIELDS` with leading axes ``[R, C]``, and the optional fields that
-    ``design.outputs`` read (:data:`jaxpd.studies.chunks.OPTIONAL_FIELDS`: the stiffness, computed
-    only for a study that asks for it).
+    numbers of :data:`FIELDS` (and the stiffness where ``design.outputs`` name it) with axes ``[R, C]``.
 
     A damaged checkpoint raises :class:`DamagedCheckpoint` unless ``options.repair``; one of
     another study is always refused; Ctrl-C raises :class:`StudyInterrupted`, keeping every chunk
@@ -325,10 +322,8 @@ def run_study(
     layout = choose_layout(options.layout, options.lanes)
     layout_key = _layout_key(layout, options.lanes, devices, executor)
     key = _study_key(samples, seeds, d, settings, packing, layout_key, design, scene)
-    extra = optional_fields(design.outputs)
-    store = ChunkStore(
-        out, key, len(jobs.noise.omega), options.chunk_size, options.repair, options.claim_timeout, extra
-    )
+    store = ChunkStore(out, key, len(jobs.noise.omega), options.chunk_size, options.repair, options.claim_timeout)
+    store.ask(design.outputs)  # the optional fields, computed only for a study that asks for them
     record = {"fingerprint": key, "n_jobs": store.n_jobs, "chunk_size": store.chunk_size, "n_chunks": store.n_chunks}
     record |= {"n_samples": len(samples), "n_seeds": len(seeds), "d": d, "jaxpd": __version__}
     store.begin(record | {"layout": layout_key, "design": design.record()}, write=process[0] == 0)
@@ -343,19 +338,18 @@ def run_study(
 
     try:
         if executor is None:
-            compute = lambda k: compute_chunk(jobs.select(slice(*store.bounds(k))), *run, devices, extra)  # noqa: E731
+            compute = lambda k: compute_chunk(jobs.select(slice(*store.bounds(k))), *run, devices, store.extra)  # noqa: E731
             _run_here(store, compute, commit, bar, pieces, process)
         else:
             described = _run_remote(
-                executor, described, options.window, store, (jobs, *run, extra), commit, bar, pieces, tally
+                executor, described, options.window, store, (jobs, *run, store.extra), commit, bar, pieces, tally
             )
     except KeyboardInterrupt:
         raise _interrupted(store, pieces) from None
     finally:
         bar.close()
-    lead = np.shape(d) + (len(seeds), len(samples))
     return StudyResult(
-        store.assemble(pieces, lead),
+        store.assemble(pieces, np.shape(d) + (len(seeds), len(samples))),  # leading axes [D,] R, C
         len(pieces) == store.n_chunks,
         store.n_chunks,
         tally.computed,
