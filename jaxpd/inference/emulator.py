@@ -219,7 +219,7 @@ def fit_emulator(
         settings,
         where,
         options=options,
-        design=design,
+        design=design.with_outputs(outputs),
         scene=scene,
     )
     per_seed = _output_table(outputs, study.data, samples, ds, settings, design, scene)
