@@ -142,3 +142,23 @@ def test_force_law_is_frame_invariant(angle):
     info, _ = jax_forces(y, g, 1.1)
     moved, _ = jax_forces(y @ R.T + np.array([40.0, -3.0]), g, 1.1)
     np.testing.assert_allclose(moved.L, np.asarray(info.L) @ R.T, atol=1e-12 * np.abs(info.L).max())
+
+
+@pytest.mark.parametrize("main_slots, rows", [(4, 19), (6, 1)])
+def test_tiers_give_the_force_density_of_the_whole_slots(main_slots, rows):
+    """The relaxation's two tiers (every cell's first slots, the crowded cells' whole rows) give
+    ``force_density``'s L up to rounding (the same sums, in kernels of other shapes), whichever
+    cells are crowded; ``fits`` says when the crowded cells outnumber the rows (the relaxation
+    then runs on the whole slots)."""
+    from jaxpd.model.forces import split_tiers, tiered_force_density
+
+    y, g = random_scene(3, rings=2, jitter=1.0, gspread=0.3)
+    info, b = jax_forces(y, g, 1.3, capacity=12)
+    crowded = int(np.sum(np.any(np.asarray(b.valid)[:, main_slots:], axis=1)))
+    assert 0 < crowded < len(y)  # the scene has cells on both tiers
+    tiers, fits = split_tiers(b, main_slots, rows)
+    assert bool(fits) == (crowded <= rows)
+    if crowded <= rows:
+        whole = jax.jit(lambda y: force_density(y, b, MAT).L)(jnp.asarray(y))
+        L = jax.jit(lambda y: tiered_force_density(y, tiers, MAT))(jnp.asarray(y))
+        np.testing.assert_allclose(np.asarray(L), np.asarray(whole), rtol=1e-13, atol=1e-16)

@@ -31,6 +31,8 @@ __all__ = [
     "force_state",
     "ForceInfo",
     "force_density",
+    "split_tiers",
+    "tiered_force_density",
     "stiffness_bound",
     "pairwise_stiffness_bound",
     "residual",
@@ -127,6 +129,49 @@ def _norm2(ds):
     return r2
 
 
+class _Geometry(NamedTuple):
+    """Per slot of a set of bonds: the components ``ds`` of ``y_k − y_j``, the distance ``r``
+    and its inverse (0 where there is no direction), the elongation ``e`` (A.9) and the owned and
+    dual partner volumes of the intact bonds (A.5–A.7)."""
+
+    ds: tuple
+    r: jnp.ndarray
+    inv_r: jnp.ndarray
+    e: jnp.ndarray
+    w_own: jnp.ndarray
+    w_dual: jnp.ndarray
+
+
+def _geometry(y, y_own, b: Bonds, material: Material) -> _Geometry:
+    """The bonds ``b`` of the owners at ``y_own`` (one row each) to their partners in ``y``."""
+    y_k = y[b.idx]  # (rows, K, D)
+    ds = tuple(y_k[..., i] - y_own[:, None, i] for i in range(y.shape[-1]))
+    r2 = _norm2(ds)
+    nonzero = b.valid & (r2 > 0)
+    r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
+    inv_r = jnp.where(nonzero, 1.0 / jnp.where(nonzero, r, 1.0), 0.0)
+    e = r - b.xi  # (A.9)
+    intact = influence(e, b.xi, material.s_max)
+    return _Geometry(ds, r, inv_r, e, jnp.where(intact, b.own, 0.0), jnp.where(intact, b.dual, 0.0))
+
+
+def _owner_state(geo: _Geometry, b: Bonds, n):
+    """The owners' weighted volume ``m`` (A.8) and dilation ``θ`` (A.10), one per row."""
+    m = weighted_volume(geo.w_own, b.xi)
+    return m, dilation(geo.w_own, b.xi, geo.e, m, n)
+
+
+def _bond_forces(geo: _Geometry, b: Bonds, a_own, c_own, a, c):
+    """Eq. (4) over the rows of ``b``: the owned state ``t_own`` from the owners' coefficients
+    (``a_own``, ``c_own``, one per row), the dual one ``t_dual`` from the partners' (gathered from
+    ``a``, ``c`` of every cell), and the net force density ``L`` of each row."""
+    t_own = jnp.where(geo.w_own > 0, a_own[:, None] * b.xi + c_own[:, None] * geo.e, 0.0)
+    ac_k = jnp.stack([a, c], axis=-1)[b.idx]  # the partner's (A, C): its state for the bond it owns
+    t_dual = jnp.where(geo.w_dual > 0, ac_k[..., 0] * b.xi + ac_k[..., 1] * geo.e, 0.0)
+    coef = (geo.w_own * t_own + geo.w_dual * t_dual) * geo.inv_r
+    return t_own, t_dual, jnp.stack([jnp.sum(coef * d, axis=-1) for d in geo.ds], axis=-1)
+
+
 def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     """Eq. (4): ``L_j = Σ_{k∈H'_j} f_jk ΔV_k − Σ_{k∈H_j} f_kj ΔV_k`` with (A.9)–(A.14).
 
@@ -136,29 +181,60 @@ def force_density(y, b: Bonds, material: Material) -> ForceInfo:
     Coordinates are handled one component at a time, which XLA vectorises far better; the
     partners' positions and their two force-state coefficients are gathered once each (two
     gathers per slot, the cost that dominates on a CPU). Positions (N, D), D = 2 or 3 (static):
-    the law is the same in both (the constitutive dimension ``n = 3``)."""
+    the law is the same in both (the constitutive dimension ``n = 3``). The relaxation's loop
+    computes the same ``L`` from the same helpers over two tiers of slots
+    (:func:`tiered_force_density`)."""
     n = material.n
-    y_k = y[b.idx]  # (N, K, D)
-    ds = [y_k[..., i] - y[:, None, i] for i in range(y.shape[-1])]
-    r2 = _norm2(ds)
-    nonzero = b.valid & (r2 > 0)
-    r = jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, r2, 1.0)), 0.0)
-    inv_r = jnp.where(nonzero, 1.0 / jnp.where(nonzero, r, 1.0), 0.0)
-    e = r - b.xi  # (A.9)
-    intact = influence(e, b.xi, material.s_max)
-    w_own = jnp.where(intact, b.own, 0.0)
-    w_dual = jnp.where(intact, b.dual, 0.0)
-    m = weighted_volume(w_own, b.xi)
-    theta = dilation(w_own, b.xi, e, m, n)
+    geo = _geometry(y, y, b, material)
+    m, theta = _owner_state(geo, b, n)
     a, c = force_state(theta, m, material.kappa, material.mu, n)
-    t_own = jnp.where(w_own > 0, a[:, None] * b.xi + c[:, None] * e, 0.0)
-    ac_k = jnp.stack([a, c], axis=-1)[b.idx]  # the partner's (A, C): its state for the bond it owns
-    t_dual = jnp.where(w_dual > 0, ac_k[..., 0] * b.xi + ac_k[..., 1] * e, 0.0)
-    coef = (w_own * t_own + w_dual * t_dual) * inv_r
-    L = jnp.stack([jnp.sum(coef * d, axis=-1) for d in ds], axis=-1)
+    t_own, t_dual, L = _bond_forces(geo, b, a, c, a, c)
     return ForceInfo(
-        L=L, theta=theta, m=m, n_bonds=jnp.sum(w_own > 0, axis=-1).astype(jnp.int32), t_own=t_own, t_dual=t_dual, r=r
+        L=L,
+        theta=theta,
+        m=m,
+        n_bonds=jnp.sum(geo.w_own > 0, axis=-1).astype(jnp.int32),
+        t_own=t_own,
+        t_dual=t_dual,
+        r=geo.r,
     )
+
+
+class Tiers(NamedTuple):
+    """The bonds of a relaxation in two tiers (:func:`split_tiers`): ``main`` the first slots of
+    every cell (N, K1), ``rows`` (M,) the cells with a partner beyond them (sentinel N), and
+    ``crowd`` the whole rows (M, K) of those cells."""
+
+    main: Bonds
+    rows: jnp.ndarray
+    crowd: Bonds
+
+
+def split_tiers(b: Bonds, main_slots: int, crowd_rows: int) -> tuple[Tiers, jax.Array]:
+    """``b`` (N, K) as :class:`Tiers` of ``main_slots`` slots for every cell and ``crowd_rows``
+    whole rows for the crowded cells, and whether every crowded cell found a row."""
+    n = b.idx.shape[0]
+    beyond = jnp.any(b.valid[:, main_slots:], axis=1)
+    rows = jnp.nonzero(beyond, size=crowd_rows, fill_value=n)[0].astype(jnp.int32)
+    safe = jnp.minimum(rows, n - 1)
+    main = Bonds(*(a[:, :main_slots] for a in b))
+    crowd = Bonds(*(a[safe] for a in b))
+    return Tiers(main, rows, crowd), jnp.sum(beyond) <= crowd_rows
+
+
+def tiered_force_density(y, t: Tiers, material: Material):
+    """``force_density(y, b, material).L`` for the bonds ``b`` split into ``t``: every cell's
+    main slots, and the crowded cells' whole rows, whose sums replace theirs. Empty slots add
+    nothing, so a cell whose partners fit in the main slots has the sums of its whole row."""
+    n = material.n
+    safe = jnp.minimum(t.rows, y.shape[0] - 1)
+    main = _geometry(y, y, t.main, material)
+    crowd = _geometry(y, y[safe], t.crowd, material)
+    set_rows = lambda every, crowded: every.at[t.rows].set(crowded, mode="drop")  # noqa: E731
+    m, theta = (set_rows(*v) for v in zip(_owner_state(main, t.main, n), _owner_state(crowd, t.crowd, n)))
+    a, c = force_state(theta, m, material.kappa, material.mu, n)
+    L = _bond_forces(main, t.main, a, c, a, c)[2]
+    return set_rows(L, _bond_forces(crowd, t.crowd, a[safe], c[safe], a, c)[2])
 
 
 def _intact_bonds(info: ForceInfo, b: Bonds, material: Material):

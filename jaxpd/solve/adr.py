@@ -14,7 +14,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-__all__ = ["ADRState", "adr_init", "adr_step", "damping", "C_MAX"]
+from .termination import relaxation_outcome
+
+__all__ = ["ADRState", "adr_init", "adr_step", "damping", "C_MAX", "relax_loop", "main_slots", "crowd_rows"]
 
 # The adaptive damping coefficient is kept strictly below 2 (critical damping of the
 # lowest mode with Δt = 1).
@@ -64,3 +66,33 @@ def adr_step(y, L, state: ADRState, alive):
     v = jnp.where(state.it == 0, 0.5 * a, ((2.0 - c) * state.v + 2.0 * a) / (2.0 + c))
     v = jnp.where(alive[:, None], v, 0.0)
     return y + v, state._replace(v=v, L_prev=L, it=state.it + 1)
+
+
+def relax_loop(y, state: ADRState, alive, measure, settings):
+    """ADR steps from ``y`` and ``state`` until the relaxation converges or fails
+    (:func:`jaxpd.solve.termination.relaxation_outcome`), ``measure(y)`` giving the force
+    density and the residual: ``(y, state, residual)``."""
+
+    def cond(c):
+        _, adr, _, res = c
+        return relaxation_outcome(res, adr.it, settings).going_on
+
+    def body(c):
+        y, adr, L, _ = c
+        y, adr = adr_step(y, L, adr, alive)
+        return (y, adr, *measure(y))
+
+    y, state, _, res = jax.lax.while_loop(cond, body, (y, state, *measure(y)))
+    return y, state, res
+
+
+def main_slots(capacity: int, dim: int) -> int:
+    """Slots of the main tier of a relaxation's bonds (:func:`jaxpd.model.forces.split_tiers`):
+    8 in the plane, 16 in space (where most cells have all their partners), at most ``capacity``."""
+    return min(int(capacity), 8 * (int(dim) - 1))
+
+
+def crowd_rows(n_cells: int) -> int:
+    """Whole rows of the crowded tier: a sixteenth of the cells and 4, rounded up to a multiple
+    of 4 (most cells are not crowded; a relaxation with more crowded cells runs on whole rows)."""
+    return int(min(n_cells, -(-(n_cells // 16 + 4) // 4) * 4))

@@ -18,12 +18,21 @@ import jax
 import jax.numpy as jnp
 
 from ..model.deformation import population_growth
-from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
+from ..model.forces import (
+    Bonds,
+    bonds,
+    force_density,
+    pairwise_stiffness_bound,
+    residual,
+    split_tiers,
+    stiffness_bound,
+    tiered_force_density,
+)
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
 from ..model.weights import cell_alpha, relaxation_weights, removal_floor
-from .adr import ADRState, adr_init, adr_step
+from .adr import ADRState, adr_init, crowd_rows, main_slots, relax_loop
 from .derivatives import equilibrium_tangent, growth_derivative
 from .state import (
     DEATH,
@@ -274,23 +283,27 @@ def relax(s: Lane, settings: Settings) -> Lane:
     """Run the lane's relaxation to its end: ADR steps (Kilic & Madenci) with the bonds frozen
     until it converges (then the lane is ``pending`` its transition) or fails (the iteration cap,
     a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
-    The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
+    The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step. Where the
+    slots outnumber the main tier's, the force density runs on the two tiers
+    (:func:`jaxpd.model.forces.tiered_force_density`: the same ``L``, most cells on fewer
+    slots), or on the whole slots when more cells are crowded than the tier has rows."""
     mat = job_material(s.const, settings)
+    n, capacity = s.bonds.idx.shape
 
-    def measure(y):
-        L = force_density(y, s.bonds, mat).L
-        return L, residual(L, s.size, s.alive, mat)
+    def loop(force):
+        def measure(y):
+            L = force(y)
+            return L, residual(L, s.size, s.alive, mat)
 
-    def cond(c):
-        _, adr, _, res = c
-        return relaxation_outcome(res, adr.it, settings).going_on
+        return lambda s: relax_loop(s.y, s.adr, s.alive, measure, settings)
 
-    def body(c):
-        y, adr, L, _ = c
-        y, adr = adr_step(y, L, adr, s.alive)
-        return (y, adr, *measure(y))
-
-    y, adr, _, res = jax.lax.while_loop(cond, body, (s.y, s.adr, *measure(s.y)))
+    whole = loop(lambda y: force_density(y, s.bonds, mat).L)
+    k1 = main_slots(capacity, s.y.shape[-1])
+    if k1 < capacity and crowd_rows(n) < n:  # most cells on the main tier's slots
+        tiers, fits = split_tiers(s.bonds, k1, crowd_rows(n))
+        y, adr, res = jax.lax.cond(fits, loop(lambda y: tiered_force_density(y, tiers, mat)), whole, s)
+    else:
+        y, adr, res = whole(s)
     steps = adr.it - s.adr.it
     end = relaxation_outcome(res, adr.it, settings)
     return s._replace(
