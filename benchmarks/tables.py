@@ -714,6 +714,43 @@ def compiled_start(d: dict) -> str:
     return markdown_table(["fresh process (default scene, 91 cells)", f"s wall (median of {d['rounds']})"], rows)
 
 
+def kernel_speed(d: dict) -> str:
+    """ns per cell-iteration and simulations per second of each scene, this tree beside the baseline."""
+    by_scene: dict = {}
+    for r in d["rows"]:
+        by_scene.setdefault((r["dim"], r["cells"]), {})[r["tree"]] = r
+    rows = []
+    for (dim, cells), got in by_scene.items():
+        this, base = got.get("this", {}), got.get("baseline", {})
+        ratio = d.get("speedup", {}).get(f"{dim} {cells}")
+        rows.append(
+            [
+                dim,
+                f"{cells:,}",
+                fmt(base.get("ns_per_cell_iteration"), ".1f"),
+                fmt(this.get("ns_per_cell_iteration"), ".1f"),
+                fmt(base.get("sims_per_s"), ".3g"),
+                fmt(this.get("sims_per_s"), ".3g"),
+                fmt(ratio, ".2f") + ("×" if ratio else ""),
+                f"{this.get('dr_iterations', 0):,}",
+            ]
+        )
+    load = fmt((d.get("load_before") or [None])[0])
+    note = "`--quick`: a smoke test, not a timing; " if d.get("quick") else ""
+    rows.append([f"{note}load average before the run (1 min): {load}", "", "", "", "", "", "", ""])
+    header = [
+        "scene",
+        "cells",
+        "ns per cell-iteration, before",
+        "after",
+        "sims/s, before",
+        "after",
+        "speed-up",
+        "iterations",
+    ]
+    return markdown_table(header, rows)
+
+
 TABLES = {
     "speed_vs_error": ("speed_vs_error.json", speed_vs_error),
     "g_inc_sensitivity": ("g_inc_sensitivity.json", g_inc_sensitivity),
@@ -737,6 +774,7 @@ TABLES = {
     "compiled_maps": ("compiled_code.json", compiled_maps),
     "compiled_start": ("compiled_code.json", compiled_start),
     "fit_residual": ("fit_residual.json", fit_residual),
+    "kernel_speed": ("kernel_speed.json", kernel_speed),
 }
 """Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 

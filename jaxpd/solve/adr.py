@@ -3,8 +3,10 @@
 ``adr_init`` starts a relaxation from positions and a fictitious density ``λ`` (a Gershgorin
 bound on the stiffness, :func:`jaxpd.model.forces.stiffness_bound`, set once per relaxation);
 ``adr_step`` takes one damped explicit step from the current force density. Convergence is
-judged by the caller on :func:`jaxpd.model.forces.residual`, so a relaxation is a state of a single
-``lax.while_loop`` that the simulation shares between load steps (and, in a batch, lanes).
+judged on :func:`jaxpd.model.forces.residual` (:func:`relax_loop`, the lean loop's steps of one
+relaxation; the wide queue judges it per lane), so a relaxation is a state of a
+``lax.while_loop``. :func:`main_slots` and :func:`crowd_rows` size the two tiers of slots the
+lean loop's force density runs on (:func:`jaxpd.model.forces.split_tiers`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,11 @@ import jax.numpy as jnp
 from .termination import relaxation_outcome
 
 __all__ = ["ADRState", "adr_init", "adr_step", "damping", "C_MAX", "relax_loop", "main_slots", "crowd_rows"]
+
+# Below this many cells the second tier's gathers and scatters cost about what the slots it
+# saves do (benchmarks/kernel_speed.py --quick: 19 cells in the plane, 55 in space), so a small
+# scene's relaxation keeps one tier.
+TIERS_MIN_CELLS = 64
 
 # The adaptive damping coefficient is kept strictly below 2 (critical damping of the
 # lowest mode with Δt = 1).
@@ -86,10 +93,11 @@ def relax_loop(y, state: ADRState, alive, measure, settings):
     return y, state, res
 
 
-def main_slots(capacity: int, dim: int) -> int:
+def main_slots(capacity: int, dim: int, n_cells: int) -> int:
     """Slots of the main tier of a relaxation's bonds (:func:`jaxpd.model.forces.split_tiers`):
-    8 in the plane, 16 in space (where most cells have all their partners), at most ``capacity``."""
-    return min(int(capacity), 8 * (int(dim) - 1))
+    8 in the plane, 16 in space (where most cells have all their partners), at most ``capacity``;
+    all ``capacity`` (one tier) below :data:`TIERS_MIN_CELLS` cells."""
+    return int(capacity) if n_cells < TIERS_MIN_CELLS else min(int(capacity), 8 * (int(dim) - 1))
 
 
 def crowd_rows(n_cells: int) -> int:

@@ -286,7 +286,8 @@ def relax(s: Lane, settings: Settings) -> Lane:
     The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step. Where the
     slots outnumber the main tier's, the force density runs on the two tiers
     (:func:`jaxpd.model.forces.tiered_force_density`: the same ``L``, most cells on fewer
-    slots), or on the whole slots when more cells are crowded than the tier has rows."""
+    slots), or on the whole slots when more cells are crowded than the tier has rows (and in
+    scenes of fewer than :data:`jaxpd.solve.adr.TIERS_MIN_CELLS` cells)."""
     mat = job_material(s.const, settings)
     n, capacity = s.bonds.idx.shape
 
@@ -298,7 +299,7 @@ def relax(s: Lane, settings: Settings) -> Lane:
         return lambda s: relax_loop(s.y, s.adr, s.alive, measure, settings)
 
     whole = loop(lambda y: force_density(y, s.bonds, mat).L)
-    k1 = main_slots(capacity, s.y.shape[-1])
+    k1 = main_slots(capacity, s.y.shape[-1], n)
     if k1 < capacity and crowd_rows(n) < n:  # most cells on the main tier's slots
         tiers, fits = split_tiers(s.bonds, k1, crowd_rows(n))
         y, adr, res = jax.lax.cond(fits, loop(lambda y: tiered_force_density(y, tiers, mat)), whole, s)
