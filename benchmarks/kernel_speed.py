@@ -13,7 +13,7 @@ machine inflates less); ``compile_s`` is the first run's wall time less the medi
 
 Scenes: the 2-D hexagonal lattice of about 91, 1,000 and 10,000 cells (5, 18 and 57 rings) and
 the 3-D face-centred-cubic ball of 177 and 1,000 cells; ``--quick``: 19 and 91 cells in 2-D,
-55 in 3-D, one timed run (a smoke test, not a timing).
+55 in 3-D, one timed run (a smoke test, not a timing); `--scenes 2-D:91,3-D:177` picks others.
 
 ``--agreement``: instead of timing, g of the 384 simulations of ``benchmarks/batch_throughput.py``
 (the Saltelli design N = 16 of Table 1 × seeds 0–3, d = 0.5, 91 cells, every core) in this tree
@@ -186,11 +186,27 @@ def agreement(trees: dict, within: float, n: int = 16, r: int = 4) -> dict:
     )
 
 
+def _scenes(text: str):
+    """``--scenes``: ``DIM:CELLS`` items, comma-separated."""
+    out = []
+    for item in text.split(","):
+        dim, _, cells = item.partition(":")
+        if dim not in ("2-D", "3-D") or not cells.isdigit() or int(cells) < 2:
+            raise argparse.ArgumentTypeError(f"{item!r}: give DIM:CELLS, DIM 2-D or 3-D, CELLS an integer >= 2")
+        out.append((dim, int(cells)))
+    return tuple(out)
+
+
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", type=Path, help="another checkout to measure in the same run (default: none)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per scene and tree (median; default 3)")
     ap.add_argument("--quick", action="store_true", help="small scenes, one timed run: a smoke test")
+    ap.add_argument(
+        "--scenes",
+        type=_scenes,
+        help="the scenes, as DIM:CELLS,... with DIM 2-D or 3-D (default: 2-D:91,2-D:1000,2-D:10000,3-D:177,3-D:1000)",
+    )
     ap.add_argument("--core", type=int, help="the core the workers run on (default: the last usable)")
     ap.add_argument("--agreement", action="store_true", help="compare g of 384 simulations instead (needs --baseline)")
     ap.add_argument("--within", type=float, default=1e-4, help="--agreement: the largest |Δg| that agrees (1e-4)")
@@ -218,7 +234,7 @@ def main(argv=None):
         write_record(args.out or RESULTS / "kernel_agreement.json", record, argv)
         return
     core = args.core if args.core is not None else max(os.sched_getaffinity(0))
-    scenes = QUICK_SCENES if args.quick else SCENES
+    scenes = args.scenes or (QUICK_SCENES if args.quick else SCENES)
     record |= dict(quick=args.quick, core=core, repeats=1 if args.quick else args.repeats, params=POINT, d=D)
     record |= timing(trees, scenes, record["repeats"], core)
     from benchmarks.tables import render
