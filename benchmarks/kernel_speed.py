@@ -19,7 +19,7 @@ the 3-D face-centred-cubic ball of 177 and 1,000 cells; ``--quick``: 19 and 91 c
 (the Saltelli design N = 16 of Table 1 × seeds 0–3, d = 0.5, 91 cells, every core) in this tree
 and in the baseline, and the simulations whose g differs by more than ``--within`` (1e-4).
 
-    python -m benchmarks.kernel_speed --baseline ../jaxpd-before           # ~40 min on an idle core
+    python -m benchmarks.kernel_speed --baseline ../jaxpd-before           # ~50 min on an idle core
     python -m benchmarks.kernel_speed --baseline ../jaxpd-before --agreement
 
 Writes ``benchmarks/results/kernel_speed.json`` (``--agreement``: ``kernel_agreement.json``), or ``--out``.

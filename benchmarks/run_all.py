@@ -93,7 +93,7 @@ BENCHMARKS = {
         "posterior.py", ("--out", f"{R}/posterior.json"), ("posterior.json", "posterior_coverage.png"), 15
     ),
     "scaling3d": Benchmark("scaling3d.py", ("--out", f"{R}/scaling3d.json"), ("scaling3d.json",), 40),
-    "kernel_speed": Benchmark("kernel_speed.py", ("--out", f"{R}/kernel_speed.json"), ("kernel_speed.json",), 40),
+    "kernel_speed": Benchmark("kernel_speed.py", ("--out", f"{R}/kernel_speed.json"), ("kernel_speed.json",), 50),
     "tissue_equilibrium": Benchmark(
         "tissue_equilibrium.py", ("--out", f"{R}/tissue_equilibrium.json"), ("tissue_equilibrium.json",), 2
     ),
