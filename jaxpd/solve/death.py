@@ -17,23 +17,16 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..model import forces
 from ..model.deformation import population_growth
-from ..model.forces import (
-    Bonds,
-    bonds,
-    force_density,
-    pairwise_stiffness_bound,
-    residual,
-    split_tiers,
-    stiffness_bound,
-    tiered_force_density,
-)
+from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
-from ..model.weights import cell_alpha, relaxation_weights, removal_floor
+from ..model.weights import cell_alpha, own_size, relaxation_weights, removal_floor
 from .adr import ADRState, adr_init, crowd_rows, main_slots, relax_loop
 from .derivatives import equilibrium_tangent, growth_derivative
+from .mechanics import cell_material, substrate_density, with_substrate
 from .state import (
     DEATH,
     DONE,
@@ -71,8 +64,9 @@ def initial_growth(omega, beta):
 
 def job_consts(jobs: Jobs, dtype) -> JobConst:
     """The constants of ``jobs`` (params and material fields (J,), the noise's omega and dying
-    (J, N)): ``g0`` of Eq. (8) and its derivative in β, the dying cells, δ, α and the material
-    inputs (``jobs.material=None``: ``Settings.material``'s)."""
+    (J, N)): ``g0`` of Eq. (8) and its derivative in β, the dying cells, δ, α, the material
+    inputs (``jobs.material=None``: ``Settings.material``'s) and the noise's mechanisms and cell
+    radii where it has them."""
     delta, alpha, beta = (jnp.asarray(v, dtype) for v in jobs.params)
     omega = jnp.asarray(jobs.noise.omega, dtype)
     g0, dg0 = jax.jvp(lambda b: initial_growth(omega, b[:, None]), (beta,), (jnp.ones_like(beta),))
@@ -86,6 +80,9 @@ def job_consts(jobs: Jobs, dtype) -> JobConst:
         material=None if material is None else MaterialParams(*(jnp.asarray(v, dtype) for v in material)),
         shrink=None if jobs.noise.shrink is None else jnp.asarray(jobs.noise.shrink, dtype),
         necrotic=None if jobs.noise.necrotic is None else jnp.asarray(jobs.noise.necrotic, bool),
+        stiffness=None if jobs.noise.stiffness is None else jnp.asarray(jobs.noise.stiffness, dtype),
+        adhesion=None if jobs.noise.adhesion is None else jnp.asarray(jobs.noise.adhesion, dtype),
+        radius=None if jobs.noise.radius is None else jnp.asarray(jobs.noise.radius, dtype),
     )
 
 
@@ -97,29 +94,35 @@ def job_material(const: JobConst, settings: Settings) -> MaterialState | Materia
 
 
 def _begin_relaxation(
-    y, size, size_measured, alive, nbrs: Neighbours, const: JobConst, settings: Settings
+    y, size, size_measured, alive, nbrs: Neighbours, const: JobConst, settings: Settings, phase
 ) -> tuple[Bonds, ADRState]:
-    """Freeze the bonds of the next relaxation (with the weights of the differentiable
+    """Freeze the bonds of the next relaxation (in ``phase``; with the weights of the differentiable
     relaxation, all 1 in the paper's model) and set its fictitious density
-    ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``)."""
+    ``λ = margin × ¼ ×`` a bound on the stiffness (``Settings.density_rule``; with the
+    mechanisms, each cell's own moduli and its substrate spring)."""
     alpha = cell_alpha(const.alpha, const.shrink)
-    w_own, w_dual = relaxation_weights(y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings)
-    mat = job_material(const, settings)
+    w_own, w_dual = relaxation_weights(
+        y, size, size_measured, nbrs, const.dying, alpha, const.delta, settings, const.radius
+    )
+    job = job_material(const, settings)
+    mat = cell_material(job, const, phase)
     b = bonds(size, alive, nbrs, mat, w_own, w_dual)
     info = force_density(y, b, mat)
     bound = pairwise_stiffness_bound if settings.density_rule == "pairwise" else stiffness_bound
-    return b, adr_init(y, 0.25 * settings.density_margin * bound(y, info, b, mat))
+    bound = substrate_density(bound(y, info, b, mat), const, phase, alive, job)
+    return b, adr_init(y, 0.25 * settings.density_margin * bound)
 
 
 def lane_init(y0, const: JobConst, job, settings: Settings, capacity: int) -> Lane:
-    """A lane at the start of job ``job``: the packing at ``g = 0``, its first relaxation begun."""
+    """A lane at the start of job ``job``: the packing at ``g = 0`` (every cell at its own radius),
+    its first relaxation begun."""
     n = y0.shape[0]
     dtype = y0.dtype
-    size = jnp.ones(n, dtype)
+    size = own_size(jnp.ones(n, dtype), const.radius)
     alive = jnp.ones(n, bool)
     nbrs = measure_horizon(y0, size, alive, const.delta, settings.material.r0, capacity)
     i0 = jnp.zeros((), jnp.int32)
-    b, adr = _begin_relaxation(y0, size, size, alive, nbrs, const, settings)
+    b, adr = _begin_relaxation(y0, size, size, alive, nbrs, const, settings, GROW)
     return Lane(
         const=const,
         job=jnp.asarray(job, jnp.int32),
@@ -153,12 +156,19 @@ def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, 
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
     ``1 + g ← max((1 + g)(1 + g_inc), αᵢ)`` for every alive dying cell that dies by apoptosis
-    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing."""
+    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing;
+    with the cells' own radii ρ, ``ρ (1 + g)`` and ``ρ αᵢ`` (:func:`_floor`)."""
     g_inc = jnp.asarray(settings.g_inc, size.dtype)
-    floor = removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window)
-    grown = 1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps)
+    floor = _floor(alpha, const, settings)
+    grown = own_size(1.0 + (const.g0 + beta_dir * const.dg0_dbeta) * (k / settings.growth_steps), const.radius)
     shrunk = jnp.where(alive & _apoptotic(const), jnp.maximum(size * (1.0 + g_inc), floor), size)
     return jnp.where(more_growth, grown, jnp.where(start_death, shrunk, size))
+
+
+def _floor(alpha, const: JobConst, settings: Settings):
+    """The size at which each dying cell is removed: its own α (:func:`jaxpd.model.weights.cell_alpha`)
+    less half the removal window, times its radius ρ where the scene has radii."""
+    return own_size(removal_floor(cell_alpha(alpha, const.shrink), settings.removal_window), const.radius)
 
 
 def _apoptotic(const: JobConst):
@@ -218,7 +228,7 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     growing = s.phase == GROW
     more_growth = growing & (s.grow_k < settings.growth_steps)
     y_ref = jnp.where(growing & ~more_growth, s.y, s.y_ref)
-    floor = removal_floor(cell_alpha(const.alpha, const.shrink), settings.removal_window)
+    floor = _floor(const.alpha, const, settings)
     removed = (s.phase == DEATH) & const.dying & s.alive & _removable(s.size, floor, const)
     alive = s.alive & ~removed
     dying_left = jnp.any(alive & const.dying)
@@ -235,7 +245,7 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
     k = (s.grow_k + 1).astype(s.size.dtype)
     increment = lambda sz, a, bd: _size_increment(sz, a, bd, const, settings, more_growth, start_death, alive, k)  # noqa: E731
     size = increment(s.size, const.alpha, jnp.zeros((), s.size.dtype))
-    b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings)
+    b, adr = _begin_relaxation(s.y, size, s.size, alive, nbrs, const, settings, phase)
     tangent = s.tangent
     if settings.derivatives:
         eye = jnp.eye(N_DIRECTIONS, dtype=size.dtype)
@@ -283,26 +293,26 @@ def relax(s: Lane, settings: Settings) -> Lane:
     """Run the lane's relaxation to its end: ADR steps (Kilic & Madenci) with the bonds frozen
     until it converges (then the lane is ``pending`` its transition) or fails (the iteration cap,
     a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
-    The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step. Where the
-    slots outnumber the main tier's, the force density runs on the two tiers
-    (:func:`jaxpd.model.forces.tiered_force_density`: the same ``L``, most cells on fewer
-    slots), or on the whole slots when more cells are crowded than the tier has rows (and in
-    scenes of fewer than :data:`jaxpd.solve.adr.TIERS_MIN_CELLS` cells)."""
+    The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step; the force
+    density on two tiers of slots (:func:`jaxpd.model.forces.tiered_force_density`, most cells
+    on fewer) where :func:`jaxpd.solve.adr.main_slots` has fewer than the lane and the crowded
+    cells fit the tier's rows, else on the whole slots."""
     mat = job_material(s.const, settings)
+    cells = cell_material(mat, s.const, s.phase)  # mat itself without dying_stiffness
     n, capacity = s.bonds.idx.shape
 
     def loop(force):
         def measure(y):
-            L = force(y)
-            return L, residual(L, s.size, s.alive, mat)
+            L = with_substrate(force(y), y, s.y_ref, s.const, s.phase, s.alive, mat)
+            return L, residual(L, s.size, s.alive, mat, s.const.radius)
 
         return lambda s: relax_loop(s.y, s.adr, s.alive, measure, settings)
 
-    whole = loop(lambda y: force_density(y, s.bonds, mat).L)
+    whole = loop(lambda y: force_density(y, s.bonds, cells).L)
     k1 = main_slots(capacity, s.y.shape[-1], n)
     if k1 < capacity and crowd_rows(n) < n:  # most cells on the main tier's slots
-        tiers, fits = split_tiers(s.bonds, k1, crowd_rows(n))
-        y, adr, res = jax.lax.cond(fits, loop(lambda y: tiered_force_density(y, tiers, mat)), whole, s)
+        tiers, fits = forces.split_tiers(s.bonds, k1, crowd_rows(n))
+        y, adr, res = jax.lax.cond(fits, loop(lambda y: forces.tiered_force_density(y, tiers, cells)), whole, s)
     else:
         y, adr, res = whole(s)
     steps = adr.it - s.adr.it
@@ -346,10 +356,11 @@ def advance(s: Lane, settings: Settings, capacity: int, resumable: bool) -> Lane
     return jax.lax.while_loop(lambda s: (s.phase != DONE) & (s.status == Status.CONVERGED), body, s)
 
 
-def results(done, g0, settings: Settings) -> Result:
+def results(done, consts: JobConst, settings: Settings) -> Result:
     """The :class:`Result` of finished jobs (``done``: per-job fields of :class:`Lane` with a
-    leading job axis: y, y_ref, alive, size, counters, status, frames, tangent): Eqs. (11)–(12)
-    over the survivors, with the status of the run or of the deformation."""
+    leading job axis: y, y_ref, alive, size, counters, status, frames, tangent; ``consts`` their
+    constants, leading job axis): Eqs. (11)–(12) over the survivors, with the status of the run
+    or of the deformation."""
     dtype = done.y.dtype
     deform = jax.vmap(population_growth)(done.y_ref, done.y, done.alive)
     status = first_failure(done.status, deform.status)
@@ -362,7 +373,7 @@ def results(done, g0, settings: Settings) -> Result:
         reference_positions=done.y_ref,
         alive=done.alive,
         size=done.size,
-        initial_size=1.0 + g0,
+        initial_size=own_size(1.0 + consts.g0, consts.radius),
         load_steps=done.load_steps,
         relaxations=done.relaxations,
         dr_iterations=done.iterations,
