@@ -150,7 +150,7 @@ def test_tiers_give_the_force_density_of_the_whole_slots(main_slots, rows):
     ``force_density``'s L up to rounding (the same sums, in kernels of other shapes), whichever
     cells are crowded; ``fits`` says when the crowded cells outnumber the rows (the relaxation
     then runs on the whole slots)."""
-    from jaxpd.model.forces import split_tiers, tiered_force_density
+    from jaxpd.model.forces import cell_moduli, split_tiers, tiered_force_density
 
     y, g = random_scene(3, rings=2, jitter=1.0, gspread=0.3)
     info, b = jax_forces(y, g, 1.3, capacity=12)
@@ -158,7 +158,9 @@ def test_tiers_give_the_force_density_of_the_whole_slots(main_slots, rows):
     assert 0 < crowded < len(y)  # the scene has cells on both tiers
     tiers, fits = split_tiers(b, main_slots, rows)
     assert bool(fits) == (crowded <= rows)
-    if crowded <= rows:
-        whole = jax.jit(lambda y: force_density(y, b, MAT).L)(jnp.asarray(y))
-        L = jax.jit(lambda y: tiered_force_density(y, tiers, MAT))(jnp.asarray(y))
-        np.testing.assert_allclose(np.asarray(L), np.asarray(whole), rtol=1e-13, atol=1e-16)
+    if crowded <= rows:  # the paper's material, and each cell with its own moduli (the mechanisms)
+        own = cell_moduli(MAT, jnp.asarray(np.random.default_rng(0).uniform(0.5, 2.0, len(y))))
+        for mat in (MAT, own):
+            whole = jax.jit(lambda y: force_density(y, b, mat).L)(jnp.asarray(y))
+            L = jax.jit(lambda y: tiered_force_density(y, tiers, mat))(jnp.asarray(y))
+            np.testing.assert_allclose(np.asarray(L), np.asarray(whole), rtol=1e-13, atol=1e-16)
