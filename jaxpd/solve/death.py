@@ -17,13 +17,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..model import forces
 from ..model.deformation import population_growth
 from ..model.forces import Bonds, bonds, force_density, pairwise_stiffness_bound, residual, stiffness_bound
 from ..model.neighbours import Neighbours, measure_horizon
 from ..model.params import Material, MaterialParams, MaterialState, Settings, material_state
 from ..model.status import Status
 from ..model.weights import cell_alpha, own_size, relaxation_weights, removal_floor, swells
-from .adr import ADRState, adr_init, adr_step
+from .adr import ADRState, adr_init, crowd_rows, main_slots, relax_loop
 from .derivatives import equilibrium_tangent, growth_derivative
 from .mechanics import cell_material, substrate_density, with_substrate
 from .state import (
@@ -155,11 +156,9 @@ def _size_increment(size, alpha, beta_dir, const: JobConst, settings: Settings, 
     """The sizes ``1 + g`` after a load step's increment: the ``k``-th equal part of the growth
     of Eq. (8) (``beta_dir`` moves β, for the derivative), or the shrink of Eq. (6),
     ``1 + g ← max((1 + g)(1 + g_inc), αᵢ)`` for every alive dying cell that dies by apoptosis
-    (:func:`_apoptotic`; ``αᵢ`` its own α, :func:`jaxpd.model.weights.cell_alpha`), or nothing.
-    With oncosis (α > 1, :func:`jaxpd.model.weights.swells`) the same cells swell by the same
-    step instead, ``1 + g ← min((1 + g)(1 − g_inc), max(αᵢ, 1 + g))``: never past αᵢ, and a
-    cell already as big as αᵢ keeps its size (and is removed at the step's end). With the cells'
-    own radii ρ, ``ρ (1 + g)`` and ``ρ αᵢ`` (:func:`_floor`)."""
+    (:func:`_apoptotic`; ``αᵢ`` its own α), or nothing. With oncosis (α > 1) they swell instead,
+    ``1 + g ← min((1 + g)(1 − g_inc), max(αᵢ, 1 + g))`` (a cell already as big keeps its size).
+    With the cells' own radii ρ, ``ρ (1 + g)`` and ``ρ αᵢ`` (:func:`_floor`)."""
     g_inc = jnp.asarray(settings.g_inc, size.dtype)
     swelling = swells(alpha)
     floor = _floor(alpha, const, settings)
@@ -302,27 +301,28 @@ def lane_transition(s: Lane, settings: Settings, capacity: int) -> tuple[Lane, j
 
 
 def relax(s: Lane, settings: Settings) -> Lane:
-    """Run the lane's relaxation to its end: ADR steps (Kilic & Madenci) with the bonds frozen
-    until it converges (then the lane is ``pending`` its transition) or fails (the iteration cap,
-    a non-finite state): the rules of :func:`jaxpd.solve.termination.relaxation_outcome`.
-    The loop body is the bare kernel: force density (Eq. 4), residual, one ADR step."""
+    """Run the lane's relaxation to its end (ADR with the bonds frozen, until it converges and is
+    ``pending`` its transition, or fails: :func:`jaxpd.solve.termination.relaxation_outcome`). The
+    loop body is the bare kernel: force density (Eq. 4; on two tiers of slots where
+    :func:`jaxpd.solve.adr.main_slots` says and the crowded cells fit), residual, one ADR step."""
     mat = job_material(s.const, settings)
     cells = cell_material(mat, s.const, s.phase)  # mat itself without dying_stiffness
+    n, capacity = s.bonds.idx.shape
 
-    def measure(y):
-        L = with_substrate(force_density(y, s.bonds, cells).L, y, s.y_ref, s.const, s.phase, s.alive, mat)
-        return L, residual(L, s.size, s.alive, mat, s.const.radius)
+    def loop(force):
+        def measure(y):
+            L = with_substrate(force(y), y, s.y_ref, s.const, s.phase, s.alive, mat)
+            return L, residual(L, s.size, s.alive, mat, s.const.radius)
 
-    def cond(c):
-        _, adr, _, res = c
-        return relaxation_outcome(res, adr.it, settings).going_on
+        return lambda s: relax_loop(s.y, s.adr, s.alive, measure, settings)
 
-    def body(c):
-        y, adr, L, _ = c
-        y, adr = adr_step(y, L, adr, s.alive)
-        return (y, adr, *measure(y))
-
-    y, adr, _, res = jax.lax.while_loop(cond, body, (s.y, s.adr, *measure(s.y)))
+    whole = loop(lambda y: force_density(y, s.bonds, cells).L)
+    k1 = main_slots(capacity, s.y.shape[-1], n)
+    if k1 < capacity and crowd_rows(n) < n:  # most cells on the main tier's slots
+        tiers, fits = forces.split_tiers(s.bonds, k1, crowd_rows(n))
+        y, adr, res = jax.lax.cond(fits, loop(lambda y: forces.tiered_force_density(y, tiers, cells)), whole, s)
+    else:
+        y, adr, res = whole(s)
     steps = adr.it - s.adr.it
     end = relaxation_outcome(res, adr.it, settings)
     return s._replace(
