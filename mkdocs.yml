@@ -58,6 +58,7 @@ nav:
       - Batched studies and Sobol: studies.md
       - Your own study: own_study.md
       - Your own tissue: own_tissue.md
+      - "The paper's next questions": mechanisms_study.md
       - Adaptive Sobol: adaptive_sobol.md
       - Emulated Sobol and DGSM: emulation.md
       - Fidelity to the paper: fidelity.md

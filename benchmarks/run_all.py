@@ -87,6 +87,13 @@ BENCHMARKS = {
         "adaptive_sobol.py", ("--out", f"{R}/adaptive_sobol.json"), ("adaptive_sobol.json", "adaptive_sobol.png"), 120
     ),
     "own_study": Benchmark("own_study.py", ("--out", f"{R}/own_study.json"), ("own_study.json", "own_study.png"), 25),
+    "mechanisms_study": Benchmark(
+        "own_study.py",
+        ("--design", "docs/designs/mechanisms.toml", "--study", "out/mechanisms", "--N", "16", "--train-N", "8")
+        + ("--out", f"{R}/mechanisms_study.json"),
+        ("mechanisms_study.json", "mechanisms_study.png"),
+        15,
+    ),
     "compile_cache": Benchmark("compile_cache.py", ("--out", f"{R}/compile_cache.json"), ("compile_cache.json",), 3),
     "compiled_code": Benchmark("compiled_code.py", ("--out", f"{R}/compiled_code.json"), ("compiled_code.json",), 15),
     "dask_overhead": Benchmark("dask_overhead.py", ("--out", f"{R}/dask_overhead.json"), ("dask_overhead.json",), 4),

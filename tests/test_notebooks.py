@@ -41,6 +41,7 @@ def test_there_are_notebooks():
         "posterior.ipynb",
         "own_study.ipynb",
         "own_tissue.ipynb",
+        "mechanisms.ipynb",
     }
     assert expected <= {p.name for p in NOTEBOOKS}
 
