@@ -751,6 +751,24 @@ def kernel_speed(d: dict) -> str:
     return markdown_table(header, rows)
 
 
+def mechanism_cost(d: dict) -> str:
+    """Per case (neutral, each mechanism on): ms and iterations per simulation, each over the neutral case's."""
+    rows = [
+        [
+            r["case"] if not r["fixed"] else ", ".join(f"`{k}` {v:g}" for k, v in r["fixed"].items()),
+            fmt(1e3 * r["wall_per_simulation_s"], ".0f"),
+            fmt(r["wall_over_neutral"], ".2f") + "×",
+            f"{r['iterations_per_simulation']:,.0f}",
+            fmt(r["iterations_over_neutral"], ".2f") + "×",
+            fmt(r["mean_g"], ".4f"),
+            f"{r['converged']}/{d['seeds']}",
+        ]
+        for r in d["rows"]
+    ]
+    header = ["case", "ms / simulation", "× neutral", "iterations / simulation", "× neutral", "mean g", "converged"]
+    return markdown_table(header, rows)
+
+
 def label_scene(d: dict) -> str:
     """Per label image: its shape, cells, and the median wall seconds of the API and of ``jaxpd scene``."""
     rows = [[r["image"], r["shape"], r["cells"], fmt(r["api_s"], ".2f"), fmt(r["command_s"], ".2f")] for r in d["rows"]]
@@ -783,6 +801,7 @@ TABLES = {
     "fit_residual": ("fit_residual.json", fit_residual),
     "kernel_speed": ("kernel_speed.json", kernel_speed),
     "label_scene": ("label_scene.json", label_scene),
+    "mechanism_cost": ("mechanism_cost.json", mechanism_cost),
 }
 """Table name → (its JSON under ``benchmarks/results``, the function rendering it)."""
 
