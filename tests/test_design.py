@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from jaxpd.cli import main
+from jaxpd.model.inputs import row
 from jaxpd.studies.design import ALLOWED, MODEL_INPUTS, TABLE1, Design, DesignError, problem, sample
 from jaxpd.studies.design_file import load_design, parse_design
+from jaxpd.studies.outputs import OUTPUTS
 
 
 def test_table1_samples_as_salib_gives_them():
@@ -119,6 +121,10 @@ def test_design_command_prints_the_default(capsys, tmp_path):
     assert main(["design"]) == 0
     text = capsys.readouterr().out
     assert parse_design(text) == TABLE1
+    for name in ("dying_stiffness", "adhesion", "alpha_spread", "necrotic_fraction", "death_length"):
+        assert f"# {name} = " in text and f"allowed {row(name).interval()}" in text  # each with its range
+    for output in OUTPUTS:
+        assert f"#   {output}: {OUTPUTS[output]}" in text
     f = tmp_path / "d.toml"
     f.write_text('names = ["nu"]\nbounds = [[0.3, 0.49]]\n')
     assert main(["design", "--check", str(f)]) == 0

@@ -318,16 +318,14 @@ class Design:
         """The design as a TOML file that :func:`jaxpd.studies.design_file.load_design` reads back
         to an equal design."""
 
-        def num(v):
-            return repr(float(v))
-
+        num = lambda v: repr(float(v))  # noqa: E731
         lines = []
         if comments:
             lines += [
                 "# jaxpd study design (TOML, SALib's key names). Inputs: " + ", ".join(inputs.model_inputs()) + ".",
                 "# dists: " + "; ".join(f"{k} {_DISTS[k][1]}" for k in _offered_dists()) + ".",
-                "# outputs: " + ", ".join(_output_names()) + ".",
-            ]
+                "# outputs (any of them in outputs = [...]):",
+            ] + [f"#   {name}: {text}" for name, text in _output_names(texts=True)]
         for key in ("names", "dists", "outputs"):
             lines.append(f"{key} = [" + ", ".join(f'"{n}"' for n in getattr(self, key)) + "]")
         lines.insert(-2, "bounds = [" + ", ".join("[" + ", ".join(num(v) for v in b) + "]" for b in self.bounds) + "]")
@@ -338,7 +336,8 @@ class Design:
                 "# inputs that do not vary; one not named here takes its default (d from --d, the material "
                 "from Table A.1):"
             )
-            lines += [f"# {n} = {num(inputs.row(n).default)}" for n in rest]
+            shown = [(r, f" {r.unit}" if r.unit else "") for r in map(inputs.row, rest)]  # each with its range
+            lines += [f"# {r.name} = {num(r.default)}  # allowed {r.interval()}{u}: {r.text}" for r, u in shown]
         lines += [f"{n} = {num(v)}" for n, v in self.fixed]
         return "\n".join(lines) + "\n"
 
@@ -360,10 +359,11 @@ def _dummy_range() -> tuple[float, float]:
     return (inputs.TABLE[DUMMY].low, inputs.TABLE[DUMMY].high)
 
 
-def _output_names():
+def _output_names(texts: bool = False):
+    """The outputs' names (with ``texts``: ``(name, what it is)`` pairs)."""
     from .outputs import OUTPUTS
 
-    return tuple(OUTPUTS)
+    return tuple(OUTPUTS.items()) if texts else tuple(OUTPUTS)
 
 
 def check_outputs(outputs, fail=None) -> tuple:
