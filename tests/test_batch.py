@@ -98,7 +98,7 @@ def test_bad_samples_are_refused():
     with pytest.raises(ParameterError, match="samples"):
         simulate_batch(np.zeros((3, 2)), noises_for_seeds([0], 7, 0.5), TINY)
     with pytest.raises(ParameterError, match="alpha"):
-        simulate_batch(np.array([[1.08, 1.5, 0.0]]), noises_for_seeds([0], 7, 0.5), TINY)
+        simulate_batch(np.array([[1.08, 1.6, 0.0]]), noises_for_seeds([0], 7, 0.5), TINY)
 
 
 def test_study_resumes_bit_identically_and_refuses_foreign_checkpoints(tmp_path, batch):
