@@ -40,16 +40,17 @@ print(json.dumps({"counts": counts, "cache": str(folder), "entries": len(os.list
 def _sizes_in_a_fresh_process(sizes, tmp_path, max_maps: str) -> dict:
     """Simulate one tiny scene of each cell count of ``sizes`` in a new process with
     ``JAXPD_MAX_MAPS=max_maps`` and a persistent cache in ``tmp_path``: its maps after each."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
-    env.update({compiled.MAPS_ENV: max_maps, compiled.CACHE_ENV: str(tmp_path / "cache")})
+    env = {compiled.MAPS_ENV: max_maps, compiled.CACHE_ENV: str(tmp_path / "cache")}
+    return _last_json_line(SIZES, json.dumps(list(sizes)), env, tmp_path, 1800)
+
+
+def _last_json_line(code: str, arg: str, env: dict, tmp_path, timeout: int):
+    """Run ``code`` with ``arg`` in a fresh Python process (this checkout, CPU, ``env`` added, no
+    outside compile cache): the JSON of its last line of output."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", **env}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     out = subprocess.run(
-        [sys.executable, "-c", SIZES, json.dumps(list(sizes))],
-        env=env,
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=1800,
+        [sys.executable, "-c", code, arg], env=env, capture_output=True, text=True, cwd=tmp_path, timeout=timeout
     )
     assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout.splitlines()[-1])
@@ -135,18 +136,8 @@ def test_a_small_simulate_compiles_only_the_simulation(tmp_path):
     would hide this run's compiles), compiles one program: the simulation's ``_start`` (its
     slots suffice, so no ``_resume``); the summary and the picture read host copies, so no NumPy
     reduction of a JAX array compiles a program of its own."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", compiled.CACHE_ENV: "off"}
-    env.pop("JAX_COMPILATION_CACHE_DIR", None)
-    out = subprocess.run(
-        [sys.executable, "-c", COMPILES, str(tmp_path / "out")],
-        env=env,
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert json.loads(out.stdout.splitlines()[-1]) == {"rc": 0, "programs": ["jit(_start)"]}
+    counted = _last_json_line(COMPILES, str(tmp_path / "out"), {compiled.CACHE_ENV: "off"}, tmp_path, 600)
+    assert counted == {"rc": 0, "programs": ["jit(_start)"]}
 
 
 def test_a_dask_worker_turns_the_cache_on(monkeypatch):

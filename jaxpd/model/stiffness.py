@@ -261,7 +261,11 @@ def stiffness_ratios(result, delta, inputs: MaterialParams, material: Material) 
     ``material``'s). A post-processing pass: the
     simulation's compiled program is untouched. The horizon's slots are the default's
     (:func:`jaxpd.model.neighbours.default_capacity`), grown where they overflow."""
-    y = np.asarray(result.positions)
+    # host copies once: indexing the device arrays job by job would dispatch a slice per field and job
+    y, y_ref, size0, size, alive = (
+        np.asarray(v)
+        for v in (result.positions, result.reference_positions, result.initial_size, result.size, result.alive)
+    )
     n_jobs, n = y.shape[:2]
     per_job = lambda v: np.broadcast_to(np.asarray(v, float), (n_jobs,))  # noqa: E731
     deltas = per_job(delta)
@@ -271,10 +275,7 @@ def stiffness_ratios(result, delta, inputs: MaterialParams, material: Material) 
     done = np.broadcast_to(np.asarray(getattr(result, "status", Status.CONVERGED)) == Status.CONVERGED, (n_jobs,))
     for j in np.flatnonzero(done):  # a simulation without a g has no stiffness either
         job = MaterialParams(*(jnp.asarray(f[j]) for f in fields))
-        states = (
-            (result.reference_positions[j], result.initial_size[j], np.ones(n, bool)),
-            (y[j], result.size[j], result.alive[j]),
-        )
+        states = ((y_ref[j], size0[j], np.ones(n, bool)), (y[j], size[j], alive[j]))
         moduli = [_moduli_grown(*s, deltas[j], job, material, start) for s in states]
         out["stiffness"][j] = float(moduli[1].relaxed / moduli[0].relaxed)
         out["stiffness_born"][j] = float(moduli[1].born / moduli[0].born)
